@@ -1,0 +1,11 @@
+//! lightdepth — path-traces synthetic objects into captured 360° scenes lit by light-depth maps.
+//!
+//! A light-depth map is an HDR panorama with per-pixel distance: each pixel becomes a positioned
+//! light. The library is laid out one concept per module: the ray engine ([`accel`]) with its
+//! visibility table ([`visibility`]), the map ([`map`]), the scene file ([`scene`]), cameras,
+//! materials and BSDFs, the sampler, the integrator and the film. The `lightdepth` binary is a
+//! thin CLI over it.
+
+pub mod accel;
+pub mod ray;
+pub mod visibility;

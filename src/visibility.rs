@@ -1,0 +1,121 @@
+//! Primitive classes and the shadow-ray visibility table of the light-depth method.
+//!
+//! Every mesh is synthetic (inserted CG), support (modelled real surface that must receive
+//! shadows and reflections) or environment (the rest of the real place, looked up in the map).
+//! Shadow rays ask [`blocks`] whether a hit on a given class occludes a light seen from a
+//! point of a given class; closest-hit rays see every class. Both ray engines implement
+//! occlusion through this one table so they cannot drift apart.
+
+use std::fmt;
+use std::str::FromStr;
+
+/// What a primitive stands for in the augmented scene.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+#[repr(u32)]
+pub enum PrimClass {
+    /// Inserted CG objects: ordinary materials, ordinary transport.
+    Synthetic = 0,
+    /// Modelled real surfaces that receive shadows and reflections of synthetic objects.
+    Support = 1,
+    /// The rest of the modelled real place: never shaded, its colour comes from the map.
+    Environment = 2,
+}
+
+impl PrimClass {
+    /// All classes, in `repr` order.
+    pub const ALL: [PrimClass; 3] = [PrimClass::Synthetic, PrimClass::Support, PrimClass::Environment];
+
+    /// Lower-case name as written in scene files.
+    pub fn name(self) -> &'static str {
+        match self {
+            PrimClass::Synthetic => "synthetic",
+            PrimClass::Support => "support",
+            PrimClass::Environment => "environment",
+        }
+    }
+
+    /// Inverse of `self as u32`; `None` for values that name no class.
+    pub fn from_u32(v: u32) -> Option<PrimClass> {
+        PrimClass::ALL.get(v as usize).copied()
+    }
+}
+
+impl fmt::Display for PrimClass {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// A class name that is not one of the three.
+#[derive(Debug, thiserror::Error)]
+#[error("unknown primitive class '{0}': expected one of synthetic, support, environment")]
+pub struct UnknownClass(pub String);
+
+impl FromStr for PrimClass {
+    type Err = UnknownClass;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        PrimClass::ALL
+            .into_iter()
+            .find(|c| c.name() == s)
+            .ok_or_else(|| UnknownClass(s.to_string()))
+    }
+}
+
+/// Does a hit on a primitive of class `hit` block a shadow ray leaving a point of class `origin`?
+///
+/// | origin \ hit | synthetic | support | environment |
+/// |---|---|---|---|
+/// | synthetic | blocked | blocked | passes |
+/// | support   | blocked | passes  | passes |
+///
+/// Environment primitives never block (the lights lie on them). Support–support occlusion is
+/// already in the photograph. Shadow rays never leave environment points (they are not shaded);
+/// for completeness such a ray is treated like a support one.
+#[inline]
+pub fn blocks(origin: PrimClass, hit: PrimClass) -> bool {
+    match (origin, hit) {
+        (_, PrimClass::Environment) => false,
+        (_, PrimClass::Synthetic) => true,
+        (PrimClass::Synthetic, PrimClass::Support) => true,
+        (_, PrimClass::Support) => false,
+    }
+}
+
+/// Bit mask of the hit classes that block a shadow ray from `origin` (bit `c as u32` set when
+/// class `c` blocks). Lets a backend implement the table with geometry masks instead of a filter.
+#[inline]
+pub fn blocking_mask(origin: PrimClass) -> u32 {
+    PrimClass::ALL
+        .into_iter()
+        .filter(|&h| blocks(origin, h))
+        .fold(0, |m, h| m | (1 << h as u32))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn table_matches_the_note() {
+        use PrimClass::*;
+        assert!(blocks(Synthetic, Synthetic));
+        assert!(blocks(Synthetic, Support));
+        assert!(!blocks(Synthetic, Environment));
+        assert!(blocks(Support, Synthetic));
+        assert!(!blocks(Support, Support));
+        assert!(!blocks(Support, Environment));
+        assert_eq!(blocking_mask(Synthetic), 0b011);
+        assert_eq!(blocking_mask(Support), 0b001);
+    }
+
+    #[test]
+    fn names_round_trip() {
+        for c in PrimClass::ALL {
+            assert_eq!(c.name().parse::<PrimClass>().unwrap(), c);
+            assert_eq!(PrimClass::from_u32(c as u32), Some(c));
+        }
+        let e = "floor".parse::<PrimClass>().unwrap_err().to_string();
+        assert!(e.contains("floor") && e.contains("synthetic, support, environment"), "{e}");
+        assert_eq!(PrimClass::from_u32(3), None);
+    }
+}
