@@ -1,0 +1,34 @@
+# lightdepth — the two quick-start commands are `make render` and `make test`.
+SHELL := /bin/bash
+CARGO ?= cargo
+SCENE ?= scenes/default.toml
+OUT ?= out/default.exr
+
+.PHONY: all deps build render test bench bench-data accuracy clean-out
+
+all: build
+
+deps:
+	@scripts/install-deps.sh
+
+build: deps
+	$(CARGO) build --release
+
+# Renders the default scene to out/default.exr and out/default.png.
+render: build
+	@mkdir -p out
+	$(CARGO) run --release --bin lightdepth -- render $(SCENE) -o $(OUT)
+
+# The whole test suite, optimized (render tests trace real rays).
+test: deps
+	$(CARGO) test --release
+
+bench-data:
+	@scripts/fetch-bench-data.sh
+
+bench: deps bench-data
+	$(CARGO) bench --bench intersect
+	$(CARGO) bench --bench map
+
+clean-out:
+	rm -rf out
