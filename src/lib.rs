@@ -9,3 +9,5 @@
 pub mod accel;
 pub mod ray;
 pub mod visibility;
+pub mod sampler;
+pub mod bsdf;

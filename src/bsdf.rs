@@ -1,0 +1,405 @@
+//! BSDFs in a local shading frame (normal = +Z): evaluation, sampling and pdfs.
+//!
+//! Lambertian diffuse, smooth and GGX-rough conductors (complex Fresnel, visible-normal
+//! sampling with spherical caps, height-correlated Smith masking), a tinted mirror and a smooth
+//! dielectric. Delta lobes report `delta = true`; their `eval`/`pdf` are zero. Opaque lobes are
+//! one-sided: the integrator flips the frame so that `wo.z > 0` for them. Directions are unit
+//! vectors pointing away from the surface.
+
+use glam::{Vec2, Vec3};
+use std::f32::consts::{FRAC_1_PI, PI};
+
+/// An orthonormal frame around a normal.
+#[derive(Clone, Copy, Debug)]
+pub struct Frame {
+    pub t: Vec3,
+    pub b: Vec3,
+    pub n: Vec3,
+}
+
+impl Frame {
+    /// A frame with `n` as its Z axis (Duff et al. 2017 branchless ONB). `n` must be unit.
+    #[inline]
+    pub fn from_normal(n: Vec3) -> Frame {
+        let sign = 1.0f32.copysign(n.z);
+        let a = -1.0 / (sign + n.z);
+        let b = n.x * n.y * a;
+        let t = Vec3::new(1.0 + sign * n.x * n.x * a, sign * b, -sign * n.x);
+        let bt = Vec3::new(b, sign + n.y * n.y * a, -n.y);
+        Frame { t, b: bt, n }
+    }
+    #[inline]
+    pub fn to_local(&self, v: Vec3) -> Vec3 {
+        Vec3::new(v.dot(self.t), v.dot(self.b), v.dot(self.n))
+    }
+    #[inline]
+    pub fn to_world(&self, v: Vec3) -> Vec3 {
+        self.t * v.x + self.b * v.y + self.n * v.z
+    }
+}
+
+/// The scattering model at a surface point.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Bsdf {
+    Lambert { albedo: Vec3 },
+    SmoothConductor { eta: Vec3, k: Vec3 },
+    RoughConductor { eta: Vec3, k: Vec3, alpha: f32 },
+    Mirror { reflectance: Vec3 },
+    /// Smooth dielectric; `eta` is the interior IOR over the exterior one.
+    SmoothDielectric { eta: f32 },
+}
+
+/// A sampled direction with its throughput weight `f·|cos θi| / pdf`.
+#[derive(Clone, Copy, Debug)]
+pub struct BsdfSample {
+    pub wi: Vec3,
+    pub weight: Vec3,
+    /// Solid-angle pdf; for delta lobes the discrete probability of the chosen lobe.
+    pub pdf: f32,
+    pub delta: bool,
+}
+
+/// Cosine-weighted hemisphere sample (Malley's method, concentric disk).
+#[inline]
+pub fn cosine_hemisphere(u: Vec2) -> Vec3 {
+    let d = concentric_disk(u);
+    let z = (1.0 - d.length_squared()).max(0.0).sqrt();
+    Vec3::new(d.x, d.y, z)
+}
+
+/// Shirley–Chiu concentric map from the unit square to the unit disk.
+#[inline]
+pub fn concentric_disk(u: Vec2) -> Vec2 {
+    let o = u * 2.0 - Vec2::ONE;
+    if o.x == 0.0 && o.y == 0.0 {
+        return Vec2::ZERO;
+    }
+    let (r, theta) = if o.x.abs() > o.y.abs() {
+        (o.x, (PI / 4.0) * (o.y / o.x))
+    } else {
+        (o.y, PI / 2.0 - (PI / 4.0) * (o.x / o.y))
+    };
+    Vec2::new(r * theta.cos(), r * theta.sin())
+}
+
+/// Unpolarized Fresnel reflectance of a conductor with complex IOR `eta + i k`, per channel.
+pub fn fresnel_conductor(cos_i: f32, eta: Vec3, k: Vec3) -> Vec3 {
+    let f = |eta: f32, k: f32| -> f32 {
+        let c = cos_i.clamp(0.0, 1.0);
+        let c2 = c * c;
+        let s2 = 1.0 - c2;
+        let e2 = eta * eta;
+        let k2 = k * k;
+        let t0 = e2 - k2 - s2;
+        let a2b2 = (t0 * t0 + 4.0 * e2 * k2).max(0.0).sqrt();
+        let a = (0.5 * (a2b2 + t0)).max(0.0).sqrt();
+        let t1 = a2b2 + c2;
+        let t2 = 2.0 * c * a;
+        let rs = (t1 - t2) / (t1 + t2).max(1e-12);
+        let t3 = c2 * a2b2 + s2 * s2;
+        let t4 = t2 * s2;
+        let rp = rs * (t3 - t4) / (t3 + t4).max(1e-12);
+        (0.5 * (rp + rs)).clamp(0.0, 1.0)
+    };
+    Vec3::new(f(eta.x, k.x), f(eta.y, k.y), f(eta.z, k.z))
+}
+
+/// Fresnel reflectance of a smooth dielectric interface; `cos_i` is signed (negative = the
+/// ray arrives from inside), `eta` interior over exterior.
+pub fn fresnel_dielectric(cos_i: f32, eta: f32) -> f32 {
+    let (cos_i, eta) = if cos_i < 0.0 { (-cos_i, 1.0 / eta) } else { (cos_i, eta) };
+    let cos_i = cos_i.min(1.0);
+    let sin2_t = (1.0 - cos_i * cos_i) / (eta * eta);
+    if sin2_t >= 1.0 {
+        return 1.0;
+    }
+    let cos_t = (1.0 - sin2_t).max(0.0).sqrt();
+    let rs = (cos_i - eta * cos_t) / (cos_i + eta * cos_t);
+    let rp = (eta * cos_i - cos_t) / (eta * cos_i + cos_t);
+    0.5 * (rs * rs + rp * rp)
+}
+
+/// GGX (Trowbridge–Reitz) isotropic microfacet distribution.
+mod ggx {
+    use super::*;
+
+    #[inline]
+    pub fn d(h: Vec3, alpha: f32) -> f32 {
+        let a2 = alpha * alpha;
+        let c2 = h.z * h.z;
+        let t = c2 * (a2 - 1.0) + 1.0;
+        a2 / (PI * t * t).max(1e-20)
+    }
+
+    #[inline]
+    pub fn lambda(w: Vec3, alpha: f32) -> f32 {
+        let c2 = w.z * w.z;
+        if c2 <= 0.0 {
+            return f32::INFINITY;
+        }
+        let tan2 = ((1.0 - c2) / c2).max(0.0);
+        0.5 * ((1.0 + alpha * alpha * tan2).sqrt() - 1.0)
+    }
+
+    #[inline]
+    pub fn g1(w: Vec3, alpha: f32) -> f32 {
+        1.0 / (1.0 + lambda(w, alpha))
+    }
+
+    /// Height-correlated masking-shadowing.
+    #[inline]
+    pub fn g2(wo: Vec3, wi: Vec3, alpha: f32) -> f32 {
+        1.0 / (1.0 + lambda(wo, alpha) + lambda(wi, alpha))
+    }
+
+    /// Sample a visible normal for `wo` (upper hemisphere) by the spherical-cap method
+    /// (Dupuy & Benyoub 2023).
+    pub fn sample_visible(wo: Vec3, alpha: f32, u: Vec2) -> Vec3 {
+        let ws = Vec3::new(wo.x * alpha, wo.y * alpha, wo.z).normalize_or(Vec3::Z);
+        let phi = 2.0 * PI * u.x;
+        let z = (1.0 - u.y) * (1.0 + ws.z) - ws.z;
+        let st = (1.0 - z * z).clamp(0.0, 1.0).sqrt();
+        let c = Vec3::new(st * phi.cos(), st * phi.sin(), z);
+        let h = c + ws;
+        Vec3::new(h.x * alpha, h.y * alpha, h.z.max(0.0)).normalize_or(Vec3::Z)
+    }
+
+    /// Solid-angle pdf of `wi` under visible-normal sampling for `wo`.
+    #[inline]
+    pub fn pdf(wo: Vec3, wi: Vec3, alpha: f32) -> f32 {
+        let h = (wo + wi).normalize_or_zero();
+        if h.z <= 0.0 || wo.z <= 0.0 {
+            return 0.0;
+        }
+        let dwo = g1(wo, alpha) * wo.dot(h).max(0.0) * d(h, alpha) / wo.z;
+        dwo / (4.0 * wo.dot(h).abs()).max(1e-20)
+    }
+}
+
+#[inline]
+fn reflect_z(w: Vec3) -> Vec3 {
+    Vec3::new(-w.x, -w.y, w.z)
+}
+
+impl Bsdf {
+    /// True if every lobe is a delta distribution (no point in light sampling).
+    pub fn is_delta(&self) -> bool {
+        matches!(self, Bsdf::SmoothConductor { .. } | Bsdf::Mirror { .. } | Bsdf::SmoothDielectric { .. })
+    }
+
+    /// True for materials that let light through (two-sided interaction).
+    pub fn is_transmissive(&self) -> bool {
+        matches!(self, Bsdf::SmoothDielectric { .. })
+    }
+
+    /// Rough-conductor alphas below this are treated as smooth (their GGX lobe is numerically
+    /// a delta and importance sampling with a finite pdf would fail).
+    pub const MIN_ALPHA: f32 = 1e-3;
+
+    /// BSDF value `f(wo, wi)` (without the cosine) and the pdf of sampling `wi`, both local.
+    pub fn eval(&self, wo: Vec3, wi: Vec3) -> (Vec3, f32) {
+        match *self {
+            Bsdf::Lambert { albedo } => {
+                if wo.z <= 0.0 || wi.z <= 0.0 {
+                    return (Vec3::ZERO, 0.0);
+                }
+                (albedo * FRAC_1_PI, wi.z * FRAC_1_PI)
+            }
+            Bsdf::RoughConductor { eta, k, alpha } => {
+                if wo.z <= 0.0 || wi.z <= 0.0 {
+                    return (Vec3::ZERO, 0.0);
+                }
+                let h = (wo + wi).normalize_or_zero();
+                if h == Vec3::ZERO {
+                    return (Vec3::ZERO, 0.0);
+                }
+                let f = fresnel_conductor(wi.dot(h), eta, k) * ggx::d(h, alpha) * ggx::g2(wo, wi, alpha)
+                    / (4.0 * wo.z * wi.z);
+                (f, ggx::pdf(wo, wi, alpha))
+            }
+            Bsdf::SmoothConductor { .. } | Bsdf::Mirror { .. } | Bsdf::SmoothDielectric { .. } => {
+                (Vec3::ZERO, 0.0)
+            }
+        }
+    }
+
+    /// Sample an incident direction for `wo`. `uc` picks a lobe, `u` the direction.
+    pub fn sample(&self, wo: Vec3, uc: f32, u: Vec2) -> Option<BsdfSample> {
+        match *self {
+            Bsdf::Lambert { albedo } => {
+                if wo.z <= 0.0 {
+                    return None;
+                }
+                let wi = cosine_hemisphere(u);
+                if wi.z <= 0.0 {
+                    return None;
+                }
+                Some(BsdfSample { wi, weight: albedo, pdf: wi.z * FRAC_1_PI, delta: false })
+            }
+            Bsdf::SmoothConductor { eta, k } => {
+                if wo.z <= 0.0 {
+                    return None;
+                }
+                let wi = reflect_z(wo);
+                Some(BsdfSample { wi, weight: fresnel_conductor(wo.z, eta, k), pdf: 1.0, delta: true })
+            }
+            Bsdf::Mirror { reflectance } => {
+                if wo.z <= 0.0 {
+                    return None;
+                }
+                Some(BsdfSample { wi: reflect_z(wo), weight: reflectance, pdf: 1.0, delta: true })
+            }
+            Bsdf::RoughConductor { eta, k, alpha } => {
+                if wo.z <= 0.0 {
+                    return None;
+                }
+                let h = ggx::sample_visible(wo, alpha, u);
+                let wi = (2.0 * wo.dot(h) * h - wo).normalize_or_zero();
+                if wi.z <= 0.0 {
+                    return None;
+                }
+                let (f, pdf) = self.eval(wo, wi);
+                if !(pdf > 0.0) || !pdf.is_finite() {
+                    return None;
+                }
+                let weight = f * wi.z / pdf;
+                weight.is_finite().then_some(BsdfSample { wi, weight, pdf, delta: false })
+            }
+            Bsdf::SmoothDielectric { eta } => {
+                let r = fresnel_dielectric(wo.z, eta);
+                if uc < r {
+                    return Some(BsdfSample { wi: reflect_z(wo), weight: Vec3::ONE, pdf: r, delta: true });
+                }
+                // Refraction through the interface; `etap` is the IOR ratio across it.
+                let (n, etap) = if wo.z > 0.0 { (Vec3::Z, eta) } else { (-Vec3::Z, 1.0 / eta) };
+                let cos_i = wo.dot(n);
+                let sin2_t = (1.0 - cos_i * cos_i).max(0.0) / (etap * etap);
+                if sin2_t >= 1.0 {
+                    return None; // total internal reflection has r = 1 and was taken above
+                }
+                let cos_t = (1.0 - sin2_t).sqrt();
+                let wi = (-wo / etap + n * (cos_i / etap - cos_t)).normalize_or_zero();
+                // Radiance is compressed by 1/etap² crossing into the denser medium.
+                let weight = Vec3::splat(1.0 / (etap * etap));
+                Some(BsdfSample { wi, weight, pdf: 1.0 - r, delta: true })
+            }
+        }
+    }
+
+    /// The hemispherical albedo used for the albedo pass and Russian roulette hints.
+    pub fn albedo(&self) -> Vec3 {
+        match *self {
+            Bsdf::Lambert { albedo } => albedo,
+            Bsdf::SmoothConductor { eta, k } | Bsdf::RoughConductor { eta, k, .. } => {
+                fresnel_conductor(1.0, eta, k)
+            }
+            Bsdf::Mirror { reflectance } => reflectance,
+            Bsdf::SmoothDielectric { .. } => Vec3::ONE,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn uniform_sphere(u: Vec2) -> Vec3 {
+        let z = 1.0 - 2.0 * u.x;
+        let r = (1.0 - z * z).max(0.0).sqrt();
+        let phi = 2.0 * PI * u.y;
+        Vec3::new(r * phi.cos(), r * phi.sin(), z)
+    }
+
+    fn hash_u(i: u32, k: u32) -> f32 {
+        let h = crate::sampler::mix64(((i as u64) << 32) | k as u64);
+        (h >> 40) as f32 / (1u64 << 24) as f32
+    }
+
+    /// ∫ pdf dω = 1 (for rough lobes, within the visible hemisphere) and the sample weights
+    /// agree with eval·cos/pdf.
+    #[test]
+    fn rough_conductor_pdf_integrates_and_sampling_matches_eval() {
+        for &alpha in &[0.05f32, 0.3, 0.8] {
+            let b = Bsdf::RoughConductor { eta: Vec3::splat(0.2), k: Vec3::splat(3.0), alpha };
+            let wo = Vec3::new(0.5, 0.1, 0.8).normalize();
+            let n = 400_000;
+            let mut integral = 0.0f64;
+            let mut albedo_eval = 0.0f64;
+            for i in 0..n {
+                let w = uniform_sphere(Vec2::new(hash_u(i, 1), hash_u(i, 2)));
+                let (f, pdf) = b.eval(wo, w);
+                integral += pdf as f64 * 4.0 * PI as f64;
+                albedo_eval += (f.x * w.z.max(0.0)) as f64 * 4.0 * PI as f64;
+            }
+            let mut albedo_sampled = 0.0f64;
+            let mut accepted = 0u32;
+            for i in 0..n {
+                if let Some(s) = b.sample(wo, 0.5, Vec2::new(hash_u(i, 3), hash_u(i, 4))) {
+                    albedo_sampled += s.weight.x as f64;
+                    accepted += 1;
+                }
+            }
+            let integral = integral / n as f64;
+            let (ae, asamp) = (albedo_eval / n as f64, albedo_sampled / n as f64);
+            // Some visible-normal samples reflect below the horizon and are rejected: the pdf
+            // mass above it must equal the fraction of samples that succeed.
+            let frac = accepted as f64 / n as f64;
+            // A uniform-sphere estimate of a sharp lobe is noisy: looser for alpha 0.05.
+            let itol = if alpha < 0.1 { 0.05 } else { 0.015 };
+            assert!((integral - frac).abs() < itol, "alpha {alpha}: ∫pdf = {integral}, accepted {frac}");
+            let tol = if alpha < 0.1 { 0.08 } else { 0.02 };
+            assert!((ae - asamp).abs() < tol * asamp.max(1e-3), "alpha {alpha}: eval {ae} vs sampled {asamp}");
+        }
+    }
+
+    #[test]
+    fn lambert_is_energy_conserving() {
+        let b = Bsdf::Lambert { albedo: Vec3::ONE };
+        let wo = Vec3::Z;
+        let mut sum = 0.0;
+        let n = 100_000;
+        for i in 0..n {
+            let w = uniform_sphere(Vec2::new(hash_u(i, 5), hash_u(i, 6)));
+            sum += b.eval(wo, w).0.x * w.z.max(0.0) * 4.0 * PI;
+        }
+        let a = sum / n as f32;
+        assert!((a - 1.0).abs() < 0.01, "{a}");
+    }
+
+    #[test]
+    fn dielectric_conserves_energy_and_refracts_by_snell() {
+        let b = Bsdf::SmoothDielectric { eta: 1.5 };
+        let wo = Vec3::new(0.6, 0.0, 0.8);
+        for uc in [0.01f32, 0.99] {
+            let s = b.sample(wo, uc, Vec2::ZERO).unwrap();
+            assert!(s.delta);
+            if s.wi.z < 0.0 {
+                // sin θt = sin θi / 1.5
+                let st = (1.0 - s.wi.z * s.wi.z).sqrt();
+                assert!((st - 0.6 / 1.5).abs() < 1e-5, "{st}");
+            }
+        }
+        // Fresnel at normal incidence for 1.5 is 4%.
+        assert!((fresnel_dielectric(1.0, 1.5) - 0.04).abs() < 1e-4);
+        // Total internal reflection from inside beyond the critical angle.
+        assert_eq!(fresnel_dielectric(-0.3, 1.5), 1.0);
+    }
+
+    #[test]
+    fn conductor_fresnel_limits() {
+        let f = fresnel_conductor(1.0, Vec3::splat(1.5), Vec3::ZERO);
+        assert!((f.x - 0.04).abs() < 1e-3, "{f}");
+        let g = fresnel_conductor(0.0, Vec3::splat(0.2), Vec3::splat(3.0));
+        assert!((g.x - 1.0).abs() < 1e-3, "grazing reflectance {g}");
+    }
+
+    #[test]
+    fn frame_is_orthonormal() {
+        for n in [Vec3::Z, -Vec3::Z, Vec3::X, Vec3::new(0.3, -0.5, 0.81).normalize()] {
+            let f = Frame::from_normal(n);
+            assert!(f.t.dot(f.b).abs() < 1e-5 && f.t.dot(f.n).abs() < 1e-5 && f.b.dot(f.n).abs() < 1e-5);
+            let v = Vec3::new(0.2, 0.4, -0.7);
+            assert!((f.to_world(f.to_local(v)) - v).length() < 1e-5);
+        }
+    }
+}

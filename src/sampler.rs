@@ -1,0 +1,164 @@
+//! Sample generation: padded, Owen-scrambled Sobol points, a pure function of
+//! (pixel, sample index, dimension, seed).
+//!
+//! Each pair of dimensions uses the first two Sobol dimensions (van der Corput and its
+//! Pascal-matrix partner) with the sample index shuffled and the outputs Owen-scrambled by a
+//! hash seeded per pixel and per dimension pair (Burley 2020, "Practical Hash-based Owen
+//! Scrambling"). No state is shared between pixels, so the image does not depend on how pixels
+//! are spread over threads, and any region renders exactly as it does inside the full frame.
+
+use glam::Vec2;
+
+/// A sampler for one camera sample of one pixel. Dimensions are handed out in order.
+#[derive(Clone, Debug)]
+pub struct Sampler {
+    pixel_seed: u64,
+    index: u32,
+    dim: u32,
+}
+
+/// 64-bit mixing function (a SplitMix64 finalizer).
+#[inline]
+pub fn mix64(mut x: u64) -> u64 {
+    x ^= x >> 30;
+    x = x.wrapping_mul(0xbf58_476d_1ce4_e5b9);
+    x ^= x >> 27;
+    x = x.wrapping_mul(0x94d0_49bb_1331_11eb);
+    x ^ (x >> 31)
+}
+
+#[inline]
+fn hash32(a: u64, b: u64) -> u32 {
+    (mix64(a ^ mix64(b.wrapping_add(0x9e37_79b9_7f4a_7c15))) >> 32) as u32
+}
+
+/// Laine–Karras style permutation: a hash that only propagates bits upward.
+#[inline]
+fn lk_permute(mut x: u32, seed: u32) -> u32 {
+    x = x.wrapping_add(seed);
+    x ^= x.wrapping_mul(0x6c50_b47c);
+    x ^= x.wrapping_mul(0xb82f_1e52);
+    x ^= x.wrapping_mul(0xc7af_e638);
+    x ^= x.wrapping_mul(0x8d22_f6e6);
+    x
+}
+
+/// Nested uniform (Owen) scramble of a 32-bit fixed-point value.
+#[inline]
+fn owen_scramble(x: u32, seed: u32) -> u32 {
+    lk_permute(x.reverse_bits(), seed).reverse_bits()
+}
+
+/// Sobol dimension 0 (van der Corput, base 2) as 32-bit fixed point.
+#[inline]
+fn sobol0(i: u32) -> u32 {
+    i.reverse_bits()
+}
+
+/// Sobol dimension 1 as 32-bit fixed point.
+#[inline]
+fn sobol1(mut i: u32) -> u32 {
+    let mut r = 0u32;
+    let mut v = 1u32 << 31;
+    while i != 0 {
+        if i & 1 != 0 {
+            r ^= v;
+        }
+        i >>= 1;
+        v ^= v >> 1;
+    }
+    r
+}
+
+/// 32-bit fixed point to a float in [0, 1).
+#[inline]
+fn to_unit(x: u32) -> f32 {
+    // 24 bits: exactly representable and strictly below 1.
+    (x >> 8) as f32 * (1.0 / (1u32 << 24) as f32)
+}
+
+impl Sampler {
+    /// The sampler for sample `index` of the pixel with linear id `pixel` under `seed`.
+    #[inline]
+    pub fn new(pixel: u64, index: u32, seed: u64) -> Sampler {
+        Sampler { pixel_seed: mix64(pixel ^ mix64(seed)), index, dim: 0 }
+    }
+
+    /// Skip to dimension pair `dim` (used to give each path vertex fixed dimensions).
+    #[inline]
+    pub fn set_dimension(&mut self, dim: u32) {
+        self.dim = dim;
+    }
+
+    #[inline]
+    fn pair(&mut self) -> (u32, u32) {
+        let d = self.dim as u64;
+        self.dim += 1;
+        let s = self.pixel_seed;
+        let shuffled = owen_scramble(self.index, hash32(s, d * 3));
+        let x = owen_scramble(sobol0(shuffled), hash32(s, d * 3 + 1));
+        let y = owen_scramble(sobol1(shuffled), hash32(s, d * 3 + 2));
+        (x, y)
+    }
+
+    /// One value in [0, 1).
+    #[inline]
+    pub fn next_1d(&mut self) -> f32 {
+        to_unit(self.pair().0)
+    }
+
+    /// Two values in [0, 1)², stratified together.
+    #[inline]
+    pub fn next_2d(&mut self) -> Vec2 {
+        let (x, y) = self.pair();
+        Vec2::new(to_unit(x), to_unit(y))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn deterministic_and_in_range() {
+        let mut a = Sampler::new(17, 5, 3);
+        let mut b = Sampler::new(17, 5, 3);
+        for _ in 0..64 {
+            let (x, y) = (a.next_2d(), b.next_2d());
+            assert_eq!(x, y);
+            assert!(x.x >= 0.0 && x.x < 1.0 && x.y >= 0.0 && x.y < 1.0);
+        }
+        let c = Sampler::new(18, 5, 3).next_2d();
+        assert_ne!(c, Sampler::new(17, 5, 3).next_2d());
+    }
+
+    #[test]
+    fn stratified_in_2d() {
+        // 256 samples of one pixel: every 16x16 stratum holds exactly one point
+        // (a (0,2)-sequence property that Owen scrambling preserves).
+        let mut seen = [false; 256];
+        for i in 0..256 {
+            let mut s = Sampler::new(99, i, 7);
+            s.set_dimension(4);
+            let p = s.next_2d();
+            let cell = (p.x * 16.0) as usize + 16 * (p.y * 16.0) as usize;
+            assert!(!seen[cell], "stratum {cell} hit twice");
+            seen[cell] = true;
+        }
+    }
+
+    #[test]
+    fn mean_is_unbiased() {
+        let n = 4096;
+        let mut sum = 0.0f64;
+        for px in 0..8u64 {
+            for i in 0..n {
+                let mut s = Sampler::new(px, i, 0);
+                s.set_dimension(2);
+                sum += s.next_1d() as f64;
+            }
+        }
+        let mean = sum / (8 * n) as f64;
+        assert!((mean - 0.5).abs() < 2e-3, "{mean}");
+    }
+}
