@@ -249,7 +249,7 @@ impl Bsdf {
                 }
                 Some(BsdfSample { wi: reflect_z(wo), weight: reflectance, pdf: 1.0, delta: true })
             }
-            Bsdf::RoughConductor { eta, k, alpha } => {
+            Bsdf::RoughConductor { alpha, .. } => {
                 if wo.z <= 0.0 {
                     return None;
                 }
