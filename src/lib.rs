@@ -11,3 +11,4 @@ pub mod ray;
 pub mod visibility;
 pub mod sampler;
 pub mod bsdf;
+pub mod film;

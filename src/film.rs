@@ -1,0 +1,436 @@
+//! The film: per-pixel accumulation of radiance and compositing passes, the pixel filter, and
+//! output files (multi-channel OpenEXR, tonemapped PNG preview, light-depth map EXR).
+//!
+//! Pixels are independent: the pixel filter is applied by importance-sampling each camera
+//! sample's offset from the filter (weight 1, as pbrt-v4 does), not by splatting into
+//! neighbours, so each pixel is the plain mean of its own samples, accumulated in sample order.
+//! That makes the image independent of the thread count and lets regions stitch exactly.
+//! Every file is written to a temporary name in its folder and renamed into place.
+
+use std::path::{Path, PathBuf};
+
+use glam::{Vec2, Vec3};
+
+/// What one camera sample tells the film.
+#[derive(Clone, Copy, Debug)]
+pub struct SampleValue {
+    pub radiance: Vec3,
+    /// 1 where the camera ray's first hit is synthetic (coverage of the inserted objects).
+    pub alpha: f32,
+    /// Distance to the first hit along the camera ray; infinity for a miss.
+    pub depth: f32,
+    /// World-space shading normal at the first hit (zero for a miss).
+    pub normal: Vec3,
+    pub albedo: Vec3,
+    /// Fraction of the captured light that reaches a support first hit (1 elsewhere).
+    pub shadow: f32,
+    /// The captured radiance along the camera ray with the synthetic objects removed.
+    pub plate: Vec3,
+}
+
+impl SampleValue {
+    /// A sample that saw nothing at all.
+    pub const BLACK: SampleValue = SampleValue {
+        radiance: Vec3::ZERO,
+        alpha: 0.0,
+        depth: f32::INFINITY,
+        normal: Vec3::ZERO,
+        albedo: Vec3::ZERO,
+        shadow: 1.0,
+        plate: Vec3::ZERO,
+    };
+}
+
+/// Running sums for one pixel.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct PixelSum {
+    pub radiance: Vec3,
+    pub alpha: f32,
+    /// Nearest depth seen (the usual Z-pass convention); infinity if nothing was hit.
+    pub depth: f32,
+    pub normal: Vec3,
+    pub albedo: Vec3,
+    pub shadow: f32,
+    pub plate: Vec3,
+    pub samples: u32,
+}
+
+impl PixelSum {
+    pub const EMPTY: PixelSum = PixelSum {
+        radiance: Vec3::ZERO,
+        alpha: 0.0,
+        depth: f32::INFINITY,
+        normal: Vec3::ZERO,
+        albedo: Vec3::ZERO,
+        shadow: 0.0,
+        plate: Vec3::ZERO,
+        samples: 0,
+    };
+
+    /// Add one sample. Non-finite components never reach the sums (they are replaced by zero
+    /// and the caller is expected to have counted them).
+    #[inline]
+    pub fn add(&mut self, s: &SampleValue) {
+        let fin = |v: Vec3| if v.is_finite() { v } else { Vec3::ZERO };
+        self.radiance += fin(s.radiance);
+        self.alpha += if s.alpha.is_finite() { s.alpha } else { 0.0 };
+        if s.depth < self.depth {
+            self.depth = s.depth;
+        }
+        self.normal += fin(s.normal);
+        self.albedo += fin(s.albedo);
+        self.shadow += if s.shadow.is_finite() { s.shadow } else { 1.0 };
+        self.plate += fin(s.plate);
+        self.samples += 1;
+    }
+
+    /// Mean values. Depth of a pixel that never hit anything is `MISS_DEPTH`.
+    pub fn mean(&self) -> PixelMean {
+        let inv = if self.samples > 0 { 1.0 / self.samples as f32 } else { 0.0 };
+        PixelMean {
+            radiance: self.radiance * inv,
+            alpha: self.alpha * inv,
+            depth: if self.depth.is_finite() { self.depth } else { MISS_DEPTH },
+            normal: (self.normal * inv).normalize_or_zero(),
+            albedo: self.albedo * inv,
+            shadow: if self.samples > 0 { self.shadow * inv } else { 1.0 },
+            plate: self.plate * inv,
+        }
+    }
+}
+
+/// Depth written for pixels whose camera rays hit nothing (finite, as Blender does).
+pub const MISS_DEPTH: f32 = 1e10;
+
+/// Per-pixel means, the values written to files.
+#[derive(Clone, Copy, Debug)]
+pub struct PixelMean {
+    pub radiance: Vec3,
+    pub alpha: f32,
+    pub depth: f32,
+    pub normal: Vec3,
+    pub albedo: Vec3,
+    pub shadow: f32,
+    pub plate: Vec3,
+}
+
+/// A rectangle of pixels `[x0, x1) × [y0, y1)` of a `width × height` frame.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Region {
+    pub x0: u32,
+    pub y0: u32,
+    pub x1: u32,
+    pub y1: u32,
+}
+
+impl Region {
+    pub fn full(width: u32, height: u32) -> Region {
+        Region { x0: 0, y0: 0, x1: width, y1: height }
+    }
+    pub fn width(&self) -> u32 {
+        self.x1 - self.x0
+    }
+    pub fn height(&self) -> u32 {
+        self.y1 - self.y0
+    }
+    pub fn pixel_count(&self) -> usize {
+        self.width() as usize * self.height() as usize
+    }
+}
+
+/// The accumulated image of a region of the frame.
+#[derive(Clone, Debug)]
+pub struct Film {
+    pub width: u32,
+    pub height: u32,
+    pub region: Region,
+    pub pixels: Vec<PixelSum>,
+}
+
+impl Film {
+    pub fn new(width: u32, height: u32, region: Region) -> Film {
+        Film { width, height, region, pixels: vec![PixelSum::EMPTY; region.pixel_count()] }
+    }
+
+    /// Mean values of every pixel, row-major over the region.
+    pub fn means(&self) -> Vec<PixelMean> {
+        self.pixels.iter().map(PixelSum::mean).collect()
+    }
+
+    /// Smallest and largest per-pixel sample counts.
+    pub fn sample_range(&self) -> (u32, u32) {
+        let min = self.pixels.iter().map(|p| p.samples).min().unwrap_or(0);
+        let max = self.pixels.iter().map(|p| p.samples).max().unwrap_or(0);
+        (min, max)
+    }
+}
+
+/// Separable pixel filters, sampled by inverting a tabulated CDF of their 1-D profile.
+#[derive(Clone, Debug)]
+pub struct FilterSampler {
+    radius: f32,
+    /// CDF over [-radius, radius] at `cdf.len()` evenly spaced points, from 0 to 1.
+    cdf: Vec<f32>,
+}
+
+impl FilterSampler {
+    const BINS: usize = 256;
+
+    /// A filter with the given 1-D profile over `[-radius, radius]` (non-negative). A radius
+    /// of 0.5 with a constant profile is the box filter.
+    pub fn new(radius: f32, profile: impl Fn(f32) -> f32) -> FilterSampler {
+        let radius = if radius.is_finite() && radius > 0.0 { radius } else { 0.5 };
+        let mut cdf = Vec::with_capacity(Self::BINS + 1);
+        cdf.push(0.0f32);
+        let mut acc = 0.0f64;
+        for i in 0..Self::BINS {
+            let x = -radius + (i as f32 + 0.5) / Self::BINS as f32 * 2.0 * radius;
+            acc += profile(x).max(0.0) as f64;
+            cdf.push(acc as f32);
+        }
+        let total = *cdf.last().unwrap_or(&0.0);
+        if total > 0.0 {
+            cdf.iter_mut().for_each(|c| *c /= total);
+        } else {
+            // A profile that is zero everywhere degrades to the box filter.
+            cdf = (0..=Self::BINS).map(|i| i as f32 / Self::BINS as f32).collect();
+        }
+        FilterSampler { radius, cdf }
+    }
+
+    pub fn box_filter() -> FilterSampler {
+        FilterSampler::new(0.5, |_| 1.0)
+    }
+
+    pub fn gaussian(radius: f32) -> FilterSampler {
+        let sigma = radius / 3.0;
+        FilterSampler::new(radius, move |x| (-(x * x) / (2.0 * sigma * sigma)).exp())
+    }
+
+    pub fn blackman_harris(radius: f32) -> FilterSampler {
+        FilterSampler::new(radius, move |x| {
+            let t = (x / (2.0 * radius) + 0.5).clamp(0.0, 1.0);
+            let w = 2.0 * std::f32::consts::PI * t;
+            0.35875 - 0.48829 * w.cos() + 0.14128 * (2.0 * w).cos() - 0.01168 * (3.0 * w).cos()
+        })
+    }
+
+    pub fn radius(&self) -> f32 {
+        self.radius
+    }
+
+    fn sample_1d(&self, u: f32) -> f32 {
+        let i = self.cdf.partition_point(|&c| c <= u).clamp(1, Self::BINS) - 1;
+        let (c0, c1) = (self.cdf[i], self.cdf[i + 1]);
+        let t = if c1 > c0 { (u - c0) / (c1 - c0) } else { 0.5 };
+        -self.radius + (i as f32 + t.clamp(0.0, 1.0)) / Self::BINS as f32 * 2.0 * self.radius
+    }
+
+    /// Offset from the pixel centre, in pixels, distributed as the filter.
+    pub fn sample(&self, u: Vec2) -> Vec2 {
+        Vec2::new(self.sample_1d(u.x), self.sample_1d(u.y))
+    }
+}
+
+/// Errors writing output files.
+#[derive(Debug, thiserror::Error)]
+pub enum FilmError {
+    #[error("cannot write '{path}': {message}")]
+    Write { path: PathBuf, message: String },
+}
+
+/// Write a file through a temporary name in the same folder, then rename it into place, so a
+/// failed or interrupted write never leaves a half-written file under the final name.
+pub fn write_atomically(
+    path: &Path,
+    write: impl FnOnce(&Path) -> Result<(), String>,
+) -> Result<(), FilmError> {
+    let err = |message: String| FilmError::Write { path: path.to_path_buf(), message };
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(|e| err(format!("cannot create folder: {e}")))?;
+    }
+    let name = path.file_name().ok_or_else(|| err("not a file name".into()))?;
+    let tmp = path.with_file_name(format!(".{}.{}.tmp", name.to_string_lossy(), std::process::id()));
+    match write(&tmp) {
+        Ok(()) => std::fs::rename(&tmp, path).map_err(|e| {
+            let _ = std::fs::remove_file(&tmp);
+            err(format!("cannot rename from '{}': {e}", tmp.display()))
+        }),
+        Err(m) => {
+            let _ = std::fs::remove_file(&tmp);
+            Err(err(m))
+        }
+    }
+}
+
+/// The channels of the beauty EXR, in compositor naming (`layer.channel`).
+pub const EXR_CHANNELS: [&str; 18] = [
+    "R", "G", "B", "A", "Z", "N.X", "N.Y", "N.Z", "albedo.R", "albedo.G", "albedo.B", "shadow.Y",
+    "delta.R", "delta.G", "delta.B", "plate.R", "plate.G", "plate.B",
+];
+
+/// Write the film as one multi-channel OpenEXR: beauty RGBA (A = synthetic coverage), Z
+/// (nearest first-hit distance), N (world normal), albedo, shadow (support shadow ratio),
+/// delta (beauty − plate, to add over the original plate) and plate. A region is written as the
+/// data window of the full display window.
+pub fn write_exr(film: &Film, path: &Path) -> Result<(), FilmError> {
+    use exr::prelude::*;
+    let means = film.means();
+    let chan = |f: &dyn Fn(&PixelMean) -> f32| -> Vec<f32> { means.iter().map(f).collect() };
+    let columns: [Vec<f32>; 18] = [
+        chan(&|p| p.radiance.x),
+        chan(&|p| p.radiance.y),
+        chan(&|p| p.radiance.z),
+        chan(&|p| p.alpha),
+        chan(&|p| p.depth),
+        chan(&|p| p.normal.x),
+        chan(&|p| p.normal.y),
+        chan(&|p| p.normal.z),
+        chan(&|p| p.albedo.x),
+        chan(&|p| p.albedo.y),
+        chan(&|p| p.albedo.z),
+        chan(&|p| p.shadow),
+        chan(&|p| p.radiance.x - p.plate.x),
+        chan(&|p| p.radiance.y - p.plate.y),
+        chan(&|p| p.radiance.z - p.plate.z),
+        chan(&|p| p.plate.x),
+        chan(&|p| p.plate.y),
+        chan(&|p| p.plate.z),
+    ];
+    let list: SmallVec<[AnyChannel<FlatSamples>; 4]> = EXR_CHANNELS
+        .iter()
+        .zip(columns)
+        .map(|(name, data)| AnyChannel::new(*name, FlatSamples::F32(data)))
+        .collect();
+    let r = film.region;
+    let mut attrs = LayerAttributes::named("beauty");
+    attrs.layer_position = Vec2(r.x0 as i32, r.y0 as i32);
+    attrs.software_name = Some(Text::from("lightdepth"));
+    let layer = Layer::new(
+        (r.width() as usize, r.height() as usize),
+        attrs,
+        Encoding::SMALL_LOSSLESS,
+        AnyChannels::sort(list),
+    );
+    let mut image = Image::from_layer(layer);
+    image.attributes.display_window =
+        IntegerBounds::new(Vec2(0, 0), Vec2(film.width as usize, film.height as usize));
+    write_atomically(path, |tmp| image.write().to_file(tmp).map_err(|e| e.to_string()))
+}
+
+/// Write a light-depth map as one-part RGBA float EXR with radial depth in A (the convention of
+/// the method's Blender add-on). Pixels with no depth are written as 0 (infinitely far).
+pub fn write_map_exr(
+    path: &Path,
+    width: usize,
+    height: usize,
+    radiance: &[Vec3],
+    depth: &[f32],
+) -> Result<(), FilmError> {
+    use exr::prelude::*;
+    let channels = SpecificChannels::rgba(|p: Vec2<usize>| {
+        let i = p.y() * width + p.x();
+        let c = radiance[i];
+        let z = depth[i];
+        (c.x, c.y, c.z, if z.is_finite() { z } else { 0.0 })
+    });
+    let image = Image::from_channels((width, height), channels);
+    write_atomically(path, |tmp| image.write().to_file(tmp).map_err(|e| e.to_string()))
+}
+
+/// sRGB transfer function of a linear value (clamped to [0, 1]).
+#[inline]
+pub fn srgb_encode(x: f32) -> f32 {
+    let x = if x.is_finite() { x.clamp(0.0, 1.0) } else { 0.0 };
+    if x <= 0.003_130_8 { 12.92 * x } else { 1.055 * x.powf(1.0 / 2.4) - 0.055 }
+}
+
+/// Write an 8-bit sRGB PNG preview of the beauty pass at `exposure` stops.
+pub fn write_png(film: &Film, path: &Path, exposure: f32) -> Result<(), FilmError> {
+    let scale = 2f32.powf(exposure);
+    let r = film.region;
+    let bytes: Vec<u8> = film
+        .pixels
+        .iter()
+        .flat_map(|p| {
+            let c = p.mean().radiance * scale;
+            [c.x, c.y, c.z].map(|v| (srgb_encode(v) * 255.0 + 0.5) as u8)
+        })
+        .collect();
+    write_atomically(path, |tmp| {
+        image::save_buffer_with_format(
+            tmp,
+            &bytes,
+            r.width(),
+            r.height(),
+            image::ExtendedColorType::Rgb8,
+            image::ImageFormat::Png,
+        )
+        .map_err(|e| e.to_string())
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn filter_samples_stay_in_radius_and_are_centred() {
+        for f in [FilterSampler::box_filter(), FilterSampler::gaussian(1.5), FilterSampler::blackman_harris(2.0)] {
+            let n = 10_000;
+            let mut mean = Vec2::ZERO;
+            for i in 0..n {
+                let u = Vec2::new((i as f32 + 0.5) / n as f32, ((i * 7919) % n) as f32 / n as f32);
+                let o = f.sample(u);
+                assert!(o.x.abs() <= f.radius() + 1e-5 && o.y.abs() <= f.radius() + 1e-5);
+                mean += o;
+            }
+            assert!((mean / n as f32).length() < 0.02);
+        }
+        // The box filter is uniform over the pixel.
+        let b = FilterSampler::box_filter();
+        assert!((b.sample(Vec2::splat(0.25)).x + 0.25).abs() < 1e-3);
+    }
+
+    #[test]
+    fn non_finite_samples_never_reach_the_sums() {
+        let mut p = PixelSum::EMPTY;
+        let mut s = SampleValue::BLACK;
+        s.radiance = Vec3::new(f32::NAN, 1.0, f32::INFINITY);
+        p.add(&s);
+        let m = p.mean();
+        assert!(m.radiance.is_finite() && m.depth.is_finite());
+        assert_eq!(m.depth, MISS_DEPTH);
+    }
+
+    #[test]
+    fn exr_and_png_are_written_atomically_and_read_back() {
+        let dir = std::env::temp_dir().join(format!("ld-film-{}", std::process::id()));
+        let mut film = Film::new(4, 3, Region { x0: 1, y0: 1, x1: 3, y1: 3 });
+        for (i, p) in film.pixels.iter_mut().enumerate() {
+            let mut s = SampleValue::BLACK;
+            s.radiance = Vec3::splat(i as f32);
+            s.depth = 2.0;
+            p.add(&s);
+        }
+        let exr_path = dir.join("a.exr");
+        write_exr(&film, &exr_path).unwrap();
+        write_png(&film, &dir.join("a.png"), 0.0).unwrap();
+        let img = exr::prelude::read_all_flat_layers_from_file(&exr_path).unwrap();
+        let layer = &img.layer_data[0];
+        assert_eq!(layer.size, exr::prelude::Vec2(2, 2));
+        assert_eq!(layer.attributes.layer_position, exr::prelude::Vec2(1, 1));
+        let names: Vec<String> = layer.channel_data.list.iter().map(|c| c.name.to_string()).collect();
+        for n in EXR_CHANNELS {
+            assert!(names.iter().any(|m| m == n), "missing {n} in {names:?}");
+        }
+        // No temporary files are left behind.
+        let leftovers: Vec<_> = std::fs::read_dir(&dir)
+            .unwrap()
+            .filter_map(|e| e.ok())
+            .filter(|e| e.file_name().to_string_lossy().ends_with(".tmp"))
+            .collect();
+        assert!(leftovers.is_empty());
+        std::fs::remove_dir_all(&dir).ok();
+    }
+}
