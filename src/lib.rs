@@ -12,3 +12,4 @@ pub mod visibility;
 pub mod sampler;
 pub mod bsdf;
 pub mod film;
+pub mod lights;

@@ -1,0 +1,248 @@
+//! E0(p, n): the unoccluded irradiance a support point receives from the map's reconstructed
+//! lights, the denominator of the support scale factor ES = M(p̂)/E0 (eq. 3).
+//!
+//! E0 is an exact sum over the map's texels, each a patch facing the receiver (solid angle
+//! Ω·z²/|x − p|², directional texels Ω), the same model [`LightDepthMap::sample`] draws from, so
+//! that the eq. 3 estimator converges to M(p̂) where nothing blocks. The sum is evaluated lazily
+//! at the nodes of a grid laid in each support plane (coplanar support triangles share one) and
+//! interpolated bilinearly; the nodes lie *in* the plane, because nodes off it would see the
+//! plane's own texels edge-on at short range. Texels are merged in blocks for large maps (power
+//! summed, position power-weighted). Every cached value is a pure function of its key, so the
+//! cache is deterministic under any thread count.
+
+use std::collections::HashMap;
+use std::sync::RwLock;
+
+use glam::{DVec3, Vec3};
+
+use crate::bsdf::Frame;
+use crate::map::LightDepthMap;
+use crate::visibility::PrimClass;
+
+/// Most texels kept for the sums; larger maps are merged in square blocks.
+const MAX_TEXELS: usize = 32 * 1024;
+/// Grid nodes along the diagonal of the support geometry's bounding box.
+const GRID_PER_DIAGONAL: f32 = 384.0;
+const SHARDS: usize = 16;
+
+/// Texels as lights, structure-of-arrays.
+#[derive(Clone, Debug, Default)]
+struct TexelSet {
+    /// Positioned: world position and weight M·Ω·z² (z in world units).
+    pos: Vec<Vec3>,
+    pos_w: Vec<Vec3>,
+    /// Directional: unit world direction and weight M·Ω.
+    dir: Vec<Vec3>,
+    dir_w: Vec<Vec3>,
+}
+
+impl TexelSet {
+    fn from_map(map: &LightDepthMap) -> TexelSet {
+        let (w, h) = (map.width(), map.height());
+        let f = ((w * h) as f64 / MAX_TEXELS as f64).sqrt().ceil().max(1.0) as usize;
+        let mut set = TexelSet::default();
+        for by in (0..h).step_by(f) {
+            for bx in (0..w).step_by(f) {
+                let (mut pw, mut pp, mut pl) = (DVec3::ZERO, DVec3::ZERO, 0.0f64);
+                let (mut dw, mut dd, mut dl) = (DVec3::ZERO, DVec3::ZERO, 0.0f64);
+                for y in by..(by + f).min(h) {
+                    for x in bx..(bx + f).min(w) {
+                        let t = map.texel(x, y);
+                        let m = t.radiance.as_dvec3() * t.solid_angle as f64;
+                        let lum = crate::lights::luminance(t.radiance) as f64 * t.solid_angle as f64 + 1e-30;
+                        match t.position {
+                            Some(x) => {
+                                let z = t.depth as f64;
+                                pw += m * z * z;
+                                pp += x.as_dvec3() * lum;
+                                pl += lum;
+                            }
+                            None => {
+                                dw += m;
+                                dd += t.dir_world.as_dvec3() * lum;
+                                dl += lum;
+                            }
+                        }
+                    }
+                }
+                if pl > 0.0 && pw.max_element() > 0.0 {
+                    set.pos.push((pp / pl).as_vec3());
+                    set.pos_w.push(pw.as_vec3());
+                }
+                if dl > 0.0 && dw.max_element() > 0.0 {
+                    set.dir.push((dd / dl).normalize_or_zero().as_vec3());
+                    set.dir_w.push(dw.as_vec3());
+                }
+            }
+        }
+        set
+    }
+
+    /// The irradiance sum at `p` with unit normal `n`, in a fixed order.
+    fn irradiance(&self, p: Vec3, n: Vec3) -> Vec3 {
+        let mut total = DVec3::ZERO;
+        for (xs, ws) in self.pos.chunks(256).zip(self.pos_w.chunks(256)) {
+            let mut acc = Vec3::ZERO;
+            for (x, w) in xs.iter().zip(ws) {
+                let v = *x - p;
+                let c = n.dot(v);
+                let d2 = v.length_squared();
+                if c > 0.0 && d2 > 0.0 {
+                    acc += *w * (c / (d2 * d2.sqrt()));
+                }
+            }
+            total += acc.as_dvec3();
+        }
+        for (ds, ws) in self.dir.chunks(256).zip(self.dir_w.chunks(256)) {
+            let mut acc = Vec3::ZERO;
+            for (d, w) in ds.iter().zip(ws) {
+                let c = n.dot(*d);
+                if c > 0.0 {
+                    acc += *w * c;
+                }
+            }
+            total += acc.as_dvec3();
+        }
+        let e = total.as_vec3();
+        if e.is_finite() { e } else { Vec3::ZERO }
+    }
+}
+
+#[derive(Clone, Copy, Debug)]
+struct Plane {
+    frame: Frame,
+    /// Signed offset of the plane along `frame.n`.
+    offset: f32,
+}
+
+/// Lazily filled E0 on a grid in every support plane.
+#[derive(Debug)]
+pub struct IrradianceCache {
+    texels: TexelSet,
+    planes: Vec<Plane>,
+    /// Per mesh, per triangle: its plane, or `u32::MAX` (not support / degenerate).
+    tri_plane: Vec<Vec<u32>>,
+    cell: f32,
+    shards: Vec<RwLock<HashMap<(u32, bool, i32, i32), Vec3>>>,
+}
+
+/// One mesh as the cache sees it.
+pub struct CacheMesh<'a> {
+    pub class: PrimClass,
+    pub positions: &'a [Vec3],
+    pub indices: &'a [[u32; 3]],
+}
+
+impl IrradianceCache {
+    /// Build for the support meshes among `meshes` (all meshes, in engine geometry order).
+    pub fn new<'a>(map: &LightDepthMap, meshes: impl IntoIterator<Item = CacheMesh<'a>>) -> IrradianceCache {
+        let mut planes = Vec::new();
+        let mut plane_ids: HashMap<(i32, i32, i32, i64), u32> = HashMap::new();
+        let mut tri_plane = Vec::new();
+        let (mut lo, mut hi) = (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY));
+        let mut all: Vec<(usize, Vec3, f32)> = Vec::new();
+        for (mi, m) in meshes.into_iter().enumerate() {
+            let mut ids = Vec::new();
+            if m.class == PrimClass::Support {
+                ids.reserve(m.indices.len());
+                for t in m.indices {
+                    let get = |i: u32| m.positions.get(i as usize).copied();
+                    let (Some(a), Some(b), Some(c)) = (get(t[0]), get(t[1]), get(t[2])) else {
+                        ids.push(u32::MAX);
+                        continue;
+                    };
+                    let n = (b - a).cross(c - a).normalize_or_zero();
+                    if n == Vec3::ZERO || !n.is_finite() {
+                        ids.push(u32::MAX);
+                        continue;
+                    }
+                    lo = lo.min(a.min(b).min(c));
+                    hi = hi.max(a.max(b).max(c));
+                    all.push((mi, n, n.dot(a)));
+                    ids.push(0);
+                }
+            }
+            tri_plane.push(ids);
+        }
+        let diag = (hi - lo).length();
+        let cell = if diag.is_finite() && diag > 0.0 { diag / GRID_PER_DIAGONAL } else { 1.0 };
+        // Group coplanar triangles: normal quantized to 1e-4, offset to a tenth of a cell.
+        let mut k = 0;
+        for ids in tri_plane.iter_mut() {
+            for id in ids.iter_mut() {
+                if *id == u32::MAX {
+                    continue;
+                }
+                let (_, n, d) = all[k];
+                k += 1;
+                let q = |x: f32| (x * 1e4).round() as i32;
+                let key = (q(n.x), q(n.y), q(n.z), (d / (0.1 * cell)).round() as i64);
+                *id = *plane_ids.entry(key).or_insert_with(|| {
+                    planes.push(Plane { frame: Frame::from_normal(n), offset: d });
+                    planes.len() as u32 - 1
+                });
+            }
+        }
+        IrradianceCache {
+            texels: TexelSet::from_map(map),
+            planes,
+            tri_plane,
+            cell,
+            shards: (0..SHARDS).map(|_| RwLock::new(HashMap::new())).collect(),
+        }
+    }
+
+    /// Number of support planes found.
+    pub fn plane_count(&self) -> usize {
+        self.planes.len()
+    }
+
+    /// Exact (uncached) E0 at `p` with unit normal `n`.
+    pub fn exact(&self, p: Vec3, n: Vec3) -> Vec3 {
+        self.texels.irradiance(p, n)
+    }
+
+    fn node(&self, plane: u32, front: bool, i: i32, j: i32) -> Vec3 {
+        let key = (plane, front, i, j);
+        let h = (plane as usize).wrapping_mul(31) ^ (i as usize).wrapping_mul(73_856_093) ^ (j as usize).wrapping_mul(19_349_663);
+        let shard = &self.shards[h % SHARDS];
+        if let Some(v) = shard.read().ok().and_then(|m| m.get(&key).copied()) {
+            return v;
+        }
+        let pl = &self.planes[plane as usize];
+        let n = if front { pl.frame.n } else { -pl.frame.n };
+        let p = pl.frame.n * pl.offset + pl.frame.t * (i as f32 * self.cell) + pl.frame.b * (j as f32 * self.cell);
+        let v = self.texels.irradiance(p, n);
+        if let Ok(mut m) = shard.write() {
+            m.insert(key, v);
+        }
+        v
+    }
+
+    /// E0 at point `p` of triangle `prim` of mesh `mesh`, on the side of the triangle that
+    /// unit `toward` points to. Returns E0 and the unit normal it was computed for; `None` if the
+    /// triangle is not a support triangle.
+    pub fn e0(&self, mesh: u32, prim: u32, p: Vec3, toward: Vec3) -> Option<(Vec3, Vec3)> {
+        let plane = *self.tri_plane.get(mesh as usize)?.get(prim as usize)?;
+        if plane == u32::MAX {
+            return None;
+        }
+        let pl = &self.planes[plane as usize];
+        let front = pl.frame.n.dot(toward) >= 0.0;
+        let n = if front { pl.frame.n } else { -pl.frame.n };
+        let u = pl.frame.t.dot(p) / self.cell;
+        let v = pl.frame.b.dot(p) / self.cell;
+        if !(u.is_finite() && v.is_finite()) || u.abs() > 1e9 || v.abs() > 1e9 {
+            return Some((self.exact(p, n), n));
+        }
+        let (i0, j0) = (u.floor(), v.floor());
+        let (fu, fv) = (u - i0, v - j0);
+        let (i0, j0) = (i0 as i32, j0 as i32);
+        let e00 = self.node(plane, front, i0, j0);
+        let e10 = self.node(plane, front, i0 + 1, j0);
+        let e01 = self.node(plane, front, i0, j0 + 1);
+        let e11 = self.node(plane, front, i0 + 1, j0 + 1);
+        let e = (e00 * (1.0 - fu) + e10 * fu) * (1.0 - fv) + (e01 * (1.0 - fu) + e11 * fu) * fv;
+        Some((e, n))
+    }
+}
