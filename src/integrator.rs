@@ -1,0 +1,574 @@
+//! The light-depth path tracer: what each path vertex adds, by primitive class and lighting mode.
+//!
+//! * **Synthetic** vertices (eq. 1): next-event estimation on the map's positioned lights (shadow
+//!   ray to the reconstructed light point, through the visibility table) and on emissive
+//!   triangles, combined with BSDF sampling by MIS (power heuristic).
+//! * **Environment** hits (eq. 2): the map looked up at WTL(q) — parallax-correct from any
+//!   camera; in `directional` mode by ray direction (the traditional baseline).
+//! * **Support** vertices (eq. 3): the BSDF is replaced by ES = M(p̂)/E0, with E0 from
+//!   [`IrradianceCache`]; the estimator may be eq. 3 as written, the shared-sample ratio or the
+//!   control variate. A support vertex contributes only as p1 or after a synthetic vertex; its
+//!   path continues (Lambertian, albedo π·ES) only to reach synthetic objects (colour bleeding).
+//! * `full` mode: every mesh is ordinary geometry lit by its emitters (ground truth, capture).
+//!
+//! Only what the scene calls for is simulated: without synthetic meshes a support point is
+//! exactly M(p̂) (no E0, no shadow rays) and paths end at p1.
+
+use std::f32::consts::PI;
+
+use glam::Vec3;
+
+use crate::accel::RayEngine;
+use crate::bsdf::{Bsdf, Frame, cosine_hemisphere};
+use crate::film::SampleValue;
+use crate::irradiance::{CacheMesh, IrradianceCache};
+use crate::lights::{TriangleLights, luminance};
+use crate::map::LightDepthMap;
+use crate::material::Material;
+use crate::ray::{Hit, Ray, offset_origin};
+use crate::sampler::Sampler;
+use crate::scene::{Lighting, Scene, SupportEstimator};
+use crate::visibility::PrimClass;
+
+/// Sampler dimension pairs reserved per path vertex.
+const DIMS_PER_VERTEX: u32 = 8;
+/// First dimension pair of the support estimator's extra light samples.
+const SUPPORT_DIMS: u32 = 1 << 12;
+
+/// Integrator settings (from the scene's `[render]` table and the command line).
+#[derive(Clone, Copy, Debug)]
+pub struct Options {
+    pub lighting: Lighting,
+    /// Scattering events after the first hit.
+    pub max_bounces: u32,
+    /// Vertex index from which Russian roulette applies.
+    pub rr_depth: u32,
+    /// Largest luminance an indirect contribution may add (None: no clamp).
+    pub clamp_indirect: Option<f32>,
+    pub support_estimator: SupportEstimator,
+    /// Light samples per support vertex.
+    pub support_samples: u32,
+    /// Relative margin by which shadow rays stop short of a reconstructed light point.
+    pub shadow_margin: f32,
+}
+
+impl Default for Options {
+    fn default() -> Options {
+        Options {
+            lighting: Lighting::LightDepth,
+            max_bounces: 8,
+            rr_depth: 3,
+            clamp_indirect: None,
+            support_estimator: SupportEstimator::default(),
+            support_samples: 1,
+            shadow_margin: 1e-3,
+        }
+    }
+}
+
+/// Per-thread counters of the work a sample did.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Counters {
+    pub closest_rays: u64,
+    pub shadow_rays: u64,
+    /// Contributions dropped because they were NaN or infinite.
+    pub non_finite: u64,
+}
+
+impl std::ops::AddAssign for Counters {
+    fn add_assign(&mut self, o: Counters) {
+        self.closest_rays += o.closest_rays;
+        self.shadow_rays += o.shadow_rays;
+        self.non_finite += o.non_finite;
+    }
+}
+
+/// The previous vertex of a path, as the next hit needs it for MIS and the path rules.
+#[derive(Clone, Copy, Debug)]
+enum Prev {
+    Camera,
+    /// A vertex shaded with its material (synthetic, or anything in full mode).
+    Scatter { p: Vec3, pdf: f32, delta: bool },
+    /// A support vertex continuing towards synthetic objects.
+    Support { p: Vec3, pdf: f32 },
+}
+
+/// A hit resolved to a shading point.
+#[derive(Clone, Copy, Debug)]
+struct Surf {
+    p: Vec3,
+    /// Unit geometric normal; for opaque surfaces flipped to face the incoming ray.
+    ng: Vec3,
+    /// Unit shading normal, on the same side as `ng`.
+    ns: Vec3,
+    mesh: u32,
+    prim: u32,
+    class: PrimClass,
+    material: u32,
+}
+
+/// The path tracer for one scene, engine, map and lighting mode. Immutable and shared by all
+/// render threads (the E0 cache fills itself deterministically).
+pub struct Integrator<'a, E: RayEngine> {
+    engine: &'a E,
+    scene: &'a Scene,
+    map: Option<&'a LightDepthMap>,
+    opts: Options,
+    bsdfs: Vec<Bsdf>,
+    emission: Vec<Option<Vec3>>,
+    tri_lights: TriangleLights,
+    /// Probability that next-event estimation at a scattering vertex picks the map.
+    map_select: f32,
+    e0: Option<IrradianceCache>,
+    has_synthetic: bool,
+}
+
+/// Power heuristic (β = 2) weight of a strategy with pdf `a` against one with pdf `b`.
+#[inline]
+fn mis(a: f32, b: f32) -> f32 {
+    let (a2, b2) = (a * a, b * b);
+    if !(a2 + b2 > 0.0) || !(a2 + b2).is_finite() {
+        return if b > 0.0 { 0.0 } else { 1.0 };
+    }
+    a2 / (a2 + b2)
+}
+
+/// Bsdf for a material.
+pub fn bsdf_of(m: &Material) -> Bsdf {
+    match *m {
+        Material::Diffuse { albedo } => Bsdf::Lambert { albedo },
+        Material::Emissive { albedo, .. } => Bsdf::Lambert { albedo },
+        Material::Mirror { reflectance } => Bsdf::Mirror { reflectance },
+        Material::Dielectric { ior } => Bsdf::SmoothDielectric { eta: ior },
+        Material::Conductor { eta, k, roughness } => {
+            let alpha = roughness * roughness;
+            if alpha < Bsdf::MIN_ALPHA {
+                Bsdf::SmoothConductor { eta, k }
+            } else {
+                Bsdf::RoughConductor { eta, k, alpha }
+            }
+        }
+    }
+}
+
+fn emission_of(m: &Material) -> Option<Vec3> {
+    match *m {
+        Material::Emissive { radiance, .. } if luminance(radiance) > 0.0 => Some(radiance),
+        _ => None,
+    }
+}
+
+impl<'a, E: RayEngine> Integrator<'a, E> {
+    /// Set up for `scene` traced through `engine` (built from `scene.mesh_inputs()` in order).
+    /// `map` is required for the map-lit modes; in `directional` mode it must already be
+    /// directional ([`LightDepthMap::make_directional`]).
+    pub fn new(engine: &'a E, scene: &'a Scene, map: Option<&'a LightDepthMap>, opts: Options) -> Self {
+        let full = opts.lighting == Lighting::Full;
+        let map = if full { None } else { map };
+        let bsdfs: Vec<Bsdf> = scene.materials.iter().map(bsdf_of).collect();
+        let emission: Vec<Option<Vec3>> = scene.materials.iter().map(emission_of).collect();
+        // Emitters that are lights in this mode: all in full mode, synthetic ones otherwise
+        // (the real lamps are in the map).
+        let tri_lights = TriangleLights::build(scene.meshes.iter().map(|m| {
+            let e = emission.get(m.material as usize).copied().flatten();
+            let counts = full || m.class == PrimClass::Synthetic;
+            (&m.positions[..], &m.indices[..], e.filter(|_| counts))
+        }));
+        let map_select = match (map.is_some(), tri_lights.is_empty()) {
+            (true, true) => 1.0,
+            (true, false) => 0.5,
+            (false, _) => 0.0,
+        };
+        let has_synthetic = scene.meshes.iter().any(|m| m.class == PrimClass::Synthetic && !m.indices.is_empty());
+        let has_support = scene.meshes.iter().any(|m| m.class == PrimClass::Support);
+        let e0 = match map {
+            Some(map) if has_support && has_synthetic => Some(IrradianceCache::new(
+                map,
+                scene.meshes.iter().map(|m| CacheMesh { class: m.class, positions: &m.positions, indices: &m.indices }),
+            )),
+            _ => None,
+        };
+        Integrator { engine, scene, map, opts, bsdfs, emission, tri_lights, map_select, e0, has_synthetic }
+    }
+
+    pub fn options(&self) -> &Options {
+        &self.opts
+    }
+
+    /// The class a mesh is shaded as in the current mode.
+    #[inline]
+    fn class_of(&self, mesh: u32) -> PrimClass {
+        if self.opts.lighting == Lighting::Full {
+            PrimClass::Synthetic
+        } else {
+            self.scene.meshes[mesh as usize].class
+        }
+    }
+
+    fn surface(&self, ray: &Ray, hit: &Hit) -> Surf {
+        let mesh = &self.scene.meshes[hit.geom_id as usize];
+        let tri = mesh.indices[hit.prim_id as usize];
+        let (v0, v1, v2) = (
+            mesh.positions[tri[0] as usize],
+            mesh.positions[tri[1] as usize],
+            mesh.positions[tri[2] as usize],
+        );
+        let (u, v) = (hit.u, hit.v);
+        let p = v0 * (1.0 - u - v) + v1 * u + v2 * v;
+        let mut ng = hit.ng.normalize_or_zero();
+        if ng == Vec3::ZERO {
+            ng = (v1 - v0).cross(v2 - v0).normalize_or(-ray.dir.normalize_or(Vec3::Z));
+        }
+        let mut ns = match &mesh.normals {
+            Some(n) => (n[tri[0] as usize] * (1.0 - u - v) + n[tri[1] as usize] * u + n[tri[2] as usize] * v)
+                .normalize_or(ng),
+            None => ng,
+        };
+        if ns.dot(ng) < 0.0 {
+            ns = -ns;
+        }
+        let material = mesh.material;
+        let class = self.class_of(hit.geom_id);
+        let transmissive = class == PrimClass::Synthetic
+            && self.bsdfs.get(material as usize).is_some_and(|b| b.is_transmissive());
+        let wo = -ray.dir;
+        if !transmissive && ng.dot(wo) < 0.0 {
+            ng = -ng;
+            ns = -ns;
+        }
+        // A shading normal that puts the viewer below the surface falls back to the geometric one.
+        if ns.dot(wo) * ng.dot(wo) <= 0.0 {
+            ns = ng;
+        }
+        Surf { p, ng, ns, mesh: hit.geom_id, prim: hit.prim_id, class, material }
+    }
+
+    /// Radiance of the map along an escaped ray (zero in full mode or without a map).
+    #[inline]
+    fn escaped(&self, dir: Vec3) -> Vec3 {
+        self.map.map_or(Vec3::ZERO, |m| m.radiance_dir(dir))
+    }
+
+    /// Captured radiance of an environment (or support) point q reached along `dir`.
+    #[inline]
+    fn captured(&self, q: Vec3, dir: Vec3) -> Vec3 {
+        match (self.map, self.opts.lighting) {
+            (Some(m), Lighting::LightDepth) => m.radiance_point(q),
+            (Some(m), _) => m.radiance_dir(dir),
+            (None, _) => Vec3::ZERO,
+        }
+    }
+
+    /// Pdf with which NEE at `p` would have produced the map light that a BSDF ray reaching
+    /// environment/support point `q` along `dir` stands for.
+    #[inline]
+    fn map_pdf_point(&self, p: Vec3, q: Vec3, dir: Vec3) -> f32 {
+        match (self.map, self.opts.lighting) {
+            (Some(m), Lighting::LightDepth) => self.map_select * m.pdf_point(p, q),
+            (Some(m), _) => self.map_select * m.pdf_dir(p, dir),
+            (None, _) => 0.0,
+        }
+    }
+
+    /// Shadow ray from `p` (normal side `n_side`) to a light at `end` (`None`: direction `wi`
+    /// to infinity).
+    #[inline]
+    fn shadow_ray(&self, p: Vec3, n_side: Vec3, wi: Vec3, end: Option<Vec3>, margin: f32) -> Ray {
+        let org = offset_origin(p, n_side);
+        match end {
+            Some(x) => Ray::segment(org, x, margin),
+            None => Ray::new(org, wi),
+        }
+    }
+
+    /// Next-event estimation at a scattering vertex.
+    fn nee(&self, s: &Surf, frame: &Frame, wo_l: Vec3, bsdf: &Bsdf, sampler: &mut Sampler, c: &mut Counters) -> Vec3 {
+        let uc = sampler.next_1d();
+        let u = sampler.next_2d();
+        let (wi, le, pdf, end, margin) = if uc < self.map_select {
+            let Some(map) = self.map else { return Vec3::ZERO };
+            let Some(ls) = map.sample(u, s.p) else { return Vec3::ZERO };
+            (ls.wi, ls.radiance, ls.pdf * self.map_select, ls.position, self.opts.shadow_margin)
+        } else {
+            let uc = ((uc - self.map_select) / (1.0 - self.map_select)).min(1.0 - f32::EPSILON);
+            let Some(ls) = self.tri_lights.sample(uc, u, s.p) else { return Vec3::ZERO };
+            let end = offset_origin(ls.position, if ls.normal.dot(ls.wi) > 0.0 { -ls.normal } else { ls.normal });
+            (ls.wi, ls.radiance, ls.pdf * (1.0 - self.map_select), Some(end), 1e-4)
+        };
+        let transmissive = bsdf.is_transmissive();
+        if !transmissive && wi.dot(s.ng) <= 0.0 {
+            return Vec3::ZERO;
+        }
+        let wi_l = frame.to_local(wi);
+        let (f, pdf_b) = bsdf.eval(wo_l, wi_l);
+        if f == Vec3::ZERO {
+            return Vec3::ZERO;
+        }
+        let side = if wi.dot(s.ng) > 0.0 { s.ng } else { -s.ng };
+        let ray = self.shadow_ray(s.p, side, wi, end, margin);
+        c.shadow_rays += 1;
+        if self.engine.occluded(&ray, s.class) {
+            return Vec3::ZERO;
+        }
+        f * le * (wi_l.z.abs() / pdf) * mis(pdf, pdf_b)
+    }
+
+    /// Radiance a support point sends towards `wo` (eq. 3 or a variant), with its shadow ratio
+    /// and the Lambertian albedo π·ES that continues the path.
+    fn support(&self, s: &Surf, wo: Vec3, depth: u32, sampler: &mut Sampler, c: &mut Counters) -> (Vec3, f32, Vec3) {
+        let Some(map) = self.map else { return (Vec3::ZERO, 1.0, Vec3::ZERO) };
+        let m = map.radiance_point(s.p);
+        let Some(cache) = self.e0.as_ref().filter(|_| self.has_synthetic) else {
+            return (m, 1.0, Vec3::ZERO);
+        };
+        let Some((e0, n)) = cache.e0(s.mesh, s.prim, s.p, wo) else { return (m, 1.0, Vec3::ZERO) };
+        let n_samples = self.opts.support_samples.max(1);
+        let (mut sum_w, mut sum_vw) = (Vec3::ZERO, Vec3::ZERO);
+        for j in 0..n_samples {
+            sampler.set_dimension(SUPPORT_DIMS + depth * 64 + j);
+            let Some(ls) = map.sample(sampler.next_2d(), s.p) else { continue };
+            let cos = n.dot(ls.wi);
+            if cos <= 0.0 {
+                continue;
+            }
+            let w = ls.radiance * (cos / ls.pdf);
+            if !w.is_finite() {
+                c.non_finite += 1;
+                continue;
+            }
+            sum_w += w;
+            let ray = self.shadow_ray(s.p, n, ls.wi, ls.position, self.opts.shadow_margin);
+            c.shadow_rays += 1;
+            if !self.engine.occluded(&ray, PrimClass::Support) {
+                sum_vw += w;
+            }
+        }
+        let nf = n_samples as f32;
+        let safe_div = |a: Vec3, b: Vec3, fallback: Vec3| {
+            Vec3::select(b.cmpgt(Vec3::ZERO), a / b.max(Vec3::splat(f32::MIN_POSITIVE)), fallback)
+        };
+        let lo = match self.opts.support_estimator {
+            SupportEstimator::Eq3 => m * safe_div(sum_vw / nf, e0, Vec3::ZERO),
+            SupportEstimator::Ratio => m * safe_div(sum_vw, sum_w, Vec3::ONE),
+            SupportEstimator::ControlVariate => {
+                (m * (Vec3::ONE - safe_div(sum_w - sum_vw, e0 * nf, Vec3::ZERO))).max(Vec3::ZERO)
+            }
+        };
+        let lm = luminance(m);
+        let shadow = if lm > 0.0 { (luminance(lo) / lm).clamp(0.0, 4.0) } else { 1.0 };
+        let rho = safe_div(m * PI, e0, Vec3::ZERO).clamp(Vec3::ZERO, Vec3::ONE);
+        (lo, shadow, rho)
+    }
+
+    /// NEE from a support point towards synthetic emitters (their light on the real surface).
+    fn support_emitters(&self, s: &Surf, n: Vec3, rho: Vec3, sampler: &mut Sampler, c: &mut Counters) -> Vec3 {
+        if self.tri_lights.is_empty() {
+            return Vec3::ZERO;
+        }
+        let uc = sampler.next_1d();
+        let u = sampler.next_2d();
+        let Some(ls) = self.tri_lights.sample(uc, u, s.p) else { return Vec3::ZERO };
+        let cos = n.dot(ls.wi);
+        if cos <= 0.0 {
+            return Vec3::ZERO;
+        }
+        let end = offset_origin(ls.position, if ls.normal.dot(ls.wi) > 0.0 { -ls.normal } else { ls.normal });
+        c.shadow_rays += 1;
+        if self.engine.occluded(&self.shadow_ray(s.p, n, ls.wi, Some(end), 1e-4), PrimClass::Support) {
+            return Vec3::ZERO;
+        }
+        let pdf_b = cos / PI;
+        rho / PI * ls.radiance * (cos / ls.pdf) * mis(ls.pdf, pdf_b)
+    }
+
+    /// The captured radiance behind the synthetic objects along a camera ray (the plate).
+    fn plate_behind(&self, ray: &Ray, mut t: f32, c: &mut Counters) -> Vec3 {
+        for _ in 0..64 {
+            let r = Ray { tnear: t * (1.0 + 1e-5) + 1e-5, ..*ray };
+            c.closest_rays += 1;
+            match self.engine.intersect(&r) {
+                None => return self.escaped(ray.dir),
+                Some(h) if self.class_of(h.geom_id) == PrimClass::Synthetic => t = h.t,
+                Some(h) => {
+                    let s = self.surface(&r, &h);
+                    return match s.class {
+                        PrimClass::Support => self.map.map_or(Vec3::ZERO, |m| m.radiance_point(s.p)),
+                        _ => self.captured(s.p, ray.dir),
+                    };
+                }
+            }
+        }
+        Vec3::ZERO
+    }
+
+    /// Add a contribution whose light was gathered at path vertex `vertex` (0 = the first hit):
+    /// contributions from vertex 1 on are indirect and subject to the clamp.
+    #[inline]
+    fn add(&self, l: &mut Vec3, contrib: Vec3, vertex: u32, c: &mut Counters) {
+        if !contrib.is_finite() {
+            c.non_finite += 1;
+            return;
+        }
+        let contrib = match self.opts.clamp_indirect {
+            Some(max) if vertex >= 1 => {
+                let y = luminance(contrib);
+                if y > max { contrib * (max / y) } else { contrib }
+            }
+            _ => contrib,
+        };
+        *l += contrib.max(Vec3::ZERO);
+    }
+
+    /// Trace one camera ray (unit direction) and return what it brings to the film.
+    pub fn li(&self, camera_ray: Ray, sampler: &mut Sampler, c: &mut Counters) -> SampleValue {
+        let mut out = SampleValue::BLACK;
+        let mut l = Vec3::ZERO;
+        let mut beta = Vec3::ONE;
+        let mut ray = camera_ray;
+        let mut prev = Prev::Camera;
+        let full = self.opts.lighting == Lighting::Full;
+        // Without synthetic geometry every path ends at its first hit (real paths are in M).
+        let max_bounces = if self.has_synthetic || full { self.opts.max_bounces } else { 0 };
+        let mut depth = 0u32;
+        loop {
+            sampler.set_dimension(2 + depth * DIMS_PER_VERTEX);
+            c.closest_rays += 1;
+            let Some(hit) = self.engine.intersect(&ray) else {
+                let le = self.escaped(ray.dir);
+                let w = match prev {
+                    Prev::Camera => {
+                        out.plate = le;
+                        1.0
+                    }
+                    Prev::Scatter { p, pdf, delta } => {
+                        if delta || self.map.is_none() {
+                            1.0
+                        } else {
+                            mis(pdf, self.map_select * self.map.map_or(0.0, |m| m.pdf_dir(p, ray.dir)))
+                        }
+                    }
+                    Prev::Support { .. } => 0.0,
+                };
+                self.add(&mut l, beta * le * w, depth.saturating_sub(1), c);
+                break;
+            };
+            let s = self.surface(&ray, &hit);
+            let wo = -ray.dir;
+            if depth == 0 {
+                out.depth = hit.t * ray.dir.length();
+                out.normal = s.ns;
+                out.alpha = (self.scene.meshes[s.mesh as usize].class == PrimClass::Synthetic) as u8 as f32;
+            }
+            match s.class {
+                PrimClass::Environment => {
+                    let le = self.captured(s.p, ray.dir);
+                    let w = match prev {
+                        Prev::Camera => {
+                            out.plate = le;
+                            out.albedo = Vec3::ZERO;
+                            1.0
+                        }
+                        Prev::Scatter { p, pdf, delta } => {
+                            if delta { 1.0 } else { mis(pdf, self.map_pdf_point(p, s.p, ray.dir)) }
+                        }
+                        Prev::Support { .. } => 0.0,
+                    };
+                    self.add(&mut l, beta * le * w, depth.saturating_sub(1), c);
+                    break;
+                }
+                PrimClass::Support => {
+                    let w = match prev {
+                        Prev::Camera => 1.0,
+                        Prev::Scatter { p, pdf, delta } => {
+                            if delta { 1.0 } else { mis(pdf, self.map_pdf_point(p, s.p, ray.dir)) }
+                        }
+                        // Support to support: that light is already in M.
+                        Prev::Support { .. } => break,
+                    };
+                    let (lo, shadow, rho) = self.support(&s, wo, depth, sampler, c);
+                    if depth == 0 {
+                        out.shadow = shadow;
+                        out.plate = self.map.map_or(Vec3::ZERO, |m| m.radiance_point(s.p));
+                        out.albedo = rho;
+                    }
+                    self.add(&mut l, beta * lo * w, depth, c);
+                    if depth >= max_bounces || !self.has_synthetic || rho == Vec3::ZERO {
+                        break;
+                    }
+                    sampler.set_dimension(2 + depth * DIMS_PER_VERTEX + 4);
+                    let n = s.ng;
+                    let e = self.support_emitters(&s, n, rho, sampler, c);
+                    self.add(&mut l, beta * e, depth, c);
+                    let frame = Frame::from_normal(n);
+                    let wi_l = cosine_hemisphere(sampler.next_2d());
+                    if wi_l.z <= 0.0 {
+                        break;
+                    }
+                    beta *= rho;
+                    let wi = frame.to_world(wi_l);
+                    prev = Prev::Support { p: s.p, pdf: wi_l.z / PI };
+                    ray = Ray::new(offset_origin(s.p, n), wi);
+                }
+                PrimClass::Synthetic => {
+                    if depth == 0 && !full {
+                        out.plate = self.plate_behind(&ray, hit.t, c);
+                    }
+                    if let Some(le) = self.emission.get(s.material as usize).copied().flatten() {
+                        let w = match prev {
+                            Prev::Camera => 1.0,
+                            Prev::Scatter { p, pdf, delta } => {
+                                let lp = (1.0 - self.map_select)
+                                    * self.tri_lights.pdf(s.mesh, s.prim, p, s.p, ray.dir.normalize_or_zero());
+                                if delta { 1.0 } else { mis(pdf, lp) }
+                            }
+                            Prev::Support { p, pdf } => {
+                                mis(pdf, self.tri_lights.pdf(s.mesh, s.prim, p, s.p, ray.dir.normalize_or_zero()))
+                            }
+                        };
+                        self.add(&mut l, beta * le * w, depth.saturating_sub(1), c);
+                    }
+                    let bsdf = self.bsdfs[s.material as usize];
+                    if depth == 0 {
+                        out.albedo = bsdf.albedo();
+                    }
+                    if depth >= max_bounces {
+                        break;
+                    }
+                    let frame = Frame::from_normal(s.ns);
+                    let wo_l = frame.to_local(wo);
+                    if !bsdf.is_delta() {
+                        let d = self.nee(&s, &frame, wo_l, &bsdf, sampler, c);
+                        self.add(&mut l, beta * d, depth, c);
+                    }
+                    let uc = sampler.next_1d();
+                    let Some(bs) = bsdf.sample(wo_l, uc, sampler.next_2d()) else { break };
+                    let wi = frame.to_world(bs.wi).normalize_or_zero();
+                    let below = wi.dot(s.ng) < 0.0;
+                    if wi == Vec3::ZERO || (!bsdf.is_transmissive() && below) {
+                        break;
+                    }
+                    beta *= bs.weight;
+                    prev = Prev::Scatter { p: s.p, pdf: bs.pdf, delta: bs.delta };
+                    ray = Ray::new(offset_origin(s.p, if below { -s.ng } else { s.ng }), wi);
+                }
+            }
+            depth += 1;
+            if depth >= self.opts.rr_depth {
+                let q = beta.max_element().clamp(0.05, 0.95);
+                sampler.set_dimension(2 + depth * DIMS_PER_VERTEX + 7);
+                if sampler.next_1d() >= q {
+                    break;
+                }
+                beta /= q;
+            }
+            if !beta.is_finite() || beta == Vec3::ZERO {
+                break;
+            }
+        }
+        out.radiance = l;
+        if !out.plate.is_finite() {
+            out.plate = Vec3::ZERO;
+        }
+        out
+    }
+}

@@ -1,0 +1,174 @@
+//! The render driver: spreads camera samples over threads in passes, reports progress, and stops
+//! cleanly on a time limit or an interrupt, keeping every sample taken so far.
+//!
+//! A pass adds a batch of samples to every pixel of the region, rows in parallel. Each pixel's
+//! samples are taken in index order with a sampler that depends only on (pixel, index, seed),
+//! so the image depends neither on the thread count nor on the region. An interrupt is checked
+//! before every row: rows not yet started keep the samples of earlier passes, and each pixel is
+//! the mean of the samples it has.
+
+use std::io::IsTerminal;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::time::{Duration, Instant};
+
+use glam::Vec2;
+use rayon::prelude::*;
+
+use crate::accel::RayEngine;
+use crate::camera::Camera;
+use crate::film::{Film, FilterSampler, Region, SampleValue};
+use crate::integrator::{Counters, Integrator};
+use crate::sampler::Sampler;
+
+/// What to render.
+pub struct RenderRequest<'a> {
+    pub camera: &'a Camera,
+    pub width: u32,
+    pub height: u32,
+    pub region: Region,
+    pub spp: u32,
+    pub seed: u64,
+    pub filter: FilterSampler,
+    /// Stop starting new rows after this long.
+    pub time_limit: Option<Duration>,
+    /// Set from a signal handler to stop early.
+    pub interrupt: Option<Arc<AtomicBool>>,
+    /// Print progress to stderr (a bar on a terminal, plain lines otherwise).
+    pub progress: bool,
+}
+
+/// What came out.
+#[derive(Debug)]
+pub struct RenderOutcome {
+    pub film: Film,
+    /// True if the render stopped before every pixel had all its samples.
+    pub stopped_early: bool,
+    pub interrupted: bool,
+    pub elapsed: Duration,
+    pub counters: Counters,
+}
+
+/// Pass sizes: 1, 1, 2, 4, … capped at 16 samples per pass, summing to `spp`.
+fn passes(spp: u32) -> Vec<u32> {
+    let mut out = Vec::new();
+    let (mut done, mut next) = (0u32, 1u32);
+    while done < spp {
+        let n = next.min(spp - done);
+        out.push(n);
+        done += n;
+        if out.len() > 1 {
+            next = (next * 2).min(16);
+        }
+    }
+    out
+}
+
+/// Render `req` with `integrator`. Runs in the current rayon pool.
+pub fn render<E: RayEngine>(integrator: &Integrator<'_, E>, req: &RenderRequest<'_>) -> RenderOutcome {
+    let start = Instant::now();
+    let region = req.region;
+    let mut film = Film::new(req.width, req.height, region);
+    let aspect = req.width as f32 / req.height.max(1) as f32;
+    let stop = AtomicBool::new(false);
+    let interrupted = || req.interrupt.as_ref().is_some_and(|f| f.load(Ordering::Relaxed));
+    let shadow = AtomicU64::new(0);
+    let closest = AtomicU64::new(0);
+    let nonfinite = AtomicU64::new(0);
+    let plan = passes(req.spp);
+    let total_rows = (plan.len() * region.height() as usize) as u64;
+    let bar = (req.progress && std::io::stderr().is_terminal()).then(|| {
+        let b = indicatif::ProgressBar::new(total_rows);
+        b.set_style(
+            indicatif::ProgressStyle::with_template("{elapsed_precise} [{bar:40}] {percent}% {msg} eta {eta}")
+                .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+        );
+        b
+    });
+    let width = region.width() as usize;
+    let mut first = 0u32;
+    for (pass_index, &n) in plan.iter().enumerate() {
+        if stop.load(Ordering::Relaxed) {
+            break;
+        }
+        film.pixels.par_chunks_mut(width.max(1)).enumerate().for_each(|(row, pixels)| {
+            if stop.load(Ordering::Relaxed) {
+                return;
+            }
+            if interrupted() || req.time_limit.is_some_and(|t| start.elapsed() >= t) {
+                stop.store(true, Ordering::Relaxed);
+                return;
+            }
+            let y = region.y0 + row as u32;
+            let mut c = Counters::default();
+            for (i, px) in pixels.iter_mut().enumerate() {
+                let x = region.x0 + i as u32;
+                let pixel_id = y as u64 * req.width as u64 + x as u64;
+                for s in first..first + n {
+                    let mut sampler = Sampler::new(pixel_id, s, req.seed);
+                    let offset = req.filter.sample(sampler.next_2d());
+                    let film_pos = Vec2::new(
+                        (x as f32 + 0.5 + offset.x) / req.width as f32,
+                        (y as f32 + 0.5 + offset.y) / req.height as f32,
+                    );
+                    let value = match req.camera.generate_ray(film_pos, aspect) {
+                        Some(ray) => integrator.li(ray, &mut sampler, &mut c),
+                        None => SampleValue::BLACK,
+                    };
+                    px.add(&value);
+                }
+            }
+            closest.fetch_add(c.closest_rays, Ordering::Relaxed);
+            shadow.fetch_add(c.shadow_rays, Ordering::Relaxed);
+            nonfinite.fetch_add(c.non_finite, Ordering::Relaxed);
+            if let Some(b) = &bar {
+                b.inc(1);
+            }
+        });
+        first += n;
+        if req.progress {
+            let msg = format!(
+                "pass {}/{}: {} of {} samples per pixel, {:.1} s",
+                pass_index + 1,
+                plan.len(),
+                first,
+                req.spp,
+                start.elapsed().as_secs_f64()
+            );
+            match &bar {
+                Some(b) => b.set_message(msg),
+                None => eprintln!("lightdepth: {msg}"),
+            }
+        }
+    }
+    if let Some(b) = bar {
+        b.finish_and_clear();
+    }
+    let (min, _) = film.sample_range();
+    RenderOutcome {
+        stopped_early: min < req.spp,
+        interrupted: interrupted(),
+        elapsed: start.elapsed(),
+        counters: Counters {
+            closest_rays: closest.into_inner(),
+            shadow_rays: shadow.into_inner(),
+            non_finite: nonfinite.into_inner(),
+        },
+        film,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::passes;
+
+    #[test]
+    fn passes_sum_to_spp() {
+        for spp in [0u32, 1, 2, 3, 16, 64, 100, 1024] {
+            let p = passes(spp);
+            assert_eq!(p.iter().sum::<u32>(), spp);
+            assert!(p.iter().all(|&n| (1..=16).contains(&n)));
+        }
+        assert_eq!(passes(8), vec![1, 1, 2, 4]);
+    }
+}
