@@ -1,1 +1,116 @@
-fn main() { println!("cargo:rerun-if-changed=build.rs"); }
+//! Generates the Embree 3 bindings (bindgen over `ffi/embree.h`) and compiles `ffi/shim.c`.
+//!
+//! Missing prerequisites end the build with a message that names the Debian packages to
+//! install instead of a backtrace.
+
+use std::path::{Path, PathBuf};
+use std::process::exit;
+
+const HEADER_HINT: &str = "install Debian 12's `libembree-dev` (Embree 3.13, headers in /usr/include/embree3)";
+const CLANG_HINT: &str = "install `libclang-dev` (bindgen needs libclang to read the Embree headers)";
+
+fn fail(msg: &str) -> ! {
+    // A plain message and a non-zero exit: cargo prints it without a Rust backtrace.
+    eprintln!("\nerror: lightdepth build: {msg}\n");
+    exit(1);
+}
+
+/// Directories to search for `embree3/rtcore.h`: EMBREE_INCLUDE_DIR first, then the usual ones.
+fn find_embree_include() -> Option<PathBuf> {
+    let mut dirs: Vec<PathBuf> = Vec::new();
+    if let Some(d) = std::env::var_os("EMBREE_INCLUDE_DIR") {
+        dirs.push(PathBuf::from(d));
+    }
+    dirs.push(PathBuf::from("/usr/include"));
+    dirs.push(PathBuf::from("/usr/local/include"));
+    dirs.into_iter().find(|d| d.join("embree3/rtcore.h").is_file())
+}
+
+fn main() {
+    println!("cargo:rerun-if-changed=build.rs");
+    println!("cargo:rerun-if-changed=ffi/embree.h");
+    println!("cargo:rerun-if-changed=ffi/shim.c");
+    println!("cargo:rerun-if-env-changed=EMBREE_INCLUDE_DIR");
+    println!("cargo:rerun-if-env-changed=EMBREE_LIB_DIR");
+
+    let Some(include) = find_embree_include() else {
+        fail(&format!(
+            "the Embree 3 headers (embree3/rtcore.h) were not found; {HEADER_HINT}, or set \
+             EMBREE_INCLUDE_DIR to the directory that contains embree3/"
+        ));
+    };
+
+    if let Err(e) = clang_sys_probe() {
+        fail(&format!("libclang was not found ({e}); {CLANG_HINT}"));
+    }
+
+    let bindings = bindgen::Builder::default()
+        .header("ffi/embree.h")
+        .clang_arg(format!("-I{}", include.display()))
+        .allowlist_function("rtc.*")
+        .allowlist_function("ld_rtc_.*")
+        .allowlist_type("RTC.*")
+        .allowlist_var("RTC_.*")
+        .default_enum_style(bindgen::EnumVariation::Consts)
+        .prepend_enum_name(false)
+        .layout_tests(true)
+        .derive_default(true)
+        .generate_comments(false)
+        .rust_edition(bindgen::RustEdition::Edition2024)
+        .generate();
+    let bindings = match bindings {
+        Ok(b) => b,
+        Err(e) => fail(&format!(
+            "bindgen could not read ffi/embree.h ({e}); {HEADER_HINT} and {CLANG_HINT}"
+        )),
+    };
+    let out = PathBuf::from(std::env::var_os("OUT_DIR").expect("cargo sets OUT_DIR"));
+    if let Err(e) = bindings.write_to_file(out.join("embree_bindings.rs")) {
+        fail(&format!("could not write the Embree bindings to {}: {e}", out.display()));
+    }
+
+    cc::Build::new()
+        .file("ffi/shim.c")
+        .include(&include)
+        .include(Path::new("ffi"))
+        .warnings(true)
+        .compile("lightdepth_embree_shim");
+
+    if let Some(d) = std::env::var_os("EMBREE_LIB_DIR") {
+        println!("cargo:rustc-link-search=native={}", PathBuf::from(d).display());
+    }
+    println!("cargo:rustc-link-lib=dylib=embree3");
+}
+
+/// Ask bindgen's clang loader whether libclang can be found, without panicking.
+fn clang_sys_probe() -> Result<(), String> {
+    // bindgen panics deep inside when libclang is absent; look for the shared library the way
+    // clang-sys does (LIBCLANG_PATH, then the usual system directories) to fail cleanly first.
+    let mut dirs: Vec<PathBuf> = Vec::new();
+    if let Some(p) = std::env::var_os("LIBCLANG_PATH") {
+        dirs.push(PathBuf::from(p));
+    }
+    for d in ["/usr/lib", "/usr/lib64", "/usr/local/lib", "/usr/lib/x86_64-linux-gnu", "/usr/lib/aarch64-linux-gnu"] {
+        dirs.push(PathBuf::from(d));
+    }
+    if let Ok(entries) = std::fs::read_dir("/usr/lib") {
+        for e in entries.flatten() {
+            let name = e.file_name();
+            if name.to_string_lossy().starts_with("llvm-") {
+                dirs.push(e.path().join("lib"));
+            }
+        }
+    }
+    let found = dirs.iter().any(|d| {
+        std::fs::read_dir(d)
+            .map(|it| {
+                it.flatten().any(|e| {
+                    let n = e.file_name();
+                    let n = n.to_string_lossy();
+                    n.starts_with("libclang") && n.contains(".so") && !n.starts_with("libclang-cpp")
+                })
+            })
+            .unwrap_or(false)
+    });
+    if found { Ok(()) } else { Err("no libclang*.so in LIBCLANG_PATH or the system library directories".into()) }
+}

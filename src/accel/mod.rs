@@ -5,6 +5,18 @@
 //! Occlusion applies the visibility table of [`crate::visibility`] keyed on the class of the
 //! ray's origin and the class of each hit geometry. Geometry ids are indices into the slice of
 //! [`MeshInput`] the engine was built from.
+//!
+//! Both builders validate their input the same way ([`AccelError`] names the mesh and the first
+//! bad vertex or triangle) and skip zero-area triangles, so both see the same set of triangles;
+//! [`thread_pool`] makes the rayon pool every ray query should run in (FTZ/DAZ set per worker).
+
+#![deny(unsafe_code)]
+
+pub mod bvh;
+pub mod embree;
+
+pub use bvh::BvhEngine;
+pub use embree::{BuildQuality, EmbreeEngine, EmbreeOptions, OcclusionMode};
 
 use glam::Vec3;
 
@@ -60,4 +72,140 @@ pub trait RayEngine: Send + Sync {
     /// Is the segment `(tnear, tfar)` of `ray` blocked for a shadow ray leaving a point of class
     /// `origin`? Hits that the visibility table lets pass are ignored.
     fn occluded(&self, ray: &Ray, origin: PrimClass) -> bool;
+}
+
+/// Why an engine could not be built (or a thread pool made).
+#[derive(Debug, thiserror::Error)]
+pub enum AccelError {
+    /// A vertex position has a NaN or infinite coordinate.
+    #[error("mesh '{mesh}': vertex {vertex} is not finite ({position:?}); every coordinate must be a finite number")]
+    NonFiniteVertex { mesh: String, vertex: usize, position: [f32; 3] },
+    /// A triangle refers to a vertex that does not exist.
+    #[error("mesh '{mesh}': triangle {triangle} refers to vertex {index}, but the mesh has only {vertex_count} vertices")]
+    IndexOutOfRange { mesh: String, triangle: usize, index: u32, vertex_count: usize },
+    /// More meshes or triangles than 32-bit ids can address.
+    #[error("{what}: {count} is more than the {max} a ray engine can address")]
+    TooLarge { what: String, count: usize, max: usize },
+    /// Embree could not create a device with this configuration.
+    #[error("could not create an Embree device (config \"{config}\"): {message}")]
+    Device { config: String, message: String },
+    /// An Embree call reported an error.
+    #[error("Embree error {code} while {during}: {message}")]
+    Embree { code: &'static str, during: String, message: String },
+    /// The rayon pool could not be built.
+    #[error("could not start the ray-tracing thread pool: {0}")]
+    ThreadPool(String),
+}
+
+/// What a build produced, for build-time and memory reports.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct BuildStats {
+    /// Triangles in the acceleration structure (after skipping degenerate ones).
+    pub triangles: usize,
+    /// Zero-area (or non-representable-area) triangles skipped.
+    pub degenerate_skipped: usize,
+    /// Wall-clock seconds spent building (validation, copies and the structure itself).
+    pub build_seconds: f64,
+    /// Bytes the engine holds after the build: acceleration structure plus its geometry copies.
+    pub bytes: usize,
+}
+
+/// The geometric normal of the project convention, `(v1 - v0) × (v2 - v0)` (unnormalized).
+/// Both backends compute [`Hit::ng`] with this one function, so they agree bit for bit.
+#[inline]
+pub fn triangle_normal(v0: Vec3, v1: Vec3, v2: Vec3) -> Vec3 {
+    (v1 - v0).cross(v2 - v0)
+}
+
+/// Is this triangle skipped as degenerate? (Repeated vertex index, or an area that is zero or
+/// not representable in f32.) Both backends call this, so they skip exactly the same triangles.
+#[inline]
+pub fn is_degenerate(positions: &[Vec3], tri: [u32; 3]) -> bool {
+    if tri[0] == tri[1] || tri[1] == tri[2] || tri[0] == tri[2] {
+        return true;
+    }
+    let [a, b, c] = tri.map(|i| positions[i as usize]);
+    let n = triangle_normal(a, b, c);
+    n == Vec3::ZERO || !n.is_finite()
+}
+
+/// One mesh after validation: the original indices of the triangles that are kept.
+pub(crate) struct PreparedMesh {
+    pub kept: Vec<u32>,
+}
+
+/// The validated input of a build, shared by both backends.
+pub(crate) struct Prepared {
+    pub meshes: Vec<PreparedMesh>,
+    pub triangles: usize,
+    pub degenerate: usize,
+}
+
+/// Validate meshes (finite vertices, indices in range, 32-bit ids) and list the non-degenerate
+/// triangles of each.
+pub(crate) fn prepare(meshes: &[MeshInput]) -> Result<Prepared, AccelError> {
+    // Geometry ids are u32 and u32::MAX is Embree's "invalid id".
+    let max_ids = (u32::MAX - 1) as usize;
+    if meshes.len() > max_ids {
+        return Err(AccelError::TooLarge { what: "meshes".into(), count: meshes.len(), max: max_ids });
+    }
+    let mut out = Vec::with_capacity(meshes.len());
+    let (mut triangles, mut degenerate) = (0usize, 0usize);
+    for m in meshes {
+        if m.indices.len() > max_ids {
+            return Err(AccelError::TooLarge {
+                what: format!("triangles of mesh '{}'", m.name),
+                count: m.indices.len(),
+                max: max_ids,
+            });
+        }
+        if let Some(i) = m.positions.iter().position(|p| !p.is_finite()) {
+            let p = m.positions[i];
+            return Err(AccelError::NonFiniteVertex { mesh: m.name.to_string(), vertex: i, position: p.to_array() });
+        }
+        let n = m.positions.len();
+        let mut kept = Vec::with_capacity(m.indices.len());
+        for (t, tri) in m.indices.iter().enumerate() {
+            if let Some(&bad) = tri.iter().find(|&&i| i as usize >= n) {
+                return Err(AccelError::IndexOutOfRange {
+                    mesh: m.name.to_string(),
+                    triangle: t,
+                    index: bad,
+                    vertex_count: n,
+                });
+            }
+            if is_degenerate(m.positions, *tri) {
+                degenerate += 1;
+            } else {
+                kept.push(t as u32);
+            }
+        }
+        triangles += kept.len();
+        out.push(PreparedMesh { kept });
+    }
+    Ok(Prepared { meshes: out, triangles, degenerate })
+}
+
+/// A rayon pool for ray work: `threads` workers (0 = one per core), each with flush-to-zero and
+/// denormals-are-zero set in its start handler, as Embree asks of every thread that traces.
+pub fn thread_pool(threads: usize) -> Result<rayon::ThreadPool, AccelError> {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .thread_name(|i| format!("lightdepth-ray-{i}"))
+        .start_handler(|_| embree::set_flush_denormals())
+        .build()
+        .map_err(|e| AccelError::ThreadPool(e.to_string()))
+}
+
+/// Are flush-to-zero and denormals-are-zero set in the calling thread? (Always true off x86.)
+pub fn flush_denormals_enabled() -> bool {
+    embree::flush_denormals_enabled()
+}
+
+/// Build the engine `kind` names, boxed behind the trait.
+pub fn build_engine(kind: AccelKind, meshes: &[MeshInput]) -> Result<Box<dyn RayEngine>, AccelError> {
+    Ok(match kind {
+        AccelKind::Embree => Box::new(EmbreeEngine::new(meshes)?),
+        AccelKind::Bvh => Box::new(BvhEngine::new(meshes)?),
+    })
 }
