@@ -13,6 +13,6 @@ pub mod sampler;
 pub mod bsdf;
 pub mod film;
 pub mod lights;
-pub mod irradiance;
-pub mod integrator;
-pub mod render;
+
+
+
