@@ -16,3 +16,4 @@ pub mod lights;
 
 
 
+pub mod compare;
