@@ -9,3 +9,4 @@
 pub mod accel;
 pub mod ray;
 pub mod visibility;
+pub mod map;

@@ -1,0 +1,171 @@
+//! Piecewise-constant 2D distribution over the pixels of a map, for importance sampling.
+//!
+//! The model is pbrt-v4's `PiecewiseConstant2D`: a marginal distribution over rows and, per
+//! row, a conditional distribution over columns, both stored as CDFs. The probability of a
+//! pixel is taken from the CDF differences themselves, so [`Distribution2D::prob`] is exactly
+//! the probability with which [`Distribution2D::sample`] returns that pixel (a pixel whose
+//! weight rounds to nothing is never sampled and reports probability 0 — consistent for MIS).
+//! Conditional CDFs are `f32` (4 bytes per pixel), the marginal is `f64` (per row).
+
+use glam::Vec2;
+use rayon::prelude::*;
+
+/// Discrete 2D distribution over `width × height` cells with a continuous position in the cell.
+#[derive(Clone, Debug)]
+pub struct Distribution2D {
+    width: usize,
+    height: usize,
+    /// Per row, `width + 1` CDF values from 0 to 1.
+    cond: Vec<f32>,
+    /// `height + 1` CDF values from 0 to 1 (all 0 when the total is 0).
+    marg: Vec<f64>,
+    total: f64,
+}
+
+/// A cell drawn from a [`Distribution2D`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CellSample {
+    pub x: usize,
+    pub y: usize,
+    /// Where in the cell, uniform in `[0, 1)²` (`x` across the row, `y` down the column).
+    pub frac: Vec2,
+    /// Probability of this cell.
+    pub prob: f64,
+}
+
+impl Distribution2D {
+    /// Build from non-negative finite weights (`weight(x, y)`; others are treated as 0).
+    pub fn build(width: usize, height: usize, weight: impl Fn(usize, usize) -> f64 + Sync) -> Distribution2D {
+        let w = |x, y| {
+            let v = weight(x, y);
+            if v.is_finite() && v > 0.0 { v } else { 0.0 }
+        };
+        let mut cond = vec![0f32; height * (width + 1)];
+        let row_sums: Vec<f64> = cond
+            .par_chunks_mut(width + 1)
+            .enumerate()
+            .map(|(y, row)| {
+                let sum: f64 = (0..width).map(|x| w(x, y)).sum();
+                if sum > 0.0 && sum.is_finite() {
+                    let mut acc = 0.0f64;
+                    for x in 0..width {
+                        acc += w(x, y);
+                        row[x + 1] = (acc / sum) as f32;
+                    }
+                } else {
+                    for (x, c) in row.iter_mut().enumerate() {
+                        *c = x as f32 / width as f32;
+                    }
+                }
+                row[0] = 0.0;
+                row[width] = 1.0;
+                if sum.is_finite() { sum } else { 0.0 }
+            })
+            .collect();
+        let mut marg = vec![0f64; height + 1];
+        for y in 0..height {
+            marg[y + 1] = marg[y] + row_sums[y];
+        }
+        let total = marg[height];
+        if total > 0.0 {
+            for m in marg.iter_mut() {
+                *m /= total;
+            }
+            marg[height] = 1.0;
+        }
+        Distribution2D { width, height, cond, marg, total }
+    }
+
+    /// Sum of all weights.
+    pub fn total(&self) -> f64 {
+        self.total
+    }
+
+    pub fn width(&self) -> usize {
+        self.width
+    }
+
+    pub fn height(&self) -> usize {
+        self.height
+    }
+
+    /// Bytes held on the heap.
+    pub fn heap_bytes(&self) -> usize {
+        self.cond.capacity() * 4 + self.marg.capacity() * 8
+    }
+
+    #[inline]
+    fn row(&self, y: usize) -> &[f32] {
+        &self.cond[y * (self.width + 1)..(y + 1) * (self.width + 1)]
+    }
+
+    /// Probability that [`sample`](Self::sample) returns cell `(x, y)` (0 outside the grid).
+    #[inline]
+    pub fn prob(&self, x: usize, y: usize) -> f64 {
+        if self.total <= 0.0 || x >= self.width || y >= self.height {
+            return 0.0;
+        }
+        let row = self.row(y);
+        (self.marg[y + 1] - self.marg[y]) * (row[x + 1] as f64 - row[x] as f64)
+    }
+
+    /// Draw a cell from two uniform numbers in `[0, 1)` (others are clamped). `None` when every
+    /// weight is zero.
+    pub fn sample(&self, u: Vec2) -> Option<CellSample> {
+        if self.total <= 0.0 {
+            return None;
+        }
+        let clamp01 = |v: f32| if v.is_finite() { v.clamp(0.0, 1.0 - f32::EPSILON / 2.0) } else { 0.0 };
+        let (u0, u1) = (clamp01(u.x) as f64, clamp01(u.y));
+        // Row: marg[y] <= u0 < marg[y + 1].
+        let y = self.marg.partition_point(|&c| c <= u0).saturating_sub(1).min(self.height - 1);
+        let (m0, m1) = (self.marg[y], self.marg[y + 1]);
+        if m1 <= m0 {
+            return None;
+        }
+        let fy = (((u0 - m0) / (m1 - m0)) as f32).clamp(0.0, 1.0 - f32::EPSILON / 2.0);
+        let row = self.row(y);
+        let x = row.partition_point(|&c| c <= u1).saturating_sub(1).min(self.width - 1);
+        let (c0, c1) = (row[x], row[x + 1]);
+        if c1 <= c0 {
+            return None;
+        }
+        let fx = ((u1 - c0) / (c1 - c0)).clamp(0.0, 1.0 - f32::EPSILON / 2.0);
+        let prob = (m1 - m0) * (c1 as f64 - c0 as f64);
+        Some(CellSample { x, y, frac: Vec2::new(fx, fy), prob })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn probabilities_match_weights_and_sum_to_one() {
+        let wts = [[1.0, 0.0, 3.0], [0.0, 0.0, 0.0], [2.0, 2.0, 2.0]];
+        let d = Distribution2D::build(3, 3, |x, y| wts[y][x]);
+        assert!((d.total() - 10.0).abs() < 1e-12, "{}", d.total());
+        let mut s = 0.0;
+        for y in 0..3 {
+            for x in 0..3 {
+                let p = d.prob(x, y);
+                assert!((p - wts[y][x] / 10.0).abs() < 1e-6, "{x},{y}: {p}");
+                s += p;
+            }
+        }
+        assert!((s - 1.0).abs() < 1e-6);
+        // Zero-weight cells are never drawn, also at the extremes of u.
+        for u in [Vec2::ZERO, Vec2::splat(0.999_999_9), Vec2::new(0.0834, 0.25), Vec2::new(0.5, 0.0)] {
+            let c = d.sample(u).unwrap();
+            assert!(wts[c.y][c.x] > 0.0, "{u} -> {c:?}");
+            assert!((c.prob - d.prob(c.x, c.y)).abs() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn all_zero_gives_none() {
+        let d = Distribution2D::build(4, 2, |_, _| 0.0);
+        assert!(d.sample(Vec2::splat(0.5)).is_none());
+        assert_eq!(d.prob(1, 1), 0.0);
+    }
+}

@@ -1,0 +1,356 @@
+//! Reading light-depth maps from files.
+//!
+//! Accepted: OpenEXR (half, float or uint channels; single- or multi-part) and Radiance `.hdr`
+//! (radiance only, through the `image` crate). Channels are matched by the last component of
+//! their full name (`<part or layer>.<channel>`), across every part of the file:
+//!
+//! * radiance: `R`, `G`, `B` of one layer, preferring the unnamed layer, then a layer whose name
+//!   ends in `Combined` (Blender 5 multilayer: part `ViewLayer.Combined`), then the first;
+//! * depth (auto): a `Z` or `depth` channel, preferring a layer whose name ends in `Depth`
+//!   (Blender: `ViewLayer.Depth.Z`), then the unnamed layer, then any; failing that, the `A` of
+//!   the radiance layer (the authors' Blender add-on stores depth in alpha) unless it is exactly
+//!   1 everywhere (then it is coverage alpha and the map has no depth);
+//! * a separate depth file: the channel named by `depth_channel`, else a `Z`/`depth` channel,
+//!   else its only channel.
+
+use std::path::{Path, PathBuf};
+
+use exr::prelude::{AnyChannels, FlatSamples, Image, Layers, ReadChannels, ReadLayers, read};
+use glam::Vec3;
+use half::f16;
+use rayon::prelude::*;
+
+use super::{LightDepthMap, MapError, MapSpec};
+
+/// One EXR channel, borrowed.
+#[derive(Clone, Copy)]
+enum Chan<'a> {
+    F16(&'a [f16]),
+    F32(&'a [f32]),
+    U32(&'a [u32]),
+}
+
+impl Chan<'_> {
+    #[inline]
+    fn get(&self, i: usize) -> f32 {
+        match self {
+            Chan::F16(v) => v[i].to_f32(),
+            Chan::F32(v) => v[i],
+            Chan::U32(v) => v[i] as f32,
+        }
+    }
+
+    fn len(&self) -> usize {
+        match self {
+            Chan::F16(v) => v.len(),
+            Chan::F32(v) => v.len(),
+            Chan::U32(v) => v.len(),
+        }
+    }
+}
+
+struct NamedChan<'a> {
+    full: String,
+    prefix: String,
+    last: String,
+    width: usize,
+    height: usize,
+    data: Chan<'a>,
+}
+
+type ExrImage = Image<Layers<AnyChannels<FlatSamples>>>;
+
+fn read_exr(path: &Path) -> Result<ExrImage, MapError> {
+    read()
+        .no_deep_data()
+        .largest_resolution_level()
+        .all_channels()
+        .all_layers()
+        .all_attributes()
+        .from_file(path)
+        .map_err(|e| MapError::Read { path: path.to_path_buf(), message: format!("not a readable OpenEXR file: {e}") })
+}
+
+fn channels_of<'a>(path: &Path, img: &'a ExrImage) -> Result<Vec<NamedChan<'a>>, MapError> {
+    let mut out = Vec::new();
+    for layer in img.layer_data.iter() {
+        let lname = layer.attributes.layer_name.as_ref().map(|t| t.to_string()).unwrap_or_default();
+        for ch in layer.channel_data.list.iter() {
+            let cname = ch.name.to_string();
+            let full = if lname.is_empty() || cname.starts_with(&format!("{lname}.")) {
+                cname
+            } else {
+                format!("{lname}.{cname}")
+            };
+            if ch.sampling != exr::math::Vec2(1, 1) {
+                return Err(MapError::Subsampled {
+                    path: path.to_path_buf(),
+                    channel: full,
+                    sampling: (ch.sampling.0, ch.sampling.1),
+                });
+            }
+            let (prefix, last) = match full.rsplit_once('.') {
+                Some((p, l)) => (p.to_string(), l.to_string()),
+                None => (String::new(), full.clone()),
+            };
+            let data = match &ch.sample_data {
+                FlatSamples::F16(v) => Chan::F16(v),
+                FlatSamples::F32(v) => Chan::F32(v),
+                FlatSamples::U32(v) => Chan::U32(v),
+            };
+            out.push(NamedChan { full, prefix, last, width: layer.size.0, height: layer.size.1, data });
+        }
+    }
+    Ok(out)
+}
+
+fn channel_list(chans: &[NamedChan<'_>]) -> String {
+    if chans.is_empty() {
+        return "(none)".into();
+    }
+    chans.iter().map(|c| c.full.as_str()).collect::<Vec<_>>().join(", ")
+}
+
+fn find_last<'a, 'b>(chans: &'b [NamedChan<'a>], prefix: &str, last: &str) -> Option<&'b NamedChan<'a>> {
+    chans.iter().find(|c| c.prefix == prefix && c.last.eq_ignore_ascii_case(last))
+}
+
+/// The R, G, B channels of the preferred layer.
+fn find_rgb<'a, 'b>(chans: &'b [NamedChan<'a>]) -> Option<[&'b NamedChan<'a>; 3]> {
+    let mut best: Option<(u8, [&NamedChan<'a>; 3])> = None;
+    for c in chans {
+        if !c.last.eq_ignore_ascii_case("R") {
+            continue;
+        }
+        let (Some(g), Some(b)) = (find_last(chans, &c.prefix, "G"), find_last(chans, &c.prefix, "B")) else {
+            continue;
+        };
+        let rank = if c.prefix.is_empty() {
+            0
+        } else if c.prefix.to_ascii_lowercase().ends_with("combined") {
+            1
+        } else {
+            2
+        };
+        if best.as_ref().is_none_or(|(r, _)| rank < *r) {
+            best = Some((rank, [c, g, b]));
+        }
+    }
+    best.map(|(_, v)| v)
+}
+
+/// A `Z`/`depth` channel, by preference.
+fn find_z<'a, 'b>(chans: &'b [NamedChan<'a>]) -> Option<&'b NamedChan<'a>> {
+    let mut best: Option<(u8, &NamedChan<'a>)> = None;
+    for c in chans {
+        if !(c.last.eq_ignore_ascii_case("Z") || c.last.eq_ignore_ascii_case("depth")) {
+            continue;
+        }
+        let p = c.prefix.to_ascii_lowercase();
+        let rank = if p.ends_with("depth") {
+            0
+        } else if p.is_empty() {
+            1
+        } else {
+            2
+        };
+        if best.as_ref().is_none_or(|(r, _)| rank < *r) {
+            best = Some((rank, c));
+        }
+    }
+    best.map(|(_, c)| c)
+}
+
+/// A channel named explicitly: exact full name, else last component, else full-name suffix.
+fn find_named<'a, 'b>(chans: &'b [NamedChan<'a>], name: &str) -> Option<&'b NamedChan<'a>> {
+    chans
+        .iter()
+        .find(|c| c.full == name)
+        .or_else(|| chans.iter().find(|c| c.last.eq_ignore_ascii_case(name)))
+        .or_else(|| chans.iter().find(|c| c.full.ends_with(&format!(".{name}"))))
+}
+
+fn resolve(written: &Path, base_dir: &Path) -> Result<PathBuf, MapError> {
+    let resolved = if written.is_absolute() { written.to_path_buf() } else { base_dir.join(written) };
+    if !resolved.is_file() {
+        return Err(MapError::NotFound { written: written.display().to_string(), resolved });
+    }
+    Ok(resolved)
+}
+
+fn ext_of(path: &Path) -> String {
+    path.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase()
+}
+
+fn to_vec(c: &NamedChan<'_>) -> Vec<f32> {
+    let n = c.data.len();
+    let d = c.data;
+    (0..n).into_par_iter().map(|i| d.get(i)).collect()
+}
+
+fn check_size(path: &Path, c: &NamedChan<'_>, w: usize, h: usize) -> Result<(), MapError> {
+    if c.width != w || c.height != h || c.data.len() != w * h {
+        return Err(MapError::SizeMismatch {
+            source_name: path.display().to_string(),
+            what: format!("channel '{}'", c.full),
+            got_w: c.width,
+            got_h: c.height,
+            want_w: w,
+            want_h: h,
+        });
+    }
+    Ok(())
+}
+
+/// What `depth_channel` asks for.
+enum DepthWanted<'s> {
+    Auto,
+    None,
+    Alpha,
+    Z,
+    Named(&'s str),
+}
+
+fn depth_wanted(s: Option<&str>) -> DepthWanted<'_> {
+    match s.map(str::trim) {
+        None | Some("") | Some("auto") => DepthWanted::Auto,
+        Some("none") => DepthWanted::None,
+        Some("A") | Some("a") | Some("alpha") => DepthWanted::Alpha,
+        Some("Z") | Some("z") | Some("depth") => DepthWanted::Z,
+        Some(n) => DepthWanted::Named(n),
+    }
+}
+
+struct Loaded {
+    width: usize,
+    height: usize,
+    radiance: Vec<Vec3>,
+    depth: Option<Vec<f32>>,
+}
+
+fn load_exr_radiance(path: &Path, wanted: &DepthWanted<'_>, depth_elsewhere: bool, intensity: f32) -> Result<Loaded, MapError> {
+    let img = read_exr(path)?;
+    let chans = channels_of(path, &img)?;
+    let [r, g, b] = find_rgb(&chans).ok_or_else(|| MapError::NoRadianceChannels {
+        path: path.to_path_buf(),
+        channels: channel_list(&chans),
+    })?;
+    let (w, h) = (r.width, r.height);
+    check_size(path, g, w, h)?;
+    check_size(path, b, w, h)?;
+    let (rd, gd, bd) = (r.data, g.data, b.data);
+    let radiance: Vec<Vec3> = (0..w * h)
+        .into_par_iter()
+        .map(|i| Vec3::new(rd.get(i), gd.get(i), bd.get(i)) * intensity)
+        .collect();
+    let alpha = find_last(&chans, &r.prefix, "A");
+    let no_depth = |wanted: String, alpha_hint: &'static str| MapError::NoDepthChannel {
+        path: path.to_path_buf(),
+        wanted,
+        alpha: alpha_hint,
+        channels: channel_list(&chans),
+    };
+    let depth_chan = if depth_elsewhere {
+        None
+    } else {
+        match wanted {
+            DepthWanted::None => None,
+            DepthWanted::Auto => match find_z(&chans) {
+                Some(z) => Some(z),
+                None => alpha.filter(|a| (0..a.data.len()).into_par_iter().any(|i| a.data.get(i) != 1.0)),
+            },
+            DepthWanted::Alpha => Some(alpha.ok_or_else(|| no_depth(" (depth_channel = \"A\")".into(), ", or A for depth in alpha"))?),
+            DepthWanted::Z => Some(find_z(&chans).ok_or_else(|| no_depth(" (depth_channel = \"Z\")".into(), ""))?),
+            DepthWanted::Named(n) => Some(find_named(&chans, n).ok_or_else(|| no_depth(format!(" named '{n}'"), ""))?),
+        }
+    };
+    let depth = match depth_chan {
+        Some(c) => {
+            check_size(path, c, w, h)?;
+            Some(to_vec(c))
+        }
+        None => None,
+    };
+    Ok(Loaded { width: w, height: h, radiance, depth })
+}
+
+fn load_hdr_radiance(path: &Path, intensity: f32) -> Result<Loaded, MapError> {
+    let read_err = |e: String| MapError::Read { path: path.to_path_buf(), message: e };
+    let img = image::ImageReader::open(path)
+        .map_err(|e| read_err(e.to_string()))?
+        .with_guessed_format()
+        .map_err(|e| read_err(e.to_string()))?
+        .decode()
+        .map_err(|e| read_err(format!("not a readable Radiance HDR file: {e}")))?
+        .into_rgb32f();
+    let (w, h) = (img.width() as usize, img.height() as usize);
+    let raw = img.into_raw();
+    let radiance = raw.par_chunks_exact(3).map(|c| Vec3::new(c[0], c[1], c[2]) * intensity).collect();
+    Ok(Loaded { width: w, height: h, radiance, depth: None })
+}
+
+fn load_depth_file(path: &Path, wanted: &DepthWanted<'_>, w: usize, h: usize) -> Result<Vec<f32>, MapError> {
+    let ext = ext_of(path);
+    if ext != "exr" {
+        return Err(MapError::UnsupportedFormat {
+            path: path.to_path_buf(),
+            ext,
+            extra: " (a depth map must be a one-channel OpenEXR file)",
+        });
+    }
+    let img = read_exr(path)?;
+    let chans = channels_of(path, &img)?;
+    let no_depth = |wanted: String| MapError::NoDepthChannel {
+        path: path.to_path_buf(),
+        wanted,
+        alpha: ", or a file with a single channel",
+        channels: channel_list(&chans),
+    };
+    let c = match wanted {
+        DepthWanted::Named(n) => find_named(&chans, n).ok_or_else(|| no_depth(format!(" named '{n}'")))?,
+        DepthWanted::Alpha => find_named(&chans, "A").ok_or_else(|| no_depth(" (depth_channel = \"A\")".into()))?,
+        _ => match find_z(&chans) {
+            Some(z) => z,
+            None if chans.len() == 1 => &chans[0],
+            None => return Err(no_depth(String::new())),
+        },
+    };
+    check_size(path, c, w, h)?;
+    Ok(to_vec(c))
+}
+
+pub(crate) fn load(spec: &MapSpec, base_dir: &Path) -> Result<LightDepthMap, MapError> {
+    let rpath = resolve(&spec.radiance, base_dir)?;
+    if !(spec.intensity.is_finite() && spec.intensity >= 0.0) {
+        return Err(MapError::Invalid {
+            source_name: rpath.display().to_string(),
+            message: format!("intensity = {}: expected a finite number >= 0", spec.intensity),
+        });
+    }
+    let wanted = depth_wanted(spec.depth_channel.as_deref());
+    let dpath = match &spec.depth {
+        Some(d) => Some(resolve(d, base_dir)?),
+        None => None,
+    };
+    let loaded = match ext_of(&rpath).as_str() {
+        "exr" => load_exr_radiance(&rpath, &wanted, dpath.is_some(), spec.intensity)?,
+        "hdr" | "pic" | "rgbe" => load_hdr_radiance(&rpath, spec.intensity)?,
+        other => {
+            return Err(MapError::UnsupportedFormat { path: rpath.clone(), ext: other.to_string(), extra: "" });
+        }
+    };
+    let depth = match (&dpath, &wanted) {
+        (_, DepthWanted::None) => None,
+        (Some(d), _) => Some(load_depth_file(d, &wanted, loaded.width, loaded.height)?),
+        (None, _) => loaded.depth,
+    };
+    LightDepthMap::build(
+        &rpath.display().to_string(),
+        loaded.width,
+        loaded.height,
+        loaded.radiance,
+        depth,
+        spec.transform,
+        spec.far,
+    )
+}

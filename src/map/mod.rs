@@ -1,0 +1,475 @@
+//! The light-depth map: loading, lookup, light reconstruction and importance sampling.
+//!
+//! A map pixel holds the radiance seen from the capture point (the map origin) in one direction
+//! and `z`, the distance to the surface that emitted it. Each pixel with a finite depth is a small
+//! emitting patch at `x = LTW(z·ω)` that faces the receiver; pixels without one (no depth, z ≤ 0,
+//! NaN, +Inf, beyond `far`) are directional lights. The map owns the equirect convention
+//! ([`equirect`]), its placement in the world ([`transform`]), the sampling tables
+//! ([`distribution`]) and the file formats ([`load`]); the integrator only sees
+//! [`LightDepthMap`]'s lookups, samples and pdfs.
+//!
+//! Sampling draws a pixel with probability ∝ luminance × pixel solid angle (the solid angle of
+//! a row is `∫ sin θ dθ dφ` over it, i.e. pbrt's luminance × sin θ weighting integrated exactly),
+//! then a direction uniform in solid angle inside the pixel. The pdf at the origin is therefore
+//! constant per pixel, `q = P(pixel) / Ω(pixel)`; seen from a point `p` a positioned pixel has
+//! pdf `q · |x − p|² / (z·scale)²`.
+//!
+//! Memory: radiance 12 B + depth 4 B + conditional CDF 4 B per pixel (≈ 20 B/pixel).
+
+pub mod distribution;
+pub mod equirect;
+pub mod load;
+pub mod transform;
+
+use std::path::{Path, PathBuf};
+
+use glam::{DVec3, Vec2, Vec3};
+use rayon::prelude::*;
+
+use distribution::Distribution2D;
+pub use transform::{MapTransform, Up, euler_xyz_deg};
+
+/// Rec. 709 / sRGB-primaries luminance of linear RGB.
+#[inline]
+pub fn luminance(c: Vec3) -> f32 {
+    0.2126 * c.x + 0.7152 * c.y + 0.0722 * c.z
+}
+
+/// Everything that can go wrong building or loading a map. Every message names the file (or
+/// the in-memory source) and what was expected.
+#[derive(Debug, thiserror::Error)]
+pub enum MapError {
+    #[error("light-depth map file '{written}' not found (resolved to '{}')", resolved.display())]
+    NotFound { written: String, resolved: PathBuf },
+    #[error("{}: cannot read: {message}", path.display())]
+    Read { path: PathBuf, message: String },
+    #[error("{}: unsupported map format '{ext}': expected an OpenEXR (.exr) or Radiance HDR (.hdr) file{extra}", path.display())]
+    UnsupportedFormat { path: PathBuf, ext: String, extra: &'static str },
+    #[error("{}: no RGB radiance channels: expected R, G, B (or <layer>.R/.G/.B, e.g. ViewLayer.Combined.R); the file has channels: {channels}", path.display())]
+    NoRadianceChannels { path: PathBuf, channels: String },
+    #[error("{}: no usable depth channel{wanted}: expected Z, depth (or <layer>.Z, e.g. ViewLayer.Depth.Z){alpha}; the file has channels: {channels}", path.display())]
+    NoDepthChannel { path: PathBuf, wanted: String, alpha: &'static str, channels: String },
+    #[error("{}: channel '{channel}' uses subsampling {sampling:?}; expected full-resolution channels", path.display())]
+    Subsampled { path: PathBuf, channel: String, sampling: (usize, usize) },
+    #[error("{source_name}: size mismatch: {what} is {got_w}x{got_h}, expected {want_w}x{want_h}")]
+    SizeMismatch { source_name: String, what: String, got_w: usize, got_h: usize, want_w: usize, want_h: usize },
+    #[error("{source_name}: radiance at pixel ({x}, {y}) channel {channel} is {value}: expected a finite value >= 0")]
+    BadRadiance { source_name: String, x: usize, y: usize, channel: char, value: f32 },
+    #[error("{source_name}: invalid map: {message}")]
+    Invalid { source_name: String, message: String },
+}
+
+/// The `[map]` table of a scene file, resolved to types (paths still as written).
+#[derive(Clone, Debug, PartialEq)]
+pub struct MapSpec {
+    /// Radiance file: OpenEXR (RGB/RGBA, single- or multi-part) or Radiance `.hdr`.
+    pub radiance: PathBuf,
+    /// Optional separate one-channel depth EXR (overrides any depth in the radiance file).
+    pub depth: Option<PathBuf>,
+    /// Which channel holds depth: `None` = auto (a `Z`/`depth` channel, else the alpha of an
+    /// RGBA file unless it is exactly 1 everywhere); `"A"`, `"Z"`, a channel name or suffix, or
+    /// `"none"` to ignore depth.
+    pub depth_channel: Option<String>,
+    pub transform: MapTransform,
+    /// Depths beyond this (map units) are infinitely far.
+    pub far: Option<f32>,
+    /// Radiance multiplier (default 1).
+    pub intensity: f32,
+}
+
+impl MapSpec {
+    /// A spec for `radiance` with defaults for everything else.
+    pub fn new(radiance: impl Into<PathBuf>) -> MapSpec {
+        MapSpec {
+            radiance: radiance.into(),
+            depth: None,
+            depth_channel: None,
+            transform: MapTransform::default(),
+            far: None,
+            intensity: 1.0,
+        }
+    }
+}
+
+/// A light sample drawn from the map for a receiving point `p`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MapLightSample {
+    /// Unit world direction from `p` towards the light.
+    pub wi: Vec3,
+    /// Radiance arriving along `wi` (the pixel's value).
+    pub radiance: Vec3,
+    /// Solid-angle pdf at `p` (> 0, finite).
+    pub pdf: f32,
+    /// World position of the light; `None` for a directional pixel.
+    pub position: Option<Vec3>,
+    /// `|position − p|`, `INFINITY` if directional.
+    pub distance: f32,
+}
+
+/// One pixel of the map as a light, for exact sums over the map.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Texel {
+    pub radiance: Vec3,
+    /// Unit world direction of the pixel centre seen from the origin.
+    pub dir_world: Vec3,
+    /// Solid angle of the pixel at the origin (sr).
+    pub solid_angle: f32,
+    /// World position of the pixel-centre light; `None` if directional.
+    pub position: Option<Vec3>,
+    /// Depth in world units (`z · scale`), `INFINITY` if directional.
+    pub depth: f32,
+}
+
+/// An HDR panorama with per-pixel radial depth, placed in the world, ready to be sampled.
+#[derive(Clone, Debug)]
+pub struct LightDepthMap {
+    width: usize,
+    height: usize,
+    /// Row-major, row 0 = top (+Z).
+    radiance: Vec<Vec3>,
+    /// Light-space depth, `INFINITY` = directional; empty when the map has no depth.
+    depth: Vec<f32>,
+    transform: MapTransform,
+    dist: Distribution2D,
+    /// Solid angle of one pixel of each row.
+    row_omega: Vec<f64>,
+    /// `cos θ` of each row edge (`height + 1`).
+    row_cos: Vec<f64>,
+}
+
+impl LightDepthMap {
+    /// Build from pixels: `radiance` (and `depth`, light-space units) row-major, row 0 = top.
+    /// Depth values z ≤ 0, NaN, +Inf or > `far` become directional. Radiance must be finite and
+    /// non-negative (infinite radiance is rejected: no estimator of it is finite).
+    pub fn from_pixels(
+        width: usize,
+        height: usize,
+        radiance: Vec<Vec3>,
+        depth: Option<Vec<f32>>,
+        transform: MapTransform,
+        far: Option<f32>,
+    ) -> Result<Self, MapError> {
+        Self::build("pixels given to LightDepthMap::from_pixels", width, height, radiance, depth, transform, far)
+    }
+
+    /// Load the map a scene's `[map]` table describes; relative paths resolve against `base_dir`.
+    pub fn load(spec: &MapSpec, base_dir: &Path) -> Result<Self, MapError> {
+        load::load(spec, base_dir)
+    }
+
+    pub(crate) fn build(
+        source_name: &str,
+        width: usize,
+        height: usize,
+        radiance: Vec<Vec3>,
+        depth: Option<Vec<f32>>,
+        transform: MapTransform,
+        far: Option<f32>,
+    ) -> Result<Self, MapError> {
+        let invalid = |message: String| MapError::Invalid { source_name: source_name.to_string(), message };
+        if width == 0 || height == 0 {
+            return Err(invalid(format!("size {width}x{height}: expected at least 1x1 pixels")));
+        }
+        let n = width
+            .checked_mul(height)
+            .filter(|&n| n <= u32::MAX as usize)
+            .ok_or_else(|| invalid(format!("size {width}x{height} is too large")))?;
+        if radiance.len() != n {
+            return Err(invalid(format!("{} radiance values for {width}x{height} = {n} pixels", radiance.len())));
+        }
+        transform.validate().map_err(invalid)?;
+        if let Some(f) = far {
+            if !(f > 0.0) {
+                return Err(invalid(format!("far = {f}: expected a number > 0")));
+            }
+        }
+        // Radiance: first bad pixel in row-major order.
+        if let Some(i) = radiance.par_iter().position_first(|c| !(c.is_finite() && c.min_element() >= 0.0)) {
+            let c = radiance[i];
+            let (channel, value) = [('R', c.x), ('G', c.y), ('B', c.z)]
+                .into_iter()
+                .find(|&(_, v)| !(v.is_finite() && v >= 0.0))
+                .unwrap_or(('R', c.x));
+            return Err(MapError::BadRadiance {
+                source_name: source_name.to_string(),
+                x: i % width,
+                y: i / width,
+                channel,
+                value,
+            });
+        }
+        let depth = match depth {
+            None => Vec::new(),
+            Some(mut d) => {
+                if d.len() != n {
+                    return Err(invalid(format!("{} depth values for {width}x{height} = {n} pixels", d.len())));
+                }
+                let far = far.unwrap_or(f32::INFINITY);
+                d.par_iter_mut().for_each(|z| {
+                    if !(*z > 0.0 && z.is_finite() && *z <= far) {
+                        *z = f32::INFINITY;
+                    }
+                });
+                d
+            }
+        };
+        let row_cos: Vec<f64> = (0..=height).map(|y| equirect::row_edge_cos(y, height)).collect();
+        let row_omega: Vec<f64> = (0..height).map(|y| equirect::pixel_solid_angle(y, width, height)).collect();
+        let dist = Distribution2D::build(width, height, |x, y| {
+            luminance(radiance[y * width + x]) as f64 * row_omega[y]
+        });
+        Ok(LightDepthMap { width, height, radiance, depth, transform, dist, row_omega, row_cos })
+    }
+
+    pub fn width(&self) -> usize {
+        self.width
+    }
+
+    pub fn height(&self) -> usize {
+        self.height
+    }
+
+    /// Does any pixel carry a usable depth (a positioned light)?
+    pub fn has_depth(&self) -> bool {
+        !self.depth.is_empty()
+    }
+
+    pub fn transform(&self) -> &MapTransform {
+        &self.transform
+    }
+
+    /// Ignore depth from now on: every pixel becomes a directional light (the classic
+    /// environment-map baseline).
+    pub fn make_directional(&mut self) {
+        self.depth = Vec::new();
+    }
+
+    /// Heap bytes held (radiance, depth, sampling tables).
+    pub fn heap_bytes(&self) -> usize {
+        self.radiance.capacity() * std::mem::size_of::<Vec3>()
+            + self.depth.capacity() * 4
+            + self.dist.heap_bytes()
+            + (self.row_omega.capacity() + self.row_cos.capacity()) * 8
+    }
+
+    /// Light-space depth of pixel `(x, y)`; `INFINITY` if directional.
+    #[inline]
+    fn z(&self, x: usize, y: usize) -> f32 {
+        if self.depth.is_empty() { f32::INFINITY } else { self.depth[y * self.width + x] }
+    }
+
+    /// The pixel seen from the origin along light-space direction `l`.
+    #[inline]
+    fn pixel_of_light_dir(&self, l: Vec3) -> (usize, usize) {
+        equirect::uv_to_pixel(equirect::dir_to_uv(l), self.width, self.height)
+    }
+
+    /// The pixel seen from the origin along world direction `world_dir`.
+    pub fn pixel_of_dir(&self, world_dir: Vec3) -> (usize, usize) {
+        self.pixel_of_light_dir(self.transform.wtl_dir(world_dir))
+    }
+
+    /// Radiance of pixel `(x, y)` (clamped into range).
+    #[inline]
+    pub fn pixel_radiance(&self, x: usize, y: usize) -> Vec3 {
+        let (x, y) = (x.min(self.width - 1), y.min(self.height - 1));
+        self.radiance[y * self.width + x]
+    }
+
+    fn bilinear_light(&self, l: Vec3) -> Vec3 {
+        let uv = equirect::dir_to_uv(l);
+        let fx = uv.x * self.width as f32 - 0.5;
+        let fy = (uv.y * self.height as f32 - 0.5).clamp(0.0, (self.height - 1) as f32);
+        let x0f = fx.floor();
+        let tx = fx - x0f;
+        let w = self.width as i64;
+        let x0 = (x0f as i64).rem_euclid(w) as usize;
+        let x1 = (x0 + 1) % self.width;
+        let y0 = (fy.floor() as usize).min(self.height - 1);
+        let y1 = (y0 + 1).min(self.height - 1);
+        let ty = fy - y0 as f32;
+        let p = |x: usize, y: usize| self.radiance[y * self.width + x];
+        let top = p(x0, y0) * (1.0 - tx) + p(x1, y0) * tx;
+        let bot = p(x0, y1) * (1.0 - tx) + p(x1, y1) * tx;
+        let c = top * (1.0 - ty) + bot * ty;
+        if c.is_finite() { c } else { Vec3::ZERO }
+    }
+
+    /// Bilinearly filtered radiance seen from the map origin along world direction `world_dir`
+    /// (rotation only; position-independent — the directional lookup).
+    pub fn radiance_dir(&self, world_dir: Vec3) -> Vec3 {
+        self.bilinear_light(self.transform.wtl_dir(world_dir))
+    }
+
+    /// Unfiltered radiance of the pixel seen along `world_dir`: the piecewise-constant function
+    /// that [`sample`](Self::sample), [`texel`](Self::texel) and the pdfs describe.
+    pub fn radiance_dir_nearest(&self, world_dir: Vec3) -> Vec3 {
+        let (x, y) = self.pixel_of_dir(world_dir);
+        self.radiance[y * self.width + x]
+    }
+
+    /// Eq. 2: radiance of the map in direction `WTL(p)/|WTL(p)|` (bilinear). At the origin
+    /// itself the direction is undefined and some pixel's (finite) value is returned.
+    pub fn radiance_point(&self, world_p: Vec3) -> Vec3 {
+        self.bilinear_light(self.transform.wtl_point(world_p))
+    }
+
+    /// Unfiltered version of [`radiance_point`](Self::radiance_point).
+    pub fn radiance_point_nearest(&self, world_p: Vec3) -> Vec3 {
+        let (x, y) = self.pixel_of_light_dir(self.transform.wtl_point(world_p));
+        self.radiance[y * self.width + x]
+    }
+
+    /// Solid-angle pdf at the origin of sampling any direction inside pixel `(x, y)`.
+    #[inline]
+    pub fn pdf_texel(&self, x: usize, y: usize) -> f32 {
+        if x >= self.width || y >= self.height {
+            return 0.0;
+        }
+        let q = self.dist.prob(x, y) / self.row_omega[y];
+        if q.is_finite() && q > 0.0 { q as f32 } else { 0.0 }
+    }
+
+    /// Convert the origin pdf `q` of light-space direction `omega` (unit) in a pixel of depth
+    /// `z` to the receiver `p`. Returns (light position, distance, wi, pdf at p).
+    #[inline]
+    fn positioned(&self, q: f64, z: f32, omega: Vec3, p: Vec3) -> Option<(Vec3, f32, Vec3, f32)> {
+        let x = self.transform.ltw_point(omega * z);
+        let v = x.as_dvec3() - p.as_dvec3();
+        let d2 = v.length_squared();
+        let zw = z as f64 * self.transform.scale as f64;
+        if !(d2 > 0.0 && d2.is_finite() && zw > 0.0 && zw.is_finite() && x.is_finite()) {
+            return None;
+        }
+        let pdf = q * d2 / (zw * zw);
+        if !(pdf > 0.0 && pdf < f32::MAX as f64) {
+            return None;
+        }
+        let d = d2.sqrt();
+        let wi: DVec3 = v / d;
+        let (wi, pdf, d) = (wi.as_vec3(), pdf as f32, d as f32);
+        if !(wi.is_finite() && pdf > 0.0 && d.is_finite()) {
+            return None;
+        }
+        Some((x, d, wi, pdf))
+    }
+
+    /// Draw a light for receiver `p` from two uniform numbers. `None` when the map is black, or
+    /// the drawn light cannot give a finite positive pdf at `p` (p on the light, z → 0, …).
+    pub fn sample(&self, u: Vec2, p: Vec3) -> Option<MapLightSample> {
+        if !p.is_finite() {
+            return None;
+        }
+        let c = self.dist.sample(u)?;
+        let q = c.prob / self.row_omega[c.y];
+        if !(q.is_finite() && q > 0.0) {
+            return None;
+        }
+        let (c0, c1) = (self.row_cos[c.y], self.row_cos[c.y + 1]);
+        let cos_theta = (c0 - c.frac.y as f64 * (c0 - c1)) as f32;
+        let uu = (c.x as f32 + c.frac.x) / self.width as f32;
+        let omega = equirect::dir_from_cos_theta(cos_theta, uu);
+        let radiance = self.radiance[c.y * self.width + c.x];
+        let z = self.z(c.x, c.y);
+        if z.is_finite() {
+            let (x, distance, wi, pdf) = self.positioned(q, z, omega, p)?;
+            Some(MapLightSample { wi, radiance, pdf, position: Some(x), distance })
+        } else {
+            let wi = self.transform.ltw_dir(omega);
+            if wi == Vec3::ZERO {
+                return None;
+            }
+            Some(MapLightSample { wi, radiance, pdf: q as f32, position: None, distance: f32::INFINITY })
+        }
+    }
+
+    fn pdf_light_dir(&self, p: Vec3, omega: Vec3) -> f32 {
+        if omega == Vec3::ZERO || !p.is_finite() {
+            return 0.0;
+        }
+        let (x, y) = self.pixel_of_light_dir(omega);
+        let q = self.pdf_texel(x, y);
+        if q <= 0.0 {
+            return 0.0;
+        }
+        let z = self.z(x, y);
+        if z.is_finite() {
+            self.positioned(q as f64, z, omega, p).map(|r| r.3).unwrap_or(0.0)
+        } else {
+            q
+        }
+    }
+
+    /// Pdf (solid angle at `p`) with which [`sample`](Self::sample) produces the pixel seen
+    /// from the ORIGIN along `world_dir`, converted to `p` if that pixel is positioned.
+    /// For MIS of BSDF rays that escape.
+    pub fn pdf_dir(&self, p: Vec3, world_dir: Vec3) -> f32 {
+        self.pdf_light_dir(p, self.transform.wtl_dir(world_dir))
+    }
+
+    /// Pdf (solid angle at `p`) of the pixel in direction `WTL(q)`, converted to `p` as in
+    /// [`sample`](Self::sample) (the light is the reconstructed `LTW(z·ω)`, not `q`). For MIS
+    /// when a BSDF ray hits an environment mesh at `q`. `pdf_point(p, s.position)` equals
+    /// `s.pdf` for a positioned sample `s`.
+    pub fn pdf_point(&self, p: Vec3, q: Vec3) -> f32 {
+        let l = self.transform.wtl_point(q);
+        self.pdf_light_dir(p, equirect::safe_normalize(l).unwrap_or(Vec3::ZERO))
+    }
+
+    /// Pixel `(x, y)` (clamped into range) as a light.
+    pub fn texel(&self, x: usize, y: usize) -> Texel {
+        let (x, y) = (x.min(self.width - 1), y.min(self.height - 1));
+        let l = equirect::uv_to_dir(equirect::pixel_center_uv(x, y, self.width, self.height));
+        let z = self.z(x, y);
+        let (position, depth) = if z.is_finite() {
+            (Some(self.transform.ltw_point(l * z)), z * self.transform.scale)
+        } else {
+            (None, f32::INFINITY)
+        };
+        let depth = if depth.is_finite() { depth } else { f32::INFINITY };
+        Texel {
+            radiance: self.radiance[y * self.width + x],
+            dir_world: self.transform.ltw_dir(l),
+            solid_angle: self.row_omega[y] as f32,
+            position,
+            depth,
+        }
+    }
+
+    /// Unoccluded irradiance at `p` with normal `n` from every texel, each a patch facing the
+    /// receiver (solid angle `Ω·(z·scale)²/|x − p|²`; directional texels `Ω`). O(pixels).
+    pub fn irradiance(&self, p: Vec3, n: Vec3) -> Vec3 {
+        let Some(n) = equirect::safe_normalize(n) else { return Vec3::ZERO };
+        if !p.is_finite() {
+            return Vec3::ZERO;
+        }
+        let s: DVec3 = (0..self.height)
+            .into_par_iter()
+            .map(|y| {
+                let mut acc = DVec3::ZERO;
+                for x in 0..self.width {
+                    let t = self.texel(x, y);
+                    let (wi, omega) = match t.position {
+                        Some(xp) => {
+                            let v = xp.as_dvec3() - p.as_dvec3();
+                            let d2 = v.length_squared();
+                            if !(d2 > 0.0) {
+                                continue;
+                            }
+                            let zw = t.depth as f64;
+                            (v / d2.sqrt(), t.solid_angle as f64 * zw * zw / d2)
+                        }
+                        None => (t.dir_world.as_dvec3(), t.solid_angle as f64),
+                    };
+                    let c = wi.dot(n.as_dvec3());
+                    if c > 0.0 {
+                        acc += t.radiance.as_dvec3() * (c * omega);
+                    }
+                }
+                acc
+            })
+            .sum();
+        let e = s.as_vec3();
+        if e.is_finite() { e } else { Vec3::splat(f32::MAX).min(e.max(Vec3::ZERO)) }
+    }
+}
