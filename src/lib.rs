@@ -17,3 +17,5 @@ pub mod lights;
 
 
 pub mod compare;
+pub mod map;
+pub mod irradiance;
