@@ -21,7 +21,7 @@ use glam::Vec3;
 use crate::accel::RayEngine;
 use crate::bsdf::{Bsdf, Frame, cosine_hemisphere};
 use crate::film::SampleValue;
-use crate::irradiance::{CacheMesh, IrradianceCache};
+use crate::irradiance::{CacheMesh, IrradianceCache, support_light_weight};
 use crate::lights::{TriangleLights, luminance};
 use crate::map::LightDepthMap;
 use crate::material::Material;
@@ -331,7 +331,18 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
             if cos <= 0.0 {
                 continue;
             }
-            let w = ls.radiance * (cos / ls.pdf);
+            // The same regularized patch model as E0 (see `irradiance`): the estimator weight
+            // is M·cos·dω_p / (q·dω_o-pdf), i.e. M·Ω z²·support_light_weight / (pdf_p·d²/z²·…).
+            let w = match ls.position {
+                Some(x) => {
+                    let d2 = ls.distance * ls.distance;
+                    let depth = (x - map.transform().origin).length();
+                    let g = support_light_weight(cos * ls.distance, d2, depth, ls.patch_area);
+                    // pdf_p = q·d²/z² and Ω·z² = patch_area, so M·cos/pdf_p·(d²·g/cos) reduces to:
+                    ls.radiance * (g * d2 / ls.pdf)
+                }
+                None => ls.radiance * (cos / ls.pdf),
+            };
             if !w.is_finite() {
                 c.non_finite += 1;
                 continue;

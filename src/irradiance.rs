@@ -2,8 +2,13 @@
 //! lights, the denominator of the support scale factor ES = M(p̂)/E0 (eq. 3).
 //!
 //! E0 is an exact sum over the map's texels, each a patch facing the receiver (solid angle
-//! Ω·z²/|x − p|², directional texels Ω), the same model [`LightDepthMap::sample`] draws from, so
-//! that the eq. 3 estimator converges to M(p̂) where nothing blocks. The sum is evaluated lazily
+//! Ω·z²/|x − p|², directional texels Ω), the model [`LightDepthMap::sample`] draws from, with two
+//! regularizations that the support estimator in the integrator applies identically (see
+//! [`support_light_weight`]), so that eq. 3 converges to M(p̂) where nothing blocks:
+//! * texels within a slab of the receiver's tangent plane (±[`SLAB`]·z, the precision of a
+//!   half-float depth) are the plane's own texels seen edge-on and contribute nothing — without
+//!   this, depth noise of ±0.4 mm on a floor makes E0 spike like 1/r³ near every texel;
+//! * a patch subtends at most its own area: Ω·z²/max(|x − p|², Ω·z²). The sum is evaluated lazily
 //! at the nodes of a grid laid in each support plane (coplanar support triangles share one) and
 //! interpolated bilinearly; the nodes lie *in* the plane, because nodes off it would see the
 //! plane's own texels edge-on at short range. Texels are merged in blocks for large maps (power
@@ -19,6 +24,23 @@ use crate::bsdf::Frame;
 use crate::map::LightDepthMap;
 use crate::visibility::PrimClass;
 
+/// Half-thickness of the receiver-plane slab, relative to the light's depth.
+pub const SLAB: f32 = 2e-3;
+
+/// Weight of a positioned map light at a support receiver, shared by E0 and the estimator.
+///
+/// `h` is the light's height above the receiver's tangent plane (`n·(x − p)`), `d2` its squared
+/// distance, `depth` its distance from the map origin and `area` its patch area Ω·z². Returns
+/// the factor `cos θ · dω_p / (Ω z²) = (h/d) / max(d², area)`, or 0 inside the slab.
+#[inline]
+pub fn support_light_weight(h: f32, d2: f32, depth: f32, area: f32) -> f32 {
+    if !(h > SLAB * depth) || !(d2 > 0.0) {
+        return 0.0;
+    }
+    let w = (h / d2.sqrt()) / d2.max(area);
+    if w.is_finite() { w } else { 0.0 }
+}
+
 /// Most texels kept for the sums; larger maps are merged in square blocks.
 const MAX_TEXELS: usize = 32 * 1024;
 /// Grid nodes along the diagonal of the support geometry's bounding box.
@@ -28,9 +50,12 @@ const SHARDS: usize = 16;
 /// Texels as lights, structure-of-arrays.
 #[derive(Clone, Debug, Default)]
 struct TexelSet {
-    /// Positioned: world position and weight M·Ω·z² (z in world units).
+    /// Positioned: world position, weight M·Ω·z² (z in world units), patch area Ω·z² and
+    /// depth z.
     pos: Vec<Vec3>,
     pos_w: Vec<Vec3>,
+    pos_area: Vec<f32>,
+    pos_depth: Vec<f32>,
     /// Directional: unit world direction and weight M·Ω.
     dir: Vec<Vec3>,
     dir_w: Vec<Vec3>,
@@ -43,7 +68,7 @@ impl TexelSet {
         let mut set = TexelSet::default();
         for by in (0..h).step_by(f) {
             for bx in (0..w).step_by(f) {
-                let (mut pw, mut pp, mut pl) = (DVec3::ZERO, DVec3::ZERO, 0.0f64);
+                let (mut pw, mut pp, mut pl, mut pa, mut pz) = (DVec3::ZERO, DVec3::ZERO, 0.0f64, 0.0f64, 0.0f64);
                 let (mut dw, mut dd, mut dl) = (DVec3::ZERO, DVec3::ZERO, 0.0f64);
                 for y in by..(by + f).min(h) {
                     for x in bx..(bx + f).min(w) {
@@ -54,6 +79,8 @@ impl TexelSet {
                             Some(x) => {
                                 let z = t.depth as f64;
                                 pw += m * z * z;
+                                pa += t.solid_angle as f64 * z * z;
+                                pz += z * lum;
                                 pp += x.as_dvec3() * lum;
                                 pl += lum;
                             }
@@ -68,6 +95,8 @@ impl TexelSet {
                 if pl > 0.0 && pw.max_element() > 0.0 {
                     set.pos.push((pp / pl).as_vec3());
                     set.pos_w.push(pw.as_vec3());
+                    set.pos_area.push(pa as f32);
+                    set.pos_depth.push((pz / pl) as f32);
                 }
                 if dl > 0.0 && dw.max_element() > 0.0 {
                     set.dir.push((dd / dl).normalize_or_zero().as_vec3());
@@ -81,15 +110,14 @@ impl TexelSet {
     /// The irradiance sum at `p` with unit normal `n`, in a fixed order.
     fn irradiance(&self, p: Vec3, n: Vec3) -> Vec3 {
         let mut total = DVec3::ZERO;
-        for (xs, ws) in self.pos.chunks(256).zip(self.pos_w.chunks(256)) {
+        const CHUNK: usize = 256;
+        for (k, xs) in self.pos.chunks(CHUNK).enumerate() {
+            let r = k * CHUNK..k * CHUNK + xs.len();
+            let (ws, areas, depths) = (&self.pos_w[r.clone()], &self.pos_area[r.clone()], &self.pos_depth[r]);
             let mut acc = Vec3::ZERO;
-            for (x, w) in xs.iter().zip(ws) {
-                let v = *x - p;
-                let c = n.dot(v);
-                let d2 = v.length_squared();
-                if c > 0.0 && d2 > 0.0 {
-                    acc += *w * (c / (d2 * d2.sqrt()));
-                }
+            for i in 0..xs.len() {
+                let v = xs[i] - p;
+                acc += ws[i] * support_light_weight(n.dot(v), v.length_squared(), depths[i], areas[i]);
             }
             total += acc.as_dvec3();
         }

@@ -1,0 +1,86 @@
+//! The E0 cache against the map's own brute-force irradiance sum, on the real Blender room map:
+//! the interpolated in-plane grid must stay within a stated tolerance on the floor and a table
+//! top, including points close to the walls.
+
+use glam::Vec3;
+use lightdepth::irradiance::{CacheMesh, IrradianceCache};
+use lightdepth::map::{LightDepthMap, MapSpec, MapTransform};
+use lightdepth::visibility::PrimClass;
+
+const MAP: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures/blender5/room_rgba_depth_in_alpha.exr");
+
+fn quad(x0: f32, x1: f32, y0: f32, y1: f32, z: f32) -> (Vec<Vec3>, Vec<[u32; 3]>) {
+    (
+        vec![Vec3::new(x0, y0, z), Vec3::new(x1, y0, z), Vec3::new(x1, y1, z), Vec3::new(x0, y1, z)],
+        vec![[0, 1, 2], [0, 2, 3]],
+    )
+}
+
+fn hash01(i: u32, k: u32) -> f32 {
+    let h = lightdepth::sampler::mix64(((i as u64) << 32) | k as u64);
+    (h >> 40) as f32 / (1u64 << 24) as f32
+}
+
+#[test]
+fn cached_e0_matches_brute_force_on_floor_and_table() {
+    let mut spec = MapSpec::new(MAP);
+    spec.transform = MapTransform::at(Vec3::new(0.4, 0.2, 1.5));
+    let map = LightDepthMap::load(&spec, std::path::Path::new(".")).expect("fixture map loads");
+    let floor = quad(-2.0, 2.0, -1.6, 1.6, 0.0);
+    let table = quad(-0.5, 0.5, -0.3, 0.3, 0.72);
+    let wall = quad(-2.0, 2.0, -1.6, 1.6, 2.4); // not support: must be ignored
+    let meshes = [
+        CacheMesh { class: PrimClass::Support, positions: &floor.0, indices: &floor.1 },
+        CacheMesh { class: PrimClass::Support, positions: &table.0, indices: &table.1 },
+        CacheMesh { class: PrimClass::Environment, positions: &wall.0, indices: &wall.1 },
+    ];
+    let cache = IrradianceCache::new(&map, meshes);
+    assert_eq!(cache.plane_count(), 2);
+    assert!(cache.e0(2, 0, Vec3::ZERO, Vec3::Z).is_none(), "environment meshes have no E0");
+
+    let mut worst = 0.0f32;
+    let mut sum_rel = 0.0f32;
+    let mut plain_diff: Vec<f32> = Vec::new();
+    let n = 300;
+    for i in 0..n {
+        let (mesh, p) = if i % 3 == 0 {
+            (1u32, Vec3::new(-0.5 + hash01(i, 1), -0.3 + 0.6 * hash01(i, 2), 0.72))
+        } else {
+            // Floor, including points within a few cm of the walls.
+            (0u32, Vec3::new(-1.98 + 3.96 * hash01(i, 1), -1.58 + 3.16 * hash01(i, 2), 0.0))
+        };
+        let prim = 0; // both triangles of a quad share its plane
+        let (e, n_used) = cache.e0(mesh, prim, p, Vec3::Z).expect("support triangle");
+        assert!((n_used - Vec3::Z).length() < 1e-5);
+        let exact = cache.exact(p, Vec3::Z);
+        let rel = ((e - exact).abs() / exact.max(Vec3::splat(1e-6))).max_element();
+        sum_rel += rel;
+        worst = worst.max(rel);
+        // Away from the walls the regularized model is the map's plain patch model: the sum must
+        // agree with the map's own brute-force irradiance.
+        let margin = (2.0 - p.x.abs()).min(1.6 - p.y.abs());
+        // Pointwise the plain sum carries the spikes of the floor's own (edge-on, depth-noisy)
+        // texels — up to tens of percent next to a texel — so the bound is on the median.
+        if mesh == 0 && margin > 0.3 {
+            let plain = map.irradiance(p, Vec3::Z);
+            plain_diff.push(((exact - plain) / plain).x);
+        }
+    }
+    plain_diff.sort_by(f32::total_cmp);
+    let median = plain_diff[plain_diff.len() / 2];
+    eprintln!(
+        "regularized vs plain patch model away from walls: median {median:.2e}, range {:.2e}..{:.2e} over {} points",
+        plain_diff[0],
+        plain_diff[plain_diff.len() - 1],
+        plain_diff.len()
+    );
+    assert!(plain_diff.len() > 50 && median.abs() < 1e-2, "{median}");
+    let mean = sum_rel / n as f32;
+    eprintln!("E0 cache vs brute force: mean relative error {mean:.2e}, worst {worst:.2e}");
+    assert!(mean < 2e-3, "mean relative error {mean}");
+    assert!(worst < 2e-2, "worst relative error {worst}");
+    // From below, the floor sees nothing above it: E0 from the other side differs.
+    let (below, _) = cache.e0(0, 0, Vec3::new(0.0, 0.0, 0.0), -Vec3::Z).unwrap();
+    let above = cache.e0(0, 0, Vec3::new(0.0, 0.0, 0.0), Vec3::Z).unwrap().0;
+    assert!(below.max_element() < above.max_element());
+}
