@@ -21,7 +21,7 @@ use obvhs::cwbvh::node::{CwBvhNode, extract_byte64};
 use obvhs::traverse;
 use obvhs::triangle::Triangle;
 
-use super::{AccelError, BuildStats, MeshInput, RayEngine, prepare, triangle_normal};
+use super::{AccelError, BuildStats, MeshInput, RayEngine, prepare, ray_is_valid, triangle_normal};
 use crate::ray::{Hit, Ray};
 use crate::visibility::{PrimClass, blocking_mask};
 
@@ -210,6 +210,9 @@ impl BvhEngine {
 impl RayEngine for BvhEngine {
     fn intersect(&self, ray: &Ray) -> Option<Hit> {
         let bvh = self.bvh.as_ref()?;
+        if !ray_is_valid(ray) {
+            return None;
+        }
         let r = TravRay::new(ray);
         let mut tfar = ray.tfar;
         let mut best = u32::MAX;
@@ -234,7 +237,7 @@ impl RayEngine for BvhEngine {
     fn occluded(&self, ray: &Ray, origin: PrimClass) -> bool {
         let Some(bvh) = self.bvh.as_ref() else { return false };
         let blocking = blocking_mask(origin) as u8;
-        if blocking == 0 {
+        if blocking == 0 || !ray_is_valid(ray) {
             return false;
         }
         let r = TravRay::new(ray);

@@ -18,7 +18,7 @@ use std::time::Instant;
 
 use glam::Vec3;
 
-use super::{AccelError, BuildStats, MeshInput, RayEngine, prepare, triangle_normal};
+use super::{AccelError, BuildStats, MeshInput, RayEngine, prepare, ray_is_valid, triangle_normal};
 use crate::ray::{Hit, Ray};
 use crate::visibility::{PrimClass, blocking_mask, blocks};
 
@@ -466,6 +466,9 @@ impl EmbreeEngine {
         let mut hits = 0;
         let mut sum = 0.0;
         for ray in rays {
+            if !ray_is_valid(ray) {
+                continue;
+            }
             let mut context = self.context;
             let mut rh = sys::RTCRayHit { ray: Self::rtc_ray(ray, u32::MAX), hit: Self::empty_hit() };
             // SAFETY: committed scene, a context and a 16-byte aligned RTCRayHit (the bindgen
@@ -482,6 +485,9 @@ impl EmbreeEngine {
 
 impl RayEngine for EmbreeEngine {
     fn intersect(&self, ray: &Ray) -> Option<Hit> {
+        if !ray_is_valid(ray) {
+            return None;
+        }
         let mut context = self.context;
         let mut rh = sys::RTCRayHit { ray: Self::rtc_ray(ray, u32::MAX), hit: Self::empty_hit() };
         // SAFETY: `self.scene` is committed and immutable; `context` and `rh` live on this stack
@@ -504,6 +510,9 @@ impl RayEngine for EmbreeEngine {
     }
 
     fn occluded(&self, ray: &Ray, origin: PrimClass) -> bool {
+        if !ray_is_valid(ray) {
+            return false;
+        }
         match self.mode {
             OcclusionMode::Filter => {
                 let mut context = OcclusionContext { base: self.context, origin: origin as u32 };

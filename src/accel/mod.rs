@@ -117,6 +117,20 @@ pub fn triangle_normal(v0: Vec3, v1: Vec3, v2: Vec3) -> Vec3 {
     (v1 - v0).cross(v2 - v0)
 }
 
+/// Can this ray be traced? Origin and direction components must be finite with magnitude at most
+/// 1.844e18 and `tnear`/`tfar` must not be NaN (Embree's own `RayK::valid()`; Debian's Embree is
+/// built with assertions and aborts the process on such rays). Both backends answer "no hit" and
+/// "not occluded" for rays that fail this, without tracing them.
+#[inline]
+pub fn ray_is_valid(ray: &Ray) -> bool {
+    const LARGE: f32 = 1.844e18;
+    let limit = Vec3::splat(LARGE);
+    ray.org.abs().cmple(limit).all()
+        && ray.dir.abs().cmple(limit).all()
+        && !ray.tnear.is_nan()
+        && !ray.tfar.is_nan()
+}
+
 /// Is this triangle skipped as degenerate? (Repeated vertex index, or an area that is zero or
 /// not representable in f32.) Both backends call this, so they skip exactly the same triangles.
 #[inline]
