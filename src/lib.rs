@@ -10,3 +10,5 @@ pub mod accel;
 pub mod ray;
 pub mod visibility;
 pub mod map;
+pub mod camera;
+pub mod material;
