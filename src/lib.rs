@@ -19,3 +19,5 @@ pub mod lights;
 pub mod compare;
 pub mod map;
 pub mod irradiance;
+pub mod camera;
+pub mod material;
