@@ -1,46 +1,115 @@
-//! Helpers shared by the integration tests: a deterministic RNG and small synthetic maps.
+//! Shared helpers for the render tests: build a scene from TOML text, a map from pixels, and
+//! render it on a chosen backend and thread count.
 #![allow(dead_code)]
 
-use glam::{Vec2, Vec3};
+use std::path::Path;
 
-/// SplitMix64: deterministic, good enough for Monte Carlo checks.
-pub struct Rng(pub u64);
+use glam::Vec3;
+use lightdepth::accel::{self, AccelKind, MeshInput, RayEngine, bvh::BvhEngine, embree::EmbreeEngine};
+use lightdepth::film::{Film, FilterSampler, PixelMean, Region};
+use lightdepth::integrator::{Counters, Integrator, Options};
+use lightdepth::map::{LightDepthMap, MapTransform};
+use lightdepth::render::{RenderRequest, render};
+use lightdepth::scene::{Lighting, Scene};
+use lightdepth::visibility::PrimClass;
 
-impl Rng {
-    pub fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
+pub fn scene(toml: &str) -> Scene {
+    Scene::from_toml_str(toml, Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/inline.toml").as_path())
+        .unwrap_or_else(|e| panic!("test scene does not parse: {e}"))
+}
+
+/// A map of `w × h` pixels from a function of the pixel's light-space direction, with depth.
+pub fn map_from_fn(
+    w: usize,
+    h: usize,
+    origin: Vec3,
+    f: impl Fn(Vec3) -> (Vec3, f32),
+) -> LightDepthMap {
+    let mut rad = Vec::with_capacity(w * h);
+    let mut depth = Vec::with_capacity(w * h);
+    for y in 0..h {
+        for x in 0..w {
+            let uv = lightdepth::map::equirect::pixel_center_uv(x, y, w, h);
+            let d = lightdepth::map::equirect::uv_to_dir(uv);
+            let (c, z) = f(d);
+            rad.push(c);
+            depth.push(z);
+        }
     }
-    /// Uniform in [0, 1).
-    pub fn f32(&mut self) -> f32 {
-        (self.next_u64() >> 40) as f32 / (1u64 << 24) as f32
-    }
-    pub fn f64(&mut self) -> f64 {
-        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
-    }
-    pub fn vec2(&mut self) -> Vec2 {
-        Vec2::new(self.f32(), self.f32())
-    }
-    /// Uniform on the unit sphere.
-    pub fn sphere(&mut self) -> Vec3 {
-        let z = 1.0 - 2.0 * self.f64();
-        let phi = 2.0 * std::f64::consts::PI * self.f64();
-        let r = (1.0 - z * z).max(0.0).sqrt();
-        Vec3::new((r * phi.cos()) as f32, (r * phi.sin()) as f32, z as f32)
+    LightDepthMap::from_pixels(w, h, rad, Some(depth), MapTransform::at(origin), None).expect("valid test map")
+}
+
+pub struct Setup {
+    pub accel: AccelKind,
+    pub threads: usize,
+    pub spp: u32,
+    pub size: (u32, u32),
+    pub region: Option<Region>,
+    pub opts: Options,
+    pub seed: u64,
+}
+
+impl Default for Setup {
+    fn default() -> Setup {
+        Setup { accel: AccelKind::Embree, threads: 2, spp: 16, size: (48, 32), region: None, opts: Options::default(), seed: 1 }
     }
 }
 
-/// A `w × h` map of smoothly varying coloured radiance with some contrast.
-pub fn test_radiance(w: usize, h: usize, seed: u64) -> Vec<Vec3> {
-    let mut rng = Rng(seed);
-    (0..w * h)
-        .map(|i| {
-            let (x, y) = ((i % w) as f32 / w as f32, (i / w) as f32 / h as f32);
-            let base = 0.2 + (6.0 * x).sin().abs() * (3.0 * y).cos().abs() * 3.0;
-            Vec3::new(base * (0.5 + rng.f32()), base * (0.5 + rng.f32()), base * (0.5 + rng.f32()))
-        })
-        .collect()
+pub struct Rendered {
+    pub film: Film,
+    pub counters: Counters,
+}
+
+impl Rendered {
+    pub fn means(&self) -> Vec<PixelMean> {
+        self.film.means()
+    }
+}
+
+fn run<E: RayEngine>(engine: &E, scene: &Scene, map: Option<&LightDepthMap>, s: &Setup) -> Rendered {
+    let integrator = Integrator::new(engine, scene, map, s.opts);
+    let camera = &scene.camera(None).expect("test scene has a camera").camera;
+    let (w, h) = s.size;
+    let req = RenderRequest {
+        camera,
+        width: w,
+        height: h,
+        region: s.region.unwrap_or(Region::full(w, h)),
+        spp: s.spp,
+        seed: s.seed,
+        filter: FilterSampler::gaussian(1.5),
+        time_limit: None,
+        interrupt: None,
+        progress: false,
+    };
+    let out = render(&integrator, &req);
+    Rendered { film: out.film, counters: out.counters }
+}
+
+/// Render `scene` lit by `map` (directional mode: pass a directional map) with setup `s`.
+pub fn render_scene(scene: &Scene, map: Option<&LightDepthMap>, s: &Setup) -> Rendered {
+    let mut inputs: Vec<MeshInput> = scene.mesh_inputs();
+    if s.opts.lighting == Lighting::Full {
+        inputs.iter_mut().for_each(|m| m.class = PrimClass::Synthetic);
+    }
+    let pool = accel::thread_pool(s.threads).expect("thread pool");
+    pool.install(|| match s.accel {
+        AccelKind::Embree => run(&EmbreeEngine::new(&inputs).expect("embree"), scene, map, s),
+        AccelKind::Bvh => run(&BvhEngine::new(&inputs).expect("bvh"), scene, map, s),
+    })
+}
+
+/// Every pass of every pixel is finite.
+pub fn assert_all_finite(r: &Rendered, what: &str) {
+    for (i, p) in r.means().iter().enumerate() {
+        let ok = p.radiance.is_finite()
+            && p.alpha.is_finite()
+            && p.depth.is_finite()
+            && p.normal.is_finite()
+            && p.albedo.is_finite()
+            && p.shadow.is_finite()
+            && p.plate.is_finite();
+        assert!(ok, "{what}: pixel {i} has a non-finite pass: {p:?}");
+    }
+    assert_eq!(r.counters.non_finite, 0, "{what}: non-finite contributions were produced (and dropped)");
 }

@@ -1,0 +1,169 @@
+#!/usr/bin/env python3
+"""Cross-check lightdepth against Mitsuba 3 (variant scalar_rgb) on an all-synthetic scene.
+
+Both renderers get the same triangles (lightdepth exports its tessellated meshes as PLY), the
+same materials, camera, resolution, samples per pixel, bounce limit and thread count. Reported:
+each renderer's render time and samples per second (median of --runs runs), and the mean pixel
+value of each image with the tolerance the noise allows.
+
+    pip install mitsuba
+    python3 scripts/mitsuba_compare.py [scenes/mitsuba_compare.toml] [--spp 64] [--threads 2]
+
+Mapping: lightdepth's max_bounces (pbrt's maxdepth: 1 = direct light) is Mitsuba's
+max_depth - 1; roughness r is GGX alpha r^2 in both; emitters are one-sided in Mitsuba, so the
+shared scene keeps the back of its lamp out of view and unlit.
+"""
+import argparse
+import pathlib
+import re
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+import tomllib
+
+import numpy as np
+
+ROOT = pathlib.Path(__file__).resolve().parent.parent
+
+
+def rgb(v):
+    return [float(v)] * 3 if isinstance(v, (int, float)) else [float(x) for x in v]
+
+
+def conductor_eta_k(mat, presets):
+    if "preset" in mat:
+        return presets[mat["preset"]]
+    return rgb(mat["eta"]), rgb(mat["k"])
+
+
+def mitsuba_bsdf(mat, presets):
+    t = mat["type"]
+    if t == "diffuse":
+        return {"type": "diffuse", "reflectance": {"type": "rgb", "value": rgb(mat.get("albedo", 0.8))}}
+    if t == "emissive":
+        return {"type": "diffuse", "reflectance": {"type": "rgb", "value": rgb(mat.get("albedo", 0.0))}}
+    if t == "mirror":
+        return {"type": "conductor", "material": "none",
+                "specular_reflectance": {"type": "rgb", "value": rgb(mat.get("reflectance", 1.0))}}
+    if t == "dielectric":
+        return {"type": "dielectric", "int_ior": float(mat.get("ior", 1.5)), "ext_ior": 1.0}
+    if t == "conductor":
+        eta, k = conductor_eta_k(mat, presets)
+        r = float(mat.get("roughness", 0.0))
+        base = {"eta": {"type": "rgb", "value": eta}, "k": {"type": "rgb", "value": k}}
+        if r * r < 1e-3:
+            return {"type": "conductor", **base}
+        return {"type": "roughconductor", "distribution": "ggx", "alpha": r * r, "sample_visible": True, **base}
+    raise SystemExit(f"material type {t} has no Mitsuba mapping")
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("scene", nargs="?", default=str(ROOT / "scenes/mitsuba_compare.toml"))
+    ap.add_argument("--spp", type=int, default=None)
+    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--runs", type=int, default=3)
+    ap.add_argument("--lightdepth", default=str(ROOT / "target/release/lightdepth"))
+    ap.add_argument("--out", default=str(ROOT / "out/mitsuba"))
+    args = ap.parse_args()
+
+    import drjit as dr
+    import mitsuba as mi
+    mi.set_variant("scalar_rgb")
+    dr.set_thread_count(args.threads)
+
+    scene_path = pathlib.Path(args.scene)
+    sc = tomllib.loads(scene_path.read_text())
+    r = sc.get("render", {})
+    w, h = int(r.get("width", 640)), int(r.get("height", 360))
+    spp = args.spp or int(r.get("spp", 64))
+    max_bounces = int(r.get("max_bounces", 8))
+    rr_depth = int(r.get("rr_depth", 3))
+    out = pathlib.Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+
+    # The exact triangles lightdepth renders, and its conductor presets.
+    with tempfile.TemporaryDirectory() as tmp:
+        subprocess.run([args.lightdepth, "export-meshes", str(scene_path), "-o", tmp], check=True)
+        presets = {}
+        for line in (pathlib.Path(tmp) / "presets.txt").read_text().splitlines():
+            name, *v = line.split()
+            v = [float(x) for x in v]
+            presets[name] = (v[0:3], v[3:6])
+        shapes = {}
+        for i, m in enumerate(sc["mesh"]):
+            mat = sc["materials"][m["material"]]
+            shape = {"type": "ply", "filename": str(pathlib.Path(tmp) / f"mesh_{i:03}.ply"),
+                     "bsdf": mitsuba_bsdf(mat, presets)}
+            if mat["type"] == "emissive":
+                shape["emitter"] = {"type": "area", "radiance": {"type": "rgb", "value": rgb(mat["radiance"])}}
+            shapes[f"mesh_{i}"] = shape
+        cam = sc["camera"][0]
+        if cam["type"] != "perspective":
+            raise SystemExit("the comparison needs a perspective camera")
+        T = mi.ScalarTransform4f
+        scene_dict = {
+            "type": "scene",
+            "integrator": {"type": "path", "max_depth": max_bounces + 1, "rr_depth": rr_depth + 1},
+            "sensor": {
+                "type": "perspective",
+                "fov": float(cam.get("fov", 45.0)), "fov_axis": "y",
+                "to_world": T().look_at(origin=cam["position"], target=cam["look_at"], up=cam.get("up", [0, 0, 1])),
+                "film": {"type": "hdrfilm", "width": w, "height": h, "rfilter": {"type": "box"}, "pixel_format": "rgb"},
+                "sampler": {"type": "independent", "sample_count": spp},
+            },
+            **shapes,
+        }
+        scene = mi.load_dict(scene_dict)
+
+    mi_times, mi_img = [], None
+    for run in range(args.runs):
+        t0 = time.perf_counter()
+        img = mi.render(scene, spp=spp, seed=run)
+        mi_times.append(time.perf_counter() - t0)
+        if mi_img is None:
+            mi_img = np.array(img)
+    mi.Bitmap(mi_img).write(str(out / "mitsuba.exr"))
+
+    ld_times, ld_exr = [], out / "lightdepth.exr"
+    for run in range(args.runs):
+        p = subprocess.run([args.lightdepth, "render", str(scene_path), "-o", str(ld_exr), "--spp", str(spp),
+                            "--threads", str(args.threads), "--seed", str(run), "--lighting", "full"],
+                           capture_output=True, text=True, check=True)
+        m = re.search(r"lightdepth: ([0-9.]+) s,", p.stderr)
+        ld_times.append(float(m.group(1)))
+    ld_img = read_exr_rgb(ld_exr)
+
+    samples = w * h * spp
+    mi_t, ld_t = statistics.median(mi_times), statistics.median(ld_times)
+    # Mean pixel value per channel and its standard error from the pixel spread (both images are
+    # independent estimates; the error of a mean over many pixels is dominated by per-pixel noise).
+    def mean_se(img):
+        flat = img.reshape(-1, 3).astype(np.float64)
+        return flat.mean(0), flat.std(0) / np.sqrt(len(flat))
+    (mm, ms), (lm, ls) = mean_se(mi_img), mean_se(ld_img)
+    diff = lm - mm
+    sigma = np.sqrt(ms ** 2 + ls ** 2)
+    print(f"scene        {scene_path.name}  {w}x{h}, {spp} spp, max_bounces {max_bounces}, {args.threads} threads")
+    print(f"mitsuba      median {mi_t:.2f} s  ({samples / mi_t / 1e6:.3f} Msamples/s)  runs {['%.2f' % t for t in mi_times]}")
+    print(f"lightdepth   median {ld_t:.2f} s  ({samples / ld_t / 1e6:.3f} Msamples/s)  runs {['%.2f' % t for t in ld_times]}")
+    print(f"speed-up     {mi_t / ld_t:.2f}x")
+    print(f"mean RGB     mitsuba {np.round(mm, 5)}  lightdepth {np.round(lm, 5)}")
+    print(f"difference   {np.round(diff / mm * 100, 3)} %  ({np.round(np.abs(diff) / sigma, 2)} sigma)")
+    ok = bool(np.all(np.abs(diff) <= np.maximum(4 * sigma, 0.01 * mm)))
+    print(f"agreement    {'within' if ok else 'OUTSIDE'} tolerance (4 sigma of the pixel noise, or 1% of the mean)")
+    return 0 if ok else 1
+
+
+def read_exr_rgb(path):
+    import mitsuba as mi
+    b = mi.Bitmap(str(path))
+    chans = dict(b.split())
+    r, g, bl = (np.array(chans[c]).reshape(b.height(), b.width()) for c in ("R", "G", "B"))
+    return np.stack([r, g, bl], axis=-1)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,357 @@
+//! Correctness of the light-depth path tracer (not speed): white furnace, support surfaces that
+//! reproduce the capture, shadows on the side away from the light, backend and thread-count
+//! invariance, and stitching of regions.
+
+mod common;
+
+use common::*;
+use glam::Vec3;
+use lightdepth::accel::AccelKind;
+use lightdepth::film::Region;
+use lightdepth::integrator::Options;
+use lightdepth::scene::{Lighting, SupportEstimator};
+
+const SPHERE_CAMERA: &str = r#"
+[[camera]]
+type = "perspective"
+position = [0.0, -4.0, 0.0]
+look_at = [0.0, 0.0, 0.0]
+up = [0.0, 0.0, 1.0]
+fov = 30.0
+"#;
+
+fn furnace_scene(albedo: f32) -> String {
+    format!(
+        r#"
+[materials.white]
+type = "diffuse"
+albedo = {albedo}
+
+[[mesh]]
+name = "ball"
+class = "synthetic"
+material = "white"
+shape = "sphere"
+center = [0.0, 0.0, 0.0]
+radius = 1.0
+segments = 96
+rings = 48
+{SPHERE_CAMERA}"#
+    )
+}
+
+/// A diffuse sphere in a constant map of infinite depth: each sphere pixel is albedo × map value
+/// (convex object, no interreflection); with albedo 1 it vanishes into the background.
+#[test]
+fn white_furnace() {
+    for albedo in [1.0f32, 0.5] {
+        let scene = scene(&furnace_scene(albedo));
+        let map = map_from_fn(64, 32, Vec3::ZERO, |_| (Vec3::splat(1.0), f32::INFINITY));
+        let mut s = Setup { spp: 64, size: (40, 40), ..Setup::default() };
+        s.opts.max_bounces = 16;
+        let r = render_scene(&scene, Some(&map), &s);
+        assert_all_finite(&r, "furnace");
+        let means = r.means();
+        let on: Vec<_> = means.iter().filter(|p| p.alpha > 0.999).collect();
+        assert!(on.len() > 300, "sphere covers {} pixels", on.len());
+        let mean = on.iter().map(|p| p.radiance.x as f64).sum::<f64>() / on.len() as f64;
+        assert!((mean - albedo as f64).abs() < 0.01 * albedo as f64, "albedo {albedo}: sphere mean {mean}");
+        let bg: Vec<_> = means.iter().filter(|p| p.alpha < 1e-3).collect();
+        assert!(bg.iter().all(|p| (p.radiance.x - 1.0).abs() < 1e-4), "background is the map");
+    }
+}
+
+/// The modelled room for the support tests: floor support, walls environment, lit by a map
+/// whose pixels are a grey room with a bright window patch, depth = distance to the room's box.
+const ROOM: &str = r#"
+[materials.grey]
+type = "diffuse"
+albedo = 0.5
+
+[[mesh]]
+name = "floor"
+class = "support"
+material = "grey"
+shape = "quad"
+corners = [[-2.0, -2.0, 0.0], [2.0, -2.0, 0.0], [2.0, 2.0, 0.0], [-2.0, 2.0, 0.0]]
+
+[[mesh]]
+name = "room"
+class = "environment"
+material = "grey"
+shape = "box"
+min = [-2.0, -2.0, -0.001]
+max = [2.0, 2.0, 3.0]
+inward = true
+"#;
+
+/// Distance from `o` along unit `d` to the inside of the box [-2,2]²×[0,3].
+fn box_depth(o: Vec3, d: Vec3) -> f32 {
+    let lo = Vec3::new(-2.0, -2.0, 0.0);
+    let hi = Vec3::new(2.0, 2.0, 3.0);
+    let mut t = f32::INFINITY;
+    for k in 0..3 {
+        if d[k] > 1e-6 {
+            t = t.min((hi[k] - o[k]) / d[k]);
+        } else if d[k] < -1e-6 {
+            t = t.min((lo[k] - o[k]) / d[k]);
+        }
+    }
+    t
+}
+
+/// Map origin at (0, 0, 1.5); the room is grey 0.3 with a bright patch (the "window") on the +X
+/// wall around height 2, and a dimmer floor.
+fn room_map(bright: f32) -> (lightdepth::map::LightDepthMap, Vec3) {
+    let o = Vec3::new(0.0, 0.0, 1.5);
+    let map = map_from_fn(128, 64, o, |d| {
+        let z = box_depth(o, d);
+        let x = o + d * z;
+        let c = if x.x > 1.99 && (x.z - 2.0).abs() < 0.4 && x.y.abs() < 0.5 {
+            Vec3::splat(bright)
+        } else if x.z < 0.01 {
+            Vec3::new(0.2, 0.25, 0.3)
+        } else {
+            Vec3::splat(0.3)
+        };
+        (c, z)
+    });
+    (map, o)
+}
+
+const FLOOR_CAMERA: &str = r#"
+[[camera]]
+type = "perspective"
+position = [-1.2, -1.2, 1.2]
+look_at = [0.2, 0.2, 0.0]
+up = [0.0, 0.0, 1.0]
+fov = 55.0
+"#;
+
+/// A support floor with a synthetic object that shadows none of the measured pixels: every
+/// estimator reproduces the captured radiance M(p̂) within 1% on average per pixel, and the
+/// control variate exactly.
+#[test]
+fn support_plane_reproduces_the_capture() {
+    // A small ball high up in a corner, casting its shadow far from the frame's floor pixels.
+    let text = format!(
+        "{ROOM}{FLOOR_CAMERA}
+[[mesh]]
+name = \"ball\"
+class = \"synthetic\"
+material = \"grey\"
+shape = \"sphere\"
+center = [-1.8, 1.8, 2.8]
+radius = 0.05
+"
+    );
+    let scene = scene(&text);
+    let (map, _) = room_map(30.0);
+    for est in [SupportEstimator::Eq3, SupportEstimator::Ratio, SupportEstimator::ControlVariate] {
+        let mut s = Setup { spp: 64, size: (48, 32), ..Setup::default() };
+        s.opts.support_estimator = est;
+        let r = render_scene(&scene, Some(&map), &s);
+        assert_all_finite(&r, "support plane");
+        let mut rel_sum = 0.0f64;
+        let mut bias = 0.0f64;
+        let mut n = 0;
+        for p in r.means() {
+            // Support pixels: the floor (shadow pass written, no synthetic coverage).
+            if p.alpha > 0.0 || p.normal.z < 0.99 || p.plate.x <= 0.0 {
+                continue;
+            }
+            let ratio = p.radiance.x as f64 / p.plate.x as f64;
+            rel_sum += (ratio - 1.0).abs();
+            bias += ratio - 1.0;
+            n += 1;
+        }
+        assert!(n > 400, "{est:?}: {n} floor pixels");
+        let (rel, bias) = (rel_sum / n as f64, bias / n as f64);
+        eprintln!("{est:?}: mean |L/M - 1| = {rel:.4}, mean L/M - 1 = {bias:+.4} over {n} pixels");
+        assert!(bias.abs() < 0.01, "{est:?}: bias {bias}");
+        match est {
+            SupportEstimator::ControlVariate => assert!(rel < 1e-5, "{est:?}: {rel}"),
+            _ => assert!(rel < 0.05, "{est:?}: per-pixel error {rel}"),
+        }
+    }
+}
+
+/// A ball over the support floor in a room lit by one bright window on the +X wall: the floor
+/// darkens on the side of the ball away from the window (−X), and only there.
+#[test]
+fn shadow_falls_away_from_the_light_and_only_there() {
+    let text = format!(
+        "{ROOM}
+[[mesh]]
+name = \"ball\"
+class = \"synthetic\"
+material = \"grey\"
+shape = \"sphere\"
+center = [0.0, 0.0, 0.5]
+radius = 0.3
+
+[[camera]]
+type = \"perspective\"
+position = [0.0, 0.0, 2.9]
+look_at = [0.0, 0.0, 0.0]
+up = [0.0, 1.0, 0.0]
+fov = 90.0
+"
+    );
+    let scene = scene(&text);
+    let (map, _) = room_map(400.0);
+    let s = Setup { spp: 64, size: (48, 48), ..Setup::default() };
+    let r = render_scene(&scene, Some(&map), &s);
+    assert_all_finite(&r, "shadow");
+    let means = r.means();
+    let (w, h) = (48usize, 48usize);
+    // Looking straight down with +Y up in the image: image x grows towards world +X.
+    let at = |x: usize, y: usize| means[y * w + x];
+    let shadow_of = |xs: std::ops::Range<usize>, ys: std::ops::Range<usize>| {
+        let mut v = Vec::new();
+        for y in ys {
+            for x in xs.clone() {
+                let p = at(x, y);
+                if p.alpha == 0.0 && p.normal.z > 0.99 {
+                    v.push(p.shadow as f64);
+                }
+            }
+        }
+        v.iter().sum::<f64>() / v.len().max(1) as f64
+    };
+    // The window is at +X, height 2: the shadow of a ball at height 0.5 falls towards −X,
+    // about 0.5·(distance to window)/(2 − 0.5) ≈ 0.7 m from the ball's foot.
+    let away = shadow_of(4..12, 20..28); // world x ≈ −2.4..−1.4 → clipped by fov to the −X side
+    let toward = shadow_of(36..44, 20..28); // +X side
+    let sideways = shadow_of(20..28, 2..8); // far along ±Y
+    eprintln!("shadow ratio: away {away:.3}, toward {toward:.3}, sideways {sideways:.3}");
+    assert!(away < 0.75 * toward, "the side away from the window is darker: {away} vs {toward}");
+    assert!(toward > 0.95, "the side towards the window is unshadowed: {toward}");
+    assert!(sideways > 0.95, "far to the side is unshadowed: {sideways}");
+}
+
+fn default_like_scene() -> (lightdepth::scene::Scene, lightdepth::map::LightDepthMap) {
+    let text = format!(
+        "{ROOM}{FLOOR_CAMERA}
+[materials.mirror]
+type = \"mirror\"
+reflectance = 0.9
+
+[materials.glass]
+type = \"dielectric\"
+ior = 1.5
+
+[materials.rough]
+type = \"conductor\"
+preset = \"copper\"
+roughness = 0.4
+
+[[mesh]]
+name = \"mirror\"
+class = \"synthetic\"
+material = \"mirror\"
+shape = \"sphere\"
+center = [0.3, 0.3, 0.3]
+radius = 0.3
+
+[[mesh]]
+name = \"glass\"
+class = \"synthetic\"
+material = \"glass\"
+shape = \"sphere\"
+center = [-0.3, 0.5, 0.2]
+radius = 0.2
+
+[[mesh]]
+name = \"copper\"
+class = \"synthetic\"
+material = \"rough\"
+shape = \"sphere\"
+center = [0.6, -0.3, 0.15]
+radius = 0.15
+"
+    );
+    (scene(&text), room_map(50.0).0)
+}
+
+/// Embree and the pure-Rust BVH give the same image for the same seed: identical sample streams,
+/// so the only differences come from hit points that differ in the last bits.
+#[test]
+fn backends_give_the_same_image() {
+    let (scene, map) = default_like_scene();
+    let a = render_scene(&scene, Some(&map), &Setup { accel: AccelKind::Embree, ..Setup::default() });
+    let b = render_scene(&scene, Some(&map), &Setup { accel: AccelKind::Bvh, ..Setup::default() });
+    let (ma, mb) = (a.means(), b.means());
+    let mut close = 0;
+    let mut sum_diff = 0.0f64;
+    let mut sum = 0.0f64;
+    for (p, q) in ma.iter().zip(&mb) {
+        let d = (p.radiance - q.radiance).abs().max_element();
+        if d <= 1e-3 * p.radiance.max_element().max(1e-3) {
+            close += 1;
+        }
+        sum_diff += d as f64;
+        sum += p.radiance.max_element() as f64;
+    }
+    let frac = close as f64 / ma.len() as f64;
+    eprintln!("backends: {:.2}% of pixels within 1e-3, total relative difference {:.2e}", 100.0 * frac, sum_diff / sum);
+    assert!(frac > 0.99, "only {frac} of pixels agree");
+    assert!(sum_diff / sum < 1e-3, "{}", sum_diff / sum);
+}
+
+/// The thread count does not change the image: bit for bit.
+#[test]
+fn thread_count_does_not_change_the_image() {
+    let (scene, map) = default_like_scene();
+    let one = render_scene(&scene, Some(&map), &Setup { threads: 1, ..Setup::default() });
+    let two = render_scene(&scene, Some(&map), &Setup { threads: 2, ..Setup::default() });
+    let three = render_scene(&scene, Some(&map), &Setup { threads: 3, ..Setup::default() });
+    assert_eq!(one.film.pixels, two.film.pixels);
+    assert_eq!(one.film.pixels, three.film.pixels);
+}
+
+/// A region renders exactly the pixels of the full frame: crops stitch without seams.
+#[test]
+fn regions_stitch_exactly() {
+    let (scene, map) = default_like_scene();
+    let full = render_scene(&scene, Some(&map), &Setup::default());
+    let region = Region { x0: 10, y0: 5, x1: 30, y1: 21 };
+    let crop = render_scene(&scene, Some(&map), &Setup { region: Some(region), ..Setup::default() });
+    for y in region.y0..region.y1 {
+        for x in region.x0..region.x1 {
+            let a = full.film.pixels[(y * 48 + x) as usize];
+            let b = crop.film.pixels[((y - region.y0) * region.width() + (x - region.x0)) as usize];
+            assert_eq!(a, b, "pixel {x},{y}");
+        }
+    }
+}
+
+/// Without synthetic meshes there is nothing to simulate: support pixels are exactly M(p̂) and
+/// no shadow ray is traced.
+#[test]
+fn no_synthetic_objects_means_no_support_work() {
+    let scene = scene(&format!("{ROOM}{FLOOR_CAMERA}"));
+    let (map, _) = room_map(30.0);
+    let r = render_scene(&scene, Some(&map), &Setup::default());
+    assert_eq!(r.counters.shadow_rays, 0);
+    for p in r.means() {
+        assert!((p.radiance - p.plate).abs().max_element() <= 1e-6 * p.plate.max_element().max(1.0));
+    }
+}
+
+/// Directional mode ignores depth, so from a camera away from the map origin the environment
+/// is looked up by direction; light-depth mode looks it up by position. Both are finite.
+#[test]
+fn modes_differ_where_depth_matters() {
+    let (scene, map) = default_like_scene();
+    let mut dir_map = map.clone();
+    dir_map.make_directional();
+    let ld = render_scene(&scene, Some(&map), &Setup::default());
+    let mut s = Setup::default();
+    s.opts = Options { lighting: Lighting::Directional, ..Options::default() };
+    let dir = render_scene(&scene, Some(&dir_map), &s);
+    assert_all_finite(&ld, "light-depth");
+    assert_all_finite(&dir, "directional");
+    let differ = ld.means().iter().zip(dir.means()).filter(|(a, b)| (a.radiance - b.radiance).abs().max_element() > 0.05).count();
+    assert!(differ > 100, "only {differ} pixels differ between the modes");
+}

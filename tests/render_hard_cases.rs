@@ -1,0 +1,182 @@
+//! Numerical hard cases: no NaN or Inf may reach any pass, and the image must still make sense.
+//! Camera at the map origin, shading points next to light positions (a ball lit by a bright patch
+//! of floor whose depth is stored as half float), zero / infinite / NaN depth pixels, a 1e6 HDR
+//! pixel, grazing rays, and a scene 1e4 units from the origin.
+
+mod common;
+
+use common::*;
+use glam::Vec3;
+
+fn room(extra: &str, offset: Vec3) -> String {
+    let t = |v: [f32; 3]| format!("[{}, {}, {}]", v[0] + offset.x, v[1] + offset.y, v[2] + offset.z);
+    format!(
+        r#"
+[materials.grey]
+type = "diffuse"
+albedo = 0.5
+
+[materials.white]
+type = "diffuse"
+albedo = 0.9
+
+[[mesh]]
+name = "floor"
+class = "support"
+material = "grey"
+shape = "quad"
+corners = [{}, {}, {}, {}]
+
+[[mesh]]
+name = "room"
+class = "environment"
+material = "grey"
+shape = "box"
+min = {}
+max = {}
+inward = true
+
+[[mesh]]
+name = "ball"
+class = "synthetic"
+material = "white"
+shape = "sphere"
+center = {}
+radius = 0.25
+{extra}"#,
+        t([-2.0, -2.0, 0.0]),
+        t([2.0, -2.0, 0.0]),
+        t([2.0, 2.0, 0.0]),
+        t([-2.0, 2.0, 0.0]),
+        t([-2.0, -2.0, -0.001]),
+        t([2.0, 2.0, 3.0]),
+        t([0.3, 0.2, 0.26]),
+    )
+}
+
+fn camera(pos: Vec3, at: Vec3) -> String {
+    format!(
+        "[[camera]]\ntype = \"perspective\"\nposition = [{}, {}, {}]\nlook_at = [{}, {}, {}]\nup = [0.0, 0.0, 1.0]\nfov = 60.0\n",
+        pos.x, pos.y, pos.z, at.x, at.y, at.z
+    )
+}
+
+fn box_depth(o: Vec3, d: Vec3) -> f32 {
+    let (lo, hi) = (Vec3::new(-2.0, -2.0, 0.0), Vec3::new(2.0, 2.0, 3.0));
+    let mut t = f32::INFINITY;
+    for k in 0..3 {
+        if d[k] > 1e-6 {
+            t = t.min((hi[k] - o[k]) / d[k]);
+        } else if d[k] < -1e-6 {
+            t = t.min((lo[k] - o[k]) / d[k]);
+        }
+    }
+    t
+}
+
+/// The room map seen from `o` (offset by `shift` in world), depth quantized to half float as
+/// Blender's RGBA-with-depth-in-alpha files store it, radiance from `shade(world point)`.
+fn room_map(o: Vec3, shift: Vec3, shade: impl Fn(Vec3) -> Vec3) -> lightdepth::map::LightDepthMap {
+    map_from_fn(128, 64, o + shift, |d| {
+        let z = box_depth(o, d);
+        let zq = half::f16::from_f32(z).to_f32();
+        (shade(o + d * z), zq)
+    })
+}
+
+fn plain(x: Vec3) -> Vec3 {
+    if x.z > 2.99 && x.x.abs() < 0.5 && x.y.abs() < 0.5 { Vec3::splat(40.0) } else { Vec3::splat(0.3) }
+}
+
+#[test]
+fn camera_at_the_map_origin() {
+    let o = Vec3::new(0.0, 0.0, 1.5);
+    let scene = scene(&(room("", Vec3::ZERO) + &camera(o, Vec3::new(0.3, 0.2, 0.0))));
+    let map = room_map(o, Vec3::ZERO, plain);
+    let r = render_scene(&scene, Some(&map), &Setup::default());
+    assert_all_finite(&r, "camera at the map origin");
+    // The environment seen from the capture point is the map itself.
+    let env: Vec<_> = r.means().into_iter().filter(|p| p.alpha == 0.0 && p.normal.z < 0.5).collect();
+    assert!(!env.is_empty());
+    assert!(env.iter().all(|p| (p.radiance - p.plate).abs().max_element() < 1e-4));
+}
+
+/// A ball just above a bright patch of floor: the lights of that patch lie on the support floor
+/// (to half-float precision), and a shadow ray running all the way to them would be blocked by
+/// the floor that emits them. The ball's underside must be lit by the patch.
+#[test]
+fn ball_lit_by_a_bright_patch_of_floor() {
+    let o = Vec3::new(0.0, 0.0, 1.5);
+    let text = room("", Vec3::ZERO) + &camera(Vec3::new(-1.5, -1.5, 0.35), Vec3::new(0.3, 0.2, 0.15));
+    let scene = scene(&text);
+    let bright_patch = |x: Vec3| {
+        if x.z < 0.01 && (x.x - 0.3).abs() < 0.5 && (x.y - 0.2).abs() < 0.5 { Vec3::splat(50.0) } else { plain(x) }
+    };
+    let lit = render_scene(&scene, Some(&room_map(o, Vec3::ZERO, bright_patch)), &Setup { spp: 32, ..Setup::default() });
+    let dark = render_scene(&scene, Some(&room_map(o, Vec3::ZERO, plain)), &Setup { spp: 32, ..Setup::default() });
+    assert_all_finite(&lit, "floor patch");
+    // The lower half of the ball: synthetic pixels whose normal points down.
+    let underside = |r: &Rendered| {
+        let v: Vec<f32> = r.means().iter().filter(|p| p.alpha > 0.99 && p.normal.z < -0.3).map(|p| p.radiance.x).collect();
+        (v.iter().sum::<f32>() / v.len().max(1) as f32, v.len())
+    };
+    let ((l, nl), (d, _)) = (underside(&lit), underside(&dark));
+    eprintln!("underside of the ball: {l:.3} lit by the floor patch vs {d:.3} without ({nl} pixels)");
+    assert!(nl > 20);
+    assert!(l > 5.0 * d.max(1e-3), "the bright floor patch must light the ball: {l} vs {d}");
+}
+
+#[test]
+fn zero_infinite_and_nan_depths_and_a_1e6_pixel() {
+    let o = Vec3::new(0.0, 0.0, 1.5);
+    let scene = scene(&(room("", Vec3::ZERO) + &camera(Vec3::new(-1.5, -1.5, 1.2), Vec3::new(0.3, 0.2, 0.1))));
+    let (w, h) = (128usize, 64usize);
+    let mut i = 0usize;
+    let map = map_from_fn(w, h, o, |d| {
+        i += 1;
+        let z = match i % 7 {
+            0 => 0.0,
+            1 => f32::INFINITY,
+            2 => f32::NAN,
+            3 => -1.0,
+            _ => box_depth(o, d),
+        };
+        // One pixel near the zenith at 1e6.
+        let c = if i == 2 * w + 10 { Vec3::splat(1e6) } else { Vec3::splat(0.5) };
+        (c, z)
+    });
+    let r = render_scene(&scene, Some(&map), &Setup::default());
+    assert_all_finite(&r, "zero/inf/NaN depth, 1e6 pixel");
+}
+
+/// Grazing: the camera a hair above the support floor, looking along it.
+#[test]
+fn grazing_rays_along_the_floor() {
+    let o = Vec3::new(0.0, 0.0, 1.5);
+    let scene = scene(&(room("", Vec3::ZERO) + &camera(Vec3::new(-1.9, -1.9, 1e-4), Vec3::new(1.9, 1.9, 1e-4))));
+    let r = render_scene(&scene, Some(&room_map(o, Vec3::ZERO, plain)), &Setup::default());
+    assert_all_finite(&r, "grazing");
+}
+
+/// The same scene 1e4 units from the origin renders (nearly) the same image: ray offsets scale
+/// with the coordinates instead of being absolute.
+#[test]
+fn far_from_the_origin() {
+    let o = Vec3::new(0.0, 0.0, 1.5);
+    let cam = |s: Vec3| camera(Vec3::new(-1.5, -1.5, 1.2) + s, Vec3::new(0.3, 0.2, 0.1) + s);
+    let shift = Vec3::new(1e4, -1e4, 1e4);
+    let near = scene(&(room("", Vec3::ZERO) + &cam(Vec3::ZERO)));
+    let far = scene(&(room("", shift) + &cam(shift)));
+    let s = Setup { spp: 32, ..Setup::default() };
+    let a = render_scene(&near, Some(&room_map(o, Vec3::ZERO, plain)), &s);
+    let b = render_scene(&far, Some(&room_map(o, shift, plain)), &s);
+    assert_all_finite(&b, "far from the origin");
+    let mean = |r: &Rendered| r.means().iter().map(|p| p.radiance.x as f64).sum::<f64>() / r.means().len() as f64;
+    let (ma, mb) = (mean(&a), mean(&b));
+    eprintln!("mean radiance near {ma:.4}, far {mb:.4}");
+    assert!((ma - mb).abs() < 0.03 * ma, "{ma} vs {mb}");
+    // The ball's shadow survives the move: shadowed floor pixels exist in both.
+    let shadowed = |r: &Rendered| r.means().iter().filter(|p| p.alpha == 0.0 && p.shadow < 0.7).count();
+    let (sa, sb) = (shadowed(&a), shadowed(&b));
+    assert!(sa > 10 && (sa as f64 - sb as f64).abs() < 0.3 * sa as f64, "shadow pixels {sa} vs {sb}");
+}
