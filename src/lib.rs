@@ -12,3 +12,4 @@ pub mod visibility;
 pub mod map;
 pub mod camera;
 pub mod material;
+pub mod scene;

@@ -1,0 +1,190 @@
+//! The serde schema of the TOML scene file (see `docs/scene-format.md`).
+//!
+//! These are the raw tables as written: names are still strings, paths are not resolved, and
+//! positions in the text are kept ([`toml::Spanned`]) so that [`super`] can report semantic
+//! errors with a line and column. Unknown keys are errors everywhere (a typo must not be
+//! silently ignored).
+
+use std::collections::BTreeMap;
+use std::fmt;
+use std::marker::PhantomData;
+use std::str::FromStr;
+
+use serde::Deserialize;
+use serde::de::{self, Deserializer, SeqAccess, Visitor};
+use toml::Spanned;
+
+/// A value written as a string and parsed with `FromStr`; a parse error becomes a TOML error at
+/// that value.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Parsed<T>(pub T);
+
+impl<'de, T> Deserialize<'de> for Parsed<T>
+where
+    T: FromStr,
+    T::Err: fmt::Display,
+{
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        let s = String::deserialize(d)?;
+        s.parse().map(Parsed).map_err(de::Error::custom)
+    }
+}
+
+/// An RGB colour: `[r, g, b]` or one number for grey.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Color(pub [f32; 3]);
+
+impl<'de> Deserialize<'de> for Color {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct V(PhantomData<Color>);
+        impl<'de> Visitor<'de> for V {
+            type Value = Color;
+            fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
+                f.write_str("a colour: [r, g, b] or a single number for grey")
+            }
+            fn visit_f64<E: de::Error>(self, v: f64) -> Result<Color, E> {
+                Ok(Color([v as f32; 3]))
+            }
+            fn visit_i64<E: de::Error>(self, v: i64) -> Result<Color, E> {
+                Ok(Color([v as f32; 3]))
+            }
+            fn visit_u64<E: de::Error>(self, v: u64) -> Result<Color, E> {
+                Ok(Color([v as f32; 3]))
+            }
+            fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<Color, A::Error> {
+                let mut c = [0f32; 3];
+                for (i, slot) in c.iter_mut().enumerate() {
+                    *slot = seq.next_element::<f32>()?.ok_or_else(|| de::Error::invalid_length(i, &self))?;
+                }
+                if seq.next_element::<f32>()?.is_some() {
+                    return Err(de::Error::invalid_length(4, &self));
+                }
+                Ok(Color(c))
+            }
+        }
+        d.deserialize_any(V(PhantomData))
+    }
+}
+
+/// Uniform (`2.0`) or per-axis (`[1, 2, 1]`) scale.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Scale(pub [f32; 3]);
+
+impl<'de> Deserialize<'de> for Scale {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        // Same shape as a colour: one number or three.
+        Color::deserialize(d).map(|c| Scale(c.0)).map_err(|e: D::Error| {
+            de::Error::custom(e.to_string().replace("a colour: [r, g, b] or a single number for grey", "a scale: one number or [x, y, z]"))
+        })
+    }
+}
+
+/// The whole file.
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SceneFile {
+    #[serde(default)]
+    pub render: RenderTable,
+    pub map: Option<MapTable>,
+    #[serde(default)]
+    pub materials: BTreeMap<String, Spanned<MaterialTable>>,
+    #[serde(default)]
+    pub mesh: Vec<Spanned<MeshTable>>,
+    #[serde(default)]
+    pub camera: Vec<Spanned<CameraTable>>,
+}
+
+/// `[render]`: every field optional.
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RenderTable {
+    pub width: Option<u32>,
+    pub height: Option<u32>,
+    pub spp: Option<u32>,
+    pub max_bounces: Option<u32>,
+    pub rr_depth: Option<u32>,
+    pub seed: Option<u64>,
+    pub clamp_indirect: Option<f32>,
+    pub lighting: Option<Parsed<super::Lighting>>,
+    pub support_estimator: Option<Parsed<super::SupportEstimator>>,
+    pub filter: Option<Parsed<super::PixelFilter>>,
+    pub filter_radius: Option<f32>,
+    pub accel: Option<Parsed<crate::accel::AccelKind>>,
+}
+
+/// `[map]`.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MapTable {
+    pub radiance: String,
+    pub depth: Option<String>,
+    pub depth_channel: Option<String>,
+    pub origin: Option<[f32; 3]>,
+    pub rotation: Option<[f32; 3]>,
+    pub scale: Option<f32>,
+    pub up: Option<Parsed<crate::map::Up>>,
+    pub far: Option<f32>,
+    pub intensity: Option<f32>,
+}
+
+/// `[materials.NAME]`: a `type` and the parameters of that type.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MaterialTable {
+    #[serde(rename = "type")]
+    pub ty: Spanned<String>,
+    pub albedo: Option<Color>,
+    pub preset: Option<Spanned<String>>,
+    pub eta: Option<Color>,
+    pub k: Option<Color>,
+    pub roughness: Option<f32>,
+    pub ior: Option<f32>,
+    pub reflectance: Option<Color>,
+    pub radiance: Option<Color>,
+    pub strength: Option<f32>,
+}
+
+/// `[[mesh]]`: a file or a procedural shape, a class, a material and a transform.
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MeshTable {
+    pub name: Option<String>,
+    pub class: Option<Spanned<Parsed<crate::visibility::PrimClass>>>,
+    pub material: Option<Spanned<String>>,
+    pub file: Option<Spanned<String>>,
+    pub shape: Option<Spanned<String>>,
+    // Shape parameters.
+    pub center: Option<[f32; 3]>,
+    pub radius: Option<f32>,
+    pub segments: Option<u32>,
+    pub rings: Option<u32>,
+    pub corners: Option<Vec<[f32; 3]>>,
+    pub size: Option<Vec<f32>>,
+    pub normal: Option<[f32; 3]>,
+    pub tangent: Option<[f32; 3]>,
+    pub min: Option<[f32; 3]>,
+    pub max: Option<[f32; 3]>,
+    pub inward: Option<bool>,
+    // Any mesh.
+    pub flip_normals: Option<bool>,
+    pub smooth: Option<bool>,
+    // Transform.
+    pub translate: Option<[f32; 3]>,
+    pub rotate: Option<[f32; 3]>,
+    pub scale: Option<Scale>,
+}
+
+/// `[[camera]]`.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CameraTable {
+    pub name: Option<String>,
+    #[serde(rename = "type")]
+    pub ty: Spanned<String>,
+    pub position: Option<[f32; 3]>,
+    pub look_at: Option<[f32; 3]>,
+    /// A vector for perspective/fisheye; `"+Z"`/`"+Y"` for equirect.
+    pub up: Option<Spanned<toml::Value>>,
+    pub fov: Option<f32>,
+    pub rotation: Option<[f32; 3]>,
+}

@@ -1,0 +1,437 @@
+//! Triangle meshes: file loaders (OBJ, PLY / PLY.gz, glTF 2.0), procedural shapes, transforms
+//! and validation.
+//!
+//! Everything produces a [`RawMesh`] in its own object space; [`RawMesh::transform`] places it
+//! in the world (scale, then rotate, then translate; normals by the inverse transpose; a mirroring
+//! scale flips the winding so geometric and shading normals stay on the same side). Winding is
+//! counter-clockwise seen from the front, the side the normals point to.
+
+use std::fs::File;
+use std::io::{BufReader, Read};
+use std::path::Path;
+
+use glam::{Mat3, Mat4, Quat, Vec2, Vec3};
+
+/// A mesh before it is placed in the scene.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct RawMesh {
+    pub positions: Vec<Vec3>,
+    pub normals: Option<Vec<Vec3>>,
+    pub uvs: Option<Vec<Vec2>>,
+    pub indices: Vec<[u32; 3]>,
+}
+
+/// Scale, then rotate, then translate.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MeshTransform {
+    pub translate: Vec3,
+    pub rotate: Quat,
+    pub scale: Vec3,
+}
+
+impl Default for MeshTransform {
+    fn default() -> Self {
+        MeshTransform { translate: Vec3::ZERO, rotate: Quat::IDENTITY, scale: Vec3::ONE }
+    }
+}
+
+impl RawMesh {
+    /// Append `other`, offsetting its indices. Attributes present in only one side are dropped.
+    pub fn append(&mut self, other: RawMesh) {
+        let base = self.positions.len() as u32;
+        let had = !self.positions.is_empty();
+        let n_self = self.positions.len();
+        let n_other = other.positions.len();
+        self.normals = match (self.normals.take(), other.normals) {
+            (Some(mut a), Some(b)) => {
+                a.extend(b);
+                Some(a)
+            }
+            (None, Some(b)) if !had => Some(b),
+            (Some(a), None) if n_other == 0 => Some(a),
+            _ => None,
+        };
+        self.uvs = match (self.uvs.take(), other.uvs) {
+            (Some(mut a), Some(b)) => {
+                a.extend(b);
+                Some(a)
+            }
+            (None, Some(b)) if !had => Some(b),
+            (Some(a), None) if n_other == 0 => Some(a),
+            _ => None,
+        };
+        let _ = n_self;
+        self.positions.extend(other.positions);
+        self.indices.extend(other.indices.into_iter().map(|t| t.map(|i| i.wrapping_add(base))));
+    }
+
+    /// Reverse the winding and the normals.
+    pub fn flip(&mut self) {
+        for t in &mut self.indices {
+            t.swap(1, 2);
+        }
+        if let Some(n) = &mut self.normals {
+            for v in n {
+                *v = -*v;
+            }
+        }
+    }
+
+    /// Place in the world.
+    pub fn transform(&mut self, t: &MeshTransform) {
+        let m = Mat4::from_scale_rotation_translation(t.scale, t.rotate, t.translate);
+        self.transform_matrix(&m);
+    }
+
+    /// Apply an affine matrix (normals by the inverse transpose; mirroring flips the winding).
+    pub fn transform_matrix(&mut self, m: &Mat4) {
+        for p in &mut self.positions {
+            *p = m.transform_point3(*p);
+        }
+        let m3 = Mat3::from_mat4(*m);
+        let det = m3.determinant();
+        if let Some(n) = &mut self.normals {
+            let nm = m3.inverse().transpose();
+            for v in n.iter_mut() {
+                *v = (nm * *v).normalize_or_zero();
+            }
+        }
+        if det < 0.0 {
+            for t in &mut self.indices {
+                t.swap(1, 2);
+            }
+        }
+    }
+
+    /// First problem, if any: a non-finite vertex, an index out of range, no triangles.
+    /// Unusable normals (non-finite or zero) or uv/normal arrays of the wrong length drop that
+    /// attribute instead (shading falls back to the geometric normal).
+    pub fn validate(&mut self) -> Result<(), String> {
+        if let Some(i) = self.positions.iter().position(|p| !p.is_finite()) {
+            return Err(format!("vertex {i} is not finite: {}", self.positions[i]));
+        }
+        let n = self.positions.len();
+        if let Some(t) = self.indices.iter().position(|tri| tri.iter().any(|&i| i as usize >= n)) {
+            return Err(format!(
+                "triangle {t} has vertex index out of range: {:?} with {n} vertices",
+                self.indices[t]
+            ));
+        }
+        if self.indices.is_empty() {
+            return Err("has no triangles".into());
+        }
+        if let Some(nrm) = &mut self.normals {
+            if nrm.len() != n || nrm.iter().any(|v| !v.is_finite() || v.length_squared() < 1e-12) {
+                self.normals = None;
+            } else {
+                for v in nrm.iter_mut() {
+                    *v = v.normalize();
+                }
+            }
+        }
+        if let Some(uv) = &self.uvs {
+            if uv.len() != n || uv.iter().any(|v| !v.is_finite()) {
+                self.uvs = None;
+            }
+        }
+        Ok(())
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Procedural shapes.
+
+/// UV sphere with `segments` around the axis (≥ 3) and `rings` from pole to pole (≥ 2), smooth
+/// normals and equirect-style uvs. No degenerate triangles at the poles.
+pub fn sphere(center: Vec3, radius: f32, segments: u32, rings: u32) -> RawMesh {
+    let (s, r) = (segments.max(3), rings.max(2));
+    let mut m = RawMesh { normals: Some(Vec::new()), uvs: Some(Vec::new()), ..Default::default() };
+    for i in 0..=r {
+        let theta = std::f32::consts::PI * i as f32 / r as f32;
+        for j in 0..=s {
+            let phi = std::f32::consts::TAU * j as f32 / s as f32;
+            let n = Vec3::new(theta.sin() * phi.cos(), theta.sin() * phi.sin(), theta.cos());
+            m.positions.push(center + n * radius);
+            m.normals.as_mut().unwrap().push(n);
+            m.uvs.as_mut().unwrap().push(Vec2::new(j as f32 / s as f32, i as f32 / r as f32));
+        }
+    }
+    let v = |i: u32, j: u32| i * (s + 1) + j;
+    for i in 0..r {
+        for j in 0..s {
+            if i != r - 1 {
+                m.indices.push([v(i, j), v(i + 1, j), v(i + 1, j + 1)]);
+            }
+            if i != 0 {
+                m.indices.push([v(i, j), v(i + 1, j + 1), v(i, j + 1)]);
+            }
+        }
+    }
+    m
+}
+
+/// A planar quad from four corners, counter-clockwise seen from the front.
+pub fn quad_corners(c: [Vec3; 4]) -> RawMesh {
+    let n = (c[1] - c[0]).cross(c[2] - c[0]).normalize_or_zero();
+    RawMesh {
+        positions: c.to_vec(),
+        normals: Some(vec![n; 4]),
+        uvs: Some(vec![Vec2::new(0.0, 0.0), Vec2::new(1.0, 0.0), Vec2::new(1.0, 1.0), Vec2::new(0.0, 1.0)]),
+        indices: vec![[0, 1, 2], [0, 2, 3]],
+    }
+}
+
+/// Tangent frame (t, b) with `t × b = n`, `t` the projection of `tangent` (default: +X, or +Y
+/// when `n` is along X) onto the plane.
+pub fn plane_frame(n: Vec3, tangent: Option<Vec3>) -> Option<(Vec3, Vec3, Vec3)> {
+    let n = n.try_normalize()?;
+    let hint = tangent.unwrap_or(if n.x.abs() > 0.9 { Vec3::Y } else { Vec3::X });
+    let t = (hint - n * hint.dot(n)).try_normalize()?;
+    Some((t, n.cross(t), n))
+}
+
+/// A `size.x × size.y` rectangle centred at `center` facing `normal`.
+pub fn quad(center: Vec3, size: Vec2, normal: Vec3, tangent: Option<Vec3>) -> Option<RawMesh> {
+    let (t, b, _) = plane_frame(normal, tangent)?;
+    let (hx, hy) = (t * size.x * 0.5, b * size.y * 0.5);
+    Some(quad_corners([center - hx - hy, center + hx - hy, center + hx + hy, center - hx + hy]))
+}
+
+/// Axis-aligned box with flat-shaded faces facing out (or in, for a room seen from inside).
+pub fn box_mesh(min: Vec3, max: Vec3, inward: bool) -> RawMesh {
+    let c = (min + max) * 0.5;
+    let e = max - min;
+    let faces = [
+        (Vec3::X, Vec3::Y, Vec2::new(e.y, e.z), e.x),
+        (-Vec3::X, Vec3::Z, Vec2::new(e.z, e.y), e.x),
+        (Vec3::Y, Vec3::Z, Vec2::new(e.z, e.x), e.y),
+        (-Vec3::Y, Vec3::X, Vec2::new(e.x, e.z), e.y),
+        (Vec3::Z, Vec3::X, Vec2::new(e.x, e.y), e.z),
+        (-Vec3::Z, Vec3::Y, Vec2::new(e.y, e.x), e.z),
+    ];
+    let mut m = RawMesh::default();
+    for (n, t, size, depth) in faces {
+        let (t, b) = (t, n.cross(t));
+        let (hx, hy) = (t * size.x * 0.5, b * size.y * 0.5);
+        let fc = c + n * depth * 0.5;
+        m.append(quad_corners([fc - hx - hy, fc + hx - hy, fc + hx + hy, fc - hx + hy]));
+    }
+    if inward {
+        m.flip();
+    }
+    m
+}
+
+/// A disk of `radius` at `center` facing `normal`, as a fan of `segments` (≥ 3) triangles.
+pub fn disk(center: Vec3, radius: f32, normal: Vec3, segments: u32) -> Option<RawMesh> {
+    let (t, b, n) = plane_frame(normal, None)?;
+    let s = segments.max(3);
+    let mut m = RawMesh { normals: Some(Vec::new()), uvs: Some(Vec::new()), ..Default::default() };
+    m.positions.push(center);
+    m.uvs.as_mut()?.push(Vec2::splat(0.5));
+    for j in 0..s {
+        let a = std::f32::consts::TAU * j as f32 / s as f32;
+        let (sa, ca) = a.sin_cos();
+        m.positions.push(center + (t * ca + b * sa) * radius);
+        m.uvs.as_mut()?.push(Vec2::new(0.5 + 0.5 * ca, 0.5 + 0.5 * sa));
+    }
+    m.normals = Some(vec![n; s as usize + 1]);
+    for j in 0..s {
+        m.indices.push([0, 1 + j, 1 + (j + 1) % s]);
+    }
+    Some(m)
+}
+
+// ---------------------------------------------------------------------------------------------
+// Files.
+
+/// Load a mesh file by extension: `.obj`, `.ply`, `.ply.gz`, `.gltf`, `.glb`. All objects /
+/// primitives in the file are merged into one mesh (glTF node transforms applied; glTF is Y-up
+/// and is not converted: rotate it by [90, 0, 0] to stand it in a Z-up world).
+pub fn load_file(path: &Path) -> Result<RawMesh, String> {
+    let name = path.file_name().and_then(|s| s.to_str()).unwrap_or("").to_ascii_lowercase();
+    if name.ends_with(".obj") {
+        load_obj(path)
+    } else if name.ends_with(".ply.gz") {
+        let f = File::open(path).map_err(|e| e.to_string())?;
+        load_ply(&mut BufReader::new(flate2::read::GzDecoder::new(f)))
+    } else if name.ends_with(".ply") {
+        let f = File::open(path).map_err(|e| e.to_string())?;
+        load_ply(&mut BufReader::new(f))
+    } else if name.ends_with(".gltf") || name.ends_with(".glb") {
+        load_gltf(path)
+    } else {
+        Err("unsupported mesh format: expected .obj, .ply, .ply.gz, .gltf or .glb".into())
+    }
+}
+
+fn load_obj(path: &Path) -> Result<RawMesh, String> {
+    let opts = tobj::LoadOptions { single_index: true, triangulate: true, ..Default::default() };
+    let (models, _materials) = tobj::load_obj(path, &opts).map_err(|e| format!("cannot read OBJ: {e}"))?;
+    let mut out = RawMesh::default();
+    for model in models {
+        let m = model.mesh;
+        let positions: Vec<Vec3> = m.positions.chunks_exact(3).map(|c| Vec3::new(c[0], c[1], c[2])).collect();
+        let n = positions.len();
+        let normals = (m.normals.len() == 3 * n && n > 0)
+            .then(|| m.normals.chunks_exact(3).map(|c| Vec3::new(c[0], c[1], c[2])).collect());
+        let uvs = (m.texcoords.len() == 2 * n && n > 0).then(|| m.texcoords.chunks_exact(2).map(|c| Vec2::new(c[0], c[1])).collect());
+        if m.indices.len() % 3 != 0 {
+            return Err(format!("OBJ object '{}' has {} indices, not a multiple of 3", model.name, m.indices.len()));
+        }
+        let indices = m.indices.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
+        out.append(RawMesh { positions, normals, uvs, indices });
+    }
+    Ok(out)
+}
+
+fn load_ply<R: Read>(r: &mut R) -> Result<RawMesh, String> {
+    use ply_rs_bw::parser::Parser;
+    use ply_rs_bw::ply::{DefaultElement, Property};
+    let ply = Parser::<DefaultElement>::new().read_ply(r).map_err(|e| format!("cannot read PLY: {e}"))?;
+    let verts = ply.payload.get("vertex").ok_or("PLY file has no 'vertex' element")?;
+    let get = |e: &DefaultElement, k: &str| e.get(k).and_then(Property::to_f32_lossy);
+    let mut m = RawMesh::default();
+    let mut normals = Vec::new();
+    let mut uvs = Vec::new();
+    let (mut has_n, mut has_uv) = (true, true);
+    for (i, v) in verts.iter().enumerate() {
+        let (Some(x), Some(y), Some(z)) = (get(v, "x"), get(v, "y"), get(v, "z")) else {
+            return Err(format!("PLY vertex {i} lacks x, y or z"));
+        };
+        m.positions.push(Vec3::new(x, y, z));
+        match (get(v, "nx"), get(v, "ny"), get(v, "nz")) {
+            (Some(a), Some(b), Some(c)) => normals.push(Vec3::new(a, b, c)),
+            _ => has_n = false,
+        }
+        let uv = match (get(v, "u"), get(v, "v")) {
+            (Some(a), Some(b)) => Some((a, b)),
+            _ => match (get(v, "s"), get(v, "t")) {
+                (Some(a), Some(b)) => Some((a, b)),
+                _ => None,
+            },
+        };
+        match uv {
+            Some((a, b)) => uvs.push(Vec2::new(a, b)),
+            None => has_uv = false,
+        }
+    }
+    if has_n && !m.positions.is_empty() {
+        m.normals = Some(normals);
+    }
+    if has_uv && !m.positions.is_empty() {
+        m.uvs = Some(uvs);
+    }
+    if let Some(faces) = ply.payload.get("face") {
+        for (fi, f) in faces.iter().enumerate() {
+            let list = f
+                .get("vertex_indices")
+                .or_else(|| f.get("vertex_index"))
+                .ok_or_else(|| format!("PLY face {fi} has no vertex_indices list"))?;
+            let idx = match list {
+                Property::ListInt(v) => v.iter().map(|&i| u32::try_from(i).unwrap_or(u32::MAX)).collect(),
+                Property::ListShort(v) => v.iter().map(|&i| u32::try_from(i).unwrap_or(u32::MAX)).collect(),
+                Property::ListChar(v) => v.iter().map(|&i| u32::try_from(i).unwrap_or(u32::MAX)).collect(),
+                other => other.to_u32_list().ok_or_else(|| format!("PLY face {fi}: vertex_indices is not a list of integers"))?,
+            };
+            let idx: Vec<u32> = idx;
+            for k in 1..idx.len().saturating_sub(1) {
+                m.indices.push([idx[0], idx[k], idx[k + 1]]);
+            }
+        }
+    }
+    Ok(m)
+}
+
+fn load_gltf(path: &Path) -> Result<RawMesh, String> {
+    let g = gltf::Gltf::open(path).map_err(|e| format!("cannot read glTF: {e}"))?;
+    let buffers = gltf::import_buffers(&g.document, path.parent(), g.blob.clone())
+        .map_err(|e| format!("cannot read glTF buffers: {e}"))?;
+    let mut out = RawMesh::default();
+    let roots: Vec<gltf::Node> = match g.document.default_scene().or_else(|| g.document.scenes().next()) {
+        Some(s) => s.nodes().collect(),
+        None => g.document.nodes().collect(),
+    };
+    let mut stack: Vec<(gltf::Node, Mat4)> = roots.into_iter().map(|n| (n, Mat4::IDENTITY)).collect();
+    let mut guard = 0usize;
+    while let Some((node, parent)) = stack.pop() {
+        guard += 1;
+        if guard > 1_000_000 {
+            return Err("glTF node hierarchy too deep or cyclic".into());
+        }
+        let m = parent * Mat4::from_cols_array_2d(&node.transform().matrix());
+        if let Some(mesh) = node.mesh() {
+            for prim in mesh.primitives() {
+                if prim.mode() != gltf::mesh::Mode::Triangles {
+                    return Err(format!(
+                        "glTF mesh '{}' has a {:?} primitive: only triangles are supported",
+                        mesh.name().unwrap_or("?"),
+                        prim.mode()
+                    ));
+                }
+                let reader = prim.reader(|b| buffers.get(b.index()).map(|d| &d.0[..]));
+                let positions: Vec<Vec3> = reader
+                    .read_positions()
+                    .ok_or_else(|| format!("glTF mesh '{}' has a primitive without positions", mesh.name().unwrap_or("?")))?
+                    .map(Vec3::from)
+                    .collect();
+                let normals = reader.read_normals().map(|it| it.map(Vec3::from).collect());
+                let uvs = reader.read_tex_coords(0).map(|it| it.into_f32().map(Vec2::from).collect());
+                let flat: Vec<u32> = match reader.read_indices() {
+                    Some(it) => it.into_u32().collect(),
+                    None => (0..positions.len() as u32).collect(),
+                };
+                let indices = flat.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
+                let mut rm = RawMesh { positions, normals, uvs, indices };
+                rm.transform_matrix(&m);
+                out.append(rm);
+            }
+        }
+        for c in node.children() {
+            stack.push((c, m));
+        }
+    }
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn check_outward(m: &RawMesh, center: Vec3) {
+        for t in &m.indices {
+            let [a, b, c] = t.map(|i| m.positions[i as usize]);
+            let ng = (b - a).cross(c - a);
+            assert!(ng.length() > 0.0, "degenerate triangle {t:?}");
+            let centroid = (a + b + c) / 3.0;
+            assert!(ng.dot(centroid - center) > 0.0, "triangle {t:?} faces inward");
+            if let Some(n) = &m.normals {
+                assert!(ng.dot(n[t[0] as usize]) > 0.0, "shading normal on the other side");
+            }
+        }
+    }
+
+    #[test]
+    fn shapes_face_outward() {
+        let mut s = sphere(Vec3::new(1.0, 2.0, 3.0), 0.5, 16, 8);
+        s.validate().unwrap();
+        check_outward(&s, Vec3::new(1.0, 2.0, 3.0));
+        for p in &s.positions {
+            assert!(((*p - Vec3::new(1.0, 2.0, 3.0)).length() - 0.5).abs() < 1e-5);
+        }
+        let b = box_mesh(Vec3::new(-1.0, -2.0, 0.0), Vec3::new(1.0, 2.0, 3.0), false);
+        assert_eq!(b.indices.len(), 12);
+        check_outward(&b, Vec3::new(0.0, 0.0, 1.5));
+        let q = quad(Vec3::ZERO, Vec2::new(2.0, 1.0), Vec3::new(0.0, 0.0, 1.0), None).unwrap();
+        assert!(q.normals.as_ref().unwrap()[0].dot(Vec3::Z) > 0.999);
+        let d = disk(Vec3::ZERO, 1.0, -Vec3::Y, 12).unwrap();
+        check_outward(&d, Vec3::Y);
+    }
+
+    #[test]
+    fn mirroring_transform_keeps_normals_consistent() {
+        let mut b = box_mesh(Vec3::splat(-1.0), Vec3::splat(1.0), false);
+        b.transform(&MeshTransform { scale: Vec3::new(-1.0, 2.0, 1.0), translate: Vec3::X, ..Default::default() });
+        check_outward(&b, Vec3::X);
+    }
+}

@@ -1,0 +1,615 @@
+//! The scene: what a TOML scene file describes, loaded and checked.
+//!
+//! A scene is the light-depth map ([`crate::map::MapSpec`], loaded on demand), the meshes (each
+//! with a [`PrimClass`] and a material, already in world space), the materials, the named
+//! cameras and the render settings. [`Scene::load`] parses the file ([`file`] is its serde
+//! schema), resolves relative paths against the file's folder, loads mesh files ([`mesh`]) and
+//! validates everything, so the renderer never sees a NaN vertex, a dangling index or an unknown
+//! name. Every [`SceneError`] names the file and, where the problem is in the text, its line and
+//! column. The format is documented in `docs/scene-format.md`.
+
+pub mod file;
+pub mod mesh;
+pub mod settings;
+
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+
+use glam::{Vec2, Vec3};
+use toml::Spanned;
+
+use crate::accel::MeshInput;
+use crate::camera::{Camera, NamedCamera};
+use crate::map::{LightDepthMap, MapError, MapSpec, MapTransform, Up, euler_xyz_deg};
+use crate::material::{ConductorPreset, Material};
+use crate::visibility::PrimClass;
+
+pub use mesh::{MeshTransform, RawMesh};
+pub use settings::{Lighting, PixelFilter, RenderSettings, SupportEstimator};
+
+/// A triangle mesh in world space.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Mesh {
+    pub name: String,
+    pub class: PrimClass,
+    /// Index into [`Scene::materials`].
+    pub material: u32,
+    pub positions: Vec<Vec3>,
+    /// Unit per-vertex shading normals, if the source had usable ones.
+    pub normals: Option<Vec<Vec3>>,
+    pub uvs: Option<Vec<Vec2>>,
+    pub indices: Vec<[u32; 3]>,
+}
+
+/// A loaded, validated scene.
+#[derive(Clone, Debug)]
+pub struct Scene {
+    /// The scene file (relative paths in it resolve against its folder).
+    pub path: PathBuf,
+    pub meshes: Vec<Mesh>,
+    pub materials: Vec<Material>,
+    /// `material_names[i]` names `materials[i]`.
+    pub material_names: Vec<String>,
+    pub cameras: Vec<NamedCamera>,
+    pub map: Option<MapSpec>,
+    pub settings: RenderSettings,
+}
+
+/// Everything that can be wrong with a scene file.
+#[derive(Debug, thiserror::Error)]
+pub enum SceneError {
+    /// The scene file itself cannot be read.
+    #[error("scene file '{written}' cannot be read (resolved to '{}'): {message}", resolved.display())]
+    Read { written: String, resolved: PathBuf, message: String },
+    /// TOML syntax error, or a value of the wrong type / unknown key / bad name.
+    #[error("{}:{line}:{col}: {message}", file.display())]
+    Syntax { file: PathBuf, line: usize, col: usize, message: String },
+    /// A semantic problem; `location` is `file:line:col` (or just the file).
+    #[error("{location}: {message}")]
+    Invalid { location: String, message: String },
+    /// A file the scene refers to does not exist.
+    #[error("{location}: {what} file '{written}' not found (resolved to '{}')", resolved.display())]
+    MissingFile { location: String, what: &'static str, written: String, resolved: PathBuf },
+    /// The map could not be loaded.
+    #[error("{}: [map]: {source}", file.display())]
+    Map { file: PathBuf, source: MapError },
+    /// [`Scene::camera`] was asked for a name the scene does not define.
+    #[error("{}: unknown camera '{name}': {available}", file.display())]
+    UnknownCamera { file: PathBuf, name: String, available: String },
+}
+
+/// 1-based line and column (in characters) of byte `offset` in `text`.
+pub fn line_col(text: &str, offset: usize) -> (usize, usize) {
+    let mut off = offset.min(text.len());
+    while !text.is_char_boundary(off) {
+        off -= 1;
+    }
+    let before = &text[..off];
+    let line = before.matches('\n').count() + 1;
+    let col = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
+    (line, col)
+}
+
+struct Ctx<'a> {
+    text: &'a str,
+    file: &'a Path,
+    base: &'a Path,
+}
+
+impl Ctx<'_> {
+    fn at(&self, span: std::ops::Range<usize>) -> String {
+        let (l, c) = line_col(self.text, span.start);
+        format!("{}:{l}:{c}", self.file.display())
+    }
+
+    fn err<T>(&self, span: std::ops::Range<usize>, message: impl Into<String>) -> Result<T, SceneError> {
+        Err(SceneError::Invalid { location: self.at(span), message: message.into() })
+    }
+
+    fn err_file<T>(&self, message: impl Into<String>) -> Result<T, SceneError> {
+        Err(SceneError::Invalid { location: self.file.display().to_string(), message: message.into() })
+    }
+
+    fn resolve(&self, written: &str) -> PathBuf {
+        let p = Path::new(written);
+        if p.is_absolute() { p.to_path_buf() } else { self.base.join(p) }
+    }
+}
+
+fn v3(a: [f32; 3]) -> Vec3 {
+    Vec3::from_array(a)
+}
+
+impl Scene {
+    /// Read and validate the scene file at `path`.
+    pub fn load(path: &Path) -> Result<Scene, SceneError> {
+        let text = std::fs::read_to_string(path).map_err(|e| SceneError::Read {
+            written: path.display().to_string(),
+            resolved: std::path::absolute(path).unwrap_or_else(|_| path.to_path_buf()),
+            message: e.to_string(),
+        })?;
+        Scene::from_toml_str(&text, path)
+    }
+
+    /// Parse scene text as if it were the file `file` (used for messages and to resolve relative
+    /// paths against `file`'s folder).
+    pub fn from_toml_str(text: &str, file: &Path) -> Result<Scene, SceneError> {
+        let raw: file::SceneFile = toml::from_str(text).map_err(|e| {
+            let (line, col) = e.span().map(|s| line_col(text, s.start)).unwrap_or((0, 0));
+            SceneError::Syntax { file: file.to_path_buf(), line, col, message: e.message().trim().to_string() }
+        })?;
+        let base = file.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+        let ctx = Ctx { text, file, base };
+
+        let settings = render_settings(&ctx, raw.render)?;
+        let map = raw.map.map(|m| map_spec(&ctx, m)).transpose()?;
+
+        let mut materials = Vec::new();
+        let mut material_names = Vec::new();
+        for (name, m) in raw.materials {
+            let span = m.span();
+            let mat = material(&ctx, &name, m.into_inner(), span)?;
+            materials.push(mat);
+            material_names.push(name);
+        }
+
+        let mut meshes = Vec::new();
+        for (i, m) in raw.mesh.into_iter().enumerate() {
+            let span = m.span();
+            meshes.push(build_mesh(&ctx, i, m.into_inner(), span, &mut materials, &mut material_names)?);
+        }
+
+        let mut cameras: Vec<NamedCamera> = Vec::new();
+        for (i, c) in raw.camera.into_iter().enumerate() {
+            let span = c.span();
+            let cam = camera(&ctx, i, c.into_inner(), span.clone())?;
+            if cameras.iter().any(|k| k.name == cam.name) {
+                return ctx.err(span, format!("camera name '{}' is used twice", cam.name));
+            }
+            cameras.push(cam);
+        }
+
+        Ok(Scene { path: file.to_path_buf(), meshes, materials, material_names, cameras, map, settings })
+    }
+
+    /// The folder relative paths resolve against.
+    pub fn base_dir(&self) -> &Path {
+        self.path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."))
+    }
+
+    /// Load the `[map]`, if the scene has one. (Directional lighting is the caller's choice:
+    /// call [`LightDepthMap::make_directional`] for [`Lighting::Directional`].)
+    pub fn load_map(&self) -> Result<Option<LightDepthMap>, SceneError> {
+        self.map
+            .as_ref()
+            .map(|spec| LightDepthMap::load(spec, self.base_dir()))
+            .transpose()
+            .map_err(|source| SceneError::Map { file: self.path.clone(), source })
+    }
+
+    /// The camera called `name`, or the first one for `None`.
+    pub fn camera(&self, name: Option<&str>) -> Result<&NamedCamera, SceneError> {
+        let available = || {
+            if self.cameras.is_empty() {
+                "the scene defines no [[camera]]".to_string()
+            } else {
+                format!(
+                    "available cameras: {}",
+                    self.cameras.iter().map(|c| c.name.as_str()).collect::<Vec<_>>().join(", ")
+                )
+            }
+        };
+        match name {
+            None => self.cameras.first().ok_or_else(|| SceneError::UnknownCamera {
+                file: self.path.clone(),
+                name: "(first)".into(),
+                available: available(),
+            }),
+            Some(n) => self.cameras.iter().find(|c| c.name == n).ok_or_else(|| SceneError::UnknownCamera {
+                file: self.path.clone(),
+                name: n.to_string(),
+                available: available(),
+            }),
+        }
+    }
+
+    /// The meshes as ray-engine input (geometry id = index into [`Scene::meshes`]).
+    pub fn mesh_inputs(&self) -> Vec<MeshInput<'_>> {
+        self.meshes
+            .iter()
+            .map(|m| MeshInput { name: &m.name, positions: &m.positions, indices: &m.indices, class: m.class })
+            .collect()
+    }
+
+    /// Is any mesh of class `c` present?
+    pub fn has_class(&self, c: PrimClass) -> bool {
+        self.meshes.iter().any(|m| m.class == c)
+    }
+}
+
+fn render_settings(ctx: &Ctx<'_>, r: file::RenderTable) -> Result<RenderSettings, SceneError> {
+    let d = RenderSettings::default();
+    let mut s = RenderSettings {
+        width: r.width.unwrap_or(d.width),
+        height: r.height.unwrap_or(d.height),
+        spp: r.spp.unwrap_or(d.spp),
+        max_bounces: r.max_bounces.unwrap_or(d.max_bounces),
+        rr_depth: r.rr_depth.unwrap_or(d.rr_depth),
+        seed: r.seed.unwrap_or(d.seed),
+        clamp_indirect: r.clamp_indirect,
+        lighting: r.lighting.map_or(d.lighting, |p| p.0),
+        support_estimator: r.support_estimator.map_or(d.support_estimator, |p| p.0),
+        filter: r.filter.map_or(d.filter, |p| p.0),
+        accel: r.accel.map_or(d.accel, |p| p.0),
+    };
+    if s.width == 0 || s.height == 0 || s.spp == 0 {
+        return ctx.err_file(format!("[render] width, height and spp must be >= 1 (got {}x{}, spp {})", s.width, s.height, s.spp));
+    }
+    if let Some(c) = s.clamp_indirect {
+        if !(c.is_finite() && c > 0.0) {
+            return ctx.err_file(format!("[render] clamp_indirect = {c}: expected a finite number > 0 (omit it for no clamp)"));
+        }
+    }
+    if let Some(rad) = r.filter_radius {
+        if !(rad.is_finite() && (0.5..=16.0).contains(&rad)) {
+            return ctx.err_file(format!("[render] filter_radius = {rad}: expected pixels in [0.5, 16]"));
+        }
+        s.filter = s.filter.with_radius(rad);
+    }
+    Ok(s)
+}
+
+fn map_spec(ctx: &Ctx<'_>, m: file::MapTable) -> Result<MapSpec, SceneError> {
+    let transform = MapTransform::new(
+        v3(m.origin.unwrap_or([0.0; 3])),
+        v3(m.rotation.unwrap_or([0.0; 3])),
+        m.scale.unwrap_or(1.0),
+        m.up.map_or(Up::Z, |u| u.0),
+    );
+    transform.validate().map_err(|e| SceneError::Invalid { location: ctx.file.display().to_string(), message: format!("[map] {e}") })?;
+    if let Some(f) = m.far {
+        if !(f > 0.0) {
+            return ctx.err_file(format!("[map] far = {f}: expected a distance > 0 (map units)"));
+        }
+    }
+    let intensity = m.intensity.unwrap_or(1.0);
+    if !(intensity.is_finite() && intensity >= 0.0) {
+        return ctx.err_file(format!("[map] intensity = {intensity}: expected a finite number >= 0"));
+    }
+    Ok(MapSpec {
+        radiance: PathBuf::from(m.radiance),
+        depth: m.depth.map(PathBuf::from),
+        depth_channel: m.depth_channel,
+        transform,
+        far: m.far,
+        intensity,
+    })
+}
+
+fn material(ctx: &Ctx<'_>, name: &str, m: file::MaterialTable, span: std::ops::Range<usize>) -> Result<Material, SceneError> {
+    let present: Vec<(&str, bool)> = vec![
+        ("albedo", m.albedo.is_some()),
+        ("preset", m.preset.is_some()),
+        ("eta", m.eta.is_some()),
+        ("k", m.k.is_some()),
+        ("roughness", m.roughness.is_some()),
+        ("ior", m.ior.is_some()),
+        ("reflectance", m.reflectance.is_some()),
+        ("radiance", m.radiance.is_some()),
+        ("strength", m.strength.is_some()),
+    ];
+    let ty = m.ty.get_ref().as_str();
+    let allowed: &[&str] = match ty {
+        "diffuse" => &["albedo"],
+        "conductor" => &["preset", "eta", "k", "roughness"],
+        "dielectric" => &["ior"],
+        "mirror" => &["reflectance"],
+        "emissive" => &["radiance", "strength", "albedo"],
+        _ => {
+            return ctx.err(
+                m.ty.span(),
+                format!("material '{name}': unknown type '{ty}': expected one of {}", Material::TYPES.join(", ")),
+            );
+        }
+    };
+    if let Some((field, _)) = present.iter().find(|(f, p)| *p && !allowed.contains(f)) {
+        return ctx.err(
+            span,
+            format!("material '{name}': '{field}' does not apply to type '{ty}' (it takes: {})", allowed.join(", ")),
+        );
+    }
+    let c = |x: Option<file::Color>, d: f32| x.map_or(Vec3::splat(d), |c| v3(c.0));
+    let mat = match ty {
+        "diffuse" => Material::Diffuse { albedo: c(m.albedo, 0.8) },
+        "conductor" => {
+            let (eta, k) = match &m.preset {
+                Some(p) => {
+                    let preset: ConductorPreset = p.get_ref().parse().or_else(|e: String| ctx.err(p.span(), format!("material '{name}': {e}")))?;
+                    preset.eta_k()
+                }
+                None => match (m.eta, m.k) {
+                    (Some(e), Some(k)) => (v3(e.0), v3(k.0)),
+                    _ => {
+                        return ctx.err(span, format!("material '{name}': a conductor needs preset = \"gold\" (or silver, copper, aluminium) or both eta and k"));
+                    }
+                },
+            };
+            let eta = m.eta.map_or(eta, |e| v3(e.0));
+            let k = m.k.map_or(k, |x| v3(x.0));
+            Material::Conductor { eta, k, roughness: m.roughness.unwrap_or(0.0) }
+        }
+        "dielectric" => Material::Dielectric { ior: m.ior.unwrap_or(1.5) },
+        "mirror" => Material::Mirror { reflectance: c(m.reflectance, 1.0) },
+        _ => {
+            let Some(r) = m.radiance else {
+                return ctx.err(span, format!("material '{name}': an emissive material needs radiance = [r, g, b]"));
+            };
+            Material::Emissive { radiance: v3(r.0) * m.strength.unwrap_or(1.0), albedo: c(m.albedo, 0.0) }
+        }
+    };
+    mat.validate().or_else(|e| ctx.err(span, format!("material '{name}': {e}")))?;
+    Ok(mat)
+}
+
+const SHAPES: [&str; 5] = ["sphere", "quad", "rect", "box", "disk"];
+
+fn build_mesh(
+    ctx: &Ctx<'_>,
+    index: usize,
+    m: file::MeshTable,
+    span: std::ops::Range<usize>,
+    materials: &mut Vec<Material>,
+    names: &mut Vec<String>,
+) -> Result<Mesh, SceneError> {
+    let default_name = match (&m.file, &m.shape) {
+        (Some(f), _) => {
+            Path::new(f.get_ref()).file_stem().and_then(|s| s.to_str()).unwrap_or("mesh").to_string()
+        }
+        (None, Some(s)) => s.get_ref().clone(),
+        _ => "mesh".into(),
+    };
+    let name = m.name.clone().unwrap_or_else(|| format!("{default_name}#{index}"));
+    let bad = |msg: String| SceneError::Invalid { location: ctx.at(span.clone()), message: format!("mesh '{name}': {msg}") };
+
+    let class = m.class.as_ref().map_or(PrimClass::Synthetic, |c| c.get_ref().0);
+
+    // Shape parameters present, for "does not apply" checks.
+    let params: [(&str, bool); 11] = [
+        ("center", m.center.is_some()),
+        ("radius", m.radius.is_some()),
+        ("segments", m.segments.is_some()),
+        ("rings", m.rings.is_some()),
+        ("corners", m.corners.is_some()),
+        ("size", m.size.is_some()),
+        ("normal", m.normal.is_some()),
+        ("tangent", m.tangent.is_some()),
+        ("min", m.min.is_some()),
+        ("max", m.max.is_some()),
+        ("inward", m.inward.is_some()),
+    ];
+    let check_params = |what: &str, allowed: &[&str]| -> Result<(), SceneError> {
+        if let Some((p, _)) = params.iter().find(|(p, on)| *on && !allowed.contains(p)) {
+            let takes = if allowed.is_empty() { "no shape parameters".to_string() } else { allowed.join(", ") };
+            return ctx.err(span.clone(), format!("mesh '{name}': '{p}' does not apply to {what} (it takes: {takes})"));
+        }
+        Ok(())
+    };
+
+    let mut raw = match (&m.file, &m.shape) {
+        (Some(_), Some(_)) => return Err(bad("give either file = ... or shape = ..., not both".into())),
+        (None, None) => return Err(bad(format!("needs file = \"path\" or shape = one of {}", SHAPES.join(", ")))),
+        (Some(f), None) => {
+            check_params("a mesh file", &[])?;
+            let resolved = ctx.resolve(f.get_ref());
+            if !resolved.is_file() {
+                return Err(SceneError::MissingFile {
+                    location: ctx.at(f.span()),
+                    what: "mesh",
+                    written: f.get_ref().clone(),
+                    resolved,
+                });
+            }
+            mesh::load_file(&resolved).map_err(|e| bad(format!("{}: {e}", resolved.display())))?
+        }
+        (None, Some(shape)) => {
+            let s = shape.get_ref().as_str();
+            let center = v3(m.center.unwrap_or([0.0; 3]));
+            match s {
+                "sphere" => {
+                    check_params("a sphere", &["center", "radius", "segments", "rings"])?;
+                    let r = m.radius.unwrap_or(1.0);
+                    if !(r.is_finite() && r > 0.0) {
+                        return Err(bad(format!("sphere radius = {r}: expected > 0")));
+                    }
+                    let seg = m.segments.unwrap_or(64);
+                    mesh::sphere(center, r, seg, m.rings.unwrap_or(seg / 2))
+                }
+                "quad" | "rect" => {
+                    check_params("a quad", &["corners", "center", "size", "normal", "tangent"])?;
+                    if let Some(c) = &m.corners {
+                        if m.center.is_some() || m.size.is_some() || m.normal.is_some() || m.tangent.is_some() {
+                            return Err(bad("give a quad either corners = [[..] x4] or center/size/normal, not both".into()));
+                        }
+                        if c.len() != 4 {
+                            return Err(bad(format!("a quad needs 4 corners, got {}", c.len())));
+                        }
+                        mesh::quad_corners([v3(c[0]), v3(c[1]), v3(c[2]), v3(c[3])])
+                    } else {
+                        let size = match m.size.as_deref() {
+                            None => Vec2::ONE,
+                            Some([w, h]) => Vec2::new(*w, *h),
+                            Some(other) => return Err(bad(format!("a quad's size is [width, height], got {} numbers", other.len()))),
+                        };
+                        let n = v3(m.normal.unwrap_or([0.0, 0.0, 1.0]));
+                        match mesh::quad(center, size, n, m.tangent.map(v3)) {
+                            Some(q) => q,
+                            None => return Err(bad("quad normal is zero or tangent is parallel to it".into())),
+                        }
+                    }
+                }
+                "box" => {
+                    check_params("a box", &["min", "max", "center", "size", "inward"])?;
+                    let (mn, mx) = match (m.min, m.max, m.size.as_deref()) {
+                        (Some(a), Some(b), None) if m.center.is_none() => (v3(a), v3(b)),
+                        (None, None, Some([x, y, z])) => {
+                            let h = Vec3::new(*x, *y, *z) * 0.5;
+                            (center - h, center + h)
+                        }
+                        _ => return Err(bad("a box needs min and max, or center and size = [x, y, z]".into())),
+                    };
+                    if !(mx.cmpgt(mn).all()) {
+                        return Err(bad(format!("box min {mn} must be below max {mx} on every axis")));
+                    }
+                    mesh::box_mesh(mn, mx, m.inward.unwrap_or(false))
+                }
+                "disk" => {
+                    check_params("a disk", &["center", "radius", "normal", "segments"])?;
+                    let r = m.radius.unwrap_or(1.0);
+                    if !(r.is_finite() && r > 0.0) {
+                        return Err(bad(format!("disk radius = {r}: expected > 0")));
+                    }
+                    match mesh::disk(center, r, v3(m.normal.unwrap_or([0.0, 0.0, 1.0])), m.segments.unwrap_or(64)) {
+                        Some(d) => d,
+                        None => return Err(bad("disk normal is zero".into())),
+                    }
+                }
+                other => {
+                    return ctx.err(shape.span(), format!("mesh '{name}': unknown shape '{other}': expected one of {}", SHAPES.join(", ")));
+                }
+            }
+        }
+    };
+
+    // Transform.
+    let scale = m.scale.map_or(Vec3::ONE, |s| v3(s.0));
+    if !(scale.is_finite() && scale.abs().min_element() > 0.0) {
+        return Err(bad(format!("scale {scale} must be finite and non-zero on every axis")));
+    }
+    let t = MeshTransform {
+        translate: v3(m.translate.unwrap_or([0.0; 3])),
+        rotate: euler_xyz_deg(v3(m.rotate.unwrap_or([0.0; 3]))),
+        scale,
+    };
+    if !(t.translate.is_finite() && t.rotate.is_finite()) {
+        return Err(bad("translate and rotate must be finite".into()));
+    }
+    raw.transform(&t);
+    if m.flip_normals.unwrap_or(false) {
+        raw.flip();
+    }
+    if m.smooth == Some(false) {
+        raw.normals = None;
+    }
+    raw.validate().map_err(bad)?;
+
+    // Material.
+    let material = match &m.material {
+        Some(mname) => match names.iter().position(|n| n == mname.get_ref()) {
+            Some(i) => i as u32,
+            None => {
+                let defined = if names.is_empty() {
+                    "no materials are defined".to_string()
+                } else {
+                    format!("defined materials: {}", names.join(", "))
+                };
+                return ctx.err(mname.span(), format!("mesh '{name}': unknown material '{}': {defined}", mname.get_ref()));
+            }
+        },
+        None => match names.iter().position(|n| n == "default") {
+            Some(i) => i as u32,
+            None => {
+                materials.push(Material::default());
+                names.push("default".into());
+                (materials.len() - 1) as u32
+            }
+        },
+    };
+
+    Ok(Mesh {
+        name,
+        class,
+        material,
+        positions: raw.positions,
+        normals: raw.normals,
+        uvs: raw.uvs,
+        indices: raw.indices,
+    })
+}
+
+fn up_vector(ctx: &Ctx<'_>, up: &Option<Spanned<toml::Value>>, view: Vec3) -> Result<Vec3, SceneError> {
+    match up {
+        None => {
+            // +Z unless looking straight up or down, then +Y.
+            let v = view.normalize_or_zero();
+            Ok(if v.cross(Vec3::Z).length() < 1e-3 { Vec3::Y } else { Vec3::Z })
+        }
+        Some(s) => {
+            let arr: Option<[f32; 3]> = match s.get_ref() {
+                toml::Value::Array(a) if a.len() == 3 => {
+                    let f: Vec<f32> = a
+                        .iter()
+                        .filter_map(|v| v.as_float().map(|x| x as f32).or_else(|| v.as_integer().map(|i| i as f32)))
+                        .collect();
+                    (f.len() == 3).then(|| [f[0], f[1], f[2]])
+                }
+                _ => None,
+            };
+            arr.map(v3).ok_or(()).or_else(|_| ctx.err(s.span(), "up: expected a vector [x, y, z]"))
+        }
+    }
+}
+
+fn camera(ctx: &Ctx<'_>, index: usize, c: file::CameraTable, span: std::ops::Range<usize>) -> Result<NamedCamera, SceneError> {
+    let name = c.name.clone().unwrap_or_else(|| format!("camera{index}"));
+    let ty = c.ty.get_ref().as_str();
+    let need = |v: Option<[f32; 3]>, field: &str| -> Result<Vec3, SceneError> {
+        v.map(v3).ok_or(()).or_else(|_| ctx.err(span.clone(), format!("camera '{name}': a {ty} camera needs {field} = [x, y, z]")))
+    };
+    let not_for = |field: &str, present: bool| -> Result<(), SceneError> {
+        if present {
+            return ctx.err(span.clone(), format!("camera '{name}': '{field}' does not apply to a {ty} camera"));
+        }
+        Ok(())
+    };
+    let camera = match ty {
+        "perspective" | "fisheye" => {
+            not_for("rotation", c.rotation.is_some())?;
+            let position = need(c.position, "position")?;
+            let look_at = need(c.look_at, "look_at")?;
+            let up = up_vector(ctx, &c.up, look_at - position)?;
+            if ty == "perspective" {
+                Camera::Perspective { position, look_at, up, fov_deg: c.fov.unwrap_or(50.0) }
+            } else {
+                Camera::Fisheye { position, look_at, up, fov_deg: c.fov.unwrap_or(180.0) }
+            }
+        }
+        "equirect" => {
+            not_for("look_at", c.look_at.is_some())?;
+            not_for("fov", c.fov.is_some())?;
+            let position = need(c.position, "position")?;
+            let up = match &c.up {
+                None => Up::Z,
+                Some(s) => match s.get_ref().as_str().map(str::parse::<Up>) {
+                    Some(Ok(u)) => u,
+                    Some(Err(e)) => return ctx.err(s.span(), format!("camera '{name}': {e}")),
+                    None => return ctx.err(s.span(), format!("camera '{name}': an equirect camera's up is \"+Z\" or \"+Y\" (like [map] up)")),
+                },
+            };
+            let orientation = euler_xyz_deg(v3(c.rotation.unwrap_or([0.0; 3]))) * up.to_world();
+            Camera::Equirect { position, orientation }
+        }
+        other => {
+            return ctx.err(
+                c.ty.span(),
+                format!("camera '{name}': unknown type '{other}': expected one of {}", Camera::TYPES.join(", ")),
+            );
+        }
+    };
+    camera.validate().or_else(|e| ctx.err(span, format!("camera '{name}': {e}")))?;
+    Ok(NamedCamera { name, camera })
+}
+
+/// Every mesh name → index, for callers that look meshes up by name.
+pub fn mesh_index(scene: &Scene) -> HashMap<&str, usize> {
+    scene.meshes.iter().enumerate().map(|(i, m)| (m.name.as_str(), i)).collect()
+}

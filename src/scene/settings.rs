@@ -1,0 +1,214 @@
+//! Render settings: the `[render]` table of a scene file, as types.
+//!
+//! Every enum parses from the name the scene file uses (`FromStr`), prints it back
+//! (`Display`), and has the default documented in `docs/scene-format.md`.
+
+use std::fmt;
+use std::str::FromStr;
+
+use crate::accel::AccelKind;
+
+/// How the map lights the scene.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Hash)]
+pub enum Lighting {
+    /// The method: positioned lights from depth, support/environment classes (`"light-depth"`).
+    #[default]
+    LightDepth,
+    /// Baseline: the map as a plain environment map, every pixel directional (`"directional"`).
+    Directional,
+    /// Ground truth: every mesh shaded with its own material, no class rules (`"full"`).
+    Full,
+}
+
+/// Estimator of the support-surface term (eq. 3 and its variants, DESIGN §4).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Hash)]
+pub enum SupportEstimator {
+    /// Eq. 3 as written: ES = M / E0 times the light estimate (`"eq3"`).
+    #[default]
+    Eq3,
+    /// Ratio with shared samples, M · Σ V w / Σ w (`"ratio"`).
+    Ratio,
+    /// Control variate M · (1 − Σ (1 − V) w / (N · E0)) (`"control-variate"`).
+    ControlVariate,
+}
+
+/// Pixel reconstruction filter. Radii in pixels.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum PixelFilter {
+    /// Box of radius 0.5 (one pixel).
+    Box,
+    /// Gaussian with σ = radius / 3, truncated at `radius` (pbrt's default is radius 1.5).
+    Gaussian { radius: f32 },
+    /// Blackman–Harris window of half-width `radius`.
+    BlackmanHarris { radius: f32 },
+}
+
+impl Default for PixelFilter {
+    fn default() -> Self {
+        PixelFilter::Gaussian { radius: 1.5 }
+    }
+}
+
+impl PixelFilter {
+    pub const NAMES: [&'static str; 3] = ["box", "gaussian", "blackman-harris"];
+
+    /// Support radius in pixels.
+    pub fn radius(&self) -> f32 {
+        match *self {
+            PixelFilter::Box => 0.5,
+            PixelFilter::Gaussian { radius } | PixelFilter::BlackmanHarris { radius } => radius,
+        }
+    }
+
+    /// The same filter type with another radius (ignored for box).
+    pub fn with_radius(self, radius: f32) -> PixelFilter {
+        match self {
+            PixelFilter::Box => PixelFilter::Box,
+            PixelFilter::Gaussian { .. } => PixelFilter::Gaussian { radius },
+            PixelFilter::BlackmanHarris { .. } => PixelFilter::BlackmanHarris { radius },
+        }
+    }
+
+    pub fn name(&self) -> &'static str {
+        match self {
+            PixelFilter::Box => "box",
+            PixelFilter::Gaussian { .. } => "gaussian",
+            PixelFilter::BlackmanHarris { .. } => "blackman-harris",
+        }
+    }
+}
+
+macro_rules! named_enum {
+    ($t:ty, $what:literal, [$($v:expr => $n:literal),+ $(,)?]) => {
+        impl $t {
+            /// The names a scene file accepts.
+            pub const NAMES: &'static [&'static str] = &[$($n),+];
+            pub fn name(&self) -> &'static str {
+                match self { $(x if *x == $v => $n,)+ _ => unreachable!() }
+            }
+        }
+        impl fmt::Display for $t {
+            fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+                f.write_str(self.name())
+            }
+        }
+        impl FromStr for $t {
+            type Err = String;
+            fn from_str(s: &str) -> Result<Self, String> {
+                match s {
+                    $($n => Ok($v),)+
+                    _ => Err(format!(concat!("unknown ", $what, " '{}': expected one of {}"), s, Self::NAMES.join(", "))),
+                }
+            }
+        }
+    };
+}
+
+named_enum!(Lighting, "lighting mode", [Lighting::LightDepth => "light-depth", Lighting::Directional => "directional", Lighting::Full => "full"]);
+named_enum!(SupportEstimator, "support estimator", [
+    SupportEstimator::Eq3 => "eq3",
+    SupportEstimator::Ratio => "ratio",
+    SupportEstimator::ControlVariate => "control-variate",
+]);
+
+impl fmt::Display for PixelFilter {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            PixelFilter::Box => f.write_str("box"),
+            _ => write!(f, "{}:{}", self.name(), self.radius()),
+        }
+    }
+}
+
+/// `"box"`, `"gaussian"`, `"blackman-harris"`, optionally with `:radius` (e.g. `"gaussian:2"`).
+impl FromStr for PixelFilter {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        let (name, radius) = match s.split_once(':') {
+            Some((n, r)) => {
+                let r: f32 = r
+                    .trim()
+                    .parse()
+                    .map_err(|_| format!("bad filter radius '{r}' in '{s}': expected a number of pixels"))?;
+                (n.trim(), Some(r))
+            }
+            None => (s.trim(), None),
+        };
+        let f = match name {
+            "box" => PixelFilter::Box,
+            "gaussian" => PixelFilter::Gaussian { radius: 1.5 },
+            "blackman-harris" => PixelFilter::BlackmanHarris { radius: 1.5 },
+            _ => {
+                return Err(format!("unknown pixel filter '{s}': expected one of {}", PixelFilter::NAMES.join(", ")));
+            }
+        };
+        match radius {
+            Some(r) if !(r.is_finite() && r >= 0.5 && r <= 16.0) => {
+                Err(format!("filter radius {r} in '{s}': expected pixels in [0.5, 16]"))
+            }
+            Some(r) => Ok(f.with_radius(r)),
+            None => Ok(f),
+        }
+    }
+}
+
+/// The `[render]` table.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RenderSettings {
+    pub width: u32,
+    pub height: u32,
+    /// Samples per pixel.
+    pub spp: u32,
+    /// Maximum path length in bounces (default 8).
+    pub max_bounces: u32,
+    /// Bounce from which Russian roulette starts (default 3).
+    pub rr_depth: u32,
+    pub seed: u64,
+    /// Clamp on the luminance of indirect contributions; `None` = no clamp.
+    pub clamp_indirect: Option<f32>,
+    pub lighting: Lighting,
+    pub support_estimator: SupportEstimator,
+    pub filter: PixelFilter,
+    /// Ray-engine backend.
+    pub accel: AccelKind,
+}
+
+impl Default for RenderSettings {
+    fn default() -> Self {
+        RenderSettings {
+            width: 640,
+            height: 360,
+            spp: 64,
+            max_bounces: 8,
+            rr_depth: 3,
+            seed: 0,
+            clamp_indirect: None,
+            lighting: Lighting::default(),
+            support_estimator: SupportEstimator::default(),
+            filter: PixelFilter::default(),
+            accel: AccelKind::default(),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn names_round_trip() {
+        for l in [Lighting::LightDepth, Lighting::Directional, Lighting::Full] {
+            assert_eq!(l.to_string().parse::<Lighting>().unwrap(), l);
+        }
+        for e in [SupportEstimator::Eq3, SupportEstimator::Ratio, SupportEstimator::ControlVariate] {
+            assert_eq!(e.to_string().parse::<SupportEstimator>().unwrap(), e);
+        }
+        for f in [PixelFilter::Box, PixelFilter::Gaussian { radius: 2.0 }, PixelFilter::BlackmanHarris { radius: 1.5 }] {
+            assert_eq!(f.to_string().parse::<PixelFilter>().unwrap(), f);
+        }
+        let e = "cartoon".parse::<Lighting>().unwrap_err();
+        assert!(e.contains("light-depth, directional, full"), "{e}");
+        assert!("mitchell".parse::<PixelFilter>().unwrap_err().contains("box, gaussian, blackman-harris"));
+        assert!("gaussian:0.1".parse::<PixelFilter>().is_err());
+    }
+}

@@ -1,0 +1,290 @@
+//! The scene file: the examples parse, every field lands where it should, and every bad input
+//! gets a message that says what and where.
+
+use std::path::{Path, PathBuf};
+
+use glam::{Vec2, Vec3};
+use lightdepth::camera::Camera;
+use lightdepth::map::{LightDepthMap, MapTransform, Up};
+use lightdepth::material::Material;
+use lightdepth::scene::{Lighting, PixelFilter, Scene, SupportEstimator};
+use lightdepth::visibility::PrimClass;
+
+const ROOT: &str = env!("CARGO_MANIFEST_DIR");
+
+fn tmp_dir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("lightdepth-scene-{}-{name}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn parse(text: &str) -> Result<Scene, String> {
+    Scene::from_toml_str(text, Path::new("/virtual/scene.toml")).map_err(|e| e.to_string())
+}
+
+fn err(text: &str) -> String {
+    match parse(text) {
+        Ok(_) => panic!("expected an error for:\n{text}"),
+        Err(e) => e,
+    }
+}
+
+fn has(e: &str, needles: &[&str]) {
+    for n in needles {
+        assert!(e.contains(n), "'{e}' should mention '{n}'");
+    }
+}
+
+#[test]
+fn every_example_scene_parses_and_its_map_loads() {
+    let mut n = 0;
+    for entry in std::fs::read_dir(Path::new(ROOT).join("scenes")).unwrap() {
+        let p = entry.unwrap().path();
+        if p.extension().is_some_and(|e| e == "toml") {
+            let s = Scene::load(&p).unwrap_or_else(|e| panic!("{e}"));
+            assert!(!s.meshes.is_empty() && !s.cameras.is_empty(), "{}", p.display());
+            s.load_map().unwrap_or_else(|e| panic!("{e}"));
+            n += 1;
+        }
+    }
+    assert!(n >= 1);
+}
+
+#[test]
+fn the_example_scene_says_what_it_means() {
+    let s = Scene::load(&Path::new(ROOT).join("scenes/example.toml")).unwrap();
+    assert_eq!(s.settings.lighting, Lighting::LightDepth);
+    assert_eq!(s.settings.support_estimator, SupportEstimator::Eq3);
+    assert_eq!(s.settings.filter, PixelFilter::Gaussian { radius: 1.5 });
+    assert_eq!((s.settings.width, s.settings.height, s.settings.spp, s.settings.seed), (640, 360, 64, 1));
+    let spec = s.map.as_ref().unwrap();
+    assert_eq!(spec.transform.origin, Vec3::new(0.4, 0.2, 1.5));
+    assert_eq!(spec.transform.up, Up::Z);
+    let floor = s.meshes.iter().find(|m| m.name == "floor").unwrap();
+    assert_eq!(floor.class, PrimClass::Support);
+    assert!(floor.positions.iter().all(|p| p.z == 0.0 && p.x.abs() <= 2.0 && p.y.abs() <= 1.6));
+    let env = s.meshes.iter().filter(|m| m.class == PrimClass::Environment).count();
+    assert_eq!(env, 5);
+    // The walls face into the room: geometric normals point towards the map origin.
+    for m in s.meshes.iter().filter(|m| m.class != PrimClass::Synthetic) {
+        let [a, b, c] = m.indices[0].map(|i| m.positions[i as usize]);
+        let ng = (b - a).cross(c - a);
+        assert!(ng.dot(spec.transform.origin - a) > 0.0, "{} faces out of the room", m.name);
+    }
+    let gold = s.meshes.iter().find(|m| m.name == "gold-ball").unwrap();
+    assert!(gold.positions.iter().all(|p| ((*p - Vec3::new(0.9, -0.4, 0.3)).length() - 0.3).abs() < 1e-5));
+    assert!(gold.normals.as_ref().unwrap().iter().all(|n| (n.length() - 1.0).abs() < 1e-5));
+    assert!(matches!(s.materials[gold.material as usize], Material::Conductor { roughness, .. } if roughness == 0.25));
+    assert_eq!(s.mesh_inputs().len(), s.meshes.len());
+    assert_eq!(s.camera(None).unwrap().name, "main");
+    assert!(matches!(s.camera(Some("dome")).unwrap().camera, Camera::Fisheye { .. }));
+}
+
+#[test]
+fn equirect_camera_at_the_map_origin_reproduces_the_map() {
+    let s = Scene::load(&Path::new(ROOT).join("scenes/example.toml")).unwrap();
+    let map = s.load_map().unwrap().unwrap();
+    let cam = s.camera(Some("capture")).unwrap().camera;
+    check_reproduces(&map, &cam);
+
+    // Also for a rotated, Y-up map and a camera given the same rotation and up.
+    let text = r#"
+        [map]
+        radiance = "maps/room_blender5.exr"
+        origin = [1.0, -2.0, 0.5]
+        rotation = [10.0, 70.0, -20.0]
+        up = "+Y"
+        [[camera]]
+        type = "equirect"
+        position = [1.0, -2.0, 0.5]
+        rotation = [10.0, 70.0, -20.0]
+        up = "+Y"
+        [[mesh]]
+        shape = "sphere"
+    "#;
+    let s = Scene::from_toml_str(text, &Path::new(ROOT).join("scenes/virtual.toml")).unwrap();
+    let map = s.load_map().unwrap().unwrap();
+    check_reproduces(&map, &s.camera(None).unwrap().camera);
+}
+
+fn check_reproduces(map: &LightDepthMap, cam: &Camera) {
+    let (w, h) = (map.width(), map.height());
+    for y in 0..h {
+        for x in 0..w {
+            let film = Vec2::new((x as f32 + 0.5) / w as f32, (y as f32 + 0.5) / h as f32);
+            let ray = cam.generate_ray(film, w as f32 / h as f32).unwrap();
+            assert_eq!(ray.org, map.transform().origin);
+            assert_eq!(map.pixel_of_dir(ray.dir), (x, y));
+            let want = map.pixel_radiance(x, y);
+            assert_eq!(map.radiance_dir_nearest(ray.dir), want);
+            let got = map.radiance_dir(ray.dir);
+            assert!((got - want).abs().max_element() <= 1e-3 * want.max_element() + 1e-6, "({x},{y}): {got} vs {want}");
+        }
+    }
+}
+
+#[test]
+fn toml_errors_have_line_and_column() {
+    let e = err("[render]\nwidth = 100\nheight = \n");
+    has(&e, &["/virtual/scene.toml:3:"]);
+    let e = err("[render]\nwidth = \"big\"\n");
+    has(&e, &["/virtual/scene.toml:2:9", "\"big\"", "expected u32"]);
+    let e = err("[render]\nwidht = 100\n");
+    has(&e, &["/virtual/scene.toml:2:1", "widht"]);
+    let e = err("[render]\nlighting = \"cartoon\"\n");
+    has(&e, &["scene.toml:2:12", "cartoon", "light-depth, directional, full"]);
+    let e = err("[render]\nfilter = \"mitchell\"\n");
+    has(&e, &["scene.toml:2:", "box, gaussian, blackman-harris"]);
+    let e = err("[map]\nradiance = \"x.exr\"\nup = \"-X\"\n");
+    has(&e, &["scene.toml:3:", "-X", "+Z"]);
+}
+
+#[test]
+fn unknown_names_list_the_valid_ones() {
+    let e = err("[[mesh]]\nshape = \"sphere\"\nclass = \"floor\"\n");
+    has(&e, &["scene.toml:3:9", "floor", "synthetic, support, environment"]);
+    let e = err("[materials.m]\ntype = \"plastic\"\n");
+    has(&e, &["scene.toml:2:8", "plastic", "diffuse, conductor, dielectric, mirror, emissive"]);
+    let e = err("[materials.m]\ntype = \"diffuse\"\nior = 1.5\n");
+    has(&e, &["material 'm'", "'ior' does not apply", "albedo"]);
+    let e = err("[materials.m]\ntype = \"conductor\"\npreset = \"brass\"\n");
+    has(&e, &["scene.toml:3:", "brass", "gold, silver, copper, aluminium"]);
+    let e = err("[materials.red]\ntype = \"diffuse\"\n[materials.blue]\ntype = \"diffuse\"\n[[mesh]]\nshape = \"sphere\"\nmaterial = \"green\"\n");
+    has(&e, &["scene.toml:7:12", "green", "blue, red"]);
+    let e = err("[[mesh]]\nshape = \"cone\"\n");
+    has(&e, &["scene.toml:2:", "cone", "sphere, quad, rect, box, disk"]);
+    let e = err("[[mesh]]\nshape = \"box\"\nradius = 2\nmin=[0,0,0]\nmax=[1,1,1]\n");
+    has(&e, &["'radius' does not apply to a box"]);
+    let e = err("[[camera]]\ntype = \"orthographic\"\n");
+    has(&e, &["scene.toml:2:8", "orthographic", "perspective, equirect, fisheye"]);
+    let e = err("[[camera]]\ntype = \"perspective\"\nposition = [0,0,0]\nlook_at = [0,0,0]\n");
+    has(&e, &["scene.toml:1:", "look_at", "equals position"]);
+
+    let s = parse("[[camera]]\nname = \"a\"\ntype = \"perspective\"\nposition = [0,0,0]\nlook_at = [1,0,0]\n[[camera]]\nname = \"b\"\ntype = \"equirect\"\nposition = [0,0,0]\n").unwrap();
+    let e = s.camera(Some("c")).unwrap_err().to_string();
+    has(&e, &["scene.toml", "'c'", "a, b"]);
+    let e = parse("").unwrap().camera(None).unwrap_err().to_string();
+    has(&e, &["no [[camera]]"]);
+}
+
+#[test]
+fn bad_meshes_name_the_mesh_and_the_first_bad_index() {
+    let dir = tmp_dir("badmesh");
+    std::fs::write(dir.join("nan.obj"), "v 0 0 0\nv 1 0 0\nv 0 1 0\nv nan 1 0\nf 1 2 3\nf 2 4 3\n").unwrap();
+    std::fs::write(
+        dir.join("oob.ply"),
+        "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\nelement face 2\nproperty list uchar int vertex_indices\nend_header\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n3 0 2 7\n",
+    )
+    .unwrap();
+    let file = dir.join("scene.toml");
+    let load = |text: &str| {
+        std::fs::write(&file, text).unwrap();
+        Scene::load(&file).map(|_| ()).unwrap_err().to_string()
+    };
+    let e = load("[[mesh]]\nname = \"bad-obj\"\nfile = \"nan.obj\"\n");
+    has(&e, &["mesh 'bad-obj'", "vertex 3", "not finite"]);
+    let e = load("[[mesh]]\nname = \"bad-ply\"\nfile = \"oob.ply\"\n");
+    has(&e, &["mesh 'bad-ply'", "triangle 1", "out of range"]);
+    let e = load("[[mesh]]\nname = \"nan-ball\"\nshape = \"sphere\"\ncenter = [nan, 0, 0]\n");
+    has(&e, &["mesh 'nan-ball'", "vertex 0", "not finite"]);
+    let e = load("[[mesh]]\nfile = \"meshes/missing.obj\"\n");
+    has(&e, &["scene.toml:2:8", "meshes/missing.obj", &dir.join("meshes/missing.obj").display().to_string()]);
+    // Missing map files are reported when the map is loaded.
+    std::fs::write(&file, "[map]\nradiance = \"maps/none.exr\"\n").unwrap();
+    let s = Scene::load(&file).unwrap();
+    let e = s.load_map().unwrap_err().to_string();
+    has(&e, &["scene.toml", "[map]", "maps/none.exr", &dir.join("maps/none.exr").display().to_string()]);
+    // The scene file itself.
+    let e = Scene::load(&dir.join("nope.toml")).unwrap_err().to_string();
+    has(&e, &["nope.toml", "cannot be read"]);
+}
+
+#[test]
+fn mesh_files_load_in_every_format() {
+    let dir = tmp_dir("formats");
+    // One quad (two triangles) in each format, z = 0, normal +Z.
+    std::fs::write(dir.join("q.obj"), "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nvn 0 0 1\nf 1//1 2//1 3//1 4//1\n").unwrap();
+    let ply = "ply\nformat ascii 1.0\nelement vertex 4\nproperty float x\nproperty float y\nproperty float z\nproperty float nx\nproperty float ny\nproperty float nz\nelement face 1\nproperty list uchar int vertex_indices\nend_header\n0 0 0 0 0 1\n1 0 0 0 0 1\n1 1 0 0 0 1\n0 1 0 0 0 1\n4 0 1 2 3\n";
+    std::fs::write(dir.join("q.ply"), ply).unwrap();
+    {
+        use std::io::Write;
+        let f = std::fs::File::create(dir.join("q.ply.gz")).unwrap();
+        let mut gz = flate2::write::GzEncoder::new(f, flate2::Compression::default());
+        gz.write_all(ply.as_bytes()).unwrap();
+        gz.finish().unwrap();
+    }
+    // glTF with an external buffer: 4 positions (48 bytes) + 6 u16 indices (12 bytes).
+    let mut bin = Vec::new();
+    for p in [[0f32, 0., 0.], [1., 0., 0.], [1., 1., 0.], [0., 1., 0.]] {
+        for c in p {
+            bin.extend_from_slice(&c.to_le_bytes());
+        }
+    }
+    for i in [0u16, 1, 2, 0, 2, 3] {
+        bin.extend_from_slice(&i.to_le_bytes());
+    }
+    std::fs::write(dir.join("q.bin"), &bin).unwrap();
+    let gltf = r#"{"asset":{"version":"2.0"},"scene":0,"scenes":[{"nodes":[0]}],
+      "nodes":[{"mesh":0,"translation":[0,0,2]}],
+      "meshes":[{"primitives":[{"attributes":{"POSITION":0},"indices":1}]}],
+      "buffers":[{"uri":"q.bin","byteLength":60}],
+      "bufferViews":[{"buffer":0,"byteOffset":0,"byteLength":48},{"buffer":0,"byteOffset":48,"byteLength":12}],
+      "accessors":[{"bufferView":0,"componentType":5126,"count":4,"type":"VEC3","min":[0,0,0],"max":[1,1,0]},
+                   {"bufferView":1,"componentType":5123,"count":6,"type":"SCALAR"}]}"#;
+    std::fs::write(dir.join("q.gltf"), gltf).unwrap();
+    let text = r#"
+        [[mesh]]
+        file = "q.obj"
+        translate = [10, 0, 0]
+        [[mesh]]
+        file = "q.ply"
+        class = "support"
+        rotate = [0, 0, 90]
+        [[mesh]]
+        file = "q.ply.gz"
+        scale = [2, 3, 1]
+        [[mesh]]
+        file = "q.gltf"
+        class = "environment"
+    "#;
+    std::fs::write(dir.join("s.toml"), text).unwrap();
+    let s = Scene::load(&dir.join("s.toml")).unwrap();
+    assert_eq!(s.meshes.len(), 4);
+    for m in &s.meshes {
+        assert_eq!(m.indices.len(), 2, "{}", m.name);
+        let [a, b, c] = m.indices[0].map(|i| m.positions[i as usize]);
+        assert!((b - a).cross(c - a).z > 0.0, "{} winding", m.name);
+    }
+    assert_eq!(s.meshes[0].name, "q#0");
+    assert!(s.meshes[0].positions.iter().all(|p| p.x >= 10.0 && p.x <= 11.0));
+    assert!(s.meshes[0].normals.as_ref().unwrap().iter().all(|n| (*n - Vec3::Z).length() < 1e-6));
+    // 90° about Z: (1, 0, 0) → (0, 1, 0).
+    assert!(s.meshes[1].positions.iter().any(|p| (*p - Vec3::new(0.0, 1.0, 0.0)).length() < 1e-6));
+    assert_eq!(s.meshes[1].class, PrimClass::Support);
+    assert!(s.meshes[2].positions.iter().any(|p| (*p - Vec3::new(2.0, 3.0, 0.0)).length() < 1e-6));
+    assert!(s.meshes[3].positions.iter().all(|p| p.z == 2.0), "glTF node translation");
+    assert_eq!(s.meshes[3].class, PrimClass::Environment);
+    // Meshes without a material share an automatic grey "default".
+    assert_eq!(s.material_names, vec!["default".to_string()]);
+    assert!(s.meshes.iter().all(|m| m.material == 0));
+}
+
+#[test]
+fn map_table_and_render_defaults() {
+    let s = parse("[map]\nradiance = \"r.hdr\"\ndepth = \"d.exr\"\nscale = 2\nup = \"+Y\"\nfar = 50\nintensity = 0.5\nrotation = [0, 0, 90]\n").unwrap();
+    let m = s.map.unwrap();
+    assert_eq!(m.radiance, PathBuf::from("r.hdr"));
+    assert_eq!(m.depth, Some(PathBuf::from("d.exr")));
+    assert_eq!((m.far, m.intensity, m.transform.scale, m.transform.up), (Some(50.0), 0.5, 2.0, Up::Y));
+    let t = MapTransform::new(Vec3::ZERO, Vec3::new(0.0, 0.0, 90.0), 2.0, Up::Y);
+    assert!((m.transform.ltw_point(Vec3::X) - t.ltw_point(Vec3::X)).length() < 1e-6);
+    let r = parse("").unwrap().settings;
+    assert_eq!((r.max_bounces, r.rr_depth, r.clamp_indirect), (8, 3, None));
+    let e = err("[map]\nradiance = \"r.exr\"\nscale = 0\n");
+    has(&e, &["scale"]);
+    let e = err("[render]\nspp = 0\n");
+    has(&e, &["spp"]);
+    let r = parse("[render]\nfilter = \"blackman-harris\"\nfilter_radius = 2\nclamp_indirect = 20\naccel = \"bvh\"\n").unwrap().settings;
+    assert_eq!(r.filter, PixelFilter::BlackmanHarris { radius: 2.0 });
+    assert_eq!(r.clamp_indirect, Some(20.0));
+}
