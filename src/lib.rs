@@ -21,3 +21,4 @@ pub mod map;
 pub mod irradiance;
 pub mod camera;
 pub mod material;
+pub mod scene;
