@@ -41,22 +41,37 @@ pub fn support_light_weight(h: f32, d2: f32, depth: f32, area: f32) -> f32 {
     if w.is_finite() { w } else { 0.0 }
 }
 
+/// [`support_light_weight`] for one positioned texel at `(x, y, z)`, branch-free.
+#[inline(always)]
+fn texel_term(p: Vec3, n: Vec3, x: f32, y: f32, z: f32, area: f32, slab: f32) -> f32 {
+    let (vx, vy, vz) = (x - p.x, y - p.y, z - p.z);
+    let h = n.x * vx + n.y * vy + n.z * vz;
+    let d2 = vx * vx + vy * vy + vz * vz;
+    // h > slab > 0 implies d2 ≥ h² > 0: the quotient is finite where it is used.
+    let g = h / (d2.sqrt() * d2.max(area));
+    if h > slab { g } else { 0.0 }
+}
+
 /// Most texels kept for the sums; larger maps are merged in square blocks.
 const MAX_TEXELS: usize = 32 * 1024;
 /// Grid nodes along the diagonal of the support geometry's bounding box.
-const GRID_PER_DIAGONAL: f32 = 384.0;
+const GRID_PER_DIAGONAL: f32 = 192.0;
 const SHARDS: usize = 16;
 
-/// Texels as lights, structure-of-arrays.
+/// Texels as lights, structure-of-arrays (flat `f32` columns, so the sum vectorizes).
 #[derive(Clone, Debug, Default)]
 struct TexelSet {
-    /// Positioned: world position, weight M·Ω·z² (z in world units), patch area Ω·z² and
-    /// depth z.
-    pos: Vec<Vec3>,
-    pos_w: Vec<Vec3>,
-    pos_area: Vec<f32>,
-    pos_depth: Vec<f32>,
-    /// Directional: unit world direction and weight M·Ω.
+    /// Positioned texels: world position, weight M·Ω·z² per channel (z in world units), patch
+    /// area Ω·z² and the receiver-plane slab half-thickness SLAB·z.
+    px: Vec<f32>,
+    py: Vec<f32>,
+    pz: Vec<f32>,
+    wr: Vec<f32>,
+    wg: Vec<f32>,
+    wb: Vec<f32>,
+    area: Vec<f32>,
+    slab: Vec<f32>,
+    /// Directional texels: unit world direction and weight M·Ω.
     dir: Vec<Vec3>,
     dir_w: Vec<Vec3>,
 }
@@ -93,10 +108,15 @@ impl TexelSet {
                     }
                 }
                 if pl > 0.0 && pw.max_element() > 0.0 {
-                    set.pos.push((pp / pl).as_vec3());
-                    set.pos_w.push(pw.as_vec3());
-                    set.pos_area.push(pa as f32);
-                    set.pos_depth.push((pz / pl) as f32);
+                    let x = (pp / pl).as_vec3();
+                    set.px.push(x.x);
+                    set.py.push(x.y);
+                    set.pz.push(x.z);
+                    set.wr.push(pw.x as f32);
+                    set.wg.push(pw.y as f32);
+                    set.wb.push(pw.z as f32);
+                    set.area.push(pa as f32);
+                    set.slab.push(SLAB * (pz / pl) as f32);
                 }
                 if dl > 0.0 && dw.max_element() > 0.0 {
                     set.dir.push((dd / dl).normalize_or_zero().as_vec3());
@@ -107,33 +127,64 @@ impl TexelSet {
         set
     }
 
-    /// The irradiance sum at `p` with unit normal `n`, in a fixed order.
+    /// The irradiance sum at `p` with unit normal `n`, in a fixed order. The positioned part is
+    /// [`support_light_weight`] written branch-free over the columns, in chunks whose partial
+    /// sums are added in f64.
     fn irradiance(&self, p: Vec3, n: Vec3) -> Vec3 {
-        let mut total = DVec3::ZERO;
-        const CHUNK: usize = 256;
-        for (k, xs) in self.pos.chunks(CHUNK).enumerate() {
-            let r = k * CHUNK..k * CHUNK + xs.len();
-            let (ws, areas, depths) = (&self.pos_w[r.clone()], &self.pos_area[r.clone()], &self.pos_depth[r]);
-            let mut acc = Vec3::ZERO;
-            for i in 0..xs.len() {
-                let v = xs[i] - p;
-                acc += ws[i] * support_light_weight(n.dot(v), v.length_squared(), depths[i], areas[i]);
+        let mut total = positioned_sum(self, p, n);
+        for (d, w) in self.dir.iter().zip(&self.dir_w) {
+            let c = n.dot(*d);
+            if c > 0.0 {
+                total += (*w * c).as_dvec3();
             }
-            total += acc.as_dvec3();
-        }
-        for (ds, ws) in self.dir.chunks(256).zip(self.dir_w.chunks(256)) {
-            let mut acc = Vec3::ZERO;
-            for (d, w) in ds.iter().zip(ws) {
-                let c = n.dot(*d);
-                if c > 0.0 {
-                    acc += *w * c;
-                }
-            }
-            total += acc.as_dvec3();
         }
         let e = total.as_vec3();
         if e.is_finite() { e } else { Vec3::ZERO }
     }
+}
+
+/// The positioned part of [`TexelSet::irradiance`]: [`support_light_weight`] written branch-free
+/// over the columns in chunks whose partial sums are added in f64; compiled for AVX2 as well
+/// and picked at run time.
+#[multiversion::multiversion(targets("x86_64+avx2+fma", "x86_64+avx"))]
+fn positioned_sum(set: &TexelSet, p: Vec3, n: Vec3) -> DVec3 {
+        const CHUNK: usize = 512;
+        let mut total = DVec3::ZERO;
+        let t = set;
+        let len = t.px.len();
+        let mut start = 0;
+        while start < len {
+            let end = (start + CHUNK).min(len);
+            let (px, py, pz) = (&t.px[start..end], &t.py[start..end], &t.pz[start..end]);
+            let (wr, wg, wb) = (&t.wr[start..end], &t.wg[start..end], &t.wb[start..end]);
+            let (area, slab) = (&t.area[start..end], &t.slab[start..end]);
+            // Eight independent lanes (a fixed summation order) so that the loop vectorizes.
+            const L: usize = 8;
+            let (mut ar, mut ag, mut ab) = ([0.0f32; L], [0.0f32; L], [0.0f32; L]);
+            let lanes = px.len() / L * L;
+            let arr = |v: &[f32], b: usize| -> [f32; L] { v[b..b + L].try_into().unwrap_or([0.0; L]) };
+            for base in (0..lanes).step_by(L) {
+                let (x, y, z) = (arr(px, base), arr(py, base), arr(pz, base));
+                let (a, sl) = (arr(area, base), arr(slab, base));
+                let (r, gg, b) = (arr(wr, base), arr(wg, base), arr(wb, base));
+                for lane in 0..L {
+                    let g = texel_term(p, n, x[lane], y[lane], z[lane], a[lane], sl[lane]);
+                    ar[lane] += r[lane] * g;
+                    ag[lane] += gg[lane] * g;
+                    ab[lane] += b[lane] * g;
+                }
+            }
+            for i in lanes..px.len() {
+                let g = texel_term(p, n, px[i], py[i], pz[i], area[i], slab[i]);
+                ar[0] += wr[i] * g;
+                ag[0] += wg[i] * g;
+                ab[0] += wb[i] * g;
+            }
+            let (ar, ag, ab) = (ar.iter().sum::<f32>(), ag.iter().sum::<f32>(), ab.iter().sum::<f32>());
+            total += DVec3::new(ar as f64, ag as f64, ab as f64);
+            start = end;
+        }
+    total
 }
 
 #[derive(Clone, Copy, Debug)]

@@ -22,3 +22,5 @@ pub mod irradiance;
 pub mod camera;
 pub mod material;
 pub mod scene;
+pub mod integrator;
+pub mod render;

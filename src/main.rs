@@ -1,1 +1,506 @@
-fn main() {}
+//! The `lightdepth` command line: a thin layer over the library.
+//!
+//! Exit codes: 0 success, 2 bad input (command line, scene, map, mesh), 3 render or output
+//! failure, 130 interrupted (the image converged so far has been written).
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
+use std::time::Duration;
+
+use anyhow::{Context, Result, anyhow, bail};
+use clap::{Args, Parser, Subcommand};
+use glam::Vec3;
+
+use lightdepth::accel::{self, AccelKind, MeshInput, RayEngine};
+use lightdepth::camera::Camera;
+use lightdepth::compare;
+use lightdepth::film::{self, Region};
+use lightdepth::integrator::{Integrator, Options};
+use lightdepth::map::LightDepthMap;
+use lightdepth::render::{RenderRequest, render};
+use lightdepth::scene::{Lighting, PixelFilter, Scene};
+use lightdepth::visibility::PrimClass;
+
+#[derive(Parser)]
+#[command(name = "lightdepth", version, about = "Path-trace synthetic objects into captured 360° scenes lit by light-depth maps")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Render a scene to a multi-channel EXR (and a PNG preview beside it).
+    Render(RenderArgs),
+    /// Render a modelled scene in full mode as an equirectangular light-depth map (depth in A).
+    Capture(CaptureArgs),
+    /// Write every mesh of a scene, in world space, as binary PLY (mesh_000.ply, …) plus the
+    /// conductor presets (presets.txt), for cross-checks with other renderers.
+    #[command(hide = true)]
+    ExportMeshes(ExportArgs),
+    /// Error metrics of a render against a reference (RMSE, relMSE, MAE, max), optionally in a
+    /// mask, with a false-colour error PNG; `--max-relmse` sets the exit code.
+    Compare(CompareArgs),
+}
+
+#[derive(Args)]
+struct ExportArgs {
+    scene: PathBuf,
+    /// Output folder.
+    #[arg(short, long)]
+    output: PathBuf,
+}
+
+#[derive(Args)]
+struct CompareArgs {
+    /// The image under test.
+    test: PathBuf,
+    /// The reference image.
+    reference: PathBuf,
+    /// Compare only where this channel (e.g. A, shadow.Y) is above --threshold (prefix with ! to invert).
+    #[arg(long, value_name = "CHANNEL")]
+    mask: Option<String>,
+    #[arg(long, default_value_t = 0.5)]
+    threshold: f32,
+    /// Compare only the pixels [x0, x1) × [y0, y1).
+    #[arg(long, value_name = "x0,y0,x1,y1", value_parser = parse_region, conflicts_with = "mask")]
+    region: Option<[u32; 4]>,
+    /// Write a false-colour PNG of the relative error here.
+    #[arg(long, value_name = "PNG")]
+    error_png: Option<PathBuf>,
+    /// Relative error at which the false colour saturates.
+    #[arg(long, default_value_t = 0.5)]
+    error_scale: f32,
+    /// Exit with status 1 if the relative MSE exceeds this.
+    #[arg(long, value_name = "X")]
+    max_relmse: Option<f64>,
+}
+
+#[derive(Args)]
+struct Common {
+    /// Samples per pixel (overrides the scene's [render] spp).
+    #[arg(long)]
+    spp: Option<u32>,
+    /// Worker threads (0 = all cores).
+    #[arg(long, default_value_t = 0)]
+    threads: usize,
+    /// Sampler seed (overrides the scene's).
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Ray engine.
+    #[arg(long, default_value = "embree", value_parser = parse_accel)]
+    accel: AccelKind,
+    /// Stop after this many seconds and write what has converged.
+    #[arg(long, value_name = "S")]
+    time_limit: Option<f64>,
+    /// No progress output.
+    #[arg(long, short)]
+    quiet: bool,
+}
+
+#[derive(Args)]
+struct RenderArgs {
+    scene: PathBuf,
+    /// Output EXR (a PNG preview is written beside it).
+    #[arg(short, long, default_value = "out/render.exr")]
+    output: PathBuf,
+    #[command(flatten)]
+    common: Common,
+    /// Camera name from the scene file (default: the first).
+    #[arg(long)]
+    camera: Option<String>,
+    /// Render only the pixels [x0, x1) × [y0, y1).
+    #[arg(long, value_name = "x0,y0,x1,y1", value_parser = parse_region)]
+    region: Option<[u32; 4]>,
+    /// Lighting mode (overrides the scene's).
+    #[arg(long, value_parser = parse_lighting)]
+    lighting: Option<Lighting>,
+    /// Frame size (overrides the scene's), e.g. 640x360.
+    #[arg(long, value_name = "WxH", value_parser = parse_size)]
+    size: Option<(u32, u32)>,
+    /// Exposure of the PNG preview in stops.
+    #[arg(long, default_value_t = 0.0)]
+    exposure: f32,
+}
+
+#[derive(Args)]
+struct CaptureArgs {
+    scene: PathBuf,
+    /// Capture point (world space).
+    #[arg(long, value_name = "x,y,z", value_parser = parse_vec3)]
+    at: Vec3,
+    /// Map size.
+    #[arg(long, value_name = "WxH", default_value = "1024x512", value_parser = parse_size)]
+    size: (u32, u32),
+    /// Output map EXR (RGBA float, radial depth in A).
+    #[arg(short, long)]
+    output: PathBuf,
+    /// Leave the synthetic meshes out (capture the empty room).
+    #[arg(long)]
+    without_synthetic: bool,
+    #[command(flatten)]
+    common: Common,
+}
+
+fn parse_accel(s: &str) -> Result<AccelKind, String> {
+    s.parse()
+}
+fn parse_lighting(s: &str) -> Result<Lighting, String> {
+    s.parse::<Lighting>().map_err(|e| e.to_string())
+}
+fn numbers<T: std::str::FromStr>(s: &str, sep: char, n: usize, what: &str) -> Result<Vec<T>, String> {
+    let v: Vec<T> = s
+        .split(sep)
+        .map(|p| p.trim().parse::<T>())
+        .collect::<Result<_, _>>()
+        .map_err(|_| format!("expected {what}, got '{s}'"))?;
+    if v.len() != n {
+        return Err(format!("expected {what}, got '{s}'"));
+    }
+    Ok(v)
+}
+fn parse_region(s: &str) -> Result<[u32; 4], String> {
+    let v = numbers::<u32>(s, ',', 4, "x0,y0,x1,y1")?;
+    if v[2] <= v[0] || v[3] <= v[1] {
+        return Err(format!("empty region '{s}': need x1 > x0 and y1 > y0"));
+    }
+    Ok([v[0], v[1], v[2], v[3]])
+}
+fn parse_size(s: &str) -> Result<(u32, u32), String> {
+    let v = numbers::<u32>(s, 'x', 2, "WIDTHxHEIGHT, e.g. 640x360")?;
+    if v[0] == 0 || v[1] == 0 || v[0] > 65536 || v[1] > 65536 {
+        return Err(format!("size '{s}' out of range: each side must be 1..=65536"));
+    }
+    Ok((v[0], v[1]))
+}
+fn parse_vec3(s: &str) -> Result<Vec3, String> {
+    let v = numbers::<f32>(s, ',', 3, "x,y,z")?;
+    let p = Vec3::new(v[0], v[1], v[2]);
+    if !p.is_finite() {
+        return Err(format!("'{s}' is not a finite point"));
+    }
+    Ok(p)
+}
+
+/// Errors that stand for bad input rather than a failing render.
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+struct BadInput(String);
+
+enum Outcome {
+    Done,
+    Interrupted,
+    /// A comparison above its threshold.
+    OverThreshold,
+}
+
+fn main() -> ExitCode {
+    let cli = match Cli::try_parse() {
+        Ok(c) => c,
+        Err(e) => {
+            let code = if e.use_stderr() { 2 } else { 0 };
+            let _ = e.print();
+            return ExitCode::from(code);
+        }
+    };
+    let result = match cli.command {
+        Command::Render(a) => cmd_render(a),
+        Command::Capture(a) => cmd_capture(a),
+        Command::Compare(a) => cmd_compare(a),
+        Command::ExportMeshes(a) => cmd_export(a),
+    };
+    match result {
+        Ok(Outcome::Done) => ExitCode::SUCCESS,
+        Ok(Outcome::Interrupted) => ExitCode::from(130),
+        Ok(Outcome::OverThreshold) => ExitCode::from(1),
+        Err(e) => {
+            eprintln!("lightdepth: error: {e:#}");
+            let bad_input = e.chain().any(|c| {
+                c.is::<BadInput>()
+                    || c.is::<lightdepth::scene::SceneError>()
+                    || c.is::<lightdepth::map::MapError>()
+                    || c.downcast_ref::<compare::CompareError>().is_some_and(|e| !matches!(e, compare::CompareError::Write(_)))
+            });
+            ExitCode::from(if bad_input { 2 } else { 3 })
+        }
+    }
+}
+
+fn load_scene(path: &Path) -> Result<Scene> {
+    Ok(Scene::load(path)?)
+}
+
+fn interrupt_flag() -> Result<Arc<AtomicBool>> {
+    let flag = Arc::new(AtomicBool::new(false));
+    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        // A second signal while the first is being handled exits at once.
+        signal_hook::flag::register_conditional_shutdown(sig, 130, flag.clone())
+            .context("installing signal handler")?;
+        signal_hook::flag::register(sig, flag.clone()).context("installing signal handler")?;
+    }
+    Ok(flag)
+}
+
+fn filter_of(f: &PixelFilter) -> film::FilterSampler {
+    match *f {
+        PixelFilter::Box => film::FilterSampler::box_filter(),
+        PixelFilter::Gaussian { radius } => film::FilterSampler::gaussian(radius),
+        PixelFilter::BlackmanHarris { radius } => film::FilterSampler::blackman_harris(radius),
+    }
+}
+
+/// Mesh inputs for the engine; in full mode every mesh is ordinary geometry that blocks light.
+fn engine_inputs(scene: &Scene, lighting: Lighting) -> Vec<MeshInput<'_>> {
+    let mut inputs = scene.mesh_inputs();
+    if lighting == Lighting::Full {
+        inputs.iter_mut().for_each(|m| m.class = PrimClass::Synthetic);
+    }
+    inputs
+}
+
+/// Build the chosen engine and run `f` with it (monomorphized per backend).
+fn with_engine<R>(kind: AccelKind, inputs: &[MeshInput<'_>], f: impl EngineFn<R>) -> Result<R> {
+    match kind {
+        AccelKind::Embree => Ok(f.call(&accel::embree::EmbreeEngine::new(inputs)?)),
+        AccelKind::Bvh => Ok(f.call(&accel::bvh::BvhEngine::new(inputs)?)),
+    }
+}
+
+trait EngineFn<R> {
+    fn call<E: RayEngine>(self, engine: &E) -> R;
+}
+
+struct Job<'a> {
+    scene: &'a Scene,
+    map: Option<&'a LightDepthMap>,
+    opts: Options,
+    req: RenderRequest<'a>,
+}
+
+impl EngineFn<lightdepth::render::RenderOutcome> for Job<'_> {
+    fn call<E: RayEngine>(self, engine: &E) -> lightdepth::render::RenderOutcome {
+        let integrator = Integrator::new(engine, self.scene, self.map, self.opts);
+        render(&integrator, &self.req)
+    }
+}
+
+fn options_of(scene: &Scene, lighting: Lighting) -> Options {
+    let s = &scene.settings;
+    Options {
+        lighting,
+        max_bounces: s.max_bounces,
+        rr_depth: s.rr_depth,
+        clamp_indirect: s.clamp_indirect,
+        support_estimator: s.support_estimator,
+        ..Options::default()
+    }
+}
+
+fn print_summary(o: &lightdepth::render::RenderOutcome, quiet: bool) {
+    if quiet {
+        return;
+    }
+    let (min, max) = o.film.sample_range();
+    let secs = o.elapsed.as_secs_f64().max(1e-9);
+    let rays = o.counters.closest_rays + o.counters.shadow_rays;
+    eprintln!(
+        "lightdepth: {:.2} s, {}..{} samples per pixel, {:.2} Mrays/s ({} closest, {} shadow){}",
+        secs,
+        min,
+        max,
+        rays as f64 / secs / 1e6,
+        o.counters.closest_rays,
+        o.counters.shadow_rays,
+        if o.counters.non_finite > 0 { format!(", {} non-finite contributions dropped", o.counters.non_finite) } else { String::new() }
+    );
+}
+
+fn cmd_render(a: RenderArgs) -> Result<Outcome> {
+    let mut scene = load_scene(&a.scene)?;
+    if let Some((w, h)) = a.size {
+        scene.settings.width = w;
+        scene.settings.height = h;
+    }
+    if let Some(spp) = a.common.spp {
+        scene.settings.spp = spp;
+    }
+    if let Some(seed) = a.common.seed {
+        scene.settings.seed = seed;
+    }
+    let lighting = a.lighting.unwrap_or(scene.settings.lighting);
+    let (width, height) = (scene.settings.width, scene.settings.height);
+    let region = match a.region {
+        None => Region::full(width, height),
+        Some([x0, y0, x1, y1]) => {
+            if x1 > width || y1 > height {
+                return Err(BadInput(format!("--region {x0},{y0},{x1},{y1} lies outside the {width}x{height} frame")).into());
+            }
+            Region { x0, y0, x1, y1 }
+        }
+    };
+    let mut map = match lighting {
+        Lighting::Full => None,
+        _ => Some(scene.load_map()?.ok_or_else(|| {
+            BadInput(format!(
+                "{}: lighting '{}' needs a [map] table (or render with --lighting full)",
+                a.scene.display(),
+                lighting
+            ))
+        })?),
+    };
+    if lighting == Lighting::Directional {
+        map.as_mut().map(LightDepthMap::make_directional);
+    }
+    let camera: &Camera = &scene.camera(a.camera.as_deref())?.camera;
+    let interrupt = interrupt_flag()?;
+    let req = RenderRequest {
+        camera,
+        width,
+        height,
+        region,
+        spp: scene.settings.spp,
+        seed: scene.settings.seed,
+        filter: filter_of(&scene.settings.filter),
+        time_limit: a.common.time_limit.filter(|t| *t > 0.0).map(Duration::from_secs_f64),
+        interrupt: Some(interrupt.clone()),
+        progress: !a.common.quiet,
+    };
+    let inputs = engine_inputs(&scene, lighting);
+    let pool = accel::thread_pool(a.common.threads)?;
+    let job = Job { scene: &scene, map: map.as_ref(), opts: options_of(&scene, lighting), req };
+    let outcome = pool.install(|| with_engine(a.common.accel, &inputs, job))?;
+    print_summary(&outcome, a.common.quiet);
+    film::write_exr(&outcome.film, &a.output)?;
+    let png = a.output.with_extension("png");
+    film::write_png(&outcome.film, &png, a.exposure)?;
+    if !a.common.quiet {
+        eprintln!("lightdepth: wrote {} and {}", a.output.display(), png.display());
+    }
+    Ok(if outcome.interrupted { Outcome::Interrupted } else { Outcome::Done })
+}
+
+fn cmd_capture(a: CaptureArgs) -> Result<Outcome> {
+    let mut scene = load_scene(&a.scene)?;
+    if a.without_synthetic {
+        scene.meshes.retain(|m| m.class != PrimClass::Synthetic);
+    }
+    if let Some(seed) = a.common.seed {
+        scene.settings.seed = seed;
+    }
+    let spp = a.common.spp.unwrap_or(scene.settings.spp);
+    let (width, height) = a.size;
+    // The map convention itself: light space = world axes, Z up (see the README).
+    let camera = Camera::Equirect { position: a.at, orientation: glam::Quat::IDENTITY };
+    let interrupt = interrupt_flag()?;
+    let req = RenderRequest {
+        camera: &camera,
+        width,
+        height,
+        region: Region::full(width, height),
+        spp,
+        seed: scene.settings.seed,
+        // Each map pixel integrates its own solid angle only.
+        filter: film::FilterSampler::box_filter(),
+        time_limit: a.common.time_limit.filter(|t| *t > 0.0).map(Duration::from_secs_f64),
+        interrupt: Some(interrupt.clone()),
+        progress: !a.common.quiet,
+    };
+    let inputs = engine_inputs(&scene, Lighting::Full);
+    let pool = accel::thread_pool(a.common.threads)?;
+    let job = Job { scene: &scene, map: None, opts: options_of(&scene, Lighting::Full), req };
+    let outcome = pool.install(|| with_engine(a.common.accel, &inputs, job))?;
+    print_summary(&outcome, a.common.quiet);
+    let means = outcome.film.means();
+    let radiance: Vec<Vec3> = means.iter().map(|p| p.radiance).collect();
+    let depth: Vec<f32> = means.iter().map(|p| if p.depth < film::MISS_DEPTH { p.depth } else { f32::INFINITY }).collect();
+    if radiance.iter().all(|c| *c == Vec3::ZERO) {
+        bail!(anyhow!(BadInput(format!(
+            "{}: the capture at {} is black: the scene has no emitters visible from there",
+            a.scene.display(),
+            a.at
+        ))));
+    }
+    film::write_map_exr(&a.output, width as usize, height as usize, &radiance, &depth)?;
+    if !a.common.quiet {
+        eprintln!("lightdepth: wrote {} ({}x{}, depth in A)", a.output.display(), width, height);
+    }
+    Ok(if outcome.interrupted { Outcome::Interrupted } else { Outcome::Done })
+}
+
+fn cmd_compare(a: CompareArgs) -> Result<Outcome> {
+    let mask = match (&a.mask, a.region) {
+        (Some(m), _) => {
+            let (name, invert) = match m.strip_prefix('!') {
+                Some(n) => (n.to_string(), true),
+                None => (m.clone(), false),
+            };
+            compare::Mask::Channel { name, threshold: a.threshold, invert }
+        }
+        (None, Some(r)) => compare::Mask::Region(r.map(|v| v as usize)),
+        (None, None) => compare::Mask::All,
+    };
+    let (m, test, reference) = compare::compare_files(&a.test, &a.reference, &mask)?;
+    println!("pixels     {}", m.pixels);
+    println!("rmse       {:.6e}", m.rmse);
+    println!("relmse     {:.6e}", m.rel_mse);
+    println!("mae        {:.6e}", m.mae);
+    println!("max        {:.6e}", m.max_error);
+    println!("mean       {:.6e} (reference {:.6e})", m.mean_test, m.mean_reference);
+    if let Some(png) = &a.error_png {
+        let sel = compare::mask_pixels(&test, &reference, &a.reference, &mask)?;
+        compare::write_error_png(&test, &reference, &sel, a.error_scale, png)?;
+    }
+    match a.max_relmse {
+        Some(x) if !(m.rel_mse <= x) => {
+            eprintln!("lightdepth: relMSE {:.4e} exceeds --max-relmse {x}", m.rel_mse);
+            Ok(Outcome::OverThreshold)
+        }
+        _ => Ok(Outcome::Done),
+    }
+}
+
+fn cmd_export(a: ExportArgs) -> Result<Outcome> {
+    let scene = load_scene(&a.scene)?;
+    std::fs::create_dir_all(&a.output).with_context(|| format!("creating {}", a.output.display()))?;
+    for (i, m) in scene.meshes.iter().enumerate() {
+        let mut bytes = Vec::new();
+        let header = format!(
+            "ply\nformat binary_little_endian 1.0\ncomment lightdepth mesh '{}'\nelement vertex {}\nproperty float x\nproperty float y\nproperty float z\n{}element face {}\nproperty list uchar int vertex_indices\nend_header\n",
+            m.name,
+            m.positions.len(),
+            if m.normals.is_some() { "property float nx\nproperty float ny\nproperty float nz\n" } else { "" },
+            m.indices.len()
+        );
+        bytes.extend_from_slice(header.as_bytes());
+        for (j, p) in m.positions.iter().enumerate() {
+            for v in p.to_array() {
+                bytes.extend_from_slice(&v.to_le_bytes());
+            }
+            if let Some(n) = &m.normals {
+                for v in n[j].to_array() {
+                    bytes.extend_from_slice(&v.to_le_bytes());
+                }
+            }
+        }
+        for t in &m.indices {
+            bytes.push(3);
+            for v in t {
+                bytes.extend_from_slice(&(*v as i32).to_le_bytes());
+            }
+        }
+        let path = a.output.join(format!("mesh_{i:03}.ply"));
+        film::write_atomically(&path, |tmp| std::fs::write(tmp, &bytes).map_err(|e| e.to_string()))?;
+    }
+    let presets: String = lightdepth::material::ConductorPreset::ALL
+        .iter()
+        .map(|p| {
+            let (e, k) = p.eta_k();
+            format!("{} {} {} {} {} {} {}\n", p.name(), e.x, e.y, e.z, k.x, k.y, k.z)
+        })
+        .collect();
+    let path = a.output.join("presets.txt");
+    film::write_atomically(&path, |tmp| std::fs::write(tmp, presets.as_bytes()).map_err(|e| e.to_string()))?;
+    Ok(Outcome::Done)
+}

@@ -23,7 +23,7 @@ pub fn map_from_fn(
     w: usize,
     h: usize,
     origin: Vec3,
-    f: impl Fn(Vec3) -> (Vec3, f32),
+    mut f: impl FnMut(Vec3) -> (Vec3, f32),
 ) -> LightDepthMap {
     let mut rad = Vec::with_capacity(w * h);
     let mut depth = Vec::with_capacity(w * h);
