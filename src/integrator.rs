@@ -21,7 +21,7 @@ use glam::Vec3;
 use crate::accel::RayEngine;
 use crate::bsdf::{Bsdf, Frame, cosine_hemisphere};
 use crate::film::SampleValue;
-use crate::irradiance::{CacheMesh, IrradianceCache, support_light_weight};
+use crate::irradiance::{CacheMesh, IrradianceCache, support_sample_weight};
 use crate::lights::{TriangleLights, luminance};
 use crate::map::LightDepthMap;
 use crate::material::Material;
@@ -121,6 +121,9 @@ pub struct Integrator<'a, E: RayEngine> {
     map_select: f32,
     e0: Option<IrradianceCache>,
     has_synthetic: bool,
+    /// One bit per map pixel: its centre's light lies on a support mesh (empty when there are no
+    /// synthetic objects or no support meshes). See [`Integrator::texel_on_support`].
+    on_support: Vec<u64>,
 }
 
 /// Power heuristic (β = 2) weight of a strategy with pdf `a` against one with pdf `b`.
@@ -188,7 +191,78 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
             )),
             _ => None,
         };
-        Integrator { engine, scene, map, opts, bsdfs, emission, tri_lights, map_select, e0, has_synthetic }
+        let mut it = Integrator {
+            engine,
+            scene,
+            map,
+            opts,
+            bsdfs,
+            emission,
+            tri_lights,
+            map_select,
+            e0,
+            has_synthetic,
+            on_support: Vec::new(),
+        };
+        if has_support && has_synthetic && opts.lighting == Lighting::LightDepth {
+            it.on_support = it.find_support_texels();
+        }
+        it
+    }
+
+    /// How far (world units) a pixel's light may be from the support surface along its ray from
+    /// the map origin and still count as lying on it: half-float depth error plus the footprint
+    /// of a pixel.
+    #[inline]
+    fn on_surface_tolerance(depth: f32, patch_area: f32) -> f32 {
+        0.02 * depth + 2.0 * patch_area.max(0.0).sqrt()
+    }
+
+    /// Cast a ray from the map origin through every pixel centre and mark the pixels whose light
+    /// lies on a support mesh. One ray per map pixel, once per render.
+    fn find_support_texels(&self) -> Vec<u64> {
+        use rayon::prelude::*;
+        let Some(map) = self.map else { return Vec::new() };
+        let (w, h) = (map.width(), map.height());
+        let origin = map.transform().origin;
+        let rows: Vec<Vec<bool>> = (0..h)
+            .into_par_iter()
+            .map(|y| {
+                (0..w)
+                    .map(|x| {
+                        let t = map.texel(x, y);
+                        if t.position.is_none() {
+                            return false;
+                        }
+                        let hit = self.engine.intersect(&Ray::new(origin, t.dir_world));
+                        hit.is_some_and(|hit| {
+                            self.class_of(hit.geom_id) == PrimClass::Support
+                                && (hit.t - t.depth).abs()
+                                    < Self::on_surface_tolerance(t.depth, t.solid_angle * t.depth * t.depth)
+                        })
+                    })
+                    .collect()
+            })
+            .collect();
+        let mut bits = vec![0u64; (w * h).div_ceil(64)];
+        for (i, on) in rows.into_iter().flatten().enumerate() {
+            if on {
+                bits[i / 64] |= 1 << (i % 64);
+            }
+        }
+        bits
+    }
+
+    /// Does map pixel `(x, y)` lie on a support mesh? Such lights are the support surface
+    /// itself: from a synthetic point they are reached by BSDF rays that hit the support mesh,
+    /// whose radiance includes the synthetic objects' shadows on it, and never by NEE (which
+    /// could only see the unshadowed M, and whose shadow ray would be blocked by the very surface
+    /// that emits the light at shallow angles — sampled points keep their pixel's depth and lie up
+    /// to half a footprint off the surface).
+    #[inline]
+    fn texel_on_support(&self, x: u32, y: u32, width: usize) -> bool {
+        let i = y as usize * width + x as usize;
+        self.on_support.get(i / 64).is_some_and(|w| w & (1 << (i % 64)) != 0)
     }
 
     pub fn options(&self) -> &Options {
@@ -264,7 +338,15 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
     #[inline]
     fn map_pdf_point(&self, p: Vec3, q: Vec3, dir: Vec3) -> f32 {
         match (self.map, self.opts.lighting) {
-            (Some(m), Lighting::LightDepth) => self.map_select * m.pdf_point(p, q),
+            (Some(m), Lighting::LightDepth) => {
+                if !self.on_support.is_empty() {
+                    let (x, y) = m.pixel_of_dir(q - m.transform().origin);
+                    if self.texel_on_support(x as u32, y as u32, m.width()) {
+                        return 0.0;
+                    }
+                }
+                self.map_select * m.pdf_point(p, q)
+            }
             (Some(m), _) => self.map_select * m.pdf_dir(p, dir),
             (None, _) => 0.0,
         }
@@ -288,6 +370,9 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
         let (wi, le, pdf, end, margin) = if uc < self.map_select {
             let Some(map) = self.map else { return Vec3::ZERO };
             let Some(ls) = map.sample(u, s.p) else { return Vec3::ZERO };
+            if self.texel_on_support(ls.pixel.0, ls.pixel.1, map.width()) {
+                return Vec3::ZERO;
+            }
             (ls.wi, ls.radiance, ls.pdf * self.map_select, ls.position, self.opts.shadow_margin)
         } else {
             let uc = ((uc - self.map_select) / (1.0 - self.map_select)).min(1.0 - f32::EPSILON);
@@ -327,24 +412,8 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
         for j in 0..n_samples {
             sampler.set_dimension(SUPPORT_DIMS + depth * 64 + j);
             let Some(ls) = map.sample(sampler.next_2d(), s.p) else { continue };
-            let cos = n.dot(ls.wi);
-            if cos <= 0.0 {
-                continue;
-            }
-            // The same regularized patch model as E0 (see `irradiance`): the estimator weight
-            // is M·cos·dω_p / (q·dω_o-pdf), i.e. M·Ω z²·support_light_weight / (pdf_p·d²/z²·…).
-            let w = match ls.position {
-                Some(x) => {
-                    let d2 = ls.distance * ls.distance;
-                    let depth = (x - map.transform().origin).length();
-                    let g = support_light_weight(cos * ls.distance, d2, depth, ls.patch_area);
-                    // pdf_p = q·d²/z² and Ω·z² = patch_area, so M·cos/pdf_p·(d²·g/cos) reduces to:
-                    ls.radiance * (g * d2 / ls.pdf)
-                }
-                None => ls.radiance * (cos / ls.pdf),
-            };
-            if !w.is_finite() {
-                c.non_finite += 1;
+            let w = support_sample_weight(map, s.p, n, &ls);
+            if w == Vec3::ZERO {
                 continue;
             }
             sum_w += w;

@@ -5,9 +5,11 @@
 //! Ω·z²/|x − p|², directional texels Ω), the model [`LightDepthMap::sample`] draws from, with two
 //! regularizations that the support estimator in the integrator applies identically (see
 //! [`support_light_weight`]), so that eq. 3 converges to M(p̂) where nothing blocks:
-//! * texels within a slab of the receiver's tangent plane (±[`SLAB`]·z, the precision of a
-//!   half-float depth) are the plane's own texels seen edge-on and contribute nothing — without
-//!   this, depth noise of ±0.4 mm on a floor makes E0 spike like 1/r³ near every texel;
+//! * texels whose *centre* lies within a slab of the receiver's tangent plane (±[`SLAB`]·z, the
+//!   precision of a half-float depth) are the plane's own texels seen edge-on and contribute
+//!   nothing — without this, depth noise of ±0.4 mm on a floor makes E0 spike like 1/r³ near
+//!   every texel. The test is per texel, not per sampled point: a sample drawn inside a floor
+//!   pixel keeps the pixel's depth and so lies up to half a pixel's footprint off the floor;
 //! * a patch subtends at most its own area: Ω·z²/max(|x − p|², Ω·z²). The sum is evaluated lazily
 //! at the nodes of a grid laid in each support plane (coplanar support triangles share one) and
 //! interpolated bilinearly; the nodes lie *in* the plane, because nodes off it would see the
@@ -21,20 +23,28 @@ use std::sync::RwLock;
 use glam::{DVec3, Vec3};
 
 use crate::bsdf::Frame;
-use crate::map::LightDepthMap;
+use crate::map::{LightDepthMap, MapLightSample};
 use crate::visibility::PrimClass;
 
 /// Half-thickness of the receiver-plane slab, relative to the light's depth.
 pub const SLAB: f32 = 2e-3;
 
-/// Weight of a positioned map light at a support receiver, shared by E0 and the estimator.
-///
-/// `h` is the light's height above the receiver's tangent plane (`n·(x − p)`), `d2` its squared
-/// distance, `depth` its distance from the map origin and `area` its patch area Ω·z². Returns
-/// the factor `cos θ · dω_p / (Ω z²) = (h/d) / max(d², area)`, or 0 inside the slab.
+/// Does a texel whose centre is `h_centre` above the receiver's tangent plane, at `depth` from
+/// the map origin, light the receiver at all (is it outside the receiver-plane slab)?
 #[inline]
-pub fn support_light_weight(h: f32, d2: f32, depth: f32, area: f32) -> f32 {
-    if !(h > SLAB * depth) || !(d2 > 0.0) {
+pub fn outside_slab(h_centre: f32, depth: f32) -> bool {
+    h_centre > SLAB * depth
+}
+
+/// Weight of a positioned map light at a support receiver, shared by E0 and the estimator, for a
+/// texel outside the slab ([`outside_slab`]).
+///
+/// `h` is the light point's height above the receiver's tangent plane (`n·(x − p)`), `d2` its
+/// squared distance and `area` its patch area Ω·z². Returns the factor
+/// `cos θ · dω_p / (Ω z²) = (h/d) / max(d², area)` (0 for points below the plane).
+#[inline]
+pub fn support_light_weight(h: f32, d2: f32, area: f32) -> f32 {
+    if !(h > 0.0) || !(d2 > 0.0) {
         return 0.0;
     }
     let w = (h / d2.sqrt()) / d2.max(area);
@@ -50,6 +60,29 @@ fn texel_term(p: Vec3, n: Vec3, x: f32, y: f32, z: f32, area: f32, slab: f32) ->
     // h > slab > 0 implies d2 ≥ h² > 0: the quotient is finite where it is used.
     let g = h / (d2.sqrt() * d2.max(area));
     if h > slab { g } else { 0.0 }
+}
+
+/// The support estimator's weight `M·cos·dω_p / pdf` of one map light sample `ls` at receiver
+/// `p` with unit normal `n`, in the regularized patch model that E0 sums, so that its expectation
+/// over `LightDepthMap::sample` is exactly what [`IrradianceCache::exact`] computes (up to the
+/// pixel-centre approximation). Zero below the horizon and for texels in the receiver's slab.
+pub fn support_sample_weight(map: &LightDepthMap, p: Vec3, n: Vec3, ls: &MapLightSample) -> Vec3 {
+    let cos = n.dot(ls.wi);
+    if !(cos > 0.0) {
+        return Vec3::ZERO;
+    }
+    let w = match ls.position {
+        Some(x) => {
+            let t = map.texel(ls.pixel.0 as usize, ls.pixel.1 as usize);
+            let outside = t.position.is_some_and(|c| outside_slab(n.dot(c - p), t.depth));
+            let d2 = ls.distance * ls.distance;
+            let g = if outside { support_light_weight(n.dot(x - p), d2, ls.patch_area) } else { 0.0 };
+            // pdf_p = q·d²/z² and patch_area = Ω·z², so M·Ωz²·g/(q·Ω) = M·g·d²/pdf_p.
+            ls.radiance * (g * d2 / ls.pdf)
+        }
+        None => ls.radiance * (cos / ls.pdf),
+    };
+    if w.is_finite() { w } else { Vec3::ZERO }
 }
 
 /// Most texels kept for the sums; larger maps are merged in square blocks.

@@ -84,3 +84,33 @@ fn cached_e0_matches_brute_force_on_floor_and_table() {
     let above = cache.e0(0, 0, Vec3::new(0.0, 0.0, 0.0), Vec3::Z).unwrap().0;
     assert!(below.max_element() < above.max_element());
 }
+
+/// The support estimator's sample weight has E0 as its expectation: eq. 3 then converges to
+/// M(p̂) exactly where nothing blocks. Checked on the real Blender map (half-float depth), at
+/// points on the floor, near a wall and on the table.
+#[test]
+fn support_estimator_expectation_is_e0() {
+    use lightdepth::irradiance::support_sample_weight;
+    use lightdepth::sampler::Sampler;
+    let mut spec = MapSpec::new(MAP);
+    spec.transform = MapTransform::at(Vec3::new(0.4, 0.2, 1.5));
+    let map = LightDepthMap::load(&spec, std::path::Path::new(".")).expect("fixture map loads");
+    let floor = quad(-2.0, 2.0, -1.6, 1.6, 0.0);
+    let cache = IrradianceCache::new(&map, [CacheMesh { class: PrimClass::Support, positions: &floor.0, indices: &floor.1 }]);
+    for p in [Vec3::new(0.3, 0.2, 0.0), Vec3::new(-1.9, 1.0, 0.0), Vec3::new(1.2, -1.2, 0.0)] {
+        let n = Vec3::Z;
+        let samples = 1u32 << 19;
+        let mut acc = glam::DVec3::ZERO;
+        for i in 0..samples {
+            let mut s = Sampler::new(7, i, 3);
+            if let Some(ls) = map.sample(s.next_2d(), p) {
+                acc += support_sample_weight(&map, p, n, &ls).as_dvec3();
+            }
+        }
+        let mc = (acc / samples as f64).as_vec3();
+        let exact = cache.exact(p, n);
+        let rel = ((mc - exact).abs() / exact).max_element();
+        eprintln!("{p}: E[weight] {mc} vs E0 {exact} ({rel:.2e})");
+        assert!(rel < 5e-3, "{p}: {mc} vs {exact}");
+    }
+}

@@ -128,9 +128,9 @@ up = [0.0, 0.0, 1.0]
 fov = 55.0
 "#;
 
-/// A support floor with a synthetic object that shadows none of the measured pixels: every
-/// estimator reproduces the captured radiance M(p̂) within 1% on average per pixel, and the
-/// control variate exactly.
+/// A support floor with a small synthetic object far from the measured pixels: every estimator
+/// reproduces the captured radiance M(p̂) without bias (within 1% over the frame); eq. 3 with the
+/// per-pixel noise of 64 samples (under 5%), ratio and control variate all but exactly.
 #[test]
 fn support_plane_reproduces_the_capture() {
     // A small ball high up in a corner, casting its shadow far from the frame's floor pixels.
@@ -169,9 +169,11 @@ radius = 0.05
         let (rel, bias) = (rel_sum / n as f64, bias / n as f64);
         eprintln!("{est:?}: mean |L/M - 1| = {rel:.4}, mean L/M - 1 = {bias:+.4} over {n} pixels");
         assert!(bias.abs() < 0.01, "{est:?}: bias {bias}");
+        // Ratio and control variate are exactly M wherever every shadow ray passes; the small
+        // ball does block a sliver of the light of some floor points, hence not exactly zero.
         match est {
-            SupportEstimator::ControlVariate => assert!(rel < 1e-5, "{est:?}: {rel}"),
-            _ => assert!(rel < 0.05, "{est:?}: per-pixel error {rel}"),
+            SupportEstimator::Eq3 => assert!(rel < 0.05, "{est:?}: per-pixel error {rel}"),
+            _ => assert!(rel < 1e-3, "{est:?}: {rel}"),
         }
     }
 }
@@ -204,30 +206,47 @@ fov = 90.0
     let r = render_scene(&scene, Some(&map), &s);
     assert_all_finite(&r, "shadow");
     let means = r.means();
-    let (w, h) = (48usize, 48usize);
-    // Looking straight down with +Y up in the image: image x grows towards world +X.
-    let at = |x: usize, y: usize| means[y * w + x];
-    let shadow_of = |xs: std::ops::Range<usize>, ys: std::ops::Range<usize>| {
-        let mut v = Vec::new();
-        for y in ys {
-            for x in xs.clone() {
-                let p = at(x, y);
-                if p.alpha == 0.0 && p.normal.z > 0.99 {
-                    v.push(p.shadow as f64);
-                }
+    let (w, h) = (48u32, 48u32);
+    let camera = &scene.camera(None).unwrap().camera;
+    // Classify floor pixels by geometry: in the umbra if the segments to the window's centre and
+    // its four corners all pass through the ball; fully lit if none comes within 1.3 radii.
+    let (c, radius) = (Vec3::new(0.0, 0.0, 0.5), 0.3f32);
+    let window: Vec<Vec3> = [(0.0, 2.0), (-0.5, 1.6), (0.5, 1.6), (-0.5, 2.4), (0.5, 2.4)]
+        .iter()
+        .map(|&(y, z)| Vec3::new(2.0, y, z))
+        .collect();
+    let seg_dist = |a: Vec3, b: Vec3| {
+        let t = ((c - a).dot(b - a) / (b - a).length_squared()).clamp(0.0, 1.0);
+        (a + (b - a) * t - c).length()
+    };
+    let (mut umbra, mut lit) = (Vec::new(), Vec::new());
+    for y in 0..h {
+        for x in 0..w {
+            let p = means[(y * w + x) as usize];
+            if p.alpha != 0.0 || p.normal.z < 0.99 {
+                continue;
+            }
+            let film = glam::Vec2::new((x as f32 + 0.5) / w as f32, (y as f32 + 0.5) / h as f32);
+            let ray = camera.generate_ray(film, 1.0).unwrap();
+            let q = ray.org + ray.dir * (-ray.org.z / ray.dir.z);
+            let d: Vec<f32> = window.iter().map(|&l| seg_dist(q, l)).collect();
+            if d.iter().all(|&v| v < radius * 0.95) {
+                umbra.push((p.shadow as f64, q));
+            } else if d.iter().all(|&v| v > radius * 1.3) {
+                lit.push(p.shadow as f64);
             }
         }
-        v.iter().sum::<f64>() / v.len().max(1) as f64
-    };
-    // The window is at +X, height 2: the shadow of a ball at height 0.5 falls towards −X,
-    // about 0.5·(distance to window)/(2 − 0.5) ≈ 0.7 m from the ball's foot.
-    let away = shadow_of(4..12, 20..28); // world x ≈ −2.4..−1.4 → clipped by fov to the −X side
-    let toward = shadow_of(36..44, 20..28); // +X side
-    let sideways = shadow_of(20..28, 2..8); // far along ±Y
-    eprintln!("shadow ratio: away {away:.3}, toward {toward:.3}, sideways {sideways:.3}");
-    assert!(away < 0.75 * toward, "the side away from the window is darker: {away} vs {toward}");
-    assert!(toward > 0.95, "the side towards the window is unshadowed: {toward}");
-    assert!(sideways > 0.95, "far to the side is unshadowed: {sideways}");
+    }
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
+    let um = mean(&umbra.iter().map(|u| u.0).collect::<Vec<_>>());
+    let lm = mean(&lit);
+    eprintln!("shadow ratio: umbra {um:.3} over {} pixels, lit {lm:.3} over {} pixels", umbra.len(), lit.len());
+    assert!(umbra.len() >= 8 && lit.len() > 500, "classification found {} umbra and {} lit pixels", umbra.len(), lit.len());
+    // The umbra lies on the side away from the window.
+    assert!(umbra.iter().all(|u| u.1.x < -0.2), "umbra pixels must lie at -X");
+    // The window carries ~95% of the light: the umbra keeps only the rest.
+    assert!(um < 0.2, "umbra shadow ratio {um}");
+    assert!((lm - 1.0).abs() < 0.03, "lit floor shadow ratio {lm}");
 }
 
 fn default_like_scene() -> (lightdepth::scene::Scene, lightdepth::map::LightDepthMap) {

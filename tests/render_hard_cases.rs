@@ -6,6 +6,7 @@
 mod common;
 
 use common::*;
+use common::scene as scene_from;
 use glam::Vec3;
 
 fn room(extra: &str, offset: Vec3) -> String {
@@ -84,20 +85,22 @@ fn room_map(o: Vec3, shift: Vec3, shade: impl Fn(Vec3) -> Vec3) -> lightdepth::m
     })
 }
 
+/// Grey room with a bright window on the +X wall.
 fn plain(x: Vec3) -> Vec3 {
-    if x.z > 2.99 && x.x.abs() < 0.5 && x.y.abs() < 0.5 { Vec3::splat(40.0) } else { Vec3::splat(0.3) }
+    if x.x > 1.99 && x.y.abs() < 0.5 && (x.z - 2.0).abs() < 0.5 { Vec3::splat(40.0) } else { Vec3::splat(0.3) }
 }
 
 #[test]
 fn camera_at_the_map_origin() {
     let o = Vec3::new(0.0, 0.0, 1.5);
-    let scene = scene(&(room("", Vec3::ZERO) + &camera(o, Vec3::new(0.3, 0.2, 0.0))));
+    let scene = scene(&(room("", Vec3::ZERO) + &camera(o, Vec3::new(1.0, 0.6, 0.9))));
     let map = room_map(o, Vec3::ZERO, plain);
     let r = render_scene(&scene, Some(&map), &Setup::default());
     assert_all_finite(&r, "camera at the map origin");
     // The environment seen from the capture point is the map itself.
-    let env: Vec<_> = r.means().into_iter().filter(|p| p.alpha == 0.0 && p.normal.z < 0.5).collect();
-    assert!(!env.is_empty());
+    // Pixels that are wall only (horizontal normal; mixed wall/floor pixels average to nz > 0).
+    let env: Vec<_> = r.means().into_iter().filter(|p| p.alpha == 0.0 && p.normal.z.abs() < 1e-4).collect();
+    assert!(env.len() > 100, "{} wall pixels", env.len());
     assert!(env.iter().all(|p| (p.radiance - p.plate).abs().max_element() < 1e-4));
 }
 
@@ -107,23 +110,40 @@ fn camera_at_the_map_origin() {
 #[test]
 fn ball_lit_by_a_bright_patch_of_floor() {
     let o = Vec3::new(0.0, 0.0, 1.5);
-    let text = room("", Vec3::ZERO) + &camera(Vec3::new(-1.5, -1.5, 0.35), Vec3::new(0.3, 0.2, 0.15));
-    let scene = scene(&text);
+    // The ball raised to 0.9 over the patch; the camera low, looking up at its underside.
+    let text = room("", Vec3::ZERO).replace("center = [0.3, 0.2, 0.26]", "center = [0.3, 0.2, 0.9]")
+        + &camera(Vec3::new(-0.6, -0.5, 0.03), Vec3::new(0.3, 0.2, 0.8));
+    let scene = scene_from(&text);
     let bright_patch = |x: Vec3| {
         if x.z < 0.01 && (x.x - 0.3).abs() < 0.5 && (x.y - 0.2).abs() < 0.5 { Vec3::splat(50.0) } else { plain(x) }
     };
-    let lit = render_scene(&scene, Some(&room_map(o, Vec3::ZERO, bright_patch)), &Setup { spp: 32, ..Setup::default() });
-    let dark = render_scene(&scene, Some(&room_map(o, Vec3::ZERO, plain)), &Setup { spp: 32, ..Setup::default() });
+    let s = Setup { spp: 32, size: (64, 48), ..Setup::default() };
+    let lit = render_scene(&scene, Some(&room_map(o, Vec3::ZERO, bright_patch)), &s);
+    let dark = render_scene(&scene, Some(&room_map(o, Vec3::ZERO, plain)), &s);
     assert_all_finite(&lit, "floor patch");
     // The lower half of the ball: synthetic pixels whose normal points down.
     let underside = |r: &Rendered| {
-        let v: Vec<f32> = r.means().iter().filter(|p| p.alpha > 0.99 && p.normal.z < -0.3).map(|p| p.radiance.x).collect();
+        let v: Vec<f32> = r.means().iter().filter(|p| p.alpha > 0.99 && p.normal.z < -0.2).map(|p| p.radiance.x).collect();
         (v.iter().sum::<f32>() / v.len().max(1) as f32, v.len())
     };
-    let ((l, nl), (d, _)) = (underside(&lit), underside(&dark));
-    eprintln!("underside of the ball: {l:.3} lit by the floor patch vs {d:.3} without ({nl} pixels)");
+    // Reference: the same floor as environment, which never blocks a shadow ray and is never
+    // shadowed. The ball floats high enough over the patch that its own shadow on it is small
+    // (the shadow pass reads 0.987 there), so with the support floor the patch must light the
+    // ball about as much: a shadow ray that ran all the way to the patch's lights would be
+    // blocked by the floor that emits them for about half of them (depth rounding and in-pixel
+    // sampling put half the light points below the floor).
+    let env_floor = scene_from(&text.replacen("class = \"support\"", "class = \"environment\"", 1));
+    let reference = render_scene(&env_floor, Some(&room_map(o, Vec3::ZERO, bright_patch)), &s);
+    let ((l, nl), (d, _), (e, _)) = (underside(&lit), underside(&dark), underside(&reference));
+    eprintln!("underside of the ball: {l:.3} lit by the floor patch, {e:.3} with a non-blocking floor, {d:.3} without the patch ({nl} pixels)");
     assert!(nl > 20);
     assert!(l > 5.0 * d.max(1e-3), "the bright floor patch must light the ball: {l} vs {d}");
+    // The reference reaches the patch partly by NEE, whose patch model takes every texel to
+    // face the receiver: a floor texel seen obliquely from the ball (cos ≈ 0.85) but nearly
+    // head-on from the map origin (cos ≈ 0.97) gets ~14% too much solid angle. The support floor
+    // is reached by BSDF rays against its true geometry only, so it may sit that much lower; a
+    // floor that blocked its own light would lose about half of it.
+    assert!(l > 0.8 * e && l < 1.05 * e, "the support floor must not block the light it emits: {l} vs {e}");
 }
 
 #[test]

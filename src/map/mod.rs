@@ -107,6 +107,8 @@ pub struct MapLightSample {
     /// Area of the emitting patch, `Ω·(z·scale)²` for the pixel's solid angle `Ω` at the origin
     /// (world units²); 0 for a directional pixel. Lets a receiver bound the patch's solid angle.
     pub patch_area: f32,
+    /// The map pixel `(x, y)` the sample was drawn in.
+    pub pixel: (u32, u32),
 }
 
 /// One pixel of the map as a light, for exact sums over the map.
@@ -378,7 +380,8 @@ impl LightDepthMap {
             let (x, distance, wi, pdf) = self.positioned(q, z, omega, p)?;
             let zw = z as f64 * self.transform.scale as f64;
             let patch_area = (self.row_omega[c.y] * zw * zw) as f32;
-            Some(MapLightSample { wi, radiance, pdf, position: Some(x), distance, patch_area })
+            let pixel = (c.x as u32, c.y as u32);
+            Some(MapLightSample { wi, radiance, pdf, position: Some(x), distance, patch_area, pixel })
         } else {
             let wi = self.transform.ltw_dir(omega);
             if wi == Vec3::ZERO {
@@ -391,6 +394,7 @@ impl LightDepthMap {
                 position: None,
                 distance: f32::INFINITY,
                 patch_area: 0.0,
+                pixel: (c.x as u32, c.y as u32),
             })
         }
     }
