@@ -45,12 +45,19 @@ impl Distribution2D {
             .par_chunks_mut(width + 1)
             .enumerate()
             .map(|(y, row)| {
-                let sum: f64 = (0..width).map(|x| w(x, y)).sum();
+                // One pass: the running sum in f64, stored as f32 (the same relative precision
+                // the normalised value would have), then scaled by 1/sum while in cache.
+                let mut acc = 0.0f64;
+                row[0] = 0.0;
+                for x in 0..width {
+                    acc += w(x, y);
+                    row[x + 1] = acc as f32;
+                }
+                let sum = acc;
                 if sum > 0.0 && sum.is_finite() {
-                    let mut acc = 0.0f64;
-                    for x in 0..width {
-                        acc += w(x, y);
-                        row[x + 1] = (acc / sum) as f32;
+                    let inv = 1.0 / sum;
+                    for c in row.iter_mut() {
+                        *c = (*c as f64 * inv) as f32;
                     }
                 } else {
                     for (x, c) in row.iter_mut().enumerate() {

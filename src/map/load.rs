@@ -40,6 +40,21 @@ impl Chan<'_> {
         }
     }
 
+    /// Convert `out.len()` samples starting at `start` to `f32` (vectorised for half).
+    fn read_into(&self, start: usize, out: &mut [f32]) {
+        use half::slice::HalfFloatSliceExt;
+        let end = start + out.len();
+        match self {
+            Chan::F16(v) => v[start..end].convert_to_f32_slice(out),
+            Chan::F32(v) => out.copy_from_slice(&v[start..end]),
+            Chan::U32(v) => {
+                for (o, &i) in out.iter_mut().zip(&v[start..end]) {
+                    *o = i as f32;
+                }
+            }
+        }
+    }
+
     fn len(&self) -> usize {
         match self {
             Chan::F16(v) => v.len(),
@@ -182,10 +197,12 @@ fn ext_of(path: &Path) -> String {
     path.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase()
 }
 
+/// A whole channel as `f32`, converted row by row in parallel.
 fn to_vec(c: &NamedChan<'_>) -> Vec<f32> {
-    let n = c.data.len();
-    let d = c.data;
-    (0..n).into_par_iter().map(|i| d.get(i)).collect()
+    let mut out = vec![0f32; c.data.len()];
+    let w = c.width.max(1);
+    out.par_chunks_mut(w).enumerate().for_each(|(y, row)| c.data.read_into(y * w, row));
+    out
 }
 
 fn check_size(path: &Path, c: &NamedChan<'_>, w: usize, h: usize) -> Result<(), MapError> {
@@ -238,11 +255,7 @@ fn load_exr_radiance(path: &Path, wanted: &DepthWanted<'_>, depth_elsewhere: boo
     let (w, h) = (r.width, r.height);
     check_size(path, g, w, h)?;
     check_size(path, b, w, h)?;
-    let (rd, gd, bd) = (r.data, g.data, b.data);
-    let radiance: Vec<Vec3> = (0..w * h)
-        .into_par_iter()
-        .map(|i| Vec3::new(rd.get(i), gd.get(i), bd.get(i)) * intensity)
-        .collect();
+    let radiance = convert_radiance(path, [r.data, g.data, b.data], w, h, intensity)?;
     let alpha = find_last(&chans, &r.prefix, "A");
     let no_depth = |wanted: String, alpha_hint: &'static str| MapError::NoDepthChannel {
         path: path.to_path_buf(),
@@ -272,6 +285,40 @@ fn load_exr_radiance(path: &Path, wanted: &DepthWanted<'_>, depth_elsewhere: boo
         None => None,
     };
     Ok(Loaded { width: w, height: h, radiance, depth })
+}
+
+/// Interleave three channels into RGB, scaled by `intensity`, and check every value (finite,
+/// >= 0) in the same pass. Parallel over rows.
+fn convert_radiance(path: &Path, chans: [Chan<'_>; 3], w: usize, h: usize, intensity: f32) -> Result<Vec<Vec3>, MapError> {
+    let mut radiance = vec![Vec3::ZERO; w * h];
+    let bad = radiance
+        .par_chunks_mut(w.max(1))
+        .enumerate()
+        .map_init(
+            || [vec![0f32; w], vec![0f32; w], vec![0f32; w]],
+            |buf, (y, row)| {
+                for (c, b) in chans.iter().zip(buf.iter_mut()) {
+                    c.read_into(y * w, b);
+                }
+                let mut first = None;
+                for (x, px) in row.iter_mut().enumerate() {
+                    let c = Vec3::new(buf[0][x], buf[1][x], buf[2][x]) * intensity;
+                    if first.is_none() && !(c.is_finite() && c.min_element() >= 0.0) {
+                        let raw = Vec3::new(buf[0][x], buf[1][x], buf[2][x]);
+                        let k = (0..3).find(|&k| !(c[k].is_finite() && c[k] >= 0.0)).unwrap_or(0);
+                        first = Some((y * w + x, ['R', 'G', 'B'][k], raw[k]));
+                    }
+                    *px = c;
+                }
+                first
+            },
+        )
+        .filter_map(|f| f)
+        .min_by_key(|f| f.0);
+    if let Some((i, channel, value)) = bad {
+        return Err(MapError::BadRadiance { source_name: path.display().to_string(), x: i % w, y: i / w, channel, value });
+    }
+    Ok(radiance)
 }
 
 fn load_hdr_radiance(path: &Path, intensity: f32) -> Result<Loaded, MapError> {
@@ -352,5 +399,8 @@ pub(crate) fn load(spec: &MapSpec, base_dir: &Path) -> Result<LightDepthMap, Map
         depth,
         spec.transform,
         spec.far,
+        // EXR radiance was checked while converting; HDR (RGBE) cannot hold NaN or negatives
+        // but intensity could overflow it, so it is checked again.
+        ext_of(&rpath) == "exr",
     )
 }

@@ -149,7 +149,7 @@ impl LightDepthMap {
         transform: MapTransform,
         far: Option<f32>,
     ) -> Result<Self, MapError> {
-        Self::build("pixels given to LightDepthMap::from_pixels", width, height, radiance, depth, transform, far)
+        Self::build("pixels given to LightDepthMap::from_pixels", width, height, radiance, depth, transform, far, false)
     }
 
     /// Load the map a scene's `[map]` table describes; relative paths resolve against `base_dir`.
@@ -157,6 +157,7 @@ impl LightDepthMap {
         load::load(spec, base_dir)
     }
 
+    #[allow(clippy::too_many_arguments)]
     pub(crate) fn build(
         source_name: &str,
         width: usize,
@@ -165,6 +166,7 @@ impl LightDepthMap {
         depth: Option<Vec<f32>>,
         transform: MapTransform,
         far: Option<f32>,
+        radiance_checked: bool,
     ) -> Result<Self, MapError> {
         let invalid = |message: String| MapError::Invalid { source_name: source_name.to_string(), message };
         if width == 0 || height == 0 {
@@ -184,7 +186,12 @@ impl LightDepthMap {
             }
         }
         // Radiance: first bad pixel in row-major order.
-        if let Some(i) = radiance.par_iter().position_first(|c| !(c.is_finite() && c.min_element() >= 0.0)) {
+        let first_bad = if radiance_checked {
+            None
+        } else {
+            radiance.par_iter().position_first(|c| !(c.is_finite() && c.min_element() >= 0.0))
+        };
+        if let Some(i) = first_bad {
             let c = radiance[i];
             let (channel, value) = [('R', c.x), ('G', c.y), ('B', c.z)]
                 .into_iter()
