@@ -37,6 +37,7 @@ fn load(dir: &Path, spec: MapSpec) -> Result<LightDepthMap, String> {
 }
 
 #[test]
+#[allow(clippy::needless_range_loop)]
 fn rgb_plus_z_and_rgb_plus_depth() {
     let dir = tmp_dir("rgbz");
     let z = ramp(3.0);
@@ -151,4 +152,33 @@ fn bad_inputs_name_the_file_and_what_was_expected() {
     let mut s = MapSpec::new("rgb.exr");
     s.depth_channel = Some("ViewLayer.Depth.Z".into());
     check(s, &["rgb.exr", "ViewLayer.Depth.Z", "B, G, R"]);
+}
+
+#[test]
+fn only_depth_passes_count_as_depth() {
+    let dir = tmp_dir("passes");
+    let rgb = || vec![("R", ramp(1.0)), ("G", ramp(1.0)), ("B", ramp(1.0))];
+    let mut c = rgb();
+    c.push(("ViewLayer.Normal.Z", vec![0.5; W * H]));
+    c.push(("ViewLayer.Mist.Z", vec![0.7; W * H]));
+    write_exr(&dir.join("normal.exr"), W, H, c, false);
+    assert!(!load(&dir, MapSpec::new("normal.exr")).unwrap().has_depth(), "Normal.Z / Mist.Z are not depth");
+    let mut c = rgb();
+    c.push(("ViewLayer.Mist.Z", vec![0.7; W * H]));
+    c.push(("ViewLayer.Depth.Z", vec![2.5; W * H]));
+    write_exr(&dir.join("depth.exr"), W, H, c, false);
+    let m = load(&dir, MapSpec::new("depth.exr")).unwrap();
+    assert_eq!(m.texel(1, 1).depth, 2.5);
+    // Naming another pass explicitly is allowed.
+    let mut s = MapSpec::new("depth.exr");
+    s.depth_channel = Some("ViewLayer.Mist.Z".into());
+    assert!((load(&dir, s).unwrap().texel(1, 1).depth - 0.7).abs() < 1e-6);
+    // Intensity that overflows a finite value is caught too.
+    let mut big = ramp(1.0);
+    big[5] = 1e38;
+    write_exr(&dir.join("big.exr"), W, H, vec![("R", big), ("G", ramp(1.0)), ("B", ramp(1.0))], false);
+    let mut s = MapSpec::new("big.exr");
+    s.intensity = 10.0;
+    let e = load(&dir, s).unwrap_err();
+    assert!(e.contains("big.exr") && e.contains("(5, 0)") && e.contains("inf"), "{e}");
 }

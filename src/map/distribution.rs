@@ -148,6 +148,7 @@ mod tests {
     use super::*;
 
     #[test]
+    #[allow(clippy::needless_range_loop)]
     fn probabilities_match_weights_and_sum_to_one() {
         let wts = [[1.0, 0.0, 3.0], [0.0, 0.0, 0.0], [2.0, 2.0, 2.0]];
         let d = Distribution2D::build(3, 3, |x, y| wts[y][x]);

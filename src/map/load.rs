@@ -6,8 +6,8 @@
 //!
 //! * radiance: `R`, `G`, `B` of one layer, preferring the unnamed layer, then a layer whose name
 //!   ends in `Combined` (Blender 5 multilayer: part `ViewLayer.Combined`), then the first;
-//! * depth (auto): a `Z` or `depth` channel, preferring a layer whose name ends in `Depth`
-//!   (Blender: `ViewLayer.Depth.Z`), then the unnamed layer, then any; failing that, the `A` of
+//! * depth (auto): `<layer ending in Depth>.Z` (Blender: `ViewLayer.Depth.Z`), else an unnamed
+//!   `Z`, else a channel called `depth` (other layers' `Z`, e.g. `Normal.Z`, are not depth); else the `A` of
 //!   the radiance layer (the authors' Blender add-on stores depth in alpha) unless it is exactly
 //!   1 everywhere (then it is coverage alpha and the map has no depth);
 //! * a separate depth file: the channel named by `depth_channel`, else a `Z`/`depth` channel,
@@ -154,20 +154,21 @@ fn find_rgb<'a, 'b>(chans: &'b [NamedChan<'a>]) -> Option<[&'b NamedChan<'a>; 3]
     best.map(|(_, v)| v)
 }
 
-/// A `Z`/`depth` channel, by preference.
+/// A `Z`/`depth` channel, by preference: `<...>Depth.Z` (Blender's depth pass), then an unnamed
+/// `Z`, then any channel called `depth`. Other layers' `Z` channels (Normal.Z, Position.Z,
+/// Vector.Z, Mist.Z, …) are not depth and are never picked automatically.
 fn find_z<'a, 'b>(chans: &'b [NamedChan<'a>]) -> Option<&'b NamedChan<'a>> {
     let mut best: Option<(u8, &NamedChan<'a>)> = None;
     for c in chans {
-        if !(c.last.eq_ignore_ascii_case("Z") || c.last.eq_ignore_ascii_case("depth")) {
-            continue;
-        }
         let p = c.prefix.to_ascii_lowercase();
-        let rank = if p.ends_with("depth") {
+        let rank = if c.last.eq_ignore_ascii_case("Z") && p.ends_with("depth") {
             0
-        } else if p.is_empty() {
+        } else if c.last.eq_ignore_ascii_case("Z") && p.is_empty() {
             1
-        } else {
+        } else if c.last.eq_ignore_ascii_case("depth") {
             2
+        } else {
+            continue;
         };
         if best.as_ref().is_none_or(|(r, _)| rank < *r) {
             best = Some((rank, c));
@@ -304,9 +305,9 @@ fn convert_radiance(path: &Path, chans: [Chan<'_>; 3], w: usize, h: usize, inten
                 for (x, px) in row.iter_mut().enumerate() {
                     let c = Vec3::new(buf[0][x], buf[1][x], buf[2][x]) * intensity;
                     if first.is_none() && !(c.is_finite() && c.min_element() >= 0.0) {
-                        let raw = Vec3::new(buf[0][x], buf[1][x], buf[2][x]);
+                        // The value after `intensity` (what failed).
                         let k = (0..3).find(|&k| !(c[k].is_finite() && c[k] >= 0.0)).unwrap_or(0);
-                        first = Some((y * w + x, ['R', 'G', 'B'][k], raw[k]));
+                        first = Some((y * w + x, ['R', 'G', 'B'][k], c[k]));
                     }
                     *px = c;
                 }

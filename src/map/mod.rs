@@ -16,6 +16,9 @@
 //!
 //! Memory: radiance 12 B + depth 4 B + conditional CDF 4 B per pixel (≈ 20 B/pixel).
 
+// NaN-rejecting comparisons (`!(x > 0.0)`) are deliberate throughout.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+
 pub mod distribution;
 pub mod equirect;
 pub mod load;
@@ -180,11 +183,10 @@ impl LightDepthMap {
             return Err(invalid(format!("{} radiance values for {width}x{height} = {n} pixels", radiance.len())));
         }
         transform.validate().map_err(invalid)?;
-        if let Some(f) = far {
-            if !(f > 0.0) {
+        if let Some(f) = far
+            && !(f > 0.0) {
                 return Err(invalid(format!("far = {f}: expected a number > 0")));
             }
-        }
         // Radiance: first bad pixel in row-major order.
         let first_bad = if radiance_checked {
             None
@@ -428,12 +430,10 @@ impl LightDepthMap {
         let (x, y) = (x.min(self.width - 1), y.min(self.height - 1));
         let l = equirect::uv_to_dir(equirect::pixel_center_uv(x, y, self.width, self.height));
         let z = self.z(x, y);
-        let (position, depth) = if z.is_finite() {
-            (Some(self.transform.ltw_point(l * z)), z * self.transform.scale)
-        } else {
-            (None, f32::INFINITY)
+        let (position, depth) = match z.is_finite().then(|| (self.transform.ltw_point(l * z), z * self.transform.scale)) {
+            Some((x, d)) if x.is_finite() && d.is_finite() => (Some(x), d),
+            _ => (None, f32::INFINITY),
         };
-        let depth = if depth.is_finite() { depth } else { f32::INFINITY };
         Texel {
             radiance: self.radiance[y * self.width + x],
             dir_world: self.transform.ltw_dir(l),

@@ -129,11 +129,10 @@ impl RawMesh {
                 }
             }
         }
-        if let Some(uv) = &self.uvs {
-            if uv.len() != n || uv.iter().any(|v| !v.is_finite()) {
+        if let Some(uv) = &self.uvs
+            && (uv.len() != n || uv.iter().any(|v| !v.is_finite())) {
                 self.uvs = None;
             }
-        }
         Ok(())
     }
 }

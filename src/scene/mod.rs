@@ -8,6 +8,9 @@
 //! name. Every [`SceneError`] names the file and, where the problem is in the text, its line and
 //! column. The format is documented in `docs/scene-format.md`.
 
+// NaN-rejecting comparisons (`!(x > 0.0)`) are deliberate throughout.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+
 pub mod file;
 pub mod mesh;
 pub mod settings;
@@ -245,11 +248,10 @@ fn render_settings(ctx: &Ctx<'_>, r: file::RenderTable) -> Result<RenderSettings
     if s.width == 0 || s.height == 0 || s.spp == 0 {
         return ctx.err_file(format!("[render] width, height and spp must be >= 1 (got {}x{}, spp {})", s.width, s.height, s.spp));
     }
-    if let Some(c) = s.clamp_indirect {
-        if !(c.is_finite() && c > 0.0) {
+    if let Some(c) = s.clamp_indirect
+        && !(c.is_finite() && c > 0.0) {
             return ctx.err_file(format!("[render] clamp_indirect = {c}: expected a finite number > 0 (omit it for no clamp)"));
         }
-    }
     if let Some(rad) = r.filter_radius {
         if !(rad.is_finite() && (0.5..=16.0).contains(&rad)) {
             return ctx.err_file(format!("[render] filter_radius = {rad}: expected pixels in [0.5, 16]"));
@@ -267,11 +269,10 @@ fn map_spec(ctx: &Ctx<'_>, m: file::MapTable) -> Result<MapSpec, SceneError> {
         m.up.map_or(Up::Z, |u| u.0),
     );
     transform.validate().map_err(|e| SceneError::Invalid { location: ctx.file.display().to_string(), message: format!("[map] {e}") })?;
-    if let Some(f) = m.far {
-        if !(f > 0.0) {
+    if let Some(f) = m.far
+        && !(f > 0.0) {
             return ctx.err_file(format!("[map] far = {f}: expected a distance > 0 (map units)"));
         }
-    }
     let intensity = m.intensity.unwrap_or(1.0);
     if !(intensity.is_finite() && intensity >= 0.0) {
         return ctx.err_file(format!("[map] intensity = {intensity}: expected a finite number >= 0"));

@@ -143,7 +143,7 @@ impl FromStr for PixelFilter {
             }
         };
         match radius {
-            Some(r) if !(r.is_finite() && r >= 0.5 && r <= 16.0) => {
+            Some(r) if !(r.is_finite() && (0.5..=16.0).contains(&r)) => {
                 Err(format!("filter radius {r} in '{s}': expected pixels in [0.5, 16]"))
             }
             Some(r) => Ok(f.with_radius(r)),
