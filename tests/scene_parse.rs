@@ -288,3 +288,28 @@ fn map_table_and_render_defaults() {
     assert_eq!(r.filter, PixelFilter::BlackmanHarris { radius: 2.0 });
     assert_eq!(r.clamp_indirect, Some(20.0));
 }
+
+#[test]
+fn truncated_and_garbled_files_give_errors_not_panics() {
+    let text = std::fs::read_to_string(Path::new(ROOT).join("scenes/example.toml")).unwrap();
+    let file = Path::new(ROOT).join("scenes/example.toml");
+    let mut errors = 0;
+    for cut in (0..text.len()).step_by(37) {
+        if !text.is_char_boundary(cut) {
+            continue;
+        }
+        match Scene::from_toml_str(&text[..cut], &file) {
+            Ok(s) => {
+                let _ = s.camera(None);
+            }
+            Err(e) => {
+                errors += 1;
+                assert!(e.to_string().contains("example.toml"), "{e}");
+            }
+        }
+        // Swap a digit for a letter in the rest of the file.
+        let garbled: String = text.chars().enumerate().map(|(i, c)| if i == cut && c.is_ascii_digit() { 'x' } else { c }).collect();
+        let _ = Scene::from_toml_str(&garbled, &file);
+    }
+    assert!(errors > 0);
+}
