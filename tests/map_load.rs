@@ -182,3 +182,28 @@ fn only_depth_passes_count_as_depth() {
     let e = load(&dir, s).unwrap_err();
     assert!(e.contains("big.exr") && e.contains("(5, 0)") && e.contains("inf"), "{e}");
 }
+
+#[test]
+fn written_maps_read_back_unchanged() {
+    use lightdepth::map::MapTransform;
+    let dir = tmp_dir("write");
+    let rad: Vec<glam::Vec3> = (0..W * H).map(|i| glam::Vec3::new(i as f32, 0.5, 1e6)).collect();
+    let mut depth = ramp(2.0);
+    depth[3] = -1.0; // directional
+    let t = MapTransform::at(glam::Vec3::new(1.0, 2.0, 3.0));
+    let m = LightDepthMap::from_pixels(W, H, rad.clone(), Some(depth), t, None).unwrap();
+    m.write_exr(&dir.join("ld.exr")).unwrap();
+    let mut spec = MapSpec::new("ld.exr");
+    spec.transform = t;
+    let back = LightDepthMap::load(&spec, &dir).unwrap();
+    for y in 0..H {
+        for x in 0..W {
+            assert_eq!(back.texel(x, y), m.texel(x, y), "({x},{y})");
+        }
+    }
+    let mut d = m.clone();
+    d.make_directional();
+    d.write_exr(&dir.join("env.exr")).unwrap();
+    let back = LightDepthMap::load(&MapSpec::new("env.exr"), &dir).unwrap();
+    assert!(!back.has_depth() && back.pixel_radiance(5, 2) == rad[2 * W + 5]);
+}

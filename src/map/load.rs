@@ -405,3 +405,28 @@ pub(crate) fn load(spec: &MapSpec, base_dir: &Path) -> Result<LightDepthMap, Map
         ext_of(&rpath) == "exr",
     )
 }
+
+pub(crate) fn write_exr(map: &LightDepthMap, path: &Path) -> Result<(), MapError> {
+    use exr::prelude::{Blocks, Compression, Encoding, Layer, LayerAttributes, LineOrder, SpecificChannels, WritableImage};
+    let (w, h) = (map.width(), map.height());
+    let rad = map.radiance();
+    let depth = map.depth_light();
+    let encoding = Encoding { compression: Compression::ZIP16, blocks: Blocks::ScanLines, line_order: LineOrder::Increasing };
+    let err = |e: exr::error::Error| MapError::Read { path: path.to_path_buf(), message: format!("cannot write OpenEXR: {e}") };
+    if depth.is_empty() {
+        let px = |p: exr::math::Vec2<usize>| {
+            let c = rad[p.1 * w + p.0];
+            (c.x, c.y, c.z)
+        };
+        let layer = Layer::new((w, h), LayerAttributes::default(), encoding, SpecificChannels::rgb(px));
+        Image::from_layer(layer).write().to_file(path).map_err(err)
+    } else {
+        let px = |p: exr::math::Vec2<usize>| {
+            let i = p.1 * w + p.0;
+            let c = rad[i];
+            (c.x, c.y, c.z, depth[i])
+        };
+        let layer = Layer::new((w, h), LayerAttributes::default(), encoding, SpecificChannels::rgba(px));
+        Image::from_layer(layer).write().to_file(path).map_err(err)
+    }
+}

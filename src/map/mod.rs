@@ -230,6 +230,24 @@ impl LightDepthMap {
         Ok(LightDepthMap { width, height, radiance, depth, transform, dist, row_omega, row_cos })
     }
 
+    /// Write the map as a light-depth EXR (float, ZIP): RGBA with the light-space depth in A
+    /// (directional pixels as +Inf), or RGB when the map has no depth. [`LightDepthMap::load`]
+    /// reads it back unchanged (with the same transform in the spec).
+    pub fn write_exr(&self, path: &Path) -> Result<(), MapError> {
+        load::write_exr(self, path)
+    }
+
+    /// Light-space depth of every pixel (row-major; `INFINITY` = directional); empty when the
+    /// map has no depth.
+    pub fn depth_light(&self) -> &[f32] {
+        &self.depth
+    }
+
+    /// Radiance of every pixel, row-major, row 0 = top.
+    pub fn radiance(&self) -> &[Vec3] {
+        &self.radiance
+    }
+
     pub fn width(&self) -> usize {
         self.width
     }
