@@ -2,7 +2,7 @@
 //!
 //! A scene is the light-depth map ([`crate::map::MapSpec`], loaded on demand), the meshes (each
 //! with a [`PrimClass`] and a material, already in world space), the materials, the named
-//! cameras and the render settings. [`Scene::load`] parses the file ([`file`] is its serde
+//! cameras and the render settings. [`Scene::load`] parses the file ([`mod@file`] is its serde
 //! schema), resolves relative paths against the file's folder, loads mesh files ([`mesh`]) and
 //! validates everything, so the renderer never sees a NaN vertex, a dangling index or an unknown
 //! name. Every [`SceneError`] names the file and, where the problem is in the text, its line and
