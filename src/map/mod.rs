@@ -107,6 +107,9 @@ pub struct MapLightSample {
     pub position: Option<Vec3>,
     /// `|position − p|`, `INFINITY` if directional.
     pub distance: f32,
+    /// Area of the emitting patch, `Ω·(z·scale)²` for the pixel's solid angle `Ω` at the origin
+    /// (world units²); 0 for a directional pixel. Lets a receiver bound the patch's solid angle.
+    pub patch_area: f32,
 }
 
 /// One pixel of the map as a light, for exact sums over the map.
@@ -400,13 +403,22 @@ impl LightDepthMap {
         let z = self.z(c.x, c.y);
         if z.is_finite() {
             let (x, distance, wi, pdf) = self.positioned(q, z, omega, p)?;
-            Some(MapLightSample { wi, radiance, pdf, position: Some(x), distance })
+            let zw = z as f64 * self.transform.scale as f64;
+            let patch_area = (self.row_omega[c.y] * zw * zw) as f32;
+            Some(MapLightSample { wi, radiance, pdf, position: Some(x), distance, patch_area })
         } else {
             let wi = self.transform.ltw_dir(omega);
             if wi == Vec3::ZERO {
                 return None;
             }
-            Some(MapLightSample { wi, radiance, pdf: q as f32, position: None, distance: f32::INFINITY })
+            Some(MapLightSample {
+                wi,
+                radiance,
+                pdf: q as f32,
+                position: None,
+                distance: f32::INFINITY,
+                patch_area: 0.0,
+            })
         }
     }
 
