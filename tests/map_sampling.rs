@@ -2,11 +2,11 @@
 //! from points off the origin agree with brute-force integration, and lights sit where the LTW
 //! says.
 
-mod common;
+mod map_common;
 
 use std::f64::consts::PI;
 
-use common::{Rng, test_radiance};
+use map_common::{Rng, test_radiance};
 use glam::{Quat, Vec2, Vec3};
 use lightdepth::map::equirect::{dir_to_uv, pixel_center_uv, pixel_solid_angle, uv_to_dir, uv_to_pixel};
 use lightdepth::map::{LightDepthMap, MapTransform, Up, luminance};
