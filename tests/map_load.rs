@@ -37,6 +37,7 @@ fn load(dir: &Path, spec: MapSpec) -> Result<LightDepthMap, String> {
 }
 
 #[test]
+#[allow(clippy::needless_range_loop)]
 fn rgb_plus_z_and_rgb_plus_depth() {
     let dir = tmp_dir("rgbz");
     let z = ramp(3.0);
@@ -151,4 +152,58 @@ fn bad_inputs_name_the_file_and_what_was_expected() {
     let mut s = MapSpec::new("rgb.exr");
     s.depth_channel = Some("ViewLayer.Depth.Z".into());
     check(s, &["rgb.exr", "ViewLayer.Depth.Z", "B, G, R"]);
+}
+
+#[test]
+fn only_depth_passes_count_as_depth() {
+    let dir = tmp_dir("passes");
+    let rgb = || vec![("R", ramp(1.0)), ("G", ramp(1.0)), ("B", ramp(1.0))];
+    let mut c = rgb();
+    c.push(("ViewLayer.Normal.Z", vec![0.5; W * H]));
+    c.push(("ViewLayer.Mist.Z", vec![0.7; W * H]));
+    write_exr(&dir.join("normal.exr"), W, H, c, false);
+    assert!(!load(&dir, MapSpec::new("normal.exr")).unwrap().has_depth(), "Normal.Z / Mist.Z are not depth");
+    let mut c = rgb();
+    c.push(("ViewLayer.Mist.Z", vec![0.7; W * H]));
+    c.push(("ViewLayer.Depth.Z", vec![2.5; W * H]));
+    write_exr(&dir.join("depth.exr"), W, H, c, false);
+    let m = load(&dir, MapSpec::new("depth.exr")).unwrap();
+    assert_eq!(m.texel(1, 1).depth, 2.5);
+    // Naming another pass explicitly is allowed.
+    let mut s = MapSpec::new("depth.exr");
+    s.depth_channel = Some("ViewLayer.Mist.Z".into());
+    assert!((load(&dir, s).unwrap().texel(1, 1).depth - 0.7).abs() < 1e-6);
+    // Intensity that overflows a finite value is caught too.
+    let mut big = ramp(1.0);
+    big[5] = 1e38;
+    write_exr(&dir.join("big.exr"), W, H, vec![("R", big), ("G", ramp(1.0)), ("B", ramp(1.0))], false);
+    let mut s = MapSpec::new("big.exr");
+    s.intensity = 10.0;
+    let e = load(&dir, s).unwrap_err();
+    assert!(e.contains("big.exr") && e.contains("(5, 0)") && e.contains("inf"), "{e}");
+}
+
+#[test]
+fn written_maps_read_back_unchanged() {
+    use lightdepth::map::MapTransform;
+    let dir = tmp_dir("write");
+    let rad: Vec<glam::Vec3> = (0..W * H).map(|i| glam::Vec3::new(i as f32, 0.5, 1e6)).collect();
+    let mut depth = ramp(2.0);
+    depth[3] = -1.0; // directional
+    let t = MapTransform::at(glam::Vec3::new(1.0, 2.0, 3.0));
+    let m = LightDepthMap::from_pixels(W, H, rad.clone(), Some(depth), t, None).unwrap();
+    m.write_exr(&dir.join("ld.exr")).unwrap();
+    let mut spec = MapSpec::new("ld.exr");
+    spec.transform = t;
+    let back = LightDepthMap::load(&spec, &dir).unwrap();
+    for y in 0..H {
+        for x in 0..W {
+            assert_eq!(back.texel(x, y), m.texel(x, y), "({x},{y})");
+        }
+    }
+    let mut d = m.clone();
+    d.make_directional();
+    d.write_exr(&dir.join("env.exr")).unwrap();
+    let back = LightDepthMap::load(&MapSpec::new("env.exr"), &dir).unwrap();
+    assert!(!back.has_depth() && back.pixel_radiance(5, 2) == rad[2 * W + 5]);
 }

@@ -6,8 +6,8 @@
 //!
 //! * radiance: `R`, `G`, `B` of one layer, preferring the unnamed layer, then a layer whose name
 //!   ends in `Combined` (Blender 5 multilayer: part `ViewLayer.Combined`), then the first;
-//! * depth (auto): a `Z` or `depth` channel, preferring a layer whose name ends in `Depth`
-//!   (Blender: `ViewLayer.Depth.Z`), then the unnamed layer, then any; failing that, the `A` of
+//! * depth (auto): `<layer ending in Depth>.Z` (Blender: `ViewLayer.Depth.Z`), else an unnamed
+//!   `Z`, else a channel called `depth` (other layers' `Z`, e.g. `Normal.Z`, are not depth); else the `A` of
 //!   the radiance layer (the authors' Blender add-on stores depth in alpha) unless it is exactly
 //!   1 everywhere (then it is coverage alpha and the map has no depth);
 //! * a separate depth file: the channel named by `depth_channel`, else a `Z`/`depth` channel,
@@ -37,6 +37,21 @@ impl Chan<'_> {
             Chan::F16(v) => v[i].to_f32(),
             Chan::F32(v) => v[i],
             Chan::U32(v) => v[i] as f32,
+        }
+    }
+
+    /// Convert `out.len()` samples starting at `start` to `f32` (vectorised for half).
+    fn read_into(&self, start: usize, out: &mut [f32]) {
+        use half::slice::HalfFloatSliceExt;
+        let end = start + out.len();
+        match self {
+            Chan::F16(v) => v[start..end].convert_to_f32_slice(out),
+            Chan::F32(v) => out.copy_from_slice(&v[start..end]),
+            Chan::U32(v) => {
+                for (o, &i) in out.iter_mut().zip(&v[start..end]) {
+                    *o = i as f32;
+                }
+            }
         }
     }
 
@@ -139,20 +154,21 @@ fn find_rgb<'a, 'b>(chans: &'b [NamedChan<'a>]) -> Option<[&'b NamedChan<'a>; 3]
     best.map(|(_, v)| v)
 }
 
-/// A `Z`/`depth` channel, by preference.
+/// A `Z`/`depth` channel, by preference: `<...>Depth.Z` (Blender's depth pass), then an unnamed
+/// `Z`, then any channel called `depth`. Other layers' `Z` channels (Normal.Z, Position.Z,
+/// Vector.Z, Mist.Z, …) are not depth and are never picked automatically.
 fn find_z<'a, 'b>(chans: &'b [NamedChan<'a>]) -> Option<&'b NamedChan<'a>> {
     let mut best: Option<(u8, &NamedChan<'a>)> = None;
     for c in chans {
-        if !(c.last.eq_ignore_ascii_case("Z") || c.last.eq_ignore_ascii_case("depth")) {
-            continue;
-        }
         let p = c.prefix.to_ascii_lowercase();
-        let rank = if p.ends_with("depth") {
+        let rank = if c.last.eq_ignore_ascii_case("Z") && p.ends_with("depth") {
             0
-        } else if p.is_empty() {
+        } else if c.last.eq_ignore_ascii_case("Z") && p.is_empty() {
             1
-        } else {
+        } else if c.last.eq_ignore_ascii_case("depth") {
             2
+        } else {
+            continue;
         };
         if best.as_ref().is_none_or(|(r, _)| rank < *r) {
             best = Some((rank, c));
@@ -182,10 +198,12 @@ fn ext_of(path: &Path) -> String {
     path.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase()
 }
 
+/// A whole channel as `f32`, converted row by row in parallel.
 fn to_vec(c: &NamedChan<'_>) -> Vec<f32> {
-    let n = c.data.len();
-    let d = c.data;
-    (0..n).into_par_iter().map(|i| d.get(i)).collect()
+    let mut out = vec![0f32; c.data.len()];
+    let w = c.width.max(1);
+    out.par_chunks_mut(w).enumerate().for_each(|(y, row)| c.data.read_into(y * w, row));
+    out
 }
 
 fn check_size(path: &Path, c: &NamedChan<'_>, w: usize, h: usize) -> Result<(), MapError> {
@@ -238,11 +256,7 @@ fn load_exr_radiance(path: &Path, wanted: &DepthWanted<'_>, depth_elsewhere: boo
     let (w, h) = (r.width, r.height);
     check_size(path, g, w, h)?;
     check_size(path, b, w, h)?;
-    let (rd, gd, bd) = (r.data, g.data, b.data);
-    let radiance: Vec<Vec3> = (0..w * h)
-        .into_par_iter()
-        .map(|i| Vec3::new(rd.get(i), gd.get(i), bd.get(i)) * intensity)
-        .collect();
+    let radiance = convert_radiance(path, [r.data, g.data, b.data], w, h, intensity)?;
     let alpha = find_last(&chans, &r.prefix, "A");
     let no_depth = |wanted: String, alpha_hint: &'static str| MapError::NoDepthChannel {
         path: path.to_path_buf(),
@@ -272,6 +286,40 @@ fn load_exr_radiance(path: &Path, wanted: &DepthWanted<'_>, depth_elsewhere: boo
         None => None,
     };
     Ok(Loaded { width: w, height: h, radiance, depth })
+}
+
+/// Interleave three channels into RGB, scaled by `intensity`, and check every value (finite,
+/// >= 0) in the same pass. Parallel over rows.
+fn convert_radiance(path: &Path, chans: [Chan<'_>; 3], w: usize, h: usize, intensity: f32) -> Result<Vec<Vec3>, MapError> {
+    let mut radiance = vec![Vec3::ZERO; w * h];
+    let bad = radiance
+        .par_chunks_mut(w.max(1))
+        .enumerate()
+        .map_init(
+            || [vec![0f32; w], vec![0f32; w], vec![0f32; w]],
+            |buf, (y, row)| {
+                for (c, b) in chans.iter().zip(buf.iter_mut()) {
+                    c.read_into(y * w, b);
+                }
+                let mut first = None;
+                for (x, px) in row.iter_mut().enumerate() {
+                    let c = Vec3::new(buf[0][x], buf[1][x], buf[2][x]) * intensity;
+                    if first.is_none() && !(c.is_finite() && c.min_element() >= 0.0) {
+                        // The value after `intensity` (what failed).
+                        let k = (0..3).find(|&k| !(c[k].is_finite() && c[k] >= 0.0)).unwrap_or(0);
+                        first = Some((y * w + x, ['R', 'G', 'B'][k], c[k]));
+                    }
+                    *px = c;
+                }
+                first
+            },
+        )
+        .filter_map(|f| f)
+        .min_by_key(|f| f.0);
+    if let Some((i, channel, value)) = bad {
+        return Err(MapError::BadRadiance { source_name: path.display().to_string(), x: i % w, y: i / w, channel, value });
+    }
+    Ok(radiance)
 }
 
 fn load_hdr_radiance(path: &Path, intensity: f32) -> Result<Loaded, MapError> {
@@ -352,5 +400,33 @@ pub(crate) fn load(spec: &MapSpec, base_dir: &Path) -> Result<LightDepthMap, Map
         depth,
         spec.transform,
         spec.far,
+        // EXR radiance was checked while converting; HDR (RGBE) cannot hold NaN or negatives
+        // but intensity could overflow it, so it is checked again.
+        ext_of(&rpath) == "exr",
     )
+}
+
+pub(crate) fn write_exr(map: &LightDepthMap, path: &Path) -> Result<(), MapError> {
+    use exr::prelude::{Blocks, Compression, Encoding, Layer, LayerAttributes, LineOrder, SpecificChannels, WritableImage};
+    let (w, h) = (map.width(), map.height());
+    let rad = map.radiance();
+    let depth = map.depth_light();
+    let encoding = Encoding { compression: Compression::ZIP16, blocks: Blocks::ScanLines, line_order: LineOrder::Increasing };
+    let err = |e: exr::error::Error| MapError::Read { path: path.to_path_buf(), message: format!("cannot write OpenEXR: {e}") };
+    if depth.is_empty() {
+        let px = |p: exr::math::Vec2<usize>| {
+            let c = rad[p.1 * w + p.0];
+            (c.x, c.y, c.z)
+        };
+        let layer = Layer::new((w, h), LayerAttributes::default(), encoding, SpecificChannels::rgb(px));
+        Image::from_layer(layer).write().to_file(path).map_err(err)
+    } else {
+        let px = |p: exr::math::Vec2<usize>| {
+            let i = p.1 * w + p.0;
+            let c = rad[i];
+            (c.x, c.y, c.z, depth[i])
+        };
+        let layer = Layer::new((w, h), LayerAttributes::default(), encoding, SpecificChannels::rgba(px));
+        Image::from_layer(layer).write().to_file(path).map_err(err)
+    }
 }

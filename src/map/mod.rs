@@ -16,6 +16,9 @@
 //!
 //! Memory: radiance 12 B + depth 4 B + conditional CDF 4 B per pixel (≈ 20 B/pixel).
 
+// NaN-rejecting comparisons (`!(x > 0.0)`) are deliberate throughout.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+
 pub mod distribution;
 pub mod equirect;
 pub mod load;
@@ -154,7 +157,7 @@ impl LightDepthMap {
         transform: MapTransform,
         far: Option<f32>,
     ) -> Result<Self, MapError> {
-        Self::build("pixels given to LightDepthMap::from_pixels", width, height, radiance, depth, transform, far)
+        Self::build("pixels given to LightDepthMap::from_pixels", width, height, radiance, depth, transform, far, false)
     }
 
     /// Load the map a scene's `[map]` table describes; relative paths resolve against `base_dir`.
@@ -162,6 +165,7 @@ impl LightDepthMap {
         load::load(spec, base_dir)
     }
 
+    #[allow(clippy::too_many_arguments)]
     pub(crate) fn build(
         source_name: &str,
         width: usize,
@@ -170,6 +174,7 @@ impl LightDepthMap {
         depth: Option<Vec<f32>>,
         transform: MapTransform,
         far: Option<f32>,
+        radiance_checked: bool,
     ) -> Result<Self, MapError> {
         let invalid = |message: String| MapError::Invalid { source_name: source_name.to_string(), message };
         if width == 0 || height == 0 {
@@ -183,13 +188,17 @@ impl LightDepthMap {
             return Err(invalid(format!("{} radiance values for {width}x{height} = {n} pixels", radiance.len())));
         }
         transform.validate().map_err(invalid)?;
-        if let Some(f) = far {
-            if !(f > 0.0) {
+        if let Some(f) = far
+            && !(f > 0.0) {
                 return Err(invalid(format!("far = {f}: expected a number > 0")));
             }
-        }
         // Radiance: first bad pixel in row-major order.
-        if let Some(i) = radiance.par_iter().position_first(|c| !(c.is_finite() && c.min_element() >= 0.0)) {
+        let first_bad = if radiance_checked {
+            None
+        } else {
+            radiance.par_iter().position_first(|c| !(c.is_finite() && c.min_element() >= 0.0))
+        };
+        if let Some(i) = first_bad {
             let c = radiance[i];
             let (channel, value) = [('R', c.x), ('G', c.y), ('B', c.z)]
                 .into_iter()
@@ -224,6 +233,24 @@ impl LightDepthMap {
             luminance(radiance[y * width + x]) as f64 * row_omega[y]
         });
         Ok(LightDepthMap { width, height, radiance, depth, transform, dist, row_omega, row_cos })
+    }
+
+    /// Write the map as a light-depth EXR (float, ZIP): RGBA with the light-space depth in A
+    /// (directional pixels as +Inf), or RGB when the map has no depth. [`LightDepthMap::load`]
+    /// reads it back unchanged (with the same transform in the spec).
+    pub fn write_exr(&self, path: &Path) -> Result<(), MapError> {
+        load::write_exr(self, path)
+    }
+
+    /// Light-space depth of every pixel (row-major; `INFINITY` = directional); empty when the
+    /// map has no depth.
+    pub fn depth_light(&self) -> &[f32] {
+        &self.depth
+    }
+
+    /// Radiance of every pixel, row-major, row 0 = top.
+    pub fn radiance(&self) -> &[Vec3] {
+        &self.radiance
     }
 
     pub fn width(&self) -> usize {
@@ -437,12 +464,10 @@ impl LightDepthMap {
         let (x, y) = (x.min(self.width - 1), y.min(self.height - 1));
         let l = equirect::uv_to_dir(equirect::pixel_center_uv(x, y, self.width, self.height));
         let z = self.z(x, y);
-        let (position, depth) = if z.is_finite() {
-            (Some(self.transform.ltw_point(l * z)), z * self.transform.scale)
-        } else {
-            (None, f32::INFINITY)
+        let (position, depth) = match z.is_finite().then(|| (self.transform.ltw_point(l * z), z * self.transform.scale)) {
+            Some((x, d)) if x.is_finite() && d.is_finite() => (Some(x), d),
+            _ => (None, f32::INFINITY),
         };
-        let depth = if depth.is_finite() { depth } else { f32::INFINITY };
         Texel {
             radiance: self.radiance[y * self.width + x],
             dir_world: self.transform.ltw_dir(l),
