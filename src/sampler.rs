@@ -55,19 +55,48 @@ fn sobol0(i: u32) -> u32 {
     i.reverse_bits()
 }
 
+/// Columns of the generator matrix of Sobol dimension 1: v₀ = 2³¹, vₖ₊₁ = vₖ ⊕ (vₖ ≫ 1).
+const fn sobol1_columns() -> [u32; 32] {
+    let mut v = [0u32; 32];
+    v[0] = 1 << 31;
+    let mut k = 1;
+    while k < 32 {
+        v[k] = v[k - 1] ^ (v[k - 1] >> 1);
+        k += 1;
+    }
+    v
+}
+
+/// The matrix–vector product of dimension 1 by bytes: `SOBOL1[b][x]` is the XOR of the columns
+/// selected by the bits of byte `x` at byte position `b`.
+static SOBOL1: [[u32; 256]; 4] = {
+    let v = sobol1_columns();
+    let mut t = [[0u32; 256]; 4];
+    let mut b = 0;
+    while b < 4 {
+        let mut x = 0;
+        while x < 256 {
+            let mut acc = 0u32;
+            let mut j = 0;
+            while j < 8 {
+                if x & (1 << j) != 0 {
+                    acc ^= v[8 * b + j];
+                }
+                j += 1;
+            }
+            t[b][x] = acc;
+            x += 1;
+        }
+        b += 1;
+    }
+    t
+};
+
 /// Sobol dimension 1 as 32-bit fixed point.
 #[inline]
-fn sobol1(mut i: u32) -> u32 {
-    let mut r = 0u32;
-    let mut v = 1u32 << 31;
-    while i != 0 {
-        if i & 1 != 0 {
-            r ^= v;
-        }
-        i >>= 1;
-        v ^= v >> 1;
-    }
-    r
+fn sobol1(i: u32) -> u32 {
+    let b = i.to_le_bytes();
+    SOBOL1[0][b[0] as usize] ^ SOBOL1[1][b[1] as usize] ^ SOBOL1[2][b[2] as usize] ^ SOBOL1[3][b[3] as usize]
 }
 
 /// 32-bit fixed point to a float in [0, 1).
@@ -144,6 +173,24 @@ mod tests {
             let cell = (p.x * 16.0) as usize + 16 * (p.y * 16.0) as usize;
             assert!(!seen[cell], "stratum {cell} hit twice");
             seen[cell] = true;
+        }
+    }
+
+    #[test]
+    fn sobol1_table_matches_the_bitwise_product() {
+        let bitwise = |mut i: u32| {
+            let (mut r, mut v) = (0u32, 1u32 << 31);
+            while i != 0 {
+                if i & 1 != 0 {
+                    r ^= v;
+                }
+                i >>= 1;
+                v ^= v >> 1;
+            }
+            r
+        };
+        for i in (0..1u32 << 16).chain([u32::MAX, 0xdead_beef, 1 << 31]) {
+            assert_eq!(sobol1(i), bitwise(i), "index {i}");
         }
     }
 
