@@ -74,8 +74,10 @@ pub enum SceneError {
     #[error("{location}: {what} file '{written}' not found (resolved to '{}')", resolved.display())]
     MissingFile { location: String, what: &'static str, written: String, resolved: PathBuf },
     /// The map could not be loaded.
-    #[error("{}: [map]: {source}", file.display())]
-    Map { file: PathBuf, source: MapError },
+    /// (The map error is part of the message, not a `source`, so that error chains do not
+    /// print it twice.)
+    #[error("{}: [map]: {error}", file.display())]
+    Map { file: PathBuf, error: MapError },
     /// [`Scene::camera`] was asked for a name the scene does not define.
     #[error("{}: unknown camera '{name}': {available}", file.display())]
     UnknownCamera { file: PathBuf, name: String, available: String },
@@ -187,7 +189,7 @@ impl Scene {
             .as_ref()
             .map(|spec| LightDepthMap::load(spec, self.base_dir()))
             .transpose()
-            .map_err(|source| SceneError::Map { file: self.path.clone(), source })
+            .map_err(|error| SceneError::Map { file: self.path.clone(), error })
     }
 
     /// The camera called `name`, or the first one for `None`.

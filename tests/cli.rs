@@ -1,0 +1,167 @@
+//! The command line as a user meets it: exit codes, messages that name the file and the field,
+//! outputs written atomically, an interrupted render that keeps what it has, and capture.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+const BIN: &str = env!("CARGO_BIN_EXE_lightdepth");
+const ROOT: &str = env!("CARGO_MANIFEST_DIR");
+
+fn tmpdir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("ld-cli-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn run(args: &[&str]) -> (i32, String, String) {
+    let out = Command::new(BIN).args(args).stdin(Stdio::null()).output().expect("binary runs");
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+fn example() -> String {
+    format!("{ROOT}/scenes/example.toml")
+}
+
+fn no_temporaries(dir: &Path) {
+    let left: Vec<_> = std::fs::read_dir(dir)
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .filter(|n| n.ends_with(".tmp"))
+        .collect();
+    assert!(left.is_empty(), "temporary files left behind: {left:?}");
+}
+
+#[test]
+fn render_writes_exr_and_png() {
+    let d = tmpdir("render");
+    let out = d.join("frame.exr");
+    let (code, _, err) = run(&["render", &example(), "-o", out.to_str().unwrap(), "--size", "32x18", "--spp", "2", "-q"]);
+    assert_eq!(code, 0, "{err}");
+    assert!(out.exists() && d.join("frame.png").exists());
+    no_temporaries(&d);
+    let img = lightdepth::compare::Image::load(&out).unwrap();
+    assert_eq!((img.width, img.height), (32, 18));
+    for c in lightdepth::film::EXR_CHANNELS {
+        assert!(img.channel(c).is_some(), "missing channel {c}");
+    }
+    assert!(img.rgb.iter().all(|c| c.is_finite()));
+}
+
+#[test]
+fn missing_scene_names_the_path_and_exits_2() {
+    let (code, _, err) = run(&["render", "no/such/scene.toml", "-q"]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("no/such/scene.toml"), "{err}");
+}
+
+#[test]
+fn syntax_error_gives_line_and_column_and_exits_2() {
+    let d = tmpdir("syntax");
+    let f = d.join("bad.toml");
+    std::fs::write(&f, "[render]\nwidth = 64\nheight = \"tall\"\n").unwrap();
+    let (code, _, err) = run(&["render", f.to_str().unwrap(), "-q"]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("bad.toml:3:"), "{err}");
+}
+
+#[test]
+fn missing_map_is_named_once_as_written_and_resolved() {
+    let d = tmpdir("nomap");
+    let f = d.join("s.toml");
+    std::fs::write(&f, "[map]\nradiance = \"gone.exr\"\n[[camera]]\ntype = \"equirect\"\nposition = [0, 0, 1]\n").unwrap();
+    let (code, _, err) = run(&["render", f.to_str().unwrap(), "-q"]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("gone.exr") && err.contains(d.join("gone.exr").to_str().unwrap()), "{err}");
+    assert_eq!(err.matches("not found").count(), 1, "the cause is printed once: {err}");
+}
+
+#[test]
+fn bad_region_and_bad_accel_exit_2() {
+    let (code, _, err) = run(&["render", &example(), "--region", "10,10,5,5", "-q"]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("region"), "{err}");
+    let (code, _, err) = run(&["render", &example(), "--size", "32x18", "--region", "0,0,64,64", "-q"]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("outside"), "{err}");
+    let (code, _, err) = run(&["render", &example(), "--accel", "optix", "-q"]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("embree or bvh"), "{err}");
+}
+
+/// SIGTERM mid-render: the image converged so far is written (every pixel has samples) and the
+/// exit code says "interrupted".
+#[test]
+fn sigterm_writes_the_image_so_far_and_exits_130() {
+    let d = tmpdir("sigterm");
+    let out = d.join("partial.exr");
+    let mut child = Command::new(BIN)
+        .args(["render", &example(), "-o", out.to_str().unwrap(), "--size", "96x54", "--spp", "100000"])
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Wait until the first passes are done (progress lines on stderr), then interrupt.
+    std::thread::sleep(Duration::from_millis(1500));
+    let pid = child.id().to_string();
+    assert!(Command::new("kill").args(["-TERM", &pid]).status().unwrap().success());
+    let start = Instant::now();
+    let status = loop {
+        if let Some(s) = child.try_wait().unwrap() {
+            break s;
+        }
+        assert!(start.elapsed() < Duration::from_secs(60), "render did not stop after SIGTERM");
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    let mut err = String::new();
+    use std::io::Read;
+    child.stderr.take().unwrap().read_to_string(&mut err).unwrap();
+    assert_eq!(status.code(), Some(130), "{err}");
+    assert!(out.exists(), "no partial image: {err}");
+    no_temporaries(&d);
+    let img = lightdepth::compare::Image::load(&out).unwrap();
+    assert!(img.rgb.iter().all(|c| c.is_finite()));
+    let lit = img.rgb.iter().filter(|c| c.max_element() > 0.0).count();
+    assert!(lit > img.rgb.len() / 2, "the partial image has content");
+}
+
+#[test]
+fn time_limit_stops_early_and_writes_the_image() {
+    let d = tmpdir("timelimit");
+    let out = d.join("t.exr");
+    let (code, _, err) = run(&[
+        "render", &example(), "-o", out.to_str().unwrap(), "--size", "96x54", "--spp", "100000", "--time-limit", "1",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    assert!(out.exists());
+    assert!(err.contains("samples per pixel"), "{err}");
+}
+
+/// `capture` renders a light-depth map of the default scene's modelled room that the loader
+/// reads back: nadir depth is the capture height above the floor, the lamp is right above.
+#[test]
+fn capture_round_trips_through_the_map_loader() {
+    let d = tmpdir("capture");
+    let out = d.join("map.exr");
+    let (code, _, err) = run(&[
+        "capture", &format!("{ROOT}/scenes/default.toml"), "--without-synthetic", "--at", "0.4,0.2,1.5", "--size", "64x32", "--spp", "8", "-o",
+        out.to_str().unwrap(), "-q",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    no_temporaries(&d);
+    let mut spec = lightdepth::map::MapSpec::new(&out);
+    spec.transform = lightdepth::map::MapTransform::at(glam::Vec3::new(0.4, 0.2, 1.5));
+    let map = lightdepth::map::LightDepthMap::load(&spec, Path::new(".")).unwrap();
+    assert!(map.has_depth());
+    let nadir = map.texel(32, 31).depth;
+    assert!((nadir - 1.5).abs() < 0.01, "nadir depth {nadir}");
+    let zenith = map.texel(32, 0);
+    assert!(zenith.depth < 1.0 && zenith.radiance.x > 5.0, "the lamp is above the capture point: {zenith:?}");
+}
