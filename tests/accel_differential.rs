@@ -232,7 +232,7 @@ fn embree_and_bvh_agree_on_120k_rays() {
                         }
                     } else {
                         // Same triangle: barycentrics and normal must agree too.
-                        // Same triangle: the normal is bit-identical (one formula on both), and
+                        // Same triangle: the normals agree to rounding (same cross product), and
                         // the barycentrics name the same point. Barycentrics of slivers are
                         // ill-conditioned (error ~ ulp × length / width), and on grazing rays the
                         // point moves along the ray with t, so compare the points they name,
@@ -248,7 +248,9 @@ fn embree_and_bvh_agree_on_120k_rays() {
                         let cond = (x.t * dl + len) * dl * len / x.ng.dot(r.dir).abs();
                         let tol = along + (16.0 * f32::EPSILON * aspect.max(cond)).max(1e-4);
                         max_bary_dev = max_bary_dev.max(dev / tol);
-                        if x.ng != y.ng || dev > tol {
+                        // ng: the cross product's rounding error is ~ulps of |e1|·|e2| (large relative to |ng|
+                        // on slivers, where the product cancels).
+                        if (x.ng - y.ng).length() > 8.0 * f32::EPSILON * len * len || dev > tol {
                             failures.push(format!("ray {i}: same triangle, u/v/ng differ ({dev:e}): {x:?} vs {y:?}"));
                         }
                     }

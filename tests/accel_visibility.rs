@@ -119,7 +119,9 @@ fn hit_convention_barycentrics_and_normal() {
         assert_eq!((h.geom_id, h.prim_id), (0, 0), "{name}");
         assert!((h.u - 0.5).abs() < 1e-5 && (h.v - 0.3).abs() < 1e-5, "{name}: u {} v {}", h.u, h.v);
         assert!((h.t - 1.0).abs() < 1e-5, "{name}: t {}", h.t);
-        assert_eq!(h.ng, (v1 - v0).cross(v2 - v0), "{name}: ng convention");
+        // ng = (v1 - v0) × (v2 - v0), unnormalized: exact on the BVH, to rounding on Embree.
+        let want = (v1 - v0).cross(v2 - v0);
+        assert!((h.ng - want).length() <= 1e-6 * want.length(), "{name}: ng {} vs {want}", h.ng);
         // Back side: same normal (geometric, not flipped), no culling.
         let back = Ray::new(target * 2.0 - org, org - target);
         let hb = engine.intersect(&back).unwrap_or_else(|| panic!("{name}: back face"));

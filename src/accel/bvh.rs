@@ -1,13 +1,16 @@
 //! The pure-Rust backend: an 8-wide compressed BVH (obvhs' CWBVH builder) with our own node and
 //! triangle tests.
 //!
-//! The structure comes from `obvhs` (PLOC build, reinsertion, CWBVH conversion); traversal uses
-//! its `traverse!` macro with two pieces of our own: a node test that honours the ray's `tnear`
-//! and survives zero direction components (obvhs clamps at a fixed 1e-4 and mishandles `-0.0`),
-//! and Embree's variant of the Möller–Trumbore triangle test over triangles stored in BVH order
-//! in Embree's precomputed layout (`v0`, `v0 - v1`, `v2 - v0`, `Ng`), so both backends agree to
-//! rounding. Occlusion is an any-hit traversal that skips triangles whose class passes for the
-//! ray's origin and stops at the first blocking hit.
+//! The structure comes from `obvhs` (PLOC build, reinsertion, CWBVH conversion). We decode its
+//! 8-bit quantized child boxes once, at build time, into float boxes (rounded outward by one
+//! ulp, so they stay conservative) laid out four children to a SIMD vector, and traverse with
+//! obvhs' `traverse!` macro and three pieces of our own: a branch-free node test over the float
+//! boxes that honours the ray's `tnear` and survives zero direction components (obvhs clamps at
+//! a fixed t = 1e-4 and mishandles `-0.0`); Embree's variant of the Möller–Trumbore triangle test
+//! over triangles stored in BVH order in Embree's precomputed layout (`v0`, `v0 - v1`, `v2 - v0`,
+//! `Ng`), so both backends agree to rounding; and the class of each triangle stored with it.
+//! Occlusion is an any-hit traversal that skips triangles whose class passes for the ray's origin
+//! and stops at the first blocking hit.
 
 #![deny(unsafe_code)]
 
@@ -15,9 +18,9 @@ use std::time::{Duration, Instant};
 
 use glam::{UVec2, Vec3, Vec3A, Vec4};
 use obvhs::BvhBuildParams;
-use obvhs::cwbvh::CwBvh;
 use obvhs::cwbvh::builder::build_cwbvh_from_tris;
-use obvhs::cwbvh::node::{CwBvhNode, extract_byte64};
+use obvhs::cwbvh::node::CwBvhNode;
+use obvhs::cwbvh::{CwBvh, Traversal};
 use obvhs::traverse;
 use obvhs::triangle::Triangle;
 
@@ -25,8 +28,10 @@ use super::{AccelError, BuildStats, MeshInput, RayEngine, prepare, ray_is_valid,
 use crate::ray::{Hit, Ray};
 use crate::visibility::{PrimClass, blocking_mask};
 
-/// A triangle in Embree's precomputed layout. `ng` is [`triangle_normal`] exactly.
+/// A triangle in Embree's precomputed layout (64 bytes, one cache line). `ng` is
+/// [`triangle_normal`] exactly.
 #[derive(Clone, Copy, Debug)]
+#[repr(C, align(16))]
 struct PackedTri {
     v0: Vec3A,
     /// `v0 - v1`
@@ -34,7 +39,72 @@ struct PackedTri {
     /// `v2 - v0`
     e2: Vec3A,
     /// `(v1 - v0) × (v2 - v0)`
-    ng: Vec3A,
+    ng: Vec3,
+    /// `1 << class`
+    class_bit: u32,
+}
+
+/// A CWBVH node with its children's boxes decoded to floats, structure of arrays, four children
+/// per vector: `planes[half] = [lo_x, hi_x, lo_y, hi_y, lo_z, hi_z]` for children
+/// `4·half .. 4·half + 4`. The field names the `traverse!` macro reads are obvhs' own.
+#[derive(Clone, Copy, Debug)]
+#[repr(C, align(16))]
+struct WideNode {
+    planes: [[Vec4; 6]; 2],
+    child_meta: [u8; 8],
+    imask: u8,
+    child_base_idx: u32,
+    primitive_base_idx: u32,
+}
+
+/// The decoded tree. Named `nodes` for the `traverse!` macro.
+struct WideBvh {
+    nodes: Vec<WideNode>,
+}
+
+impl WideNode {
+    fn decode(n: &CwBvhNode) -> WideNode {
+        let e = n.compute_extent();
+        let p = Vec3A::from(n.p);
+        let mut planes = [[Vec4::ZERO; 6]; 2];
+        for c in 0..8 {
+            let (half, lane) = (c / 4, c % 4);
+            let qlo = [n.child_min_x[c], n.child_min_y[c], n.child_min_z[c]];
+            let qhi = [n.child_max_x[c], n.child_max_y[c], n.child_max_z[c]];
+            for axis in 0..3 {
+                // q·e is exact (e is a power of two); the add rounds to nearest, so step one ulp
+                // outward to keep the box conservative.
+                let lo = (p[axis] + qlo[axis] as f32 * e[axis]).next_down();
+                let hi = (p[axis] + qhi[axis] as f32 * e[axis]).next_up();
+                planes[half][2 * axis][lane] = lo;
+                planes[half][2 * axis + 1][lane] = hi;
+            }
+        }
+        WideNode {
+            planes,
+            child_meta: n.child_meta,
+            imask: n.imask,
+            child_base_idx: n.child_base_idx,
+            primitive_base_idx: n.primitive_base_idx,
+        }
+    }
+
+    /// Per child (one byte each): the bits to set in the traversal hit mask and where. The same
+    /// bit layout as obvhs' `CwBvhNode::get_child_and_index_bits`: inner children (meta
+    /// `001xxxxx`, slot + 24) get one bit at their octant-ordered slot in the top byte; leaves get
+    /// their unary triangle count at their triangle offset in the low 24 bits.
+    #[inline(always)]
+    fn child_bits(&self, oct_inv4: u32) -> [u32; 8] {
+        let mut out = [0u32; 8];
+        for (c, o) in out.iter_mut().enumerate() {
+            let meta = self.child_meta[c] as u32;
+            let inner = meta & (meta << 1) & 0b0001_0000 != 0;
+            let index = if inner { (meta ^ (oct_inv4 & 0xff)) & 0x1f } else { meta & 0x1f };
+            // Inner children have meta >> 5 == 1: a single bit.
+            *o = (meta >> 5) << index;
+        }
+        out
+    }
 }
 
 /// Where a triangle came from.
@@ -70,51 +140,45 @@ impl TravRay {
     }
 }
 
-/// Hit mask of a CWBVH node's children for the segment `[ray.tnear, tfar]`, in the bit layout
-/// obvhs' `traverse!` expects.
+/// Hit mask of a node's children for the segment `[ray.tnear, tfar]`, in the bit layout obvhs'
+/// `traverse!` expects. Branch-free over the eight children.
 #[inline(always)]
-fn node_hits(node: &CwBvhNode, ray: &TravRay, tfar: f32, oct_inv4: u32) -> u32 {
-    let adj_inv = node.compute_extent() * ray.inv;
-    let adj_org = (Vec3A::from(node.p) - ray.org) * ray.inv;
-    let (child_bits8, bit_index8) = node.get_child_and_index_bits(oct_inv4);
-    let lanes = |a: &[u8; 8], i: usize| {
-        Vec4::new(a[i * 4] as f32, a[i * 4 + 1] as f32, a[i * 4 + 2] as f32, a[i * 4 + 3] as f32)
-    };
+fn node_hits(node: &WideNode, ray: &TravRay, tfar: f32, oct_inv4: u32) -> u32 {
     let near = Vec4::splat(ray.tnear);
     let far = Vec4::splat(tfar);
-    let mut hit_mask = 0u32;
-    for i in 0..2 {
-        let (lo, hi) = (lanes(&node.child_min_x, i), lanes(&node.child_max_x, i));
-        let (x0, x1) = if ray.neg[0] { (hi, lo) } else { (lo, hi) };
-        let tmin_x = x0 * adj_inv.x + Vec4::splat(adj_org.x);
-        let tmax_x = x1 * adj_inv.x + Vec4::splat(adj_org.x);
-        let (lo, hi) = (lanes(&node.child_min_y, i), lanes(&node.child_max_y, i));
-        let (y0, y1) = if ray.neg[1] { (hi, lo) } else { (lo, hi) };
-        let tmin_y = y0 * adj_inv.y + Vec4::splat(adj_org.y);
-        let tmax_y = y1 * adj_inv.y + Vec4::splat(adj_org.y);
-        let (lo, hi) = (lanes(&node.child_min_z, i), lanes(&node.child_max_z, i));
-        let (z0, z1) = if ray.neg[2] { (hi, lo) } else { (lo, hi) };
-        let tmin_z = z0 * adj_inv.z + Vec4::splat(adj_org.z);
-        let tmax_z = z1 * adj_inv.z + Vec4::splat(adj_org.z);
-        let tmin = tmin_x.max(tmin_y).max(tmin_z).max(near);
-        let tmax = tmax_x.min(tmax_y).min(tmax_z).min(far);
-        let mask = tmin.cmple(tmax).bitmask();
-        for j in 0..4 {
-            if mask & (1 << j) != 0 {
-                let child = i * 4 + j;
-                hit_mask |= extract_byte64(child_bits8, child) << extract_byte64(bit_index8, child);
-            }
-        }
+    let (ox, oy, oz) = (Vec4::splat(ray.org.x), Vec4::splat(ray.org.y), Vec4::splat(ray.org.z));
+    let (ix, iy, iz) = (Vec4::splat(ray.inv.x), Vec4::splat(ray.inv.y), Vec4::splat(ray.inv.z));
+    let (nx, ny, nz) = (ray.neg[0] as usize, ray.neg[1] as usize, ray.neg[2] as usize);
+    let mut hits = 0u32;
+    for (half, p) in node.planes.iter().enumerate() {
+        let tx0 = (p[nx] - ox) * ix;
+        let tx1 = (p[1 - nx] - ox) * ix;
+        let ty0 = (p[2 + ny] - oy) * iy;
+        let ty1 = (p[3 - ny] - oy) * iy;
+        let tz0 = (p[4 + nz] - oz) * iz;
+        let tz1 = (p[5 - nz] - oz) * iz;
+        let tmin = tx0.max(ty0).max(tz0).max(near);
+        let tmax = tx1.min(ty1).min(tz1).min(far);
+        hits |= tmin.cmple(tmax).bitmask() << (4 * half);
     }
-    hit_mask
+    if hits == 0 {
+        return 0;
+    }
+    let bits = node.child_bits(oct_inv4);
+    let mut mask = 0u32;
+    for (c, b) in bits.iter().enumerate() {
+        mask |= b & 0u32.wrapping_sub((hits >> c) & 1);
+    }
+    mask
 }
 
 /// Embree's Möller–Trumbore variant: `Some(t)` for a hit with `tnear < t <= tfar`.
 #[inline(always)]
 fn tri_t(tri: &PackedTri, ray: &TravRay, tfar: f32) -> Option<f32> {
+    let ng = Vec3A::from(tri.ng);
     let c = tri.v0 - ray.org;
     let r = c.cross(ray.dir);
-    let den = tri.ng.dot(ray.dir);
+    let den = ng.dot(ray.dir);
     let abs_den = den.abs();
     let sgn = den.to_bits() & 0x8000_0000;
     let u = f32::from_bits(r.dot(tri.e2).to_bits() ^ sgn);
@@ -122,7 +186,7 @@ fn tri_t(tri: &PackedTri, ray: &TravRay, tfar: f32) -> Option<f32> {
     if !(den != 0.0 && u >= 0.0 && v >= 0.0 && u + v <= abs_den) {
         return None;
     }
-    let t = f32::from_bits(tri.ng.dot(c).to_bits() ^ sgn);
+    let t = f32::from_bits(ng.dot(c).to_bits() ^ sgn);
     if abs_den * ray.tnear < t && t <= abs_den * tfar { Some(t / abs_den) } else { None }
 }
 
@@ -131,19 +195,17 @@ fn tri_t(tri: &PackedTri, ray: &TravRay, tfar: f32) -> Option<f32> {
 fn tri_uv(tri: &PackedTri, ray: &TravRay) -> (f32, f32) {
     let c = tri.v0 - ray.org;
     let r = c.cross(ray.dir);
-    let den = tri.ng.dot(ray.dir);
+    let den = Vec3A::from(tri.ng).dot(ray.dir);
     (r.dot(tri.e2) / den, r.dot(tri.e1) / den)
 }
 
 /// Closest-hit and occlusion queries over one CWBVH.
 pub struct BvhEngine {
     /// `None` for a scene without triangles.
-    bvh: Option<CwBvh>,
+    bvh: Option<WideBvh>,
     /// Triangles in BVH primitive order.
     tris: Vec<PackedTri>,
     ids: Vec<TriId>,
-    /// `1 << class` per triangle, in BVH order.
-    class_bits: Vec<u8>,
     stats: BuildStats,
 }
 
@@ -161,7 +223,6 @@ impl BvhEngine {
         let mut input = Vec::with_capacity(n);
         let mut packed = Vec::with_capacity(n);
         let mut ids = Vec::with_capacity(n);
-        let mut classes = Vec::with_capacity(n);
         for (geom, (mesh, prep)) in meshes.iter().zip(&prepared.meshes).enumerate() {
             for &t in &prep.kept {
                 let [a, b, c] = mesh.indices[t as usize].map(|i| mesh.positions[i as usize]);
@@ -170,35 +231,33 @@ impl BvhEngine {
                     v0: a.into(),
                     e1: (a - b).into(),
                     e2: (c - a).into(),
-                    ng: triangle_normal(a, b, c).into(),
+                    ng: triangle_normal(a, b, c),
+                    class_bit: 1 << (mesh.class as u32),
                 });
                 ids.push(TriId { geom: geom as u32, prim: t });
-                classes.push(1u8 << (mesh.class as u32));
             }
         }
-        let (bvh, tris, ids, class_bits) = if n == 0 {
-            (None, Vec::new(), Vec::new(), Vec::new())
+        let (bvh, tris, ids) = if n == 0 {
+            (None, Vec::new(), Vec::new())
         } else {
-            let bvh = build_cwbvh_from_tris(&input, params, &mut Duration::default());
+            let cw: CwBvh = build_cwbvh_from_tris(&input, params, &mut Duration::default());
             drop(input);
-            let order = &bvh.primitive_indices;
+            let order = &cw.primitive_indices;
             let tris: Vec<PackedTri> = order.iter().map(|&i| packed[i as usize]).collect();
             let ids2: Vec<TriId> = order.iter().map(|&i| ids[i as usize]).collect();
-            let cls: Vec<u8> = order.iter().map(|&i| classes[i as usize]).collect();
-            (Some(bvh), tris, ids2, cls)
+            let nodes = cw.nodes.iter().map(WideNode::decode).collect();
+            (Some(WideBvh { nodes }), tris, ids2)
         };
-        let bytes = bvh.as_ref().map_or(0, |b: &CwBvh| {
-            b.nodes.capacity() * size_of::<CwBvhNode>() + b.primitive_indices.capacity() * 4
-        }) + tris.capacity() * size_of::<PackedTri>()
-            + ids.capacity() * size_of::<TriId>()
-            + class_bits.capacity();
+        let bytes = bvh.as_ref().map_or(0, |b| b.nodes.capacity() * size_of::<WideNode>())
+            + tris.capacity() * size_of::<PackedTri>()
+            + ids.capacity() * size_of::<TriId>();
         let stats = BuildStats {
             triangles: n,
             degenerate_skipped: prepared.degenerate,
             build_seconds: start.elapsed().as_secs_f64(),
             bytes,
         };
-        Ok(BvhEngine { bvh, tris, ids, class_bits, stats })
+        Ok(BvhEngine { bvh, tris, ids, stats })
     }
 
     /// What the build produced.
@@ -216,7 +275,8 @@ impl RayEngine for BvhEngine {
         let r = TravRay::new(ray);
         let mut tfar = ray.tfar;
         let mut best = u32::MAX;
-        let mut state = bvh.new_traversal(r.dir);
+        let mut state = Traversal::default();
+        state.reinit(r.dir);
         let mut node;
         traverse!(bvh, node, state, node_hits(node, &r, tfar, state.oct_inv4), {
             let i = state.primitive_id;
@@ -236,20 +296,21 @@ impl RayEngine for BvhEngine {
 
     fn occluded(&self, ray: &Ray, origin: PrimClass) -> bool {
         let Some(bvh) = self.bvh.as_ref() else { return false };
-        let blocking = blocking_mask(origin) as u8;
+        let blocking = blocking_mask(origin);
         if blocking == 0 || !ray_is_valid(ray) {
             return false;
         }
         let r = TravRay::new(ray);
         let tfar = ray.tfar;
-        let mut state = bvh.new_traversal(r.dir);
+        let mut state = Traversal::default();
+        state.reinit(r.dir);
         let mut node;
         let mut hit = false;
         'traversal: {
             traverse!(bvh, node, state, node_hits(node, &r, tfar, state.oct_inv4), {
-                let i = state.primitive_id as usize;
+                let tri = &self.tris[state.primitive_id as usize];
                 // Hits the table lets pass are skipped without a test: traversal goes on past them.
-                if self.class_bits[i] & blocking != 0 && tri_t(&self.tris[i], &r, tfar).is_some() {
+                if tri.class_bit & blocking != 0 && tri_t(tri, &r, tfar).is_some() {
                     hit = true;
                     break 'traversal;
                 }

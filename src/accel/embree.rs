@@ -18,7 +18,7 @@ use std::time::Instant;
 
 use glam::Vec3;
 
-use super::{AccelError, BuildStats, MeshInput, RayEngine, prepare, ray_is_valid, triangle_normal};
+use super::{AccelError, BuildStats, MeshInput, RayEngine, prepare, ray_is_valid};
 use crate::ray::{Hit, Ray};
 use crate::visibility::{PrimClass, blocking_mask, blocks};
 
@@ -111,9 +111,10 @@ unsafe extern "C" fn on_error(user: *mut c_void, code: sys::RTCError, message: *
     }
 }
 
-/// Called by Embree before (`post == false`) and after each allocation or release of `bytes`.
-unsafe extern "C" fn on_memory(user: *mut c_void, bytes: isize, post: bool) -> bool {
-    if user.is_null() || post {
+/// Called by Embree once per allocation (`bytes > 0`, before it, `post == false`) and once per
+/// release or failed allocation (`bytes < 0`, after it, `post == true`).
+unsafe extern "C" fn on_memory(user: *mut c_void, bytes: isize, _post: bool) -> bool {
+    if user.is_null() {
         return true;
     }
     // SAFETY: `user` is the `MemoryCounter` registered in `Device::new`, boxed and kept alive by
@@ -207,14 +208,6 @@ struct GeomData {
     indices: Vec<u32>,
     /// Embree primID -> original triangle index, when degenerate triangles were skipped.
     prim_map: Option<Vec<u32>>,
-}
-
-impl GeomData {
-    #[inline]
-    fn vertex(&self, i: u32) -> Vec3 {
-        let i = i as usize * 3;
-        Vec3::new(self.vertices[i], self.vertices[i + 1], self.vertices[i + 2])
-    }
 }
 
 /// The intersect context of shadow rays: Embree's context followed by the origin class. Embree
@@ -498,14 +491,16 @@ impl RayEngine for EmbreeEngine {
         if geom_id == RTC_INVALID_ID {
             return None;
         }
-        let g = self.geoms.get(geom_id as usize)?.as_ref()?;
-        let prim = rh.hit.primID as usize;
-        let tri = g.indices.get(prim * 3..prim * 3 + 3)?;
-        let ng = triangle_normal(g.vertex(tri[0]), g.vertex(tri[1]), g.vertex(tri[2]));
-        let prim_id = match &g.prim_map {
-            Some(map) => *map.get(prim)?,
-            None => prim as u32,
+        let prim = rh.hit.primID;
+        // Degenerate triangles were left out of Embree's index buffer: map back to input ids.
+        let prim_id = match self.geoms.get(geom_id as usize) {
+            Some(Some(GeomData { prim_map: Some(map), .. })) => *map.get(prim as usize)?,
+            _ => prim,
         };
+        // Embree's Ng for triangles is (v1 - v0) × (v2 - v0), the project convention; it comes
+        // from Embree's precomputed leaf data (already in cache), so it may differ from
+        // `triangle_normal` by a few ulps of rounding.
+        let ng = Vec3::new(rh.hit.Ng_x, rh.hit.Ng_y, rh.hit.Ng_z);
         Some(Hit { geom_id, prim_id, t: rh.ray.tfar, u: rh.hit.u, v: rh.hit.v, ng })
     }
 

@@ -111,7 +111,8 @@ pub struct BuildStats {
 }
 
 /// The geometric normal of the project convention, `(v1 - v0) × (v2 - v0)` (unnormalized).
-/// Both backends compute [`Hit::ng`] with this one function, so they agree bit for bit.
+/// The BVH backend returns exactly this as [`Hit::ng`]; Embree returns its own evaluation of the
+/// same cross product (precomputed in its leaves), equal up to a few ulps of rounding.
 #[inline]
 pub fn triangle_normal(v0: Vec3, v1: Vec3, v2: Vec3) -> Vec3 {
     (v1 - v0).cross(v2 - v0)
