@@ -262,6 +262,25 @@ fn count_occluded(engine: &dyn RayEngine, rays: &[Ray], origin: PrimClass) -> us
     rays.iter().filter(|r| engine.occluded(r, origin)).count()
 }
 
+/// Min-of-N wall time of `f` over the batch, in Mrays/s, interleaving the contenders so that
+/// the machine's load hits them alike (`LIGHTDEPTH_BENCH_QUICK` tuning aid, not criterion).
+fn interleaved_min(label: &str, n: usize, contenders: &[(&str, &dyn Fn() -> usize)]) {
+    let mut best = vec![f64::MAX; contenders.len()];
+    for _ in 0..n {
+        for (k, (_, f)) in contenders.iter().enumerate() {
+            let t = Instant::now();
+            black_box(f());
+            best[k] = best[k].min(t.elapsed().as_secs_f64());
+        }
+    }
+    let line: Vec<String> = contenders
+        .iter()
+        .zip(&best)
+        .map(|((name, _), t)| format!("{name} {:.3}", BATCH as f64 / t / 1e6))
+        .collect();
+    eprintln!("MIN-OF-{n} {label} Mrays/s: {}", line.join(", "));
+}
+
 fn queries(c: &mut Criterion, mesh: &Mesh) {
     let inp = [mesh.input()];
     let embree = EmbreeEngine::new(&inp).expect("embree build");
@@ -269,6 +288,20 @@ fn queries(c: &mut Criterion, mesh: &Mesh) {
     let raw = RawObvhs::new(&[mesh]);
     let sets = ray_sets(mesh, &embree);
     let s = &mesh.name;
+    if std::env::var_os("LIGHTDEPTH_BENCH_QUICK").is_some() {
+        let o = PrimClass::Synthetic;
+        interleaved_min(&format!("closest/incoherent/{s}"), 15, &[
+            ("embree", &|| count_hits(&embree, &sets.bounce)),
+            ("bvh", &|| count_hits(&bvh, &sets.bounce)),
+            ("obvhs", &|| sets.bounce.iter().filter(|r| raw.intersect(r)).count()),
+        ]);
+        interleaved_min(&format!("occluded/incoherent/{s}"), 15, &[
+            ("embree", &|| count_occluded(&embree, &sets.bounce_segments, o)),
+            ("bvh", &|| count_occluded(&bvh, &sets.bounce_segments, o)),
+            ("obvhs", &|| sets.bounce_segments.iter().filter(|r| raw.occluded(r)).count()),
+        ]);
+        return;
+    }
 
     for (kind, rays) in [("coherent", &sets.camera), ("incoherent", &sets.bounce)] {
         let (e, b, o) = (count_hits(&embree, rays), count_hits(&bvh, rays), rays.iter().filter(|r| raw.intersect(r)).count());
@@ -387,10 +420,16 @@ fn main() {
         if let Some(d) = &dragon {
             eprintln!("dragon: {} vertices, {} triangles, loaded in {:.1} s", d.positions.len(), d.indices.len(), t.elapsed().as_secs_f64());
         }
-        let proc_mesh = procedural();
+        // LIGHTDEPTH_BENCH_QUICK=1: only the dragon query benches (for tuning; skips the rest of the setup).
+        let quick = std::env::var_os("LIGHTDEPTH_BENCH_QUICK").is_some();
         if let Some(d) = &dragon {
             queries(&mut c, d);
         }
+        if quick {
+            c.final_summary();
+            return;
+        }
+        let proc_mesh = procedural();
         queries(&mut c, &proc_mesh);
         if let Some(d) = &dragon {
             filter_vs_mask(&mut c, d);

@@ -28,20 +28,27 @@ use super::{AccelError, BuildStats, MeshInput, RayEngine, prepare, ray_is_valid,
 use crate::ray::{Hit, Ray};
 use crate::visibility::{PrimClass, blocking_mask};
 
-/// A triangle in Embree's precomputed layout (64 bytes, one cache line). `ng` is
-/// [`triangle_normal`] exactly.
+/// A triangle in Embree's layout minus the normal (40 bytes: traversal is bound by memory
+/// latency, so fewer cache lines beat a precomputed `Ng`). [`PackedTri::ng`] is
+/// [`triangle_normal`] bit for bit: `(v2 - v0) × (v0 - v1)` rounds exactly like
+/// `(v1 - v0) × (v2 - v0)`, since negation and the order of a product's factors are exact.
 #[derive(Clone, Copy, Debug)]
-#[repr(C, align(16))]
+#[repr(C)]
 struct PackedTri {
-    v0: Vec3A,
+    v0: Vec3,
     /// `v0 - v1`
-    e1: Vec3A,
+    e1: Vec3,
     /// `v2 - v0`
-    e2: Vec3A,
-    /// `(v1 - v0) × (v2 - v0)`
-    ng: Vec3,
+    e2: Vec3,
     /// `1 << class`
     class_bit: u32,
+}
+
+impl PackedTri {
+    #[inline(always)]
+    fn ng(&self) -> Vec3A {
+        Vec3A::from(self.e2).cross(Vec3A::from(self.e1))
+    }
 }
 
 /// A CWBVH node with its children's boxes decoded to floats, structure of arrays, four children
@@ -89,21 +96,21 @@ impl WideNode {
         }
     }
 
-    /// Per child (one byte each): the bits to set in the traversal hit mask and where. The same
-    /// bit layout as obvhs' `CwBvhNode::get_child_and_index_bits`: inner children (meta
-    /// `001xxxxx`, slot + 24) get one bit at their octant-ordered slot in the top byte; leaves get
-    /// their unary triangle count at their triangle offset in the low 24 bits.
+    /// Per child, one byte each, eight at a time (SWAR): which bits to set in the traversal hit
+    /// mask (`child_bits8`) and where (`bit_index8`) — the bit layout of obvhs'
+    /// `CwBvhNode::get_child_and_index_bits`. Inner children (meta `001xxxxx`, slot + 24) get one
+    /// bit at their octant-ordered slot in the top byte; leaves get their unary triangle count at
+    /// their triangle offset in the low 24 bits.
     #[inline(always)]
-    fn child_bits(&self, oct_inv4: u32) -> [u32; 8] {
-        let mut out = [0u32; 8];
-        for (c, o) in out.iter_mut().enumerate() {
-            let meta = self.child_meta[c] as u32;
-            let inner = meta & (meta << 1) & 0b0001_0000 != 0;
-            let index = if inner { (meta ^ (oct_inv4 & 0xff)) & 0x1f } else { meta & 0x1f };
-            // Inner children have meta >> 5 == 1: a single bit.
-            *o = (meta >> 5) << index;
-        }
-        out
+    fn child_bits(&self, oct_inv4: u32) -> (u64, u64) {
+        const BYTES: u64 = 0x0101_0101_0101_0101;
+        let meta8 = u64::from_le_bytes(self.child_meta);
+        let oct8 = (oct_inv4 & 0xff) as u64 * BYTES;
+        // Inner metas are 24..=31: bits 4 and 3 both set.
+        let inner8 = ((meta8 & (meta8 << 1)) & (0x10 * BYTES)) >> 4;
+        let bit_index8 = (meta8 ^ (oct8 & (inner8 * 0xff))) & (0x1f * BYTES);
+        let child_bits8 = (meta8 >> 5) & (0x07 * BYTES);
+        (child_bits8, bit_index8)
     }
 }
 
@@ -164,10 +171,11 @@ fn node_hits(node: &WideNode, ray: &TravRay, tfar: f32, oct_inv4: u32) -> u32 {
     if hits == 0 {
         return 0;
     }
-    let bits = node.child_bits(oct_inv4);
+    let (child_bits8, bit_index8) = node.child_bits(oct_inv4);
     let mut mask = 0u32;
-    for (c, b) in bits.iter().enumerate() {
-        mask |= b & 0u32.wrapping_sub((hits >> c) & 1);
+    for c in 0..8 {
+        let bits = ((child_bits8 >> (8 * c)) as u32 & 0xff) << ((bit_index8 >> (8 * c)) as u32 & 0xff);
+        mask |= bits & 0u32.wrapping_sub((hits >> c) & 1);
     }
     mask
 }
@@ -175,14 +183,15 @@ fn node_hits(node: &WideNode, ray: &TravRay, tfar: f32, oct_inv4: u32) -> u32 {
 /// Embree's Möller–Trumbore variant: `Some(t)` for a hit with `tnear < t <= tfar`.
 #[inline(always)]
 fn tri_t(tri: &PackedTri, ray: &TravRay, tfar: f32) -> Option<f32> {
-    let ng = Vec3A::from(tri.ng);
-    let c = tri.v0 - ray.org;
+    let (e1, e2) = (Vec3A::from(tri.e1), Vec3A::from(tri.e2));
+    let ng = e2.cross(e1);
+    let c = Vec3A::from(tri.v0) - ray.org;
     let r = c.cross(ray.dir);
     let den = ng.dot(ray.dir);
     let abs_den = den.abs();
     let sgn = den.to_bits() & 0x8000_0000;
-    let u = f32::from_bits(r.dot(tri.e2).to_bits() ^ sgn);
-    let v = f32::from_bits(r.dot(tri.e1).to_bits() ^ sgn);
+    let u = f32::from_bits(r.dot(e2).to_bits() ^ sgn);
+    let v = f32::from_bits(r.dot(e1).to_bits() ^ sgn);
     if !(den != 0.0 && u >= 0.0 && v >= 0.0 && u + v <= abs_den) {
         return None;
     }
@@ -193,10 +202,10 @@ fn tri_t(tri: &PackedTri, ray: &TravRay, tfar: f32) -> Option<f32> {
 /// Barycentrics `(u, v)` of a hit already found by [`tri_t`].
 #[inline]
 fn tri_uv(tri: &PackedTri, ray: &TravRay) -> (f32, f32) {
-    let c = tri.v0 - ray.org;
+    let c = Vec3A::from(tri.v0) - ray.org;
     let r = c.cross(ray.dir);
-    let den = Vec3A::from(tri.ng).dot(ray.dir);
-    (r.dot(tri.e2) / den, r.dot(tri.e1) / den)
+    let den = tri.ng().dot(ray.dir);
+    (r.dot(Vec3A::from(tri.e2)) / den, r.dot(Vec3A::from(tri.e1)) / den)
 }
 
 /// Closest-hit and occlusion queries over one CWBVH.
@@ -227,13 +236,9 @@ impl BvhEngine {
             for &t in &prep.kept {
                 let [a, b, c] = mesh.indices[t as usize].map(|i| mesh.positions[i as usize]);
                 input.push(Triangle { v0: a.into(), v1: b.into(), v2: c.into() });
-                packed.push(PackedTri {
-                    v0: a.into(),
-                    e1: (a - b).into(),
-                    e2: (c - a).into(),
-                    ng: triangle_normal(a, b, c),
-                    class_bit: 1 << (mesh.class as u32),
-                });
+                let tri = PackedTri { v0: a, e1: a - b, e2: c - a, class_bit: 1 << (mesh.class as u32) };
+                debug_assert_eq!(Vec3::from(tri.ng()), triangle_normal(a, b, c));
+                packed.push(tri);
                 ids.push(TriId { geom: geom as u32, prim: t });
             }
         }
@@ -291,7 +296,7 @@ impl RayEngine for BvhEngine {
         let tri = &self.tris[best as usize];
         let id = self.ids[best as usize];
         let (u, v) = tri_uv(tri, &r);
-        Some(Hit { geom_id: id.geom, prim_id: id.prim, t: tfar, u, v, ng: Vec3::from(tri.ng) })
+        Some(Hit { geom_id: id.geom, prim_id: id.prim, t: tfar, u, v, ng: Vec3::from(tri.ng()) })
     }
 
     fn occluded(&self, ray: &Ray, origin: PrimClass) -> bool {
