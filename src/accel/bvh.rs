@@ -180,8 +180,9 @@ fn node_hits(node: &WideNode, ray: &TravRay, tfar: f32, oct_inv4: u32) -> u32 {
     mask
 }
 
-/// Embree's Möller–Trumbore variant: `Some(t)` for a hit with `tnear < t <= tfar`.
-#[inline(always)]
+/// Embree's Möller–Trumbore variant: `Some(t)` for a hit with `tnear < t <= tfar`. The scalar
+/// reference of [`block_hits`] (which traversal uses), kept for the test that they agree.
+#[cfg(test)]
 fn tri_t(tri: &PackedTri, ray: &TravRay, tfar: f32) -> Option<f32> {
     let (e1, e2) = (Vec3A::from(tri.e1), Vec3A::from(tri.e2));
     let ng = e2.cross(e1);
@@ -199,6 +200,105 @@ fn tri_t(tri: &PackedTri, ray: &TravRay, tfar: f32) -> Option<f32> {
     if abs_den * ray.tnear < t && t <= abs_den * tfar { Some(t / abs_den) } else { None }
 }
 
+/// Four triangles (BVH order `4b .. 4b + 4`) as a structure of arrays: the same data as
+/// [`PackedTri`], 40 bytes per triangle, tested four at a time by [`block_hits`]. Lanes past the
+/// last triangle are zero (a zero normal never hits) and are never referenced by the tree.
+#[derive(Clone, Copy, Debug, Default)]
+#[repr(C, align(16))]
+struct TriBlock {
+    v0: [Vec4; 3],
+    e1: [Vec4; 3],
+    e2: [Vec4; 3],
+    class_bits: [u32; 4],
+}
+
+impl TriBlock {
+    fn set(&mut self, lane: usize, t: &PackedTri) {
+        for k in 0..3 {
+            self.v0[k][lane] = t.v0[k];
+            self.e1[k][lane] = t.e1[k];
+            self.e2[k][lane] = t.e2[k];
+        }
+        self.class_bits[lane] = t.class_bit;
+    }
+    fn get(&self, lane: usize) -> PackedTri {
+        let v = |a: &[Vec4; 3]| Vec3::new(a[0][lane], a[1][lane], a[2][lane]);
+        PackedTri { v0: v(&self.v0), e1: v(&self.e1), e2: v(&self.e2), class_bit: self.class_bits[lane] }
+    }
+    /// Lanes whose class is in `blocking`.
+    #[inline(always)]
+    fn class_lanes(&self, blocking: u32) -> u32 {
+        let mut m = 0;
+        for (l, c) in self.class_bits.iter().enumerate() {
+            m |= ((c & blocking != 0) as u32) << l;
+        }
+        m
+    }
+}
+
+/// A ray splatted across four lanes.
+struct Ray4 {
+    o: [Vec4; 3],
+    d: [Vec4; 3],
+    tnear: Vec4,
+}
+
+impl Ray4 {
+    fn new(r: &TravRay) -> Ray4 {
+        Ray4 {
+            o: [Vec4::splat(r.org.x), Vec4::splat(r.org.y), Vec4::splat(r.org.z)],
+            d: [Vec4::splat(r.dir.x), Vec4::splat(r.dir.y), Vec4::splat(r.dir.z)],
+            tnear: Vec4::splat(r.tnear),
+        }
+    }
+}
+
+/// [`tri_t`] on four triangles at once, lane for lane the same arithmetic (so the same bits):
+/// hit distances and the mask of `lanes` that hit with `tnear < t <= tfar`.
+#[inline(always)]
+fn block_hits(b: &TriBlock, r: &Ray4, tfar: f32, lanes: u32) -> (Vec4, u32) {
+    let [dx, dy, dz] = r.d;
+    let (cx, cy, cz) = (b.v0[0] - r.o[0], b.v0[1] - r.o[1], b.v0[2] - r.o[2]);
+    // R = C × D, Ng = e2 × e1
+    let (rx, ry, rz) = (cy * dz - cz * dy, cz * dx - cx * dz, cx * dy - cy * dx);
+    let [e1x, e1y, e1z] = b.e1;
+    let [e2x, e2y, e2z] = b.e2;
+    let (nx, ny, nz) = (e2y * e1z - e2z * e1y, e2z * e1x - e2x * e1z, e2x * e1y - e2y * e1x);
+    let den = nx * dx + ny * dy + nz * dz;
+    let abs_den = den.abs();
+    // ±1: multiplying by it is exact, like flipping the sign bit.
+    let sgn = Vec4::ONE.copysign(den);
+    let u = (rx * e2x + ry * e2y + rz * e2z) * sgn;
+    let v = (rx * e1x + ry * e1y + rz * e1z) * sgn;
+    let t = (nx * cx + ny * cy + nz * cz) * sgn;
+    let valid = den.cmpne(Vec4::ZERO)
+        & u.cmpge(Vec4::ZERO)
+        & v.cmpge(Vec4::ZERO)
+        & (u + v).cmple(abs_den)
+        & (abs_den * r.tnear).cmplt(t)
+        & t.cmple(abs_den * tfar);
+    (t / abs_den, valid.bitmask() & lanes)
+}
+
+/// Split the primitive bits of one node visit (`bits`, relative to primitive index `base`) into
+/// 4-triangle blocks: calls `f(block, lane_mask)` for each block that holds a set bit.
+#[inline(always)]
+fn for_each_block(base: u32, mut bits: u64, mut f: impl FnMut(usize, u32) -> bool) {
+    while bits != 0 {
+        let blk = (base + bits.trailing_zeros()) >> 2;
+        let shift = (blk << 2) as i64 - base as i64;
+        let (lanes, covered) = if shift >= 0 {
+            ((bits >> shift) & 0xf, 0xfu64 << shift)
+        } else {
+            ((bits << -shift) & 0xf, 0xfu64 >> -shift)
+        };
+        bits &= !covered;
+        if f(blk as usize, lanes as u32) {
+            return;
+        }
+    }
+}
+
 /// Barycentrics `(u, v)` of a hit already found by [`tri_t`].
 #[inline]
 fn tri_uv(tri: &PackedTri, ray: &TravRay) -> (f32, f32) {
@@ -212,8 +312,8 @@ fn tri_uv(tri: &PackedTri, ray: &TravRay) -> (f32, f32) {
 pub struct BvhEngine {
     /// `None` for a scene without triangles.
     bvh: Option<WideBvh>,
-    /// Triangles in BVH primitive order.
-    tris: Vec<PackedTri>,
+    /// Triangles in BVH primitive order, four to a block.
+    blocks: Vec<TriBlock>,
     ids: Vec<TriId>,
     stats: BuildStats,
 }
@@ -242,19 +342,22 @@ impl BvhEngine {
                 ids.push(TriId { geom: geom as u32, prim: t });
             }
         }
-        let (bvh, tris, ids) = if n == 0 {
+        let (bvh, blocks, ids) = if n == 0 {
             (None, Vec::new(), Vec::new())
         } else {
             let cw: CwBvh = build_cwbvh_from_tris(&input, params, &mut Duration::default());
             drop(input);
             let order = &cw.primitive_indices;
-            let tris: Vec<PackedTri> = order.iter().map(|&i| packed[i as usize]).collect();
+            let mut blocks = vec![TriBlock::default(); order.len().div_ceil(4)];
+            for (k, &i) in order.iter().enumerate() {
+                blocks[k / 4].set(k % 4, &packed[i as usize]);
+            }
             let ids2: Vec<TriId> = order.iter().map(|&i| ids[i as usize]).collect();
             let nodes = cw.nodes.iter().map(WideNode::decode).collect();
-            (Some(WideBvh { nodes }), tris, ids2)
+            (Some(WideBvh { nodes }), blocks, ids2)
         };
         let bytes = bvh.as_ref().map_or(0, |b| b.nodes.capacity() * size_of::<WideNode>())
-            + tris.capacity() * size_of::<PackedTri>()
+            + blocks.capacity() * size_of::<TriBlock>()
             + ids.capacity() * size_of::<TriId>();
         let stats = BuildStats {
             triangles: n,
@@ -262,7 +365,7 @@ impl BvhEngine {
             build_seconds: start.elapsed().as_secs_f64(),
             bytes,
         };
-        Ok(BvhEngine { bvh, tris, ids, stats })
+        Ok(BvhEngine { bvh, blocks, ids, stats })
     }
 
     /// What the build produced.
@@ -283,17 +386,29 @@ impl RayEngine for BvhEngine {
         let mut state = Traversal::default();
         state.reinit(r.dir);
         let mut node;
+        let r4 = Ray4::new(&r);
         traverse!(bvh, node, state, node_hits(node, &r, tfar, state.oct_inv4), {
-            let i = state.primitive_id;
-            if let Some(t) = tri_t(&self.tris[i as usize], &r, tfar) {
-                tfar = t;
-                best = i;
-            }
+            // Test all the triangles of the leaves this node visit hit, four at a time.
+            let base = state.primitive_group.x;
+            let bits = state.primitive_group.y | (1u32 << (state.primitive_id - base));
+            state.primitive_group.y = 0;
+            for_each_block(base, bits as u64, |blk, lanes| {
+                let (t, mut m) = block_hits(&self.blocks[blk], &r4, tfar, lanes);
+                while m != 0 {
+                    let l = m.trailing_zeros() as usize;
+                    m &= m - 1;
+                    if t[l] <= tfar {
+                        tfar = t[l];
+                        best = (blk * 4 + l) as u32;
+                    }
+                }
+                false
+            });
         });
         if best == u32::MAX {
             return None;
         }
-        let tri = &self.tris[best as usize];
+        let tri = &self.blocks[best as usize / 4].get(best as usize % 4);
         let id = self.ids[best as usize];
         let (u, v) = tri_uv(tri, &r);
         Some(Hit { geom_id: id.geom, prim_id: id.prim, t: tfar, u, v, ng: Vec3::from(tri.ng()) })
@@ -309,14 +424,22 @@ impl RayEngine for BvhEngine {
         let tfar = ray.tfar;
         let mut state = Traversal::default();
         state.reinit(r.dir);
+        let r4 = Ray4::new(&r);
         let mut node;
         let mut hit = false;
         'traversal: {
             traverse!(bvh, node, state, node_hits(node, &r, tfar, state.oct_inv4), {
-                let tri = &self.tris[state.primitive_id as usize];
-                // Hits the table lets pass are skipped without a test: traversal goes on past them.
-                if tri.class_bit & blocking != 0 && tri_t(tri, &r, tfar).is_some() {
-                    hit = true;
+                let base = state.primitive_group.x;
+                let bits = state.primitive_group.y | (1u32 << (state.primitive_id - base));
+                state.primitive_group.y = 0;
+                for_each_block(base, bits as u64, |blk, lanes| {
+                    let b = &self.blocks[blk];
+                    // Triangles the table lets pass are not even tested: traversal goes on.
+                    let lanes = lanes & b.class_lanes(blocking);
+                    hit = lanes != 0 && block_hits(b, &r4, tfar, lanes).1 != 0;
+                    hit
+                });
+                if hit {
                     break 'traversal;
                 }
             });
@@ -328,6 +451,54 @@ impl RayEngine for BvhEngine {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn block_test_matches_the_scalar_test_bit_for_bit() {
+        let mut seed = 0x1234_5678_9abc_def0u64;
+        let mut f = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 40) as f32 / (1u64 << 24) as f32 * 2.0 - 1.0
+        };
+        let (mut hits, mut tested) = (0, 0);
+        for _ in 0..2000 {
+            let mut b = TriBlock::default();
+            let mut tris = Vec::new();
+            for lane in 0..4 {
+                let a = Vec3::new(f(), f(), f());
+                let t = PackedTri {
+                    v0: a,
+                    e1: Vec3::new(f(), f(), f()) * 0.5,
+                    e2: Vec3::new(f(), f(), f()) * 0.5,
+                    class_bit: 1 << lane % 3,
+                };
+                b.set(lane, &t);
+                assert_eq!(b.get(lane).v0, t.v0);
+                tris.push(t);
+            }
+            for k in 0..8 {
+                // Aim near the centroid of one of the four (v1 = v0 - e1, v2 = v0 + e2).
+                let t = &tris[k % 4];
+                let target = t.v0 + (-t.e1 + t.e2) / 3.0 + Vec3::new(f(), f(), f()) * 0.1;
+                let org = Vec3::new(f(), f(), f()) * 2.0;
+                let ray = Ray { org, dir: target - org, tnear: 0.01, tfar: 10.0 };
+                let r = TravRay::new(&ray);
+                let tfar = 0.5 + f().abs();
+                let (t4, m) = block_hits(&b, &Ray4::new(&r), tfar, 0b1111);
+                for (lane, tri) in tris.iter().enumerate() {
+                    tested += 1;
+                    let scalar = tri_t(tri, &r, tfar);
+                    assert_eq!(scalar.is_some(), m >> lane & 1 == 1);
+                    if let Some(t) = scalar {
+                        hits += 1;
+                        assert_eq!(t.to_bits(), t4[lane].to_bits());
+                    }
+                }
+            }
+        }
+        assert!(hits > tested / 50, "{hits} of {tested}");
+    }
 
     #[test]
     fn negative_zero_direction_is_normalised() {
