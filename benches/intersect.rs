@@ -300,6 +300,10 @@ fn queries(c: &mut Criterion, mesh: &Mesh) {
             ("bvh", &|| count_occluded(&bvh, &sets.bounce_segments, o)),
             ("obvhs", &|| sets.bounce_segments.iter().filter(|r| raw.occluded(r)).count()),
         ]);
+        interleaved_min(&format!("overhead/incoherent/{s}"), 15, &[
+            ("raw-rtcIntersect1", &|| embree.raw_intersect1_batch(&sets.bounce).0),
+            ("wrapper-intersect", &|| count_hits(&embree, &sets.bounce)),
+        ]);
         return;
     }
 
@@ -312,6 +316,11 @@ fn queries(c: &mut Criterion, mesh: &Mesh) {
         g.bench_function("bvh", |bch| bch.iter(|| black_box(count_hits(&bvh, rays))));
         g.bench_function("obvhs", |bch| bch.iter(|| black_box(rays.iter().filter(|r| raw.intersect(r)).count())));
         g.finish();
+        interleaved_min(&format!("closest/{kind}/{s}"), 9, &[
+            ("embree", &|| count_hits(&embree, rays)),
+            ("bvh", &|| count_hits(&bvh, rays)),
+            ("obvhs", &|| rays.iter().filter(|r| raw.intersect(r)).count()),
+        ]);
     }
     for (kind, rays) in [("coherent", &sets.shadow), ("incoherent", &sets.bounce_segments)] {
         let o = PrimClass::Synthetic;
@@ -323,6 +332,11 @@ fn queries(c: &mut Criterion, mesh: &Mesh) {
         g.bench_function("bvh", |bch| bch.iter(|| black_box(count_occluded(&bvh, rays, o))));
         g.bench_function("obvhs", |bch| bch.iter(|| black_box(rays.iter().filter(|r| raw.occluded(r)).count())));
         g.finish();
+        interleaved_min(&format!("occluded/{kind}/{s}"), 9, &[
+            ("embree", &|| count_occluded(&embree, rays, o)),
+            ("bvh", &|| count_occluded(&bvh, rays, o)),
+            ("obvhs", &|| rays.iter().filter(|r| raw.occluded(r)).count()),
+        ]);
     }
 
     // The wrapper's overhead over bare rtcIntersect1 (same scene, same rays).
@@ -332,6 +346,10 @@ fn queries(c: &mut Criterion, mesh: &Mesh) {
     g.bench_function("raw-rtcIntersect1", |bch| bch.iter(|| black_box(embree.raw_intersect1_batch(&sets.bounce))));
     g.bench_function("wrapper-intersect", |bch| bch.iter(|| black_box(count_hits(&embree, &sets.bounce))));
     g.finish();
+    interleaved_min(&format!("overhead/incoherent/{s}"), 9, &[
+        ("raw-rtcIntersect1", &|| embree.raw_intersect1_batch(&sets.bounce).0),
+        ("wrapper-intersect", &|| count_hits(&embree, &sets.bounce)),
+    ]);
 }
 
 /// Filter callback vs geometry masks. The dragon is *support* and a synthetic ball sits beside
@@ -372,6 +390,12 @@ fn filter_vs_mask(c: &mut Criterion, dragon: &Mesh) {
         g.bench_function("embree-mask", |b| b.iter(|| black_box(count_occluded(&mask, &rays, origin))));
         g.bench_function("bvh", |b| b.iter(|| black_box(count_occluded(&bvh, &rays, origin))));
         g.finish();
+        interleaved_min(&format!("visibility/{case}/dragon"), 9, &[
+            ("embree-no-callback", &|| count_occluded(&baseline, &rays, PrimClass::Synthetic)),
+            ("embree-filter", &|| count_occluded(&filter, &rays, origin)),
+            ("embree-mask", &|| count_occluded(&mask, &rays, origin)),
+            ("bvh", &|| count_occluded(&bvh, &rays, origin)),
+        ]);
     }
 }
 

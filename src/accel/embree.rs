@@ -200,14 +200,15 @@ impl Drop for Device {
     }
 }
 
-/// Per-geometry data Embree reads from (shared buffers) and we read back on hits.
+/// The shared buffers Embree reads a geometry from; they must live as long as the scene.
 struct GeomData {
     /// xyz triples plus 16 bytes of padding: Embree may load 16 bytes from the last vertex.
     vertices: Vec<f32>,
-    /// Kept triangles, flattened; Embree's primID indexes this.
+    /// Every input triangle, flattened, so Embree's primID is the input triangle index (no
+    /// lookup, no cache miss on hits). Skipped (degenerate) triangles are collapsed to a point,
+    /// `[i0, i0, i0]`: both edges and the normal are exactly zero, so Embree's intersector
+    /// (`den != 0`) can never report them.
     indices: Vec<u32>,
-    /// Embree primID -> original triangle index, when degenerate triangles were skipped.
-    prim_map: Option<Vec<u32>>,
 }
 
 /// The intersect context of shadow rays: Embree's context followed by the origin class. Embree
@@ -317,12 +318,17 @@ impl EmbreeEngine {
                 vertices.extend_from_slice(&[p.x, p.y, p.z]);
             }
             vertices.extend_from_slice(&[0.0; 4]);
-            let mut indices = Vec::with_capacity(prep.kept.len() * 3);
-            for &t in &prep.kept {
-                indices.extend_from_slice(&mesh.indices[t as usize]);
+            let mut indices = Vec::with_capacity(mesh.indices.len() * 3);
+            let mut kept = prep.kept.iter().peekable();
+            for (t, tri) in mesh.indices.iter().enumerate() {
+                if kept.peek() == Some(&&(t as u32)) {
+                    kept.next();
+                    indices.extend_from_slice(tri);
+                } else {
+                    indices.extend_from_slice(&[tri[0]; 3]);
+                }
             }
-            let prim_map = (prep.kept.len() != mesh.indices.len()).then(|| prep.kept.clone());
-            let data = GeomData { vertices, indices, prim_map };
+            let data = GeomData { vertices, indices };
             engine.attach(id as u32, mesh, &data)?;
             engine.geoms.push(Some(data));
         }
@@ -336,10 +342,7 @@ impl EmbreeEngine {
             .geoms
             .iter()
             .flatten()
-            .map(|g| {
-                (g.vertices.capacity() + g.indices.capacity()) * 4
-                    + g.prim_map.as_ref().map_or(0, |m| m.capacity() * 4)
-            })
+            .map(|g| (g.vertices.capacity() + g.indices.capacity()) * 4)
             .sum();
         let embree_bytes = engine.device.memory.current.load(Ordering::Relaxed).max(0) as usize;
         engine.stats = BuildStats {
@@ -491,12 +494,7 @@ impl RayEngine for EmbreeEngine {
         if geom_id == RTC_INVALID_ID {
             return None;
         }
-        let prim = rh.hit.primID;
-        // Degenerate triangles were left out of Embree's index buffer: map back to input ids.
-        let prim_id = match self.geoms.get(geom_id as usize) {
-            Some(Some(GeomData { prim_map: Some(map), .. })) => *map.get(prim as usize)?,
-            _ => prim,
-        };
+        let prim_id = rh.hit.primID;
         // Embree's Ng for triangles is (v1 - v0) × (v2 - v0), the project convention; it comes
         // from Embree's precomputed leaf data (already in cache), so it may differ from
         // `triangle_normal` by a few ulps of rounding.
