@@ -32,6 +32,7 @@ fn main() {
     println!("cargo:rerun-if-changed=ffi/shim.c");
     println!("cargo:rerun-if-env-changed=EMBREE_INCLUDE_DIR");
     println!("cargo:rerun-if-env-changed=EMBREE_LIB_DIR");
+    println!("cargo:rerun-if-env-changed=LIBCLANG_PATH");
 
     let Some(include) = find_embree_include() else {
         fail(&format!(
@@ -40,24 +41,38 @@ fn main() {
         ));
     };
 
-    if let Err(e) = clang_sys_probe() {
-        fail(&format!("libclang was not found ({e}); {CLANG_HINT}"));
-    }
-
-    let bindings = bindgen::Builder::default()
-        .header("ffi/embree.h")
-        .clang_arg(format!("-I{}", include.display()))
-        .allowlist_function("rtc.*")
-        .allowlist_function("ld_rtc_.*")
-        .allowlist_type("RTC.*")
-        .allowlist_var("RTC_.*")
-        .default_enum_style(bindgen::EnumVariation::Consts)
-        .prepend_enum_name(false)
-        .layout_tests(true)
-        .derive_default(true)
-        .generate_comments(false)
-        .rust_edition(bindgen::RustEdition::Edition2024)
-        .generate();
+    // bindgen panics (deep inside clang-sys) when libclang cannot be loaded: catch that and say
+    // which package to install instead of printing a backtrace.
+    let default_hook = std::panic::take_hook();
+    std::panic::set_hook(Box::new(|_| {}));
+    let generated = std::panic::catch_unwind(|| {
+        bindgen::Builder::default()
+            .header("ffi/embree.h")
+            .clang_arg(format!("-I{}", include.display()))
+            .allowlist_function("rtc.*")
+            .allowlist_function("ld_rtc_.*")
+            .allowlist_type("RTC.*")
+            .allowlist_var("RTC_.*")
+            .default_enum_style(bindgen::EnumVariation::Consts)
+            .prepend_enum_name(false)
+            .layout_tests(true)
+            .derive_default(true)
+            .generate_comments(false)
+            .rust_edition(bindgen::RustEdition::Edition2024)
+            .generate()
+    });
+    std::panic::set_hook(default_hook);
+    let bindings = match generated {
+        Ok(b) => b,
+        Err(panic) => {
+            let what = panic
+                .downcast_ref::<String>()
+                .map(String::as_str)
+                .or_else(|| panic.downcast_ref::<&str>().copied())
+                .unwrap_or("bindgen panicked");
+            fail(&format!("bindgen could not run ({what}); {CLANG_HINT}"));
+        }
+    };
     let bindings = match bindings {
         Ok(b) => b,
         Err(e) => fail(&format!(
@@ -80,37 +95,4 @@ fn main() {
         println!("cargo:rustc-link-search=native={}", PathBuf::from(d).display());
     }
     println!("cargo:rustc-link-lib=dylib=embree3");
-}
-
-/// Ask bindgen's clang loader whether libclang can be found, without panicking.
-fn clang_sys_probe() -> Result<(), String> {
-    // bindgen panics deep inside when libclang is absent; look for the shared library the way
-    // clang-sys does (LIBCLANG_PATH, then the usual system directories) to fail cleanly first.
-    let mut dirs: Vec<PathBuf> = Vec::new();
-    if let Some(p) = std::env::var_os("LIBCLANG_PATH") {
-        dirs.push(PathBuf::from(p));
-    }
-    for d in ["/usr/lib", "/usr/lib64", "/usr/local/lib", "/usr/lib/x86_64-linux-gnu", "/usr/lib/aarch64-linux-gnu"] {
-        dirs.push(PathBuf::from(d));
-    }
-    if let Ok(entries) = std::fs::read_dir("/usr/lib") {
-        for e in entries.flatten() {
-            let name = e.file_name();
-            if name.to_string_lossy().starts_with("llvm-") {
-                dirs.push(e.path().join("lib"));
-            }
-        }
-    }
-    let found = dirs.iter().any(|d| {
-        std::fs::read_dir(d)
-            .map(|it| {
-                it.flatten().any(|e| {
-                    let n = e.file_name();
-                    let n = n.to_string_lossy();
-                    n.starts_with("libclang") && n.contains(".so") && !n.starts_with("libclang-cpp")
-                })
-            })
-            .unwrap_or(false)
-    });
-    if found { Ok(()) } else { Err("no libclang*.so in LIBCLANG_PATH or the system library directories".into()) }
 }
