@@ -18,7 +18,7 @@ use std::time::Instant;
 
 use glam::Vec3;
 
-use super::{AccelError, BuildStats, MeshInput, RayEngine, prepare, ray_is_valid, triangle_normal};
+use super::{AccelError, BuildStats, MeshInput, RayEngine, prepare, ray_is_valid};
 use crate::ray::{Hit, Ray};
 use crate::visibility::{PrimClass, blocking_mask, blocks};
 
@@ -111,9 +111,10 @@ unsafe extern "C" fn on_error(user: *mut c_void, code: sys::RTCError, message: *
     }
 }
 
-/// Called by Embree before (`post == false`) and after each allocation or release of `bytes`.
-unsafe extern "C" fn on_memory(user: *mut c_void, bytes: isize, post: bool) -> bool {
-    if user.is_null() || post {
+/// Called by Embree once per allocation (`bytes > 0`, before it, `post == false`) and once per
+/// release or failed allocation (`bytes < 0`, after it, `post == true`).
+unsafe extern "C" fn on_memory(user: *mut c_void, bytes: isize, _post: bool) -> bool {
+    if user.is_null() {
         return true;
     }
     // SAFETY: `user` is the `MemoryCounter` registered in `Device::new`, boxed and kept alive by
@@ -199,22 +200,15 @@ impl Drop for Device {
     }
 }
 
-/// Per-geometry data Embree reads from (shared buffers) and we read back on hits.
+/// The shared buffers Embree reads a geometry from; they must live as long as the scene.
 struct GeomData {
     /// xyz triples plus 16 bytes of padding: Embree may load 16 bytes from the last vertex.
     vertices: Vec<f32>,
-    /// Kept triangles, flattened; Embree's primID indexes this.
+    /// Every input triangle, flattened, so Embree's primID is the input triangle index (no
+    /// lookup, no cache miss on hits). Skipped (degenerate) triangles are collapsed to a point,
+    /// `[i0, i0, i0]`: both edges and the normal are exactly zero, so Embree's intersector
+    /// (`den != 0`) can never report them.
     indices: Vec<u32>,
-    /// Embree primID -> original triangle index, when degenerate triangles were skipped.
-    prim_map: Option<Vec<u32>>,
-}
-
-impl GeomData {
-    #[inline]
-    fn vertex(&self, i: u32) -> Vec3 {
-        let i = i as usize * 3;
-        Vec3::new(self.vertices[i], self.vertices[i + 1], self.vertices[i + 2])
-    }
 }
 
 /// The intersect context of shadow rays: Embree's context followed by the origin class. Embree
@@ -324,12 +318,17 @@ impl EmbreeEngine {
                 vertices.extend_from_slice(&[p.x, p.y, p.z]);
             }
             vertices.extend_from_slice(&[0.0; 4]);
-            let mut indices = Vec::with_capacity(prep.kept.len() * 3);
-            for &t in &prep.kept {
-                indices.extend_from_slice(&mesh.indices[t as usize]);
+            let mut indices = Vec::with_capacity(mesh.indices.len() * 3);
+            let mut kept = prep.kept.iter().peekable();
+            for (t, tri) in mesh.indices.iter().enumerate() {
+                if kept.peek() == Some(&&(t as u32)) {
+                    kept.next();
+                    indices.extend_from_slice(tri);
+                } else {
+                    indices.extend_from_slice(&[tri[0]; 3]);
+                }
             }
-            let prim_map = (prep.kept.len() != mesh.indices.len()).then(|| prep.kept.clone());
-            let data = GeomData { vertices, indices, prim_map };
+            let data = GeomData { vertices, indices };
             engine.attach(id as u32, mesh, &data)?;
             engine.geoms.push(Some(data));
         }
@@ -343,10 +342,7 @@ impl EmbreeEngine {
             .geoms
             .iter()
             .flatten()
-            .map(|g| {
-                (g.vertices.capacity() + g.indices.capacity()) * 4
-                    + g.prim_map.as_ref().map_or(0, |m| m.capacity() * 4)
-            })
+            .map(|g| (g.vertices.capacity() + g.indices.capacity()) * 4)
             .sum();
         let embree_bytes = engine.device.memory.current.load(Ordering::Relaxed).max(0) as usize;
         engine.stats = BuildStats {
@@ -498,14 +494,11 @@ impl RayEngine for EmbreeEngine {
         if geom_id == RTC_INVALID_ID {
             return None;
         }
-        let g = self.geoms.get(geom_id as usize)?.as_ref()?;
-        let prim = rh.hit.primID as usize;
-        let tri = g.indices.get(prim * 3..prim * 3 + 3)?;
-        let ng = triangle_normal(g.vertex(tri[0]), g.vertex(tri[1]), g.vertex(tri[2]));
-        let prim_id = match &g.prim_map {
-            Some(map) => *map.get(prim)?,
-            None => prim as u32,
-        };
+        let prim_id = rh.hit.primID;
+        // Embree's Ng for triangles is (v1 - v0) × (v2 - v0), the project convention; it comes
+        // from Embree's precomputed leaf data (already in cache), so it may differ from
+        // `triangle_normal` by a few ulps of rounding.
+        let ng = Vec3::new(rh.hit.Ng_x, rh.hit.Ng_y, rh.hit.Ng_z);
         Some(Hit { geom_id, prim_id, t: rh.ray.tfar, u: rh.hit.u, v: rh.hit.v, ng })
     }
 
