@@ -115,7 +115,8 @@ pub struct Integrator<'a, E: RayEngine> {
     map: Option<&'a LightDepthMap>,
     opts: Options,
     bsdfs: Vec<Bsdf>,
-    emission: Vec<Option<Vec3>>,
+    /// Per material: emitted radiance and whether both faces emit.
+    emission: Vec<Option<(Vec3, bool)>>,
     tri_lights: TriangleLights,
     /// Probability that next-event estimation at a scattering vertex picks the map.
     map_select: f32,
@@ -154,9 +155,9 @@ pub fn bsdf_of(m: &Material) -> Bsdf {
     }
 }
 
-fn emission_of(m: &Material) -> Option<Vec3> {
+fn emission_of(m: &Material) -> Option<(Vec3, bool)> {
     match *m {
-        Material::Emissive { radiance, .. } if luminance(radiance) > 0.0 => Some(radiance),
+        Material::Emissive { radiance, two_sided, .. } if luminance(radiance) > 0.0 => Some((radiance, two_sided)),
         _ => None,
     }
 }
@@ -169,7 +170,7 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
         let full = opts.lighting == Lighting::Full;
         let map = if full { None } else { map };
         let bsdfs: Vec<Bsdf> = scene.materials.iter().map(bsdf_of).collect();
-        let emission: Vec<Option<Vec3>> = scene.materials.iter().map(emission_of).collect();
+        let emission: Vec<Option<(Vec3, bool)>> = scene.materials.iter().map(emission_of).collect();
         // Emitters that are lights in this mode: all in full mode, synthetic ones otherwise
         // (the real lamps are in the map).
         let tri_lights = TriangleLights::build(scene.meshes.iter().map(|m| {
@@ -593,7 +594,11 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
                     if depth == 0 && !full {
                         out.plate = self.plate_behind(&ray, hit.t, c);
                     }
-                    if let Some(le) = self.emission.get(s.material as usize).copied().flatten() {
+                    let emitted = self.emission.get(s.material as usize).copied().flatten().filter(|&(_, two_sided)| {
+                        // One-sided emitters shine from their front, the side of the unflipped normal.
+                        two_sided || hit.ng.dot(wo) > 0.0
+                    });
+                    if let Some((le, _)) = emitted {
                         let w = match prev {
                             Prev::Camera => 1.0,
                             Prev::Scatter { p, pdf, delta } => {

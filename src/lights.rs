@@ -2,7 +2,8 @@
 //! solid-angle pdf that MIS needs when a BSDF ray hits one.
 //!
 //! Used in `full` lighting (modelled rooms with lamps, ground truth and capture) and for
-//! synthetic emitters in the map-lit modes. Emitters are two-sided, as Blender's are.
+//! synthetic emitters in the map-lit modes. Emitters are two-sided by default, as Cycles'
+//! are, or emit from their front (the side of `(v1 − v0) × (v2 − v0)`) only.
 
 use glam::{Vec2, Vec3};
 
@@ -27,6 +28,7 @@ struct Tri {
     e2: Vec3,
     area: f32,
     radiance: Vec3,
+    two_sided: bool,
 }
 
 /// All emissive triangles of a scene.
@@ -46,16 +48,18 @@ pub fn luminance(c: Vec3) -> f32 {
 }
 
 impl TriangleLights {
-    /// Build from `(positions, indices, radiance)` per mesh, in mesh order; a mesh with
-    /// `None` (or black) radiance emits nothing. Zero-area triangles are kept (so indices stay
-    /// aligned with the mesh) but are never selected.
-    pub fn build<'a>(meshes: impl IntoIterator<Item = (&'a [Vec3], &'a [[u32; 3]], Option<Vec3>)>) -> TriangleLights {
+    /// Build from `(positions, indices, emission)` per mesh, in mesh order, with emission
+    /// `Some((radiance, two_sided))`; a mesh with `None` (or black) radiance emits nothing.
+    /// Zero-area triangles are kept (so indices stay aligned with the mesh) but never selected.
+    pub fn build<'a>(
+        meshes: impl IntoIterator<Item = (&'a [Vec3], &'a [[u32; 3]], Option<(Vec3, bool)>)>,
+    ) -> TriangleLights {
         let mut tris = Vec::new();
         let mut mesh_offset = Vec::new();
         for (pos, idx, radiance) in meshes {
-            match radiance.filter(|r| luminance(*r) > 0.0 && r.is_finite()) {
+            match radiance.filter(|(r, _)| luminance(*r) > 0.0 && r.is_finite()) {
                 None => mesh_offset.push(u32::MAX),
-                Some(radiance) => {
+                Some((radiance, two_sided)) => {
                     mesh_offset.push(tris.len() as u32);
                     for t in idx {
                         let get = |i: u32| pos.get(i as usize).copied().unwrap_or(Vec3::ZERO);
@@ -63,7 +67,7 @@ impl TriangleLights {
                         let (e1, e2) = (v1 - v0, v2 - v0);
                         let area = 0.5 * e1.cross(e2).length();
                         let area = if area.is_finite() { area } else { 0.0 };
-                        tris.push(Tri { v0, e1, e2, area, radiance });
+                        tris.push(Tri { v0, e1, e2, area, radiance, two_sided });
                     }
                 }
             }
@@ -119,6 +123,10 @@ impl TriangleLights {
         }
         let distance = d2.sqrt();
         let wi = v / distance;
+        // A one-sided emitter lights only the side its normal faces (wi points at the light).
+        if !t.two_sided && normal.dot(wi) >= 0.0 {
+            return None;
+        }
         let cos_l = normal.dot(wi).abs();
         if !(cos_l > 1e-7) {
             return None;
@@ -147,6 +155,9 @@ impl TriangleLights {
             return 0.0;
         }
         let n = t.e1.cross(t.e2).normalize_or_zero();
+        if !t.two_sided && n.dot(wi) >= 0.0 {
+            return 0.0;
+        }
         let cos_l = n.dot(wi).abs();
         let d2 = (q - p).length_squared();
         if !(cos_l > 1e-7) {
@@ -169,7 +180,7 @@ mod tests {
         let none: [[u32; 3]; 0] = [];
         let lights = TriangleLights::build([
             (&pos[..], &none[..], None),
-            (&pos[..], &idx[..], Some(Vec3::ONE)),
+            (&pos[..], &idx[..], Some((Vec3::ONE, true))),
         ]);
         assert_eq!(lights.len(), 2);
         let p = Vec3::ZERO;
@@ -190,5 +201,15 @@ mod tests {
         let exact = 4.0 * (1.0f64 / (4.0 * (0.5f64 + 1.0).sqrt())).atan();
         assert!((omega - exact).abs() < 0.01 * exact, "{omega} vs {exact}");
         assert_eq!(lights.pdf(0, 0, p, Vec3::Z, Vec3::Z), 0.0);
+
+        // One-sided, facing down (normal -Z: corners clockwise seen from below): lights the
+        // receiver below, not one above.
+        let down = [Vec3::new(-0.5, -0.5, 1.0), Vec3::new(-0.5, 0.5, 1.0), Vec3::new(0.5, 0.5, 1.0)];
+        let tri = [[0u32, 1, 2]];
+        let one = TriangleLights::build([(&down[..], &tri[..], Some((Vec3::ONE, false)))]);
+        let u = Vec2::new(0.3, 0.3);
+        assert!(one.sample(0.5, u, Vec3::ZERO).is_some());
+        assert!(one.sample(0.5, u, Vec3::new(0.0, 0.0, 2.0)).is_none());
+        assert_eq!(one.pdf(0, 0, Vec3::new(0.0, 0.0, 2.0), Vec3::new(-0.2, 0.1, 1.0), -Vec3::Z), 0.0);
     }
 }

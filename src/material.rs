@@ -21,8 +21,10 @@ pub enum Material {
     Dielectric { ior: f32 },
     /// Perfect specular reflector with the given RGB reflectance.
     Mirror { reflectance: Vec3 },
-    /// Area emitter (emits `radiance` from its front side) that also reflects diffusely.
-    Emissive { radiance: Vec3, albedo: Vec3 },
+    /// Area emitter that also reflects diffusely.
+    /// `two_sided` (the default, as Cycles does) emits from both faces; otherwise only from the
+    /// front, the side of the geometric normal `(v1 − v0) × (v2 − v0)`.
+    Emissive { radiance: Vec3, albedo: Vec3, two_sided: bool },
 }
 
 impl Default for Material {
@@ -88,7 +90,7 @@ impl Material {
                 }
             }
             Material::Mirror { reflectance } => rgb01("reflectance", reflectance),
-            Material::Emissive { radiance, albedo } => {
+            Material::Emissive { radiance, albedo, .. } => {
                 nonneg("radiance", radiance)?;
                 rgb01("albedo", albedo)
             }
@@ -183,6 +185,6 @@ mod tests {
         assert!(Material::Diffuse { albedo: Vec3::splat(1.5) }.validate().is_err());
         assert!(Material::Dielectric { ior: 0.5 }.validate().is_err());
         assert!(Material::Conductor { eta: Vec3::ONE, k: Vec3::ONE, roughness: f32::NAN }.validate().is_err());
-        assert!(Material::Emissive { radiance: Vec3::splat(10.0), albedo: Vec3::ZERO }.validate().is_ok());
+        assert!(Material::Emissive { radiance: Vec3::splat(10.0), albedo: Vec3::ZERO, two_sided: true }.validate().is_ok());
     }
 }

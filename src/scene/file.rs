@@ -142,6 +142,7 @@ pub struct MaterialTable {
     pub reflectance: Option<Color>,
     pub radiance: Option<Color>,
     pub strength: Option<f32>,
+    pub two_sided: Option<bool>,
 }
 
 /// `[[mesh]]`: a file or a procedural shape, a class, a material and a transform.

@@ -347,7 +347,11 @@ fn material(ctx: &Ctx<'_>, name: &str, m: file::MaterialTable, span: std::ops::R
             let Some(r) = m.radiance else {
                 return ctx.err(span, format!("material '{name}': an emissive material needs radiance = [r, g, b]"));
             };
-            Material::Emissive { radiance: v3(r.0) * m.strength.unwrap_or(1.0), albedo: c(m.albedo, 0.0) }
+            Material::Emissive {
+                radiance: v3(r.0) * m.strength.unwrap_or(1.0),
+                albedo: c(m.albedo, 0.0),
+                two_sided: m.two_sided.unwrap_or(true),
+            }
         }
     };
     mat.validate().or_else(|e| ctx.err(span, format!("material '{name}': {e}")))?;

@@ -47,11 +47,22 @@ pub struct Setup {
     pub region: Option<Region>,
     pub opts: Options,
     pub seed: u64,
+    /// Pixel filter; `None` is the default Gaussian of radius 1.5.
+    pub filter: Option<FilterSampler>,
 }
 
 impl Default for Setup {
     fn default() -> Setup {
-        Setup { accel: AccelKind::Embree, threads: 2, spp: 16, size: (48, 32), region: None, opts: Options::default(), seed: 1 }
+        Setup {
+            accel: AccelKind::Embree,
+            threads: 2,
+            spp: 16,
+            size: (48, 32),
+            region: None,
+            opts: Options::default(),
+            seed: 1,
+            filter: None,
+        }
     }
 }
 
@@ -77,7 +88,7 @@ fn run<E: RayEngine>(engine: &E, scene: &Scene, map: Option<&LightDepthMap>, s: 
         region: s.region.unwrap_or(Region::full(w, h)),
         spp: s.spp,
         seed: s.seed,
-        filter: FilterSampler::gaussian(1.5),
+        filter: s.filter.clone().unwrap_or_else(|| FilterSampler::gaussian(1.5)),
         time_limit: None,
         interrupt: None,
         progress: false,
