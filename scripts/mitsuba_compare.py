@@ -159,10 +159,9 @@ def main():
 
 def read_exr_rgb(path):
     import mitsuba as mi
-    b = mi.Bitmap(str(path))
-    chans = dict(b.split())
-    r, g, bl = (np.array(chans[c]).reshape(b.height(), b.width()) for c in ("R", "G", "B"))
-    return np.stack([r, g, bl], axis=-1)
+    # The root layer of lightdepth's EXR is beauty RGBA (A = synthetic coverage).
+    root = np.array(dict(mi.Bitmap(str(path)).split())["<root>"])
+    return root[..., :3]
 
 
 if __name__ == "__main__":

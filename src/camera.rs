@@ -123,36 +123,71 @@ impl Camera {
     /// image of the given `aspect` (width / height; ignored by equirect). The direction is unit
     /// length. `None` outside the fisheye's image circle or for non-finite input.
     pub fn generate_ray(&self, film: Vec2, aspect: f32) -> Option<Ray> {
-        if !film.is_finite() {
-            return None;
-        }
+        self.prepare(aspect).generate_ray(film)
+    }
+
+    /// The camera with its frame and projection constants computed once, for generating many
+    /// rays at one aspect ratio.
+    pub fn prepare(&self, aspect: f32) -> PreparedCamera {
         let aspect = if aspect.is_finite() && aspect > 0.0 { aspect } else { 1.0 };
-        let dir = match *self {
+        let projection = match *self {
             Camera::Perspective { position, look_at, up, fov_deg } => {
                 let (f, r, u) = basis(position, look_at, up);
                 let t = (fov_deg.clamp(1e-3, 179.9).to_radians() * 0.5).tan();
-                let x = (2.0 * film.x - 1.0) * t * aspect;
-                let y = (1.0 - 2.0 * film.y) * t;
-                f + r * x + u * y
+                Projection::Perspective { f, r: r * (t * aspect), u: u * t }
             }
-            Camera::Equirect { orientation, .. } => orientation * uv_to_dir(film),
+            Camera::Equirect { orientation, .. } => Projection::Equirect { orientation },
             Camera::Fisheye { position, look_at, up, fov_deg } => {
                 let (f, r, u) = basis(position, look_at, up);
-                let px = (film.x - 0.5) * aspect;
+                Projection::Fisheye { f, r, u, half_fov: fov_deg.clamp(1e-3, 360.0).to_radians() * 0.5 }
+            }
+        };
+        PreparedCamera { position: self.position(), aspect, projection }
+    }
+}
+
+#[derive(Clone, Copy, Debug)]
+enum Projection {
+    /// Forward, and right/up scaled by the image-plane half extents.
+    Perspective { f: Vec3, r: Vec3, u: Vec3 },
+    Equirect { orientation: Quat },
+    Fisheye { f: Vec3, r: Vec3, u: Vec3, half_fov: f32 },
+}
+
+/// A [`Camera`] prepared for one aspect ratio by [`Camera::prepare`].
+#[derive(Clone, Copy, Debug)]
+pub struct PreparedCamera {
+    position: Vec3,
+    aspect: f32,
+    projection: Projection,
+}
+
+impl PreparedCamera {
+    /// See [`Camera::generate_ray`].
+    #[inline]
+    pub fn generate_ray(&self, film: Vec2) -> Option<Ray> {
+        if !film.is_finite() {
+            return None;
+        }
+        let dir = match self.projection {
+            Projection::Perspective { f, r, u } => f + r * (2.0 * film.x - 1.0) + u * (1.0 - 2.0 * film.y),
+            Projection::Equirect { orientation } => orientation * uv_to_dir(film),
+            Projection::Fisheye { f, r, u, half_fov } => {
+                let px = (film.x - 0.5) * self.aspect;
                 let py = 0.5 - film.y;
-                let radius = 0.5 * aspect.min(1.0);
+                let radius = 0.5 * self.aspect.min(1.0);
                 let rho = (px * px + py * py).sqrt() / radius;
                 if rho > 1.0 {
                     return None;
                 }
-                let theta = rho * fov_deg.clamp(1e-3, 360.0).to_radians() * 0.5;
+                let theta = rho * half_fov;
                 let phi = py.atan2(px);
                 let (st, ct) = theta.sin_cos();
                 f * ct + (r * phi.cos() + u * phi.sin()) * st
             }
         };
         let dir = safe_normalize(dir)?;
-        Some(Ray::new(self.position(), dir))
+        Some(Ray::new(self.position, dir))
     }
 }
 

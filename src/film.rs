@@ -171,10 +171,13 @@ pub struct FilterSampler {
     radius: f32,
     /// CDF over [-radius, radius] at `cdf.len()` evenly spaced points, from 0 to 1.
     cdf: Vec<f32>,
+    /// The inverse CDF tabulated at `INVERSE + 1` evenly spaced probabilities (O(1) sampling).
+    inverse: Vec<f32>,
 }
 
 impl FilterSampler {
     const BINS: usize = 256;
+    const INVERSE: usize = 1024;
 
     /// A filter with the given 1-D profile over `[-radius, radius]` (non-negative). A radius
     /// of 0.5 with a constant profile is the box filter.
@@ -195,7 +198,9 @@ impl FilterSampler {
             // A profile that is zero everywhere degrades to the box filter.
             cdf = (0..=Self::BINS).map(|i| i as f32 / Self::BINS as f32).collect();
         }
-        FilterSampler { radius, cdf }
+        let mut f = FilterSampler { radius, cdf, inverse: Vec::new() };
+        f.inverse = (0..=Self::INVERSE).map(|i| f.invert(i as f32 / Self::INVERSE as f32)).collect();
+        f
     }
 
     pub fn box_filter() -> FilterSampler {
@@ -219,7 +224,16 @@ impl FilterSampler {
         self.radius
     }
 
+    #[inline]
     fn sample_1d(&self, u: f32) -> f32 {
+        let t = u.clamp(0.0, 1.0) * Self::INVERSE as f32;
+        let i = (t as usize).min(Self::INVERSE - 1);
+        let f = t - i as f32;
+        self.inverse[i] * (1.0 - f) + self.inverse[i + 1] * f
+    }
+
+    /// Exact inversion of the piecewise-linear CDF (binary search), used to build the table.
+    fn invert(&self, u: f32) -> f32 {
         let i = self.cdf.partition_point(|&c| c <= u).clamp(1, Self::BINS) - 1;
         let (c0, c1) = (self.cdf[i], self.cdf[i + 1]);
         let t = if c1 > c0 { (u - c0) / (c1 - c0) } else { 0.5 };

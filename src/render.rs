@@ -70,6 +70,7 @@ pub fn render<E: RayEngine>(integrator: &Integrator<'_, E>, req: &RenderRequest<
     let region = req.region;
     let mut film = Film::new(req.width, req.height, region);
     let aspect = req.width as f32 / req.height.max(1) as f32;
+    let camera = req.camera.prepare(aspect);
     let stop = AtomicBool::new(false);
     let interrupted = || req.interrupt.as_ref().is_some_and(|f| f.load(Ordering::Relaxed));
     let shadow = AtomicU64::new(0);
@@ -111,7 +112,7 @@ pub fn render<E: RayEngine>(integrator: &Integrator<'_, E>, req: &RenderRequest<
                         (x as f32 + 0.5 + offset.x) / req.width as f32,
                         (y as f32 + 0.5 + offset.y) / req.height as f32,
                     );
-                    let value = match req.camera.generate_ray(film_pos, aspect) {
+                    let value = match camera.generate_ray(film_pos) {
                         Some(ray) => integrator.li(ray, &mut sampler, &mut c),
                         None => SampleValue::BLACK,
                     };

@@ -27,11 +27,6 @@ pub fn mix64(mut x: u64) -> u64 {
     x ^ (x >> 31)
 }
 
-#[inline]
-fn hash32(a: u64, b: u64) -> u32 {
-    (mix64(a ^ mix64(b.wrapping_add(0x9e37_79b9_7f4a_7c15))) >> 32) as u32
-}
-
 /// Laine–Karras style permutation: a hash that only propagates bits upward.
 #[inline]
 fn lk_permute(mut x: u32, seed: u32) -> u32 {
@@ -123,10 +118,12 @@ impl Sampler {
     fn pair(&mut self) -> (u32, u32) {
         let d = self.dim as u64;
         self.dim += 1;
-        let s = self.pixel_seed;
-        let shuffled = owen_scramble(self.index, hash32(s, d * 3));
-        let x = owen_scramble(sobol0(shuffled), hash32(s, d * 3 + 1));
-        let y = owen_scramble(sobol1(shuffled), hash32(s, d * 3 + 2));
+        // Three 32-bit seeds per dimension pair from two 64-bit hashes.
+        let h1 = mix64(self.pixel_seed ^ d.wrapping_mul(0x9e37_79b9_7f4a_7c15));
+        let h2 = mix64(h1 ^ 0xd6e8_feb8_6659_fd93);
+        let shuffled = owen_scramble(self.index, h1 as u32);
+        let x = owen_scramble(sobol0(shuffled), (h1 >> 32) as u32);
+        let y = owen_scramble(sobol1(shuffled), h2 as u32);
         (x, y)
     }
 

@@ -1,0 +1,158 @@
+//! Render benchmark (a bench binary, not criterion: one frame takes seconds).
+//!
+//! `cargo bench --bench render` renders the default scene (scenes/default.toml, 640x360, 64 spp)
+//! on both backends, interleaved, `RUNS` times each, and reports the median time, samples per
+//! second and ray queries per second inside the render. On the same scene it then times a raw
+//! intersection loop — camera rays, cosine-distributed bounce rays from their hits, and shadow
+//! segments to map lights — with nothing else going on, so the render's ray rate can be read
+//! as a fraction of what the engine alone does. `LIGHTDEPTH_BENCH_RUNS` overrides `RUNS`;
+//! `LIGHTDEPTH_BENCH_SIZE=WxH` and `LIGHTDEPTH_BENCH_SPP` the frame.
+
+use std::path::Path;
+use std::time::Instant;
+
+use glam::{Vec2, Vec3};
+use rayon::prelude::*;
+
+use lightdepth::accel::{self, RayEngine, bvh::BvhEngine, embree::EmbreeEngine};
+use lightdepth::bsdf::{Frame, cosine_hemisphere};
+use lightdepth::film::{FilterSampler, Region};
+use lightdepth::integrator::{Integrator, Options};
+use lightdepth::ray::{Ray, offset_origin};
+use lightdepth::render::{RenderRequest, render};
+use lightdepth::sampler::Sampler;
+use lightdepth::scene::Scene;
+
+fn env_or<T: std::str::FromStr>(k: &str, d: T) -> T {
+    std::env::var(k).ok().and_then(|v| v.parse().ok()).unwrap_or(d)
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+struct Frame1 {
+    seconds: f64,
+    rays: u64,
+}
+
+fn render_once<E: RayEngine>(engine: &E, scene: &Scene, map: &lightdepth::map::LightDepthMap, w: u32, h: u32, spp: u32) -> Frame1 {
+    let s = &scene.settings;
+    let opts = Options {
+        lighting: s.lighting,
+        max_bounces: s.max_bounces,
+        rr_depth: s.rr_depth,
+        clamp_indirect: s.clamp_indirect,
+        support_estimator: s.support_estimator,
+        ..Options::default()
+    };
+    let integrator = Integrator::new(engine, scene, Some(map), opts);
+    let req = RenderRequest {
+        camera: &scene.camera(None).unwrap().camera,
+        width: w,
+        height: h,
+        region: Region::full(w, h),
+        spp,
+        seed: 1,
+        filter: FilterSampler::gaussian(1.5),
+        time_limit: None,
+        interrupt: None,
+        progress: false,
+    };
+    let t = Instant::now();
+    let out = render(&integrator, &req);
+    let seconds = t.elapsed().as_secs_f64();
+    Frame1 { seconds, rays: out.counters.closest_rays + out.counters.shadow_rays }
+}
+
+/// Rays of the kinds a render traces, on this scene: camera rays, one cosine bounce from each
+/// first hit, and a shadow segment from each first hit to a map light.
+fn ray_set<E: RayEngine>(engine: &E, scene: &Scene, map: &lightdepth::map::LightDepthMap, w: u32, h: u32) -> (Vec<Ray>, Vec<Ray>) {
+    let cam = &scene.camera(None).unwrap().camera;
+    let aspect = w as f32 / h as f32;
+    let mut closest = Vec::new();
+    let mut shadow = Vec::new();
+    for y in 0..h {
+        for x in 0..w {
+            let mut s = Sampler::new((y * w + x) as u64, 0, 9);
+            let Some(r) = cam.generate_ray(Vec2::new((x as f32 + 0.5) / w as f32, (y as f32 + 0.5) / h as f32), aspect) else { continue };
+            closest.push(r);
+            if let Some(hit) = engine.intersect(&r) {
+                let p = r.at(hit.t);
+                let mut n = hit.ng.normalize_or(Vec3::Z);
+                if n.dot(r.dir) > 0.0 {
+                    n = -n;
+                }
+                let o = offset_origin(p, n);
+                closest.push(Ray::new(o, Frame::from_normal(n).to_world(cosine_hemisphere(s.next_2d()))));
+                if let Some(ls) = map.sample(s.next_2d(), p) {
+                    shadow.push(match ls.position {
+                        Some(x) => Ray::segment(o, x, 1e-3),
+                        None => Ray::new(o, ls.wi),
+                    });
+                }
+            }
+        }
+    }
+    (closest, shadow)
+}
+
+fn raw_rate<E: RayEngine>(engine: &E, closest: &[Ray], shadow: &[Ray], reps: usize) -> f64 {
+    let t = Instant::now();
+    let mut hits = 0usize;
+    for _ in 0..reps {
+        hits += closest.par_iter().filter(|r| engine.intersect(r).is_some()).count();
+        hits += shadow.par_iter().filter(|r| engine.occluded(r, lightdepth::visibility::PrimClass::Synthetic)).count();
+    }
+    std::hint::black_box(hits);
+    ((closest.len() + shadow.len()) * reps) as f64 / t.elapsed().as_secs_f64()
+}
+
+fn main() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let scene = Scene::load(&root.join("scenes/default.toml")).expect("default scene");
+    let map = scene.load_map().expect("map").expect("the default scene has a map");
+    let (w, h) = std::env::var("LIGHTDEPTH_BENCH_SIZE")
+        .ok()
+        .and_then(|s| s.split_once('x').and_then(|(a, b)| Some((a.parse().ok()?, b.parse().ok()?))))
+        .unwrap_or((640u32, 360u32));
+    let spp = env_or("LIGHTDEPTH_BENCH_SPP", 64u32);
+    let runs = env_or("LIGHTDEPTH_BENCH_RUNS", 5usize);
+    let inputs = scene.mesh_inputs();
+    let pool = accel::thread_pool(0).expect("pool");
+    pool.install(|| {
+        let embree = EmbreeEngine::new(&inputs).expect("embree");
+        let bvh = BvhEngine::new(&inputs).expect("bvh");
+        let (mut te, mut tb, mut re, mut rb) = (vec![], vec![], 0u64, 0u64);
+        // Warm-up (E0 cache fill and page faults happen in the first render of each).
+        render_once(&embree, &scene, &map, 64, 36, 1);
+        render_once(&bvh, &scene, &map, 64, 36, 1);
+        for i in 0..runs {
+            let a = render_once(&embree, &scene, &map, w, h, spp);
+            let b = render_once(&bvh, &scene, &map, w, h, spp);
+            eprintln!("run {}: embree {:.2} s, bvh {:.2} s", i + 1, a.seconds, b.seconds);
+            te.push(a.seconds);
+            tb.push(b.seconds);
+            re = a.rays;
+            rb = b.rays;
+        }
+        let (closest, shadow) = ray_set(&embree, &scene, &map, w, h);
+        let (mut raw_e, mut raw_b) = (vec![], vec![]);
+        for _ in 0..runs {
+            raw_e.push(raw_rate(&embree, &closest, &shadow, 3));
+            raw_b.push(raw_rate(&bvh, &closest, &shadow, 3));
+        }
+        let (me, mb) = (median(te), median(tb));
+        let (rawe, rawb) = (median(raw_e), median(raw_b));
+        let samples = (w * h * spp) as f64;
+        println!("default scene {w}x{h}, {spp} spp, {} threads, median of {runs} runs (interleaved)", rayon::current_num_threads());
+        println!("| backend | time (s) | Msamples/s | Mrays/s in render | raw Mrays/s, same scene | render/raw |");
+        println!("|---|---|---|---|---|---|");
+        for (name, t, rays, raw) in [("embree", me, re, rawe), ("bvh", mb, rb, rawb)] {
+            let inr = rays as f64 / t;
+            println!("| {name} | {t:.2} | {:.2} | {:.2} | {:.2} | {:.0}% |", samples / t / 1e6, inr / 1e6, raw / 1e6, 100.0 * inr / raw);
+        }
+        println!("bvh / embree render time: {:.2}x", mb / me);
+    });
+}
