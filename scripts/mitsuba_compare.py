@@ -118,22 +118,19 @@ def main():
         }
         scene = mi.load_dict(scene_dict)
 
-    mi_times, mi_img = [], None
+    # Interleaved runs, so that load from other processes hits both renderers alike.
+    mi_times, ld_times, mi_img, ld_exr = [], [], None, out / "lightdepth.exr"
     for run in range(args.runs):
         t0 = time.perf_counter()
         img = mi.render(scene, spp=spp, seed=run)
         mi_times.append(time.perf_counter() - t0)
         if mi_img is None:
             mi_img = np.array(img)
-    mi.Bitmap(mi_img).write(str(out / "mitsuba.exr"))
-
-    ld_times, ld_exr = [], out / "lightdepth.exr"
-    for run in range(args.runs):
+            mi.Bitmap(mi_img).write(str(out / "mitsuba.exr"))
         p = subprocess.run([args.lightdepth, "render", str(scene_path), "-o", str(ld_exr), "--spp", str(spp),
                             "--threads", str(args.threads), "--seed", str(run), "--lighting", "full"],
                            capture_output=True, text=True, check=True)
-        m = re.search(r"lightdepth: ([0-9.]+) s,", p.stderr)
-        ld_times.append(float(m.group(1)))
+        ld_times.append(float(re.search(r"lightdepth: ([0-9.]+) s,", p.stderr).group(1)))
     ld_img = read_exr_rgb(ld_exr)
 
     samples = w * h * spp
@@ -149,7 +146,7 @@ def main():
     print(f"scene        {scene_path.name}  {w}x{h}, {spp} spp, max_bounces {max_bounces}, {args.threads} threads")
     print(f"mitsuba      median {mi_t:.2f} s  ({samples / mi_t / 1e6:.3f} Msamples/s)  runs {['%.2f' % t for t in mi_times]}")
     print(f"lightdepth   median {ld_t:.2f} s  ({samples / ld_t / 1e6:.3f} Msamples/s)  runs {['%.2f' % t for t in ld_times]}")
-    print(f"speed-up     {mi_t / ld_t:.2f}x")
+    print(f"speed-up     {mi_t / ld_t:.2f}x median, {min(mi_times) / min(ld_times):.2f}x best run against best run")
     print(f"mean RGB     mitsuba {np.round(mm, 5)}  lightdepth {np.round(lm, 5)}")
     print(f"difference   {np.round(diff / mm * 100, 3)} %  ({np.round(np.abs(diff) / sigma, 2)} sigma)")
     ok = bool(np.all(np.abs(diff) <= np.maximum(4 * sigma, 0.01 * mm)))
@@ -159,9 +156,11 @@ def main():
 
 def read_exr_rgb(path):
     import mitsuba as mi
-    # The root layer of lightdepth's EXR is beauty RGBA (A = synthetic coverage).
-    root = np.array(dict(mi.Bitmap(str(path)).split())["<root>"])
-    return root[..., :3]
+    # The root layer of lightdepth's EXR holds R, G, B, A and Z; pick the colour by name.
+    root = dict(mi.Bitmap(str(path)).split())["<root>"]
+    names = [root.struct_()[i].name for i in range(root.channel_count())]
+    arr = np.array(root)
+    return np.stack([arr[..., names.index(c)] for c in ("R", "G", "B")], axis=-1)
 
 
 if __name__ == "__main__":
