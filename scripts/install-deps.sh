@@ -7,16 +7,14 @@ set -euo pipefail
 pkgs=(libembree-dev libclang-dev)
 
 have_headers() {
-  [ -f /usr/include/embree3/rtcore.h ] && ls /usr/lib/*/libclang*.so* /usr/lib/llvm-*/lib/libclang*.so* >/dev/null 2>&1
+  # libclang itself (libclang.so / libclang-NN.so.*), not libclang-cpp, which images often ship.
+  [ -f /usr/include/embree3/rtcore.h ] &&
+    ls /usr/lib/llvm-*/lib/libclang.so* /usr/lib/*/libclang-[0-9]*.so* /usr/lib/*/libclang.so* >/dev/null 2>&1
 }
 
 if ! command -v cargo >/dev/null 2>&1; then
   echo "error: cargo not found. Install Rust (https://rustup.rs) and re-run." >&2
   exit 1
-fi
-
-if have_headers; then
-  exit 0
 fi
 
 if command -v apt-get >/dev/null 2>&1 && command -v dpkg >/dev/null 2>&1; then
@@ -30,6 +28,10 @@ if command -v apt-get >/dev/null 2>&1 && command -v dpkg >/dev/null 2>&1; then
     "${sudo[@]}" apt-get update -qq
     "${sudo[@]}" apt-get install -y -qq "${missing[@]}"
   fi
+  exit 0
+fi
+
+if have_headers; then
   exit 0
 fi
 
