@@ -5,6 +5,7 @@
 use std::path::Path;
 
 use glam::Vec3;
+use lightdepth::camera::Camera;
 use lightdepth::accel::{self, AccelKind, MeshInput, RayEngine, bvh::BvhEngine, embree::EmbreeEngine};
 use lightdepth::film::{Film, FilterSampler, PixelMean, Region};
 use lightdepth::integrator::{Counters, Integrator, Options};
@@ -66,9 +67,15 @@ impl Rendered {
     }
 }
 
-fn run<E: RayEngine>(engine: &E, scene: &Scene, map: Option<&LightDepthMap>, s: &Setup) -> Rendered {
+fn run<E: RayEngine>(
+    engine: &E,
+    scene: &Scene,
+    map: Option<&LightDepthMap>,
+    s: &Setup,
+    camera: &Camera,
+    filter: FilterSampler,
+) -> Rendered {
     let integrator = Integrator::new(engine, scene, map, s.opts);
-    let camera = &scene.camera(None).expect("test scene has a camera").camera;
     let (w, h) = s.size;
     let req = RenderRequest {
         camera,
@@ -77,7 +84,7 @@ fn run<E: RayEngine>(engine: &E, scene: &Scene, map: Option<&LightDepthMap>, s: 
         region: s.region.unwrap_or(Region::full(w, h)),
         spp: s.spp,
         seed: s.seed,
-        filter: FilterSampler::gaussian(1.5),
+        filter,
         time_limit: None,
         interrupt: None,
         progress: false,
@@ -88,14 +95,26 @@ fn run<E: RayEngine>(engine: &E, scene: &Scene, map: Option<&LightDepthMap>, s: 
 
 /// Render `scene` lit by `map` (directional mode: pass a directional map) with setup `s`.
 pub fn render_scene(scene: &Scene, map: Option<&LightDepthMap>, s: &Setup) -> Rendered {
+    let camera = &scene.camera(None).expect("test scene has a camera").camera;
+    render_with_camera(scene, map, s, camera, FilterSampler::gaussian(1.5))
+}
+
+/// [`render_scene`] through `camera` with pixel filter `filter`.
+pub fn render_with_camera(
+    scene: &Scene,
+    map: Option<&LightDepthMap>,
+    s: &Setup,
+    camera: &Camera,
+    filter: FilterSampler,
+) -> Rendered {
     let mut inputs: Vec<MeshInput> = scene.mesh_inputs();
     if s.opts.lighting == Lighting::Full {
         inputs.iter_mut().for_each(|m| m.class = PrimClass::Synthetic);
     }
     let pool = accel::thread_pool(s.threads).expect("thread pool");
     pool.install(|| match s.accel {
-        AccelKind::Embree => run(&EmbreeEngine::new(&inputs).expect("embree"), scene, map, s),
-        AccelKind::Bvh => run(&BvhEngine::new(&inputs).expect("bvh"), scene, map, s),
+        AccelKind::Embree => run(&EmbreeEngine::new(&inputs).expect("embree"), scene, map, s, camera, filter),
+        AccelKind::Bvh => run(&BvhEngine::new(&inputs).expect("bvh"), scene, map, s, camera, filter),
     })
 }
 
@@ -112,4 +131,24 @@ pub fn assert_all_finite(r: &Rendered, what: &str) {
         assert!(ok, "{what}: pixel {i} has a non-finite pass: {p:?}");
     }
     assert_eq!(r.counters.non_finite, 0, "{what}: non-finite contributions were produced (and dropped)");
+}
+
+/// Capture the light-depth map of `scene` without its synthetic meshes, as `lightdepth capture
+/// --without-synthetic` does: a full-mode equirect render at `at` (box filter, light space = world
+/// axes), radial depth per pixel, misses infinitely far.
+pub fn capture_map(scene: &Scene, at: Vec3, size: (u32, u32), spp: u32, seed: u64) -> LightDepthMap {
+    let mut room = scene.clone();
+    room.meshes.retain(|m| m.class != PrimClass::Synthetic);
+    let mut opts = Options { lighting: Lighting::Full, ..Options::default() };
+    opts.max_bounces = room.settings.max_bounces;
+    opts.rr_depth = room.settings.rr_depth;
+    let s = Setup { spp, size, opts, seed, ..Setup::default() };
+    let camera = Camera::Equirect { position: at, orientation: glam::Quat::IDENTITY };
+    let r = render_with_camera(&room, None, &s, &camera, FilterSampler::box_filter());
+    let means = r.means();
+    let radiance: Vec<Vec3> = means.iter().map(|p| p.radiance).collect();
+    let depth: Vec<f32> =
+        means.iter().map(|p| if p.depth < lightdepth::film::MISS_DEPTH { p.depth } else { f32::INFINITY }).collect();
+    LightDepthMap::from_pixels(size.0 as usize, size.1 as usize, radiance, Some(depth), MapTransform::at(at), None)
+        .expect("captured map is valid")
 }
