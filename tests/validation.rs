@@ -1,0 +1,335 @@
+//! Validation of the method against ground truth (DESIGN.md §6), correctness not time.
+//!
+//! The scene `scenes/validation/room.toml` is a modelled room lit by a lamp. Its empty room is
+//! captured here as a light-depth map (full mode, equirect, at the map origin); the CG objects are
+//! rendered into that map (light-depth mode) and into the same map with its depth dropped
+//! (directional mode, the traditional baseline), and both are compared with a full path-traced
+//! render of room + objects (ground truth). Regions are defined from the scene's geometry: the
+//! objects' shadow on the support floor, the inside of the mirror ball's silhouette, the support
+//! floor far from any object, and the rest of the frame.
+
+mod common;
+
+use std::path::Path;
+use std::sync::OnceLock;
+
+use common::*;
+use glam::{Vec2, Vec3};
+use lightdepth::camera::Camera;
+use lightdepth::compare::{Metrics, metrics};
+use lightdepth::film::{FilterSampler, PixelMean};
+use lightdepth::integrator::Options;
+use lightdepth::map::LightDepthMap;
+use lightdepth::scene::{Lighting, Scene, SupportEstimator};
+
+/// Capture point (the scene's `[map] origin`).
+const CAPTURE_AT: Vec3 = Vec3::new(0.3, 1.0, 1.3);
+const MAP_SIZE: (u32, u32) = (256, 128);
+const MAP_SPP: u32 = 128;
+const FRAME: (u32, u32) = (96, 72);
+const TRUTH_SPP: u32 = 512;
+const RENDER_SPP: u32 = 128;
+const CAMERAS: [&str; 2] = ["capture", "displaced"];
+
+/// The support estimator under test: the control variate, unbiased and all but noiseless where
+/// nothing is blocked. (Eq. 3 as written is unbiased too but far noisier here: its light samples
+/// are drawn by the map's luminance as seen from the capture point, and wall texels close to a
+/// floor point get weights up to ~(z/d)² larger than their pdf — measured at 256 spp, relMSE vs
+/// ground truth 0.74 over the frame, 2.6 in the shadow, against 0.044 and 0.29 for the control
+/// variate; see docs/accuracy.md for the estimators' efficiency.)
+const EST: SupportEstimator = SupportEstimator::ControlVariate;
+
+const DIFFUSE_BALL: (Vec3, f32) = (Vec3::new(-0.5, -0.5, 0.3), 0.3);
+const MIRROR_BALL: (Vec3, f32) = (Vec3::new(0.5, -0.2, 0.3), 0.3);
+/// Lamp panel corners (x and y ranges) at height 2.39.
+const LAMP: ([f32; 2], [f32; 2], f32) = ([0.75, 1.25], [-0.85, -0.35], 2.39);
+
+fn load_scene() -> Scene {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/validation/room.toml");
+    let scene = Scene::load(&path).unwrap_or_else(|e| panic!("{e}"));
+    // The constants above are the file's geometry.
+    let origin = scene.map.as_ref().expect("[map]").transform.origin;
+    assert_eq!(origin, CAPTURE_AT, "capture point of {}", path.display());
+    scene
+}
+
+struct Fixture {
+    scene: Scene,
+    /// Per camera (capture, displaced): ground truth, light-depth and directional renders, and
+    /// the regions.
+    views: Vec<View>,
+}
+
+struct View {
+    truth: Vec<PixelMean>,
+    light_depth: Vec<PixelMean>,
+    directional: Vec<PixelMean>,
+    regions: Regions,
+}
+
+fn fixture() -> &'static Fixture {
+    static F: OnceLock<Fixture> = OnceLock::new();
+    F.get_or_init(|| {
+        let scene = load_scene();
+        let map = capture_map(&scene, CAPTURE_AT, MAP_SIZE, MAP_SPP, 7);
+        let mut dir_map = map.clone();
+        dir_map.make_directional();
+        let views = CAMERAS
+            .iter()
+            .map(|c| {
+                let truth = render(&scene, None, c, Lighting::Full, EST, TRUTH_SPP, 11).means();
+                let light_depth = render(&scene, Some(&map), c, Lighting::LightDepth, EST, RENDER_SPP, 3).means();
+                let directional = render(&scene, Some(&dir_map), c, Lighting::Directional, EST, RENDER_SPP, 3).means();
+                let regions = regions(&scene.camera(Some(c)).unwrap().camera, &truth);
+                View { truth, light_depth, directional, regions }
+            })
+            .collect();
+        Fixture { scene, views }
+    })
+}
+
+fn render(
+    scene: &Scene,
+    map: Option<&LightDepthMap>,
+    camera: &str,
+    lighting: Lighting,
+    est: SupportEstimator,
+    spp: u32,
+    seed: u64,
+) -> Rendered {
+    let st = &scene.settings;
+    let opts = Options {
+        lighting,
+        max_bounces: st.max_bounces,
+        rr_depth: st.rr_depth,
+        support_estimator: est,
+        ..Options::default()
+    };
+    let s = Setup { spp, size: FRAME, opts, seed, ..Setup::default() };
+    let cam = &scene.camera(Some(camera)).unwrap().camera;
+    let r = render_with_camera(scene, map, &s, cam, FilterSampler::gaussian(1.5));
+    assert_all_finite(&r, camera);
+    r
+}
+
+fn ray_sphere(o: Vec3, d: Vec3, (c, r): (Vec3, f32)) -> Option<f32> {
+    let oc = o - c;
+    let b = oc.dot(d);
+    let disc = b * b - (oc.length_squared() - r * r);
+    if disc < 0.0 {
+        return None;
+    }
+    let t = -b - disc.sqrt();
+    (t > 1e-4).then_some(t)
+}
+
+fn segment_hits_sphere(a: Vec3, b: Vec3, (c, r): (Vec3, f32)) -> bool {
+    let t = ((c - a).dot(b - a) / (b - a).length_squared()).clamp(0.0, 1.0);
+    (a + (b - a) * t - c).length() < r
+}
+
+/// Pixel regions of one camera, from the geometry.
+struct Regions {
+    /// Floor pixels where at least one of 7×7 points of the lamp is hidden by a ball.
+    shadow: Vec<bool>,
+    /// Pixels well inside the mirror ball's silhouette.
+    mirror: Vec<bool>,
+    /// Everything else.
+    rest: Vec<bool>,
+    /// Floor pixels more than 1 m from both balls.
+    far_floor: Vec<bool>,
+}
+
+fn regions(camera: &Camera, truth: &[PixelMean]) -> Regions {
+    let (w, h) = FRAME;
+    let aspect = w as f32 / h as f32;
+    let n = (w * h) as usize;
+    let mut r = Regions { shadow: vec![false; n], mirror: vec![false; n], rest: vec![false; n], far_floor: vec![false; n] };
+    let lamp: Vec<Vec3> = (0..49)
+        .map(|i| {
+            let (u, v) = ((i % 7) as f32 / 6.0, (i / 7) as f32 / 6.0);
+            Vec3::new(LAMP.0[0] + u * (LAMP.0[1] - LAMP.0[0]), LAMP.1[0] + v * (LAMP.1[1] - LAMP.1[0]), LAMP.2)
+        })
+        .collect();
+    for y in 0..h {
+        for x in 0..w {
+            let i = (y * w + x) as usize;
+            let ray = camera.generate_ray(Vec2::new((x as f32 + 0.5) / w as f32, (y as f32 + 0.5) / h as f32), aspect).unwrap();
+            let d = ray.dir.normalize();
+            let t_ball = [DIFFUSE_BALL, MIRROR_BALL].map(|b| ray_sphere(ray.org, d, b).unwrap_or(f32::INFINITY));
+            let t_floor = if d.z < 0.0 { -ray.org.z / d.z } else { f32::INFINITY };
+            let inner_mirror = ray_sphere(ray.org, d, (MIRROR_BALL.0, 0.9 * MIRROR_BALL.1));
+            if inner_mirror.is_some() && t_ball[1] < t_ball[0] && truth[i].alpha > 0.999 {
+                r.mirror[i] = true;
+                continue;
+            }
+            let q = ray.org + d * t_floor;
+            let on_floor = t_floor < t_ball[0].min(t_ball[1])
+                && truth[i].alpha == 0.0
+                && q.x.abs() < 1.95
+                && q.y.abs() < 1.55;
+            if on_floor {
+                let blocked = lamp
+                    .iter()
+                    .filter(|&&l| segment_hits_sphere(q, l, DIFFUSE_BALL) || segment_hits_sphere(q, l, MIRROR_BALL))
+                    .count();
+                if blocked > 0 {
+                    r.shadow[i] = true;
+                    continue;
+                }
+                let far = |(c, _): (Vec3, f32)| Vec2::new(q.x - c.x, q.y - c.y).length() > 1.0;
+                r.far_floor[i] = far(DIFFUSE_BALL) && far(MIRROR_BALL);
+            }
+            r.rest[i] = true;
+        }
+    }
+    r
+}
+
+fn rgb(m: &[PixelMean]) -> Vec<Vec3> {
+    m.iter().map(|p| p.radiance).collect()
+}
+
+fn count(sel: &[bool]) -> usize {
+    sel.iter().filter(|&&b| b).count()
+}
+
+
+struct Errors {
+    all: Metrics,
+    shadow: Metrics,
+    mirror: Metrics,
+    rest: Metrics,
+}
+
+fn errors(test: &[PixelMean], v: &View) -> Errors {
+    let (t, r) = (rgb(test), rgb(&v.truth));
+    let e = |sel: &[bool]| metrics(&t, &r, sel);
+    Errors { all: e(&vec![true; t.len()]), shadow: e(&v.regions.shadow), mirror: e(&v.regions.mirror), rest: e(&v.regions.rest) }
+}
+
+fn report(cam: &str, v: &View) -> (Errors, Errors) {
+    let (ld, dir) = (errors(&v.light_depth, v), errors(&v.directional, v));
+    let reg = &v.regions;
+    eprintln!(
+        "{cam}: pixels shadow {} mirror {} rest {} far floor {}",
+        count(&reg.shadow),
+        count(&reg.mirror),
+        count(&reg.rest),
+        count(&reg.far_floor)
+    );
+    for (name, e) in [("light-depth", &ld), ("directional", &dir)] {
+        eprintln!(
+            "{cam}: {name:12} relMSE all {:.3e} shadow {:.3e} mirror {:.3e} rest {:.3e}; shadow mean {:.4} (truth {:.4})",
+            e.all.rel_mse, e.shadow.rel_mse, e.mirror.rel_mse, e.rest.rel_mse, e.shadow.mean_test, e.shadow.mean_reference
+        );
+    }
+    (ld, dir)
+}
+
+/// The geometry-defined regions are big enough to measure.
+#[test]
+fn regions_are_populated() {
+    let f = fixture();
+    for (cam, v) in CAMERAS.iter().zip(&f.views) {
+        let r = &v.regions;
+        let n = [count(&r.shadow), count(&r.mirror), count(&r.rest), count(&r.far_floor)];
+        eprintln!("{cam}: shadow {} mirror {} rest {} far floor {}", n[0], n[1], n[2], n[3]);
+        assert!(n[0] > 300 && n[1] > 100 && n[2] > 4000 && n[3] > 300, "{cam}: regions {n:?}");
+    }
+}
+
+/// Ground-truth noise, for the thresholds below: two truths with different seeds differ by
+/// relMSE 1.5e-2 over the frame (measured: all 1.48e-2, shadow 1.75e-2, mirror 2.82e-2, rest
+/// 1.36e-2), so each truth carries about half that, 7e-3 (1.4e-2 in the mirror). The light-depth
+/// and directional renders (128 spp) are less noisy than that where it matters: the errors
+/// measured below are dominated by the methods' bias, not by noise.
+#[test]
+fn ground_truth_noise_is_small() {
+    let f = fixture();
+    let v = &f.views[0];
+    let other = render(&f.scene, None, CAMERAS[0], Lighting::Full, EST, TRUTH_SPP, 12).means();
+    let e = errors(&other, v);
+    eprintln!("truth vs truth: relMSE all {:.3e} shadow {:.3e} mirror {:.3e} rest {:.3e}", e.all.rel_mse, e.shadow.rel_mse, e.mirror.rel_mse, e.rest.rel_mse);
+    assert!(e.all.rel_mse < 0.025, "{}", e.all.rel_mse);
+    assert!(e.shadow.rel_mse < 0.03 && e.mirror.rel_mse < 0.05, "{} {}", e.shadow.rel_mse, e.mirror.rel_mse);
+}
+
+/// (a) The light-depth render is close to ground truth, from both cameras. Measured relMSE over
+/// the frame: 5.1e-2 from the capture point, 3.5e-2 from the displaced camera (directional:
+/// 0.79 and 0.52). Threshold 0.08; the truth's own noise is 7e-3 of that.
+#[test]
+fn light_depth_is_close_to_ground_truth() {
+    let f = fixture();
+    for (cam, v) in CAMERAS.iter().zip(&f.views) {
+        let (ld, _) = report(cam, v);
+        assert!(ld.all.rel_mse < 0.08, "{cam}: light-depth relMSE {}", ld.all.rel_mse);
+    }
+}
+
+/// (b, c) Light-depth is clearly closer to ground truth than the directional baseline in the
+/// shadow on the support floor, in the mirror ball and in the rest of the frame, from the
+/// capture point and from the displaced camera.
+///
+/// Measured relMSE, light-depth vs directional (128 spp against a 512-spp truth):
+///
+/// | camera    | shadow          | mirror         | rest            |
+/// |-----------|-----------------|----------------|-----------------|
+/// | capture   | 0.300 vs 0.607  | 0.031 vs 11.1  | 0.027 vs 0.077  |
+/// | displaced | 0.182 vs 0.568  | 0.025 vs 2.19  | 0.021 vs 0.477  |
+///
+/// Light-depth is required to have at most 0.6× the baseline's error in the shadow, 0.05× in the
+/// mirror and 0.5× in the rest, and to stay under absolute bounds with margin over the measured
+/// values. The shadow is where the method is weakest: its floor is ~50% too bright in both modes
+/// (mean 0.151 and 0.103 against truths 0.101 and 0.065). The map's patch model takes each
+/// texel to face the receiver, so the lamp panel, seen obliquely from the capture point
+/// (cos 0.53) but nearly head-on from the floor under the ball (cos ~0.85), gets ~0.6 of its
+/// true share of E0 and the blocked fraction is too small (see the final report of issue 5).
+#[test]
+fn light_depth_beats_directional_in_every_region() {
+    let f = fixture();
+    for (cam, v) in CAMERAS.iter().zip(&f.views) {
+        let (ld, dir) = report(cam, v);
+        for (region, a, b, factor, bound) in [
+            ("shadow", ld.shadow, dir.shadow, 0.6, 0.4),
+            ("mirror", ld.mirror, dir.mirror, 0.05, 0.06),
+            ("rest", ld.rest, dir.rest, 0.5, 0.045),
+        ] {
+            assert!(
+                a.rel_mse < factor * b.rel_mse,
+                "{cam}, {region}: light-depth relMSE {} is not below {factor} × directional's {}",
+                a.rel_mse,
+                b.rel_mse
+            );
+            assert!(a.rel_mse < bound, "{cam}, {region}: light-depth relMSE {} over {bound}", a.rel_mse);
+        }
+    }
+}
+
+/// (d) The support floor far from any object reproduces the capture: the render equals the
+/// plate pass (the captured radiance at each floor point) and matches ground truth.
+///
+/// Measured: relMSE against the plate 8.4e-4 (capture camera) and 2.2e-3 (displaced) — the
+/// control variate is exactly M where no shadow ray is blocked, and what remains is light from
+/// behind the balls and the pixel filter; against the truth 8.8e-3 and 9.2e-3, which is the
+/// plate's own error against the truth (8.6e-3, 7.4e-3: the truth's noise plus the map's); mean
+/// brightness within 1.2% of the truth's.
+#[test]
+fn far_support_floor_matches_the_capture() {
+    let f = fixture();
+    for (cam, v) in CAMERAS.iter().zip(&f.views) {
+        let sel = &v.regions.far_floor;
+        let plate: Vec<Vec3> = v.light_depth.iter().map(|p| p.plate).collect();
+        let vs_plate = metrics(&rgb(&v.light_depth), &plate, sel);
+        let vs_truth = metrics(&rgb(&v.light_depth), &rgb(&v.truth), sel);
+        let plate_vs_truth = metrics(&plate, &rgb(&v.truth), sel);
+        eprintln!(
+            "{cam}: far floor relMSE vs plate {:.3e}, vs truth {:.3e}, plate vs truth {:.3e}; mean {:.4} plate {:.4} truth {:.4}",
+            vs_plate.rel_mse, vs_truth.rel_mse, plate_vs_truth.rel_mse, vs_plate.mean_test, vs_plate.mean_reference, vs_truth.mean_reference
+        );
+        assert!(vs_plate.rel_mse < 5e-3, "{cam}: relMSE vs plate {}", vs_plate.rel_mse);
+        assert!(vs_truth.rel_mse < 0.02, "{cam}: relMSE vs truth {}", vs_truth.rel_mse);
+        let bias = vs_truth.mean_test / vs_truth.mean_reference - 1.0;
+        assert!(bias.abs() < 0.03, "{cam}: far floor brightness off by {bias:+.3}");
+    }
+}
