@@ -55,6 +55,7 @@ fn load_scene() -> Scene {
 
 struct Fixture {
     scene: Scene,
+    map: LightDepthMap,
     /// Per camera (capture, displaced): ground truth, light-depth and directional renders, and
     /// the regions.
     views: Vec<View>,
@@ -84,7 +85,7 @@ fn fixture() -> &'static Fixture {
                 View { truth, light_depth, directional, regions }
             })
             .collect();
-        Fixture { scene, views }
+        Fixture { scene, map, views }
     })
 }
 
@@ -332,4 +333,124 @@ fn far_support_floor_matches_the_capture() {
         let bias = vs_truth.mean_test / vs_truth.mean_reference - 1.0;
         assert!(bias.abs() < 0.03, "{cam}: far floor brightness off by {bias:+.3}");
     }
+}
+
+/// Floor points for the irradiance checks: in the diffuse ball's shadow, between the balls,
+/// towards the back wall and in the far corner under the lamp's side.
+const FLOOR_POINTS: [Vec3; 5] = [
+    Vec3::new(-0.9, -0.6, 0.0),
+    Vec3::new(-0.7, -0.3, 0.0),
+    Vec3::new(0.3, 0.2, 0.0),
+    Vec3::new(-1.0, 1.0, 0.0),
+    Vec3::new(1.5, -1.2, 0.0),
+];
+const FLOOR_ALBEDO: Vec3 = Vec3::new(0.45, 0.4, 0.35);
+
+/// Irradiance split at a floor point `p`, from the map's texels in the patch model that E0 and
+/// the support estimator use. Returns (all texels, lamp texels, all texels re-weighted with
+/// each texel's true emitter cosine towards `p` over the one towards the capture point).
+fn texel_irradiance(map: &LightDepthMap, p: Vec3) -> (f32, f32, f32) {
+    use lightdepth::irradiance::{outside_slab, support_light_weight};
+    let n = Vec3::Z;
+    let (mut all, mut lamp, mut true_cos) = (0.0, 0.0, 0.0);
+    for y in 0..map.height() {
+        for x in 0..map.width() {
+            let t = map.texel(x, y);
+            let Some(c) = t.position else { continue };
+            let h = n.dot(c - p);
+            if !outside_slab(h, t.depth) {
+                continue;
+            }
+            let area = t.solid_angle * t.depth * t.depth;
+            let w = t.radiance.x * area * support_light_weight(h, (c - p).length_squared(), area);
+            all += w;
+            if c.z > 2.3 && (0.7..1.3).contains(&c.x) && (-0.9..-0.3).contains(&c.y) && t.radiance.x > 5.0 {
+                lamp += w;
+            }
+            // The room face the texel lies on (its emitter normal).
+            let faces = [
+                (2.4 - c.z, Vec3::NEG_Z),
+                (1.6 - c.y, Vec3::NEG_Y),
+                (c.y + 1.6, Vec3::Y),
+                (2.0 - c.x, Vec3::NEG_X),
+                (c.x + 2.0, Vec3::X),
+                (c.z, Vec3::Z),
+            ];
+            let ne = faces.iter().min_by(|a, b| a.0.abs().total_cmp(&b.0.abs())).unwrap().1;
+            let cos_p = ne.dot((p - c).normalize()).max(0.0);
+            let cos_o = ne.dot((CAPTURE_AT - c).normalize()).max(1e-3);
+            true_cos += w * cos_p / cos_o;
+        }
+    }
+    (all, lamp, true_cos)
+}
+
+/// The lamp's direct irradiance at floor point `p` (red channel), by quadrature over the panel.
+fn lamp_irradiance(p: Vec3) -> f32 {
+    let k = 100;
+    let (sx, sy) = (LAMP.0[1] - LAMP.0[0], LAMP.1[1] - LAMP.1[0]);
+    let mut e = 0.0;
+    for i in 0..k {
+        for j in 0..k {
+            let q = Vec3::new(LAMP.0[0] + sx * (i as f32 + 0.5) / k as f32, LAMP.1[0] + sy * (j as f32 + 0.5) / k as f32, LAMP.2);
+            let v = q - p;
+            let d2 = v.length_squared();
+            // Radiance 40, both cosines v.z/|v| (panel facing down, floor facing up).
+            e += 40.0 * (v.z * v.z / d2) / d2 * (sx * sy / (k * k) as f32);
+        }
+    }
+    e
+}
+
+/// The diagnosis of the too-light shadows: with each texel's true emitter cosine, the texel sum
+/// is the room's irradiance at the floor (π·M/ρ, M the captured floor radiance): within 4%
+/// (measured +3.6%, +4.2%, +3.1%, +2.4%, −1.8% at the five points). So the map and the capture
+/// are right, and what [`e0_gives_the_lamp_its_share_of_the_irradiance`] finds is the patch
+/// model's.
+#[test]
+fn map_texels_with_true_emitter_cosines_give_the_room_irradiance() {
+    let f = fixture();
+    for p in FLOOR_POINTS {
+        let e_true = std::f32::consts::PI * f.map.radiance_point(p).x / FLOOR_ALBEDO.x;
+        let (_, _, e) = texel_irradiance(&f.map, p);
+        eprintln!("{p}: texel sum with true emitter cosines {e:.3}, room irradiance {e_true:.3}");
+        assert!((e / e_true - 1.0).abs() < 0.08, "{p}: {e} vs {e_true}");
+    }
+}
+
+/// E0 (the unoccluded irradiance of eq. 3, from the map's patch model) gives the lamp its true
+/// share of a floor point's irradiance, so that a synthetic object blocking the lamp removes the
+/// right fraction of the light.
+///
+/// FAILS: the patch model takes every texel to face the receiver (DESIGN.md §2, "as the
+/// reference implementation did"), i.e. weights a texel by its area seen from the capture point.
+/// The lamp panel is seen at cos 0.53 from the capture point but at cos ~0.85 from the floor
+/// under the objects, while the upper walls are seen head-on from the capture point and at
+/// grazing angles from the floor. Measured lamp share of E0 vs true: 0.39 vs 0.66, 0.39 vs 0.68,
+/// 0.38 vs 0.73, 0.32 vs 0.55, 0.37 vs 0.70 (E0 itself is 6–34% too high). Hence the light-depth
+/// shadows ~50% too light in `light_depth_beats_directional_in_every_region`. A fix weights each
+/// texel by cos_e(p)/cos_e(origin), the emitter normal taken from the environment/support mesh
+/// the texel lies on (or from the map's depth gradient): the test above shows that sum is right
+/// within 4%.
+#[test]
+#[ignore = "method bug for the lead: the map's face-the-receiver patch model gives the lamp ~0.55 of its share of E0 (DESIGN §2); shadows are ~50% too light"]
+fn e0_gives_the_lamp_its_share_of_the_irradiance() {
+    use lightdepth::irradiance::{CacheMesh, IrradianceCache};
+    let f = fixture();
+    let cache = IrradianceCache::new(
+        &f.map,
+        f.scene.meshes.iter().map(|m| CacheMesh { class: m.class, positions: &m.positions, indices: &m.indices }),
+    );
+    let mut bad = Vec::new();
+    for p in FLOOR_POINTS {
+        let e0 = cache.exact(p, Vec3::Z).x;
+        let (all, lamp, _) = texel_irradiance(&f.map, p);
+        let e_true = std::f32::consts::PI * f.map.radiance_point(p).x / FLOOR_ALBEDO.x;
+        let (share, true_share) = (lamp / all, lamp_irradiance(p) / e_true);
+        eprintln!("{p}: E0 {e0:.3} (texel sum {all:.3}), room {e_true:.3}; lamp share {share:.3}, true {true_share:.3}");
+        if (share - true_share).abs() > 0.1 || (e0 / e_true - 1.0).abs() > 0.1 {
+            bad.push(format!("{p}: lamp share {share:.2} vs {true_share:.2}, E0 {e0:.3} vs {e_true:.3}"));
+        }
+    }
+    assert!(bad.is_empty(), "{}", bad.join("; "));
 }
