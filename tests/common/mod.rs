@@ -2,6 +2,8 @@
 //! render it on a chosen backend and thread count.
 #![allow(dead_code)]
 
+pub mod hard_cases;
+
 use std::path::Path;
 
 use glam::Vec3;
