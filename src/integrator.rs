@@ -23,6 +23,7 @@ use crate::bsdf::{Bsdf, Frame, cosine_hemisphere};
 use crate::film::SampleValue;
 use crate::irradiance::{CacheMesh, IrradianceCache, support_sample_weight};
 use crate::lights::{TriangleLights, luminance};
+use crate::emitters::MapSurfaces;
 use crate::map::LightDepthMap;
 use crate::material::Material;
 use crate::ray::{Hit, Ray, offset_origin};
@@ -50,6 +51,13 @@ pub struct Options {
     pub support_samples: u32,
     /// Relative margin by which shadow rays stop short of a reconstructed light point.
     pub shadow_margin: f32,
+    /// Weight map lights by their true emitter cosines where the room is modelled
+    /// ([`crate::emitters`]) instead of DESIGN §2's facing patch. Experimental, off by default:
+    /// it fixes E0's split between the lamp and the walls, but as implemented it raises eq. 3's
+    /// noise (light sampling still follows the facing model) and leaves a ~3% bias on
+    /// unshadowed support pixels near walls (pixel-centre cosines in E0 against sampled points
+    /// in NEE).
+    pub emitter_cosines: bool,
 }
 
 impl Default for Options {
@@ -62,6 +70,7 @@ impl Default for Options {
             support_estimator: SupportEstimator::default(),
             support_samples: 1,
             shadow_margin: 1e-3,
+            emitter_cosines: false,
         }
     }
 }
@@ -122,9 +131,9 @@ pub struct Integrator<'a, E: RayEngine> {
     map_select: f32,
     e0: Option<IrradianceCache>,
     has_synthetic: bool,
-    /// One bit per map pixel: its centre's light lies on a support mesh (empty when there are no
-    /// synthetic objects or no support meshes). See [`Integrator::texel_on_support`].
-    on_support: Vec<u64>,
+    /// The modelled surfaces the map's lights lie on (normals, support bits); `None` without
+    /// synthetic objects, without modelled room meshes or outside light-depth mode.
+    surfaces: Option<MapSurfaces>,
 }
 
 /// Power heuristic (β = 2) weight of a strategy with pdf `a` against one with pdf `b`.
@@ -185,73 +194,22 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
         };
         let has_synthetic = scene.meshes.iter().any(|m| m.class == PrimClass::Synthetic && !m.indices.is_empty());
         let has_support = scene.meshes.iter().any(|m| m.class == PrimClass::Support);
+        let has_room = scene.meshes.iter().any(|m| m.class != PrimClass::Synthetic);
+        let surfaces = match map {
+            Some(m) if has_synthetic && has_room && m.has_depth() && opts.lighting == Lighting::LightDepth => {
+                Some(MapSurfaces::scan(m, engine, |g| scene.meshes[g as usize].class))
+            }
+            _ => None,
+        };
         let e0 = match map {
             Some(map) if has_support && has_synthetic => Some(IrradianceCache::new(
                 map,
                 scene.meshes.iter().map(|m| CacheMesh { class: m.class, positions: &m.positions, indices: &m.indices }),
+                surfaces.as_ref().filter(|_| opts.emitter_cosines),
             )),
             _ => None,
         };
-        let mut it = Integrator {
-            engine,
-            scene,
-            map,
-            opts,
-            bsdfs,
-            emission,
-            tri_lights,
-            map_select,
-            e0,
-            has_synthetic,
-            on_support: Vec::new(),
-        };
-        if has_support && has_synthetic && opts.lighting == Lighting::LightDepth {
-            it.on_support = it.find_support_texels();
-        }
-        it
-    }
-
-    /// How far (world units) a pixel's light may be from the support surface along its ray from
-    /// the map origin and still count as lying on it: half-float depth error plus the footprint
-    /// of a pixel.
-    #[inline]
-    fn on_surface_tolerance(depth: f32, patch_area: f32) -> f32 {
-        0.02 * depth + 2.0 * patch_area.max(0.0).sqrt()
-    }
-
-    /// Cast a ray from the map origin through every pixel centre and mark the pixels whose light
-    /// lies on a support mesh. One ray per map pixel, once per render.
-    fn find_support_texels(&self) -> Vec<u64> {
-        use rayon::prelude::*;
-        let Some(map) = self.map else { return Vec::new() };
-        let (w, h) = (map.width(), map.height());
-        let origin = map.transform().origin;
-        let rows: Vec<Vec<bool>> = (0..h)
-            .into_par_iter()
-            .map(|y| {
-                (0..w)
-                    .map(|x| {
-                        let t = map.texel(x, y);
-                        if t.position.is_none() {
-                            return false;
-                        }
-                        let hit = self.engine.intersect(&Ray::new(origin, t.dir_world));
-                        hit.is_some_and(|hit| {
-                            self.class_of(hit.geom_id) == PrimClass::Support
-                                && (hit.t - t.depth).abs()
-                                    < Self::on_surface_tolerance(t.depth, t.solid_angle * t.depth * t.depth)
-                        })
-                    })
-                    .collect()
-            })
-            .collect();
-        let mut bits = vec![0u64; (w * h).div_ceil(64)];
-        for (i, on) in rows.into_iter().flatten().enumerate() {
-            if on {
-                bits[i / 64] |= 1 << (i % 64);
-            }
-        }
-        bits
+        Integrator { engine, scene, map, opts, bsdfs, emission, tri_lights, map_select, e0, has_synthetic, surfaces }
     }
 
     /// Does map pixel `(x, y)` lie on a support mesh? Such lights are the support surface
@@ -261,9 +219,18 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
     /// that emits the light at shallow angles — sampled points keep their pixel's depth and lie up
     /// to half a footprint off the surface).
     #[inline]
-    fn texel_on_support(&self, x: u32, y: u32, width: usize) -> bool {
-        let i = y as usize * width + x as usize;
-        self.on_support.get(i / 64).is_some_and(|w| w & (1 << (i % 64)) != 0)
+    fn texel_on_support(&self, x: u32, y: u32) -> bool {
+        self.surfaces.as_ref().is_some_and(|s| s.on_support(x, y))
+    }
+
+    /// The emitter-cosine factor of a positioned map light of pixel `(x, y)` at `light`, seen
+    /// from `p` (see [`crate::emitters`]); 1 without modelled surfaces.
+    #[inline]
+    fn emitter_ratio(&self, x: u32, y: u32, light: Vec3, p: Vec3) -> f32 {
+        match &self.surfaces {
+            Some(s) if self.opts.emitter_cosines => s.ratio(x, y, light, p),
+            _ => 1.0,
+        }
     }
 
     pub fn options(&self) -> &Options {
@@ -340,13 +307,17 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
     fn map_pdf_point(&self, p: Vec3, q: Vec3, dir: Vec3) -> f32 {
         match (self.map, self.opts.lighting) {
             (Some(m), Lighting::LightDepth) => {
-                if !self.on_support.is_empty() {
-                    let (x, y) = m.pixel_of_dir(q - m.transform().origin);
-                    if self.texel_on_support(x as u32, y as u32, m.width()) {
-                        return 0.0;
-                    }
+                let pdf = self.map_select * m.pdf_point(p, q);
+                if self.surfaces.is_none() {
+                    return pdf;
                 }
-                self.map_select * m.pdf_point(p, q)
+                let (x, y) = m.pixel_of_dir(q - m.transform().origin);
+                let (x, y) = (x as u32, y as u32);
+                if self.texel_on_support(x, y) {
+                    return 0.0;
+                }
+                let r = self.emitter_ratio(x, y, q, p);
+                if r > 0.0 { pdf / r } else { 0.0 }
             }
             (Some(m), _) => self.map_select * m.pdf_dir(p, dir),
             (None, _) => 0.0,
@@ -371,10 +342,14 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
         let (wi, le, pdf, end, margin) = if uc < self.map_select {
             let Some(map) = self.map else { return Vec3::ZERO };
             let Some(ls) = map.sample(u, s.p) else { return Vec3::ZERO };
-            if self.texel_on_support(ls.pixel.0, ls.pixel.1, map.width()) {
+            if self.texel_on_support(ls.pixel.0, ls.pixel.1) {
                 return Vec3::ZERO;
             }
-            (ls.wi, ls.radiance, ls.pdf * self.map_select, ls.position, self.opts.shadow_margin)
+            let r = ls.position.map_or(1.0, |x| self.emitter_ratio(ls.pixel.0, ls.pixel.1, x, s.p));
+            if !(r > 0.0) {
+                return Vec3::ZERO;
+            }
+            (ls.wi, ls.radiance, ls.pdf * self.map_select / r, ls.position, self.opts.shadow_margin)
         } else {
             let uc = ((uc - self.map_select) / (1.0 - self.map_select)).min(1.0 - f32::EPSILON);
             let Some(ls) = self.tri_lights.sample(uc, u, s.p) else { return Vec3::ZERO };
@@ -413,7 +388,8 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
         for j in 0..n_samples {
             sampler.set_dimension(SUPPORT_DIMS + depth * 64 + j);
             let Some(ls) = map.sample(sampler.next_2d(), s.p) else { continue };
-            let w = support_sample_weight(map, s.p, n, &ls);
+            let r = ls.position.map_or(1.0, |x| self.emitter_ratio(ls.pixel.0, ls.pixel.1, x, s.p));
+            let w = support_sample_weight(map, s.p, n, &ls) * r;
             if w == Vec3::ZERO {
                 continue;
             }

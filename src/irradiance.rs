@@ -23,6 +23,7 @@ use std::sync::RwLock;
 use glam::{DVec3, Vec3};
 
 use crate::bsdf::Frame;
+use crate::emitters::{MIN_COS_ORIGIN, MapSurfaces};
 use crate::map::{LightDepthMap, MapLightSample};
 use crate::visibility::PrimClass;
 
@@ -51,15 +52,20 @@ pub fn support_light_weight(h: f32, d2: f32, area: f32) -> f32 {
     if w.is_finite() { w } else { 0.0 }
 }
 
-/// [`support_light_weight`] for one positioned texel at `(x, y, z)`, branch-free.
+/// [`support_light_weight`] times the emitter-cosine factor ([`crate::emitters::cos_ratio`])
+/// for one positioned texel at `x` with emitter normal `e` and `inv_co` = 1/cos_o (0: facing
+/// model), branch-free.
 #[inline(always)]
-fn texel_term(p: Vec3, n: Vec3, x: f32, y: f32, z: f32, area: f32, slab: f32) -> f32 {
-    let (vx, vy, vz) = (x - p.x, y - p.y, z - p.z);
+fn texel_term(p: Vec3, n: Vec3, x: [f32; 3], area: f32, slab: f32, e: [f32; 3], inv_co: f32) -> f32 {
+    let (vx, vy, vz) = (x[0] - p.x, x[1] - p.y, x[2] - p.z);
     let h = n.x * vx + n.y * vy + n.z * vz;
     let d2 = vx * vx + vy * vy + vz * vz;
-    // h > slab > 0 implies d2 ≥ h² > 0: the quotient is finite where it is used.
-    let g = h / (d2.sqrt() * d2.max(area));
-    if h > slab { g } else { 0.0 }
+    let d = d2.sqrt();
+    // h > slab > 0 implies d2 ≥ h² > 0: the quotients are finite where they are used.
+    let g = h / (d * d2.max(area));
+    let cp = -(e[0] * vx + e[1] * vy + e[2] * vz) / d;
+    let factor = if inv_co > 0.0 { cp.max(0.0) * inv_co } else { 1.0 };
+    if h > slab { g * factor } else { 0.0 }
 }
 
 /// The support estimator's weight `M·cos·dω_p / pdf` of one map light sample `ls` at receiver
@@ -104,23 +110,30 @@ struct TexelSet {
     wb: Vec<f32>,
     area: Vec<f32>,
     slab: Vec<f32>,
+    /// Emitter normal (facing the map origin) and 1/cos_o, for the true-cosine patch of
+    /// [`crate::emitters`]; `inv_co = 0` keeps the facing model for that texel.
+    ex: Vec<f32>,
+    ey: Vec<f32>,
+    ez: Vec<f32>,
+    inv_co: Vec<f32>,
     /// Directional texels: unit world direction and weight M·Ω.
     dir: Vec<Vec3>,
     dir_w: Vec<Vec3>,
 }
 
 impl TexelSet {
-    fn from_map(map: &LightDepthMap) -> TexelSet {
+    fn from_map(map: &LightDepthMap, surfaces: Option<&MapSurfaces>) -> TexelSet {
         let (w, h) = (map.width(), map.height());
         let f = ((w * h) as f64 / MAX_TEXELS as f64).sqrt().ceil().max(1.0) as usize;
         let mut set = TexelSet::default();
         for by in (0..h).step_by(f) {
             for bx in (0..w).step_by(f) {
                 let (mut pw, mut pp, mut pl, mut pa, mut pz) = (DVec3::ZERO, DVec3::ZERO, 0.0f64, 0.0f64, 0.0f64);
+                let (mut en, mut all_have_normals) = (DVec3::ZERO, true);
                 let (mut dw, mut dd, mut dl) = (DVec3::ZERO, DVec3::ZERO, 0.0f64);
                 for y in by..(by + f).min(h) {
-                    for x in bx..(bx + f).min(w) {
-                        let t = map.texel(x, y);
+                    for x_px in bx..(bx + f).min(w) {
+                        let t = map.texel(x_px, y);
                         let m = t.radiance.as_dvec3() * t.solid_angle as f64;
                         let lum = crate::lights::luminance(t.radiance) as f64 * t.solid_angle as f64 + 1e-30;
                         match t.position {
@@ -131,6 +144,10 @@ impl TexelSet {
                                 pz += z * lum;
                                 pp += x.as_dvec3() * lum;
                                 pl += lum;
+                                match surfaces.and_then(|s| s.normal(x_px as u32, y as u32)) {
+                                    Some(n) => en += n.as_dvec3() * lum,
+                                    None => all_have_normals = false,
+                                }
                             }
                             None => {
                                 dw += m;
@@ -150,6 +167,13 @@ impl TexelSet {
                     set.wb.push(pw.z as f32);
                     set.area.push(pa as f32);
                     set.slab.push(SLAB * (pz / pl) as f32);
+                    let n = en.normalize_or_zero().as_vec3();
+                    let co = surfaces.map_or(0.0, |s| n.dot((s.origin() - x).normalize_or_zero()));
+                    let use_normal = all_have_normals && n != Vec3::ZERO && surfaces.is_some();
+                    set.ex.push(n.x);
+                    set.ey.push(n.y);
+                    set.ez.push(n.z);
+                    set.inv_co.push(if use_normal { 1.0 / co.max(MIN_COS_ORIGIN) } else { 0.0 });
                 }
                 if dl > 0.0 && dw.max_element() > 0.0 {
                     set.dir.push((dd / dl).normalize_or_zero().as_vec3());
@@ -191,6 +215,7 @@ fn positioned_sum(set: &TexelSet, p: Vec3, n: Vec3) -> DVec3 {
             let (px, py, pz) = (&t.px[start..end], &t.py[start..end], &t.pz[start..end]);
             let (wr, wg, wb) = (&t.wr[start..end], &t.wg[start..end], &t.wb[start..end]);
             let (area, slab) = (&t.area[start..end], &t.slab[start..end]);
+            let (ex, ey, ez, ic) = (&t.ex[start..end], &t.ey[start..end], &t.ez[start..end], &t.inv_co[start..end]);
             // Eight independent lanes (a fixed summation order) so that the loop vectorizes.
             const L: usize = 8;
             let (mut ar, mut ag, mut ab) = ([0.0f32; L], [0.0f32; L], [0.0f32; L]);
@@ -200,15 +225,24 @@ fn positioned_sum(set: &TexelSet, p: Vec3, n: Vec3) -> DVec3 {
                 let (x, y, z) = (arr(px, base), arr(py, base), arr(pz, base));
                 let (a, sl) = (arr(area, base), arr(slab, base));
                 let (r, gg, b) = (arr(wr, base), arr(wg, base), arr(wb, base));
+                let (e0, e1, e2, ic8) = (arr(ex, base), arr(ey, base), arr(ez, base), arr(ic, base));
                 for lane in 0..L {
-                    let g = texel_term(p, n, x[lane], y[lane], z[lane], a[lane], sl[lane]);
+                    let g = texel_term(
+                        p,
+                        n,
+                        [x[lane], y[lane], z[lane]],
+                        a[lane],
+                        sl[lane],
+                        [e0[lane], e1[lane], e2[lane]],
+                        ic8[lane],
+                    );
                     ar[lane] += r[lane] * g;
                     ag[lane] += gg[lane] * g;
                     ab[lane] += b[lane] * g;
                 }
             }
             for i in lanes..px.len() {
-                let g = texel_term(p, n, px[i], py[i], pz[i], area[i], slab[i]);
+                let g = texel_term(p, n, [px[i], py[i], pz[i]], area[i], slab[i], [ex[i], ey[i], ez[i]], ic[i]);
                 ar[0] += wr[i] * g;
                 ag[0] += wg[i] * g;
                 ab[0] += wb[i] * g;
@@ -247,7 +281,13 @@ pub struct CacheMesh<'a> {
 
 impl IrradianceCache {
     /// Build for the support meshes among `meshes` (all meshes, in engine geometry order).
-    pub fn new<'a>(map: &LightDepthMap, meshes: impl IntoIterator<Item = CacheMesh<'a>>) -> IrradianceCache {
+    /// `surfaces` gives the texels' emitter normals ([`crate::emitters`]); `None` keeps the
+    /// facing-patch model for all of them.
+    pub fn new<'a>(
+        map: &LightDepthMap,
+        meshes: impl IntoIterator<Item = CacheMesh<'a>>,
+        surfaces: Option<&MapSurfaces>,
+    ) -> IrradianceCache {
         let mut planes = Vec::new();
         let mut plane_ids: HashMap<(i32, i32, i32, i64), u32> = HashMap::new();
         let mut tri_plane = Vec::new();
@@ -296,7 +336,7 @@ impl IrradianceCache {
             }
         }
         IrradianceCache {
-            texels: TexelSet::from_map(map),
+            texels: TexelSet::from_map(map, surfaces),
             planes,
             tri_plane,
             cell,

@@ -19,6 +19,7 @@ pub mod lights;
 pub mod compare;
 pub mod map;
 pub mod irradiance;
+pub mod emitters;
 pub mod camera;
 pub mod material;
 pub mod scene;

@@ -34,7 +34,7 @@ fn cached_e0_matches_brute_force_on_floor_and_table() {
         CacheMesh { class: PrimClass::Support, positions: &table.0, indices: &table.1 },
         CacheMesh { class: PrimClass::Environment, positions: &wall.0, indices: &wall.1 },
     ];
-    let cache = IrradianceCache::new(&map, meshes);
+    let cache = IrradianceCache::new(&map, meshes, None);
     assert_eq!(cache.plane_count(), 2);
     assert!(cache.e0(2, 0, Vec3::ZERO, Vec3::Z).is_none(), "environment meshes have no E0");
 
@@ -96,7 +96,7 @@ fn support_estimator_expectation_is_e0() {
     spec.transform = MapTransform::at(Vec3::new(0.4, 0.2, 1.5));
     let map = LightDepthMap::load(&spec, std::path::Path::new(".")).expect("fixture map loads");
     let floor = quad(-2.0, 2.0, -1.6, 1.6, 0.0);
-    let cache = IrradianceCache::new(&map, [CacheMesh { class: PrimClass::Support, positions: &floor.0, indices: &floor.1 }]);
+    let cache = IrradianceCache::new(&map, [CacheMesh { class: PrimClass::Support, positions: &floor.0, indices: &floor.1 }], None);
     for p in [Vec3::new(0.3, 0.2, 0.0), Vec3::new(-1.9, 1.0, 0.0), Vec3::new(1.2, -1.2, 0.0)] {
         let n = Vec3::Z;
         let samples = 1u32 << 19;

@@ -1,0 +1,180 @@
+//! The modelled surfaces the map's lights lie on: for each map pixel, the unit normal of the
+//! environment or support mesh its light point lies on, and whether that mesh is support.
+//!
+//! DESIGN §2 takes every map pixel to be a patch *facing the receiver*. That weights a pixel by
+//! its area as seen from the capture point, which is wrong whenever the receiver sees the
+//! surface at another angle. Example: a ceiling lamp seen obliquely from the capture point (cos
+//! 0.53) but nearly head-on from the floor under an object (cos 0.85) gets about 0.6 of its
+//! share of the floor's irradiance, so the shadows of synthetic objects come out far too light.
+//! Where the room is modelled, the true patch is known. It is the pixel's footprint on that mesh,
+//! of area Ω·z²/cos_o, seen from a receiver p at cos_p, so its solid angle at p is the facing-patch
+//! one times [`cos_ratio`] = cos_p/cos_o. With `Options::emitter_cosines` (experimental, off by
+//! default), NEE, the MIS pdfs, E0 and the support estimator all go through that one factor;
+//! pixels with no modelled surface within tolerance keep the facing model. The support bits are
+//! always used (see `Integrator::texel_on_support`).
+//!
+//! The scan casts one ray per map pixel from the map origin, once per render.
+
+use glam::Vec3;
+use rayon::prelude::*;
+
+use crate::accel::RayEngine;
+use crate::map::LightDepthMap;
+use crate::ray::Ray;
+use crate::visibility::PrimClass;
+
+/// Smallest emitter cosine towards the map origin that is trusted: a surface seen more obliquely
+/// than ~84° from the capture point has a footprint the map cannot resolve.
+pub const MIN_COS_ORIGIN: f32 = 0.1;
+
+/// Solid angle at `p` of a light patch at `x` on a surface with unit normal `n` (facing the map
+/// `origin`), relative to the facing-patch model: cos_p / cos_o. Zero when the surface faces
+/// away from `p`.
+#[inline]
+pub fn cos_ratio(n: Vec3, origin: Vec3, x: Vec3, p: Vec3) -> f32 {
+    let cp = n.dot((p - x).normalize_or_zero());
+    let co = n.dot((origin - x).normalize_or_zero()).max(MIN_COS_ORIGIN);
+    let r = cp.max(0.0) / co;
+    if r.is_finite() { r } else { 0.0 }
+}
+
+/// Per map pixel: the emitter normal (oct-encoded, 0 = none) and the support bit.
+#[derive(Clone, Debug)]
+pub struct MapSurfaces {
+    width: usize,
+    origin: Vec3,
+    normals: Vec<u32>,
+    support: Vec<u64>,
+}
+
+fn oct_encode(n: Vec3) -> u32 {
+    let l1 = n.x.abs() + n.y.abs() + n.z.abs();
+    if !(l1 > 0.0) || !l1.is_finite() {
+        return 0;
+    }
+    let (mut x, mut y) = (n.x / l1, n.y / l1);
+    if n.z < 0.0 {
+        let (ox, oy) = (x, y);
+        x = (1.0 - oy.abs()) * if ox >= 0.0 { 1.0 } else { -1.0 };
+        y = (1.0 - ox.abs()) * if oy >= 0.0 { 1.0 } else { -1.0 };
+    }
+    let q = |v: f32| ((v.clamp(-1.0, 1.0) * 0.5 + 0.5) * 65534.0).round() as u32 + 1;
+    q(x) | (q(y) << 16)
+}
+
+fn oct_decode(c: u32) -> Option<Vec3> {
+    if c == 0 {
+        return None;
+    }
+    let d = |q: u32| ((q - 1) as f32 / 65534.0) * 2.0 - 1.0;
+    let (x, y) = (d(c & 0xffff), d(c >> 16));
+    let z = 1.0 - x.abs() - y.abs();
+    let (x, y) = if z < 0.0 {
+        ((1.0 - y.abs()) * if x >= 0.0 { 1.0 } else { -1.0 }, (1.0 - x.abs()) * if y >= 0.0 { 1.0 } else { -1.0 })
+    } else {
+        (x, y)
+    };
+    Some(Vec3::new(x, y, z).normalize())
+}
+
+impl MapSurfaces {
+    /// Cast a ray from the map origin through every pixel centre; where it hits an environment or
+    /// support mesh (`class_of` a geometry id) within tolerance of the pixel's depth, record the
+    /// hit's normal (facing the origin) and whether it is support.
+    pub fn scan<E: RayEngine>(map: &LightDepthMap, engine: &E, class_of: impl Fn(u32) -> PrimClass + Sync) -> MapSurfaces {
+        let (w, h) = (map.width(), map.height());
+        let origin = map.transform().origin;
+        let rows: Vec<Vec<(u32, bool)>> = (0..h)
+            .into_par_iter()
+            .map(|y| {
+                (0..w)
+                    .map(|x| {
+                        let t = map.texel(x, y);
+                        if t.position.is_none() {
+                            return (0, false);
+                        }
+                        let Some(hit) = engine.intersect(&Ray::new(origin, t.dir_world)) else { return (0, false) };
+                        let class = class_of(hit.geom_id);
+                        let area = t.solid_angle * t.depth * t.depth;
+                        let tol = 0.02 * t.depth + 2.0 * area.max(0.0).sqrt();
+                        if class == PrimClass::Synthetic || (hit.t - t.depth).abs() >= tol {
+                            return (0, false);
+                        }
+                        let mut n = hit.ng.normalize_or_zero();
+                        if n.dot(t.dir_world) > 0.0 {
+                            n = -n;
+                        }
+                        (oct_encode(n), class == PrimClass::Support)
+                    })
+                    .collect()
+            })
+            .collect();
+        let mut normals = Vec::with_capacity(w * h);
+        let mut support = vec![0u64; (w * h).div_ceil(64)];
+        for (i, (n, s)) in rows.into_iter().flatten().enumerate() {
+            normals.push(n);
+            if s {
+                support[i / 64] |= 1 << (i % 64);
+            }
+        }
+        MapSurfaces { width: w, origin, normals, support }
+    }
+
+    pub fn origin(&self) -> Vec3 {
+        self.origin
+    }
+
+    /// The emitter normal of pixel `(x, y)`, if its light lies on a modelled surface.
+    #[inline]
+    pub fn normal(&self, x: u32, y: u32) -> Option<Vec3> {
+        self.normals.get(y as usize * self.width + x as usize).and_then(|&c| oct_decode(c))
+    }
+
+    /// Does pixel `(x, y)` lie on a support mesh?
+    #[inline]
+    pub fn on_support(&self, x: u32, y: u32) -> bool {
+        let i = y as usize * self.width + x as usize;
+        self.support.get(i / 64).is_some_and(|w| w & (1 << (i % 64)) != 0)
+    }
+
+    /// [`cos_ratio`] for a light of pixel `(x, y)` at `light`, seen from `p`; 1 (the facing
+    /// model) where the pixel lies on no modelled surface.
+    #[inline]
+    pub fn ratio(&self, x: u32, y: u32, light: Vec3, p: Vec3) -> f32 {
+        match self.normal(x, y) {
+            Some(n) => cos_ratio(n, self.origin, light, p),
+            None => 1.0,
+        }
+    }
+
+    /// Heap bytes held.
+    pub fn heap_bytes(&self) -> usize {
+        self.normals.len() * 4 + self.support.len() * 8
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn oct_round_trip() {
+        for n in [Vec3::X, -Vec3::X, Vec3::Y, -Vec3::Z, Vec3::Z, Vec3::new(0.3, -0.5, -0.81).normalize(), Vec3::new(-0.6, 0.64, 0.48)] {
+            let m = oct_decode(oct_encode(n)).unwrap();
+            assert!((m - n).length() < 1e-4, "{n} -> {m}");
+        }
+        assert_eq!(oct_decode(0), None);
+        assert_eq!(oct_encode(Vec3::ZERO), 0);
+    }
+
+    #[test]
+    fn ratio_is_one_when_receiver_and_origin_see_the_patch_alike() {
+        let (n, x) = (Vec3::NEG_Z, Vec3::new(0.0, 0.0, 2.0));
+        assert!((cos_ratio(n, Vec3::ZERO, x, Vec3::ZERO) - 1.0).abs() < 1e-6);
+        // Seen head-on from p but at 60° from the origin: twice the facing model's solid angle.
+        let origin = x + Vec3::new(3f32.sqrt(), 0.0, -1.0);
+        assert!((cos_ratio(n, origin, x, Vec3::new(0.0, 0.0, 1.0)) - 2.0).abs() < 1e-5);
+        // The surface faces away from p.
+        assert_eq!(cos_ratio(n, Vec3::ZERO, x, Vec3::new(0.0, 0.0, 3.0)), 0.0);
+    }
+}
