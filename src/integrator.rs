@@ -286,17 +286,27 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
     }
 
     /// Radiance of the map along an escaped ray (zero in full mode or without a map).
+    /// `seen` (a camera ray) gets the bilinear lookup; rays that MIS against light sampling get
+    /// the piecewise-constant pixel that light sampling itself uses, or a bright pixel would leak
+    /// into its neighbours' footprint with a BSDF-side MIS weight near 1 (fireflies).
     #[inline]
-    fn escaped(&self, dir: Vec3) -> Vec3 {
-        self.map.map_or(Vec3::ZERO, |m| m.radiance_dir(dir))
+    fn escaped(&self, dir: Vec3, seen: bool) -> Vec3 {
+        match self.map {
+            Some(m) if seen => m.radiance_dir(dir),
+            Some(m) => m.radiance_dir_nearest(dir),
+            None => Vec3::ZERO,
+        }
     }
 
-    /// Captured radiance of an environment (or support) point q reached along `dir`.
+    /// Captured radiance of an environment (or support) point q reached along `dir`; `seen` as
+    /// for [`Self::escaped`].
     #[inline]
-    fn captured(&self, q: Vec3, dir: Vec3) -> Vec3 {
+    fn captured(&self, q: Vec3, dir: Vec3, seen: bool) -> Vec3 {
         match (self.map, self.opts.lighting) {
-            (Some(m), Lighting::LightDepth) => m.radiance_point(q),
-            (Some(m), _) => m.radiance_dir(dir),
+            (Some(m), Lighting::LightDepth) if seen => m.radiance_point(q),
+            (Some(m), Lighting::LightDepth) => m.radiance_point_nearest(q),
+            (Some(m), _) if seen => m.radiance_dir(dir),
+            (Some(m), _) => m.radiance_dir_nearest(dir),
             (None, _) => Vec3::ZERO,
         }
     }
@@ -444,13 +454,13 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
             let r = Ray { tnear: t * (1.0 + 1e-5) + 1e-5, ..*ray };
             c.closest_rays += 1;
             match self.engine.intersect(&r) {
-                None => return self.escaped(ray.dir),
+                None => return self.escaped(ray.dir, true),
                 Some(h) if self.class_of(h.geom_id) == PrimClass::Synthetic => t = h.t,
                 Some(h) => {
                     let s = self.surface(&r, &h);
                     return match s.class {
                         PrimClass::Support => self.map.map_or(Vec3::ZERO, |m| m.radiance_point(s.p)),
-                        _ => self.captured(s.p, ray.dir),
+                        _ => self.captured(s.p, ray.dir, true),
                     };
                 }
             }
@@ -491,7 +501,7 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
             sampler.set_dimension(2 + depth * DIMS_PER_VERTEX);
             c.closest_rays += 1;
             let Some(hit) = self.engine.intersect(&ray) else {
-                let le = self.escaped(ray.dir);
+                let le = self.escaped(ray.dir, matches!(prev, Prev::Camera));
                 let w = match prev {
                     Prev::Camera => {
                         out.plate = le;
@@ -518,7 +528,7 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
             }
             match s.class {
                 PrimClass::Environment => {
-                    let le = self.captured(s.p, ray.dir);
+                    let le = self.captured(s.p, ray.dir, matches!(prev, Prev::Camera));
                     let w = match prev {
                         Prev::Camera => {
                             out.plate = le;

@@ -150,8 +150,10 @@ fn extreme_hdr_pixel() {
     converges(hdr_case(), false);
 }
 
+/// BSDF rays that MIS against light sampling see the same piecewise-constant pixels (they once
+/// got the bilinear radiance, and a 1e6 pixel leaked into its neighbours' footprint with a MIS
+/// weight of ~1: fireflies of ~4e5 per sample).
 #[test]
-#[ignore = "integrator bug for the lead: BSDF rays get the bilinear map radiance while NEE/MIS use the piecewise-constant pixels; a 1e6 pixel leaks into its neighbours' footprint with MIS weight ~1 (fireflies of ~4e5 per sample)"]
 fn extreme_hdr_pixel_leaves_no_fireflies() {
     converges(hdr_case(), true);
 }
