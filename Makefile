@@ -30,5 +30,11 @@ bench: deps bench-data
 	$(CARGO) bench --bench intersect
 	$(CARGO) bench --bench map
 
+# The method's error against a full ground-truth render of the validation scene, and what accuracy
+# costs in time (docs/accuracy.md): writes out/accuracy/accuracy.csv, accuracy.svg (log-log
+# relMSE against seconds) and summary.md. About 8-12 minutes on 2 cores.
+accuracy: deps
+	$(CARGO) run --release --bin accuracy -- -o out/accuracy
+
 clean-out:
 	rm -rf out
