@@ -56,6 +56,35 @@ struct Args {
     /// Output folder.
     #[arg(short, long, default_value = "out/accuracy")]
     output: PathBuf,
+    /// Render nothing: re-plot and re-summarize an accuracy.csv written earlier.
+    #[arg(long, value_name = "CSV")]
+    from_csv: Option<PathBuf>,
+}
+
+/// Rows of an accuracy.csv (the columns this program writes).
+fn read_csv(path: &Path) -> Result<Vec<Row>> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let mut rows = Vec::new();
+    for (i, line) in text.lines().enumerate().skip(1) {
+        let f: Vec<&str> = line.split(',').collect();
+        let bad = || anyhow::anyhow!("{}:{}: not an accuracy.csv row", path.display(), i + 1);
+        if f.len() < 13 {
+            return Err(bad());
+        }
+        let config = CONFIGS.iter().find(|c| c.name == f[0]).ok_or_else(bad)?.name;
+        let num = |k: usize| f[k].parse::<f64>().map_err(|_| bad());
+        let m = Metrics {
+            pixels: 0,
+            rel_mse: num(7)?,
+            rmse: num(8)?,
+            mae: num(9)?,
+            max_error: num(10)?,
+            mean_test: num(11)?,
+            mean_reference: num(12)?,
+        };
+        rows.push(Row { config, spp: f[4].parse().map_err(|_| bad())?, seconds: num(5)?, wall: num(6)?, m });
+    }
+    Ok(rows)
 }
 
 fn parse_size(s: &str) -> Result<(u32, u32), String> {
@@ -88,8 +117,22 @@ const CONFIGS: [Config; 5] = [
 struct Row {
     config: &'static str,
     spp: u32,
+    /// CPU time of the frame (all threads), the measure the figures use: unlike wall time it
+    /// does not grow when other processes share the cores.
     seconds: f64,
+    wall: f64,
     m: Metrics,
+}
+
+/// CPU time (user + system, all threads) this process has used so far, in seconds, from
+/// /proc/self/stat (Linux); None elsewhere.
+fn cpu_seconds() -> Option<f64> {
+    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
+    // Fields after the parenthesised command name; utime and stime are fields 14 and 15.
+    let rest = &stat[stat.rfind(')')? + 2..];
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let ticks = f.get(11)?.parse::<f64>().ok()? + f.get(12)?.parse::<f64>().ok()?;
+    Some(ticks / 100.0)
 }
 
 fn filter_of(f: &PixelFilter) -> FilterSampler {
@@ -123,8 +166,9 @@ fn frame<E: RayEngine>(
     (width, height): (u32, u32),
     spp: u32,
     filter: FilterSampler,
-) -> (Film, f64) {
+) -> (Film, f64, f64) {
     let start = Instant::now();
+    let cpu0 = cpu_seconds();
     let integrator = Integrator::new(engine, scene, map, opts);
     let req = RenderRequest {
         camera,
@@ -142,7 +186,12 @@ fn frame<E: RayEngine>(
     if out.counters.non_finite > 0 {
         eprintln!("accuracy: warning: {} non-finite contributions dropped", out.counters.non_finite);
     }
-    (out.film, start.elapsed().as_secs_f64())
+    let wall = start.elapsed().as_secs_f64();
+    let cpu = match (cpu0, cpu_seconds()) {
+        (Some(a), Some(b)) => (b - a).max(0.01),
+        _ => wall,
+    };
+    (out.film, cpu, wall)
 }
 
 fn inputs_for(scene: &Scene, lighting: Lighting) -> Vec<MeshInput<'_>> {
@@ -165,7 +214,7 @@ fn capture(scene: &Scene, at: Vec3, size: (u32, u32), spp: u32) -> Result<LightD
     let engine = EmbreeEngine::new(&inputs)?;
     let camera = Camera::Equirect { position: at, orientation: Quat::IDENTITY };
     let opts = options(&room, Lighting::Full, SupportEstimator::default());
-    let (film, _) = frame(&engine, &room, None, opts, &camera, size, spp, FilterSampler::box_filter());
+    let (film, _, _) = frame(&engine, &room, None, opts, &camera, size, spp, FilterSampler::box_filter());
     let means = film.means();
     let radiance: Vec<Vec3> = means.iter().map(|p| p.radiance).collect();
     let depth: Vec<f32> = means.iter().map(|p| if p.depth < film::MISS_DEPTH { p.depth } else { f32::INFINITY }).collect();
@@ -178,6 +227,16 @@ fn main() -> Result<()> {
         bail!("--max-spp must be a power of two");
     }
     let t0 = Instant::now();
+    if let Some(csv) = &a.from_csv {
+        let rows = read_csv(csv)?;
+        std::fs::create_dir_all(&a.output).with_context(|| format!("creating {}", a.output.display()))?;
+        let threads = if a.threads == 0 { std::thread::available_parallelism().map_or(1, |n| n.get()) } else { a.threads };
+        plot(&rows, &a.output.join("accuracy.svg"), &a, threads)?;
+        let summary = summarize(&rows, &a, threads, f64::NAN, f64::NAN, f64::NAN);
+        std::fs::write(a.output.join("summary.md"), &summary)?;
+        print!("{summary}");
+        return Ok(());
+    }
     let scene = Scene::load(&a.scene)?;
     let at = scene.map.as_ref().context("the validation scene needs a [map] origin (the capture point)")?.transform.origin;
     let camera = scene.camera(Some(&a.camera))?.camera;
@@ -203,7 +262,7 @@ fn main() -> Result<()> {
     let mut dir_map = map.clone();
     dir_map.make_directional();
 
-    let (truth, truth_s) = pool.install(|| -> Result<_> {
+    let (truth, truth_s, _) = pool.install(|| -> Result<_> {
         let inputs = inputs_for(&scene, Lighting::Full);
         let engine = EmbreeEngine::new(&inputs)?;
         let opts = options(&scene, Lighting::Full, SupportEstimator::default());
@@ -222,27 +281,27 @@ fn main() -> Result<()> {
         let m = if c.lighting == Lighting::Directional { &dir_map } else { &map };
         let opts = options(&scene, c.lighting, c.estimator);
         for &spp in &ladder {
-            let (film, secs) = pool.install(|| match c.accel {
+            let (film, secs, wall) = pool.install(|| match c.accel {
                 AccelKind::Embree => frame(&embree, &scene, Some(m), opts, &camera, a.size, spp, filter.clone()),
                 AccelKind::Bvh => frame(&bvh, &scene, Some(m), opts, &camera, a.size, spp, filter.clone()),
             });
             let e = metrics(&rgb(&film), &truth_rgb, &all);
-            eprintln!("accuracy: {:18} {spp:5} spp {secs:8.2} s  relMSE {:.4e}  RMSE {:.4e}", c.name, e.rel_mse, e.rmse);
+            eprintln!("accuracy: {:18} {spp:5} spp {secs:8.2} CPU s ({wall:6.2} s wall)  relMSE {:.4e}  RMSE {:.4e}", c.name, e.rel_mse, e.rmse);
             if spp == a.max_spp {
                 let name = c.name.replace(' ', "-");
                 film::write_exr(&film, &a.output.join(format!("{name}.exr")))?;
             }
-            rows.push(Row { config: c.name, spp, seconds: secs, m: e });
+            rows.push(Row { config: c.name, spp, seconds: secs, wall, m: e });
         }
     }
 
-    let mut csv = String::from("config,lighting,estimator,accel,spp,seconds,rel_mse,rmse,mae,max_error,mean,mean_truth\n");
+    let mut csv = String::from("config,lighting,estimator,accel,spp,cpu_seconds,wall_seconds,rel_mse,rmse,mae,max_error,mean,mean_truth\n");
     for r in &rows {
         let c = CONFIGS.iter().find(|c| c.name == r.config).unwrap();
         let _ = writeln!(
             csv,
-            "{},{},{},{},{},{:.4},{:.6e},{:.6e},{:.6e},{:.6e},{:.6e},{:.6e}",
-            r.config, c.lighting, c.estimator, c.accel.name(), r.spp, r.seconds, r.m.rel_mse, r.m.rmse, r.m.mae, r.m.max_error, r.m.mean_test, r.m.mean_reference
+            "{},{},{},{},{},{:.3},{:.4},{:.6e},{:.6e},{:.6e},{:.6e},{:.6e},{:.6e}",
+            r.config, c.lighting, c.estimator, c.accel.name(), r.spp, r.seconds, r.wall, r.m.rel_mse, r.m.rmse, r.m.mae, r.m.max_error, r.m.mean_test, r.m.mean_reference
         );
     }
     let csv_path = a.output.join("accuracy.csv");
@@ -315,20 +374,19 @@ fn fit_bias(s: &[&Row]) -> Option<(f64, f64)> {
 fn summarize(rows: &[Row], a: &Args, threads: usize, map_s: f64, truth_s: f64, total_s: f64) -> String {
     let mut o = String::new();
     let _ = writeln!(o, "# Accuracy against time — measured figures\n");
+    let _ = write!(o, "Scene `{}`, camera `{}`, {}x{} pixels, {} threads", a.scene.display(), a.camera, a.size.0, a.size.1, threads);
+    if map_s.is_finite() {
+        let _ = write!(
+            o,
+            "; map {}x{} at {} spp ({map_s:.1} s wall); ground truth {} spp ({truth_s:.1} CPU s); whole run {total_s:.0} s wall",
+            a.map_size.0, a.map_size.1, a.map_spp, a.truth_spp
+        );
+    }
     let _ = writeln!(
         o,
-        "Scene `{}`, camera `{}`, {}x{} pixels, {} threads; map {}x{} at {} spp ({map_s:.1} s); ground truth {} spp ({truth_s:.1} s); whole run {total_s:.0} s.\n",
-        a.scene.display(),
-        a.camera,
-        a.size.0,
-        a.size.1,
-        threads,
-        a.map_size.0,
-        a.map_size.1,
-        a.map_spp,
-        a.truth_spp
+        ". Times are CPU seconds per frame (all threads; divide by the thread count for the wall time on an unloaded machine).\n"
     );
-    let _ = writeln!(o, "## relMSE against ground truth (seconds)\n");
+    let _ = writeln!(o, "## relMSE against ground truth (CPU seconds)\n");
     let ladder: Vec<u32> = series(rows, CONFIGS[0].name).iter().map(|r| r.spp).collect();
     let _ = write!(o, "| spp |");
     for c in CONFIGS {
@@ -446,56 +504,86 @@ fn summarize(rows: &[Row], a: &Args, threads: usize, map_s: f64, truth_s: f64, t
     o
 }
 
+/// Two panels of log-log relMSE against CPU seconds: the lighting modes and ray engines, and the
+/// support estimators (eq. 3's errors are orders of magnitude above the others').
 fn plot(rows: &[Row], path: &Path, a: &Args, threads: usize) -> Result<()> {
     use plotters::prelude::*;
-    let (mut xmin, mut xmax, mut ymin, mut ymax) = (f64::INFINITY, 0.0f64, f64::INFINITY, 0.0f64);
-    for r in rows {
-        xmin = xmin.min(r.seconds);
-        xmax = xmax.max(r.seconds);
-        ymin = ymin.min(r.m.rel_mse);
-        ymax = ymax.max(r.m.rel_mse);
-    }
-    let (xmin, xmax, ymin, ymax) = (xmin.max(1e-4) * 0.8, xmax * 1.25, ymin.max(1e-8) * 0.8, ymax * 1.25);
-    let root = SVGBackend::new(path, (820, 560)).into_drawing_area();
+    let root = SVGBackend::new(path, (1200, 520)).into_drawing_area();
     let err = |e: DrawingAreaErrorKind<_>| anyhow::anyhow!("plot: {e:?}");
     root.fill(&WHITE).map_err(err)?;
-    let caption = format!(
-        "relMSE vs ground truth against render time ({}x{}, camera '{}', {} threads)",
-        a.size.0, a.size.1, a.camera, threads
+    let title = format!(
+        "relMSE against ground truth vs CPU time per frame — validation room, camera '{}', {}x{}, {} threads",
+        a.camera, a.size.0, a.size.1, threads
     );
-    let mut chart = ChartBuilder::on(&root)
-        .caption(caption, ("sans-serif", 18))
-        .margin(12)
-        .x_label_area_size(44)
-        .y_label_area_size(70)
-        .build_cartesian_2d((xmin..xmax).log_scale(), (ymin..ymax).log_scale())
-        .map_err(err)?;
-    chart
-        .configure_mesh()
-        .x_desc("seconds per frame")
-        .y_desc("relMSE")
-        .x_label_formatter(&|x| format!("{x:.2}"))
-        .y_label_formatter(&|y| format!("{y:.0e}"))
-        .draw()
-        .map_err(err)?;
-    let colours = [RGBColor(200, 30, 30), RGBColor(40, 40, 40), RGBColor(30, 110, 200), RGBColor(40, 160, 70), RGBColor(220, 140, 0)];
-    for (c, colour) in CONFIGS.iter().zip(colours) {
-        let pts: Vec<(f64, f64)> = series(rows, c.name).iter().map(|r| (r.seconds, r.m.rel_mse)).collect();
-        let style = ShapeStyle { color: colour.to_rgba(), filled: false, stroke_width: 2 };
+    let root = root.titled(&title, ("sans-serif", 17)).map_err(err)?;
+    let panels = root.split_evenly((1, 2));
+    let colour = |name: &str| match name {
+        "light-depth" => RGBColor(200, 30, 30),
+        "directional" => RGBColor(40, 40, 40),
+        "light-depth eq3" => RGBColor(30, 110, 200),
+        "light-depth ratio" => RGBColor(40, 160, 70),
+        _ => RGBColor(220, 140, 0),
+    };
+    let groups: [(&str, &[&str]); 2] = [
+        ("lighting mode and ray engine", &["light-depth", "directional", "light-depth BVH"]),
+        ("support estimator (light-depth, Embree)", &["light-depth", "light-depth eq3", "light-depth ratio"]),
+    ];
+    for (area, (caption, names)) in panels.iter().zip(groups) {
+        let sel: Vec<&Row> = rows.iter().filter(|r| names.contains(&r.config)).collect();
+        let (mut xmin, mut xmax, mut ymin, mut ymax) = (f64::INFINITY, 0.0f64, f64::INFINITY, 0.0f64);
+        for r in &sel {
+            xmin = xmin.min(r.seconds);
+            xmax = xmax.max(r.seconds);
+            ymin = ymin.min(r.m.rel_mse);
+            ymax = ymax.max(r.m.rel_mse);
+        }
+        if sel.is_empty() {
+            continue;
+        }
+        let (xmin, xmax, ymin, ymax) = (xmin.max(1e-3) * 0.8, xmax * 1.25, ymin.max(1e-8) * 0.8, ymax * 1.25);
+        let mut chart = ChartBuilder::on(area)
+            .caption(caption, ("sans-serif", 15))
+            .margin(12)
+            .x_label_area_size(40)
+            .y_label_area_size(60)
+            .build_cartesian_2d((xmin..xmax).log_scale(), (ymin..ymax).log_scale())
+            .map_err(err)?;
         chart
-            .draw_series(LineSeries::new(pts.clone(), style))
-            .map_err(err)?
-            .label(c.name)
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], style));
-        chart.draw_series(pts.iter().map(|&p| Circle::new(p, 3, colour.filled()))).map_err(err)?;
+            .configure_mesh()
+            .light_line_style(WHITE)
+            .x_desc("CPU seconds per frame")
+            .y_desc("relMSE")
+            .x_label_formatter(&|x| if *x >= 10.0 { format!("{x:.0}") } else { format!("{x:.2}") })
+            .y_label_formatter(&|y| format!("{y:.0e}"))
+            .draw()
+            .map_err(err)?;
+        for name in names {
+            let c = colour(name);
+            let pts: Vec<(f64, f64)> = series(rows, name).iter().map(|r| (r.seconds, r.m.rel_mse)).collect();
+            let style = ShapeStyle { color: c.to_rgba(), filled: false, stroke_width: 2 };
+            let label = match *name {
+                "light-depth" if caption.starts_with("support") => "control variate (light-depth)",
+                "light-depth" => "light-depth (Embree)",
+                "light-depth eq3" => "eq3",
+                "light-depth ratio" => "ratio",
+                "light-depth BVH" => "light-depth (pure-Rust BVH)",
+                n => n,
+            };
+            chart
+                .draw_series(LineSeries::new(pts.clone(), style))
+                .map_err(err)?
+                .label(format!("{label} (1..{} spp)", series(rows, name).last().map_or(0, |r| r.spp)))
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], style));
+            chart.draw_series(pts.iter().map(|&p| Circle::new(p, 3, c.filled()))).map_err(err)?;
+        }
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::UpperRight)
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .draw()
+            .map_err(err)?;
     }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperRight)
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .draw()
-        .map_err(err)?;
     root.present().map_err(err)?;
     Ok(())
 }
