@@ -339,10 +339,11 @@ fn time_to_reach(s: &[&Row], target: f64) -> Option<f64> {
     })
 }
 
-/// Time multiplier that halves relMSE between two rungs: (t1/t0)^(ln 2 / ln(e0/e1)).
+/// Time multiplier that halves relMSE between two rungs: (t1/t0)^(ln 2 / ln(e0/e1)); None
+/// where the error falls by less than 1.25× (the configuration is at its bias floor).
 fn halving_cost(a: &Row, b: &Row) -> Option<f64> {
     let gain = (a.m.rel_mse / b.m.rel_mse).ln();
-    (gain > 1e-3).then(|| (b.seconds / a.seconds).powf(std::f64::consts::LN_2 / gain))
+    (gain > 1.25f64.ln()).then(|| (b.seconds / a.seconds).powf(std::f64::consts::LN_2 / gain))
 }
 
 /// Weighted least-squares fit of relMSE = bias + c / spp over the rungs from 8 spp up (weights
@@ -413,7 +414,10 @@ fn summarize(rows: &[Row], a: &Args, threads: usize, map_s: f64, truth_s: f64, t
         let s = series(rows, c.name);
         let at = |spp: u32| s.iter().find(|r| r.spp == spp).copied();
         let cell = |x: u32, y: u32| match (at(x), at(y)) {
-            (Some(p), Some(q)) => halving_cost(p, q).map_or("no gain (bias)".to_string(), |v| format!("{v:.2}×")),
+            (Some(p), Some(q)) => halving_cost(p, q).map_or(
+                format!("floor: error ×{:.2} for {:.1}× the time", q.m.rel_mse / p.m.rel_mse, q.seconds / p.seconds),
+                |v| format!("{v:.2}×"),
+            ),
             _ => "–".into(),
         };
         let _ = writeln!(o, "| {} | {} | {} | {} |", c.name, cell(1, 16), cell(16, 256), cell(256, *ladder.last().unwrap_or(&256)));
@@ -540,7 +544,7 @@ fn plot(rows: &[Row], path: &Path, a: &Args, threads: usize) -> Result<()> {
         if sel.is_empty() {
             continue;
         }
-        let (xmin, xmax, ymin, ymax) = (xmin.max(1e-3) * 0.8, xmax * 1.25, ymin.max(1e-8) * 0.8, ymax * 1.25);
+        let (xmin, xmax, ymin, ymax) = (xmin.max(1e-3) * 0.8, xmax * 1.25, ymin.max(1e-8) * 0.7, ymax * 8.0);
         let mut chart = ChartBuilder::on(area)
             .caption(caption, ("sans-serif", 15))
             .margin(12)
@@ -553,6 +557,7 @@ fn plot(rows: &[Row], path: &Path, a: &Args, threads: usize) -> Result<()> {
             .light_line_style(WHITE)
             .x_desc("CPU seconds per frame")
             .y_desc("relMSE")
+            .y_labels(14)
             .x_label_formatter(&|x| if *x >= 10.0 { format!("{x:.0}") } else { format!("{x:.2}") })
             .y_label_formatter(&|y| format!("{y:.0e}"))
             .draw()
