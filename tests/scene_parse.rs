@@ -54,7 +54,7 @@ fn every_example_scene_parses_and_its_map_loads() {
 fn the_example_scene_says_what_it_means() {
     let s = Scene::load(&Path::new(ROOT).join("scenes/example.toml")).unwrap();
     assert_eq!(s.settings.lighting, Lighting::LightDepth);
-    assert_eq!(s.settings.support_estimator, SupportEstimator::Eq3);
+    assert_eq!(s.settings.support_estimator, SupportEstimator::ControlVariate);
     assert_eq!(s.settings.filter, PixelFilter::Gaussian { radius: 1.5 });
     assert_eq!((s.settings.width, s.settings.height, s.settings.spp, s.settings.seed), (640, 360, 64, 1));
     let spec = s.map.as_ref().unwrap();

@@ -51,8 +51,12 @@ struct Case {
 
 /// The largest pixel error at 64 spp may be this fraction of the reference's brightest pixel.
 const FIREFLY: f64 = 0.3;
-/// The log-log slope of relMSE against spp must lie in this range.
-const SLOPE: (f64, f64) = (-2.0, -0.8);
+/// The log-log slope of relMSE against spp must lie in this range. Steeper than −1 is normal:
+/// the sampler is Owen-scrambled Sobol, and with the control-variate support estimator (the
+/// default) walls and unshadowed floor are exact, leaving only the smooth integrands of the
+/// balls (measured −2.18 for the camera at the map origin). The reference is rendered with an
+/// independent seed, so a slope this steep is convergence, not correlation.
+const SLOPE: (f64, f64) = (-3.0, -0.8);
 
 /// Convergence of one case, with the measured numbers printed for the record.
 fn converges(case: Case, check_fireflies: bool) {

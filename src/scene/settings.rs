@@ -21,14 +21,17 @@ pub enum Lighting {
 }
 
 /// Estimator of the support-surface term (eq. 3 and its variants, DESIGN §4).
+///
+/// The default is the control variate: it is exactly M wherever nothing synthetic blocks and, on
+/// the validation room, its noise constant is 1/626 of eq. 3's (docs/accuracy.md).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Hash)]
 pub enum SupportEstimator {
     /// Eq. 3 as written: ES = M / E0 times the light estimate (`"eq3"`).
-    #[default]
     Eq3,
     /// Ratio with shared samples, M · Σ V w / Σ w (`"ratio"`).
     Ratio,
     /// Control variate M · (1 − Σ (1 − V) w / (N · E0)) (`"control-variate"`).
+    #[default]
     ControlVariate,
 }
 
