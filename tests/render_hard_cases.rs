@@ -5,90 +5,10 @@
 
 mod common;
 
+use common::hard_cases::{box_depth, camera, plain, room, room_map};
 use common::*;
 use common::scene as scene_from;
 use glam::Vec3;
-
-fn room(extra: &str, offset: Vec3) -> String {
-    let t = |v: [f32; 3]| format!("[{}, {}, {}]", v[0] + offset.x, v[1] + offset.y, v[2] + offset.z);
-    format!(
-        r#"
-[materials.grey]
-type = "diffuse"
-albedo = 0.5
-
-[materials.white]
-type = "diffuse"
-albedo = 0.9
-
-[[mesh]]
-name = "floor"
-class = "support"
-material = "grey"
-shape = "quad"
-corners = [{}, {}, {}, {}]
-
-[[mesh]]
-name = "room"
-class = "environment"
-material = "grey"
-shape = "box"
-min = {}
-max = {}
-inward = true
-
-[[mesh]]
-name = "ball"
-class = "synthetic"
-material = "white"
-shape = "sphere"
-center = {}
-radius = 0.25
-{extra}"#,
-        t([-2.0, -2.0, 0.0]),
-        t([2.0, -2.0, 0.0]),
-        t([2.0, 2.0, 0.0]),
-        t([-2.0, 2.0, 0.0]),
-        t([-2.0, -2.0, -0.001]),
-        t([2.0, 2.0, 3.0]),
-        t([0.3, 0.2, 0.26]),
-    )
-}
-
-fn camera(pos: Vec3, at: Vec3) -> String {
-    format!(
-        "[[camera]]\ntype = \"perspective\"\nposition = [{}, {}, {}]\nlook_at = [{}, {}, {}]\nup = [0.0, 0.0, 1.0]\nfov = 60.0\n",
-        pos.x, pos.y, pos.z, at.x, at.y, at.z
-    )
-}
-
-fn box_depth(o: Vec3, d: Vec3) -> f32 {
-    let (lo, hi) = (Vec3::new(-2.0, -2.0, 0.0), Vec3::new(2.0, 2.0, 3.0));
-    let mut t = f32::INFINITY;
-    for k in 0..3 {
-        if d[k] > 1e-6 {
-            t = t.min((hi[k] - o[k]) / d[k]);
-        } else if d[k] < -1e-6 {
-            t = t.min((lo[k] - o[k]) / d[k]);
-        }
-    }
-    t
-}
-
-/// The room map seen from `o` (offset by `shift` in world), depth quantized to half float as
-/// Blender's RGBA-with-depth-in-alpha files store it, radiance from `shade(world point)`.
-fn room_map(o: Vec3, shift: Vec3, shade: impl Fn(Vec3) -> Vec3) -> lightdepth::map::LightDepthMap {
-    map_from_fn(128, 64, o + shift, |d| {
-        let z = box_depth(o, d);
-        let zq = half::f16::from_f32(z).to_f32();
-        (shade(o + d * z), zq)
-    })
-}
-
-/// Grey room with a bright window on the +X wall.
-fn plain(x: Vec3) -> Vec3 {
-    if x.x > 1.99 && x.y.abs() < 0.5 && (x.z - 2.0).abs() < 0.5 { Vec3::splat(40.0) } else { Vec3::splat(0.3) }
-}
 
 #[test]
 fn camera_at_the_map_origin() {
