@@ -32,7 +32,8 @@ bench: deps bench-data
 	$(CARGO) bench --bench intersect
 	$(CARGO) bench --bench map
 	$(CARGO) bench --bench render
-	python3 scripts/mitsuba_compare.py
+	@if python3 -c "import mitsuba, numpy" 2>/dev/null; then python3 scripts/mitsuba_compare.py; \
+	else echo "skipping the Mitsuba comparison: pip install mitsuba numpy, then run python3 scripts/mitsuba_compare.py"; fi
 
 # The method's error against a full ground-truth render of the validation scene, and what accuracy
 # costs in time (docs/accuracy.md): writes out/accuracy/accuracy.csv, accuracy.svg (log-log
