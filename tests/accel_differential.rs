@@ -19,6 +19,8 @@ use lightdepth::visibility::PrimClass;
 /// Closed UV sphere of radius ~1 with smooth-ish radial noise, `rings` × `segs` quads.
 fn noisy_sphere(rings: u32, segs: u32, rng: &mut Rng) -> Mesh {
     let mut m = Mesh::new("noisy sphere", PrimClass::Synthetic);
+    // Arbitrary phases; 6.28 (not TAU) keeps the scene the disagreement bounds were calibrated on.
+    #[allow(clippy::approx_constant)]
     let phases: Vec<f32> = (0..6).map(|_| rng.range(0.0, 6.28)).collect();
     let radius = |d: Vec3| {
         1.0 + 0.03 * (7.0 * d.x + phases[0]).sin() * (5.0 * d.y + phases[1]).cos()

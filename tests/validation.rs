@@ -452,7 +452,10 @@ fn e0_gives_the_lamp_its_share_of_the_irradiance() {
     for p in FLOOR_POINTS {
         let (e0, e_facing) = (cache.exact(p, Vec3::Z).x, facing.exact(p, Vec3::Z).x);
         let e_true = std::f32::consts::PI * f.map.radiance_point(p).x / FLOOR_ALBEDO.x;
-        eprintln!("{p}: E0 {e0:.3} (facing model {e_facing:.3}), room irradiance {e_true:.3}");
+        eprintln!(
+            "{p}: E0 {e0:.3} (facing model {e_facing:.3}), room irradiance {e_true:.3}, of which the lamp {:.3}",
+            lamp_irradiance(p)
+        );
         // Measured with emitter cosines: E0 1.265, 1.186, 1.710, 0.717, 1.975 against room
         // irradiances 0.998, 1.106, 1.607, 0.686, 1.959 (facing model 1.154, 1.273, 1.914,
         // 0.927, 2.124): closer at four of the five points. E0 excludes nothing the room
