@@ -38,15 +38,7 @@ struct Frame1 {
 }
 
 fn render_once<E: RayEngine>(engine: &E, scene: &Scene, map: &lightdepth::map::LightDepthMap, w: u32, h: u32, spp: u32) -> Frame1 {
-    let s = &scene.settings;
-    let opts = Options {
-        lighting: s.lighting,
-        max_bounces: s.max_bounces,
-        rr_depth: s.rr_depth,
-        clamp_indirect: s.clamp_indirect,
-        support_estimator: s.support_estimator,
-        ..Options::default()
-    };
+    let opts = Options::from_settings(&scene.settings, scene.settings.lighting);
     let integrator = Integrator::new(engine, scene, Some(map), opts);
     let req = RenderRequest {
         camera: &scene.camera(None).unwrap().camera,

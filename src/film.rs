@@ -203,6 +203,16 @@ impl FilterSampler {
         f
     }
 
+    /// The sampler for a scene file's pixel filter.
+    pub fn for_filter(f: &crate::scene::PixelFilter) -> FilterSampler {
+        use crate::scene::PixelFilter;
+        match *f {
+            PixelFilter::Box => FilterSampler::box_filter(),
+            PixelFilter::Gaussian { radius } => FilterSampler::gaussian(radius),
+            PixelFilter::BlackmanHarris { radius } => FilterSampler::blackman_harris(radius),
+        }
+    }
+
     pub fn box_filter() -> FilterSampler {
         FilterSampler::new(0.5, |_| 1.0)
     }

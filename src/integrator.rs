@@ -60,6 +60,20 @@ pub struct Options {
     pub emitter_cosines: bool,
 }
 
+impl Options {
+    /// The options a scene's `[render]` table asks for, in lighting mode `lighting`.
+    pub fn from_settings(s: &crate::scene::RenderSettings, lighting: Lighting) -> Options {
+        Options {
+            lighting,
+            max_bounces: s.max_bounces,
+            rr_depth: s.rr_depth,
+            clamp_indirect: s.clamp_indirect,
+            support_estimator: s.support_estimator,
+            ..Options::default()
+        }
+    }
+}
+
 impl Default for Options {
     fn default() -> Options {
         Options {

@@ -20,7 +20,7 @@ use lightdepth::film::{self, Region};
 use lightdepth::integrator::{Integrator, Options};
 use lightdepth::map::LightDepthMap;
 use lightdepth::render::{RenderRequest, render};
-use lightdepth::scene::{Lighting, PixelFilter, Scene};
+use lightdepth::scene::{Lighting, Scene};
 use lightdepth::visibility::PrimClass;
 
 #[derive(Parser)]
@@ -243,13 +243,6 @@ fn interrupt_flag() -> Result<Arc<AtomicBool>> {
     Ok(flag)
 }
 
-fn filter_of(f: &PixelFilter) -> film::FilterSampler {
-    match *f {
-        PixelFilter::Box => film::FilterSampler::box_filter(),
-        PixelFilter::Gaussian { radius } => film::FilterSampler::gaussian(radius),
-        PixelFilter::BlackmanHarris { radius } => film::FilterSampler::blackman_harris(radius),
-    }
-}
 
 /// Mesh inputs for the engine; in full mode every mesh is ordinary geometry that blocks light.
 fn engine_inputs(scene: &Scene, lighting: Lighting) -> Vec<MeshInput<'_>> {
@@ -286,17 +279,6 @@ impl EngineFn<lightdepth::render::RenderOutcome> for Job<'_> {
     }
 }
 
-fn options_of(scene: &Scene, lighting: Lighting) -> Options {
-    let s = &scene.settings;
-    Options {
-        lighting,
-        max_bounces: s.max_bounces,
-        rr_depth: s.rr_depth,
-        clamp_indirect: s.clamp_indirect,
-        support_estimator: s.support_estimator,
-        ..Options::default()
-    }
-}
 
 fn print_summary(o: &lightdepth::render::RenderOutcome, quiet: bool) {
     if quiet {
@@ -362,14 +344,14 @@ fn cmd_render(a: RenderArgs) -> Result<Outcome> {
         region,
         spp: scene.settings.spp,
         seed: scene.settings.seed,
-        filter: filter_of(&scene.settings.filter),
+        filter: film::FilterSampler::for_filter(&scene.settings.filter),
         time_limit: a.common.time_limit.filter(|t| *t > 0.0).map(Duration::from_secs_f64),
         interrupt: Some(interrupt.clone()),
         progress: !a.common.quiet,
     };
     let inputs = engine_inputs(&scene, lighting);
     let pool = accel::thread_pool(a.common.threads)?;
-    let job = Job { scene: &scene, map: map.as_ref(), opts: options_of(&scene, lighting), req };
+    let job = Job { scene: &scene, map: map.as_ref(), opts: Options::from_settings(&scene.settings, lighting), req };
     let outcome = pool.install(|| with_engine(a.common.accel, &inputs, job))?;
     print_summary(&outcome, a.common.quiet);
     film::write_exr(&outcome.film, &a.output)?;
@@ -409,7 +391,7 @@ fn cmd_capture(a: CaptureArgs) -> Result<Outcome> {
     };
     let inputs = engine_inputs(&scene, Lighting::Full);
     let pool = accel::thread_pool(a.common.threads)?;
-    let job = Job { scene: &scene, map: None, opts: options_of(&scene, Lighting::Full), req };
+    let job = Job { scene: &scene, map: None, opts: Options::from_settings(&scene.settings, Lighting::Full), req };
     let outcome = pool.install(|| with_engine(a.common.accel, &inputs, job))?;
     print_summary(&outcome, a.common.quiet);
     let means = outcome.film.means();

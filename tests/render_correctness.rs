@@ -4,6 +4,7 @@
 
 mod common;
 
+use common::hard_cases::box_depth;
 use common::*;
 use glam::Vec3;
 use lightdepth::accel::AccelKind;
@@ -85,20 +86,6 @@ max = [2.0, 2.0, 3.0]
 inward = true
 "#;
 
-/// Distance from `o` along unit `d` to the inside of the box [-2,2]²×[0,3].
-fn box_depth(o: Vec3, d: Vec3) -> f32 {
-    let lo = Vec3::new(-2.0, -2.0, 0.0);
-    let hi = Vec3::new(2.0, 2.0, 3.0);
-    let mut t = f32::INFINITY;
-    for k in 0..3 {
-        if d[k] > 1e-6 {
-            t = t.min((hi[k] - o[k]) / d[k]);
-        } else if d[k] < -1e-6 {
-            t = t.min((lo[k] - o[k]) / d[k]);
-        }
-    }
-    t
-}
 
 /// Map origin at (0, 0, 1.5); the room is grey 0.3 with a bright patch (the "window") on the +X
 /// wall around height 2, and a dimmer floor.

@@ -24,7 +24,7 @@ use lightdepth::film::{self, Film, FilterSampler, Region};
 use lightdepth::integrator::{Integrator, Options};
 use lightdepth::map::{LightDepthMap, MapTransform};
 use lightdepth::render::{RenderRequest, render};
-use lightdepth::scene::{Lighting, PixelFilter, Scene, SupportEstimator};
+use lightdepth::scene::{Lighting, Scene, SupportEstimator};
 use lightdepth::visibility::PrimClass;
 
 #[derive(Parser)]
@@ -135,24 +135,9 @@ fn cpu_seconds() -> Option<f64> {
     Some(ticks / 100.0)
 }
 
-fn filter_of(f: &PixelFilter) -> FilterSampler {
-    match *f {
-        PixelFilter::Box => FilterSampler::box_filter(),
-        PixelFilter::Gaussian { radius } => FilterSampler::gaussian(radius),
-        PixelFilter::BlackmanHarris { radius } => FilterSampler::blackman_harris(radius),
-    }
-}
 
 fn options(scene: &Scene, lighting: Lighting, estimator: SupportEstimator) -> Options {
-    let s = &scene.settings;
-    Options {
-        lighting,
-        max_bounces: s.max_bounces,
-        rr_depth: s.rr_depth,
-        clamp_indirect: s.clamp_indirect,
-        support_estimator: estimator,
-        ..Options::default()
-    }
+    Options { support_estimator: estimator, ..Options::from_settings(&scene.settings, lighting) }
 }
 
 /// Render one frame; the time covers the integrator's set-up (E0 cache, support texels) and the
@@ -240,7 +225,7 @@ fn main() -> Result<()> {
     let scene = Scene::load(&a.scene)?;
     let at = scene.map.as_ref().context("the validation scene needs a [map] origin (the capture point)")?.transform.origin;
     let camera = scene.camera(Some(&a.camera))?.camera;
-    let filter = filter_of(&scene.settings.filter);
+    let filter = FilterSampler::for_filter(&scene.settings.filter);
     let pool = accel::thread_pool(a.threads)?;
     let threads = pool.current_num_threads();
     std::fs::create_dir_all(&a.output).with_context(|| format!("creating {}", a.output.display()))?;
