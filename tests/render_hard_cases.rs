@@ -5,7 +5,7 @@
 
 mod common;
 
-use common::hard_cases::{box_depth, camera, plain, room, room_map};
+use common::hard_cases::{camera, degenerate_depth, plain, room, room_map};
 use common::*;
 use common::scene as scene_from;
 use glam::Vec3;
@@ -74,13 +74,7 @@ fn zero_infinite_and_nan_depths_and_a_1e6_pixel() {
     let mut i = 0usize;
     let map = map_from_fn(w, h, o, |d| {
         i += 1;
-        let z = match i % 7 {
-            0 => 0.0,
-            1 => f32::INFINITY,
-            2 => f32::NAN,
-            3 => -1.0,
-            _ => box_depth(o, d),
-        };
+        let z = degenerate_depth(i, o, d);
         // One pixel near the zenith at 1e6.
         let c = if i == 2 * w + 10 { Vec3::splat(1e6) } else { Vec3::splat(0.5) };
         (c, z)

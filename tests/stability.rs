@@ -122,13 +122,7 @@ fn zero_infinite_and_nan_depth_pixels() {
     let mut i = 0usize;
     let map = map_from_fn(128, 64, O, |d| {
         i += 1;
-        let z = match i % 7 {
-            0 => 0.0,
-            1 => f32::INFINITY,
-            2 => f32::NAN,
-            3 => -1.0,
-            _ => box_depth(O, d),
-        };
+        let z = degenerate_depth(i, O, d);
         (plain(O + d * box_depth(O, d)), z)
     });
     converges(Case { name: "zero/inf/NaN depths", scene, map, opts: Options::default() }, true);

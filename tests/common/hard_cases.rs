@@ -90,3 +90,15 @@ pub fn room_map(o: Vec3, shift: Vec3, shade: impl Fn(Vec3) -> Vec3) -> LightDept
 pub fn plain(x: Vec3) -> Vec3 {
     if x.x > 1.99 && x.y.abs() < 0.5 && (x.z - 2.0).abs() < 0.5 { Vec3::splat(40.0) } else { Vec3::splat(0.3) }
 }
+
+/// The depth of the `i`-th map pixel (counted from 1) in direction `d` for the degenerate-depth
+/// hard case: every seventh pixel 0, +Inf, NaN or negative in turn, the others the room's depth.
+pub fn degenerate_depth(i: usize, o: Vec3, d: Vec3) -> f32 {
+    match i % 7 {
+        0 => 0.0,
+        1 => f32::INFINITY,
+        2 => f32::NAN,
+        3 => -1.0,
+        _ => box_depth(o, d),
+    }
+}
