@@ -32,15 +32,47 @@ pub(crate) fn safe_normalize(d: Vec3) -> Option<Vec3> {
     if n.is_finite() { Some(n) } else { None }
 }
 
+/// `atan2(y, x)` in `[-π, π]` without libm: an odd polynomial for atan on `[0, 1]` (degree 15,
+/// fitted to 4e-8 rad; in f32 arithmetic at most 3e-7 rad, 1.2 ulp of π) and
+/// octant folding. Map lookups do two of these per query, where libm's `acosf` and `atan2f`
+/// were a tenth of a frame. Zero inputs give ±0 or ±π as `atan2` does; no input gives NaN
+/// unless one is NaN.
+#[inline]
+pub(crate) fn fast_atan2(y: f32, x: f32) -> f32 {
+    let (ax, ay) = (x.abs(), y.abs());
+    let (lo, hi) = (ax.min(ay), ax.max(ay));
+    let a = if hi > 0.0 { lo / hi } else { 0.0 };
+    let a = if a.is_finite() { a } else { 1.0 };
+    let s = a * a;
+    let mut r = -0.004_055_599_3_f32;
+    r = r * s + 0.021_866_585;
+    r = r * s - 0.055_917_39;
+    r = r * s + 0.096_425_54;
+    r = r * s - 0.139_087_63;
+    r = r * s + 0.199_465_91;
+    r = r * s - 0.333_298_63;
+    r = r * s + 0.999_999_34;
+    let mut t = r * a;
+    if ay > ax {
+        t = std::f32::consts::FRAC_PI_2 - t;
+    }
+    if x.is_sign_negative() {
+        t = PI - t;
+    }
+    t.copysign(y)
+}
+
 /// Light-space direction → `(u, v)` in `[0, 1)×[0, 1]`. Need not be unit length. Zero or
 /// non-finite input maps to `(0.5, 0.5)` (the +X horizon).
 #[inline]
 pub fn dir_to_uv(d: Vec3) -> Vec2 {
-    let Some(n) = safe_normalize(d) else {
+    if !d.is_finite() || d == Vec3::ZERO {
         return Vec2::new(0.5, 0.5);
-    };
-    let theta = n.z.clamp(-1.0, 1.0).acos();
-    let phi = n.y.atan2(n.x);
+    }
+    // Scale so that huge or tiny components neither overflow nor underflow.
+    let n = d / d.abs().max_element();
+    let theta = fast_atan2((n.x * n.x + n.y * n.y).sqrt(), n.z);
+    let phi = fast_atan2(n.y, n.x);
     let mut u = 0.5 - phi / TAU;
     if u >= 1.0 {
         u -= 1.0;
@@ -137,6 +169,68 @@ mod tests {
             let d = uv_to_dir(uv);
             assert!(d.is_finite() && (d.length() - 1.0).abs() < 1e-5, "{uv} -> {d}");
         }
+    }
+
+    #[test]
+    fn fast_atan2_matches_libm() {
+        let mut rng = 0xdead_beef_u64;
+        let mut next = || {
+            rng = crate::sampler::mix64(rng.wrapping_add(1));
+            (rng >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+        };
+        let mut worst = 0.0f64;
+        let specials = [0.0f32, -0.0, 1.0, -1.0, 1e-30, -1e-30, 3e38, -3e38, 1e-45];
+        let pairs = specials
+            .iter()
+            .flat_map(|&a| specials.iter().map(move |&b| (a, b)))
+            .chain((0..200_000).map(|i| {
+                let scale = if i % 3 == 0 { 1e-3 } else { 1.0 };
+                ((next() * scale) as f32, next() as f32)
+            }));
+        for (y, x) in pairs {
+            let exact = (y as f64).atan2(x as f64);
+            let got = fast_atan2(y, x) as f64;
+            worst = worst.max((got - exact).abs());
+        }
+        // Results near ±π have an ulp of 2.4e-7; the fit adds at most half of that.
+        assert!(worst < 4e-7, "worst error {worst:e} rad");
+        // Exactly the axis directions.
+        assert_eq!(fast_atan2(0.0, 1.0), 0.0);
+        assert_eq!(fast_atan2(1.0, 0.0), std::f32::consts::FRAC_PI_2);
+        assert_eq!(fast_atan2(0.0, -1.0), PI);
+        assert_eq!(fast_atan2(-0.0, -1.0), -PI);
+    }
+
+    #[test]
+    fn dir_to_uv_lands_in_the_pixel_libm_gives() {
+        // Pixel assignment with the fast arctangent against f64 trigonometry on an 8K map; only
+        // directions within rounding distance of a pixel edge may differ.
+        let (w, h) = (8192usize, 4096usize);
+        let mut rng = 7u64;
+        let mut next = || {
+            rng = crate::sampler::mix64(rng.wrapping_add(1));
+            (rng >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+        };
+        let mut differ = 0;
+        let n = 100_000;
+        for _ in 0..n {
+            let d = glam::DVec3::new(next(), next(), next());
+            if d.length() < 1e-3 {
+                continue;
+            }
+            let dn = d.normalize();
+            let u = (0.5 - dn.y.atan2(dn.x) / (2.0 * PI64)).rem_euclid(1.0);
+            let v = dn.z.acos() / PI64;
+            let exact = (((u * w as f64) as usize).min(w - 1), ((v * h as f64) as usize).min(h - 1));
+            let got = uv_to_pixel(dir_to_uv(d.as_vec3()), w, h);
+            if got != exact {
+                differ += 1;
+                let (fu, fv) = (u * w as f64, v * h as f64);
+                let edge = (fu - fu.round()).abs().min((fv - fv.round()).abs());
+                assert!(edge < 2e-3, "{d}: {got:?} vs {exact:?}, {edge} pixels from an edge");
+            }
+        }
+        assert!(differ < n / 500, "{differ} of {n} differ");
     }
 
     #[test]
