@@ -18,7 +18,7 @@
 //! cache is deterministic under any thread count.
 
 use std::collections::HashMap;
-use std::sync::RwLock;
+use std::sync::{OnceLock, RwLock};
 
 use glam::{DVec3, Vec3};
 
@@ -96,6 +96,9 @@ const MAX_TEXELS: usize = 32 * 1024;
 /// Grid nodes along the diagonal of the support geometry's bounding box.
 const GRID_PER_DIAGONAL: f32 = 192.0;
 const SHARDS: usize = 16;
+/// Most nodes a plane side keeps in a dense array; larger grids (planes much larger than the
+/// support geometry's bounding box cannot be, but a sliver plane's range might be) use the map.
+const MAX_DENSE_NODES: usize = 1 << 20;
 
 /// Texels as lights, structure-of-arrays (flat `f32` columns, so the sum vectorizes).
 #[derive(Clone, Debug, Default)]
@@ -261,6 +264,28 @@ struct Plane {
     offset: f32,
 }
 
+/// The nodes of one side of one plane that its triangles can touch, filled on first use:
+/// node `(i, j)` is `nodes[(i − i0) + (j − j0)·ni]`.
+#[derive(Debug)]
+struct DenseNodes {
+    i0: i32,
+    j0: i32,
+    ni: i32,
+    nj: i32,
+    nodes: Vec<OnceLock<Vec3>>,
+}
+
+impl DenseNodes {
+    #[inline]
+    fn slot(&self, i: i32, j: i32) -> Option<&OnceLock<Vec3>> {
+        let (di, dj) = (i.wrapping_sub(self.i0), j.wrapping_sub(self.j0));
+        if di < 0 || dj < 0 || di >= self.ni || dj >= self.nj {
+            return None;
+        }
+        self.nodes.get(di as usize + dj as usize * self.ni as usize)
+    }
+}
+
 /// Lazily filled E0 on a grid in every support plane.
 #[derive(Debug)]
 pub struct IrradianceCache {
@@ -269,6 +294,9 @@ pub struct IrradianceCache {
     /// Per mesh, per triangle: its plane, or `u32::MAX` (not support / degenerate).
     tri_plane: Vec<Vec<u32>>,
     cell: f32,
+    /// Per plane, `[back, front]` node arrays (`None`: that plane's range is too large).
+    dense: Vec<[Option<DenseNodes>; 2]>,
+    /// Nodes outside the dense arrays.
     shards: Vec<RwLock<HashMap<(u32, bool, i32, i32), Vec3>>>,
 }
 
@@ -292,8 +320,8 @@ impl IrradianceCache {
         let mut plane_ids: HashMap<(i32, i32, i32, i64), u32> = HashMap::new();
         let mut tri_plane = Vec::new();
         let (mut lo, mut hi) = (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY));
-        let mut all: Vec<(usize, Vec3, f32)> = Vec::new();
-        for (mi, m) in meshes.into_iter().enumerate() {
+        let mut all: Vec<(Vec3, f32, [Vec3; 3])> = Vec::new();
+        for m in meshes {
             let mut ids = Vec::new();
             if m.class == PrimClass::Support {
                 ids.reserve(m.indices.len());
@@ -310,7 +338,7 @@ impl IrradianceCache {
                     }
                     lo = lo.min(a.min(b).min(c));
                     hi = hi.max(a.max(b).max(c));
-                    all.push((mi, n, n.dot(a)));
+                    all.push((n, n.dot(a), [a, b, c]));
                     ids.push(0);
                 }
             }
@@ -318,28 +346,58 @@ impl IrradianceCache {
         }
         let diag = (hi - lo).length();
         let cell = if diag.is_finite() && diag > 0.0 { diag / GRID_PER_DIAGONAL } else { 1.0 };
-        // Group coplanar triangles: normal quantized to 1e-4, offset to a tenth of a cell.
+        // Group coplanar triangles: normal quantized to 1e-4, offset to a tenth of a cell. Track
+        // each plane's range of node coordinates.
+        let mut ranges: Vec<(f32, f32, f32, f32)> = Vec::new();
         let mut k = 0;
         for ids in tri_plane.iter_mut() {
             for id in ids.iter_mut() {
                 if *id == u32::MAX {
                     continue;
                 }
-                let (_, n, d) = all[k];
+                let (n, d, verts) = all[k];
                 k += 1;
                 let q = |x: f32| (x * 1e4).round() as i32;
                 let key = (q(n.x), q(n.y), q(n.z), (d / (0.1 * cell)).round() as i64);
                 *id = *plane_ids.entry(key).or_insert_with(|| {
                     planes.push(Plane { frame: Frame::from_normal(n), offset: d });
+                    ranges.push((f32::INFINITY, f32::NEG_INFINITY, f32::INFINITY, f32::NEG_INFINITY));
                     planes.len() as u32 - 1
                 });
+                let (pl, r) = (&planes[*id as usize], &mut ranges[*id as usize]);
+                for v in verts {
+                    let (u, w) = (pl.frame.t.dot(v) / cell, pl.frame.b.dot(v) / cell);
+                    *r = (r.0.min(u), r.1.max(u), r.2.min(w), r.3.max(w));
+                }
             }
         }
+        // Dense node arrays over each plane's range, one cell of margin (rounding at the edges).
+        let dense = ranges
+            .iter()
+            .map(|&(ulo, uhi, vlo, vhi)| {
+                let side = || {
+                    let (i0, i1) = (ulo.floor() - 1.0, uhi.floor() + 2.0);
+                    let (j0, j1) = (vlo.floor() - 1.0, vhi.floor() + 2.0);
+                    let (ni, nj) = (i1 - i0 + 1.0, j1 - j0 + 1.0);
+                    let ok = [i0, i1, j0, j1].iter().all(|x| x.is_finite() && x.abs() < 1e8)
+                        && (ni as f64) * (nj as f64) <= MAX_DENSE_NODES as f64;
+                    ok.then(|| DenseNodes {
+                        i0: i0 as i32,
+                        j0: j0 as i32,
+                        ni: ni as i32,
+                        nj: nj as i32,
+                        nodes: (0..(ni * nj) as usize).map(|_| OnceLock::new()).collect(),
+                    })
+                };
+                [side(), side()]
+            })
+            .collect();
         IrradianceCache {
             texels: TexelSet::from_map(map, surfaces),
             planes,
             tri_plane,
             cell,
+            dense,
             shards: (0..SHARDS).map(|_| RwLock::new(HashMap::new())).collect(),
         }
     }
@@ -354,17 +412,26 @@ impl IrradianceCache {
         self.texels.irradiance(p, n)
     }
 
+    /// The value at node `(i, j)` of `plane`'s grid on side `front`.
+    fn node_value(&self, plane: u32, front: bool, i: i32, j: i32) -> Vec3 {
+        let pl = &self.planes[plane as usize];
+        let n = if front { pl.frame.n } else { -pl.frame.n };
+        let p = pl.frame.n * pl.offset + pl.frame.t * (i as f32 * self.cell) + pl.frame.b * (j as f32 * self.cell);
+        self.texels.irradiance(p, n)
+    }
+
+    #[inline]
     fn node(&self, plane: u32, front: bool, i: i32, j: i32) -> Vec3 {
+        if let Some(slot) = self.dense[plane as usize][front as usize].as_ref().and_then(|d| d.slot(i, j)) {
+            return *slot.get_or_init(|| self.node_value(plane, front, i, j));
+        }
         let key = (plane, front, i, j);
         let h = (plane as usize).wrapping_mul(31) ^ (i as usize).wrapping_mul(73_856_093) ^ (j as usize).wrapping_mul(19_349_663);
         let shard = &self.shards[h % SHARDS];
         if let Some(v) = shard.read().ok().and_then(|m| m.get(&key).copied()) {
             return v;
         }
-        let pl = &self.planes[plane as usize];
-        let n = if front { pl.frame.n } else { -pl.frame.n };
-        let p = pl.frame.n * pl.offset + pl.frame.t * (i as f32 * self.cell) + pl.frame.b * (j as f32 * self.cell);
-        let v = self.texels.irradiance(p, n);
+        let v = self.node_value(plane, front, i, j);
         if let Ok(mut m) = shard.write() {
             m.insert(key, v);
         }

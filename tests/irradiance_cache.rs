@@ -83,6 +83,15 @@ fn cached_e0_matches_brute_force_on_floor_and_table() {
     let (below, _) = cache.e0(0, 0, Vec3::new(0.0, 0.0, 0.0), -Vec3::Z).unwrap();
     let above = cache.e0(0, 0, Vec3::new(0.0, 0.0, 0.0), Vec3::Z).unwrap().0;
     assert!(below.max_element() < above.max_element());
+    // Nodes are kept densely over each plane's triangles and in a map beyond them (a query the
+    // integrator never makes, but the cache must still answer it): the table's plane queried a
+    // metre outside the table top uses the map and agrees with the exact sum as well.
+    for p in [Vec3::new(1.4, 0.9, 0.72), Vec3::new(-1.2, -1.1, 0.72)] {
+        let (e, _) = cache.e0(1, 0, p, Vec3::Z).unwrap();
+        let exact = cache.exact(p, Vec3::Z);
+        let rel = ((e - exact).abs() / exact.max(Vec3::splat(1e-6))).max_element();
+        assert!(rel < 2e-2, "outside the dense range at {p}: {e} vs {exact}");
+    }
 }
 
 /// The support estimator's sample weight has E0 as its expectation: eq. 3 then converges to
