@@ -325,26 +325,29 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
         }
     }
 
-    /// Pdf with which NEE at `p` would have produced the map light that a BSDF ray reaching
-    /// environment/support point `q` along `dir` stands for.
+    /// What a BSDF ray from `p` that reaches environment/support point `q` along `dir` finds:
+    /// the captured radiance there as light sampling sees it (the piecewise-constant pixel), and
+    /// the pdf with which NEE at `p` would have produced that map light (0 for lights NEE never
+    /// draws). One pixel lookup serves both.
     #[inline]
-    fn map_pdf_point(&self, p: Vec3, q: Vec3, dir: Vec3) -> f32 {
+    fn map_light_at(&self, p: Vec3, q: Vec3, dir: Vec3) -> (Vec3, f32) {
         match (self.map, self.opts.lighting) {
             (Some(m), Lighting::LightDepth) => {
-                let pdf = self.map_select * m.pdf_point(p, q);
+                let (pdf, (x, y)) = m.pdf_point_pixel(p, q);
+                let le = m.pixel_radiance(x, y);
+                let pdf = self.map_select * pdf;
                 if self.surfaces.is_none() {
-                    return pdf;
+                    return (le, pdf);
                 }
-                let (x, y) = m.pixel_of_dir(q - m.transform().origin);
                 let (x, y) = (x as u32, y as u32);
                 if self.texel_on_support(x, y) {
-                    return 0.0;
+                    return (le, 0.0);
                 }
                 let r = self.emitter_ratio(x, y, q, p);
-                if r > 0.0 { pdf / r } else { 0.0 }
+                (le, if r > 0.0 { pdf / r } else { 0.0 })
             }
-            (Some(m), _) => self.map_select * m.pdf_dir(p, dir),
-            (None, _) => 0.0,
+            (Some(m), _) => (m.radiance_dir_nearest(dir), self.map_select * m.pdf_dir(p, dir)),
+            (None, _) => (Vec3::ZERO, 0.0),
         }
     }
 
@@ -399,14 +402,14 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
     }
 
     /// Radiance a support point sends towards `wo` (eq. 3 or a variant), with its shadow ratio
-    /// and the Lambertian albedo π·ES that continues the path.
-    fn support(&self, s: &Surf, wo: Vec3, depth: u32, sampler: &mut Sampler, c: &mut Counters) -> (Vec3, f32, Vec3) {
-        let Some(map) = self.map else { return (Vec3::ZERO, 1.0, Vec3::ZERO) };
+    /// the Lambertian albedo π·ES that continues the path, and the captured radiance M(p̂).
+    fn support(&self, s: &Surf, wo: Vec3, depth: u32, sampler: &mut Sampler, c: &mut Counters) -> (Vec3, f32, Vec3, Vec3) {
+        let Some(map) = self.map else { return (Vec3::ZERO, 1.0, Vec3::ZERO, Vec3::ZERO) };
         let m = map.radiance_point(s.p);
         let Some(cache) = self.e0.as_ref().filter(|_| self.has_synthetic) else {
-            return (m, 1.0, Vec3::ZERO);
+            return (m, 1.0, Vec3::ZERO, m);
         };
-        let Some((e0, n)) = cache.e0(s.mesh, s.prim, s.p, wo) else { return (m, 1.0, Vec3::ZERO) };
+        let Some((e0, n)) = cache.e0(s.mesh, s.prim, s.p, wo) else { return (m, 1.0, Vec3::ZERO, m) };
         let n_samples = self.opts.support_samples.max(1);
         let (mut sum_w, mut sum_vw) = (Vec3::ZERO, Vec3::ZERO);
         for j in 0..n_samples {
@@ -438,7 +441,7 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
         let lm = luminance(m);
         let shadow = if lm > 0.0 { (luminance(lo) / lm).clamp(0.0, 4.0) } else { 1.0 };
         let rho = safe_div(m * PI, e0, Vec3::ZERO).clamp(Vec3::ZERO, Vec3::ONE);
-        (lo, shadow, rho)
+        (lo, shadow, rho, m)
     }
 
     /// NEE from a support point towards synthetic emitters (their light on the real surface).
@@ -515,20 +518,19 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
             sampler.set_dimension(2 + depth * DIMS_PER_VERTEX);
             c.closest_rays += 1;
             let Some(hit) = self.engine.intersect(&ray) else {
-                let le = self.escaped(ray.dir, matches!(prev, Prev::Camera));
-                let w = match prev {
-                    Prev::Camera => {
+                let (le, w) = match (prev, self.map) {
+                    (Prev::Camera, _) => {
+                        let le = self.escaped(ray.dir, true);
                         out.plate = le;
-                        1.0
+                        (le, 1.0)
                     }
-                    Prev::Scatter { p, pdf, delta } => {
-                        if delta || self.map.is_none() {
-                            1.0
-                        } else {
-                            mis(pdf, self.map_select * self.map.map_or(0.0, |m| m.pdf_dir(p, ray.dir)))
-                        }
+                    (Prev::Scatter { p, pdf, delta: false }, Some(m)) => {
+                        let (lp, (x, y)) = m.pdf_dir_pixel(p, ray.dir);
+                        (m.pixel_radiance(x, y), mis(pdf, self.map_select * lp))
                     }
-                    Prev::Support { .. } => 0.0,
+                    (Prev::Scatter { .. }, _) => (self.escaped(ray.dir, false), 1.0),
+                    // A support vertex's escaped light is already in M.
+                    (Prev::Support { .. }, _) => break,
                 };
                 self.add(&mut l, beta * le * w, depth.saturating_sub(1), c);
                 break;
@@ -542,17 +544,20 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
             }
             match s.class {
                 PrimClass::Environment => {
-                    let le = self.captured(s.p, ray.dir, matches!(prev, Prev::Camera));
-                    let w = match prev {
+                    let (le, w) = match prev {
                         Prev::Camera => {
+                            let le = self.captured(s.p, ray.dir, true);
                             out.plate = le;
                             out.albedo = Vec3::ZERO;
-                            1.0
+                            (le, 1.0)
                         }
-                        Prev::Scatter { p, pdf, delta } => {
-                            if delta { 1.0 } else { mis(pdf, self.map_pdf_point(p, s.p, ray.dir)) }
+                        Prev::Scatter { delta: true, .. } => (self.captured(s.p, ray.dir, false), 1.0),
+                        Prev::Scatter { p, pdf, delta: false } => {
+                            let (le, lp) = self.map_light_at(p, s.p, ray.dir);
+                            (le, mis(pdf, lp))
                         }
-                        Prev::Support { .. } => 0.0,
+                        // Support to environment: that light is already in M.
+                        Prev::Support { .. } => break,
                     };
                     self.add(&mut l, beta * le * w, depth.saturating_sub(1), c);
                     break;
@@ -561,15 +566,15 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
                     let w = match prev {
                         Prev::Camera => 1.0,
                         Prev::Scatter { p, pdf, delta } => {
-                            if delta { 1.0 } else { mis(pdf, self.map_pdf_point(p, s.p, ray.dir)) }
+                            if delta { 1.0 } else { mis(pdf, self.map_light_at(p, s.p, ray.dir).1) }
                         }
                         // Support to support: that light is already in M.
                         Prev::Support { .. } => break,
                     };
-                    let (lo, shadow, rho) = self.support(&s, wo, depth, sampler, c);
+                    let (lo, shadow, rho, m) = self.support(&s, wo, depth, sampler, c);
                     if depth == 0 {
                         out.shadow = shadow;
-                        out.plate = self.map.map_or(Vec3::ZERO, |m| m.radiance_point(s.p));
+                        out.plate = m;
                         out.albedo = rho;
                     }
                     self.add(&mut l, beta * lo * w, depth, c);

@@ -27,6 +27,7 @@ pub mod transform;
 use std::path::{Path, PathBuf};
 
 use glam::{DVec3, Vec2, Vec3};
+use std::f64::consts::PI as PI64;
 use rayon::prelude::*;
 
 use distribution::Distribution2D;
@@ -143,6 +144,10 @@ pub struct LightDepthMap {
     row_omega: Vec<f64>,
     /// `cos θ` of each row edge (`height + 1`).
     row_cos: Vec<f64>,
+    /// `(sin θ, cos θ)` at each row's centre and `(sin φ, cos φ)` at each column's centre: pixel
+    /// centre directions without trigonometry per lookup.
+    row_centre: Vec<(f32, f32)>,
+    col_centre: Vec<(f32, f32)>,
 }
 
 impl LightDepthMap {
@@ -232,7 +237,19 @@ impl LightDepthMap {
         let dist = Distribution2D::build(width, height, |x, y| {
             luminance(radiance[y * width + x]) as f64 * row_omega[y]
         });
-        Ok(LightDepthMap { width, height, radiance, depth, transform, dist, row_omega, row_cos })
+        let row_centre = (0..height)
+            .map(|y| {
+                let theta = PI64 * (y as f64 + 0.5) / height as f64;
+                (theta.sin() as f32, theta.cos() as f32)
+            })
+            .collect();
+        let col_centre = (0..width)
+            .map(|x| {
+                let phi = (0.5 - (x as f64 + 0.5) / width as f64) * 2.0 * PI64;
+                (phi.sin() as f32, phi.cos() as f32)
+            })
+            .collect();
+        Ok(LightDepthMap { width, height, radiance, depth, transform, dist, row_omega, row_cos, row_centre, col_centre })
     }
 
     /// Write the map as a light-depth EXR (float, ZIP): RGBA with the light-space depth in A
@@ -282,6 +299,7 @@ impl LightDepthMap {
             + self.depth.capacity() * 4
             + self.dist.heap_bytes()
             + (self.row_omega.capacity() + self.row_cos.capacity()) * 8
+            + (self.row_centre.capacity() + self.col_centre.capacity()) * 8
     }
 
     /// Light-space depth of pixel `(x, y)`; `INFINITY` if directional.
@@ -427,10 +445,15 @@ impl LightDepthMap {
     }
 
     fn pdf_light_dir(&self, p: Vec3, omega: Vec3) -> f32 {
+        self.pdf_light_dir_in(p, omega, self.pixel_of_light_dir(omega))
+    }
+
+    /// [`Self::pdf_light_dir`] with the pixel of `omega` already known.
+    #[inline]
+    fn pdf_light_dir_in(&self, p: Vec3, omega: Vec3, (x, y): (usize, usize)) -> f32 {
         if omega == Vec3::ZERO || !p.is_finite() {
             return 0.0;
         }
-        let (x, y) = self.pixel_of_light_dir(omega);
         let q = self.pdf_texel(x, y);
         if q <= 0.0 {
             return 0.0;
@@ -450,19 +473,45 @@ impl LightDepthMap {
         self.pdf_light_dir(p, self.transform.wtl_dir(world_dir))
     }
 
+    /// [`pdf_dir`](Self::pdf_dir) and the pixel it is the pdf of, whose
+    /// [`pixel_radiance`](Self::pixel_radiance) is
+    /// [`radiance_dir_nearest`](Self::radiance_dir_nearest)`(world_dir)`.
+    pub fn pdf_dir_pixel(&self, p: Vec3, world_dir: Vec3) -> (f32, (usize, usize)) {
+        let omega = self.transform.wtl_dir(world_dir);
+        let pixel = self.pixel_of_light_dir(omega);
+        (self.pdf_light_dir_in(p, omega, pixel), pixel)
+    }
+
     /// Pdf (solid angle at `p`) of the pixel in direction `WTL(q)`, converted to `p` as in
     /// [`sample`](Self::sample) (the light is the reconstructed `LTW(z·ω)`, not `q`). For MIS
     /// when a BSDF ray hits an environment mesh at `q`. `pdf_point(p, s.position)` equals
     /// `s.pdf` for a positioned sample `s`.
     pub fn pdf_point(&self, p: Vec3, q: Vec3) -> f32 {
+        self.pdf_point_pixel(p, q).0
+    }
+
+    /// [`pdf_point`](Self::pdf_point) and the pixel it is the pdf of — the pixel seen from the
+    /// origin toward `q`, whose [`pixel_radiance`](Self::pixel_radiance) is
+    /// [`radiance_point_nearest`](Self::radiance_point_nearest)`(q)`: one direction-to-pixel
+    /// conversion for both.
+    pub fn pdf_point_pixel(&self, p: Vec3, q: Vec3) -> (f32, (usize, usize)) {
         let l = self.transform.wtl_point(q);
-        self.pdf_light_dir(p, equirect::safe_normalize(l).unwrap_or(Vec3::ZERO))
+        let omega = equirect::safe_normalize(l).unwrap_or(Vec3::ZERO);
+        let pixel = self.pixel_of_light_dir(omega);
+        (self.pdf_light_dir_in(p, omega, pixel), pixel)
     }
 
     /// Pixel `(x, y)` (clamped into range) as a light.
+    /// Unit light-space direction of the centre of pixel `(x, y)` (in range).
+    #[inline]
+    fn centre_dir(&self, x: usize, y: usize) -> Vec3 {
+        let ((st, ct), (sp, cp)) = (self.row_centre[y], self.col_centre[x]);
+        Vec3::new(st * cp, st * sp, ct)
+    }
+
     pub fn texel(&self, x: usize, y: usize) -> Texel {
         let (x, y) = (x.min(self.width - 1), y.min(self.height - 1));
-        let l = equirect::uv_to_dir(equirect::pixel_center_uv(x, y, self.width, self.height));
+        let l = self.centre_dir(x, y);
         let z = self.z(x, y);
         let (position, depth) = match z.is_finite().then(|| (self.transform.ltw_point(l * z), z * self.transform.scale)) {
             Some((x, d)) if x.is_finite() && d.is_finite() => (Some(x), d),
