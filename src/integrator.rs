@@ -148,6 +148,9 @@ pub struct Integrator<'a, E: RayEngine> {
     /// The modelled surfaces the map's lights lie on (normals, support bits); `None` without
     /// synthetic objects, without modelled room meshes or outside light-depth mode.
     surfaces: Option<MapSurfaces>,
+    /// Light-depth mode with a positioned map and room meshes: room points the map cannot see
+    /// ([`LightDepthMap::hides_point`]) are shaded with their material.
+    hidden_fallback: bool,
 }
 
 /// Power heuristic (β = 2) weight of a strategy with pdf `a` against one with pdf `b`.
@@ -209,8 +212,9 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
         let has_synthetic = scene.meshes.iter().any(|m| m.class == PrimClass::Synthetic && !m.indices.is_empty());
         let has_support = scene.meshes.iter().any(|m| m.class == PrimClass::Support);
         let has_room = scene.meshes.iter().any(|m| m.class != PrimClass::Synthetic);
+        let hidden_fallback = has_room && opts.lighting == Lighting::LightDepth && map.is_some_and(|m| m.has_depth());
         let surfaces = match map {
-            Some(m) if has_synthetic && has_room && m.has_depth() && opts.lighting == Lighting::LightDepth => {
+            Some(m) if hidden_fallback => {
                 Some(MapSurfaces::scan(m, engine, |g| scene.meshes[g as usize].class))
             }
             _ => None,
@@ -223,7 +227,20 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
             )),
             _ => None,
         };
-        Integrator { engine, scene, map, opts, bsdfs, emission, tri_lights, map_select, e0, has_synthetic, surfaces }
+        Integrator {
+            engine,
+            scene,
+            map,
+            opts,
+            bsdfs,
+            emission,
+            tri_lights,
+            map_select,
+            e0,
+            has_synthetic,
+            surfaces,
+            hidden_fallback,
+        }
     }
 
     /// Does map pixel `(x, y)` lie on a support mesh? Such lights are the support surface
@@ -511,8 +528,9 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
         let mut ray = camera_ray;
         let mut prev = Prev::Camera;
         let full = self.opts.lighting == Lighting::Full;
-        // Without synthetic geometry every path ends at its first hit (real paths are in M).
-        let max_bounces = if self.has_synthetic || full { self.opts.max_bounces } else { 0 };
+        // Without synthetic geometry a path ends at its first hit (real paths are in M), unless
+        // that hit is a room point the map cannot see.
+        let max_bounces = if self.has_synthetic || full || self.hidden_fallback { self.opts.max_bounces } else { 0 };
         let mut depth = 0u32;
         loop {
             sampler.set_dimension(2 + depth * DIMS_PER_VERTEX);
@@ -535,7 +553,21 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
                 self.add(&mut l, beta * le * w, depth.saturating_sub(1), c);
                 break;
             };
-            let s = self.surface(&ray, &hit);
+            let mut s = self.surface(&ray, &hit);
+            // A room point hidden from the map origin has no photograph of its own (the map holds
+            // whatever is in front of it), so it is shaded like a synthetic surface with its
+            // material: map lights, shadows from everything in the way, bounce light from the
+            // room as captured. Reached from a support vertex it is real-to-real transport,
+            // already in that vertex's M.
+            let reshaded = self.hidden_fallback
+                && s.class != PrimClass::Synthetic
+                && self.map.is_some_and(|m| m.hides_point(s.p, s.ng));
+            if reshaded {
+                if matches!(prev, Prev::Support { .. }) {
+                    break;
+                }
+                s.class = PrimClass::Synthetic;
+            }
             let wo = -ray.dir;
             if depth == 0 {
                 out.depth = hit.t * ray.dir.length();
@@ -597,7 +629,12 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
                 }
                 PrimClass::Synthetic => {
                     if depth == 0 && !full {
-                        out.plate = self.plate_behind(&ray, hit.t, c);
+                        // For a reshaded room point the plate stays what the capture holds there,
+                        // so that plate + delta is still the beauty.
+                        out.plate = match (reshaded, self.map) {
+                            (true, Some(m)) => m.radiance_point(s.p),
+                            _ => self.plate_behind(&ray, hit.t, c),
+                        };
                     }
                     let emitted = self.emission.get(s.material as usize).copied().flatten().filter(|&(_, two_sided)| {
                         // One-sided emitters shine from their front, the side of the unflipped normal.

@@ -129,6 +129,12 @@ pub struct Texel {
     pub depth: f32,
 }
 
+/// Relative distance by which a point must lie beyond the map's recorded depth to count as
+/// hidden from the map origin ([`LightDepthMap::hides_point`]): above half-float depth precision
+/// (1e-3) and the change of a surface's depth between neighbouring pixels down to grazing angles
+/// of ~7° at 512×256, far below the depth ratio of an occluder and what it hides.
+pub const HIDDEN_MARGIN: f32 = 0.1;
+
 /// An HDR panorama with per-pixel radial depth, placed in the world, ready to be sampled.
 #[derive(Clone, Debug)]
 pub struct LightDepthMap {
@@ -326,7 +332,10 @@ impl LightDepthMap {
         self.radiance[y * self.width + x]
     }
 
-    fn bilinear_light(&self, l: Vec3) -> Vec3 {
+    /// The four pixels `(x0, x1) × (y0, y1)` a bilinear lookup along light-space `l` blends, with
+    /// the weights `(tx, ty)` of `x1` and `y1`.
+    #[inline]
+    fn bilinear_footprint(&self, l: Vec3) -> (usize, usize, usize, usize, f32, f32) {
         let uv = equirect::dir_to_uv(l);
         let fx = uv.x * self.width as f32 - 0.5;
         let fy = (uv.y * self.height as f32 - 0.5).clamp(0.0, (self.height - 1) as f32);
@@ -338,6 +347,11 @@ impl LightDepthMap {
         let y0 = (fy.floor() as usize).min(self.height - 1);
         let y1 = (y0 + 1).min(self.height - 1);
         let ty = fy - y0 as f32;
+        (x0, x1, y0, y1, tx, ty)
+    }
+
+    fn bilinear_light(&self, l: Vec3) -> Vec3 {
+        let (x0, x1, y0, y1, tx, ty) = self.bilinear_footprint(l);
         let p = |x: usize, y: usize| self.radiance[y * self.width + x];
         let top = p(x0, y0) * (1.0 - tx) + p(x1, y0) * tx;
         let bot = p(x0, y1) * (1.0 - tx) + p(x1, y1) * tx;
@@ -362,6 +376,34 @@ impl LightDepthMap {
     /// itself the direction is undefined and some pixel's (finite) value is returned.
     pub fn radiance_point(&self, world_p: Vec3) -> Vec3 {
         self.bilinear_light(self.transform.wtl_point(world_p))
+    }
+
+    /// Is the side of a surface at world point `q` facing `n` (unit, or zero for no side) hidden
+    /// from the map's origin? It is when the origin lies behind that side (the map sees the other
+    /// face: a table's underside from a capture point above it), or when `q` is farther, by
+    /// [`HIDDEN_MARGIN`], than the nearest of the 2×2 pixels its bilinear lookup blends (the floor
+    /// under the table, or a floor point beside the table's silhouette whose lookup blends in the
+    /// table top). The map then holds not (only) `q`'s radiance but that of something in front of
+    /// it. False without depth, at the origin, or where all four pixels are directional. The
+    /// margin is above the few percent a surface's depth changes from one pixel to the next at
+    /// grazing angles, and far below an occluder's depth jump.
+    pub fn hides_point(&self, q: Vec3, n: Vec3) -> bool {
+        if self.depth.is_empty() {
+            return false;
+        }
+        let to_origin = self.transform.origin - q;
+        if to_origin.dot(n) < -1e-4 * to_origin.length() {
+            return true;
+        }
+        let l = self.transform.wtl_point(q);
+        let r = l.length();
+        if !(r > 0.0 && r.is_finite()) {
+            return false;
+        }
+        let (x0, x1, y0, y1, _, _) = self.bilinear_footprint(l);
+        let z = |x: usize, y: usize| self.depth[y * self.width + x];
+        let zmin = z(x0, y0).min(z(x1, y0)).min(z(x0, y1)).min(z(x1, y1));
+        r > zmin * (1.0 + HIDDEN_MARGIN)
     }
 
     /// Unfiltered version of [`radiance_point`](Self::radiance_point).

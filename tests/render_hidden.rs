@@ -1,0 +1,168 @@
+//! Room points the capture cannot see. A light-depth map holds, in the direction of a floor point
+//! under a table, the table top the capture point saw instead; eq. 2/3 would paint the table's
+//! colour on the floor (a projection of the table onto everything behind it). Such points are
+//! shaded with their material instead ([`LightDepthMap::hides_point`]). Checked against a full
+//! path-traced ground truth of the same modelled room, from a camera below the table top.
+
+mod common;
+
+use common::*;
+use glam::{Vec2, Vec3};
+use lightdepth::camera::Camera;
+use lightdepth::film::FilterSampler;
+use lightdepth::integrator::Options;
+use lightdepth::map::LightDepthMap;
+use lightdepth::scene::Lighting;
+
+const CAPTURE_AT: Vec3 = Vec3::new(0.0, 0.0, 1.6);
+
+/// A room lit by a ceiling lamp, with a support floor (blue-grey) and a support table top (red).
+const ROOM: &str = r#"
+[render]
+max_bounces = 4
+
+[materials.floor]
+type = "diffuse"
+albedo = [0.3, 0.35, 0.45]
+
+[materials.table]
+type = "diffuse"
+albedo = [0.7, 0.12, 0.08]
+
+[materials.walls]
+type = "diffuse"
+albedo = 0.6
+
+[materials.lamp]
+type = "emissive"
+radiance = 12.0
+albedo = 0.0
+two_sided = false
+
+[[mesh]]
+name = "floor"
+class = "support"
+material = "floor"
+shape = "quad"
+corners = [[-2.0, -2.0, 0.0], [2.0, -2.0, 0.0], [2.0, 2.0, 0.0], [-2.0, 2.0, 0.0]]
+
+[[mesh]]
+name = "table"
+class = "support"
+material = "table"
+shape = "box"
+min = [-0.6, -0.4, 0.7]
+max = [0.6, 0.4, 0.75]
+
+[[mesh]]
+name = "room"
+class = "environment"
+material = "walls"
+shape = "box"
+min = [-2.0, -2.0, -0.001]
+max = [2.0, 2.0, 2.5]
+inward = true
+
+[[mesh]]
+name = "lamp"
+class = "environment"
+material = "lamp"
+shape = "quad"
+corners = [[0.6, -0.5, 2.49], [0.6, 0.5, 2.49], [1.4, 0.5, 2.49], [1.4, -0.5, 2.49]]
+
+[[camera]]
+type = "perspective"
+position = [1.9, -1.9, 0.35]
+look_at = [0.0, 0.0, 0.15]
+up = [0.0, 0.0, 1.0]
+fov = 45.0
+"#;
+
+const FRAME: (u32, u32) = (64, 48);
+
+/// Pixels whose centre ray reaches the floor under the table top (inset by 5 cm), and pixels
+/// whose centre ray reaches the floor outside the table's projection from the capture point.
+fn floor_pixels(camera: &Camera) -> (Vec<usize>, Vec<usize>) {
+    let (w, h) = FRAME;
+    let cam = camera.prepare(w as f32 / h as f32);
+    let (mut under, mut open) = (Vec::new(), Vec::new());
+    for y in 0..h {
+        for x in 0..w {
+            let film = Vec2::new((x as f32 + 0.5) / w as f32, (y as f32 + 0.5) / h as f32);
+            let Some(ray) = cam.generate_ray(film) else { continue };
+            if ray.dir.z >= 0.0 {
+                continue;
+            }
+            let t = -ray.org.z / ray.dir.z;
+            let p = ray.org + ray.dir * t;
+            if p.x.abs() > 1.9 || p.y.abs() > 1.9 {
+                continue;
+            }
+            let i = (y * w + x) as usize;
+            if p.x.abs() < 0.55 && p.y.abs() < 0.35 {
+                under.push(i);
+            } else {
+                // Clear of the table's shadow from the capture point: the projection of the top
+                // from 1.6 m onto the floor spans 1.6/(1.6 − 0.75) ≈ 1.9× the table, and the
+                // map's bilinear lookups blend the table's red in for ~10 cm beyond it (points
+                // that are reshaded too, being next to a nearer pixel).
+                let proj = 1.6 / (1.6 - 0.75) + 0.5;
+                if p.x.abs() > 0.6 * proj || p.y.abs() > 0.4 * proj {
+                    open.push(i);
+                }
+            }
+        }
+    }
+    (under, open)
+}
+
+fn mean_of(px: &[lightdepth::film::PixelMean], idx: &[usize], f: impl Fn(&lightdepth::film::PixelMean) -> Vec3) -> Vec3 {
+    idx.iter().map(|&i| f(&px[i])).sum::<Vec3>() / idx.len() as f32
+}
+
+#[test]
+fn floor_under_a_table_is_shaded_with_its_material_not_painted_with_the_table() {
+    let scene = scene(ROOM);
+    let map: LightDepthMap = capture_map(&scene, CAPTURE_AT, (256, 128), 64, 3);
+    let camera = scene.camera(None).unwrap().camera.clone();
+
+    // The map does see the open floor and the table top, and does not see the floor under it.
+    let up = Vec3::Z;
+    assert!(!map.hides_point(Vec3::new(1.5, 1.2, 0.0), up), "open floor");
+    assert!(!map.hides_point(Vec3::new(0.2, 0.1, 0.75), up), "table top");
+    assert!(map.hides_point(Vec3::new(0.2, 0.1, 0.0), up), "floor under the table");
+    assert!(map.hides_point(Vec3::new(0.2, 0.1, 0.7), -up), "the table's underside");
+    assert!(map.hides_point(Vec3::new(1.5, 1.2, 0.0), -up), "the floor's back face");
+
+    let (under, open) = floor_pixels(&camera);
+    assert!(under.len() > 40 && open.len() > 100, "{} under, {} open", under.len(), open.len());
+
+    let render = |lighting: Lighting, spp: u32| {
+        let mut opts = Options { lighting, ..Options::default() };
+        opts.max_bounces = scene.settings.max_bounces;
+        let s = Setup { spp, size: FRAME, opts, ..Setup::default() };
+        render_with_camera(&scene, Some(&map), &s, &camera, FilterSampler::box_filter())
+    };
+    let ld = render(Lighting::LightDepth, 64);
+    assert_all_finite(&ld, "light-depth");
+    let truth = render(Lighting::Full, 256);
+    let (ld, truth) = (ld.means(), truth.means());
+
+    let got = mean_of(&ld, &under, |p| p.radiance);
+    let want = mean_of(&truth, &under, |p| p.radiance);
+    let painted = mean_of(&ld, &under, |p| p.plate);
+    eprintln!("under the table: light-depth {got}, truth {want}, the map's value there {painted}");
+    // The map's value is the table top's red, lit from the lamp; the floor under the table is
+    // dim blue-grey.
+    assert!(painted.x > 2.0 * painted.z, "the test needs the map to show the table there: {painted}");
+    let rel = ((got - want).abs() / want).max_element();
+    assert!(rel < 0.3, "under the table: {got} vs truth {want} ({rel:.2} relative)");
+    assert!(got.z > got.x, "the floor under the table keeps the floor's colour: {got}");
+    let err_painted = ((painted - want).abs() / want).max_element();
+    assert!(rel < 0.2 * err_painted, "{rel} vs {err_painted}");
+
+    // Where the map sees the floor, the floor is still exactly the photograph.
+    let (b, m) = (mean_of(&ld, &open, |p| p.radiance), mean_of(&ld, &open, |p| p.plate));
+    let d = ((b - m).abs() / m).max_element();
+    assert!(d < 1e-3, "open floor: beauty {b} vs plate {m}");
+}
