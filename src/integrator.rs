@@ -24,7 +24,7 @@ use crate::film::SampleValue;
 use crate::irradiance::{CacheMesh, IrradianceCache, support_sample_weight};
 use crate::lights::{TriangleLights, luminance};
 use crate::emitters::MapSurfaces;
-use crate::map::LightDepthMap;
+use crate::map::{LightDepthMap, MapPoint};
 use crate::material::Material;
 use crate::ray::{Hit, Ray, offset_origin};
 use crate::sampler::Sampler;
@@ -128,6 +128,8 @@ struct Surf {
     prim: u32,
     class: PrimClass,
     material: u32,
+    /// The point as the map sees it (set by the path loop for room meshes in light-depth mode).
+    view: Option<MapPoint>,
 }
 
 /// The path tracer for one scene, engine, map and lighting mode. Immutable and shared by all
@@ -313,7 +315,7 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
         if ns.dot(wo) * ng.dot(wo) <= 0.0 {
             ns = ng;
         }
-        Surf { p, ng, ns, mesh: hit.geom_id, prim: hit.prim_id, class, material }
+        Surf { p, ng, ns, mesh: hit.geom_id, prim: hit.prim_id, class, material, view: None }
     }
 
     /// Radiance of the map along an escaped ray (zero in full mode or without a map).
@@ -332,9 +334,9 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
     /// Captured radiance of an environment (or support) point q reached along `dir`; `seen` as
     /// for [`Self::escaped`].
     #[inline]
-    fn captured(&self, q: Vec3, dir: Vec3, seen: bool) -> Vec3 {
+    fn captured(&self, q: Vec3, view: Option<&MapPoint>, dir: Vec3, seen: bool) -> Vec3 {
         match (self.map, self.opts.lighting) {
-            (Some(m), Lighting::LightDepth) if seen => m.radiance_point(q),
+            (Some(m), Lighting::LightDepth) if seen => view.map_or_else(|| m.radiance_point(q), |v| m.radiance_at(v)),
             (Some(m), Lighting::LightDepth) => m.radiance_point_nearest(q),
             (Some(m), _) if seen => m.radiance_dir(dir),
             (Some(m), _) => m.radiance_dir_nearest(dir),
@@ -347,10 +349,13 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
     /// the pdf with which NEE at `p` would have produced that map light (0 for lights NEE never
     /// draws). One pixel lookup serves both.
     #[inline]
-    fn map_light_at(&self, p: Vec3, q: Vec3, dir: Vec3) -> (Vec3, f32) {
+    fn map_light_at(&self, p: Vec3, q: Vec3, view: Option<&MapPoint>, dir: Vec3) -> (Vec3, f32) {
         match (self.map, self.opts.lighting) {
             (Some(m), Lighting::LightDepth) => {
-                let (pdf, (x, y)) = m.pdf_point_pixel(p, q);
+                let (pdf, (x, y)) = match view {
+                    Some(v) => m.pdf_at(p, v),
+                    None => m.pdf_point_pixel(p, q),
+                };
                 let le = m.pixel_radiance(x, y);
                 let pdf = self.map_select * pdf;
                 if self.surfaces.is_none() {
@@ -422,7 +427,7 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
     /// the Lambertian albedo π·ES that continues the path, and the captured radiance M(p̂).
     fn support(&self, s: &Surf, wo: Vec3, depth: u32, sampler: &mut Sampler, c: &mut Counters) -> (Vec3, f32, Vec3, Vec3) {
         let Some(map) = self.map else { return (Vec3::ZERO, 1.0, Vec3::ZERO, Vec3::ZERO) };
-        let m = map.radiance_point(s.p);
+        let m = s.view.as_ref().map_or_else(|| map.radiance_point(s.p), |v| map.radiance_at(v));
         let Some(cache) = self.e0.as_ref().filter(|_| self.has_synthetic) else {
             return (m, 1.0, Vec3::ZERO, m);
         };
@@ -494,7 +499,7 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
                     let s = self.surface(&r, &h);
                     return match s.class {
                         PrimClass::Support => self.map.map_or(Vec3::ZERO, |m| m.radiance_point(s.p)),
-                        _ => self.captured(s.p, ray.dir, true),
+                        _ => self.captured(s.p, s.view.as_ref(), ray.dir, true),
                     };
                 }
             }
@@ -554,6 +559,15 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
                 break;
             };
             let mut s = self.surface(&ray, &hit);
+            if s.class != PrimClass::Synthetic {
+                // Support-to-room light is already in the support vertex's M.
+                if matches!(prev, Prev::Support { .. }) {
+                    break;
+                }
+                if let (Some(m), Lighting::LightDepth) = (self.map, self.opts.lighting) {
+                    s.view = Some(m.view_point(s.p));
+                }
+            }
             // A room point hidden from the map origin has no photograph of its own (the map holds
             // whatever is in front of it), so it is shaded like a synthetic surface with its
             // material: map lights, shadows from everything in the way, bounce light from the
@@ -561,11 +575,8 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
             // already in that vertex's M.
             let reshaded = self.hidden_fallback
                 && s.class != PrimClass::Synthetic
-                && self.map.is_some_and(|m| m.hides_point(s.p, s.ng));
+                && self.map.zip(s.view.as_ref()).is_some_and(|(m, v)| m.hides(v, s.p, s.ng));
             if reshaded {
-                if matches!(prev, Prev::Support { .. }) {
-                    break;
-                }
                 s.class = PrimClass::Synthetic;
             }
             let wo = -ray.dir;
@@ -578,14 +589,14 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
                 PrimClass::Environment => {
                     let (le, w) = match prev {
                         Prev::Camera => {
-                            let le = self.captured(s.p, ray.dir, true);
+                            let le = self.captured(s.p, s.view.as_ref(), ray.dir, true);
                             out.plate = le;
                             out.albedo = Vec3::ZERO;
                             (le, 1.0)
                         }
-                        Prev::Scatter { delta: true, .. } => (self.captured(s.p, ray.dir, false), 1.0),
+                        Prev::Scatter { delta: true, .. } => (self.captured(s.p, s.view.as_ref(), ray.dir, false), 1.0),
                         Prev::Scatter { p, pdf, delta: false } => {
-                            let (le, lp) = self.map_light_at(p, s.p, ray.dir);
+                            let (le, lp) = self.map_light_at(p, s.p, s.view.as_ref(), ray.dir);
                             (le, mis(pdf, lp))
                         }
                         // Support to environment: that light is already in M.
@@ -598,7 +609,7 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
                     let w = match prev {
                         Prev::Camera => 1.0,
                         Prev::Scatter { p, pdf, delta } => {
-                            if delta { 1.0 } else { mis(pdf, self.map_light_at(p, s.p, ray.dir).1) }
+                            if delta { 1.0 } else { mis(pdf, self.map_light_at(p, s.p, s.view.as_ref(), ray.dir).1) }
                         }
                         // Support to support: that light is already in M.
                         Prev::Support { .. } => break,
@@ -632,7 +643,7 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
                         // For a reshaded room point the plate stays what the capture holds there,
                         // so that plate + delta is still the beauty.
                         out.plate = match (reshaded, self.map) {
-                            (true, Some(m)) => m.radiance_point(s.p),
+                            (true, Some(m)) => s.view.as_ref().map_or_else(|| m.radiance_point(s.p), |v| m.radiance_at(v)),
                             _ => self.plate_behind(&ray, hit.t, c),
                         };
                     }

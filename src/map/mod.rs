@@ -135,6 +135,16 @@ pub struct Texel {
 /// of ~7° at 512×256, far below the depth ratio of an occluder and what it hides.
 pub const HIDDEN_MARGIN: f32 = 0.1;
 
+/// A world point as the map sees it: its light-space offset from the map origin and the image
+/// position of that direction. Computed once ([`LightDepthMap::view_point`]), it serves every
+/// lookup of the same point (hidden test, bilinear radiance, nearest pixel and pdf) with one
+/// direction-to-pixel conversion.
+#[derive(Clone, Copy, Debug)]
+pub struct MapPoint {
+    l: Vec3,
+    uv: Vec2,
+}
+
 /// An HDR panorama with per-pixel radial depth, placed in the world, ready to be sampled.
 #[derive(Clone, Debug)]
 pub struct LightDepthMap {
@@ -335,8 +345,7 @@ impl LightDepthMap {
     /// The four pixels `(x0, x1) × (y0, y1)` a bilinear lookup along light-space `l` blends, with
     /// the weights `(tx, ty)` of `x1` and `y1`.
     #[inline]
-    fn bilinear_footprint(&self, l: Vec3) -> (usize, usize, usize, usize, f32, f32) {
-        let uv = equirect::dir_to_uv(l);
+    fn bilinear_footprint(&self, uv: Vec2) -> (usize, usize, usize, usize, f32, f32) {
         let fx = uv.x * self.width as f32 - 0.5;
         let fy = (uv.y * self.height as f32 - 0.5).clamp(0.0, (self.height - 1) as f32);
         let x0f = fx.floor();
@@ -351,7 +360,12 @@ impl LightDepthMap {
     }
 
     fn bilinear_light(&self, l: Vec3) -> Vec3 {
-        let (x0, x1, y0, y1, tx, ty) = self.bilinear_footprint(l);
+        self.bilinear_uv(equirect::dir_to_uv(l))
+    }
+
+    #[inline]
+    fn bilinear_uv(&self, uv: Vec2) -> Vec3 {
+        let (x0, x1, y0, y1, tx, ty) = self.bilinear_footprint(uv);
         let p = |x: usize, y: usize| self.radiance[y * self.width + x];
         let top = p(x0, y0) * (1.0 - tx) + p(x1, y0) * tx;
         let bot = p(x0, y1) * (1.0 - tx) + p(x1, y1) * tx;
@@ -378,6 +392,12 @@ impl LightDepthMap {
         self.bilinear_light(self.transform.wtl_point(world_p))
     }
 
+    /// [`radiance_point`](Self::radiance_point) of a point viewed as `v`.
+    #[inline]
+    pub fn radiance_at(&self, v: &MapPoint) -> Vec3 {
+        self.bilinear_uv(v.uv)
+    }
+
     /// Is the side of a surface at world point `q` facing `n` (unit, or zero for no side) hidden
     /// from the map's origin? It is when the origin lies behind that side (the map sees the other
     /// face: a table's underside from a capture point above it), or when `q` is farther, by
@@ -388,6 +408,18 @@ impl LightDepthMap {
     /// margin is above the few percent a surface's depth changes from one pixel to the next at
     /// grazing angles, and far below an occluder's depth jump.
     pub fn hides_point(&self, q: Vec3, n: Vec3) -> bool {
+        self.hides(&self.view_point(q), q, n)
+    }
+
+    /// World point `q` as the map sees it.
+    #[inline]
+    pub fn view_point(&self, q: Vec3) -> MapPoint {
+        let l = self.transform.wtl_point(q);
+        MapPoint { l, uv: equirect::dir_to_uv(l) }
+    }
+
+    /// [`hides_point`](Self::hides_point) for `q` viewed as `v`.
+    pub fn hides(&self, v: &MapPoint, q: Vec3, n: Vec3) -> bool {
         if self.depth.is_empty() {
             return false;
         }
@@ -395,12 +427,11 @@ impl LightDepthMap {
         if to_origin.dot(n) < -1e-4 * to_origin.length() {
             return true;
         }
-        let l = self.transform.wtl_point(q);
-        let r = l.length();
+        let r = v.l.length();
         if !(r > 0.0 && r.is_finite()) {
             return false;
         }
-        let (x0, x1, y0, y1, _, _) = self.bilinear_footprint(l);
+        let (x0, x1, y0, y1, _, _) = self.bilinear_footprint(v.uv);
         let z = |x: usize, y: usize| self.depth[y * self.width + x];
         let zmin = z(x0, y0).min(z(x1, y0)).min(z(x0, y1)).min(z(x1, y1));
         r > zmin * (1.0 + HIDDEN_MARGIN)
@@ -537,9 +568,14 @@ impl LightDepthMap {
     /// [`radiance_point_nearest`](Self::radiance_point_nearest)`(q)`: one direction-to-pixel
     /// conversion for both.
     pub fn pdf_point_pixel(&self, p: Vec3, q: Vec3) -> (f32, (usize, usize)) {
-        let l = self.transform.wtl_point(q);
-        let omega = equirect::safe_normalize(l).unwrap_or(Vec3::ZERO);
-        let pixel = self.pixel_of_light_dir(omega);
+        self.pdf_at(p, &self.view_point(q))
+    }
+
+    /// [`pdf_point_pixel`](Self::pdf_point_pixel) for a point viewed as `v`.
+    #[inline]
+    pub fn pdf_at(&self, p: Vec3, v: &MapPoint) -> (f32, (usize, usize)) {
+        let omega = equirect::safe_normalize(v.l).unwrap_or(Vec3::ZERO);
+        let pixel = equirect::uv_to_pixel(v.uv, self.width, self.height);
         (self.pdf_light_dir_in(p, omega, pixel), pixel)
     }
 
