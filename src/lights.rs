@@ -26,6 +26,8 @@ struct Tri {
     v0: Vec3,
     e1: Vec3,
     e2: Vec3,
+    /// Unit normal `e1 × e2` (zero for a degenerate triangle).
+    normal: Vec3,
     area: f32,
     radiance: Vec3,
     two_sided: bool,
@@ -67,7 +69,8 @@ impl TriangleLights {
                         let (e1, e2) = (v1 - v0, v2 - v0);
                         let area = 0.5 * e1.cross(e2).length();
                         let area = if area.is_finite() { area } else { 0.0 };
-                        tris.push(Tri { v0, e1, e2, area, radiance, two_sided });
+                        let normal = e1.cross(e2).normalize_or_zero();
+                        tris.push(Tri { v0, e1, e2, normal, area, radiance, two_sided });
                     }
                 }
             }
@@ -115,7 +118,7 @@ impl TriangleLights {
         let su = u.x.sqrt();
         let (b1, b2) = (1.0 - su, u.y * su);
         let position = t.v0 + t.e1 * b1 + t.e2 * b2;
-        let normal = t.e1.cross(t.e2).normalize_or_zero();
+        let normal = t.normal;
         let v = position - p;
         let d2 = v.length_squared();
         if !(d2 > 0.0) || normal == Vec3::ZERO {
@@ -154,7 +157,7 @@ impl TriangleLights {
         if !(t.area > 0.0) {
             return 0.0;
         }
-        let n = t.e1.cross(t.e2).normalize_or_zero();
+        let n = t.normal;
         if !t.two_sided && n.dot(wi) >= 0.0 {
             return 0.0;
         }
