@@ -24,7 +24,7 @@ use crate::film::SampleValue;
 use crate::irradiance::{CacheMesh, IrradianceCache, support_sample_weight};
 use crate::lights::{TriangleLights, luminance};
 use crate::emitters::MapSurfaces;
-use crate::map::{LightDepthMap, MapPoint};
+use crate::map::{LightDepthMap, MapPoint, Occlusion};
 use crate::material::Material;
 use crate::ray::{Hit, Ray, offset_origin};
 use crate::sampler::Sampler;
@@ -263,6 +263,22 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
         match &self.surfaces {
             Some(s) if self.opts.emitter_cosines => s.ratio(x, y, light, p),
             _ => 1.0,
+        }
+    }
+
+    /// Does the map lack a photograph of the room point `s` (viewed as `v`)? Yes when the map
+    /// origin is behind the face being looked at, or when a nearer pixel that lies on a
+    /// modelled room mesh fills the map in its direction (the table in front of the floor under
+    /// it). A nearer pixel on no modelled mesh is a real object left out of the scene: its
+    /// captured colour on the surface behind it is the best estimate there is (and exactly
+    /// right from the capture point), so such points keep the map.
+    fn map_cannot_see(&self, m: &LightDepthMap, v: &MapPoint, s: &Surf) -> bool {
+        match m.hides(v, s.p, s.ng) {
+            Occlusion::Visible => false,
+            Occlusion::BackFacing => true,
+            Occlusion::Behind { pixel: (x, y) } => {
+                self.surfaces.as_ref().is_some_and(|f| f.normal(x as u32, y as u32).is_some())
+            }
         }
     }
 
@@ -568,14 +584,13 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
                     s.view = Some(m.view_point(s.p));
                 }
             }
-            // A room point hidden from the map origin has no photograph of its own (the map holds
-            // whatever is in front of it), so it is shaded like a synthetic surface with its
-            // material: map lights, shadows from everything in the way, bounce light from the
-            // room as captured. Reached from a support vertex it is real-to-real transport,
-            // already in that vertex's M.
+            // A room point hidden from the map origin by modelled geometry has no photograph of
+            // its own (the map holds whatever is in front of it), so it is shaded like a
+            // synthetic surface with its material: map lights, shadows from everything in the
+            // way, bounce light from the room as captured.
             let reshaded = self.hidden_fallback
                 && s.class != PrimClass::Synthetic
-                && self.map.zip(s.view.as_ref()).is_some_and(|(m, v)| m.hides(v, s.p, s.ng));
+                && self.map.zip(s.view.as_ref()).is_some_and(|(m, v)| self.map_cannot_see(m, v, &s));
             if reshaded {
                 s.class = PrimClass::Synthetic;
             }

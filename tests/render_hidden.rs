@@ -11,7 +11,7 @@ use glam::{Vec2, Vec3};
 use lightdepth::camera::Camera;
 use lightdepth::film::FilterSampler;
 use lightdepth::integrator::Options;
-use lightdepth::map::LightDepthMap;
+use lightdepth::map::{LightDepthMap, Occlusion};
 use lightdepth::scene::Lighting;
 
 const CAPTURE_AT: Vec3 = Vec3::new(0.0, 0.0, 1.6);
@@ -128,11 +128,12 @@ fn floor_under_a_table_is_shaded_with_its_material_not_painted_with_the_table() 
 
     // The map does see the open floor and the table top, and does not see the floor under it.
     let up = Vec3::Z;
-    assert!(!map.hides_point(Vec3::new(1.5, 1.2, 0.0), up), "open floor");
-    assert!(!map.hides_point(Vec3::new(0.2, 0.1, 0.75), up), "table top");
-    assert!(map.hides_point(Vec3::new(0.2, 0.1, 0.0), up), "floor under the table");
-    assert!(map.hides_point(Vec3::new(0.2, 0.1, 0.7), -up), "the table's underside");
-    assert!(map.hides_point(Vec3::new(1.5, 1.2, 0.0), -up), "the floor's back face");
+    let at = |x: f32, y: f32, z: f32, n: Vec3| map.hides_point(Vec3::new(x, y, z), n);
+    assert_eq!(at(1.5, 1.2, 0.0, up), Occlusion::Visible, "open floor");
+    assert_eq!(at(0.2, 0.1, 0.75, up), Occlusion::Visible, "table top");
+    assert!(matches!(at(0.2, 0.1, 0.0, up), Occlusion::Behind { .. }), "floor under the table");
+    assert_eq!(at(0.2, 0.1, 0.7, -up), Occlusion::BackFacing, "the table's underside");
+    assert_eq!(at(1.5, 1.2, 0.0, -up), Occlusion::BackFacing, "the floor's back face");
 
     let (under, open) = floor_pixels(&camera);
     assert!(under.len() > 40 && open.len() > 100, "{} under, {} open", under.len(), open.len());
@@ -165,4 +166,46 @@ fn floor_under_a_table_is_shaded_with_its_material_not_painted_with_the_table() 
     let (b, m) = (mean_of(&ld, &open, |p| p.radiance), mean_of(&ld, &open, |p| p.plate));
     let d = ((b - m).abs() / m).max_element();
     assert!(d < 1e-3, "open floor: beauty {b} vs plate {m}");
+}
+
+/// A real object that is in the photograph but not in the scene (a crate nobody modelled) hides
+/// the floor behind it from the capture point. That floor keeps the map — the crate's captured
+/// colour — rather than being reshaded: seen from the capture point, that is the photograph.
+#[test]
+fn floor_behind_an_unmodelled_object_keeps_the_photograph() {
+    let crate_mesh = r#"
+[materials.green]
+type = "diffuse"
+albedo = [0.1, 0.6, 0.15]
+
+[[mesh]]
+name = "crate"
+class = "support"
+material = "green"
+shape = "box"
+min = [1.0, 0.6, 0.0]
+max = [1.5, 1.1, 0.5]
+"#;
+    let with_crate = scene(&format!("{ROOM}{crate_mesh}"));
+    let map = capture_map(&with_crate, CAPTURE_AT, (256, 128), 16, 5);
+    let mut scene = with_crate.clone();
+    scene.meshes.retain(|m| m.name != "crate");
+    // From the capture point, looking at where the crate was.
+    let camera = Camera::Perspective {
+        position: CAPTURE_AT,
+        look_at: Vec3::new(1.25, 0.85, 0.25),
+        up: Vec3::Z,
+        fov_deg: 20.0,
+    };
+    let opts = Options { max_bounces: 4, ..Options::default() };
+    let s = Setup { spp: 4, size: (32, 32), opts, ..Setup::default() };
+    let r = render_with_camera(&scene, Some(&map), &s, &camera, FilterSampler::box_filter());
+    assert_all_finite(&r, "crate");
+    let px = r.means();
+    // The frame centre: the crate's top face in the photograph, the bare floor in the scene.
+    let centre: Vec<_> = (12..20).flat_map(|y| (12..20).map(move |x| y * 32 + x)).collect();
+    let (b, m) = (mean_of(&px, &centre, |p| p.radiance), mean_of(&px, &centre, |p| p.plate));
+    assert!(m.y > 2.0 * m.x, "the photograph shows the green crate there: {m}");
+    let d = ((b - m).abs() / m).max_element();
+    assert!(d < 1e-3, "the floor behind the unmodelled crate shows the photograph: {b} vs {m}");
 }

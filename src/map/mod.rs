@@ -130,10 +130,26 @@ pub struct Texel {
 }
 
 /// Relative distance by which a point must lie beyond the map's recorded depth to count as
-/// hidden from the map origin ([`LightDepthMap::hides_point`]): above half-float depth precision
+/// hidden from the map origin ([`Occlusion::Behind`]): above half-float depth precision
 /// (1e-3) and the change of a surface's depth between neighbouring pixels down to grazing angles
 /// of ~7° at 512×256, far below the depth ratio of an occluder and what it hides.
 pub const HIDDEN_MARGIN: f32 = 0.1;
+
+/// How the map sees one side of a surface at a point ([`LightDepthMap::hides_point`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Occlusion {
+    /// The map sees that side of the point (as far as its depth tells).
+    Visible,
+    /// The map origin lies behind that side: the map sees the surface's other face (a table's
+    /// underside from a capture point above the table).
+    BackFacing,
+    /// The point is farther, by [`HIDDEN_MARGIN`], than pixel `pixel`, the nearest of the 2×2
+    /// pixels its bilinear lookup blends: something in front of it fills the map there (the
+    /// floor under the table, or a floor point beside the table's silhouette whose lookup blends
+    /// in the table top). The margin is above the few percent a surface's depth changes from one
+    /// pixel to the next at grazing angles, and far below an occluder's depth jump.
+    Behind { pixel: (usize, usize) },
+}
 
 /// A world point as the map sees it: its light-space offset from the map origin and the image
 /// position of that direction. Computed once ([`LightDepthMap::view_point`]), it serves every
@@ -399,15 +415,9 @@ impl LightDepthMap {
     }
 
     /// Is the side of a surface at world point `q` facing `n` (unit, or zero for no side) hidden
-    /// from the map's origin? It is when the origin lies behind that side (the map sees the other
-    /// face: a table's underside from a capture point above it), or when `q` is farther, by
-    /// [`HIDDEN_MARGIN`], than the nearest of the 2×2 pixels its bilinear lookup blends (the floor
-    /// under the table, or a floor point beside the table's silhouette whose lookup blends in the
-    /// table top). The map then holds not (only) `q`'s radiance but that of something in front of
-    /// it. False without depth, at the origin, or where all four pixels are directional. The
-    /// margin is above the few percent a surface's depth changes from one pixel to the next at
-    /// grazing angles, and far below an occluder's depth jump.
-    pub fn hides_point(&self, q: Vec3, n: Vec3) -> bool {
+    /// from the map's origin? See [`Occlusion`]. [`Occlusion::Visible`] without depth, at the
+    /// origin, or where all four pixels are directional.
+    pub fn hides_point(&self, q: Vec3, n: Vec3) -> Occlusion {
         self.hides(&self.view_point(q), q, n)
     }
 
@@ -419,22 +429,27 @@ impl LightDepthMap {
     }
 
     /// [`hides_point`](Self::hides_point) for `q` viewed as `v`.
-    pub fn hides(&self, v: &MapPoint, q: Vec3, n: Vec3) -> bool {
+    pub fn hides(&self, v: &MapPoint, q: Vec3, n: Vec3) -> Occlusion {
         if self.depth.is_empty() {
-            return false;
+            return Occlusion::Visible;
         }
         let to_origin = self.transform.origin - q;
         if to_origin.dot(n) < -1e-4 * to_origin.length() {
-            return true;
+            return Occlusion::BackFacing;
         }
         let r = v.l.length();
         if !(r > 0.0 && r.is_finite()) {
-            return false;
+            return Occlusion::Visible;
         }
         let (x0, x1, y0, y1, _, _) = self.bilinear_footprint(v.uv);
-        let z = |x: usize, y: usize| self.depth[y * self.width + x];
-        let zmin = z(x0, y0).min(z(x1, y0)).min(z(x0, y1)).min(z(x1, y1));
-        r > zmin * (1.0 + HIDDEN_MARGIN)
+        let mut nearest = (f32::INFINITY, (x0, y0));
+        for (x, y) in [(x0, y0), (x1, y0), (x0, y1), (x1, y1)] {
+            let z = self.depth[y * self.width + x];
+            if z < nearest.0 {
+                nearest = (z, (x, y));
+            }
+        }
+        if r > nearest.0 * (1.0 + HIDDEN_MARGIN) { Occlusion::Behind { pixel: nearest.1 } } else { Occlusion::Visible }
     }
 
     /// Unfiltered version of [`radiance_point`](Self::radiance_point).
