@@ -471,7 +471,7 @@ mod tests {
                     v0: a,
                     e1: Vec3::new(f(), f(), f()) * 0.5,
                     e2: Vec3::new(f(), f(), f()) * 0.5,
-                    class_bit: 1 << lane % 3,
+                    class_bit: 1 << (lane % 3),
                 };
                 b.set(lane, &t);
                 assert_eq!(b.get(lane).v0, t.v0);
