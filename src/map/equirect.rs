@@ -71,6 +71,10 @@ pub fn dir_to_uv(d: Vec3) -> Vec2 {
     }
     // Scale so that huge or tiny components neither overflow nor underflow.
     let n = d / d.abs().max_element();
+    if !n.is_finite() {
+        // Subnormal input flushed to zero by DAZ on render threads.
+        return Vec2::new(0.5, 0.5);
+    }
     let theta = fast_atan2((n.x * n.x + n.y * n.y).sqrt(), n.z);
     let phi = fast_atan2(n.y, n.x);
     let mut u = 0.5 - phi / TAU;
@@ -231,6 +235,16 @@ mod tests {
             }
         }
         assert!(differ < n / 500, "{differ} of {n} differ");
+    }
+
+    #[test]
+    fn subnormal_directions_stay_finite_with_daz() {
+        // Render threads flush subnormals (FTZ/DAZ): a subnormal direction must not become NaN.
+        let pool = crate::accel::thread_pool(1).expect("pool");
+        for d in [Vec3::new(1e-40, 1e-41, 0.0), Vec3::new(0.0, -3e-45, 1e-39), Vec3::splat(1e-42)] {
+            let uv = pool.install(|| dir_to_uv(d));
+            assert!(uv.is_finite() && (0.0..1.0).contains(&uv.x) && (0.0..=1.0).contains(&uv.y), "{d} -> {uv}");
+        }
     }
 
     #[test]
