@@ -124,7 +124,7 @@ fn mean_of(px: &[lightdepth::film::PixelMean], idx: &[usize], f: impl Fn(&lightd
 fn floor_under_a_table_is_shaded_with_its_material_not_painted_with_the_table() {
     let scene = scene(ROOM);
     let map: LightDepthMap = capture_map(&scene, CAPTURE_AT, (256, 128), 64, 3);
-    let camera = scene.camera(None).unwrap().camera.clone();
+    let camera = scene.camera(None).unwrap().camera;
 
     // The map does see the open floor and the table top, and does not see the floor under it.
     let up = Vec3::Z;

@@ -224,7 +224,7 @@ mod tests {
         // A peaked, gappy distribution (zero runs, one dominant cell) on an awkward size.
         let (w, h) = (37, 23);
         let wt = |x: usize, y: usize| -> f64 {
-            if (x * 7 + y * 3) % 5 == 0 { 0.0 } else if (x, y) == (11, 7) { 1e4 } else { ((x * y) % 13) as f64 }
+            if (x * 7 + y * 3).is_multiple_of(5) { 0.0 } else if (x, y) == (11, 7) { 1e4 } else { ((x * y) % 13) as f64 }
         };
         let d = Distribution2D::build(w, h, wt);
         let mut rng = 0x1234_5678_9abc_def0u64;

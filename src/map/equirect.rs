@@ -44,7 +44,7 @@ pub(crate) fn fast_atan2(y: f32, x: f32) -> f32 {
     let a = if hi > 0.0 { lo / hi } else { 0.0 };
     let a = if a.is_finite() { a } else { 1.0 };
     let s = a * a;
-    let mut r = -0.004_055_599_3_f32;
+    let mut r = -0.004_055_599_f32;
     r = r * s + 0.021_866_585;
     r = r * s - 0.055_917_39;
     r = r * s + 0.096_425_54;
