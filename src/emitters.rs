@@ -13,7 +13,8 @@
 //! pixels with no modelled surface within tolerance keep the facing model. The support bits are
 //! always used (see `Integrator::texel_on_support`).
 //!
-//! The scan casts one ray per map pixel from the map origin, once per render.
+//! The scan casts one ray per map pixel from the map origin, once per render, looking past the
+//! synthetic objects (the map was captured without them).
 
 use glam::Vec3;
 use rayon::prelude::*;
@@ -93,11 +94,22 @@ impl MapSurfaces {
                         if t.position.is_none() {
                             return (0, false);
                         }
-                        let Some(hit) = engine.intersect(&Ray::new(origin, t.dir_world)) else { return (0, false) };
+                        // The map was captured without the synthetic objects: look past them.
+                        let mut ray = Ray::new(origin, t.dir_world);
+                        let mut found = None;
+                        for _ in 0..64 {
+                            let Some(h) = engine.intersect(&ray) else { break };
+                            if class_of(h.geom_id) != PrimClass::Synthetic {
+                                found = Some(h);
+                                break;
+                            }
+                            ray.tnear = h.t * (1.0 + 1e-5) + 1e-5;
+                        }
+                        let Some(hit) = found else { return (0, false) };
                         let class = class_of(hit.geom_id);
                         let area = t.solid_angle * t.depth * t.depth;
                         let tol = 0.02 * t.depth + 2.0 * area.max(0.0).sqrt();
-                        if class == PrimClass::Synthetic || (hit.t - t.depth).abs() >= tol {
+                        if (hit.t - t.depth).abs() >= tol {
                             return (0, false);
                         }
                         let mut n = hit.ng.normalize_or_zero();

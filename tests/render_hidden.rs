@@ -11,6 +11,7 @@ use glam::{Vec2, Vec3};
 use lightdepth::camera::Camera;
 use lightdepth::film::FilterSampler;
 use lightdepth::integrator::Options;
+use lightdepth::emitters::MapSurfaces;
 use lightdepth::map::{LightDepthMap, Occlusion};
 use lightdepth::scene::Lighting;
 
@@ -208,4 +209,35 @@ max = [1.5, 1.1, 0.5]
     assert!(m.y > 2.0 * m.x, "the photograph shows the green crate there: {m}");
     let d = ((b - m).abs() / m).max_element();
     assert!(d < 1e-3, "the floor behind the unmodelled crate shows the photograph: {b} vs {m}");
+}
+
+/// The scan that finds which map pixels lie on modelled meshes looks past synthetic objects (the
+/// map was captured without them): table-top pixels behind a ball standing between the capture
+/// point and the table are still table, so the floor under them is still reshaded.
+#[test]
+fn map_surfaces_look_past_synthetic_objects() {
+    let ball = r#"
+[[mesh]]
+name = "ball"
+class = "synthetic"
+shape = "sphere"
+center = [0.3, 0.2, 1.1]
+radius = 0.15
+"#;
+    let scene = scene(&format!("{ROOM}{ball}"));
+    let map = capture_map(&scene, CAPTURE_AT, (256, 128), 4, 7);
+    let inputs = scene.mesh_inputs();
+    let engine = lightdepth::accel::EmbreeEngine::new(&inputs).expect("embree");
+    let surfaces = MapSurfaces::scan(&map, &engine, |g| scene.meshes[g as usize].class);
+    // A table-top point straight behind the ball as seen from the capture point.
+    let dir = (Vec3::new(0.3, 0.2, 1.1) - CAPTURE_AT).normalize();
+    let t = (0.75 - CAPTURE_AT.z) / dir.z;
+    let top = CAPTURE_AT + dir * t;
+    assert!(top.x.abs() < 0.6 && top.y.abs() < 0.4, "{top} is on the table top");
+    let (x, y) = map.pixel_of_dir(top - CAPTURE_AT);
+    assert!(surfaces.normal(x as u32, y as u32).is_some(), "pixel {x},{y} behind the ball lies on the table");
+    assert!(surfaces.on_support(x as u32, y as u32), "and the table is support");
+    // The floor point under it is hidden by modelled geometry.
+    let floor = CAPTURE_AT + dir * (-CAPTURE_AT.z / dir.z);
+    assert!(matches!(map.hides_point(floor, Vec3::Z), Occlusion::Behind { .. }));
 }
