@@ -295,6 +295,11 @@ fn queries(c: &mut Criterion, mesh: &Mesh) {
             ("bvh", &|| count_hits(&bvh, &sets.bounce)),
             ("obvhs", &|| sets.bounce.iter().filter(|r| raw.intersect(r)).count()),
         ]);
+        interleaved_min(&format!("closest/coherent/{s}"), 15, &[
+            ("embree", &|| count_hits(&embree, &sets.camera)),
+            ("bvh", &|| count_hits(&bvh, &sets.camera)),
+            ("obvhs", &|| sets.camera.iter().filter(|r| raw.intersect(r)).count()),
+        ]);
         interleaved_min(&format!("occluded/incoherent/{s}"), 15, &[
             ("embree", &|| count_occluded(&embree, &sets.bounce_segments, o)),
             ("bvh", &|| count_occluded(&bvh, &sets.bounce_segments, o)),

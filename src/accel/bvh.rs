@@ -1,5 +1,10 @@
-//! The pure-Rust backend: an 8-wide compressed BVH (obvhs' CWBVH builder) with our own node and
-//! triangle tests.
+//! The pure-Rust backend: an 8-wide BVH collapsed by us from obvhs' binary PLOC BVH, with our own
+//! node layout, traversal and triangle tests.
+//!
+//! EXPERIMENT (branch bvh-speed-experiment): quantized 128-byte nodes, distance-sorted
+//! traversal, one 4-triangle block per leaf, node test compiled for AVX2 by `multiversion`.
+//! Measured no faster than the CWBVH version on main (0.50–0.55x Embree either way); kept for
+//! reference, not for merging. The paragraph below describes main's version.
 //!
 //! The structure comes from `obvhs` (PLOC build, reinsertion, CWBVH conversion). We decode its
 //! 8-bit quantized child boxes once, at build time, into float boxes (rounded outward by one
@@ -16,12 +21,10 @@
 
 use std::time::{Duration, Instant};
 
-use glam::{UVec2, Vec3, Vec3A, Vec4};
+use glam::{Vec3, Vec3A, Vec4};
 use obvhs::BvhBuildParams;
-use obvhs::cwbvh::builder::build_cwbvh_from_tris;
-use obvhs::cwbvh::node::CwBvhNode;
-use obvhs::cwbvh::{CwBvh, Traversal};
-use obvhs::traverse;
+use obvhs::bvh2::Bvh2;
+use obvhs::bvh2::builder::build_bvh2_from_tris;
 use obvhs::triangle::Triangle;
 
 use super::{AccelError, BuildStats, MeshInput, RayEngine, prepare, ray_is_valid, triangle_normal};
@@ -51,68 +54,167 @@ impl PackedTri {
     }
 }
 
-/// A CWBVH node with its children's boxes decoded to floats, structure of arrays, four children
-/// per vector: `planes[half] = [lo_x, hi_x, lo_y, hi_y, lo_z, hi_z]` for children
-/// `4·half .. 4·half + 4`. The field names the `traverse!` macro reads are obvhs' own.
+/// A CWBVH node, requantized by us so that the boxes decoded at traversal time are exactly
+/// conservative. Children's boxes are 8-bit offsets on a grid with origin `p` and power-of-two
+/// step `e` per axis, structure of arrays over the eight children: `q[2·axis]` lower and
+/// `q[2·axis + 1]` upper bounds. A bound decodes to `p + q·e` in `f32`; `q·e` is exact, so the
+/// one rounding is the add's, and the build picks each `q` with that very expression so that
+/// the decoded box contains the child. The slab test then sees float boxes, as if stored.
+/// 128 bytes, two cache lines (float boxes would take four: traversal is bound by memory).
 #[derive(Clone, Copy, Debug)]
-#[repr(C, align(16))]
-struct WideNode {
-    planes: [[Vec4; 6]; 2],
-    child_meta: [u8; 8],
-    imask: u8,
-    child_base_idx: u32,
-    primitive_base_idx: u32,
+#[repr(C, align(64))]
+struct Node8 {
+    p: [f32; 3],
+    e: [f32; 3],
+    q: [[u8; 8]; 6],
+    /// Per child: an inner child's node index, or a leaf's triangles as bits relative to slot
+    /// `4·prim_base` (at most 3 triangles, within one 4-slot block); 0 for an empty slot.
+    child: [u32; 8],
+    /// The block of this node's first leaf triangle.
+    prim_base: u32,
+    /// Which children are inner nodes.
+    inner: u32,
+    /// Which child slots are not empty.
+    valid: u32,
 }
 
-/// The decoded tree. Named `nodes` for the `traverse!` macro.
-struct WideBvh {
-    nodes: Vec<WideNode>,
+/// An axis-aligned box in floats, `lo > hi` when empty.
+#[derive(Clone, Copy, Debug)]
+struct Aabb {
+    lo: Vec3,
+    hi: Vec3,
 }
 
-impl WideNode {
-    fn decode(n: &CwBvhNode) -> WideNode {
-        let e = n.compute_extent();
-        let p = Vec3A::from(n.p);
-        let mut planes = [[Vec4::ZERO; 6]; 2];
-        for c in 0..8 {
-            let (half, lane) = (c / 4, c % 4);
-            let qlo = [n.child_min_x[c], n.child_min_y[c], n.child_min_z[c]];
-            let qhi = [n.child_max_x[c], n.child_max_y[c], n.child_max_z[c]];
-            for axis in 0..3 {
-                // q·e is exact (e is a power of two); the add rounds to nearest, so step one ulp
-                // outward to keep the box conservative.
-                let lo = (p[axis] + qlo[axis] as f32 * e[axis]).next_down();
-                let hi = (p[axis] + qhi[axis] as f32 * e[axis]).next_up();
-                planes[half][2 * axis][lane] = lo;
-                planes[half][2 * axis + 1][lane] = hi;
+impl Aabb {
+    const EMPTY: Aabb = Aabb { lo: Vec3::splat(f32::INFINITY), hi: Vec3::splat(f32::NEG_INFINITY) };
+    fn union(self, o: Aabb) -> Aabb {
+        Aabb { lo: self.lo.min(o.lo), hi: self.hi.max(o.hi) }
+    }
+}
+
+/// The decoded bound of grid step `q`: the expression traversal evaluates.
+#[inline(always)]
+fn dequant(p: f32, q: u8, e: f32) -> f32 {
+    p + q as f32 * e
+}
+
+/// Grid origin and power-of-two step covering `[lo, hi]` with 255 steps, decoded in floats.
+fn grid(lo: f32, hi: f32) -> (f32, f32) {
+    let mut k = -100i32;
+    if hi > lo {
+        k = k.max(((hi - lo) / 255.0).log2().floor() as i32 - 1);
+    }
+    while dequant(lo, 255, 2f32.powi(k)) < hi || dequant(lo, 255, 2f32.powi(k)) <= lo {
+        k += 1;
+    }
+    (lo, 2f32.powi(k))
+}
+
+/// The largest `q` whose decoded bound is `<= x`, and the smallest whose bound is `>= x`.
+fn quant_lo(p: f32, e: f32, x: f32) -> u8 {
+    let mut q = ((x - p) / e).floor().clamp(0.0, 255.0) as u8;
+    while q > 0 && dequant(p, q, e) > x {
+        q -= 1;
+    }
+    debug_assert!(dequant(p, q, e) <= x);
+    q
+}
+fn quant_hi(p: f32, e: f32, x: f32) -> u8 {
+    let mut q = ((x - p) / e).ceil().clamp(0.0, 255.0) as u8;
+    while q < 255 && dequant(p, q, e) < x {
+        q += 1;
+    }
+    debug_assert!(dequant(p, q, e) >= x);
+    q
+}
+
+/// The decoded tree; node 0 is the root.
+struct Bvh8 {
+    nodes: Vec<Node8>,
+    /// Traversal stack entries a ray can need: 7 per level below the root, plus one.
+    stack_need: usize,
+}
+
+impl Bvh8 {
+    /// Collapse a binary BVH (leaves of at most [`LEAF_MAX`] triangles) into 8-wide nodes,
+    /// opening the inner child of largest surface area until a node has eight children.
+    /// Returns the tree and its triangle slots: `slots[k]` is the input triangle of slot `k`,
+    /// `u32::MAX` for padding. Every leaf has a 4-slot block (one [`TriBlock`]) of its own, and a
+    /// node's leaves' blocks are consecutive from block `prim_base`.
+    fn new(b: &Bvh2) -> (Bvh8, Vec<u32>) {
+        let mut slots: Vec<u32> = Vec::with_capacity(b.primitive_indices.len() * 3 / 2);
+        let blank = Node8 { p: [0.0; 3], e: [1.0; 3], q: [[0; 8]; 6], child: [0; 8], prim_base: 0, inner: 0, valid: 0 };
+        let mut nodes = vec![blank];
+        let mut depth = 1;
+        let mut todo = vec![(0u32, 0u32, 1usize)];
+        while let Some((bi, ni, d)) = todo.pop() {
+            depth = depth.max(d);
+            let bn = &b.nodes[bi as usize];
+            let mut kids: Vec<u32> = if bn.is_leaf() { vec![bi] } else { vec![bn.first_index, bn.first_index + 1] };
+            while kids.len() < 8 {
+                let open = kids
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, k)| !b.nodes[**k as usize].is_leaf())
+                    .max_by(|x, y| b.nodes[*x.1 as usize].aabb.half_area().total_cmp(&b.nodes[*y.1 as usize].aabb.half_area()))
+                    .map(|(i, _)| i);
+                let Some(i) = open else { break };
+                let first = b.nodes[kids[i] as usize].first_index;
+                kids[i] = first;
+                kids.push(first + 1);
             }
+            let mut node = Node8 { prim_base: (slots.len() / 4) as u32, ..blank };
+            let mut cb = [Aabb::EMPTY; 8];
+            let mut leaf = 0;
+            for (c, &k) in kids.iter().enumerate() {
+                let kn = &b.nodes[k as usize];
+                cb[c] = Aabb { lo: kn.aabb.min.into(), hi: kn.aabb.max.into() };
+                node.valid |= 1 << c;
+                if kn.is_leaf() {
+                    let count = kn.prim_count as usize;
+                    assert!(count <= LEAF_MAX, "leaf of {count} triangles");
+                    let first = kn.first_index as usize;
+                    slots.extend_from_slice(&b.primitive_indices[first..first + count]);
+                    slots.resize(slots.len().next_multiple_of(4), u32::MAX);
+                    node.child[c] = ((1u32 << count) - 1) << (4 * leaf);
+                    leaf += 1;
+                } else {
+                    node.child[c] = nodes.len() as u32;
+                    node.inner |= 1 << c;
+                    todo.push((k, nodes.len() as u32, d + 1));
+                    nodes.push(blank);
+                }
+            }
+            let all = cb.iter().fold(Aabb::EMPTY, |a, b| a.union(*b));
+            for axis in 0..3 {
+                let (p, e) = if all.lo[axis] <= all.hi[axis] { grid(all.lo[axis], all.hi[axis]) } else { (0.0, 1.0) };
+                node.p[axis] = p;
+                node.e[axis] = e;
+                for (c, b) in cb.iter().enumerate() {
+                    let (lo, hi) = (b.lo[axis], b.hi[axis]);
+                    let (ql, qh) = if lo <= hi { (quant_lo(p, e, lo), quant_hi(p, e, hi)) } else { (255, 0) };
+                    node.q[2 * axis][c] = ql;
+                    node.q[2 * axis + 1][c] = qh;
+                }
+            }
+            nodes[ni as usize] = node;
         }
-        WideNode {
-            planes,
-            child_meta: n.child_meta,
-            imask: n.imask,
-            child_base_idx: n.child_base_idx,
-            primitive_base_idx: n.primitive_base_idx,
-        }
-    }
-
-    /// Per child, one byte each, eight at a time (SWAR): which bits to set in the traversal hit
-    /// mask (`child_bits8`) and where (`bit_index8`) — the bit layout of obvhs'
-    /// `CwBvhNode::get_child_and_index_bits`. Inner children (meta `001xxxxx`, slot + 24) get one
-    /// bit at their octant-ordered slot in the top byte; leaves get their unary triangle count at
-    /// their triangle offset in the low 24 bits.
-    #[inline(always)]
-    fn child_bits(&self, oct_inv4: u32) -> (u64, u64) {
-        const BYTES: u64 = 0x0101_0101_0101_0101;
-        let meta8 = u64::from_le_bytes(self.child_meta);
-        let oct8 = (oct_inv4 & 0xff) as u64 * BYTES;
-        // Inner metas are 24..=31: bits 4 and 3 both set.
-        let inner8 = ((meta8 & (meta8 << 1)) & (0x10 * BYTES)) >> 4;
-        let bit_index8 = (meta8 ^ (oct8 & (inner8 * 0xff))) & (0x1f * BYTES);
-        let child_bits8 = (meta8 >> 5) & (0x07 * BYTES);
-        (child_bits8, bit_index8)
+        (Bvh8 { nodes, stack_need: 7 * depth + 1 }, slots)
     }
 }
+
+/// Most triangles in a leaf: one [`TriBlock`].
+const LEAF_MAX: usize = 4;
+
+/// A traversal stack entry: a node and the distance at which the ray enters its box.
+#[derive(Clone, Copy, Debug, Default)]
+struct Entry {
+    node: u32,
+    t: f32,
+}
+
+/// Stack entries kept on the call stack; deeper trees use a heap stack.
+const INLINE_STACK: usize = 160;
 
 /// Where a triangle came from.
 #[derive(Clone, Copy, Debug)]
@@ -128,8 +230,18 @@ struct TravRay {
     dir: Vec3A,
     /// `1/dir` clamped to ±1e18 (finite: no `0 × inf` NaNs in the slab test).
     inv: Vec3A,
-    neg: [bool; 3],
     tnear: f32,
+}
+
+/// `a > b ? a : b` and `a < b ? a : b`, the semantics of SSE's `maxps`/`minps` (which the loops
+/// below compile to).
+#[inline(always)]
+fn fmax(a: f32, b: f32) -> f32 {
+    if a > b { a } else { b }
+}
+#[inline(always)]
+fn fmin(a: f32, b: f32) -> f32 {
+    if a < b { a } else { b }
 }
 
 impl TravRay {
@@ -141,43 +253,162 @@ impl TravRay {
             org: Vec3A::from(ray.org),
             dir,
             inv,
-            neg: [dir.x < 0.0, dir.y < 0.0, dir.z < 0.0],
             tnear: ray.tnear,
         }
     }
 }
 
-/// Hit mask of a node's children for the segment `[ray.tnear, tfar]`, in the bit layout obvhs'
-/// `traverse!` expects. Branch-free over the eight children.
+/// The slab test of a node's eight children for the segment `[ray.tnear, tfar]`: the hit mask
+/// and each child's entry distance. Plain arrays, so that it compiles to one 8-wide vector per
+/// plane where AVX is enabled (two 4-wide ones otherwise).
 #[inline(always)]
-fn node_hits(node: &WideNode, ray: &TravRay, tfar: f32, oct_inv4: u32) -> u32 {
-    let near = Vec4::splat(ray.tnear);
-    let far = Vec4::splat(tfar);
-    let (ox, oy, oz) = (Vec4::splat(ray.org.x), Vec4::splat(ray.org.y), Vec4::splat(ray.org.z));
-    let (ix, iy, iz) = (Vec4::splat(ray.inv.x), Vec4::splat(ray.inv.y), Vec4::splat(ray.inv.z));
-    let (nx, ny, nz) = (ray.neg[0] as usize, ray.neg[1] as usize, ray.neg[2] as usize);
-    let mut hits = 0u32;
-    for (half, p) in node.planes.iter().enumerate() {
-        let tx0 = (p[nx] - ox) * ix;
-        let tx1 = (p[1 - nx] - ox) * ix;
-        let ty0 = (p[2 + ny] - oy) * iy;
-        let ty1 = (p[3 - ny] - oy) * iy;
-        let tz0 = (p[4 + nz] - oz) * iz;
-        let tz1 = (p[5 - nz] - oz) * iz;
-        let tmin = tx0.max(ty0).max(tz0).max(near);
-        let tmax = tx1.min(ty1).min(tz1).min(far);
-        hits |= tmin.cmple(tmax).bitmask() << (4 * half);
+fn node_hits(node: &Node8, ray: &TravRay, tfar: f32) -> (u32, [f32; 8]) {
+    // Distances to all six planes, one plane at a time over the eight children, then near and
+    // far per axis by min/max (no data-dependent plane choice: the loops vectorize cleanly).
+    #[inline(always)]
+    fn plane(q: &[u8; 8], s: f32, b: f32) -> [f32; 8] {
+        let mut t = [0f32; 8];
+        for c in 0..8 {
+            t[c] = q[c] as f32 * s + b;
+        }
+        t
     }
-    if hits == 0 {
-        return 0;
+    // The ray in the node's grid: t = (p + q·e - o)·inv = q·(e·inv) + (p - o)·inv. This rounds
+    // differently from the decoded box's slab test, by about an ulp of the distance from the ray
+    // origin to the node (the same order as the rounding of `lo - o` in a float-box test).
+    let (q, p, e) = (&node.q, node.p, node.e);
+    let (o, inv) = (ray.org, ray.inv);
+    let (sx, sy, sz) = (e[0] * inv.x, e[1] * inv.y, e[2] * inv.z);
+    let (bx, by, bz) = ((p[0] - o.x) * inv.x, (p[1] - o.y) * inv.y, (p[2] - o.z) * inv.z);
+    let xl = plane(&q[0], sx, bx);
+    let xh = plane(&q[1], sx, bx);
+    let yl = plane(&q[2], sy, by);
+    let yh = plane(&q[3], sy, by);
+    let zl = plane(&q[4], sz, bz);
+    let zh = plane(&q[5], sz, bz);
+    let mut tmin = [0f32; 8];
+    let mut tmax = [0f32; 8];
+    for c in 0..8 {
+        let near = fmax(fmax(fmin(xl[c], xh[c]), fmin(yl[c], yh[c])), fmin(zl[c], zh[c]));
+        let far = fmin(fmin(fmax(xl[c], xh[c]), fmax(yl[c], yh[c])), fmax(zl[c], zh[c]));
+        tmin[c] = fmax(near, ray.tnear);
+        tmax[c] = fmin(far, tfar);
     }
-    let (child_bits8, bit_index8) = node.child_bits(oct_inv4);
     let mut mask = 0u32;
     for c in 0..8 {
-        let bits = ((child_bits8 >> (8 * c)) as u32 & 0xff) << ((bit_index8 >> (8 * c)) as u32 & 0xff);
-        mask |= bits & 0u32.wrapping_sub((hits >> c) & 1);
+        mask |= ((tmin[c] <= tmax[c]) as u32) << c;
     }
-    mask
+    (mask & node.valid, tmin)
+}
+
+/// Depth-first traversal, nearest child first (children sorted by entry distance), leaves of a
+/// node tested before its inner children. `leaves(prim_base, bits, tfar)` tests the triangles of
+/// one node visit's hit leaves and may shrink `tfar`; it returns true to end the traversal.
+/// Stack entries farther than `tfar` are skipped when popped.
+#[inline(always)]
+fn walk(
+    nodes: &[Node8],
+    ray: &TravRay,
+    tfar: &mut f32,
+    stack: &mut [Entry],
+    mut leaves: impl FnMut(u32, u32, &mut f32) -> bool,
+) {
+    let mut sp = 0usize;
+    let mut cur = 0u32;
+    loop {
+        let n = &nodes[cur as usize];
+        let (hits, tmin) = node_hits(n, ray, *tfar);
+        let leaf_hits = hits & !n.inner;
+        if leaf_hits != 0 {
+            let mut bits = 0u32;
+            let mut m = leaf_hits;
+            while m != 0 {
+                bits |= n.child[m.trailing_zeros() as usize];
+                m &= m - 1;
+            }
+            if leaves(n.prim_base, bits, tfar) {
+                return;
+            }
+        }
+        // Inner children still in reach (tfar may have shrunk), onto the stack.
+        let mut m = hits & n.inner;
+        let base = sp;
+        while m != 0 {
+            let c = m.trailing_zeros() as usize;
+            m &= m - 1;
+            if tmin[c] <= *tfar {
+                stack[sp] = Entry { node: n.child[c], t: tmin[c] };
+                sp += 1;
+            }
+        }
+        // Sort what was pushed, farthest first, so the nearest is popped next.
+        if sp - base > 1 {
+            for i in base + 1..sp {
+                let e = stack[i];
+                let mut j = i;
+                while j > base && stack[j - 1].t < e.t {
+                    stack[j] = stack[j - 1];
+                    j -= 1;
+                }
+                stack[j] = e;
+            }
+        }
+        loop {
+            if sp == 0 {
+                return;
+            }
+            sp -= 1;
+            let e = stack[sp];
+            if e.t <= *tfar {
+                cur = e.node;
+                break;
+            }
+        }
+    }
+}
+
+/// Closest hit: the BVH-order index of the nearest triangle hit in `(tnear, tfar]` and its
+/// distance (`u32::MAX` if none).
+#[multiversion::multiversion(targets("x86_64+avx2+fma"))]
+fn closest(nodes: &[Node8], blocks: &[TriBlock], r: &TravRay, tfar: f32, stack: &mut [Entry]) -> (u32, f32) {
+    let r4 = Ray4::new(r);
+    let mut best = u32::MAX;
+    let mut tfar = tfar;
+    walk(nodes, r, &mut tfar, stack, |base, bits, tfar| {
+        for_each_block(base, bits, |blk, lanes| {
+            let (t, mut m) = block_hits(&blocks[blk], &r4, *tfar, lanes);
+            while m != 0 {
+                let l = m.trailing_zeros() as usize;
+                m &= m - 1;
+                if t[l] <= *tfar {
+                    *tfar = t[l];
+                    best = (blk * 4 + l) as u32;
+                }
+            }
+            false
+        });
+        false
+    });
+    (best, tfar)
+}
+
+/// Any hit by a triangle whose class is in `blocking`, in `(tnear, tfar]`.
+#[multiversion::multiversion(targets("x86_64+avx2+fma"))]
+fn any_hit(nodes: &[Node8], blocks: &[TriBlock], r: &TravRay, tfar: f32, blocking: u32, stack: &mut [Entry]) -> bool {
+    let r4 = Ray4::new(r);
+    let mut hit = false;
+    let mut tfar = tfar;
+    walk(nodes, r, &mut tfar, stack, |base, bits, tfar| {
+        for_each_block(base, bits, |blk, lanes| {
+            let b = &blocks[blk];
+            // Triangles the table lets pass are not even tested: traversal goes on.
+            let lanes = lanes & b.class_lanes(blocking);
+            hit = lanes != 0 && block_hits(b, &r4, *tfar, lanes).1 != 0;
+            hit
+        });
+        hit
+    });
+    hit
 }
 
 /// Embree's Möller–Trumbore variant: `Some(t)` for a hit with `tnear < t <= tfar`. The scalar
@@ -280,20 +511,15 @@ fn block_hits(b: &TriBlock, r: &Ray4, tfar: f32, lanes: u32) -> (Vec4, u32) {
     (t / abs_den, valid.bitmask() & lanes)
 }
 
-/// Split the primitive bits of one node visit (`bits`, relative to primitive index `base`) into
-/// 4-triangle blocks: calls `f(block, lane_mask)` for each block that holds a set bit.
+/// Split the triangle bits of one node visit (`bits`, relative to slot `4·block`) into 4-slot
+/// blocks: calls `f(block, lane_mask)` for each block that holds a set bit, until it returns true.
 #[inline(always)]
-fn for_each_block(base: u32, mut bits: u64, mut f: impl FnMut(usize, u32) -> bool) {
+fn for_each_block(block: u32, mut bits: u32, mut f: impl FnMut(usize, u32) -> bool) {
     while bits != 0 {
-        let blk = (base + bits.trailing_zeros()) >> 2;
-        let shift = (blk << 2) as i64 - base as i64;
-        let (lanes, covered) = if shift >= 0 {
-            ((bits >> shift) & 0xf, 0xfu64 << shift)
-        } else {
-            ((bits << -shift) & 0xf, 0xfu64 >> -shift)
-        };
-        bits &= !covered;
-        if f(blk as usize, lanes as u32) {
+        let k = bits.trailing_zeros() / 4;
+        let lanes = (bits >> (4 * k)) & 0xf;
+        bits &= !(0xf << (4 * k));
+        if f((block + k) as usize, lanes) {
             return;
         }
     }
@@ -311,7 +537,7 @@ fn tri_uv(tri: &PackedTri, ray: &TravRay) -> (f32, f32) {
 /// Closest-hit and occlusion queries over one CWBVH.
 pub struct BvhEngine {
     /// `None` for a scene without triangles.
-    bvh: Option<WideBvh>,
+    bvh: Option<Bvh8>,
     /// Triangles in BVH primitive order, four to a block.
     blocks: Vec<TriBlock>,
     ids: Vec<TriId>,
@@ -345,18 +571,21 @@ impl BvhEngine {
         let (bvh, blocks, ids) = if n == 0 {
             (None, Vec::new(), Vec::new())
         } else {
-            let cw: CwBvh = build_cwbvh_from_tris(&input, params, &mut Duration::default());
-            drop(input);
-            let order = &cw.primitive_indices;
-            let mut blocks = vec![TriBlock::default(); order.len().div_ceil(4)];
-            for (k, &i) in order.iter().enumerate() {
-                blocks[k / 4].set(k % 4, &packed[i as usize]);
+            let params = BvhBuildParams { max_prims_per_leaf: params.max_prims_per_leaf.min(LEAF_MAX as u32), ..params };
+            let bvh2 = build_bvh2_from_tris(&input, params, &mut Duration::default());
+            let (bvh, slots) = Bvh8::new(&bvh2);
+            let mut blocks = vec![TriBlock::default(); slots.len() / 4];
+            let mut ids2 = vec![TriId { geom: 0, prim: 0 }; slots.len()];
+            for (k, &i) in slots.iter().enumerate() {
+                if i != u32::MAX {
+                    let tri = i as usize;
+                    blocks[k / 4].set(k % 4, &packed[tri]);
+                    ids2[k] = ids[tri];
+                }
             }
-            let ids2: Vec<TriId> = order.iter().map(|&i| ids[i as usize]).collect();
-            let nodes = cw.nodes.iter().map(WideNode::decode).collect();
-            (Some(WideBvh { nodes }), blocks, ids2)
+            (Some(bvh), blocks, ids2)
         };
-        let bytes = bvh.as_ref().map_or(0, |b| b.nodes.capacity() * size_of::<WideNode>())
+        let bytes = bvh.as_ref().map_or(0, |b| b.nodes.capacity() * size_of::<Node8>())
             + blocks.capacity() * size_of::<TriBlock>()
             + ids.capacity() * size_of::<TriId>();
         let stats = BuildStats {
@@ -374,6 +603,18 @@ impl BvhEngine {
     }
 }
 
+impl BvhEngine {
+    /// Runs `f` with a traversal stack deep enough for this tree.
+    #[inline(always)]
+    fn with_stack<T>(&self, bvh: &Bvh8, f: impl FnOnce(&mut [Entry]) -> T) -> T {
+        if bvh.stack_need <= INLINE_STACK {
+            f(&mut [Entry::default(); INLINE_STACK])
+        } else {
+            f(&mut vec![Entry::default(); bvh.stack_need])
+        }
+    }
+}
+
 impl RayEngine for BvhEngine {
     fn intersect(&self, ray: &Ray) -> Option<Hit> {
         let bvh = self.bvh.as_ref()?;
@@ -381,37 +622,14 @@ impl RayEngine for BvhEngine {
             return None;
         }
         let r = TravRay::new(ray);
-        let mut tfar = ray.tfar;
-        let mut best = u32::MAX;
-        let mut state = Traversal::default();
-        state.reinit(r.dir);
-        let mut node;
-        let r4 = Ray4::new(&r);
-        traverse!(bvh, node, state, node_hits(node, &r, tfar, state.oct_inv4), {
-            // Test all the triangles of the leaves this node visit hit, four at a time.
-            let base = state.primitive_group.x;
-            let bits = state.primitive_group.y | (1u32 << (state.primitive_id - base));
-            state.primitive_group.y = 0;
-            for_each_block(base, bits as u64, |blk, lanes| {
-                let (t, mut m) = block_hits(&self.blocks[blk], &r4, tfar, lanes);
-                while m != 0 {
-                    let l = m.trailing_zeros() as usize;
-                    m &= m - 1;
-                    if t[l] <= tfar {
-                        tfar = t[l];
-                        best = (blk * 4 + l) as u32;
-                    }
-                }
-                false
-            });
-        });
+        let (best, t) = self.with_stack(bvh, |stack| closest(&bvh.nodes, &self.blocks, &r, ray.tfar, stack));
         if best == u32::MAX {
             return None;
         }
         let tri = &self.blocks[best as usize / 4].get(best as usize % 4);
         let id = self.ids[best as usize];
         let (u, v) = tri_uv(tri, &r);
-        Some(Hit { geom_id: id.geom, prim_id: id.prim, t: tfar, u, v, ng: Vec3::from(tri.ng()) })
+        Some(Hit { geom_id: id.geom, prim_id: id.prim, t, u, v, ng: Vec3::from(tri.ng()) })
     }
 
     fn occluded(&self, ray: &Ray, origin: PrimClass) -> bool {
@@ -421,30 +639,7 @@ impl RayEngine for BvhEngine {
             return false;
         }
         let r = TravRay::new(ray);
-        let tfar = ray.tfar;
-        let mut state = Traversal::default();
-        state.reinit(r.dir);
-        let r4 = Ray4::new(&r);
-        let mut node;
-        let mut hit = false;
-        'traversal: {
-            traverse!(bvh, node, state, node_hits(node, &r, tfar, state.oct_inv4), {
-                let base = state.primitive_group.x;
-                let bits = state.primitive_group.y | (1u32 << (state.primitive_id - base));
-                state.primitive_group.y = 0;
-                for_each_block(base, bits as u64, |blk, lanes| {
-                    let b = &self.blocks[blk];
-                    // Triangles the table lets pass are not even tested: traversal goes on.
-                    let lanes = lanes & b.class_lanes(blocking);
-                    hit = lanes != 0 && block_hits(b, &r4, tfar, lanes).1 != 0;
-                    hit
-                });
-                if hit {
-                    break 'traversal;
-                }
-            });
-        }
-        hit
+        self.with_stack(bvh, |stack| any_hit(&bvh.nodes, &self.blocks, &r, ray.tfar, blocking, stack))
     }
 }
 
@@ -503,7 +698,7 @@ mod tests {
     #[test]
     fn negative_zero_direction_is_normalised() {
         let r = TravRay::new(&Ray::new(Vec3::ZERO, Vec3::new(-0.0, 0.0, -1.0)));
-        assert!(!r.neg[0] && r.inv.x > 0.0 && r.inv.x.is_finite());
-        assert!(r.neg[2] && r.inv.z == -1.0);
+        assert!(r.dir.x.is_sign_positive() && r.inv.x > 0.0 && r.inv.x.is_finite());
+        assert!(r.inv.z == -1.0);
     }
 }
