@@ -454,12 +454,17 @@ fn main() {
         if let Some(d) = &dragon {
             queries(&mut c, d);
         }
+        // LIGHTDEPTH_BENCH_QUICK=all: the procedural mesh's query benches too.
+        let proc_mesh = procedural();
+        if quick && std::env::var("LIGHTDEPTH_BENCH_QUICK").as_deref() != Ok("all") {
+            c.final_summary();
+            return;
+        }
+        queries(&mut c, &proc_mesh);
         if quick {
             c.final_summary();
             return;
         }
-        let proc_mesh = procedural();
-        queries(&mut c, &proc_mesh);
         if let Some(d) = &dragon {
             filter_vs_mask(&mut c, d);
             builds(&mut c, d);

@@ -1,10 +1,12 @@
 //! The pure-Rust backend: an 8-wide BVH collapsed by us from obvhs' binary PLOC BVH, with our own
 //! node layout, traversal and triangle tests.
 //!
-//! EXPERIMENT (branch bvh-speed-experiment): quantized 128-byte nodes, distance-sorted
-//! traversal, one 4-triangle block per leaf, node test compiled for AVX2 by `multiversion`.
-//! Measured no faster than the CWBVH version on main (0.50–0.55x Embree either way); kept for
-//! reference, not for merging. The paragraph below describes main's version.
+//! Branch bvh-sah (from the bvh-speed-experiment branch): quantized 128-byte nodes,
+//! distance-sorted traversal (for closest hits, leaves are sorted with the inner children),
+//! node test compiled for AVX2 by `multiversion`, and leaves chosen by our own SAH over obvhs'
+//! uncollapsed BVH2 (up to 16 triangles, 1 to 4 consecutive 4-triangle blocks per leaf; ~10.7
+//! triangles per leaf on the dragon instead of CWBVH's 1.44). The paragraph below describes
+//! main's CWBVH version, from which the triangle layout and tests are kept.
 //!
 //! The structure comes from `obvhs` (PLOC build, reinsertion, CWBVH conversion). We decode its
 //! 8-bit quantized child boxes once, at build time, into float boxes (rounded outward by one
@@ -67,10 +69,10 @@ struct Node8 {
     p: [f32; 3],
     e: [f32; 3],
     q: [[u8; 8]; 6],
-    /// Per child: an inner child's node index, or a leaf's triangles as bits relative to slot
-    /// `4·prim_base` (at most 3 triangles, within one 4-slot block); 0 for an empty slot.
+    /// Per child: an inner child's node index, or a leaf's first [`TriBlock`] times eight plus
+    /// (its number of blocks - 1) (a leaf is 1 to 4 consecutive blocks); 0 for an empty slot.
     child: [u32; 8],
-    /// The block of this node's first leaf triangle.
+    /// Unused (padding).
     prim_base: u32,
     /// Which children are inner nodes.
     inner: u32,
@@ -131,17 +133,20 @@ fn quant_hi(p: f32, e: f32, x: f32) -> u8 {
 /// The decoded tree; node 0 is the root.
 struct Bvh8 {
     nodes: Vec<Node8>,
-    /// Traversal stack entries a ray can need: 7 per level below the root, plus one.
+    /// Traversal stack entries a ray can need: 8 per level (leaves are stacked too), plus one.
     stack_need: usize,
 }
 
 impl Bvh8 {
-    /// Collapse a binary BVH (leaves of at most [`LEAF_MAX`] triangles) into 8-wide nodes,
+    /// Collapse a binary BVH (leaves of one triangle) into 8-wide nodes, with leaves chosen by
+    /// [`sah_leaves`],
     /// opening the inner child of largest surface area until a node has eight children.
     /// Returns the tree and its triangle slots: `slots[k]` is the input triangle of slot `k`,
-    /// `u32::MAX` for padding. Every leaf has a 4-slot block (one [`TriBlock`]) of its own, and a
-    /// node's leaves' blocks are consecutive from block `prim_base`.
+    /// `u32::MAX` for padding. Every leaf has 1 to 4 consecutive 4-slot blocks ([`TriBlock`]s) of
+    /// its own (padding lanes zero: they never hit, and their class is none).
     fn new(b: &Bvh2) -> (Bvh8, Vec<u32>) {
+        let as_leaf = sah_leaves(b);
+        let is_leaf = |k: u32| as_leaf[k as usize];
         let mut slots: Vec<u32> = Vec::with_capacity(b.primitive_indices.len() * 3 / 2);
         let blank = Node8 { p: [0.0; 3], e: [1.0; 3], q: [[0; 8]; 6], child: [0; 8], prim_base: 0, inner: 0, valid: 0 };
         let mut nodes = vec![blank];
@@ -150,12 +155,12 @@ impl Bvh8 {
         while let Some((bi, ni, d)) = todo.pop() {
             depth = depth.max(d);
             let bn = &b.nodes[bi as usize];
-            let mut kids: Vec<u32> = if bn.is_leaf() { vec![bi] } else { vec![bn.first_index, bn.first_index + 1] };
+            let mut kids: Vec<u32> = if is_leaf(bi) { vec![bi] } else { vec![bn.first_index, bn.first_index + 1] };
             while kids.len() < 8 {
                 let open = kids
                     .iter()
                     .enumerate()
-                    .filter(|(_, k)| !b.nodes[**k as usize].is_leaf())
+                    .filter(|(_, k)| !is_leaf(**k))
                     .max_by(|x, y| b.nodes[*x.1 as usize].aabb.half_area().total_cmp(&b.nodes[*y.1 as usize].aabb.half_area()))
                     .map(|(i, _)| i);
                 let Some(i) = open else { break };
@@ -163,21 +168,19 @@ impl Bvh8 {
                 kids[i] = first;
                 kids.push(first + 1);
             }
-            let mut node = Node8 { prim_base: (slots.len() / 4) as u32, ..blank };
+            let mut node = blank;
             let mut cb = [Aabb::EMPTY; 8];
-            let mut leaf = 0;
             for (c, &k) in kids.iter().enumerate() {
                 let kn = &b.nodes[k as usize];
                 cb[c] = Aabb { lo: kn.aabb.min.into(), hi: kn.aabb.max.into() };
                 node.valid |= 1 << c;
-                if kn.is_leaf() {
-                    let count = kn.prim_count as usize;
-                    assert!(count <= LEAF_MAX, "leaf of {count} triangles");
-                    let first = kn.first_index as usize;
-                    slots.extend_from_slice(&b.primitive_indices[first..first + count]);
+                if is_leaf(k) {
+                    let start = slots.len();
+                    subtree_prims(b, k, &mut slots);
+                    let count = slots.len() - start;
+                    assert!((1..=LEAF_MAX).contains(&count), "leaf of {count} triangles");
                     slots.resize(slots.len().next_multiple_of(4), u32::MAX);
-                    node.child[c] = ((1u32 << count) - 1) << (4 * leaf);
-                    leaf += 1;
+                    node.child[c] = (start / 4 * 8 + (count - 1) / 4) as u32;
                 } else {
                     node.child[c] = nodes.len() as u32;
                     node.inner |= 1 << c;
@@ -199,12 +202,74 @@ impl Bvh8 {
             }
             nodes[ni as usize] = node;
         }
-        (Bvh8 { nodes, stack_need: 7 * depth + 1 }, slots)
+        (Bvh8 { nodes, stack_need: 8 * depth + 1 }, slots)
     }
 }
 
-/// Most triangles in a leaf: one [`TriBlock`].
-const LEAF_MAX: usize = 4;
+/// Most triangles in a leaf: four [`TriBlock`]s. Measured on the dragon (incoherent closest
+/// hits, BVH ÷ Embree): 8 → 0.57, 12 → 0.59, 16 → 0.63, 24 → 0.63, 32 → 0.62.
+const LEAF_MAX: usize = 16;
+
+/// SAH cost of a binary node of the tree being collapsed, relative to one 4-triangle block test
+/// (an 8-wide node stands for about three levels of them). Measured with 16-triangle leaves:
+/// 1.0 → 0.56, 1.5 → 0.62, 2.0 → 0.63, 3.0 → 0.60, 4.0 → 0.61.
+const SAH_NODE_COST: f32 = 2.0;
+
+/// Which nodes of `b` become leaves of the 8-wide tree: bottom up, a subtree of at most
+/// [`LEAF_MAX`] triangles becomes one leaf when `area · blocks` is no more than the SAH cost of
+/// keeping it split (`area · C_node` plus its children's costs). `b` must be built without
+/// leaf collapse (leaves of one triangle).
+fn sah_leaves(b: &Bvh2) -> Vec<bool> {
+    let cn = SAH_NODE_COST;
+    let n = b.nodes.len();
+    let mut count = vec![0u32; n];
+    let mut cost = vec![0f32; n];
+    let mut leaf = vec![false; n];
+    // Pre-order from the root; reversed, it is bottom up.
+    let mut order = Vec::with_capacity(n);
+    let mut todo = vec![0u32];
+    while let Some(i) = todo.pop() {
+        order.push(i);
+        let nd = &b.nodes[i as usize];
+        if !nd.is_leaf() {
+            todo.extend([nd.first_index, nd.first_index + 1]);
+        }
+    }
+    for &i in order.iter().rev() {
+        let i = i as usize;
+        let nd = &b.nodes[i];
+        let area = nd.aabb.half_area();
+        if nd.is_leaf() {
+            count[i] = nd.prim_count;
+            cost[i] = area * (nd.prim_count as f32 / 4.0).ceil();
+            leaf[i] = true;
+            continue;
+        }
+        let (l, r) = (nd.first_index as usize, nd.first_index as usize + 1);
+        count[i] = count[l] + count[r];
+        let split = area * cn + cost[l] + cost[r];
+        let as_leaf = area * (count[i] as f32 / 4.0).ceil();
+        if count[i] as usize <= LEAF_MAX && as_leaf <= split {
+            cost[i] = as_leaf;
+            leaf[i] = true;
+        } else {
+            cost[i] = split;
+        }
+    }
+    leaf
+}
+
+/// Appends the triangles under node `k` of `b`.
+fn subtree_prims(b: &Bvh2, k: u32, out: &mut Vec<u32>) {
+    let nd = &b.nodes[k as usize];
+    if nd.is_leaf() {
+        let first = nd.first_index as usize;
+        out.extend_from_slice(&b.primitive_indices[first..first + nd.prim_count as usize]);
+    } else {
+        subtree_prims(b, nd.first_index, out);
+        subtree_prims(b, nd.first_index + 1, out);
+    }
+}
 
 /// A traversal stack entry: a node and the distance at which the ray enters its box.
 #[derive(Clone, Copy, Debug, Default)]
@@ -302,8 +367,9 @@ fn node_hits(node: &Node8, ray: &TravRay, tfar: f32) -> (u32, [f32; 8]) {
 }
 
 /// Depth-first traversal, nearest child first (children sorted by entry distance), leaves of a
-/// node tested before its inner children. `leaves(prim_base, bits, tfar)` tests the triangles of
-/// one node visit's hit leaves and may shrink `tfar`; it returns true to end the traversal.
+/// node tested before its inner children. `leaves(block, extra, tfar)` tests the triangles of one
+/// hit leaf (blocks `block ..= block + extra`, padding lanes zero) and may shrink `tfar`; it returns true to end the
+/// traversal.
 /// Stack entries farther than `tfar` are skipped when popped.
 #[inline(always)]
 fn walk(
@@ -319,14 +385,11 @@ fn walk(
         let n = &nodes[cur as usize];
         let (hits, tmin) = node_hits(n, ray, *tfar);
         let leaf_hits = hits & !n.inner;
-        if leaf_hits != 0 {
-            let mut bits = 0u32;
-            let mut m = leaf_hits;
-            while m != 0 {
-                bits |= n.child[m.trailing_zeros() as usize];
-                m &= m - 1;
-            }
-            if leaves(n.prim_base, bits, tfar) {
+        let mut m = leaf_hits;
+        while m != 0 {
+            let c = n.child[m.trailing_zeros() as usize];
+            m &= m - 1;
+            if leaves(c >> 3, c & 7, tfar) {
                 return;
             }
         }
@@ -367,6 +430,65 @@ fn walk(
     }
 }
 
+/// Stack-entry flag of a leaf (its `child` value in the low bits).
+const LEAF_FLAG: u32 = 1 << 31;
+
+/// Like [`walk`], but leaves go through the distance-sorted stack with the inner children, so a
+/// node's hit children, leaves included, are visited nearest first and far ones are culled once
+/// `tfar` shrinks (closest hit; occlusion tests a node's leaves first).
+#[inline(always)]
+fn walk_sorted(
+    nodes: &[Node8],
+    ray: &TravRay,
+    tfar: &mut f32,
+    stack: &mut [Entry],
+    mut leaves: impl FnMut(u32, u32, &mut f32),
+) {
+    let mut sp = 0usize;
+    let mut cur = 0u32;
+    loop {
+        if cur & LEAF_FLAG != 0 {
+            let c = cur & !LEAF_FLAG;
+            leaves(c >> 3, c & 7, tfar);
+        } else {
+            let n = &nodes[cur as usize];
+            let (hits, tmin) = node_hits(n, ray, *tfar);
+            let mut m = hits;
+            let base = sp;
+            while m != 0 {
+                let c = m.trailing_zeros() as usize;
+                m &= m - 1;
+                let flag = if n.inner >> c & 1 != 0 { 0 } else { LEAF_FLAG };
+                stack[sp] = Entry { node: n.child[c] | flag, t: tmin[c] };
+                sp += 1;
+            }
+            // Sort what was pushed, farthest first, so the nearest is popped next.
+            if sp - base > 1 {
+                for i in base + 1..sp {
+                    let e = stack[i];
+                    let mut j = i;
+                    while j > base && stack[j - 1].t < e.t {
+                        stack[j] = stack[j - 1];
+                        j -= 1;
+                    }
+                    stack[j] = e;
+                }
+            }
+        }
+        loop {
+            if sp == 0 {
+                return;
+            }
+            sp -= 1;
+            let e = stack[sp];
+            if e.t <= *tfar {
+                cur = e.node;
+                break;
+            }
+        }
+    }
+}
+
 /// Closest hit: the BVH-order index of the nearest triangle hit in `(tnear, tfar]` and its
 /// distance (`u32::MAX` if none).
 #[multiversion::multiversion(targets("x86_64+avx2+fma"))]
@@ -374,9 +496,9 @@ fn closest(nodes: &[Node8], blocks: &[TriBlock], r: &TravRay, tfar: f32, stack: 
     let r4 = Ray4::new(r);
     let mut best = u32::MAX;
     let mut tfar = tfar;
-    walk(nodes, r, &mut tfar, stack, |base, bits, tfar| {
-        for_each_block(base, bits, |blk, lanes| {
-            let (t, mut m) = block_hits(&blocks[blk], &r4, *tfar, lanes);
+    walk_sorted(nodes, r, &mut tfar, stack, |first, extra, tfar| {
+        for blk in first as usize..=(first + extra) as usize {
+            let (t, mut m) = block_hits(&blocks[blk], &r4, *tfar, 0xf);
             while m != 0 {
                 let l = m.trailing_zeros() as usize;
                 m &= m - 1;
@@ -385,9 +507,7 @@ fn closest(nodes: &[Node8], blocks: &[TriBlock], r: &TravRay, tfar: f32, stack: 
                     best = (blk * 4 + l) as u32;
                 }
             }
-            false
-        });
-        false
+        }
     });
     (best, tfar)
 }
@@ -398,15 +518,17 @@ fn any_hit(nodes: &[Node8], blocks: &[TriBlock], r: &TravRay, tfar: f32, blockin
     let r4 = Ray4::new(r);
     let mut hit = false;
     let mut tfar = tfar;
-    walk(nodes, r, &mut tfar, stack, |base, bits, tfar| {
-        for_each_block(base, bits, |blk, lanes| {
+    walk(nodes, r, &mut tfar, stack, |first, extra, tfar| {
+        for blk in first as usize..=(first + extra) as usize {
             let b = &blocks[blk];
-            // Triangles the table lets pass are not even tested: traversal goes on.
-            let lanes = lanes & b.class_lanes(blocking);
-            hit = lanes != 0 && block_hits(b, &r4, *tfar, lanes).1 != 0;
-            hit
-        });
-        hit
+            // Triangles the table lets pass are not even tested (padding lanes have class 0).
+            let lanes = b.class_lanes(blocking);
+            if lanes != 0 && block_hits(b, &r4, *tfar, lanes).1 != 0 {
+                hit = true;
+                return true;
+            }
+        }
+        false
     });
     hit
 }
@@ -511,20 +633,6 @@ fn block_hits(b: &TriBlock, r: &Ray4, tfar: f32, lanes: u32) -> (Vec4, u32) {
     (t / abs_den, valid.bitmask() & lanes)
 }
 
-/// Split the triangle bits of one node visit (`bits`, relative to slot `4·block`) into 4-slot
-/// blocks: calls `f(block, lane_mask)` for each block that holds a set bit, until it returns true.
-#[inline(always)]
-fn for_each_block(block: u32, mut bits: u32, mut f: impl FnMut(usize, u32) -> bool) {
-    while bits != 0 {
-        let k = bits.trailing_zeros() / 4;
-        let lanes = (bits >> (4 * k)) & 0xf;
-        bits &= !(0xf << (4 * k));
-        if f((block + k) as usize, lanes) {
-            return;
-        }
-    }
-}
-
 /// Barycentrics `(u, v)` of a hit already found by [`tri_t`].
 #[inline]
 fn tri_uv(tri: &PackedTri, ray: &TravRay) -> (f32, f32) {
@@ -571,7 +679,8 @@ impl BvhEngine {
         let (bvh, blocks, ids) = if n == 0 {
             (None, Vec::new(), Vec::new())
         } else {
-            let params = BvhBuildParams { max_prims_per_leaf: params.max_prims_per_leaf.min(LEAF_MAX as u32), ..params };
+            // Leaves of one triangle: our collapse decides leaves by its own SAH (see `sah_leaves`).
+            let params = BvhBuildParams { max_prims_per_leaf: 1, ..params };
             let bvh2 = build_bvh2_from_tris(&input, params, &mut Duration::default());
             let (bvh, slots) = Bvh8::new(&bvh2);
             let mut blocks = vec![TriBlock::default(); slots.len() / 4];
