@@ -285,6 +285,8 @@ fn queries(c: &mut Criterion, mesh: &Mesh) {
     let inp = [mesh.input()];
     let embree = EmbreeEngine::new(&inp).expect("embree build");
     let bvh = BvhEngine::new(&inp).expect("bvh build");
+    let st = bvh.build_stats();
+    eprintln!("BUILD-IN-QUERIES {} bvh: {:.3} s ({:.3} s per million), {:.1} bytes/triangle", mesh.name, st.build_seconds, st.build_seconds * 1e6 / st.triangles as f64, st.bytes as f64 / st.triangles as f64);
     let raw = RawObvhs::new(&[mesh]);
     let sets = ray_sets(mesh, &embree);
     let s = &mesh.name;

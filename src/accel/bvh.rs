@@ -4,7 +4,7 @@
 //! Branch bvh-sah (from the bvh-speed-experiment branch): quantized 128-byte nodes,
 //! distance-sorted traversal (for closest hits, leaves are sorted with the inner children),
 //! node test compiled for AVX2 by `multiversion`, and leaves chosen by our own SAH over obvhs'
-//! uncollapsed BVH2 (up to 16 triangles, 1 to 4 consecutive 4-triangle blocks per leaf; ~10.7
+//! uncollapsed BVH2 (up to 32 triangles, 1 to 8 consecutive 4-triangle blocks per leaf; ~10.7
 //! triangles per leaf on the dragon instead of CWBVH's 1.44). The paragraph below describes
 //! main's CWBVH version, from which the triangle layout and tests are kept.
 //!
@@ -70,7 +70,7 @@ struct Node8 {
     e: [f32; 3],
     q: [[u8; 8]; 6],
     /// Per child: an inner child's node index, or a leaf's first [`TriBlock`] times eight plus
-    /// (its number of blocks - 1) (a leaf is 1 to 4 consecutive blocks); 0 for an empty slot.
+    /// (its number of blocks - 1) (a leaf is 1 to 8 consecutive blocks); 0 for an empty slot.
     child: [u32; 8],
     /// Unused (padding).
     prim_base: u32,
@@ -142,7 +142,7 @@ impl Bvh8 {
     /// [`sah_leaves`],
     /// opening the inner child of largest surface area until a node has eight children.
     /// Returns the tree and its triangle slots: `slots[k]` is the input triangle of slot `k`,
-    /// `u32::MAX` for padding. Every leaf has 1 to 4 consecutive 4-slot blocks ([`TriBlock`]s) of
+    /// `u32::MAX` for padding. Every leaf has 1 to 8 consecutive 4-slot blocks ([`TriBlock`]s) of
     /// its own (padding lanes zero: they never hit, and their class is none).
     fn new(b: &Bvh2) -> (Bvh8, Vec<u32>) {
         let as_leaf = sah_leaves(b);
@@ -206,9 +206,11 @@ impl Bvh8 {
     }
 }
 
-/// Most triangles in a leaf: four [`TriBlock`]s. Measured on the dragon (incoherent closest
-/// hits, BVH ÷ Embree): 8 → 0.57, 12 → 0.59, 16 → 0.63, 24 → 0.63, 32 → 0.62.
-const LEAF_MAX: usize = 16;
+/// Most triangles in a leaf: eight [`TriBlock`]s (the most `Node8::child` encodes). Measured
+/// on the dragon (incoherent closest hits, BVH ÷ Embree, quick bench, single runs): 8 → 0.56–0.57,
+/// 12 → 0.59, 16 → 0.60–0.64, 24 → 0.63, 32 → 0.62–0.65; the SAH keeps most leaves far smaller
+/// (~10.7 triangles on average on the dragon with 16–32).
+const LEAF_MAX: usize = 32;
 
 /// SAH cost of a binary node of the tree being collapsed, relative to one 4-triangle block test
 /// (an 8-wide node stands for about three levels of them). Measured with 16-triangle leaves:
