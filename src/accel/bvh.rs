@@ -207,8 +207,8 @@ impl Bvh8 {
 }
 
 /// Most triangles in a leaf: eight [`TriBlock`]s (the most `Node8::child` encodes). Measured
-/// on the dragon (incoherent closest hits, BVH ÷ Embree, quick bench, single runs): 8 → 0.56–0.57,
-/// 12 → 0.59, 16 → 0.60–0.64, 24 → 0.63, 32 → 0.62–0.65; the SAH keeps most leaves far smaller
+/// on the dragon (incoherent closest hits, BVH ÷ Embree, quick bench, single runs): 8 → 0.56–0.58,
+/// 12 → 0.59, 16 → 0.59–0.64, 24 → 0.63, 32 → 0.62–0.65; the SAH keeps most leaves far smaller
 /// (~10.7 triangles on average on the dragon with 16–32).
 const LEAF_MAX: usize = 32;
 
