@@ -499,8 +499,10 @@ fn closest(nodes: &[Node8], blocks: &[TriBlock], r: &TravRay, tfar: f32, stack: 
     let mut best = u32::MAX;
     let mut tfar = tfar;
     walk_sorted(nodes, r, &mut tfar, stack, |first, extra, tfar| {
-        for blk in first as usize..=(first + extra) as usize {
-            let (t, mut m) = block_hits(&blocks[blk], &r4, *tfar, 0xf);
+        let first = first as usize;
+        for (k, b) in blocks[first..=first + extra as usize].iter().enumerate() {
+            let blk = first + k;
+            let (t, mut m) = block_hits(b, &r4, *tfar, 0xf);
             while m != 0 {
                 let l = m.trailing_zeros() as usize;
                 m &= m - 1;
@@ -521,8 +523,7 @@ fn any_hit(nodes: &[Node8], blocks: &[TriBlock], r: &TravRay, tfar: f32, blockin
     let mut hit = false;
     let mut tfar = tfar;
     walk(nodes, r, &mut tfar, stack, |first, extra, tfar| {
-        for blk in first as usize..=(first + extra) as usize {
-            let b = &blocks[blk];
+        for b in &blocks[first as usize..=(first + extra) as usize] {
             // Triangles the table lets pass are not even tested (padding lanes have class 0).
             let lanes = b.class_lanes(blocking);
             if lanes != 0 && block_hits(b, &r4, *tfar, lanes).1 != 0 {
