@@ -1,23 +1,24 @@
-//! The pure-Rust backend: an 8-wide BVH collapsed by us from obvhs' binary PLOC BVH, with our own
-//! node layout, traversal and triangle tests.
+//! The pure-Rust backend: an 8-wide BVH that we collapse from obvhs' binary PLOC BVH, with our own
+//! leaf choice, node layout, traversal and triangle tests.
 //!
-//! Branch bvh-sah (from the bvh-speed-experiment branch): quantized 128-byte nodes,
-//! distance-sorted traversal (for closest hits, leaves are sorted with the inner children),
-//! node test compiled for AVX2 by `multiversion`, and leaves chosen by our own SAH over obvhs'
-//! uncollapsed BVH2 (up to 32 triangles, 1 to 8 consecutive 4-triangle blocks per leaf; ~10.7
-//! triangles per leaf on the dragon instead of CWBVH's 1.44). The paragraph below describes
-//! main's CWBVH version, from which the triangle layout and tests are kept.
+//! * **Build.** obvhs builds a binary BVH (PLOC, reinsertion) with one triangle per leaf. We pick
+//!   the leaves bottom-up by a SAH cost (a subtree of at most 32 triangles becomes a leaf when
+//!   testing it costs no more than descending: `area·⌈n/4⌉ ≤ area·2 + cost(left) + cost(right)`,
+//!   in units of one 4-triangle block test), which gives Embree-like full leaves (10.7 triangles
+//!   on average on the dragon, against 1.44 in obvhs' own CWBVH), then collapse the tree into
+//!   8-wide nodes with quantized child boxes (128 bytes, rounded outward so they stay
+//!   conservative).
+//! * **Leaves** are 1 to 8 consecutive 4-triangle SoA blocks in Embree's precomputed layout
+//!   (`v0`, `v0 - v1`, `v2 - v0`), padding lanes zero so they never hit, each triangle with its
+//!   class bit; the triangle test is Embree's variant of Möller–Trumbore, so both backends agree
+//!   to rounding.
+//! * **Traversal.** The node test honours the ray's `tnear` and survives zero direction
+//!   components, and is compiled for AVX2 by `multiversion` with a portable fallback. Closest
+//!   hits visit children and leaves nearest first and cull by the shrinking `tfar`. Occlusion is
+//!   an any-hit traversal that skips triangles whose class passes for the ray's origin and stops
+//!   at the first blocking hit.
 //!
-//! The structure comes from `obvhs` (PLOC build, reinsertion, CWBVH conversion). We decode its
-//! 8-bit quantized child boxes once, at build time, into float boxes (rounded outward by one
-//! ulp, so they stay conservative) laid out four children to a SIMD vector, and traverse with
-//! obvhs' `traverse!` macro and three pieces of our own: a branch-free node test over the float
-//! boxes that honours the ray's `tnear` and survives zero direction components (obvhs clamps at
-//! a fixed t = 1e-4 and mishandles `-0.0`); Embree's variant of the Möller–Trumbore triangle test
-//! over triangles stored in BVH order in Embree's precomputed layout (`v0`, `v0 - v1`, `v2 - v0`,
-//! `Ng`), so both backends agree to rounding; and the class of each triangle stored with it.
-//! Occlusion is an any-hit traversal that skips triangles whose class passes for the ray's origin
-//! and stops at the first blocking hit.
+//! Traversal is bound by memory latency: fewer, fuller leaves mean fewer dependent loads per ray.
 
 #![deny(unsafe_code)]
 
