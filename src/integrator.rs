@@ -165,6 +165,12 @@ fn mis(a: f32, b: f32) -> f32 {
     a2 / (a2 + b2)
 }
 
+/// M at room point `p` (bilinear), through its [`MapPoint`] when the path loop has made one.
+#[inline]
+fn captured_m(m: &LightDepthMap, p: Vec3, view: Option<&MapPoint>) -> Vec3 {
+    view.map_or_else(|| m.radiance_point(p), |v| m.radiance_at(v))
+}
+
 /// Bsdf for a material.
 pub fn bsdf_of(m: &Material) -> Bsdf {
     match *m {
@@ -352,7 +358,7 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
     #[inline]
     fn captured(&self, q: Vec3, view: Option<&MapPoint>, dir: Vec3, seen: bool) -> Vec3 {
         match (self.map, self.opts.lighting) {
-            (Some(m), Lighting::LightDepth) if seen => view.map_or_else(|| m.radiance_point(q), |v| m.radiance_at(v)),
+            (Some(m), Lighting::LightDepth) if seen => captured_m(m, q, view),
             (Some(m), Lighting::LightDepth) => m.radiance_point_nearest(q),
             (Some(m), _) if seen => m.radiance_dir(dir),
             (Some(m), _) => m.radiance_dir_nearest(dir),
@@ -443,7 +449,7 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
     /// the Lambertian albedo π·ES that continues the path, and the captured radiance M(p̂).
     fn support(&self, s: &Surf, wo: Vec3, depth: u32, sampler: &mut Sampler, c: &mut Counters) -> (Vec3, f32, Vec3, Vec3) {
         let Some(map) = self.map else { return (Vec3::ZERO, 1.0, Vec3::ZERO, Vec3::ZERO) };
-        let m = s.view.as_ref().map_or_else(|| map.radiance_point(s.p), |v| map.radiance_at(v));
+        let m = captured_m(map, s.p, s.view.as_ref());
         let Some(cache) = self.e0.as_ref().filter(|_| self.has_synthetic) else {
             return (m, 1.0, Vec3::ZERO, m);
         };
@@ -658,7 +664,7 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
                         // For a reshaded room point the plate stays what the capture holds there,
                         // so that plate + delta is still the beauty.
                         out.plate = match (reshaded, self.map) {
-                            (true, Some(m)) => s.view.as_ref().map_or_else(|| m.radiance_point(s.p), |v| m.radiance_at(v)),
+                            (true, Some(m)) => captured_m(m, s.p, s.view.as_ref()),
                             _ => self.plate_behind(&ray, hit.t, c),
                         };
                     }

@@ -407,30 +407,39 @@ fn walk(
                 sp += 1;
             }
         }
-        // Sort what was pushed, farthest first, so the nearest is popped next.
-        if sp - base > 1 {
-            for i in base + 1..sp {
-                let e = stack[i];
-                let mut j = i;
-                while j > base && stack[j - 1].t < e.t {
-                    stack[j] = stack[j - 1];
-                    j -= 1;
-                }
-                stack[j] = e;
-            }
-        }
-        loop {
-            if sp == 0 {
-                return;
-            }
-            sp -= 1;
-            let e = stack[sp];
-            if e.t <= *tfar {
-                cur = e.node;
-                break;
-            }
+        sort_far_first(&mut stack[base..sp]);
+        match pop_within(stack, &mut sp, *tfar) {
+            Some(node) => cur = node,
+            None => return,
         }
     }
+}
+
+/// Insertion-sort the entries one node just pushed, farthest first, so the nearest is popped next.
+#[inline(always)]
+fn sort_far_first(pushed: &mut [Entry]) {
+    for i in 1..pushed.len() {
+        let e = pushed[i];
+        let mut j = i;
+        while j > 0 && pushed[j - 1].t < e.t {
+            pushed[j] = pushed[j - 1];
+            j -= 1;
+        }
+        pushed[j] = e;
+    }
+}
+
+/// Pop entries until one starts within `tfar`; `None` when the stack runs out.
+#[inline(always)]
+fn pop_within(stack: &[Entry], sp: &mut usize, tfar: f32) -> Option<u32> {
+    while *sp > 0 {
+        *sp -= 1;
+        let e = stack[*sp];
+        if e.t <= tfar {
+            return Some(e.node);
+        }
+    }
+    None
 }
 
 /// Stack-entry flag of a leaf (its `child` value in the low bits).
@@ -465,29 +474,11 @@ fn walk_sorted(
                 stack[sp] = Entry { node: n.child[c] | flag, t: tmin[c] };
                 sp += 1;
             }
-            // Sort what was pushed, farthest first, so the nearest is popped next.
-            if sp - base > 1 {
-                for i in base + 1..sp {
-                    let e = stack[i];
-                    let mut j = i;
-                    while j > base && stack[j - 1].t < e.t {
-                        stack[j] = stack[j - 1];
-                        j -= 1;
-                    }
-                    stack[j] = e;
-                }
-            }
+            sort_far_first(&mut stack[base..sp]);
         }
-        loop {
-            if sp == 0 {
-                return;
-            }
-            sp -= 1;
-            let e = stack[sp];
-            if e.t <= *tfar {
-                cur = e.node;
-                break;
-            }
+        match pop_within(stack, &mut sp, *tfar) {
+            Some(node) => cur = node,
+            None => return,
         }
     }
 }
