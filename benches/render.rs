@@ -47,6 +47,7 @@ fn render_once<E: RayEngine>(engine: &E, scene: &Scene, map: &lightdepth::map::L
         region: Region::full(w, h),
         spp,
         seed: 1,
+        sampler: scene.settings.sampler,
         filter: FilterSampler::gaussian(1.5),
         time_limit: None,
         interrupt: None,

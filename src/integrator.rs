@@ -288,6 +288,11 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
         }
     }
 
+    /// The ray engine this integrator traces through.
+    pub fn engine(&self) -> &'a E {
+        self.engine
+    }
+
     pub fn options(&self) -> &Options {
         &self.opts
     }
@@ -549,6 +554,14 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
 
     /// Trace one camera ray (unit direction) and return what it brings to the film.
     pub fn li(&self, camera_ray: Ray, sampler: &mut Sampler, c: &mut Counters) -> SampleValue {
+        let first = self.engine.intersect(&camera_ray);
+        self.li_traced(camera_ray, first, sampler, c)
+    }
+
+    /// [`Self::li`] for a camera ray whose closest hit the caller has already found (`first`,
+    /// e.g. from [`RayEngine::intersect_coherent`] over a pixel's camera rays).
+    pub fn li_traced(&self, camera_ray: Ray, first: Option<Hit>, sampler: &mut Sampler, c: &mut Counters) -> SampleValue {
+        let mut first = Some(first);
         let mut out = SampleValue::BLACK;
         let mut l = Vec3::ZERO;
         let mut beta = Vec3::ONE;
@@ -562,7 +575,11 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
         loop {
             sampler.set_dimension(2 + depth * DIMS_PER_VERTEX);
             c.closest_rays += 1;
-            let Some(hit) = self.engine.intersect(&ray) else {
+            let found = match first.take() {
+                Some(traced) => traced,
+                None => self.engine.intersect(&ray),
+            };
+            let Some(hit) = found else {
                 let (le, w) = match (prev, self.map) {
                     (Prev::Camera, _) => {
                         let le = self.escaped(ray.dir, true);

@@ -344,6 +344,7 @@ fn cmd_render(a: RenderArgs) -> Result<Outcome> {
         region,
         spp: scene.settings.spp,
         seed: scene.settings.seed,
+        sampler: scene.settings.sampler,
         filter: film::FilterSampler::for_filter(&scene.settings.filter),
         time_limit: a.common.time_limit.filter(|t| *t > 0.0).map(Duration::from_secs_f64),
         interrupt: Some(interrupt.clone()),
@@ -383,6 +384,7 @@ fn cmd_capture(a: CaptureArgs) -> Result<Outcome> {
         region: Region::full(width, height),
         spp,
         seed: scene.settings.seed,
+        sampler: scene.settings.sampler,
         // Each map pixel integrates its own solid angle only.
         filter: film::FilterSampler::box_filter(),
         time_limit: a.common.time_limit.filter(|t| *t > 0.0).map(Duration::from_secs_f64),

@@ -12,14 +12,15 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
-use glam::Vec2;
+use glam::{Vec2, Vec3};
 use rayon::prelude::*;
 
 use crate::accel::RayEngine;
 use crate::camera::Camera;
 use crate::film::{Film, FilterSampler, Region, SampleValue};
 use crate::integrator::{Counters, Integrator};
-use crate::sampler::Sampler;
+use crate::ray::Ray;
+use crate::sampler::{Sampler, SamplerKind};
 
 /// What to render.
 pub struct RenderRequest<'a> {
@@ -29,6 +30,7 @@ pub struct RenderRequest<'a> {
     pub region: Region,
     pub spp: u32,
     pub seed: u64,
+    pub sampler: SamplerKind,
     pub filter: FilterSampler,
     /// Stop starting new rows after this long.
     pub time_limit: Option<Duration>,
@@ -49,7 +51,10 @@ pub struct RenderOutcome {
     pub counters: Counters,
 }
 
-/// Pass sizes: 1, 1, 2, 4, … capped at 16 samples per pass, summing to `spp`.
+/// Most samples a pixel takes in one pass.
+const MAX_PASS: u32 = 16;
+
+/// Pass sizes: 1, 1, 2, 4, … capped at [`MAX_PASS`] samples per pass, summing to `spp`.
 fn passes(spp: u32) -> Vec<u32> {
     let mut out = Vec::new();
     let (mut done, mut next) = (0u32, 1u32);
@@ -58,7 +63,7 @@ fn passes(spp: u32) -> Vec<u32> {
         out.push(n);
         done += n;
         if out.len() > 1 {
-            next = (next * 2).min(16);
+            next = (next * 2).min(MAX_PASS);
         }
     }
     out
@@ -102,18 +107,34 @@ pub fn render<E: RayEngine>(integrator: &Integrator<'_, E>, req: &RenderRequest<
             }
             let y = region.y0 + row as u32;
             let mut c = Counters::default();
+            // One pass's camera rays of a pixel are traced together (a coherent batch: Embree
+            // packets), then each path goes on alone, in sample order.
+            let mut samplers: [Option<Sampler>; MAX_PASS as usize] = Default::default();
+            let mut rays = [Ray::new(Vec3::ZERO, Vec3::Z); MAX_PASS as usize];
+            let mut slot = [0usize; MAX_PASS as usize];
+            let mut hits = [None; MAX_PASS as usize];
             for (i, px) in pixels.iter_mut().enumerate() {
                 let x = region.x0 + i as u32;
                 let pixel_id = y as u64 * req.width as u64 + x as u64;
-                for s in first..first + n {
-                    let mut sampler = Sampler::new(pixel_id, s, req.seed);
+                let mut traced = 0;
+                for (k, s) in (first..first + n).enumerate() {
+                    let mut sampler = Sampler::with_kind(req.sampler, pixel_id, s, req.seed);
                     let offset = req.filter.sample(sampler.next_2d());
                     let film_pos = Vec2::new(
                         (x as f32 + 0.5 + offset.x) / req.width as f32,
                         (y as f32 + 0.5 + offset.y) / req.height as f32,
                     );
-                    let value = match camera.generate_ray(film_pos) {
-                        Some(ray) => integrator.li(ray, &mut sampler, &mut c),
+                    samplers[k] = camera.generate_ray(film_pos).map(|ray| {
+                        rays[traced] = ray;
+                        slot[k] = traced;
+                        traced += 1;
+                        sampler
+                    });
+                }
+                integrator.engine().intersect_coherent(&rays[..traced], &mut hits[..traced]);
+                for k in 0..n as usize {
+                    let value = match samplers[k].as_mut() {
+                        Some(sampler) => integrator.li_traced(rays[slot[k]], hits[slot[k]], sampler, &mut c),
                         None => SampleValue::BLACK,
                     };
                     px.add(&value);

@@ -1,20 +1,30 @@
-//! Sample generation: padded, Owen-scrambled Sobol points, a pure function of
-//! (pixel, sample index, dimension, seed).
+//! Sample generation, a pure function of (pixel, sample index, dimension, seed): padded,
+//! Owen-scrambled Sobol points by default, or independent uniform values (`sampler =
+//! "independent"`).
 //!
 //! Each pair of dimensions uses the first two Sobol dimensions (van der Corput and its
 //! Pascal-matrix partner) with the sample index shuffled and the outputs Owen-scrambled by a
 //! hash seeded per pixel and per dimension pair (Burley 2020, "Practical Hash-based Owen
 //! Scrambling"). No state is shared between pixels, so the image does not depend on how pixels
 //! are spread over threads, and any region renders exactly as it does inside the full frame.
+//!
+//! The independent sampler hashes (pixel, index, seed) once per sample and then each dimension
+//! pair with one 64-bit mix: about a tenth of the Sobol pair's work, with plain Monte Carlo
+//! convergence. It is what Mitsuba's and pbrt's `independent` samplers give, and what the
+//! comparison with Mitsuba uses so that both renderers draw the same kind of samples.
 
 use glam::Vec2;
+
+pub use crate::scene::SamplerKind;
 
 /// A sampler for one camera sample of one pixel. Dimensions are handed out in order.
 #[derive(Clone, Debug)]
 pub struct Sampler {
+    /// Sobol: the pixel's hash. Independent: the hash of pixel and sample index.
     pixel_seed: u64,
     index: u32,
     dim: u32,
+    independent: bool,
 }
 
 /// 64-bit mixing function (a SplitMix64 finalizer).
@@ -102,10 +112,23 @@ fn to_unit(x: u32) -> f32 {
 }
 
 impl Sampler {
-    /// The sampler for sample `index` of the pixel with linear id `pixel` under `seed`.
+    /// The Sobol sampler for sample `index` of the pixel with linear id `pixel` under `seed`.
     #[inline]
     pub fn new(pixel: u64, index: u32, seed: u64) -> Sampler {
-        Sampler { pixel_seed: mix64(pixel ^ mix64(seed)), index, dim: 0 }
+        Sampler { pixel_seed: mix64(pixel ^ mix64(seed)), index, dim: 0, independent: false }
+    }
+
+    /// The sampler of kind `kind` for sample `index` of pixel `pixel` under `seed`.
+    #[inline]
+    pub fn with_kind(kind: SamplerKind, pixel: u64, index: u32, seed: u64) -> Sampler {
+        match kind {
+            SamplerKind::Sobol => Sampler::new(pixel, index, seed),
+            SamplerKind::Independent => {
+                let pixel_seed = mix64(pixel ^ mix64(seed ^ 0x5851_f42d_4c95_7f2d));
+                let sample_seed = mix64(pixel_seed ^ (index as u64).wrapping_mul(0xd134_2543_de82_ef95));
+                Sampler { pixel_seed: sample_seed, index, dim: 0, independent: true }
+            }
+        }
     }
 
     /// Skip to dimension pair `dim` (used to give each path vertex fixed dimensions).
@@ -118,6 +141,11 @@ impl Sampler {
     fn pair(&mut self) -> (u32, u32) {
         let d = self.dim as u64;
         self.dim += 1;
+        if self.independent {
+            // One 64-bit hash per pair (a counter-based generator: dimension d of this sample).
+            let h = mix64(self.pixel_seed.wrapping_add(d.wrapping_mul(0x9e37_79b9_7f4a_7c15)));
+            return (h as u32, (h >> 32) as u32);
+        }
         // Three 32-bit seeds per dimension pair from two 64-bit hashes.
         let h1 = mix64(self.pixel_seed ^ d.wrapping_mul(0x9e37_79b9_7f4a_7c15));
         let h2 = mix64(h1 ^ 0xd6e8_feb8_6659_fd93);
@@ -189,6 +217,42 @@ mod tests {
         for i in (0..1u32 << 16).chain([u32::MAX, 0xdead_beef, 1 << 31]) {
             assert_eq!(sobol1(i), bitwise(i), "index {i}");
         }
+    }
+
+    #[test]
+    fn independent_is_deterministic_uniform_and_uncorrelated() {
+        let k = SamplerKind::Independent;
+        let a: Vec<Vec2> = (0..16).map(|_| Sampler::with_kind(k, 17, 5, 3)).map(|mut s| s.next_2d()).collect();
+        assert!(a.windows(2).all(|w| w[0] == w[1]), "same pixel, index and seed give the same values");
+        let mut s = Sampler::with_kind(k, 17, 5, 3);
+        s.set_dimension(9);
+        let d9 = s.next_2d();
+        let mut t = Sampler::with_kind(k, 17, 5, 3);
+        for _ in 0..9 {
+            t.next_2d();
+        }
+        assert_eq!(t.next_2d(), d9, "set_dimension skips to the same values");
+        // Uniform and independent across dimension pairs and samples: the mean, the variance
+        // (1/12) and the correlation of neighbouring dimensions over 64k values.
+        let (mut sum, mut sq, mut cross, mut n) = (0.0f64, 0.0f64, 0.0f64, 0.0f64);
+        for px in 0..16u64 {
+            for i in 0..1024 {
+                let mut s = Sampler::with_kind(k, px, i, 0);
+                let (x, y, z) = (s.next_1d() as f64, s.next_1d() as f64, s.next_2d().x as f64);
+                assert!((0.0..1.0).contains(&x) && (0.0..1.0).contains(&z));
+                sum += x + y + z;
+                sq += x * x + y * y + z * z;
+                cross += (x - 0.5) * (y - 0.5) + (y - 0.5) * (z - 0.5);
+                n += 1.0;
+            }
+        }
+        let mean = sum / (3.0 * n);
+        let var = sq / (3.0 * n) - mean * mean;
+        let corr = cross / (2.0 * n) * 12.0;
+        assert!((mean - 0.5).abs() < 3e-3, "mean {mean}");
+        assert!((var - 1.0 / 12.0).abs() < 2e-3, "variance {var}");
+        assert!(corr.abs() < 0.02, "correlation {corr}");
+        assert_ne!(Sampler::with_kind(k, 17, 5, 3).next_2d(), Sampler::new(17, 5, 3).next_2d());
     }
 
     #[test]

@@ -45,10 +45,11 @@ rings = 48
 /// (convex object, no interreflection); with albedo 1 it vanishes into the background.
 #[test]
 fn white_furnace() {
-    for albedo in [1.0f32, 0.5] {
+    use lightdepth::sampler::SamplerKind;
+    for (albedo, sampler) in [(1.0f32, SamplerKind::Sobol), (0.5, SamplerKind::Sobol), (0.5, SamplerKind::Independent)] {
         let scene = scene(&furnace_scene(albedo));
         let map = map_from_fn(64, 32, Vec3::ZERO, |_| (Vec3::splat(1.0), f32::INFINITY));
-        let mut s = Setup { spp: 64, size: (40, 40), ..Setup::default() };
+        let mut s = Setup { spp: 64, size: (40, 40), sampler, ..Setup::default() };
         s.opts.max_bounces = 16;
         let r = render_scene(&scene, Some(&map), &s);
         assert_all_finite(&r, "furnace");
@@ -314,6 +315,11 @@ fn thread_count_does_not_change_the_image() {
     let three = render_scene(&scene, Some(&map), &Setup { threads: 3, ..Setup::default() });
     assert_eq!(one.film.pixels, two.film.pixels);
     assert_eq!(one.film.pixels, three.film.pixels);
+    let ind = lightdepth::sampler::SamplerKind::Independent;
+    let one_i = render_scene(&scene, Some(&map), &Setup { threads: 1, sampler: ind, ..Setup::default() });
+    let three_i = render_scene(&scene, Some(&map), &Setup { threads: 3, sampler: ind, ..Setup::default() });
+    assert_eq!(one_i.film.pixels, three_i.film.pixels, "independent sampler");
+    assert_ne!(one_i.film.pixels, one.film.pixels, "the independent sampler draws other samples");
 }
 
 /// A region renders exactly the pixels of the full frame: crops stitch without seams.

@@ -114,3 +114,51 @@ fn far_from_the_origin() {
     let (sa, sb) = (shadowed(&a), shadowed(&b));
     assert!(sa > 10 && (sa as f64 - sb as f64).abs() < 0.3 * sa as f64, "shadow pixels {sa} vs {sb}");
 }
+
+/// Camera rays traced as a coherent batch (Embree packets) get the answers single rays get.
+/// Near the origin the answers are identical; 1e4 units from it the two kernels may break ties
+/// differently where a ray meets two triangles within the coordinates' float spacing (a shared
+/// edge), and nowhere else.
+#[test]
+fn coherent_batches_match_single_rays() {
+    use lightdepth::accel::{BvhEngine, EmbreeEngine, RayEngine};
+    let shift = Vec3::new(1e4, -1e4, 1e4);
+    for s in [Vec3::ZERO, shift] {
+        let cam = camera(Vec3::new(-1.5, -1.5, 1.2) + s, Vec3::new(0.3, 0.2, 0.1) + s);
+        let sc = scene(&(room("", s) + &cam));
+        let inputs = sc.mesh_inputs();
+        let (e, b) = (EmbreeEngine::new(&inputs).unwrap(), BvhEngine::new(&inputs).unwrap());
+        let cam = sc.camera(None).unwrap().camera.prepare(48.0 / 32.0);
+        let (mut total, mut differ, mut ties) = (0, 0, 0);
+        for y in 0..32 {
+            for x in 0..48 {
+                let rays: Vec<_> = (0..16)
+                    .filter_map(|k| {
+                        let j = glam::Vec2::new((k % 4) as f32 + 0.5, (k / 4) as f32 + 0.5) / 4.0;
+                        cam.generate_ray(glam::Vec2::new((x as f32 + j.x) / 48.0, (y as f32 + j.y) / 32.0))
+                    })
+                    .collect();
+                for engine in [&e as &dyn RayEngine, &b as &dyn RayEngine] {
+                    let mut hits = vec![None; rays.len()];
+                    engine.intersect_coherent(&rays, &mut hits);
+                    for (r, h) in rays.iter().zip(&hits) {
+                        let single = engine.intersect(r);
+                        total += 1;
+                        match (single, h) {
+                            (Some(a), Some(b)) if a.geom_id == b.geom_id && a.prim_id == b.prim_id && a.t == b.t => {}
+                            (None, None) => {}
+                            (Some(a), Some(b)) if s != Vec3::ZERO && (a.t - b.t).abs() <= 2e-4 * a.t => ties += 1,
+                            _ => {
+                                differ += 1;
+                                eprintln!("single {single:?}\ncoherent {h:?}");
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        eprintln!("offset {s}: {total} rays, {ties} edge ties");
+        assert_eq!(differ, 0, "{differ} of {total} coherent answers differ from single rays at offset {s}");
+        assert!(ties * 1000 < total, "{ties} edge ties of {total}");
+    }
+}

@@ -477,7 +477,25 @@ impl EmbreeEngine {
         }
         (hits, sum)
     }
+
+    /// The hit an `RTCRayHit` holds after a closest-hit query, if any.
+    #[inline]
+    fn hit_of(rh: &sys::RTCRayHit) -> Option<Hit> {
+        let geom_id = rh.hit.geomID;
+        if geom_id == RTC_INVALID_ID {
+            return None;
+        }
+        // Embree's Ng for triangles is (v1 - v0) × (v2 - v0), the project convention; it comes
+        // from Embree's precomputed leaf data (already in cache), so it may differ from
+        // `triangle_normal` by a few ulps of rounding.
+        let ng = Vec3::new(rh.hit.Ng_x, rh.hit.Ng_y, rh.hit.Ng_z);
+        Some(Hit { geom_id, prim_id: rh.hit.primID, t: rh.ray.tfar, u: rh.hit.u, v: rh.hit.v, ng })
+    }
 }
+
+/// Rays per coherent stream call: Embree groups a stream into packets of its native width (16
+/// with AVX-512), so one call of 16 fills a packet.
+const COHERENT_BATCH: usize = 16;
 
 impl RayEngine for EmbreeEngine {
     fn intersect(&self, ray: &Ray) -> Option<Hit> {
@@ -490,16 +508,43 @@ impl RayEngine for EmbreeEngine {
         // frame for the duration of the call and `rh` is 16-byte aligned (bindgen's RTCRayHit is
         // `#[repr(C, align(16))]`). Embree only reads the shared buffers owned by `self`.
         unsafe { sys::rtcIntersect1(self.scene, &mut context, &mut rh) };
-        let geom_id = rh.hit.geomID;
-        if geom_id == RTC_INVALID_ID {
-            return None;
+        Self::hit_of(&rh)
+    }
+
+    fn intersect_coherent(&self, rays: &[Ray], hits: &mut [Option<Hit>]) {
+        if rays.len() < 4 {
+            for (ray, hit) in rays.iter().zip(hits.iter_mut()) {
+                *hit = self.intersect(ray);
+            }
+            return;
         }
-        let prim_id = rh.hit.primID;
-        // Embree's Ng for triangles is (v1 - v0) × (v2 - v0), the project convention; it comes
-        // from Embree's precomputed leaf data (already in cache), so it may differ from
-        // `triangle_normal` by a few ulps of rounding.
-        let ng = Vec3::new(rh.hit.Ng_x, rh.hit.Ng_y, rh.hit.Ng_z);
-        Some(Hit { geom_id, prim_id, t: rh.ray.tfar, u: rh.hit.u, v: rh.hit.v, ng })
+        // A ray Embree skips: inactive (tnear > tfar) and valid.
+        let inactive = Ray { org: Vec3::ZERO, dir: Vec3::Z, tnear: 1.0, tfar: 0.0 };
+        let blank = sys::RTCRayHit { ray: Self::rtc_ray(&inactive, u32::MAX), hit: Self::empty_hit() };
+        let mut batch = [blank; COHERENT_BATCH];
+        for (rays, hits) in rays.chunks(COHERENT_BATCH).zip(hits.chunks_mut(COHERENT_BATCH)) {
+            for (rh, ray) in batch.iter_mut().zip(rays) {
+                let ray = if ray_is_valid(ray) { ray } else { &inactive };
+                *rh = sys::RTCRayHit { ray: Self::rtc_ray(ray, u32::MAX), hit: Self::empty_hit() };
+            }
+            let mut context = self.context;
+            context.flags = sys::RTC_INTERSECT_CONTEXT_FLAG_COHERENT;
+            // SAFETY: committed, immutable scene; `context` and `batch` live on this stack frame
+            // for the call; `batch` holds `rays.len()` (≤ its length) initialized, 16-byte
+            // aligned RTCRayHit structs laid out with the stride passed.
+            unsafe {
+                sys::rtcIntersect1M(
+                    self.scene,
+                    &mut context,
+                    batch.as_mut_ptr(),
+                    rays.len() as u32,
+                    std::mem::size_of::<sys::RTCRayHit>(),
+                )
+            };
+            for (hit, rh) in hits.iter_mut().zip(&batch) {
+                *hit = Self::hit_of(rh);
+            }
+        }
     }
 
     fn occluded(&self, ray: &Ray, origin: PrimClass) -> bool {

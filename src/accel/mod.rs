@@ -69,6 +69,16 @@ pub trait RayEngine: Send + Sync {
     /// Closest hit of `ray` in `(tnear, tfar)` over every class, or `None`.
     fn intersect(&self, ray: &Ray) -> Option<Hit>;
 
+    /// Closest hits of a batch of rays that start close together and point almost the same way
+    /// (the camera rays of one pixel), written to `hits[i]` for `rays[i]` (the slices have the
+    /// same length). Each answer is the one [`RayEngine::intersect`] gives for that ray; a
+    /// backend may trace the batch as packets.
+    fn intersect_coherent(&self, rays: &[Ray], hits: &mut [Option<Hit>]) {
+        for (ray, hit) in rays.iter().zip(hits.iter_mut()) {
+            *hit = self.intersect(ray);
+        }
+    }
+
     /// Is the segment `(tnear, tfar)` of `ray` blocked for a shadow ray leaving a point of class
     /// `origin`? Hits that the visibility table lets pass are ignored.
     fn occluded(&self, ray: &Ray, origin: PrimClass) -> bool;

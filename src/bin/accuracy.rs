@@ -162,6 +162,7 @@ fn frame<E: RayEngine>(
         region: Region::full(width, height),
         spp,
         seed: scene.settings.seed,
+        sampler: scene.settings.sampler,
         filter,
         time_limit: None,
         interrupt: None,

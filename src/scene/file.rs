@@ -109,6 +109,7 @@ pub struct RenderTable {
     pub support_estimator: Option<Parsed<super::SupportEstimator>>,
     pub filter: Option<Parsed<super::PixelFilter>>,
     pub filter_radius: Option<f32>,
+    pub sampler: Option<Parsed<super::SamplerKind>>,
     pub accel: Option<Parsed<crate::accel::AccelKind>>,
 }
 

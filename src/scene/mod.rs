@@ -28,7 +28,7 @@ use crate::material::{ConductorPreset, Material};
 use crate::visibility::PrimClass;
 
 pub use mesh::{MeshTransform, RawMesh};
-pub use settings::{Lighting, PixelFilter, RenderSettings, SupportEstimator};
+pub use settings::{Lighting, PixelFilter, RenderSettings, SamplerKind, SupportEstimator};
 
 /// A triangle mesh in world space.
 #[derive(Clone, Debug, PartialEq)]
@@ -245,6 +245,7 @@ fn render_settings(ctx: &Ctx<'_>, r: file::RenderTable) -> Result<RenderSettings
         lighting: r.lighting.map_or(d.lighting, |p| p.0),
         support_estimator: r.support_estimator.map_or(d.support_estimator, |p| p.0),
         filter: r.filter.map_or(d.filter, |p| p.0),
+        sampler: r.sampler.map_or(d.sampler, |p| p.0),
         accel: r.accel.map_or(d.accel, |p| p.0),
     };
     if s.width == 0 || s.height == 0 || s.spp == 0 {

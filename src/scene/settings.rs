@@ -35,6 +35,17 @@ pub enum SupportEstimator {
     ControlVariate,
 }
 
+/// How sample values are generated (see [`crate::sampler`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Hash)]
+pub enum SamplerKind {
+    /// Owen-scrambled Sobol points, stratified per dimension pair (`"sobol"`).
+    #[default]
+    Sobol,
+    /// Independent uniform values from a counter-based hash (`"independent"`): cheaper per
+    /// value, noisier; Mitsuba's and pbrt's `independent` sampler.
+    Independent,
+}
+
 /// Pixel reconstruction filter. Radii in pixels.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum PixelFilter {
@@ -113,6 +124,7 @@ named_enum!(SupportEstimator, "support estimator", [
     SupportEstimator::Ratio => "ratio",
     SupportEstimator::ControlVariate => "control-variate",
 ]);
+named_enum!(SamplerKind, "sampler", [SamplerKind::Sobol => "sobol", SamplerKind::Independent => "independent"]);
 
 impl fmt::Display for PixelFilter {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
@@ -172,6 +184,7 @@ pub struct RenderSettings {
     pub lighting: Lighting,
     pub support_estimator: SupportEstimator,
     pub filter: PixelFilter,
+    pub sampler: SamplerKind,
     /// Ray-engine backend.
     pub accel: AccelKind,
 }
@@ -189,6 +202,7 @@ impl Default for RenderSettings {
             lighting: Lighting::default(),
             support_estimator: SupportEstimator::default(),
             filter: PixelFilter::default(),
+            sampler: SamplerKind::default(),
             accel: AccelKind::default(),
         }
     }
@@ -206,6 +220,10 @@ mod tests {
         for e in [SupportEstimator::Eq3, SupportEstimator::Ratio, SupportEstimator::ControlVariate] {
             assert_eq!(e.to_string().parse::<SupportEstimator>().unwrap(), e);
         }
+        for k in [SamplerKind::Sobol, SamplerKind::Independent] {
+            assert_eq!(k.to_string().parse::<SamplerKind>().unwrap(), k);
+        }
+        assert!("halton".parse::<SamplerKind>().unwrap_err().contains("sobol, independent"));
         for f in [PixelFilter::Box, PixelFilter::Gaussian { radius: 2.0 }, PixelFilter::BlackmanHarris { radius: 1.5 }] {
             assert_eq!(f.to_string().parse::<PixelFilter>().unwrap(), f);
         }

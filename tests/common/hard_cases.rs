@@ -48,7 +48,9 @@ radius = 0.25
         t([2.0, -2.0, 0.0]),
         t([2.0, 2.0, 0.0]),
         t([-2.0, 2.0, 0.0]),
-        t([-2.0, -2.0, -0.001]),
+        // 1 cm below the floor: 10 float steps even 1e4 units from the origin (1 mm would be one
+        // step there, and the two planes would tie for camera rays).
+        t([-2.0, -2.0, -0.01]),
         t([2.0, 2.0, 3.0]),
         t([0.3, 0.2, 0.26]),
     )

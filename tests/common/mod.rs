@@ -50,6 +50,7 @@ pub struct Setup {
     pub region: Option<Region>,
     pub opts: Options,
     pub seed: u64,
+    pub sampler: lightdepth::sampler::SamplerKind,
     /// Pixel filter; `None` is the default Gaussian of radius 1.5.
     pub filter: Option<FilterSampler>,
 }
@@ -64,6 +65,7 @@ impl Default for Setup {
             region: None,
             opts: Options::default(),
             seed: 1,
+            sampler: lightdepth::sampler::SamplerKind::Sobol,
             filter: None,
         }
     }
@@ -97,6 +99,7 @@ fn run<E: RayEngine>(
         region: s.region.unwrap_or(Region::full(w, h)),
         spp: s.spp,
         seed: s.seed,
+        sampler: s.sampler,
         filter,
         time_limit: None,
         interrupt: None,
