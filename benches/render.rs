@@ -3,9 +3,10 @@
 //! `cargo bench --bench render` renders the default scene (scenes/default.toml, 640x360, 64 spp)
 //! on both backends, interleaved, `RUNS` times each, and reports the median time, samples per
 //! second and ray queries per second inside the render. On the same scene it then times a raw
-//! intersection loop — camera rays, cosine-distributed bounce rays from their hits, and shadow
-//! segments to map lights — with nothing else going on, so the render's ray rate can be read
-//! as a fraction of what the engine alone does. `LIGHTDEPTH_BENCH_RUNS` overrides `RUNS`;
+//! intersection loop — a pass of 16 camera rays per pixel traced as one coherent batch (as the
+//! render traces them), a cosine-distributed bounce ray from each hit, and a shadow segment to
+//! a map light — with nothing else going on, so the render's ray rate can be read as a fraction
+//! of what the engine alone does. `LIGHTDEPTH_BENCH_RUNS` overrides `RUNS`;
 //! `LIGHTDEPTH_BENCH_SIZE=WxH` and `LIGHTDEPTH_BENCH_SPP` the frame.
 
 use std::path::Path;
@@ -59,47 +60,79 @@ fn render_once<E: RayEngine>(engine: &E, scene: &Scene, map: &lightdepth::map::L
     Frame1 { seconds, rays: out.counters.closest_rays + out.counters.shadow_rays }
 }
 
-/// Rays of the kinds a render traces, on this scene: camera rays, one cosine bounce from each
-/// first hit, and a shadow segment from each first hit to a map light.
-fn ray_set<E: RayEngine>(engine: &E, scene: &Scene, map: &lightdepth::map::LightDepthMap, w: u32, h: u32) -> (Vec<Ray>, Vec<Ray>) {
-    let cam = &scene.camera(None).unwrap().camera;
-    let aspect = w as f32 / h as f32;
-    let mut closest = Vec::new();
-    let mut shadow = Vec::new();
-    for y in 0..h {
-        for x in 0..w {
-            let mut s = Sampler::new((y * w + x) as u64, 0, 9);
-            let Some(r) = cam.generate_ray(Vec2::new((x as f32 + 0.5) / w as f32, (y as f32 + 0.5) / h as f32), aspect) else { continue };
-            closest.push(r);
-            if let Some(hit) = engine.intersect(&r) {
-                let p = r.at(hit.t);
-                let mut n = hit.ng.normalize_or(Vec3::Z);
-                if n.dot(r.dir) > 0.0 {
-                    n = -n;
-                }
-                let o = offset_origin(p, n);
-                closest.push(Ray::new(o, Frame::from_normal(n).to_world(cosine_hemisphere(s.next_2d()))));
-                if let Some(ls) = map.sample(s.next_2d(), p) {
-                    shadow.push(match ls.position {
-                        Some(x) => Ray::segment(o, x, 1e-3),
-                        None => Ray::new(o, ls.wi),
-                    });
-                }
-            }
-        }
-    }
-    (closest, shadow)
+/// Camera rays per pixel in the raw set, traced together as the render traces one pass.
+const RAW_BATCH: usize = 16;
+
+/// Rays of the kinds a render traces, on this scene: per pixel, a pass of [`RAW_BATCH`] jittered
+/// camera rays, and from each first hit one cosine bounce and one shadow segment to a map light.
+struct RaySet {
+    /// Camera rays, [`RAW_BATCH`] consecutive ones per pixel.
+    camera: Vec<Ray>,
+    bounce: Vec<Ray>,
+    shadow: Vec<Ray>,
 }
 
-fn raw_rate<E: RayEngine>(engine: &E, closest: &[Ray], shadow: &[Ray], reps: usize) -> f64 {
+fn ray_set<E: RayEngine>(engine: &E, scene: &Scene, map: &lightdepth::map::LightDepthMap, w: u32, h: u32) -> RaySet {
+    let cam = scene.camera(None).unwrap().camera.prepare(w as f32 / h as f32);
+    let mut set = RaySet { camera: Vec::new(), bounce: Vec::new(), shadow: Vec::new() };
+    for y in 0..h {
+        for x in 0..w {
+            let rays: Vec<Ray> = (0..RAW_BATCH as u32)
+                .filter_map(|i| {
+                    let mut s = Sampler::new((y * w + x) as u64, i, 9);
+                    let j = s.next_2d();
+                    cam.generate_ray(Vec2::new((x as f32 + j.x) / w as f32, (y as f32 + j.y) / h as f32))
+                })
+                .collect();
+            if rays.len() != RAW_BATCH {
+                continue;
+            }
+            for (i, r) in rays.iter().enumerate() {
+                let mut s = Sampler::new((y * w + x) as u64, i as u32, 9);
+                s.set_dimension(2);
+                if let Some(hit) = engine.intersect(r) {
+                    let p = r.at(hit.t);
+                    let mut n = hit.ng.normalize_or(Vec3::Z);
+                    if n.dot(r.dir) > 0.0 {
+                        n = -n;
+                    }
+                    let o = offset_origin(p, n);
+                    set.bounce.push(Ray::new(o, Frame::from_normal(n).to_world(cosine_hemisphere(s.next_2d()))));
+                    if let Some(ls) = map.sample(s.next_2d(), p) {
+                        set.shadow.push(match ls.position {
+                            Some(x) => Ray::segment(o, x, 1e-3),
+                            None => Ray::new(o, ls.wi),
+                        });
+                    }
+                }
+            }
+            set.camera.extend(rays);
+        }
+    }
+    set
+}
+
+/// Ray queries per second over the set, `reps` times, in parallel on all cores: camera rays in
+/// per-pixel batches through `intersect_coherent` (as the render traces them), bounce rays as
+/// single closest-hit queries, shadow segments as single occlusion queries.
+fn raw_rate<E: RayEngine>(engine: &E, set: &RaySet, reps: usize) -> f64 {
     let t = Instant::now();
     let mut hits = 0usize;
     for _ in 0..reps {
-        hits += closest.par_iter().filter(|r| engine.intersect(r).is_some()).count();
-        hits += shadow.par_iter().filter(|r| engine.occluded(r, lightdepth::visibility::PrimClass::Synthetic)).count();
+        hits += set
+            .camera
+            .par_chunks(RAW_BATCH)
+            .map(|rays| {
+                let mut h = [None; RAW_BATCH];
+                engine.intersect_coherent(rays, &mut h[..rays.len()]);
+                h.iter().filter(|h| h.is_some()).count()
+            })
+            .sum::<usize>();
+        hits += set.bounce.par_iter().filter(|r| engine.intersect(r).is_some()).count();
+        hits += set.shadow.par_iter().filter(|r| engine.occluded(r, lightdepth::visibility::PrimClass::Synthetic)).count();
     }
     std::hint::black_box(hits);
-    ((closest.len() + shadow.len()) * reps) as f64 / t.elapsed().as_secs_f64()
+    ((set.camera.len() + set.bounce.len() + set.shadow.len()) * reps) as f64 / t.elapsed().as_secs_f64()
 }
 
 fn main() {
@@ -130,11 +163,11 @@ fn main() {
             re = a.rays;
             rb = b.rays;
         }
-        let (closest, shadow) = ray_set(&embree, &scene, &map, w, h);
+        let set = ray_set(&embree, &scene, &map, w, h);
         let (mut raw_e, mut raw_b) = (vec![], vec![]);
         for _ in 0..runs {
-            raw_e.push(raw_rate(&embree, &closest, &shadow, 3));
-            raw_b.push(raw_rate(&bvh, &closest, &shadow, 3));
+            raw_e.push(raw_rate(&embree, &set, 2));
+            raw_b.push(raw_rate(&bvh, &set, 2));
         }
         let (me, mb) = (median(te), median(tb));
         let (rawe, rawb) = (median(raw_e), median(raw_b));

@@ -173,6 +173,8 @@ pub struct FilterSampler {
     cdf: Vec<f32>,
     /// The inverse CDF tabulated at `INVERSE + 1` evenly spaced probabilities (O(1) sampling).
     inverse: Vec<f32>,
+    /// A constant profile (the box): offsets are uniform, no table needed.
+    uniform: bool,
 }
 
 impl FilterSampler {
@@ -198,7 +200,7 @@ impl FilterSampler {
             // A profile that is zero everywhere degrades to the box filter.
             cdf = (0..=Self::BINS).map(|i| i as f32 / Self::BINS as f32).collect();
         }
-        let mut f = FilterSampler { radius, cdf, inverse: Vec::new() };
+        let mut f = FilterSampler { radius, cdf, inverse: Vec::new(), uniform: false };
         f.inverse = (0..=Self::INVERSE).map(|i| f.invert(i as f32 / Self::INVERSE as f32)).collect();
         f
     }
@@ -214,7 +216,7 @@ impl FilterSampler {
     }
 
     pub fn box_filter() -> FilterSampler {
-        FilterSampler::new(0.5, |_| 1.0)
+        FilterSampler { uniform: true, ..FilterSampler::new(0.5, |_| 1.0) }
     }
 
     pub fn gaussian(radius: f32) -> FilterSampler {
@@ -236,6 +238,9 @@ impl FilterSampler {
 
     #[inline]
     fn sample_1d(&self, u: f32) -> f32 {
+        if self.uniform {
+            return (u.clamp(0.0, 1.0) - 0.5) * (2.0 * self.radius);
+        }
         let t = u.clamp(0.0, 1.0) * Self::INVERSE as f32;
         let i = (t as usize).min(Self::INVERSE - 1);
         let f = t - i as f32;
@@ -251,6 +256,7 @@ impl FilterSampler {
     }
 
     /// Offset from the pixel centre, in pixels, distributed as the filter.
+    #[inline]
     pub fn sample(&self, u: Vec2) -> Vec2 {
         Vec2::new(self.sample_1d(u.x), self.sample_1d(u.y))
     }

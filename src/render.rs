@@ -92,6 +92,7 @@ pub fn render<E: RayEngine>(integrator: &Integrator<'_, E>, req: &RenderRequest<
         b
     });
     let width = region.width() as usize;
+    let inv_size = Vec2::new(1.0 / req.width.max(1) as f32, 1.0 / req.height.max(1) as f32);
     let mut first = 0u32;
     for (pass_index, &n) in plan.iter().enumerate() {
         if stop.load(Ordering::Relaxed) {
@@ -120,10 +121,7 @@ pub fn render<E: RayEngine>(integrator: &Integrator<'_, E>, req: &RenderRequest<
                 for (k, s) in (first..first + n).enumerate() {
                     let mut sampler = Sampler::with_kind(req.sampler, pixel_id, s, req.seed);
                     let offset = req.filter.sample(sampler.next_2d());
-                    let film_pos = Vec2::new(
-                        (x as f32 + 0.5 + offset.x) / req.width as f32,
-                        (y as f32 + 0.5 + offset.y) / req.height as f32,
-                    );
+                    let film_pos = (Vec2::new(x as f32 + 0.5, y as f32 + 0.5) + offset) * inv_size;
                     samplers[k] = camera.generate_ray(film_pos).map(|ray| {
                         rays[traced] = ray;
                         slot[k] = traced;
