@@ -115,19 +115,24 @@ fn ray_set<E: RayEngine>(engine: &E, scene: &Scene, map: &lightdepth::map::Light
 /// Ray queries per second over the set, `reps` times, in parallel on all cores: camera rays in
 /// per-pixel batches through `intersect_coherent` (as the render traces them), bounce rays as
 /// single closest-hit queries, shadow segments as single occlusion queries.
-fn raw_rate<E: RayEngine>(engine: &E, set: &RaySet, reps: usize) -> f64 {
+/// With `coherent` false, camera rays are single queries too (the loop before the render traced
+/// its camera rays in batches).
+fn raw_rate<E: RayEngine>(engine: &E, set: &RaySet, reps: usize, coherent: bool) -> f64 {
     let t = Instant::now();
     let mut hits = 0usize;
     for _ in 0..reps {
-        hits += set
-            .camera
-            .par_chunks(RAW_BATCH)
-            .map(|rays| {
-                let mut h = [None; RAW_BATCH];
-                engine.intersect_coherent(rays, &mut h[..rays.len()]);
-                h.iter().filter(|h| h.is_some()).count()
-            })
-            .sum::<usize>();
+        hits += if coherent {
+            set.camera
+                .par_chunks(RAW_BATCH)
+                .map(|rays| {
+                    let mut h = [None; RAW_BATCH];
+                    engine.intersect_coherent(rays, &mut h[..rays.len()]);
+                    h.iter().filter(|h| h.is_some()).count()
+                })
+                .sum::<usize>()
+        } else {
+            set.camera.par_iter().filter(|r| engine.intersect(r).is_some()).count()
+        };
         hits += set.bounce.par_iter().filter(|r| engine.intersect(r).is_some()).count();
         hits += set.shadow.par_iter().filter(|r| engine.occluded(r, lightdepth::visibility::PrimClass::Synthetic)).count();
     }
@@ -164,20 +169,31 @@ fn main() {
             rb = b.rays;
         }
         let set = ray_set(&embree, &scene, &map, w, h);
-        let (mut raw_e, mut raw_b) = (vec![], vec![]);
+        let (mut raw_e, mut raw_b, mut single_e, mut single_b) = (vec![], vec![], vec![], vec![]);
         for _ in 0..runs {
-            raw_e.push(raw_rate(&embree, &set, 2));
-            raw_b.push(raw_rate(&bvh, &set, 2));
+            raw_e.push(raw_rate(&embree, &set, 2, true));
+            raw_b.push(raw_rate(&bvh, &set, 2, true));
+            single_e.push(raw_rate(&embree, &set, 2, false));
+            single_b.push(raw_rate(&bvh, &set, 2, false));
         }
         let (me, mb) = (median(te), median(tb));
         let (rawe, rawb) = (median(raw_e), median(raw_b));
+        let (single_e, single_b) = (median(single_e), median(single_b));
         let samples = (w * h * spp) as f64;
         println!("default scene {w}x{h}, {spp} spp, {} threads, median of {runs} runs (interleaved)", rayon::current_num_threads());
-        println!("| backend | time (s) | Msamples/s | Mrays/s in render | raw Mrays/s, same scene | render/raw |");
-        println!("|---|---|---|---|---|---|");
-        for (name, t, rays, raw) in [("embree", me, re, rawe), ("bvh", mb, rb, rawb)] {
+        println!("| backend | time (s) | Msamples/s | Mrays/s in render | raw Mrays/s, same scene | render/raw | raw, camera rays single | render/raw single |");
+        println!("|---|---|---|---|---|---|---|---|");
+        for (name, t, rays, raw, single) in [("embree", me, re, rawe, single_e), ("bvh", mb, rb, rawb, single_b)] {
             let inr = rays as f64 / t;
-            println!("| {name} | {t:.2} | {:.2} | {:.2} | {:.2} | {:.0}% |", samples / t / 1e6, inr / 1e6, raw / 1e6, 100.0 * inr / raw);
+            println!(
+                "| {name} | {t:.2} | {:.2} | {:.2} | {:.2} | {:.0}% | {:.2} | {:.0}% |",
+                samples / t / 1e6,
+                inr / 1e6,
+                raw / 1e6,
+                100.0 * inr / raw,
+                single / 1e6,
+                100.0 * inr / single
+            );
         }
         println!("bvh / embree render time: {:.2}x", mb / me);
     });
