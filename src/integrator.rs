@@ -307,6 +307,7 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
         }
     }
 
+    #[inline(always)]
     fn surface(&self, ray: &Ray, hit: &Hit) -> Surf {
         let mesh = &self.scene.meshes[hit.geom_id as usize];
         let tri = mesh.indices[hit.prim_id as usize];
@@ -412,6 +413,7 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
     }
 
     /// Next-event estimation at a scattering vertex.
+    #[inline]
     fn nee(&self, s: &Surf, frame: &Frame, wo_l: Vec3, bsdf: &Bsdf, sampler: &mut Sampler, c: &mut Counters) -> Vec3 {
         let uc = sampler.next_1d();
         let u = sampler.next_2d();

@@ -104,6 +104,7 @@ impl TriangleLights {
     }
 
     /// Sample a point on an emitter for the receiver `p`.
+    #[inline]
     pub fn sample(&self, uc: f32, u: Vec2, p: Vec3) -> Option<TriangleLightSample> {
         if self.tris.is_empty() {
             return None;

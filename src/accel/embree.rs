@@ -498,6 +498,7 @@ impl EmbreeEngine {
 const COHERENT_BATCH: usize = 16;
 
 impl RayEngine for EmbreeEngine {
+    #[inline]
     fn intersect(&self, ray: &Ray) -> Option<Hit> {
         if !ray_is_valid(ray) {
             return None;
@@ -547,6 +548,7 @@ impl RayEngine for EmbreeEngine {
         }
     }
 
+    #[inline]
     fn occluded(&self, ray: &Ray, origin: PrimClass) -> bool {
         if !ray_is_valid(ray) {
             return false;
