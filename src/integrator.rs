@@ -562,6 +562,7 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
 
     /// [`Self::li`] for a camera ray whose closest hit the caller has already found (`first`,
     /// e.g. from [`RayEngine::intersect_coherent`] over a pixel's camera rays).
+    #[inline]
     pub fn li_traced(&self, camera_ray: Ray, first: Option<Hit>, sampler: &mut Sampler, c: &mut Counters) -> SampleValue {
         let mut first = Some(first);
         let mut out = SampleValue::BLACK;
