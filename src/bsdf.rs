@@ -9,6 +9,8 @@
 use glam::{Vec2, Vec3};
 use std::f32::consts::{FRAC_1_PI, PI};
 
+use crate::trig::{sin_cos_small, sin_cos_turns};
+
 /// An orthonormal frame around a normal.
 #[derive(Clone, Copy, Debug)]
 pub struct Frame {
@@ -74,12 +76,14 @@ pub fn concentric_disk(u: Vec2) -> Vec2 {
     if o.x == 0.0 && o.y == 0.0 {
         return Vec2::ZERO;
     }
-    let (r, theta) = if o.x.abs() > o.y.abs() {
-        (o.x, (PI / 4.0) * (o.y / o.x))
+    // θ = φ in the first case and π/2 − φ in the second, with |φ| ≤ π/4.
+    if o.x.abs() > o.y.abs() {
+        let (s, c) = sin_cos_small((PI / 4.0) * (o.y / o.x));
+        Vec2::new(o.x * c, o.x * s)
     } else {
-        (o.y, PI / 2.0 - (PI / 4.0) * (o.x / o.y))
-    };
-    Vec2::new(r * theta.cos(), r * theta.sin())
+        let (s, c) = sin_cos_small((PI / 4.0) * (o.x / o.y));
+        Vec2::new(o.y * s, o.y * c)
+    }
 }
 
 /// Unpolarized Fresnel reflectance of a conductor with complex IOR `eta + i k`, per channel.
@@ -156,10 +160,10 @@ mod ggx {
     /// (Dupuy & Benyoub 2023).
     pub fn sample_visible(wo: Vec3, alpha: f32, u: Vec2) -> Vec3 {
         let ws = Vec3::new(wo.x * alpha, wo.y * alpha, wo.z).normalize_or(Vec3::Z);
-        let phi = 2.0 * PI * u.x;
+        let (sp, cp) = sin_cos_turns(u.x);
         let z = (1.0 - u.y) * (1.0 + ws.z) - ws.z;
         let st = (1.0 - z * z).clamp(0.0, 1.0).sqrt();
-        let c = Vec3::new(st * phi.cos(), st * phi.sin(), z);
+        let c = Vec3::new(st * cp, st * sp, z);
         let h = c + ws;
         Vec3::new(h.x * alpha, h.y * alpha, h.z.max(0.0)).normalize_or(Vec3::Z)
     }

@@ -13,6 +13,7 @@ pub mod sampler;
 pub mod bsdf;
 pub mod film;
 pub mod lights;
+pub mod trig;
 
 
 

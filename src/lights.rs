@@ -104,7 +104,7 @@ impl TriangleLights {
     }
 
     /// Sample a point on an emitter for the receiver `p`.
-    #[inline]
+    #[inline(always)]
     pub fn sample(&self, uc: f32, u: Vec2, p: Vec3) -> Option<TriangleLightSample> {
         if self.tris.is_empty() {
             return None;
@@ -126,7 +126,7 @@ impl TriangleLights {
             return None;
         }
         let distance = d2.sqrt();
-        let wi = v / distance;
+        let wi = v * (1.0 / distance);
         // A one-sided emitter lights only the side its normal faces (wi points at the light).
         if !t.two_sided && normal.dot(wi) >= 0.0 {
             return None;

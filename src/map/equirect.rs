@@ -111,8 +111,7 @@ pub fn uv_to_dir(uv: Vec2) -> Vec3 {
 pub(crate) fn dir_from_cos_theta(cos_theta: f32, u: f32) -> Vec3 {
     let ct = cos_theta.clamp(-1.0, 1.0);
     let st = (1.0 - ct * ct).max(0.0).sqrt();
-    let phi = (0.5 - u) * TAU;
-    let (sp, cp) = phi.sin_cos();
+    let (sp, cp) = crate::trig::sin_cos_turns(0.5 - u);
     Vec3::new(st * cp, st * sp, ct)
 }
 

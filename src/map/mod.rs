@@ -484,7 +484,7 @@ impl LightDepthMap {
             return None;
         }
         let d = d2.sqrt();
-        let wi: DVec3 = v / d;
+        let wi: DVec3 = v * (1.0 / d);
         let (wi, pdf, d) = (wi.as_vec3(), pdf as f32, d as f32);
         if !(wi.is_finite() && pdf > 0.0 && d.is_finite()) {
             return None;
