@@ -721,9 +721,10 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
                     }
                     let uc = sampler.next_1d();
                     let Some(bs) = bsdf.sample(wo_l, uc, sampler.next_2d()) else { break };
-                    let wi = frame.to_world(bs.wi).normalize_or_zero();
+                    // bs.wi is unit and the frame orthonormal: wi is unit to rounding.
+                    let wi = frame.to_world(bs.wi);
                     let below = wi.dot(s.ng) < 0.0;
-                    if wi == Vec3::ZERO || (!bsdf.is_transmissive() && below) {
+                    if !wi.is_finite() || wi == Vec3::ZERO || (!bsdf.is_transmissive() && below) {
                         break;
                     }
                     beta *= bs.weight;

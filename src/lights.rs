@@ -29,6 +29,8 @@ struct Tri {
     /// Unit normal `e1 × e2` (zero for a degenerate triangle).
     normal: Vec3,
     area: f32,
+    /// Selection probability over area (the area pdf of a point on this triangle).
+    pdf_area: f32,
     radiance: Vec3,
     two_sided: bool,
 }
@@ -70,7 +72,7 @@ impl TriangleLights {
                         let area = 0.5 * e1.cross(e2).length();
                         let area = if area.is_finite() { area } else { 0.0 };
                         let normal = e1.cross(e2).normalize_or_zero();
-                        tris.push(Tri { v0, e1, e2, normal, area, radiance, two_sided });
+                        tris.push(Tri { v0, e1, e2, normal, area, pdf_area: 0.0, radiance, two_sided });
                     }
                 }
             }
@@ -84,6 +86,10 @@ impl TriangleLights {
         }
         if acc > 0.0 {
             cdf.iter_mut().for_each(|c| *c = (*c as f64 / acc) as f32);
+            for (i, t) in tris.iter_mut().enumerate() {
+                let p = (cdf[i + 1] - cdf[i]) / t.area;
+                t.pdf_area = if p.is_finite() { p } else { 0.0 };
+            }
         } else {
             tris.clear();
             cdf = vec![0.0];
@@ -135,7 +141,7 @@ impl TriangleLights {
         if !(cos_l > 1e-7) {
             return None;
         }
-        let pdf = sel / t.area * d2 / cos_l;
+        let pdf = t.pdf_area * d2 / cos_l;
         (pdf.is_finite() && pdf > 0.0).then_some(TriangleLightSample {
             position,
             normal,
