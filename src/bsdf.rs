@@ -253,21 +253,23 @@ impl Bsdf {
                 }
                 Some(BsdfSample { wi: reflect_z(wo), weight: reflectance, pdf: 1.0, delta: true })
             }
-            Bsdf::RoughConductor { alpha, .. } => {
+            Bsdf::RoughConductor { eta, k, alpha } => {
                 if wo.z <= 0.0 {
                     return None;
                 }
+                // With the visible-normal pdf D_wo(h)/(4 wo·h) = G1(wo)·D(h)/(4 wo.z), the
+                // weight f·cos/pdf reduces to F·G2/G1(wo): no second evaluation of the lobe.
                 let h = ggx::sample_visible(wo, alpha, u);
-                let wi = (2.0 * wo.dot(h) * h - wo).normalize_or_zero();
-                if wi.z <= 0.0 {
+                let cos_oh = wo.dot(h);
+                let wi = 2.0 * cos_oh * h - wo;
+                if !(wi.z > 0.0 && cos_oh > 0.0 && wi.is_finite()) {
                     return None;
                 }
-                let (f, pdf) = self.eval(wo, wi);
-                if !(pdf > 0.0) || !pdf.is_finite() {
-                    return None;
-                }
-                let weight = f * wi.z / pdf;
-                weight.is_finite().then_some(BsdfSample { wi, weight, pdf, delta: false })
+                let (lo, li) = (ggx::lambda(wo, alpha), ggx::lambda(wi, alpha));
+                let pdf = ggx::d(h, alpha) / ((1.0 + lo) * 4.0 * wo.z);
+                let weight = fresnel_conductor(cos_oh, eta, k) * ((1.0 + lo) / (1.0 + lo + li));
+                (pdf > 0.0 && pdf.is_finite() && weight.is_finite())
+                    .then_some(BsdfSample { wi, weight, pdf, delta: false })
             }
             Bsdf::SmoothDielectric { eta } => {
                 let r = fresnel_dielectric(wo.z, eta);
@@ -353,6 +355,14 @@ mod tests {
             assert!((integral - frac).abs() < itol, "alpha {alpha}: ∫pdf = {integral}, accepted {frac}");
             let tol = if alpha < 0.1 { 0.08 } else { 0.02 };
             assert!((ae - asamp).abs() < tol * asamp.max(1e-3), "alpha {alpha}: eval {ae} vs sampled {asamp}");
+            // Each sample's pdf and weight are what eval gives for its direction.
+            for i in 0..2000 {
+                let Some(s) = b.sample(wo, 0.5, Vec2::new(hash_u(i, 5), hash_u(i, 6))) else { continue };
+                let (f, pdf) = b.eval(wo, s.wi);
+                assert!((s.pdf - pdf).abs() <= 2e-3 * pdf, "alpha {alpha}: pdf {} vs eval {pdf}", s.pdf);
+                let w = f * s.wi.z / pdf;
+                assert!((s.weight - w).abs().max_element() <= 2e-3 * w.max_element().max(1e-6), "alpha {alpha}: weight {} vs {w}", s.weight);
+            }
         }
     }
 
