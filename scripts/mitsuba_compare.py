@@ -11,7 +11,8 @@ value of each image with the tolerance the noise allows.
 
 Mapping: lightdepth's max_bounces (pbrt's maxdepth: 1 = direct light) is Mitsuba's
 max_depth - 1; roughness r is GGX alpha r^2 in both; emitters are one-sided in Mitsuba, so the
-shared scene keeps the back of its lamp out of view and unlit.
+shared scene keeps the back of its lamp out of view and unlit. Mitsuba always gets its
+`independent` sampler; the shared scene sets lightdepth's `sampler = "independent"` to match.
 """
 import argparse
 import pathlib

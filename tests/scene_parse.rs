@@ -135,6 +135,8 @@ fn toml_errors_have_line_and_column() {
     has(&e, &["scene.toml:2:12", "cartoon", "light-depth, directional, full"]);
     let e = err("[render]\nfilter = \"mitchell\"\n");
     has(&e, &["scene.toml:2:", "box, gaussian, blackman-harris"]);
+    let e = err("[render]\nsampler = \"halton\"\n");
+    has(&e, &["scene.toml:2:11", "halton", "sobol, independent"]);
     let e = err("[map]\nradiance = \"x.exr\"\nup = \"-X\"\n");
     has(&e, &["scene.toml:3:", "-X", "+Z"]);
 }
