@@ -412,44 +412,41 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
         }
     }
 
-    /// Next-event estimation at a scattering vertex.
+    /// Next-event estimation at a scattering vertex: the shadow ray to a sampled light and the
+    /// contribution it brings if nothing blocks it (`None` when the sample brings nothing).
     #[inline]
-    fn nee(&self, s: &Surf, frame: &Frame, wo_l: Vec3, bsdf: &Bsdf, sampler: &mut Sampler, c: &mut Counters) -> Vec3 {
+    fn nee_sample(&self, s: &Surf, frame: &Frame, wo_l: Vec3, bsdf: &Bsdf, sampler: &mut Sampler) -> Option<(Ray, Vec3)> {
         let uc = sampler.next_1d();
         let u = sampler.next_2d();
         let (wi, le, pdf, end, margin) = if uc < self.map_select {
-            let Some(map) = self.map else { return Vec3::ZERO };
-            let Some(ls) = map.sample(u, s.p) else { return Vec3::ZERO };
+            let map = self.map?;
+            let ls = map.sample(u, s.p)?;
             if self.texel_on_support(ls.pixel.0, ls.pixel.1) {
-                return Vec3::ZERO;
+                return None;
             }
             let r = ls.position.map_or(1.0, |x| self.emitter_ratio(ls.pixel.0, ls.pixel.1, x, s.p));
             if !(r > 0.0) {
-                return Vec3::ZERO;
+                return None;
             }
             (ls.wi, ls.radiance, ls.pdf * self.map_select / r, ls.position, self.opts.shadow_margin)
         } else {
             let uc = ((uc - self.map_select) / (1.0 - self.map_select)).min(1.0 - f32::EPSILON);
-            let Some(ls) = self.tri_lights.sample(uc, u, s.p) else { return Vec3::ZERO };
+            let ls = self.tri_lights.sample(uc, u, s.p)?;
             let end = offset_origin(ls.position, if ls.normal.dot(ls.wi) > 0.0 { -ls.normal } else { ls.normal });
             (ls.wi, ls.radiance, ls.pdf * (1.0 - self.map_select), Some(end), 1e-4)
         };
         let transmissive = bsdf.is_transmissive();
         if !transmissive && wi.dot(s.ng) <= 0.0 {
-            return Vec3::ZERO;
+            return None;
         }
         let wi_l = frame.to_local(wi);
         let (f, pdf_b) = bsdf.eval(wo_l, wi_l);
         if f == Vec3::ZERO {
-            return Vec3::ZERO;
+            return None;
         }
         let side = if wi.dot(s.ng) > 0.0 { s.ng } else { -s.ng };
         let ray = self.shadow_ray(s.p, side, wi, end, margin);
-        c.shadow_rays += 1;
-        if self.engine.occluded(&ray, s.class) {
-            return Vec3::ZERO;
-        }
-        f * le * (wi_l.z.abs() / pdf) * mis(pdf, pdf_b)
+        Some((ray, f * le * (wi_l.z.abs() / pdf) * mis(pdf, pdf_b)))
     }
 
     /// Radiance a support point sends towards `wo` (eq. 3 or a variant), with its shadow ratio
@@ -715,12 +712,19 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
                     }
                     let frame = Frame::from_normal(s.ns);
                     let wo_l = frame.to_local(wo);
-                    if !bsdf.is_delta() {
-                        let d = self.nee(&s, &frame, wo_l, &bsdf, sampler, c);
-                        self.add(&mut l, beta * d, depth, c);
-                    }
+                    // The light sample and the BSDF sample are drawn before the shadow ray is
+                    // traced: the two are independent, and the CPU overlaps their arithmetic only
+                    // when no opaque ray query sits between them.
+                    let shadow = if bsdf.is_delta() { None } else { self.nee_sample(&s, &frame, wo_l, &bsdf, sampler) };
                     let uc = sampler.next_1d();
-                    let Some(bs) = bsdf.sample(wo_l, uc, sampler.next_2d()) else { break };
+                    let sampled = bsdf.sample(wo_l, uc, sampler.next_2d());
+                    if let Some((shadow_ray, d)) = shadow {
+                        c.shadow_rays += 1;
+                        if !self.engine.occluded(&shadow_ray, s.class) {
+                            self.add(&mut l, beta * d, depth, c);
+                        }
+                    }
+                    let Some(bs) = sampled else { break };
                     // bs.wi is unit and the frame orthonormal: wi is unit to rounding.
                     let wi = frame.to_world(bs.wi);
                     let below = wi.dot(s.ng) < 0.0;
