@@ -105,10 +105,6 @@ impl TriangleLights {
         self.tris.len()
     }
 
-    fn select_prob(&self, i: usize) -> f32 {
-        self.cdf[i + 1] - self.cdf[i]
-    }
-
     /// Sample a point on an emitter for the receiver `p`.
     #[inline(always)]
     pub fn sample(&self, uc: f32, u: Vec2, p: Vec3) -> Option<TriangleLightSample> {
@@ -116,9 +112,8 @@ impl TriangleLights {
             return None;
         }
         let i = (self.cdf.partition_point(|&c| c <= uc).max(1) - 1).min(self.tris.len() - 1);
-        let sel = self.select_prob(i);
         let t = &self.tris[i];
-        if !(sel > 0.0 && t.area > 0.0) {
+        if !(t.pdf_area > 0.0) {
             return None;
         }
         // Uniform point on the triangle.
@@ -161,7 +156,7 @@ impl TriangleLights {
         }
         let i = off as usize + prim as usize;
         let Some(t) = self.tris.get(i) else { return 0.0 };
-        if !(t.area > 0.0) {
+        if !(t.pdf_area > 0.0) {
             return 0.0;
         }
         let n = t.normal;
@@ -173,7 +168,7 @@ impl TriangleLights {
         if !(cos_l > 1e-7) {
             return 0.0;
         }
-        let pdf = self.select_prob(i) / t.area * d2 / cos_l;
+        let pdf = t.pdf_area * d2 / cos_l;
         if pdf.is_finite() { pdf } else { 0.0 }
     }
 }
