@@ -20,6 +20,12 @@ const PI: f32 = std::f32::consts::PI;
 /// or non-finite input.
 #[inline]
 pub(crate) fn safe_normalize(d: Vec3) -> Option<Vec3> {
+    // Fast path: a squared length well inside the normal range cannot have overflowed or
+    // underflowed, so one square root and one reciprocal do (NaN fails the test).
+    let l2 = d.length_squared();
+    if l2 > 1e-30 && l2 < 1e30 {
+        return Some(d * (1.0 / l2.sqrt()));
+    }
     if !d.is_finite() {
         return None;
     }
