@@ -134,12 +134,14 @@ pub fn triangle_normal(v0: Vec3, v1: Vec3, v2: Vec3) -> Vec3 {
 /// "not occluded" for rays that fail this, without tracing them.
 #[inline]
 pub fn ray_is_valid(ray: &Ray) -> bool {
-    const LARGE: f32 = 1.844e18;
-    let limit = Vec3::splat(LARGE);
-    ray.org.abs().cmple(limit).all()
-        && ray.dir.abs().cmple(limit).all()
-        && !ray.tnear.is_nan()
-        && !ray.tfar.is_nan()
+    // On the bits of |x| the float order is the integer order, and NaN lies above +Inf: one
+    // branch-free maximum over the six magnitudes tests them all.
+    const LARGE: u32 = 1.844e18f32.to_bits();
+    const INF: u32 = f32::INFINITY.to_bits();
+    let mag = |x: f32| x.to_bits() & 0x7fff_ffff;
+    let m = mag(ray.org.x).max(mag(ray.org.y)).max(mag(ray.org.z));
+    let m = m.max(mag(ray.dir.x)).max(mag(ray.dir.y)).max(mag(ray.dir.z));
+    (m <= LARGE) & (mag(ray.tnear).max(mag(ray.tfar)) <= INF)
 }
 
 /// Is this triangle skipped as degenerate? (Repeated vertex index, or an area that is zero or
@@ -233,4 +235,29 @@ pub fn build_engine(kind: AccelKind, meshes: &[MeshInput]) -> Result<Box<dyn Ray
         AccelKind::Embree => Box::new(EmbreeEngine::new(meshes)?),
         AccelKind::Bvh => Box::new(BvhEngine::new(meshes)?),
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ray_validity_is_embrees() {
+        let ok = Ray::new(Vec3::new(1.0, -2.0, 3.0), Vec3::Z);
+        assert!(ray_is_valid(&ok));
+        assert!(ray_is_valid(&Ray { tnear: 0.0, tfar: f32::INFINITY, ..ok }));
+        assert!(ray_is_valid(&Ray { org: Vec3::splat(-1.8e18), ..ok }));
+        for bad in [
+            Ray { org: Vec3::new(f32::NAN, 0.0, 0.0), ..ok },
+            Ray { org: Vec3::new(0.0, 0.0, -f32::INFINITY), ..ok },
+            Ray { org: Vec3::new(0.0, 2e18, 0.0), ..ok },
+            Ray { dir: Vec3::new(0.0, f32::NAN, 1.0), ..ok },
+            Ray { dir: Vec3::new(f32::INFINITY, 0.0, 1.0), ..ok },
+            Ray { tnear: f32::NAN, ..ok },
+            Ray { tfar: f32::NAN, ..ok },
+            Ray { tfar: -f32::NAN, ..ok },
+        ] {
+            assert!(!ray_is_valid(&bad), "{bad:?}");
+        }
+    }
 }
