@@ -493,9 +493,12 @@ impl EmbreeEngine {
     }
 }
 
-/// Rays per coherent stream call: Embree groups a stream into packets of its native width (16
-/// with AVX-512), so one call of 16 fills a packet.
+/// Rays per coherent packet call (`rtcIntersect16`).
 const COHERENT_BATCH: usize = 16;
+
+/// The valid mask of a 16-ray packet: Embree requires it aligned like the packet.
+#[repr(C, align(64))]
+struct Valid16([i32; 16]);
 
 impl RayEngine for EmbreeEngine {
     #[inline]
@@ -519,31 +522,39 @@ impl RayEngine for EmbreeEngine {
             }
             return;
         }
-        // A ray Embree skips: inactive (tnear > tfar) and valid.
-        let inactive = Ray { org: Vec3::ZERO, dir: Vec3::Z, tnear: 1.0, tfar: 0.0 };
-        let blank = sys::RTCRayHit { ray: Self::rtc_ray(&inactive, u32::MAX), hit: Self::empty_hit() };
-        let mut batch = [blank; COHERENT_BATCH];
+        // Packets of 16 (Embree's widest; it splits them for narrower ISAs), filled in SoA
+        // layout here so that Embree traces them as they are, without the stream API's
+        // repacking. Lanes past the end and invalid rays are masked off.
+        let mut packet = sys::RTCRayHit16::default();
+        let mut valid = Valid16([0; 16]);
         for (rays, hits) in rays.chunks(COHERENT_BATCH).zip(hits.chunks_mut(COHERENT_BATCH)) {
-            for (rh, ray) in batch.iter_mut().zip(rays) {
-                let ray = if ray_is_valid(ray) { ray } else { &inactive };
-                *rh = sys::RTCRayHit { ray: Self::rtc_ray(ray, u32::MAX), hit: Self::empty_hit() };
+            let (r, h) = (&mut packet.ray, &mut packet.hit);
+            for (i, ray) in rays.iter().enumerate() {
+                valid.0[i] = if ray_is_valid(ray) { -1 } else { 0 };
+                (r.org_x[i], r.org_y[i], r.org_z[i]) = (ray.org.x, ray.org.y, ray.org.z);
+                (r.dir_x[i], r.dir_y[i], r.dir_z[i]) = (ray.dir.x, ray.dir.y, ray.dir.z);
+                (r.tnear[i], r.tfar[i], r.time[i]) = (ray.tnear, ray.tfar, 0.0);
+                (r.mask[i], r.id[i], r.flags[i]) = (u32::MAX, 0, 0);
+                (h.geomID[i], h.primID[i], h.instID[0][i]) = (RTC_INVALID_ID, RTC_INVALID_ID, RTC_INVALID_ID);
             }
+            valid.0[rays.len()..].fill(0);
             let mut context = self.context;
             context.flags = sys::RTC_INTERSECT_CONTEXT_FLAG_COHERENT;
-            // SAFETY: committed, immutable scene; `context` and `batch` live on this stack frame
-            // for the call; `batch` holds `rays.len()` (≤ its length) initialized, 16-byte
-            // aligned RTCRayHit structs laid out with the stride passed.
-            unsafe {
-                sys::rtcIntersect1M(
-                    self.scene,
-                    &mut context,
-                    batch.as_mut_ptr(),
-                    rays.len() as u32,
-                    std::mem::size_of::<sys::RTCRayHit>(),
-                )
-            };
-            for (hit, rh) in hits.iter_mut().zip(&batch) {
-                *hit = Self::hit_of(rh);
+            // SAFETY: committed, immutable scene; `valid` (64-byte aligned, 16 ints) marks the
+            // lanes of `packet` (a 64-byte aligned RTCRayHit16) that hold initialized rays;
+            // `context`, `valid` and `packet` live on this stack frame for the call.
+            unsafe { sys::rtcIntersect16(valid.0.as_ptr(), self.scene, &mut context, &mut packet) };
+            let (r, h) = (&packet.ray, &packet.hit);
+            for (i, hit) in hits.iter_mut().enumerate() {
+                let geom_id = h.geomID[i];
+                *hit = (valid.0[i] != 0 && geom_id != RTC_INVALID_ID).then(|| Hit {
+                    geom_id,
+                    prim_id: h.primID[i],
+                    t: r.tfar[i],
+                    u: h.u[i],
+                    v: h.v[i],
+                    ng: Vec3::new(h.Ng_x[i], h.Ng_y[i], h.Ng_z[i]),
+                });
             }
         }
     }
