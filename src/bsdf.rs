@@ -76,14 +76,17 @@ pub fn concentric_disk(u: Vec2) -> Vec2 {
     if o.x == 0.0 && o.y == 0.0 {
         return Vec2::ZERO;
     }
-    // θ = φ in the first case and π/2 − φ in the second, with |φ| ≤ π/4.
-    if o.x.abs() > o.y.abs() {
-        let (s, c) = sin_cos_small((PI / 4.0) * (o.y / o.x));
-        Vec2::new(o.x * c, o.x * s)
-    } else {
-        let (s, c) = sin_cos_small((PI / 4.0) * (o.x / o.y));
-        Vec2::new(o.y * s, o.y * c)
-    }
+    // θ = φ in the first case and π/2 − φ in the second, with |φ| ≤ π/4. Which case holds is a
+    // coin flip per sample, so both are computed and selected instead of branched on (a
+    // mispredicted branch costs more than the few extra multiplies).
+    // The selects are blends by m ∈ {0, 1} (exact: one term is ±0), which the compiler keeps
+    // branch-free.
+    let m = (o.x.abs() > o.y.abs()) as u32 as f32;
+    let blend = |x: f32, y: f32| m * x + (1.0 - m) * y;
+    let (r, t) = (blend(o.x, o.y), blend(o.y, o.x));
+    let (s, c) = sin_cos_small((PI / 4.0) * (t / r));
+    let (a, b) = (r * c, r * s);
+    Vec2::new(blend(a, b), blend(b, a))
 }
 
 /// Unpolarized Fresnel reflectance of a conductor with complex IOR `eta + i k`, per channel.
