@@ -120,6 +120,46 @@ fn far_from_the_origin() {
 /// differently where a ray meets two triangles within the coordinates' float spacing (a shared
 /// edge), and nowhere else.
 #[test]
+fn coherent_batches_mask_invalid_rays_and_partial_packets() {
+    // Debian's Embree aborts on an invalid ray in an active lane, so packets must mask them;
+    // batches of every size up to past one packet must answer as single rays do.
+    use lightdepth::accel::{BvhEngine, EmbreeEngine, RayEngine};
+    use lightdepth::ray::Ray;
+    let cam = camera(Vec3::new(-1.5, -1.5, 1.2), Vec3::new(0.3, 0.2, 0.1));
+    let sc = scene(&(room("", Vec3::ZERO) + &cam));
+    let inputs = sc.mesh_inputs();
+    let (e, b) = (EmbreeEngine::new(&inputs).unwrap(), BvhEngine::new(&inputs).unwrap());
+    let org = Vec3::new(-1.5, -1.5, 1.2);
+    let mut pool: Vec<Ray> = (0..20)
+        // Off the diagonals, where two triangles of a quad share an edge and packet and single
+        // kernels may break the tie differently.
+        .map(|i| Ray::new(org, Vec3::new(1.0, 0.71 + 0.013 * i as f32, -0.4 + 0.05 * i as f32).normalize()))
+        .collect();
+    pool[3] = Ray::new(Vec3::new(f32::NAN, 0.0, 0.0), Vec3::Z);
+    pool[7] = Ray::new(org, Vec3::new(f32::INFINITY, 0.0, 0.0));
+    pool[11] = Ray { tnear: f32::NAN, ..pool[11] };
+    pool[17] = Ray::new(org, Vec3::new(0.013, 0.021, 1.0).normalize()); // steeply up
+    for engine in [&e as &dyn RayEngine, &b as &dyn RayEngine] {
+        for n in 1..=pool.len() {
+            let mut hits = vec![None; n];
+            engine.intersect_coherent(&pool[..n], &mut hits);
+            for (i, (r, h)) in pool[..n].iter().zip(&hits).enumerate() {
+                let single = engine.intersect(r);
+                assert_eq!(single.map(|s| (s.geom_id, s.prim_id)), h.map(|s| (s.geom_id, s.prim_id)), "ray {i} of {n}");
+                if let (Some(a), Some(b)) = (single, h) {
+                    assert!((a.t - b.t).abs() <= 1e-5 * a.t, "ray {i} of {n}: t {} vs {}", a.t, b.t);
+                }
+            }
+            for i in [3, 7, 11] {
+                if i < n {
+                    assert!(hits[i].is_none(), "invalid ray {i} of {n} reported a hit");
+                }
+            }
+        }
+    }
+}
+
+#[test]
 fn coherent_batches_match_single_rays() {
     use lightdepth::accel::{BvhEngine, EmbreeEngine, RayEngine};
     let shift = Vec3::new(1e4, -1e4, 1e4);
