@@ -16,8 +16,8 @@ use glam::{Vec2, Vec3};
 use rayon::prelude::*;
 
 use crate::accel::RayEngine;
-use crate::camera::Camera;
-use crate::film::{Film, FilterSampler, Region, SampleValue};
+use crate::camera::{Camera, PreparedCamera};
+use crate::film::{Film, FilterSampler, PixelSum, Region, SampleValue};
 use crate::integrator::{Counters, Integrator};
 use crate::ray::Ray;
 use crate::sampler::{Sampler, SamplerKind};
@@ -69,6 +69,59 @@ fn passes(spp: u32) -> Vec<u32> {
     out
 }
 
+/// One pass over one row of the region.
+struct RowPass<'r, 'a> {
+    y: u32,
+    x0: u32,
+    /// Index of the pass's first sample, and the samples it adds to each pixel.
+    first: u32,
+    n: u32,
+    inv_size: Vec2,
+    camera: &'r PreparedCamera,
+    req: &'r RenderRequest<'a>,
+}
+
+/// Add one pass's samples to the pixels of one row. Not inlined into the render loop on
+/// purpose: as a function argument the integrator is known to be immutable for the call (Rust
+/// marks a shared reference to a type without interior mutability `noalias readonly`), so its
+/// settings and table pointers are loaded once per row. Reached through the rayon closure's
+/// captures, they were reloaded at every path's start (about 80 instructions per sample, by
+/// callgrind), because the compiler had to assume the Embree calls in between might change them.
+#[inline(never)]
+fn render_row<E: RayEngine>(integrator: &Integrator<'_, E>, row: &RowPass<'_, '_>, pixels: &mut [PixelSum], c: &mut Counters) {
+    let RowPass { y, x0, first, n, inv_size, camera, req } = *row;
+    // One pass's camera rays of a pixel are traced together (a coherent batch: Embree
+    // packets), then each path goes on alone, in sample order.
+    let mut samplers: [Option<Sampler>; MAX_PASS as usize] = Default::default();
+    let mut rays = [Ray::new(Vec3::ZERO, Vec3::Z); MAX_PASS as usize];
+    let mut slot = [0usize; MAX_PASS as usize];
+    let mut hits = [None; MAX_PASS as usize];
+    for (i, px) in pixels.iter_mut().enumerate() {
+        let x = x0 + i as u32;
+        let pixel_id = y as u64 * req.width as u64 + x as u64;
+        let mut traced = 0;
+        for (k, s) in (first..first + n).enumerate() {
+            let mut sampler = Sampler::with_kind(req.sampler, pixel_id, s, req.seed);
+            let offset = req.filter.sample(sampler.next_2d());
+            let film_pos = (Vec2::new(x as f32 + 0.5, y as f32 + 0.5) + offset) * inv_size;
+            samplers[k] = camera.generate_ray(film_pos).map(|ray| {
+                rays[traced] = ray;
+                slot[k] = traced;
+                traced += 1;
+                sampler
+            });
+        }
+        integrator.engine().intersect_coherent(&rays[..traced], &mut hits[..traced]);
+        for k in 0..n as usize {
+            let value = match samplers[k].as_mut() {
+                Some(sampler) => integrator.li_traced(rays[slot[k]], hits[slot[k]], sampler, c),
+                None => SampleValue::BLACK,
+            };
+            px.add(&value);
+        }
+    }
+}
+
 /// Render `req` with `integrator`. Runs in the current rayon pool.
 pub fn render<E: RayEngine>(integrator: &Integrator<'_, E>, req: &RenderRequest<'_>) -> RenderOutcome {
     let start = Instant::now();
@@ -108,36 +161,8 @@ pub fn render<E: RayEngine>(integrator: &Integrator<'_, E>, req: &RenderRequest<
             }
             let y = region.y0 + row as u32;
             let mut c = Counters::default();
-            // One pass's camera rays of a pixel are traced together (a coherent batch: Embree
-            // packets), then each path goes on alone, in sample order.
-            let mut samplers: [Option<Sampler>; MAX_PASS as usize] = Default::default();
-            let mut rays = [Ray::new(Vec3::ZERO, Vec3::Z); MAX_PASS as usize];
-            let mut slot = [0usize; MAX_PASS as usize];
-            let mut hits = [None; MAX_PASS as usize];
-            for (i, px) in pixels.iter_mut().enumerate() {
-                let x = region.x0 + i as u32;
-                let pixel_id = y as u64 * req.width as u64 + x as u64;
-                let mut traced = 0;
-                for (k, s) in (first..first + n).enumerate() {
-                    let mut sampler = Sampler::with_kind(req.sampler, pixel_id, s, req.seed);
-                    let offset = req.filter.sample(sampler.next_2d());
-                    let film_pos = (Vec2::new(x as f32 + 0.5, y as f32 + 0.5) + offset) * inv_size;
-                    samplers[k] = camera.generate_ray(film_pos).map(|ray| {
-                        rays[traced] = ray;
-                        slot[k] = traced;
-                        traced += 1;
-                        sampler
-                    });
-                }
-                integrator.engine().intersect_coherent(&rays[..traced], &mut hits[..traced]);
-                for k in 0..n as usize {
-                    let value = match samplers[k].as_mut() {
-                        Some(sampler) => integrator.li_traced(rays[slot[k]], hits[slot[k]], sampler, &mut c),
-                        None => SampleValue::BLACK,
-                    };
-                    px.add(&value);
-                }
-            }
+            let row = RowPass { y, x0: region.x0, first, n, inv_size, camera: &camera, req };
+            render_row(integrator, &row, pixels, &mut c);
             closest.fetch_add(c.closest_rays, Ordering::Relaxed);
             shadow.fetch_add(c.shadow_rays, Ordering::Relaxed);
             nonfinite.fetch_add(c.non_finite, Ordering::Relaxed);
