@@ -71,6 +71,19 @@ impl PixelSum {
     /// and the caller is expected to have counted them).
     #[inline]
     pub fn add(&mut self, s: &SampleValue) {
+        // The common case in one test: a sum of values that is finite has only finite terms.
+        let all = s.radiance + s.normal + s.albedo + s.plate;
+        if (all.x + all.y + all.z + s.alpha + s.shadow).is_finite() {
+            self.radiance += s.radiance;
+            self.alpha += s.alpha;
+            self.depth = self.depth.min(s.depth);
+            self.normal += s.normal;
+            self.albedo += s.albedo;
+            self.shadow += s.shadow;
+            self.plate += s.plate;
+            self.samples += 1;
+            return;
+        }
         let fin = |v: Vec3| if v.is_finite() { v } else { Vec3::ZERO };
         self.radiance += fin(s.radiance);
         self.alpha += if s.alpha.is_finite() { s.alpha } else { 0.0 };
