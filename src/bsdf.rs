@@ -199,6 +199,12 @@ impl Bsdf {
         matches!(self, Bsdf::SmoothDielectric { .. })
     }
 
+    /// Does [`Bsdf::sample`] use its lobe-choice number `uc`? (Only the dielectric, which picks
+    /// reflection or refraction; every other model has one lobe.)
+    pub fn uses_lobe_choice(&self) -> bool {
+        matches!(self, Bsdf::SmoothDielectric { .. })
+    }
+
     /// Rough-conductor alphas below this are treated as smooth (their GGX lobe is numerically
     /// a delta and importance sampling with a finite pdf would fail).
     pub const MIN_ALPHA: f32 = 1e-3;

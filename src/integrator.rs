@@ -716,7 +716,13 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
                     // traced: the two are independent, and the CPU overlaps their arithmetic only
                     // when no opaque ray query sits between them.
                     let shadow = if bsdf.is_delta() { None } else { self.nee_sample(&s, &frame, wo_l, &bsdf, sampler) };
-                    let uc = sampler.next_1d();
+                    // Only a two-lobe model needs the lobe choice; the others skip its hash.
+                    let uc = if bsdf.uses_lobe_choice() {
+                        sampler.next_1d()
+                    } else {
+                        sampler.skip();
+                        0.0
+                    };
                     let sampled = bsdf.sample(wo_l, uc, sampler.next_2d());
                     if let Some((shadow_ray, d)) = shadow {
                         c.shadow_rays += 1;

@@ -137,6 +137,13 @@ impl Sampler {
         self.dim = dim;
     }
 
+    /// Pass over the next dimension pair without computing it: what [`Sampler::next_1d`] would
+    /// have returned is not needed, and later draws keep their dimensions.
+    #[inline]
+    pub fn skip(&mut self) {
+        self.dim += 1;
+    }
+
     #[inline]
     fn pair(&mut self) -> (u32, u32) {
         let d = self.dim as u64;
