@@ -335,12 +335,14 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
         let transmissive = class == PrimClass::Synthetic
             && self.bsdfs.get(material as usize).is_some_and(|b| b.is_transmissive());
         let wo = -ray.dir;
-        if !transmissive && ng.dot(wo) < 0.0 {
+        // Flipping both normals leaves the product of their cosines with `wo` exactly as it was.
+        let (cg, cs) = (ng.dot(wo), ns.dot(wo));
+        if !transmissive && cg < 0.0 {
             ng = -ng;
             ns = -ns;
         }
         // A shading normal that puts the viewer below the surface falls back to the geometric one.
-        if ns.dot(wo) * ng.dot(wo) <= 0.0 {
+        if cs * cg <= 0.0 {
             ns = ng;
         }
         Surf { p, ng, ns, mesh: hit.geom_id, prim: hit.prim_id, class, material, view: None }
