@@ -553,14 +553,9 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
         *l += contrib.max(Vec3::ZERO);
     }
 
-    /// Trace one camera ray (unit direction) and return what it brings to the film.
-    pub fn li(&self, camera_ray: Ray, sampler: &mut Sampler, c: &mut Counters) -> SampleValue {
-        let first = self.engine.intersect(&camera_ray);
-        self.li_traced(camera_ray, first, sampler, c)
-    }
-
-    /// [`Self::li`] for a camera ray whose closest hit the caller has already found (`first`,
-    /// e.g. from [`RayEngine::intersect_coherent`] over a pixel's camera rays).
+    /// Follow the path of one camera ray (unit direction) whose closest hit the caller has
+    /// already found (`first`, from [`RayEngine::intersect_coherent`] over a pixel's camera
+    /// rays) and return what it brings to the film.
     #[inline]
     pub fn li_traced(&self, camera_ray: Ray, first: Option<Hit>, sampler: &mut Sampler, c: &mut Counters) -> SampleValue {
         let mut first = Some(first);

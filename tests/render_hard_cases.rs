@@ -115,10 +115,6 @@ fn far_from_the_origin() {
     assert!(sa > 10 && (sa as f64 - sb as f64).abs() < 0.3 * sa as f64, "shadow pixels {sa} vs {sb}");
 }
 
-/// Camera rays traced as a coherent batch (Embree packets) get the answers single rays get.
-/// Near the origin the answers are identical; 1e4 units from it the two kernels may break ties
-/// differently where a ray meets two triangles within the coordinates' float spacing (a shared
-/// edge), and nowhere else.
 #[test]
 fn coherent_batches_mask_invalid_rays_and_partial_packets() {
     // Debian's Embree aborts on an invalid ray in an active lane, so packets must mask them;
@@ -159,6 +155,10 @@ fn coherent_batches_mask_invalid_rays_and_partial_packets() {
     }
 }
 
+/// Camera rays traced as a coherent batch (Embree packets) get the answers single rays get.
+/// Near the origin the answers are identical; 1e4 units from it the two kernels may break ties
+/// differently where a ray meets two triangles within the coordinates' float spacing (a shared
+/// edge), and nowhere else.
 #[test]
 fn coherent_batches_match_single_rays() {
     use lightdepth::accel::{BvhEngine, EmbreeEngine, RayEngine};

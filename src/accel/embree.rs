@@ -481,15 +481,24 @@ impl EmbreeEngine {
     /// The hit an `RTCRayHit` holds after a closest-hit query, if any.
     #[inline]
     fn hit_of(rh: &sys::RTCRayHit) -> Option<Hit> {
-        let geom_id = rh.hit.geomID;
-        if geom_id == RTC_INVALID_ID {
-            return None;
-        }
+        let h = &rh.hit;
+        Self::hit_from(h.geomID, h.primID, rh.ray.tfar, h.u, h.v, Vec3::new(h.Ng_x, h.Ng_y, h.Ng_z))
+    }
+
+    /// The hit of lane `i` of a packet after `rtcIntersect16`, if any.
+    #[inline]
+    fn lane_hit(p: &sys::RTCRayHit16, i: usize) -> Option<Hit> {
+        let h = &p.hit;
+        Self::hit_from(h.geomID[i], h.primID[i], p.ray.tfar[i], h.u[i], h.v[i], Vec3::new(h.Ng_x[i], h.Ng_y[i], h.Ng_z[i]))
+    }
+
+    /// A hit from Embree's result fields; `None` when no geometry was hit.
+    #[inline]
+    fn hit_from(geom_id: u32, prim_id: u32, t: f32, u: f32, v: f32, ng: Vec3) -> Option<Hit> {
         // Embree's Ng for triangles is (v1 - v0) × (v2 - v0), the project convention; it comes
         // from Embree's precomputed leaf data (already in cache), so it may differ from
         // `triangle_normal` by a few ulps of rounding.
-        let ng = Vec3::new(rh.hit.Ng_x, rh.hit.Ng_y, rh.hit.Ng_z);
-        Some(Hit { geom_id, prim_id: rh.hit.primID, t: rh.ray.tfar, u: rh.hit.u, v: rh.hit.v, ng })
+        (geom_id != RTC_INVALID_ID).then_some(Hit { geom_id, prim_id, t, u, v, ng })
     }
 }
 
@@ -544,17 +553,8 @@ impl RayEngine for EmbreeEngine {
             // lanes of `packet` (a 64-byte aligned RTCRayHit16) that hold initialized rays;
             // `context`, `valid` and `packet` live on this stack frame for the call.
             unsafe { sys::rtcIntersect16(valid.0.as_ptr(), self.scene, &mut context, &mut packet) };
-            let (r, h) = (&packet.ray, &packet.hit);
             for (i, hit) in hits.iter_mut().enumerate() {
-                let geom_id = h.geomID[i];
-                *hit = (valid.0[i] != 0 && geom_id != RTC_INVALID_ID).then(|| Hit {
-                    geom_id,
-                    prim_id: h.primID[i],
-                    t: r.tfar[i],
-                    u: h.u[i],
-                    v: h.v[i],
-                    ng: Vec3::new(h.Ng_x[i], h.Ng_y[i], h.Ng_z[i]),
-                });
+                *hit = if valid.0[i] != 0 { Self::lane_hit(&packet, i) } else { None };
             }
         }
     }
