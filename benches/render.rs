@@ -6,10 +6,15 @@
 //! intersection loop — a pass of 16 camera rays per pixel traced as one coherent batch (as the
 //! render traces them), a cosine-distributed bounce ray from each hit, and a shadow segment to
 //! a map light — with nothing else going on, so the render's ray rate can be read as a fraction
-//! of what the engine alone does. `LIGHTDEPTH_BENCH_RUNS` overrides `RUNS`;
+//! of what the engine alone does. Last, it records every ray query one Embree render makes (in
+//! each thread's order) and replays exactly those queries with nothing else going on: the replay
+//! time over the render time is the share of the render that the engine's own work would take at
+//! its raw speed. `LIGHTDEPTH_BENCH_RUNS` overrides `RUNS`;
 //! `LIGHTDEPTH_BENCH_SIZE=WxH` and `LIGHTDEPTH_BENCH_SPP` the frame.
 
 use std::path::Path;
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
 use glam::{Vec2, Vec3};
@@ -19,10 +24,11 @@ use lightdepth::accel::{self, RayEngine, bvh::BvhEngine, embree::EmbreeEngine};
 use lightdepth::bsdf::{Frame, cosine_hemisphere};
 use lightdepth::film::{FilterSampler, Region};
 use lightdepth::integrator::{Integrator, Options};
-use lightdepth::ray::{Ray, offset_origin};
+use lightdepth::ray::{Hit, Ray, offset_origin};
 use lightdepth::render::{RenderRequest, render};
 use lightdepth::sampler::Sampler;
 use lightdepth::scene::Scene;
+use lightdepth::visibility::PrimClass;
 
 fn env_or<T: std::str::FromStr>(k: &str, d: T) -> T {
     std::env::var(k).ok().and_then(|v| v.parse().ok()).unwrap_or(d)
@@ -38,7 +44,27 @@ struct Frame1 {
     rays: u64,
 }
 
-fn render_once<E: RayEngine>(engine: &E, scene: &Scene, map: &lightdepth::map::LightDepthMap, w: u32, h: u32, spp: u32) -> Frame1 {
+fn render_once<E: RayEngine>(
+    engine: &E,
+    scene: &Scene,
+    map: &lightdepth::map::LightDepthMap,
+    w: u32,
+    h: u32,
+    spp: u32,
+) -> Frame1 {
+    render_timed(engine, scene, map, w, h, spp, || ())
+}
+
+/// [`render_once`], calling `at_start` right before the timed part (after the integrator's setup).
+fn render_timed<E: RayEngine>(
+    engine: &E,
+    scene: &Scene,
+    map: &lightdepth::map::LightDepthMap,
+    w: u32,
+    h: u32,
+    spp: u32,
+    at_start: impl FnOnce(),
+) -> Frame1 {
     let opts = Options::from_settings(&scene.settings, scene.settings.lighting);
     let integrator = Integrator::new(engine, scene, Some(map), opts);
     let req = RenderRequest {
@@ -54,10 +80,119 @@ fn render_once<E: RayEngine>(engine: &E, scene: &Scene, map: &lightdepth::map::L
         interrupt: None,
         progress: false,
     };
+    at_start();
     let t = Instant::now();
     let out = render(&integrator, &req);
     let seconds = t.elapsed().as_secs_f64();
     Frame1 { seconds, rays: out.counters.closest_rays + out.counters.shadow_rays }
+}
+
+/// One ray query a render made, as the integrator asked it.
+#[derive(Clone, Copy)]
+enum Query {
+    /// A coherent batch: `len` rays of the log's `batch_rays` from `start`.
+    Batch {
+        start: u32,
+        len: u32,
+    },
+    Closest(Ray),
+    Occluded(Ray, PrimClass),
+}
+
+/// The queries one thread made, in its order.
+#[derive(Default)]
+struct Log {
+    queries: Vec<Query>,
+    batch_rays: Vec<Ray>,
+}
+
+/// A [`RayEngine`] that answers through `inner` and, once armed, logs every query by rayon
+/// thread (arming after the integrator's setup leaves out the queries of its map scan, which the
+/// timed render does not include either).
+struct Recorder<'a, E> {
+    inner: &'a E,
+    armed: AtomicBool,
+    logs: Vec<Mutex<Log>>,
+}
+
+impl<'a, E: RayEngine> Recorder<'a, E> {
+    fn new(inner: &'a E) -> Self {
+        Recorder {
+            inner,
+            armed: AtomicBool::new(false),
+            logs: (0..rayon::current_num_threads() + 1).map(|_| Mutex::default()).collect(),
+        }
+    }
+
+    fn record(&self, f: impl FnOnce(&mut Log)) {
+        if self.armed.load(Ordering::Relaxed) {
+            // Each pool thread has its own log (uncontended); anything else shares the last one.
+            let i = rayon::current_thread_index().unwrap_or(self.logs.len() - 1).min(self.logs.len() - 1);
+            f(&mut self.logs[i].lock().unwrap());
+        }
+    }
+}
+
+impl<E: RayEngine> RayEngine for Recorder<'_, E> {
+    fn intersect(&self, ray: &Ray) -> Option<Hit> {
+        self.record(|l| l.queries.push(Query::Closest(*ray)));
+        self.inner.intersect(ray)
+    }
+
+    fn intersect_coherent(&self, rays: &[Ray], hits: &mut [Option<Hit>]) {
+        self.record(|log| {
+            let start = log.batch_rays.len() as u32;
+            log.batch_rays.extend_from_slice(rays);
+            log.queries.push(Query::Batch { start, len: rays.len() as u32 });
+        });
+        self.inner.intersect_coherent(rays, hits)
+    }
+
+    fn occluded(&self, ray: &Ray, origin: PrimClass) -> bool {
+        self.record(|l| l.queries.push(Query::Occluded(*ray, origin)));
+        self.inner.occluded(ray, origin)
+    }
+}
+
+/// Queries per replay task: long enough runs of one thread's order to keep its locality.
+const REPLAY_CHUNK: usize = 4096;
+
+/// Replay the recorded queries on `engine` in parallel (each thread's log cut into ordered
+/// chunks), with nothing else going on. Returns (seconds, rays).
+fn replay<E: RayEngine>(engine: &E, logs: &[Log]) -> (f64, u64) {
+    let chunks: Vec<(&Log, &[Query])> = logs.iter().flat_map(|l| l.queries.chunks(REPLAY_CHUNK).map(move |c| (l, c))).collect();
+    let t = Instant::now();
+    let (hits, rays) = chunks
+        .par_iter()
+        .map(|(log, qs)| {
+            let mut buf = [None; 64];
+            let (mut hits, mut rays) = (0usize, 0u64);
+            for q in qs.iter() {
+                match *q {
+                    Query::Batch { start, len } => {
+                        let rs = &log.batch_rays[start as usize..(start + len) as usize];
+                        for part in rs.chunks(buf.len()) {
+                            let h = &mut buf[..part.len()];
+                            engine.intersect_coherent(part, h);
+                            hits += h.iter().filter(|h| h.is_some()).count();
+                        }
+                        rays += len as u64;
+                    }
+                    Query::Closest(r) => {
+                        hits += engine.intersect(&r).is_some() as usize;
+                        rays += 1;
+                    }
+                    Query::Occluded(r, c) => {
+                        hits += engine.occluded(&r, c) as usize;
+                        rays += 1;
+                    }
+                }
+            }
+            (hits, rays)
+        })
+        .reduce(|| (0, 0), |a, b| (a.0 + b.0, a.1 + b.1));
+    std::hint::black_box(hits);
+    (t.elapsed().as_secs_f64(), rays)
 }
 
 /// Camera rays per pixel in the raw set, traced together as the render traces one pass.
@@ -159,15 +294,37 @@ fn main() {
         // Warm-up (E0 cache fill and page faults happen in the first render of each).
         render_once(&embree, &scene, &map, 64, 36, 1);
         render_once(&bvh, &scene, &map, 64, 36, 1);
+        // One untimed render per backend records the queries to replay.
+        let record = |logs: Vec<Mutex<Log>>| -> Vec<Log> { logs.into_iter().map(|m| m.into_inner().unwrap()).collect() };
+        let rec_e = Recorder::new(&embree);
+        let rec_e_rays = render_timed(&rec_e, &scene, &map, w, h, spp, || rec_e.armed.store(true, Ordering::Relaxed)).rays;
+        let log_e = record(rec_e.logs);
+        let rec_b = Recorder::new(&bvh);
+        let rec_b_rays = render_timed(&rec_b, &scene, &map, w, h, spp, || rec_b.armed.store(true, Ordering::Relaxed)).rays;
+        let log_b = record(rec_b.logs);
+        let (mut pe, mut pb, mut pe_rays, mut pb_rays) = (vec![], vec![], 0u64, 0u64);
         for i in 0..runs {
             let a = render_once(&embree, &scene, &map, w, h, spp);
             let b = render_once(&bvh, &scene, &map, w, h, spp);
-            eprintln!("run {}: embree {:.2} s, bvh {:.2} s", i + 1, a.seconds, b.seconds);
+            let (ra, rays_a) = replay(&embree, &log_e);
+            let (rb_, rays_b) = replay(&bvh, &log_b);
+            eprintln!(
+                "run {}: embree {:.2} s (its queries replayed {:.2} s), bvh {:.2} s (replayed {:.2} s)",
+                i + 1,
+                a.seconds,
+                ra,
+                b.seconds,
+                rb_
+            );
             te.push(a.seconds);
             tb.push(b.seconds);
+            pe.push(ra);
+            pb.push(rb_);
             re = a.rays;
             rb = b.rays;
+            (pe_rays, pb_rays) = (rays_a, rays_b);
         }
+        drop((log_e, log_b));
         let set = ray_set(&embree, &scene, &map, w, h);
         let (mut raw_e, mut raw_b, mut single_e, mut single_b) = (vec![], vec![], vec![], vec![]);
         for _ in 0..runs {
@@ -194,6 +351,14 @@ fn main() {
                 single / 1e6,
                 100.0 * inr / single
             );
+        }
+        let (mpe, mpb) = (median(pe), median(pb));
+        println!();
+        println!("the render's own queries replayed (recorded renders traced {rec_e_rays} / {rec_b_rays} rays; replays {pe_rays} / {pb_rays})");
+        println!("| backend | render (s) | replay of its queries (s) | replay Mrays/s | replay / render |");
+        println!("|---|---|---|---|---|");
+        for (name, t, p, n) in [("embree", me, mpe, pe_rays), ("bvh", mb, mpb, pb_rays)] {
+            println!("| {name} | {t:.2} | {p:.2} | {:.2} | {:.0}% |", n as f64 / p / 1e6, 100.0 * p / t);
         }
         println!("bvh / embree render time: {:.2}x", mb / me);
     });
