@@ -20,7 +20,7 @@ use std::time::Instant;
 use glam::{Vec2, Vec3};
 use rayon::prelude::*;
 
-use lightdepth::accel::{self, RayEngine, bvh::BvhEngine, embree::EmbreeEngine};
+use lightdepth::accel::{self, ALL_CLASSES, RayEngine, bvh::BvhEngine, embree::EmbreeEngine};
 use lightdepth::bsdf::{Frame, cosine_hemisphere};
 use lightdepth::film::{FilterSampler, Region};
 use lightdepth::integrator::{Integrator, Options};
@@ -90,12 +90,10 @@ fn render_timed<E: RayEngine>(
 /// One ray query a render made, as the integrator asked it.
 #[derive(Clone, Copy)]
 enum Query {
-    /// A coherent batch: `len` rays of the log's `batch_rays` from `start`.
-    Batch {
-        start: u32,
-        len: u32,
-    },
-    Closest(Ray),
+    /// A coherent batch: `len` rays of the log's `batch_rays` from `start`, among `classes`.
+    Batch { start: u32, len: u32, classes: u32 },
+    /// A closest hit among `classes`.
+    Closest(Ray, u32),
     Occluded(Ray, PrimClass),
 }
 
@@ -131,21 +129,35 @@ impl<'a, E: RayEngine> Recorder<'a, E> {
             f(&mut self.logs[i].lock().unwrap());
         }
     }
+
+    fn record_batch(&self, rays: &[Ray], classes: u32) {
+        self.record(|log| {
+            let start = log.batch_rays.len() as u32;
+            log.batch_rays.extend_from_slice(rays);
+            log.queries.push(Query::Batch { start, len: rays.len() as u32, classes });
+        });
+    }
 }
 
 impl<E: RayEngine> RayEngine for Recorder<'_, E> {
     fn intersect(&self, ray: &Ray) -> Option<Hit> {
-        self.record(|l| l.queries.push(Query::Closest(*ray)));
+        self.record(|l| l.queries.push(Query::Closest(*ray, ALL_CLASSES)));
         self.inner.intersect(ray)
     }
 
     fn intersect_coherent(&self, rays: &[Ray], hits: &mut [Option<Hit>]) {
-        self.record(|log| {
-            let start = log.batch_rays.len() as u32;
-            log.batch_rays.extend_from_slice(rays);
-            log.queries.push(Query::Batch { start, len: rays.len() as u32 });
-        });
+        self.record_batch(rays, ALL_CLASSES);
         self.inner.intersect_coherent(rays, hits)
+    }
+
+    fn intersect_among(&self, ray: &Ray, classes: u32) -> Option<Hit> {
+        self.record(|l| l.queries.push(Query::Closest(*ray, classes)));
+        self.inner.intersect_among(ray, classes)
+    }
+
+    fn intersect_coherent_among(&self, rays: &[Ray], hits: &mut [Option<Hit>], classes: u32) {
+        self.record_batch(rays, classes);
+        self.inner.intersect_coherent_among(rays, hits, classes)
     }
 
     fn occluded(&self, ray: &Ray, origin: PrimClass) -> bool {
@@ -169,17 +181,17 @@ fn replay<E: RayEngine>(engine: &E, logs: &[Log]) -> (f64, u64) {
             let (mut hits, mut rays) = (0usize, 0u64);
             for q in qs.iter() {
                 match *q {
-                    Query::Batch { start, len } => {
+                    Query::Batch { start, len, classes } => {
                         let rs = &log.batch_rays[start as usize..(start + len) as usize];
                         for part in rs.chunks(buf.len()) {
                             let h = &mut buf[..part.len()];
-                            engine.intersect_coherent(part, h);
+                            engine.intersect_coherent_among(part, h, classes);
                             hits += h.iter().filter(|h| h.is_some()).count();
                         }
                         rays += len as u64;
                     }
-                    Query::Closest(r) => {
-                        hits += engine.intersect(&r).is_some() as usize;
+                    Query::Closest(r, classes) => {
+                        hits += engine.intersect_among(&r, classes).is_some() as usize;
                         rays += 1;
                     }
                     Query::Occluded(r, c) => {

@@ -30,7 +30,7 @@ use obvhs::bvh2::Bvh2;
 use obvhs::bvh2::builder::build_bvh2_from_tris;
 use obvhs::triangle::Triangle;
 
-use super::{AccelError, BuildStats, MeshInput, RayEngine, prepare, ray_is_valid, triangle_normal};
+use super::{ALL_CLASSES, AccelError, BuildStats, MeshInput, RayEngine, prepare, ray_is_valid, triangle_normal};
 use crate::ray::{Hit, Ray};
 use crate::visibility::{PrimClass, blocking_mask};
 
@@ -483,18 +483,21 @@ fn walk_sorted(
     }
 }
 
-/// Closest hit: the BVH-order index of the nearest triangle hit in `(tnear, tfar]` and its
+/// Closest hit among the triangles whose class is in `classes` (all of them for
+/// [`ALL_CLASSES`]): the BVH-order index of the nearest triangle hit in `(tnear, tfar]` and its
 /// distance (`u32::MAX` if none).
 #[multiversion::multiversion(targets("x86_64+avx2+fma"))]
-fn closest(nodes: &[Node8], blocks: &[TriBlock], r: &TravRay, tfar: f32, stack: &mut [Entry]) -> (u32, f32) {
+fn closest(nodes: &[Node8], blocks: &[TriBlock], r: &TravRay, tfar: f32, classes: u32, stack: &mut [Entry]) -> (u32, f32) {
     let r4 = Ray4::new(r);
     let mut best = u32::MAX;
     let mut tfar = tfar;
+    let every = classes & ALL_CLASSES == ALL_CLASSES;
     walk_sorted(nodes, r, &mut tfar, stack, |first, extra, tfar| {
         let first = first as usize;
         for (k, b) in blocks[first..=first + extra as usize].iter().enumerate() {
             let blk = first + k;
-            let (t, mut m) = block_hits(b, &r4, *tfar, 0xf);
+            let lanes = if every { 0xf } else { b.class_lanes(classes) };
+            let (t, mut m) = block_hits(b, &r4, *tfar, lanes);
             while m != 0 {
                 let l = m.trailing_zeros() as usize;
                 m &= m - 1;
@@ -721,12 +724,16 @@ impl BvhEngine {
 
 impl RayEngine for BvhEngine {
     fn intersect(&self, ray: &Ray) -> Option<Hit> {
+        self.intersect_among(ray, ALL_CLASSES)
+    }
+
+    fn intersect_among(&self, ray: &Ray, classes: u32) -> Option<Hit> {
         let bvh = self.bvh.as_ref()?;
-        if !ray_is_valid(ray) {
+        if classes & ALL_CLASSES == 0 || !ray_is_valid(ray) {
             return None;
         }
         let r = TravRay::new(ray);
-        let (best, t) = self.with_stack(bvh, |stack| closest(&bvh.nodes, &self.blocks, &r, ray.tfar, stack));
+        let (best, t) = self.with_stack(bvh, |stack| closest(&bvh.nodes, &self.blocks, &r, ray.tfar, classes, stack));
         if best == u32::MAX {
             return None;
         }

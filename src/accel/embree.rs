@@ -18,7 +18,7 @@ use std::time::Instant;
 
 use glam::Vec3;
 
-use super::{AccelError, BuildStats, MeshInput, RayEngine, prepare, ray_is_valid};
+use super::{ALL_CLASSES, AccelError, BuildStats, MeshInput, RayEngine, prepare, ray_is_valid};
 use crate::ray::{Hit, Ray};
 use crate::visibility::{PrimClass, blocking_mask, blocks};
 
@@ -62,6 +62,10 @@ pub struct EmbreeOptions {
     /// Threads Embree may use for the build (`threads=N` in the device config); 0 = Embree's
     /// default (all cores).
     pub build_threads: usize,
+    /// Answer [`RayEngine::intersect_among`] by stepping past the hits of other classes even
+    /// where Embree honours ray masks: the path an Embree built without `EMBREE_RAY_MASK` takes
+    /// (for tests).
+    pub no_ray_masks: bool,
 }
 
 /// Errors the device's error callback reported, newest last. Embree may call the callback from
@@ -246,6 +250,12 @@ pub struct EmbreeEngine {
     /// A context initialised by `rtcInitIntersectContext`, copied for every query.
     context: sys::RTCIntersectContext,
     geoms: Vec<Option<GeomData>>,
+    /// `1 << class` of each geometry id (0 for an empty mesh).
+    class_bits: Vec<u32>,
+    /// Does this Embree build honour ray masks (`EMBREE_RAY_MASK`)? Then every geometry's mask
+    /// is `1 << class` and [`RayEngine::intersect_among`] is one query with a ray mask;
+    /// otherwise it steps past the hits of other classes.
+    ray_masks: bool,
     mode: OcclusionMode,
     stats: BuildStats,
     // Declared last: dropped after the scene is released (see Drop).
@@ -302,6 +312,10 @@ impl EmbreeEngine {
             scene,
             context,
             geoms: Vec::with_capacity(meshes.len()),
+            class_bits: meshes.iter().map(|m| 1u32 << (m.class as u32)).collect(),
+            // SAFETY: `device.raw` is a live device; the query only reads a property.
+            ray_masks: !options.no_ray_masks
+                && unsafe { sys::rtcGetDeviceProperty(device.raw, sys::RTC_DEVICE_PROPERTY_RAY_MASK_SUPPORTED) } != 0,
             mode: options.occlusion,
             stats: BuildStats::default(),
             device,
@@ -396,13 +410,11 @@ impl EmbreeEngine {
                 tri_count,
             );
             sys::rtcSetGeometryUserData(geom, mesh.class as u32 as usize as *mut c_void);
-            match self.mode {
-                OcclusionMode::Filter => {
-                    if mesh.class != PrimClass::Synthetic {
-                        sys::rtcSetGeometryOccludedFilterFunction(geom, Some(occlusion_filter));
-                    }
-                }
-                OcclusionMode::Mask => sys::rtcSetGeometryMask(geom, 1u32 << (mesh.class as u32)),
+            // Closest-hit and filter-mode occlusion rays carry an all-ones mask, so the class
+            // mask only ever narrows `intersect_among` and mask-mode shadow rays.
+            sys::rtcSetGeometryMask(geom, 1u32 << (mesh.class as u32));
+            if self.mode == OcclusionMode::Filter && mesh.class != PrimClass::Synthetic {
+                sys::rtcSetGeometryOccludedFilterFunction(geom, Some(occlusion_filter));
             }
             sys::rtcCommitGeometry(geom);
             sys::rtcAttachGeometryByID(self.scene, geom, id);
@@ -509,14 +521,15 @@ const COHERENT_BATCH: usize = 16;
 #[repr(C, align(64))]
 struct Valid16([i32; 16]);
 
-impl RayEngine for EmbreeEngine {
+impl EmbreeEngine {
+    /// Closest hit of `ray` among the geometries whose mask meets `mask`.
     #[inline]
-    fn intersect(&self, ray: &Ray) -> Option<Hit> {
+    fn intersect_masked(&self, ray: &Ray, mask: u32) -> Option<Hit> {
         if !ray_is_valid(ray) {
             return None;
         }
         let mut context = self.context;
-        let mut rh = sys::RTCRayHit { ray: Self::rtc_ray(ray, u32::MAX), hit: Self::empty_hit() };
+        let mut rh = sys::RTCRayHit { ray: Self::rtc_ray(ray, mask), hit: Self::empty_hit() };
         // SAFETY: `self.scene` is committed and immutable; `context` and `rh` live on this stack
         // frame for the duration of the call and `rh` is 16-byte aligned (bindgen's RTCRayHit is
         // `#[repr(C, align(16))]`). Embree only reads the shared buffers owned by `self`.
@@ -524,10 +537,25 @@ impl RayEngine for EmbreeEngine {
         Self::hit_of(&rh)
     }
 
-    fn intersect_coherent(&self, rays: &[Ray], hits: &mut [Option<Hit>]) {
+    /// Without ray masks: the closest hit among `classes`, stepping past the hits of other
+    /// classes (at most 64 of them).
+    fn intersect_stepping(&self, ray: &Ray, classes: u32) -> Option<Hit> {
+        let mut r = *ray;
+        for _ in 0..64 {
+            let h = self.intersect_masked(&r, u32::MAX)?;
+            if self.class_bits.get(h.geom_id as usize).is_some_and(|b| b & classes != 0) {
+                return Some(h);
+            }
+            r.tnear = h.t * (1.0 + 1e-5) + 1e-5;
+        }
+        None
+    }
+
+    /// [`RayEngine::intersect_coherent`] with ray mask `mask` on every ray.
+    fn coherent_masked(&self, rays: &[Ray], hits: &mut [Option<Hit>], mask: u32) {
         if rays.len() < 4 {
             for (ray, hit) in rays.iter().zip(hits.iter_mut()) {
-                *hit = self.intersect(ray);
+                *hit = self.intersect_masked(ray, mask);
             }
             return;
         }
@@ -543,7 +571,7 @@ impl RayEngine for EmbreeEngine {
                 (r.org_x[i], r.org_y[i], r.org_z[i]) = (ray.org.x, ray.org.y, ray.org.z);
                 (r.dir_x[i], r.dir_y[i], r.dir_z[i]) = (ray.dir.x, ray.dir.y, ray.dir.z);
                 (r.tnear[i], r.tfar[i], r.time[i]) = (ray.tnear, ray.tfar, 0.0);
-                (r.mask[i], r.id[i], r.flags[i]) = (u32::MAX, 0, 0);
+                (r.mask[i], r.id[i], r.flags[i]) = (mask, 0, 0);
                 (h.geomID[i], h.primID[i], h.instID[0][i]) = (RTC_INVALID_ID, RTC_INVALID_ID, RTC_INVALID_ID);
             }
             valid.0[rays.len()..].fill(0);
@@ -555,6 +583,40 @@ impl RayEngine for EmbreeEngine {
             unsafe { sys::rtcIntersect16(valid.0.as_ptr(), self.scene, &mut context, &mut packet) };
             for (i, hit) in hits.iter_mut().enumerate() {
                 *hit = if valid.0[i] != 0 { Self::lane_hit(&packet, i) } else { None };
+            }
+        }
+    }
+
+}
+
+impl RayEngine for EmbreeEngine {
+    #[inline]
+    fn intersect(&self, ray: &Ray) -> Option<Hit> {
+        self.intersect_masked(ray, u32::MAX)
+    }
+
+    fn intersect_coherent(&self, rays: &[Ray], hits: &mut [Option<Hit>]) {
+        self.coherent_masked(rays, hits, u32::MAX)
+    }
+
+    fn intersect_among(&self, ray: &Ray, classes: u32) -> Option<Hit> {
+        match classes & ALL_CLASSES {
+            0 => None,
+            ALL_CLASSES => self.intersect(ray),
+            c if self.ray_masks => self.intersect_masked(ray, c),
+            c => self.intersect_stepping(ray, c),
+        }
+    }
+
+    fn intersect_coherent_among(&self, rays: &[Ray], hits: &mut [Option<Hit>], classes: u32) {
+        match classes & ALL_CLASSES {
+            0 => hits.fill(None),
+            ALL_CLASSES => self.intersect_coherent(rays, hits),
+            c if self.ray_masks => self.coherent_masked(rays, hits, c),
+            c => {
+                for (ray, hit) in rays.iter().zip(hits.iter_mut()) {
+                    *hit = self.intersect_stepping(ray, c);
+                }
             }
         }
     }

@@ -82,7 +82,35 @@ pub trait RayEngine: Send + Sync {
     /// Is the segment `(tnear, tfar)` of `ray` blocked for a shadow ray leaving a point of class
     /// `origin`? Hits that the visibility table lets pass are ignored.
     fn occluded(&self, ray: &Ray, origin: PrimClass) -> bool;
+
+    /// [`RayEngine::intersect`] among the primitives of the classes in `classes` (a
+    /// [`class_bits`] set) only: the others are not there for this ray. The plate behind the
+    /// synthetic objects is the closest hit among the real classes.
+    fn intersect_among(&self, ray: &Ray, classes: u32) -> Option<Hit>;
+
+    /// [`RayEngine::intersect_coherent`] among the classes in `classes`, each answer the one
+    /// [`RayEngine::intersect_among`] gives.
+    fn intersect_coherent_among(&self, rays: &[Ray], hits: &mut [Option<Hit>], classes: u32) {
+        for (ray, hit) in rays.iter().zip(hits.iter_mut()) {
+            *hit = self.intersect_among(ray, classes);
+        }
+    }
 }
+
+/// The bit set of `classes` that [`RayEngine::intersect_among`] takes: bit `c as u32` for class
+/// `c`, as in [`crate::visibility::blocking_mask`].
+pub const fn class_bits(classes: &[PrimClass]) -> u32 {
+    let mut m = 0;
+    let mut i = 0;
+    while i < classes.len() {
+        m |= 1 << classes[i] as u32;
+        i += 1;
+    }
+    m
+}
+
+/// Every class: what [`RayEngine::intersect`] sees.
+pub const ALL_CLASSES: u32 = 0b111;
 
 /// Why an engine could not be built (or a thread pool made).
 #[derive(Debug, thiserror::Error)]
