@@ -515,24 +515,24 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
         rho / PI * ls.radiance * (cos / ls.pdf) * mis(ls.pdf, pdf_b)
     }
 
-    /// The captured radiance behind the synthetic objects along a camera ray (the plate).
-    fn plate_behind(&self, ray: &Ray, mut t: f32, c: &mut Counters) -> Vec3 {
-        for _ in 0..64 {
-            let r = Ray { tnear: t * (1.0 + 1e-5) + 1e-5, ..*ray };
-            c.closest_rays += 1;
-            match self.engine.intersect(&r) {
-                None => return self.escaped(ray.dir, true),
-                Some(h) if self.class_of(h.geom_id) == PrimClass::Synthetic => t = h.t,
-                Some(h) => {
-                    let s = self.surface(&r, &h);
-                    return match s.class {
-                        PrimClass::Support => self.map.map_or(Vec3::ZERO, |m| m.radiance_point(s.p)),
-                        _ => self.captured(s.p, s.view.as_ref(), ray.dir, true),
-                    };
-                }
-            }
+    /// Does a camera ray whose closest hit is `hit` need the plate behind it (the captured
+    /// radiance of the real place the synthetic objects cover)? Yes when `hit` is shaded as
+    /// synthetic outside full mode: the caller then traces the camera ray among the real classes
+    /// and hands the result to [`Self::li_traced`].
+    #[inline]
+    pub fn wants_plate(&self, hit: &Hit) -> bool {
+        self.opts.lighting != Lighting::Full && self.scene.meshes[hit.geom_id as usize].class == PrimClass::Synthetic
+    }
+
+    /// The plate along camera ray `ray` from its closest hit among the real classes (`None`:
+    /// the ray leaves the modelled place).
+    fn plate(&self, ray: &Ray, behind: Option<Hit>) -> Vec3 {
+        let Some(h) = behind else { return self.escaped(ray.dir, true) };
+        let s = self.surface(ray, &h);
+        match s.class {
+            PrimClass::Support => self.map.map_or(Vec3::ZERO, |m| m.radiance_point(s.p)),
+            _ => self.captured(s.p, None, ray.dir, true),
         }
-        Vec3::ZERO
     }
 
     /// Add a contribution whose light was gathered at path vertex `vertex` (0 = the first hit):
@@ -555,9 +555,18 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
 
     /// Follow the path of one camera ray (unit direction) whose closest hit the caller has
     /// already found (`first`, from [`RayEngine::intersect_coherent`] over a pixel's camera
-    /// rays) and return what it brings to the film.
+    /// rays) and return what it brings to the film. When [`Self::wants_plate`]`(first)`,
+    /// `behind` is the camera ray's closest hit among the real classes (from
+    /// [`RayEngine::intersect_coherent_among`]); it is not read otherwise.
     #[inline]
-    pub fn li_traced(&self, camera_ray: Ray, first: Option<Hit>, sampler: &mut Sampler, c: &mut Counters) -> SampleValue {
+    pub fn li_traced(
+        &self,
+        camera_ray: Ray,
+        first: Option<Hit>,
+        behind: Option<Hit>,
+        sampler: &mut Sampler,
+        c: &mut Counters,
+    ) -> SampleValue {
         let mut first = Some(first);
         let mut out = SampleValue::BLACK;
         let mut l = Vec3::ZERO;
@@ -679,7 +688,7 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
                         // so that plate + delta is still the beauty.
                         out.plate = match (reshaded, self.map) {
                             (true, Some(m)) => captured_m(m, s.p, s.view.as_ref()),
-                            _ => self.plate_behind(&ray, hit.t, c),
+                            _ => self.plate(&ray, behind),
                         };
                     }
                     let emitted = self.emission.get(s.material as usize).copied().flatten().filter(|&(_, two_sided)| {

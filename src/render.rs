@@ -15,12 +15,13 @@ use std::time::{Duration, Instant};
 use glam::{Vec2, Vec3};
 use rayon::prelude::*;
 
-use crate::accel::RayEngine;
+use crate::accel::{RayEngine, class_bits};
 use crate::camera::{Camera, PreparedCamera};
 use crate::film::{Film, FilterSampler, PixelSum, Region, SampleValue};
 use crate::integrator::{Counters, Integrator};
 use crate::ray::Ray;
 use crate::sampler::{Sampler, SamplerKind};
+use crate::visibility::PrimClass;
 
 /// What to render.
 pub struct RenderRequest<'a> {
@@ -69,6 +70,10 @@ fn passes(spp: u32) -> Vec<u32> {
     out
 }
 
+/// The classes of the real place: the plate behind the synthetic objects is the closest hit
+/// among them.
+const REAL_CLASSES: u32 = class_bits(&[PrimClass::Support, PrimClass::Environment]);
+
 /// One pass over one row of the region.
 struct RowPass<'r, 'a> {
     y: u32,
@@ -96,6 +101,9 @@ fn render_row<E: RayEngine>(integrator: &Integrator<'_, E>, row: &RowPass<'_, '_
     let mut rays = [Ray::new(Vec3::ZERO, Vec3::Z); MAX_PASS as usize];
     let mut slot = [0usize; MAX_PASS as usize];
     let mut hits = [None; MAX_PASS as usize];
+    let mut plate_rays = rays;
+    let mut plate_of = [0usize; MAX_PASS as usize];
+    let mut plate_hits = [None; MAX_PASS as usize];
     for (i, px) in pixels.iter_mut().enumerate() {
         let x = x0 + i as u32;
         let pixel_id = y as u64 * req.width as u64 + x as u64;
@@ -112,9 +120,28 @@ fn render_row<E: RayEngine>(integrator: &Integrator<'_, E>, row: &RowPass<'_, '_
             });
         }
         integrator.engine().intersect_coherent(&rays[..traced], &mut hits[..traced]);
+        // The plate behind the camera rays that hit synthetic objects: their closest hits among
+        // the real classes, traced as one more batch.
+        let mut behind = 0;
+        for j in 0..traced {
+            plate_of[j] = usize::MAX;
+            if hits[j].is_some_and(|h| integrator.wants_plate(&h)) {
+                plate_rays[behind] = rays[j];
+                plate_of[j] = behind;
+                behind += 1;
+            }
+        }
+        if behind > 0 {
+            c.closest_rays += behind as u64;
+            integrator.engine().intersect_coherent_among(&plate_rays[..behind], &mut plate_hits[..behind], REAL_CLASSES);
+        }
         for k in 0..n as usize {
             let value = match samplers[k].as_mut() {
-                Some(sampler) => integrator.li_traced(rays[slot[k]], hits[slot[k]], sampler, c),
+                Some(sampler) => {
+                    let j = slot[k];
+                    let plate = plate_hits.get(plate_of[j]).copied().flatten();
+                    integrator.li_traced(rays[j], hits[j], plate, sampler, c)
+                }
                 None => SampleValue::BLACK,
             };
             px.add(&value);

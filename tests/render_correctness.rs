@@ -351,6 +351,54 @@ fn no_synthetic_objects_means_no_support_work() {
     }
 }
 
+/// The plate behind a synthetic carpet on the support floor (a thin box whose bottom face lies
+/// on the floor, as in the default scene) is the floor's capture, exactly what the frame without
+/// the carpet shows there. The plate ray is the camera ray among the real classes: stepping past
+/// the carpet's hits instead can step past the floor too, where the carpet's bottom face and
+/// the floor coincide, and find the room's shell half a metre below (another floor texel).
+#[test]
+fn plate_behind_a_carpet_is_the_floor_under_it() {
+    let room = ROOM.replace("min = [-2.0, -2.0, -0.001]", "min = [-2.0, -2.0, -0.5]");
+    let carpet = r#"
+[[mesh]]
+name = "carpet"
+class = "synthetic"
+material = "grey"
+shape = "box"
+min = [-1.0, -1.0, 0.0]
+max = [1.2, 1.2, 0.008]
+"#;
+    let with = scene(&format!("{room}{FLOOR_CAMERA}{carpet}"));
+    let without = scene(&format!("{room}{FLOOR_CAMERA}"));
+    // A checkered floor (10 cm squares), so that another floor point has another colour.
+    let o = Vec3::new(0.0, 0.0, 1.5);
+    let map = map_from_fn(512, 256, o, |d| {
+        let z = box_depth(o, d);
+        let x = o + d * z;
+        let c = if x.z < 0.01 {
+            if ((x.x * 10.0).floor() + (x.y * 10.0).floor()) as i64 % 2 == 0 { Vec3::splat(0.8) } else { Vec3::splat(0.1) }
+        } else {
+            Vec3::splat(0.3)
+        };
+        (c, z)
+    });
+    for accel in [AccelKind::Embree, AccelKind::Bvh] {
+        let setup = Setup { accel, ..Setup::default() };
+        let a = render_scene(&with, Some(&map), &setup).means();
+        let b = render_scene(&without, Some(&map), &setup).means();
+        let covered: Vec<usize> = (0..a.len()).filter(|&i| a[i].alpha > 0.999).collect();
+        assert!(covered.len() > 200, "{accel:?}: the carpet covers only {} pixels", covered.len());
+        for &i in &covered {
+            // Without synthetic objects the floor's beauty is exactly M(p̂), the plate.
+            let (plate, floor) = (a[i].plate, b[i].radiance);
+            assert!(
+                (plate - floor).abs().max_element() <= 1e-5 * floor.max_element().max(1.0),
+                "{accel:?} pixel {i}: plate {plate} behind the carpet, floor {floor} without it"
+            );
+        }
+    }
+}
+
 /// Directional mode ignores depth, so from a camera away from the map origin the environment
 /// is looked up by direction; light-depth mode looks it up by position. Both are finite.
 #[test]
