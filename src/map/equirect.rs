@@ -72,6 +72,13 @@ pub(crate) fn fast_atan2(y: f32, x: f32) -> f32 {
 /// non-finite input maps to `(0.5, 0.5)` (the +X horizon).
 #[inline]
 pub fn dir_to_uv(d: Vec3) -> Vec2 {
+    // Fast path: with the squared length well inside the normal range nothing below can
+    // overflow or underflow, and both arctangents are scale-free, so no scaling is needed (NaN
+    // and infinite input fail the test).
+    let l2 = d.length_squared();
+    if l2 > 1e-30 && l2 < 1e30 {
+        return uv_of_finite(d);
+    }
     if !d.is_finite() || d == Vec3::ZERO {
         return Vec2::new(0.5, 0.5);
     }
@@ -81,9 +88,15 @@ pub fn dir_to_uv(d: Vec3) -> Vec2 {
         // Subnormal input flushed to zero by DAZ on render threads.
         return Vec2::new(0.5, 0.5);
     }
+    uv_of_finite(n)
+}
+
+/// [`dir_to_uv`] of a nonzero direction whose squared components neither overflow nor underflow.
+#[inline(always)]
+fn uv_of_finite(n: Vec3) -> Vec2 {
     let theta = fast_atan2((n.x * n.x + n.y * n.y).sqrt(), n.z);
     let phi = fast_atan2(n.y, n.x);
-    let mut u = 0.5 - phi / TAU;
+    let mut u = 0.5 - phi * (1.0 / TAU);
     if u >= 1.0 {
         u -= 1.0;
     }
@@ -94,7 +107,7 @@ pub fn dir_to_uv(d: Vec3) -> Vec2 {
     if u >= 1.0 {
         u = 0.0;
     }
-    Vec2::new(u, (theta / PI).clamp(0.0, 1.0))
+    Vec2::new(u, (theta * (1.0 / PI)).clamp(0.0, 1.0))
 }
 
 /// `(u, v)` → unit light-space direction. `u` is periodic, `v` is clamped to `[0, 1]`;
