@@ -603,12 +603,13 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
                 self.add(&mut l, beta * le * w, depth.saturating_sub(1), c);
                 break;
             };
+            // Support-to-room light is already in the support vertex's M: such a path ends
+            // here, before any shading work.
+            if matches!(prev, Prev::Support { .. }) && self.class_of(hit.geom_id) != PrimClass::Synthetic {
+                break;
+            }
             let mut s = self.surface(&ray, &hit);
             if s.class != PrimClass::Synthetic {
-                // Support-to-room light is already in the support vertex's M.
-                if matches!(prev, Prev::Support { .. }) {
-                    break;
-                }
                 if let (Some(m), Lighting::LightDepth) = (self.map, self.opts.lighting) {
                     s.view = Some(m.view_point(s.p));
                 }
