@@ -148,6 +148,10 @@ def main():
     print(f"mitsuba      median {mi_t:.2f} s  ({samples / mi_t / 1e6:.3f} Msamples/s)  runs {['%.2f' % t for t in mi_times]}")
     print(f"lightdepth   median {ld_t:.2f} s  ({samples / ld_t / 1e6:.3f} Msamples/s)  runs {['%.2f' % t for t in ld_times]}")
     print(f"speed-up     {mi_t / ld_t:.2f}x median, {min(mi_times) / min(ld_times):.2f}x best run against best run")
+    # Each Mitsuba run and the lightdepth run right after it share the machine's load of that
+    # moment: the median of the pairs' ratios is less sensitive to load that drifts during the runs.
+    pairs = [m / l for m, l in zip(mi_times, ld_times)]
+    print(f"paired       {statistics.median(pairs):.2f}x median of the {len(pairs)} adjacent pairs' ratios {['%.2f' % r for r in pairs]}")
     print(f"mean RGB     mitsuba {np.round(mm, 5)}  lightdepth {np.round(lm, 5)}")
     print(f"difference   {np.round(diff / mm * 100, 3)} %  ({np.round(np.abs(diff) / sigma, 2)} sigma)")
     ok = bool(np.all(np.abs(diff) <= np.maximum(4 * sigma, 0.01 * mm)))
