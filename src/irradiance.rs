@@ -22,6 +22,7 @@ use std::sync::{OnceLock, RwLock};
 
 use glam::{DVec3, Vec3};
 
+use crate::trig;
 use crate::bsdf::Frame;
 use crate::emitters::{MIN_COS_ORIGIN, MapSurfaces};
 use crate::map::{LightDepthMap, MapLightSample};
@@ -454,7 +455,7 @@ impl IrradianceCache {
         if !(u.is_finite() && v.is_finite()) || u.abs() > 1e9 || v.abs() > 1e9 {
             return Some((self.exact(p, n), n));
         }
-        let (i0, j0) = (u.floor(), v.floor());
+        let (i0, j0) = (trig::floor(u), trig::floor(v));
         let (fu, fv) = (u - i0, v - j0);
         let (i0, j0) = (i0 as i32, j0 as i32);
         let e00 = self.node(plane, front, i0, j0);

@@ -1,7 +1,9 @@
-//! Polynomial sine and cosine for the sampling code, where angles come from uniform numbers:
-//! `sin_cos_small` on [−π/4, π/4] and `sin_cos_turns` for a full turn `2π·u`. Both are within
-//! 1e-7 of the exact values (measured worst case 9.0e-8, about 1.5 ulp near 1), cheaper than
-//! libm's `sincosf`, and free of branches on the argument's size.
+//! Cheap elementary functions for the hot paths. Polynomial sine and cosine for the sampling
+//! code, where angles come from uniform numbers: `sin_cos_small` on [−π/4, π/4] and
+//! `sin_cos_turns` for a full turn `2π·u`. Both are within 1e-7 of the exact values (measured
+//! worst case 9.0e-8, about 1.5 ulp near 1), cheaper than libm's `sincosf`, and free of branches
+//! on the argument's size. And `floor` and `round`, bit for bit those of `f32`, without the libm
+//! call that baseline x86-64 (no SSE4.1 `roundss`) makes for them.
 
 use std::f32::consts::TAU;
 
@@ -16,11 +18,38 @@ pub fn sin_cos_small(x: f32) -> (f32, f32) {
     (s, c)
 }
 
+/// Every `f32` at least this large in magnitude is an integer.
+const INTEGRAL: f32 = 8_388_608.0; // 2^23
+
+/// `x.floor()`, bit for bit (signed zeros, ±∞ and NaN included), without a libm call.
+#[inline(always)]
+pub fn floor(x: f32) -> f32 {
+    if x.abs() < INTEGRAL {
+        let t = x as i32 as f32; // truncated: exact in this range
+        (t - (t > x) as i32 as f32).copysign(x)
+    } else {
+        x // an integer, ±∞ or NaN: its own floor
+    }
+}
+
+/// `x.round()` (half away from zero), bit for bit, without a libm call.
+#[inline(always)]
+pub fn round(x: f32) -> f32 {
+    if x.abs() < INTEGRAL {
+        let t = x as i32 as f32;
+        // The fraction x − t is exact in this range.
+        let up = if (x - t).abs() >= 0.5 { 1f32.copysign(x) } else { 0.0 };
+        (t + up).copysign(x)
+    } else {
+        x
+    }
+}
+
 /// `(sin 2πu, cos 2πu)` for any finite `u` (a fraction of a turn): the nearest quarter turn is
 /// taken out exactly, the rest goes through [`sin_cos_small`].
 #[inline]
 pub fn sin_cos_turns(u: f32) -> (f32, f32) {
-    let q = (u * 4.0).round();
+    let q = round(u * 4.0);
     let x = (u - q * 0.25) * TAU;
     let (s, c) = sin_cos_small(x);
     match (q as i64).rem_euclid(4) {
@@ -34,6 +63,35 @@ pub fn sin_cos_turns(u: f32) -> (f32, f32) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn floor_and_round_are_those_of_f32_bit_for_bit() {
+        let mut special = vec![
+            0.0f32, -0.0, 0.5, -0.5, 1.5, -1.5, 2.5, -2.5, 0.499_999_97, -0.499_999_97, 1.0 - f32::EPSILON / 2.0,
+            -(1.0 - f32::EPSILON / 2.0), f32::MIN_POSITIVE, -f32::MIN_POSITIVE, 1e-45, -1e-45, INTEGRAL - 0.5,
+            -(INTEGRAL - 0.5), INTEGRAL, -INTEGRAL, INTEGRAL + 1.0, 3e9, -3e9, f32::MAX, f32::MIN, f32::INFINITY,
+            f32::NEG_INFINITY, f32::NAN, 511.5, -0.25, 4095.999_8,
+        ];
+        // Every float of a few binades around the integers, and a sweep of bit patterns.
+        let mut bits = 0u32;
+        while bits < u32::MAX - 9_973 {
+            special.push(f32::from_bits(bits));
+            bits += 9_973;
+        }
+        for i in -4096..4096 {
+            for k in 0..8 {
+                special.push(i as f32 + k as f32 / 8.0);
+            }
+        }
+        for x in special {
+            assert_eq!(floor(x).to_bits(), x.floor().to_bits(), "floor({x:e})");
+            if x.is_nan() {
+                assert!(round(x).is_nan());
+            } else {
+                assert_eq!(round(x).to_bits(), x.round().to_bits(), "round({x:e})");
+            }
+        }
+    }
 
     #[test]
     fn match_libm() {

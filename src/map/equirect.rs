@@ -13,6 +13,8 @@
 use glam::{Vec2, Vec3};
 use std::f64::consts::PI as PI64;
 
+use crate::trig;
+
 const TAU: f32 = std::f32::consts::TAU;
 const PI: f32 = std::f32::consts::PI;
 
@@ -117,7 +119,7 @@ pub fn uv_to_dir(uv: Vec2) -> Vec3 {
     if !uv.is_finite() {
         return Vec3::Z;
     }
-    let u = uv.x - uv.x.floor();
+    let u = uv.x - trig::floor(uv.x);
     let phi = (0.5 - u) * TAU;
     let theta = uv.y.clamp(0.0, 1.0) * PI;
     let (st, ct) = theta.sin_cos();
@@ -137,7 +139,7 @@ pub(crate) fn dir_from_cos_theta(cos_theta: f32, u: f32) -> Vec3 {
 /// The pixel containing `uv` in a `w × h` map (clamped into range).
 #[inline]
 pub fn uv_to_pixel(uv: Vec2, w: usize, h: usize) -> (usize, usize) {
-    let fx = if uv.x.is_finite() { uv.x - uv.x.floor() } else { 0.5 };
+    let fx = if uv.x.is_finite() { uv.x - trig::floor(uv.x) } else { 0.5 };
     let fy = if uv.y.is_finite() { uv.y.clamp(0.0, 1.0) } else { 0.5 };
     let x = ((fx * w as f32) as usize).min(w.saturating_sub(1));
     let y = ((fy * h as f32) as usize).min(h.saturating_sub(1));

@@ -30,6 +30,7 @@ use glam::{DVec3, Vec2, Vec3};
 use std::f64::consts::PI as PI64;
 use rayon::prelude::*;
 
+use crate::trig;
 use distribution::Distribution2D;
 pub use transform::{MapTransform, Up, euler_xyz_deg};
 
@@ -364,12 +365,12 @@ impl LightDepthMap {
     fn bilinear_footprint(&self, uv: Vec2) -> (usize, usize, usize, usize, f32, f32) {
         let fx = uv.x * self.width as f32 - 0.5;
         let fy = (uv.y * self.height as f32 - 0.5).clamp(0.0, (self.height - 1) as f32);
-        let x0f = fx.floor();
+        let x0f = trig::floor(fx);
         let tx = fx - x0f;
         let w = self.width as i64;
         let x0 = (x0f as i64).rem_euclid(w) as usize;
         let x1 = (x0 + 1) % self.width;
-        let y0 = (fy.floor() as usize).min(self.height - 1);
+        let y0 = (trig::floor(fy) as usize).min(self.height - 1);
         let y1 = (y0 + 1).min(self.height - 1);
         let ty = fy - y0 as f32;
         (x0, x1, y0, y1, tx, ty)
