@@ -22,7 +22,8 @@ pub use crate::scene::SamplerKind;
 pub struct Sampler {
     /// Sobol: the pixel's hash. Independent: the hash of pixel and sample index.
     pixel_seed: u64,
-    index: u32,
+    /// Sobol: the sample index, bit-reversed once here rather than at every dimension.
+    rev_index: u32,
     dim: u32,
     independent: bool,
 }
@@ -49,13 +50,13 @@ fn lk_permute(mut x: u32, seed: u32) -> u32 {
 }
 
 /// Nested uniform (Owen) scramble of a 32-bit fixed-point value.
-#[inline]
+#[cfg(test)]
 fn owen_scramble(x: u32, seed: u32) -> u32 {
     lk_permute(x.reverse_bits(), seed).reverse_bits()
 }
 
 /// Sobol dimension 0 (van der Corput, base 2) as 32-bit fixed point.
-#[inline]
+#[cfg(test)]
 fn sobol0(i: u32) -> u32 {
     i.reverse_bits()
 }
@@ -72,9 +73,10 @@ const fn sobol1_columns() -> [u32; 32] {
     v
 }
 
-/// The matrix–vector product of dimension 1 by bytes: `SOBOL1[b][x]` is the XOR of the columns
-/// selected by the bits of byte `x` at byte position `b`.
-static SOBOL1: [[u32; 256]; 4] = {
+/// The matrix–vector product of dimension 1 by bytes, bit-reversed: `SOBOL1_REV[b][x]` is the
+/// reversal of the XOR of the columns selected by the bits of byte `x` at byte position `b`
+/// (reversal distributes over XOR, so the XOR of these is the reversed product).
+static SOBOL1_REV: [[u32; 256]; 4] = {
     let v = sobol1_columns();
     let mut t = [[0u32; 256]; 4];
     let mut b = 0;
@@ -89,7 +91,7 @@ static SOBOL1: [[u32; 256]; 4] = {
                 }
                 j += 1;
             }
-            t[b][x] = acc;
+            t[b][x] = acc.reverse_bits();
             x += 1;
         }
         b += 1;
@@ -97,11 +99,17 @@ static SOBOL1: [[u32; 256]; 4] = {
     t
 };
 
-/// Sobol dimension 1 as 32-bit fixed point.
+/// Sobol dimension 1 as 32-bit fixed point, bit-reversed.
 #[inline]
-fn sobol1(i: u32) -> u32 {
+fn sobol1_reversed(i: u32) -> u32 {
     let b = i.to_le_bytes();
-    SOBOL1[0][b[0] as usize] ^ SOBOL1[1][b[1] as usize] ^ SOBOL1[2][b[2] as usize] ^ SOBOL1[3][b[3] as usize]
+    SOBOL1_REV[0][b[0] as usize] ^ SOBOL1_REV[1][b[1] as usize] ^ SOBOL1_REV[2][b[2] as usize] ^ SOBOL1_REV[3][b[3] as usize]
+}
+
+/// Sobol dimension 1 as 32-bit fixed point.
+#[cfg(test)]
+fn sobol1(i: u32) -> u32 {
+    sobol1_reversed(i).reverse_bits()
 }
 
 /// 32-bit fixed point to a float in [0, 1).
@@ -115,7 +123,7 @@ impl Sampler {
     /// The Sobol sampler for sample `index` of the pixel with linear id `pixel` under `seed`.
     #[inline]
     pub fn new(pixel: u64, index: u32, seed: u64) -> Sampler {
-        Sampler { pixel_seed: mix64(pixel ^ mix64(seed)), index, dim: 0, independent: false }
+        Sampler { pixel_seed: mix64(pixel ^ mix64(seed)), rev_index: index.reverse_bits(), dim: 0, independent: false }
     }
 
     /// The sampler of kind `kind` for sample `index` of pixel `pixel` under `seed`.
@@ -126,7 +134,7 @@ impl Sampler {
             SamplerKind::Independent => {
                 let pixel_seed = mix64(pixel ^ mix64(seed ^ 0x5851_f42d_4c95_7f2d));
                 let sample_seed = mix64(pixel_seed ^ (index as u64).wrapping_mul(0xd134_2543_de82_ef95));
-                Sampler { pixel_seed: sample_seed, index, dim: 0, independent: true }
+                Sampler { pixel_seed: sample_seed, rev_index: 0, dim: 0, independent: true }
             }
         }
     }
@@ -156,9 +164,13 @@ impl Sampler {
         // Three 32-bit seeds per dimension pair from two 64-bit hashes.
         let h1 = mix64(self.pixel_seed ^ d.wrapping_mul(0x9e37_79b9_7f4a_7c15));
         let h2 = mix64(h1 ^ 0xd6e8_feb8_6659_fd93);
-        let shuffled = owen_scramble(self.index, h1 as u32);
-        let x = owen_scramble(sobol0(shuffled), (h1 >> 32) as u32);
-        let y = owen_scramble(sobol1(shuffled), h2 as u32);
+        // owen_scramble(index, ·), owen_scramble(sobol0(shuffled), ·) and
+        // owen_scramble(sobol1(shuffled), ·) with the bit reversals that cancel taken out: the
+        // index is stored reversed, sobol0 is itself a reversal, and the reversed dimension-1
+        // table gives sobol1's reversal directly (three reversals per pair instead of six).
+        let shuffled = lk_permute(self.rev_index, h1 as u32).reverse_bits();
+        let x = lk_permute(shuffled, (h1 >> 32) as u32).reverse_bits();
+        let y = lk_permute(sobol1_reversed(shuffled), h2 as u32).reverse_bits();
         (x, y)
     }
 
@@ -205,6 +217,28 @@ mod tests {
             let cell = (p.x * 16.0) as usize + 16 * (p.y * 16.0) as usize;
             assert!(!seen[cell], "stratum {cell} hit twice");
             seen[cell] = true;
+        }
+    }
+
+    /// The pair the sampler hands out is the scrambled Sobol pair written with every bit
+    /// reversal (the reference formula), bit for bit.
+    #[test]
+    fn pairs_match_the_reference_scramble() {
+        for seed in [0u64, 1, 0xdead_beef] {
+            for pixel in [0u64, 7, 123_456, u64::MAX] {
+                for index in (0..300).chain([1 << 20, u32::MAX - 1, u32::MAX]) {
+                    let mut s = Sampler::new(pixel, index, seed);
+                    let pixel_seed = mix64(pixel ^ mix64(seed));
+                    for d in 0..12u64 {
+                        let h1 = mix64(pixel_seed ^ d.wrapping_mul(0x9e37_79b9_7f4a_7c15));
+                        let h2 = mix64(h1 ^ 0xd6e8_feb8_6659_fd93);
+                        let shuffled = owen_scramble(index, h1 as u32);
+                        let want =
+                            (owen_scramble(sobol0(shuffled), (h1 >> 32) as u32), owen_scramble(sobol1(shuffled), h2 as u32));
+                        assert_eq!(s.pair(), want, "seed {seed}, pixel {pixel}, index {index}, dimension {d}");
+                    }
+                }
+            }
         }
     }
 
