@@ -368,8 +368,11 @@ impl LightDepthMap {
         let x0f = trig::floor(fx);
         let tx = fx - x0f;
         let w = self.width as i64;
-        let x0 = (x0f as i64).rem_euclid(w) as usize;
-        let x1 = (x0 + 1) % self.width;
+        // u in [0, 1) puts x0 in [-1, w): one wrap at most, without an integer division. Any
+        // other value (NaN casts to 0) takes the general wrap.
+        let x0i = x0f as i64;
+        let x0 = if (-1..w).contains(&x0i) { (x0i + if x0i < 0 { w } else { 0 }) as usize } else { x0i.rem_euclid(w) as usize };
+        let x1 = if x0 + 1 == self.width { 0 } else { x0 + 1 };
         let y0 = (trig::floor(fy) as usize).min(self.height - 1);
         let y1 = (y0 + 1).min(self.height - 1);
         let ty = fy - y0 as f32;
@@ -477,7 +480,9 @@ impl LightDepthMap {
         let v = x.as_dvec3() - p.as_dvec3();
         let d2 = v.length_squared();
         let zw = z as f64 * self.transform.scale as f64;
-        if !(d2 > 0.0 && d2.is_finite() && zw > 0.0 && zw.is_finite() && x.is_finite()) {
+        // With x and p finite (the callers check p and z), d2 and zw are finite too: f32 inputs
+        // cannot overflow an f64 square. x − x is zero exactly when x is finite.
+        if !(d2 > 0.0 && zw > 0.0 && (x - x).cmpeq(Vec3::ZERO).all()) {
             return None;
         }
         let pdf = q * d2 / (zw * zw);
@@ -655,5 +660,28 @@ impl LightDepthMap {
             .sum();
         let e = s.as_vec3();
         if e.is_finite() { e } else { Vec3::splat(f32::MAX).min(e.max(Vec3::ZERO)) }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The footprint's column wrap (one conditional step for u in [0, 1)) gives the columns of
+    /// the general modular wrap, for u in range, at its ends, outside it and for NaN.
+    #[test]
+    fn bilinear_columns_wrap_like_rem_euclid() {
+        for width in [1usize, 2, 3, 512] {
+            let map = LightDepthMap::from_pixels(width, 4, vec![Vec3::ONE; width * 4], None, MapTransform::at(Vec3::ZERO), None)
+                .expect("valid map");
+            let mut us: Vec<f32> = (0..=4000).map(|i| i as f32 / 4000.0).collect();
+            us.extend([-1e-9, -0.3, 1.0 - f32::EPSILON / 2.0, 1.2, -7.5, 123.4, 1e9, -1e9, f32::NAN]);
+            for u in us {
+                let (x0, x1, ..) = map.bilinear_footprint(Vec2::new(u, 0.5));
+                let x0f = (u * width as f32 - 0.5).floor();
+                let want0 = (x0f as i64).rem_euclid(width as i64) as usize;
+                assert_eq!((x0, x1), (want0, (want0 + 1) % width), "width {width}, u {u}");
+            }
+        }
     }
 }
