@@ -70,7 +70,7 @@ mod tests {
             0.0f32, -0.0, 0.5, -0.5, 1.5, -1.5, 2.5, -2.5, 0.499_999_97, -0.499_999_97, 1.0 - f32::EPSILON / 2.0,
             -(1.0 - f32::EPSILON / 2.0), f32::MIN_POSITIVE, -f32::MIN_POSITIVE, 1e-45, -1e-45, INTEGRAL - 0.5,
             -(INTEGRAL - 0.5), INTEGRAL, -INTEGRAL, INTEGRAL + 1.0, 3e9, -3e9, f32::MAX, f32::MIN, f32::INFINITY,
-            f32::NEG_INFINITY, f32::NAN, 511.5, -0.25, 4095.999_8,
+            f32::NEG_INFINITY, f32::NAN, 511.5, -0.25, 4_095.999_8,
         ];
         // Every float of a few binades around the integers, and a sweep of bit patterns.
         let mut bits = 0u32;
