@@ -44,18 +44,8 @@ struct Frame1 {
     rays: u64,
 }
 
-fn render_once<E: RayEngine>(
-    engine: &E,
-    scene: &Scene,
-    map: &lightdepth::map::LightDepthMap,
-    w: u32,
-    h: u32,
-    spp: u32,
-) -> Frame1 {
-    render_timed(engine, scene, map, w, h, spp, || ())
-}
-
-/// [`render_once`], calling `at_start` right before the timed part (after the integrator's setup).
+/// Render the default scene's camera at `w`×`h`, `spp`, timed from right after the
+/// integrator's setup; `at_start` runs at that point.
 fn render_timed<E: RayEngine>(
     engine: &E,
     scene: &Scene,
@@ -304,8 +294,8 @@ fn main() {
         let bvh = BvhEngine::new(&inputs).expect("bvh");
         let (mut te, mut tb, mut re, mut rb) = (vec![], vec![], 0u64, 0u64);
         // Warm-up (E0 cache fill and page faults happen in the first render of each).
-        render_once(&embree, &scene, &map, 64, 36, 1);
-        render_once(&bvh, &scene, &map, 64, 36, 1);
+        render_timed(&embree, &scene, &map, 64, 36, 1, || ());
+        render_timed(&bvh, &scene, &map, 64, 36, 1, || ());
         // One untimed render per backend records the queries to replay.
         let record = |logs: Vec<Mutex<Log>>| -> Vec<Log> { logs.into_iter().map(|m| m.into_inner().unwrap()).collect() };
         let rec_e = Recorder::new(&embree);
@@ -316,8 +306,8 @@ fn main() {
         let log_b = record(rec_b.logs);
         let (mut pe, mut pb, mut pe_rays, mut pb_rays) = (vec![], vec![], 0u64, 0u64);
         for i in 0..runs {
-            let a = render_once(&embree, &scene, &map, w, h, spp);
-            let b = render_once(&bvh, &scene, &map, w, h, spp);
+            let a = render_timed(&embree, &scene, &map, w, h, spp, || ());
+            let b = render_timed(&bvh, &scene, &map, w, h, spp, || ());
             let (ra, rays_a) = replay(&embree, &log_e);
             let (rb_, rays_b) = replay(&bvh, &log_b);
             eprintln!(
