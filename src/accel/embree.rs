@@ -8,6 +8,8 @@
 //! visibility table either with an occlusion filter callback (the class of each geometry rides in
 //! its user pointer, the ray's origin class in an extended `RTCIntersectContext`) or with
 //! geometry masks — [`OcclusionMode`] picks one at build time; both give the same answers.
+//! Every geometry's mask is `1 << class` in both modes, so closest-hit queries can leave classes
+//! out with a ray mask ([`RayEngine::intersect_among`]; the plate behind synthetic objects).
 
 #![allow(unsafe_code)]
 
@@ -307,15 +309,27 @@ impl EmbreeEngine {
             sys::rtcSetSceneFlags(scene, sys::RTC_SCENE_FLAG_NONE);
             sys::ld_rtc_init_intersect_context(&mut context);
         }
+        // SAFETY: `device.raw` is a live device; the query only reads a property.
+        let masks_supported =
+            unsafe { sys::rtcGetDeviceProperty(device.raw, sys::RTC_DEVICE_PROPERTY_RAY_MASK_SUPPORTED) } != 0;
+        if options.occlusion == OcclusionMode::Mask && !masks_supported {
+            // SAFETY: `scene` is a live scene nothing else refers to.
+            unsafe { sys::rtcReleaseScene(scene) };
+            return Err(AccelError::Embree {
+                code: "RTC_ERROR_UNSUPPORTED_FEATURE",
+                during: "choosing the occlusion mode".into(),
+                message: "this Embree build ignores ray masks (built without EMBREE_RAY_MASK), which the mask \
+                          occlusion mode needs; the default filter mode works with any build"
+                    .into(),
+            });
+        }
         // From here on the engine owns the scene, so an early return releases it.
         let mut engine = EmbreeEngine {
             scene,
             context,
             geoms: Vec::with_capacity(meshes.len()),
             class_bits: meshes.iter().map(|m| 1u32 << (m.class as u32)).collect(),
-            // SAFETY: `device.raw` is a live device; the query only reads a property.
-            ray_masks: !options.no_ray_masks
-                && unsafe { sys::rtcGetDeviceProperty(device.raw, sys::RTC_DEVICE_PROPERTY_RAY_MASK_SUPPORTED) } != 0,
+            ray_masks: masks_supported && !options.no_ray_masks,
             mode: options.occlusion,
             stats: BuildStats::default(),
             device,
