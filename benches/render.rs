@@ -6,7 +6,7 @@
 //! intersection loop — a pass of 16 camera rays per pixel traced as one coherent batch (as the
 //! render traces them), a cosine-distributed bounce ray from each hit, and a shadow segment to
 //! a map light — with nothing else going on, so the render's ray rate can be read as a fraction
-//! of what the engine alone does. Last, it records every ray query one Embree render makes (in
+//! of what the engine alone does. It also records every ray query of one render per backend (in
 //! each thread's order) and replays exactly those queries with nothing else going on: the replay
 //! time over the render time is the share of the render that the engine's own work would take at
 //! its raw speed. `LIGHTDEPTH_BENCH_RUNS` overrides `RUNS`;

@@ -34,6 +34,13 @@ impl PrimClass {
         }
     }
 
+    /// The class's bit in a class set (`1 << self as u32`): geometry masks, the lanes of the
+    /// BVH's triangle blocks, [`blocking_mask`] and `accel::class_bits` all use it.
+    #[inline]
+    pub const fn bit(self) -> u32 {
+        1 << self as u32
+    }
+
     /// Inverse of `self as u32`; `None` for values that name no class.
     pub fn from_u32(v: u32) -> Option<PrimClass> {
         PrimClass::ALL.get(v as usize).copied()
@@ -88,7 +95,7 @@ pub fn blocking_mask(origin: PrimClass) -> u32 {
     PrimClass::ALL
         .into_iter()
         .filter(|&h| blocks(origin, h))
-        .fold(0, |m, h| m | (1 << h as u32))
+        .fold(0, |m, h| m | h.bit())
 }
 
 #[cfg(test)]

@@ -668,7 +668,7 @@ impl BvhEngine {
             for &t in &prep.kept {
                 let [a, b, c] = mesh.indices[t as usize].map(|i| mesh.positions[i as usize]);
                 input.push(Triangle { v0: a.into(), v1: b.into(), v2: c.into() });
-                let tri = PackedTri { v0: a, e1: a - b, e2: c - a, class_bit: 1 << (mesh.class as u32) };
+                let tri = PackedTri { v0: a, e1: a - b, e2: c - a, class_bit: mesh.class.bit() };
                 debug_assert_eq!(Vec3::from(tri.ng()), triangle_normal(a, b, c));
                 packed.push(tri);
                 ids.push(TriId { geom: geom as u32, prim: t });

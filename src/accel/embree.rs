@@ -328,7 +328,7 @@ impl EmbreeEngine {
             scene,
             context,
             geoms: Vec::with_capacity(meshes.len()),
-            class_bits: meshes.iter().map(|m| 1u32 << (m.class as u32)).collect(),
+            class_bits: meshes.iter().map(|m| m.class.bit()).collect(),
             ray_masks: masks_supported && !options.no_ray_masks,
             mode: options.occlusion,
             stats: BuildStats::default(),
@@ -426,7 +426,7 @@ impl EmbreeEngine {
             sys::rtcSetGeometryUserData(geom, mesh.class as u32 as usize as *mut c_void);
             // Closest-hit and filter-mode occlusion rays carry an all-ones mask, so the class
             // mask only ever narrows `intersect_among` and mask-mode shadow rays.
-            sys::rtcSetGeometryMask(geom, 1u32 << (mesh.class as u32));
+            sys::rtcSetGeometryMask(geom, mesh.class.bit());
             if self.mode == OcclusionMode::Filter && mesh.class != PrimClass::Synthetic {
                 sys::rtcSetGeometryOccludedFilterFunction(geom, Some(occlusion_filter));
             }
@@ -624,12 +624,12 @@ impl RayEngine for EmbreeEngine {
 
     fn intersect_coherent_among(&self, rays: &[Ray], hits: &mut [Option<Hit>], classes: u32) {
         match classes & ALL_CLASSES {
-            0 => hits.fill(None),
             ALL_CLASSES => self.intersect_coherent(rays, hits),
-            c if self.ray_masks => self.coherent_masked(rays, hits, c),
-            c => {
+            c if c != 0 && self.ray_masks => self.coherent_masked(rays, hits, c),
+            // No class, or no ray masks: ray by ray.
+            _ => {
                 for (ray, hit) in rays.iter().zip(hits.iter_mut()) {
-                    *hit = self.intersect_stepping(ray, c);
+                    *hit = self.intersect_among(ray, classes);
                 }
             }
         }

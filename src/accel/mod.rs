@@ -103,7 +103,7 @@ pub const fn class_bits(classes: &[PrimClass]) -> u32 {
     let mut m = 0;
     let mut i = 0;
     while i < classes.len() {
-        m |= 1 << classes[i] as u32;
+        m |= classes[i].bit();
         i += 1;
     }
     m
