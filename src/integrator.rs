@@ -609,10 +609,10 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
                 break;
             }
             let mut s = self.surface(&ray, &hit);
-            if s.class != PrimClass::Synthetic {
-                if let (Some(m), Lighting::LightDepth) = (self.map, self.opts.lighting) {
-                    s.view = Some(m.view_point(s.p));
-                }
+            if s.class != PrimClass::Synthetic
+                && let (Some(m), Lighting::LightDepth) = (self.map, self.opts.lighting)
+            {
+                s.view = Some(m.view_point(s.p));
             }
             // A room point hidden from the map origin by modelled geometry has no photograph of
             // its own (the map holds whatever is in front of it), so it is shaded like a

@@ -10,12 +10,13 @@
 //!   nothing — without this, depth noise of ±0.4 mm on a floor makes E0 spike like 1/r³ near
 //!   every texel. The test is per texel, not per sampled point: a sample drawn inside a floor
 //!   pixel keeps the pixel's depth and so lies up to half a pixel's footprint off the floor;
-//! * a patch subtends at most its own area: Ω·z²/max(|x − p|², Ω·z²). The sum is evaluated lazily
-//! at the nodes of a grid laid in each support plane (coplanar support triangles share one) and
-//! interpolated bilinearly; the nodes lie *in* the plane, because nodes off it would see the
-//! plane's own texels edge-on at short range. Texels are merged in blocks for large maps (power
-//! summed, position power-weighted). Every cached value is a pure function of its key, so the
-//! cache is deterministic under any thread count.
+//! * a patch subtends at most its own area: Ω·z²/max(|x − p|², Ω·z²).
+//!
+//! The sum is evaluated lazily at the nodes of a grid laid in each support plane (coplanar
+//! support triangles share one) and interpolated bilinearly; the nodes lie *in* the plane,
+//! because nodes off it would see the plane's own texels edge-on at short range. Texels are
+//! merged in blocks for large maps (power summed, position power-weighted). Every cached value is
+//! a pure function of its key, so the cache is deterministic under any thread count.
 
 use std::collections::HashMap;
 use std::sync::{OnceLock, RwLock};
@@ -265,6 +266,9 @@ struct Plane {
     offset: f32,
 }
 
+/// A grid node: plane, side (front?) and integer coordinates in the plane.
+type NodeKey = (u32, bool, i32, i32);
+
 /// The nodes of one side of one plane that its triangles can touch, filled on first use:
 /// node `(i, j)` is `nodes[(i − i0) + (j − j0)·ni]`.
 #[derive(Debug)]
@@ -298,7 +302,7 @@ pub struct IrradianceCache {
     /// Per plane, `[back, front]` node arrays (`None`: that plane's range is too large).
     dense: Vec<[Option<DenseNodes>; 2]>,
     /// Nodes outside the dense arrays.
-    shards: Vec<RwLock<HashMap<(u32, bool, i32, i32), Vec3>>>,
+    shards: Vec<RwLock<HashMap<NodeKey, Vec3>>>,
 }
 
 /// One mesh as the cache sees it.
@@ -426,7 +430,7 @@ impl IrradianceCache {
         if let Some(slot) = self.dense[plane as usize][front as usize].as_ref().and_then(|d| d.slot(i, j)) {
             return *slot.get_or_init(|| self.node_value(plane, front, i, j));
         }
-        let key = (plane, front, i, j);
+        let key: NodeKey = (plane, front, i, j);
         let h = (plane as usize).wrapping_mul(31) ^ (i as usize).wrapping_mul(73_856_093) ^ (j as usize).wrapping_mul(19_349_663);
         let shard = &self.shards[h % SHARDS];
         if let Some(v) = shard.read().ok().and_then(|m| m.get(&key).copied()) {

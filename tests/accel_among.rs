@@ -43,7 +43,7 @@ fn scene() -> Vec<Mesh> {
 
 /// Camera-like rays from above and inside the room, many of them aimed at the carpet.
 fn rays(n: usize) -> Vec<Ray> {
-    let mut rng = Rng(0x5EED_0F_CA4E7);
+    let mut rng = Rng(0x05EE_D0FC_A4E7);
     (0..n)
         .map(|i| {
             let o = Vec3::new(rng.range(-3.0, 3.0), rng.range(-3.0, 3.0), rng.range(0.2, 2.3));

@@ -407,8 +407,7 @@ fn modes_differ_where_depth_matters() {
     let mut dir_map = map.clone();
     dir_map.make_directional();
     let ld = render_scene(&scene, Some(&map), &Setup::default());
-    let mut s = Setup::default();
-    s.opts = Options { lighting: Lighting::Directional, ..Options::default() };
+    let s = Setup { opts: Options { lighting: Lighting::Directional, ..Options::default() }, ..Setup::default() };
     let dir = render_scene(&scene, Some(&dir_map), &s);
     assert_all_finite(&ld, "light-depth");
     assert_all_finite(&dir, "directional");

@@ -142,6 +142,7 @@ fn options(scene: &Scene, lighting: Lighting, estimator: SupportEstimator) -> Op
 
 /// Render one frame; the time covers the integrator's set-up (E0 cache, support texels) and the
 /// render, not the engine build.
+#[allow(clippy::too_many_arguments)] // one call site per lighting mode, each naming every input
 fn frame<E: RayEngine>(
     engine: &E,
     scene: &Scene,

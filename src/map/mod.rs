@@ -482,7 +482,9 @@ impl LightDepthMap {
         let zw = z as f64 * self.transform.scale as f64;
         // With x and p finite (the callers check p and z), d2 and zw are finite too: f32 inputs
         // cannot overflow an f64 square. x − x is zero exactly when x is finite.
-        if !(d2 > 0.0 && zw > 0.0 && (x - x).cmpeq(Vec3::ZERO).all()) {
+        #[allow(clippy::eq_op)] // x − x: one test for all three components' finiteness
+        let x_finite = (x - x).cmpeq(Vec3::ZERO).all();
+        if !(d2 > 0.0 && zw > 0.0 && x_finite) {
             return None;
         }
         let pdf = q * d2 / (zw * zw);
