@@ -1,8 +1,8 @@
 //! BSDFs in a local shading frame (normal = +Z): evaluation, sampling and pdfs.
 //!
 //! Lambertian diffuse, smooth and GGX-rough conductors (complex Fresnel, visible-normal
-//! sampling with spherical caps, height-correlated Smith masking), a tinted mirror and a smooth
-//! dielectric. Delta lobes report `delta = true`; their `eval`/`pdf` are zero. Opaque lobes are
+//! sampling with spherical caps, height-correlated Smith masking), a tinted mirror (and its
+//! GGX-rough version, which only [`Bsdf::regularized`] makes) and a smooth dielectric. Delta lobes report `delta = true`; their `eval`/`pdf` are zero. Opaque lobes are
 //! one-sided: the integrator flips the frame so that `wo.z > 0` for them. Directions are unit
 //! vectors pointing away from the surface.
 
@@ -47,6 +47,9 @@ pub enum Bsdf {
     SmoothConductor { eta: Vec3, k: Vec3 },
     RoughConductor { eta: Vec3, k: Vec3, alpha: f32 },
     Mirror { reflectance: Vec3 },
+    /// A tinted mirror roughened to a GGX lobe of width `alpha` (constant Fresnel
+    /// `reflectance`): what [`Bsdf::regularized`] turns a mirror into.
+    RoughMirror { reflectance: Vec3, alpha: f32 },
     /// Smooth dielectric; `eta` is the interior IOR over the exterior one.
     SmoothDielectric { eta: f32 },
 }
@@ -181,6 +184,41 @@ mod ggx {
         let dwo = g1(wo, alpha) * wo.dot(h).max(0.0) * d(h, alpha) / wo.z;
         dwo / (4.0 * wo.dot(h).abs()).max(1e-20)
     }
+
+    /// A GGX reflection lobe with Fresnel term `fresnel(cos θ_h)`: its value (without the
+    /// cosine) and the visible-normal pdf of `wi`.
+    #[inline(always)]
+    pub fn eval(wo: Vec3, wi: Vec3, alpha: f32, fresnel: impl Fn(f32) -> Vec3) -> (Vec3, f32) {
+        if wo.z <= 0.0 || wi.z <= 0.0 {
+            return (Vec3::ZERO, 0.0);
+        }
+        let h = (wo + wi).normalize_or_zero();
+        if h == Vec3::ZERO {
+            return (Vec3::ZERO, 0.0);
+        }
+        let f = fresnel(wi.dot(h)) * d(h, alpha) * g2(wo, wi, alpha) / (4.0 * wo.z * wi.z);
+        (f, pdf(wo, wi, alpha))
+    }
+
+    /// Sample the lobe of [`eval`] by its visible normals.
+    #[inline(always)]
+    pub fn sample(wo: Vec3, alpha: f32, u: Vec2, fresnel: impl Fn(f32) -> Vec3) -> Option<BsdfSample> {
+        if wo.z <= 0.0 {
+            return None;
+        }
+        // With the visible-normal pdf D_wo(h)/(4 wo·h) = G1(wo)·D(h)/(4 wo.z), the weight
+        // f·cos/pdf reduces to F·G2/G1(wo): no second evaluation of the lobe.
+        let h = sample_visible(wo, alpha, u);
+        let cos_oh = wo.dot(h);
+        let wi = 2.0 * cos_oh * h - wo;
+        if !(wi.z > 0.0 && cos_oh > 0.0 && wi.is_finite()) {
+            return None;
+        }
+        let (lo, li) = (lambda(wo, alpha), lambda(wi, alpha));
+        let pdf = d(h, alpha) / ((1.0 + lo) * 4.0 * wo.z);
+        let weight = fresnel(cos_oh) * ((1.0 + lo) / (1.0 + lo + li));
+        (pdf > 0.0 && pdf.is_finite() && weight.is_finite()).then_some(BsdfSample { wi, weight, pdf, delta: false })
+    }
 }
 
 #[inline]
@@ -189,6 +227,23 @@ fn reflect_z(w: Vec3) -> Vec3 {
 }
 
 impl Bsdf {
+    /// This model on a path that has already scattered diffusely, regularized to GGX width at
+    /// least `alpha` (≥ [`Bsdf::MIN_ALPHA`]): mirrors and smooth conductors become rough
+    /// reflectors, rough conductors narrower than `alpha` widen to it, and diffuse and
+    /// dielectric models stay as they are. A reflective caustic (a lamp seen in a mirror ball,
+    /// on the table under it) then blurs slightly and can be reached by light sampling, instead
+    /// of only by BSDF rays that happen to hit the lamp's reflection (fireflies).
+    pub fn regularized(self, alpha: f32) -> Bsdf {
+        let alpha = alpha.max(Bsdf::MIN_ALPHA);
+        match self {
+            Bsdf::Mirror { reflectance } => Bsdf::RoughMirror { reflectance, alpha },
+            Bsdf::RoughMirror { reflectance, alpha: a } => Bsdf::RoughMirror { reflectance, alpha: a.max(alpha) },
+            Bsdf::SmoothConductor { eta, k } => Bsdf::RoughConductor { eta, k, alpha },
+            Bsdf::RoughConductor { eta, k, alpha: a } => Bsdf::RoughConductor { eta, k, alpha: a.max(alpha) },
+            Bsdf::Lambert { .. } | Bsdf::SmoothDielectric { .. } => self,
+        }
+    }
+
     /// True if every lobe is a delta distribution (no point in light sampling).
     pub fn is_delta(&self) -> bool {
         matches!(self, Bsdf::SmoothConductor { .. } | Bsdf::Mirror { .. } | Bsdf::SmoothDielectric { .. })
@@ -218,18 +273,8 @@ impl Bsdf {
                 }
                 (albedo * FRAC_1_PI, wi.z * FRAC_1_PI)
             }
-            Bsdf::RoughConductor { eta, k, alpha } => {
-                if wo.z <= 0.0 || wi.z <= 0.0 {
-                    return (Vec3::ZERO, 0.0);
-                }
-                let h = (wo + wi).normalize_or_zero();
-                if h == Vec3::ZERO {
-                    return (Vec3::ZERO, 0.0);
-                }
-                let f = fresnel_conductor(wi.dot(h), eta, k) * ggx::d(h, alpha) * ggx::g2(wo, wi, alpha)
-                    / (4.0 * wo.z * wi.z);
-                (f, ggx::pdf(wo, wi, alpha))
-            }
+            Bsdf::RoughConductor { eta, k, alpha } => ggx::eval(wo, wi, alpha, |c| fresnel_conductor(c, eta, k)),
+            Bsdf::RoughMirror { reflectance, alpha } => ggx::eval(wo, wi, alpha, |_| reflectance),
             Bsdf::SmoothConductor { .. } | Bsdf::Mirror { .. } | Bsdf::SmoothDielectric { .. } => {
                 (Vec3::ZERO, 0.0)
             }
@@ -262,24 +307,8 @@ impl Bsdf {
                 }
                 Some(BsdfSample { wi: reflect_z(wo), weight: reflectance, pdf: 1.0, delta: true })
             }
-            Bsdf::RoughConductor { eta, k, alpha } => {
-                if wo.z <= 0.0 {
-                    return None;
-                }
-                // With the visible-normal pdf D_wo(h)/(4 wo·h) = G1(wo)·D(h)/(4 wo.z), the
-                // weight f·cos/pdf reduces to F·G2/G1(wo): no second evaluation of the lobe.
-                let h = ggx::sample_visible(wo, alpha, u);
-                let cos_oh = wo.dot(h);
-                let wi = 2.0 * cos_oh * h - wo;
-                if !(wi.z > 0.0 && cos_oh > 0.0 && wi.is_finite()) {
-                    return None;
-                }
-                let (lo, li) = (ggx::lambda(wo, alpha), ggx::lambda(wi, alpha));
-                let pdf = ggx::d(h, alpha) / ((1.0 + lo) * 4.0 * wo.z);
-                let weight = fresnel_conductor(cos_oh, eta, k) * ((1.0 + lo) / (1.0 + lo + li));
-                (pdf > 0.0 && pdf.is_finite() && weight.is_finite())
-                    .then_some(BsdfSample { wi, weight, pdf, delta: false })
-            }
+            Bsdf::RoughConductor { eta, k, alpha } => ggx::sample(wo, alpha, u, |c| fresnel_conductor(c, eta, k)),
+            Bsdf::RoughMirror { reflectance, alpha } => ggx::sample(wo, alpha, u, |_| reflectance),
             Bsdf::SmoothDielectric { eta } => {
                 let r = fresnel_dielectric(wo.z, eta);
                 if uc < r {
@@ -308,7 +337,7 @@ impl Bsdf {
             Bsdf::SmoothConductor { eta, k } | Bsdf::RoughConductor { eta, k, .. } => {
                 fresnel_conductor(1.0, eta, k)
             }
-            Bsdf::Mirror { reflectance } => reflectance,
+            Bsdf::Mirror { reflectance } | Bsdf::RoughMirror { reflectance, .. } => reflectance,
             Bsdf::SmoothDielectric { .. } => Vec3::ONE,
         }
     }
@@ -334,8 +363,14 @@ mod tests {
     /// agree with eval·cos/pdf.
     #[test]
     fn rough_conductor_pdf_integrates_and_sampling_matches_eval() {
-        for &alpha in &[0.05f32, 0.3, 0.8] {
-            let b = Bsdf::RoughConductor { eta: Vec3::splat(0.2), k: Vec3::splat(3.0), alpha };
+        let lobes = [0.05f32, 0.3, 0.8].into_iter().flat_map(|alpha| {
+            [
+                Bsdf::RoughConductor { eta: Vec3::splat(0.2), k: Vec3::splat(3.0), alpha },
+                Bsdf::RoughMirror { reflectance: Vec3::splat(0.9), alpha },
+            ]
+        });
+        for b in lobes {
+            let (Bsdf::RoughConductor { alpha, .. } | Bsdf::RoughMirror { alpha, .. }) = b else { unreachable!() };
             let wo = Vec3::new(0.5, 0.1, 0.8).normalize();
             let n = 400_000;
             let mut integral = 0.0f64;
@@ -373,6 +408,25 @@ mod tests {
                 assert!((s.weight - w).abs().max_element() <= 2e-3 * w.max_element().max(1e-6), "alpha {alpha}: weight {} vs {w}", s.weight);
             }
         }
+    }
+
+    #[test]
+    fn regularized_roughens_specular_reflectors_only() {
+        let mirror = Bsdf::Mirror { reflectance: Vec3::splat(0.9) };
+        assert_eq!(mirror.regularized(0.1), Bsdf::RoughMirror { reflectance: Vec3::splat(0.9), alpha: 0.1 });
+        let (eta, k) = (Vec3::splat(0.2), Vec3::splat(3.0));
+        assert_eq!(Bsdf::SmoothConductor { eta, k }.regularized(0.1), Bsdf::RoughConductor { eta, k, alpha: 0.1 });
+        // Rough lobes widen to the regularization width, never narrow.
+        assert_eq!(Bsdf::RoughConductor { eta, k, alpha: 0.05 }.regularized(0.1), Bsdf::RoughConductor { eta, k, alpha: 0.1 });
+        assert_eq!(Bsdf::RoughConductor { eta, k, alpha: 0.5 }.regularized(0.1), Bsdf::RoughConductor { eta, k, alpha: 0.5 });
+        let lambert = Bsdf::Lambert { albedo: Vec3::splat(0.5) };
+        assert_eq!(lambert.regularized(0.1), lambert);
+        let glass = Bsdf::SmoothDielectric { eta: 1.5 };
+        assert_eq!(glass.regularized(0.1), glass);
+        // A width below the smallest usable one is raised to it (a finite-pdf lobe).
+        assert_eq!(mirror.regularized(0.0), Bsdf::RoughMirror { reflectance: Vec3::splat(0.9), alpha: Bsdf::MIN_ALPHA });
+        let r = mirror.regularized(0.1);
+        assert!(!r.is_delta() && !r.is_transmissive() && r.albedo() == Vec3::splat(0.9));
     }
 
     #[test]

@@ -46,6 +46,9 @@ pub struct Options {
     pub rr_depth: u32,
     /// Largest luminance an indirect contribution may add (None: no clamp).
     pub clamp_indirect: Option<f32>,
+    /// GGX α to which specular reflectors are regularized on paths that have already scattered
+    /// diffusely ([`Bsdf::regularized`]); `None`: exact.
+    pub caustic_alpha: Option<f32>,
     pub support_estimator: SupportEstimator,
     /// Light samples per support vertex.
     pub support_samples: u32,
@@ -68,6 +71,7 @@ impl Options {
             max_bounces: s.max_bounces,
             rr_depth: s.rr_depth,
             clamp_indirect: s.clamp_indirect,
+            caustic_alpha: s.caustic_roughness.map(|r| r * r),
             support_estimator: s.support_estimator,
             ..Options::default()
         }
@@ -81,6 +85,7 @@ impl Default for Options {
             max_bounces: 8,
             rr_depth: 3,
             clamp_indirect: None,
+            caustic_alpha: None,
             support_estimator: SupportEstimator::default(),
             support_samples: 1,
             shadow_margin: 1e-3,
@@ -578,6 +583,8 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
         // that hit is a room point the map cannot see.
         let max_bounces = if self.has_synthetic || full || self.hidden_fallback { self.opts.max_bounces } else { 0 };
         let mut depth = 0u32;
+        // Has the path scattered off a non-specular lobe yet (where caustics regularize)?
+        let mut diffuse_seen = false;
         loop {
             sampler.set_dimension(2 + depth * DIMS_PER_VERTEX);
             c.closest_rays += 1;
@@ -679,6 +686,7 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
                         break;
                     }
                     beta *= rho;
+                    diffuse_seen = true;
                     let wi = frame.to_world(wi_l);
                     prev = Prev::Support { p: s.p, pdf: wi_l.z / PI };
                     ray = Ray::new(offset_origin(s.p, n), wi);
@@ -710,7 +718,10 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
                         };
                         self.add(&mut l, beta * le * w, depth.saturating_sub(1), c);
                     }
-                    let bsdf = self.bsdfs[s.material as usize];
+                    let bsdf = match self.opts.caustic_alpha {
+                        Some(alpha) if diffuse_seen => self.bsdfs[s.material as usize].regularized(alpha),
+                        _ => self.bsdfs[s.material as usize],
+                    };
                     if depth == 0 {
                         out.albedo = bsdf.albedo();
                     }
@@ -745,6 +756,7 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
                         break;
                     }
                     beta *= bs.weight;
+                    diffuse_seen |= !bs.delta;
                     prev = Prev::Scatter { p: s.p, pdf: bs.pdf, delta: bs.delta };
                     ray = Ray::new(offset_origin(s.p, if below { -s.ng } else { s.ng }), wi);
                 }

@@ -289,6 +289,12 @@ fn map_table_and_render_defaults() {
     let r = parse("[render]\nfilter = \"blackman-harris\"\nfilter_radius = 2\nclamp_indirect = 20\naccel = \"bvh\"\n").unwrap().settings;
     assert_eq!(r.filter, PixelFilter::BlackmanHarris { radius: 2.0 });
     assert_eq!(r.clamp_indirect, Some(20.0));
+    assert_eq!(parse("").unwrap().settings.caustic_roughness, None);
+    assert_eq!(parse("[render]\ncaustic_roughness = 0.5\n").unwrap().settings.caustic_roughness, Some(0.5));
+    for bad in ["0", "-0.1", "1.5", "nan"] {
+        let e = err(&format!("[render]\ncaustic_roughness = {bad}\n"));
+        has(&e, &["caustic_roughness", "(0, 1]"]);
+    }
 }
 
 #[test]

@@ -105,6 +105,7 @@ pub struct RenderTable {
     pub rr_depth: Option<u32>,
     pub seed: Option<u64>,
     pub clamp_indirect: Option<f32>,
+    pub caustic_roughness: Option<f32>,
     pub lighting: Option<Parsed<super::Lighting>>,
     pub support_estimator: Option<Parsed<super::SupportEstimator>>,
     pub filter: Option<Parsed<super::PixelFilter>>,

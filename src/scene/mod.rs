@@ -242,6 +242,7 @@ fn render_settings(ctx: &Ctx<'_>, r: file::RenderTable) -> Result<RenderSettings
         rr_depth: r.rr_depth.unwrap_or(d.rr_depth),
         seed: r.seed.unwrap_or(d.seed),
         clamp_indirect: r.clamp_indirect,
+        caustic_roughness: r.caustic_roughness,
         lighting: r.lighting.map_or(d.lighting, |p| p.0),
         support_estimator: r.support_estimator.map_or(d.support_estimator, |p| p.0),
         filter: r.filter.map_or(d.filter, |p| p.0),
@@ -254,6 +255,12 @@ fn render_settings(ctx: &Ctx<'_>, r: file::RenderTable) -> Result<RenderSettings
     if let Some(c) = s.clamp_indirect
         && !(c.is_finite() && c > 0.0) {
             return ctx.err_file(format!("[render] clamp_indirect = {c}: expected a finite number > 0 (omit it for no clamp)"));
+        }
+    if let Some(c) = s.caustic_roughness
+        && !(c.is_finite() && c > 0.0 && c <= 1.0) {
+            return ctx.err_file(format!(
+                "[render] caustic_roughness = {c}: expected a roughness in (0, 1] (omit it for exact specular caustics)"
+            ));
         }
     if let Some(rad) = r.filter_radius {
         if !(rad.is_finite() && (0.5..=16.0).contains(&rad)) {

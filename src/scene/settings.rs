@@ -181,6 +181,10 @@ pub struct RenderSettings {
     pub seed: u64,
     /// Clamp on the luminance of indirect contributions; `None` = no clamp.
     pub clamp_indirect: Option<f32>,
+    /// Roughness (as materials give it; GGX α = roughness²) that mirrors and smooth conductors
+    /// take on paths that have already scattered diffusely ([`crate::bsdf::Bsdf::regularized`]);
+    /// `None` = exact specular caustics.
+    pub caustic_roughness: Option<f32>,
     pub lighting: Lighting,
     pub support_estimator: SupportEstimator,
     pub filter: PixelFilter,
@@ -199,6 +203,7 @@ impl Default for RenderSettings {
             rr_depth: 3,
             seed: 0,
             clamp_indirect: None,
+            caustic_roughness: None,
             lighting: Lighting::default(),
             support_estimator: SupportEstimator::default(),
             filter: PixelFilter::default(),
