@@ -83,6 +83,37 @@ fn zero_infinite_and_nan_depths_and_a_1e6_pixel() {
     assert_all_finite(&r, "zero/inf/NaN depth, 1e6 pixel");
 }
 
+/// Regularized caustics (a mirror ball that paths from the floor reach and leave as a GGX lobe)
+/// under the degenerate depths and the 1e6 pixel, grazing along the floor, and 1e4 units away.
+#[test]
+fn regularized_mirror_caustics_in_the_hard_cases() {
+    let o = Vec3::new(0.0, 0.0, 1.5);
+    let mirror = "[materials.mirror]\ntype = \"mirror\"\nreflectance = 0.95\n";
+    let with_mirror = |shift: Vec3| room(mirror, shift).replace("material = \"white\"", "material = \"mirror\"");
+    let s = Setup { opts: lightdepth::integrator::Options { caustic_alpha: Some(0.25), ..Default::default() }, ..Setup::default() };
+    let (w, h) = (128usize, 64usize);
+    let mut i = 0usize;
+    let degenerate = map_from_fn(w, h, o, |d| {
+        i += 1;
+        let c = if i == 2 * w + 10 { Vec3::splat(1e6) } else { Vec3::splat(0.5) };
+        (c, degenerate_depth(i, o, d))
+    });
+    let looking = camera(Vec3::new(-1.5, -1.5, 1.2), Vec3::new(0.3, 0.2, 0.1));
+    let r = render_scene(&scene(&(with_mirror(Vec3::ZERO) + &looking)), Some(&degenerate), &s);
+    assert_all_finite(&r, "regularized caustics, zero/inf/NaN depth, 1e6 pixel");
+    // The regularized lobes are exercised: the image is not the exact one.
+    let exact = render_scene(&scene(&(with_mirror(Vec3::ZERO) + &looking)), Some(&degenerate), &Setup::default());
+    let changed = r.means().iter().zip(exact.means()).filter(|(a, b)| a.radiance != b.radiance).count();
+    assert!(changed > 0, "no pixel went through a regularized mirror");
+    let grazing = camera(Vec3::new(-1.9, -1.9, 1e-4), Vec3::new(1.9, 1.9, 1e-4));
+    let r = render_scene(&scene(&(with_mirror(Vec3::ZERO) + &grazing)), Some(&room_map(o, Vec3::ZERO, plain)), &s);
+    assert_all_finite(&r, "regularized caustics, grazing");
+    let shift = Vec3::new(1e4, -1e4, 1e4);
+    let far = camera(Vec3::new(-1.5, -1.5, 1.2) + shift, Vec3::new(0.3, 0.2, 0.1) + shift);
+    let r = render_scene(&scene(&(with_mirror(shift) + &far)), Some(&room_map(o, shift, plain)), &s);
+    assert_all_finite(&r, "regularized caustics, far from the origin");
+}
+
 /// Grazing: the camera a hair above the support floor, looking along it.
 #[test]
 fn grazing_rays_along_the_floor() {
