@@ -49,7 +49,11 @@ def mitsuba_bsdf(mat, presets):
         return {"type": "conductor", "material": "none",
                 "specular_reflectance": {"type": "rgb", "value": rgb(mat.get("reflectance", 1.0))}}
     if t == "dielectric":
-        return {"type": "dielectric", "int_ior": float(mat.get("ior", 1.5)), "ext_ior": 1.0}
+        ior, r = float(mat.get("ior", 1.5)), float(mat.get("roughness", 0.0))
+        if r * r < 1e-3:
+            return {"type": "dielectric", "int_ior": ior, "ext_ior": 1.0}
+        return {"type": "roughdielectric", "distribution": "ggx", "alpha": r * r, "sample_visible": True,
+                "int_ior": ior, "ext_ior": 1.0}
     if t == "conductor":
         eta, k = conductor_eta_k(mat, presets)
         r = float(mat.get("roughness", 0.0))

@@ -2,7 +2,8 @@
 //!
 //! Lambertian diffuse, smooth and GGX-rough conductors (complex Fresnel, visible-normal
 //! sampling with spherical caps, height-correlated Smith masking), a tinted mirror (and its
-//! GGX-rough version, which only [`Bsdf::regularized`] makes) and a smooth dielectric. Delta lobes report `delta = true`; their `eval`/`pdf` are zero. Opaque lobes are
+//! GGX-rough version, which only [`Bsdf::regularized`] makes) and a smooth or GGX-rough
+//! dielectric (Walter et al. 2007: reflection and refraction through sampled visible normals). Delta lobes report `delta = true`; their `eval`/`pdf` are zero. Opaque lobes are
 //! one-sided: the integrator flips the frame so that `wo.z > 0` for them. Directions are unit
 //! vectors pointing away from the surface.
 
@@ -52,6 +53,9 @@ pub enum Bsdf {
     RoughMirror { reflectance: Vec3, alpha: f32 },
     /// Smooth dielectric; `eta` is the interior IOR over the exterior one.
     SmoothDielectric { eta: f32 },
+    /// Rough dielectric (frosted glass): GGX microfacets of width `alpha`, each a smooth
+    /// interface; `eta` as for [`Bsdf::SmoothDielectric`].
+    RoughDielectric { eta: f32, alpha: f32 },
 }
 
 /// A sampled direction with its throughput weight `f·|cos θi| / pdf`.
@@ -221,6 +225,103 @@ mod ggx {
     }
 }
 
+/// The GGX rough dielectric in the local frame (normal +Z; `wo` on either side).
+mod rough_dielectric {
+    use super::*;
+
+    /// Relative IOR across the interface for light leaving toward `wo`: η(far side)/η(wo's side).
+    #[inline]
+    fn etap(wo_z: f32, eta: f32) -> f32 {
+        if wo_z > 0.0 { eta } else { 1.0 / eta }
+    }
+
+    /// The visible-normal density of microfacet normal `h` (h.z > 0) seen from `wo` (either side).
+    #[inline]
+    fn d_visible(wo: Vec3, h: Vec3, alpha: f32) -> f32 {
+        ggx::g1(wo, alpha) / wo.z.abs() * ggx::d(h, alpha) * wo.dot(h).abs()
+    }
+
+    /// Value (no cosine) and pdf of `wi` for `wo`, given the microfacet normal `h` (h.z > 0)
+    /// that connects them and whether `wi` is a reflection.
+    #[inline]
+    fn lobe(wo: Vec3, wi: Vec3, h: Vec3, reflect: bool, eta: f32, alpha: f32) -> (Vec3, f32) {
+        let (ci, co) = (wi.z, wo.z);
+        // Microfacets seen from behind by either direction contribute nothing.
+        if wi.dot(h) * ci <= 0.0 || wo.dot(h) * co <= 0.0 {
+            return (Vec3::ZERO, 0.0);
+        }
+        let f = fresnel_dielectric(wo.dot(h), eta);
+        let (dh, g, dv) = (ggx::d(h, alpha), ggx::g2(wo, wi, alpha), d_visible(wo, h, alpha));
+        if reflect {
+            let value = f * dh * g / (4.0 * ci * co).abs();
+            let pdf = dv / (4.0 * wo.dot(h).abs()) * f;
+            return (Vec3::splat(value), pdf);
+        }
+        let e = etap(co, eta);
+        // (wi·h + wo·h / e)², from the unnormalized half vector wo + e·wi, whose length is e times
+        // that sum: the dot products' form cancels to a percent near grazing transmission.
+        let denom2 = (wo + wi * e).length_squared() / (e * e);
+        if !(denom2 > 0.0) {
+            return (Vec3::ZERO, 0.0);
+        }
+        // Walter et al. (2007) eq. 21, with radiance compressed by 1/etap² (as the smooth
+        // interface does).
+        let value = (1.0 - f) * dh * g * (wi.dot(h) * wo.dot(h) / (denom2 * ci * co)).abs() / (e * e);
+        let pdf = dv * wi.dot(h).abs() / denom2 * (1.0 - f);
+        (Vec3::splat(value), pdf)
+    }
+
+    pub fn eval(wo: Vec3, wi: Vec3, eta: f32, alpha: f32) -> (Vec3, f32) {
+        if wo.z == 0.0 || wi.z == 0.0 {
+            return (Vec3::ZERO, 0.0);
+        }
+        let reflect = wo.z * wi.z > 0.0;
+        // The generalized half vector (Walter et al. eq. 16), turned to +Z.
+        let h = if reflect { wo + wi } else { wo + wi * etap(wo.z, eta) };
+        let h = h.normalize_or_zero();
+        if h == Vec3::ZERO || !h.is_finite() {
+            return (Vec3::ZERO, 0.0);
+        }
+        let h = if h.z < 0.0 { -h } else { h };
+        lobe(wo, wi, h, reflect, eta, alpha)
+    }
+
+    pub fn sample(wo: Vec3, uc: f32, u: Vec2, eta: f32, alpha: f32) -> Option<BsdfSample> {
+        if wo.z == 0.0 {
+            return None;
+        }
+        // Visible normals of the side `wo` is on (the distribution is symmetric in z).
+        let up = if wo.z > 0.0 { wo } else { -wo };
+        let h = ggx::sample_visible(up, alpha, u);
+        let f = fresnel_dielectric(wo.dot(h), eta);
+        let wi = if uc < f {
+            let wi = 2.0 * wo.dot(h) * h - wo;
+            if wi.z * wo.z <= 0.0 {
+                return None;
+            }
+            wi
+        } else {
+            // Refraction through the microfacet, its normal turned to `wo`'s side.
+            let n = if wo.dot(h) > 0.0 { h } else { -h };
+            let e = etap(wo.z, eta);
+            let cos_i = wo.dot(n);
+            let sin2_t = (1.0 - cos_i * cos_i).max(0.0) / (e * e);
+            if sin2_t >= 1.0 {
+                return None; // total internal reflection has f = 1 and was taken above
+            }
+            let cos_t = (1.0 - sin2_t).sqrt();
+            let wi = (-wo / e + n * (cos_i / e - cos_t)).normalize_or_zero();
+            if wi.z * wo.z >= 0.0 {
+                return None;
+            }
+            wi
+        };
+        let (value, pdf) = lobe(wo, wi, h, wi.z * wo.z > 0.0, eta, alpha);
+        let weight = value * (wi.z.abs() / pdf);
+        (pdf > 0.0 && pdf.is_finite() && weight.is_finite()).then_some(BsdfSample { wi, weight, pdf, delta: false })
+    }
+}
+
 #[inline]
 fn reflect_z(w: Vec3) -> Vec3 {
     Vec3::new(-w.x, -w.y, w.z)
@@ -229,8 +330,8 @@ fn reflect_z(w: Vec3) -> Vec3 {
 impl Bsdf {
     /// This model on a path that has already scattered diffusely, regularized to GGX width at
     /// least `alpha` (≥ [`Bsdf::MIN_ALPHA`]): mirrors and smooth conductors become rough
-    /// reflectors, rough conductors narrower than `alpha` widen to it, and diffuse and
-    /// dielectric models stay as they are. A reflective caustic (a lamp seen in a mirror ball,
+    /// reflectors, smooth glass becomes rough glass, rough lobes narrower than `alpha` widen to
+    /// it, and diffuse models stay as they are. A reflective caustic (a lamp seen in a mirror ball,
     /// on the table under it) then blurs slightly and can be reached by light sampling, instead
     /// of only by BSDF rays that happen to hit the lamp's reflection (fireflies).
     pub fn regularized(self, alpha: f32) -> Bsdf {
@@ -240,7 +341,9 @@ impl Bsdf {
             Bsdf::RoughMirror { reflectance, alpha: a } => Bsdf::RoughMirror { reflectance, alpha: a.max(alpha) },
             Bsdf::SmoothConductor { eta, k } => Bsdf::RoughConductor { eta, k, alpha },
             Bsdf::RoughConductor { eta, k, alpha: a } => Bsdf::RoughConductor { eta, k, alpha: a.max(alpha) },
-            Bsdf::Lambert { .. } | Bsdf::SmoothDielectric { .. } => self,
+            Bsdf::SmoothDielectric { eta } => Bsdf::RoughDielectric { eta, alpha },
+            Bsdf::RoughDielectric { eta, alpha: a } => Bsdf::RoughDielectric { eta, alpha: a.max(alpha) },
+            Bsdf::Lambert { .. } => self,
         }
     }
 
@@ -251,13 +354,13 @@ impl Bsdf {
 
     /// True for materials that let light through (two-sided interaction).
     pub fn is_transmissive(&self) -> bool {
-        matches!(self, Bsdf::SmoothDielectric { .. })
+        matches!(self, Bsdf::SmoothDielectric { .. } | Bsdf::RoughDielectric { .. })
     }
 
     /// Does [`Bsdf::sample`] use its lobe-choice number `uc`? (Only the dielectric, which picks
     /// reflection or refraction; every other model has one lobe.)
     pub fn uses_lobe_choice(&self) -> bool {
-        matches!(self, Bsdf::SmoothDielectric { .. })
+        matches!(self, Bsdf::SmoothDielectric { .. } | Bsdf::RoughDielectric { .. })
     }
 
     /// Rough-conductor alphas below this are treated as smooth (their GGX lobe is numerically
@@ -275,6 +378,7 @@ impl Bsdf {
             }
             Bsdf::RoughConductor { eta, k, alpha } => ggx::eval(wo, wi, alpha, |c| fresnel_conductor(c, eta, k)),
             Bsdf::RoughMirror { reflectance, alpha } => ggx::eval(wo, wi, alpha, |_| reflectance),
+            Bsdf::RoughDielectric { eta, alpha } => rough_dielectric::eval(wo, wi, eta, alpha),
             Bsdf::SmoothConductor { .. } | Bsdf::Mirror { .. } | Bsdf::SmoothDielectric { .. } => {
                 (Vec3::ZERO, 0.0)
             }
@@ -327,6 +431,7 @@ impl Bsdf {
                 let weight = Vec3::splat(1.0 / (etap * etap));
                 Some(BsdfSample { wi, weight, pdf: 1.0 - r, delta: true })
             }
+            Bsdf::RoughDielectric { eta, alpha } => rough_dielectric::sample(wo, uc, u, eta, alpha),
         }
     }
 
@@ -338,7 +443,7 @@ impl Bsdf {
                 fresnel_conductor(1.0, eta, k)
             }
             Bsdf::Mirror { reflectance } | Bsdf::RoughMirror { reflectance, .. } => reflectance,
-            Bsdf::SmoothDielectric { .. } => Vec3::ONE,
+            Bsdf::SmoothDielectric { .. } | Bsdf::RoughDielectric { .. } => Vec3::ONE,
         }
     }
 }
@@ -410,8 +515,85 @@ mod tests {
         }
     }
 
+    /// Rough glass from both sides: ∫ pdf over the sphere is the fraction of samples that
+    /// succeed, each sample's pdf and weight are what `eval` gives for its direction, the lobe
+    /// loses energy only to single-scattering (with the 1/η² radiance compression undone), and a
+    /// narrow lobe reflects the smooth interface's Fresnel fraction.
     #[test]
-    fn regularized_roughens_specular_reflectors_only() {
+    fn rough_dielectric_pdf_integrates_sampling_matches_eval_and_conserves_energy() {
+        let eta = 1.5f32;
+        for &alpha in &[0.05f32, 0.3, 0.8] {
+            let b = Bsdf::RoughDielectric { eta, alpha };
+            for wo in [Vec3::new(0.5, 0.1, 0.8).normalize(), Vec3::new(0.3, -0.2, -0.9).normalize()] {
+                let n = 400_000;
+                let mut integral = 0.0f64;
+                for i in 0..n {
+                    let w = uniform_sphere(Vec2::new(hash_u(i, 1), hash_u(i, 2)));
+                    integral += b.eval(wo, w).1 as f64 * 4.0 * PI as f64;
+                }
+                let integral = integral / n as f64;
+                let etap = if wo.z > 0.0 { eta } else { 1.0 / eta };
+                let (mut accepted, mut energy) = (0u32, 0.0f64);
+                for i in 0..n {
+                    let Some(s) = b.sample(wo, hash_u(i, 7), Vec2::new(hash_u(i, 3), hash_u(i, 4))) else { continue };
+                    accepted += 1;
+                    let undo = if s.wi.z * wo.z < 0.0 { etap * etap } else { 1.0 };
+                    energy += (s.weight.x * undo) as f64;
+                    if i < 4000 {
+                        let (f, pdf) = b.eval(wo, s.wi);
+                        assert!((s.pdf - pdf).abs() <= 2e-3 * pdf, "alpha {alpha} wo {wo}: pdf {} vs eval {pdf}", s.pdf);
+                        let w = f.x * s.wi.z.abs() / pdf;
+                        assert!((s.weight.x - w).abs() <= 2e-3 * w.max(1e-6), "alpha {alpha} wo {wo}: weight {} vs {w}", s.weight.x);
+                        assert!(!s.delta && s.weight.is_finite() && s.wi.is_finite());
+                    }
+                }
+                let frac = accepted as f64 / n as f64;
+                let energy = energy / n as f64;
+                let itol = if alpha < 0.1 { 0.05 } else { 0.015 };
+                assert!((integral - frac).abs() < itol, "alpha {alpha} wo {wo}: ∫pdf = {integral}, accepted {frac}");
+                eprintln!("alpha {alpha} wo.z {:.2}: energy {energy:.4}, accepted {frac:.4}", wo.z);
+                // Single scattering loses what would need a second bounce between microfacets,
+                // more from inside (microfacet total internal reflection) and at large alpha.
+                let low = if alpha < 0.1 { 0.97 } else if alpha < 0.5 { 0.85 } else { 0.5 };
+                assert!(energy <= 1.005 && energy >= low, "alpha {alpha} wo {wo}: energy {energy}");
+            }
+        }
+        // Generalized reciprocity of the radiance-scaled lobe: f(wo, wi)·η(wi)² = f(wi, wo)·η(wo)².
+        let b = Bsdf::RoughDielectric { eta, alpha: 0.3 };
+        let (mut checked, mut worst) = (0, 0.0f32);
+        for i in 0..20_000 {
+            let wo = uniform_sphere(Vec2::new(hash_u(i, 11), hash_u(i, 12)));
+            let wi = uniform_sphere(Vec2::new(hash_u(i, 13), hash_u(i, 14)));
+            let side = |w: Vec3| if w.z > 0.0 { 1.0 } else { eta };
+            let (a, b2) = (b.eval(wo, wi).0.x * side(wi).powi(2), b.eval(wi, wo).0.x * side(wo).powi(2));
+            // Exact up to float rounding (double precision agrees to 1e-12 on the worst pairs). In
+            // f32 the side inside the glass evaluates 1 − F close to its critical angle, where a
+            // cosine's rounding moves it by a percent; and values of 1e-7 sit on the back-facing
+            // boundary of one side's microfacet.
+            assert!((a - b2).abs() <= 2e-2 * a.max(b2) + 1e-6, "{wo} {wi}: {a} vs {b2}");
+            if a.max(b2) > 1e-4 {
+                worst = worst.max((a - b2).abs() / a.max(b2));
+            }
+            checked += (a > 0.0 && wo.z * wi.z < 0.0) as u32;
+        }
+        eprintln!("reciprocity: {checked} transmission pairs, worst relative difference {worst:e}");
+        assert!(checked > 1000, "{checked} transmission pairs checked");
+        // A narrow lobe reflects what the smooth interface would.
+        let b = Bsdf::RoughDielectric { eta, alpha: 0.002 };
+        let wo = Vec3::new(0.6, 0.0, 0.8);
+        let n = 100_000;
+        let reflected = (0..n)
+            .filter_map(|i| b.sample(wo, hash_u(i, 8), Vec2::new(hash_u(i, 9), hash_u(i, 10))))
+            .filter(|s| s.wi.z > 0.0)
+            .map(|s| s.weight.x as f64)
+            .sum::<f64>()
+            / n as f64;
+        let smooth = fresnel_dielectric(0.8, eta) as f64;
+        assert!((reflected - smooth).abs() < 0.01, "narrow rough glass reflects {reflected}, smooth {smooth}");
+    }
+
+    #[test]
+    fn regularized_roughens_specular_lobes_only() {
         let mirror = Bsdf::Mirror { reflectance: Vec3::splat(0.9) };
         assert_eq!(mirror.regularized(0.1), Bsdf::RoughMirror { reflectance: Vec3::splat(0.9), alpha: 0.1 });
         let (eta, k) = (Vec3::splat(0.2), Vec3::splat(3.0));
@@ -422,7 +604,8 @@ mod tests {
         let lambert = Bsdf::Lambert { albedo: Vec3::splat(0.5) };
         assert_eq!(lambert.regularized(0.1), lambert);
         let glass = Bsdf::SmoothDielectric { eta: 1.5 };
-        assert_eq!(glass.regularized(0.1), glass);
+        assert_eq!(glass.regularized(0.1), Bsdf::RoughDielectric { eta: 1.5, alpha: 0.1 });
+        assert_eq!(Bsdf::RoughDielectric { eta: 1.5, alpha: 0.3 }.regularized(0.1), Bsdf::RoughDielectric { eta: 1.5, alpha: 0.3 });
         // A width below the smallest usable one is raised to it (a finite-pdf lobe).
         assert_eq!(mirror.regularized(0.0), Bsdf::RoughMirror { reflectance: Vec3::splat(0.9), alpha: Bsdf::MIN_ALPHA });
         let r = mirror.regularized(0.1);

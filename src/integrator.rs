@@ -182,7 +182,14 @@ pub fn bsdf_of(m: &Material) -> Bsdf {
         Material::Diffuse { albedo } => Bsdf::Lambert { albedo },
         Material::Emissive { albedo, .. } => Bsdf::Lambert { albedo },
         Material::Mirror { reflectance } => Bsdf::Mirror { reflectance },
-        Material::Dielectric { ior } => Bsdf::SmoothDielectric { eta: ior },
+        Material::Dielectric { ior, roughness } => {
+            let alpha = roughness * roughness;
+            if alpha < Bsdf::MIN_ALPHA {
+                Bsdf::SmoothDielectric { eta: ior }
+            } else {
+                Bsdf::RoughDielectric { eta: ior, alpha }
+            }
+        }
         Material::Conductor { eta, k, roughness } => {
             let alpha = roughness * roughness;
             if alpha < Bsdf::MIN_ALPHA {

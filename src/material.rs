@@ -17,8 +17,9 @@ pub enum Material {
     /// Metal with complex IOR `eta + i·k` per RGB channel; `roughness` 0 = smooth, GGX
     /// `alpha = roughness²`.
     Conductor { eta: Vec3, k: Vec3, roughness: f32 },
-    /// Smooth glass-like interface with index of refraction `ior` (outside is vacuum).
-    Dielectric { ior: f32 },
+    /// Glass-like interface with index of refraction `ior` (outside is vacuum); `roughness` 0 =
+    /// smooth, otherwise frosted with GGX `alpha = roughness²`.
+    Dielectric { ior: f32, roughness: f32 },
     /// Perfect specular reflector with the given RGB reflectance.
     Mirror { reflectance: Vec3 },
     /// Area emitter that also reflects diffusely.
@@ -82,12 +83,14 @@ impl Material {
                 }
                 Ok(())
             }
-            Material::Dielectric { ior } => {
-                if ior.is_finite() && ior >= 1.0 {
-                    Ok(())
-                } else {
-                    Err(format!("ior = {ior}: expected a finite value >= 1"))
+            Material::Dielectric { ior, roughness } => {
+                if !(ior.is_finite() && ior >= 1.0) {
+                    return Err(format!("ior = {ior}: expected a finite value >= 1"));
                 }
+                if !(0.0..=1.0).contains(&roughness) {
+                    return Err(format!("roughness = {roughness}: expected a value in [0, 1]"));
+                }
+                Ok(())
             }
             Material::Mirror { reflectance } => rgb01("reflectance", reflectance),
             Material::Emissive { radiance, albedo, .. } => {
@@ -183,7 +186,10 @@ mod tests {
     #[test]
     fn validation() {
         assert!(Material::Diffuse { albedo: Vec3::splat(1.5) }.validate().is_err());
-        assert!(Material::Dielectric { ior: 0.5 }.validate().is_err());
+        assert!(Material::Dielectric { ior: 0.5, roughness: 0.0 }.validate().is_err());
+        assert!(Material::Dielectric { ior: 1.5, roughness: 1.5 }.validate().is_err());
+        assert!(Material::Dielectric { ior: 1.5, roughness: f32::NAN }.validate().is_err());
+        assert!(Material::Dielectric { ior: 1.5, roughness: 0.3 }.validate().is_ok());
         assert!(Material::Conductor { eta: Vec3::ONE, k: Vec3::ONE, roughness: f32::NAN }.validate().is_err());
         assert!(Material::Emissive { radiance: Vec3::splat(10.0), albedo: Vec3::ZERO, two_sided: true }.validate().is_ok());
     }

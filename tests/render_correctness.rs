@@ -63,6 +63,32 @@ fn white_furnace() {
     }
 }
 
+/// A glass sphere in the same furnace: refraction in and out compresses and restores radiance by
+/// η², so smooth glass vanishes into the background (within 1%; the bounce limit and Russian
+/// roulette are unbiased or lose only paths trapped inside). Frosted glass (roughness 0.3) loses
+/// only what single-scattering microfacets lose (a few percent) and never gains.
+#[test]
+fn glass_furnace() {
+    for (roughness, low) in [(0.0f32, 0.99f64), (0.3, 0.93)] {
+        let text = furnace_scene(1.0).replace(
+            "type = \"diffuse\"\nalbedo = 1",
+            &format!("type = \"dielectric\"\nior = 1.5\nroughness = {roughness}"),
+        );
+        assert!(text.contains("dielectric"));
+        let scene = scene(&text);
+        let map = map_from_fn(64, 32, Vec3::ZERO, |_| (Vec3::splat(1.0), f32::INFINITY));
+        let mut s = Setup { spp: 64, size: (40, 40), ..Setup::default() };
+        s.opts.max_bounces = 32;
+        let r = render_scene(&scene, Some(&map), &s);
+        assert_all_finite(&r, "glass furnace");
+        let on: Vec<_> = r.means().into_iter().filter(|p| p.alpha > 0.999).collect();
+        assert!(on.len() > 300, "sphere covers {} pixels", on.len());
+        let mean = on.iter().map(|p| p.radiance.x as f64).sum::<f64>() / on.len() as f64;
+        eprintln!("glass furnace, roughness {roughness}: sphere mean {mean:.4}");
+        assert!(mean > low && mean < 1.01, "roughness {roughness}: sphere mean {mean}");
+    }
+}
+
 /// The modelled room for the support tests: floor support, walls environment, lit by a map
 /// whose pixels are a grey room with a bright window patch, depth = distance to the room's box.
 const ROOM: &str = r#"

@@ -313,7 +313,7 @@ fn material(ctx: &Ctx<'_>, name: &str, m: file::MaterialTable, span: std::ops::R
     let allowed: &[&str] = match ty {
         "diffuse" => &["albedo"],
         "conductor" => &["preset", "eta", "k", "roughness"],
-        "dielectric" => &["ior"],
+        "dielectric" => &["ior", "roughness"],
         "mirror" => &["reflectance"],
         "emissive" => &["radiance", "strength", "albedo"],
         _ => {
@@ -349,7 +349,7 @@ fn material(ctx: &Ctx<'_>, name: &str, m: file::MaterialTable, span: std::ops::R
             let k = m.k.map_or(k, |x| v3(x.0));
             Material::Conductor { eta, k, roughness: m.roughness.unwrap_or(0.0) }
         }
-        "dielectric" => Material::Dielectric { ior: m.ior.unwrap_or(1.5) },
+        "dielectric" => Material::Dielectric { ior: m.ior.unwrap_or(1.5), roughness: m.roughness.unwrap_or(0.0) },
         "mirror" => Material::Mirror { reflectance: c(m.reflectance, 1.0) },
         _ => {
             let Some(r) = m.radiance else {

@@ -7,8 +7,8 @@ pub mod hard_cases;
 use std::path::Path;
 
 use glam::Vec3;
-use lightdepth::camera::Camera;
 use lightdepth::accel::{self, AccelKind, MeshInput, RayEngine, bvh::BvhEngine, embree::EmbreeEngine};
+use lightdepth::camera::Camera;
 use lightdepth::film::{Film, FilterSampler, PixelMean, Region};
 use lightdepth::integrator::{Counters, Integrator, Options};
 use lightdepth::map::{LightDepthMap, MapTransform};
@@ -22,12 +22,7 @@ pub fn scene(toml: &str) -> Scene {
 }
 
 /// A map of `w × h` pixels from a function of the pixel's light-space direction, with depth.
-pub fn map_from_fn(
-    w: usize,
-    h: usize,
-    origin: Vec3,
-    mut f: impl FnMut(Vec3) -> (Vec3, f32),
-) -> LightDepthMap {
+pub fn map_from_fn(w: usize, h: usize, origin: Vec3, mut f: impl FnMut(Vec3) -> (Vec3, f32)) -> LightDepthMap {
     let mut rad = Vec::with_capacity(w * h);
     let mut depth = Vec::with_capacity(w * h);
     for y in 0..h {
