@@ -289,6 +289,10 @@ fn map_table_and_render_defaults() {
     let r = parse("[render]\nfilter = \"blackman-harris\"\nfilter_radius = 2\nclamp_indirect = 20\naccel = \"bvh\"\n").unwrap().settings;
     assert_eq!(r.filter, PixelFilter::BlackmanHarris { radius: 2.0 });
     assert_eq!(r.clamp_indirect, Some(20.0));
+    let frosted = parse("[materials.g]\ntype = \"dielectric\"\nior = 1.4\nroughness = 0.3\n").unwrap();
+    assert!(frosted.materials.contains(&Material::Dielectric { ior: 1.4, roughness: 0.3 }));
+    let e = err("[materials.g]\ntype = \"dielectric\"\nroughness = 2\n");
+    has(&e, &["material 'g'", "roughness = 2", "[0, 1]"]);
     assert_eq!(parse("").unwrap().settings.caustic_roughness, None);
     assert_eq!(parse("[render]\ncaustic_roughness = 0.5\n").unwrap().settings.caustic_roughness, Some(0.5));
     for bad in ["0", "-0.1", "1.5", "nan"] {
