@@ -3,9 +3,10 @@
 //! Lambertian diffuse, smooth and GGX-rough conductors (complex Fresnel, visible-normal
 //! sampling with spherical caps, height-correlated Smith masking), a tinted mirror (and its
 //! GGX-rough version, which only [`Bsdf::regularized`] makes) and a smooth or GGX-rough
-//! dielectric (Walter et al. 2007: reflection and refraction through sampled visible normals). Delta lobes report `delta = true`; their `eval`/`pdf` are zero. Opaque lobes are
-//! one-sided: the integrator flips the frame so that `wo.z > 0` for them. Directions are unit
-//! vectors pointing away from the surface.
+//! dielectric (Walter et al. 2007: reflection and refraction through sampled visible normals).
+//! Delta lobes report `delta = true`; their `eval`/`pdf` are zero. Opaque lobes are one-sided:
+//! the integrator flips the frame so that `wo.z > 0` for them; dielectrics see `wo` on either
+//! side. Directions are unit vectors pointing away from the surface.
 
 use glam::{Vec2, Vec3};
 use std::f32::consts::{FRAC_1_PI, PI};

@@ -46,8 +46,8 @@ pub struct Options {
     pub rr_depth: u32,
     /// Largest luminance an indirect contribution may add (None: no clamp).
     pub clamp_indirect: Option<f32>,
-    /// GGX α to which specular reflectors are regularized on paths that have already scattered
-    /// diffusely ([`Bsdf::regularized`]); `None`: exact.
+    /// GGX α to which specular lobes (mirrors, smooth conductors, glass) are regularized on
+    /// paths that have already scattered diffusely ([`Bsdf::regularized`]); `None`: exact.
     pub caustic_alpha: Option<f32>,
     pub support_estimator: SupportEstimator,
     /// Light samples per support vertex.

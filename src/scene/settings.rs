@@ -181,9 +181,9 @@ pub struct RenderSettings {
     pub seed: u64,
     /// Clamp on the luminance of indirect contributions; `None` = no clamp.
     pub clamp_indirect: Option<f32>,
-    /// Roughness (as materials give it; GGX α = roughness²) that mirrors and smooth conductors
-    /// take on paths that have already scattered diffusely ([`crate::bsdf::Bsdf::regularized`]);
-    /// `None` = exact specular caustics.
+    /// Roughness (as materials give it; GGX α = roughness²) that mirrors, smooth conductors and
+    /// glass take on paths that have already scattered diffusely
+    /// ([`crate::bsdf::Bsdf::regularized`]); `None` = exact specular caustics.
     pub caustic_roughness: Option<f32>,
     pub lighting: Lighting,
     pub support_estimator: SupportEstimator,
