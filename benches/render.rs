@@ -65,6 +65,7 @@ fn render_timed<E: RayEngine>(
         spp,
         seed: 1,
         sampler: scene.settings.sampler,
+        passes: scene.settings.passes,
         filter: FilterSampler::gaussian(1.5),
         time_limit: None,
         interrupt: None,

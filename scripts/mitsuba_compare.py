@@ -13,6 +13,9 @@ Mapping: lightdepth's max_bounces (pbrt's maxdepth: 1 = direct light) is Mitsuba
 max_depth - 1; roughness r is GGX alpha r^2 in both; emitters are one-sided in Mitsuba, so the
 shared scene keeps the back of its lamp out of view and unlit. Mitsuba always gets its
 `independent` sampler; the shared scene sets lightdepth's `sampler = "independent"` to match.
+Both write an RGBA image: Mitsuba's film holds RGB and alpha, and lightdepth renders with
+`--passes beauty` unless --passes all asks for its other passes too (depth, normal, albedo,
+shadow, delta, plate), which Mitsuba does not compute.
 """
 import argparse
 import pathlib
@@ -72,6 +75,8 @@ def main():
     ap.add_argument("--runs", type=int, default=3)
     ap.add_argument("--lightdepth", default=str(ROOT / "target/release/lightdepth"))
     ap.add_argument("--out", default=str(ROOT / "out/mitsuba"))
+    ap.add_argument("--passes", choices=["beauty", "all"], default="beauty",
+                    help="lightdepth's pass set (beauty: RGBA, what Mitsuba's film holds)")
     args = ap.parse_args()
 
     import drjit as dr
@@ -133,7 +138,8 @@ def main():
             mi_img = np.array(img)
             mi.Bitmap(mi_img).write(str(out / "mitsuba.exr"))
         p = subprocess.run([args.lightdepth, "render", str(scene_path), "-o", str(ld_exr), "--spp", str(spp),
-                            "--threads", str(args.threads), "--seed", str(run), "--lighting", "full"],
+                            "--threads", str(args.threads), "--seed", str(run), "--lighting", "full",
+                            "--passes", args.passes],
                            capture_output=True, text=True, check=True)
         ld_times.append(float(re.search(r"lightdepth: ([0-9.]+) s,", p.stderr).group(1)))
     ld_img = read_exr_rgb(ld_exr)
@@ -148,7 +154,7 @@ def main():
     (mm, ms), (lm, ls) = mean_se(mi_img), mean_se(ld_img)
     diff = lm - mm
     sigma = np.sqrt(ms ** 2 + ls ** 2)
-    print(f"scene        {scene_path.name}  {w}x{h}, {spp} spp, max_bounces {max_bounces}, {args.threads} threads")
+    print(f"scene        {scene_path.name}  {w}x{h}, {spp} spp, max_bounces {max_bounces}, {args.threads} threads, lightdepth passes: {args.passes}")
     print(f"mitsuba      median {mi_t:.2f} s  ({samples / mi_t / 1e6:.3f} Msamples/s)  runs {['%.2f' % t for t in mi_times]}")
     print(f"lightdepth   median {ld_t:.2f} s  ({samples / ld_t / 1e6:.3f} Msamples/s)  runs {['%.2f' % t for t in ld_times]}")
     print(f"speed-up     {mi_t / ld_t:.2f}x median, {min(mi_times) / min(ld_times):.2f}x best run against best run")

@@ -67,6 +67,15 @@ impl PixelSum {
         samples: 0,
     };
 
+    /// Add one sample's beauty and alpha only (the [`crate::scene::Passes::Beauty`] film); the
+    /// other sums stay at their empty values. Non-finite values are dropped as in [`Self::add`].
+    #[inline]
+    pub fn add_beauty(&mut self, s: &SampleValue) {
+        self.radiance += if s.radiance.is_finite() { s.radiance } else { Vec3::ZERO };
+        self.alpha += if s.alpha.is_finite() { s.alpha } else { 0.0 };
+        self.samples += 1;
+    }
+
     /// Add one sample. Non-finite components never reach the sums (they are replaced by zero
     /// and the caller is expected to have counted them).
     #[inline]
@@ -316,9 +325,14 @@ pub const EXR_CHANNELS: [&str; 18] = [
 /// (nearest first-hit distance), N (world normal), albedo, shadow (support shadow ratio),
 /// delta (beauty − plate, to add over the original plate) and plate. A region is written as the
 /// data window of the full display window.
-pub fn write_exr(film: &Film, path: &Path) -> Result<(), FilmError> {
+pub fn write_exr(film: &Film, path: &Path, passes: crate::scene::Passes) -> Result<(), FilmError> {
     use exr::prelude::*;
     let means = film.means();
+    // Beauty only: R, G, B and A, the first four columns.
+    let keep = match passes {
+        crate::scene::Passes::All => EXR_CHANNELS.len(),
+        crate::scene::Passes::Beauty => 4,
+    };
     let chan = |f: &dyn Fn(&PixelMean) -> f32| -> Vec<f32> { means.iter().map(f).collect() };
     let columns: [Vec<f32>; 18] = [
         chan(&|p| p.radiance.x),
@@ -343,6 +357,7 @@ pub fn write_exr(film: &Film, path: &Path) -> Result<(), FilmError> {
     let list: SmallVec<[AnyChannel<FlatSamples>; 4]> = EXR_CHANNELS
         .iter()
         .zip(columns)
+        .take(keep)
         .map(|(name, data)| AnyChannel::new(*name, FlatSamples::F32(data)))
         .collect();
     let r = film.region;
@@ -457,7 +472,7 @@ mod tests {
             p.add(&s);
         }
         let exr_path = dir.join("a.exr");
-        write_exr(&film, &exr_path).unwrap();
+        write_exr(&film, &exr_path, crate::scene::Passes::All).unwrap();
         write_png(&film, &dir.join("a.png"), 0.0).unwrap();
         let img = exr::prelude::read_all_flat_layers_from_file(&exr_path).unwrap();
         let layer = &img.layer_data[0];
@@ -467,6 +482,13 @@ mod tests {
         for n in EXR_CHANNELS {
             assert!(names.iter().any(|m| m == n), "missing {n} in {names:?}");
         }
+        // Beauty only: R, G, B, A and nothing else.
+        let beauty_path = dir.join("b.exr");
+        write_exr(&film, &beauty_path, crate::scene::Passes::Beauty).unwrap();
+        let img = exr::prelude::read_all_flat_layers_from_file(&beauty_path).unwrap();
+        let mut names: Vec<String> = img.layer_data[0].channel_data.list.iter().map(|c| c.name.to_string()).collect();
+        names.sort();
+        assert_eq!(names, ["A", "B", "G", "R"]);
         // No temporary files are left behind.
         let leftovers: Vec<_> = std::fs::read_dir(&dir)
             .unwrap()

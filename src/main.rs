@@ -20,7 +20,7 @@ use lightdepth::film::{self, Region};
 use lightdepth::integrator::{Integrator, Options};
 use lightdepth::map::LightDepthMap;
 use lightdepth::render::{RenderRequest, render};
-use lightdepth::scene::{Lighting, Scene};
+use lightdepth::scene::{Lighting, Passes, Scene};
 use lightdepth::visibility::PrimClass;
 
 #[derive(Parser)]
@@ -120,6 +120,9 @@ struct RenderArgs {
     /// Frame size (overrides the scene's), e.g. 640x360.
     #[arg(long, value_name = "WxH", value_parser = parse_size)]
     size: Option<(u32, u32)>,
+    /// Passes in the EXR (overrides the scene's): all, or beauty (RGBA only).
+    #[arg(long, value_parser = parse_passes)]
+    passes: Option<Passes>,
     /// Exposure of the PNG preview in stops.
     #[arg(long, default_value_t = 0.0)]
     exposure: f32,
@@ -149,6 +152,9 @@ fn parse_accel(s: &str) -> Result<AccelKind, String> {
 }
 fn parse_lighting(s: &str) -> Result<Lighting, String> {
     s.parse::<Lighting>().map_err(|e| e.to_string())
+}
+fn parse_passes(s: &str) -> Result<Passes, String> {
+    s.parse::<Passes>()
 }
 fn numbers<T: std::str::FromStr>(s: &str, sep: char, n: usize, what: &str) -> Result<Vec<T>, String> {
     let v: Vec<T> = s
@@ -345,6 +351,7 @@ fn cmd_render(a: RenderArgs) -> Result<Outcome> {
         spp: scene.settings.spp,
         seed: scene.settings.seed,
         sampler: scene.settings.sampler,
+        passes: a.passes.unwrap_or(scene.settings.passes),
         filter: film::FilterSampler::for_filter(&scene.settings.filter),
         time_limit: a.common.time_limit.filter(|t| *t > 0.0).map(Duration::from_secs_f64),
         interrupt: Some(interrupt.clone()),
@@ -352,10 +359,11 @@ fn cmd_render(a: RenderArgs) -> Result<Outcome> {
     };
     let inputs = engine_inputs(&scene, lighting);
     let pool = accel::thread_pool(a.common.threads)?;
+    let req_passes = req.passes;
     let job = Job { scene: &scene, map: map.as_ref(), opts: Options::from_settings(&scene.settings, lighting), req };
     let outcome = pool.install(|| with_engine(a.common.accel, &inputs, job))?;
     print_summary(&outcome, a.common.quiet);
-    film::write_exr(&outcome.film, &a.output)?;
+    film::write_exr(&outcome.film, &a.output, req_passes)?;
     let png = a.output.with_extension("png");
     film::write_png(&outcome.film, &png, a.exposure)?;
     if !a.common.quiet {
@@ -385,6 +393,8 @@ fn cmd_capture(a: CaptureArgs) -> Result<Outcome> {
         spp,
         seed: scene.settings.seed,
         sampler: scene.settings.sampler,
+        // The map needs the depth pass.
+        passes: Passes::All,
         // Each map pixel integrates its own solid angle only.
         filter: film::FilterSampler::box_filter(),
         time_limit: a.common.time_limit.filter(|t| *t > 0.0).map(Duration::from_secs_f64),

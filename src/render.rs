@@ -21,6 +21,7 @@ use crate::film::{Film, FilterSampler, PixelSum, Region, SampleValue};
 use crate::integrator::{Counters, Integrator};
 use crate::ray::Ray;
 use crate::sampler::{Sampler, SamplerKind};
+use crate::scene::Passes;
 use crate::visibility::PrimClass;
 
 /// What to render.
@@ -32,6 +33,8 @@ pub struct RenderRequest<'a> {
     pub spp: u32,
     pub seed: u64,
     pub sampler: SamplerKind,
+    /// Which passes the film accumulates (beauty only skips the others' work).
+    pub passes: Passes,
     pub filter: FilterSampler,
     /// Stop starting new rows after this long.
     pub time_limit: Option<Duration>,
@@ -95,6 +98,13 @@ struct RowPass<'r, 'a> {
 #[inline(never)]
 fn render_row<E: RayEngine>(integrator: &Integrator<'_, E>, row: &RowPass<'_, '_>, pixels: &mut [PixelSum], c: &mut Counters) {
     let RowPass { y, x0, first, n, inv_size, camera, req } = *row;
+    // Through a function pointer: one copy of the inlined path loop serves both pass sets. A
+    // branch here is unswitched by the compiler into two copies of the loop, and that cost the
+    // full set 1% in instructions; the accumulation was an out-of-line call anyway.
+    let add: fn(&mut PixelSum, &SampleValue) = match req.passes {
+        Passes::All => PixelSum::add,
+        Passes::Beauty => PixelSum::add_beauty,
+    };
     // One pass's camera rays of a pixel are traced together (a coherent batch: Embree
     // packets), then each path goes on alone, in sample order.
     let mut samplers: [Option<Sampler>; MAX_PASS as usize] = Default::default();
@@ -144,7 +154,7 @@ fn render_row<E: RayEngine>(integrator: &Integrator<'_, E>, row: &RowPass<'_, '_
                 }
                 None => SampleValue::BLACK,
             };
-            px.add(&value);
+            add(px, &value);
         }
     }
 }

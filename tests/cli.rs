@@ -52,6 +52,20 @@ fn render_writes_exr_and_png() {
         assert!(img.channel(c).is_some(), "missing channel {c}");
     }
     assert!(img.rgb.iter().all(|c| c.is_finite()));
+    // Beauty only: the same RGBA, bit for bit, and no other channel.
+    let beauty = d.join("beauty.exr");
+    let (code, _, err) =
+        run(&["render", &example(), "-o", beauty.to_str().unwrap(), "--size", "32x18", "--spp", "2", "-q", "--passes", "beauty"]);
+    assert_eq!(code, 0, "{err}");
+    let b = lightdepth::compare::Image::load(&beauty).unwrap();
+    assert_eq!(b.rgb, img.rgb);
+    assert_eq!(b.channel("A"), img.channel("A"));
+    for c in &lightdepth::film::EXR_CHANNELS[4..] {
+        assert!(b.channel(c).is_none(), "beauty-only EXR has channel {c}");
+    }
+    let (code, _, err) = run(&["render", &example(), "--passes", "aovs", "-q"]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("all, beauty"), "{err}");
 }
 
 #[test]

@@ -293,6 +293,9 @@ fn map_table_and_render_defaults() {
     assert!(frosted.materials.contains(&Material::Dielectric { ior: 1.4, roughness: 0.3 }));
     let e = err("[materials.g]\ntype = \"dielectric\"\nroughness = 2\n");
     has(&e, &["material 'g'", "roughness = 2", "[0, 1]"]);
+    assert_eq!(parse("").unwrap().settings.passes, lightdepth::scene::Passes::All);
+    assert_eq!(parse("[render]\npasses = \"beauty\"\n").unwrap().settings.passes, lightdepth::scene::Passes::Beauty);
+    has(&err("[render]\npasses = \"rgb\"\n"), &["scene.toml:2:", "rgb", "all, beauty"]);
     assert_eq!(parse("").unwrap().settings.caustic_roughness, None);
     assert_eq!(parse("[render]\ncaustic_roughness = 0.5\n").unwrap().settings.caustic_roughness, Some(0.5));
     for bad in ["0", "-0.1", "1.5", "nan"] {

@@ -24,7 +24,7 @@ use lightdepth::film::{self, Film, FilterSampler, Region};
 use lightdepth::integrator::{Integrator, Options};
 use lightdepth::map::{LightDepthMap, MapTransform};
 use lightdepth::render::{RenderRequest, render};
-use lightdepth::scene::{Lighting, Scene, SupportEstimator};
+use lightdepth::scene::{Lighting, Passes, Scene, SupportEstimator};
 use lightdepth::visibility::PrimClass;
 
 #[derive(Parser)]
@@ -164,6 +164,7 @@ fn frame<E: RayEngine>(
         spp,
         seed: scene.settings.seed,
         sampler: scene.settings.sampler,
+        passes: Passes::All,
         filter,
         time_limit: None,
         interrupt: None,
@@ -256,7 +257,7 @@ fn main() -> Result<()> {
         Ok(frame(&engine, &scene, None, opts, &camera, a.size, a.truth_spp, filter.clone()))
     })?;
     eprintln!("accuracy: ground truth {}x{} at {} spp in {truth_s:.1} s", a.size.0, a.size.1, a.truth_spp);
-    film::write_exr(&truth, &a.output.join("truth.exr"))?;
+    film::write_exr(&truth, &a.output.join("truth.exr"), Passes::All)?;
     let truth_rgb = rgb(&truth);
     let all = vec![true; truth_rgb.len()];
 
@@ -276,7 +277,7 @@ fn main() -> Result<()> {
             eprintln!("accuracy: {:18} {spp:5} spp {secs:8.2} CPU s ({wall:6.2} s wall)  relMSE {:.4e}  RMSE {:.4e}", c.name, e.rel_mse, e.rmse);
             if spp == a.max_spp {
                 let name = c.name.replace(' ', "-");
-                film::write_exr(&film, &a.output.join(format!("{name}.exr")))?;
+                film::write_exr(&film, &a.output.join(format!("{name}.exr")), Passes::All)?;
             }
             rows.push(Row { config: c.name, spp, seconds: secs, wall, m: e });
         }

@@ -111,6 +111,7 @@ pub struct RenderTable {
     pub filter: Option<Parsed<super::PixelFilter>>,
     pub filter_radius: Option<f32>,
     pub sampler: Option<Parsed<super::SamplerKind>>,
+    pub passes: Option<Parsed<super::Passes>>,
     pub accel: Option<Parsed<crate::accel::AccelKind>>,
 }
 

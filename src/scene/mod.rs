@@ -28,7 +28,7 @@ use crate::material::{ConductorPreset, Material};
 use crate::visibility::PrimClass;
 
 pub use mesh::{MeshTransform, RawMesh};
-pub use settings::{Lighting, PixelFilter, RenderSettings, SamplerKind, SupportEstimator};
+pub use settings::{Lighting, Passes, PixelFilter, RenderSettings, SamplerKind, SupportEstimator};
 
 /// A triangle mesh in world space.
 #[derive(Clone, Debug, PartialEq)]
@@ -247,6 +247,7 @@ fn render_settings(ctx: &Ctx<'_>, r: file::RenderTable) -> Result<RenderSettings
         support_estimator: r.support_estimator.map_or(d.support_estimator, |p| p.0),
         filter: r.filter.map_or(d.filter, |p| p.0),
         sampler: r.sampler.map_or(d.sampler, |p| p.0),
+        passes: r.passes.map_or(d.passes, |p| p.0),
         accel: r.accel.map_or(d.accel, |p| p.0),
     };
     if s.width == 0 || s.height == 0 || s.spp == 0 {

@@ -46,6 +46,17 @@ pub enum SamplerKind {
     Independent,
 }
 
+/// Which passes the film accumulates and the EXR holds.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Hash)]
+pub enum Passes {
+    /// Beauty and alpha, depth, normal, albedo, shadow ratio, delta and plate (`"all"`).
+    #[default]
+    All,
+    /// Beauty and alpha only (`"beauty"`): a quarter of the EXR, and none of the other passes'
+    /// work in the render.
+    Beauty,
+}
+
 /// Pixel reconstruction filter. Radii in pixels.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum PixelFilter {
@@ -125,6 +136,7 @@ named_enum!(SupportEstimator, "support estimator", [
     SupportEstimator::ControlVariate => "control-variate",
 ]);
 named_enum!(SamplerKind, "sampler", [SamplerKind::Sobol => "sobol", SamplerKind::Independent => "independent"]);
+named_enum!(Passes, "pass set", [Passes::All => "all", Passes::Beauty => "beauty"]);
 
 impl fmt::Display for PixelFilter {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
@@ -189,6 +201,7 @@ pub struct RenderSettings {
     pub support_estimator: SupportEstimator,
     pub filter: PixelFilter,
     pub sampler: SamplerKind,
+    pub passes: Passes,
     /// Ray-engine backend.
     pub accel: AccelKind,
 }
@@ -208,6 +221,7 @@ impl Default for RenderSettings {
             support_estimator: SupportEstimator::default(),
             filter: PixelFilter::default(),
             sampler: SamplerKind::default(),
+            passes: Passes::default(),
             accel: AccelKind::default(),
         }
     }

@@ -48,6 +48,7 @@ pub struct Setup {
     pub sampler: lightdepth::sampler::SamplerKind,
     /// Pixel filter; `None` is the default Gaussian of radius 1.5.
     pub filter: Option<FilterSampler>,
+    pub passes: lightdepth::scene::Passes,
 }
 
 impl Default for Setup {
@@ -62,6 +63,7 @@ impl Default for Setup {
             seed: 1,
             sampler: lightdepth::sampler::SamplerKind::Sobol,
             filter: None,
+            passes: lightdepth::scene::Passes::All,
         }
     }
 }
@@ -95,6 +97,7 @@ fn run<E: RayEngine>(
         spp: s.spp,
         seed: s.seed,
         sampler: s.sampler,
+        passes: s.passes,
         filter,
         time_limit: None,
         interrupt: None,
