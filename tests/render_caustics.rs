@@ -133,11 +133,12 @@ fn regularized_mirror_caustic_keeps_its_light_without_the_fireflies() {
 fn regularization_is_off_unless_asked_and_leaves_camera_reflections_sharp() {
     let scene = scene(SCENE);
     let map = lamp_map();
-    let base = Setup { spp: 8, size: (48, 32), ..Setup::default() };
-    let a = render_scene(&scene, Some(&map), &base);
-    let b = render_scene(&scene, Some(&map), &Setup { opts: Options { caustic_alpha: None, ..Options::default() }, ..base });
-    let radiance = |r: &Rendered| r.means().iter().map(|m| m.radiance).collect::<Vec<_>>();
-    assert_eq!(radiance(&a), radiance(&b), "the default must be exact");
+    // Off unless asked: neither the integrator's defaults nor a scene without the key regularize.
+    assert_eq!(Options::default().caustic_alpha, None);
+    assert_eq!(Options::from_settings(&scene.settings, scene.settings.lighting).caustic_alpha, None);
+    let asked = common::scene(&format!("[render]\ncaustic_roughness = 0.5\n{SCENE}"));
+    assert_eq!(Options::from_settings(&asked.settings, asked.settings.lighting).caustic_alpha, Some(0.25));
+    let a = render_scene(&scene, Some(&map), &Setup { spp: 8, size: (48, 32), ..Setup::default() });
     // Pixels whose camera ray meets the ball first and reflects into the room see the same mirror
     // image with or without regularization (only paths that scattered diffusely change). The
     // ball's own pixels differ only where their reflected ray reaches the floor and bounces on.
