@@ -114,6 +114,34 @@ fn regularized_mirror_caustics_in_the_hard_cases() {
     assert_all_finite(&r, "regularized caustics, far from the origin");
 }
 
+/// Frosted glass (a GGX-rough dielectric, seen and refracted through from both sides) in the
+/// hard cases: the degenerate depths with the 1e6 pixel, grazing rays, 1e4 units out.
+#[test]
+fn frosted_glass_in_the_hard_cases() {
+    let o = Vec3::new(0.0, 0.0, 1.5);
+    let frosted = "[materials.frosted]\ntype = \"dielectric\"\nior = 1.5\nroughness = 0.3\n";
+    let with_glass = |shift: Vec3| room(frosted, shift).replace("material = \"white\"", "material = \"frosted\"");
+    let (w, h) = (128usize, 64usize);
+    let mut i = 0usize;
+    let degenerate = map_from_fn(w, h, o, |d| {
+        i += 1;
+        let c = if i == 2 * w + 10 { Vec3::splat(1e6) } else { Vec3::splat(0.5) };
+        (c, degenerate_depth(i, o, d))
+    });
+    let s = Setup::default();
+    let looking = camera(Vec3::new(-1.5, -1.5, 1.2), Vec3::new(0.3, 0.2, 0.1));
+    let r = render_scene(&scene(&(with_glass(Vec3::ZERO) + &looking)), Some(&degenerate), &s);
+    assert_all_finite(&r, "frosted glass, zero/inf/NaN depth, 1e6 pixel");
+    assert!(r.means().iter().any(|p| p.alpha == 1.0), "the glass ball is in view");
+    let grazing = camera(Vec3::new(-1.9, -1.9, 1e-4), Vec3::new(1.9, 1.9, 1e-4));
+    let r = render_scene(&scene(&(with_glass(Vec3::ZERO) + &grazing)), Some(&room_map(o, Vec3::ZERO, plain)), &s);
+    assert_all_finite(&r, "frosted glass, grazing");
+    let shift = Vec3::new(1e4, -1e4, 1e4);
+    let far = camera(Vec3::new(-1.5, -1.5, 1.2) + shift, Vec3::new(0.3, 0.2, 0.1) + shift);
+    let r = render_scene(&scene(&(with_glass(shift) + &far)), Some(&room_map(o, shift, plain)), &s);
+    assert_all_finite(&r, "frosted glass, far from the origin");
+}
+
 /// Grazing: the camera a hair above the support floor, looking along it.
 #[test]
 fn grazing_rays_along_the_floor() {
