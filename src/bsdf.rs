@@ -226,6 +226,19 @@ mod ggx {
     }
 }
 
+/// `wo` refracted through a surface of unit normal `n` on `wo`'s side, into a medium `etap` times
+/// denser (Snell); `None` under total internal reflection.
+#[inline]
+fn refract(wo: Vec3, n: Vec3, etap: f32) -> Option<Vec3> {
+    let cos_i = wo.dot(n);
+    let sin2_t = (1.0 - cos_i * cos_i).max(0.0) / (etap * etap);
+    if sin2_t >= 1.0 {
+        return None;
+    }
+    let cos_t = (1.0 - sin2_t).sqrt();
+    Some((-wo / etap + n * (cos_i / etap - cos_t)).normalize_or_zero())
+}
+
 /// The GGX rough dielectric in the local frame (normal +Z; `wo` on either side).
 mod rough_dielectric {
     use super::*;
@@ -302,16 +315,9 @@ mod rough_dielectric {
             }
             wi
         } else {
-            // Refraction through the microfacet, its normal turned to `wo`'s side.
-            let n = if wo.dot(h) > 0.0 { h } else { -h };
-            let e = etap(wo.z, eta);
-            let cos_i = wo.dot(n);
-            let sin2_t = (1.0 - cos_i * cos_i).max(0.0) / (e * e);
-            if sin2_t >= 1.0 {
-                return None; // total internal reflection has f = 1 and was taken above
-            }
-            let cos_t = (1.0 - sin2_t).sqrt();
-            let wi = (-wo / e + n * (cos_i / e - cos_t)).normalize_or_zero();
+            // Refraction through the microfacet, its normal turned to `wo`'s side (total internal
+            // reflection has f = 1 and was taken above).
+            let wi = refract(wo, if wo.dot(h) > 0.0 { h } else { -h }, etap(wo.z, eta))?;
             if wi.z * wo.z >= 0.0 {
                 return None;
             }
@@ -419,15 +425,10 @@ impl Bsdf {
                 if uc < r {
                     return Some(BsdfSample { wi: reflect_z(wo), weight: Vec3::ONE, pdf: r, delta: true });
                 }
-                // Refraction through the interface; `etap` is the IOR ratio across it.
+                // Refraction through the interface; `etap` is the IOR ratio across it (total
+                // internal reflection has r = 1 and was taken above).
                 let (n, etap) = if wo.z > 0.0 { (Vec3::Z, eta) } else { (-Vec3::Z, 1.0 / eta) };
-                let cos_i = wo.dot(n);
-                let sin2_t = (1.0 - cos_i * cos_i).max(0.0) / (etap * etap);
-                if sin2_t >= 1.0 {
-                    return None; // total internal reflection has r = 1 and was taken above
-                }
-                let cos_t = (1.0 - sin2_t).sqrt();
-                let wi = (-wo / etap + n * (cos_i / etap - cos_t)).normalize_or_zero();
+                let wi = refract(wo, n, etap)?;
                 // Radiance is compressed by 1/etap² crossing into the denser medium.
                 let weight = Vec3::splat(1.0 / (etap * etap));
                 Some(BsdfSample { wi, weight, pdf: 1.0 - r, delta: true })

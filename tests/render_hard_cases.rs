@@ -5,7 +5,7 @@
 
 mod common;
 
-use common::hard_cases::{camera, degenerate_depth, plain, room, room_map};
+use common::hard_cases::{camera, degenerate_map, plain, room, room_map};
 use common::*;
 use common::scene as scene_from;
 use glam::Vec3;
@@ -70,76 +70,47 @@ fn ball_lit_by_a_bright_patch_of_floor() {
 fn zero_infinite_and_nan_depths_and_a_1e6_pixel() {
     let o = Vec3::new(0.0, 0.0, 1.5);
     let scene = scene(&(room("", Vec3::ZERO) + &camera(Vec3::new(-1.5, -1.5, 1.2), Vec3::new(0.3, 0.2, 0.1))));
-    let (w, h) = (128usize, 64usize);
-    let mut i = 0usize;
-    let map = map_from_fn(w, h, o, |d| {
-        i += 1;
-        let z = degenerate_depth(i, o, d);
-        // One pixel near the zenith at 1e6.
-        let c = if i == 2 * w + 10 { Vec3::splat(1e6) } else { Vec3::splat(0.5) };
-        (c, z)
-    });
-    let r = render_scene(&scene, Some(&map), &Setup::default());
+    let r = render_scene(&scene, Some(&degenerate_map(o)), &Setup::default());
     assert_all_finite(&r, "zero/inf/NaN depth, 1e6 pixel");
 }
 
+/// The room's ball made of material `name` (defined by `material`, TOML) under setup `s` in three
+/// hard cases: the degenerate depths with the 1e6 pixel, grazing along the floor, 1e4 units out.
+/// Every pass must be finite; returns the degenerate-depth render and its scene.
+fn ball_in_the_hard_cases(name: &str, material: &str, s: &Setup) -> (Rendered, lightdepth::scene::Scene) {
+    let o = Vec3::new(0.0, 0.0, 1.5);
+    let with_ball = |shift: Vec3| room(material, shift).replace("material = \"white\"", &format!("material = \"{name}\""));
+    let looking = scene(&(with_ball(Vec3::ZERO) + &camera(Vec3::new(-1.5, -1.5, 1.2), Vec3::new(0.3, 0.2, 0.1))));
+    let degenerate = render_scene(&looking, Some(&degenerate_map(o)), s);
+    assert_all_finite(&degenerate, &format!("{name}, zero/inf/NaN depth, 1e6 pixel"));
+    let grazing = scene(&(with_ball(Vec3::ZERO) + &camera(Vec3::new(-1.9, -1.9, 1e-4), Vec3::new(1.9, 1.9, 1e-4))));
+    assert_all_finite(&render_scene(&grazing, Some(&room_map(o, Vec3::ZERO, plain)), s), &format!("{name}, grazing"));
+    let shift = Vec3::new(1e4, -1e4, 1e4);
+    let far = scene(&(with_ball(shift) + &camera(Vec3::new(-1.5, -1.5, 1.2) + shift, Vec3::new(0.3, 0.2, 0.1) + shift)));
+    assert_all_finite(&render_scene(&far, Some(&room_map(o, shift, plain)), s), &format!("{name}, far from the origin"));
+    (degenerate, looking)
+}
+
 /// Regularized caustics (a mirror ball that paths from the floor reach and leave as a GGX lobe)
-/// under the degenerate depths and the 1e6 pixel, grazing along the floor, and 1e4 units away.
+/// in the hard cases.
 #[test]
 fn regularized_mirror_caustics_in_the_hard_cases() {
-    let o = Vec3::new(0.0, 0.0, 1.5);
     let mirror = "[materials.mirror]\ntype = \"mirror\"\nreflectance = 0.95\n";
-    let with_mirror = |shift: Vec3| room(mirror, shift).replace("material = \"white\"", "material = \"mirror\"");
     let s = Setup { opts: lightdepth::integrator::Options { caustic_alpha: Some(0.25), ..Default::default() }, ..Setup::default() };
-    let (w, h) = (128usize, 64usize);
-    let mut i = 0usize;
-    let degenerate = map_from_fn(w, h, o, |d| {
-        i += 1;
-        let c = if i == 2 * w + 10 { Vec3::splat(1e6) } else { Vec3::splat(0.5) };
-        (c, degenerate_depth(i, o, d))
-    });
-    let looking = camera(Vec3::new(-1.5, -1.5, 1.2), Vec3::new(0.3, 0.2, 0.1));
-    let r = render_scene(&scene(&(with_mirror(Vec3::ZERO) + &looking)), Some(&degenerate), &s);
-    assert_all_finite(&r, "regularized caustics, zero/inf/NaN depth, 1e6 pixel");
+    let (r, scene) = ball_in_the_hard_cases("mirror", mirror, &s);
     // The regularized lobes are exercised: the image is not the exact one.
-    let exact = render_scene(&scene(&(with_mirror(Vec3::ZERO) + &looking)), Some(&degenerate), &Setup::default());
+    let exact = render_scene(&scene, Some(&degenerate_map(Vec3::new(0.0, 0.0, 1.5))), &Setup::default());
     let changed = r.means().iter().zip(exact.means()).filter(|(a, b)| a.radiance != b.radiance).count();
     assert!(changed > 0, "no pixel went through a regularized mirror");
-    let grazing = camera(Vec3::new(-1.9, -1.9, 1e-4), Vec3::new(1.9, 1.9, 1e-4));
-    let r = render_scene(&scene(&(with_mirror(Vec3::ZERO) + &grazing)), Some(&room_map(o, Vec3::ZERO, plain)), &s);
-    assert_all_finite(&r, "regularized caustics, grazing");
-    let shift = Vec3::new(1e4, -1e4, 1e4);
-    let far = camera(Vec3::new(-1.5, -1.5, 1.2) + shift, Vec3::new(0.3, 0.2, 0.1) + shift);
-    let r = render_scene(&scene(&(with_mirror(shift) + &far)), Some(&room_map(o, shift, plain)), &s);
-    assert_all_finite(&r, "regularized caustics, far from the origin");
 }
 
 /// Frosted glass (a GGX-rough dielectric, seen and refracted through from both sides) in the
-/// hard cases: the degenerate depths with the 1e6 pixel, grazing rays, 1e4 units out.
+/// hard cases.
 #[test]
 fn frosted_glass_in_the_hard_cases() {
-    let o = Vec3::new(0.0, 0.0, 1.5);
     let frosted = "[materials.frosted]\ntype = \"dielectric\"\nior = 1.5\nroughness = 0.3\n";
-    let with_glass = |shift: Vec3| room(frosted, shift).replace("material = \"white\"", "material = \"frosted\"");
-    let (w, h) = (128usize, 64usize);
-    let mut i = 0usize;
-    let degenerate = map_from_fn(w, h, o, |d| {
-        i += 1;
-        let c = if i == 2 * w + 10 { Vec3::splat(1e6) } else { Vec3::splat(0.5) };
-        (c, degenerate_depth(i, o, d))
-    });
-    let s = Setup::default();
-    let looking = camera(Vec3::new(-1.5, -1.5, 1.2), Vec3::new(0.3, 0.2, 0.1));
-    let r = render_scene(&scene(&(with_glass(Vec3::ZERO) + &looking)), Some(&degenerate), &s);
-    assert_all_finite(&r, "frosted glass, zero/inf/NaN depth, 1e6 pixel");
+    let (r, _) = ball_in_the_hard_cases("frosted", frosted, &Setup::default());
     assert!(r.means().iter().any(|p| p.alpha == 1.0), "the glass ball is in view");
-    let grazing = camera(Vec3::new(-1.9, -1.9, 1e-4), Vec3::new(1.9, 1.9, 1e-4));
-    let r = render_scene(&scene(&(with_glass(Vec3::ZERO) + &grazing)), Some(&room_map(o, Vec3::ZERO, plain)), &s);
-    assert_all_finite(&r, "frosted glass, grazing");
-    let shift = Vec3::new(1e4, -1e4, 1e4);
-    let far = camera(Vec3::new(-1.5, -1.5, 1.2) + shift, Vec3::new(0.3, 0.2, 0.1) + shift);
-    let r = render_scene(&scene(&(with_glass(shift) + &far)), Some(&room_map(o, shift, plain)), &s);
-    assert_all_finite(&r, "frosted glass, far from the origin");
 }
 
 /// Grazing: the camera a hair above the support floor, looking along it.

@@ -93,6 +93,18 @@ pub fn plain(x: Vec3) -> Vec3 {
     if x.x > 1.99 && x.y.abs() < 0.5 && (x.z - 2.0).abs() < 0.5 { Vec3::splat(40.0) } else { Vec3::splat(0.3) }
 }
 
+/// The 128×64 map seen from `o` with [`degenerate_depth`]s, radiance 0.5 and one pixel of 1e6
+/// near the zenith.
+pub fn degenerate_map(o: Vec3) -> LightDepthMap {
+    let w = 128usize;
+    let mut i = 0usize;
+    super::map_from_fn(w, 64, o, |d| {
+        i += 1;
+        let c = if i == 2 * w + 10 { Vec3::splat(1e6) } else { Vec3::splat(0.5) };
+        (c, degenerate_depth(i, o, d))
+    })
+}
+
 /// The depth of the `i`-th map pixel (counted from 1) in direction `d` for the degenerate-depth
 /// hard case: every seventh pixel 0, +Inf, NaN or negative in turn, the others the room's depth.
 pub fn degenerate_depth(i: usize, o: Vec3, d: Vec3) -> f32 {
