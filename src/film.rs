@@ -333,32 +333,33 @@ pub fn write_exr(film: &Film, path: &Path, passes: crate::scene::Passes) -> Resu
         crate::scene::Passes::All => EXR_CHANNELS.len(),
         crate::scene::Passes::Beauty => 4,
     };
-    let chan = |f: &dyn Fn(&PixelMean) -> f32| -> Vec<f32> { means.iter().map(f).collect() };
-    let columns: [Vec<f32>; 18] = [
-        chan(&|p| p.radiance.x),
-        chan(&|p| p.radiance.y),
-        chan(&|p| p.radiance.z),
-        chan(&|p| p.alpha),
-        chan(&|p| p.depth),
-        chan(&|p| p.normal.x),
-        chan(&|p| p.normal.y),
-        chan(&|p| p.normal.z),
-        chan(&|p| p.albedo.x),
-        chan(&|p| p.albedo.y),
-        chan(&|p| p.albedo.z),
-        chan(&|p| p.shadow),
-        chan(&|p| p.radiance.x - p.plate.x),
-        chan(&|p| p.radiance.y - p.plate.y),
-        chan(&|p| p.radiance.z - p.plate.z),
-        chan(&|p| p.plate.x),
-        chan(&|p| p.plate.y),
-        chan(&|p| p.plate.z),
+    // Each channel's value of a pixel, in the order of `EXR_CHANNELS`; only the kept ones are
+    // gathered.
+    let values: [fn(&PixelMean) -> f32; 18] = [
+        |p| p.radiance.x,
+        |p| p.radiance.y,
+        |p| p.radiance.z,
+        |p| p.alpha,
+        |p| p.depth,
+        |p| p.normal.x,
+        |p| p.normal.y,
+        |p| p.normal.z,
+        |p| p.albedo.x,
+        |p| p.albedo.y,
+        |p| p.albedo.z,
+        |p| p.shadow,
+        |p| p.radiance.x - p.plate.x,
+        |p| p.radiance.y - p.plate.y,
+        |p| p.radiance.z - p.plate.z,
+        |p| p.plate.x,
+        |p| p.plate.y,
+        |p| p.plate.z,
     ];
     let list: SmallVec<[AnyChannel<FlatSamples>; 4]> = EXR_CHANNELS
         .iter()
-        .zip(columns)
+        .zip(values)
         .take(keep)
-        .map(|(name, data)| AnyChannel::new(*name, FlatSamples::F32(data)))
+        .map(|(name, value)| AnyChannel::new(*name, FlatSamples::F32(means.iter().map(value).collect())))
         .collect();
     let r = film.region;
     let mut attrs = LayerAttributes::named("beauty");
