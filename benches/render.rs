@@ -219,7 +219,8 @@ fn ray_set<E: RayEngine>(engine: &E, scene: &Scene, map: &lightdepth::map::Light
                 .filter_map(|i| {
                     let mut s = Sampler::new((y * w + x) as u64, i, 9);
                     let j = s.next_2d();
-                    cam.generate_ray(Vec2::new((x as f32 + j.x) / w as f32, (y as f32 + j.y) / h as f32))
+                    let lens = s.next_2d();
+                    cam.generate_ray(Vec2::new((x as f32 + j.x) / w as f32, (y as f32 + j.y) / h as f32), lens)
                 })
                 .collect();
             if rays.len() != RAW_BATCH {

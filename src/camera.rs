@@ -2,7 +2,9 @@
 //!
 //! Film coordinates are `[0, 1)²` with `(0, 0)` at the top-left corner of the image. Three
 //! projections, each placeable anywhere in the world:
-//! * **perspective** — pinhole with a vertical field of view;
+//! * **perspective** — pinhole, or a thin lens with depth of field; the field of view given as
+//!   an angle (vertical or horizontal) or as a focal length on a film back, as camera-matching
+//!   tools export it;
 //! * **equirect** — full 360°×180° panorama in the convention of [`crate::map::equirect`] (so
 //!   an equirect camera with the map's orientation at the map origin reproduces the map pixel for
 //!   pixel);
@@ -12,6 +14,7 @@
 
 use glam::{Quat, Vec2, Vec3};
 
+use crate::bsdf::concentric_disk;
 use crate::map::equirect::{safe_normalize, uv_to_dir};
 use crate::ray::Ray;
 
@@ -22,8 +25,11 @@ pub enum Camera {
         position: Vec3,
         look_at: Vec3,
         up: Vec3,
-        /// Vertical field of view in degrees, in (0, 180).
+        /// Field of view in degrees, in (0, 180), across the image axis `fov_axis` names.
         fov_deg: f32,
+        fov_axis: FovAxis,
+        /// Depth of field; `None` is a pinhole.
+        lens: Option<ThinLens>,
     },
     Equirect {
         position: Vec3,
@@ -39,6 +45,41 @@ pub enum Camera {
         /// Angle across the inscribed circle in degrees, in (0, 360]; 180 = domemaster.
         fov_deg: f32,
     },
+}
+
+/// Which image axis a perspective camera's field of view spans.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum FovAxis {
+    /// Top to bottom (pbrt's and Mitsuba's `fov_axis = "y"`).
+    Vertical,
+    /// Left to right: a focal length on a horizontal film back (Nuke's and Maya's aperture,
+    /// Blender's sensor width with the sensor fit on horizontal, or on auto for a landscape frame).
+    Horizontal,
+}
+
+/// A thin lens: rays start on a disk of `radius` around the camera position, perpendicular to
+/// the view direction, and converge on the plane at `focus_distance` along it (pbrt's
+/// `lensradius`/`focaldistance`, Mitsuba's `thinlens`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ThinLens {
+    /// Aperture radius in scene units, > 0.
+    pub radius: f32,
+    /// Distance of the plane in focus, along the view direction, in scene units, > 0.
+    pub focus_distance: f32,
+}
+
+impl ThinLens {
+    /// The aperture radius of a lens of focal length `focal_mm` at f-number `fstop`, in scene
+    /// units of `metres_per_unit` metres: half the entrance pupil's diameter `f/N`.
+    pub fn radius_from_fstop(focal_mm: f32, fstop: f32, metres_per_unit: f32) -> f32 {
+        focal_mm / (2.0 * fstop) * 1e-3 / metres_per_unit
+    }
+}
+
+/// The field of view, in degrees, of a lens of focal length `focal_mm` on a film back
+/// `sensor_mm` wide (both in millimetres): `2·atan(sensor / 2f)`.
+pub fn fov_from_focal_length(focal_mm: f32, sensor_mm: f32) -> f32 {
+    2.0 * (sensor_mm / (2.0 * focal_mm)).atan().to_degrees()
 }
 
 /// An orthonormal frame (forward, right, up) from a view direction and an up hint, robust to
@@ -58,6 +99,11 @@ pub struct NamedCamera {
 }
 
 impl Camera {
+    /// A pinhole perspective camera with a vertical field of view of `fov_deg` degrees.
+    pub fn perspective(position: Vec3, look_at: Vec3, up: Vec3, fov_deg: f32) -> Camera {
+        Camera::Perspective { position, look_at, up, fov_deg, fov_axis: FovAxis::Vertical, lens: None }
+    }
+
     /// The camera type names a scene file accepts.
     pub const TYPES: [&'static str; 3] = ["perspective", "equirect", "fisheye"];
 
@@ -93,10 +139,18 @@ impl Camera {
             Ok(())
         };
         match *self {
-            Camera::Perspective { position, look_at, up, fov_deg } => {
+            Camera::Perspective { position, look_at, up, fov_deg, lens, .. } => {
                 view(position, look_at, up)?;
                 if !(fov_deg > 0.0 && fov_deg < 180.0) {
                     return Err(format!("fov = {fov_deg}: expected degrees in (0, 180)"));
+                }
+                if let Some(l) = lens {
+                    if !(l.radius > 0.0 && l.radius.is_finite()) {
+                        return Err(format!("aperture radius = {}: expected a finite number > 0", l.radius));
+                    }
+                    if !(l.focus_distance > 0.0 && l.focus_distance.is_finite()) {
+                        return Err(format!("focus_distance = {}: expected a finite number > 0", l.focus_distance));
+                    }
                 }
                 Ok(())
             }
@@ -120,10 +174,11 @@ impl Camera {
     }
 
     /// The primary ray through film position `film` (`[0, 1)²`, `(0, 0)` = top-left) for an
-    /// image of the given `aspect` (width / height; ignored by equirect). The direction is unit
-    /// length. `None` outside the fisheye's image circle or for non-finite input.
+    /// image of the given `aspect` (width / height; ignored by equirect), from the lens centre.
+    /// The direction is unit length. `None` outside the fisheye's image circle or for
+    /// non-finite input.
     pub fn generate_ray(&self, film: Vec2, aspect: f32) -> Option<Ray> {
-        self.prepare(aspect).generate_ray(film)
+        self.prepare(aspect).generate_ray(film, Vec2::splat(0.5))
     }
 
     /// The camera with its frame and projection constants computed once, for generating many
@@ -131,10 +186,15 @@ impl Camera {
     pub fn prepare(&self, aspect: f32) -> PreparedCamera {
         let aspect = if aspect.is_finite() && aspect > 0.0 { aspect } else { 1.0 };
         let projection = match *self {
-            Camera::Perspective { position, look_at, up, fov_deg } => {
+            Camera::Perspective { position, look_at, up, fov_deg, fov_axis, .. } => {
                 let (f, r, u) = basis(position, look_at, up);
                 let t = (fov_deg.clamp(1e-3, 179.9).to_radians() * 0.5).tan();
-                Projection::Perspective { f, r: r * (t * aspect), u: u * t }
+                // Half extents of the image plane at distance 1.
+                let (tx, ty) = match fov_axis {
+                    FovAxis::Vertical => (t * aspect, t),
+                    FovAxis::Horizontal => (t, t / aspect),
+                };
+                Projection::Perspective { f, r: r * tx, u: u * ty }
             }
             Camera::Equirect { orientation, .. } => Projection::Equirect { orientation },
             Camera::Fisheye { position, look_at, up, fov_deg } => {
@@ -142,16 +202,31 @@ impl Camera {
                 Projection::Fisheye { f, r, u, half_fov: fov_deg.clamp(1e-3, 360.0).to_radians() * 0.5 }
             }
         };
-        PreparedCamera { position: self.position(), aspect, projection }
+        let lens = match *self {
+            Camera::Perspective { look_at, up, lens: Some(l), .. } => {
+                let (_, r, u) = basis(self.position(), look_at, up);
+                Some(PreparedLens { r: r * l.radius, u: u * l.radius, focus: l.focus_distance })
+            }
+            _ => None,
+        };
+        PreparedCamera { position: self.position(), aspect, projection, lens }
     }
 }
 
 #[derive(Clone, Copy, Debug)]
 enum Projection {
-    /// Forward, and right/up scaled by the image-plane half extents.
+    /// Forward, and right/up scaled by the image-plane half extents at distance 1.
     Perspective { f: Vec3, r: Vec3, u: Vec3 },
     Equirect { orientation: Quat },
     Fisheye { f: Vec3, r: Vec3, u: Vec3, half_fov: f32 },
+}
+
+/// A thin lens in world space: the aperture's right and up half axes, and the focus distance.
+#[derive(Clone, Copy, Debug)]
+struct PreparedLens {
+    r: Vec3,
+    u: Vec3,
+    focus: f32,
 }
 
 /// A [`Camera`] prepared for one aspect ratio by [`Camera::prepare`].
@@ -160,12 +235,24 @@ pub struct PreparedCamera {
     position: Vec3,
     aspect: f32,
     projection: Projection,
+    /// A perspective camera's thin lens (kept beside the projection, so that a pinhole's ray
+    /// costs what it did before lenses existed).
+    lens: Option<PreparedLens>,
 }
 
 impl PreparedCamera {
-    /// See [`Camera::generate_ray`].
+    /// Does [`Self::generate_ray`] use its lens sample? (Callers draw one only then.)
     #[inline]
-    pub fn generate_ray(&self, film: Vec2) -> Option<Ray> {
+    pub fn has_lens(&self) -> bool {
+        self.lens.is_some()
+    }
+
+    /// The primary ray through film position `film` (see [`Camera::generate_ray`]); `lens` in
+    /// `[0, 1)²` picks the point on a thin lens's aperture (ignored by the other cameras).
+    /// Always inlined: it runs once per camera sample, and with the lens the compiler stopped
+    /// inlining it on its own (+35 instructions per sample, by callgrind).
+    #[inline(always)]
+    pub fn generate_ray(&self, film: Vec2, lens: Vec2) -> Option<Ray> {
         if !film.is_finite() {
             return None;
         }
@@ -186,6 +273,16 @@ impl PreparedCamera {
                 f * ct + (r * phi.cos() + u * phi.sin()) * st
             }
         };
+        if let Some(l) = self.lens {
+            // Only perspective cameras have a lens, and their pinhole direction has unit length
+            // along the view axis: it reaches the plane in focus at `focus · dir`, and the ray
+            // from the aperture point runs there. The camera position cancels out of the
+            // direction, which keeps it exact far from the world origin.
+            let d = concentric_disk(lens);
+            let offset = l.r * d.x + l.u * d.y;
+            let dir = safe_normalize(dir * l.focus - offset)?;
+            return Some(Ray::new(self.position + offset, dir));
+        }
         let dir = safe_normalize(dir)?;
         Some(Ray::new(self.position, dir))
     }
@@ -197,7 +294,7 @@ mod tests {
 
     #[test]
     fn perspective_centre_and_corners() {
-        let c = Camera::Perspective { position: Vec3::ZERO, look_at: Vec3::X, up: Vec3::Z, fov_deg: 90.0 };
+        let c = Camera::perspective(Vec3::ZERO, Vec3::X, Vec3::Z, 90.0);
         c.validate().unwrap();
         let r = c.generate_ray(Vec2::splat(0.5), 2.0).unwrap();
         assert!((r.dir - Vec3::X).length() < 1e-6);
@@ -225,12 +322,115 @@ mod tests {
 
     #[test]
     fn degenerate_cameras_are_reported_and_still_finite() {
-        let c = Camera::Perspective { position: Vec3::ZERO, look_at: Vec3::ZERO, up: Vec3::Z, fov_deg: 60.0 };
+        let c = Camera::perspective(Vec3::ZERO, Vec3::ZERO, Vec3::Z, 60.0);
         assert!(c.validate().unwrap_err().contains("equals position"));
         let r = c.generate_ray(Vec2::splat(0.3), f32::NAN).unwrap();
         assert!(r.dir.is_finite());
-        let c = Camera::Perspective { position: Vec3::ZERO, look_at: Vec3::Z, up: Vec3::Z, fov_deg: 60.0 };
+        let c = Camera::perspective(Vec3::ZERO, Vec3::Z, Vec3::Z, 60.0);
         assert!(c.validate().unwrap_err().contains("parallel"));
         assert!(c.generate_ray(Vec2::NAN, 1.0).is_none());
+    }
+
+    fn lens_camera(position: Vec3, radius: f32, focus_distance: f32) -> PreparedCamera {
+        let lens = Some(ThinLens { radius, focus_distance });
+        let c = Camera::Perspective {
+            position,
+            look_at: position + Vec3::new(1.0, 2.0, 0.5),
+            up: Vec3::Z,
+            fov_deg: 40.0,
+            fov_axis: FovAxis::Vertical,
+            lens,
+        };
+        c.validate().unwrap();
+        c.prepare(1.5)
+    }
+
+    #[test]
+    fn thin_lens_rays_converge_on_the_plane_in_focus() {
+        for position in [Vec3::ZERO, Vec3::splat(1e4)] {
+            let cam = lens_camera(position, 0.1, 3.0);
+            assert!(cam.has_lens());
+            let f = Vec3::new(1.0, 2.0, 0.5).normalize();
+            for film in [Vec2::splat(0.5), Vec2::new(0.1, 0.9), Vec2::new(0.97, 0.02)] {
+                let centre = cam.generate_ray(film, Vec2::splat(0.5)).unwrap();
+                assert_eq!(centre.org, position);
+                // Where the ray through the lens centre meets the plane in focus.
+                let target = centre.dir * (3.0 / centre.dir.dot(f));
+                for k in 0..64 {
+                    let u = Vec2::new((k % 8) as f32 + 0.5, (k / 8) as f32 + 0.5) / 8.0;
+                    let r = cam.generate_ray(film, u).unwrap();
+                    let a = r.org - position;
+                    assert!(a.dot(f).abs() < 1e-3 * a.length().max(1.0), "aperture point off the lens plane: {a}");
+                    assert!(a.length() <= 0.1 + 1e-4, "aperture point {a} outside the radius");
+                    assert!((r.dir.length() - 1.0).abs() < 1e-5);
+                    // Far from the world origin the ray origin carries its coordinates' rounding
+                    // (half an ulp: 5e-4 at 1e4), and the convergence no more than that.
+                    let tol = 3e-5 + 2.0 * position.abs().max_element() * f32::EPSILON;
+                    let hit = a + r.dir * ((3.0 - a.dot(f)) / r.dir.dot(f));
+                    assert!((hit - target).length() < tol, "{position}: film {film}, lens {u}: {hit} against {target}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn lens_centre_is_the_pinhole() {
+        let lens = lens_camera(Vec3::new(0.3, -2.0, 1.0), 0.05, 2.5);
+        let pin = Camera::perspective(Vec3::new(0.3, -2.0, 1.0), Vec3::new(1.3, 0.0, 1.5), Vec3::Z, 40.0).prepare(1.5);
+        assert!(!pin.has_lens());
+        for film in [Vec2::splat(0.5), Vec2::new(0.0, 1.0), Vec2::new(0.8, 0.3)] {
+            let (a, b) = (lens.generate_ray(film, Vec2::splat(0.5)).unwrap(), pin.generate_ray(film, Vec2::splat(0.1)).unwrap());
+            assert_eq!(a.org, b.org);
+            assert!((a.dir - b.dir).length() < 1e-6, "{film}: {} against {}", a.dir, b.dir);
+        }
+    }
+
+    #[test]
+    fn focal_length_sets_the_horizontal_field_of_view() {
+        // A 50 mm lens on a 36 mm film back: 39.6° across.
+        let fov = fov_from_focal_length(50.0, 36.0);
+        assert!((fov - 39.5978).abs() < 1e-3, "{fov}");
+        let c = Camera::Perspective {
+            position: Vec3::ZERO,
+            look_at: Vec3::X,
+            up: Vec3::Z,
+            fov_deg: fov,
+            fov_axis: FovAxis::Horizontal,
+            lens: None,
+        };
+        // The left edge is 18 mm off the axis at 50 mm, whatever the aspect; the top edge
+        // 18 / aspect.
+        for aspect in [1.0f32, 16.0 / 9.0, 2.39] {
+            let left = c.generate_ray(Vec2::new(0.0, 0.5), aspect).unwrap().dir;
+            assert!((left.y / left.x - 18.0 / 50.0).abs() < 1e-5, "{aspect}: {left}");
+            let top = c.generate_ray(Vec2::new(0.5, 0.0), aspect).unwrap().dir;
+            assert!((top.z / top.x - 18.0 / aspect / 50.0).abs() < 1e-5, "{aspect}: {top}");
+        }
+        // f/2 at 50 mm in metres: a 25 mm pupil, 12.5 mm in radius; in centimetre units 1.25.
+        assert!((ThinLens::radius_from_fstop(50.0, 2.0, 1.0) - 0.0125).abs() < 1e-7);
+        assert!((ThinLens::radius_from_fstop(50.0, 2.0, 0.01) - 1.25).abs() < 1e-5);
+    }
+
+    #[test]
+    fn bad_lenses_are_reported() {
+        let lens = |radius, focus_distance| Camera::Perspective {
+            position: Vec3::ZERO,
+            look_at: Vec3::X,
+            up: Vec3::Z,
+            fov_deg: 40.0,
+            fov_axis: FovAxis::Vertical,
+            lens: Some(ThinLens { radius, focus_distance }),
+        };
+        assert!(lens(-0.1, 2.0).validate().unwrap_err().contains("aperture radius"));
+        assert!(lens(f32::INFINITY, 2.0).validate().unwrap_err().contains("aperture radius"));
+        assert!(lens(0.1, 0.0).validate().unwrap_err().contains("focus_distance"));
+        assert!(lens(0.1, f32::NAN).validate().unwrap_err().contains("focus_distance"));
+        // Whatever the lens sample, a ray is finite or absent.
+        let cam = lens(0.1, 1e-30).prepare(1.0);
+        for u in [Vec2::ZERO, Vec2::ONE, Vec2::NAN, Vec2::splat(0.5)] {
+            if let Some(r) = cam.generate_ray(Vec2::splat(0.5), u) {
+                assert!(r.org.is_finite() && r.dir.is_finite(), "{u}: {r:?}");
+            }
+        }
     }
 }

@@ -114,6 +114,7 @@ fn render_row<E: RayEngine>(integrator: &Integrator<'_, E>, row: &RowPass<'_, '_
     let mut plate_rays = rays;
     let mut plate_of = [0usize; MAX_PASS as usize];
     let mut plate_hits = [None; MAX_PASS as usize];
+    let has_lens = camera.has_lens();
     for (i, px) in pixels.iter_mut().enumerate() {
         let x = x0 + i as u32;
         let pixel_id = y as u64 * req.width as u64 + x as u64;
@@ -122,7 +123,9 @@ fn render_row<E: RayEngine>(integrator: &Integrator<'_, E>, row: &RowPass<'_, '_
             let mut sampler = Sampler::with_kind(req.sampler, pixel_id, s, req.seed);
             let offset = req.filter.sample(sampler.next_2d());
             let film_pos = (Vec2::new(x as f32 + 0.5, y as f32 + 0.5) + offset) * inv_size;
-            samplers[k] = camera.generate_ray(film_pos).map(|ray| {
+            // Dimension pair 1 is the lens's; a pinhole does not draw it.
+            let lens = if has_lens { sampler.next_2d() } else { Vec2::splat(0.5) };
+            samplers[k] = camera.generate_ray(film_pos, lens).map(|ray| {
                 rays[traced] = ray;
                 slot[k] = traced;
                 traced += 1;

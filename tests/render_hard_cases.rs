@@ -205,7 +205,7 @@ fn coherent_batches_match_single_rays() {
                 let rays: Vec<_> = (0..16)
                     .filter_map(|k| {
                         let j = glam::Vec2::new((k % 4) as f32 + 0.5, (k / 4) as f32 + 0.5) / 4.0;
-                        cam.generate_ray(glam::Vec2::new((x as f32 + j.x) / 48.0, (y as f32 + j.y) / 32.0))
+                        cam.generate_ray(glam::Vec2::new((x as f32 + j.x) / 48.0, (y as f32 + j.y) / 32.0), glam::Vec2::splat(0.5))
                     })
                     .collect();
                 for engine in [&e as &dyn RayEngine, &b as &dyn RayEngine] {

@@ -90,7 +90,7 @@ fn floor_pixels(camera: &Camera) -> (Vec<usize>, Vec<usize>) {
     for y in 0..h {
         for x in 0..w {
             let film = Vec2::new((x as f32 + 0.5) / w as f32, (y as f32 + 0.5) / h as f32);
-            let Some(ray) = cam.generate_ray(film) else { continue };
+            let Some(ray) = cam.generate_ray(film, glam::Vec2::splat(0.5)) else { continue };
             if ray.dir.z >= 0.0 {
                 continue;
             }
@@ -192,12 +192,7 @@ max = [1.5, 1.1, 0.5]
     let mut scene = with_crate.clone();
     scene.meshes.retain(|m| m.name != "crate");
     // From the capture point, looking at where the crate was.
-    let camera = Camera::Perspective {
-        position: CAPTURE_AT,
-        look_at: Vec3::new(1.25, 0.85, 0.25),
-        up: Vec3::Z,
-        fov_deg: 20.0,
-    };
+    let camera = Camera::perspective(CAPTURE_AT, Vec3::new(1.25, 0.85, 0.25), Vec3::Z, 20.0);
     let opts = Options { max_bounces: 4, ..Options::default() };
     let s = Setup { spp: 4, size: (32, 32), opts, ..Setup::default() };
     let r = render_with_camera(&scene, Some(&map), &s, &camera, FilterSampler::box_filter());

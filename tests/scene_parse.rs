@@ -38,7 +38,8 @@ fn has(e: &str, needles: &[&str]) {
 #[test]
 fn every_example_scene_parses_and_its_map_loads() {
     let mut n = 0;
-    for entry in std::fs::read_dir(Path::new(ROOT).join("scenes")).unwrap() {
+    let dirs = [Path::new(ROOT).join("scenes"), Path::new(ROOT).join("scenes/validation")];
+    for entry in dirs.iter().flat_map(|d| std::fs::read_dir(d).unwrap()) {
         let p = entry.unwrap().path();
         if p.extension().is_some_and(|e| e == "toml") {
             let s = Scene::load(&p).unwrap_or_else(|e| panic!("{e}"));
@@ -327,4 +328,56 @@ fn truncated_and_garbled_files_give_errors_not_panics() {
         let _ = Scene::from_toml_str(&garbled, &file);
     }
     assert!(errors > 0);
+}
+
+#[test]
+fn camera_lenses_parse_and_bad_ones_are_named() {
+    use lightdepth::camera::{FovAxis, ThinLens};
+    let cam = |extra: &str| format!("[[camera]]\nname = \"shot\"\ntype = \"perspective\"\nposition = [0,0,0]\nlook_at = [0,3,4]\n{extra}");
+    let parsed = |extra: &str| parse(&cam(extra)).unwrap().cameras[0].camera;
+    // A 35 mm lens on a Super 35 back (24.89 mm) at f/2.8, scene in centimetres, focused on
+    // look_at (5 units away) unless told otherwise.
+    match parsed("focal_length = 35.0\nsensor_width = 24.89\nfstop = 2.8\nunit_scale = 0.01\n") {
+        Camera::Perspective { fov_deg, fov_axis, lens: Some(ThinLens { radius, focus_distance }), .. } => {
+            assert!((fov_deg - 2.0 * (24.89f32 / 70.0).atan().to_degrees()).abs() < 1e-4, "{fov_deg}");
+            assert_eq!(fov_axis, FovAxis::Horizontal);
+            assert!((radius - 35.0 / 5.6 * 0.1).abs() < 1e-5, "{radius}");
+            assert_eq!(focus_distance, 5.0);
+        }
+        c => panic!("{c:?}"),
+    }
+    match parsed("fov = 40\nfov_axis = \"horizontal\"\naperture_radius = 0.02\nfocus_distance = 2.5\n") {
+        Camera::Perspective { fov_deg: 40.0, fov_axis: FovAxis::Horizontal, lens: Some(l), .. } => {
+            assert_eq!(l, ThinLens { radius: 0.02, focus_distance: 2.5 })
+        }
+        c => panic!("{c:?}"),
+    }
+    // A 36 mm back by default; aperture_radius = 0 is a pinhole that keeps its focus setting.
+    match parsed("focal_length = 50\naperture_radius = 0\nfocus_distance = 3\n") {
+        Camera::Perspective { fov_deg, lens: None, .. } => assert!((fov_deg - 39.5978).abs() < 1e-3),
+        c => panic!("{c:?}"),
+    }
+    let bad = [
+        ("fov = 40\nfocal_length = 50\n", "either fov or focal_length"),
+        ("sensor_width = 36\n", "sensor_width needs focal_length"),
+        ("focal_length = 50\nfov_axis = \"vertical\"\n", "fov_axis goes with fov"),
+        ("fstop = 2\n", "fstop needs focal_length"),
+        ("focal_length = 50\nfstop = 2\naperture_radius = 0.1\n", "either aperture_radius or fstop"),
+        ("focus_distance = 2\n", "focus_distance needs an aperture"),
+        ("unit_scale = 0.01\n", "unit_scale only converts fstop"),
+        ("aperture_radius = -0.1\n", "aperture_radius = -0.1: expected a finite number > 0"),
+        ("focal_length = 0\n", "focal_length = 0: expected a finite number > 0"),
+        ("aperture_radius = 0.1\nfocus_distance = -1\n", "focus_distance = -1: expected a finite number > 0"),
+        ("focal_length = 50\nfstop = 0\n", "fstop = 0"),
+    ];
+    for (extra, needle) in bad {
+        let e = err(&cam(extra));
+        has(&e, &["scene.toml:1:", "camera 'shot'", needle]);
+    }
+    // A bad fov_axis is pointed at where it is written.
+    has(&err(&cam("fov_axis = \"diagonal\"\n")), &["scene.toml:6:12", "'diagonal'", "expected \"vertical\" or \"horizontal\""]);
+    let e = err("[[camera]]\ntype = \"fisheye\"\nposition = [0,0,0]\nlook_at = [0,0,1]\naperture_radius = 0.1\n");
+    has(&e, &["'aperture_radius' does not apply to a fisheye camera"]);
+    let e = err("[[camera]]\ntype = \"equirect\"\nposition = [0,0,0]\nfocal_length = 20\n");
+    has(&e, &["'focal_length' does not apply to an equirect camera"]);
 }

@@ -190,5 +190,19 @@ pub struct CameraTable {
     /// A vector for perspective/fisheye; `"+Z"`/`"+Y"` for equirect.
     pub up: Option<Spanned<toml::Value>>,
     pub fov: Option<f32>,
+    /// `"vertical"` or `"horizontal"`: the image axis `fov` spans (perspective).
+    pub fov_axis: Option<Spanned<String>>,
+    /// Focal length in mm, instead of `fov` (perspective).
+    pub focal_length: Option<f32>,
+    /// Film back width in mm, with `focal_length` (perspective).
+    pub sensor_width: Option<f32>,
+    /// Thin-lens aperture radius in scene units (perspective).
+    pub aperture_radius: Option<f32>,
+    /// f-number, with `focal_length`, instead of `aperture_radius` (perspective).
+    pub fstop: Option<f32>,
+    /// Metres per scene unit, for `fstop` (Blender's Unit Scale).
+    pub unit_scale: Option<f32>,
+    /// Distance of the plane in focus along the view direction, in scene units (perspective).
+    pub focus_distance: Option<f32>,
     pub rotation: Option<[f32; 3]>,
 }

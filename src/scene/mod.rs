@@ -22,7 +22,7 @@ use glam::{Vec2, Vec3};
 use toml::Spanned;
 
 use crate::accel::MeshInput;
-use crate::camera::{Camera, NamedCamera};
+use crate::camera::{Camera, FovAxis, NamedCamera, ThinLens, fov_from_focal_length};
 use crate::map::{LightDepthMap, MapError, MapSpec, MapTransform, Up, euler_xyz_deg};
 use crate::material::{ConductorPreset, Material};
 use crate::visibility::PrimClass;
@@ -583,21 +583,40 @@ fn camera(ctx: &Ctx<'_>, index: usize, c: file::CameraTable, span: std::ops::Ran
     };
     let not_for = |field: &str, present: bool| -> Result<(), SceneError> {
         if present {
-            return ctx.err(span.clone(), format!("camera '{name}': '{field}' does not apply to a {ty} camera"));
+            let article = if ty.starts_with(['a', 'e', 'i', 'o', 'u']) { "an" } else { "a" };
+            return ctx.err(span.clone(), format!("camera '{name}': '{field}' does not apply to {article} {ty} camera"));
         }
         Ok(())
     };
+    if ty != "perspective" {
+        let lens_keys = [
+            ("fov_axis", c.fov_axis.is_some()),
+            ("focal_length", c.focal_length.is_some()),
+            ("sensor_width", c.sensor_width.is_some()),
+            ("aperture_radius", c.aperture_radius.is_some()),
+            ("fstop", c.fstop.is_some()),
+            ("unit_scale", c.unit_scale.is_some()),
+            ("focus_distance", c.focus_distance.is_some()),
+        ];
+        for (field, present) in lens_keys {
+            not_for(field, present)?;
+        }
+    }
     let camera = match ty {
-        "perspective" | "fisheye" => {
+        "perspective" => {
             not_for("rotation", c.rotation.is_some())?;
             let position = need(c.position, "position")?;
             let look_at = need(c.look_at, "look_at")?;
             let up = up_vector(ctx, &c.up, look_at - position)?;
-            if ty == "perspective" {
-                Camera::Perspective { position, look_at, up, fov_deg: c.fov.unwrap_or(50.0) }
-            } else {
-                Camera::Fisheye { position, look_at, up, fov_deg: c.fov.unwrap_or(180.0) }
-            }
+            let (fov_deg, fov_axis, lens) = perspective_lens(ctx, &name, &c, (look_at - position).length(), &span)?;
+            Camera::Perspective { position, look_at, up, fov_deg, fov_axis, lens }
+        }
+        "fisheye" => {
+            not_for("rotation", c.rotation.is_some())?;
+            let position = need(c.position, "position")?;
+            let look_at = need(c.look_at, "look_at")?;
+            let up = up_vector(ctx, &c.up, look_at - position)?;
+            Camera::Fisheye { position, look_at, up, fov_deg: c.fov.unwrap_or(180.0) }
         }
         "equirect" => {
             not_for("look_at", c.look_at.is_some())?;
@@ -623,6 +642,79 @@ fn camera(ctx: &Ctx<'_>, index: usize, c: file::CameraTable, span: std::ops::Ran
     };
     camera.validate().or_else(|e| ctx.err(span, format!("camera '{name}': {e}")))?;
     Ok(NamedCamera { name, camera })
+}
+
+/// A perspective camera's field of view and lens from its table: `fov` (and `fov_axis`) or
+/// `focal_length` on `sensor_width`; a thin lens from `aperture_radius`, or from `fstop` with
+/// `focal_length` (and `unit_scale`), focused at `focus_distance` or else on `look_at`
+/// (`look_distance` away).
+fn perspective_lens(
+    ctx: &Ctx<'_>,
+    name: &str,
+    c: &file::CameraTable,
+    look_distance: f32,
+    span: &std::ops::Range<usize>,
+) -> Result<(f32, FovAxis, Option<ThinLens>), SceneError> {
+    let fail = |message: String| SceneError::Invalid { location: ctx.at(span.clone()), message: format!("camera '{name}': {message}") };
+    let positive = |field: &str, v: Option<f32>| -> Result<Option<f32>, SceneError> {
+        match v {
+            Some(x) if !(x > 0.0 && x.is_finite()) => Err(fail(format!("{field} = {x}: expected a finite number > 0"))),
+            _ => Ok(v),
+        }
+    };
+    let focal = positive("focal_length", c.focal_length)?;
+    let sensor = positive("sensor_width", c.sensor_width)?;
+    let (fov_deg, fov_axis) = match (c.fov, focal) {
+        (Some(_), Some(_)) => return Err(fail("give either fov or focal_length, not both".into())),
+        (None, Some(f)) => {
+            if c.fov_axis.is_some() {
+                return Err(fail("fov_axis goes with fov; focal_length spans sensor_width, the horizontal film back".into()));
+            }
+            (fov_from_focal_length(f, sensor.unwrap_or(36.0)), FovAxis::Horizontal)
+        }
+        (fov, None) => {
+            if sensor.is_some() {
+                return Err(fail("sensor_width needs focal_length".into()));
+            }
+            let axis = match c.fov_axis.as_ref().map(|s| s.get_ref().as_str()) {
+                None | Some("vertical") => FovAxis::Vertical,
+                Some("horizontal") => FovAxis::Horizontal,
+                Some(other) => {
+                    return ctx.err(
+                        c.fov_axis.as_ref().map_or(span.clone(), |s| s.span()),
+                        format!("camera '{name}': fov_axis '{other}': expected \"vertical\" or \"horizontal\""),
+                    );
+                }
+            };
+            (fov.unwrap_or(50.0), axis)
+        }
+    };
+    let unit_scale = positive("unit_scale", c.unit_scale)?;
+    let radius = match (positive("aperture_radius", c.aperture_radius.filter(|&r| r != 0.0))?, positive("fstop", c.fstop)?) {
+        (Some(_), Some(_)) => return Err(fail("give either aperture_radius or fstop, not both".into())),
+        (Some(r), None) => Some(r),
+        (None, Some(n)) => match focal {
+            Some(f) => Some(ThinLens::radius_from_fstop(f, n, unit_scale.unwrap_or(1.0))),
+            None => return Err(fail("fstop needs focal_length (the aperture is focal_length / fstop across)".into())),
+        },
+        (None, None) => None,
+    };
+    if radius.is_none() && unit_scale.is_some() {
+        return Err(fail("unit_scale only converts fstop's aperture to scene units".into()));
+    }
+    let lens = match radius {
+        Some(radius) => Some(ThinLens { radius, focus_distance: positive("focus_distance", c.focus_distance)?.unwrap_or(look_distance) }),
+        // `aperture_radius = 0` turns a lens off and keeps its focus setting.
+        None if c.aperture_radius.is_some() => {
+            positive("focus_distance", c.focus_distance)?;
+            None
+        }
+        None if c.focus_distance.is_some() => {
+            return Err(fail("focus_distance needs an aperture (aperture_radius or fstop); this camera is a pinhole".into()));
+        }
+        None => None,
+    };
+    Ok((fov_deg, fov_axis, lens))
 }
 
 /// Every mesh name → index, for callers that look meshes up by name.
