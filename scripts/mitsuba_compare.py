@@ -110,17 +110,27 @@ def main():
             if mat["type"] == "emissive":
                 shape["emitter"] = {"type": "area", "radiance": {"type": "rgb", "value": rgb(mat["radiance"])}}
             shapes[f"mesh_{i}"] = shape
-        cam = sc["camera"][0]
+        # The camera as lightdepth resolved it (focal length → fov, f-number → aperture radius).
+        cam = {}
+        for line in (pathlib.Path(tmp) / "camera.txt").read_text().splitlines():
+            key, *v = line.split()
+            cam[key] = v[0] if key in ("type", "fov_axis") else [float(x) for x in v]
         if cam["type"] != "perspective":
             raise SystemExit("the comparison needs a perspective camera")
         T = mi.ScalarTransform4f
+        sensor = {"type": "perspective"}
+        if "aperture_radius" in cam:
+            # Mitsuba's thin lens: the same disk of radius aperture_radius, focused on the plane
+            # focus_distance along the view axis.
+            sensor = {"type": "thinlens", "aperture_radius": cam["aperture_radius"][0],
+                      "focus_distance": cam["focus_distance"][0]}
         scene_dict = {
             "type": "scene",
             "integrator": {"type": "path", "max_depth": max_bounces + 1, "rr_depth": rr_depth + 1},
             "sensor": {
-                "type": "perspective",
-                "fov": float(cam.get("fov", 45.0)), "fov_axis": "y",
-                "to_world": T().look_at(origin=cam["position"], target=cam["look_at"], up=cam.get("up", [0, 0, 1])),
+                **sensor,
+                "fov": cam["fov"][0], "fov_axis": cam["fov_axis"],
+                "to_world": T().look_at(origin=cam["position"], target=cam["look_at"], up=cam["up"]),
                 "film": {"type": "hdrfilm", "width": w, "height": h, "rfilter": {"type": "box"}, "pixel_format": "rgb"},
                 "sampler": {"type": "independent", "sample_count": spp},
             },
@@ -166,7 +176,25 @@ def main():
     print(f"difference   {np.round(diff / mm * 100, 3)} %  ({np.round(np.abs(diff) / sigma, 2)} sigma)")
     ok = bool(np.all(np.abs(diff) <= np.maximum(4 * sigma, 0.01 * mm)))
     print(f"agreement    {'within' if ok else 'OUTSIDE'} tolerance (4 sigma of the pixel noise, or 1% of the mean)")
+    chi2, n = block_chi2(ld_img, mi_img)
+    print(f"blocks       chi2/dof {chi2:.2f} over {n} blocks of 8x8 pixels and 3 channels (about 1 when the "
+          f"images agree block by block: their layout, shading and blur, not only the mean)")
     return 0 if ok else 1
+
+
+def block_chi2(a, b, size=8):
+    """Mean of (block mean of a - b)^2 over its standard error^2, over 8x8 blocks and channels.
+
+    The error comes from the spread of the per-pixel differences inside the block, where the two
+    images' shared structure cancels, so it is the noise of both renderers alone. Equal
+    expectations give about 1 (a little more for heavy-tailed noise such as caustic fireflies);
+    a shifted edge, a different blur or a wrong texture shows as blocks far above it."""
+    h, w = (a.shape[0] // size) * size, (a.shape[1] // size) * size
+    d = (a[:h, :w] - b[:h, :w]).astype(np.float64).reshape(h // size, size, w // size, size, 3)
+    mean = d.mean(axis=(1, 3))
+    se2 = d.var(axis=(1, 3), ddof=1) / (size * size)
+    keep = se2 > 0
+    return float(np.mean(mean[keep] ** 2 / se2[keep])), int(keep.sum() // 3)
 
 
 def read_exr_rgb(path):

@@ -37,7 +37,8 @@ enum Command {
     /// Render a modelled scene in full mode as an equirectangular light-depth map (depth in A).
     Capture(CaptureArgs),
     /// Write every mesh of a scene, in world space, as binary PLY (mesh_000.ply, …) plus the
-    /// conductor presets (presets.txt), for cross-checks with other renderers.
+    /// conductor presets (presets.txt) and the default camera (camera.txt), for cross-checks
+    /// with other renderers.
     #[command(hide = true)]
     ExportMeshes(ExportArgs),
     /// Error metrics of a render against a reference (RMSE, relMSE, MAE, max), optionally in a
@@ -496,5 +497,29 @@ fn cmd_export(a: ExportArgs) -> Result<Outcome> {
         .collect();
     let path = a.output.join("presets.txt");
     film::write_atomically(&path, |tmp| std::fs::write(tmp, presets.as_bytes()).map_err(|e| e.to_string()))?;
+    // The default camera as the renderer resolved it (field of view from a focal length, lens
+    // radius from an f-number), one `key value…` per line.
+    if let Some(c) = scene.cameras.first() {
+        use lightdepth::camera::{Camera, FovAxis};
+        let v = |v: glam::Vec3| format!("{} {} {}", v.x, v.y, v.z);
+        let text = match c.camera {
+            Camera::Perspective { position, look_at, up, fov_deg, fov_axis, lens } => {
+                let axis = match fov_axis {
+                    FovAxis::Vertical => "y",
+                    FovAxis::Horizontal => "x",
+                };
+                let lens = lens.map_or(String::new(), |l| format!("aperture_radius {}\nfocus_distance {}\n", l.radius, l.focus_distance));
+                format!(
+                    "type perspective\nposition {}\nlook_at {}\nup {}\nfov {fov_deg}\nfov_axis {axis}\n{lens}",
+                    v(position),
+                    v(look_at),
+                    v(up)
+                )
+            }
+            other => format!("type {}\nposition {}\n", other.type_name(), v(other.position())),
+        };
+        let path = a.output.join("camera.txt");
+        film::write_atomically(&path, |tmp| std::fs::write(tmp, text.as_bytes()).map_err(|e| e.to_string()))?;
+    }
     Ok(Outcome::Done)
 }
