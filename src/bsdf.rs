@@ -438,6 +438,16 @@ impl Bsdf {
     }
 
     /// The hemispherical albedo used for the albedo pass and Russian roulette hints.
+    /// This BSDF with its diffuse reflectance multiplied by `texel` (a texture's value at the
+    /// shading point); the other lobes are not textured.
+    #[inline]
+    pub fn textured(self, texel: Vec3) -> Bsdf {
+        match self {
+            Bsdf::Lambert { albedo } => Bsdf::Lambert { albedo: albedo * texel },
+            other => other,
+        }
+    }
+
     pub fn albedo(&self) -> Vec3 {
         match *self {
             Bsdf::Lambert { albedo } => albedo,

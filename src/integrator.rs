@@ -16,7 +16,7 @@
 
 use std::f32::consts::PI;
 
-use glam::Vec3;
+use glam::{Vec2, Vec3};
 
 use crate::accel::RayEngine;
 use crate::bsdf::{Bsdf, Frame, cosine_hemisphere};
@@ -28,6 +28,7 @@ use crate::map::{LightDepthMap, MapPoint, Occlusion};
 use crate::material::Material;
 use crate::ray::{Hit, Ray, offset_origin};
 use crate::sampler::Sampler;
+use crate::texture::Texture;
 use crate::scene::{Lighting, Scene, SupportEstimator};
 use crate::visibility::PrimClass;
 
@@ -145,6 +146,8 @@ pub struct Integrator<'a, E: RayEngine> {
     map: Option<&'a LightDepthMap>,
     opts: Options,
     bsdfs: Vec<Bsdf>,
+    /// Per material: the texture its albedo is multiplied by.
+    albedo_textures: Vec<Option<&'a Texture>>,
     /// Per material: emitted radiance and whether both faces emit.
     emission: Vec<Option<(Vec3, bool)>>,
     tri_lights: TriangleLights,
@@ -179,7 +182,7 @@ fn captured_m(m: &LightDepthMap, p: Vec3, view: Option<&MapPoint>) -> Vec3 {
 /// Bsdf for a material.
 pub fn bsdf_of(m: &Material) -> Bsdf {
     match *m {
-        Material::Diffuse { albedo } => Bsdf::Lambert { albedo },
+        Material::Diffuse { albedo, .. } => Bsdf::Lambert { albedo },
         Material::Emissive { albedo, .. } => Bsdf::Lambert { albedo },
         Material::Mirror { reflectance } => Bsdf::Mirror { reflectance },
         Material::Dielectric { ior, roughness } => {
@@ -216,6 +219,14 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
         let full = opts.lighting == Lighting::Full;
         let map = if full { None } else { map };
         let bsdfs: Vec<Bsdf> = scene.materials.iter().map(bsdf_of).collect();
+        let albedo_textures = scene
+            .materials
+            .iter()
+            .map(|m| match *m {
+                Material::Diffuse { texture: Some(t), .. } => scene.textures.get(t as usize).map(|t| &**t),
+                _ => None,
+            })
+            .collect();
         let emission: Vec<Option<(Vec3, bool)>> = scene.materials.iter().map(emission_of).collect();
         // Emitters that are lights in this mode: all in full mode, synthetic ones otherwise
         // (the real lamps are in the map).
@@ -253,6 +264,7 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
             map,
             opts,
             bsdfs,
+            albedo_textures,
             emission,
             tri_lights,
             map_select,
@@ -358,6 +370,16 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
             ns = ng;
         }
         Surf { p, ng, ns, mesh: hit.geom_id, prim: hit.prim_id, class, material, view: None }
+    }
+
+    /// The texture coordinates at a hit (zero on a mesh without them; the scene loader makes
+    /// sure a textured material's meshes have them).
+    #[inline]
+    fn texcoords(&self, hit: &Hit) -> Vec2 {
+        let mesh = &self.scene.meshes[hit.geom_id as usize];
+        let Some(uv) = &mesh.uvs else { return Vec2::ZERO };
+        let tri = mesh.indices[hit.prim_id as usize];
+        uv[tri[0] as usize] * (1.0 - hit.u - hit.v) + uv[tri[1] as usize] * hit.u + uv[tri[2] as usize] * hit.v
     }
 
     /// Radiance of the map along an escaped ray (zero in full mode or without a map).
@@ -725,10 +747,13 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
                         };
                         self.add(&mut l, beta * le * w, depth.saturating_sub(1), c);
                     }
-                    let bsdf = match self.opts.caustic_alpha {
+                    let mut bsdf = match self.opts.caustic_alpha {
                         Some(alpha) if diffuse_seen => self.bsdfs[s.material as usize].regularized(alpha),
                         _ => self.bsdfs[s.material as usize],
                     };
+                    if let Some(t) = self.albedo_textures[s.material as usize] {
+                        bsdf = bsdf.textured(t.sample(self.texcoords(&hit)));
+                    }
                     if depth == 0 {
                         out.albedo = bsdf.albedo();
                     }

@@ -3,7 +3,7 @@
 //! A light-depth map is an HDR panorama with per-pixel distance: each pixel becomes a positioned
 //! light. The library is laid out one concept per module: the ray engine ([`accel`]) with its
 //! visibility table ([`visibility`]), the map ([`map`]), the scene file ([`scene`]), cameras,
-//! materials and BSDFs, the sampler, the integrator and the film. The `lightdepth` binary is a
+//! materials, textures and BSDFs, the sampler, the integrator and the film. The `lightdepth` binary is a
 //! thin CLI over it.
 
 pub mod accel;
@@ -23,6 +23,7 @@ pub mod irradiance;
 pub mod emitters;
 pub mod camera;
 pub mod material;
+pub mod texture;
 pub mod scene;
 pub mod integrator;
 pub mod render;

@@ -12,8 +12,10 @@ use std::str::FromStr;
 /// A surface material.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Material {
-    /// Lambertian reflector.
-    Diffuse { albedo: Vec3 },
+    /// Lambertian reflector. With `texture` (an index into [`crate::scene::Scene::textures`])
+    /// the reflectance at a point is `albedo` times the texture at the point's texture
+    /// coordinates.
+    Diffuse { albedo: Vec3, texture: Option<u32> },
     /// Metal with complex IOR `eta + i·k` per RGB channel; `roughness` 0 = smooth, GGX
     /// `alpha = roughness²`.
     Conductor { eta: Vec3, k: Vec3, roughness: f32 },
@@ -31,7 +33,7 @@ pub enum Material {
 impl Default for Material {
     /// Mid-grey Lambertian.
     fn default() -> Self {
-        Material::Diffuse { albedo: Vec3::splat(0.8) }
+        Material::Diffuse { albedo: Vec3::splat(0.8), texture: None }
     }
 }
 
@@ -72,7 +74,7 @@ impl Material {
             }
         };
         match *self {
-            Material::Diffuse { albedo } => rgb01("albedo", albedo),
+            Material::Diffuse { albedo, .. } => rgb01("albedo", albedo),
             Material::Conductor { eta, k, roughness } => {
                 if !(eta.is_finite() && eta.min_element() > 0.0) {
                     return Err(format!("eta = {eta}: expected finite components > 0"));
@@ -185,7 +187,7 @@ mod tests {
 
     #[test]
     fn validation() {
-        assert!(Material::Diffuse { albedo: Vec3::splat(1.5) }.validate().is_err());
+        assert!(Material::Diffuse { albedo: Vec3::splat(1.5), texture: None }.validate().is_err());
         assert!(Material::Dielectric { ior: 0.5, roughness: 0.0 }.validate().is_err());
         assert!(Material::Dielectric { ior: 1.5, roughness: 1.5 }.validate().is_err());
         assert!(Material::Dielectric { ior: 1.5, roughness: f32::NAN }.validate().is_err());

@@ -205,9 +205,10 @@ fn bad_meshes_name_the_mesh_and_the_first_bad_index() {
 #[test]
 fn mesh_files_load_in_every_format() {
     let dir = tmp_dir("formats");
-    // One quad (two triangles) in each format, z = 0, normal +Z.
-    std::fs::write(dir.join("q.obj"), "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nvn 0 0 1\nf 1//1 2//1 3//1 4//1\n").unwrap();
-    let ply = "ply\nformat ascii 1.0\nelement vertex 4\nproperty float x\nproperty float y\nproperty float z\nproperty float nx\nproperty float ny\nproperty float nz\nelement face 1\nproperty list uchar int vertex_indices\nend_header\n0 0 0 0 0 1\n1 0 0 0 0 1\n1 1 0 0 0 1\n0 1 0 0 0 1\n4 0 1 2 3\n";
+    // One quad (two triangles) in each format, z = 0, normal +Z, texture coordinates (x, y) in
+    // OBJ's and Blender's convention (v up; glTF writes 1 − v, its origin being top-left).
+    std::fs::write(dir.join("q.obj"), "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nvt 0 0\nvt 1 0\nvt 1 1\nvt 0 1\nvn 0 0 1\nf 1/1/1 2/2/1 3/3/1 4/4/1\n").unwrap();
+    let ply = "ply\nformat ascii 1.0\nelement vertex 4\nproperty float x\nproperty float y\nproperty float z\nproperty float nx\nproperty float ny\nproperty float nz\nproperty float s\nproperty float t\nelement face 1\nproperty list uchar int vertex_indices\nend_header\n0 0 0 0 0 1 0 0\n1 0 0 0 0 1 1 0\n1 1 0 0 0 1 1 1\n0 1 0 0 0 1 0 1\n4 0 1 2 3\n";
     std::fs::write(dir.join("q.ply"), ply).unwrap();
     {
         use std::io::Write;
@@ -226,14 +227,21 @@ fn mesh_files_load_in_every_format() {
     for i in [0u16, 1, 2, 0, 2, 3] {
         bin.extend_from_slice(&i.to_le_bytes());
     }
+    for uv in [[0f32, 1.], [1., 1.], [1., 0.], [0., 0.]] {
+        for c in uv {
+            bin.extend_from_slice(&c.to_le_bytes());
+        }
+    }
     std::fs::write(dir.join("q.bin"), &bin).unwrap();
     let gltf = r#"{"asset":{"version":"2.0"},"scene":0,"scenes":[{"nodes":[0]}],
       "nodes":[{"mesh":0,"translation":[0,0,2]}],
-      "meshes":[{"primitives":[{"attributes":{"POSITION":0},"indices":1}]}],
-      "buffers":[{"uri":"q.bin","byteLength":60}],
-      "bufferViews":[{"buffer":0,"byteOffset":0,"byteLength":48},{"buffer":0,"byteOffset":48,"byteLength":12}],
+      "meshes":[{"primitives":[{"attributes":{"POSITION":0,"TEXCOORD_0":2},"indices":1}]}],
+      "buffers":[{"uri":"q.bin","byteLength":92}],
+      "bufferViews":[{"buffer":0,"byteOffset":0,"byteLength":48},{"buffer":0,"byteOffset":48,"byteLength":12},
+                     {"buffer":0,"byteOffset":60,"byteLength":32}],
       "accessors":[{"bufferView":0,"componentType":5126,"count":4,"type":"VEC3","min":[0,0,0],"max":[1,1,0]},
-                   {"bufferView":1,"componentType":5123,"count":6,"type":"SCALAR"}]}"#;
+                   {"bufferView":1,"componentType":5123,"count":6,"type":"SCALAR"},
+                   {"bufferView":2,"componentType":5126,"count":4,"type":"VEC2"}]}"#;
     std::fs::write(dir.join("q.gltf"), gltf).unwrap();
     let text = r#"
         [[mesh]]
@@ -267,6 +275,16 @@ fn mesh_files_load_in_every_format() {
     assert!(s.meshes[2].positions.iter().any(|p| (*p - Vec3::new(2.0, 3.0, 0.0)).length() < 1e-6));
     assert!(s.meshes[3].positions.iter().all(|p| p.z == 2.0), "glTF node translation");
     assert_eq!(s.meshes[3].class, PrimClass::Environment);
+    // Every format's texture coordinates arrive as (x, y) of the untransformed quad.
+    let untransformed: [fn(Vec3) -> (f32, f32); 4] =
+        [|p| (p.x - 10.0, p.y), |p| (p.y, -p.x), |p| (p.x / 2.0, p.y / 3.0), |p| (p.x, p.y)];
+    for (m, original) in s.meshes.iter().zip(untransformed) {
+        let uvs = m.uvs.as_ref().unwrap_or_else(|| panic!("{}: no texture coordinates", m.name));
+        for (p, uv) in m.positions.iter().zip(uvs) {
+            let (x, y) = original(*p);
+            assert!((uv.x - x).abs() < 1e-5 && (uv.y - y).abs() < 1e-5, "{}: uv {uv} at {p}", m.name);
+        }
+    }
     // Meshes without a material share an automatic grey "default".
     assert_eq!(s.material_names, vec!["default".to_string()]);
     assert!(s.meshes.iter().all(|m| m.material == 0));
@@ -380,4 +398,37 @@ fn camera_lenses_parse_and_bad_ones_are_named() {
     has(&e, &["'aperture_radius' does not apply to a fisheye camera"]);
     let e = err("[[camera]]\ntype = \"equirect\"\nposition = [0,0,0]\nfocal_length = 20\n");
     has(&e, &["'focal_length' does not apply to an equirect camera"]);
+}
+
+#[test]
+fn albedo_textures_load_once_and_bad_ones_are_named() {
+    let dir = tmp_dir("textures");
+    image::RgbImage::from_raw(2, 1, vec![255, 128, 0, 10, 20, 30]).unwrap().save(dir.join("t.png")).unwrap();
+    std::fs::write(dir.join("broken.png"), b"not an image").unwrap();
+    let quad = "[[mesh]]\nshape = \"quad\"\ncorners = [[0,0,0],[1,0,0],[1,1,0],[0,1,0]]\nmaterial = \"a\"\n";
+    let load = |text: &str| {
+        std::fs::write(dir.join("s.toml"), text).unwrap();
+        Scene::load(&dir.join("s.toml")).map_err(|e| e.to_string())
+    };
+    let s = load(&format!(
+        "[materials.a]\ntype = \"diffuse\"\nalbedo_texture = \"t.png\"\n[materials.b]\ntype = \"diffuse\"\nalbedo = 0.5\nalbedo_texture = \"t.png\"\n{quad}"
+    ))
+    .unwrap();
+    assert_eq!(s.textures.len(), 1, "one file, loaded once");
+    assert!(matches!(s.materials[0], Material::Diffuse { albedo, texture: Some(0) } if albedo == Vec3::ONE));
+    assert!(matches!(s.materials[1], Material::Diffuse { albedo, texture: Some(0) } if albedo == Vec3::splat(0.5)));
+
+    let e = load(&format!("[materials.a]\ntype = \"diffuse\"\nalbedo_texture = \"nope.png\"\n{quad}")).unwrap_err();
+    has(&e, &["s.toml:3:18", "texture file 'nope.png' not found", "nope.png"]);
+    let e = load(&format!("[materials.a]\ntype = \"diffuse\"\nalbedo_texture = \"broken.png\"\n{quad}")).unwrap_err();
+    has(&e, &["s.toml:3:18", "material 'a'", "broken.png", "cannot"]);
+    let e = load(&format!("[materials.a]\ntype = \"diffuse\"\nalbedo = 2\nalbedo_texture = \"t.png\"\n{quad}")).unwrap_err();
+    has(&e, &["material 'a'", "reaches 2", "≤ 1"]);
+    let e = load("[materials.a]\ntype = \"mirror\"\nalbedo_texture = \"t.png\"\n").unwrap_err();
+    has(&e, &["'albedo_texture' does not apply to type 'mirror'"]);
+    // A mesh file without texture coordinates cannot take a texture.
+    std::fs::write(dir.join("bare.obj"), "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n").unwrap();
+    let e = load("[materials.a]\ntype = \"diffuse\"\nalbedo_texture = \"t.png\"\n[[mesh]]\nname = \"bare\"\nfile = \"bare.obj\"\nmaterial = \"a\"\n")
+        .unwrap_err();
+    has(&e, &["s.toml:4:", "mesh 'bare'", "material 'a'", "no texture coordinates"]);
 }

@@ -137,6 +137,8 @@ pub struct MaterialTable {
     #[serde(rename = "type")]
     pub ty: Spanned<String>,
     pub albedo: Option<Color>,
+    /// An image file whose colour multiplies `albedo` (diffuse).
+    pub albedo_texture: Option<Spanned<String>>,
     pub preset: Option<Spanned<String>>,
     pub eta: Option<Color>,
     pub k: Option<Color>,

@@ -141,7 +141,8 @@ impl RawMesh {
 // Procedural shapes.
 
 /// UV sphere with `segments` around the axis (≥ 3) and `rings` from pole to pole (≥ 2), smooth
-/// normals and equirect-style uvs. No degenerate triangles at the poles.
+/// normals and latitude-longitude texture coordinates (u = φ / 2π around +Z from +X, v = 1 at
+/// the +Z pole, 0 at the −Z pole, as Blender's UV sphere). No degenerate triangles at the poles.
 pub fn sphere(center: Vec3, radius: f32, segments: u32, rings: u32) -> RawMesh {
     let (s, r) = (segments.max(3), rings.max(2));
     let mut m = RawMesh { normals: Some(Vec::new()), uvs: Some(Vec::new()), ..Default::default() };
@@ -152,7 +153,7 @@ pub fn sphere(center: Vec3, radius: f32, segments: u32, rings: u32) -> RawMesh {
             let n = Vec3::new(theta.sin() * phi.cos(), theta.sin() * phi.sin(), theta.cos());
             m.positions.push(center + n * radius);
             m.normals.as_mut().unwrap().push(n);
-            m.uvs.as_mut().unwrap().push(Vec2::new(j as f32 / s as f32, i as f32 / r as f32));
+            m.uvs.as_mut().unwrap().push(Vec2::new(j as f32 / s as f32, 1.0 - i as f32 / r as f32));
         }
     }
     let v = |i: u32, j: u32| i * (s + 1) + j;
@@ -375,7 +376,9 @@ fn load_gltf(path: &Path) -> Result<RawMesh, String> {
                     .map(Vec3::from)
                     .collect();
                 let normals = reader.read_normals().map(|it| it.map(Vec3::from).collect());
-                let uvs = reader.read_tex_coords(0).map(|it| it.into_f32().map(Vec2::from).collect());
+                // glTF puts the texture origin at the image's top-left; lightdepth, as OBJ and
+                // Blender, at its bottom-left.
+                let uvs = reader.read_tex_coords(0).map(|it| it.into_f32().map(|[u, v]| Vec2::new(u, 1.0 - v)).collect());
                 let flat: Vec<u32> = match reader.read_indices() {
                     Some(it) => it.into_u32().collect(),
                     None => (0..positions.len() as u32).collect(),

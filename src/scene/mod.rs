@@ -17,6 +17,7 @@ pub mod settings;
 
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 use glam::{Vec2, Vec3};
 use toml::Spanned;
@@ -25,6 +26,7 @@ use crate::accel::MeshInput;
 use crate::camera::{Camera, FovAxis, NamedCamera, ThinLens, fov_from_focal_length};
 use crate::map::{LightDepthMap, MapError, MapSpec, MapTransform, Up, euler_xyz_deg};
 use crate::material::{ConductorPreset, Material};
+use crate::texture::Texture;
 use crate::visibility::PrimClass;
 
 pub use mesh::{MeshTransform, RawMesh};
@@ -56,6 +58,8 @@ pub struct Scene {
     pub cameras: Vec<NamedCamera>,
     pub map: Option<MapSpec>,
     pub settings: RenderSettings,
+    /// The image textures the materials refer to (each file loaded once).
+    pub textures: Vec<Arc<Texture>>,
 }
 
 /// Everything that can be wrong with a scene file.
@@ -151,17 +155,33 @@ impl Scene {
 
         let mut materials = Vec::new();
         let mut material_names = Vec::new();
+        let mut textures = Textures::default();
         for (name, m) in raw.materials {
             let span = m.span();
-            let mat = material(&ctx, &name, m.into_inner(), span)?;
+            let mat = material(&ctx, &name, m.into_inner(), span, &mut textures)?;
             materials.push(mat);
             material_names.push(name);
         }
 
         let mut meshes = Vec::new();
+        let mut mesh_spans = Vec::new();
         for (i, m) in raw.mesh.into_iter().enumerate() {
             let span = m.span();
+            mesh_spans.push(span.clone());
             meshes.push(build_mesh(&ctx, i, m.into_inner(), span, &mut materials, &mut material_names)?);
+        }
+
+        for (m, span) in meshes.iter().zip(&mesh_spans) {
+            let textured = matches!(materials[m.material as usize], Material::Diffuse { texture: Some(_), .. });
+            if textured && m.uvs.is_none() {
+                return ctx.err(
+                    span.clone(),
+                    format!(
+                        "mesh '{}': material '{}' has an albedo_texture, but the mesh has no texture coordinates",
+                        m.name, material_names[m.material as usize]
+                    ),
+                );
+            }
         }
 
         let mut cameras: Vec<NamedCamera> = Vec::new();
@@ -174,7 +194,16 @@ impl Scene {
             cameras.push(cam);
         }
 
-        Ok(Scene { path: file.to_path_buf(), meshes, materials, material_names, cameras, map, settings })
+        Ok(Scene {
+            path: file.to_path_buf(),
+            meshes,
+            materials,
+            material_names,
+            cameras,
+            map,
+            settings,
+            textures: textures.list,
+        })
     }
 
     /// The folder relative paths resolve against.
@@ -298,9 +327,63 @@ fn map_spec(ctx: &Ctx<'_>, m: file::MapTable) -> Result<MapSpec, SceneError> {
     })
 }
 
-fn material(ctx: &Ctx<'_>, name: &str, m: file::MaterialTable, span: std::ops::Range<usize>) -> Result<Material, SceneError> {
+/// The textures loaded so far, each file once.
+#[derive(Default)]
+struct Textures {
+    list: Vec<Arc<Texture>>,
+    by_path: HashMap<PathBuf, u32>,
+}
+
+impl Textures {
+    /// The index of the texture `written` (a path as the scene file gives it), loading it on
+    /// first use. `albedo` is the factor it will be multiplied by, to check the product is a
+    /// reflectance.
+    fn albedo(&mut self, ctx: &Ctx<'_>, material: &str, written: &Spanned<String>, albedo: Vec3) -> Result<u32, SceneError> {
+        let resolved = ctx.resolve(written.get_ref());
+        if !resolved.is_file() {
+            return Err(SceneError::MissingFile {
+                location: ctx.at(written.span()),
+                what: "texture",
+                written: written.get_ref().clone(),
+                resolved,
+            });
+        }
+        let index = match self.by_path.get(&resolved) {
+            Some(&i) => i,
+            None => {
+                let t = Texture::load(&resolved).or_else(|e| {
+                    ctx.err(written.span(), format!("material '{name}': albedo_texture '{}': {e}", resolved.display(), name = material))
+                })?;
+                self.list.push(Arc::new(t));
+                self.by_path.insert(resolved.clone(), self.list.len() as u32 - 1);
+                self.list.len() as u32 - 1
+            }
+        };
+        let peak = self.list[index as usize].max_value() * albedo.max_element();
+        if peak > 1.0 {
+            return ctx.err(
+                written.span(),
+                format!(
+                    "material '{material}': albedo_texture '{}' times albedo reaches {peak}: a reflectance must stay ≤ 1 \
+                     (scale the texture down with albedo = [r, g, b])",
+                    resolved.display()
+                ),
+            );
+        }
+        Ok(index)
+    }
+}
+
+fn material(
+    ctx: &Ctx<'_>,
+    name: &str,
+    m: file::MaterialTable,
+    span: std::ops::Range<usize>,
+    textures: &mut Textures,
+) -> Result<Material, SceneError> {
     let present: Vec<(&str, bool)> = vec![
         ("albedo", m.albedo.is_some()),
+        ("albedo_texture", m.albedo_texture.is_some()),
         ("preset", m.preset.is_some()),
         ("eta", m.eta.is_some()),
         ("k", m.k.is_some()),
@@ -312,7 +395,7 @@ fn material(ctx: &Ctx<'_>, name: &str, m: file::MaterialTable, span: std::ops::R
     ];
     let ty = m.ty.get_ref().as_str();
     let allowed: &[&str] = match ty {
-        "diffuse" => &["albedo"],
+        "diffuse" => &["albedo", "albedo_texture"],
         "conductor" => &["preset", "eta", "k", "roughness"],
         "dielectric" => &["ior", "roughness"],
         "mirror" => &["reflectance"],
@@ -332,7 +415,14 @@ fn material(ctx: &Ctx<'_>, name: &str, m: file::MaterialTable, span: std::ops::R
     }
     let c = |x: Option<file::Color>, d: f32| x.map_or(Vec3::splat(d), |c| v3(c.0));
     let mat = match ty {
-        "diffuse" => Material::Diffuse { albedo: c(m.albedo, 0.8) },
+        "diffuse" => match &m.albedo_texture {
+            None => Material::Diffuse { albedo: c(m.albedo, 0.8), texture: None },
+            Some(t) => {
+                // A texture stands for the colour: the albedo only scales it (1 unless given).
+                let albedo = c(m.albedo, 1.0);
+                Material::Diffuse { albedo, texture: Some(textures.albedo(ctx, name, t, albedo)?) }
+            }
+        },
         "conductor" => {
             let (eta, k) = match &m.preset {
                 Some(p) => {

@@ -1,0 +1,193 @@
+//! Image textures: loading a colour image as linear RGB texels and looking it up at a surface's
+//! texture coordinates (bilinear, repeating).
+//!
+//! Texture coordinates follow OBJ and Blender: `(0, 0)` is the image's bottom-left corner and
+//! `v` runs up (glTF's top-left origin is converted when a glTF mesh is loaded). 8- and 16-bit
+//! images (PNG, JPEG) hold sRGB-encoded colour and are decoded to linear; float images (OpenEXR,
+//! Radiance `.hdr`) are linear already, as Blender assumes by default.
+
+use std::path::Path;
+
+use glam::{Vec2, Vec3};
+
+/// A linear-RGB image, row 0 at the top.
+#[derive(Clone, PartialEq)]
+pub struct Texture {
+    width: usize,
+    height: usize,
+    texels: Vec<Vec3>,
+}
+
+/// The sRGB transfer function's inverse (IEC 61966-2-1): encoded value in [0, 1] to linear.
+pub fn srgb_to_linear(c: f32) -> f32 {
+    if c <= 0.04045 { c / 12.92 } else { ((c + 0.055) / 1.055).powf(2.4) }
+}
+
+impl std::fmt::Debug for Texture {
+    /// The size, not the texels (a scene's debug print would otherwise hold every texel).
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "Texture({}×{})", self.width, self.height)
+    }
+}
+
+impl Texture {
+    /// A texture from `width × height` linear texels, row 0 at the top. Every texel must be
+    /// finite and non-negative.
+    pub fn from_texels(width: usize, height: usize, texels: Vec<Vec3>) -> Result<Texture, String> {
+        if width == 0 || height == 0 || texels.len() != width * height {
+            return Err(format!("expected {width}×{height} texels, got {}", texels.len()));
+        }
+        if let Some(i) = texels.iter().position(|t| !(t.is_finite() && t.min_element() >= 0.0)) {
+            return Err(format!("texel ({}, {}) is {}: expected finite values ≥ 0", i % width, i / width, texels[i]));
+        }
+        Ok(Texture { width, height, texels })
+    }
+
+    /// Load an image file: PNG or JPEG (sRGB, decoded to linear), OpenEXR or Radiance `.hdr`
+    /// (linear). The error names what is wrong, not the path; callers add it.
+    pub fn load(path: &Path) -> Result<Texture, String> {
+        let name = path.to_string_lossy().to_ascii_lowercase();
+        if name.ends_with(".exr") {
+            return Self::load_exr(path);
+        }
+        let img = image::ImageReader::open(path)
+            .map_err(|e| format!("cannot open: {e}"))?
+            .with_guessed_format()
+            .map_err(|e| format!("cannot read: {e}"))?
+            .decode()
+            .map_err(|e| format!("cannot decode the image: {e}"))?;
+        let float = matches!(img.color(), image::ColorType::Rgb32F | image::ColorType::Rgba32F);
+        let rgb = img.to_rgb32f();
+        let (w, h) = (rgb.width() as usize, rgb.height() as usize);
+        let decode = |c: f32| if float { c } else { srgb_to_linear(c) };
+        let texels = rgb.pixels().map(|p| Vec3::new(decode(p.0[0]), decode(p.0[1]), decode(p.0[2]))).collect();
+        Texture::from_texels(w, h, texels)
+    }
+
+    fn load_exr(path: &Path) -> Result<Texture, String> {
+        use exr::prelude::read_first_rgba_layer_from_file;
+        let img = read_first_rgba_layer_from_file(
+            path,
+            |res, _| (res.width(), vec![Vec3::ZERO; res.width() * res.height()]),
+            |(w, texels): &mut (usize, Vec<Vec3>), p, (r, g, b, _a): (f32, f32, f32, f32)| {
+                texels[p.y() * *w + p.x()] = Vec3::new(r, g, b);
+            },
+        )
+        .map_err(|e| format!("cannot read OpenEXR: {e}"))?;
+        let (w, texels) = img.layer_data.channel_data.pixels;
+        let h = texels.len() / w.max(1);
+        Texture::from_texels(w, h, texels)
+    }
+
+    pub fn width(&self) -> usize {
+        self.width
+    }
+
+    pub fn height(&self) -> usize {
+        self.height
+    }
+
+    /// The largest texel value over all channels (to check a reflectance stays ≤ 1).
+    pub fn max_value(&self) -> f32 {
+        self.texels.iter().fold(0.0f32, |m, t| m.max(t.max_element()))
+    }
+
+    /// The texel at column `x`, row `y` (row 0 at the top), wrapping around.
+    #[inline]
+    fn texel(&self, x: i64, y: i64) -> Vec3 {
+        let x = x.rem_euclid(self.width as i64) as usize;
+        let y = y.rem_euclid(self.height as i64) as usize;
+        self.texels[y * self.width + x]
+    }
+
+    /// Bilinear lookup at texture coordinates `uv`, repeating outside [0, 1]. Texel centres sit
+    /// at `((x + 0.5) / w, 1 − (y + 0.5) / h)`. Non-finite coordinates read the corner texel.
+    #[inline]
+    pub fn sample(&self, uv: Vec2) -> Vec3 {
+        let uv = if uv.is_finite() { uv } else { Vec2::ZERO };
+        // Only the fractional part matters (the texture repeats); taking it first keeps far-out
+        // coordinates from losing the texel position to float rounding in the products below.
+        let (u, v) = (uv.x - uv.x.floor(), uv.y - uv.y.floor());
+        let x = u * self.width as f32 - 0.5;
+        let y = (1.0 - v) * self.height as f32 - 0.5;
+        let (x0, y0) = (x.floor(), y.floor());
+        let (fx, fy) = (x - x0, y - y0);
+        let (x0, y0) = (x0 as i64, y0 as i64);
+        let top = self.texel(x0, y0) * (1.0 - fx) + self.texel(x0 + 1, y0) * fx;
+        let bottom = self.texel(x0, y0 + 1) * (1.0 - fx) + self.texel(x0 + 1, y0 + 1) * fx;
+        top * (1.0 - fy) + bottom * fy
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn checker() -> Texture {
+        // 2×2: red, green on top; blue, white below.
+        Texture::from_texels(2, 2, vec![Vec3::X, Vec3::Y, Vec3::Z, Vec3::ONE]).unwrap()
+    }
+
+    #[test]
+    fn texel_centres_read_their_texel_and_v_runs_up() {
+        let t = checker();
+        assert_eq!(t.sample(Vec2::new(0.25, 0.75)), Vec3::X, "top-left");
+        assert_eq!(t.sample(Vec2::new(0.75, 0.75)), Vec3::Y, "top-right");
+        assert_eq!(t.sample(Vec2::new(0.25, 0.25)), Vec3::Z, "bottom-left");
+        assert_eq!(t.sample(Vec2::new(0.75, 0.25)), Vec3::ONE, "bottom-right");
+        // Halfway between two texel centres: their mean.
+        assert!((t.sample(Vec2::new(0.5, 0.75)) - Vec3::new(0.5, 0.5, 0.0)).length() < 1e-6);
+    }
+
+    #[test]
+    fn coordinates_repeat_and_stay_finite() {
+        let t = checker();
+        for (a, b) in [(Vec2::new(0.25, 0.75), Vec2::new(3.25, -1.25)), (Vec2::new(0.1, 0.2), Vec2::new(-0.9, 5.2))] {
+            assert!((t.sample(a) - t.sample(b)).length() < 1e-5, "{a} against {b}");
+        }
+        // The edge wraps: u = 0 is halfway between the last and the first column.
+        assert!((t.sample(Vec2::new(0.0, 0.75)) - Vec3::new(0.5, 0.5, 0.0)).length() < 1e-6);
+        for uv in [Vec2::NAN, Vec2::new(f32::INFINITY, 0.5), Vec2::splat(1e30), Vec2::splat(-1e9)] {
+            let c = t.sample(uv);
+            assert!(c.is_finite() && c.min_element() >= 0.0 && c.max_element() <= 1.0, "{uv}: {c}");
+        }
+    }
+
+    #[test]
+    fn srgb_decoding_matches_the_standard() {
+        assert_eq!(srgb_to_linear(0.0), 0.0);
+        assert!((srgb_to_linear(1.0) - 1.0).abs() < 1e-6);
+        // 8-bit 188 is linear 0.5 to within a code value; the linear toe below 0.04045.
+        assert!((srgb_to_linear(188.0 / 255.0) - 0.5029).abs() < 1e-3);
+        assert!((srgb_to_linear(0.04) - 0.04 / 12.92).abs() < 1e-7);
+    }
+
+    #[test]
+    fn bad_texels_and_files_are_reported() {
+        let e = Texture::from_texels(2, 1, vec![Vec3::ONE, Vec3::new(0.2, f32::NAN, 0.0)]).unwrap_err();
+        assert!(e.contains("texel (1, 0)") && e.contains("finite"), "{e}");
+        assert!(Texture::from_texels(2, 2, vec![Vec3::ONE]).unwrap_err().contains("2×2"));
+        let dir = std::env::temp_dir().join(format!("lightdepth-texture-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let garbage = dir.join("garbage.png");
+        std::fs::write(&garbage, b"not a png").unwrap();
+        assert!(Texture::load(&garbage).unwrap_err().contains("cannot"), "garbage");
+        assert!(Texture::load(&dir.join("missing.png")).unwrap_err().contains("cannot open"));
+        let bad_exr = dir.join("bad.exr");
+        std::fs::write(&bad_exr, b"\x76\x2f\x31\x01 truncated").unwrap();
+        assert!(Texture::load(&bad_exr).unwrap_err().contains("OpenEXR"));
+    }
+
+    #[test]
+    fn png_files_load_as_linear_colour() {
+        let dir = std::env::temp_dir().join(format!("lightdepth-texture-png-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("t.png");
+        // 2×1: sRGB 188 grey on the left, pure red on the right.
+        image::RgbImage::from_raw(2, 1, vec![188, 188, 188, 255, 0, 0]).unwrap().save(&path).unwrap();
+        let t = Texture::load(&path).unwrap();
+        assert_eq!((t.width(), t.height()), (2, 1));
+        assert!((t.sample(Vec2::new(0.25, 0.5)) - Vec3::splat(0.5029)).length() < 1e-3);
+        assert!((t.sample(Vec2::new(0.75, 0.5)) - Vec3::X).length() < 1e-6);
+    }
+}
