@@ -42,8 +42,19 @@ def conductor_eta_k(mat, presets):
     return rgb(mat["eta"]), rgb(mat["k"])
 
 
-def mitsuba_bsdf(mat, presets):
+def mitsuba_bsdf(mat, presets, base):
     t = mat["type"]
+    if t == "diffuse" and "albedo_texture" in mat:
+        if rgb(mat.get("albedo", 1.0)) != [1.0, 1.0, 1.0]:
+            raise SystemExit("a textured albedo with a colour factor has no Mitsuba mapping here")
+        import mitsuba as mi
+        T = mi.ScalarTransform4f
+        # Mitsuba's bitmap puts uv (0, 0) at the image's top-left; lightdepth's (and the PLY's)
+        # at its bottom-left: v -> 1 - v.
+        return {"type": "diffuse", "reflectance": {
+            "type": "bitmap", "filename": str((base / mat["albedo_texture"]).resolve()),
+            "filter_type": "bilinear", "wrap_mode": "repeat",
+            "to_uv": T().translate([0.0, 1.0, 0.0]) @ T().scale([1.0, -1.0, 1.0])}}
     if t == "diffuse":
         return {"type": "diffuse", "reflectance": {"type": "rgb", "value": rgb(mat.get("albedo", 0.8))}}
     if t == "emissive":
@@ -106,7 +117,7 @@ def main():
         for i, m in enumerate(sc["mesh"]):
             mat = sc["materials"][m["material"]]
             shape = {"type": "ply", "filename": str(pathlib.Path(tmp) / f"mesh_{i:03}.ply"),
-                     "bsdf": mitsuba_bsdf(mat, presets)}
+                     "bsdf": mitsuba_bsdf(mat, presets, scene_path.parent)}
             if mat["type"] == "emissive":
                 shape["emitter"] = {"type": "area", "radiance": {"type": "rgb", "value": rgb(mat["radiance"])}}
             shapes[f"mesh_{i}"] = shape

@@ -462,10 +462,12 @@ fn cmd_export(a: ExportArgs) -> Result<Outcome> {
     for (i, m) in scene.meshes.iter().enumerate() {
         let mut bytes = Vec::new();
         let header = format!(
-            "ply\nformat binary_little_endian 1.0\ncomment lightdepth mesh '{}'\nelement vertex {}\nproperty float x\nproperty float y\nproperty float z\n{}element face {}\nproperty list uchar int vertex_indices\nend_header\n",
+            "ply\nformat binary_little_endian 1.0\ncomment lightdepth mesh '{}'\nelement vertex {}\nproperty float x\nproperty float y\nproperty float z\n{}{}element face {}\nproperty list uchar int vertex_indices\nend_header\n",
             m.name,
             m.positions.len(),
             if m.normals.is_some() { "property float nx\nproperty float ny\nproperty float nz\n" } else { "" },
+            // Texture coordinates as lightdepth (and OBJ, Blender) hold them: v up.
+            if m.uvs.is_some() { "property float u\nproperty float v\n" } else { "" },
             m.indices.len()
         );
         bytes.extend_from_slice(header.as_bytes());
@@ -475,6 +477,11 @@ fn cmd_export(a: ExportArgs) -> Result<Outcome> {
             }
             if let Some(n) = &m.normals {
                 for v in n[j].to_array() {
+                    bytes.extend_from_slice(&v.to_le_bytes());
+                }
+            }
+            if let Some(uv) = &m.uvs {
+                for v in uv[j].to_array() {
                     bytes.extend_from_slice(&v.to_le_bytes());
                 }
             }
