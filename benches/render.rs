@@ -66,6 +66,7 @@ fn render_timed<E: RayEngine>(
         seed: 1,
         sampler: scene.settings.sampler,
         passes: scene.settings.passes,
+        adaptive: scene.settings.adaptive,
         filter: FilterSampler::gaussian(1.5),
         time_limit: None,
         interrupt: None,

@@ -11,6 +11,8 @@ use std::path::{Path, PathBuf};
 
 use glam::{Vec2, Vec3};
 
+use crate::scene::AdaptiveSampling;
+
 /// What one camera sample tells the film.
 #[derive(Clone, Copy, Debug)]
 pub struct SampleValue {
@@ -52,6 +54,9 @@ pub struct PixelSum {
     pub albedo: Vec3,
     pub shadow: f32,
     pub plate: Vec3,
+    /// Sum of the squared luminance of the beauty samples (kept under adaptive sampling only,
+    /// by [`Self::add_tracked`] and [`Self::add_beauty_tracked`]).
+    pub lum2: f32,
     pub samples: u32,
 }
 
@@ -64,8 +69,34 @@ impl PixelSum {
         albedo: Vec3::ZERO,
         shadow: 0.0,
         plate: Vec3::ZERO,
+        lum2: 0.0,
         samples: 0,
     };
+
+    /// [`Self::add`], also summing the squared luminance for adaptive sampling.
+    pub fn add_tracked(&mut self, s: &SampleValue) {
+        self.add(s);
+        self.lum2 += squared_luminance(s.radiance);
+    }
+
+    /// [`Self::add_beauty`], also summing the squared luminance for adaptive sampling.
+    pub fn add_beauty_tracked(&mut self, s: &SampleValue) {
+        self.add_beauty(s);
+        self.lum2 += squared_luminance(s.radiance);
+    }
+
+    /// Has this pixel taken enough samples under `a` (see [`AdaptiveSampling`])?
+    pub fn converged(&self, a: &AdaptiveSampling) -> bool {
+        if self.samples < a.min_spp.max(2) {
+            return false;
+        }
+        let n = self.samples as f64;
+        let mean = crate::lights::luminance(self.radiance) as f64 / n;
+        // The sample variance of the luminance, then the standard error of its mean.
+        let var = ((self.lum2 as f64 - n * mean * mean) / (n - 1.0)).max(0.0);
+        let error = (var / n).sqrt() / mean.max(1e-4).sqrt();
+        error < a.threshold as f64
+    }
 
     /// Add one sample's beauty and alpha only (the [`crate::scene::Passes::Beauty`] film); the
     /// other sums stay at their empty values. Non-finite values are dropped as in [`Self::add`].
@@ -160,6 +191,13 @@ impl Region {
     }
 }
 
+/// The squared luminance of a sample's beauty, zero where the film drops it as non-finite.
+#[inline]
+fn squared_luminance(c: Vec3) -> f32 {
+    let y = crate::lights::luminance(c);
+    if y.is_finite() { y * y } else { 0.0 }
+}
+
 /// The accumulated image of a region of the frame.
 #[derive(Clone, Debug)]
 pub struct Film {
@@ -167,11 +205,13 @@ pub struct Film {
     pub height: u32,
     pub region: Region,
     pub pixels: Vec<PixelSum>,
+    /// Rendered with adaptive sampling: the EXR then also holds each pixel's sample count.
+    pub adaptive: bool,
 }
 
 impl Film {
     pub fn new(width: u32, height: u32, region: Region) -> Film {
-        Film { width, height, region, pixels: vec![PixelSum::EMPTY; region.pixel_count()] }
+        Film { width, height, region, pixels: vec![PixelSum::EMPTY; region.pixel_count()], adaptive: false }
     }
 
     /// Mean values of every pixel, row-major over the region.
@@ -355,12 +395,16 @@ pub fn write_exr(film: &Film, path: &Path, passes: crate::scene::Passes) -> Resu
         |p| p.plate.y,
         |p| p.plate.z,
     ];
-    let list: SmallVec<[AnyChannel<FlatSamples>; 4]> = EXR_CHANNELS
+    let mut list: SmallVec<[AnyChannel<FlatSamples>; 4]> = EXR_CHANNELS
         .iter()
         .zip(values)
         .take(keep)
         .map(|(name, value)| AnyChannel::new(*name, FlatSamples::F32(means.iter().map(value).collect())))
         .collect();
+    if film.adaptive && passes == crate::scene::Passes::All {
+        // Where adaptive sampling spent its samples.
+        list.push(AnyChannel::new("spp.Y", FlatSamples::F32(film.pixels.iter().map(|p| p.samples as f32).collect())));
+    }
     let r = film.region;
     let mut attrs = LayerAttributes::named("beauty");
     attrs.layer_position = Vec2(r.x0 as i32, r.y0 as i32);

@@ -124,6 +124,10 @@ struct RenderArgs {
     /// Passes in the EXR (overrides the scene's): all, or beauty (RGBA only).
     #[arg(long, value_parser = parse_passes)]
     passes: Option<Passes>,
+    /// Adaptive sampling threshold (overrides the scene's noise_threshold; 0 = off): pixels stop
+    /// once their noise is below it, after adaptive_min_spp samples (16).
+    #[arg(long, value_name = "X")]
+    noise_threshold: Option<f32>,
     /// Exposure of the PNG preview in stops.
     #[arg(long, default_value_t = 0.0)]
     exposure: f32,
@@ -294,8 +298,14 @@ fn print_summary(o: &lightdepth::render::RenderOutcome, quiet: bool) {
     let (min, max) = o.film.sample_range();
     let secs = o.elapsed.as_secs_f64().max(1e-9);
     let rays = o.counters.closest_rays + o.counters.shadow_rays;
+    let adaptive = if o.film.adaptive {
+        let total: u64 = o.film.pixels.iter().map(|p| p.samples as u64).sum();
+        format!(" (adaptive: mean {:.1})", total as f64 / o.film.pixels.len().max(1) as f64)
+    } else {
+        String::new()
+    };
     eprintln!(
-        "lightdepth: {:.2} s, {}..{} samples per pixel, {:.2} Mrays/s ({} closest, {} shadow){}",
+        "lightdepth: {:.2} s, {}..{} samples per pixel{adaptive}, {:.2} Mrays/s ({} closest, {} shadow){}",
         secs,
         min,
         max,
@@ -343,6 +353,15 @@ fn cmd_render(a: RenderArgs) -> Result<Outcome> {
         map.as_mut().map(LightDepthMap::make_directional);
     }
     let camera: &Camera = &scene.camera(a.camera.as_deref())?.camera;
+    let adaptive = match a.noise_threshold {
+        None => scene.settings.adaptive,
+        Some(0.0) => None,
+        Some(t) if t.is_finite() && t > 0.0 => Some(lightdepth::scene::AdaptiveSampling {
+            threshold: t,
+            min_spp: scene.settings.adaptive.map_or(lightdepth::scene::AdaptiveSampling::DEFAULT_MIN_SPP, |a| a.min_spp),
+        }),
+        Some(t) => return Err(BadInput(format!("--noise-threshold {t}: expected a finite number >= 0 (0 turns adaptive sampling off)")).into()),
+    };
     let interrupt = interrupt_flag()?;
     let req = RenderRequest {
         camera,
@@ -353,6 +372,7 @@ fn cmd_render(a: RenderArgs) -> Result<Outcome> {
         seed: scene.settings.seed,
         sampler: scene.settings.sampler,
         passes: a.passes.unwrap_or(scene.settings.passes),
+        adaptive,
         filter: film::FilterSampler::for_filter(&scene.settings.filter),
         time_limit: a.common.time_limit.filter(|t| *t > 0.0).map(Duration::from_secs_f64),
         interrupt: Some(interrupt.clone()),
@@ -396,6 +416,7 @@ fn cmd_capture(a: CaptureArgs) -> Result<Outcome> {
         sampler: scene.settings.sampler,
         // The map needs the depth pass.
         passes: Passes::All,
+        adaptive: None,
         // Each map pixel integrates its own solid angle only.
         filter: film::FilterSampler::box_filter(),
         time_limit: a.common.time_limit.filter(|t| *t > 0.0).map(Duration::from_secs_f64),

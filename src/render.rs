@@ -21,7 +21,7 @@ use crate::film::{Film, FilterSampler, PixelSum, Region, SampleValue};
 use crate::integrator::{Counters, Integrator};
 use crate::ray::Ray;
 use crate::sampler::{Sampler, SamplerKind};
-use crate::scene::Passes;
+use crate::scene::{AdaptiveSampling, Passes};
 use crate::visibility::PrimClass;
 
 /// What to render.
@@ -35,6 +35,8 @@ pub struct RenderRequest<'a> {
     pub sampler: SamplerKind,
     /// Which passes the film accumulates (beauty only skips the others' work).
     pub passes: Passes,
+    /// Adaptive sampling: pixels stop early once their noise is low enough.
+    pub adaptive: Option<AdaptiveSampling>,
     pub filter: FilterSampler,
     /// Stop starting new rows after this long.
     pub time_limit: Option<Duration>,
@@ -48,7 +50,8 @@ pub struct RenderRequest<'a> {
 #[derive(Debug)]
 pub struct RenderOutcome {
     pub film: Film,
-    /// True if the render stopped before every pixel had all its samples.
+    /// True if the render stopped (time limit, interrupt) before every pixel had the samples
+    /// it was to take (all of them, or under adaptive sampling those it needed).
     pub stopped_early: bool,
     pub interrupted: bool,
     pub elapsed: Duration,
@@ -101,9 +104,11 @@ fn render_row<E: RayEngine>(integrator: &Integrator<'_, E>, row: &RowPass<'_, '_
     // Through a function pointer: one copy of the inlined path loop serves both pass sets. A
     // branch here is unswitched by the compiler into two copies of the loop, and that cost the
     // full set 1% in instructions; the accumulation was an out-of-line call anyway.
-    let add: fn(&mut PixelSum, &SampleValue) = match req.passes {
-        Passes::All => PixelSum::add,
-        Passes::Beauty => PixelSum::add_beauty,
+    let add: fn(&mut PixelSum, &SampleValue) = match (req.passes, req.adaptive.is_some()) {
+        (Passes::All, false) => PixelSum::add,
+        (Passes::Beauty, false) => PixelSum::add_beauty,
+        (Passes::All, true) => PixelSum::add_tracked,
+        (Passes::Beauty, true) => PixelSum::add_beauty_tracked,
     };
     // One pass's camera rays of a pixel are traced together (a coherent batch: Embree
     // packets), then each path goes on alone, in sample order.
@@ -116,6 +121,10 @@ fn render_row<E: RayEngine>(integrator: &Integrator<'_, E>, row: &RowPass<'_, '_
     let mut plate_hits = [None; MAX_PASS as usize];
     let has_lens = camera.has_lens();
     for (i, px) in pixels.iter_mut().enumerate() {
+        // A converged pixel stays converged: its sums no longer change.
+        if req.adaptive.is_some_and(|a| px.converged(&a)) {
+            continue;
+        }
         let x = x0 + i as u32;
         let pixel_id = y as u64 * req.width as u64 + x as u64;
         let mut traced = 0;
@@ -167,6 +176,7 @@ pub fn render<E: RayEngine>(integrator: &Integrator<'_, E>, req: &RenderRequest<
     let start = Instant::now();
     let region = req.region;
     let mut film = Film::new(req.width, req.height, region);
+    film.adaptive = req.adaptive.is_some();
     let aspect = req.width as f32 / req.height.max(1) as f32;
     let camera = req.camera.prepare(aspect);
     let stop = AtomicBool::new(false);
@@ -187,6 +197,7 @@ pub fn render<E: RayEngine>(integrator: &Integrator<'_, E>, req: &RenderRequest<
     let width = region.width() as usize;
     let inv_size = Vec2::new(1.0 / req.width.max(1) as f32, 1.0 / req.height.max(1) as f32);
     let mut first = 0u32;
+    let mut completed = 0;
     for (pass_index, &n) in plan.iter().enumerate() {
         if stop.load(Ordering::Relaxed) {
             break;
@@ -211,6 +222,9 @@ pub fn render<E: RayEngine>(integrator: &Integrator<'_, E>, req: &RenderRequest<
             }
         });
         first += n;
+        if !stop.load(Ordering::Relaxed) {
+            completed += 1;
+        }
         if req.progress {
             let msg = format!(
                 "pass {}/{}: {} of {} samples per pixel, {:.1} s",
@@ -229,9 +243,8 @@ pub fn render<E: RayEngine>(integrator: &Integrator<'_, E>, req: &RenderRequest<
     if let Some(b) = bar {
         b.finish_and_clear();
     }
-    let (min, _) = film.sample_range();
     RenderOutcome {
-        stopped_early: min < req.spp,
+        stopped_early: completed < plan.len(),
         interrupted: interrupted(),
         elapsed: start.elapsed(),
         counters: Counters {

@@ -63,6 +63,19 @@ fn render_writes_exr_and_png() {
     for c in &lightdepth::film::EXR_CHANNELS[4..] {
         assert!(b.channel(c).is_none(), "beauty-only EXR has channel {c}");
     }
+    // Adaptive sampling adds the per-pixel sample count and says so in the summary.
+    let adaptive = d.join("adaptive.exr");
+    let (code, _, err) =
+        run(&["render", &example(), "-o", adaptive.to_str().unwrap(), "--size", "32x18", "--spp", "32", "--noise-threshold", "0.05"]);
+    assert_eq!(code, 0, "{err}");
+    assert!(err.contains("(adaptive: mean"), "{err}");
+    let a = lightdepth::compare::Image::load(&adaptive).unwrap();
+    let spp = a.channel("spp.Y").expect("spp.Y channel");
+    assert!(spp.iter().all(|&n| (16.0..=32.0).contains(&n)) && spp.iter().any(|&n| n < 32.0), "{spp:?}");
+    assert!(img.channel("spp.Y").is_none(), "a fixed render has no spp channel");
+    let (code, _, err) = run(&["render", &example(), "--noise-threshold=-0.1", "-q"]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("--noise-threshold -0.1"), "{err}");
     let (code, _, err) = run(&["render", &example(), "--passes", "aovs", "-q"]);
     assert_eq!(code, 2, "{err}");
     assert!(err.contains("all, beauty"), "{err}");

@@ -432,3 +432,16 @@ fn albedo_textures_load_once_and_bad_ones_are_named() {
         .unwrap_err();
     has(&e, &["s.toml:4:", "mesh 'bare'", "material 'a'", "no texture coordinates"]);
 }
+
+#[test]
+fn adaptive_sampling_settings() {
+    use lightdepth::scene::AdaptiveSampling;
+    assert_eq!(parse("").unwrap().settings.adaptive, None);
+    let s = parse("[render]\nnoise_threshold = 0.01\n").unwrap();
+    assert_eq!(s.settings.adaptive, Some(AdaptiveSampling { threshold: 0.01, min_spp: 16 }));
+    let s = parse("[render]\nnoise_threshold = 0.005\nadaptive_min_spp = 4\n").unwrap();
+    assert_eq!(s.settings.adaptive, Some(AdaptiveSampling { threshold: 0.005, min_spp: 4 }));
+    has(&err("[render]\nnoise_threshold = -1\n"), &["scene.toml", "noise_threshold = -1", "> 0"]);
+    has(&err("[render]\nnoise_threshold = 0.01\nadaptive_min_spp = 0\n"), &["adaptive_min_spp = 0"]);
+    has(&err("[render]\nadaptive_min_spp = 8\n"), &["adaptive_min_spp needs noise_threshold"]);
+}

@@ -165,6 +165,7 @@ fn frame<E: RayEngine>(
         seed: scene.settings.seed,
         sampler: scene.settings.sampler,
         passes: Passes::All,
+        adaptive: None,
         filter,
         time_limit: None,
         interrupt: None,

@@ -112,6 +112,8 @@ pub struct RenderTable {
     pub filter_radius: Option<f32>,
     pub sampler: Option<Parsed<super::SamplerKind>>,
     pub passes: Option<Parsed<super::Passes>>,
+    pub noise_threshold: Option<f32>,
+    pub adaptive_min_spp: Option<u32>,
     pub accel: Option<Parsed<crate::accel::AccelKind>>,
 }
 

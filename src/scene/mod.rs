@@ -30,7 +30,7 @@ use crate::texture::Texture;
 use crate::visibility::PrimClass;
 
 pub use mesh::{MeshTransform, RawMesh};
-pub use settings::{Lighting, Passes, PixelFilter, RenderSettings, SamplerKind, SupportEstimator};
+pub use settings::{AdaptiveSampling, Lighting, Passes, PixelFilter, RenderSettings, SamplerKind, SupportEstimator};
 
 /// A triangle mesh in world space.
 #[derive(Clone, Debug, PartialEq)]
@@ -277,8 +277,23 @@ fn render_settings(ctx: &Ctx<'_>, r: file::RenderTable) -> Result<RenderSettings
         filter: r.filter.map_or(d.filter, |p| p.0),
         sampler: r.sampler.map_or(d.sampler, |p| p.0),
         passes: r.passes.map_or(d.passes, |p| p.0),
+        adaptive: None,
         accel: r.accel.map_or(d.accel, |p| p.0),
     };
+    match (r.noise_threshold, r.adaptive_min_spp) {
+        (Some(t), _) if !(t.is_finite() && t > 0.0) => {
+            return ctx.err_file(format!("[render] noise_threshold = {t}: expected a finite number > 0 (omit it to take spp samples everywhere)"));
+        }
+        (Some(threshold), min) => {
+            let min_spp = min.unwrap_or(AdaptiveSampling::DEFAULT_MIN_SPP);
+            if min_spp == 0 {
+                return ctx.err_file("[render] adaptive_min_spp = 0: expected at least 1 sample");
+            }
+            s.adaptive = Some(AdaptiveSampling { threshold, min_spp });
+        }
+        (None, Some(_)) => return ctx.err_file("[render] adaptive_min_spp needs noise_threshold (adaptive sampling is off without it)"),
+        (None, None) => {}
+    }
     if s.width == 0 || s.height == 0 || s.spp == 0 {
         return ctx.err_file(format!("[render] width, height and spp must be >= 1 (got {}x{}, spp {})", s.width, s.height, s.spp));
     }

@@ -179,6 +179,25 @@ impl FromStr for PixelFilter {
     }
 }
 
+/// Adaptive sampling: a pixel stops taking samples once its noise is below `threshold`.
+///
+/// The noise of a pixel is the standard error of its mean luminance over the square root of
+/// that luminance (floored at 10⁻⁴), the measure Cycles' adaptive threshold uses, so 0.01 means
+/// what it means there for display-referred values around 1. The test runs before each pass of
+/// the render (1, 1, 2, 4, … samples) on the pixel's own samples only, once it has at least
+/// `min_spp` of them: the image still does not depend on the thread count, and regions stitch
+/// exactly.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct AdaptiveSampling {
+    pub threshold: f32,
+    pub min_spp: u32,
+}
+
+impl AdaptiveSampling {
+    /// Samples a pixel takes before its noise is first tested, unless the scene says otherwise.
+    pub const DEFAULT_MIN_SPP: u32 = 16;
+}
+
 /// The `[render]` table.
 #[derive(Clone, Debug, PartialEq)]
 pub struct RenderSettings {
@@ -202,6 +221,8 @@ pub struct RenderSettings {
     pub filter: PixelFilter,
     pub sampler: SamplerKind,
     pub passes: Passes,
+    /// Adaptive sampling; `None` gives every pixel `spp` samples.
+    pub adaptive: Option<AdaptiveSampling>,
     /// Ray-engine backend.
     pub accel: AccelKind,
 }
@@ -222,6 +243,7 @@ impl Default for RenderSettings {
             filter: PixelFilter::default(),
             sampler: SamplerKind::default(),
             passes: Passes::default(),
+            adaptive: None,
             accel: AccelKind::default(),
         }
     }

@@ -49,6 +49,7 @@ pub struct Setup {
     /// Pixel filter; `None` is the default Gaussian of radius 1.5.
     pub filter: Option<FilterSampler>,
     pub passes: lightdepth::scene::Passes,
+    pub adaptive: Option<lightdepth::scene::AdaptiveSampling>,
 }
 
 impl Default for Setup {
@@ -64,6 +65,7 @@ impl Default for Setup {
             sampler: lightdepth::sampler::SamplerKind::Sobol,
             filter: None,
             passes: lightdepth::scene::Passes::All,
+            adaptive: None,
         }
     }
 }
@@ -98,6 +100,7 @@ fn run<E: RayEngine>(
         seed: s.seed,
         sampler: s.sampler,
         passes: s.passes,
+        adaptive: s.adaptive,
         filter,
         time_limit: None,
         interrupt: None,
