@@ -53,8 +53,11 @@ pub enum FovAxis {
     /// Top to bottom (pbrt's and Mitsuba's `fov_axis = "y"`).
     Vertical,
     /// Left to right: a focal length on a horizontal film back (Nuke's and Maya's aperture,
-    /// Blender's sensor width with the sensor fit on horizontal, or on auto for a landscape frame).
+    /// Blender's sensor width with the sensor fit on horizontal).
     Horizontal,
+    /// The larger of the two: horizontal for a landscape frame, vertical for a portrait one
+    /// (Blender's sensor fit Auto, Mitsuba's `fov_axis = "larger"`).
+    Larger,
 }
 
 /// A thin lens: rays start on a disk of `radius` around the camera position, perpendicular to
@@ -193,6 +196,8 @@ impl Camera {
                 let (tx, ty) = match fov_axis {
                     FovAxis::Vertical => (t * aspect, t),
                     FovAxis::Horizontal => (t, t / aspect),
+                    FovAxis::Larger if aspect >= 1.0 => (t, t / aspect),
+                    FovAxis::Larger => (t * aspect, t),
                 };
                 Projection::Perspective { f, r: r * tx, u: u * ty }
             }
@@ -405,6 +410,20 @@ mod tests {
             assert!((left.y / left.x - 18.0 / 50.0).abs() < 1e-5, "{aspect}: {left}");
             let top = c.generate_ray(Vec2::new(0.5, 0.0), aspect).unwrap().dir;
             assert!((top.z / top.x - 18.0 / aspect / 50.0).abs() < 1e-5, "{aspect}: {top}");
+        }
+        // Auto fit: the larger dimension, so a portrait frame spans the angle top to bottom.
+        let auto = Camera::Perspective {
+            position: Vec3::ZERO,
+            look_at: Vec3::X,
+            up: Vec3::Z,
+            fov_deg: fov,
+            fov_axis: FovAxis::Larger,
+            lens: None,
+        };
+        for aspect in [16.0f32 / 9.0, 1.0, 9.0 / 16.0] {
+            let (left, top) = (auto.generate_ray(Vec2::new(0.0, 0.5), aspect).unwrap().dir, auto.generate_ray(Vec2::new(0.5, 0.0), aspect).unwrap().dir);
+            let larger = if aspect >= 1.0 { left.y / left.x } else { top.z / top.x };
+            assert!((larger - 18.0 / 50.0).abs() < 1e-5, "{aspect}: {left} {top}");
         }
         // f/2 at 50 mm in metres: a 25 mm pupil, 12.5 mm in radius; in centimetre units 1.25.
         assert!((ThinLens::radius_from_fstop(50.0, 2.0, 1.0) - 0.0125).abs() < 1e-7);

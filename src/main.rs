@@ -535,6 +535,7 @@ fn cmd_export(a: ExportArgs) -> Result<Outcome> {
                 let axis = match fov_axis {
                     FovAxis::Vertical => "y",
                     FovAxis::Horizontal => "x",
+                    FovAxis::Larger => "larger",
                 };
                 let lens = lens.map_or(String::new(), |l| format!("aperture_radius {}\nfocus_distance {}\n", l.radius, l.focus_distance));
                 format!(

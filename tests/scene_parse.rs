@@ -377,7 +377,10 @@ fn camera_lenses_parse_and_bad_ones_are_named() {
     }
     let bad = [
         ("fov = 40\nfocal_length = 50\n", "either fov or focal_length"),
-        ("sensor_width = 36\n", "sensor_width needs focal_length"),
+        ("sensor_width = 36\n", "sensor_width, sensor_height and sensor_fit need focal_length"),
+        ("sensor_fit = \"auto\"\n", "need focal_length"),
+        ("focal_length = 50\nsensor_fit = \"vertical\"\nsensor_width = 36\n", "spans sensor_height"),
+        ("focal_length = 50\nsensor_height = 24\n", "sensor_height goes with sensor_fit = \"vertical\""),
         ("focal_length = 50\nfov_axis = \"vertical\"\n", "fov_axis goes with fov"),
         ("fstop = 2\n", "fstop needs focal_length"),
         ("focal_length = 50\nfstop = 2\naperture_radius = 0.1\n", "either aperture_radius or fstop"),
@@ -392,6 +395,18 @@ fn camera_lenses_parse_and_bad_ones_are_named() {
         let e = err(&cam(extra));
         has(&e, &["scene.toml:1:", "camera 'shot'", needle]);
     }
+    // Blender's sensor fits: Auto spans the larger image dimension, Vertical the sensor height.
+    match parsed("focal_length = 50\nsensor_fit = \"auto\"\n") {
+        Camera::Perspective { fov_deg, fov_axis: FovAxis::Larger, .. } => assert!((fov_deg - 39.5978).abs() < 1e-3),
+        c => panic!("{c:?}"),
+    }
+    match parsed("focal_length = 50\nsensor_fit = \"vertical\"\nsensor_height = 24\n") {
+        Camera::Perspective { fov_deg, fov_axis: FovAxis::Vertical, .. } => {
+            assert!((fov_deg - 2.0 * (12.0f32 / 50.0).atan().to_degrees()).abs() < 1e-3)
+        }
+        c => panic!("{c:?}"),
+    }
+    has(&err(&cam("focal_length = 50\nsensor_fit = \"diagonal\"\n")), &["scene.toml:7:14", "'diagonal'", "\"auto\""]);
     // A bad fov_axis is pointed at where it is written.
     has(&err(&cam("fov_axis = \"diagonal\"\n")), &["scene.toml:6:12", "'diagonal'", "expected \"vertical\" or \"horizontal\""]);
     let e = err("[[camera]]\ntype = \"fisheye\"\nposition = [0,0,0]\nlook_at = [0,0,1]\naperture_radius = 0.1\n");

@@ -200,6 +200,10 @@ pub struct CameraTable {
     pub focal_length: Option<f32>,
     /// Film back width in mm, with `focal_length` (perspective).
     pub sensor_width: Option<f32>,
+    /// Film back height in mm, with `sensor_fit = "vertical"` (perspective).
+    pub sensor_height: Option<f32>,
+    /// `"horizontal"`, `"vertical"` or `"auto"`: the image axis the film back spans (perspective).
+    pub sensor_fit: Option<Spanned<String>>,
     /// Thin-lens aperture radius in scene units (perspective).
     pub aperture_radius: Option<f32>,
     /// f-number, with `focal_length`, instead of `aperture_radius` (perspective).

@@ -698,6 +698,8 @@ fn camera(ctx: &Ctx<'_>, index: usize, c: file::CameraTable, span: std::ops::Ran
             ("fov_axis", c.fov_axis.is_some()),
             ("focal_length", c.focal_length.is_some()),
             ("sensor_width", c.sensor_width.is_some()),
+            ("sensor_height", c.sensor_height.is_some()),
+            ("sensor_fit", c.sensor_fit.is_some()),
             ("aperture_radius", c.aperture_radius.is_some()),
             ("fstop", c.fstop.is_some()),
             ("unit_scale", c.unit_scale.is_some()),
@@ -769,17 +771,38 @@ fn perspective_lens(
     };
     let focal = positive("focal_length", c.focal_length)?;
     let sensor = positive("sensor_width", c.sensor_width)?;
+    let sensor_height = positive("sensor_height", c.sensor_height)?;
     let (fov_deg, fov_axis) = match (c.fov, focal) {
         (Some(_), Some(_)) => return Err(fail("give either fov or focal_length, not both".into())),
         (None, Some(f)) => {
             if c.fov_axis.is_some() {
-                return Err(fail("fov_axis goes with fov; focal_length spans sensor_width, the horizontal film back".into()));
+                return Err(fail("fov_axis goes with fov; with focal_length the film back's axis is sensor_fit".into()));
             }
-            (fov_from_focal_length(f, sensor.unwrap_or(36.0)), FovAxis::Horizontal)
+            // Blender's three fits: the width across the image's width, or across its larger
+            // dimension; or the height down its height.
+            let fit = c.sensor_fit.as_ref().map(|s| (s.get_ref().as_str(), s.span()));
+            match fit {
+                None | Some(("horizontal" | "auto", _)) => {
+                    if sensor_height.is_some() {
+                        return Err(fail("sensor_height goes with sensor_fit = \"vertical\" (the other fits use sensor_width)".into()));
+                    }
+                    let axis = if fit.is_some_and(|(f, _)| f == "auto") { FovAxis::Larger } else { FovAxis::Horizontal };
+                    (fov_from_focal_length(f, sensor.unwrap_or(36.0)), axis)
+                }
+                Some(("vertical", _)) => {
+                    if sensor.is_some() {
+                        return Err(fail("sensor_fit = \"vertical\" spans sensor_height (24 mm unless given), not sensor_width".into()));
+                    }
+                    (fov_from_focal_length(f, sensor_height.unwrap_or(24.0)), FovAxis::Vertical)
+                }
+                Some((other, at)) => {
+                    return ctx.err(at, format!("camera '{name}': sensor_fit '{other}': expected \"horizontal\", \"vertical\" or \"auto\""));
+                }
+            }
         }
         (fov, None) => {
-            if sensor.is_some() {
-                return Err(fail("sensor_width needs focal_length".into()));
+            if sensor.is_some() || sensor_height.is_some() || c.sensor_fit.is_some() {
+                return Err(fail("sensor_width, sensor_height and sensor_fit need focal_length".into()));
             }
             let axis = match c.fov_axis.as_ref().map(|s| s.get_ref().as_str()) {
                 None | Some("vertical") => FovAxis::Vertical,
