@@ -7,7 +7,9 @@
 //!   tools export it;
 //! * **equirect** — full 360°×180° panorama in the convention of [`crate::map::equirect`] (so
 //!   an equirect camera with the map's orientation at the map origin reproduces the map pixel for
-//!   pixel);
+//!   pixel), optionally omni-directional stereo (ODS) for VR-360: each eye's rays start on a
+//!   horizontal circle of the interocular distance, tangent to it, with the two eyes stacked top
+//!   (left) and bottom (right) or rendered alone;
 //! * **fisheye** — angular (equidistant) fisheye, 180° across the inscribed circle by default:
 //!   the fulldome "domemaster" format, dome zenith (`look_at`) at the image centre, `up` towards
 //!   the top of the image.
@@ -35,6 +37,8 @@ pub enum Camera {
         position: Vec3,
         /// Camera (Z-up equirect) frame → world.
         orientation: Quat,
+        /// Omni-directional stereo; `None` is a mono panorama from `position`.
+        stereo: Option<Stereo>,
     },
     Fisheye {
         position: Vec3,
@@ -45,6 +49,38 @@ pub enum Camera {
         /// Angle across the inscribed circle in degrees, in (0, 360]; 180 = domemaster.
         fov_deg: f32,
     },
+}
+
+/// Which eyes an omni-directional stereo panorama holds.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum StereoLayout {
+    /// Both, the left eye in the top half of the frame and the right eye in the bottom half (the
+    /// layout of YouTube's and most players' VR-360 stereo video).
+    TopBottom,
+    Left,
+    Right,
+}
+
+/// Omni-directional stereo (ODS) for an equirect camera: for every direction the eye sits on a
+/// horizontal circle of diameter `ipd` around the camera position, tangent to the direction, so
+/// that looking anywhere around, the two eyes are `ipd` apart across the view. Towards the poles
+/// the circle shrinks (pole merging, as Cycles does): full size up to `pole_merge_from` degrees of
+/// elevation, none from `pole_merge_to` on, smoothly in between, so the zenith and nadir do not
+/// show two images.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Stereo {
+    pub layout: StereoLayout,
+    /// Interocular distance in scene units, ≥ 0.
+    pub ipd: f32,
+    /// Elevations in degrees, `0 ≤ from < to ≤ 90`.
+    pub pole_merge_from: f32,
+    pub pole_merge_to: f32,
+}
+
+impl Stereo {
+    /// 64 mm in a metre scene, merging from 60° to 75° (Cycles' defaults).
+    pub const DEFAULT_IPD: f32 = 0.064;
+    pub const DEFAULT_POLE_MERGE: [f32; 2] = [60.0, 75.0];
 }
 
 /// Which image axis a perspective camera's field of view spans.
@@ -157,12 +193,21 @@ impl Camera {
                 }
                 Ok(())
             }
-            Camera::Equirect { position, orientation } => {
+            Camera::Equirect { position, orientation, stereo } => {
                 if !position.is_finite() {
                     return Err("position must be finite".into());
                 }
                 if !(orientation.is_finite() && (orientation.length() - 1.0).abs() < 1e-3) {
                     return Err("orientation must be a unit quaternion".into());
+                }
+                if let Some(s) = stereo {
+                    if !(s.ipd >= 0.0 && s.ipd.is_finite()) {
+                        return Err(format!("ipd = {}: expected a finite distance >= 0", s.ipd));
+                    }
+                    let (a, b) = (s.pole_merge_from, s.pole_merge_to);
+                    if !(a >= 0.0 && a < b && b <= 90.0) {
+                        return Err(format!("pole_merge = [{a}, {b}]: expected elevations in degrees with 0 <= from < to <= 90"));
+                    }
                 }
                 Ok(())
             }
@@ -201,7 +246,14 @@ impl Camera {
                 };
                 Projection::Perspective { f, r: r * tx, u: u * ty }
             }
-            Camera::Equirect { orientation, .. } => Projection::Equirect { orientation },
+            Camera::Equirect { orientation, stereo: None, .. } => Projection::Equirect { orientation },
+            Camera::Equirect { orientation, stereo: Some(s), .. } => Projection::Stereo {
+                orientation,
+                layout: s.layout,
+                half_ipd: 0.5 * s.ipd,
+                merge_from: s.pole_merge_from.to_radians(),
+                merge_to: s.pole_merge_to.to_radians(),
+            },
             Camera::Fisheye { position, look_at, up, fov_deg } => {
                 let (f, r, u) = basis(position, look_at, up);
                 Projection::Fisheye { f, r, u, half_fov: fov_deg.clamp(1e-3, 360.0).to_radians() * 0.5 }
@@ -223,6 +275,9 @@ enum Projection {
     /// Forward, and right/up scaled by the image-plane half extents at distance 1.
     Perspective { f: Vec3, r: Vec3, u: Vec3 },
     Equirect { orientation: Quat },
+    /// Omni-directional stereo: the eye(s), half the interocular distance and the pole-merge
+    /// elevations in radians.
+    Stereo { orientation: Quat, layout: StereoLayout, half_ipd: f32, merge_from: f32, merge_to: f32 },
     Fisheye { f: Vec3, r: Vec3, u: Vec3, half_fov: f32 },
 }
 
@@ -264,6 +319,26 @@ impl PreparedCamera {
         let dir = match self.projection {
             Projection::Perspective { f, r, u } => f + r * (2.0 * film.x - 1.0) + u * (1.0 - 2.0 * film.y),
             Projection::Equirect { orientation } => orientation * uv_to_dir(film),
+            Projection::Stereo { orientation, layout, half_ipd, merge_from, merge_to } => {
+                // The eye and the film position within its panorama.
+                let (left, v) = match layout {
+                    StereoLayout::TopBottom if film.y < 0.5 => (true, 2.0 * film.y),
+                    StereoLayout::TopBottom => (false, 2.0 * film.y - 1.0),
+                    StereoLayout::Left => (true, film.y),
+                    StereoLayout::Right => (false, film.y),
+                };
+                let d = uv_to_dir(Vec2::new(film.x, v.min(1.0)));
+                // Tangent to the circle: the left eye sits to the left of the horizontal view
+                // direction (+Y when looking along +X with Z up), the right eye opposite.
+                let horizontal = Vec2::new(d.x, d.y);
+                let side = Vec3::new(-horizontal.y, horizontal.x, 0.0).normalize_or_zero();
+                let elevation = d.z.clamp(-1.0, 1.0).asin().abs();
+                let t = ((elevation - merge_from) / (merge_to - merge_from)).clamp(0.0, 1.0);
+                let radius = half_ipd * (1.0 - t * t * (3.0 - 2.0 * t));
+                let offset = side * if left { radius } else { -radius };
+                let dir = safe_normalize(orientation * d)?;
+                return Some(Ray::new(self.position + orientation * offset, dir));
+            }
             Projection::Fisheye { f, r, u, half_fov } => {
                 let px = (film.x - 0.5) * self.aspect;
                 let py = 0.5 - film.y;
@@ -451,5 +526,42 @@ mod tests {
                 assert!(r.org.is_finite() && r.dir.is_finite(), "{u}: {r:?}");
             }
         }
+    }
+
+    #[test]
+    fn ods_eyes_sit_on_the_circle_tangent_to_the_view() {
+        let stereo = Stereo { layout: StereoLayout::TopBottom, ipd: 0.064, pole_merge_from: 60.0, pole_merge_to: 75.0 };
+        let orientation = Quat::from_rotation_z(0.7);
+        let c = Camera::Equirect { position: Vec3::new(1.0, 2.0, 3.0), orientation, stereo: Some(stereo) };
+        c.validate().unwrap();
+        let mono = Camera::Equirect { position: Vec3::new(1.0, 2.0, 3.0), orientation, stereo: None };
+        for (u, v) in [(0.1f32, 0.5f32), (0.5, 0.3), (0.8, 0.62), (0.33, 0.05), (0.6, 0.97)] {
+            let m = mono.generate_ray(Vec2::new(u, v), 1.0).unwrap();
+            let l = c.generate_ray(Vec2::new(u, v / 2.0), 1.0).unwrap();
+            let r = c.generate_ray(Vec2::new(u, 0.5 + v / 2.0), 1.0).unwrap();
+            // Same direction as the mono panorama; origins opposite on a horizontal circle,
+            // perpendicular to the direction, the left eye to its left.
+            assert!((l.dir - m.dir).length() < 1e-6 && (r.dir - m.dir).length() < 1e-6, "{u} {v}");
+            let (a, b) = (l.org - m.org, r.org - m.org);
+            assert!((a + b).length() < 1e-6 && a.z.abs() < 1e-7 && a.dot(m.dir).abs() < 1e-6, "{a} {b}");
+            let elevation = m.dir.z.asin().abs().to_degrees();
+            let radius = a.length();
+            if elevation <= 60.0 {
+                assert!((radius - 0.032).abs() < 1e-6, "{elevation}°: radius {radius}");
+                assert!(m.dir.cross(a).z > 0.0, "the left eye is on the left");
+            } else if elevation >= 75.0 {
+                assert!(radius < 1e-7, "{elevation}°: merged, radius {radius}");
+            } else {
+                assert!(radius > 0.0 && radius < 0.032, "{elevation}°: radius {radius}");
+            }
+        }
+        let bad = |ipd, from, to| Camera::Equirect {
+            position: Vec3::ZERO,
+            orientation: Quat::IDENTITY,
+            stereo: Some(Stereo { layout: StereoLayout::Left, ipd, pole_merge_from: from, pole_merge_to: to }),
+        };
+        assert!(bad(-0.1, 60.0, 75.0).validate().unwrap_err().contains("ipd"));
+        assert!(bad(0.06, 75.0, 60.0).validate().unwrap_err().contains("pole_merge"));
+        assert!(bad(0.06, 60.0, 95.0).validate().unwrap_err().contains("pole_merge"));
     }
 }

@@ -404,7 +404,7 @@ fn cmd_capture(a: CaptureArgs) -> Result<Outcome> {
     let spp = a.common.spp.unwrap_or(scene.settings.spp);
     let (width, height) = a.size;
     // The map convention itself: light space = world axes, Z up (see the README).
-    let camera = Camera::Equirect { position: a.at, orientation: glam::Quat::IDENTITY };
+    let camera = Camera::Equirect { position: a.at, orientation: glam::Quat::IDENTITY, stereo: None };
     let interrupt = interrupt_flag()?;
     let req = RenderRequest {
         camera: &camera,

@@ -460,3 +460,26 @@ fn adaptive_sampling_settings() {
     has(&err("[render]\nnoise_threshold = 0.01\nadaptive_min_spp = 0\n"), &["adaptive_min_spp = 0"]);
     has(&err("[render]\nadaptive_min_spp = 8\n"), &["adaptive_min_spp needs noise_threshold"]);
 }
+
+#[test]
+fn stereo_panoramas_parse_and_bad_ones_are_named() {
+    use lightdepth::camera::{Stereo, StereoLayout};
+    let cam = |extra: &str| format!("[[camera]]\nname = \"vr\"\ntype = \"equirect\"\nposition = [0,0,1.6]\n{extra}");
+    match parse(&cam("stereo = \"top-bottom\"\n")).unwrap().cameras[0].camera {
+        Camera::Equirect { stereo: Some(s), .. } => {
+            assert_eq!(s, Stereo { layout: StereoLayout::TopBottom, ipd: 0.064, pole_merge_from: 60.0, pole_merge_to: 75.0 })
+        }
+        c => panic!("{c:?}"),
+    }
+    match parse(&cam("stereo = \"right\"\nipd = 6.4\npole_merge = [45, 80]\n")).unwrap().cameras[0].camera {
+        Camera::Equirect { stereo: Some(s), .. } => {
+            assert_eq!(s, Stereo { layout: StereoLayout::Right, ipd: 6.4, pole_merge_from: 45.0, pole_merge_to: 80.0 })
+        }
+        c => panic!("{c:?}"),
+    }
+    has(&err(&cam("stereo = \"side-by-side\"\n")), &["scene.toml:5:10", "'side-by-side'", "top-bottom"]);
+    has(&err(&cam("ipd = 0.06\n")), &["camera 'vr'", "need stereo"]);
+    has(&err(&cam("stereo = \"left\"\nipd = -1\n")), &["camera 'vr'", "ipd = -1"]);
+    has(&err(&cam("stereo = \"left\"\npole_merge = [80, 70]\n")), &["camera 'vr'", "pole_merge = [80, 70]"]);
+    has(&err("[[camera]]\ntype = \"perspective\"\nposition = [0,0,0]\nlook_at = [1,0,0]\nstereo = \"left\"\n"), &["'stereo' does not apply to a perspective camera"]);
+}

@@ -201,7 +201,7 @@ fn capture(scene: &Scene, at: Vec3, size: (u32, u32), spp: u32) -> Result<LightD
     room.meshes.retain(|m| m.class != PrimClass::Synthetic);
     let inputs = inputs_for(&room, Lighting::Full);
     let engine = EmbreeEngine::new(&inputs)?;
-    let camera = Camera::Equirect { position: at, orientation: Quat::IDENTITY };
+    let camera = Camera::Equirect { position: at, orientation: Quat::IDENTITY, stereo: None };
     let opts = options(&room, Lighting::Full, SupportEstimator::default());
     let (film, _, _) = frame(&engine, &room, None, opts, &camera, size, spp, FilterSampler::box_filter());
     let means = film.means();

@@ -213,4 +213,10 @@ pub struct CameraTable {
     /// Distance of the plane in focus along the view direction, in scene units (perspective).
     pub focus_distance: Option<f32>,
     pub rotation: Option<[f32; 3]>,
+    /// `"top-bottom"`, `"left"` or `"right"`: omni-directional stereo (equirect).
+    pub stereo: Option<Spanned<String>>,
+    /// Interocular distance in scene units, with `stereo` (equirect).
+    pub ipd: Option<f32>,
+    /// `[from, to]` elevations in degrees over which the eyes merge towards the poles (equirect).
+    pub pole_merge: Option<[f32; 2]>,
 }

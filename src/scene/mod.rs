@@ -23,7 +23,7 @@ use glam::{Vec2, Vec3};
 use toml::Spanned;
 
 use crate::accel::MeshInput;
-use crate::camera::{Camera, FovAxis, NamedCamera, ThinLens, fov_from_focal_length};
+use crate::camera::{Camera, FovAxis, NamedCamera, Stereo, StereoLayout, ThinLens, fov_from_focal_length};
 use crate::map::{LightDepthMap, MapError, MapSpec, MapTransform, Up, euler_xyz_deg};
 use crate::material::{ConductorPreset, Material};
 use crate::texture::Texture;
@@ -693,6 +693,11 @@ fn camera(ctx: &Ctx<'_>, index: usize, c: file::CameraTable, span: std::ops::Ran
         }
         Ok(())
     };
+    if ty != "equirect" {
+        for (field, present) in [("stereo", c.stereo.is_some()), ("ipd", c.ipd.is_some()), ("pole_merge", c.pole_merge.is_some())] {
+            not_for(field, present)?;
+        }
+    }
     if ty != "perspective" {
         let lens_keys = [
             ("fov_axis", c.fov_axis.is_some()),
@@ -738,7 +743,30 @@ fn camera(ctx: &Ctx<'_>, index: usize, c: file::CameraTable, span: std::ops::Ran
                 },
             };
             let orientation = euler_xyz_deg(v3(c.rotation.unwrap_or([0.0; 3]))) * up.to_world();
-            Camera::Equirect { position, orientation }
+            let stereo = match &c.stereo {
+                None => {
+                    if c.ipd.is_some() || c.pole_merge.is_some() {
+                        return ctx.err(span, format!("camera '{name}': ipd and pole_merge need stereo = \"top-bottom\", \"left\" or \"right\""));
+                    }
+                    None
+                }
+                Some(s) => {
+                    let layout = match s.get_ref().as_str() {
+                        "top-bottom" => StereoLayout::TopBottom,
+                        "left" => StereoLayout::Left,
+                        "right" => StereoLayout::Right,
+                        other => {
+                            return ctx.err(
+                                s.span(),
+                                format!("camera '{name}': stereo '{other}': expected \"top-bottom\" (left eye above), \"left\" or \"right\""),
+                            );
+                        }
+                    };
+                    let [pole_merge_from, pole_merge_to] = c.pole_merge.unwrap_or(Stereo::DEFAULT_POLE_MERGE);
+                    Some(Stereo { layout, ipd: c.ipd.unwrap_or(Stereo::DEFAULT_IPD), pole_merge_from, pole_merge_to })
+                }
+            };
+            Camera::Equirect { position, orientation, stereo }
         }
         other => {
             return ctx.err(

@@ -160,7 +160,7 @@ pub fn capture_map(scene: &Scene, at: Vec3, size: (u32, u32), spp: u32, seed: u6
     opts.max_bounces = room.settings.max_bounces;
     opts.rr_depth = room.settings.rr_depth;
     let s = Setup { spp, size, opts, seed, ..Setup::default() };
-    let camera = Camera::Equirect { position: at, orientation: glam::Quat::IDENTITY };
+    let camera = Camera::Equirect { position: at, orientation: glam::Quat::IDENTITY, stereo: None };
     let r = render_with_camera(&room, None, &s, &camera, FilterSampler::box_filter());
     let means = r.means();
     let radiance: Vec<Vec3> = means.iter().map(|p| p.radiance).collect();
