@@ -32,11 +32,13 @@ lint: deps
 bench-data:
 	@benches/fetch_dragon.sh
 
-# Every benchmark of BENCHMARKS.md (about 15 minutes on 2 cores).
+# Every benchmark of BENCHMARKS.md (about 20 minutes on 2 cores).
 bench: deps bench-data
 	$(CARGO) bench --bench intersect
 	$(CARGO) bench --bench map
 	$(CARGO) bench --bench render
+	$(CARGO) build --release
+	python3 scripts/adaptive_bench.py
 	@if python3 -c "import mitsuba, numpy" 2>/dev/null; then python3 scripts/mitsuba_compare.py; \
 	else echo "skipping the Mitsuba comparison: pip install mitsuba numpy, then run python3 scripts/mitsuba_compare.py"; fi
 
