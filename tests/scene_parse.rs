@@ -38,17 +38,23 @@ fn has(e: &str, needles: &[&str]) {
 #[test]
 fn every_example_scene_parses_and_its_map_loads() {
     let mut n = 0;
-    let dirs = [Path::new(ROOT).join("scenes"), Path::new(ROOT).join("scenes/validation")];
-    for entry in dirs.iter().flat_map(|d| std::fs::read_dir(d).unwrap()) {
-        let p = entry.unwrap().path();
-        if p.extension().is_some_and(|e| e == "toml") {
-            let s = Scene::load(&p).unwrap_or_else(|e| panic!("{e}"));
-            assert!(!s.meshes.is_empty() && !s.cameras.is_empty(), "{}", p.display());
-            s.load_map().unwrap_or_else(|e| panic!("{e}"));
-            n += 1;
+    // The validation scenes parse too; their maps are not all shipped (the validation room's is
+    // captured by `make accuracy` and the validation test), so only the shipped scenes' maps load.
+    let dirs = [(Path::new(ROOT).join("scenes"), true), (Path::new(ROOT).join("scenes/validation"), false)];
+    for (dir, with_map) in dirs {
+        for entry in std::fs::read_dir(&dir).unwrap() {
+            let p = entry.unwrap().path();
+            if p.extension().is_some_and(|e| e == "toml") {
+                let s = Scene::load(&p).unwrap_or_else(|e| panic!("{e}"));
+                assert!(!s.meshes.is_empty() && !s.cameras.is_empty(), "{}", p.display());
+                if with_map {
+                    s.load_map().unwrap_or_else(|e| panic!("{e}"));
+                }
+                n += 1;
+            }
         }
     }
-    assert!(n >= 1);
+    assert!(n >= 6, "{n} scenes");
 }
 
 #[test]
