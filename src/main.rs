@@ -126,7 +126,7 @@ struct RenderArgs {
     passes: Option<Passes>,
     /// Adaptive sampling threshold (overrides the scene's noise_threshold; 0 = off): pixels stop
     /// once their noise is below it, after adaptive_min_spp samples (16).
-    #[arg(long, value_name = "X")]
+    #[arg(long, value_name = "X", allow_negative_numbers = true)]
     noise_threshold: Option<f32>,
     /// Exposure of the PNG preview in stops.
     #[arg(long, default_value_t = 0.0)]

@@ -73,7 +73,7 @@ fn render_writes_exr_and_png() {
     let spp = a.channel("spp.Y").expect("spp.Y channel");
     assert!(spp.iter().all(|&n| (16.0..=32.0).contains(&n)) && spp.iter().any(|&n| n < 32.0), "{spp:?}");
     assert!(img.channel("spp.Y").is_none(), "a fixed render has no spp channel");
-    let (code, _, err) = run(&["render", &example(), "--noise-threshold=-0.1", "-q"]);
+    let (code, _, err) = run(&["render", &example(), "--noise-threshold", "-0.1", "-q"]);
     assert_eq!(code, 2, "{err}");
     assert!(err.contains("--noise-threshold -0.1"), "{err}");
     let (code, _, err) = run(&["render", &example(), "--passes", "aovs", "-q"]);
