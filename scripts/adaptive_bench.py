@@ -43,15 +43,15 @@ def main():
     args = ap.parse_args()
     out = pathlib.Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    ref = out / f"reference_{args.ref_spp}.exr"
+    ref = out / f"{pathlib.Path(args.scene).stem}_reference_{args.ref_spp}.exr"
     if not ref.exists():
         print(f"rendering the reference ({args.ref_spp} spp, seed 99) ...", flush=True)
-        render(args.lightdepth, args.scene, ref, ["--spp", str(args.ref_spp), "--seed", "99", "-q"])
+        render(args.lightdepth, args.scene, ref, ["--spp", str(args.ref_spp), "--seed", "99", "--noise-threshold", "0", "-q"])
     configs = [
-        ("fixed 16 spp", ["--spp", "16"]),
-        ("fixed 32 spp", ["--spp", "32"]),
-        ("fixed 64 spp", ["--spp", "64"]),
-        ("fixed 128 spp", ["--spp", "128"]),
+        ("fixed 16 spp", ["--spp", "16", "--noise-threshold", "0"]),
+        ("fixed 32 spp", ["--spp", "32", "--noise-threshold", "0"]),
+        ("fixed 64 spp", ["--spp", "64", "--noise-threshold", "0"]),
+        ("fixed 128 spp", ["--spp", "128", "--noise-threshold", "0"]),
         ("adaptive 0.02, 16..256", ["--spp", "256", "--noise-threshold", "0.02"]),
         ("adaptive 0.01, 16..256", ["--spp", "256", "--noise-threshold", "0.01"]),
         ("adaptive 0.005, 16..256", ["--spp", "256", "--noise-threshold", "0.005"]),

@@ -160,7 +160,7 @@ def main():
             mi.Bitmap(mi_img).write(str(out / "mitsuba.exr"))
         p = subprocess.run([args.lightdepth, "render", str(scene_path), "-o", str(ld_exr), "--spp", str(spp),
                             "--threads", str(args.threads), "--seed", str(run), "--lighting", "full",
-                            "--passes", args.passes],
+                            "--passes", args.passes, "--noise-threshold", "0"],
                            capture_output=True, text=True, check=True)
         ld_times.append(float(re.search(r"lightdepth: ([0-9.]+) s,", p.stderr).group(1)))
     ld_img = read_exr_rgb(ld_exr)
@@ -188,9 +188,17 @@ def main():
     ok = bool(np.all(np.abs(diff) <= np.maximum(4 * sigma, 0.01 * mm)))
     print(f"agreement    {'within' if ok else 'OUTSIDE'} tolerance (4 sigma of the pixel noise, or 1% of the mean)")
     chi2, n = block_chi2(ld_img, mi_img)
-    print(f"blocks       chi2/dof {chi2:.2f} over {n} blocks of 8x8 pixels and 3 channels (about 1 when the "
-          f"images agree block by block: their layout, shading and blur, not only the mean)")
-    return 0 if ok else 1
+    blocks_ok = chi2 <= CHI2_LIMIT
+    print(f"blocks       chi2/dof {chi2:.2f} over {n} blocks of 8x8 pixels and 3 channels: "
+          f"{'within' if blocks_ok else 'OUTSIDE'} the limit {CHI2_LIMIT} (about 1 when the images agree block by "
+          f"block: their layout, shading, textures and blur, not only the mean)")
+    return 0 if ok and blocks_ok else 1
+
+
+# The block chi-square of two renders with the same expectation: 0.94-1.08 on the three scenes
+# (fireflies' heavy tails push it a little above 1); a texture flipped gave 6093, a pinhole
+# against a thin lens 2.47, a focus 0.5 units off 1.99.
+CHI2_LIMIT = 1.5
 
 
 def block_chi2(a, b, size=8):

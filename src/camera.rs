@@ -309,10 +309,19 @@ impl PreparedCamera {
 
     /// The primary ray through film position `film` (see [`Camera::generate_ray`]); `lens` in
     /// `[0, 1)²` picks the point on a thin lens's aperture (ignored by the other cameras).
-    /// Always inlined: it runs once per camera sample, and with the lens the compiler stopped
-    /// inlining it on its own (+35 instructions per sample, by callgrind).
     #[inline(always)]
     pub fn generate_ray(&self, film: Vec2, lens: Vec2) -> Option<Ray> {
+        self.generate_pixel_ray(film, film.y, lens)
+    }
+
+    /// [`Self::generate_ray`] for a sample of the pixel whose centre is at film height
+    /// `pixel_y`: a top-bottom stereo panorama takes the eye from the pixel, not from the
+    /// sample, so that a pixel filter wider than a pixel never mixes the two eyes at the seam
+    /// (a sample past its eye's pole looks at that pole, as a mono panorama's do). Always
+    /// inlined: it runs once per camera sample, and with the lens the compiler stopped inlining
+    /// it on its own (+35 instructions per sample, by callgrind).
+    #[inline(always)]
+    pub fn generate_pixel_ray(&self, film: Vec2, pixel_y: f32, lens: Vec2) -> Option<Ray> {
         if !film.is_finite() {
             return None;
         }
@@ -322,12 +331,12 @@ impl PreparedCamera {
             Projection::Stereo { orientation, layout, half_ipd, merge_from, merge_to } => {
                 // The eye and the film position within its panorama.
                 let (left, v) = match layout {
-                    StereoLayout::TopBottom if film.y < 0.5 => (true, 2.0 * film.y),
+                    StereoLayout::TopBottom if pixel_y < 0.5 => (true, 2.0 * film.y),
                     StereoLayout::TopBottom => (false, 2.0 * film.y - 1.0),
                     StereoLayout::Left => (true, film.y),
                     StereoLayout::Right => (false, film.y),
                 };
-                let d = uv_to_dir(Vec2::new(film.x, v.min(1.0)));
+                let d = uv_to_dir(Vec2::new(film.x, v));
                 // Tangent to the circle: the left eye sits to the left of the horizontal view
                 // direction (+Y when looking along +X with Z up), the right eye opposite.
                 let horizontal = Vec2::new(d.x, d.y);

@@ -127,6 +127,7 @@ fn render_row<E: RayEngine>(integrator: &Integrator<'_, E>, row: &RowPass<'_, '_
         }
         let x = x0 + i as u32;
         let pixel_id = y as u64 * req.width as u64 + x as u64;
+        let pixel_y = (y as f32 + 0.5) * inv_size.y;
         let mut traced = 0;
         for (k, s) in (first..first + n).enumerate() {
             let mut sampler = Sampler::with_kind(req.sampler, pixel_id, s, req.seed);
@@ -134,7 +135,7 @@ fn render_row<E: RayEngine>(integrator: &Integrator<'_, E>, row: &RowPass<'_, '_
             let film_pos = (Vec2::new(x as f32 + 0.5, y as f32 + 0.5) + offset) * inv_size;
             // Dimension pair 1 is the lens's; a pinhole does not draw it.
             let lens = if has_lens { sampler.next_2d() } else { Vec2::splat(0.5) };
-            samplers[k] = camera.generate_ray(film_pos, lens).map(|ray| {
+            samplers[k] = camera.generate_pixel_ray(film_pos, pixel_y, lens).map(|ray| {
                 rays[traced] = ray;
                 slot[k] = traced;
                 traced += 1;

@@ -34,7 +34,10 @@ impl Texture {
     /// A texture from `width × height` linear texels, row 0 at the top. Every texel must be
     /// finite and non-negative.
     pub fn from_texels(width: usize, height: usize, texels: Vec<Vec3>) -> Result<Texture, String> {
-        if width == 0 || height == 0 || texels.len() != width * height {
+        if width == 0 || height == 0 {
+            return Err(format!("the image is empty ({width}×{height})"));
+        }
+        if texels.len() != width * height {
             return Err(format!("expected {width}×{height} texels, got {}", texels.len()));
         }
         if let Some(i) = texels.iter().position(|t| !(t.is_finite() && t.min_element() >= 0.0)) {
@@ -167,6 +170,7 @@ mod tests {
         let e = Texture::from_texels(2, 1, vec![Vec3::ONE, Vec3::new(0.2, f32::NAN, 0.0)]).unwrap_err();
         assert!(e.contains("texel (1, 0)") && e.contains("finite"), "{e}");
         assert!(Texture::from_texels(2, 2, vec![Vec3::ONE]).unwrap_err().contains("2×2"));
+        assert!(Texture::from_texels(0, 3, vec![]).unwrap_err().contains("empty"));
         let dir = std::env::temp_dir().join(format!("lightdepth-texture-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let garbage = dir.join("garbage.png");

@@ -102,3 +102,38 @@ fn single_eye_layouts_are_the_halves_of_top_bottom() {
     let (a, b) = (centroid(&both, W / 2..W), centroid(&right, 0..W / 2));
     assert!((a.0 - b.0).abs() < 0.1 && (a.1 - 128.0 - b.1).abs() < 0.1, "right eye {a:?} against {b:?}");
 }
+
+#[test]
+fn the_default_filter_does_not_mix_the_eyes_at_the_seam() {
+    // A lamp above, nothing below: each eye's nadir row is black and its zenith row lit, with
+    // the default Gaussian filter (1.5 px), whose samples reach across the seam between eyes.
+    let text = r#"
+[materials.glow]
+type = "emissive"
+radiance = 1.0
+
+[[mesh]]
+name = "ceiling"
+material = "glow"
+shape = "disk"
+center = [0.0, 0.0, 1.0]
+radius = 100.0
+normal = [0.0, 0.0, -1.0]
+segments = 64
+
+[[camera]]
+type = "equirect"
+position = [0.0, 0.0, 0.0]
+stereo = "top-bottom"
+ipd = 0.0
+"#;
+    let sc = scene(text);
+    let opts = Options { lighting: Lighting::Full, max_bounces: 0, ..Options::default() };
+    let s = Setup { spp: 16, size: (64, 64), opts, ..Setup::default() };
+    let r = render_scene(&sc, None, &s);
+    let means = r.means();
+    let row = |y: usize| means[y * 64..(y + 1) * 64].iter().map(|p| p.radiance.x).sum::<f32>() / 64.0;
+    for (y, want) in [(0, 1.0), (31, 0.0), (32, 1.0), (63, 0.0)] {
+        assert!((row(y) - want).abs() < 1e-3, "row {y}: {} where {want} is expected", row(y));
+    }
+}

@@ -12,13 +12,14 @@ use lightdepth::texture::{Texture, srgb_to_linear};
 
 const N: u32 = 32;
 
-/// A 4×4 texture of distinct colours, row 0 at the top, as an 8-bit PNG.
-fn texture_file() -> (std::path::PathBuf, Vec<[u8; 3]>) {
+/// A 4×4 texture of distinct colours, row 0 at the top, as an 8-bit PNG named `name` (a name per
+/// test: the tests run in parallel threads of one process).
+fn texture_file(name: &str) -> (std::path::PathBuf, Vec<[u8; 3]>) {
     let dir = std::env::temp_dir().join(format!("lightdepth-render-textures-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let texels: Vec<[u8; 3]> =
         (0..16u8).map(|i| [20 + 14 * (i % 4), 30 + 14 * (i / 4), if i % 2 == 0 { 200 } else { 60 }]).collect();
-    let path = dir.join("checker.png");
+    let path = dir.join(name);
     image::RgbImage::from_raw(4, 4, texels.concat()).unwrap().save(&path).unwrap();
     (path, texels)
 }
@@ -52,7 +53,7 @@ fov = {}
 
 #[test]
 fn a_textured_card_shows_its_texture_the_right_way_up() {
-    let (path, texels) = texture_file();
+    let (path, texels) = texture_file("card.png");
     let scene = scene(&quad_scene(&path));
     let texture = Texture::load(&path).unwrap();
     // Lit by a constant white map at infinite depth: an unoccluded Lambertian card's radiance
@@ -93,7 +94,7 @@ fn a_textured_card_shows_its_texture_the_right_way_up() {
 fn full_mode_shades_the_texture_too() {
     // The same card under a white emissive panel behind the camera, in full mode: brighter
     // texels give a brighter beauty, in proportion.
-    let (path, _) = texture_file();
+    let (path, _) = texture_file("full.png");
     let text = quad_scene(&path)
         + r#"
 [materials.panel]

@@ -396,6 +396,9 @@ fn camera_lenses_parse_and_bad_ones_are_named() {
         ("focal_length = 0\n", "focal_length = 0: expected a finite number > 0"),
         ("aperture_radius = 0.1\nfocus_distance = -1\n", "focus_distance = -1: expected a finite number > 0"),
         ("focal_length = 50\nfstop = 0\n", "fstop = 0"),
+        ("focal_length = 50\nfstop = 2\naperture_radius = 0\n", "either aperture_radius or fstop"),
+        ("aperture_radius = 0.1\nunit_scale = 0.01\n", "aperture_radius is in scene units already"),
+        ("focal_length = 1e-7\n", "gives a field of view of 180 degrees"),
     ];
     for (extra, needle) in bad {
         let e = err(&cam(extra));

@@ -845,7 +845,16 @@ fn perspective_lens(
             (fov.unwrap_or(50.0), axis)
         }
     };
+    if !(fov_deg > 0.0 && fov_deg < 180.0) && focal.is_some() {
+        return Err(fail(format!("focal_length = {}: gives a field of view of {fov_deg} degrees, expected less than 180", c.focal_length.unwrap_or(0.0))));
+    }
     let unit_scale = positive("unit_scale", c.unit_scale)?;
+    if c.aperture_radius.is_some() && c.fstop.is_some() {
+        return Err(fail("give either aperture_radius or fstop, not both".into()));
+    }
+    if c.aperture_radius.is_some() && unit_scale.is_some() {
+        return Err(fail("unit_scale only converts fstop's aperture to scene units; aperture_radius is in scene units already".into()));
+    }
     let radius = match (positive("aperture_radius", c.aperture_radius.filter(|&r| r != 0.0))?, positive("fstop", c.fstop)?) {
         (Some(_), Some(_)) => return Err(fail("give either aperture_radius or fstop, not both".into())),
         (Some(r), None) => Some(r),
