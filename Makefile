@@ -39,8 +39,10 @@ bench: deps bench-data
 	$(CARGO) bench --bench render
 	$(CARGO) build --release
 	python3 scripts/adaptive_bench.py
-	@if python3 -c "import mitsuba, numpy" 2>/dev/null; then python3 scripts/mitsuba_compare.py; \
-	else echo "skipping the Mitsuba comparison: pip install mitsuba numpy, then run python3 scripts/mitsuba_compare.py"; fi
+	@if python3 -c "import mitsuba, numpy" 2>/dev/null; then python3 scripts/mitsuba_compare.py && \
+		python3 scripts/mitsuba_compare.py scenes/validation/mitsuba_dof.toml --runs 1 && \
+		python3 scripts/mitsuba_compare.py scenes/validation/mitsuba_textured.toml --runs 1; \
+	else echo "skipping the Mitsuba comparisons: pip install mitsuba numpy, then run python3 scripts/mitsuba_compare.py"; fi
 
 # The method's error against a full ground-truth render of the validation scene, and what accuracy
 # costs in time (docs/accuracy.md): writes out/accuracy/accuracy.csv, accuracy.svg (log-log
