@@ -15,7 +15,22 @@ use glam::{Vec2, Vec3};
 pub struct Texture {
     width: usize,
     height: usize,
-    texels: Vec<Vec3>,
+    texels: Texels,
+}
+
+/// Texel storage: 8-bit images keep their sRGB bytes (3 bytes a texel instead of 12, so a
+/// 4096² colour map takes 50 MB, not 200 MB) and are decoded through a table at lookup; other
+/// images are kept as linear floats.
+#[derive(Clone, PartialEq)]
+enum Texels {
+    Srgb8(Vec<[u8; 3]>),
+    Linear(Vec<Vec3>),
+}
+
+/// sRGB byte → linear value, for [`Texels::Srgb8`].
+fn srgb8_table() -> &'static [f32; 256] {
+    static TABLE: std::sync::OnceLock<[f32; 256]> = std::sync::OnceLock::new();
+    TABLE.get_or_init(|| std::array::from_fn(|i| srgb_to_linear(i as f32 / 255.0)))
 }
 
 /// The sRGB transfer function's inverse (IEC 61966-2-1): encoded value in [0, 1] to linear.
@@ -43,7 +58,26 @@ impl Texture {
         if let Some(i) = texels.iter().position(|t| !(t.is_finite() && t.min_element() >= 0.0)) {
             return Err(format!("texel ({}, {}) is {}: expected finite values ≥ 0", i % width, i / width, texels[i]));
         }
-        Ok(Texture { width, height, texels })
+        Ok(Texture { width, height, texels: Texels::Linear(texels) })
+    }
+
+    /// A texture from `width × height` sRGB-encoded 8-bit texels, row 0 at the top.
+    pub fn from_srgb8(width: usize, height: usize, texels: Vec<[u8; 3]>) -> Result<Texture, String> {
+        if width == 0 || height == 0 {
+            return Err(format!("the image is empty ({width}×{height})"));
+        }
+        if texels.len() != width * height {
+            return Err(format!("expected {width}×{height} texels, got {}", texels.len()));
+        }
+        Ok(Texture { width, height, texels: Texels::Srgb8(texels) })
+    }
+
+    /// Bytes the texels take.
+    pub fn texel_bytes(&self) -> usize {
+        match &self.texels {
+            Texels::Srgb8(t) => t.len() * 3,
+            Texels::Linear(t) => t.len() * std::mem::size_of::<Vec3>(),
+        }
     }
 
     /// Load an image file: PNG or JPEG (sRGB, decoded to linear), OpenEXR or Radiance `.hdr`
@@ -59,6 +93,13 @@ impl Texture {
             .map_err(|e| format!("cannot read: {e}"))?
             .decode()
             .map_err(|e| format!("cannot decode the image: {e}"))?;
+        // 8-bit colour keeps its bytes; 16-bit is decoded to linear floats, float images taken as
+        // they are.
+        if img.color().bytes_per_pixel() / img.color().channel_count() == 1 {
+            let rgb = img.to_rgb8();
+            let (w, h) = (rgb.width() as usize, rgb.height() as usize);
+            return Texture::from_srgb8(w, h, rgb.pixels().map(|p| p.0).collect());
+        }
         let float = matches!(img.color(), image::ColorType::Rgb32F | image::ColorType::Rgba32F);
         let rgb = img.to_rgb32f();
         let (w, h) = (rgb.width() as usize, rgb.height() as usize);
@@ -92,7 +133,10 @@ impl Texture {
 
     /// The largest texel value over all channels (to check a reflectance stays ≤ 1).
     pub fn max_value(&self) -> f32 {
-        self.texels.iter().fold(0.0f32, |m, t| m.max(t.max_element()))
+        match &self.texels {
+            Texels::Srgb8(t) => srgb8_table()[t.iter().map(|c| c[0].max(c[1]).max(c[2])).max().unwrap_or(0) as usize],
+            Texels::Linear(t) => t.iter().fold(0.0f32, |m, t| m.max(t.max_element())),
+        }
     }
 
     /// The texel at column `x`, row `y` (row 0 at the top), wrapping around.
@@ -100,7 +144,13 @@ impl Texture {
     fn texel(&self, x: i64, y: i64) -> Vec3 {
         let x = x.rem_euclid(self.width as i64) as usize;
         let y = y.rem_euclid(self.height as i64) as usize;
-        self.texels[y * self.width + x]
+        match &self.texels {
+            Texels::Srgb8(t) => {
+                let (table, c) = (srgb8_table(), t[y * self.width + x]);
+                Vec3::new(table[c[0] as usize], table[c[1] as usize], table[c[2] as usize])
+            }
+            Texels::Linear(t) => t[y * self.width + x],
+        }
     }
 
     /// Bilinear lookup at texture coordinates `uv`, repeating outside [0, 1]. Texel centres sit
@@ -191,6 +241,13 @@ mod tests {
         image::RgbImage::from_raw(2, 1, vec![188, 188, 188, 255, 0, 0]).unwrap().save(&path).unwrap();
         let t = Texture::load(&path).unwrap();
         assert_eq!((t.width(), t.height()), (2, 1));
+        assert_eq!(t.texel_bytes(), 6, "8-bit colour keeps its bytes");
+        // The same texels as linear floats look up the same.
+        let floats = Texture::from_texels(2, 1, vec![Vec3::splat(srgb_to_linear(188.0 / 255.0)), Vec3::X]).unwrap();
+        for u in [0.0f32, 0.1, 0.25, 0.5, 0.9] {
+            assert!((t.sample(Vec2::new(u, 0.5)) - floats.sample(Vec2::new(u, 0.5))).length() < 1e-6, "{u}");
+        }
+        assert!((t.max_value() - 1.0).abs() < 1e-6);
         assert!((t.sample(Vec2::new(0.25, 0.5)) - Vec3::splat(0.5029)).length() < 1e-3);
         assert!((t.sample(Vec2::new(0.75, 0.5)) - Vec3::X).length() < 1e-6);
     }
