@@ -38,6 +38,17 @@ pub fn srgb_to_linear(c: f32) -> f32 {
     if c <= 0.04045 { c / 12.92 } else { ((c + 0.055) / 1.055).powf(2.4) }
 }
 
+/// A `width × height` image with `count` texels: not empty, and every texel there.
+fn check_size(width: usize, height: usize, count: usize) -> Result<(), String> {
+    if width == 0 || height == 0 {
+        return Err(format!("the image is empty ({width}×{height})"));
+    }
+    if count != width * height {
+        return Err(format!("expected {width}×{height} texels, got {count}"));
+    }
+    Ok(())
+}
+
 impl std::fmt::Debug for Texture {
     /// The size, not the texels (a scene's debug print would otherwise hold every texel).
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
@@ -49,12 +60,7 @@ impl Texture {
     /// A texture from `width × height` linear texels, row 0 at the top. Every texel must be
     /// finite and non-negative.
     pub fn from_texels(width: usize, height: usize, texels: Vec<Vec3>) -> Result<Texture, String> {
-        if width == 0 || height == 0 {
-            return Err(format!("the image is empty ({width}×{height})"));
-        }
-        if texels.len() != width * height {
-            return Err(format!("expected {width}×{height} texels, got {}", texels.len()));
-        }
+        check_size(width, height, texels.len())?;
         if let Some(i) = texels.iter().position(|t| !(t.is_finite() && t.min_element() >= 0.0)) {
             return Err(format!("texel ({}, {}) is {}: expected finite values ≥ 0", i % width, i / width, texels[i]));
         }
@@ -63,12 +69,7 @@ impl Texture {
 
     /// A texture from `width × height` sRGB-encoded 8-bit texels, row 0 at the top.
     pub fn from_srgb8(width: usize, height: usize, texels: Vec<[u8; 3]>) -> Result<Texture, String> {
-        if width == 0 || height == 0 {
-            return Err(format!("the image is empty ({width}×{height})"));
-        }
-        if texels.len() != width * height {
-            return Err(format!("expected {width}×{height} texels, got {}", texels.len()));
-        }
+        check_size(width, height, texels.len())?;
         Ok(Texture { width, height, texels: Texels::Srgb8(texels) })
     }
 
