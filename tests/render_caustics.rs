@@ -12,30 +12,11 @@ use glam::Vec3;
 use lightdepth::film::PixelMean;
 use lightdepth::integrator::Options;
 
-const SCENE: &str = r#"
-[materials.grey]
-type = "diffuse"
-albedo = 0.5
-
+/// The mirror ball and the camera, after [`GREY_ROOM`].
+const BALL: &str = r#"
 [materials.mirror]
 type = "mirror"
 reflectance = 0.95
-
-[[mesh]]
-name = "floor"
-class = "support"
-material = "grey"
-shape = "quad"
-corners = [[-2.0, -2.0, 0.0], [2.0, -2.0, 0.0], [2.0, 2.0, 0.0], [-2.0, 2.0, 0.0]]
-
-[[mesh]]
-name = "room"
-class = "environment"
-material = "grey"
-shape = "box"
-min = [-2.0, -2.0, -0.001]
-max = [2.0, 2.0, 3.0]
-inward = true
 
 [[mesh]]
 name = "ball"
@@ -96,7 +77,7 @@ fn floor_stats(px: &[PixelMean], (w, h): (u32, u32)) -> (f64, usize, usize) {
 
 #[test]
 fn regularized_mirror_caustic_keeps_its_light_without_the_fireflies() {
-    let scene = scene(SCENE);
+    let scene = scene(&format!("{GREY_ROOM}{BALL}"));
     let map = lamp_map();
     let size = (96, 64);
     let setup = |alpha: Option<f32>| Setup {
@@ -131,12 +112,12 @@ fn regularized_mirror_caustic_keeps_its_light_without_the_fireflies() {
 
 #[test]
 fn regularization_is_off_unless_asked_and_leaves_camera_reflections_sharp() {
-    let scene = scene(SCENE);
+    let scene = scene(&format!("{GREY_ROOM}{BALL}"));
     let map = lamp_map();
     // Off unless asked: neither the integrator's defaults nor a scene without the key regularize.
     assert_eq!(Options::default().caustic_alpha, None);
     assert_eq!(Options::from_settings(&scene.settings, scene.settings.lighting).caustic_alpha, None);
-    let asked = common::scene(&format!("[render]\ncaustic_roughness = 0.5\n{SCENE}"));
+    let asked = common::scene(&format!("[render]\ncaustic_roughness = 0.5\n{GREY_ROOM}{BALL}"));
     assert_eq!(Options::from_settings(&asked.settings, asked.settings.lighting).caustic_alpha, Some(0.25));
     let a = render_scene(&scene, Some(&map), &Setup { spp: 8, size: (48, 32), ..Setup::default() });
     // Pixels whose camera ray meets the ball first and reflects into the room see the same mirror

@@ -89,29 +89,9 @@ fn glass_furnace() {
     }
 }
 
-/// The modelled room for the support tests: floor support, walls environment, lit by a map
-/// whose pixels are a grey room with a bright window patch, depth = distance to the room's box.
-const ROOM: &str = r#"
-[materials.grey]
-type = "diffuse"
-albedo = 0.5
-
-[[mesh]]
-name = "floor"
-class = "support"
-material = "grey"
-shape = "quad"
-corners = [[-2.0, -2.0, 0.0], [2.0, -2.0, 0.0], [2.0, 2.0, 0.0], [-2.0, 2.0, 0.0]]
-
-[[mesh]]
-name = "room"
-class = "environment"
-material = "grey"
-shape = "box"
-min = [-2.0, -2.0, -0.001]
-max = [2.0, 2.0, 3.0]
-inward = true
-"#;
+/// The modelled room for the support tests ([`GREY_ROOM`]), lit by a map whose pixels are a grey
+/// room with a bright window patch, depth = distance to the room's box.
+const ROOM: &str = GREY_ROOM;
 
 
 /// Map origin at (0, 0, 1.5); the room is grey 0.3 with a bright patch (the "window") on the +X

@@ -123,6 +123,16 @@ impl Ctx<'_> {
         let p = Path::new(written);
         if p.is_absolute() { p.to_path_buf() } else { self.base.join(p) }
     }
+
+    /// The file `written` names, resolved; a [`SceneError::MissingFile`] pointing at where it
+    /// is written if there is no such file.
+    fn existing_file(&self, written: &Spanned<String>, what: &'static str) -> Result<PathBuf, SceneError> {
+        let resolved = self.resolve(written.get_ref());
+        if !resolved.is_file() {
+            return Err(SceneError::MissingFile { location: self.at(written.span()), what, written: written.get_ref().clone(), resolved });
+        }
+        Ok(resolved)
+    }
 }
 
 fn v3(a: [f32; 3]) -> Vec3 {
@@ -354,15 +364,7 @@ impl Textures {
     /// first use. `albedo` is the factor it will be multiplied by, to check the product is a
     /// reflectance.
     fn albedo(&mut self, ctx: &Ctx<'_>, material: &str, written: &Spanned<String>, albedo: Vec3) -> Result<u32, SceneError> {
-        let resolved = ctx.resolve(written.get_ref());
-        if !resolved.is_file() {
-            return Err(SceneError::MissingFile {
-                location: ctx.at(written.span()),
-                what: "texture",
-                written: written.get_ref().clone(),
-                resolved,
-            });
-        }
+        let resolved = ctx.existing_file(written, "texture")?;
         let index = match self.by_path.get(&resolved) {
             Some(&i) => i,
             None => {
@@ -521,15 +523,7 @@ fn build_mesh(
         (None, None) => return Err(bad(format!("needs file = \"path\" or shape = one of {}", SHAPES.join(", ")))),
         (Some(f), None) => {
             check_params("a mesh file", &[])?;
-            let resolved = ctx.resolve(f.get_ref());
-            if !resolved.is_file() {
-                return Err(SceneError::MissingFile {
-                    location: ctx.at(f.span()),
-                    what: "mesh",
-                    written: f.get_ref().clone(),
-                    resolved,
-                });
-            }
+            let resolved = ctx.existing_file(f, "mesh")?;
             mesh::load_file(&resolved).map_err(|e| bad(format!("{}: {e}", resolved.display())))?
         }
         (None, Some(shape)) => {
@@ -852,21 +846,18 @@ fn perspective_lens(
     if c.aperture_radius.is_some() && c.fstop.is_some() {
         return Err(fail("give either aperture_radius or fstop, not both".into()));
     }
-    if c.aperture_radius.is_some() && unit_scale.is_some() {
+    if unit_scale.is_some() && c.fstop.is_none() {
         return Err(fail("unit_scale only converts fstop's aperture to scene units; aperture_radius is in scene units already".into()));
     }
+    // At most one of the two is given (above); `aperture_radius = 0` is a pinhole.
     let radius = match (positive("aperture_radius", c.aperture_radius.filter(|&r| r != 0.0))?, positive("fstop", c.fstop)?) {
-        (Some(_), Some(_)) => return Err(fail("give either aperture_radius or fstop, not both".into())),
-        (Some(r), None) => Some(r),
+        (Some(r), _) => Some(r),
         (None, Some(n)) => match focal {
             Some(f) => Some(ThinLens::radius_from_fstop(f, n, unit_scale.unwrap_or(1.0))),
             None => return Err(fail("fstop needs focal_length (the aperture is focal_length / fstop across)".into())),
         },
         (None, None) => None,
     };
-    if radius.is_none() && unit_scale.is_some() {
-        return Err(fail("unit_scale only converts fstop's aperture to scene units".into()));
-    }
     let lens = match radius {
         Some(radius) => Some(ThinLens { radius, focus_distance: positive("focus_distance", c.focus_distance)?.unwrap_or(look_distance) }),
         // `aperture_radius = 0` turns a lens off and keeps its focus setting.

@@ -16,6 +16,30 @@ use lightdepth::render::{RenderRequest, render};
 use lightdepth::scene::{Lighting, Scene};
 use lightdepth::visibility::PrimClass;
 
+/// A grey room [-2, 2]² × [0, 3]: a support floor (material `grey`, albedo 0.5) and an inward
+/// environment box whose floor lies 1 mm below it.
+pub const GREY_ROOM: &str = r#"
+[materials.grey]
+type = "diffuse"
+albedo = 0.5
+
+[[mesh]]
+name = "floor"
+class = "support"
+material = "grey"
+shape = "quad"
+corners = [[-2.0, -2.0, 0.0], [2.0, -2.0, 0.0], [2.0, 2.0, 0.0], [-2.0, 2.0, 0.0]]
+
+[[mesh]]
+name = "room"
+class = "environment"
+material = "grey"
+shape = "box"
+min = [-2.0, -2.0, -0.001]
+max = [2.0, 2.0, 3.0]
+inward = true
+"#;
+
 pub fn scene(toml: &str) -> Scene {
     Scene::from_toml_str(toml, Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/inline.toml").as_path())
         .unwrap_or_else(|e| panic!("test scene does not parse: {e}"))
