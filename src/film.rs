@@ -137,16 +137,19 @@ impl PixelSum {
         self.samples += 1;
     }
 
-    /// Mean values. Depth of a pixel that never hit anything is `MISS_DEPTH`.
+    /// Mean values. Depth of a pixel that never hit anything is `MISS_DEPTH`. The beauty and
+    /// the shadow ratio are clamped at 0: single samples of the support control variate may be
+    /// negative (their mean is not), and a pixel in a deep shadow with few samples can average
+    /// below 0.
     pub fn mean(&self) -> PixelMean {
         let inv = if self.samples > 0 { 1.0 / self.samples as f32 } else { 0.0 };
         PixelMean {
-            radiance: self.radiance * inv,
+            radiance: (self.radiance * inv).max(Vec3::ZERO),
             alpha: self.alpha * inv,
             depth: if self.depth.is_finite() { self.depth } else { MISS_DEPTH },
             normal: (self.normal * inv).normalize_or_zero(),
             albedo: self.albedo * inv,
-            shadow: if self.samples > 0 { self.shadow * inv } else { 1.0 },
+            shadow: if self.samples > 0 { (self.shadow * inv).max(0.0) } else { 1.0 },
             plate: self.plate * inv,
         }
     }

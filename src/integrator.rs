@@ -22,6 +22,7 @@ use crate::accel::RayEngine;
 use crate::bsdf::{Bsdf, Frame, cosine_hemisphere};
 use crate::film::SampleValue;
 use crate::irradiance::{CacheMesh, IrradianceCache, support_sample_weight};
+use crate::support_lights::SupportLights;
 use crate::lights::{TriangleLights, luminance};
 use crate::emitters::MapSurfaces;
 use crate::map::{LightDepthMap, MapPoint, Occlusion};
@@ -56,11 +57,9 @@ pub struct Options {
     /// Relative margin by which shadow rays stop short of a reconstructed light point.
     pub shadow_margin: f32,
     /// Weight map lights by their true emitter cosines where the room is modelled
-    /// ([`crate::emitters`]) instead of DESIGN §2's facing patch. Experimental, off by default:
-    /// it fixes E0's split between the lamp and the walls, but as implemented it raises eq. 3's
-    /// noise (light sampling still follows the facing model) and leaves a ~3% bias on
-    /// unshadowed support pixels near walls (pixel-centre cosines in E0 against sampled points
-    /// in NEE).
+    /// ([`crate::emitters`], the scene's `light_patches = "surface"`, the default) instead of
+    /// DESIGN §2's facing patch. It gives the lamp its true share of E0, so that synthetic
+    /// objects' shadows on support surfaces get their true depth (docs/accuracy.md).
     pub emitter_cosines: bool,
 }
 
@@ -74,6 +73,7 @@ impl Options {
             clamp_indirect: s.clamp_indirect,
             caustic_alpha: s.caustic_roughness.map(|r| r * r),
             support_estimator: s.support_estimator,
+            emitter_cosines: s.light_patches == crate::scene::LightPatches::Surface,
             ..Options::default()
         }
     }
@@ -90,7 +90,7 @@ impl Default for Options {
             support_estimator: SupportEstimator::default(),
             support_samples: 1,
             shadow_margin: 1e-3,
-            emitter_cosines: false,
+            emitter_cosines: true,
         }
     }
 }
@@ -154,6 +154,8 @@ pub struct Integrator<'a, E: RayEngine> {
     /// Probability that next-event estimation at a scattering vertex picks the map.
     map_select: f32,
     e0: Option<IrradianceCache>,
+    /// Light sampling for support points, per support plane ([`SupportLights`]); with `e0`.
+    support_lights: Option<SupportLights>,
     has_synthetic: bool,
     /// The modelled surfaces the map's lights lie on (normals, support bits); `None` without
     /// synthetic objects, without modelled room meshes or outside light-depth mode.
@@ -258,6 +260,7 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
             )),
             _ => None,
         };
+        let support_lights = e0.as_ref().map(SupportLights::new);
         Integrator {
             engine,
             scene,
@@ -269,6 +272,7 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
             tri_lights,
             map_select,
             e0,
+            support_lights,
             has_synthetic,
             surfaces,
             hidden_fallback,
@@ -494,11 +498,19 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
             return (m, 1.0, Vec3::ZERO, m);
         };
         let Some((e0, n)) = cache.e0(s.mesh, s.prim, s.p, wo) else { return (m, 1.0, Vec3::ZERO, m) };
-        let n_samples = self.opts.support_samples.max(1);
+        let n_samples = self.opts.support_samples.clamp(1, 32);
+        let side = cache.plane_side(s.mesh, s.prim, wo);
+        let emitter_normals = self.surfaces.as_ref().filter(|_| self.opts.emitter_cosines);
         let (mut sum_w, mut sum_vw) = (Vec3::ZERO, Vec3::ZERO);
         for j in 0..n_samples {
-            sampler.set_dimension(SUPPORT_DIMS + depth * 64 + j);
-            let Some(ls) = map.sample(sampler.next_2d(), s.p) else { continue };
+            sampler.set_dimension(SUPPORT_DIMS + depth * 64 + 2 * j);
+            let u = sampler.next_2d();
+            let uc = sampler.next_1d();
+            let sampled = match (&self.support_lights, side) {
+                (Some(lights), Some(side)) => lights.sample(cache, map, emitter_normals, side, uc, u, s.p),
+                _ => map.sample(u, s.p),
+            };
+            let Some(ls) = sampled else { continue };
             let r = ls.position.map_or(1.0, |x| self.emitter_ratio(ls.pixel.0, ls.pixel.1, x, s.p));
             let w = support_sample_weight(map, s.p, n, &ls) * r;
             if w == Vec3::ZERO {
@@ -518,12 +530,13 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
         let lo = match self.opts.support_estimator {
             SupportEstimator::Eq3 => m * safe_div(sum_vw / nf, e0, Vec3::ZERO),
             SupportEstimator::Ratio => m * safe_div(sum_vw, sum_w, Vec3::ONE),
-            SupportEstimator::ControlVariate => {
-                (m * (Vec3::ONE - safe_div(sum_w - sum_vw, e0 * nf, Vec3::ZERO))).max(Vec3::ZERO)
-            }
+            // Not clamped at 0: a blocked sample may weigh more than E0 (light sampling follows
+            // the map's luminance, not this receiver's weights), and clamping each such sample
+            // would make shadows too light. The pixel's mean is clamped instead (`PixelSum::mean`).
+            SupportEstimator::ControlVariate => m * (Vec3::ONE - safe_div(sum_w - sum_vw, e0 * nf, Vec3::ZERO)),
         };
         let lm = luminance(m);
-        let shadow = if lm > 0.0 { (luminance(lo) / lm).clamp(0.0, 4.0) } else { 1.0 };
+        let shadow = if lm > 0.0 { (luminance(lo) / lm).min(4.0) } else { 1.0 };
         let rho = safe_div(m * PI, e0, Vec3::ZERO).clamp(Vec3::ZERO, Vec3::ONE);
         (lo, shadow, rho, m)
     }
@@ -573,18 +586,35 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
     /// contributions from vertex 1 on are indirect and subject to the clamp.
     #[inline]
     fn add(&self, l: &mut Vec3, contrib: Vec3, vertex: u32, c: &mut Counters) {
+        if let Some(v) = self.bounded(contrib, vertex, c) {
+            *l += v.max(Vec3::ZERO);
+        }
+    }
+
+    /// [`Self::add`] for an estimate that may be negative in a single sample though its mean is
+    /// not (the support control variate): not clamped at 0.
+    #[inline]
+    fn add_signed(&self, l: &mut Vec3, contrib: Vec3, vertex: u32, c: &mut Counters) {
+        if let Some(v) = self.bounded(contrib, vertex, c) {
+            *l += v;
+        }
+    }
+
+    /// A contribution after the indirect clamp (on the magnitude of its luminance); `None`, and
+    /// counted, when it is not finite.
+    #[inline]
+    fn bounded(&self, contrib: Vec3, vertex: u32, c: &mut Counters) -> Option<Vec3> {
         if !contrib.is_finite() {
             c.non_finite += 1;
-            return;
+            return None;
         }
-        let contrib = match self.opts.clamp_indirect {
+        Some(match self.opts.clamp_indirect {
             Some(max) if vertex >= 1 => {
                 let y = luminance(contrib);
-                if y > max { contrib * (max / y) } else { contrib }
+                if y.abs() > max { contrib * (max / y.abs()) } else { contrib }
             }
             _ => contrib,
-        };
-        *l += contrib.max(Vec3::ZERO);
+        })
     }
 
     /// Follow the path of one camera ray (unit direction) whose closest hit the caller has
@@ -701,7 +731,7 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
                         out.plate = m;
                         out.albedo = rho;
                     }
-                    self.add(&mut l, beta * lo * w, depth, c);
+                    self.add_signed(&mut l, beta * lo * w, depth, c);
                     if depth >= max_bounces || !self.has_synthetic || rho == Vec3::ZERO {
                         break;
                     }

@@ -301,6 +301,9 @@ pub struct IrradianceCache {
     cell: f32,
     /// Per plane, `[back, front]` node arrays (`None`: that plane's range is too large).
     dense: Vec<[Option<DenseNodes>; 2]>,
+    /// Per plane, the range of its triangles' in-plane coordinates (cell units): u min, u max,
+    /// v min, v max.
+    extent: Vec<(f32, f32, f32, f32)>,
     /// Nodes outside the dense arrays.
     shards: Vec<RwLock<HashMap<NodeKey, Vec3>>>,
 }
@@ -403,6 +406,7 @@ impl IrradianceCache {
             tri_plane,
             cell,
             dense,
+            extent: ranges,
             shards: (0..SHARDS).map(|_| RwLock::new(HashMap::new())).collect(),
         }
     }
@@ -410,6 +414,28 @@ impl IrradianceCache {
     /// Number of support planes found.
     pub fn plane_count(&self) -> usize {
         self.planes.len()
+    }
+
+    /// The support plane of triangle `prim` of mesh `mesh` and its side that unit `toward` points
+    /// to (`true`: the front); `None` if the triangle is not a support triangle.
+    #[inline]
+    pub fn plane_side(&self, mesh: u32, prim: u32, toward: Vec3) -> Option<(u32, bool)> {
+        let plane = *self.tri_plane.get(mesh as usize)?.get(prim as usize)?;
+        let pl = self.planes.get(plane as usize)?;
+        Some((plane, pl.frame.n.dot(toward) >= 0.0))
+    }
+
+    /// `k × k` points spread over the range of `plane`'s triangles, and the unit normal of its
+    /// side `front`.
+    pub fn plane_points(&self, plane: u32, front: bool, k: usize) -> (Vec<Vec3>, Vec3) {
+        let pl = &self.planes[plane as usize];
+        let (ulo, uhi, vlo, vhi) = self.extent[plane as usize];
+        let at = |lo: f32, hi: f32, i: usize| (lo + (hi - lo) * (i as f32 + 0.5) / k as f32) * self.cell;
+        let points = (0..k * k)
+            .map(|i| pl.frame.n * pl.offset + pl.frame.t * at(ulo, uhi, i % k) + pl.frame.b * at(vlo, vhi, i / k))
+            .filter(|p| p.is_finite())
+            .collect();
+        (points, if front { pl.frame.n } else { -pl.frame.n })
     }
 
     /// Exact (uncached) E0 at `p` with unit normal `n`.

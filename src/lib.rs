@@ -20,6 +20,7 @@ pub mod trig;
 pub mod compare;
 pub mod map;
 pub mod irradiance;
+pub mod support_lights;
 pub mod emitters;
 pub mod camera;
 pub mod material;

@@ -83,7 +83,10 @@ fn regularized_mirror_caustic_keeps_its_light_without_the_fireflies() {
     let setup = |alpha: Option<f32>| Setup {
         spp: 64,
         size,
-        opts: Options { caustic_alpha: alpha, clamp_indirect: None, ..Options::default() },
+        // The facing patch model: with emitter cosines, light sampling from the ball (by the
+        // map's distribution) weighs the lamp by up to 1/cos at the capture point and adds noise
+        // of its own to both renders, which the firefly count would pick up as well.
+        opts: Options { caustic_alpha: alpha, clamp_indirect: None, emitter_cosines: false, ..Options::default() },
         ..Setup::default()
     };
     let exact = render_scene(&scene, Some(&map), &setup(None));
@@ -95,6 +98,7 @@ fn regularized_mirror_caustic_keeps_its_light_without_the_fireflies() {
     // Without the ball's light on the floor (its paths cut off), to show that there is some.
     let mut dark = Setup { spp: 64, size, ..Setup::default() };
     dark.opts.max_bounces = 0;
+    dark.opts.emitter_cosines = false;
     let (m_dark, _, _) = floor_stats(&render_scene(&scene, Some(&map), &dark).means(), size);
     eprintln!(
         "floor pixels {n}: mean {m_exact:.4} exact, {m_soft:.4} regularized, {m_dark:.4} without bounces; \

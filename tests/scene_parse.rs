@@ -327,6 +327,10 @@ fn map_table_and_render_defaults() {
         let e = err(&format!("[render]\ncaustic_roughness = {bad}\n"));
         has(&e, &["caustic_roughness", "(0, 1]"]);
     }
+    use lightdepth::scene::LightPatches;
+    assert_eq!(parse("").unwrap().settings.light_patches, LightPatches::Surface);
+    assert_eq!(parse("[render]\nlight_patches = \"facing\"\n").unwrap().settings.light_patches, LightPatches::Facing);
+    has(&err("[render]\nlight_patches = \"flat\"\n"), &["scene.toml:2:", "flat", "surface, facing"]);
 }
 
 #[test]

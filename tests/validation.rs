@@ -281,11 +281,9 @@ fn light_depth_is_close_to_ground_truth() {
 ///
 /// Light-depth is required to have at most 0.6× the baseline's error in the shadow, 0.05× in the
 /// mirror and 0.5× in the rest, and to stay under absolute bounds with margin over the measured
-/// values. The shadow is where the method is weakest: its floor is ~50% too bright in both modes
-/// (mean 0.151 and 0.103 against truths 0.101 and 0.065). The map's patch model takes each
-/// texel to face the receiver, so the lamp panel, seen obliquely from the capture point
-/// (cos 0.53) but nearly head-on from the floor under the ball (cos ~0.85), gets ~0.6 of its
-/// true share of E0 and the blocked fraction is too small (see the final report of issue 5).
+/// values. (The table is of session 1's facing patch model. With the surface model, light-depth
+/// measures 0.018 / 0.018 / 0.016 from the capture point and 0.013 / 0.018 / 0.014 displaced:
+/// see [`shadows_have_the_depth_of_the_truth`].)
 #[test]
 fn light_depth_beats_directional_in_every_region() {
     let f = fixture();
@@ -456,9 +454,9 @@ fn e0_gives_the_lamp_its_share_of_the_irradiance() {
             "{p}: E0 {e0:.3} (facing model {e_facing:.3}), room irradiance {e_true:.3}, of which the lamp {:.3}",
             lamp_irradiance(p)
         );
-        // Measured with emitter cosines: E0 1.265, 1.186, 1.710, 0.717, 1.975 against room
+        // Measured with emitter cosines: E0 1.033, 1.150, 1.701, 0.717, 1.971 against room
         // irradiances 0.998, 1.106, 1.607, 0.686, 1.959 (facing model 1.154, 1.273, 1.914,
-        // 0.927, 2.124): closer at four of the five points. E0 excludes nothing the room
+        // 0.927, 2.124): closer at all five points. E0 excludes nothing the room
         // occludes, so it may exceed the true irradiance; the bound is 30%, and the facing
         // model's error must not be smaller at more than one point.
         if (e0 / e_true - 1.0).abs() > 0.3 {
@@ -472,3 +470,38 @@ fn e0_gives_the_lamp_its_share_of_the_irradiance() {
     assert!(facing_better <= 1, "the facing model is closer at {facing_better} points");
 }
 
+
+/// The shadows of the CG objects on the support floor have the truth's depth: the surface patch
+/// model (`light_patches = "surface"`, emitter cosines from the modelled room) gives the lamp its
+/// share of E0, and the control variate is not clamped per sample. Measured (128 spp, mean of the
+/// shadow region against the truth's): 0.1034 vs 0.1000 from the capture point, 0.0653 vs 0.0655
+/// from the displaced camera, relMSE 0.018 and 0.013 in the shadow. The facing model of DESIGN
+/// §2, with the per-sample clamp of sessions 1–7, gave 0.153 and 0.104 (relMSE 0.32 and 0.20):
+/// shadows ~50% too light. This test requires the facing model to stay that far off, so that it
+/// shows what the surface model fixes.
+#[test]
+fn shadows_have_the_depth_of_the_truth() {
+    let f = fixture();
+    for (ci, cam) in CAMERAS.iter().enumerate() {
+        let v = &f.views[ci];
+        let (ld, _) = report(cam, v);
+        let bias = ld.shadow.mean_test / ld.shadow.mean_reference - 1.0;
+        assert!(bias.abs() < 0.08, "{cam}: shadow mean {} vs truth {}", ld.shadow.mean_test, ld.shadow.mean_reference);
+        assert!(ld.shadow.rel_mse < 0.05, "{cam}: shadow relMSE {}", ld.shadow.rel_mse);
+        let st = &f.scene.settings;
+        let facing = Options {
+            lighting: Lighting::LightDepth,
+            max_bounces: st.max_bounces,
+            rr_depth: st.rr_depth,
+            support_estimator: EST,
+            emitter_cosines: false,
+            ..Options::default()
+        };
+        let s = Setup { spp: RENDER_SPP, size: FRAME, opts: facing, seed: 3, ..Setup::default() };
+        let c = &f.scene.camera(Some(cam)).unwrap().camera;
+        let r = render_with_camera(&f.scene, Some(&f.map), &s, c, FilterSampler::gaussian(1.5)).means();
+        let e = errors(&r, v);
+        eprintln!("{cam}: facing model shadow mean {:.4} (truth {:.4}), relMSE {:.3e}", e.shadow.mean_test, e.shadow.mean_reference, e.shadow.rel_mse);
+        assert!(e.shadow.mean_test > 1.25 * e.shadow.mean_reference, "{cam}: the facing model's shadow {}", e.shadow.mean_test);
+    }
+}

@@ -102,14 +102,17 @@ struct Config {
     lighting: Lighting,
     estimator: SupportEstimator,
     accel: AccelKind,
+    /// The surface patch model (`light_patches = "surface"`) rather than DESIGN §2's facing one.
+    surface: bool,
 }
 
-const CONFIGS: [Config; 5] = [
-    Config { name: "light-depth", lighting: Lighting::LightDepth, estimator: SupportEstimator::ControlVariate, accel: AccelKind::Embree },
-    Config { name: "directional", lighting: Lighting::Directional, estimator: SupportEstimator::ControlVariate, accel: AccelKind::Embree },
-    Config { name: "light-depth eq3", lighting: Lighting::LightDepth, estimator: SupportEstimator::Eq3, accel: AccelKind::Embree },
-    Config { name: "light-depth ratio", lighting: Lighting::LightDepth, estimator: SupportEstimator::Ratio, accel: AccelKind::Embree },
-    Config { name: "light-depth BVH", lighting: Lighting::LightDepth, estimator: SupportEstimator::ControlVariate, accel: AccelKind::Bvh },
+const CONFIGS: [Config; 6] = [
+    Config { name: "light-depth", lighting: Lighting::LightDepth, estimator: SupportEstimator::ControlVariate, accel: AccelKind::Embree, surface: true },
+    Config { name: "directional", lighting: Lighting::Directional, estimator: SupportEstimator::ControlVariate, accel: AccelKind::Embree, surface: true },
+    Config { name: "light-depth eq3", lighting: Lighting::LightDepth, estimator: SupportEstimator::Eq3, accel: AccelKind::Embree, surface: true },
+    Config { name: "light-depth ratio", lighting: Lighting::LightDepth, estimator: SupportEstimator::Ratio, accel: AccelKind::Embree, surface: true },
+    Config { name: "light-depth facing", lighting: Lighting::LightDepth, estimator: SupportEstimator::ControlVariate, accel: AccelKind::Embree, surface: false },
+    Config { name: "light-depth BVH", lighting: Lighting::LightDepth, estimator: SupportEstimator::ControlVariate, accel: AccelKind::Bvh, surface: true },
 ];
 
 /// A row of the CSV.
@@ -268,7 +271,7 @@ fn main() -> Result<()> {
     let (embree, bvh) = (EmbreeEngine::new(&ld_inputs)?, BvhEngine::new(&ld_inputs)?);
     for c in CONFIGS {
         let m = if c.lighting == Lighting::Directional { &dir_map } else { &map };
-        let opts = options(&scene, c.lighting, c.estimator);
+        let opts = Options { emitter_cosines: c.surface, ..options(&scene, c.lighting, c.estimator) };
         for &spp in &ladder {
             let (film, secs, wall) = pool.install(|| match c.accel {
                 AccelKind::Embree => frame(&embree, &scene, Some(m), opts, &camera, a.size, spp, filter.clone()),
@@ -515,10 +518,11 @@ fn plot(rows: &[Row], path: &Path, a: &Args, threads: usize) -> Result<()> {
         "directional" => RGBColor(40, 40, 40),
         "light-depth eq3" => RGBColor(30, 110, 200),
         "light-depth ratio" => RGBColor(40, 160, 70),
+        "light-depth facing" => RGBColor(150, 60, 160),
         _ => RGBColor(220, 140, 0),
     };
     let groups: [(&str, &[&str]); 2] = [
-        ("lighting mode and ray engine", &["light-depth", "directional", "light-depth BVH"]),
+        ("lighting mode, patch model and ray engine", &["light-depth", "light-depth facing", "directional", "light-depth BVH"]),
         ("support estimator (light-depth, Embree)", &["light-depth", "light-depth eq3", "light-depth ratio"]),
     ];
     for (area, (caption, names)) in panels.iter().zip(groups) {
@@ -561,6 +565,7 @@ fn plot(rows: &[Row], path: &Path, a: &Args, threads: usize) -> Result<()> {
                 "light-depth eq3" => "eq3",
                 "light-depth ratio" => "ratio",
                 "light-depth BVH" => "light-depth (pure-Rust BVH)",
+                "light-depth facing" => "light-depth, facing patches (DESIGN §2)",
                 n => n,
             };
             chart

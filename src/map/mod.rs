@@ -507,7 +507,23 @@ impl LightDepthMap {
             return None;
         }
         let c = self.dist.sample(u)?;
-        let q = c.prob / self.row_omega[c.y];
+        self.sample_in_cell(&c, c.prob, p)
+    }
+
+    /// The map's own sampling distribution over its pixels (luminance × solid angle).
+    pub fn distribution(&self) -> &Distribution2D {
+        &self.dist
+    }
+
+    /// The light of pixel `(c.x, c.y)` at `c.frac` within it (the second half of
+    /// [`sample`](Self::sample)), for a pixel drawn with probability `prob` by any distribution
+    /// over the map's pixels: the returned pdf is that of the drawn direction at `p`. `None` when
+    /// the pixel is out of range or no finite positive pdf results.
+    pub fn sample_in_cell(&self, c: &distribution::CellSample, prob: f64, p: Vec3) -> Option<MapLightSample> {
+        if c.x >= self.width || c.y >= self.height || !p.is_finite() {
+            return None;
+        }
+        let q = prob / self.row_omega[c.y];
         if !(q.is_finite() && q > 0.0) {
             return None;
         }

@@ -35,6 +35,17 @@ pub enum SupportEstimator {
     ControlVariate,
 }
 
+/// What a map pixel's light is as a patch (see [`crate::emitters`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Hash)]
+pub enum LightPatches {
+    /// Where the pixel's light lies on a modelled environment or support mesh, a patch on that
+    /// surface, seen from each receiver at its true angle (`"surface"`); elsewhere as `Facing`.
+    #[default]
+    Surface,
+    /// DESIGN §2: every pixel a patch facing the receiver (`"facing"`).
+    Facing,
+}
+
 /// How sample values are generated (see [`crate::sampler`]).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Hash)]
 pub enum SamplerKind {
@@ -135,6 +146,7 @@ named_enum!(SupportEstimator, "support estimator", [
     SupportEstimator::Ratio => "ratio",
     SupportEstimator::ControlVariate => "control-variate",
 ]);
+named_enum!(LightPatches, "light patch model", [LightPatches::Surface => "surface", LightPatches::Facing => "facing"]);
 named_enum!(SamplerKind, "sampler", [SamplerKind::Sobol => "sobol", SamplerKind::Independent => "independent"]);
 named_enum!(Passes, "pass set", [Passes::All => "all", Passes::Beauty => "beauty"]);
 
@@ -218,6 +230,8 @@ pub struct RenderSettings {
     pub caustic_roughness: Option<f32>,
     pub lighting: Lighting,
     pub support_estimator: SupportEstimator,
+    /// The patch model of the map's lights.
+    pub light_patches: LightPatches,
     pub filter: PixelFilter,
     pub sampler: SamplerKind,
     pub passes: Passes,
@@ -240,6 +254,7 @@ impl Default for RenderSettings {
             caustic_roughness: None,
             lighting: Lighting::default(),
             support_estimator: SupportEstimator::default(),
+            light_patches: LightPatches::default(),
             filter: PixelFilter::default(),
             sampler: SamplerKind::default(),
             passes: Passes::default(),

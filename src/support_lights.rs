@@ -1,0 +1,216 @@
+//! Light sampling for support points: for each side of each support plane, a distribution over
+//! the map's pixels in proportion to what each pixel adds to E0 on that plane, mixed with the
+//! map's own distribution.
+//!
+//! The support estimators weigh a light sample by its share of E0 at the receiver, `w/E0`. The
+//! map's own distribution (luminance × solid angle seen from the capture point) can give a
+//! light a small fraction of the samples and a large fraction of a receiver's E0: a ceiling lamp
+//! seen obliquely from the capture point but head-on from the floor below it. Where a synthetic
+//! object blocks that light, the control variate then swings between M and large negative
+//! values from sample to sample. Drawing pixels in proportion to their E0 terms averaged over the
+//! plane (the facing or surface patch model, as E0 uses) makes `w/E0` close to 1 for every
+//! pixel, so a blocked sample takes the estimate near 0 and an unblocked one leaves it at M.
+//! [`MAP_FRACTION`] of the samples still follow the map's distribution, so that every pixel the
+//! map can draw keeps a positive probability wherever the plane's points missed it. Any pdf
+//! leaves the estimators' expectations unchanged; this one only lowers their variance.
+//!
+//! A side's table is built on first use (a pure function of the plane, the map and the emitter
+//! normals, so it is the same under any thread count) and holds 4 bytes per map pixel.
+
+use std::sync::OnceLock;
+
+use glam::{Vec2, Vec3};
+use rayon::prelude::*;
+
+use crate::emitters::{MapSurfaces, cos_ratio};
+use crate::irradiance::{IrradianceCache, outside_slab, support_light_weight};
+use crate::map::distribution::{CellSample, Distribution2D};
+use crate::map::{LightDepthMap, MapLightSample, luminance};
+
+/// Share of the samples drawn from the map's own distribution.
+pub const MAP_FRACTION: f32 = 0.25;
+/// Points per side of the `K × K` grid over a plane at which the pixels' E0 terms are averaged.
+const K: usize = 3;
+
+/// Per support plane and side, the pixel distribution (`None`: nothing on that side receives light).
+pub struct SupportLights {
+    sides: Vec<[OnceLock<Option<Distribution2D>>; 2]>,
+}
+
+impl SupportLights {
+    /// Tables for the planes of `cache`, none built yet.
+    pub fn new(cache: &IrradianceCache) -> SupportLights {
+        SupportLights { sides: (0..cache.plane_count()).map(|_| [OnceLock::new(), OnceLock::new()]).collect() }
+    }
+
+    /// Draw a map light for receiver `p` on side `front` of support plane `plane` from three
+    /// uniform numbers (`uc` picks the distribution). `surfaces` gives the emitter normals when the
+    /// surface patch model is on (it must be the one E0 was built with).
+    #[allow(clippy::too_many_arguments)]
+    pub fn sample(
+        &self,
+        cache: &IrradianceCache,
+        map: &LightDepthMap,
+        surfaces: Option<&MapSurfaces>,
+        (plane, front): (u32, bool),
+        uc: f32,
+        u: Vec2,
+        p: Vec3,
+    ) -> Option<MapLightSample> {
+        let own = map.distribution();
+        let guide = self
+            .sides
+            .get(plane as usize)?
+            .get(front as usize)?
+            .get_or_init(|| build(cache, map, surfaces, plane, front))
+            .as_ref();
+        let Some(guide) = guide else { return map.sample(u, p) };
+        let c: CellSample = if uc < MAP_FRACTION { own.sample(u)? } else { guide.sample(u)? };
+        let a = MAP_FRACTION as f64;
+        let prob = a * own.prob(c.x, c.y) + (1.0 - a) * guide.prob(c.x, c.y);
+        map.sample_in_cell(&c, prob, p)
+    }
+
+    /// Heap bytes of the tables built so far.
+    pub fn heap_bytes(&self) -> usize {
+        self.sides.iter().flatten().filter_map(|s| s.get().and_then(|d| d.as_ref())).map(|d| d.heap_bytes()).sum()
+    }
+}
+
+/// The distribution of side `front` of `plane`: each pixel weighted by its luminance times its
+/// E0 term (patch model of [`support_light_weight`], emitter cosines when `surfaces` is given)
+/// averaged over points spread over the plane. `None` when every weight is zero.
+fn build(
+    cache: &IrradianceCache,
+    map: &LightDepthMap,
+    surfaces: Option<&MapSurfaces>,
+    plane: u32,
+    front: bool,
+) -> Option<Distribution2D> {
+    let (points, n) = cache.plane_points(plane, front, K);
+    if points.is_empty() {
+        return None;
+    }
+    let (w, h) = (map.width(), map.height());
+    let inv_k = 1.0 / points.len() as f32;
+    let weights: Vec<f32> = (0..h)
+        .into_par_iter()
+        .flat_map_iter(|y| {
+            let points = &points;
+            (0..w).map(move |x| {
+                let t = map.texel(x, y);
+                let lum = luminance(t.radiance);
+                if !(lum > 0.0) {
+                    return 0.0;
+                }
+                let g = match t.position {
+                    Some(c) => {
+                        // The height above the plane is the same from every point on it.
+                        let hgt = n.dot(c - points[0]);
+                        if !outside_slab(hgt, t.depth) {
+                            return 0.0;
+                        }
+                        let area = t.solid_angle * t.depth * t.depth;
+                        let normal = surfaces.and_then(|s| s.normal(x as u32, y as u32));
+                        let origin = map.transform().origin;
+                        let sum: f32 = points
+                            .iter()
+                            .map(|&q| {
+                                let r = normal.map_or(1.0, |ne| cos_ratio(ne, origin, c, q));
+                                support_light_weight(hgt, (c - q).length_squared(), area) * area * r
+                            })
+                            .sum();
+                        sum * inv_k
+                    }
+                    None => n.dot(t.dir_world).max(0.0) * t.solid_angle,
+                };
+                let v = lum * g;
+                if v.is_finite() { v } else { 0.0 }
+            })
+        })
+        .collect();
+    if !weights.iter().any(|&v| v > 0.0) {
+        return None;
+    }
+    Some(Distribution2D::build(w, h, |x, y| weights[y * w + x] as f64))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::irradiance::{CacheMesh, support_sample_weight};
+    use crate::map::MapTransform;
+    use crate::visibility::PrimClass;
+
+    /// A 4 × 4 × 3 m box room captured at (−1.2, 0, 1.5), lit by a small bright lamp on the
+    /// ceiling at (1.2, 0, 3): seen obliquely from the capture point, head-on from the floor
+    /// under it.
+    fn room() -> LightDepthMap {
+        let o = Vec3::new(-1.2, 0.0, 1.5);
+        let (w, h) = (128usize, 64usize);
+        let (mut rad, mut depth) = (Vec::new(), Vec::new());
+        for y in 0..h {
+            for x in 0..w {
+                let d = crate::map::equirect::uv_to_dir(Vec2::new((x as f32 + 0.5) / w as f32, (y as f32 + 0.5) / h as f32));
+                let t = |lo: f32, hi: f32, o: f32, d: f32| {
+                    if d > 0.0 {
+                        (hi - o) / d
+                    } else if d < 0.0 {
+                        (lo - o) / d
+                    } else {
+                        f32::INFINITY
+                    }
+                };
+                let z = t(-2.0, 2.0, o.x, d.x).min(t(-2.0, 2.0, o.y, d.y)).min(t(0.0, 3.0, o.z, d.z));
+                let q = o + d * z;
+                let lamp = q.z > 2.99 && (q.x - 1.2).abs() < 0.25 && q.y.abs() < 0.25;
+                rad.push(if lamp { Vec3::splat(200.0) } else { Vec3::splat(0.3) });
+                depth.push(z);
+            }
+        }
+        LightDepthMap::from_pixels(w, h, rad, Some(depth), MapTransform::at(o), None).expect("map")
+    }
+
+    /// Over many samples the guided draws give each receiver E0 exactly as the map's own draws
+    /// do (the pdf cancels in the weight), with far less spread under the lamp.
+    #[test]
+    fn guided_samples_keep_e0_and_cut_the_spread() {
+        let map = room();
+        let positions =
+            [Vec3::new(-2.0, -2.0, 0.0), Vec3::new(2.0, -2.0, 0.0), Vec3::new(2.0, 2.0, 0.0), Vec3::new(-2.0, 2.0, 0.0)];
+        let indices = [[0u32, 1, 2], [0, 2, 3]];
+        let cache =
+            IrradianceCache::new(&map, [CacheMesh { class: PrimClass::Support, positions: &positions, indices: &indices }], None);
+        let lights = SupportLights::new(&cache);
+        let side = cache.plane_side(0, 0, Vec3::Z).expect("support triangle");
+        let mut rng = 0x2545_f491_4f6c_dd1du64;
+        let mut next = || {
+            rng = crate::sampler::mix64(rng.wrapping_add(0x9e37_79b9_7f4a_7c15));
+            (rng >> 40) as f32 / (1u64 << 24) as f32
+        };
+        for p in [Vec3::new(1.2, 0.0, 0.0), Vec3::new(-1.0, 1.0, 0.0), Vec3::new(0.5, -1.5, 0.0)] {
+            let e0 = cache.exact(p, Vec3::Z).x as f64;
+            let n = 200_000;
+            let (mut own, mut guided) = ([0.0f64; 2], [0.0f64; 2]);
+            for _ in 0..n {
+                let (u, uc) = (Vec2::new(next(), next()), next());
+                let a = map.sample(u, p).map_or(0.0, |ls| support_sample_weight(&map, p, Vec3::Z, &ls).x as f64 / e0);
+                let b = lights
+                    .sample(&cache, &map, None, side, uc, u, p)
+                    .map_or(0.0, |ls| support_sample_weight(&map, p, Vec3::Z, &ls).x as f64 / e0);
+                own = [own[0] + a, own[1] + a * a];
+                guided = [guided[0] + b, guided[1] + b * b];
+            }
+            let stats = |s: [f64; 2]| (s[0] / n as f64, s[1] / n as f64 - (s[0] / n as f64).powi(2));
+            let ((m_own, v_own), (m_g, v_g)) = (stats(own), stats(guided));
+            eprintln!("{p}: E[w/E0] map {m_own:.4} (var {v_own:.3}), guided {m_g:.4} (var {v_g:.3})");
+            // Within the pixel-centre approximation both are 1 (3%), and agree with each other.
+            assert!((m_own - 1.0).abs() < 0.03 && (m_g - 1.0).abs() < 0.03, "{p}: {m_own} {m_g}");
+            assert!(v_g < v_own, "{p}: guided variance {v_g} vs {v_own}");
+            if p.x > 1.0 {
+                // Under the lamp: the map draws the lamp far less often than it matters here.
+                assert!(v_g < 0.5 * v_own, "{p}: guided variance {v_g} vs {v_own}");
+            }
+        }
+    }
+}
