@@ -1,5 +1,6 @@
-//! The modelled surfaces the map's lights lie on: for each map pixel, the unit normal of the
-//! environment or support mesh its light point lies on, and whether that mesh is support.
+//! The surfaces the map's lights lie on: for each map pixel, the unit normal of the environment
+//! or support mesh its light point lies on (else of the surface the map's depths describe), and
+//! whether that mesh is support.
 //!
 //! DESIGN §2 takes every map pixel to be a patch *facing the receiver*. That weights a pixel by
 //! its area as seen from the capture point, which is wrong whenever the receiver sees the
@@ -8,10 +9,11 @@
 //! share of the floor's irradiance, so the shadows of synthetic objects come out far too light.
 //! Where the room is modelled, the true patch is known. It is the pixel's footprint on that mesh,
 //! of area Ω·z²/cos_o, seen from a receiver p at cos_p, so its solid angle at p is the facing-patch
-//! one times [`cos_ratio`] = cos_p/cos_o. With `Options::emitter_cosines` (experimental, off by
-//! default), NEE, the MIS pdfs, E0 and the support estimator all go through that one factor;
-//! pixels with no modelled surface within tolerance keep the facing model. The support bits are
-//! always used (see `Integrator::texel_on_support`).
+//! one times [`cos_ratio`] = cos_p/cos_o. With `Options::emitter_cosines` (the scene's
+//! `light_patches = "surface"`, the default), NEE, the MIS pdfs, E0 and the support estimator all
+//! go through that one factor. Pixels on no modelled surface within tolerance take the normal
+//! of the surface the map's depths describe (walls a user did not model); pixels with neither
+//! (silhouettes, the poles) keep the facing model. The support bits are always used (see `Integrator::texel_on_support`).
 //!
 //! The scan casts one ray per map pixel from the map origin, once per render, looking past the
 //! synthetic objects (the map was captured without them).
@@ -39,13 +41,53 @@ pub fn cos_ratio(n: Vec3, origin: Vec3, x: Vec3, p: Vec3) -> f32 {
     if r.is_finite() { r } else { 0.0 }
 }
 
-/// Per map pixel: the emitter normal (oct-encoded, 0 = none) and the support bit.
+/// Largest relative depth step from a pixel to a neighbour that still counts as the same surface
+/// for [`depth_gradient_normal`]: above the few percent a wall's depth changes between pixels at
+/// grazing angles, below the jump from an object to the wall behind it.
+const SAME_SURFACE: f32 = 0.1;
+
+/// Per map pixel: the emitter normal (oct-encoded, 0 = none), whether it is a modelled mesh's
+/// (rather than the map's depth gradient's), and the support bit.
 #[derive(Clone, Debug)]
 pub struct MapSurfaces {
     width: usize,
     origin: Vec3,
     normals: Vec<u32>,
+    modelled: Vec<u64>,
     support: Vec<u64>,
+}
+
+/// The normal of the surface a positioned map pixel lies on, from the depths of its neighbours
+/// (facing the map `origin`); `None` at the poles, for directional pixels and where no neighbour
+/// across a row and a column lies within [`SAME_SURFACE`] of its depth (a silhouette).
+fn depth_gradient_normal(map: &LightDepthMap, origin: Vec3, x: usize, y: usize) -> Option<Vec3> {
+    let (w, h) = (map.width(), map.height());
+    if y == 0 || y + 1 >= h || w < 3 {
+        return None;
+    }
+    let at = |x: usize, y: usize| {
+        let t = map.texel(x, y);
+        t.position.map(|p| (p, t.depth))
+    };
+    let (p, z) = at(x, y)?;
+    let near = |q: Option<(Vec3, f32)>| q.filter(|&(_, zq)| (zq - z).abs() <= SAME_SURFACE * z).map(|(q, _)| q);
+    // Central difference where both neighbours are on the surface, one-sided where one is.
+    let diff = |a: Option<Vec3>, b: Option<Vec3>| match (a, b) {
+        (Some(a), Some(b)) => Some(b - a),
+        (Some(a), None) => Some(p - a),
+        (None, Some(b)) => Some(b - p),
+        (None, None) => None,
+    };
+    let du = diff(near(at((x + w - 1) % w, y)), near(at((x + 1) % w, y)))?;
+    let dv = diff(near(at(x, y - 1)), near(at(x, y + 1)))?;
+    let mut n = du.cross(dv).normalize_or_zero();
+    if n == Vec3::ZERO || !n.is_finite() {
+        return None;
+    }
+    if n.dot(origin - p) < 0.0 {
+        n = -n;
+    }
+    Some(n)
 }
 
 fn oct_encode(n: Vec3) -> u32 {
@@ -123,23 +165,46 @@ impl MapSurfaces {
             .collect();
         let mut normals = Vec::with_capacity(w * h);
         let mut support = vec![0u64; (w * h).div_ceil(64)];
+        let mut modelled = vec![0u64; (w * h).div_ceil(64)];
         for (i, (n, s)) in rows.into_iter().flatten().enumerate() {
             normals.push(n);
+            if n != 0 {
+                modelled[i / 64] |= 1 << (i % 64);
+            }
             if s {
                 support[i / 64] |= 1 << (i % 64);
             }
         }
-        MapSurfaces { width: w, origin, normals, support }
+        // Pixels on no modelled mesh (walls a user did not model): the normal of the surface
+        // the map's depths describe.
+        let gradient: Vec<(usize, u32)> = (0..w * h)
+            .into_par_iter()
+            .filter(|&i| normals[i] == 0)
+            .filter_map(|i| depth_gradient_normal(map, origin, i % w, i / w).map(|n| (i, oct_encode(n))))
+            .collect();
+        for (i, n) in gradient {
+            normals[i] = n;
+        }
+        MapSurfaces { width: w, origin, normals, modelled, support }
     }
 
     pub fn origin(&self) -> Vec3 {
         self.origin
     }
 
-    /// The emitter normal of pixel `(x, y)`, if its light lies on a modelled surface.
+    /// The emitter normal of pixel `(x, y)`: of the modelled mesh its light lies on, else from
+    /// the map's depth gradient; `None` where neither is known (silhouettes, poles, directional
+    /// pixels).
     #[inline]
     pub fn normal(&self, x: u32, y: u32) -> Option<Vec3> {
         self.normals.get(y as usize * self.width + x as usize).and_then(|&c| oct_decode(c))
+    }
+
+    /// Does pixel `(x, y)`'s light lie on a modelled environment or support mesh?
+    #[inline]
+    pub fn on_modelled(&self, x: u32, y: u32) -> bool {
+        let i = y as usize * self.width + x as usize;
+        self.modelled.get(i / 64).is_some_and(|w| w & (1 << (i % 64)) != 0)
     }
 
     /// Does pixel `(x, y)` lie on a support mesh?
@@ -161,7 +226,7 @@ impl MapSurfaces {
 
     /// Heap bytes held.
     pub fn heap_bytes(&self) -> usize {
-        self.normals.len() * 4 + self.support.len() * 8
+        self.normals.len() * 4 + (self.modelled.len() + self.support.len()) * 8
     }
 }
 
@@ -177,6 +242,46 @@ mod tests {
         }
         assert_eq!(oct_decode(0), None);
         assert_eq!(oct_encode(Vec3::ZERO), 0);
+    }
+
+    /// In a box room captured off-centre, the depth gradient gives each wall's normal (facing
+    /// the capture point) away from the room's edges, and nothing at the poles.
+    #[test]
+    fn depth_gradient_gives_the_walls_normals() {
+        let map = crate::support_lights::tests::room();
+        let o = map.transform().origin;
+        let (w, h) = (map.width(), map.height());
+        let mut checked = 0;
+        for y in 0..h {
+            for x in 0..w {
+                let n = depth_gradient_normal(&map, o, x, y);
+                if y == 0 || y == h - 1 {
+                    assert_eq!(n, None);
+                    continue;
+                }
+                let p = map.texel(x, y).position.unwrap();
+                // The face the pixel's light lies on, if it is three pixel footprints or more from
+                // every other face (nearer, the differences straddle the room's edge).
+                let t = map.texel(x, y);
+                let footprint = t.depth * std::f32::consts::TAU / w as f32;
+                let mut d = vec![
+                    (2.0 - p.x, Vec3::NEG_X),
+                    (p.x + 2.0, Vec3::X),
+                    (2.0 - p.y, Vec3::NEG_Y),
+                    (p.y + 2.0, Vec3::Y),
+                    (3.0 - p.z, Vec3::NEG_Z),
+                    (p.z, Vec3::Z),
+                ];
+                d.sort_by(|a, b| a.0.abs().total_cmp(&b.0.abs()));
+                if d[1].0.abs() < 3.0 * footprint {
+                    continue;
+                }
+                let n = n.unwrap_or_else(|| panic!("pixel {x},{y} at {p}: no normal"));
+                assert!(n.dot(d[0].1) > 0.999, "pixel {x},{y} at {p}: {n} vs {}", d[0].1);
+                checked += 1;
+            }
+        }
+        assert!(checked > w * h / 2, "{checked} pixels checked");
     }
 
     #[test]

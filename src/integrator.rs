@@ -311,7 +311,7 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
             Occlusion::Visible => false,
             Occlusion::BackFacing => true,
             Occlusion::Behind { pixel: (x, y) } => {
-                self.surfaces.as_ref().is_some_and(|f| f.normal(x as u32, y as u32).is_some())
+                self.surfaces.as_ref().is_some_and(|f| f.on_modelled(x as u32, y as u32))
             }
         }
     }

@@ -136,7 +136,7 @@ fn build(
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crate::irradiance::{CacheMesh, support_sample_weight};
     use crate::map::MapTransform;
@@ -145,7 +145,7 @@ mod tests {
     /// A 4 × 4 × 3 m box room captured at (−1.2, 0, 1.5), lit by a small bright lamp on the
     /// ceiling at (1.2, 0, 3): seen obliquely from the capture point, head-on from the floor
     /// under it.
-    fn room() -> LightDepthMap {
+    pub(crate) fn room() -> LightDepthMap {
         let o = Vec3::new(-1.2, 0.0, 1.5);
         let (w, h) = (128usize, 64usize);
         let (mut rad, mut depth) = (Vec::new(), Vec::new());

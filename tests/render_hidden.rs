@@ -230,7 +230,7 @@ radius = 0.15
     let top = CAPTURE_AT + dir * t;
     assert!(top.x.abs() < 0.6 && top.y.abs() < 0.4, "{top} is on the table top");
     let (x, y) = map.pixel_of_dir(top - CAPTURE_AT);
-    assert!(surfaces.normal(x as u32, y as u32).is_some(), "pixel {x},{y} behind the ball lies on the table");
+    assert!(surfaces.on_modelled(x as u32, y as u32), "pixel {x},{y} behind the ball lies on the table");
     assert!(surfaces.on_support(x as u32, y as u32), "and the table is support");
     // The floor point under it is hidden by modelled geometry.
     let floor = CAPTURE_AT + dir * (-CAPTURE_AT.z / dir.z);

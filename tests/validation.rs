@@ -505,3 +505,45 @@ fn shadows_have_the_depth_of_the_truth() {
         assert!(e.shadow.mean_test > 1.25 * e.shadow.mean_reference, "{cam}: the facing model's shadow {}", e.shadow.mean_test);
     }
 }
+
+/// The same room with its walls, ceiling and lamp left out of the scene, as with a real capture
+/// where only the support floor is modelled: the map's lights then have no mesh to lie on, and
+/// the surface patch model takes their normals from the map's depth gradient. The shadows keep
+/// the truth's depth; the facing model (measured here too) leaves them ~50% too light.
+#[test]
+fn unmodelled_walls_take_their_normals_from_the_depths() {
+    let f = fixture();
+    let mut scene = load_scene();
+    scene.meshes.retain(|m| m.class != lightdepth::visibility::PrimClass::Environment);
+    assert!(scene.meshes.iter().all(|m| m.class != lightdepth::visibility::PrimClass::Environment));
+    for (ci, cam) in CAMERAS.iter().enumerate() {
+        let v = &f.views[ci];
+        let st = &scene.settings;
+        let mut means = [0.0f64; 2];
+        for (k, surface) in [true, false].into_iter().enumerate() {
+            let opts = Options {
+                lighting: Lighting::LightDepth,
+                max_bounces: st.max_bounces,
+                rr_depth: st.rr_depth,
+                support_estimator: EST,
+                emitter_cosines: surface,
+                ..Options::default()
+            };
+            let s = Setup { spp: RENDER_SPP, size: FRAME, opts, seed: 3, ..Setup::default() };
+            let c = &scene.camera(Some(cam)).unwrap().camera;
+            let r = render_with_camera(&scene, Some(&f.map), &s, c, FilterSampler::gaussian(1.5));
+            assert_all_finite(&r, cam);
+            let e = errors(&r.means(), v);
+            eprintln!(
+                "{cam}, floor only, {}: shadow mean {:.4} (truth {:.4}), relMSE {:.3e}",
+                if surface { "surface patches" } else { "facing patches" },
+                e.shadow.mean_test,
+                e.shadow.mean_reference,
+                e.shadow.rel_mse
+            );
+            means[k] = e.shadow.mean_test / e.shadow.mean_reference;
+        }
+        assert!((means[0] - 1.0).abs() < 0.1, "{cam}: shadow at {:.3} of the truth with depth-gradient normals", means[0]);
+        assert!(means[1] > 1.25, "{cam}: the facing model's shadow at {:.3} of the truth", means[1]);
+    }
+}
