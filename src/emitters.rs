@@ -264,7 +264,7 @@ mod tests {
                 // every other face (nearer, the differences straddle the room's edge).
                 let t = map.texel(x, y);
                 let footprint = t.depth * std::f32::consts::TAU / w as f32;
-                let mut d = vec![
+                let mut d = [
                     (2.0 - p.x, Vec3::NEG_X),
                     (p.x + 2.0, Vec3::X),
                     (2.0 - p.y, Vec3::NEG_Y),
