@@ -46,7 +46,7 @@ bench: deps bench-data
 
 # The method's error against a full ground-truth render of the validation scene, and what accuracy
 # costs in time (docs/accuracy.md): writes out/accuracy/accuracy.csv, accuracy.svg (log-log
-# relMSE against seconds) and summary.md. About 8-12 minutes on 2 cores.
+# relMSE against seconds) and summary.md. About 2 minutes on 2 cores.
 accuracy: deps
 	$(CARGO) run --release --bin accuracy -- -o out/accuracy
 
