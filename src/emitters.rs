@@ -46,13 +46,14 @@ pub fn cos_ratio(n: Vec3, origin: Vec3, x: Vec3, p: Vec3) -> f32 {
 /// grazing angles, below the jump from an object to the wall behind it.
 const SAME_SURFACE: f32 = 0.1;
 
-/// Per map pixel: the emitter normal (oct-encoded, 0 = none), whether it is a modelled mesh's
-/// (rather than the map's depth gradient's), and the support bit.
+/// Per map pixel: the emitter normal and 1/cos_o, the cosine towards the map origin at the
+/// pixel's centre (at least [`MIN_COS_ORIGIN`]; 0 = no normal), whether the normal is a modelled
+/// mesh's (rather than the map's depth gradient's), and the support bit.
 #[derive(Clone, Debug)]
 pub struct MapSurfaces {
     width: usize,
     origin: Vec3,
-    normals: Vec<u32>,
+    emit: Vec<[f32; 4]>,
     modelled: Vec<u64>,
     support: Vec<u64>,
 }
@@ -90,36 +91,6 @@ fn depth_gradient_normal(map: &LightDepthMap, origin: Vec3, x: usize, y: usize) 
     Some(n)
 }
 
-fn oct_encode(n: Vec3) -> u32 {
-    let l1 = n.x.abs() + n.y.abs() + n.z.abs();
-    if !(l1 > 0.0) || !l1.is_finite() {
-        return 0;
-    }
-    let (mut x, mut y) = (n.x / l1, n.y / l1);
-    if n.z < 0.0 {
-        let (ox, oy) = (x, y);
-        x = (1.0 - oy.abs()) * if ox >= 0.0 { 1.0 } else { -1.0 };
-        y = (1.0 - ox.abs()) * if oy >= 0.0 { 1.0 } else { -1.0 };
-    }
-    let q = |v: f32| ((v.clamp(-1.0, 1.0) * 0.5 + 0.5) * 65534.0).round() as u32 + 1;
-    q(x) | (q(y) << 16)
-}
-
-fn oct_decode(c: u32) -> Option<Vec3> {
-    if c == 0 {
-        return None;
-    }
-    let d = |q: u32| ((q - 1) as f32 / 65534.0) * 2.0 - 1.0;
-    let (x, y) = (d(c & 0xffff), d(c >> 16));
-    let z = 1.0 - x.abs() - y.abs();
-    let (x, y) = if z < 0.0 {
-        ((1.0 - y.abs()) * if x >= 0.0 { 1.0 } else { -1.0 }, (1.0 - x.abs()) * if y >= 0.0 { 1.0 } else { -1.0 })
-    } else {
-        (x, y)
-    };
-    Some(Vec3::new(x, y, z).normalize())
-}
-
 impl MapSurfaces {
     /// Cast a ray from the map origin through every pixel centre; where it hits an environment or
     /// support mesh (`class_of` a geometry id) within tolerance of the pixel's depth, record the
@@ -127,14 +98,14 @@ impl MapSurfaces {
     pub fn scan<E: RayEngine>(map: &LightDepthMap, engine: &E, class_of: impl Fn(u32) -> PrimClass + Sync) -> MapSurfaces {
         let (w, h) = (map.width(), map.height());
         let origin = map.transform().origin;
-        let rows: Vec<Vec<(u32, bool)>> = (0..h)
+        let rows: Vec<Vec<(Option<Vec3>, bool)>> = (0..h)
             .into_par_iter()
             .map(|y| {
                 (0..w)
                     .map(|x| {
                         let t = map.texel(x, y);
                         if t.position.is_none() {
-                            return (0, false);
+                            return (None, false);
                         }
                         // The map was captured without the synthetic objects: look past them.
                         let mut ray = Ray::new(origin, t.dir_world);
@@ -147,28 +118,28 @@ impl MapSurfaces {
                             }
                             ray.tnear = h.t * (1.0 + 1e-5) + 1e-5;
                         }
-                        let Some(hit) = found else { return (0, false) };
+                        let Some(hit) = found else { return (None, false) };
                         let class = class_of(hit.geom_id);
                         let area = t.solid_angle * t.depth * t.depth;
                         let tol = 0.02 * t.depth + 2.0 * area.max(0.0).sqrt();
                         if (hit.t - t.depth).abs() >= tol {
-                            return (0, false);
+                            return (None, false);
                         }
                         let mut n = hit.ng.normalize_or_zero();
                         if n.dot(t.dir_world) > 0.0 {
                             n = -n;
                         }
-                        (oct_encode(n), class == PrimClass::Support)
+                        ((n != Vec3::ZERO).then_some(n), class == PrimClass::Support)
                     })
                     .collect()
             })
             .collect();
-        let mut normals = Vec::with_capacity(w * h);
+        let mut normals: Vec<Option<Vec3>> = Vec::with_capacity(w * h);
         let mut support = vec![0u64; (w * h).div_ceil(64)];
         let mut modelled = vec![0u64; (w * h).div_ceil(64)];
         for (i, (n, s)) in rows.into_iter().flatten().enumerate() {
             normals.push(n);
-            if n != 0 {
+            if n.is_some() {
                 modelled[i / 64] |= 1 << (i % 64);
             }
             if s {
@@ -176,16 +147,18 @@ impl MapSurfaces {
             }
         }
         // Pixels on no modelled mesh (walls a user did not model): the normal of the surface
-        // the map's depths describe.
-        let gradient: Vec<(usize, u32)> = (0..w * h)
+        // the map's depths describe. Then each normal's 1/cos_o at the pixel centre.
+        let emit: Vec<[f32; 4]> = (0..w * h)
             .into_par_iter()
-            .filter(|&i| normals[i] == 0)
-            .filter_map(|i| depth_gradient_normal(map, origin, i % w, i / w).map(|n| (i, oct_encode(n))))
+            .map(|i| {
+                let (x, y) = (i % w, i / w);
+                let Some(n) = normals[i].or_else(|| depth_gradient_normal(map, origin, x, y)) else { return [0.0; 4] };
+                let Some(c) = map.texel(x, y).position else { return [0.0; 4] };
+                let co = n.dot((origin - c).normalize_or_zero()).max(MIN_COS_ORIGIN);
+                [n.x, n.y, n.z, 1.0 / co]
+            })
             .collect();
-        for (i, n) in gradient {
-            normals[i] = n;
-        }
-        MapSurfaces { width: w, origin, normals, modelled, support }
+        MapSurfaces { width: w, origin, emit, modelled, support }
     }
 
     pub fn origin(&self) -> Vec3 {
@@ -197,7 +170,16 @@ impl MapSurfaces {
     /// pixels).
     #[inline]
     pub fn normal(&self, x: u32, y: u32) -> Option<Vec3> {
-        self.normals.get(y as usize * self.width + x as usize).and_then(|&c| oct_decode(c))
+        let e = self.emit.get(y as usize * self.width + x as usize)?;
+        (e[3] > 0.0).then(|| Vec3::new(e[0], e[1], e[2]))
+    }
+
+    /// The emitter normal of pixel `(x, y)` and 1/cos_o at its centre ([`MapSurfaces::ratio`]'s
+    /// terms); `None` where it has no normal.
+    #[inline]
+    pub fn emitter(&self, x: u32, y: u32) -> Option<(Vec3, f32)> {
+        let e = self.emit.get(y as usize * self.width + x as usize)?;
+        (e[3] > 0.0).then(|| (Vec3::new(e[0], e[1], e[2]), e[3]))
     }
 
     /// Does pixel `(x, y)`'s light lie on a modelled environment or support mesh?
@@ -214,35 +196,29 @@ impl MapSurfaces {
         self.support.get(i / 64).is_some_and(|w| w & (1 << (i % 64)) != 0)
     }
 
-    /// [`cos_ratio`] for a light of pixel `(x, y)` at `light`, seen from `p`; 1 (the facing
-    /// model) where the pixel lies on no modelled surface.
+    /// [`cos_ratio`] for a light of pixel `(x, y)` reached along unit `wi` (from the receiver
+    /// towards the light), with cos_o taken at the pixel's centre as E0 takes it; 1 (the facing
+    /// model) where the pixel has no normal.
     #[inline]
-    pub fn ratio(&self, x: u32, y: u32, light: Vec3, p: Vec3) -> f32 {
-        match self.normal(x, y) {
-            Some(n) => cos_ratio(n, self.origin, light, p),
-            None => 1.0,
+    pub fn ratio(&self, x: u32, y: u32, wi: Vec3) -> f32 {
+        let Some(&[nx, ny, nz, inv_co]) = self.emit.get(y as usize * self.width + x as usize) else { return 1.0 };
+        if !(inv_co > 0.0) {
+            return 1.0;
         }
+        let cp = -(nx * wi.x + ny * wi.y + nz * wi.z);
+        let r = cp.max(0.0) * inv_co;
+        if r.is_finite() { r } else { 0.0 }
     }
 
     /// Heap bytes held.
     pub fn heap_bytes(&self) -> usize {
-        self.normals.len() * 4 + (self.modelled.len() + self.support.len()) * 8
+        self.emit.len() * 16 + (self.modelled.len() + self.support.len()) * 8
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn oct_round_trip() {
-        for n in [Vec3::X, -Vec3::X, Vec3::Y, -Vec3::Z, Vec3::Z, Vec3::new(0.3, -0.5, -0.81).normalize(), Vec3::new(-0.6, 0.64, 0.48)] {
-            let m = oct_decode(oct_encode(n)).unwrap();
-            assert!((m - n).length() < 1e-4, "{n} -> {m}");
-        }
-        assert_eq!(oct_decode(0), None);
-        assert_eq!(oct_encode(Vec3::ZERO), 0);
-    }
 
     /// In a box room captured off-centre, the depth gradient gives each wall's normal (facing
     /// the capture point) away from the room's edges, and nothing at the poles.

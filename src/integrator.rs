@@ -290,12 +290,12 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
         self.surfaces.as_ref().is_some_and(|s| s.on_support(x, y))
     }
 
-    /// The emitter-cosine factor of a positioned map light of pixel `(x, y)` at `light`, seen
-    /// from `p` (see [`crate::emitters`]); 1 without modelled surfaces.
+    /// The emitter-cosine factor of a positioned map light of pixel `(x, y)` reached along unit
+    /// `wi` (see [`crate::emitters`]); 1 with facing patches or without surfaces.
     #[inline]
-    fn emitter_ratio(&self, x: u32, y: u32, light: Vec3, p: Vec3) -> f32 {
+    fn emitter_ratio(&self, x: u32, y: u32, wi: Vec3) -> f32 {
         match &self.surfaces {
-            Some(s) if self.opts.emitter_cosines => s.ratio(x, y, light, p),
+            Some(s) if self.opts.emitter_cosines => s.ratio(x, y, wi),
             _ => 1.0,
         }
     }
@@ -433,7 +433,7 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
                 if self.texel_on_support(x, y) {
                     return (le, 0.0);
                 }
-                let r = self.emitter_ratio(x, y, q, p);
+                let r = self.emitter_ratio(x, y, (q - p).normalize_or_zero());
                 (le, if r > 0.0 { pdf / r } else { 0.0 })
             }
             (Some(m), _) => (m.radiance_dir_nearest(dir), self.map_select * m.pdf_dir(p, dir)),
@@ -464,7 +464,7 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
             if self.texel_on_support(ls.pixel.0, ls.pixel.1) {
                 return None;
             }
-            let r = ls.position.map_or(1.0, |x| self.emitter_ratio(ls.pixel.0, ls.pixel.1, x, s.p));
+            let r = if ls.position.is_some() { self.emitter_ratio(ls.pixel.0, ls.pixel.1, ls.wi) } else { 1.0 };
             if !(r > 0.0) {
                 return None;
             }
@@ -511,7 +511,7 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
                 _ => map.sample(u, s.p),
             };
             let Some(ls) = sampled else { continue };
-            let r = ls.position.map_or(1.0, |x| self.emitter_ratio(ls.pixel.0, ls.pixel.1, x, s.p));
+            let r = if ls.position.is_some() { self.emitter_ratio(ls.pixel.0, ls.pixel.1, ls.wi) } else { 1.0 };
             let w = support_sample_weight(map, s.p, n, &ls) * r;
             if w == Vec3::ZERO {
                 continue;

@@ -22,7 +22,7 @@ use std::sync::OnceLock;
 use glam::{Vec2, Vec3};
 use rayon::prelude::*;
 
-use crate::emitters::{MapSurfaces, cos_ratio};
+use crate::emitters::MapSurfaces;
 use crate::irradiance::{IrradianceCache, outside_slab, support_light_weight};
 use crate::map::distribution::{CellSample, Distribution2D};
 use crate::map::{LightDepthMap, MapLightSample, luminance};
@@ -111,13 +111,16 @@ fn build(
                             return 0.0;
                         }
                         let area = t.solid_angle * t.depth * t.depth;
-                        let normal = surfaces.and_then(|s| s.normal(x as u32, y as u32));
-                        let origin = map.transform().origin;
+                        // The emitter-cosine factor as `MapSurfaces::ratio` gives it, from the
+                        // receiver's direction to the texel centre; 1 for facing patches.
+                        let (ne, inv_co) = surfaces.and_then(|s| s.emitter(x as u32, y as u32)).unwrap_or((Vec3::ZERO, 0.0));
                         let sum: f32 = points
                             .iter()
                             .map(|&q| {
-                                let r = normal.map_or(1.0, |ne| cos_ratio(ne, origin, c, q));
-                                support_light_weight(hgt, (c - q).length_squared(), area) * area * r
+                                let v = c - q;
+                                let d2 = v.length_squared();
+                                let r = if inv_co > 0.0 { (-ne.dot(v)).max(0.0) * inv_co / d2.sqrt() } else { 1.0 };
+                                support_light_weight(hgt, d2, area) * area * r
                             })
                             .sum();
                         sum * inv_k
