@@ -260,6 +260,24 @@ mod tests {
         assert!(checked > w * h / 2, "{checked} pixels checked");
     }
 
+    /// The per-pixel ratio (from the light direction, cos_o at the centre) is `cos_ratio` at the
+    /// centre; 1 for a pixel without a normal; 0 for a receiver behind the surface.
+    #[test]
+    fn pixel_ratio_is_cos_ratio_at_the_centre() {
+        let (origin, c, n) = (Vec3::new(1.0, 0.5, 1.5), Vec3::new(0.0, 0.0, 3.0), Vec3::NEG_Z);
+        let co = n.dot((origin - c).normalize());
+        let s = MapSurfaces { width: 2, origin, emit: vec![[n.x, n.y, n.z, 1.0 / co], [0.0; 4]], modelled: vec![1], support: vec![0] };
+        for p in [Vec3::new(0.2, -0.3, 0.0), Vec3::new(-1.5, 1.0, 1.0), Vec3::new(3.0, 0.0, 2.9)] {
+            let wi = (c - p).normalize();
+            let (r, want) = (s.ratio(0, 0, wi), cos_ratio(n, origin, c, p));
+            assert!((r - want).abs() < 1e-5 * want.max(1.0), "{p}: {r} vs {want}");
+            assert_eq!(s.ratio(1, 0, wi), 1.0);
+        }
+        assert_eq!(s.ratio(0, 0, (c - Vec3::new(0.0, 0.0, 4.0)).normalize()), 0.0);
+        assert_eq!(s.emitter(1, 0), None);
+        assert!(s.on_modelled(0, 0) && !s.on_modelled(1, 0));
+    }
+
     #[test]
     fn ratio_is_one_when_receiver_and_origin_see_the_patch_alike() {
         let (n, x) = (Vec3::NEG_Z, Vec3::new(0.0, 0.0, 2.0));

@@ -56,8 +56,9 @@ pub struct Options {
     pub support_samples: u32,
     /// Relative margin by which shadow rays stop short of a reconstructed light point.
     pub shadow_margin: f32,
-    /// Weight map lights by their true emitter cosines where the room is modelled
-    /// ([`crate::emitters`], the scene's `light_patches = "surface"`, the default) instead of
+    /// Weight map lights by their true emitter cosines, with normals from the modelled room or
+    /// the map's depth gradient ([`crate::emitters`], the scene's `light_patches = "surface"`,
+    /// the default) instead of
     /// DESIGN §2's facing patch. It gives the lamp its true share of E0, so that synthetic
     /// objects' shadows on support surfaces get their true depth (docs/accuracy.md).
     pub emitter_cosines: bool,
@@ -260,7 +261,7 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
             )),
             _ => None,
         };
-        let support_lights = e0.as_ref().map(SupportLights::new);
+        let support_lights = e0.as_ref().zip(map).map(|(c, m)| SupportLights::new(c, m));
         Integrator {
             engine,
             scene,
@@ -531,12 +532,16 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
             SupportEstimator::Eq3 => m * safe_div(sum_vw / nf, e0, Vec3::ZERO),
             SupportEstimator::Ratio => m * safe_div(sum_vw, sum_w, Vec3::ONE),
             // Not clamped at 0: a blocked sample may weigh more than E0 (light sampling follows
-            // the map's luminance, not this receiver's weights), and clamping each such sample
+            // the plane's averaged weights and the map's luminance, not this receiver's
+            // weights), and clamping each such sample
             // would make shadows too light. The pixel's mean is clamped instead (`PixelSum::mean`).
             SupportEstimator::ControlVariate => m * (Vec3::ONE - safe_div(sum_w - sum_vw, e0 * nf, Vec3::ZERO)),
         };
         let lm = luminance(m);
-        let shadow = if lm > 0.0 { (luminance(lo) / lm).min(4.0) } else { 1.0 };
+        let shadow = match luminance(lo) / lm {
+            r if lm > 0.0 && r.is_finite() => r.min(4.0),
+            _ => 1.0,
+        };
         let rho = safe_div(m * PI, e0, Vec3::ZERO).clamp(Vec3::ZERO, Vec3::ONE);
         (lo, shadow, rho, m)
     }

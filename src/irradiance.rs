@@ -2,7 +2,8 @@
 //! lights, the denominator of the support scale factor ES = M(p̂)/E0 (eq. 3).
 //!
 //! E0 is an exact sum over the map's texels, each a patch facing the receiver (solid angle
-//! Ω·z²/|x − p|², directional texels Ω), the model [`LightDepthMap::sample`] draws from, with two
+//! Ω·z²/|x − p|², directional texels Ω; with emitter cosines, times cos_p/cos_o), the model the
+//! map's light samples are drawn in, with two
 //! regularizations that the support estimator in the integrator applies identically (see
 //! [`support_light_weight`]), so that eq. 3 converges to M(p̂) where nothing blocks:
 //! * texels whose *centre* lies within a slab of the receiver's tangent plane (±[`SLAB`]·z, the
@@ -72,8 +73,9 @@ fn texel_term(p: Vec3, n: Vec3, x: [f32; 3], area: f32, slab: f32, e: [f32; 3], 
 
 /// The support estimator's weight `M·cos·dω_p / pdf` of one map light sample `ls` at receiver
 /// `p` with unit normal `n`, in the regularized patch model that E0 sums, so that its expectation
-/// over `LightDepthMap::sample` is exactly what [`IrradianceCache::exact`] computes (up to the
-/// pixel-centre approximation). Zero below the horizon and for texels in the receiver's slab.
+/// over any distribution of map lights whose pdf `ls` carries (`LightDepthMap::sample`, the
+/// support guides of [`crate::support_lights`]) is exactly what [`IrradianceCache::exact`]
+/// computes (up to the pixel-centre approximation). Zero below the horizon and for texels in the receiver's slab.
 pub fn support_sample_weight(map: &LightDepthMap, p: Vec3, n: Vec3, ls: &MapLightSample) -> Vec3 {
     let cos = n.dot(ls.wi);
     if !(cos > 0.0) {
@@ -304,6 +306,8 @@ pub struct IrradianceCache {
     /// Per plane, the range of its triangles' in-plane coordinates (cell units): u min, u max,
     /// v min, v max.
     extent: Vec<(f32, f32, f32, f32)>,
+    /// Per plane, the total area of its triangles.
+    area: Vec<f64>,
     /// Nodes outside the dense arrays.
     shards: Vec<RwLock<HashMap<NodeKey, Vec3>>>,
 }
@@ -358,6 +362,7 @@ impl IrradianceCache {
         // each plane's range of node coordinates.
         let mut ranges: Vec<(f32, f32, f32, f32)> = Vec::new();
         let mut k = 0;
+        let mut areas: Vec<f64> = Vec::new();
         for ids in tri_plane.iter_mut() {
             for id in ids.iter_mut() {
                 if *id == u32::MAX {
@@ -370,8 +375,10 @@ impl IrradianceCache {
                 *id = *plane_ids.entry(key).or_insert_with(|| {
                     planes.push(Plane { frame: Frame::from_normal(n), offset: d });
                     ranges.push((f32::INFINITY, f32::NEG_INFINITY, f32::INFINITY, f32::NEG_INFINITY));
+                    areas.push(0.0);
                     planes.len() as u32 - 1
                 });
+                areas[*id as usize] += 0.5 * (verts[1] - verts[0]).cross(verts[2] - verts[0]).length() as f64;
                 let (pl, r) = (&planes[*id as usize], &mut ranges[*id as usize]);
                 for v in verts {
                     let (u, w) = (pl.frame.t.dot(v) / cell, pl.frame.b.dot(v) / cell);
@@ -407,6 +414,7 @@ impl IrradianceCache {
             cell,
             dense,
             extent: ranges,
+            area: areas,
             shards: (0..SHARDS).map(|_| RwLock::new(HashMap::new())).collect(),
         }
     }
@@ -414,6 +422,11 @@ impl IrradianceCache {
     /// Number of support planes found.
     pub fn plane_count(&self) -> usize {
         self.planes.len()
+    }
+
+    /// Total area of `plane`'s triangles (0 for an unknown plane).
+    pub fn plane_area(&self, plane: u32) -> f64 {
+        self.area.get(plane as usize).copied().unwrap_or(0.0)
     }
 
     /// The support plane of triangle `prim` of mesh `mesh` and its side that unit `toward` points

@@ -14,13 +14,16 @@
 //! map can draw keeps a positive probability wherever the plane's points missed it. Any pdf
 //! leaves the estimators' expectations unchanged; this one only lowers their variance.
 //!
-//! A side's table is built on first use (a pure function of the plane, the map and the emitter
-//! normals, so it is the same under any thread count) and holds 4 bytes per map pixel.
+//! A side's table is built on first use, on the thread that first needs it (a pure function of
+//! the plane, the map and the emitter normals, so it is the same under any thread count), and
+//! holds about 5 bytes per map pixel (the conditional CDFs and their guide tables). Which planes
+//! get tables is decided up front, largest first, within [`BUDGET`] bytes; the others, and the
+//! sides beyond it, sample by the map's own distribution. A scanned floor that splits into
+//! thousands of near-coplanar planes therefore keeps its memory bounded.
 
 use std::sync::OnceLock;
 
 use glam::{Vec2, Vec3};
-use rayon::prelude::*;
 
 use crate::emitters::MapSurfaces;
 use crate::irradiance::{IrradianceCache, outside_slab, support_light_weight};
@@ -31,16 +34,38 @@ use crate::map::{LightDepthMap, MapLightSample, luminance};
 pub const MAP_FRACTION: f32 = 0.25;
 /// Points per side of the `K × K` grid over a plane at which the pixels' E0 terms are averaged.
 const K: usize = 3;
+/// Most bytes the tables of all planes may take (both sides of each eligible plane counted).
+pub const BUDGET: usize = 256 << 20;
 
-/// Per support plane and side, the pixel distribution (`None`: nothing on that side receives light).
+/// Per support plane and side, the pixel distribution (`None`: nothing on that side receives
+/// light); `None` for the planes without tables.
 pub struct SupportLights {
-    sides: Vec<[OnceLock<Option<Distribution2D>>; 2]>,
+    sides: Vec<Option<[OnceLock<Option<Distribution2D>>; 2]>>,
 }
 
 impl SupportLights {
-    /// Tables for the planes of `cache`, none built yet.
-    pub fn new(cache: &IrradianceCache) -> SupportLights {
-        SupportLights { sides: (0..cache.plane_count()).map(|_| [OnceLock::new(), OnceLock::new()]).collect() }
+    /// Tables for the planes of `cache` over `map`'s pixels, none built yet: the largest planes
+    /// (by area, ties by index) whose two sides fit in [`BUDGET`] together.
+    pub fn new(cache: &IrradianceCache, map: &LightDepthMap) -> SupportLights {
+        Self::with_budget(cache, map, BUDGET)
+    }
+
+    /// [`new`](Self::new) within `budget` bytes instead of [`BUDGET`].
+    pub fn with_budget(cache: &IrradianceCache, map: &LightDepthMap, budget: usize) -> SupportLights {
+        let per_side = map.width() * map.height() * 5 + 4096;
+        let allowed = budget / (2 * per_side);
+        let mut order: Vec<u32> = (0..cache.plane_count() as u32).collect();
+        order.sort_by(|&a, &b| cache.plane_area(b).total_cmp(&cache.plane_area(a)).then(a.cmp(&b)));
+        let mut sides: Vec<Option<[OnceLock<Option<Distribution2D>>; 2]>> = (0..cache.plane_count()).map(|_| None).collect();
+        for &p in order.iter().take(allowed) {
+            sides[p as usize] = Some([OnceLock::new(), OnceLock::new()]);
+        }
+        SupportLights { sides }
+    }
+
+    /// Number of planes with tables (built or not).
+    pub fn guided_planes(&self) -> usize {
+        self.sides.iter().filter(|s| s.is_some()).count()
     }
 
     /// Draw a map light for receiver `p` on side `front` of support plane `plane` from three
@@ -58,12 +83,10 @@ impl SupportLights {
         p: Vec3,
     ) -> Option<MapLightSample> {
         let own = map.distribution();
-        let guide = self
-            .sides
-            .get(plane as usize)?
-            .get(front as usize)?
-            .get_or_init(|| build(cache, map, surfaces, plane, front))
-            .as_ref();
+        let guide = match self.sides.get(plane as usize) {
+            Some(Some(s)) => s[front as usize].get_or_init(|| build(cache, map, surfaces, plane, front)).as_ref(),
+            _ => None,
+        };
         let Some(guide) = guide else { return map.sample(u, p) };
         let c: CellSample = if uc < MAP_FRACTION { own.sample(u)? } else { guide.sample(u)? };
         let a = MAP_FRACTION as f64;
@@ -73,13 +96,14 @@ impl SupportLights {
 
     /// Heap bytes of the tables built so far.
     pub fn heap_bytes(&self) -> usize {
-        self.sides.iter().flatten().filter_map(|s| s.get().and_then(|d| d.as_ref())).map(|d| d.heap_bytes()).sum()
+        self.sides.iter().flatten().flatten().filter_map(|s| s.get().and_then(|d| d.as_ref())).map(|d| d.heap_bytes()).sum()
     }
 }
 
 /// The distribution of side `front` of `plane`: each pixel weighted by its luminance times its
 /// E0 term (patch model of [`support_light_weight`], emitter cosines when `surfaces` is given)
-/// averaged over points spread over the plane. `None` when every weight is zero.
+/// averaged over points spread over the plane. `None` when every weight is zero. Runs on the
+/// calling thread only (see [`Distribution2D::build_serial`]).
 fn build(
     cache: &IrradianceCache,
     map: &LightDepthMap,
@@ -94,8 +118,7 @@ fn build(
     let (w, h) = (map.width(), map.height());
     let inv_k = 1.0 / points.len() as f32;
     let weights: Vec<f32> = (0..h)
-        .into_par_iter()
-        .flat_map_iter(|y| {
+        .flat_map(|y| {
             let points = &points;
             (0..w).map(move |x| {
                 let t = map.texel(x, y);
@@ -135,7 +158,7 @@ fn build(
     if !weights.iter().any(|&v| v > 0.0) {
         return None;
     }
-    Some(Distribution2D::build(w, h, |x, y| weights[y * w + x] as f64))
+    Some(Distribution2D::build_serial(w, h, |x, y| weights[y * w + x] as f64))
 }
 
 #[cfg(test)]
@@ -184,7 +207,7 @@ pub(crate) mod tests {
         let indices = [[0u32, 1, 2], [0, 2, 3]];
         let cache =
             IrradianceCache::new(&map, [CacheMesh { class: PrimClass::Support, positions: &positions, indices: &indices }], None);
-        let lights = SupportLights::new(&cache);
+        let lights = SupportLights::new(&cache, &map);
         let side = cache.plane_side(0, 0, Vec3::Z).expect("support triangle");
         let mut rng = 0x2545_f491_4f6c_dd1du64;
         let mut next = || {
@@ -207,13 +230,45 @@ pub(crate) mod tests {
             let stats = |s: [f64; 2]| (s[0] / n as f64, s[1] / n as f64 - (s[0] / n as f64).powi(2));
             let ((m_own, v_own), (m_g, v_g)) = (stats(own), stats(guided));
             eprintln!("{p}: E[w/E0] map {m_own:.4} (var {v_own:.3}), guided {m_g:.4} (var {v_g:.3})");
-            // Within the pixel-centre approximation both are 1 (3%), and agree with each other.
-            assert!((m_own - 1.0).abs() < 0.03 && (m_g - 1.0).abs() < 0.03, "{p}: {m_own} {m_g}");
+            // Within the pixel-centre approximation (and 200k samples' noise) both are 1.
+            assert!((m_own - 1.0).abs() < 0.01 && (m_g - 1.0).abs() < 0.01, "{p}: {m_own} {m_g}");
             assert!(v_g < v_own, "{p}: guided variance {v_g} vs {v_own}");
             if p.x > 1.0 {
                 // Under the lamp: the map draws the lamp far less often than it matters here.
                 assert!(v_g < 0.5 * v_own, "{p}: guided variance {v_g} vs {v_own}");
             }
         }
+    }
+
+    /// Within a budget for one plane's tables only the largest plane gets them; the other's
+    /// samples are exactly the map's own.
+    #[test]
+    fn the_budget_goes_to_the_largest_planes() {
+        let map = room();
+        // A 4 × 4 floor and a 1 × 1 table top at height 0.7.
+        let positions = [
+            Vec3::new(-2.0, -2.0, 0.0),
+            Vec3::new(2.0, -2.0, 0.0),
+            Vec3::new(2.0, 2.0, 0.0),
+            Vec3::new(-2.0, 2.0, 0.0),
+            Vec3::new(0.0, 0.0, 0.7),
+            Vec3::new(1.0, 0.0, 0.7),
+            Vec3::new(1.0, 1.0, 0.7),
+            Vec3::new(0.0, 1.0, 0.7),
+        ];
+        let indices = [[4u32, 5, 6], [4, 6, 7], [0, 1, 2], [0, 2, 3]];
+        let cache =
+            IrradianceCache::new(&map, [CacheMesh { class: PrimClass::Support, positions: &positions, indices: &indices }], None);
+        let per_plane = 2 * (map.width() * map.height() * 5 + 4096);
+        let lights = SupportLights::with_budget(&cache, &map, per_plane);
+        assert_eq!((cache.plane_count(), lights.guided_planes()), (2, 1));
+        let table = cache.plane_side(0, 0, Vec3::Z).unwrap();
+        let floor = cache.plane_side(0, 2, Vec3::Z).unwrap();
+        assert_ne!(table.0, floor.0);
+        let (p, u) = (Vec3::new(0.5, 0.5, 0.7), Vec2::new(0.3, 0.8));
+        assert_eq!(lights.sample(&cache, &map, None, table, 0.9, u, p), map.sample(u, p));
+        assert!(lights.sample(&cache, &map, None, floor, 0.9, u, Vec3::new(0.5, 0.5, 0.0)).is_some());
+        assert!(lights.heap_bytes() > 0 && lights.heap_bytes() <= per_plane / 2);
+        assert_eq!(SupportLights::with_budget(&cache, &map, 0).guided_planes(), 0);
     }
 }

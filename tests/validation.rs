@@ -476,7 +476,8 @@ fn e0_gives_the_lamp_its_share_of_the_irradiance() {
 /// share of E0, and the control variate is not clamped per sample. Measured (128 spp, mean of the
 /// shadow region against the truth's): 0.1034 vs 0.1000 from the capture point, 0.0653 vs 0.0655
 /// from the displaced camera, relMSE 0.018 and 0.013 in the shadow. The facing model of DESIGN
-/// §2, with the per-sample clamp of sessions 1–7, gave 0.153 and 0.104 (relMSE 0.32 and 0.20):
+/// §2 (rendered here with the same unclamped estimator and guided light samples) gives 0.148
+/// and 0.099 (relMSE 0.27 and 0.16; sessions 1–7, with the per-sample clamp: 0.153 and 0.104):
 /// shadows ~50% too light. This test requires the facing model to stay that far off, so that it
 /// shows what the surface model fixes.
 #[test]

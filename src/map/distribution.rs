@@ -75,39 +75,51 @@ pub struct CellSample {
 impl Distribution2D {
     /// Build from non-negative finite weights (`weight(x, y)`; others are treated as 0).
     pub fn build(width: usize, height: usize, weight: impl Fn(usize, usize) -> f64 + Sync) -> Distribution2D {
+        Self::build_in(width, height, weight, true)
+    }
+
+    /// [`build`](Self::build) on the calling thread only: for tables built lazily from inside
+    /// rayon work (a `OnceLock` initialised by a render thread must not wait on rayon jobs, or a
+    /// stolen job could re-enter the same initialisation).
+    pub fn build_serial(width: usize, height: usize, weight: impl Fn(usize, usize) -> f64 + Sync) -> Distribution2D {
+        Self::build_in(width, height, weight, false)
+    }
+
+    fn build_in(width: usize, height: usize, weight: impl Fn(usize, usize) -> f64 + Sync, parallel: bool) -> Distribution2D {
         let w = |x, y| {
             let v = weight(x, y);
             if v.is_finite() && v > 0.0 { v } else { 0.0 }
         };
         let mut cond = vec![0f32; height * (width + 1)];
-        let row_sums: Vec<f64> = cond
-            .par_chunks_mut(width + 1)
-            .enumerate()
-            .map(|(y, row)| {
-                // One pass: the running sum in f64, stored as f32 (the same relative precision
-                // the normalised value would have), then scaled by 1/sum while in cache.
-                let mut acc = 0.0f64;
-                row[0] = 0.0;
-                for x in 0..width {
-                    acc += w(x, y);
-                    row[x + 1] = acc as f32;
+        let fill_row = |(y, row): (usize, &mut [f32])| {
+            // One pass: the running sum in f64, stored as f32 (the same relative precision
+            // the normalised value would have), then scaled by 1/sum while in cache.
+            let mut acc = 0.0f64;
+            row[0] = 0.0;
+            for x in 0..width {
+                acc += w(x, y);
+                row[x + 1] = acc as f32;
+            }
+            let sum = acc;
+            if sum > 0.0 && sum.is_finite() {
+                let inv = 1.0 / sum;
+                for c in row.iter_mut() {
+                    *c = (*c as f64 * inv) as f32;
                 }
-                let sum = acc;
-                if sum > 0.0 && sum.is_finite() {
-                    let inv = 1.0 / sum;
-                    for c in row.iter_mut() {
-                        *c = (*c as f64 * inv) as f32;
-                    }
-                } else {
-                    for (x, c) in row.iter_mut().enumerate() {
-                        *c = x as f32 / width as f32;
-                    }
+            } else {
+                for (x, c) in row.iter_mut().enumerate() {
+                    *c = x as f32 / width as f32;
                 }
-                row[0] = 0.0;
-                row[width] = 1.0;
-                if sum.is_finite() { sum } else { 0.0 }
-            })
-            .collect();
+            }
+            row[0] = 0.0;
+            row[width] = 1.0;
+            if sum.is_finite() { sum } else { 0.0 }
+        };
+        let row_sums: Vec<f64> = if parallel {
+            cond.par_chunks_mut(width + 1).enumerate().map(fill_row).collect()
+        } else {
+            cond.chunks_mut(width + 1).enumerate().map(fill_row).collect()
+        };
         let mut marg = vec![0f64; height + 1];
         for y in 0..height {
             marg[y + 1] = marg[y] + row_sums[y];
@@ -123,9 +135,13 @@ impl Distribution2D {
         fill_guide(&marg, &mut marg_guide);
         let cond_buckets = guide_buckets(width);
         let mut cond_guide = vec![0u32; height * (cond_buckets + 1)];
-        cond_guide.par_chunks_mut(cond_buckets + 1).zip(cond.par_chunks(width + 1)).for_each(|(g, row)| {
-            fill_guide(row, g);
-        });
+        if parallel {
+            cond_guide.par_chunks_mut(cond_buckets + 1).zip(cond.par_chunks(width + 1)).for_each(|(g, row)| {
+                fill_guide(row, g);
+            });
+        } else {
+            cond_guide.chunks_mut(cond_buckets + 1).zip(cond.chunks(width + 1)).for_each(|(g, row)| fill_guide(row, g));
+        }
         Distribution2D { width, height, cond, marg, total, marg_guide, cond_buckets, cond_guide }
     }
 

@@ -38,8 +38,9 @@ pub enum SupportEstimator {
 /// What a map pixel's light is as a patch (see [`crate::emitters`]).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Hash)]
 pub enum LightPatches {
-    /// Where the pixel's light lies on a modelled environment or support mesh, a patch on that
-    /// surface, seen from each receiver at its true angle (`"surface"`); elsewhere as `Facing`.
+    /// A patch on the surface the pixel's light lies on, seen from each receiver at its true
+    /// angle (`"surface"`): the modelled environment or support mesh's, else the surface the
+    /// map's depths describe; pixels with neither normal (silhouettes, poles) as `Facing`.
     #[default]
     Surface,
     /// DESIGN §2: every pixel a patch facing the receiver (`"facing"`).
