@@ -33,7 +33,7 @@ use crate::map::{LightDepthMap, MapLightSample, luminance};
 /// Share of the samples drawn from the map's own distribution.
 pub const MAP_FRACTION: f32 = 0.25;
 /// Points per side of the `K × K` grid over a plane at which the pixels' E0 terms are averaged.
-const K: usize = 3;
+const K: usize = 2;
 /// Most bytes the tables of all planes may take (both sides of each eligible plane counted).
 pub const BUDGET: usize = 256 << 20;
 
@@ -41,6 +41,40 @@ pub const BUDGET: usize = 256 << 20;
 /// light); `None` for the planes without tables.
 pub struct SupportLights {
     sides: Vec<Option<[OnceLock<Option<Distribution2D>>; 2]>>,
+    /// The map's pixels as the builds read them, gathered by the first build.
+    texels: OnceLock<Texels>,
+}
+
+/// Per map pixel: luminance, the patch area Ω·z² (Ω for a directional pixel), and the light's
+/// centre and depth (for a directional pixel its direction and +∞).
+struct Texels {
+    lum: Vec<f32>,
+    area: Vec<f32>,
+    light: Vec<[f32; 4]>,
+}
+
+impl Texels {
+    fn gather(map: &LightDepthMap) -> Texels {
+        let n = map.width() * map.height();
+        let (mut lum, mut area, mut light) = (Vec::with_capacity(n), Vec::with_capacity(n), Vec::with_capacity(n));
+        for y in 0..map.height() {
+            for x in 0..map.width() {
+                let t = map.texel(x, y);
+                lum.push(luminance(t.radiance));
+                match t.position {
+                    Some(c) => {
+                        area.push(t.solid_angle * t.depth * t.depth);
+                        light.push([c.x, c.y, c.z, t.depth]);
+                    }
+                    None => {
+                        area.push(t.solid_angle);
+                        light.push([t.dir_world.x, t.dir_world.y, t.dir_world.z, f32::INFINITY]);
+                    }
+                }
+            }
+        }
+        Texels { lum, area, light }
+    }
 }
 
 impl SupportLights {
@@ -60,7 +94,7 @@ impl SupportLights {
         for &p in order.iter().take(allowed) {
             sides[p as usize] = Some([OnceLock::new(), OnceLock::new()]);
         }
-        SupportLights { sides }
+        SupportLights { sides, texels: OnceLock::new() }
     }
 
     /// Number of planes with tables (built or not).
@@ -84,7 +118,9 @@ impl SupportLights {
     ) -> Option<MapLightSample> {
         let own = map.distribution();
         let guide = match self.sides.get(plane as usize) {
-            Some(Some(s)) => s[front as usize].get_or_init(|| build(cache, map, surfaces, plane, front)).as_ref(),
+            Some(Some(s)) => s[front as usize]
+                .get_or_init(|| build(cache, map, self.texels.get_or_init(|| Texels::gather(map)), surfaces, plane, front))
+                .as_ref(),
             _ => None,
         };
         let Some(guide) = guide else { return map.sample(u, p) };
@@ -107,6 +143,7 @@ impl SupportLights {
 fn build(
     cache: &IrradianceCache,
     map: &LightDepthMap,
+    texels: &Texels,
     surfaces: Option<&MapSurfaces>,
     plane: u32,
     front: bool,
@@ -115,50 +152,47 @@ fn build(
     if points.is_empty() {
         return None;
     }
-    let (w, h) = (map.width(), map.height());
+    let w = map.width();
     let inv_k = 1.0 / points.len() as f32;
-    let weights: Vec<f32> = (0..h)
-        .flat_map(|y| {
-            let points = &points;
-            (0..w).map(move |x| {
-                let t = map.texel(x, y);
-                let lum = luminance(t.radiance);
-                if !(lum > 0.0) {
+    let weights: Vec<f32> = (0..texels.lum.len())
+        .map(|i| {
+            let lum = texels.lum[i];
+            if !(lum > 0.0) {
+                return 0.0;
+            }
+            let [lx, ly, lz, depth] = texels.light[i];
+            let l = Vec3::new(lx, ly, lz);
+            let area = texels.area[i];
+            let g = if depth.is_finite() {
+                // The height above the plane is the same from every point on it.
+                let hgt = n.dot(l - points[0]);
+                if !outside_slab(hgt, depth) {
                     return 0.0;
                 }
-                let g = match t.position {
-                    Some(c) => {
-                        // The height above the plane is the same from every point on it.
-                        let hgt = n.dot(c - points[0]);
-                        if !outside_slab(hgt, t.depth) {
-                            return 0.0;
-                        }
-                        let area = t.solid_angle * t.depth * t.depth;
-                        // The emitter-cosine factor as `MapSurfaces::ratio` gives it, from the
-                        // receiver's direction to the texel centre; 1 for facing patches.
-                        let (ne, inv_co) = surfaces.and_then(|s| s.emitter(x as u32, y as u32)).unwrap_or((Vec3::ZERO, 0.0));
-                        let sum: f32 = points
-                            .iter()
-                            .map(|&q| {
-                                let v = c - q;
-                                let d2 = v.length_squared();
-                                let r = if inv_co > 0.0 { (-ne.dot(v)).max(0.0) * inv_co / d2.sqrt() } else { 1.0 };
-                                support_light_weight(hgt, d2, area) * area * r
-                            })
-                            .sum();
-                        sum * inv_k
-                    }
-                    None => n.dot(t.dir_world).max(0.0) * t.solid_angle,
-                };
-                let v = lum * g;
-                if v.is_finite() { v } else { 0.0 }
-            })
+                // The emitter-cosine factor as `MapSurfaces::ratio` gives it, from the
+                // receiver's direction to the texel centre; 1 for facing patches.
+                let (ne, inv_co) = surfaces.and_then(|s| s.emitter((i % w) as u32, (i / w) as u32)).unwrap_or((Vec3::ZERO, 0.0));
+                let sum: f32 = points
+                    .iter()
+                    .map(|&q| {
+                        let v = l - q;
+                        let d2 = v.length_squared();
+                        let r = if inv_co > 0.0 { (-ne.dot(v)).max(0.0) * inv_co / d2.sqrt() } else { 1.0 };
+                        support_light_weight(hgt, d2, area) * area * r
+                    })
+                    .sum();
+                sum * inv_k
+            } else {
+                n.dot(l).max(0.0) * area
+            };
+            let v = lum * g;
+            if v.is_finite() { v } else { 0.0 }
         })
         .collect();
     if !weights.iter().any(|&v| v > 0.0) {
         return None;
     }
-    Some(Distribution2D::build_serial(w, h, |x, y| weights[y * w + x] as f64))
+    Some(Distribution2D::build_serial(w, map.height(), |x, y| weights[y * w + x] as f64))
 }
 
 #[cfg(test)]
