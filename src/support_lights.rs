@@ -33,7 +33,7 @@ use crate::map::{LightDepthMap, MapLightSample, luminance};
 /// Share of the samples drawn from the map's own distribution.
 pub const MAP_FRACTION: f32 = 0.25;
 /// Points per side of the `K × K` grid over a plane at which the pixels' E0 terms are averaged.
-const K: usize = 2;
+const K: usize = 3;
 /// Most bytes the tables of all planes may take (both sides of each eligible plane counted).
 pub const BUDGET: usize = 256 << 20;
 
