@@ -47,13 +47,13 @@ pub fn cos_ratio(n: Vec3, origin: Vec3, x: Vec3, p: Vec3) -> f32 {
 const SAME_SURFACE: f32 = 0.1;
 
 /// Per map pixel: the emitter normal and 1/cos_o, the cosine towards the map origin at the
-/// pixel's centre (at least [`MIN_COS_ORIGIN`]; 0 = no normal), whether the normal is a modelled
+/// pixel's centre (at least [`MIN_COS_ORIGIN`]), in 8 bytes ([`encode`]), whether the normal is a modelled
 /// mesh's (rather than the map's depth gradient's), and the support bit.
 #[derive(Clone, Debug)]
 pub struct MapSurfaces {
     width: usize,
     origin: Vec3,
-    emit: Vec<[f32; 4]>,
+    emit: Vec<[i16; 4]>,
     modelled: Vec<u64>,
     support: Vec<u64>,
 }
@@ -91,6 +91,60 @@ fn depth_gradient_normal(map: &LightDepthMap, origin: Vec3, x: usize, y: usize) 
     Some(n)
 }
 
+/// The normal (facing the map `origin`) of the environment or support mesh that the light of
+/// positioned texel `t` lies on, looking past synthetic geometry (the map was captured without
+/// it), and whether that mesh is support; `None` where the first such hit is not within
+/// tolerance of the texel's depth.
+fn modelled_normal<E: RayEngine>(
+    engine: &E,
+    class_of: &(impl Fn(u32) -> PrimClass + Sync),
+    origin: Vec3,
+    t: &crate::map::Texel,
+) -> (Option<Vec3>, bool) {
+    let mut ray = Ray::new(origin, t.dir_world);
+    let mut found = None;
+    for _ in 0..64 {
+        let Some(h) = engine.intersect(&ray) else { break };
+        if class_of(h.geom_id) != PrimClass::Synthetic {
+            found = Some(h);
+            break;
+        }
+        ray.tnear = h.t * (1.0 + 1e-5) + 1e-5;
+    }
+    let Some(hit) = found else { return (None, false) };
+    let area = t.solid_angle * t.depth * t.depth;
+    let tol = 0.02 * t.depth + 2.0 * area.max(0.0).sqrt();
+    if (hit.t - t.depth).abs() >= tol {
+        return (None, false);
+    }
+    let mut n = hit.ng.normalize_or_zero();
+    if n.dot(t.dir_world) > 0.0 {
+        n = -n;
+    }
+    ((n != Vec3::ZERO).then_some(n), class_of(hit.geom_id) == PrimClass::Support)
+}
+
+/// Largest 1/cos_o stored: 1/[`MIN_COS_ORIGIN`].
+const MAX_INV_CO: f32 = 1.0 / MIN_COS_ORIGIN;
+
+/// A unit normal and 1/cos_o in [1, 1/[`MIN_COS_ORIGIN`]] in 8 bytes: the normal's components
+/// to 1/32767, 1/cos_o to 1/65535 of its range. A zero normal means "none".
+fn encode(n: Vec3, inv_co: f32) -> [i16; 4] {
+    let q = |v: f32| (v.clamp(-1.0, 1.0) * 32767.0).round() as i16;
+    let c = ((inv_co.clamp(1.0, MAX_INV_CO) - 1.0) / (MAX_INV_CO - 1.0) * 65535.0).round() as u16;
+    [q(n.x), q(n.y), q(n.z), c as i16]
+}
+
+/// [`encode`] undone; `None` for "none".
+#[inline]
+fn decode(e: [i16; 4]) -> Option<(Vec3, f32)> {
+    if e[0] == 0 && e[1] == 0 && e[2] == 0 {
+        return None;
+    }
+    let n = Vec3::new(e[0] as f32, e[1] as f32, e[2] as f32) * (1.0 / 32767.0);
+    Some((n, 1.0 + (e[3] as u16) as f32 * ((MAX_INV_CO - 1.0) / 65535.0)))
+}
+
 impl MapSurfaces {
     /// Cast a ray from the map origin through every pixel centre; where it hits an environment or
     /// support mesh (`class_of` a geometry id) within tolerance of the pixel's depth, record the
@@ -98,66 +152,27 @@ impl MapSurfaces {
     pub fn scan<E: RayEngine>(map: &LightDepthMap, engine: &E, class_of: impl Fn(u32) -> PrimClass + Sync) -> MapSurfaces {
         let (w, h) = (map.width(), map.height());
         let origin = map.transform().origin;
-        let rows: Vec<Vec<(Option<Vec3>, bool)>> = (0..h)
-            .into_par_iter()
-            .map(|y| {
-                (0..w)
-                    .map(|x| {
-                        let t = map.texel(x, y);
-                        if t.position.is_none() {
-                            return (None, false);
-                        }
-                        // The map was captured without the synthetic objects: look past them.
-                        let mut ray = Ray::new(origin, t.dir_world);
-                        let mut found = None;
-                        for _ in 0..64 {
-                            let Some(h) = engine.intersect(&ray) else { break };
-                            if class_of(h.geom_id) != PrimClass::Synthetic {
-                                found = Some(h);
-                                break;
-                            }
-                            ray.tnear = h.t * (1.0 + 1e-5) + 1e-5;
-                        }
-                        let Some(hit) = found else { return (None, false) };
-                        let class = class_of(hit.geom_id);
-                        let area = t.solid_angle * t.depth * t.depth;
-                        let tol = 0.02 * t.depth + 2.0 * area.max(0.0).sqrt();
-                        if (hit.t - t.depth).abs() >= tol {
-                            return (None, false);
-                        }
-                        let mut n = hit.ng.normalize_or_zero();
-                        if n.dot(t.dir_world) > 0.0 {
-                            n = -n;
-                        }
-                        ((n != Vec3::ZERO).then_some(n), class == PrimClass::Support)
-                    })
-                    .collect()
-            })
-            .collect();
-        let mut normals: Vec<Option<Vec3>> = Vec::with_capacity(w * h);
-        let mut support = vec![0u64; (w * h).div_ceil(64)];
-        let mut modelled = vec![0u64; (w * h).div_ceil(64)];
-        for (i, (n, s)) in rows.into_iter().flatten().enumerate() {
-            normals.push(n);
-            if n.is_some() {
-                modelled[i / 64] |= 1 << (i % 64);
-            }
-            if s {
-                support[i / 64] |= 1 << (i % 64);
-            }
-        }
-        // Pixels on no modelled mesh (walls a user did not model): the normal of the surface
-        // the map's depths describe. Then each normal's 1/cos_o at the pixel centre.
-        let emit: Vec<[f32; 4]> = (0..w * h)
+        // One pass per pixel: the modelled mesh its light lies on (normal, support bit), else
+        // the normal of the surface the map's depths describe (walls a user did not model),
+        // then that normal's 1/cos_o at the pixel centre, packed.
+        let (emit, flags): (Vec<[i16; 4]>, Vec<u8>) = (0..w * h)
             .into_par_iter()
             .map(|i| {
                 let (x, y) = (i % w, i / w);
-                let Some(n) = normals[i].or_else(|| depth_gradient_normal(map, origin, x, y)) else { return [0.0; 4] };
-                let Some(c) = map.texel(x, y).position else { return [0.0; 4] };
+                let t = map.texel(x, y);
+                let Some(c) = t.position else { return ([0; 4], 0) };
+                let (modelled, support) = modelled_normal(engine, &class_of, origin, &t);
+                let Some(n) = modelled.or_else(|| depth_gradient_normal(map, origin, x, y)) else { return ([0; 4], 0) };
                 let co = n.dot((origin - c).normalize_or_zero()).max(MIN_COS_ORIGIN);
-                [n.x, n.y, n.z, 1.0 / co]
+                (encode(n, 1.0 / co), modelled.is_some() as u8 | (support as u8) << 1)
             })
-            .collect();
+            .unzip();
+        let mut support = vec![0u64; (w * h).div_ceil(64)];
+        let mut modelled = vec![0u64; (w * h).div_ceil(64)];
+        for (i, f) in flags.into_iter().enumerate() {
+            modelled[i / 64] |= ((f & 1) as u64) << (i % 64);
+            support[i / 64] |= ((f >> 1 & 1) as u64) << (i % 64);
+        }
         MapSurfaces { width: w, origin, emit, modelled, support }
     }
 
@@ -170,16 +185,14 @@ impl MapSurfaces {
     /// pixels).
     #[inline]
     pub fn normal(&self, x: u32, y: u32) -> Option<Vec3> {
-        let e = self.emit.get(y as usize * self.width + x as usize)?;
-        (e[3] > 0.0).then(|| Vec3::new(e[0], e[1], e[2]))
+        self.emitter(x, y).map(|(n, _)| n)
     }
 
     /// The emitter normal of pixel `(x, y)` and 1/cos_o at its centre ([`MapSurfaces::ratio`]'s
     /// terms); `None` where it has no normal.
     #[inline]
     pub fn emitter(&self, x: u32, y: u32) -> Option<(Vec3, f32)> {
-        let e = self.emit.get(y as usize * self.width + x as usize)?;
-        (e[3] > 0.0).then(|| (Vec3::new(e[0], e[1], e[2]), e[3]))
+        decode(*self.emit.get(y as usize * self.width + x as usize)?)
     }
 
     /// Does pixel `(x, y)`'s light lie on a modelled environment or support mesh?
@@ -201,18 +214,14 @@ impl MapSurfaces {
     /// model) where the pixel has no normal.
     #[inline]
     pub fn ratio(&self, x: u32, y: u32, wi: Vec3) -> f32 {
-        let Some(&[nx, ny, nz, inv_co]) = self.emit.get(y as usize * self.width + x as usize) else { return 1.0 };
-        if !(inv_co > 0.0) {
-            return 1.0;
-        }
-        let cp = -(nx * wi.x + ny * wi.y + nz * wi.z);
-        let r = cp.max(0.0) * inv_co;
+        let Some((n, inv_co)) = self.emitter(x, y) else { return 1.0 };
+        let r = (-n.dot(wi)).max(0.0) * inv_co;
         if r.is_finite() { r } else { 0.0 }
     }
 
     /// Heap bytes held.
     pub fn heap_bytes(&self) -> usize {
-        self.emit.len() * 16 + (self.modelled.len() + self.support.len()) * 8
+        self.emit.len() * 8 + (self.modelled.len() + self.support.len()) * 8
     }
 }
 
@@ -266,11 +275,11 @@ mod tests {
     fn pixel_ratio_is_cos_ratio_at_the_centre() {
         let (origin, c, n) = (Vec3::new(1.0, 0.5, 1.5), Vec3::new(0.0, 0.0, 3.0), Vec3::NEG_Z);
         let co = n.dot((origin - c).normalize());
-        let s = MapSurfaces { width: 2, origin, emit: vec![[n.x, n.y, n.z, 1.0 / co], [0.0; 4]], modelled: vec![1], support: vec![0] };
+        let s = MapSurfaces { width: 2, origin, emit: vec![encode(n, 1.0 / co), [0; 4]], modelled: vec![1], support: vec![0] };
         for p in [Vec3::new(0.2, -0.3, 0.0), Vec3::new(-1.5, 1.0, 1.0), Vec3::new(3.0, 0.0, 2.9)] {
             let wi = (c - p).normalize();
             let (r, want) = (s.ratio(0, 0, wi), cos_ratio(n, origin, c, p));
-            assert!((r - want).abs() < 1e-5 * want.max(1.0), "{p}: {r} vs {want}");
+            assert!((r - want).abs() < 2e-4 * want.max(1.0), "{p}: {r} vs {want}");
             assert_eq!(s.ratio(1, 0, wi), 1.0);
         }
         assert_eq!(s.ratio(0, 0, (c - Vec3::new(0.0, 0.0, 4.0)).normalize()), 0.0);

@@ -36,44 +36,84 @@ pub const MAP_FRACTION: f32 = 0.25;
 const K: usize = 3;
 /// Most bytes the tables of all planes may take (both sides of each eligible plane counted).
 pub const BUDGET: usize = 256 << 20;
+/// Most cells a table has: larger maps are tabled over square blocks of pixels (cells), and a
+/// pixel is then drawn inside its cell by its luminance × solid angle, so that a table's build
+/// (9 weight evaluations per cell) and size stay bounded for 8k panoramas.
+pub const MAX_CELLS: usize = 1 << 18;
 
 /// Per support plane and side, the pixel distribution (`None`: nothing on that side receives
 /// light); `None` for the planes without tables.
 pub struct SupportLights {
     sides: Vec<Option<[OnceLock<Option<Distribution2D>>; 2]>>,
-    /// The map's pixels as the builds read them, gathered by the first build.
+    /// The map's cells as the builds read them, gathered by the first build.
     texels: OnceLock<Texels>,
+    /// Map pixels along a cell's side (1: the tables are over pixels).
+    f: usize,
 }
 
-/// Per map pixel: luminance, the patch area Ω·z² (Ω for a directional pixel), and the light's
-/// centre and depth (for a directional pixel its direction and +∞).
+/// Per cell (`f × f` map pixels; one pixel for `f = 1`): its luminance (per unit solid angle:
+/// Σ luminance·Ω / ΣΩ over its pixels), its patch area ΣΩ·z² with the centre pixel's depth (ΣΩ
+/// for a directional centre), the centre pixel's light position and depth (direction and +∞ if
+/// directional) and index, and Σ luminance·Ω, by which a pixel is drawn inside the cell.
 struct Texels {
+    cells: (usize, usize),
     lum: Vec<f32>,
     area: Vec<f32>,
     light: Vec<[f32; 4]>,
+    centre: Vec<(u32, u32)>,
+    power: Vec<f64>,
+}
+
+/// A pixel's luminance × solid angle, the weight it is drawn by inside its cell.
+#[inline]
+fn pixel_power(map: &LightDepthMap, x: usize, y: usize) -> f64 {
+    luminance(map.pixel_radiance(x, y)) as f64 * map.row_solid_angle(y)
 }
 
 impl Texels {
-    fn gather(map: &LightDepthMap) -> Texels {
-        let n = map.width() * map.height();
-        let (mut lum, mut area, mut light) = (Vec::with_capacity(n), Vec::with_capacity(n), Vec::with_capacity(n));
-        for y in 0..map.height() {
-            for x in 0..map.width() {
-                let t = map.texel(x, y);
-                lum.push(luminance(t.radiance));
-                match t.position {
-                    Some(c) => {
-                        area.push(t.solid_angle * t.depth * t.depth);
-                        light.push([c.x, c.y, c.z, t.depth]);
-                    }
-                    None => {
-                        area.push(t.solid_angle);
-                        light.push([t.dir_world.x, t.dir_world.y, t.dir_world.z, f32::INFINITY]);
+    fn gather(map: &LightDepthMap, f: usize) -> Texels {
+        let (w, h) = (map.width(), map.height());
+        let (cw, ch) = (w.div_ceil(f), h.div_ceil(f));
+        let n = cw * ch;
+        let mut t = Texels {
+            cells: (cw, ch),
+            lum: Vec::with_capacity(n),
+            area: Vec::with_capacity(n),
+            light: Vec::with_capacity(n),
+            centre: Vec::with_capacity(n),
+            power: Vec::with_capacity(n),
+        };
+        for cy in 0..ch {
+            for cx in 0..cw {
+                let (x0, y0) = (cx * f, cy * f);
+                let (xc, yc) = ((x0 + f / 2).min(w - 1), (y0 + f / 2).min(h - 1));
+                let c = map.texel(xc, yc);
+                let (mut power, mut omega) = (0.0f64, 0.0f64);
+                for y in y0..(y0 + f).min(h) {
+                    for x in x0..(x0 + f).min(w) {
+                        power += pixel_power(map, x, y);
+                        omega += map.row_solid_angle(y);
                     }
                 }
+                // One pixel: exactly its own values.
+                let (lum, omega) =
+                    if f == 1 { (luminance(c.radiance), c.solid_angle) } else { ((power / omega) as f32, omega as f32) };
+                t.lum.push(lum);
+                match c.position {
+                    Some(p) => {
+                        t.area.push(omega * c.depth * c.depth);
+                        t.light.push([p.x, p.y, p.z, c.depth]);
+                    }
+                    None => {
+                        t.area.push(omega);
+                        t.light.push([c.dir_world.x, c.dir_world.y, c.dir_world.z, f32::INFINITY]);
+                    }
+                }
+                t.centre.push((xc as u32, yc as u32));
+                t.power.push(power);
             }
         }
-        Texels { lum, area, light }
+        t
     }
 }
 
@@ -86,7 +126,14 @@ impl SupportLights {
 
     /// [`new`](Self::new) within `budget` bytes instead of [`BUDGET`].
     pub fn with_budget(cache: &IrradianceCache, map: &LightDepthMap, budget: usize) -> SupportLights {
-        let per_side = map.width() * map.height() * 5 + 4096;
+        Self::with_limits(cache, map, budget, MAX_CELLS)
+    }
+
+    /// [`new`](Self::new) within `budget` bytes and `max_cells` cells per table.
+    pub fn with_limits(cache: &IrradianceCache, map: &LightDepthMap, budget: usize, max_cells: usize) -> SupportLights {
+        let pixels = map.width() * map.height();
+        let f = ((pixels as f64 / max_cells.max(1) as f64).sqrt().ceil() as usize).max(1);
+        let per_side = map.width().div_ceil(f) * map.height().div_ceil(f) * 5 + 4096;
         let allowed = budget / (2 * per_side);
         let mut order: Vec<u32> = (0..cache.plane_count() as u32).collect();
         order.sort_by(|&a, &b| cache.plane_area(b).total_cmp(&cache.plane_area(a)).then(a.cmp(&b)));
@@ -94,7 +141,7 @@ impl SupportLights {
         for &p in order.iter().take(allowed) {
             sides[p as usize] = Some([OnceLock::new(), OnceLock::new()]);
         }
-        SupportLights { sides, texels: OnceLock::new() }
+        SupportLights { sides, texels: OnceLock::new(), f }
     }
 
     /// Number of planes with tables (built or not).
@@ -117,17 +164,61 @@ impl SupportLights {
         p: Vec3,
     ) -> Option<MapLightSample> {
         let own = map.distribution();
+        let texels = || self.texels.get_or_init(|| Texels::gather(map, self.f));
         let guide = match self.sides.get(plane as usize) {
-            Some(Some(s)) => s[front as usize]
-                .get_or_init(|| build(cache, map, self.texels.get_or_init(|| Texels::gather(map)), surfaces, plane, front))
-                .as_ref(),
+            Some(Some(s)) => s[front as usize].get_or_init(|| build(texels(), cache, surfaces, plane, front)).as_ref(),
             _ => None,
         };
         let Some(guide) = guide else { return map.sample(u, p) };
-        let c: CellSample = if uc < MAP_FRACTION { own.sample(u)? } else { guide.sample(u)? };
         let a = MAP_FRACTION as f64;
-        let prob = a * own.prob(c.x, c.y) + (1.0 - a) * guide.prob(c.x, c.y);
+        if self.f == 1 {
+            let c: CellSample = if uc < MAP_FRACTION { own.sample(u)? } else { guide.sample(u)? };
+            let prob = a * own.prob(c.x, c.y) + (1.0 - a) * guide.prob(c.x, c.y);
+            return map.sample_in_cell(&c, prob, p);
+        }
+        let texels = texels();
+        let c = if uc < MAP_FRACTION { own.sample(u)? } else { self.pixel_in_cell(map, texels, &guide.sample(u)?)? };
+        let prob = a * own.prob(c.x, c.y) + (1.0 - a) * self.guide_prob(map, texels, guide, c.x, c.y);
         map.sample_in_cell(&c, prob, p)
+    }
+
+    /// Probability that the guide `guide` draws pixel `(x, y)`: its cell's, times the pixel's
+    /// share of the cell's luminance × solid angle.
+    fn guide_prob(&self, map: &LightDepthMap, texels: &Texels, guide: &Distribution2D, x: usize, y: usize) -> f64 {
+        let (cx, cy) = (x / self.f, y / self.f);
+        let total = texels.power[cy * texels.cells.0 + cx];
+        if !(total > 0.0) {
+            return 0.0;
+        }
+        guide.prob(cx, cy) * pixel_power(map, x, y) / total
+    }
+
+    /// The pixel of cell `cell` that `cell.frac.y` lands on by luminance × solid angle, with
+    /// `cell.frac.x` and what is left of `frac.y` as the position inside it.
+    fn pixel_in_cell(&self, map: &LightDepthMap, texels: &Texels, cell: &CellSample) -> Option<CellSample> {
+        let (w, h, f) = (map.width(), map.height(), self.f);
+        let total = texels.power[cell.y * texels.cells.0 + cell.x];
+        if !(total > 0.0) {
+            return None;
+        }
+        let target = cell.frac.y as f64 * total;
+        let (mut acc, mut last) = (0.0f64, None);
+        for y in cell.y * f..((cell.y + 1) * f).min(h) {
+            for x in cell.x * f..((cell.x + 1) * f).min(w) {
+                let pw = pixel_power(map, x, y);
+                if !(pw > 0.0) {
+                    continue;
+                }
+                if target < acc + pw {
+                    let fy = (((target - acc) / pw) as f32).clamp(0.0, 1.0 - f32::EPSILON / 2.0);
+                    return Some(CellSample { x, y, frac: Vec2::new(cell.frac.x, fy), prob: 0.0 });
+                }
+                acc += pw;
+                last = Some((x, y));
+            }
+        }
+        // Rounding at the cell's end: its last pixel with light.
+        last.map(|(x, y)| CellSample { x, y, frac: Vec2::new(cell.frac.x, 1.0 - f32::EPSILON / 2.0), prob: 0.0 })
     }
 
     /// Heap bytes of the tables built so far.
@@ -141,9 +232,8 @@ impl SupportLights {
 /// averaged over points spread over the plane. `None` when every weight is zero. Runs on the
 /// calling thread only (see [`Distribution2D::build_serial`]).
 fn build(
-    cache: &IrradianceCache,
-    map: &LightDepthMap,
     texels: &Texels,
+    cache: &IrradianceCache,
     surfaces: Option<&MapSurfaces>,
     plane: u32,
     front: bool,
@@ -152,7 +242,6 @@ fn build(
     if points.is_empty() {
         return None;
     }
-    let w = map.width();
     let inv_k = 1.0 / points.len() as f32;
     let weights: Vec<f32> = (0..texels.lum.len())
         .map(|i| {
@@ -171,7 +260,8 @@ fn build(
                 }
                 // The emitter-cosine factor as `MapSurfaces::ratio` gives it, from the
                 // receiver's direction to the texel centre; 1 for facing patches.
-                let (ne, inv_co) = surfaces.and_then(|s| s.emitter((i % w) as u32, (i / w) as u32)).unwrap_or((Vec3::ZERO, 0.0));
+                let (x, y) = texels.centre[i];
+                let (ne, inv_co) = surfaces.and_then(|s| s.emitter(x, y)).unwrap_or((Vec3::ZERO, 0.0));
                 let sum: f32 = points
                     .iter()
                     .map(|&q| {
@@ -192,7 +282,8 @@ fn build(
     if !weights.iter().any(|&v| v > 0.0) {
         return None;
     }
-    Some(Distribution2D::build_serial(w, map.height(), |x, y| weights[y * w + x] as f64))
+    let (cw, ch) = texels.cells;
+    Some(Distribution2D::build_serial(cw, ch, |x, y| weights[y * cw + x] as f64))
 }
 
 #[cfg(test)]
@@ -232,16 +323,26 @@ pub(crate) mod tests {
     }
 
     /// Over many samples the guided draws give each receiver E0 exactly as the map's own draws
-    /// do (the pdf cancels in the weight), with far less spread under the lamp.
+    /// do (the pdf cancels in the weight), with far less spread under the lamp: with tables over
+    /// the pixels, and over 3×3-pixel cells (as for maps above [`MAX_CELLS`] pixels).
     #[test]
     fn guided_samples_keep_e0_and_cut_the_spread() {
         let map = room();
+        for max_cells in [MAX_CELLS, map.width() * map.height() / 9 + 16] {
+            guided_e0_and_spread(&map, max_cells);
+        }
+    }
+
+    fn guided_e0_and_spread(map: &LightDepthMap, max_cells: usize) {
+        let map = map.clone();
         let positions =
             [Vec3::new(-2.0, -2.0, 0.0), Vec3::new(2.0, -2.0, 0.0), Vec3::new(2.0, 2.0, 0.0), Vec3::new(-2.0, 2.0, 0.0)];
         let indices = [[0u32, 1, 2], [0, 2, 3]];
         let cache =
             IrradianceCache::new(&map, [CacheMesh { class: PrimClass::Support, positions: &positions, indices: &indices }], None);
-        let lights = SupportLights::new(&cache, &map);
+        let lights = SupportLights::with_limits(&cache, &map, BUDGET, max_cells);
+        eprintln!("cells of {0}×{0} pixels", lights.f);
+        assert_eq!(lights.f, if max_cells == MAX_CELLS { 1 } else { 3 });
         let side = cache.plane_side(0, 0, Vec3::Z).expect("support triangle");
         let mut rng = 0x2545_f491_4f6c_dd1du64;
         let mut next = || {

@@ -352,6 +352,12 @@ impl LightDepthMap {
         self.pixel_of_light_dir(self.transform.wtl_dir(world_dir))
     }
 
+    /// Solid angle of one pixel of row `y` (clamped into range).
+    #[inline]
+    pub fn row_solid_angle(&self, y: usize) -> f64 {
+        self.row_omega[y.min(self.height - 1)]
+    }
+
     /// Radiance of pixel `(x, y)` (clamped into range).
     #[inline]
     pub fn pixel_radiance(&self, x: usize, y: usize) -> Vec3 {
