@@ -47,7 +47,7 @@ pub fn cos_ratio(n: Vec3, origin: Vec3, x: Vec3, p: Vec3) -> f32 {
 const SAME_SURFACE: f32 = 0.1;
 
 /// Per map pixel: the emitter normal and 1/cos_o, the cosine towards the map origin at the
-/// pixel's centre (at least [`MIN_COS_ORIGIN`]), in 8 bytes ([`encode`]), whether the normal is a modelled
+/// pixel's centre (at least [`MIN_COS_ORIGIN`]), in 8 bytes (`encode`), whether the normal is a modelled
 /// mesh's (rather than the map's depth gradient's), and the support bit.
 #[derive(Clone, Debug)]
 pub struct MapSurfaces {
