@@ -162,7 +162,9 @@ impl MapSurfaces {
                 let t = map.texel(x, y);
                 let Some(c) = t.position else { return ([0; 4], 0) };
                 let (modelled, support) = modelled_normal(engine, &class_of, origin, &t);
-                let Some(n) = modelled.or_else(|| depth_gradient_normal(map, origin, x, y)) else { return ([0; 4], 0) };
+                let Some(n) = modelled.or_else(|| depth_gradient_normal(map, origin, x, y)) else {
+                    return ([0; 4], (support as u8) << 1);
+                };
                 let co = n.dot((origin - c).normalize_or_zero()).max(MIN_COS_ORIGIN);
                 (encode(n, 1.0 / co), modelled.is_some() as u8 | (support as u8) << 1)
             })

@@ -177,7 +177,14 @@ impl SupportLights {
             return map.sample_in_cell(&c, prob, p);
         }
         let texels = texels();
-        let c = if uc < MAP_FRACTION { own.sample(u)? } else { self.pixel_in_cell(map, texels, &guide.sample(u)?)? };
+        let c = if uc < MAP_FRACTION {
+            own.sample(u)?
+        } else {
+            // The pixel inside the cell from the strategy number's own remainder: an independent
+            // uniform, so the position in the pixel (the cell's `frac`) stays independent of it.
+            let v = ((uc - MAP_FRACTION) / (1.0 - MAP_FRACTION)).clamp(0.0, 1.0 - f32::EPSILON / 2.0);
+            self.pixel_in_cell(map, texels, &guide.sample(u)?, v)?
+        };
         let prob = a * own.prob(c.x, c.y) + (1.0 - a) * self.guide_prob(map, texels, guide, c.x, c.y);
         map.sample_in_cell(&c, prob, p)
     }
@@ -193,15 +200,15 @@ impl SupportLights {
         guide.prob(cx, cy) * pixel_power(map, x, y) / total
     }
 
-    /// The pixel of cell `cell` that `cell.frac.y` lands on by luminance × solid angle, with
-    /// `cell.frac.x` and what is left of `frac.y` as the position inside it.
-    fn pixel_in_cell(&self, map: &LightDepthMap, texels: &Texels, cell: &CellSample) -> Option<CellSample> {
+    /// The pixel of cell `cell` that uniform `v` lands on by luminance × solid angle, with the
+    /// cell's `frac` as the position inside it.
+    fn pixel_in_cell(&self, map: &LightDepthMap, texels: &Texels, cell: &CellSample, v: f32) -> Option<CellSample> {
         let (w, h, f) = (map.width(), map.height(), self.f);
         let total = texels.power[cell.y * texels.cells.0 + cell.x];
         if !(total > 0.0) {
             return None;
         }
-        let target = cell.frac.y as f64 * total;
+        let target = v as f64 * total;
         let (mut acc, mut last) = (0.0f64, None);
         for y in cell.y * f..((cell.y + 1) * f).min(h) {
             for x in cell.x * f..((cell.x + 1) * f).min(w) {
@@ -210,20 +217,28 @@ impl SupportLights {
                     continue;
                 }
                 if target < acc + pw {
-                    let fy = (((target - acc) / pw) as f32).clamp(0.0, 1.0 - f32::EPSILON / 2.0);
-                    return Some(CellSample { x, y, frac: Vec2::new(cell.frac.x, fy), prob: 0.0 });
+                    return Some(CellSample { x, y, frac: cell.frac, prob: 0.0 });
                 }
                 acc += pw;
                 last = Some((x, y));
             }
         }
         // Rounding at the cell's end: its last pixel with light.
-        last.map(|(x, y)| CellSample { x, y, frac: Vec2::new(cell.frac.x, 1.0 - f32::EPSILON / 2.0), prob: 0.0 })
+        last.map(|(x, y)| CellSample { x, y, frac: cell.frac, prob: 0.0 })
     }
 
-    /// Heap bytes of the tables built so far.
+    /// Heap bytes of the tables built so far, and of the cells they read.
     pub fn heap_bytes(&self) -> usize {
-        self.sides.iter().flatten().flatten().filter_map(|s| s.get().and_then(|d| d.as_ref())).map(|d| d.heap_bytes()).sum()
+        let cells = self.texels.get().map_or(0, |t| t.lum.len() * (4 + 4 + 16 + 8 + 8));
+        cells
+            + self
+                .sides
+                .iter()
+                .flatten()
+                .flatten()
+                .filter_map(|s| s.get().and_then(|d| d.as_ref()))
+                .map(|d| d.heap_bytes())
+                .sum::<usize>()
     }
 }
 
@@ -403,7 +418,8 @@ pub(crate) mod tests {
         let (p, u) = (Vec3::new(0.5, 0.5, 0.7), Vec2::new(0.3, 0.8));
         assert_eq!(lights.sample(&cache, &map, None, table, 0.9, u, p), map.sample(u, p));
         assert!(lights.sample(&cache, &map, None, floor, 0.9, u, Vec3::new(0.5, 0.5, 0.0)).is_some());
-        assert!(lights.heap_bytes() > 0 && lights.heap_bytes() <= per_plane / 2);
+        // One side's table and the cells it read (40 bytes each).
+        assert!(lights.heap_bytes() > 0 && lights.heap_bytes() <= per_plane / 2 + map.width() * map.height() * 40);
         assert_eq!(SupportLights::with_budget(&cache, &map, 0).guided_planes(), 0);
     }
 }
