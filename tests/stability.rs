@@ -142,7 +142,7 @@ fn hdr_case() -> Case {
     Case { name: "1e6 pixel", scene, map, opts: Options::default() }
 }
 
-/// Finite and converging (the firefly check is the ignored test below).
+/// Finite and converging (the firefly check is the test below).
 #[test]
 fn extreme_hdr_pixel() {
     converges(hdr_case(), false);
