@@ -83,9 +83,10 @@ fn regularized_mirror_caustic_keeps_its_light_without_the_fireflies() {
     let setup = |alpha: Option<f32>| Setup {
         spp: 64,
         size,
-        // The facing patch model: with emitter cosines, light sampling from the ball (by the
-        // map's distribution) weighs the lamp by up to 1/cos at the capture point and adds noise
-        // of its own to both renders, which the firefly count would pick up as well.
+        // The facing patch model: with emitter cosines the regularized floor counts 8 spikes
+        // instead of 2 (measured; not from NEE at the ball, whose emitter factor set to 1 leaves
+        // it at 8), a grain the surface model adds on the support side that this test, about the
+        // caustic paths, would otherwise pick up.
         opts: Options { caustic_alpha: alpha, clamp_indirect: None, emitter_cosines: false, ..Options::default() },
         ..Setup::default()
     };
