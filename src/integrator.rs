@@ -498,18 +498,18 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
         let Some(cache) = self.e0.as_ref().filter(|_| self.has_synthetic) else {
             return (m, 1.0, Vec3::ZERO, m);
         };
-        let Some((e0, n)) = cache.e0(s.mesh, s.prim, s.p, wo) else { return (m, 1.0, Vec3::ZERO, m) };
+        let Some(side) = cache.plane_side(s.mesh, s.prim, wo) else { return (m, 1.0, Vec3::ZERO, m) };
+        let (e0, n) = cache.e0_on(side, s.p);
         let n_samples = self.opts.support_samples.clamp(1, 32);
-        let side = cache.plane_side(s.mesh, s.prim, wo);
         let emitter_normals = self.surfaces.as_ref().filter(|_| self.opts.emitter_cosines);
         let (mut sum_w, mut sum_vw) = (Vec3::ZERO, Vec3::ZERO);
         for j in 0..n_samples {
             sampler.set_dimension(SUPPORT_DIMS + depth * 64 + 2 * j);
             let u = sampler.next_2d();
             let uc = sampler.next_1d();
-            let sampled = match (&self.support_lights, side) {
-                (Some(lights), Some(side)) => lights.sample(cache, map, emitter_normals, side, uc, u, s.p),
-                _ => map.sample(u, s.p),
+            let sampled = match &self.support_lights {
+                Some(lights) => lights.sample(cache, map, emitter_normals, side, uc, u, s.p),
+                None => map.sample(u, s.p),
             };
             let Some(ls) = sampled else { continue };
             let r = if ls.position.is_some() { self.emitter_ratio(ls.pixel.0, ls.pixel.1, ls.wi) } else { 1.0 };

@@ -486,17 +486,18 @@ impl IrradianceCache {
     /// unit `toward` points to. Returns E0 and the unit normal it was computed for; `None` if the
     /// triangle is not a support triangle.
     pub fn e0(&self, mesh: u32, prim: u32, p: Vec3, toward: Vec3) -> Option<(Vec3, Vec3)> {
-        let plane = *self.tri_plane.get(mesh as usize)?.get(prim as usize)?;
-        if plane == u32::MAX {
-            return None;
-        }
+        Some(self.e0_on(self.plane_side(mesh, prim, toward)?, p))
+    }
+
+    /// E0 at point `p` on side `(plane, front)`, as [`Self::plane_side`] gives it, and that
+    /// side's normal.
+    pub fn e0_on(&self, (plane, front): (u32, bool), p: Vec3) -> (Vec3, Vec3) {
         let pl = &self.planes[plane as usize];
-        let front = pl.frame.n.dot(toward) >= 0.0;
         let n = if front { pl.frame.n } else { -pl.frame.n };
         let u = pl.frame.t.dot(p) / self.cell;
         let v = pl.frame.b.dot(p) / self.cell;
         if !(u.is_finite() && v.is_finite()) || u.abs() > 1e9 || v.abs() > 1e9 {
-            return Some((self.exact(p, n), n));
+            return (self.exact(p, n), n);
         }
         let (i0, j0) = (trig::floor(u), trig::floor(v));
         let (fu, fv) = (u - i0, v - j0);
@@ -506,6 +507,6 @@ impl IrradianceCache {
         let e01 = self.node(plane, front, i0, j0 + 1);
         let e11 = self.node(plane, front, i0 + 1, j0 + 1);
         let e = (e00 * (1.0 - fu) + e10 * fu) * (1.0 - fv) + (e01 * (1.0 - fu) + e11 * fu) * fv;
-        Some((e, n))
+        (e, n)
     }
 }

@@ -54,14 +54,21 @@ pub struct SupportLights {
 /// Per cell (`f × f` map pixels; one pixel for `f = 1`): its luminance (per unit solid angle:
 /// Σ luminance·Ω / ΣΩ over its pixels), its patch area ΣΩ·z² with the centre pixel's depth (ΣΩ
 /// for a directional centre), the centre pixel's light position and depth (direction and +∞ if
-/// directional) and index, and Σ luminance·Ω, by which a pixel is drawn inside the cell.
+/// directional), and Σ luminance·Ω, by which a pixel is drawn inside the cell.
 struct Texels {
+    map_size: (usize, usize),
+    f: usize,
     cells: (usize, usize),
     lum: Vec<f32>,
     area: Vec<f32>,
     light: Vec<[f32; 4]>,
-    centre: Vec<(u32, u32)>,
     power: Vec<f64>,
+}
+
+/// The pixel of cell `(cx, cy)` (of `f × f` pixels of a `w × h` map) whose geometry the cell takes.
+#[inline]
+fn centre_pixel(w: usize, h: usize, f: usize, cx: usize, cy: usize) -> (usize, usize) {
+    ((cx * f + f / 2).min(w - 1), (cy * f + f / 2).min(h - 1))
 }
 
 /// A pixel's luminance × solid angle, the weight it is drawn by inside its cell.
@@ -76,17 +83,18 @@ impl Texels {
         let (cw, ch) = (w.div_ceil(f), h.div_ceil(f));
         let n = cw * ch;
         let mut t = Texels {
+            map_size: (w, h),
+            f,
             cells: (cw, ch),
             lum: Vec::with_capacity(n),
             area: Vec::with_capacity(n),
             light: Vec::with_capacity(n),
-            centre: Vec::with_capacity(n),
             power: Vec::with_capacity(n),
         };
         for cy in 0..ch {
             for cx in 0..cw {
                 let (x0, y0) = (cx * f, cy * f);
-                let (xc, yc) = ((x0 + f / 2).min(w - 1), (y0 + f / 2).min(h - 1));
+                let (xc, yc) = centre_pixel(w, h, f, cx, cy);
                 let c = map.texel(xc, yc);
                 let (mut power, mut omega) = (0.0f64, 0.0f64);
                 for y in y0..(y0 + f).min(h) {
@@ -109,7 +117,6 @@ impl Texels {
                         t.light.push([c.dir_world.x, c.dir_world.y, c.dir_world.z, f32::INFINITY]);
                     }
                 }
-                t.centre.push((xc as u32, yc as u32));
                 t.power.push(power);
             }
         }
@@ -229,7 +236,7 @@ impl SupportLights {
 
     /// Heap bytes of the tables built so far, and of the cells they read.
     pub fn heap_bytes(&self) -> usize {
-        let cells = self.texels.get().map_or(0, |t| t.lum.len() * (4 + 4 + 16 + 8 + 8));
+        let cells = self.texels.get().map_or(0, |t| t.lum.len() * (4 + 4 + 16 + 8));
         cells
             + self
                 .sides
@@ -275,8 +282,8 @@ fn build(
                 }
                 // The emitter-cosine factor as `MapSurfaces::ratio` gives it, from the
                 // receiver's direction to the texel centre; 1 for facing patches.
-                let (x, y) = texels.centre[i];
-                let (ne, inv_co) = surfaces.and_then(|s| s.emitter(x, y)).unwrap_or((Vec3::ZERO, 0.0));
+                let (x, y) = centre_pixel(texels.map_size.0, texels.map_size.1, texels.f, i % texels.cells.0, i / texels.cells.0);
+                let (ne, inv_co) = surfaces.and_then(|s| s.emitter(x as u32, y as u32)).unwrap_or((Vec3::ZERO, 0.0));
                 let sum: f32 = points
                     .iter()
                     .map(|&q| {
@@ -418,7 +425,7 @@ pub(crate) mod tests {
         let (p, u) = (Vec3::new(0.5, 0.5, 0.7), Vec2::new(0.3, 0.8));
         assert_eq!(lights.sample(&cache, &map, None, table, 0.9, u, p), map.sample(u, p));
         assert!(lights.sample(&cache, &map, None, floor, 0.9, u, Vec3::new(0.5, 0.5, 0.0)).is_some());
-        // One side's table and the cells it read (40 bytes each).
+        // One side's table and the cells it read (under 40 bytes each).
         assert!(lights.heap_bytes() > 0 && lights.heap_bytes() <= per_plane / 2 + map.width() * map.height() * 40);
         assert_eq!(SupportLights::with_budget(&cache, &map, 0).guided_planes(), 0);
     }
