@@ -46,7 +46,7 @@ def main():
     ref = out / f"{pathlib.Path(args.scene).stem}_reference_{args.ref_spp}.exr"
     if not ref.exists():
         print(f"rendering the reference ({args.ref_spp} spp, seed 99) ...", flush=True)
-        render(args.lightdepth, args.scene, ref, ["--spp", str(args.ref_spp), "--seed", "99", "--noise-threshold", "0", "-q"])
+        render(args.lightdepth, args.scene, ref, ["--spp", str(args.ref_spp), "--seed", "99", "--noise-threshold", "0"])
     configs = [
         ("fixed 16 spp", ["--spp", "16", "--noise-threshold", "0"]),
         ("fixed 32 spp", ["--spp", "32", "--noise-threshold", "0"]),
