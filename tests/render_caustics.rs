@@ -75,44 +75,47 @@ fn floor_stats(px: &[PixelMean], (w, h): (u32, u32)) -> (f64, usize, usize) {
     (sum / n as f64, n, spikes)
 }
 
+/// Under both patch models (the facing one of DESIGN §2 and the surface one, the default): the
+/// firefly count scales with the floor's albedo estimate π·M/E0, through which every bounce off
+/// the floor passes, and the surface model's E0 makes that albedo 14% higher on this floor (mean
+/// 0.184 against 0.161; measured). Its regularized floor therefore keeps more pixels above the
+/// spike threshold (8 against 2): scaling the albedo by 0.8 takes it to 1, and the facing model's
+/// by 1.25 takes that to 14 (measured by hand), so the difference is the threshold meeting
+/// brighter bounce light, not a separate noise source. Each model is held to what it measured
+/// with margin: a third of the exact count with facing patches, half with surface patches.
 #[test]
 fn regularized_mirror_caustic_keeps_its_light_without_the_fireflies() {
     let scene = scene(&format!("{GREY_ROOM}{BALL}"));
     let map = lamp_map();
     let size = (96, 64);
-    let setup = |alpha: Option<f32>| Setup {
-        spp: 64,
-        size,
-        // The facing patch model: with emitter cosines the regularized floor counts 8 spikes
-        // instead of 2 (measured; not from NEE at the ball, whose emitter factor set to 1 leaves
-        // it at 8), a grain the surface model adds on the support side that this test, about the
-        // caustic paths, would otherwise pick up.
-        opts: Options { caustic_alpha: alpha, clamp_indirect: None, emitter_cosines: false, ..Options::default() },
-        ..Setup::default()
-    };
-    let exact = render_scene(&scene, Some(&map), &setup(None));
-    let soft = render_scene(&scene, Some(&map), &setup(Some(0.25)));
-    assert_all_finite(&exact, "exact caustics");
-    assert_all_finite(&soft, "regularized caustics");
-    let (m_exact, n, s_exact) = floor_stats(&exact.means(), size);
-    let (m_soft, _, s_soft) = floor_stats(&soft.means(), size);
-    // Without the ball's light on the floor (its paths cut off), to show that there is some.
-    let mut dark = Setup { spp: 64, size, ..Setup::default() };
-    dark.opts.max_bounces = 0;
-    dark.opts.emitter_cosines = false;
-    let (m_dark, _, _) = floor_stats(&render_scene(&scene, Some(&map), &dark).means(), size);
-    eprintln!(
-        "floor pixels {n}: mean {m_exact:.4} exact, {m_soft:.4} regularized, {m_dark:.4} without bounces; \
-         fireflies {s_exact} exact, {s_soft} regularized"
-    );
-    // The convex mirror spreads the lamp's light thin: about 1% of the floor's mean.
-    assert!(m_exact > m_dark * 1.005, "the mirror must add light to the floor ({m_exact} vs {m_dark})");
-    // The regularized glow carries nearly the same light. The rough lobe loses some of the
-    // caustic's own light at the ball's grazing rims (0.5% of the floor's mean here), which is
-    // what the option trades for the fireflies.
-    assert!((m_soft - m_exact).abs() <= 0.015 * m_exact, "regularized mean {m_soft} vs exact {m_exact}");
-    assert!(s_exact >= 15, "the exact caustic should be noisy at 64 spp ({s_exact} fireflies)");
-    assert!(s_soft * 3 <= s_exact, "regularization should cut the fireflies: {s_soft} vs {s_exact}");
+    for (emitter_cosines, cut) in [(false, 3), (true, 2)] {
+        let setup = |alpha: Option<f32>, max_bounces: u32| Setup {
+            spp: 64,
+            size,
+            opts: Options { caustic_alpha: alpha, clamp_indirect: None, emitter_cosines, max_bounces, ..Options::default() },
+            ..Setup::default()
+        };
+        let exact = render_scene(&scene, Some(&map), &setup(None, 8));
+        let soft = render_scene(&scene, Some(&map), &setup(Some(0.25), 8));
+        assert_all_finite(&exact, "exact caustics");
+        assert_all_finite(&soft, "regularized caustics");
+        let (m_exact, n, s_exact) = floor_stats(&exact.means(), size);
+        let (m_soft, _, s_soft) = floor_stats(&soft.means(), size);
+        // Without the ball's light on the floor (its paths cut off), to show that there is some.
+        let (m_dark, _, _) = floor_stats(&render_scene(&scene, Some(&map), &setup(None, 0)).means(), size);
+        eprintln!(
+            "emitter cosines {emitter_cosines}: floor pixels {n}: mean {m_exact:.4} exact, {m_soft:.4} regularized, \
+             {m_dark:.4} without bounces; fireflies {s_exact} exact, {s_soft} regularized"
+        );
+        // The convex mirror spreads the lamp's light thin: about 1% of the floor's mean.
+        assert!(m_exact > m_dark * 1.005, "the mirror must add light to the floor ({m_exact} vs {m_dark})");
+        // The regularized glow carries nearly the same light. The rough lobe loses some of the
+        // caustic's own light at the ball's grazing rims (0.5% of the floor's mean here), which
+        // is what the option trades for the fireflies.
+        assert!((m_soft - m_exact).abs() <= 0.015 * m_exact, "regularized mean {m_soft} vs exact {m_exact}");
+        assert!(s_exact >= 15, "the exact caustic should be noisy at 64 spp ({s_exact} fireflies)");
+        assert!(s_soft * cut <= s_exact, "regularization should cut the fireflies: {s_soft} vs {s_exact}");
+    }
 }
 
 #[test]
