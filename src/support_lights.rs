@@ -157,8 +157,9 @@ impl SupportLights {
     }
 
     /// Draw a map light for receiver `p` on side `front` of support plane `plane` from three
-    /// uniform numbers (`uc` picks the distribution). `surfaces` gives the emitter normals when the
-    /// surface patch model is on (it must be the one E0 was built with).
+    /// uniform numbers (`u` picks the cell and the position in it, `uc` the pixel in a cell of
+    /// several). `surfaces` gives the emitter normals when the surface patch model is on (it must
+    /// be the one E0 was built with).
     #[allow(clippy::too_many_arguments)]
     pub fn sample(
         &self,
@@ -170,41 +171,24 @@ impl SupportLights {
         u: Vec2,
         p: Vec3,
     ) -> Option<MapLightSample> {
-        let own = map.distribution();
         let texels = || self.texels.get_or_init(|| Texels::gather(map, self.f));
-        let guide = match self.sides.get(plane as usize) {
+        let table = match self.sides.get(plane as usize) {
             Some(Some(s)) => s[front as usize].get_or_init(|| build(texels(), cache, surfaces, plane, front)).as_ref(),
             _ => None,
         };
-        let Some(guide) = guide else { return map.sample(u, p) };
-        let a = MAP_FRACTION as f64;
+        let Some(table) = table else { return map.sample(u, p) };
+        let c = table.sample(u)?;
         if self.f == 1 {
-            let c: CellSample = if uc < MAP_FRACTION { own.sample(u)? } else { guide.sample(u)? };
-            let prob = a * own.prob(c.x, c.y) + (1.0 - a) * guide.prob(c.x, c.y);
-            return map.sample_in_cell(&c, prob, p);
+            return map.sample_in_cell(&c, c.prob, p);
         }
+        // The pixel inside the cell from the strategy number: an independent uniform, so the
+        // position in the pixel (the cell's `frac`) stays independent of it.
         let texels = texels();
-        let c = if uc < MAP_FRACTION {
-            own.sample(u)?
-        } else {
-            // The pixel inside the cell from the strategy number's own remainder: an independent
-            // uniform, so the position in the pixel (the cell's `frac`) stays independent of it.
-            let v = ((uc - MAP_FRACTION) / (1.0 - MAP_FRACTION)).clamp(0.0, 1.0 - f32::EPSILON / 2.0);
-            self.pixel_in_cell(map, texels, &guide.sample(u)?, v)?
-        };
-        let prob = a * own.prob(c.x, c.y) + (1.0 - a) * self.guide_prob(map, texels, guide, c.x, c.y);
-        map.sample_in_cell(&c, prob, p)
-    }
-
-    /// Probability that the guide `guide` draws pixel `(x, y)`: its cell's, times the pixel's
-    /// share of the cell's luminance × solid angle.
-    fn guide_prob(&self, map: &LightDepthMap, texels: &Texels, guide: &Distribution2D, x: usize, y: usize) -> f64 {
-        let (cx, cy) = (x / self.f, y / self.f);
-        let total = texels.power[cy * texels.cells.0 + cx];
-        if !(total > 0.0) {
-            return 0.0;
-        }
-        guide.prob(cx, cy) * pixel_power(map, x, y) / total
+        let v = uc.clamp(0.0, 1.0 - f32::EPSILON / 2.0);
+        let px = self.pixel_in_cell(map, texels, &c, v)?;
+        let total = texels.power[c.y * texels.cells.0 + c.x];
+        let prob = c.prob * pixel_power(map, px.x, px.y) / total;
+        map.sample_in_cell(&px, prob, p)
     }
 
     /// The pixel of cell `cell` that uniform `v` lands on by luminance × solid angle, with the
@@ -249,10 +233,13 @@ impl SupportLights {
     }
 }
 
-/// The distribution of side `front` of `plane`: each pixel weighted by its luminance times its
-/// E0 term (patch model of [`support_light_weight`], emitter cosines when `surfaces` is given)
-/// averaged over points spread over the plane. `None` when every weight is zero. Runs on the
-/// calling thread only (see [`Distribution2D::build_serial`]).
+/// The distribution of side `front` of `plane`: the mixture, in one table, of the map's own
+/// distribution ([`MAP_FRACTION`] of the probability, over cells by their luminance × solid
+/// angle) and the guide, which weights each cell by its luminance times its E0 term (patch
+/// model of [`support_light_weight`], emitter cosines when `surfaces` is given) averaged over
+/// points spread over the plane. One table means one CDF walk and one probability lookup per
+/// sample. `None` when every guide weight is zero. Runs on the calling thread only (see
+/// [`Distribution2D::build_serial`]).
 fn build(
     texels: &Texels,
     cache: &IrradianceCache,
@@ -265,7 +252,7 @@ fn build(
         return None;
     }
     let inv_k = 1.0 / points.len() as f32;
-    let weights: Vec<f32> = (0..texels.lum.len())
+    let guide: Vec<f32> = (0..texels.lum.len())
         .map(|i| {
             let lum = texels.lum[i];
             if !(lum > 0.0) {
@@ -301,11 +288,17 @@ fn build(
             if v.is_finite() { v } else { 0.0 }
         })
         .collect();
-    if !weights.iter().any(|&v| v > 0.0) {
+    let guide_total: f64 = guide.iter().map(|&v| v as f64).sum();
+    let own_total: f64 = texels.power.iter().filter(|&&v| v > 0.0 && v.is_finite()).sum();
+    if !(guide_total > 0.0 && guide_total.is_finite() && own_total > 0.0 && own_total.is_finite()) {
         return None;
     }
-    let (cw, ch) = texels.cells;
-    Some(Distribution2D::build_serial(cw, ch, |x, y| weights[y * cw + x] as f64))
+    let (a, cw, ch) = (MAP_FRACTION as f64, texels.cells.0, texels.cells.1);
+    let (to_guide, to_own) = ((1.0 - a) / guide_total, a / own_total);
+    Some(Distribution2D::build_serial(cw, ch, |x, y| {
+        let i = y * cw + x;
+        guide[i] as f64 * to_guide + texels.power[i] * to_own
+    }))
 }
 
 #[cfg(test)]
