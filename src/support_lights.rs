@@ -10,8 +10,9 @@
 //! values from sample to sample. Drawing pixels in proportion to their E0 terms averaged over the
 //! plane (the facing or surface patch model, as E0 uses) makes `w/E0` close to 1 for every
 //! pixel, so a blocked sample takes the estimate near 0 and an unblocked one leaves it at M.
-//! [`MAP_FRACTION`] of the samples still follow the map's distribution, so that every pixel the
-//! map can draw keeps a positive probability wherever the plane's points missed it. Any pdf
+//! The table mixes in the map's distribution at [`MAP_FRACTION`] of its probability, so that
+//! every pixel the map can draw keeps a positive probability wherever the plane's points missed
+//! it. Any pdf
 //! leaves the estimators' expectations unchanged; this one only lowers their variance.
 //!
 //! A side's table is built on first use, on the thread that first needs it (a pure function of
@@ -30,7 +31,7 @@ use crate::irradiance::{IrradianceCache, outside_slab, support_light_weight};
 use crate::map::distribution::{CellSample, Distribution2D};
 use crate::map::{LightDepthMap, MapLightSample, luminance};
 
-/// Share of the samples drawn from the map's own distribution.
+/// Share of each table's probability that follows the map's own distribution.
 pub const MAP_FRACTION: f32 = 0.25;
 /// Points per side of the `K × K` grid over a plane at which the pixels' E0 terms are averaged.
 const K: usize = 3;
