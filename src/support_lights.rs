@@ -12,7 +12,7 @@
 //! pixel, so a blocked sample takes the estimate near 0 and an unblocked one leaves it at M.
 //! The table mixes in the map's distribution at [`MAP_FRACTION`] of its probability, so that
 //! every pixel the map can draw keeps a positive probability wherever the plane's points missed
-//! it. Any pdf
+//! it (up to the f32 rounding of the table's CDF steps, which the map's own table shares). Any pdf
 //! leaves the estimators' expectations unchanged; this one only lowers their variance.
 //!
 //! A side's table is built on first use, on the thread that first needs it (a pure function of
@@ -182,10 +182,12 @@ impl SupportLights {
         if self.f == 1 {
             return map.sample_in_cell(&c, c.prob, p);
         }
-        // The pixel inside the cell from the strategy number: an independent uniform, so the
-        // position in the pixel (the cell's `frac`) stays independent of it.
+        // The pixel inside the cell from `uc`: an independent uniform, so the position in the
+        // pixel (the cell's `frac`) stays independent of it. Its 24 bits resolve shares of a
+        // cell down to 2^-24: a pixel holding less of its cell's power than that may be drawn
+        // at a rate off from its `prob` (an error below 2^-24 of the cell's light).
         let texels = texels();
-        let v = uc.clamp(0.0, 1.0 - f32::EPSILON / 2.0);
+        let v = if uc.is_finite() { uc.clamp(0.0, 1.0 - f32::EPSILON / 2.0) } else { 0.0 };
         let px = self.pixel_in_cell(map, texels, &c, v)?;
         let total = texels.power[c.y * texels.cells.0 + c.x];
         let prob = c.prob * pixel_power(map, px.x, px.y) / total;
@@ -239,8 +241,8 @@ impl SupportLights {
 /// angle) and the guide, which weights each cell by its luminance times its E0 term (patch
 /// model of [`support_light_weight`], emitter cosines when `surfaces` is given) averaged over
 /// points spread over the plane. One table means one CDF walk and one probability lookup per
-/// sample. `None` when every guide weight is zero. Runs on the calling thread only (see
-/// [`Distribution2D::build_serial`]).
+/// sample. `None` when every guide weight is zero or the map is black. Runs on the calling
+/// thread only (see [`Distribution2D::build_serial`]).
 fn build(
     texels: &Texels,
     cache: &IrradianceCache,
