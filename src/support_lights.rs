@@ -72,10 +72,11 @@ fn centre_pixel(w: usize, h: usize, f: usize, cx: usize, cy: usize) -> (usize, u
     ((cx * f + f / 2).min(w - 1), (cy * f + f / 2).min(h - 1))
 }
 
-/// A pixel's luminance × solid angle, the weight it is drawn by inside its cell.
+/// A pixel's luminance × solid angle, the weight it is drawn by inside its cell: its weight in
+/// the map's own distribution, so that the tables' map share is that distribution exactly.
 #[inline]
 fn pixel_power(map: &LightDepthMap, x: usize, y: usize) -> f64 {
-    luminance(map.pixel_radiance(x, y)) as f64 * map.row_solid_angle(y)
+    map.sampling_weight(x, y)
 }
 
 impl Texels {

@@ -34,6 +34,12 @@ use crate::trig;
 use distribution::Distribution2D;
 pub use transform::{MapTransform, Up, euler_xyz_deg};
 
+/// A pixel's weight in the map's own distribution: luminance × the pixel's solid angle.
+#[inline]
+fn sampling_weight(radiance: Vec3, solid_angle: f64) -> f64 {
+    luminance(radiance) as f64 * solid_angle
+}
+
 /// Rec. 709 / sRGB-primaries luminance of linear RGB.
 #[inline]
 pub fn luminance(c: Vec3) -> f32 {
@@ -267,9 +273,7 @@ impl LightDepthMap {
         };
         let row_cos: Vec<f64> = (0..=height).map(|y| equirect::row_edge_cos(y, height)).collect();
         let row_omega: Vec<f64> = (0..height).map(|y| equirect::pixel_solid_angle(y, width, height)).collect();
-        let dist = Distribution2D::build(width, height, |x, y| {
-            luminance(radiance[y * width + x]) as f64 * row_omega[y]
-        });
+        let dist = Distribution2D::build(width, height, |x, y| sampling_weight(radiance[y * width + x], row_omega[y]));
         let row_centre = (0..height)
             .map(|y| {
                 let theta = PI64 * (y as f64 + 0.5) / height as f64;
@@ -516,9 +520,11 @@ impl LightDepthMap {
         self.sample_in_cell(&c, c.prob, p)
     }
 
-    /// The map's own sampling distribution over its pixels (luminance × solid angle).
-    pub fn distribution(&self) -> &Distribution2D {
-        &self.dist
+    /// The weight by which the map's own distribution draws pixel `(x, y)` (clamped into
+    /// range): its luminance × solid angle.
+    #[inline]
+    pub fn sampling_weight(&self, x: usize, y: usize) -> f64 {
+        sampling_weight(self.pixel_radiance(x, y), self.row_solid_angle(y))
     }
 
     /// The light of pixel `(c.x, c.y)` at `c.frac` within it (the second half of
