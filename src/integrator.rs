@@ -23,6 +23,7 @@ use crate::bsdf::{Bsdf, Frame, cosine_hemisphere};
 use crate::film::SampleValue;
 use crate::irradiance::{CacheMesh, IrradianceCache, support_sample_weight};
 use crate::support_lights::SupportLights;
+use crate::support_bounce::SyntheticBounds;
 use crate::lights::{TriangleLights, luminance};
 use crate::emitters::MapSurfaces;
 use crate::map::{LightDepthMap, MapPoint, Occlusion};
@@ -62,6 +63,9 @@ pub struct Options {
     /// DESIGN §2's facing patch. It gives the lamp its true share of E0, so that synthetic
     /// objects' shadows on support surfaces get their true depth (docs/accuracy.md).
     pub emitter_cosines: bool,
+    /// Send support vertices' bounces towards the synthetic objects ([`SyntheticBounds`])
+    /// rather than over the cosine hemisphere.
+    pub guided_support_bounce: bool,
 }
 
 impl Options {
@@ -75,6 +79,7 @@ impl Options {
             caustic_alpha: s.caustic_roughness.map(|r| r * r),
             support_estimator: s.support_estimator,
             emitter_cosines: s.light_patches == crate::scene::LightPatches::Surface,
+            guided_support_bounce: s.support_bounce == crate::scene::SupportBounce::Guided,
             ..Options::default()
         }
     }
@@ -92,6 +97,7 @@ impl Default for Options {
             support_samples: 1,
             shadow_margin: 1e-3,
             emitter_cosines: true,
+            guided_support_bounce: true,
         }
     }
 }
@@ -157,6 +163,9 @@ pub struct Integrator<'a, E: RayEngine> {
     e0: Option<IrradianceCache>,
     /// Light sampling for support points, per support plane ([`SupportLights`]); with `e0`.
     support_lights: Option<SupportLights>,
+    /// Where support vertices' bounces go: `Some` for guided bounces in a map-lit mode with
+    /// synthetic and support meshes, else the cosine hemisphere.
+    support_bounce: Option<SyntheticBounds>,
     has_synthetic: bool,
     /// The modelled surfaces the map's lights lie on (normals, support bits); `None` without
     /// synthetic objects, without modelled room meshes or outside light-depth mode.
@@ -262,6 +271,13 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
             _ => None,
         };
         let support_lights = e0.as_ref().zip(map).map(|(c, m)| SupportLights::new(c, m));
+        let support_bounce = (opts.guided_support_bounce && !full && has_support && has_synthetic)
+            .then(|| {
+                SyntheticBounds::new(
+                    scene.meshes.iter().filter(|m| m.class == PrimClass::Synthetic && !m.indices.is_empty()).map(|m| &m.positions[..]),
+                )
+            })
+            .filter(|b| !b.is_empty());
         Integrator {
             engine,
             scene,
@@ -274,6 +290,7 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
             map_select,
             e0,
             support_lights,
+            support_bounce,
             has_synthetic,
             surfaces,
             hidden_fallback,
@@ -563,8 +580,38 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
         if self.engine.occluded(&self.shadow_ray(s.p, n, ls.wi, Some(end), 1e-4), PrimClass::Support) {
             return Vec3::ZERO;
         }
-        let pdf_b = cos / PI;
+        let pdf_b = self.support_bounce_pdf(s.p, n, ls.wi);
         rho / PI * ls.radiance * (cos / ls.pdf) * mis(ls.pdf, pdf_b)
+    }
+
+    /// A support vertex's bounce from `p` (unit normal `n`): direction, solid-angle pdf, and the
+    /// Lambertian's cos/(π·pdf), which multiplies the albedo π·ES (exactly 1 for cosine sampling).
+    /// The direction takes the sampler's next pair; a guided bounce picks its sphere from
+    /// dimension `pick_dim`.
+    #[inline]
+    fn support_bounce(&self, p: Vec3, n: Vec3, sampler: &mut Sampler, pick_dim: u32) -> Option<(Vec3, f32, f32)> {
+        match &self.support_bounce {
+            Some(b) => {
+                let u = sampler.next_2d();
+                sampler.set_dimension(pick_dim);
+                let (wi, pdf) = b.sample(p, n, sampler.next_1d(), u)?;
+                let cos = n.dot(wi);
+                (cos > 0.0).then(|| (wi, pdf, cos / (PI * pdf)))
+            }
+            None => {
+                let wi_l = cosine_hemisphere(sampler.next_2d());
+                (wi_l.z > 0.0).then(|| (Frame::from_normal(n).to_world(wi_l), wi_l.z / PI, 1.0))
+            }
+        }
+    }
+
+    /// The pdf with which [`Self::support_bounce`] at `p` draws unit `wi`.
+    #[inline]
+    fn support_bounce_pdf(&self, p: Vec3, n: Vec3, wi: Vec3) -> f32 {
+        match &self.support_bounce {
+            Some(b) => b.pdf(p, n, wi),
+            None => n.dot(wi).max(0.0) / PI,
+        }
     }
 
     /// Does a camera ray whose closest hit is `hit` need the plate behind it (the captured
@@ -744,15 +791,14 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
                     let n = s.ng;
                     let e = self.support_emitters(&s, n, rho, sampler, c);
                     self.add(&mut l, beta * e, depth, c);
-                    let frame = Frame::from_normal(n);
-                    let wi_l = cosine_hemisphere(sampler.next_2d());
-                    if wi_l.z <= 0.0 {
-                        break;
-                    }
-                    beta *= rho;
+                    // The sphere pick takes pair 3, which support vertices leave unused (pair 7 is
+                    // where the previous vertex drew its Russian roulette: reusing it would tie
+                    // the pick to the path's survival).
+                    let pick_dim = 2 + depth * DIMS_PER_VERTEX + 3;
+                    let Some((wi, pdf, weight)) = self.support_bounce(s.p, n, sampler, pick_dim) else { break };
+                    beta *= rho * weight;
                     diffuse_seen = true;
-                    let wi = frame.to_world(wi_l);
-                    prev = Prev::Support { p: s.p, pdf: wi_l.z / PI };
+                    prev = Prev::Support { p: s.p, pdf };
                     ray = Ray::new(offset_origin(s.p, n), wi);
                 }
                 PrimClass::Synthetic => {

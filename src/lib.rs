@@ -21,6 +21,7 @@ pub mod compare;
 pub mod map;
 pub mod irradiance;
 pub mod support_lights;
+pub mod support_bounce;
 pub mod emitters;
 pub mod camera;
 pub mod material;

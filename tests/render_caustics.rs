@@ -75,24 +75,33 @@ fn floor_stats(px: &[PixelMean], (w, h): (u32, u32)) -> (f64, usize, usize) {
     (sum / n as f64, n, spikes)
 }
 
-/// Under both patch models (the facing one of DESIGN §2 and the surface one, the default): the
-/// firefly count scales with the floor's albedo estimate π·M/E0, through which every bounce off
-/// the floor passes, and the surface model's E0 makes that albedo 14% higher on this floor (mean
-/// 0.184 against 0.161; measured). Its regularized floor therefore keeps more pixels above the
-/// spike threshold (8 against 2): scaling the albedo by 0.8 takes it to 1, and the facing model's
-/// by 1.25 takes that to 14 (measured by hand), so the difference is the threshold meeting
-/// brighter bounce light, not a separate noise source. Each model is held to what it measured
-/// with margin: a third of the exact count with facing patches, half with surface patches.
+/// Under both patch models (the facing one of DESIGN §2 and the surface one, the default), with
+/// the floor's bounce over the cosine hemisphere: the firefly count scales with the floor's
+/// albedo estimate π·M/E0, through which every bounce off the floor passes, and the surface
+/// model's E0 makes that albedo 14% higher on this floor (mean 0.184 against 0.161; measured). Its
+/// regularized floor therefore keeps more pixels above the spike threshold (8 against 2):
+/// scaling the albedo by 0.8 takes it to 1, and the facing model's by 1.25 takes that to 14
+/// (measured by hand), so the difference is the threshold meeting brighter bounce light, not a
+/// separate noise source. Each model is held to what it measured with margin: a third of the
+/// exact count with facing patches, half with surface patches. With the default guided bounce
+/// (towards the ball) the regularized floor has none left (34 exact), held to a quarter.
 #[test]
 fn regularized_mirror_caustic_keeps_its_light_without_the_fireflies() {
     let scene = scene(&format!("{GREY_ROOM}{BALL}"));
     let map = lamp_map();
     let size = (96, 64);
-    for (emitter_cosines, cut) in [(false, 3), (true, 2)] {
+    for (emitter_cosines, guided_support_bounce, cut) in [(false, false, 3), (true, false, 2), (true, true, 4)] {
         let setup = |alpha: Option<f32>, max_bounces: u32| Setup {
             spp: 64,
             size,
-            opts: Options { caustic_alpha: alpha, clamp_indirect: None, emitter_cosines, max_bounces, ..Options::default() },
+            opts: Options {
+                caustic_alpha: alpha,
+                clamp_indirect: None,
+                emitter_cosines,
+                guided_support_bounce,
+                max_bounces,
+                ..Options::default()
+            },
             ..Setup::default()
         };
         let exact = render_scene(&scene, Some(&map), &setup(None, 8));
@@ -104,7 +113,7 @@ fn regularized_mirror_caustic_keeps_its_light_without_the_fireflies() {
         // Without the ball's light on the floor (its paths cut off), to show that there is some.
         let (m_dark, _, _) = floor_stats(&render_scene(&scene, Some(&map), &setup(None, 0)).means(), size);
         eprintln!(
-            "emitter cosines {emitter_cosines}: floor pixels {n}: mean {m_exact:.4} exact, {m_soft:.4} regularized, \
+            "emitter cosines {emitter_cosines}, guided bounce {guided_support_bounce}: floor pixels {n}: mean {m_exact:.4} exact, {m_soft:.4} regularized, \
              {m_dark:.4} without bounces; fireflies {s_exact} exact, {s_soft} regularized"
         );
         // The convex mirror spreads the lamp's light thin: about 1% of the floor's mean.

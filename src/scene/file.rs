@@ -109,6 +109,7 @@ pub struct RenderTable {
     pub lighting: Option<Parsed<super::Lighting>>,
     pub support_estimator: Option<Parsed<super::SupportEstimator>>,
     pub light_patches: Option<Parsed<super::LightPatches>>,
+    pub support_bounce: Option<Parsed<super::SupportBounce>>,
     pub filter: Option<Parsed<super::PixelFilter>>,
     pub filter_radius: Option<f32>,
     pub sampler: Option<Parsed<super::SamplerKind>>,

@@ -30,7 +30,7 @@ use crate::texture::Texture;
 use crate::visibility::PrimClass;
 
 pub use mesh::{MeshTransform, RawMesh};
-pub use settings::{AdaptiveSampling, LightPatches, Lighting, Passes, PixelFilter, RenderSettings, SamplerKind, SupportEstimator};
+pub use settings::{AdaptiveSampling, LightPatches, Lighting, Passes, PixelFilter, RenderSettings, SamplerKind, SupportBounce, SupportEstimator};
 
 /// A triangle mesh in world space.
 #[derive(Clone, Debug, PartialEq)]
@@ -285,6 +285,7 @@ fn render_settings(ctx: &Ctx<'_>, r: file::RenderTable) -> Result<RenderSettings
         lighting: r.lighting.map_or(d.lighting, |p| p.0),
         support_estimator: r.support_estimator.map_or(d.support_estimator, |p| p.0),
         light_patches: r.light_patches.map_or(d.light_patches, |p| p.0),
+        support_bounce: r.support_bounce.map_or(d.support_bounce, |p| p.0),
         filter: r.filter.map_or(d.filter, |p| p.0),
         sampler: r.sampler.map_or(d.sampler, |p| p.0),
         passes: r.passes.map_or(d.passes, |p| p.0),

@@ -47,6 +47,17 @@ pub enum LightPatches {
     Facing,
 }
 
+/// Where a support vertex's bounce (colour bleeding from synthetic objects) is sent.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Hash)]
+pub enum SupportBounce {
+    /// Towards the synthetic objects' bounding spheres (`"guided"`): a bounce that finds the
+    /// room brings nothing, so the rays go where the light they carry can come from.
+    #[default]
+    Guided,
+    /// The cosine hemisphere (`"cosine"`), as a Lambertian BRDF is usually sampled.
+    Cosine,
+}
+
 /// How sample values are generated (see [`crate::sampler`]).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Hash)]
 pub enum SamplerKind {
@@ -148,6 +159,7 @@ named_enum!(SupportEstimator, "support estimator", [
     SupportEstimator::ControlVariate => "control-variate",
 ]);
 named_enum!(LightPatches, "light patch model", [LightPatches::Surface => "surface", LightPatches::Facing => "facing"]);
+named_enum!(SupportBounce, "support bounce", [SupportBounce::Guided => "guided", SupportBounce::Cosine => "cosine"]);
 named_enum!(SamplerKind, "sampler", [SamplerKind::Sobol => "sobol", SamplerKind::Independent => "independent"]);
 named_enum!(Passes, "pass set", [Passes::All => "all", Passes::Beauty => "beauty"]);
 
@@ -233,6 +245,8 @@ pub struct RenderSettings {
     pub support_estimator: SupportEstimator,
     /// The patch model of the map's lights.
     pub light_patches: LightPatches,
+    /// How support vertices sample their bounce.
+    pub support_bounce: SupportBounce,
     pub filter: PixelFilter,
     pub sampler: SamplerKind,
     pub passes: Passes,
@@ -256,6 +270,7 @@ impl Default for RenderSettings {
             lighting: Lighting::default(),
             support_estimator: SupportEstimator::default(),
             light_patches: LightPatches::default(),
+            support_bounce: SupportBounce::default(),
             filter: PixelFilter::default(),
             sampler: SamplerKind::default(),
             passes: Passes::default(),
@@ -276,6 +291,9 @@ mod tests {
         }
         for e in [SupportEstimator::Eq3, SupportEstimator::Ratio, SupportEstimator::ControlVariate] {
             assert_eq!(e.to_string().parse::<SupportEstimator>().unwrap(), e);
+        }
+        for b in [SupportBounce::Guided, SupportBounce::Cosine] {
+            assert_eq!(b.to_string().parse::<SupportBounce>().unwrap(), b);
         }
         for k in [SamplerKind::Sobol, SamplerKind::Independent] {
             assert_eq!(k.to_string().parse::<SamplerKind>().unwrap(), k);
