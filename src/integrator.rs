@@ -580,7 +580,8 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
         if self.engine.occluded(&self.shadow_ray(s.p, n, ls.wi, Some(end), 1e-4), PrimClass::Support) {
             return Vec3::ZERO;
         }
-        let pdf_b = self.support_bounce_pdf(s.p, n, ls.wi);
+        // At the bounce ray's origin, where the bounce's cones are drawn from.
+        let pdf_b = self.support_bounce_pdf(offset_origin(s.p, n), n, ls.wi);
         rho / PI * ls.radiance * (cos / ls.pdf) * mis(ls.pdf, pdf_b)
     }
 
@@ -795,11 +796,14 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
                     // where the previous vertex drew its Russian roulette: reusing it would tie
                     // the pick to the path's survival).
                     let pick_dim = 2 + depth * DIMS_PER_VERTEX + 3;
-                    let Some((wi, pdf, weight)) = self.support_bounce(s.p, n, sampler, pick_dim) else { break };
+                    // The cones are drawn from the ray's own origin, so that they hold every
+                    // direction in which the ray can meet a synthetic object.
+                    let org = offset_origin(s.p, n);
+                    let Some((wi, pdf, weight)) = self.support_bounce(org, n, sampler, pick_dim) else { break };
                     beta *= rho * weight;
                     diffuse_seen = true;
                     prev = Prev::Support { p: s.p, pdf };
-                    ray = Ray::new(offset_origin(s.p, n), wi);
+                    ray = Ray::new(org, wi);
                 }
                 PrimClass::Synthetic => {
                     if depth == 0 && !full {

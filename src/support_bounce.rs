@@ -68,15 +68,16 @@ fn grouped(s: &mut [Sphere], groups: usize, out: &mut Vec<Sphere>) {
 const GROUPS: usize = MAX_SPHERES / 4;
 
 /// The mixture's strategies at one point, one lane per sphere: its weight (0: never drawn), and
-/// what its pdf needs. A cone's pdf is `inv_omega` where `v·wi > 0` and `(v·wi)² ≥ lim2` (`v` =
-/// centre − p, `lim2` = |v|² − r², i.e. cos² θ ≥ cos² θmax); a sphere around the point
+/// what its pdf needs. A cone's pdf is `inv_omega` where `v·wi > 0` and `|v × wi|² ≤ r²` (`v` =
+/// centre − p: the ray's line passes within r of the centre, without the cancellation of
+/// comparing cosines of a narrow cone); a sphere around the point
 /// (`inside` = 1) is the cosine hemisphere. Lanes past the spheres have weight 0.
 struct Mixture {
     total: f32,
     weight: [Vec4; GROUPS],
     inside: [Vec4; GROUPS],
     inv_omega: [Vec4; GROUPS],
-    lim2: [Vec4; GROUPS],
+    cos_max: [Vec4; GROUPS],
 }
 
 /// The synthetic objects' bounding spheres, as the support bounce samples them: structure of
@@ -89,9 +90,8 @@ pub struct SyntheticBounds {
     cx: [Vec4; GROUPS],
     cy: [Vec4; GROUPS],
     cz: [Vec4; GROUPS],
-    /// Radii padded by 1e-4 of themselves, so that the cones strictly contain their spheres;
-    /// unused lanes have radius 0 and squared radius −1 (never around a point, weight 0).
-    radius: [Vec4; GROUPS],
+    /// Squared radii, padded by 1e-4 of the radius so that the cones strictly contain their
+    /// spheres; −1 in unused lanes (never around a point, weight 0).
     radius2: [Vec4; GROUPS],
 }
 
@@ -107,10 +107,10 @@ impl SyntheticBounds {
             grouped(&mut all, MAX_SPHERES, &mut out);
             out
         };
-        let mut lanes = [[0.0f32, 0.0, 0.0, 0.0, -1.0]; MAX_SPHERES];
+        let mut lanes = [[0.0f32, 0.0, 0.0, -1.0]; MAX_SPHERES];
         for (l, s) in lanes.iter_mut().zip(&spheres) {
             let r = s.r * (1.0 + 1e-4);
-            *l = [s.c.x, s.c.y, s.c.z, r, r * r];
+            *l = [s.c.x, s.c.y, s.c.z, r * r];
         }
         let column = |k: usize| std::array::from_fn(|g| Vec4::from_array(std::array::from_fn(|j| lanes[4 * g + j][k])));
         SyntheticBounds {
@@ -119,8 +119,7 @@ impl SyntheticBounds {
             cx: column(0),
             cy: column(1),
             cz: column(2),
-            radius: column(3),
-            radius2: column(4),
+            radius2: column(3),
         }
     }
 
@@ -135,7 +134,8 @@ impl SyntheticBounds {
 
     /// The mixture at finite `p` (unit normal `n`). A sphere's weight is an upper bound of its
     /// cone's projected solid angle: its solid angle times the largest cosine a direction in the
-    /// cone makes with `n` (π for a sphere around `p`). Spheres wholly below the surface get
+    /// cone makes with `n`, cos(max(0, α − θmax)) for a cone axis at α from `n` (π for a sphere
+    /// around `p`). Spheres wholly below the surface get
     /// none: nothing they bound can be seen from above it; nor do spheres too small or far for
     /// an f32 solid angle. Any positive weights keep the estimate unbiased; these only decide
     /// where the rays go. (Weighting by the projected area of each mesh's box instead, so that a
@@ -149,7 +149,7 @@ impl SyntheticBounds {
             weight: [zero; GROUPS],
             inside: [zero; GROUPS],
             inv_omega: [zero; GROUPS],
-            lim2: [zero; GROUPS],
+            cos_max: [zero; GROUPS],
         };
         let (px, py, pz) = (Vec4::splat(p.x), Vec4::splat(p.y), Vec4::splat(p.z));
         let (nx, ny, nz) = (Vec4::splat(n.x), Vec4::splat(n.y), Vec4::splat(n.z));
@@ -162,8 +162,10 @@ impl SyntheticBounds {
             let sin2 = r2 / d2;
             let cos_max = (Vec4::ONE - sin2).max(zero).sqrt();
             let omega = Vec4::splat(2.0 * PI) * sin2 / (Vec4::ONE + cos_max);
-            // max cos over the cone = cos(α − θmax) ≤ cos α + sin θmax, with the same sign.
-            let top = ((vx * nx + vy * ny + vz * nz + self.radius[g]) / d2.sqrt()).min(Vec4::ONE);
+            // The largest cosine with n in the cone: 1 if n is in it, else cos(α − θmax).
+            let cos_a = ((vx * nx + vy * ny + vz * nz) / d2.sqrt()).clamp(-Vec4::ONE, Vec4::ONE);
+            let sin_a = (Vec4::ONE - cos_a * cos_a).max(zero).sqrt();
+            let top = Vec4::select(cos_a.cmpge(cos_max), Vec4::ONE, cos_a * cos_max + sin_a * sin2.max(zero).sqrt());
             let w = Vec4::select(inside, Vec4::splat(PI), omega * top);
             let inv_omega = omega.recip();
             let inf = Vec4::splat(f32::INFINITY);
@@ -172,7 +174,7 @@ impl SyntheticBounds {
             m.weight[g] = Vec4::select(ok, w, zero);
             m.inside[g] = Vec4::select(inside, Vec4::ONE, zero);
             m.inv_omega[g] = Vec4::select(ok & !inside, inv_omega, zero);
-            m.lim2[g] = d2 - r2;
+            m.cos_max[g] = cos_max;
             total += m.weight[g];
         }
         m.total = total.element_sum();
@@ -190,9 +192,11 @@ impl SyntheticBounds {
         let (wx, wy, wz) = (Vec4::splat(wi.x), Vec4::splat(wi.y), Vec4::splat(wi.z));
         let mut sum = zero;
         for g in 0..self.groups.min(GROUPS) {
-            let t = (self.cx[g] - px) * wx + (self.cy[g] - py) * wy + (self.cz[g] - pz) * wz;
+            let (vx, vy, vz) = (self.cx[g] - px, self.cy[g] - py, self.cz[g] - pz);
+            let t = vx * wx + vy * wy + vz * wz;
+            let (ex, ey, ez) = (vy * wz - vz * wy, vz * wx - vx * wz, vx * wy - vy * wx);
             let mine = BVec4A::new(own == 4 * g, own == 4 * g + 1, own == 4 * g + 2, own == 4 * g + 3);
-            let in_cone = mine | (t.cmpgt(zero) & (t * t).cmpge(m.lim2[g]));
+            let in_cone = mine | (t.cmpgt(zero) & (ex * ex + ey * ey + ez * ez).cmple(self.radius2[g]));
             let q = Vec4::select(m.inside[g].cmpgt(zero), cos_n, Vec4::select(in_cone, m.inv_omega[g], zero));
             sum += m.weight[g] * q;
         }
@@ -233,7 +237,7 @@ impl SyntheticBounds {
             let axis = v / d2.sqrt();
             // 1 − cos θ uniform on [0, 1 − cos θmax] (= Ω/2π): exact for tiny cones too.
             let one_minus = u.x * (1.0 / (2.0 * PI)) / m.inv_omega[g][j];
-            let cos_max = (m.lim2[g][j] / d2).sqrt();
+            let cos_max = m.cos_max[g][j];
             let cos_t = (1.0 - one_minus).max(cos_max);
             let sin_t = (one_minus * (2.0 - one_minus)).max(0.0).sqrt();
             let (sp, cp) = crate::trig::sin_cos_turns(u.y);
@@ -286,13 +290,15 @@ mod tests {
             ball(Vec3::new(2.0, 0.5, 0.4), 0.4),
             ball(Vec3::new(-1.0, -3.0, 0.2), 0.2),
             ball(Vec3::new(0.2, 0.4, 2.2), 0.5),
+            // Centre below the surface, top above it: it must still be drawn.
+            ball(Vec3::new(1.2, -0.8, -0.15), 0.35),
         ];
         let b = SyntheticBounds::new(meshes.iter().map(|m| &m[..]));
-        assert_eq!(b.count, 4);
+        assert_eq!(b.count, 5);
         let (p, n) = (Vec3::new(0.1, 0.2, 0.0), Vec3::Z);
         let mut next = uniforms(7);
         let count = 400_000;
-        let (mut est, mut sq) = ([0.0f64; 4], [0.0f64; 4]);
+        let (mut est, mut sq) = ([0.0f64; 5], [0.0f64; 5]);
         for _ in 0..count {
             let (uc, u) = (next(), Vec2::new(next(), next()));
             let (wi, pdf) = b.sample(p, n, uc, u).expect("a sample");
@@ -335,40 +341,52 @@ mod tests {
         assert_eq!(b.pdf(Vec3::ZERO, Vec3::Z, Vec3::Z), 0.0);
     }
 
-    /// Lanes past the spheres are never drawn: with one sphere straight above a point whose
-    /// surface faces away from the unused lanes' centres (the origin), every direction lies in
-    /// that sphere's cone and has its cone's pdf.
+    /// Lanes past the spheres are never drawn, whether their centres (the origin) lie above or
+    /// below the surface: with one sphere straight above the point at distance 2, every
+    /// direction lies in that sphere's cone and has its cone's pdf.
     #[test]
     fn unused_lanes_are_never_drawn() {
-        let one = [ball(Vec3::new(0.0, 0.0, 3.0), 0.5)];
-        let b = SyntheticBounds::new(one.iter().map(|m| &m[..]));
-        assert_eq!((b.count, b.groups), (1, 1));
-        let p = Vec3::new(0.0, 0.0, 1.0);
-        let r2 = b.radius2[0][0];
-        let omega = 2.0 * PI * (1.0 - (1.0 - r2 / 4.0).sqrt());
-        let mut next = uniforms(5);
-        for _ in 0..10_000 {
-            let (wi, pdf) = b.sample(p, Vec3::Z, next(), Vec2::new(next(), next())).unwrap();
-            let t = (b.centre(0) - p).dot(wi);
-            assert!(t > 0.0 && t * t >= 4.0 - r2 - 1e-5, "{wi} outside the cone");
-            assert!((pdf * omega - 1.0).abs() < 1e-3, "pdf {pdf} against {}", 1.0 / omega);
+        for (c, p) in
+            [(Vec3::new(0.0, 0.0, 1.0), Vec3::new(0.0, 0.0, -1.0)), (Vec3::new(0.0, 0.0, 3.0), Vec3::new(0.0, 0.0, 1.0))]
+        {
+            let one = [ball(c, 0.5)];
+            let b = SyntheticBounds::new(one.iter().map(|m| &m[..]));
+            assert_eq!((b.count, b.groups), (1, 1));
+            let r2 = b.radius2[0][0];
+            let omega = 2.0 * PI * (1.0 - (1.0 - r2 / 4.0).sqrt());
+            let mut next = uniforms(5);
+            for _ in 0..10_000 {
+                let (wi, pdf) = b.sample(p, Vec3::Z, next(), Vec2::new(next(), next())).unwrap();
+                let t = (b.centre(0) - p).dot(wi);
+                assert!(t > 0.0 && t * t >= 4.0 - r2 - 1e-5, "{wi} outside the cone");
+                assert!((pdf * omega - 1.0).abs() < 1e-3, "pdf {pdf} against {}", 1.0 / omega);
+            }
         }
     }
 
-    /// Hard cases: a far, tiny sphere 1e4 units out, a point on a sphere, and non-finite input
-    /// give finite pdfs or none.
+    /// Hard cases give a finite direction and pdf every time an object can be seen: a small
+    /// sphere 1e4 units out seen from 1.7 units away, a sphere whose cone is a 1e-3 rad sliver,
+    /// points on a sphere's surface and at its centre. A point that is not finite gets none,
+    /// and a one-vertex mesh (nothing to see) is never drawn.
     #[test]
     fn hard_cases_stay_finite() {
-        let m = [vec![Vec3::splat(1e4)], ball(Vec3::new(0.0, 0.0, 1.0), 1.0)];
+        let m = [ball(Vec3::splat(1e4), 0.05), ball(Vec3::new(0.0, 0.0, 1.0), 1.0), ball(Vec3::new(0.0, 100.0, 50.0), 0.1)];
         let b = SyntheticBounds::new(m.iter().map(|m| &m[..]));
         let mut next = uniforms(3);
-        for p in [Vec3::ZERO, Vec3::new(0.0, 0.0, 2.0), Vec3::splat(1e4 - 1.0), Vec3::splat(f32::NAN)] {
+        for p in
+            [Vec3::ZERO, Vec3::new(0.0, 0.0, 2.0), Vec3::new(0.0, 0.0, 1.0), Vec3::splat(1e4 - 1.0), Vec3::new(0.0, 0.0, -0.5)]
+        {
             for _ in 0..1000 {
-                if let Some((wi, pdf)) = b.sample(p, Vec3::Z, next(), Vec2::new(next(), next())) {
-                    assert!(wi.is_finite() && pdf.is_finite() && pdf > 0.0, "{p} {wi} {pdf}");
-                }
+                let got = b.sample(p, Vec3::Z, next(), Vec2::new(next(), next()));
+                let (wi, pdf) = got.unwrap_or_else(|| panic!("no sample at {p}"));
+                assert!(wi.is_finite() && pdf.is_finite() && pdf > 0.0, "{p} {wi} {pdf}");
+                assert!((b.pdf(p, Vec3::Z, wi) / pdf - 1.0).abs() < 1e-3, "{p}: pdf {pdf} against {}", b.pdf(p, Vec3::Z, wi));
             }
         }
+        assert!(b.sample(Vec3::splat(f32::NAN), Vec3::Z, 0.5, Vec2::splat(0.5)).is_none());
+        let point = [vec![Vec3::new(0.0, 0.0, 3.0)]];
+        let b = SyntheticBounds::new(point.iter().map(|m| &m[..]));
+        assert!(b.sample(Vec3::ZERO, Vec3::Z, 0.5, Vec2::splat(0.5)).is_none());
     }
 
     /// Many meshes are grouped into at most MAX_SPHERES spheres that still bound every mesh.
@@ -379,7 +397,7 @@ mod tests {
         assert!(b.count <= MAX_SPHERES && !b.is_empty());
         for m in &meshes {
             for v in m {
-                assert!((0..b.count).any(|i| b.centre(i).distance(*v) <= b.radius[i / 4][i % 4]), "{v} unbounded");
+                assert!((0..b.count).any(|i| b.centre(i).distance(*v) <= b.radius2[i / 4][i % 4].sqrt()), "{v} unbounded");
             }
         }
     }

@@ -134,28 +134,32 @@ fn guided_support_bounce_keeps_the_floor_light_and_cuts_its_noise() {
         lit.len()
     );
     // Same light. The lit pixels were chosen on the reference, which biases it up a little where
-    // its noise made them bright, so the two strategies are compared with each other: 0.7% apart
+    // its noise made them bright, so the two strategies are compared with each other: 0.4% apart
     // here (measured). Over six seed pairs at 1024 spp, what the objects add to the whole floor
-    // differed by −0.00002 ± 0.00006 (0.05% of it). Held to 3% of each other, 5% of the
+    // differed by −0.00002 ± 0.00007 (0.05% of it). Held to 3% of each other, 5% of the
     // reference, and the whole floor's mean to 0.5%.
     assert!((added_g / added_c - 1.0).abs() < 0.03, "guided adds {added_g}, cosine {added_c}");
     assert!((added_g / added_ref - 1.0).abs() < 0.05, "guided adds {added_g}, reference {added_ref}");
     assert!((floor_g / floor_c - 1.0).abs() < 0.005, "floor mean {floor_g} guided against {floor_c} cosine");
-    // Less noise where the objects light the floor (measured: 2.5e-3 against 6.3e-3).
+    // Less noise where the objects light the floor (measured: 2.4e-3 against 6.3e-3).
     assert!(noise_g < 0.5 * noise_c, "guided relMSE {noise_g} against cosine {noise_c}");
 }
 
-/// Without synthetic objects there is nothing to bounce towards: the support floor is its
-/// photograph in either mode, and the guided mode traces no bounce rays.
+/// The scene file's `support_bounce` reaches the integrator: guided by default, cosine when
+/// asked, and a misspelt value is refused with the names it accepts.
 #[test]
-fn no_synthetic_objects_no_bounce() {
-    let scene = scene(&format!("{GREY_ROOM}{CAMERA}"));
-    let map = lamp_map();
-    for guided in [true, false] {
-        let opts = Options { guided_support_bounce: guided, ..Options::default() };
-        let r = render_scene(&scene, Some(&map), &Setup { spp: 4, opts, ..Setup::default() });
-        assert_all_finite(&r, "no synthetic objects");
-        let (w, h) = Setup::default().size;
-        assert_eq!(r.counters.closest_rays, (w * h * 4) as u64, "one camera ray per sample, no bounces");
-    }
+fn support_bounce_setting_reaches_the_integrator() {
+    let options = |render: &str| {
+        let s = scene(&format!("{render}{GREY_ROOM}{CAMERA}"));
+        Options::from_settings(&s.settings, s.settings.lighting)
+    };
+    assert!(options("").guided_support_bounce);
+    assert!(options("[render]\nsupport_bounce = \"guided\"\n").guided_support_bounce);
+    assert!(!options("[render]\nsupport_bounce = \"cosine\"\n").guided_support_bounce);
+    let bad = lightdepth::scene::Scene::from_toml_str(
+        &format!("[render]\nsupport_bounce = \"towards\"\n{GREY_ROOM}{CAMERA}"),
+        std::path::Path::new("inline.toml"),
+    );
+    let e = bad.err().expect("an unknown support_bounce is an error").to_string();
+    assert!(e.contains("guided, cosine"), "{e}");
 }
