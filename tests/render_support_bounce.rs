@@ -160,6 +160,7 @@ fn support_bounce_setting_reaches_the_integrator() {
         &format!("[render]\nsupport_bounce = \"towards\"\n{GREY_ROOM}{CAMERA}"),
         std::path::Path::new("inline.toml"),
     );
-    let e = bad.err().expect("an unknown support_bounce is an error").to_string();
+    let Err(e) = bad else { panic!("an unknown support_bounce must be an error") };
+    let e = e.to_string();
     assert!(e.contains("guided, cosine"), "{e}");
 }
