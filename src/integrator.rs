@@ -563,8 +563,9 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
         (lo, shadow, rho, m)
     }
 
-    /// NEE from a support point towards synthetic emitters (their light on the real surface).
-    fn support_emitters(&self, s: &Surf, n: Vec3, rho: Vec3, sampler: &mut Sampler, c: &mut Counters) -> Vec3 {
+    /// NEE from a support point towards synthetic emitters (their light on the real surface),
+    /// MIS-weighted against the bounce drawn from `org`, the bounce ray's origin.
+    fn support_emitters(&self, s: &Surf, n: Vec3, org: Vec3, rho: Vec3, sampler: &mut Sampler, c: &mut Counters) -> Vec3 {
         if self.tri_lights.is_empty() {
             return Vec3::ZERO;
         }
@@ -580,8 +581,7 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
         if self.engine.occluded(&self.shadow_ray(s.p, n, ls.wi, Some(end), 1e-4), PrimClass::Support) {
             return Vec3::ZERO;
         }
-        // At the bounce ray's origin, where the bounce's cones are drawn from.
-        let pdf_b = self.support_bounce_pdf(offset_origin(s.p, n), n, ls.wi);
+        let pdf_b = self.support_bounce_pdf(org, n, ls.wi);
         rho / PI * ls.radiance * (cos / ls.pdf) * mis(ls.pdf, pdf_b)
     }
 
@@ -790,15 +790,15 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
                     }
                     sampler.set_dimension(2 + depth * DIMS_PER_VERTEX + 4);
                     let n = s.ng;
-                    let e = self.support_emitters(&s, n, rho, sampler, c);
+                    // The bounce's cones are drawn from the ray's own origin, so that they hold
+                    // every direction in which the ray can meet a synthetic object.
+                    let org = offset_origin(s.p, n);
+                    let e = self.support_emitters(&s, n, org, rho, sampler, c);
                     self.add(&mut l, beta * e, depth, c);
                     // The sphere pick takes pair 3, which support vertices leave unused (pair 7 is
                     // where the previous vertex drew its Russian roulette: reusing it would tie
                     // the pick to the path's survival).
                     let pick_dim = 2 + depth * DIMS_PER_VERTEX + 3;
-                    // The cones are drawn from the ray's own origin, so that they hold every
-                    // direction in which the ray can meet a synthetic object.
-                    let org = offset_origin(s.p, n);
                     let Some((wi, pdf, weight)) = self.support_bounce(org, n, sampler, pick_dim) else { break };
                     beta *= rho * weight;
                     diffuse_seen = true;

@@ -64,6 +64,12 @@ fn grouped(s: &mut [Sphere], groups: usize, out: &mut Vec<Sphere>) {
     grouped(b, groups - groups / 2, out);
 }
 
+/// A vector's components, each in all four lanes.
+#[inline(always)]
+fn splat(v: Vec3) -> [Vec4; 3] {
+    [Vec4::splat(v.x), Vec4::splat(v.y), Vec4::splat(v.z)]
+}
+
 /// Lanes of four spheres (one SSE register each).
 const GROUPS: usize = MAX_SPHERES / 4;
 
@@ -71,11 +77,11 @@ const GROUPS: usize = MAX_SPHERES / 4;
 /// what its pdf needs. A cone's pdf is `inv_omega` where `v·wi > 0` and `|v × wi|² ≤ r²` (`v` =
 /// centre − p: the ray's line passes within r of the centre, without the cancellation of
 /// comparing cosines of a narrow cone); a sphere around the point
-/// (`inside` = 1) is the cosine hemisphere. Lanes past the spheres have weight 0.
+/// (`inside`) is the cosine hemisphere. Lanes past the spheres have weight 0.
 struct Mixture {
     total: f32,
     weight: [Vec4; GROUPS],
-    inside: [Vec4; GROUPS],
+    inside: [BVec4A; GROUPS],
     inv_omega: [Vec4; GROUPS],
     cos_max: [Vec4; GROUPS],
 }
@@ -127,6 +133,12 @@ impl SyntheticBounds {
         self.count == 0
     }
 
+    /// Centre − `p` for the four spheres of group `g`, by component (`p` splatted by [`splat`]).
+    #[inline(always)]
+    fn to_centres(&self, g: usize, [px, py, pz]: [Vec4; 3]) -> [Vec4; 3] {
+        [self.cx[g] - px, self.cy[g] - py, self.cz[g] - pz]
+    }
+
     fn centre(&self, i: usize) -> Vec3 {
         let (g, j) = (i / 4, i % 4);
         Vec3::new(self.cx[g][j], self.cy[g][j], self.cz[g][j])
@@ -147,15 +159,14 @@ impl SyntheticBounds {
         let mut m = Mixture {
             total: 0.0,
             weight: [zero; GROUPS],
-            inside: [zero; GROUPS],
+            inside: [BVec4A::FALSE; GROUPS],
             inv_omega: [zero; GROUPS],
             cos_max: [zero; GROUPS],
         };
-        let (px, py, pz) = (Vec4::splat(p.x), Vec4::splat(p.y), Vec4::splat(p.z));
-        let (nx, ny, nz) = (Vec4::splat(n.x), Vec4::splat(n.y), Vec4::splat(n.z));
+        let (p4, [nx, ny, nz]) = (splat(p), splat(n));
         let mut total = zero;
         for g in 0..self.groups.min(GROUPS) {
-            let (vx, vy, vz) = (self.cx[g] - px, self.cy[g] - py, self.cz[g] - pz);
+            let [vx, vy, vz] = self.to_centres(g, p4);
             let d2 = vx * vx + vy * vy + vz * vz;
             let r2 = self.radius2[g];
             let inside = d2.cmple(r2);
@@ -172,7 +183,7 @@ impl SyntheticBounds {
             let cone_ok = omega.cmpgt(zero) & inv_omega.cmplt(inf);
             let ok = w.cmpgt(zero) & w.cmplt(inf) & (inside | cone_ok);
             m.weight[g] = Vec4::select(ok, w, zero);
-            m.inside[g] = Vec4::select(inside, Vec4::ONE, zero);
+            m.inside[g] = inside;
             m.inv_omega[g] = Vec4::select(ok & !inside, inv_omega, zero);
             m.cos_max[g] = cos_max;
             total += m.weight[g];
@@ -188,16 +199,15 @@ impl SyntheticBounds {
         let zero = Vec4::ZERO;
         let cos_n = Vec4::splat(n.dot(wi).max(0.0) * (1.0 / PI));
         let own = own.unwrap_or(MAX_SPHERES);
-        let (px, py, pz) = (Vec4::splat(p.x), Vec4::splat(p.y), Vec4::splat(p.z));
-        let (wx, wy, wz) = (Vec4::splat(wi.x), Vec4::splat(wi.y), Vec4::splat(wi.z));
+        let (p4, [wx, wy, wz]) = (splat(p), splat(wi));
         let mut sum = zero;
         for g in 0..self.groups.min(GROUPS) {
-            let (vx, vy, vz) = (self.cx[g] - px, self.cy[g] - py, self.cz[g] - pz);
+            let [vx, vy, vz] = self.to_centres(g, p4);
             let t = vx * wx + vy * wy + vz * wz;
             let (ex, ey, ez) = (vy * wz - vz * wy, vz * wx - vx * wz, vx * wy - vy * wx);
             let mine = BVec4A::new(own == 4 * g, own == 4 * g + 1, own == 4 * g + 2, own == 4 * g + 3);
             let in_cone = mine | (t.cmpgt(zero) & (ex * ex + ey * ey + ez * ez).cmple(self.radius2[g]));
-            let q = Vec4::select(m.inside[g].cmpgt(zero), cos_n, Vec4::select(in_cone, m.inv_omega[g], zero));
+            let q = Vec4::select(m.inside[g], cos_n, Vec4::select(in_cone, m.inv_omega[g], zero));
             sum += m.weight[g] * q;
         }
         sum.element_sum() / m.total
@@ -229,7 +239,7 @@ impl SyntheticBounds {
         }
         let pick = pick?;
         let (g, j) = (pick / 4, pick % 4);
-        let (wi, own) = if m.inside[g][j] > 0.0 {
+        let (wi, own) = if m.inside[g].test(j) {
             (Frame::from_normal(n).to_world(cosine_hemisphere(u)), None)
         } else {
             let v = self.centre(pick) - p;

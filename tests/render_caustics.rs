@@ -6,9 +6,8 @@
 
 mod common;
 
-use common::hard_cases::box_depth;
+use common::hard_cases::ceiling_lamp_map;
 use common::*;
-use glam::Vec3;
 use lightdepth::film::PixelMean;
 use lightdepth::integrator::Options;
 
@@ -37,13 +36,7 @@ fov = 50.0
 /// Map origin at (0.3, 0.2, 1.5): a grey room with a 0.4 m square lamp of radiance 150 on the
 /// ceiling above the ball.
 fn lamp_map() -> lightdepth::map::LightDepthMap {
-    let o = Vec3::new(0.3, 0.2, 1.5);
-    map_from_fn(256, 128, o, |d| {
-        let z = box_depth(o, d);
-        let x = o + d * z;
-        let lamp = x.z > 2.99 && (x.x - 0.2).abs() < 0.2 && (x.y - 0.1).abs() < 0.2;
-        (if lamp { Vec3::splat(150.0) } else { Vec3::splat(0.25) }, z)
-    })
+    ceiling_lamp_map((0.2, 0.1), 0.2, 150.0, 0.25)
 }
 
 /// Luminance of the floor pixels (alpha 0) and how many of them stand out of their 5×5

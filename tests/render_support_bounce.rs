@@ -8,7 +8,7 @@
 
 mod common;
 
-use common::hard_cases::box_depth;
+use common::hard_cases::ceiling_lamp_map;
 use common::*;
 use glam::Vec3;
 use lightdepth::integrator::Options;
@@ -74,13 +74,7 @@ radius = 0.25
 
 /// A grey room with a 0.5 m square lamp of radiance 60 on the ceiling, off to one side.
 fn lamp_map() -> lightdepth::map::LightDepthMap {
-    let o = Vec3::new(0.3, 0.2, 1.5);
-    map_from_fn(256, 128, o, |d| {
-        let z = box_depth(o, d);
-        let x = o + d * z;
-        let lamp = x.z > 2.99 && (x.x - 0.8).abs() < 0.25 && (x.y + 0.3).abs() < 0.25;
-        (if lamp { Vec3::splat(60.0) } else { Vec3::splat(0.3) }, z)
-    })
+    ceiling_lamp_map((0.8, -0.3), 0.25, 60.0, 0.3)
 }
 
 fn luminance(c: Vec3) -> f64 {

@@ -78,6 +78,18 @@ pub fn box_depth(o: Vec3, d: Vec3) -> f32 {
     t
 }
 
+/// The 256×128 map of the box room seen from (0.3, 0.2, 1.5): radiance `rest` everywhere but a
+/// square ceiling lamp of radiance `lamp`, centred over `(x, y)` with half-width `half`.
+pub fn ceiling_lamp_map((x, y): (f32, f32), half: f32, lamp: f32, rest: f32) -> LightDepthMap {
+    let o = Vec3::new(0.3, 0.2, 1.5);
+    super::map_from_fn(256, 128, o, |d| {
+        let z = box_depth(o, d);
+        let q = o + d * z;
+        let on = q.z > 2.99 && (q.x - x).abs() < half && (q.y - y).abs() < half;
+        (Vec3::splat(if on { lamp } else { rest }), z)
+    })
+}
+
 /// The room map (128×64) seen from `o` (placed at `o + shift` in world), depth quantized to half
 /// float as Blender's RGBA-with-depth-in-alpha files store it, radiance `shade(room point)`.
 pub fn room_map(o: Vec3, shift: Vec3, shade: impl Fn(Vec3) -> Vec3) -> LightDepthMap {
