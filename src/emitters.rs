@@ -16,13 +16,15 @@
 //! (silhouettes, the poles) keep the facing model. The support bits are always used (see `Integrator::texel_on_support`).
 //!
 //! The scan casts one ray per map pixel from the map origin, once per render, looking past the
-//! synthetic objects (the map was captured without them).
+//! synthetic objects (the map was captured without them). At a silhouette, where the pixel's
+//! depth (the nearest it saw) belongs to a near surface that its centre ray misses, 16 more rays
+//! across the pixel find which surface that depth lies on.
 
 use glam::Vec3;
 use rayon::prelude::*;
 
 use crate::accel::RayEngine;
-use crate::map::LightDepthMap;
+use crate::map::{HIDDEN_MARGIN, LightDepthMap};
 use crate::ray::Ray;
 use crate::visibility::PrimClass;
 
@@ -101,20 +103,8 @@ fn modelled_normal<E: RayEngine>(
     origin: Vec3,
     t: &crate::map::Texel,
 ) -> (Option<Vec3>, bool) {
-    let mut ray = Ray::new(origin, t.dir_world);
-    let mut found = None;
-    for _ in 0..64 {
-        let Some(h) = engine.intersect(&ray) else { break };
-        if class_of(h.geom_id) != PrimClass::Synthetic {
-            found = Some(h);
-            break;
-        }
-        ray.tnear = h.t * (1.0 + 1e-5) + 1e-5;
-    }
-    let Some(hit) = found else { return (None, false) };
-    let area = t.solid_angle * t.depth * t.depth;
-    let tol = 0.02 * t.depth + 2.0 * area.max(0.0).sqrt();
-    if (hit.t - t.depth).abs() >= tol {
+    let Some(hit) = first_modelled_hit(engine, class_of, Ray::new(origin, t.dir_world)) else { return (None, false) };
+    if (hit.t - t.depth).abs() >= depth_tolerance(t) {
         return (None, false);
     }
     let mut n = hit.ng.normalize_or_zero();
@@ -122,6 +112,70 @@ fn modelled_normal<E: RayEngine>(
         n = -n;
     }
     ((n != Vec3::ZERO).then_some(n), class_of(hit.geom_id) == PrimClass::Support)
+}
+
+/// Sub-pixel positions per axis at which [`footprint_on_modelled`] looks into a pixel.
+const FOOTPRINT_GRID: usize = 4;
+
+/// Does the depth of positioned texel `(x, y)` (`t`) lie on a modelled environment or support
+/// mesh somewhere in the pixel's footprint? A capture records the nearest depth seen in each
+/// pixel, so at a silhouette the depth is the near surface's (the table top's edge) while the
+/// centre ray may pass it and reach the floor behind. Rays through a grid of sub-pixel
+/// positions find the near surface. Without this, such pixels counted as an unmodelled real
+/// object, and the floor behind a table's edge kept the map's blend of table and floor: a
+/// dotted line of the table's colour along the edge of what the capture point cannot see.
+fn footprint_on_modelled<E: RayEngine>(
+    engine: &E,
+    class_of: &(impl Fn(u32) -> PrimClass + Sync),
+    map: &LightDepthMap,
+    x: usize,
+    y: usize,
+    t: &crate::map::Texel,
+) -> bool {
+    // Only a silhouette has a neighbour behind it (what its centre ray reaches); elsewhere the
+    // centre ray's answer stands, and a large unmodelled region costs no extra rays.
+    let (wi, hi) = (map.width(), map.height());
+    let behind = |dx: usize, dy: usize| {
+        let yy = (y + dy).checked_sub(1).filter(|&yy| yy < hi);
+        yy.is_some_and(|yy| map.texel((x + wi + dx - 1) % wi, yy).depth > t.depth * (1.0 + HIDDEN_MARGIN))
+    };
+    if !(0..9).any(|k| k != 4 && behind(k % 3, k / 3)) {
+        return false;
+    }
+    let (w, h) = (wi as f32, hi as f32);
+    let transform = map.transform();
+    let tol = depth_tolerance(t);
+    (0..FOOTPRINT_GRID * FOOTPRINT_GRID).any(|k| {
+        let f = |i: usize| (i as f32 + 0.5) / FOOTPRINT_GRID as f32;
+        let uv = glam::Vec2::new((x as f32 + f(k % FOOTPRINT_GRID)) / w, (y as f32 + f(k / FOOTPRINT_GRID)) / h);
+        let dir = transform.ltw_dir(crate::map::equirect::uv_to_dir(uv));
+        first_modelled_hit(engine, class_of, Ray::new(transform.origin, dir))
+            .is_some_and(|hit| (hit.t - t.depth).abs() < tol)
+    })
+}
+
+/// The first hit along `ray` on a mesh that is not synthetic (the map was captured without the
+/// synthetic objects).
+fn first_modelled_hit<E: RayEngine>(
+    engine: &E,
+    class_of: &(impl Fn(u32) -> PrimClass + Sync),
+    mut ray: Ray,
+) -> Option<crate::ray::Hit> {
+    for _ in 0..64 {
+        let h = engine.intersect(&ray)?;
+        if class_of(h.geom_id) != PrimClass::Synthetic {
+            return Some(h);
+        }
+        ray.tnear = h.t * (1.0 + 1e-5) + 1e-5;
+    }
+    None
+}
+
+/// How far a modelled hit may lie from texel `t`'s depth and still be its surface: 2% of the
+/// depth (half-float depth, capture noise) plus twice the pixel's footprint size.
+fn depth_tolerance(t: &crate::map::Texel) -> f32 {
+    let area = t.solid_angle * t.depth * t.depth;
+    0.02 * t.depth + 2.0 * area.max(0.0).sqrt()
 }
 
 /// Largest 1/cos_o stored: 1/[`MIN_COS_ORIGIN`].
@@ -162,11 +216,12 @@ impl MapSurfaces {
                 let t = map.texel(x, y);
                 let Some(c) = t.position else { return ([0; 4], 0) };
                 let (modelled, support) = modelled_normal(engine, &class_of, origin, &t);
+                let on_modelled = modelled.is_some() || footprint_on_modelled(engine, &class_of, map, x, y, &t);
                 let Some(n) = modelled.or_else(|| depth_gradient_normal(map, origin, x, y)) else {
-                    return ([0; 4], (support as u8) << 1);
+                    return ([0; 4], on_modelled as u8 | (support as u8) << 1);
                 };
                 let co = n.dot((origin - c).normalize_or_zero()).max(MIN_COS_ORIGIN);
-                (encode(n, 1.0 / co), modelled.is_some() as u8 | (support as u8) << 1)
+                (encode(n, 1.0 / co), on_modelled as u8 | (support as u8) << 1)
             })
             .unzip();
         let mut support = vec![0u64; (w * h).div_ceil(64)];

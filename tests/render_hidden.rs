@@ -236,3 +236,53 @@ radius = 0.15
     let floor = CAPTURE_AT + dir * (-CAPTURE_AT.z / dir.z);
     assert!(matches!(map.hides_point(floor, Vec3::Z), Occlusion::Behind { .. }));
 }
+
+/// The floor along the edge of what the capture point cannot see. A capture keeps the nearest
+/// depth seen in each pixel, so the map's pixels along the table top's silhouette hold the
+/// table's depth and a blend of table and floor, while their centre rays pass the edge and
+/// reach the floor. Those pixels must count as lying on the modelled table: the floor just
+/// behind the edge is then reshaded like the rest of what the table hides, instead of taking
+/// the blend (a dotted red line along the edge of the table's projection).
+#[test]
+fn floor_along_the_tables_silhouette_is_not_tinted_by_it() {
+    let scene = scene(ROOM);
+    let map: LightDepthMap = capture_map(&scene, CAPTURE_AT, (256, 128), 64, 3);
+    let camera = scene.camera(None).unwrap().camera;
+    let size = (128u32, 96u32);
+    let cam = camera.prepare(size.0 as f32 / size.1 as f32);
+    // The table top's shadow from the capture point on the floor, and a band 8 cm wide outside
+    // it (about two map pixels there).
+    let proj = CAPTURE_AT.z / (CAPTURE_AT.z - 0.75);
+    let (hx, hy) = (0.6 * proj, 0.4 * proj);
+    let mut band = Vec::new();
+    for y in 0..size.1 {
+        for x in 0..size.0 {
+            let film = Vec2::new((x as f32 + 0.5) / size.0 as f32, (y as f32 + 0.5) / size.1 as f32);
+            let Some(ray) = cam.generate_ray(film, Vec2::splat(0.5)) else { continue };
+            if ray.dir.z >= 0.0 {
+                continue;
+            }
+            let p = ray.org + ray.dir * (-ray.org.z / ray.dir.z);
+            let (dx, dy) = (p.x.abs() - hx, p.y.abs() - hy);
+            // Outside the shadow, within the band, and clear of the table's legs-free corners.
+            if dx.max(dy) > 0.0 && dx.max(dy) < 0.08 && p.x.abs() < 1.9 && p.y.abs() < 1.9 {
+                band.push((y * size.0 + x) as usize);
+            }
+        }
+    }
+    assert!(band.len() > 30, "{} band pixels", band.len());
+    let render = |lighting: Lighting, spp: u32| {
+        let opts = Options { lighting, max_bounces: scene.settings.max_bounces, ..Options::default() };
+        let s = Setup { spp, size, opts, ..Setup::default() };
+        render_with_camera(&scene, Some(&map), &s, &camera, FilterSampler::box_filter()).means()
+    };
+    let (ld, truth) = (render(Lighting::LightDepth, 32), render(Lighting::Full, 256));
+    let got = mean_of(&ld, &band, |p| p.radiance);
+    let want = mean_of(&truth, &band, |p| p.radiance);
+    // Redness: the table is red (0.7, 0.12, 0.08), the floor blue-grey (0.3, 0.35, 0.45).
+    let (r_got, r_want) = (got.x / got.z, want.x / want.z);
+    eprintln!("band of {} pixels: light-depth {got} (red/blue {r_got:.3}), truth {want} (red/blue {r_want:.3})", band.len());
+    assert!((r_got / r_want - 1.0).abs() < 0.05, "the floor along the silhouette is tinted: {r_got:.3} against {r_want:.3}");
+    let rel = ((got - want).abs() / want).max_element();
+    assert!(rel < 0.1, "the floor along the silhouette: {got} vs truth {want}");
+}
