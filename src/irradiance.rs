@@ -99,6 +99,11 @@ pub fn support_sample_weight(map: &LightDepthMap, p: Vec3, n: Vec3, ls: &MapLigh
 const MAX_TEXELS: usize = 32 * 1024;
 /// Grid nodes along the diagonal of the support geometry's bounding box.
 const GRID_PER_DIAGONAL: f32 = 192.0;
+/// Side, in grid cells, of the tiles over which support-light tables are averaged
+/// ([`IrradianceCache::plane_tiles`]): about a sixth of the support geometry's diagonal.
+pub const TILE_CELLS: f32 = 32.0;
+/// Most tiles per axis of one plane.
+pub const MAX_TILES: usize = 4;
 const SHARDS: usize = 16;
 /// Most nodes a plane side keeps in a dense array; larger grids (planes much larger than the
 /// support geometry's bounding box cannot be, but a sliver plane's range might be) use the map.
@@ -441,8 +446,47 @@ impl IrradianceCache {
     /// `k × k` points spread over the range of `plane`'s triangles, and the unit normal of its
     /// side `front`.
     pub fn plane_points(&self, plane: u32, front: bool, k: usize) -> (Vec<Vec3>, Vec3) {
+        self.points_in(plane, front, k, self.extent[plane as usize])
+    }
+
+    /// The tiles `plane`'s range is cut into along its two axes: tiles of about [`TILE_CELLS`]
+    /// grid cells, at most [`MAX_TILES`] per axis, and one for a plane without a finite range.
+    pub fn plane_tiles(&self, plane: u32) -> (usize, usize) {
+        let (ulo, uhi, vlo, vhi) = self.extent.get(plane as usize).copied().unwrap_or((0.0, 0.0, 0.0, 0.0));
+        let n = |lo: f32, hi: f32| {
+            let t = ((hi - lo) / TILE_CELLS).round();
+            if t.is_finite() { (t as usize).clamp(1, MAX_TILES) } else { 1 }
+        };
+        (n(ulo, uhi), n(vlo, vhi))
+    }
+
+    /// The tile of `plane` ([`Self::plane_tiles`], numbered along the first axis first) that
+    /// holds point `p`; points off the range take the nearest tile.
+    #[inline]
+    pub fn tile_of(&self, plane: u32, p: Vec3) -> usize {
+        let (tu, tv) = self.plane_tiles(plane);
+        if tu * tv == 1 {
+            return 0;
+        }
         let pl = &self.planes[plane as usize];
         let (ulo, uhi, vlo, vhi) = self.extent[plane as usize];
+        // NaN casts to 0: the first tile.
+        let at = |x: f32, lo: f32, hi: f32, n: usize| (((x - lo) / (hi - lo) * n as f32) as usize).min(n - 1);
+        at(pl.frame.t.dot(p) / self.cell, ulo, uhi, tu) + tu * at(pl.frame.b.dot(p) / self.cell, vlo, vhi, tv)
+    }
+
+    /// [`Self::plane_points`] over tile `tile` of `plane` only.
+    pub fn tile_points(&self, plane: u32, front: bool, tile: usize, k: usize) -> (Vec<Vec3>, Vec3) {
+        let (tu, tv) = self.plane_tiles(plane);
+        let (ulo, uhi, vlo, vhi) = self.extent[plane as usize];
+        let (iu, iv) = ((tile % tu) as f32, ((tile / tu) % tv) as f32);
+        let (du, dv) = ((uhi - ulo) / tu as f32, (vhi - vlo) / tv as f32);
+        self.points_in(plane, front, k, (ulo + du * iu, ulo + du * (iu + 1.0), vlo + dv * iv, vlo + dv * (iv + 1.0)))
+    }
+
+    /// `k × k` points spread over the range `(ulo, uhi, vlo, vhi)` (in grid cells) of `plane`.
+    fn points_in(&self, plane: u32, front: bool, k: usize, (ulo, uhi, vlo, vhi): (f32, f32, f32, f32)) -> (Vec<Vec3>, Vec3) {
+        let pl = &self.planes[plane as usize];
         let at = |lo: f32, hi: f32, i: usize| (lo + (hi - lo) * (i as f32 + 0.5) / k as f32) * self.cell;
         let points = (0..k * k)
             .map(|i| pl.frame.n * pl.offset + pl.frame.t * at(ulo, uhi, i % k) + pl.frame.b * at(vlo, vhi, i / k))

@@ -1,6 +1,6 @@
-//! Light sampling for support points: for each side of each support plane, a distribution over
-//! the map's pixels in proportion to what each pixel adds to E0 on that plane, mixed with the
-//! map's own distribution.
+//! Light sampling for support points: for each side of each support plane, and for each tile of
+//! a large plane, a distribution over the map's pixels in proportion to what each pixel adds to
+//! E0 there, mixed with the map's own distribution.
 //!
 //! The support estimators weigh a light sample by its share of E0 at the receiver, `w/E0`. The
 //! map's own distribution (luminance × solid angle seen from the capture point) can give a
@@ -10,17 +10,26 @@
 //! values from sample to sample. Drawing pixels in proportion to their E0 terms averaged over the
 //! plane (the facing or surface patch model, as E0 uses) makes `w/E0` close to 1 for every
 //! pixel, so a blocked sample takes the estimate near 0 and an unblocked one leaves it at M.
+//!
 //! The table mixes in the map's distribution at [`MAP_FRACTION`] of its probability, so that
 //! every pixel the map can draw keeps a positive probability wherever the plane's points missed
 //! it (up to the f32 rounding of the table's CDF steps, which the map's own table shares). Any pdf
 //! leaves the estimators' expectations unchanged; this one only lowers their variance.
 //!
-//! A side's table is built on first use, on the thread that first needs it (a pure function of
-//! the plane, the map and the emitter normals, so it is the same under any thread count), and
-//! holds about 5 bytes per map pixel (the conditional CDFs and their guide tables). Which planes
-//! get tables is decided up front, largest first, within [`BUDGET`] bytes; the others, and the
-//! sides beyond it, sample by the map's own distribution. A scanned floor that splits into
-//! thousands of near-coplanar planes therefore keeps its memory bounded.
+//! One average for a whole floor is dominated by the light most of the floor gets (the lamp),
+//! and serves badly the points that get theirs from nearby walls or table legs: in a corner of
+//! a box room `w/E0` had a variance of 23.5, and the control variate swung far below 0 where a
+//! synthetic object blocked such a light (black speckles in contact shadows). So a plane is cut
+//! along each axis into tiles of about [`TILE_CELLS`] grid cells (at most [`MAX_TILES`]), each
+//! with its own table averaged over [`TILE_K`]² points of the tile: 0.82 in that corner.
+//!
+//! A table is built on first use, on the thread that first needs it (a pure function of the
+//! plane, the tile, the map and the emitter normals, so it is the same under any thread count),
+//! and holds about 5 bytes per map pixel (the conditional CDFs and their guide tables). Which
+//! planes get tables is decided up front, largest first, within [`BUDGET`] bytes (a plane whose
+//! tiles do not fit gets one table if that fits); the others sample by the map's own
+//! distribution. A scanned floor that splits into thousands of near-coplanar planes therefore
+//! keeps its memory bounded.
 
 use std::sync::OnceLock;
 
@@ -28,13 +37,19 @@ use glam::{Vec2, Vec3};
 
 use crate::emitters::MapSurfaces;
 use crate::irradiance::{IrradianceCache, outside_slab, support_light_weight};
+#[cfg(doc)]
+use crate::irradiance::{MAX_TILES, TILE_CELLS};
 use crate::map::distribution::{CellSample, Distribution2D};
 use crate::map::{LightDepthMap, MapLightSample, luminance};
 
 /// Share of each table's probability that follows the map's own distribution.
 pub const MAP_FRACTION: f32 = 0.25;
-/// Points per side of the `K × K` grid over a plane at which the pixels' E0 terms are averaged.
+/// Points per side of the `K × K` grid over an untiled plane at which the pixels' E0 terms are
+/// averaged.
 const K: usize = 3;
+/// Points per side of the grid over a tile: a tile is small, and 3 × 3 points there gave the
+/// same noise as 2 × 2 at 2.25 times the build cost.
+pub const TILE_K: usize = 2;
 /// Most bytes the tables of all planes may take (both sides of each eligible plane counted).
 pub const BUDGET: usize = 256 << 20;
 /// Most cells a table has: larger maps are tabled over square blocks of pixels (cells), and a
@@ -45,12 +60,16 @@ pub const MAX_CELLS: usize = 1 << 18;
 /// Per support plane and side, the pixel distribution (`None`: nothing on that side receives
 /// light); `None` for the planes without tables.
 pub struct SupportLights {
-    sides: Vec<Option<[OnceLock<Option<Distribution2D>>; 2]>>,
+    /// Per plane and side, one table per tile of the plane ([`IrradianceCache::tile_of`]).
+    sides: Vec<Option<[Tables; 2]>>,
     /// The map's cells as the builds read them, gathered by the first build.
     texels: OnceLock<Texels>,
     /// Map pixels along a cell's side (1: the tables are over pixels).
     f: usize,
 }
+
+/// One side's tables, one per tile, each built on first use (`None`: nothing there receives light).
+type Tables = Vec<OnceLock<Option<Distribution2D>>>;
 
 /// Per cell (`f × f` map pixels; one pixel for `f = 1`): its luminance (per unit solid angle:
 /// Σ luminance·Ω / ΣΩ over its pixels), its patch area ΣΩ·z² with the centre pixel's depth (ΣΩ
@@ -142,13 +161,18 @@ impl SupportLights {
     pub fn with_limits(cache: &IrradianceCache, map: &LightDepthMap, budget: usize, max_cells: usize) -> SupportLights {
         let pixels = map.width() * map.height();
         let f = ((pixels as f64 / max_cells.max(1) as f64).sqrt().ceil() as usize).max(1);
-        let per_side = map.width().div_ceil(f) * map.height().div_ceil(f) * 5 + 4096;
-        let allowed = budget / (2 * per_side);
+        let per_table = map.width().div_ceil(f) * map.height().div_ceil(f) * 5 + 4096;
         let mut order: Vec<u32> = (0..cache.plane_count() as u32).collect();
         order.sort_by(|&a, &b| cache.plane_area(b).total_cmp(&cache.plane_area(a)).then(a.cmp(&b)));
-        let mut sides: Vec<Option<[OnceLock<Option<Distribution2D>>; 2]>> = (0..cache.plane_count()).map(|_| None).collect();
-        for &p in order.iter().take(allowed) {
-            sides[p as usize] = Some([OnceLock::new(), OnceLock::new()]);
+        let mut sides: Vec<Option<[Tables; 2]>> = (0..cache.plane_count()).map(|_| None).collect();
+        // Largest planes first, each with its tiles while they fit, else untiled while that fits.
+        let mut left = budget;
+        for &p in &order {
+            let (tu, tv) = cache.plane_tiles(p);
+            let Some(tiles) = [tu * tv, 1].into_iter().find(|&t| 2 * t * per_table <= left) else { break };
+            left -= 2 * tiles * per_table;
+            let side = || (0..tiles).map(|_| OnceLock::new()).collect::<Vec<_>>();
+            sides[p as usize] = Some([side(), side()]);
         }
         SupportLights { sides, texels: OnceLock::new(), f }
     }
@@ -175,7 +199,14 @@ impl SupportLights {
     ) -> Option<MapLightSample> {
         let texels = || self.texels.get_or_init(|| Texels::gather(map, self.f));
         let table = match self.sides.get(plane as usize) {
-            Some(Some(s)) => s[front as usize].get_or_init(|| build(texels(), cache, surfaces, plane, front)).as_ref(),
+            Some(Some(s)) => {
+                let tiles = &s[front as usize];
+                // A plane kept untiled (the budget) has one table for all its points.
+                let tile = if tiles.len() > 1 { cache.tile_of(plane, p) } else { 0 };
+                tiles.get(tile).and_then(|t| {
+                    t.get_or_init(|| build(texels(), cache, surfaces, plane, front, (tiles.len() > 1).then_some(tile))).as_ref()
+                })
+            }
             _ => None,
         };
         let Some(table) = table else { return map.sample(u, p) };
@@ -231,6 +262,7 @@ impl SupportLights {
                 .iter()
                 .flatten()
                 .flatten()
+                .flatten()
                 .filter_map(|s| s.get().and_then(|d| d.as_ref()))
                 .map(|d| d.heap_bytes())
                 .sum::<usize>()
@@ -250,8 +282,12 @@ fn build(
     surfaces: Option<&MapSurfaces>,
     plane: u32,
     front: bool,
+    tile: Option<usize>,
 ) -> Option<Distribution2D> {
-    let (points, n) = cache.plane_points(plane, front, K);
+    let (points, n) = match tile {
+        Some(t) => cache.tile_points(plane, front, t, TILE_K),
+        None => cache.plane_points(plane, front, K),
+    };
     if points.is_empty() {
         return None;
     }
@@ -391,6 +427,80 @@ pub(crate) mod tests {
                 // Under the lamp: the map draws the lamp far less often than it matters here.
                 assert!(v_g < 0.5 * v_own, "{p}: guided variance {v_g} vs {v_own}");
             }
+        }
+    }
+
+    /// Mean and variance of `w/E0` over `n` draws of `lights` at floor point `p` (normal +Z).
+    fn w_over_e0(lights: &SupportLights, cache: &IrradianceCache, map: &LightDepthMap, p: Vec3, n: usize) -> (f64, f64) {
+        let side = cache.plane_side(0, 0, Vec3::Z).expect("support triangle");
+        let e0 = cache.exact(p, Vec3::Z).x as f64;
+        let mut rng = 0x9e37_79b9_7f4a_7c15u64;
+        let mut next = || {
+            rng = crate::sampler::mix64(rng.wrapping_add(0x2545_f491_4f6c_dd1d));
+            (rng >> 40) as f32 / (1u64 << 24) as f32
+        };
+        let (mut s1, mut s2) = (0.0f64, 0.0f64);
+        for _ in 0..n {
+            let (u, uc) = (Vec2::new(next(), next()), next());
+            let r = lights
+                .sample(cache, map, None, side, uc, u, p)
+                .map_or(0.0, |ls| support_sample_weight(map, p, Vec3::Z, &ls).x as f64 / e0);
+            (s1, s2) = (s1 + r, s2 + r * r);
+        }
+        let m = s1 / n as f64;
+        (m, s2 / n as f64 - m * m)
+    }
+
+    fn floor_cache(map: &LightDepthMap) -> IrradianceCache {
+        const POSITIONS: [Vec3; 4] =
+            [Vec3::new(-2.0, -2.0, 0.0), Vec3::new(2.0, -2.0, 0.0), Vec3::new(2.0, 2.0, 0.0), Vec3::new(-2.0, 2.0, 0.0)];
+        let indices = [[0u32, 1, 2], [0, 2, 3]];
+        IrradianceCache::new(map, [CacheMesh { class: PrimClass::Support, positions: &POSITIONS, indices: &indices }], None)
+    }
+
+    /// A plane's tiles cover its range: each tile's points fall in that tile, the floor's 4 m
+    /// make 4 × 4 tiles, and points off the range take the nearest tile.
+    #[test]
+    fn tiles_cover_the_plane() {
+        let map = room();
+        let cache = floor_cache(&map);
+        assert_eq!(cache.plane_tiles(0), (4, 4));
+        let mut seen = [false; 16];
+        for (t, seen_t) in seen.iter_mut().enumerate() {
+            let (points, n) = cache.tile_points(0, true, t, 3);
+            assert_eq!((points.len(), n), (9, Vec3::Z));
+            for q in points {
+                assert_eq!(cache.tile_of(0, q), t, "{q} of tile {t}");
+                assert!(q.x.abs() < 2.0 && q.y.abs() < 2.0 && q.z.abs() < 1e-6);
+                *seen_t = true;
+            }
+        }
+        assert!(seen.iter().all(|&s| s));
+        assert_eq!(cache.tile_of(0, Vec3::new(-9.0, -9.0, 0.0)), 0);
+        assert_eq!(cache.tile_of(0, Vec3::new(9.0, 9.0, 0.0)), 15);
+        assert_eq!(cache.tile_of(0, Vec3::NAN), 0);
+    }
+
+    /// Tables averaged over a tile of the floor follow each receiver's own weights more closely
+    /// than one table for the whole floor: `w/E0` keeps its mean of 1 and spreads less, most of
+    /// all away from the lamp, whose light the whole-floor table is dominated by.
+    #[test]
+    fn tiled_tables_cut_the_spread_further() {
+        let map = room();
+        let cache = floor_cache(&map);
+        let tiled = SupportLights::new(&cache, &map);
+        // A budget for one untiled plane only.
+        let per_table = map.width() * map.height() * 5 + 4096;
+        let whole = SupportLights::with_budget(&cache, &map, 2 * per_table);
+        assert_eq!((tiled.guided_planes(), whole.guided_planes()), (1, 1));
+        for p in [Vec3::new(1.2, 0.0, 0.0), Vec3::new(-1.8, -1.8, 0.0), Vec3::new(-1.5, 1.0, 0.0)] {
+            let ((m_t, v_t), (m_w, v_w)) = (w_over_e0(&tiled, &cache, &map, p, 200_000), w_over_e0(&whole, &cache, &map, p, 200_000));
+            eprintln!("{p}: E[w/E0] tiled {m_t:.4} (var {v_t:.4}), whole plane {m_w:.4} (var {v_w:.4})");
+            // Within four standard errors (the whole-plane table's spread near the corner is
+            // heavy-tailed), plus the pixel-centre approximation's 0.5%.
+            let tol = |v: f64| 4.0 * (v / 200_000.0).sqrt() + 0.005;
+            assert!((m_t - 1.0).abs() < tol(v_t) && (m_w - 1.0).abs() < tol(v_w), "{p}: {m_t} {m_w}");
+            assert!(v_t < 0.8 * v_w, "{p}: tiled variance {v_t} vs {v_w}");
         }
     }
 
