@@ -58,8 +58,9 @@ const FIREFLY: f64 = 0.3;
 /// independent seed, so a slope this steep is convergence, not correlation.
 const SLOPE: (f64, f64) = (-3.0, -0.8);
 
-/// Convergence of one case, with the measured numbers printed for the record.
-fn converges(case: Case, check_fireflies: bool) {
+/// Convergence of one case, with the measured numbers printed for the record. Returns relMSE
+/// at the ladder's rungs.
+fn converges(case: Case, check_fireflies: bool) -> [f64; 3] {
     let s = |spp: u32, seed: u64| Setup { spp, seed, opts: case.opts, ..Setup::default() };
     let reference = render_scene(&case.scene, Some(&case.map), &s(REFERENCE_SPP, 1001));
     assert_all_finite(&reference, case.name);
@@ -94,6 +95,7 @@ fn converges(case: Case, check_fireflies: bool) {
     assert!(errs[0] > errs[1] && errs[1] > errs[2], "{}: relMSE not strictly decreasing: {errs:?}", case.name);
     assert!(slope > SLOPE.0 && slope < SLOPE.1, "{}: log-log slope {slope} (relMSE {errs:?})", case.name);
     assert!(!check_fireflies || max_err < FIREFLY * ref_max, "{}: firefly: max error {max_err} at 64 spp, reference max {ref_max}", case.name);
+    [errs[0], errs[1], errs[2]]
 }
 
 const O: Vec3 = Vec3::new(0.0, 0.0, 1.5);
@@ -169,12 +171,15 @@ fn grazing_rays_along_the_floor() {
     converges(grazing_case(SupportEstimator::ControlVariate), true);
 }
 
-/// The same with eq. 3: relMSE 6.5, 14.0, 2.9 at 4, 16, 64 spp (not decreasing); the floor's
-/// shadow pass reads 0.51 at 1024 spp where nothing is blocked (the rare huge samples missing).
+/// The same with eq. 3, whose samples weigh the light by `w/E0` unblocked as well as blocked.
+/// Next to a wall corner, one support-light table for the whole floor drew the nearby wall texels
+/// far less often than they matter there: relMSE 6.5, 14.0, 2.9 at 4, 16, 64 spp, not
+/// decreasing, and this test was ignored until session 11. With a table per tile of the floor
+/// it reads 1.22, 0.224, 0.050 (one table for the floor, as the code is now: 542, 105, 11).
 #[test]
-#[ignore = "eq. 3 near a wall corner: map-luminance light sampling gives wall texels weights up to 1600x E0 at 0.1 m from two walls; not converged by 64 (or 1024) spp"]
 fn grazing_rays_along_the_floor_eq3() {
-    converges(grazing_case(SupportEstimator::Eq3), true);
+    let errs = converges(grazing_case(SupportEstimator::Eq3), true);
+    assert!(errs[2] < 0.5, "eq. 3 along the floor: relMSE {} at 64 spp", errs[2]);
 }
 
 #[test]
