@@ -114,6 +114,14 @@ fn modelled_normal<E: RayEngine>(
     ((n != Vec3::ZERO).then_some(n), class_of(hit.geom_id) == PrimClass::Support)
 }
 
+/// Largest angle between a receiver's normal and a map pixel's emitter normal for the pixel to
+/// count as showing the receiver's surface ([`MapSurfaces::shows_surface`]), in degrees: well
+/// above the quantization and depth-gradient noise of the normals (about 1°), well below the
+/// 90° between a floor and a wall.
+pub const SAME_SURFACE_ANGLE: f32 = 30.0;
+/// cos([`SAME_SURFACE_ANGLE`]).
+const SAME_SURFACE_COS: f32 = 0.866_025_4;
+
 /// Sub-pixel positions per axis at which [`footprint_on_modelled`] looks into a pixel.
 const FOOTPRINT_GRID: usize = 4;
 
@@ -250,6 +258,15 @@ impl MapSurfaces {
     #[inline]
     pub fn emitter(&self, x: u32, y: u32) -> Option<(Vec3, f32)> {
         decode(*self.emit.get(y as usize * self.width + x as usize)?)
+    }
+
+    /// Can pixel `(x, y)` show a surface whose unit normal is `n` (facing the map origin)? Yes
+    /// unless the pixel's emitter normal is known and more than [`SAME_SURFACE_ANGLE`] off `n`:
+    /// the pixel then shows another surface (the table top's, next to the edge of its front
+    /// face; the wall's, next to the floor).
+    #[inline]
+    pub fn shows_surface(&self, x: u32, y: u32, n: Vec3) -> bool {
+        self.emitter(x, y).is_none_or(|(ne, _)| ne.dot(n) > SAME_SURFACE_COS)
     }
 
     /// Does pixel `(x, y)`'s light lie on a modelled environment or support mesh?

@@ -191,6 +191,25 @@ fn captured_m(m: &LightDepthMap, p: Vec3, view: Option<&MapPoint>) -> Vec3 {
     view.map_or_else(|| m.radiance_point(p), |v| m.radiance_at(v))
 }
 
+/// M at a room point viewed as `v` whose surface has unit normal `n` (facing the map origin):
+/// the bilinear lookup over only those of its four pixels that show that surface
+/// ([`MapSurfaces::shows_surface`]), so that a floor point next to a wall, or a table's edge,
+/// does not take the other surface's colour. `None` when none of the four does.
+#[inline]
+fn surface_m(m: &LightDepthMap, surfaces: &MapSurfaces, v: &MapPoint, n: Vec3) -> Option<Vec3> {
+    let (mut sum, mut w, mut flat, mut k) = (Vec3::ZERO, 0.0f32, Vec3::ZERO, 0u32);
+    for (x, y, t) in m.bilinear_taps(v) {
+        if surfaces.shows_surface(x as u32, y as u32, n) {
+            let c = m.pixel_radiance(x, y);
+            (sum, w, flat, k) = (sum + c * t, w + t, flat + c, k + 1);
+        }
+    }
+    // Only pixels of zero weight show the surface (the point sits on a pixel centre's column or
+    // row): their plain mean.
+    let c = if w > 0.0 { sum / w } else { flat / k as f32 };
+    (k > 0 && c.is_finite()).then_some(c)
+}
+
 /// Bsdf for a material.
 pub fn bsdf_of(m: &Material) -> Bsdf {
     match *m {
@@ -326,11 +345,28 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
     /// right from the capture point), so such points keep the map.
     fn map_cannot_see(&self, m: &LightDepthMap, v: &MapPoint, s: &Surf) -> bool {
         match m.hides(v, s.p, s.ng) {
-            Occlusion::Visible => false,
+            // None of its four pixels shows this surface, and one of them lies on a modelled
+            // mesh (the thin front face of a table top, seen edge-on from the capture point):
+            // what they show is that mesh.
+            Occlusion::Visible => self.surfaces.as_ref().is_some_and(|f| {
+                let taps = m.bilinear_taps(v);
+                taps.iter().all(|&(x, y, _)| !f.shows_surface(x as u32, y as u32, s.ng))
+                    && taps.iter().any(|&(x, y, _)| f.on_modelled(x as u32, y as u32))
+            }),
             Occlusion::BackFacing => true,
             Occlusion::Behind { pixel: (x, y) } => {
                 self.surfaces.as_ref().is_some_and(|f| f.on_modelled(x as u32, y as u32))
             }
+        }
+    }
+
+    /// M at room point `s` (its [`MapPoint`] set): the surface-aware lookup ([`surface_m`]) when
+    /// the room is modelled, else the bilinear one.
+    #[inline]
+    fn m_of(&self, m: &LightDepthMap, s: &Surf) -> Vec3 {
+        match (&self.surfaces, s.view.as_ref()) {
+            (Some(f), Some(v)) => surface_m(m, f, v, s.ng).unwrap_or_else(|| m.radiance_at(v)),
+            _ => captured_m(m, s.p, s.view.as_ref()),
         }
     }
 
@@ -511,7 +547,7 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
     /// the Lambertian albedo π·ES that continues the path, and the captured radiance M(p̂).
     fn support(&self, s: &Surf, wo: Vec3, depth: u32, sampler: &mut Sampler, c: &mut Counters) -> (Vec3, f32, Vec3, Vec3) {
         let Some(map) = self.map else { return (Vec3::ZERO, 1.0, Vec3::ZERO, Vec3::ZERO) };
-        let m = captured_m(map, s.p, s.view.as_ref());
+        let m = self.m_of(map, s);
         let Some(cache) = self.e0.as_ref().filter(|_| self.has_synthetic) else {
             return (m, 1.0, Vec3::ZERO, m);
         };
@@ -753,7 +789,10 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
                 PrimClass::Environment => {
                     let (le, w) = match prev {
                         Prev::Camera => {
-                            let le = self.captured(s.p, s.view.as_ref(), ray.dir, true);
+                            let le = match self.map {
+                                Some(m) if self.opts.lighting == Lighting::LightDepth => self.m_of(m, &s),
+                                _ => self.captured(s.p, s.view.as_ref(), ray.dir, true),
+                            };
                             out.plate = le;
                             out.albedo = Vec3::ZERO;
                             (le, 1.0)

@@ -286,3 +286,58 @@ fn floor_along_the_tables_silhouette_is_not_tinted_by_it() {
     let rel = ((got - want).abs() / want).max_element();
     assert!(rel < 0.1, "the floor along the silhouette: {got} vs truth {want}");
 }
+
+/// The floor along the foot of a wall. A map pixel there may show the wall, lit differently from
+/// the floor; a bilinear lookup from a floor point blends it in (a bright line along every
+/// floor–wall edge). The lookup takes only the pixels whose surface normal is the receiver's.
+#[test]
+fn floor_along_the_walls_is_not_tinted_by_them() {
+    let scene = scene(ROOM);
+    let map: LightDepthMap = capture_map(&scene, CAPTURE_AT, (256, 128), 64, 3);
+    // Looking down at the corner of the floor and two walls, from inside the room, clear of the
+    // table.
+    let camera = Camera::perspective(Vec3::new(0.2, 1.0, 1.2), Vec3::new(-1.9, 1.9, 0.0), Vec3::Z, 40.0);
+    let size = (96u32, 96u32);
+    let cam = camera.prepare(1.0);
+    let (mut band, mut clear) = (Vec::new(), Vec::new());
+    for y in 0..size.1 {
+        for x in 0..size.0 {
+            let film = Vec2::new((x as f32 + 0.5) / size.0 as f32, (y as f32 + 0.5) / size.1 as f32);
+            let Some(ray) = cam.generate_ray(film, Vec2::splat(0.5)) else { continue };
+            if ray.dir.z >= 0.0 {
+                continue;
+            }
+            let p = ray.org + ray.dir * (-ray.org.z / ray.dir.z);
+            // Floor points within 4 cm of a wall (about a map pixel there), before the corner.
+            let near_wall = (p.x < -1.96 && p.y < 1.9) || (p.y > 1.96 && p.x > -1.9);
+            if near_wall && p.x > -2.0 && p.y < 2.0 {
+                band.push((y * size.0 + x) as usize);
+            }
+            // And a band 15–30 cm from them, where no map pixel shows a wall.
+            let (dx, dy) = (p.x + 2.0, 2.0 - p.y);
+            if dx.min(dy) > 0.15 && dx.min(dy) < 0.3 && p.x < 0.0 && p.y > 0.0 {
+                clear.push((y * size.0 + x) as usize);
+            }
+        }
+    }
+    assert!(band.len() > 20, "{} band pixels", band.len());
+    let render = |lighting: Lighting, spp: u32| {
+        let opts = Options { lighting, max_bounces: scene.settings.max_bounces, ..Options::default() };
+        let s = Setup { spp, size, opts, ..Setup::default() };
+        render_with_camera(&scene, Some(&map), &s, &camera, FilterSampler::box_filter()).means()
+    };
+    let (ld, truth) = (render(Lighting::LightDepth, 16), render(Lighting::Full, 256));
+    let rel = |idx: &[usize]| {
+        let (got, want) = (mean_of(&ld, idx, |p| p.radiance), mean_of(&truth, idx, |p| p.radiance));
+        (got, want, ((got - want).abs() / want).max_element())
+    };
+    let ((got, want, near), (_, _, away)) = (rel(&band), rel(&clear));
+    eprintln!(
+        "floor along the walls, {} pixels: light-depth {got}, truth {want} ({near:.3} relative); 15-30 cm away, {} pixels: {away:.3}",
+        band.len(),
+        clear.len()
+    );
+    // Measured: 0.075 (0.213 with the plain bilinear lookup); the rest is the capture's own
+    // blending inside pixels that straddle the edge.
+    assert!(near < 0.12, "the floor along the walls: {got} vs truth {want}");
+}

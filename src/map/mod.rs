@@ -369,6 +369,14 @@ impl LightDepthMap {
         self.radiance[y * self.width + x]
     }
 
+    /// The four pixels a bilinear lookup of `v` blends, with their weights (summing to 1):
+    /// `(x0, y0)`, `(x1, y0)`, `(x0, y1)`, `(x1, y1)`.
+    #[inline]
+    pub fn bilinear_taps(&self, v: &MapPoint) -> [(usize, usize, f32); 4] {
+        let (x0, x1, y0, y1, tx, ty) = self.bilinear_footprint(v.uv);
+        [(x0, y0, (1.0 - tx) * (1.0 - ty)), (x1, y0, tx * (1.0 - ty)), (x0, y1, (1.0 - tx) * ty), (x1, y1, tx * ty)]
+    }
+
     /// The four pixels `(x0, x1) × (y0, y1)` a bilinear lookup along light-space `l` blends, with
     /// the weights `(tx, ty)` of `x1` and `y1`.
     #[inline]
