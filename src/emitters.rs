@@ -58,6 +58,9 @@ pub struct MapSurfaces {
     emit: Vec<[i16; 4]>,
     modelled: Vec<u64>,
     support: Vec<u64>,
+    /// Pixels with a neighbour more than [`HIDDEN_MARGIN`] deeper: their radiance blends the
+    /// near surface with what lies behind its edge.
+    silhouette: Vec<u64>,
 }
 
 /// The normal of the surface a positioned map pixel lies on, from the depths of its neighbours
@@ -125,11 +128,22 @@ const SAME_SURFACE_COS: f32 = 0.866_025_4;
 /// Sub-pixel positions per axis at which [`footprint_on_modelled`] looks into a pixel.
 const FOOTPRINT_GRID: usize = 4;
 
+/// Does pixel `(x, y)` of depth `depth` have one of its 8 neighbours more than [`HIDDEN_MARGIN`]
+/// deeper (or directional)? Only such a silhouette pixel blends two surfaces.
+fn has_deeper_neighbour(map: &LightDepthMap, x: usize, y: usize, depth: f32) -> bool {
+    let (w, h) = (map.width(), map.height());
+    (0..9).any(|k| {
+        let (dx, dy) = (k % 3, k / 3);
+        let yy = (y + dy).checked_sub(1).filter(|&yy| yy < h);
+        k != 4 && yy.is_some_and(|yy| map.texel((x + w + dx - 1) % w, yy).depth > depth * (1.0 + HIDDEN_MARGIN))
+    })
+}
+
 /// Does the depth of positioned texel `(x, y)` (`t`) lie on a modelled environment or support
 /// mesh somewhere in the pixel's footprint? A capture records the nearest depth seen in each
 /// pixel, so at a silhouette the depth is the near surface's (the table top's edge) while the
 /// centre ray may pass it and reach the floor behind. Rays through a grid of sub-pixel
-/// positions find the near surface. Without this, such pixels counted as an unmodelled real
+/// positions find the near surface (the scan asks only at silhouettes). Without this, such pixels counted as an unmodelled real
 /// object, and the floor behind a table's edge kept the map's blend of table and floor: a
 /// dotted line of the table's colour along the edge of what the capture point cannot see.
 fn footprint_on_modelled<E: RayEngine>(
@@ -140,17 +154,7 @@ fn footprint_on_modelled<E: RayEngine>(
     y: usize,
     t: &crate::map::Texel,
 ) -> bool {
-    // Only a silhouette has a neighbour behind it (what its centre ray reaches); elsewhere the
-    // centre ray's answer stands, and a large unmodelled region costs no extra rays.
-    let (wi, hi) = (map.width(), map.height());
-    let behind = |dx: usize, dy: usize| {
-        let yy = (y + dy).checked_sub(1).filter(|&yy| yy < hi);
-        yy.is_some_and(|yy| map.texel((x + wi + dx - 1) % wi, yy).depth > t.depth * (1.0 + HIDDEN_MARGIN))
-    };
-    if !(0..9).any(|k| k != 4 && behind(k % 3, k / 3)) {
-        return false;
-    }
-    let (w, h) = (wi as f32, hi as f32);
+    let (w, h) = (map.width() as f32, map.height() as f32);
     let transform = map.transform();
     let tol = depth_tolerance(t);
     (0..FOOTPRINT_GRID * FOOTPRINT_GRID).any(|k| {
@@ -224,21 +228,25 @@ impl MapSurfaces {
                 let t = map.texel(x, y);
                 let Some(c) = t.position else { return ([0; 4], 0) };
                 let (modelled, support) = modelled_normal(engine, &class_of, origin, &t);
-                let on_modelled = modelled.is_some() || footprint_on_modelled(engine, &class_of, map, x, y, &t);
+                let edge = has_deeper_neighbour(map, x, y, t.depth);
+                let on_modelled = modelled.is_some() || (edge && footprint_on_modelled(engine, &class_of, map, x, y, &t));
+                let bits = on_modelled as u8 | (support as u8) << 1 | (edge as u8) << 2;
                 let Some(n) = modelled.or_else(|| depth_gradient_normal(map, origin, x, y)) else {
-                    return ([0; 4], on_modelled as u8 | (support as u8) << 1);
+                    return ([0; 4], bits);
                 };
                 let co = n.dot((origin - c).normalize_or_zero()).max(MIN_COS_ORIGIN);
-                (encode(n, 1.0 / co), on_modelled as u8 | (support as u8) << 1)
+                (encode(n, 1.0 / co), bits)
             })
             .unzip();
         let mut support = vec![0u64; (w * h).div_ceil(64)];
         let mut modelled = vec![0u64; (w * h).div_ceil(64)];
+        let mut silhouette = vec![0u64; (w * h).div_ceil(64)];
         for (i, f) in flags.into_iter().enumerate() {
             modelled[i / 64] |= ((f & 1) as u64) << (i % 64);
             support[i / 64] |= ((f >> 1 & 1) as u64) << (i % 64);
+            silhouette[i / 64] |= ((f >> 2 & 1) as u64) << (i % 64);
         }
-        MapSurfaces { width: w, origin, emit, modelled, support }
+        MapSurfaces { width: w, origin, emit, modelled, support, silhouette }
     }
 
     pub fn origin(&self) -> Vec3 {
@@ -274,6 +282,14 @@ impl MapSurfaces {
     pub fn on_modelled(&self, x: u32, y: u32) -> bool {
         let i = y as usize * self.width + x as usize;
         self.modelled.get(i / 64).is_some_and(|w| w & (1 << (i % 64)) != 0)
+    }
+
+    /// Is pixel `(x, y)` at a silhouette (a neighbour lies more than [`HIDDEN_MARGIN`] deeper)?
+    /// Its radiance then blends the near surface with what lies behind its edge.
+    #[inline]
+    pub fn on_silhouette(&self, x: u32, y: u32) -> bool {
+        let i = y as usize * self.width + x as usize;
+        self.silhouette.get(i / 64).is_some_and(|w| w & (1 << (i % 64)) != 0)
     }
 
     /// Does pixel `(x, y)` lie on a support mesh?
@@ -349,7 +365,7 @@ mod tests {
     fn pixel_ratio_is_cos_ratio_at_the_centre() {
         let (origin, c, n) = (Vec3::new(1.0, 0.5, 1.5), Vec3::new(0.0, 0.0, 3.0), Vec3::NEG_Z);
         let co = n.dot((origin - c).normalize());
-        let s = MapSurfaces { width: 2, origin, emit: vec![encode(n, 1.0 / co), [0; 4]], modelled: vec![1], support: vec![0] };
+        let s = MapSurfaces { width: 2, origin, emit: vec![encode(n, 1.0 / co), [0; 4]], modelled: vec![1], support: vec![0], silhouette: vec![0] };
         for p in [Vec3::new(0.2, -0.3, 0.0), Vec3::new(-1.5, 1.0, 1.0), Vec3::new(3.0, 0.0, 2.9)] {
             let wi = (c - p).normalize();
             let (r, want) = (s.ratio(0, 0, wi), cos_ratio(n, origin, c, p));

@@ -194,12 +194,19 @@ fn captured_m(m: &LightDepthMap, p: Vec3, view: Option<&MapPoint>) -> Vec3 {
 /// M at a room point viewed as `v` whose surface has unit normal `n` (facing the map origin):
 /// the bilinear lookup over only those of its four pixels that show that surface
 /// ([`MapSurfaces::shows_surface`]), so that a floor point next to a wall, or a table's edge,
-/// does not take the other surface's colour. `None` when none of the four does.
+/// does not take the other surface's colour, and without the silhouette pixels among them while
+/// another shows the surface ([`MapSurfaces::on_silhouette`]: a table top's edge pixel holds
+/// some of the floor beyond the edge). `None` when none of the four shows the surface.
 #[inline]
 fn surface_m(m: &LightDepthMap, surfaces: &MapSurfaces, v: &MapPoint, n: Vec3) -> Option<Vec3> {
+    let taps = m.bilinear_taps(v);
+    // Silhouette pixels blend the surface with what lies behind its edge: left out while a
+    // clean pixel shows the surface.
+    let clean = taps.iter().any(|&(x, y, _)| surfaces.shows_surface(x as u32, y as u32, n) && !surfaces.on_silhouette(x as u32, y as u32));
     let (mut sum, mut w, mut flat, mut k) = (Vec3::ZERO, 0.0f32, Vec3::ZERO, 0u32);
-    for (x, y, t) in m.bilinear_taps(v) {
-        if surfaces.shows_surface(x as u32, y as u32, n) {
+    for (x, y, t) in taps {
+        let (xu, yu) = (x as u32, y as u32);
+        if surfaces.shows_surface(xu, yu, n) && !(clean && surfaces.on_silhouette(xu, yu)) {
             let c = m.pixel_radiance(x, y);
             (sum, w, flat, k) = (sum + c * t, w + t, flat + c, k + 1);
         }

@@ -341,3 +341,45 @@ fn floor_along_the_walls_is_not_tinted_by_them() {
     // blending inside pixels that straddle the edge.
     assert!(near < 0.12, "the floor along the walls: {got} vs truth {want}");
 }
+
+/// The table top along its edge. The map's pixels on the edge blend the table top with the floor
+/// beyond it (the capture keeps their depth, the table's, and their normal, the table's), so the
+/// table's own points next to the edge took some of the floor's colour. The lookup leaves such
+/// silhouette pixels out while a pixel inside the top shows it.
+#[test]
+fn table_top_along_its_edge_is_not_tinted_by_the_floor() {
+    let scene = scene(ROOM);
+    let map: LightDepthMap = capture_map(&scene, CAPTURE_AT, (256, 128), 64, 3);
+    // Looking down at the table's +x edge from beyond it, the floor far below the edge.
+    let camera = Camera::perspective(Vec3::new(1.6, 0.1, 1.5), Vec3::new(0.45, 0.0, 0.75), Vec3::Z, 25.0);
+    let size = (96u32, 96u32);
+    let cam = camera.prepare(1.0);
+    let mut band = Vec::new();
+    for y in 0..size.1 {
+        for x in 0..size.0 {
+            let film = Vec2::new((x as f32 + 0.5) / size.0 as f32, (y as f32 + 0.5) / size.1 as f32);
+            let Some(ray) = cam.generate_ray(film, Vec2::splat(0.5)) else { continue };
+            if ray.dir.z >= 0.0 {
+                continue;
+            }
+            let p = ray.org + ray.dir * ((0.75 - ray.org.z) / ray.dir.z);
+            // Top points within 4 cm of the +x edge (about a map pixel there), off the corners.
+            if p.x > 0.56 && p.x < 0.595 && p.y.abs() < 0.3 {
+                band.push((y * size.0 + x) as usize);
+            }
+        }
+    }
+    assert!(band.len() > 20, "{} band pixels", band.len());
+    let render = |lighting: Lighting, spp: u32| {
+        let opts = Options { lighting, max_bounces: scene.settings.max_bounces, ..Options::default() };
+        let s = Setup { spp, size, opts, ..Setup::default() };
+        render_with_camera(&scene, Some(&map), &s, &camera, FilterSampler::box_filter()).means()
+    };
+    let (ld, truth) = (render(Lighting::LightDepth, 16), render(Lighting::Full, 256));
+    let (got, want) = (mean_of(&ld, &band, |p| p.radiance), mean_of(&truth, &band, |p| p.radiance));
+    // Blueness: the table is red (0.7, 0.12, 0.08), the floor blue-grey (0.3, 0.35, 0.45).
+    let (b_got, b_want) = (got.z / got.x, want.z / want.x);
+    eprintln!("table top along its edge, {} pixels: light-depth {got} (blue/red {b_got:.4}), truth {want} (blue/red {b_want:.4})", band.len());
+    // Measured: 9.5% bluer than the truth (40% with the silhouette pixels blended in).
+    assert!((b_got / b_want - 1.0).abs() < 0.2, "the table top along its edge is tinted: blue/red {b_got:.4} against {b_want:.4}");
+}
