@@ -200,13 +200,19 @@ fn captured_m(m: &LightDepthMap, p: Vec3, view: Option<&MapPoint>) -> Vec3 {
 #[inline]
 fn surface_m(m: &LightDepthMap, surfaces: &MapSurfaces, v: &MapPoint, n: Vec3) -> Option<Vec3> {
     let taps = m.bilinear_taps(v);
+    let (mut shows, mut clean) = (0u8, 0u8);
+    for (i, &(x, y, _)) in taps.iter().enumerate() {
+        if surfaces.shows_surface(x as u32, y as u32, n) {
+            shows |= 1 << i;
+            clean |= (!surfaces.on_silhouette(x as u32, y as u32) as u8) << i;
+        }
+    }
     // Silhouette pixels blend the surface with what lies behind its edge: left out while a
     // clean pixel shows the surface.
-    let clean = taps.iter().any(|&(x, y, _)| surfaces.shows_surface(x as u32, y as u32, n) && !surfaces.on_silhouette(x as u32, y as u32));
+    let use_mask = if clean != 0 { clean } else { shows };
     let (mut sum, mut w, mut flat, mut k) = (Vec3::ZERO, 0.0f32, Vec3::ZERO, 0u32);
-    for (x, y, t) in taps {
-        let (xu, yu) = (x as u32, y as u32);
-        if surfaces.shows_surface(xu, yu, n) && !(clean && surfaces.on_silhouette(xu, yu)) {
+    for (i, &(x, y, t)) in taps.iter().enumerate() {
+        if use_mask & (1 << i) != 0 {
             let c = m.pixel_radiance(x, y);
             (sum, w, flat, k) = (sum + c * t, w + t, flat + c, k + 1);
         }
