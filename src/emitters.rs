@@ -49,8 +49,9 @@ pub fn cos_ratio(n: Vec3, origin: Vec3, x: Vec3, p: Vec3) -> f32 {
 const SAME_SURFACE: f32 = 0.1;
 
 /// Per map pixel: the emitter normal and 1/cos_o, the cosine towards the map origin at the
-/// pixel's centre (at least [`MIN_COS_ORIGIN`]), in 8 bytes (`encode`), whether the normal is a modelled
-/// mesh's (rather than the map's depth gradient's), and the support bit.
+/// pixel's centre (at least [`MIN_COS_ORIGIN`]), in 8 bytes (`encode`); whether its depth lies on
+/// a modelled mesh (found by its centre ray, whose normal it then takes, or at a silhouette by
+/// rays across the pixel); the support bit; and the silhouette bit.
 #[derive(Clone, Debug)]
 pub struct MapSurfaces {
     width: usize,
@@ -139,13 +140,14 @@ fn has_deeper_neighbour(map: &LightDepthMap, x: usize, y: usize, depth: f32) -> 
     })
 }
 
-/// Does the depth of positioned texel `(x, y)` (`t`) lie on a modelled environment or support
-/// mesh somewhere in the pixel's footprint? A capture records the nearest depth seen in each
-/// pixel, so at a silhouette the depth is the near surface's (the table top's edge) while the
-/// centre ray may pass it and reach the floor behind. Rays through a grid of sub-pixel
-/// positions find the near surface (the scan asks only at silhouettes). Without this, such pixels counted as an unmodelled real
-/// object, and the floor behind a table's edge kept the map's blend of table and floor: a
-/// dotted line of the table's colour along the edge of what the capture point cannot see.
+/// The class of the modelled environment or support mesh that the depth of positioned texel
+/// `(x, y)` (`t`) lies on somewhere in the pixel's footprint, if any. A capture records the
+/// nearest depth seen in each pixel, so at a silhouette the depth is the near surface's (the
+/// table top's edge) while the centre ray may pass it and reach the floor behind. Rays through a
+/// grid of sub-pixel positions find the near surface (the scan asks only at silhouettes).
+/// Without this, such pixels counted as an unmodelled real object, and the floor behind a
+/// table's edge kept the map's blend of table and floor: a dotted line of the table's colour
+/// along the edge of what the capture point cannot see.
 fn footprint_on_modelled<E: RayEngine>(
     engine: &E,
     class_of: &(impl Fn(u32) -> PrimClass + Sync),
@@ -153,16 +155,17 @@ fn footprint_on_modelled<E: RayEngine>(
     x: usize,
     y: usize,
     t: &crate::map::Texel,
-) -> bool {
+) -> Option<PrimClass> {
     let (w, h) = (map.width() as f32, map.height() as f32);
     let transform = map.transform();
     let tol = depth_tolerance(t);
-    (0..FOOTPRINT_GRID * FOOTPRINT_GRID).any(|k| {
+    (0..FOOTPRINT_GRID * FOOTPRINT_GRID).find_map(|k| {
         let f = |i: usize| (i as f32 + 0.5) / FOOTPRINT_GRID as f32;
         let uv = glam::Vec2::new((x as f32 + f(k % FOOTPRINT_GRID)) / w, (y as f32 + f(k / FOOTPRINT_GRID)) / h);
         let dir = transform.ltw_dir(crate::map::equirect::uv_to_dir(uv));
         first_modelled_hit(engine, class_of, Ray::new(transform.origin, dir))
-            .is_some_and(|hit| (hit.t - t.depth).abs() < tol)
+            .filter(|hit| (hit.t - t.depth).abs() < tol)
+            .map(|hit| class_of(hit.geom_id))
     })
 }
 
@@ -229,7 +232,11 @@ impl MapSurfaces {
                 let Some(c) = t.position else { return ([0; 4], 0) };
                 let (modelled, support) = modelled_normal(engine, &class_of, origin, &t);
                 let edge = has_deeper_neighbour(map, x, y, t.depth);
-                let on_modelled = modelled.is_some() || (edge && footprint_on_modelled(engine, &class_of, map, x, y, &t));
+                // A silhouette pixel's depth may lie on a mesh its centre ray missed; then that
+                // mesh decides whether the pixel is support too.
+                let near = (modelled.is_none() && edge).then(|| footprint_on_modelled(engine, &class_of, map, x, y, &t)).flatten();
+                let on_modelled = modelled.is_some() || near.is_some();
+                let support = support || near == Some(PrimClass::Support);
                 let bits = on_modelled as u8 | (support as u8) << 1 | (edge as u8) << 2;
                 let Some(n) = modelled.or_else(|| depth_gradient_normal(map, origin, x, y)) else {
                     return ([0; 4], bits);

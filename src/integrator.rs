@@ -677,10 +677,18 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
     /// the ray leaves the modelled place).
     fn plate(&self, ray: &Ray, behind: Option<Hit>) -> Vec3 {
         let Some(h) = behind else { return self.escaped(ray.dir, true) };
-        let s = self.surface(ray, &h);
-        match s.class {
-            PrimClass::Support => self.map.map_or(Vec3::ZERO, |m| m.radiance_point(s.p)),
-            _ => self.captured(s.p, None, ray.dir, true),
+        let mut s = self.surface(ray, &h);
+        match (self.map, self.opts.lighting) {
+            // As the beauty's own lookups take it where the camera sees the room directly, so that
+            // the delta pass is what the objects change.
+            (Some(m), Lighting::LightDepth) => {
+                s.view = Some(m.view_point(s.p));
+                self.m_of(m, &s)
+            }
+            _ => match s.class {
+                PrimClass::Support => self.map.map_or(Vec3::ZERO, |m| m.radiance_point(s.p)),
+                _ => self.captured(s.p, None, ray.dir, true),
+            },
         }
     }
 

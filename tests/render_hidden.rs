@@ -264,7 +264,7 @@ fn floor_along_the_tables_silhouette_is_not_tinted_by_it() {
             }
             let p = ray.org + ray.dir * (-ray.org.z / ray.dir.z);
             let (dx, dy) = (p.x.abs() - hx, p.y.abs() - hy);
-            // Outside the shadow, within the band, and clear of the table's legs-free corners.
+            // Outside the shadow and within the band.
             if dx.max(dy) > 0.0 && dx.max(dy) < 0.08 && p.x.abs() < 1.9 && p.y.abs() < 1.9 {
                 band.push((y * size.0 + x) as usize);
             }
@@ -340,6 +340,8 @@ fn floor_along_the_walls_is_not_tinted_by_them() {
     // Measured: 0.075 (0.213 with the plain bilinear lookup); the rest is the capture's own
     // blending inside pixels that straddle the edge.
     assert!(near < 0.12, "the floor along the walls: {got} vs truth {want}");
+    // Away from the walls the method itself is this close.
+    assert!(clear.len() > 100 && away < 0.03, "15-30 cm from the walls: {away} relative ({} pixels)", clear.len());
 }
 
 /// The table top along its edge. The map's pixels on the edge blend the table top with the floor
