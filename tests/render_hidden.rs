@@ -237,6 +237,43 @@ radius = 0.15
     assert!(matches!(map.hides_point(floor, Vec3::Z), Occlusion::Behind { .. }));
 }
 
+/// The frame's pixels whose centre ray (through `camera`, at `size`) meets the plane z = `z` at a
+/// point `keep` accepts.
+fn plane_pixels(camera: &Camera, size: (u32, u32), z: f32, keep: impl Fn(Vec3) -> bool) -> Vec<usize> {
+    let cam = camera.prepare(size.0 as f32 / size.1 as f32);
+    let mut out = Vec::new();
+    for y in 0..size.1 {
+        for x in 0..size.0 {
+            let film = Vec2::new((x as f32 + 0.5) / size.0 as f32, (y as f32 + 0.5) / size.1 as f32);
+            let Some(ray) = cam.generate_ray(film, Vec2::splat(0.5)) else { continue };
+            if ray.dir.z >= 0.0 {
+                continue;
+            }
+            if keep(ray.org + ray.dir * ((z - ray.org.z) / ray.dir.z)) {
+                out.push((y * size.0 + x) as usize);
+            }
+        }
+    }
+    out
+}
+
+/// Light-depth at `ld_spp` and the full path-traced truth at `truth_spp` of `scene` through
+/// `camera` (box filter), as pixel means.
+fn ld_and_truth(
+    scene: &lightdepth::scene::Scene,
+    map: &LightDepthMap,
+    camera: &Camera,
+    size: (u32, u32),
+    (ld_spp, truth_spp): (u32, u32),
+) -> (Vec<lightdepth::film::PixelMean>, Vec<lightdepth::film::PixelMean>) {
+    let render = |lighting: Lighting, spp: u32| {
+        let opts = Options { lighting, max_bounces: scene.settings.max_bounces, ..Options::default() };
+        let s = Setup { spp, size, opts, ..Setup::default() };
+        render_with_camera(scene, Some(map), &s, camera, FilterSampler::box_filter()).means()
+    };
+    (render(Lighting::LightDepth, ld_spp), render(Lighting::Full, truth_spp))
+}
+
 /// The floor along the edge of what the capture point cannot see. A capture keeps the nearest
 /// depth seen in each pixel, so the map's pixels along the table top's silhouette hold the
 /// table's depth and a blend of table and floor, while their centre rays pass the edge and
@@ -249,34 +286,16 @@ fn floor_along_the_tables_silhouette_is_not_tinted_by_it() {
     let map: LightDepthMap = capture_map(&scene, CAPTURE_AT, (256, 128), 64, 3);
     let camera = scene.camera(None).unwrap().camera;
     let size = (128u32, 96u32);
-    let cam = camera.prepare(size.0 as f32 / size.1 as f32);
     // The table top's shadow from the capture point on the floor, and a band 8 cm wide outside
     // it (about two map pixels there).
     let proj = CAPTURE_AT.z / (CAPTURE_AT.z - 0.75);
     let (hx, hy) = (0.6 * proj, 0.4 * proj);
-    let mut band = Vec::new();
-    for y in 0..size.1 {
-        for x in 0..size.0 {
-            let film = Vec2::new((x as f32 + 0.5) / size.0 as f32, (y as f32 + 0.5) / size.1 as f32);
-            let Some(ray) = cam.generate_ray(film, Vec2::splat(0.5)) else { continue };
-            if ray.dir.z >= 0.0 {
-                continue;
-            }
-            let p = ray.org + ray.dir * (-ray.org.z / ray.dir.z);
-            let (dx, dy) = (p.x.abs() - hx, p.y.abs() - hy);
-            // Outside the shadow and within the band.
-            if dx.max(dy) > 0.0 && dx.max(dy) < 0.08 && p.x.abs() < 1.9 && p.y.abs() < 1.9 {
-                band.push((y * size.0 + x) as usize);
-            }
-        }
-    }
+    let band = plane_pixels(&camera, size, 0.0, |p| {
+        let (dx, dy) = (p.x.abs() - hx, p.y.abs() - hy);
+        dx.max(dy) > 0.0 && dx.max(dy) < 0.08 && p.x.abs() < 1.9 && p.y.abs() < 1.9
+    });
     assert!(band.len() > 30, "{} band pixels", band.len());
-    let render = |lighting: Lighting, spp: u32| {
-        let opts = Options { lighting, max_bounces: scene.settings.max_bounces, ..Options::default() };
-        let s = Setup { spp, size, opts, ..Setup::default() };
-        render_with_camera(&scene, Some(&map), &s, &camera, FilterSampler::box_filter()).means()
-    };
-    let (ld, truth) = (render(Lighting::LightDepth, 32), render(Lighting::Full, 256));
+    let (ld, truth) = ld_and_truth(&scene, &map, &camera, size, (32, 256));
     let got = mean_of(&ld, &band, |p| p.radiance);
     let want = mean_of(&truth, &band, |p| p.radiance);
     // Redness: the table is red (0.7, 0.12, 0.08), the floor blue-grey (0.3, 0.35, 0.45).
@@ -298,35 +317,18 @@ fn floor_along_the_walls_is_not_tinted_by_them() {
     // table.
     let camera = Camera::perspective(Vec3::new(0.2, 1.0, 1.2), Vec3::new(-1.9, 1.9, 0.0), Vec3::Z, 40.0);
     let size = (96u32, 96u32);
-    let cam = camera.prepare(1.0);
-    let (mut band, mut clear) = (Vec::new(), Vec::new());
-    for y in 0..size.1 {
-        for x in 0..size.0 {
-            let film = Vec2::new((x as f32 + 0.5) / size.0 as f32, (y as f32 + 0.5) / size.1 as f32);
-            let Some(ray) = cam.generate_ray(film, Vec2::splat(0.5)) else { continue };
-            if ray.dir.z >= 0.0 {
-                continue;
-            }
-            let p = ray.org + ray.dir * (-ray.org.z / ray.dir.z);
-            // Floor points within 4 cm of a wall (about a map pixel there), before the corner.
-            let near_wall = (p.x < -1.96 && p.y < 1.9) || (p.y > 1.96 && p.x > -1.9);
-            if near_wall && p.x > -2.0 && p.y < 2.0 {
-                band.push((y * size.0 + x) as usize);
-            }
-            // And a band 15–30 cm from them, where no map pixel shows a wall.
-            let (dx, dy) = (p.x + 2.0, 2.0 - p.y);
-            if dx.min(dy) > 0.15 && dx.min(dy) < 0.3 && p.x < 0.0 && p.y > 0.0 {
-                clear.push((y * size.0 + x) as usize);
-            }
-        }
-    }
+    // Floor points within 4 cm of a wall (about a map pixel there), before the corner.
+    let band = plane_pixels(&camera, size, 0.0, |p| {
+        let near_wall = (p.x < -1.96 && p.y < 1.9) || (p.y > 1.96 && p.x > -1.9);
+        near_wall && p.x > -2.0 && p.y < 2.0
+    });
+    // And a band 15–30 cm from them, where no map pixel shows a wall.
+    let clear = plane_pixels(&camera, size, 0.0, |p| {
+        let (dx, dy) = (p.x + 2.0, 2.0 - p.y);
+        dx.min(dy) > 0.15 && dx.min(dy) < 0.3 && p.x < 0.0 && p.y > 0.0
+    });
     assert!(band.len() > 20, "{} band pixels", band.len());
-    let render = |lighting: Lighting, spp: u32| {
-        let opts = Options { lighting, max_bounces: scene.settings.max_bounces, ..Options::default() };
-        let s = Setup { spp, size, opts, ..Setup::default() };
-        render_with_camera(&scene, Some(&map), &s, &camera, FilterSampler::box_filter()).means()
-    };
-    let (ld, truth) = (render(Lighting::LightDepth, 16), render(Lighting::Full, 256));
+    let (ld, truth) = ld_and_truth(&scene, &map, &camera, size, (16, 256));
     let rel = |idx: &[usize]| {
         let (got, want) = (mean_of(&ld, idx, |p| p.radiance), mean_of(&truth, idx, |p| p.radiance));
         (got, want, ((got - want).abs() / want).max_element())
@@ -355,29 +357,10 @@ fn table_top_along_its_edge_is_not_tinted_by_the_floor() {
     // Looking down at the table's +x edge from beyond it, the floor far below the edge.
     let camera = Camera::perspective(Vec3::new(1.6, 0.1, 1.5), Vec3::new(0.45, 0.0, 0.75), Vec3::Z, 25.0);
     let size = (96u32, 96u32);
-    let cam = camera.prepare(1.0);
-    let mut band = Vec::new();
-    for y in 0..size.1 {
-        for x in 0..size.0 {
-            let film = Vec2::new((x as f32 + 0.5) / size.0 as f32, (y as f32 + 0.5) / size.1 as f32);
-            let Some(ray) = cam.generate_ray(film, Vec2::splat(0.5)) else { continue };
-            if ray.dir.z >= 0.0 {
-                continue;
-            }
-            let p = ray.org + ray.dir * ((0.75 - ray.org.z) / ray.dir.z);
-            // Top points within 4 cm of the +x edge (about a map pixel there), off the corners.
-            if p.x > 0.56 && p.x < 0.595 && p.y.abs() < 0.3 {
-                band.push((y * size.0 + x) as usize);
-            }
-        }
-    }
+    // Top points within 4 cm of the +x edge (about a map pixel there), off the corners.
+    let band = plane_pixels(&camera, size, 0.75, |p| p.x > 0.56 && p.x < 0.595 && p.y.abs() < 0.3);
     assert!(band.len() > 20, "{} band pixels", band.len());
-    let render = |lighting: Lighting, spp: u32| {
-        let opts = Options { lighting, max_bounces: scene.settings.max_bounces, ..Options::default() };
-        let s = Setup { spp, size, opts, ..Setup::default() };
-        render_with_camera(&scene, Some(&map), &s, &camera, FilterSampler::box_filter()).means()
-    };
-    let (ld, truth) = (render(Lighting::LightDepth, 16), render(Lighting::Full, 256));
+    let (ld, truth) = ld_and_truth(&scene, &map, &camera, size, (16, 256));
     let (got, want) = (mean_of(&ld, &band, |p| p.radiance), mean_of(&truth, &band, |p| p.radiance));
     // Blueness: the table is red (0.7, 0.12, 0.08), the floor blue-grey (0.3, 0.35, 0.45).
     let (b_got, b_want) = (got.z / got.x, want.z / want.x);
