@@ -26,10 +26,10 @@
 //! A table is built on first use, on the thread that first needs it (a pure function of the
 //! plane, the tile, the map and the emitter normals, so it is the same under any thread count),
 //! and holds about 5 bytes per map pixel (the conditional CDFs and their guide tables). Which
-//! planes get tables is decided up front, largest first, within [`BUDGET`] bytes (a plane whose
-//! tiles do not fit gets one table if that fits); the others sample by the map's own
-//! distribution. A scanned floor that splits into thousands of near-coplanar planes therefore
-//! keeps its memory bounded.
+//! planes get tables is decided up front within [`BUDGET`] bytes: one table per side for the
+//! largest planes first, then tiles for the largest of those with what is left; the others
+//! sample by the map's own distribution. A scanned floor that splits into thousands of
+//! near-coplanar planes therefore keeps its memory bounded.
 
 use std::sync::OnceLock;
 
@@ -165,14 +165,28 @@ impl SupportLights {
         let mut order: Vec<u32> = (0..cache.plane_count() as u32).collect();
         order.sort_by(|&a, &b| cache.plane_area(b).total_cmp(&cache.plane_area(a)).then(a.cmp(&b)));
         let mut sides: Vec<Option<[Tables; 2]>> = (0..cache.plane_count()).map(|_| None).collect();
-        // Largest planes first, each with its tiles while they fit, else untiled while that fits.
+        // First one table per side for as many planes as fit, largest first (what the planes had
+        // before tiles); then, with what is left, tiles for the largest planes of those.
         let mut left = budget;
+        let mut tiles = vec![0usize; cache.plane_count()];
+        for &p in &order {
+            if 2 * per_table > left {
+                break;
+            }
+            left -= 2 * per_table;
+            tiles[p as usize] = 1;
+        }
         for &p in &order {
             let (tu, tv) = cache.plane_tiles(p);
-            let Some(tiles) = [tu * tv, 1].into_iter().find(|&t| 2 * t * per_table <= left) else { break };
-            left -= 2 * tiles * per_table;
-            let side = || (0..tiles).map(|_| OnceLock::new()).collect::<Vec<_>>();
-            sides[p as usize] = Some([side(), side()]);
+            let extra = 2 * (tu * tv).saturating_sub(1) * per_table;
+            if tiles[p as usize] == 1 && extra > 0 && extra <= left {
+                left -= extra;
+                tiles[p as usize] = tu * tv;
+            }
+        }
+        for (p, &t) in tiles.iter().enumerate().filter(|&(_, &t)| t > 0) {
+            let side = || (0..t).map(|_| OnceLock::new()).collect::<Vec<_>>();
+            sides[p] = Some([side(), side()]);
         }
         SupportLights { sides, texels: OnceLock::new(), f }
     }
@@ -535,5 +549,15 @@ pub(crate) mod tests {
         // One side's table and the cells it read (under 40 bytes each).
         assert!(lights.heap_bytes() > 0 && lights.heap_bytes() <= per_plane / 2 + map.width() * map.height() * 40);
         assert_eq!(SupportLights::with_budget(&cache, &map, 0).guided_planes(), 0);
+        // Enough for the floor's 16 tiles alone: both planes get one table first, and what is
+        // left does not pay for the floor's other 15 tiles.
+        let one_tiled = 16 * per_plane;
+        let lights = SupportLights::with_budget(&cache, &map, one_tiled);
+        assert_eq!(cache.plane_tiles(floor.0), (4, 4));
+        assert_eq!(lights.guided_planes(), 2);
+        assert!(lights.sides.iter().flatten().all(|s| s[0].len() == 1 && s[1].len() == 1));
+        // With room for both, the floor is tiled.
+        let lights = SupportLights::with_budget(&cache, &map, 17 * per_plane);
+        assert_eq!(lights.sides[floor.0 as usize].as_ref().map(|s| s[0].len()), Some(16));
     }
 }
