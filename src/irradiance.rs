@@ -104,6 +104,17 @@ const GRID_PER_DIAGONAL: f32 = 192.0;
 pub const TILE_CELLS: f32 = 32.0;
 /// Most tiles per axis of one plane.
 pub const MAX_TILES: usize = 4;
+
+/// The tiles a plane's range `(ulo, uhi, vlo, vhi)` (grid cells) is cut into along its two axes:
+/// tiles of about [`TILE_CELLS`] cells, at most [`MAX_TILES`] per axis, one for a range that is
+/// not finite.
+fn tiles_over((ulo, uhi, vlo, vhi): (f32, f32, f32, f32)) -> (usize, usize) {
+    let n = |lo: f32, hi: f32| {
+        let t = ((hi - lo) / TILE_CELLS).round();
+        if t.is_finite() { (t as usize).clamp(1, MAX_TILES) } else { 1 }
+    };
+    (n(ulo, uhi), n(vlo, vhi))
+}
 const SHARDS: usize = 16;
 /// Most nodes a plane side keeps in a dense array; larger grids (planes much larger than the
 /// support geometry's bounding box cannot be, but a sliver plane's range might be) use the map.
@@ -311,6 +322,8 @@ pub struct IrradianceCache {
     /// Per plane, the range of its triangles' in-plane coordinates (cell units): u min, u max,
     /// v min, v max.
     extent: Vec<(f32, f32, f32, f32)>,
+    /// Per plane, its tiles along its two axes ([`Self::plane_tiles`]).
+    tiles: Vec<(usize, usize)>,
     /// Per plane, the total area of its triangles.
     area: Vec<f64>,
     /// Nodes outside the dense arrays.
@@ -418,6 +431,7 @@ impl IrradianceCache {
             tri_plane,
             cell,
             dense,
+            tiles: ranges.iter().map(|&r| tiles_over(r)).collect(),
             extent: ranges,
             area: areas,
             shards: (0..SHARDS).map(|_| RwLock::new(HashMap::new())).collect(),
@@ -452,12 +466,7 @@ impl IrradianceCache {
     /// The tiles `plane`'s range is cut into along its two axes: tiles of about [`TILE_CELLS`]
     /// grid cells, at most [`MAX_TILES`] per axis, and one for a plane without a finite range.
     pub fn plane_tiles(&self, plane: u32) -> (usize, usize) {
-        let (ulo, uhi, vlo, vhi) = self.extent.get(plane as usize).copied().unwrap_or((0.0, 0.0, 0.0, 0.0));
-        let n = |lo: f32, hi: f32| {
-            let t = ((hi - lo) / TILE_CELLS).round();
-            if t.is_finite() { (t as usize).clamp(1, MAX_TILES) } else { 1 }
-        };
-        (n(ulo, uhi), n(vlo, vhi))
+        self.tiles.get(plane as usize).copied().unwrap_or((1, 1))
     }
 
     /// The tile of `plane` ([`Self::plane_tiles`], numbered along the first axis first) that
