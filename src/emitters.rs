@@ -62,6 +62,17 @@ pub struct MapSurfaces {
     /// Pixels with a neighbour more than [`HIDDEN_MARGIN`] deeper: their radiance blends the
     /// near surface with what lies behind its edge.
     silhouette: Vec<u64>,
+    /// Per pixel `(x0, y0)`, is the bilinear footprint it starts ([`uniform_footprint`]) one
+    /// surface throughout?
+    ///
+    /// [`uniform_footprint`]: MapSurfaces::uniform_footprint
+    uniform: Vec<u64>,
+}
+
+/// Bit `i` of bitset `b`.
+#[inline]
+fn bit(b: &[u64], i: usize) -> bool {
+    b.get(i / 64).is_some_and(|w| w & (1 << (i % 64)) != 0)
 }
 
 /// The normal of the surface a positioned map pixel lies on, from the depths of its neighbours
@@ -253,7 +264,8 @@ impl MapSurfaces {
             support[i / 64] |= ((f >> 1 & 1) as u64) << (i % 64);
             silhouette[i / 64] |= ((f >> 2 & 1) as u64) << (i % 64);
         }
-        MapSurfaces { width: w, origin, emit, modelled, support, silhouette }
+        let uniform = uniform_footprints(w, h, &emit, &modelled, &silhouette);
+        MapSurfaces { width: w, origin, emit, modelled, support, silhouette, uniform }
     }
 
     pub fn origin(&self) -> Vec3 {
@@ -287,23 +299,31 @@ impl MapSurfaces {
     /// Does pixel `(x, y)`'s light lie on a modelled environment or support mesh?
     #[inline]
     pub fn on_modelled(&self, x: u32, y: u32) -> bool {
-        let i = y as usize * self.width + x as usize;
-        self.modelled.get(i / 64).is_some_and(|w| w & (1 << (i % 64)) != 0)
+        bit(&self.modelled, y as usize * self.width + x as usize)
+    }
+
+    /// Do the four pixels of the bilinear footprint whose first pixel is `(x0, y0)` (the
+    /// footprint [`LightDepthMap::bilinear_taps`] gives: `x0` and the next column, wrapping; `y0`
+    /// and the next row, clamped) show one surface? That is: the same emitter normal (or none),
+    /// none at a silhouette, all on a modelled mesh or none. [`Self::shows_surface`] and
+    /// [`Self::on_modelled`] then answer alike for all four, so one pixel's answer is the
+    /// footprint's.
+    #[inline]
+    pub fn uniform_footprint(&self, x0: u32, y0: u32) -> bool {
+        bit(&self.uniform, y0 as usize * self.width + x0 as usize)
     }
 
     /// Is pixel `(x, y)` at a silhouette (a neighbour lies more than [`HIDDEN_MARGIN`] deeper)?
     /// Its radiance then blends the near surface with what lies behind its edge.
     #[inline]
     pub fn on_silhouette(&self, x: u32, y: u32) -> bool {
-        let i = y as usize * self.width + x as usize;
-        self.silhouette.get(i / 64).is_some_and(|w| w & (1 << (i % 64)) != 0)
+        bit(&self.silhouette, y as usize * self.width + x as usize)
     }
 
     /// Does pixel `(x, y)` lie on a support mesh?
     #[inline]
     pub fn on_support(&self, x: u32, y: u32) -> bool {
-        let i = y as usize * self.width + x as usize;
-        self.support.get(i / 64).is_some_and(|w| w & (1 << (i % 64)) != 0)
+        bit(&self.support, y as usize * self.width + x as usize)
     }
 
     /// [`cos_ratio`] for a light of pixel `(x, y)` reached along unit `wi` (from the receiver
@@ -318,8 +338,29 @@ impl MapSurfaces {
 
     /// Heap bytes held.
     pub fn heap_bytes(&self) -> usize {
-        self.emit.len() * 8 + (self.modelled.len() + self.support.len()) * 8
+        self.emit.len() * 8 + (self.modelled.len() + self.support.len() + self.silhouette.len() + self.uniform.len()) * 8
     }
+}
+
+/// [`MapSurfaces::uniform_footprint`]'s bits for a `w × h` map: per pixel `(x0, y0)`, whether the
+/// footprint `{x0, x1} × {y0, y1}` (`x1` the next column, wrapping; `y1` the next row, clamped)
+/// has one emitter normal (the 1/cos_o part may differ), no silhouette pixel, and one modelled bit.
+fn uniform_footprints(w: usize, h: usize, emit: &[[i16; 4]], modelled: &[u64], silhouette: &[u64]) -> Vec<u64> {
+    let mut uniform = vec![0u64; (w * h).div_ceil(64)];
+    for y0 in 0..h {
+        let y1 = (y0 + 1).min(h - 1);
+        for x0 in 0..w {
+            let x1 = if x0 + 1 == w { 0 } else { x0 + 1 };
+            let taps = [y0 * w + x0, y0 * w + x1, y1 * w + x0, y1 * w + x1];
+            let normal = |i: usize| &emit[i][..3];
+            let one = taps.iter().all(|&i| {
+                normal(i) == normal(taps[0]) && !bit(silhouette, i) && bit(modelled, i) == bit(modelled, taps[0])
+            });
+            let i = y0 * w + x0;
+            uniform[i / 64] |= (one as u64) << (i % 64);
+        }
+    }
+    uniform
 }
 
 #[cfg(test)]
@@ -366,13 +407,75 @@ mod tests {
         assert!(checked > w * h / 2, "{checked} pixels checked");
     }
 
+    /// Where a footprint is marked uniform, its first pixel's [`MapSurfaces::shows_surface`] and
+    /// [`MapSurfaces::on_modelled`] are those of all four pixels that
+    /// [`LightDepthMap::bilinear_taps`] blends, including the footprints that wrap around the
+    /// seam and those clamped at the bottom row; and a footprint with two normals, a silhouette
+    /// pixel or mixed modelled bits is not marked.
+    #[test]
+    fn a_uniform_footprint_answers_as_its_four_pixels() {
+        let (w, h) = (7usize, 5usize);
+        let normals = [Vec3::Z, Vec3::new(0.6, 0.0, 0.8), Vec3::X];
+        let mut rng = 0x2545_f491_4f6c_dd1du64;
+        let mut next = |k: u64| {
+            rng = crate::sampler::mix64(rng.wrapping_add(0x9e37_79b9_7f4a_7c15));
+            rng % k
+        };
+        // Mostly one normal, so that uniform footprints occur; some pixels without a normal.
+        let emit: Vec<[i16; 4]> = (0..w * h)
+            .map(|_| match next(8) {
+                0 => [0; 4],
+                1 => encode(normals[1], 1.5),
+                2 => encode(normals[2], 2.0),
+                k => encode(normals[0], 1.0 + k as f32 / 8.0),
+            })
+            .collect();
+        let bits = |p: u64, next: &mut dyn FnMut(u64) -> u64| {
+            let mut b = vec![0u64; (w * h).div_ceil(64)];
+            for i in 0..w * h {
+                b[i / 64] |= ((next(p) == 0) as u64) << (i % 64);
+            }
+            b
+        };
+        let modelled = bits(6, &mut next);
+        let silhouette = bits(9, &mut next);
+        let uniform = uniform_footprints(w, h, &emit, &modelled, &silhouette);
+        let s = MapSurfaces { width: w, origin: Vec3::ZERO, emit, modelled, support: vec![0; 1], silhouette, uniform };
+        let map = LightDepthMap::from_pixels(w, h, vec![Vec3::ONE; w * h], Some(vec![1.0; w * h]), Default::default(), None).unwrap();
+        let (mut marked, mut unmarked) = (0, 0);
+        for k in 0..4000 {
+            // Directions over the whole sphere, some exactly on pixel centres' rows and columns.
+            let uv = glam::Vec2::new((next(1 << 20) as f32 + 0.5) / (1 << 20) as f32, next(1 << 20) as f32 / (1 << 20) as f32);
+            let uv = if k % 5 == 0 { crate::map::equirect::pixel_center_uv(next(w as u64) as usize, next(h as u64) as usize, w, h) } else { uv };
+            let v = map.view_point(crate::map::equirect::uv_to_dir(uv));
+            let taps = map.bilinear_taps(&v);
+            let (x0, y0) = (taps[0].0 as u32, taps[0].1 as u32);
+            let px = |i: usize| (taps[i].0 as u32, taps[i].1 as u32);
+            let same_normal = (1..4).all(|i| s.emit[px(i).1 as usize * w + px(i).0 as usize][..3] == s.emit[y0 as usize * w + x0 as usize][..3]);
+            let clean = (0..4).all(|i| !s.on_silhouette(px(i).0, px(i).1));
+            let one_modelled = (1..4).all(|i| s.on_modelled(px(i).0, px(i).1) == s.on_modelled(x0, y0));
+            assert_eq!(s.uniform_footprint(x0, y0), same_normal && clean && one_modelled, "footprint at {x0},{y0}");
+            if !s.uniform_footprint(x0, y0) {
+                unmarked += 1;
+                continue;
+            }
+            marked += 1;
+            for n in normals.iter().chain(&[Vec3::new(0.0, 0.8, 0.6), Vec3::NEG_Z]) {
+                let first = s.shows_surface(x0, y0, *n);
+                assert!((0..4).all(|i| s.shows_surface(px(i).0, px(i).1, *n) == first), "footprint at {x0},{y0}, normal {n}");
+            }
+            assert!((0..4).all(|i| s.on_modelled(px(i).0, px(i).1) == s.on_modelled(x0, y0)));
+        }
+        assert!(marked > 100 && unmarked > 100, "{marked} marked, {unmarked} not");
+    }
+
     /// The per-pixel ratio (from the light direction, cos_o at the centre) is `cos_ratio` at the
     /// centre; 1 for a pixel without a normal; 0 for a receiver behind the surface.
     #[test]
     fn pixel_ratio_is_cos_ratio_at_the_centre() {
         let (origin, c, n) = (Vec3::new(1.0, 0.5, 1.5), Vec3::new(0.0, 0.0, 3.0), Vec3::NEG_Z);
         let co = n.dot((origin - c).normalize());
-        let s = MapSurfaces { width: 2, origin, emit: vec![encode(n, 1.0 / co), [0; 4]], modelled: vec![1], support: vec![0], silhouette: vec![0] };
+        let s = MapSurfaces { width: 2, origin, emit: vec![encode(n, 1.0 / co), [0; 4]], modelled: vec![1], support: vec![0], silhouette: vec![0], uniform: vec![0] };
         for p in [Vec3::new(0.2, -0.3, 0.0), Vec3::new(-1.5, 1.0, 1.0), Vec3::new(3.0, 0.0, 2.9)] {
             let wi = (c - p).normalize();
             let (r, want) = (s.ratio(0, 0, wi), cos_ratio(n, origin, c, p));

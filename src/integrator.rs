@@ -200,16 +200,22 @@ fn captured_m(m: &LightDepthMap, p: Vec3, view: Option<&MapPoint>) -> Vec3 {
 #[inline]
 fn surface_m(m: &LightDepthMap, surfaces: &MapSurfaces, v: &MapPoint, n: Vec3) -> Option<Vec3> {
     let taps = m.bilinear_taps(v);
-    let (mut shows, mut clean) = (0u8, 0u8);
-    for (i, &(x, y, _)) in taps.iter().enumerate() {
-        if surfaces.shows_surface(x as u32, y as u32, n) {
-            shows |= 1 << i;
-            clean |= (!surfaces.on_silhouette(x as u32, y as u32) as u8) << i;
+    let (x0, y0) = (taps[0].0 as u32, taps[0].1 as u32);
+    let use_mask = if surfaces.uniform_footprint(x0, y0) {
+        // One surface, no silhouette: the first pixel answers for all four.
+        if surfaces.shows_surface(x0, y0, n) { 0b1111 } else { 0 }
+    } else {
+        let (mut shows, mut clean) = (0u8, 0u8);
+        for (i, &(x, y, _)) in taps.iter().enumerate() {
+            if surfaces.shows_surface(x as u32, y as u32, n) {
+                shows |= 1 << i;
+                clean |= (!surfaces.on_silhouette(x as u32, y as u32) as u8) << i;
+            }
         }
-    }
-    // Silhouette pixels blend the surface with what lies behind its edge: left out while a
-    // clean pixel shows the surface.
-    let use_mask = if clean != 0 { clean } else { shows };
+        // Silhouette pixels blend the surface with what lies behind its edge: left out while a
+        // clean pixel shows the surface.
+        if clean != 0 { clean } else { shows }
+    };
     let (mut sum, mut w, mut flat, mut k) = (Vec3::ZERO, 0.0f32, Vec3::ZERO, 0u32);
     for (i, &(x, y, t)) in taps.iter().enumerate() {
         if use_mask & (1 << i) != 0 {
@@ -363,6 +369,11 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
             // what they show is that mesh.
             Occlusion::Visible => self.surfaces.as_ref().is_some_and(|f| {
                 let taps = m.bilinear_taps(v);
+                let (x0, y0) = (taps[0].0 as u32, taps[0].1 as u32);
+                if f.uniform_footprint(x0, y0) {
+                    // One surface: the first pixel answers for all four.
+                    return !f.shows_surface(x0, y0, s.ng) && f.on_modelled(x0, y0);
+                }
                 taps.iter().all(|&(x, y, _)| !f.shows_surface(x as u32, y as u32, s.ng))
                     && taps.iter().any(|&(x, y, _)| f.on_modelled(x as u32, y as u32))
             }),
