@@ -120,34 +120,72 @@ impl MapTransform {
         self.rotation * self.up.to_world()
     }
 
+    /// Are light-space axes the world's (Z up, no rotation)? Then the rotations below are the
+    /// identity and are skipped: they compose two quaternions and rotate by the product, on
+    /// every map lookup and light sample. Rotating a finite vector by the identity quaternion
+    /// returns it unchanged (up to the sign of a zero component), so the fast path changes no
+    /// result.
+    #[inline]
+    fn unrotated(&self) -> bool {
+        self.up == Up::Z && self.rotation == Quat::IDENTITY
+    }
+
     /// Light-space point (map depth units) → world point.
     #[inline]
     pub fn ltw_point(&self, p: Vec3) -> Vec3 {
+        if self.unrotated() {
+            return self.origin + p * self.scale;
+        }
         self.origin + self.light_to_world_rotation() * (p * self.scale)
     }
 
     /// World point → light-space point (map depth units).
     #[inline]
     pub fn wtl_point(&self, p: Vec3) -> Vec3 {
+        if self.unrotated() {
+            return (p - self.origin) / self.scale;
+        }
         self.light_to_world_rotation().inverse() * (p - self.origin) / self.scale
     }
 
     /// Light-space direction → unit world direction (zero for zero or non-finite input).
     #[inline]
     pub fn ltw_dir(&self, d: Vec3) -> Vec3 {
-        safe_normalize(self.light_to_world_rotation() * d).unwrap_or(Vec3::ZERO)
+        let w = if self.unrotated() { d } else { self.light_to_world_rotation() * d };
+        safe_normalize(w).unwrap_or(Vec3::ZERO)
     }
 
     /// World direction → unit light-space direction (zero for zero or non-finite input).
     #[inline]
     pub fn wtl_dir(&self, d: Vec3) -> Vec3 {
-        safe_normalize(self.light_to_world_rotation().inverse() * d).unwrap_or(Vec3::ZERO)
+        let l = if self.unrotated() { d } else { self.light_to_world_rotation().inverse() * d };
+        safe_normalize(l).unwrap_or(Vec3::ZERO)
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The unrotated fast path gives what the quaternions give, for points and directions both
+    /// ways, at a non-unit scale and far from the origin; a rotated transform takes the
+    /// quaternions.
+    #[test]
+    fn the_unrotated_fast_path_equals_the_rotation() {
+        let t = MapTransform { origin: Vec3::new(1e4, -3.0, 0.25), scale: 2.5, ..Default::default() };
+        assert!(t.unrotated());
+        let r = t.light_to_world_rotation();
+        for k in 0..200 {
+            let f = k as f32;
+            let p = Vec3::new((f * 0.37).sin() * 7.0, (f * 1.3).cos() * 3.0, f * 0.05 - 4.0);
+            assert_eq!(t.ltw_point(p), t.origin + r * (p * t.scale));
+            assert_eq!(t.wtl_point(p), r.inverse() * (p - t.origin) / t.scale);
+            assert_eq!(t.ltw_dir(p), safe_normalize(r * p).unwrap_or(Vec3::ZERO));
+            assert_eq!(t.wtl_dir(p), safe_normalize(r.inverse() * p).unwrap_or(Vec3::ZERO));
+        }
+        assert!(!MapTransform { up: Up::Y, ..t }.unrotated());
+        assert!(!MapTransform::new(t.origin, Vec3::new(0.0, 0.0, 90.0), 1.0, Up::Z).unrotated());
+    }
 
     #[test]
     fn y_up_maps_light_z_to_world_y() {
