@@ -455,12 +455,15 @@ impl LightDepthMap {
         if self.depth.is_empty() {
             return Occlusion::Visible;
         }
+        // Both tests compare squares, without a square root: cos < −1e-4 between the side and the
+        // origin, and the point's distance against the nearest pixel's depth.
         let to_origin = self.transform.origin - q;
-        if to_origin.dot(n) < -1e-4 * to_origin.length() {
+        let c = to_origin.dot(n);
+        if c < 0.0 && c * c > 1e-8 * to_origin.length_squared() {
             return Occlusion::BackFacing;
         }
-        let r = v.l.length();
-        if !(r > 0.0 && r.is_finite()) {
+        let r2 = v.l.length_squared();
+        if !(r2 > 0.0 && r2.is_finite()) {
             return Occlusion::Visible;
         }
         let (x0, x1, y0, y1, _, _) = self.bilinear_footprint(v.uv);
@@ -471,7 +474,8 @@ impl LightDepthMap {
                 nearest = (z, (x, y));
             }
         }
-        if r > nearest.0 * (1.0 + HIDDEN_MARGIN) { Occlusion::Behind { pixel: nearest.1 } } else { Occlusion::Visible }
+        let z = nearest.0 * (1.0 + HIDDEN_MARGIN);
+        if r2 > z * z { Occlusion::Behind { pixel: nearest.1 } } else { Occlusion::Visible }
     }
 
     /// Unfiltered version of [`radiance_point`](Self::radiance_point).
