@@ -62,6 +62,10 @@ pub struct MapSurfaces {
     /// Pixels with a neighbour more than [`HIDDEN_MARGIN`] deeper: their radiance blends the
     /// near surface with what lies behind its edge.
     silhouette: Vec<u64>,
+    /// Pixels next to another surface (a neighbour's emitter normal more than
+    /// [`SAME_SURFACE_ANGLE`] off their own): at a crease such as the foot of a wall there is no
+    /// depth step, but the pixel's footprint may straddle it, so its radiance blends both sides.
+    crease: Vec<u64>,
     /// Per pixel `(x0, y0)`, is the bilinear footprint it starts ([`uniform_footprint`]) one
     /// surface throughout?
     ///
@@ -264,8 +268,9 @@ impl MapSurfaces {
             support[i / 64] |= ((f >> 1 & 1) as u64) << (i % 64);
             silhouette[i / 64] |= ((f >> 2 & 1) as u64) << (i % 64);
         }
-        let uniform = uniform_footprints(w, h, &emit, &modelled, &silhouette);
-        MapSurfaces { width: w, origin, emit, modelled, support, silhouette, uniform }
+        let crease = creases(w, h, &emit);
+        let uniform = uniform_footprints(w, h, &emit, &modelled, &silhouette, &crease);
+        MapSurfaces { width: w, origin, emit, modelled, support, silhouette, crease, uniform }
     }
 
     pub fn origin(&self) -> Vec3 {
@@ -320,6 +325,22 @@ impl MapSurfaces {
         bit(&self.silhouette, y as usize * self.width + x as usize)
     }
 
+    /// Is pixel `(x, y)` at a crease (a neighbour's emitter normal more than
+    /// [`SAME_SURFACE_ANGLE`] off its own)? Its footprint may straddle the crease, and its
+    /// radiance then blends the two surfaces.
+    #[inline]
+    pub fn on_crease(&self, x: u32, y: u32) -> bool {
+        bit(&self.crease, y as usize * self.width + x as usize)
+    }
+
+    /// Does pixel `(x, y)`'s radiance blend its surface with another ([`Self::on_silhouette`] or
+    /// [`Self::on_crease`])? Lookups leave such pixels out while a clean one shows the surface.
+    #[inline]
+    pub fn blends_surfaces(&self, x: u32, y: u32) -> bool {
+        let i = y as usize * self.width + x as usize;
+        bit(&self.silhouette, i) || bit(&self.crease, i)
+    }
+
     /// Does pixel `(x, y)` lie on a support mesh?
     #[inline]
     pub fn on_support(&self, x: u32, y: u32) -> bool {
@@ -338,14 +359,39 @@ impl MapSurfaces {
 
     /// Heap bytes held.
     pub fn heap_bytes(&self) -> usize {
-        self.emit.len() * 8 + (self.modelled.len() + self.support.len() + self.silhouette.len() + self.uniform.len()) * 8
+        self.emit.len() * 8
+            + (self.modelled.len() + self.support.len() + self.silhouette.len() + self.crease.len() + self.uniform.len()) * 8
     }
+}
+
+/// [`MapSurfaces::on_crease`]'s bits for a `w × h` map: pixels with an emitter normal one of
+/// whose 8 neighbours (columns wrapping, rows clamped) has one more than [`SAME_SURFACE_ANGLE`]
+/// off it.
+fn creases(w: usize, h: usize, emit: &[[i16; 4]]) -> Vec<u64> {
+    let normal = |x: usize, y: usize| decode(emit[y * w + x]).map(|(n, _)| n);
+    let mut crease = vec![0u64; (w * h).div_ceil(64)];
+    for y in 0..h {
+        for x in 0..w {
+            let Some(n) = normal(x, y) else { continue };
+            let other = (-1i64..=1).any(|dy| {
+                (-1i64..=1).any(|dx| {
+                    let ny = (y as i64 + dy).clamp(0, h as i64 - 1) as usize;
+                    let nx = (x as i64 + dx).rem_euclid(w as i64) as usize;
+                    normal(nx, ny).is_some_and(|m| m.dot(n) <= SAME_SURFACE_COS)
+                })
+            });
+            let i = y * w + x;
+            crease[i / 64] |= (other as u64) << (i % 64);
+        }
+    }
+    crease
 }
 
 /// [`MapSurfaces::uniform_footprint`]'s bits for a `w × h` map: per pixel `(x0, y0)`, whether the
 /// footprint `{x0, x1} × {y0, y1}` (`x1` the next column, wrapping; `y1` the next row, clamped)
-/// has one emitter normal (the 1/cos_o part may differ), no silhouette pixel, and one modelled bit.
-fn uniform_footprints(w: usize, h: usize, emit: &[[i16; 4]], modelled: &[u64], silhouette: &[u64]) -> Vec<u64> {
+/// has one emitter normal (the 1/cos_o part may differ), no silhouette or crease pixel, and one
+/// modelled bit.
+fn uniform_footprints(w: usize, h: usize, emit: &[[i16; 4]], modelled: &[u64], silhouette: &[u64], crease: &[u64]) -> Vec<u64> {
     let mut uniform = vec![0u64; (w * h).div_ceil(64)];
     for y0 in 0..h {
         let y1 = (y0 + 1).min(h - 1);
@@ -354,7 +400,10 @@ fn uniform_footprints(w: usize, h: usize, emit: &[[i16; 4]], modelled: &[u64], s
             let taps = [y0 * w + x0, y0 * w + x1, y1 * w + x0, y1 * w + x1];
             let normal = |i: usize| &emit[i][..3];
             let one = taps.iter().all(|&i| {
-                normal(i) == normal(taps[0]) && !bit(silhouette, i) && bit(modelled, i) == bit(modelled, taps[0])
+                normal(i) == normal(taps[0])
+                    && !bit(silhouette, i)
+                    && !bit(crease, i)
+                    && bit(modelled, i) == bit(modelled, taps[0])
             });
             let i = y0 * w + x0;
             uniform[i / 64] |= (one as u64) << (i % 64);
@@ -407,6 +456,30 @@ mod tests {
         assert!(checked > w * h / 2, "{checked} pixels checked");
     }
 
+    /// A pixel is at a crease when one of its 8 neighbours (across the seam too, clamped at the
+    /// poles) has a normal more than 30° off its own; pixels without a normal never are, and a
+    /// neighbour without one does not make a crease.
+    #[test]
+    fn creases_are_where_a_neighbour_shows_another_surface() {
+        let (w, h) = (6usize, 4usize);
+        let (floor, wall, tilted) = (encode(Vec3::Z, 1.0), encode(Vec3::X, 1.0), encode(Vec3::new(0.0, 0.34, 0.94).normalize(), 1.0));
+        // Row 0: wall; rows 1-3: floor, but (5, 3) tilted by 20° and (2, 3) without a normal.
+        let mut emit = vec![floor; w * h];
+        emit[..w].fill(wall);
+        emit[3 * w + 5] = tilted;
+        emit[3 * w + 2] = [0; 4];
+        let c = creases(w, h, &emit);
+        let at = |x: usize, y: usize| bit(&c, y * w + x);
+        for x in 0..w {
+            assert!(at(x, 0) && at(x, 1), "column {x}: both sides of the wall's foot");
+            assert!(!at(x, 2) && !at(x, 3), "column {x}: 20° is the same surface, and no normal is no crease");
+        }
+        // Across the seam: a wall pixel at x = 0 in the floor's row 2 marks x = 5 there.
+        emit[2 * w] = wall;
+        let c = creases(w, h, &emit);
+        assert!(bit(&c, 2 * w + 5) && bit(&c, 3 * w + 1) && !bit(&c, 3 * w + 3));
+    }
+
     /// Where a footprint is marked uniform, its first pixel's [`MapSurfaces::shows_surface`] and
     /// [`MapSurfaces::on_modelled`] are those of all four pixels that
     /// [`LightDepthMap::bilinear_taps`] blends, including the footprints that wrap around the
@@ -439,8 +512,9 @@ mod tests {
         };
         let modelled = bits(6, &mut next);
         let silhouette = bits(9, &mut next);
-        let uniform = uniform_footprints(w, h, &emit, &modelled, &silhouette);
-        let s = MapSurfaces { width: w, origin: Vec3::ZERO, emit, modelled, support: vec![0; 1], silhouette, uniform };
+        let crease = bits(11, &mut next);
+        let uniform = uniform_footprints(w, h, &emit, &modelled, &silhouette, &crease);
+        let s = MapSurfaces { width: w, origin: Vec3::ZERO, emit, modelled, support: vec![0; 1], silhouette, crease, uniform };
         let map = LightDepthMap::from_pixels(w, h, vec![Vec3::ONE; w * h], Some(vec![1.0; w * h]), Default::default(), None).unwrap();
         let (mut marked, mut unmarked) = (0, 0);
         for k in 0..4000 {
@@ -452,7 +526,7 @@ mod tests {
             let (x0, y0) = (taps[0].0 as u32, taps[0].1 as u32);
             let px = |i: usize| (taps[i].0 as u32, taps[i].1 as u32);
             let same_normal = (1..4).all(|i| s.emit[px(i).1 as usize * w + px(i).0 as usize][..3] == s.emit[y0 as usize * w + x0 as usize][..3]);
-            let clean = (0..4).all(|i| !s.on_silhouette(px(i).0, px(i).1));
+            let clean = (0..4).all(|i| !s.blends_surfaces(px(i).0, px(i).1));
             let one_modelled = (1..4).all(|i| s.on_modelled(px(i).0, px(i).1) == s.on_modelled(x0, y0));
             assert_eq!(s.uniform_footprint(x0, y0), same_normal && clean && one_modelled, "footprint at {x0},{y0}");
             if !s.uniform_footprint(x0, y0) {
@@ -475,7 +549,7 @@ mod tests {
     fn pixel_ratio_is_cos_ratio_at_the_centre() {
         let (origin, c, n) = (Vec3::new(1.0, 0.5, 1.5), Vec3::new(0.0, 0.0, 3.0), Vec3::NEG_Z);
         let co = n.dot((origin - c).normalize());
-        let s = MapSurfaces { width: 2, origin, emit: vec![encode(n, 1.0 / co), [0; 4]], modelled: vec![1], support: vec![0], silhouette: vec![0], uniform: vec![0] };
+        let s = MapSurfaces { width: 2, origin, emit: vec![encode(n, 1.0 / co), [0; 4]], modelled: vec![1], support: vec![0], silhouette: vec![0], crease: vec![0], uniform: vec![0] };
         for p in [Vec3::new(0.2, -0.3, 0.0), Vec3::new(-1.5, 1.0, 1.0), Vec3::new(3.0, 0.0, 2.9)] {
             let wi = (c - p).normalize();
             let (r, want) = (s.ratio(0, 0, wi), cos_ratio(n, origin, c, p));

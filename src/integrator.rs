@@ -196,7 +196,8 @@ fn captured_m(m: &LightDepthMap, p: Vec3, view: Option<&MapPoint>) -> Vec3 {
 /// ([`MapSurfaces::shows_surface`]), so that a floor point next to a wall, or a table's edge,
 /// does not take the other surface's colour, and without the silhouette pixels among them while
 /// another shows the surface ([`MapSurfaces::on_silhouette`]: a table top's edge pixel holds
-/// some of the floor beyond the edge). `None` when none of the four shows the surface.
+/// some of the floor beyond the edge), nor the pixels at a crease ([`MapSurfaces::on_crease`]:
+/// a pixel at the foot of a wall holds some of the wall). `None` when none of the four shows the surface.
 #[inline]
 fn surface_m(m: &LightDepthMap, surfaces: &MapSurfaces, v: &MapPoint, n: Vec3) -> Option<Vec3> {
     let taps = m.bilinear_taps(v);
@@ -209,11 +210,11 @@ fn surface_m(m: &LightDepthMap, surfaces: &MapSurfaces, v: &MapPoint, n: Vec3) -
         for (i, &(x, y, _)) in taps.iter().enumerate() {
             if surfaces.shows_surface(x as u32, y as u32, n) {
                 shows |= 1 << i;
-                clean |= (!surfaces.on_silhouette(x as u32, y as u32) as u8) << i;
+                clean |= (!surfaces.blends_surfaces(x as u32, y as u32) as u8) << i;
             }
         }
-        // Silhouette pixels blend the surface with what lies behind its edge: left out while a
-        // clean pixel shows the surface.
+        // Silhouette and crease pixels blend the surface with what lies behind its edge or
+        // beside it: left out while a clean pixel shows the surface.
         if clean != 0 { clean } else { shows }
     };
     let (mut sum, mut w, mut flat, mut k) = (Vec3::ZERO, 0.0f32, Vec3::ZERO, 0u32);
