@@ -60,6 +60,8 @@ pub struct RenderOutcome {
 
 /// Most samples a pixel takes in one pass.
 const MAX_PASS: u32 = 16;
+/// Least time between two plain progress lines (without a terminal).
+const PROGRESS_INTERVAL: Duration = Duration::from_secs(2);
 
 /// Pass sizes: 1, 1, 2, 4, … capped at [`MAX_PASS`] samples per pass, summing to `spp`.
 fn passes(spp: u32) -> Vec<u32> {
@@ -199,6 +201,7 @@ pub fn render<E: RayEngine>(integrator: &Integrator<'_, E>, req: &RenderRequest<
     let inv_size = Vec2::new(1.0 / req.width.max(1) as f32, 1.0 / req.height.max(1) as f32);
     let mut first = 0u32;
     let mut completed = 0;
+    let mut last_line: Option<Instant> = None;
     for (pass_index, &n) in plan.iter().enumerate() {
         if stop.load(Ordering::Relaxed) {
             break;
@@ -237,7 +240,16 @@ pub fn render<E: RayEngine>(integrator: &Integrator<'_, E>, req: &RenderRequest<
             );
             match &bar {
                 Some(b) => b.set_message(msg),
-                None => eprintln!("lightdepth: {msg}"),
+                // Plain lines (no terminal: a log, a farm's job output): the first and last pass,
+                // and between them at most one line per PROGRESS_INTERVAL, so a long render does
+                // not write hundreds of lines.
+                None => {
+                    let last = pass_index + 1 == plan.len() || stop.load(Ordering::Relaxed);
+                    if last || last_line.is_none_or(|t| t.elapsed() >= PROGRESS_INTERVAL) {
+                        eprintln!("lightdepth: {msg}");
+                        last_line = Some(Instant::now());
+                    }
+                }
             }
         }
     }

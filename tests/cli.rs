@@ -171,6 +171,22 @@ fn time_limit_stops_early_and_writes_the_image() {
     assert!(err.contains("samples per pixel"), "{err}");
 }
 
+/// Without a terminal, progress is plain lines: the first pass, the last, and at most one line
+/// per 2 s between them, not one per pass (256 spp is 20 passes).
+#[test]
+fn plain_progress_lines_are_few() {
+    let d = tmpdir("progress");
+    let out = d.join("p.exr");
+    let t = std::time::Instant::now();
+    let (code, _, err) = run(&["render", &example(), "-o", out.to_str().unwrap(), "--size", "32x18", "--spp", "256"]);
+    let seconds = t.elapsed().as_secs_f64();
+    assert_eq!(code, 0, "{err}");
+    let lines: Vec<&str> = err.lines().filter(|l| l.starts_with("lightdepth: pass ")).collect();
+    assert!(lines.first().is_some_and(|l| l.starts_with("lightdepth: pass 1/20:")), "{err}");
+    assert!(lines.last().is_some_and(|l| l.starts_with("lightdepth: pass 20/20: 256 of 256")), "{err}");
+    assert!(lines.len() as f64 <= 2.0 + seconds / 2.0, "{} lines in {seconds:.1} s: {err}", lines.len());
+}
+
 /// `capture` renders a light-depth map of the default scene's modelled room that the loader
 /// reads back: nadir depth is the capture height above the floor, the lamp is right above.
 #[test]
