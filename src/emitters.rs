@@ -310,7 +310,7 @@ impl MapSurfaces {
     /// Do the four pixels of the bilinear footprint whose first pixel is `(x0, y0)` (the
     /// footprint [`LightDepthMap::bilinear_taps`] gives: `x0` and the next column, wrapping; `y0`
     /// and the next row, clamped) show one surface? That is: the same emitter normal (or none),
-    /// none at a silhouette, all on a modelled mesh or none. [`Self::shows_surface`] and
+    /// none at a silhouette or a crease, all on a modelled mesh or none. [`Self::shows_surface`] and
     /// [`Self::on_modelled`] then answer alike for all four, so one pixel's answer is the
     /// footprint's.
     #[inline]
@@ -369,22 +369,25 @@ impl MapSurfaces {
 /// off it.
 fn creases(w: usize, h: usize, emit: &[[i16; 4]]) -> Vec<u64> {
     let normal = |x: usize, y: usize| decode(emit[y * w + x]).map(|(n, _)| n);
-    let mut crease = vec![0u64; (w * h).div_ceil(64)];
-    for y in 0..h {
-        for x in 0..w {
-            let Some(n) = normal(x, y) else { continue };
-            let other = (-1i64..=1).any(|dy| {
-                (-1i64..=1).any(|dx| {
-                    let ny = (y as i64 + dy).clamp(0, h as i64 - 1) as usize;
-                    let nx = (x as i64 + dx).rem_euclid(w as i64) as usize;
-                    normal(nx, ny).is_some_and(|m| m.dot(n) <= SAME_SURFACE_COS)
-                })
-            });
-            let i = y * w + x;
-            crease[i / 64] |= (other as u64) << (i % 64);
-        }
-    }
-    crease
+    pack_bits(w * h, |i| {
+        let (x, y) = (i % w, i / w);
+        let Some(n) = normal(x, y) else { return false };
+        (-1i64..=1).any(|dy| {
+            (-1i64..=1).any(|dx| {
+                let ny = (y as i64 + dy).clamp(0, h as i64 - 1) as usize;
+                let nx = (x as i64 + dx).rem_euclid(w as i64) as usize;
+                normal(nx, ny).is_some_and(|m| m.dot(n) <= SAME_SURFACE_COS)
+            })
+        })
+    })
+}
+
+/// Bits `0..n` of `f`, packed 64 to a word, evaluated in parallel (a word per task).
+fn pack_bits(n: usize, f: impl Fn(usize) -> bool + Sync) -> Vec<u64> {
+    (0..n.div_ceil(64))
+        .into_par_iter()
+        .map(|k| (64 * k..(64 * k + 64).min(n)).fold(0u64, |word, i| word | (f(i) as u64) << (i % 64)))
+        .collect()
 }
 
 /// [`MapSurfaces::uniform_footprint`]'s bits for a `w × h` map: per pixel `(x0, y0)`, whether the
@@ -392,24 +395,19 @@ fn creases(w: usize, h: usize, emit: &[[i16; 4]]) -> Vec<u64> {
 /// has one emitter normal (the 1/cos_o part may differ), no silhouette or crease pixel, and one
 /// modelled bit.
 fn uniform_footprints(w: usize, h: usize, emit: &[[i16; 4]], modelled: &[u64], silhouette: &[u64], crease: &[u64]) -> Vec<u64> {
-    let mut uniform = vec![0u64; (w * h).div_ceil(64)];
-    for y0 in 0..h {
+    pack_bits(w * h, |i| {
+        let (x0, y0) = (i % w, i / w);
         let y1 = (y0 + 1).min(h - 1);
-        for x0 in 0..w {
-            let x1 = if x0 + 1 == w { 0 } else { x0 + 1 };
-            let taps = [y0 * w + x0, y0 * w + x1, y1 * w + x0, y1 * w + x1];
-            let normal = |i: usize| &emit[i][..3];
-            let one = taps.iter().all(|&i| {
-                normal(i) == normal(taps[0])
-                    && !bit(silhouette, i)
-                    && !bit(crease, i)
-                    && bit(modelled, i) == bit(modelled, taps[0])
-            });
-            let i = y0 * w + x0;
-            uniform[i / 64] |= (one as u64) << (i % 64);
-        }
-    }
-    uniform
+        let x1 = if x0 + 1 == w { 0 } else { x0 + 1 };
+        let taps = [y0 * w + x0, y0 * w + x1, y1 * w + x0, y1 * w + x1];
+        let normal = |i: usize| &emit[i][..3];
+        taps.iter().all(|&i| {
+            normal(i) == normal(taps[0])
+                && !bit(silhouette, i)
+                && !bit(crease, i)
+                && bit(modelled, i) == bit(modelled, taps[0])
+        })
+    })
 }
 
 #[cfg(test)]
