@@ -410,6 +410,57 @@ fn uniform_footprints(w: usize, h: usize, emit: &[[i16; 4]], modelled: &[u64], s
     })
 }
 
+/// A `w × h` [`MapSurfaces`] with random emitter normals (mostly +Z, some 37° and 90° off, some
+/// none) and random modelled, silhouette and crease bits, for tests of the lookups' fast paths.
+#[cfg(test)]
+pub(crate) fn random_surfaces(w: usize, h: usize, seed: u64) -> MapSurfaces {
+    let normals = [Vec3::Z, Vec3::new(0.6, 0.0, 0.8), Vec3::X];
+    let mut rng = seed;
+    let mut next = |k: u64| {
+        rng = crate::sampler::mix64(rng.wrapping_add(0x9e37_79b9_7f4a_7c15));
+        rng % k
+    };
+    // Mostly one normal, so that uniform footprints occur; some pixels without a normal.
+    let emit: Vec<[i16; 4]> = (0..w * h)
+        .map(|_| match next(16) {
+            0 => [0; 4],
+            1 => encode(normals[1], 1.5),
+            2 => encode(normals[2], 2.0),
+            k => encode(normals[0], 1.0 + k as f32 / 16.0),
+        })
+        .collect();
+    // Each bit set with probability `p`.
+    let mut random_bits = |p: f64| {
+        let mut b = vec![0u64; (w * h).div_ceil(64)];
+        for i in 0..w * h {
+            b[i / 64] |= (((next(1 << 20) as f64) < p * (1 << 20) as f64) as u64) << (i % 64);
+        }
+        b
+    };
+    let modelled = random_bits(0.85);
+    let silhouette = random_bits(0.04);
+    let crease = random_bits(0.04);
+    let uniform = uniform_footprints(w, h, &emit, &modelled, &silhouette, &crease);
+    MapSurfaces { width: w, origin: Vec3::ZERO, emit, modelled, support: vec![0; (w * h).div_ceil(64)], silhouette, crease, uniform }
+}
+
+#[cfg(test)]
+impl MapSurfaces {
+    /// The same surfaces with no footprint marked uniform: every lookup takes the general path.
+    pub(crate) fn without_uniform(&self) -> MapSurfaces {
+        MapSurfaces {
+            width: self.width,
+            origin: self.origin,
+            emit: self.emit.clone(),
+            modelled: self.modelled.clone(),
+            support: self.support.clone(),
+            silhouette: self.silhouette.clone(),
+            crease: self.crease.clone(),
+            uniform: vec![0; self.uniform.len()],
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -487,32 +538,12 @@ mod tests {
     fn a_uniform_footprint_answers_as_its_four_pixels() {
         let (w, h) = (7usize, 5usize);
         let normals = [Vec3::Z, Vec3::new(0.6, 0.0, 0.8), Vec3::X];
-        let mut rng = 0x2545_f491_4f6c_dd1du64;
+        let s = random_surfaces(w, h, 0x2545_f491_4f6c_dd1d);
+        let mut rng = 0x9e37_79b9_7f4a_7c15u64;
         let mut next = |k: u64| {
-            rng = crate::sampler::mix64(rng.wrapping_add(0x9e37_79b9_7f4a_7c15));
+            rng = crate::sampler::mix64(rng.wrapping_add(0x2545_f491_4f6c_dd1d));
             rng % k
         };
-        // Mostly one normal, so that uniform footprints occur; some pixels without a normal.
-        let emit: Vec<[i16; 4]> = (0..w * h)
-            .map(|_| match next(8) {
-                0 => [0; 4],
-                1 => encode(normals[1], 1.5),
-                2 => encode(normals[2], 2.0),
-                k => encode(normals[0], 1.0 + k as f32 / 8.0),
-            })
-            .collect();
-        let bits = |p: u64, next: &mut dyn FnMut(u64) -> u64| {
-            let mut b = vec![0u64; (w * h).div_ceil(64)];
-            for i in 0..w * h {
-                b[i / 64] |= ((next(p) == 0) as u64) << (i % 64);
-            }
-            b
-        };
-        let modelled = bits(6, &mut next);
-        let silhouette = bits(9, &mut next);
-        let crease = bits(11, &mut next);
-        let uniform = uniform_footprints(w, h, &emit, &modelled, &silhouette, &crease);
-        let s = MapSurfaces { width: w, origin: Vec3::ZERO, emit, modelled, support: vec![0; 1], silhouette, crease, uniform };
         let map = LightDepthMap::from_pixels(w, h, vec![Vec3::ONE; w * h], Some(vec![1.0; w * h]), Default::default(), None).unwrap();
         let (mut marked, mut unmarked) = (0, 0);
         for k in 0..4000 {

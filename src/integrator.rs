@@ -203,7 +203,7 @@ fn surface_m(m: &LightDepthMap, surfaces: &MapSurfaces, v: &MapPoint, n: Vec3) -
     let taps = m.bilinear_taps(v);
     let (x0, y0) = (taps[0].0 as u32, taps[0].1 as u32);
     let use_mask = if surfaces.uniform_footprint(x0, y0) {
-        // One surface, no silhouette: the first pixel answers for all four.
+        // One surface, no silhouette or crease: the first pixel answers for all four.
         if surfaces.shows_surface(x0, y0, n) { 0b1111 } else { 0 }
     } else {
         let (mut shows, mut clean) = (0u8, 0u8);
@@ -968,5 +968,41 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
             out.plate = Vec3::ZERO;
         }
         out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The one-surface fast path of [`surface_m`] gives exactly what the four-pixel evaluation
+    /// gives (the same surfaces with no footprint marked uniform), for normals that match the
+    /// pixels', that are near the 30° limit and that match none.
+    #[test]
+    fn surface_m_fast_path_equals_the_general_one() {
+        let (w, h) = (9usize, 6usize);
+        let surfaces = crate::emitters::random_surfaces(w, h, 0x5851_f42d_4c95_7f2d);
+        let general = surfaces.without_uniform();
+        let radiance: Vec<Vec3> = (0..w * h).map(|i| Vec3::new(i as f32 * 0.37 % 1.0, (i * i) as f32 % 3.0, 0.5)).collect();
+        let map = LightDepthMap::from_pixels(w, h, radiance, Some(vec![2.0; w * h]), Default::default(), None).unwrap();
+        let mut rng = 0x2545_f491_4f6c_dd1du64;
+        let mut next = || {
+            rng = crate::sampler::mix64(rng.wrapping_add(0x9e37_79b9_7f4a_7c15));
+            (rng >> 40) as f32 / (1u64 << 24) as f32
+        };
+        let normals = [Vec3::Z, Vec3::new(0.6, 0.0, 0.8), Vec3::X, Vec3::new(0.0, 0.48, 0.877).normalize(), Vec3::NEG_Z];
+        let (mut some, mut none, mut uniform) = (0, 0, 0);
+        for _ in 0..4000 {
+            let d = crate::map::equirect::uv_to_dir(glam::Vec2::new(next(), next()));
+            let v = map.view_point(d * 2.0);
+            let t = map.bilinear_taps(&v);
+            uniform += surfaces.uniform_footprint(t[0].0 as u32, t[0].1 as u32) as u32;
+            for n in normals {
+                let (fast, slow) = (surface_m(&map, &surfaces, &v, n), surface_m(&map, &general, &v, n));
+                assert_eq!(fast.map(|c| c.to_array().map(f32::to_bits)), slow.map(|c| c.to_array().map(f32::to_bits)), "at {d}, normal {n}");
+                if fast.is_some() { some += 1 } else { none += 1 }
+            }
+        }
+        assert!(some > 1000 && none > 1000 && uniform > 200, "{some} lookups with a value, {none} without, {uniform} points on uniform footprints");
     }
 }

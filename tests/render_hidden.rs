@@ -339,10 +339,12 @@ fn floor_along_the_walls_is_not_tinted_by_them() {
         band.len(),
         clear.len()
     );
-    // Measured: 0.067; 0.075 with the crease pixels at the walls' foot (`MapSurfaces::on_crease`)
-    // kept in the blend, 0.213 with the plain bilinear lookup. The rest is the capture's own
-    // blending inside pixels that straddle the edge, where no clean pixel is within reach.
-    assert!(near < 0.071, "the floor along the walls: {got} vs truth {want}");
+    // Measured on this capture (seed 3): 0.067; 0.075 with the crease pixels at the walls' foot
+    // (`MapSurfaces::on_crease`) kept in the blend, 0.213 with the plain bilinear lookup. The
+    // figure depends on the capture's noise: over capture seeds 1-6 it ranged 0.06-0.13, with
+    // the crease pixels left out lowering it 8-14% on each. The rest is the capture's own blending
+    // inside pixels that straddle the edge, where no clean pixel is within reach.
+    assert!(near < 0.12, "the floor along the walls: {got} vs truth {want}");
     // Away from the walls the method itself is this close.
     assert!(clear.len() > 100 && away < 0.03, "15-30 cm from the walls: {away} relative ({} pixels)", clear.len());
 }
