@@ -260,14 +260,8 @@ impl MapSurfaces {
                 (encode(n, 1.0 / co), bits)
             })
             .unzip();
-        let mut support = vec![0u64; (w * h).div_ceil(64)];
-        let mut modelled = vec![0u64; (w * h).div_ceil(64)];
-        let mut silhouette = vec![0u64; (w * h).div_ceil(64)];
-        for (i, f) in flags.into_iter().enumerate() {
-            modelled[i / 64] |= ((f & 1) as u64) << (i % 64);
-            support[i / 64] |= ((f >> 1 & 1) as u64) << (i % 64);
-            silhouette[i / 64] |= ((f >> 2 & 1) as u64) << (i % 64);
-        }
+        let flag = |k: u8| pack_bits(w * h, |i| flags[i] >> k & 1 != 0);
+        let (modelled, support, silhouette) = (flag(0), flag(1), flag(2));
         let crease = creases(w, h, &emit);
         let uniform = uniform_footprints(w, h, &emit, &modelled, &silhouette, &crease);
         MapSurfaces { width: w, origin, emit, modelled, support, silhouette, crease, uniform }
@@ -301,10 +295,16 @@ impl MapSurfaces {
         self.emitter(x, y).is_none_or(|(ne, _)| ne.dot(n) > SAME_SURFACE_COS)
     }
 
+    /// Pixel `(x, y)`'s bit in `bits`, one of this map's bitsets.
+    #[inline]
+    fn bit_at(&self, bits: &[u64], x: u32, y: u32) -> bool {
+        bit(bits, y as usize * self.width + x as usize)
+    }
+
     /// Does pixel `(x, y)`'s light lie on a modelled environment or support mesh?
     #[inline]
     pub fn on_modelled(&self, x: u32, y: u32) -> bool {
-        bit(&self.modelled, y as usize * self.width + x as usize)
+        self.bit_at(&self.modelled, x, y)
     }
 
     /// Do the four pixels of the bilinear footprint whose first pixel is `(x0, y0)` (the
@@ -315,14 +315,49 @@ impl MapSurfaces {
     /// footprint's.
     #[inline]
     pub fn uniform_footprint(&self, x0: u32, y0: u32) -> bool {
-        bit(&self.uniform, y0 as usize * self.width + x0 as usize)
+        self.bit_at(&self.uniform, x0, y0)
+    }
+
+    /// Which of the four pixels `taps` of a bilinear lookup ([`LightDepthMap::bilinear_taps`])
+    /// show the surface of unit normal `n` ([`Self::shows_surface`]), and which of those are
+    /// clean (not [`Self::blends_surfaces`]), as bit masks (bit `i` for `taps[i]`). On a
+    /// [uniform footprint](Self::uniform_footprint) the first pixel answers for all four.
+    #[inline(always)]
+    pub fn showing(&self, taps: &[(usize, usize, f32); 4], n: Vec3) -> (u8, u8) {
+        let (x0, y0) = (taps[0].0 as u32, taps[0].1 as u32);
+        if self.uniform_footprint(x0, y0) {
+            let shows = if self.shows_surface(x0, y0, n) { 0b1111 } else { 0 };
+            return (shows, shows);
+        }
+        let (mut shows, mut clean) = (0u8, 0u8);
+        for (i, &(x, y, _)) in taps.iter().enumerate() {
+            let (x, y) = (x as u32, y as u32);
+            if self.shows_surface(x, y, n) {
+                shows |= 1 << i;
+                clean |= (!self.blends_surfaces(x, y) as u8) << i;
+            }
+        }
+        (shows, clean)
+    }
+
+    /// Does none of the four pixels `taps` of a bilinear lookup show the surface of unit normal
+    /// `n`, with one of them on a modelled mesh (what they show is that mesh)? On a
+    /// [uniform footprint](Self::uniform_footprint) the first pixel answers for all four.
+    #[inline(always)]
+    pub fn shows_only_another_mesh(&self, taps: &[(usize, usize, f32); 4], n: Vec3) -> bool {
+        let (x0, y0) = (taps[0].0 as u32, taps[0].1 as u32);
+        if self.uniform_footprint(x0, y0) {
+            return !self.shows_surface(x0, y0, n) && self.on_modelled(x0, y0);
+        }
+        taps.iter().all(|&(x, y, _)| !self.shows_surface(x as u32, y as u32, n))
+            && taps.iter().any(|&(x, y, _)| self.on_modelled(x as u32, y as u32))
     }
 
     /// Is pixel `(x, y)` at a silhouette (a neighbour lies more than [`HIDDEN_MARGIN`] deeper)?
     /// Its radiance then blends the near surface with what lies behind its edge.
     #[inline]
     pub fn on_silhouette(&self, x: u32, y: u32) -> bool {
-        bit(&self.silhouette, y as usize * self.width + x as usize)
+        self.bit_at(&self.silhouette, x, y)
     }
 
     /// Is pixel `(x, y)` at a crease (a neighbour's emitter normal more than
@@ -330,21 +365,20 @@ impl MapSurfaces {
     /// radiance then blends the two surfaces.
     #[inline]
     pub fn on_crease(&self, x: u32, y: u32) -> bool {
-        bit(&self.crease, y as usize * self.width + x as usize)
+        self.bit_at(&self.crease, x, y)
     }
 
     /// Does pixel `(x, y)`'s radiance blend its surface with another ([`Self::on_silhouette`] or
     /// [`Self::on_crease`])? Lookups leave such pixels out while a clean one shows the surface.
     #[inline]
     pub fn blends_surfaces(&self, x: u32, y: u32) -> bool {
-        let i = y as usize * self.width + x as usize;
-        bit(&self.silhouette, i) || bit(&self.crease, i)
+        self.on_silhouette(x, y) || self.on_crease(x, y)
     }
 
     /// Does pixel `(x, y)` lie on a support mesh?
     #[inline]
     pub fn on_support(&self, x: u32, y: u32) -> bool {
-        bit(&self.support, y as usize * self.width + x as usize)
+        self.bit_at(&self.support, x, y)
     }
 
     /// [`cos_ratio`] for a light of pixel `(x, y)` reached along unit `wi` (from the receiver

@@ -201,22 +201,10 @@ fn captured_m(m: &LightDepthMap, p: Vec3, view: Option<&MapPoint>) -> Vec3 {
 #[inline]
 fn surface_m(m: &LightDepthMap, surfaces: &MapSurfaces, v: &MapPoint, n: Vec3) -> Option<Vec3> {
     let taps = m.bilinear_taps(v);
-    let (x0, y0) = (taps[0].0 as u32, taps[0].1 as u32);
-    let use_mask = if surfaces.uniform_footprint(x0, y0) {
-        // One surface, no silhouette or crease: the first pixel answers for all four.
-        if surfaces.shows_surface(x0, y0, n) { 0b1111 } else { 0 }
-    } else {
-        let (mut shows, mut clean) = (0u8, 0u8);
-        for (i, &(x, y, _)) in taps.iter().enumerate() {
-            if surfaces.shows_surface(x as u32, y as u32, n) {
-                shows |= 1 << i;
-                clean |= (!surfaces.blends_surfaces(x as u32, y as u32) as u8) << i;
-            }
-        }
-        // Silhouette and crease pixels blend the surface with what lies behind its edge or
-        // beside it: left out while a clean pixel shows the surface.
-        if clean != 0 { clean } else { shows }
-    };
+    let (shows, clean) = surfaces.showing(&taps, n);
+    // Silhouette and crease pixels blend the surface with what lies behind its edge or beside
+    // it: left out while a clean pixel shows the surface.
+    let use_mask = if clean != 0 { clean } else { shows };
     let (mut sum, mut w, mut flat, mut k) = (Vec3::ZERO, 0.0f32, Vec3::ZERO, 0u32);
     for (i, &(x, y, t)) in taps.iter().enumerate() {
         if use_mask & (1 << i) != 0 {
@@ -368,16 +356,7 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
             // None of its four pixels shows this surface, and one of them lies on a modelled
             // mesh (the thin front face of a table top, seen edge-on from the capture point):
             // what they show is that mesh.
-            Occlusion::Visible => self.surfaces.as_ref().is_some_and(|f| {
-                let taps = m.bilinear_taps(v);
-                let (x0, y0) = (taps[0].0 as u32, taps[0].1 as u32);
-                if f.uniform_footprint(x0, y0) {
-                    // One surface: the first pixel answers for all four.
-                    return !f.shows_surface(x0, y0, s.ng) && f.on_modelled(x0, y0);
-                }
-                taps.iter().all(|&(x, y, _)| !f.shows_surface(x as u32, y as u32, s.ng))
-                    && taps.iter().any(|&(x, y, _)| f.on_modelled(x as u32, y as u32))
-            }),
+            Occlusion::Visible => self.surfaces.as_ref().is_some_and(|f| f.shows_only_another_mesh(&m.bilinear_taps(v), s.ng)),
             Occlusion::BackFacing => true,
             Occlusion::Behind { pixel: (x, y) } => {
                 self.surfaces.as_ref().is_some_and(|f| f.on_modelled(x as u32, y as u32))
@@ -975,9 +954,9 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
 mod tests {
     use super::*;
 
-    /// The one-surface fast path of [`surface_m`] gives exactly what the four-pixel evaluation
-    /// gives (the same surfaces with no footprint marked uniform), for normals that match the
-    /// pixels', that are near the 30° limit and that match none.
+    /// The one-surface fast path of [`MapSurfaces::showing`] gives [`surface_m`] exactly what
+    /// the four-pixel evaluation gives (the same surfaces with no footprint marked uniform), for
+    /// normals that match the pixels', that are near the 30° limit and that match none.
     #[test]
     fn surface_m_fast_path_equals_the_general_one() {
         let (w, h) = (9usize, 6usize);
