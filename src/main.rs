@@ -232,6 +232,7 @@ fn main() -> ExitCode {
                 c.is::<BadInput>()
                     || c.is::<lightdepth::scene::SceneError>()
                     || c.is::<lightdepth::map::MapError>()
+                    || c.downcast_ref::<lightdepth::accel::AccelError>().is_some_and(|e| matches!(e, lightdepth::accel::AccelError::BadSetting { .. }))
                     || c.downcast_ref::<compare::CompareError>().is_some_and(|e| !matches!(e, compare::CompareError::Write(_)))
             });
             ExitCode::from(if bad_input { 2 } else { 3 })

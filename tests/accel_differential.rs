@@ -12,7 +12,7 @@ mod accel_common;
 
 use accel_common::{Mesh, Rng, inputs};
 use glam::Vec3;
-use lightdepth::accel::{BvhEngine, EmbreeEngine, EmbreeOptions, OcclusionMode, RayEngine};
+use lightdepth::accel::{BvhEngine, EmbreeEngine, EmbreeIsa, EmbreeOptions, OcclusionMode, RayEngine};
 use lightdepth::ray::{Hit, Ray};
 use lightdepth::visibility::PrimClass;
 
@@ -362,3 +362,45 @@ fn embree_and_bvh_agree_on_120k_rays() {
     assert!(t_abs_only * 10_000 < n, "{t_abs_only} t agreements needed the absolute test");
 }
 
+
+/// Every instruction-set cap builds a working Embree device whose hits are the BVH's, with the
+/// same edge allowance as above: a cap only changes which of Embree's kernels run.
+#[test]
+fn every_embree_isa_cap_agrees_with_the_bvh() {
+    let scene = scene();
+    let inp = inputs(&scene);
+    let bvh = BvhEngine::new(&inp).expect("bvh");
+    let n = 20_000;
+    // The generic rays only (every fifth ray is aimed at an edge).
+    let rays: Vec<Ray> = rays(&scene, n).into_iter().enumerate().filter(|(i, _)| i % 5 != 4).map(|(_, r)| r).collect();
+    let want: Vec<Option<Hit>> = rays.iter().map(|r| bvh.intersect(r)).collect();
+    for isa in [EmbreeIsa::Sse2, EmbreeIsa::Sse42, EmbreeIsa::Avx, EmbreeIsa::Avx2, EmbreeIsa::Avx512] {
+        assert_eq!(EmbreeIsa::parse(isa.name()), Some(isa));
+        let embree = EmbreeEngine::with_options(&inp, EmbreeOptions { max_isa: isa, ..Default::default() })
+            .unwrap_or_else(|e| panic!("{}: {e}", isa.name()));
+        let (mut hits, mut excused) = (0usize, 0usize);
+        for (r, b) in rays.iter().zip(&want) {
+            let a = embree.intersect(r);
+            hits += a.is_some() as usize;
+            let agree = match (&a, b) {
+                (None, None) => true,
+                (Some(x), Some(y)) => t_agrees(r, x.t, y.t).0 && ((x.geom_id, x.prim_id) == (y.geom_id, y.prim_id) || near_edge(&scene, r, x)),
+                _ => false,
+            };
+            if !agree {
+                let nearer = match (&a, b) {
+                    (Some(x), Some(y)) => if x.t < y.t { x } else { y },
+                    (Some(x), None) | (None, Some(x)) => x,
+                    (None, None) => unreachable!(),
+                };
+                assert!(near_edge(&scene, r, nearer), "{}: {r:?}: embree {a:?} vs bvh {b:?}", isa.name());
+                excused += 1;
+            }
+        }
+        assert!(hits > rays.len() * 9 / 10, "{}: only {hits} hits", isa.name());
+        assert!(excused * 10_000 < rays.len() * 2, "{}: {excused} edge disagreements", isa.name());
+    }
+    assert_eq!(EmbreeIsa::default(), EmbreeIsa::Avx2);
+    assert_eq!(EmbreeIsa::parse(" AVX512 "), Some(EmbreeIsa::Avx512));
+    assert_eq!(EmbreeIsa::parse("avx1024"), None);
+}

@@ -122,6 +122,27 @@ fn bad_region_and_bad_accel_exit_2() {
     assert!(err.contains("embree or bvh"), "{err}");
 }
 
+/// The Embree instruction-set override: a value it does not take is bad input (exit 2, the
+/// variable and the accepted values named, no output written); a valid one renders.
+#[test]
+fn bad_embree_isa_setting_exits_2() {
+    let d = tmpdir("embree_isa");
+    let out = d.join("isa.exr");
+    let args = ["render", &example(), "--size", "16x9", "--spp", "1", "-q", "-o", out.to_str().unwrap()];
+    let run_with = |isa: &str| {
+        let o = Command::new(BIN).args(args).env("LIGHTDEPTH_EMBREE_ISA", isa).stdin(Stdio::null()).output().expect("binary runs");
+        (o.status.code().unwrap_or(-1), String::from_utf8_lossy(&o.stderr).into_owned())
+    };
+    let (code, err) = run_with("avx1024");
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("LIGHTDEPTH_EMBREE_ISA") && err.contains("avx1024") && err.contains("sse4.2, avx, avx2, avx512"), "{err}");
+    assert!(!out.exists(), "nothing is written on bad input");
+    no_temporaries(&d);
+    let (code, err) = run_with("SSE4.2");
+    assert_eq!(code, 0, "{err}");
+    assert!(out.exists());
+}
+
 /// SIGTERM mid-render: the image converged so far is written (every pixel has samples) and the
 /// exit code says "interrupted".
 #[test]

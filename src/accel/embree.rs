@@ -56,11 +56,70 @@ pub enum BuildQuality {
     High,
 }
 
+/// The widest instruction set Embree's kernels may use (its device's `max_isa`); a CPU without
+/// it gets the best it has below.
+///
+/// The default is AVX2. On an Intel Xeon with AVX-512, capping Embree at AVX2 made the default
+/// frame and the Mitsuba comparison's scene 5% faster (BENCHMARKS.md, session 13); on an AMD
+/// EPYC the two were within noise (session 10). `LIGHTDEPTH_EMBREE_ISA` overrides it
+/// ([`EmbreeIsa::from_env`]). Hit points may differ between instruction sets in their last bits,
+/// so images rendered with different caps differ by noise (the same cap renders the same image).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum EmbreeIsa {
+    Sse2,
+    Sse42,
+    Avx,
+    #[default]
+    Avx2,
+    Avx512,
+}
+
+impl EmbreeIsa {
+    /// The environment variable that overrides the default.
+    pub const ENV: &'static str = "LIGHTDEPTH_EMBREE_ISA";
+    const NAMES: [(&'static str, EmbreeIsa); 5] = [
+        ("sse2", EmbreeIsa::Sse2),
+        ("sse4.2", EmbreeIsa::Sse42),
+        ("avx", EmbreeIsa::Avx),
+        ("avx2", EmbreeIsa::Avx2),
+        ("avx512", EmbreeIsa::Avx512),
+    ];
+
+    /// Embree's name for it in a device configuration.
+    pub fn name(self) -> &'static str {
+        Self::NAMES.iter().find(|(_, i)| *i == self).map_or("avx2", |(n, _)| n)
+    }
+
+    /// Parse one of `sse2`, `sse4.2`, `avx`, `avx2`, `avx512` (case-insensitive).
+    pub fn parse(text: &str) -> Option<EmbreeIsa> {
+        let t = text.trim().to_ascii_lowercase();
+        Self::NAMES.iter().find(|(n, _)| *n == t).map(|&(_, i)| i)
+    }
+
+    /// The cap `LIGHTDEPTH_EMBREE_ISA` asks for, or the default when it is unset or empty; an
+    /// error naming the variable and the accepted values when it holds anything else.
+    pub fn from_env() -> Result<EmbreeIsa, AccelError> {
+        match std::env::var(Self::ENV) {
+            Err(std::env::VarError::NotPresent) => Ok(EmbreeIsa::default()),
+            Ok(v) if v.trim().is_empty() => Ok(EmbreeIsa::default()),
+            Ok(v) => Self::parse(&v).ok_or_else(|| Self::bad(&v)),
+            Err(std::env::VarError::NotUnicode(v)) => Err(Self::bad(&v.to_string_lossy())),
+        }
+    }
+
+    fn bad(value: &str) -> AccelError {
+        let names: Vec<&str> = Self::NAMES.iter().map(|(n, _)| *n).collect();
+        AccelError::BadSetting { name: Self::ENV, value: value.to_string(), expected: names.join(", ") }
+    }
+}
+
 /// Build options of an [`EmbreeEngine`].
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
 pub struct EmbreeOptions {
     pub occlusion: OcclusionMode,
     pub quality: BuildQuality,
+    /// The widest instruction set Embree may use.
+    pub max_isa: EmbreeIsa,
     /// Threads Embree may use for the build (`threads=N` in the device config); 0 = Embree's
     /// default (all cores).
     pub build_threads: usize,
@@ -272,16 +331,17 @@ unsafe impl Send for EmbreeEngine {}
 unsafe impl Sync for EmbreeEngine {}
 
 impl EmbreeEngine {
-    /// Build with the default options (filter-callback occlusion, medium quality, all cores).
+    /// Build with the default options (filter-callback occlusion, medium quality, all cores),
+    /// capped at the instruction set `LIGHTDEPTH_EMBREE_ISA` names ([`EmbreeIsa::from_env`]).
     pub fn new(meshes: &[MeshInput]) -> Result<EmbreeEngine, AccelError> {
-        EmbreeEngine::with_options(meshes, EmbreeOptions::default())
+        EmbreeEngine::with_options(meshes, EmbreeOptions { max_isa: EmbreeIsa::from_env()?, ..EmbreeOptions::default() })
     }
 
     /// Build with explicit options.
     pub fn with_options(meshes: &[MeshInput], options: EmbreeOptions) -> Result<EmbreeEngine, AccelError> {
         let start = Instant::now();
         let prepared = prepare(meshes)?;
-        let mut config = String::from("verbose=0");
+        let mut config = format!("verbose=0,max_isa={}", options.max_isa.name());
         if options.build_threads > 0 {
             config.push_str(&format!(",threads={}", options.build_threads));
         }

@@ -16,7 +16,7 @@ pub mod bvh;
 pub mod embree;
 
 pub use bvh::BvhEngine;
-pub use embree::{BuildQuality, EmbreeEngine, EmbreeOptions, OcclusionMode};
+pub use embree::{BuildQuality, EmbreeEngine, EmbreeIsa, EmbreeOptions, OcclusionMode};
 
 use glam::Vec3;
 
@@ -124,6 +124,9 @@ pub enum AccelError {
     /// More meshes or triangles than 32-bit ids can address.
     #[error("{what}: {count} is more than the {max} a ray engine can address")]
     TooLarge { what: String, count: usize, max: usize },
+    /// An environment variable that configures a ray engine holds a value it does not take.
+    #[error("environment variable {name}: expected one of {expected}, got \"{value}\"")]
+    BadSetting { name: &'static str, value: String, expected: String },
     /// Embree could not create a device with this configuration.
     #[error("could not create an Embree device (config \"{config}\"): {message}")]
     Device { config: String, message: String },
