@@ -101,10 +101,6 @@ struct RowPass<'r, 'a> {
 /// captures, they were reloaded at every path's start (about 80 instructions per sample, by
 /// callgrind), because the compiler had to assume the Embree calls in between might change them.
 #[inline(never)]
-// Also compiled for AVX2 and FMA and picked at run time: 1.4% off the Mitsuba scene (paired,
-// 7 interleaved runs), neutral on the default frame, identical images (Rust does not contract
-// a·b + c into an FMA, so the arithmetic is the same IEEE operations either way).
-#[multiversion::multiversion(targets("x86_64+avx2+fma"))]
 fn render_row<E: RayEngine>(integrator: &Integrator<'_, E>, row: &RowPass<'_, '_>, pixels: &mut [PixelSum], c: &mut Counters) {
     let RowPass { y, x0, first, n, inv_size, camera, req } = *row;
     // Through a function pointer: one copy of the inlined path loop serves both pass sets. A
