@@ -375,8 +375,7 @@ fn every_embree_isa_cap_agrees_with_the_bvh() {
     let rays: Vec<Ray> = rays(&scene, n).into_iter().enumerate().filter(|(i, _)| i % 5 != 4).map(|(_, r)| r).collect();
     let want: Vec<Option<Hit>> = rays.iter().map(|r| bvh.intersect(r)).collect();
     for isa in [EmbreeIsa::Sse2, EmbreeIsa::Sse42, EmbreeIsa::Avx, EmbreeIsa::Avx2, EmbreeIsa::Avx512] {
-        assert_eq!(EmbreeIsa::parse(isa.name()), Some(isa));
-        let embree = EmbreeEngine::with_options(&inp, EmbreeOptions { max_isa: isa, ..Default::default() })
+        let embree = EmbreeEngine::with_options(&inp, EmbreeOptions { max_isa: Some(isa), ..Default::default() })
             .unwrap_or_else(|e| panic!("{}: {e}", isa.name()));
         let (mut hits, mut excused) = (0usize, 0usize);
         for (r, b) in rays.iter().zip(&want) {
@@ -399,8 +398,45 @@ fn every_embree_isa_cap_agrees_with_the_bvh() {
         }
         assert!(hits > rays.len() * 9 / 10, "{}: only {hits} hits", isa.name());
         assert!(excused * 10_000 < rays.len() * 2, "{}: {excused} edge disagreements", isa.name());
+        // Occlusion through the filter callback, from both shading classes, on segments ending
+        // before and beyond the closest hit (ends near a surface may flip: bounded).
+        let mut rng = Rng(91);
+        let mut flipped = 0usize;
+        for (r, b) in rays.iter().zip(&want).step_by(4) {
+            let mut seg = *r;
+            seg.tfar = b.map_or(10.0, |h| h.t) * rng.range(0.2, 3.0);
+            for origin in [PrimClass::Synthetic, PrimClass::Support] {
+                flipped += (embree.occluded(&seg, origin) != bvh.occluded(&seg, origin)) as usize;
+            }
+        }
+        assert!(flipped * 1000 < rays.len() / 2, "{}: {flipped} occlusion disagreements", isa.name());
+        // Coherent batches (packets as wide as the cap's kernels, partial packets, invalid rays
+        // in masked lanes, which Debian's Embree aborts on if it traces them) answer as single
+        // rays do, but where a packet kernel breaks an edge tie the other way.
+        let mut pool: Vec<Ray> = rays[..300].to_vec();
+        for (k, i) in [5usize, 40, 41, 99, 160, 250].into_iter().enumerate() {
+            pool[i] = match k % 3 {
+                0 => Ray::new(Vec3::new(f32::NAN, 0.0, 0.0), Vec3::Z),
+                1 => Ray::new(Vec3::ZERO, Vec3::new(f32::INFINITY, 0.0, 1.0)),
+                _ => Ray { tnear: f32::NAN, ..pool[i] },
+            };
+        }
+        let (mut start, mut sizes) = (0usize, [13usize, 16, 37, 8, 4, 29].into_iter().cycle());
+        while start < pool.len() {
+            let end = (start + sizes.next().unwrap()).min(pool.len());
+            let mut batch = vec![None; end - start];
+            embree.intersect_coherent(&pool[start..end], &mut batch);
+            for (r, h) in pool[start..end].iter().zip(&batch) {
+                let single = embree.intersect(r);
+                let same = match (h, &single) {
+                    (None, None) => true,
+                    (Some(a), Some(b)) => (a.geom_id, a.prim_id) == (b.geom_id, b.prim_id) && t_agrees(r, a.t, b.t).0,
+                    _ => false,
+                };
+                let at_edge = || h.iter().chain(&single).any(|x| near_edge(&scene, r, x));
+                assert!(same || at_edge(), "{}: batch {start}..{end}: {r:?}: packet {h:?} vs single {single:?}", isa.name());
+            }
+            start = end;
+        }
     }
-    assert_eq!(EmbreeIsa::default(), EmbreeIsa::Avx2);
-    assert_eq!(EmbreeIsa::parse(" AVX512 "), Some(EmbreeIsa::Avx512));
-    assert_eq!(EmbreeIsa::parse("avx1024"), None);
 }

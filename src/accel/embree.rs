@@ -60,10 +60,11 @@ pub enum BuildQuality {
 /// it gets the best it has below.
 ///
 /// The default is AVX2. On an Intel Xeon with AVX-512, capping Embree at AVX2 made the default
-/// frame and the Mitsuba comparison's scene 5% faster (BENCHMARKS.md, session 13); on an AMD
-/// EPYC the two were within noise (session 10). `LIGHTDEPTH_EMBREE_ISA` overrides it
-/// ([`EmbreeIsa::from_env`]). Hit points may differ between instruction sets in their last bits,
-/// so images rendered with different caps differ by noise (the same cap renders the same image).
+/// frame 5% and the Mitsuba comparison's scene 4% faster (paired, BENCHMARKS.md, session 13); on
+/// an AMD EPYC, forcing AVX2 was within noise of AVX-512 (session 4). `LIGHTDEPTH_EMBREE_ISA`
+/// overrides it ([`EmbreeIsa::from_env`]). Hit points may differ between Embree's kernels in
+/// their last bits, so images rendered with different caps differ by noise; the same cap on the
+/// same CPU renders the same image.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
 pub enum EmbreeIsa {
     Sse2,
@@ -77,39 +78,46 @@ pub enum EmbreeIsa {
 impl EmbreeIsa {
     /// The environment variable that overrides the default.
     pub const ENV: &'static str = "LIGHTDEPTH_EMBREE_ISA";
-    const NAMES: [(&'static str, EmbreeIsa); 5] = [
-        ("sse2", EmbreeIsa::Sse2),
-        ("sse4.2", EmbreeIsa::Sse42),
-        ("avx", EmbreeIsa::Avx),
-        ("avx2", EmbreeIsa::Avx2),
-        ("avx512", EmbreeIsa::Avx512),
-    ];
+    pub const ALL: [EmbreeIsa; 5] = [EmbreeIsa::Sse2, EmbreeIsa::Sse42, EmbreeIsa::Avx, EmbreeIsa::Avx2, EmbreeIsa::Avx512];
 
-    /// Embree's name for it in a device configuration.
+    /// Embree's name for it in a device configuration (Embree 3 ignores names it does not know,
+    /// so these are checked against a literal list in the tests).
     pub fn name(self) -> &'static str {
-        Self::NAMES.iter().find(|(_, i)| *i == self).map_or("avx2", |(n, _)| n)
-    }
-
-    /// Parse one of `sse2`, `sse4.2`, `avx`, `avx2`, `avx512` (case-insensitive).
-    pub fn parse(text: &str) -> Option<EmbreeIsa> {
-        let t = text.trim().to_ascii_lowercase();
-        Self::NAMES.iter().find(|(n, _)| *n == t).map(|&(_, i)| i)
-    }
-
-    /// The cap `LIGHTDEPTH_EMBREE_ISA` asks for, or the default when it is unset or empty; an
-    /// error naming the variable and the accepted values when it holds anything else.
-    pub fn from_env() -> Result<EmbreeIsa, AccelError> {
-        match std::env::var(Self::ENV) {
-            Err(std::env::VarError::NotPresent) => Ok(EmbreeIsa::default()),
-            Ok(v) if v.trim().is_empty() => Ok(EmbreeIsa::default()),
-            Ok(v) => Self::parse(&v).ok_or_else(|| Self::bad(&v)),
-            Err(std::env::VarError::NotUnicode(v)) => Err(Self::bad(&v.to_string_lossy())),
+        match self {
+            EmbreeIsa::Sse2 => "sse2",
+            EmbreeIsa::Sse42 => "sse4.2",
+            EmbreeIsa::Avx => "avx",
+            EmbreeIsa::Avx2 => "avx2",
+            EmbreeIsa::Avx512 => "avx512",
         }
     }
 
-    fn bad(value: &str) -> AccelError {
-        let names: Vec<&str> = Self::NAMES.iter().map(|(n, _)| *n).collect();
-        AccelError::BadSetting { name: Self::ENV, value: value.to_string(), expected: names.join(", ") }
+    /// Parse one of `sse2`, `sse4.2`, `avx`, `avx2`, `avx512` (case-insensitive, surrounding
+    /// whitespace ignored).
+    pub fn parse(text: &str) -> Option<EmbreeIsa> {
+        let t = text.trim().to_ascii_lowercase();
+        Self::ALL.into_iter().find(|i| i.name() == t)
+    }
+
+    /// The cap `LIGHTDEPTH_EMBREE_ISA` asks for ([`Self::from_value`] of its value).
+    pub fn from_env() -> Result<EmbreeIsa, AccelError> {
+        Self::from_value(std::env::var_os(Self::ENV).as_deref())
+    }
+
+    /// The cap a value of `LIGHTDEPTH_EMBREE_ISA` asks for: the default when it is unset, empty or
+    /// blank; an error naming the variable, the value and the accepted names when it holds
+    /// anything else (also when it is not UTF-8).
+    pub fn from_value(value: Option<&std::ffi::OsStr>) -> Result<EmbreeIsa, AccelError> {
+        let Some(v) = value else { return Ok(EmbreeIsa::default()) };
+        let text = v.to_string_lossy();
+        if text.trim().is_empty() {
+            return Ok(EmbreeIsa::default());
+        }
+        v.to_str().and_then(Self::parse).ok_or_else(|| AccelError::BadSetting {
+            name: Self::ENV,
+            value: text.into_owned(),
+            expected: Self::ALL.map(EmbreeIsa::name).join(", "),
+        })
     }
 }
 
@@ -118,8 +126,9 @@ impl EmbreeIsa {
 pub struct EmbreeOptions {
     pub occlusion: OcclusionMode,
     pub quality: BuildQuality,
-    /// The widest instruction set Embree may use.
-    pub max_isa: EmbreeIsa,
+    /// The widest instruction set Embree may use; `None`: the one `LIGHTDEPTH_EMBREE_ISA`
+    /// names, or the default ([`EmbreeIsa::from_env`]).
+    pub max_isa: Option<EmbreeIsa>,
     /// Threads Embree may use for the build (`threads=N` in the device config); 0 = Embree's
     /// default (all cores).
     pub build_threads: usize,
@@ -305,6 +314,20 @@ unsafe extern "C" fn occlusion_filter(args: *const sys::RTCFilterFunctionNArgume
     }
 }
 
+/// The device configuration string for `options` (the cap read from the environment when
+/// `options.max_isa` is `None`).
+fn device_config(options: &EmbreeOptions) -> Result<String, AccelError> {
+    let isa = match options.max_isa {
+        Some(isa) => isa,
+        None => EmbreeIsa::from_env()?,
+    };
+    let mut config = format!("verbose=0,max_isa={}", isa.name());
+    if options.build_threads > 0 {
+        config.push_str(&format!(",threads={}", options.build_threads));
+    }
+    Ok(config)
+}
+
 /// Closest-hit and occlusion queries over one committed Embree scene.
 pub struct EmbreeEngine {
     scene: sys::RTCScene,
@@ -317,6 +340,10 @@ pub struct EmbreeEngine {
     /// is `1 << class` and [`RayEngine::intersect_among`] is one query with a ray mask;
     /// otherwise it steps past the hits of other classes.
     ray_masks: bool,
+    /// Does the device trace 16-ray packets natively (AVX-512 kernels)? Otherwise coherent
+    /// batches go as 8-ray packets: Embree would split a 16-ray packet through its stream path,
+    /// which does not honour the packet's valid mask.
+    packet16: bool,
     mode: OcclusionMode,
     stats: BuildStats,
     // Declared last: dropped after the scene is released (see Drop).
@@ -331,21 +358,17 @@ unsafe impl Send for EmbreeEngine {}
 unsafe impl Sync for EmbreeEngine {}
 
 impl EmbreeEngine {
-    /// Build with the default options (filter-callback occlusion, medium quality, all cores),
-    /// capped at the instruction set `LIGHTDEPTH_EMBREE_ISA` names ([`EmbreeIsa::from_env`]).
+    /// Build with the default options (filter-callback occlusion, medium quality, all cores,
+    /// the instruction-set cap of `LIGHTDEPTH_EMBREE_ISA` or AVX2).
     pub fn new(meshes: &[MeshInput]) -> Result<EmbreeEngine, AccelError> {
-        EmbreeEngine::with_options(meshes, EmbreeOptions { max_isa: EmbreeIsa::from_env()?, ..EmbreeOptions::default() })
+        EmbreeEngine::with_options(meshes, EmbreeOptions::default())
     }
 
     /// Build with explicit options.
     pub fn with_options(meshes: &[MeshInput], options: EmbreeOptions) -> Result<EmbreeEngine, AccelError> {
         let start = Instant::now();
         let prepared = prepare(meshes)?;
-        let mut config = format!("verbose=0,max_isa={}", options.max_isa.name());
-        if options.build_threads > 0 {
-            config.push_str(&format!(",threads={}", options.build_threads));
-        }
-        let device = Device::new(&config)?;
+        let device = Device::new(&device_config(&options)?)?;
 
         // SAFETY: `device.raw` is a live device.
         let scene = unsafe { sys::rtcNewScene(device.raw) };
@@ -369,9 +392,13 @@ impl EmbreeEngine {
             sys::rtcSetSceneFlags(scene, sys::RTC_SCENE_FLAG_NONE);
             sys::ld_rtc_init_intersect_context(&mut context);
         }
-        // SAFETY: `device.raw` is a live device; the query only reads a property.
-        let masks_supported =
-            unsafe { sys::rtcGetDeviceProperty(device.raw, sys::RTC_DEVICE_PROPERTY_RAY_MASK_SUPPORTED) } != 0;
+        // SAFETY: `device.raw` is a live device; the queries only read properties.
+        let (masks_supported, packet16) = unsafe {
+            (
+                sys::rtcGetDeviceProperty(device.raw, sys::RTC_DEVICE_PROPERTY_RAY_MASK_SUPPORTED) != 0,
+                sys::rtcGetDeviceProperty(device.raw, sys::RTC_DEVICE_PROPERTY_NATIVE_RAY16_SUPPORTED) != 0,
+            )
+        };
         if options.occlusion == OcclusionMode::Mask && !masks_supported {
             // SAFETY: `scene` is a live scene nothing else refers to.
             unsafe { sys::rtcReleaseScene(scene) };
@@ -390,6 +417,7 @@ impl EmbreeEngine {
             geoms: Vec::with_capacity(meshes.len()),
             class_bits: meshes.iter().map(|m| m.class.bit()).collect(),
             ray_masks: masks_supported && !options.no_ray_masks,
+            packet16,
             mode: options.occlusion,
             stats: BuildStats::default(),
             device,
@@ -571,13 +599,6 @@ impl EmbreeEngine {
         Self::hit_from(h.geomID, h.primID, rh.ray.tfar, h.u, h.v, Vec3::new(h.Ng_x, h.Ng_y, h.Ng_z))
     }
 
-    /// The hit of lane `i` of a packet after `rtcIntersect16`, if any.
-    #[inline]
-    fn lane_hit(p: &sys::RTCRayHit16, i: usize) -> Option<Hit> {
-        let h = &p.hit;
-        Self::hit_from(h.geomID[i], h.primID[i], p.ray.tfar[i], h.u[i], h.v[i], Vec3::new(h.Ng_x[i], h.Ng_y[i], h.Ng_z[i]))
-    }
-
     /// A hit from Embree's result fields; `None` when no geometry was hit.
     #[inline]
     fn hit_from(geom_id: u32, prim_id: u32, t: f32, u: f32, v: f32, ng: Vec3) -> Option<Hit> {
@@ -588,12 +609,50 @@ impl EmbreeEngine {
     }
 }
 
-/// Rays per coherent packet call (`rtcIntersect16`).
-const COHERENT_BATCH: usize = 16;
-
-/// The valid mask of a 16-ray packet: Embree requires it aligned like the packet.
+/// The valid masks of 16- and 8-ray packets: Embree requires them aligned like the packets.
 #[repr(C, align(64))]
 struct Valid16([i32; 16]);
+#[repr(C, align(32))]
+struct Valid8([i32; 8]);
+
+/// Trace `rays` as packets of `$w` lanes (`$packet` a bindgen `RTCRayHitN`, `$valid` its valid
+/// mask type, `$call` the matching `rtcIntersectN`). Lanes past the end and invalid rays are
+/// masked off, and hold a harmless ray (finite, `tfar < tnear`), so that even a kernel that
+/// reads them finds nothing to abort on.
+macro_rules! trace_packets {
+    ($self:ident, $rays:ident, $hits:ident, $mask:ident, $w:literal, $packet:ty, $valid:ident, $call:ident) => {{
+        let mut packet = <$packet>::default();
+        let mut valid = $valid([0; $w]);
+        for (rays, hits) in $rays.chunks($w).zip($hits.chunks_mut($w)) {
+            let (r, h) = (&mut packet.ray, &mut packet.hit);
+            for i in 0..$w {
+                let ray = rays.get(i).filter(|ray| ray_is_valid(ray));
+                valid.0[i] = if ray.is_some() { -1 } else { 0 };
+                let ray = ray.copied().unwrap_or(Ray { org: Vec3::ZERO, dir: Vec3::Z, tnear: 1.0, tfar: 0.0 });
+                (r.org_x[i], r.org_y[i], r.org_z[i]) = (ray.org.x, ray.org.y, ray.org.z);
+                (r.dir_x[i], r.dir_y[i], r.dir_z[i]) = (ray.dir.x, ray.dir.y, ray.dir.z);
+                (r.tnear[i], r.tfar[i], r.time[i]) = (ray.tnear, ray.tfar, 0.0);
+                (r.mask[i], r.id[i], r.flags[i]) = ($mask, 0, 0);
+                (h.geomID[i], h.primID[i], h.instID[0][i]) = (RTC_INVALID_ID, RTC_INVALID_ID, RTC_INVALID_ID);
+            }
+            let mut context = $self.context;
+            context.flags = sys::RTC_INTERSECT_CONTEXT_FLAG_COHERENT;
+            // SAFETY: committed, immutable scene; `valid` (aligned as Embree requires, one int per
+            // lane) marks the lanes of `packet` (an aligned bindgen RTCRayHitN of the same width)
+            // that hold rays to trace, and every lane holds initialized, finite data;
+            // `context`, `valid` and `packet` live on this stack frame for the call.
+            unsafe { sys::$call(valid.0.as_ptr(), $self.scene, &mut context, &mut packet) };
+            for (i, hit) in hits.iter_mut().enumerate() {
+                let h = &packet.hit;
+                *hit = if valid.0[i] != 0 {
+                    Self::hit_from(h.geomID[i], h.primID[i], packet.ray.tfar[i], h.u[i], h.v[i], Vec3::new(h.Ng_x[i], h.Ng_y[i], h.Ng_z[i]))
+                } else {
+                    None
+                };
+            }
+        }
+    }};
+}
 
 impl EmbreeEngine {
     /// Closest hit of `ray` among the geometries whose mask meets `mask`.
@@ -633,34 +692,14 @@ impl EmbreeEngine {
             }
             return;
         }
-        // Packets of 16 (Embree's widest; it splits them for narrower ISAs), filled in SoA
-        // layout here so that Embree traces them as they are, without the stream API's
-        // repacking. Lanes past the end and invalid rays are masked off.
-        let mut packet = sys::RTCRayHit16::default();
-        let mut valid = Valid16([0; 16]);
-        for (rays, hits) in rays.chunks(COHERENT_BATCH).zip(hits.chunks_mut(COHERENT_BATCH)) {
-            let (r, h) = (&mut packet.ray, &mut packet.hit);
-            for (i, ray) in rays.iter().enumerate() {
-                valid.0[i] = if ray_is_valid(ray) { -1 } else { 0 };
-                (r.org_x[i], r.org_y[i], r.org_z[i]) = (ray.org.x, ray.org.y, ray.org.z);
-                (r.dir_x[i], r.dir_y[i], r.dir_z[i]) = (ray.dir.x, ray.dir.y, ray.dir.z);
-                (r.tnear[i], r.tfar[i], r.time[i]) = (ray.tnear, ray.tfar, 0.0);
-                (r.mask[i], r.id[i], r.flags[i]) = (mask, 0, 0);
-                (h.geomID[i], h.primID[i], h.instID[0][i]) = (RTC_INVALID_ID, RTC_INVALID_ID, RTC_INVALID_ID);
-            }
-            valid.0[rays.len()..].fill(0);
-            let mut context = self.context;
-            context.flags = sys::RTC_INTERSECT_CONTEXT_FLAG_COHERENT;
-            // SAFETY: committed, immutable scene; `valid` (64-byte aligned, 16 ints) marks the
-            // lanes of `packet` (a 64-byte aligned RTCRayHit16) that hold initialized rays;
-            // `context`, `valid` and `packet` live on this stack frame for the call.
-            unsafe { sys::rtcIntersect16(valid.0.as_ptr(), self.scene, &mut context, &mut packet) };
-            for (i, hit) in hits.iter_mut().enumerate() {
-                *hit = if valid.0[i] != 0 { Self::lane_hit(&packet, i) } else { None };
-            }
+        // Packets in SoA layout filled here, so that Embree traces them as they are, without the
+        // stream API's repacking: 16 lanes where Embree's kernels are 16 wide, else 8.
+        if self.packet16 {
+            trace_packets!(self, rays, hits, mask, 16, sys::RTCRayHit16, Valid16, rtcIntersect16)
+        } else {
+            trace_packets!(self, rays, hits, mask, 8, sys::RTCRayHit8, Valid8, rtcIntersect8)
         }
     }
-
 }
 
 impl RayEngine for EmbreeEngine {
@@ -744,4 +783,47 @@ pub(crate) fn set_flush_denormals() {
 pub(crate) fn flush_denormals_enabled() -> bool {
     // SAFETY: only reads the calling thread's MXCSR.
     unsafe { sys::ld_rtc_ftz_daz_enabled() != 0 }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::ffi::OsStr;
+
+    #[test]
+    fn isa_names_are_embrees() {
+        let names: Vec<&str> = EmbreeIsa::ALL.iter().map(|i| i.name()).collect();
+        assert_eq!(names, ["sse2", "sse4.2", "avx", "avx2", "avx512"]);
+        for isa in EmbreeIsa::ALL {
+            assert_eq!(EmbreeIsa::parse(&format!(" {} ", isa.name().to_uppercase())), Some(isa));
+        }
+        assert_eq!(EmbreeIsa::parse("avx1024"), None);
+        assert_eq!(EmbreeIsa::default(), EmbreeIsa::Avx2);
+    }
+
+    #[test]
+    fn the_setting_takes_blank_for_the_default_and_rejects_the_rest() {
+        assert_eq!(EmbreeIsa::from_value(None).unwrap(), EmbreeIsa::Avx2);
+        assert_eq!(EmbreeIsa::from_value(Some(OsStr::new(""))).unwrap(), EmbreeIsa::Avx2);
+        assert_eq!(EmbreeIsa::from_value(Some(OsStr::new("  "))).unwrap(), EmbreeIsa::Avx2);
+        assert_eq!(EmbreeIsa::from_value(Some(OsStr::new("SSE4.2"))).unwrap(), EmbreeIsa::Sse42);
+        let e = EmbreeIsa::from_value(Some(OsStr::new("avx1024"))).unwrap_err().to_string();
+        assert!(e.contains("LIGHTDEPTH_EMBREE_ISA") && e.contains("\"avx1024\"") && e.contains("sse2, sse4.2, avx, avx2, avx512"), "{e}");
+        #[cfg(unix)]
+        {
+            use std::os::unix::ffi::OsStrExt;
+            let e = EmbreeIsa::from_value(Some(OsStr::from_bytes(b"avx\xff"))).unwrap_err();
+            assert!(matches!(e, AccelError::BadSetting { .. }), "{e}");
+        }
+    }
+
+    #[test]
+    fn the_device_configuration_carries_the_cap() {
+        for isa in EmbreeIsa::ALL {
+            let c = device_config(&EmbreeOptions { max_isa: Some(isa), ..Default::default() }).unwrap();
+            assert_eq!(c, format!("verbose=0,max_isa={}", isa.name()));
+        }
+        let c = device_config(&EmbreeOptions { max_isa: Some(EmbreeIsa::Sse2), build_threads: 3, ..Default::default() }).unwrap();
+        assert_eq!(c, "verbose=0,max_isa=sse2,threads=3");
+    }
 }
