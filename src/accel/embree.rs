@@ -341,8 +341,8 @@ pub struct EmbreeEngine {
     /// otherwise it steps past the hits of other classes.
     ray_masks: bool,
     /// Does the device trace 16-ray packets natively (AVX-512 kernels)? Otherwise coherent
-    /// batches go as 8-ray packets: Embree would split a 16-ray packet through its stream path,
-    /// which does not honour the packet's valid mask.
+    /// batches go as 8-ray packets: under the AVX2 cap Embree split a 16-ray packet into 8-ray
+    /// ones and asserted on an invalid ray in a lane the valid mask had switched off.
     packet16: bool,
     mode: OcclusionMode,
     stats: BuildStats,
