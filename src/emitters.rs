@@ -51,7 +51,8 @@ const SAME_SURFACE: f32 = 0.1;
 /// Per map pixel: the emitter normal and 1/cos_o, the cosine towards the map origin at the
 /// pixel's centre (at least [`MIN_COS_ORIGIN`]), in 8 bytes (`encode`); whether its depth lies on
 /// a modelled mesh (found by its centre ray, whose normal it then takes, or at a silhouette by
-/// rays across the pixel); the support bit; and the silhouette bit.
+/// rays across the pixel); the support bit; the silhouette and crease bits; and, per bilinear
+/// footprint, whether it shows one surface throughout.
 #[derive(Clone, Debug)]
 pub struct MapSurfaces {
     width: usize,
@@ -482,16 +483,7 @@ pub(crate) fn random_surfaces(w: usize, h: usize, seed: u64) -> MapSurfaces {
 impl MapSurfaces {
     /// The same surfaces with no footprint marked uniform: every lookup takes the general path.
     pub(crate) fn without_uniform(&self) -> MapSurfaces {
-        MapSurfaces {
-            width: self.width,
-            origin: self.origin,
-            emit: self.emit.clone(),
-            modelled: self.modelled.clone(),
-            support: self.support.clone(),
-            silhouette: self.silhouette.clone(),
-            crease: self.crease.clone(),
-            uniform: vec![0; self.uniform.len()],
-        }
+        MapSurfaces { uniform: vec![0; self.uniform.len()], ..self.clone() }
     }
 }
 
