@@ -2,8 +2,8 @@
 //! code, where angles come from uniform numbers: `sin_cos_small` on [−π/4, π/4] and
 //! `sin_cos_turns` for a full turn `2π·u`. Both are within 1e-7 of the exact values (measured
 //! worst case 9.0e-8, about 1.5 ulp near 1), cheaper than libm's `sincosf`, and free of branches
-//! on the argument's size. And `floor` and `round`, bit for bit those of `f32`, without the libm
-//! call that baseline x86-64 (no SSE4.1 `roundss`) makes for them.
+//! on the argument's size. And `floor` and `round`, bit for bit those of `f32` on numbers, without
+//! the libm call that baseline x86-64 (no SSE4.1 `roundss`) makes for them.
 
 use std::f32::consts::TAU;
 
@@ -21,9 +21,17 @@ pub fn sin_cos_small(x: f32) -> (f32, f32) {
 /// Every `f32` at least this large in magnitude is an integer.
 const INTEGRAL: f32 = 8_388_608.0; // 2^23
 
-/// `x.floor()`, bit for bit (signed zeros, ±∞ and NaN included), without a libm call.
+/// `x.floor()`, without a libm call: SSE4.1's `roundss` where the target has it (what `f32::floor`
+/// compiles to there), else [`floor_emulated`].
 #[inline(always)]
 pub fn floor(x: f32) -> f32 {
+    if cfg!(target_feature = "sse4.1") { x.floor() } else { floor_emulated(x) }
+}
+
+/// `x.floor()` from integer conversions, bit for bit for every number (signed zeros and ±∞
+/// included); a NaN gives a NaN.
+#[inline(always)]
+pub fn floor_emulated(x: f32) -> f32 {
     if x.abs() < INTEGRAL {
         let t = x as i32 as f32; // truncated: exact in this range
         (t - (t > x) as i32 as f32).copysign(x)
@@ -83,11 +91,14 @@ mod tests {
                 special.push(i as f32 + k as f32 / 8.0);
             }
         }
+        // A NaN's payload is left alone: `roundss` quiets a signalling NaN where libm's floorf
+        // on baseline x86-64 may not.
         for x in special {
-            assert_eq!(floor(x).to_bits(), x.floor().to_bits(), "floor({x:e})");
             if x.is_nan() {
-                assert!(round(x).is_nan());
+                assert!(floor(x).is_nan() && floor_emulated(x).is_nan() && round(x).is_nan());
             } else {
+                assert_eq!(floor(x).to_bits(), x.floor().to_bits(), "floor({x:e})");
+                assert_eq!(floor_emulated(x).to_bits(), x.floor().to_bits(), "floor_emulated({x:e})");
                 assert_eq!(round(x).to_bits(), x.round().to_bits(), "round({x:e})");
             }
         }

@@ -535,11 +535,13 @@ fn any_hit(nodes: &[Node8], blocks: &[TriBlock], r: &TravRay, tfar: f32, blockin
 /// reference of [`block_hits`] (which traversal uses), kept for the test that they agree.
 #[cfg(test)]
 fn tri_t(tri: &PackedTri, ray: &TravRay, tfar: f32) -> Option<f32> {
-    let (e1, e2) = (Vec3A::from(tri.e1), Vec3A::from(tri.e2));
+    // Scalar `Vec3`: glam fuses `Vec3A`'s cross product where the target has FMA, and
+    // `block_hits` does not fuse.
+    let (e1, e2, dir) = (tri.e1, tri.e2, Vec3::from(ray.dir));
     let ng = e2.cross(e1);
-    let c = Vec3A::from(tri.v0) - ray.org;
-    let r = c.cross(ray.dir);
-    let den = ng.dot(ray.dir);
+    let c = tri.v0 - Vec3::from(ray.org);
+    let r = c.cross(dir);
+    let den = ng.dot(dir);
     let abs_den = den.abs();
     let sgn = den.to_bits() & 0x8000_0000;
     let u = f32::from_bits(r.dot(e2).to_bits() ^ sgn);
