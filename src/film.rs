@@ -55,7 +55,7 @@ pub struct PixelSum {
     pub shadow: f32,
     pub plate: Vec3,
     /// Sum of the squared luminance of the beauty samples (kept under adaptive sampling only,
-    /// by [`Self::add_tracked`] and [`Self::add_beauty_tracked`]).
+    /// by [`Self::track`]).
     pub lum2: f32,
     pub samples: u32,
 }
@@ -73,15 +73,10 @@ impl PixelSum {
         samples: 0,
     };
 
-    /// [`Self::add`], also summing the squared luminance for adaptive sampling.
-    pub fn add_tracked(&mut self, s: &SampleValue) {
-        self.add(s);
-        self.lum2 += squared_luminance(s.radiance);
-    }
-
-    /// [`Self::add_beauty`], also summing the squared luminance for adaptive sampling.
-    pub fn add_beauty_tracked(&mut self, s: &SampleValue) {
-        self.add_beauty(s);
+    /// Sum the squared luminance of a sample, for adaptive sampling (after [`Self::add`] or
+    /// [`Self::add_beauty`] of the same sample).
+    #[inline]
+    pub fn track(&mut self, s: &SampleValue) {
         self.lum2 += squared_luminance(s.radiance);
     }
 

@@ -103,15 +103,8 @@ struct RowPass<'r, 'a> {
 #[inline(never)]
 fn render_row<E: RayEngine>(integrator: &Integrator<'_, E>, row: &RowPass<'_, '_>, pixels: &mut [PixelSum], c: &mut Counters) {
     let RowPass { y, x0, first, n, inv_size, camera, req } = *row;
-    // Through a function pointer: one copy of the inlined path loop serves both pass sets. A
-    // branch here is unswitched by the compiler into two copies of the loop, and that cost the
-    // full set 1% in instructions; the accumulation was an out-of-line call anyway.
-    let add: fn(&mut PixelSum, &SampleValue) = match (req.passes, req.adaptive.is_some()) {
-        (Passes::All, false) => PixelSum::add,
-        (Passes::Beauty, false) => PixelSum::add_beauty,
-        (Passes::All, true) => PixelSum::add_tracked,
-        (Passes::Beauty, true) => PixelSum::add_beauty_tracked,
-    };
+    let beauty_only = req.passes == Passes::Beauty;
+    let tracked = req.adaptive.is_some();
     // One pass's camera rays of a pixel are traced together (a coherent batch: Embree
     // packets), then each path goes on alone, in sample order.
     let mut samplers: [Option<Sampler>; MAX_PASS as usize] = Default::default();
@@ -169,7 +162,18 @@ fn render_row<E: RayEngine>(integrator: &Integrator<'_, E>, row: &RowPass<'_, '_
                 }
                 None => SampleValue::BLACK,
             };
-            add(px, &value);
+            // The sample is added in place, from the registers that hold it (through a call, the
+            // sums were read back from memory before the stores that wrote them had drained).
+            // The pass set is read through `black_box` so that the compiler does not unswitch
+            // the loop on it into two copies of the inlined path loop (1% more instructions).
+            if std::hint::black_box(beauty_only) {
+                px.add_beauty(&value);
+            } else {
+                px.add(&value);
+            }
+            if tracked {
+                px.track(&value);
+            }
         }
     }
 }
