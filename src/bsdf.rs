@@ -375,6 +375,10 @@ impl Bsdf {
     pub const MIN_ALPHA: f32 = 1e-3;
 
     /// BSDF value `f(wo, wi)` (without the cosine) and the pdf of sampling `wi`, both local.
+    ///
+    /// The Lambertian case, the common one and a few instructions, is inlined at the call
+    /// site, where its result stays in registers; the other lobes are one call away.
+    #[inline]
     pub fn eval(&self, wo: Vec3, wi: Vec3) -> (Vec3, f32) {
         match *self {
             Bsdf::Lambert { albedo } => {
@@ -383,6 +387,15 @@ impl Bsdf {
                 }
                 (albedo * FRAC_1_PI, wi.z * FRAC_1_PI)
             }
+            _ => self.eval_lobes(wo, wi),
+        }
+    }
+
+    /// [`Self::eval`] of the models other than Lambert.
+    #[inline(never)]
+    fn eval_lobes(&self, wo: Vec3, wi: Vec3) -> (Vec3, f32) {
+        match *self {
+            Bsdf::Lambert { .. } => self.eval(wo, wi),
             Bsdf::RoughConductor { eta, k, alpha } => ggx::eval(wo, wi, alpha, |c| fresnel_conductor(c, eta, k)),
             Bsdf::RoughMirror { reflectance, alpha } => ggx::eval(wo, wi, alpha, |_| reflectance),
             Bsdf::RoughDielectric { eta, alpha } => rough_dielectric::eval(wo, wi, eta, alpha),
@@ -392,7 +405,9 @@ impl Bsdf {
         }
     }
 
-    /// Sample an incident direction for `wo`. `uc` picks a lobe, `u` the direction.
+    /// Sample an incident direction for `wo`. `uc` picks a lobe, `u` the direction. Inlined
+    /// for Lambert as [`Self::eval`] is.
+    #[inline]
     pub fn sample(&self, wo: Vec3, uc: f32, u: Vec2) -> Option<BsdfSample> {
         match *self {
             Bsdf::Lambert { albedo } => {
@@ -405,6 +420,15 @@ impl Bsdf {
                 }
                 Some(BsdfSample { wi, weight: albedo, pdf: wi.z * FRAC_1_PI, delta: false })
             }
+            _ => self.sample_lobes(wo, uc, u),
+        }
+    }
+
+    /// [`Self::sample`] of the models other than Lambert.
+    #[inline(never)]
+    fn sample_lobes(&self, wo: Vec3, uc: f32, u: Vec2) -> Option<BsdfSample> {
+        match *self {
+            Bsdf::Lambert { .. } => self.sample(wo, uc, u),
             Bsdf::SmoothConductor { eta, k } => {
                 if wo.z <= 0.0 {
                     return None;
@@ -448,6 +472,7 @@ impl Bsdf {
         }
     }
 
+    #[inline]
     pub fn albedo(&self) -> Vec3 {
         match *self {
             Bsdf::Lambert { albedo } => albedo,
