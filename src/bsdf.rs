@@ -329,6 +329,28 @@ mod rough_dielectric {
     }
 }
 
+/// The Lambertian BSDF's value and pdf (local frame).
+#[inline(always)]
+fn lambert_eval(albedo: Vec3, wo: Vec3, wi: Vec3) -> (Vec3, f32) {
+    if wo.z <= 0.0 || wi.z <= 0.0 {
+        return (Vec3::ZERO, 0.0);
+    }
+    (albedo * FRAC_1_PI, wi.z * FRAC_1_PI)
+}
+
+/// A cosine-weighted sample of the Lambertian BSDF (local frame).
+#[inline(always)]
+fn lambert_sample(albedo: Vec3, wo: Vec3, u: Vec2) -> Option<BsdfSample> {
+    if wo.z <= 0.0 {
+        return None;
+    }
+    let wi = cosine_hemisphere(u);
+    if wi.z <= 0.0 {
+        return None;
+    }
+    Some(BsdfSample { wi, weight: albedo, pdf: wi.z * FRAC_1_PI, delta: false })
+}
+
 #[inline]
 fn reflect_z(w: Vec3) -> Vec3 {
     Vec3::new(-w.x, -w.y, w.z)
@@ -381,12 +403,7 @@ impl Bsdf {
     #[inline]
     pub fn eval(&self, wo: Vec3, wi: Vec3) -> (Vec3, f32) {
         match *self {
-            Bsdf::Lambert { albedo } => {
-                if wo.z <= 0.0 || wi.z <= 0.0 {
-                    return (Vec3::ZERO, 0.0);
-                }
-                (albedo * FRAC_1_PI, wi.z * FRAC_1_PI)
-            }
+            Bsdf::Lambert { albedo } => lambert_eval(albedo, wo, wi),
             _ => self.eval_lobes(wo, wi),
         }
     }
@@ -395,7 +412,7 @@ impl Bsdf {
     #[inline(never)]
     fn eval_lobes(&self, wo: Vec3, wi: Vec3) -> (Vec3, f32) {
         match *self {
-            Bsdf::Lambert { .. } => self.eval(wo, wi),
+            Bsdf::Lambert { albedo } => lambert_eval(albedo, wo, wi),
             Bsdf::RoughConductor { eta, k, alpha } => ggx::eval(wo, wi, alpha, |c| fresnel_conductor(c, eta, k)),
             Bsdf::RoughMirror { reflectance, alpha } => ggx::eval(wo, wi, alpha, |_| reflectance),
             Bsdf::RoughDielectric { eta, alpha } => rough_dielectric::eval(wo, wi, eta, alpha),
@@ -410,16 +427,7 @@ impl Bsdf {
     #[inline]
     pub fn sample(&self, wo: Vec3, uc: f32, u: Vec2) -> Option<BsdfSample> {
         match *self {
-            Bsdf::Lambert { albedo } => {
-                if wo.z <= 0.0 {
-                    return None;
-                }
-                let wi = cosine_hemisphere(u);
-                if wi.z <= 0.0 {
-                    return None;
-                }
-                Some(BsdfSample { wi, weight: albedo, pdf: wi.z * FRAC_1_PI, delta: false })
-            }
+            Bsdf::Lambert { albedo } => lambert_sample(albedo, wo, u),
             _ => self.sample_lobes(wo, uc, u),
         }
     }
@@ -428,7 +436,7 @@ impl Bsdf {
     #[inline(never)]
     fn sample_lobes(&self, wo: Vec3, uc: f32, u: Vec2) -> Option<BsdfSample> {
         match *self {
-            Bsdf::Lambert { .. } => self.sample(wo, uc, u),
+            Bsdf::Lambert { albedo } => lambert_sample(albedo, wo, u),
             Bsdf::SmoothConductor { eta, k } => {
                 if wo.z <= 0.0 {
                     return None;

@@ -164,14 +164,15 @@ fn render_row<E: RayEngine>(integrator: &Integrator<'_, E>, row: &RowPass<'_, '_
             };
             // The sample is added in place, from the registers that hold it (through a call, the
             // sums were read back from memory before the stores that wrote them had drained).
-            // The pass set is read through `black_box` so that the compiler does not unswitch
-            // the loop on it into two copies of the inlined path loop (1% more instructions).
+            // The pass set and the tracking flag are read through `black_box` so that the
+            // compiler does not unswitch the loop on them into copies of the inlined path loop
+            // (1% more instructions).
             if std::hint::black_box(beauty_only) {
                 px.add_beauty(&value);
             } else {
                 px.add(&value);
             }
-            if tracked {
+            if std::hint::black_box(tracked) {
                 px.track(&value);
             }
         }

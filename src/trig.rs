@@ -21,15 +21,15 @@ pub fn sin_cos_small(x: f32) -> (f32, f32) {
 /// Every `f32` at least this large in magnitude is an integer.
 const INTEGRAL: f32 = 8_388_608.0; // 2^23
 
-/// `x.floor()`, without a libm call: SSE4.1's `roundss` where the target has it (what `f32::floor`
-/// compiles to there), else [`floor_emulated`].
+/// `x.floor()`, without a libm call: `f32::floor` where the target has a rounding instruction
+/// for it (SSE4.1's `roundss`, AArch64's `frintm`), else [`floor_emulated`].
 #[inline(always)]
 pub fn floor(x: f32) -> f32 {
-    if cfg!(target_feature = "sse4.1") { x.floor() } else { floor_emulated(x) }
+    if cfg!(any(target_feature = "sse4.1", target_arch = "aarch64")) { x.floor() } else { floor_emulated(x) }
 }
 
 /// `x.floor()` from integer conversions, bit for bit for every number (signed zeros and ±∞
-/// included); a NaN gives a NaN.
+/// included); a NaN comes back unchanged.
 #[inline(always)]
 pub fn floor_emulated(x: f32) -> f32 {
     if x.abs() < INTEGRAL {
@@ -91,11 +91,15 @@ mod tests {
                 special.push(i as f32 + k as f32 / 8.0);
             }
         }
-        // A NaN's payload is left alone: `roundss` quiets a signalling NaN where libm's floorf
-        // on baseline x86-64 may not.
+        // NaNs: `floor_emulated` returns its argument, while `f32::floor` may quiet a
+        // signalling NaN (`roundss` does), so only `floor` is compared with it bit for bit.
         for x in special {
             if x.is_nan() {
-                assert!(floor(x).is_nan() && floor_emulated(x).is_nan() && round(x).is_nan());
+                assert_eq!(floor_emulated(x).to_bits(), x.to_bits());
+                if cfg!(any(target_feature = "sse4.1", target_arch = "aarch64")) {
+                    assert_eq!(floor(x).to_bits(), x.floor().to_bits());
+                }
+                assert!(floor(x).is_nan() && round(x).is_nan());
             } else {
                 assert_eq!(floor(x).to_bits(), x.floor().to_bits(), "floor({x:e})");
                 assert_eq!(floor_emulated(x).to_bits(), x.floor().to_bits(), "floor_emulated({x:e})");
