@@ -4,7 +4,7 @@ CARGO ?= cargo
 SCENE ?= scenes/default.toml
 OUT ?= out/default.exr
 
-.PHONY: all deps build render test lint bench bench-data accuracy clean-out
+.PHONY: all deps build pgo render test lint bench bench-data accuracy clean-out
 
 all: build
 
@@ -13,6 +13,11 @@ deps:
 
 build: deps
 	$(CARGO) build --release
+
+# Opt-in profile-guided build, target/pgo/release/lightdepth (about twice the build time; needs
+# rustup's llvm-tools, which it adds if rustup is there). Same images, faster (BENCHMARKS.md).
+pgo: deps
+	@scripts/pgo-build.sh
 
 # Renders the default scene to out/default.exr and out/default.png.
 render: build
