@@ -25,8 +25,11 @@ const INTEGRAL: f32 = 8_388_608.0; // 2^23
 /// for it (SSE4.1's `roundss`, AArch64's `frintm`), else [`floor_emulated`].
 #[inline(always)]
 pub fn floor(x: f32) -> f32 {
-    if cfg!(any(target_feature = "sse4.1", target_arch = "aarch64")) { x.floor() } else { floor_emulated(x) }
+    if NATIVE_FLOOR { x.floor() } else { floor_emulated(x) }
 }
+
+/// Does the target round to an integer in one instruction, so that [`floor`] is `f32::floor`?
+const NATIVE_FLOOR: bool = cfg!(any(target_feature = "sse4.1", target_arch = "aarch64"));
 
 /// `x.floor()` from integer conversions, bit for bit for every number (signed zeros and ±∞
 /// included); a NaN comes back unchanged.
@@ -96,7 +99,7 @@ mod tests {
         for x in special {
             if x.is_nan() {
                 assert_eq!(floor_emulated(x).to_bits(), x.to_bits());
-                if cfg!(any(target_feature = "sse4.1", target_arch = "aarch64")) {
+                if NATIVE_FLOOR {
                     assert_eq!(floor(x).to_bits(), x.floor().to_bits());
                 }
                 assert!(floor(x).is_nan() && round(x).is_nan());
