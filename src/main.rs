@@ -63,29 +63,29 @@ struct CompareArgs {
     /// Compare only where this channel (e.g. A, shadow.Y) is above --threshold (prefix with ! to invert).
     #[arg(long, value_name = "CHANNEL")]
     mask: Option<String>,
-    #[arg(long, default_value_t = 0.5)]
+    #[arg(long, default_value_t = 0.5, allow_negative_numbers = true, value_parser = parse_finite)]
     threshold: f32,
     /// Compare only the pixels [x0, x1) × [y0, y1).
     #[arg(long, value_name = "x0,y0,x1,y1", value_parser = parse_region, conflicts_with = "mask")]
     region: Option<[u32; 4]>,
     /// Write a false-colour PNG of the relative error here.
-    #[arg(long, value_name = "PNG")]
+    #[arg(long, value_name = "PNG", value_parser = parse_png_path)]
     error_png: Option<PathBuf>,
-    /// Relative error at which the false colour saturates.
-    #[arg(long, default_value_t = 0.5)]
+    /// Relative error at which the false colour saturates (> 0).
+    #[arg(long, default_value_t = 0.5, value_parser = parse_positive)]
     error_scale: f32,
-    /// Exit with status 1 if the relative MSE exceeds this.
-    #[arg(long, value_name = "X")]
+    /// Exit with status 1 if the relative MSE exceeds this (>= 0).
+    #[arg(long, value_name = "X", value_parser = parse_non_negative)]
     max_relmse: Option<f64>,
 }
 
 #[derive(Args)]
 struct Common {
     /// Samples per pixel (overrides the scene's [render] spp).
-    #[arg(long)]
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..))]
     spp: Option<u32>,
-    /// Worker threads (0 = all cores).
-    #[arg(long, default_value_t = 0)]
+    /// Worker threads (0 = all cores; at most 1024).
+    #[arg(long, default_value_t = 0, value_parser = parse_threads)]
     threads: usize,
     /// Sampler seed (overrides the scene's).
     #[arg(long)]
@@ -94,8 +94,8 @@ struct Common {
     #[arg(long, default_value = "embree", value_parser = parse_accel)]
     accel: AccelKind,
     /// Stop after this many seconds and write what has converged.
-    #[arg(long, value_name = "S")]
-    time_limit: Option<f64>,
+    #[arg(long, value_name = "S", allow_negative_numbers = true, value_parser = parse_seconds)]
+    time_limit: Option<Duration>,
     /// No progress output.
     #[arg(long, short)]
     quiet: bool,
@@ -105,7 +105,7 @@ struct Common {
 struct RenderArgs {
     scene: PathBuf,
     /// Output EXR (a PNG preview is written beside it).
-    #[arg(short, long, default_value = "out/render.exr")]
+    #[arg(short, long, default_value = "out/render.exr", value_parser = parse_exr_path)]
     output: PathBuf,
     #[command(flatten)]
     common: Common,
@@ -128,8 +128,8 @@ struct RenderArgs {
     /// once their noise is below it, after adaptive_min_spp samples (16).
     #[arg(long, value_name = "X", allow_negative_numbers = true)]
     noise_threshold: Option<f32>,
-    /// Exposure of the PNG preview in stops.
-    #[arg(long, default_value_t = 0.0)]
+    /// Exposure of the PNG preview in stops (-64 to 64).
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true, value_parser = parse_exposure)]
     exposure: f32,
 }
 
@@ -143,7 +143,7 @@ struct CaptureArgs {
     #[arg(long, value_name = "WxH", default_value = "1024x512", value_parser = parse_size)]
     size: (u32, u32),
     /// Output map EXR (RGBA float, radial depth in A).
-    #[arg(short, long)]
+    #[arg(short, long, value_parser = parse_exr_path)]
     output: PathBuf,
     /// Leave the synthetic meshes out (capture the empty room).
     #[arg(long)]
@@ -185,6 +185,61 @@ fn parse_size(s: &str) -> Result<(u32, u32), String> {
         return Err(format!("size '{s}' out of range: each side must be 1..=65536"));
     }
     Ok((v[0], v[1]))
+}
+/// Worker threads: 0 (all cores) up to a bound that keeps a mistyped count from spawning
+/// threads by the hundred thousand (each reserves a stack) before the render starts.
+const MAX_THREADS: usize = 1024;
+fn parse_threads(s: &str) -> Result<usize, String> {
+    match s.trim().parse::<usize>() {
+        Ok(n) if n <= MAX_THREADS => Ok(n),
+        _ => Err(format!("expected 0 (all cores) to {MAX_THREADS} worker threads, got '{s}'")),
+    }
+}
+/// A time limit in seconds: finite and positive; past what a `Duration` holds, no limit.
+fn parse_seconds(s: &str) -> Result<Duration, String> {
+    match s.trim().parse::<f64>() {
+        Ok(t) if t.is_finite() && t > 0.0 => Ok(Duration::try_from_secs_f64(t).unwrap_or(Duration::MAX)),
+        _ => Err(format!("expected a number of seconds > 0, got '{s}'")),
+    }
+}
+/// PNG exposure in stops: finite, within ±64 (a factor of 2^64 either way).
+fn parse_exposure(s: &str) -> Result<f32, String> {
+    match s.trim().parse::<f32>() {
+        Ok(e) if e.is_finite() && e.abs() <= 64.0 => Ok(e),
+        _ => Err(format!("expected an exposure in stops from -64 to 64, got '{s}'")),
+    }
+}
+/// An output image path: OpenEXR, so its name ends in `.exr` (any case). Another name would
+/// hold EXR data under the wrong extension, or, for `x.png`, be overwritten by the preview.
+fn parse_exr_path(s: &str) -> Result<PathBuf, String> {
+    let p = PathBuf::from(s);
+    if p.extension().is_some_and(|e| e.eq_ignore_ascii_case("exr")) && p.file_stem().is_some() {
+        Ok(p)
+    } else {
+        Err(format!("expected a file name ending in .exr (the output is an OpenEXR image), got '{s}'"))
+    }
+}
+/// An image path whose name ends in `.png` (any case): the format the file is written in.
+fn parse_png_path(s: &str) -> Result<PathBuf, String> {
+    let p = PathBuf::from(s);
+    if p.extension().is_some_and(|e| e.eq_ignore_ascii_case("png")) && p.file_stem().is_some() {
+        Ok(p)
+    } else {
+        Err(format!("expected a file name ending in .png, got '{s}'"))
+    }
+}
+fn parse_finite(s: &str) -> Result<f32, String> {
+    s.trim().parse::<f32>().ok().filter(|x| x.is_finite()).ok_or_else(|| format!("expected a finite number, got '{s}'"))
+}
+fn parse_positive(s: &str) -> Result<f32, String> {
+    parse_finite(s).ok().filter(|x| *x > 0.0).ok_or_else(|| format!("expected a finite number > 0, got '{s}'"))
+}
+fn parse_non_negative(s: &str) -> Result<f64, String> {
+    s.trim()
+        .parse::<f64>()
+        .ok()
+        .filter(|x| x.is_finite() && *x >= 0.0)
+        .ok_or_else(|| format!("expected a finite number >= 0, got '{s}'"))
 }
 fn parse_vec3(s: &str) -> Result<Vec3, String> {
     let v = numbers::<f32>(s, ',', 3, "x,y,z")?;
@@ -375,7 +430,7 @@ fn cmd_render(a: RenderArgs) -> Result<Outcome> {
         passes: a.passes.unwrap_or(scene.settings.passes),
         adaptive,
         filter: film::FilterSampler::for_filter(&scene.settings.filter),
-        time_limit: a.common.time_limit.filter(|t| *t > 0.0).map(Duration::from_secs_f64),
+        time_limit: a.common.time_limit,
         interrupt: Some(interrupt.clone()),
         progress: !a.common.quiet,
     };
@@ -420,7 +475,7 @@ fn cmd_capture(a: CaptureArgs) -> Result<Outcome> {
         adaptive: None,
         // Each map pixel integrates its own solid angle only.
         filter: film::FilterSampler::box_filter(),
-        time_limit: a.common.time_limit.filter(|t| *t > 0.0).map(Duration::from_secs_f64),
+        time_limit: a.common.time_limit,
         interrupt: Some(interrupt.clone()),
         progress: !a.common.quiet,
     };

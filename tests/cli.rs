@@ -122,6 +122,76 @@ fn bad_region_and_bad_accel_exit_2() {
     assert!(err.contains("embree or bvh"), "{err}");
 }
 
+/// Numbers and output names the command line cannot use are refused up front (exit 2, the
+/// option and what it takes named), before anything is rendered or written: a zero sample
+/// count (a black frame otherwise), time limits a `Duration` cannot hold (a panic otherwise),
+/// a thread count by the hundred thousand (a hang spawning them), a NaN exposure, and an
+/// output not named .exr (for `x.png` the preview would overwrite the EXR).
+#[test]
+fn unusable_numbers_and_output_names_exit_2_and_write_nothing() {
+    let d = tmpdir("bad-args");
+    let out = d.join("frame.exr");
+    let o = out.to_str().unwrap();
+    let cases: &[(&[&str], &str)] = &[
+        (&["--spp", "0"], "--spp"),
+        (&["--time-limit", "inf"], "seconds > 0"),
+        (&["--time-limit", "0"], "seconds > 0"),
+        (&["--time-limit", "-1"], "seconds > 0"),
+        (&["--time-limit", "nan"], "seconds > 0"),
+        (&["--threads", "100000"], "to 1024 worker threads"),
+        (&["--exposure", "nan"], "from -64 to 64"),
+        (&["--exposure", "1e9"], "from -64 to 64"),
+    ];
+    let ex = example();
+    for (extra, expect) in cases {
+        let mut args = vec!["render", ex.as_str(), "-o", o, "--size", "16x9", "-q"];
+        args.extend_from_slice(extra);
+        let (code, _, err) = run(&args);
+        assert_eq!(code, 2, "{extra:?}: {err}");
+        assert!(err.contains(expect), "{extra:?}: {err}");
+    }
+    for name in ["frame.png", "frame", "frame.exr.tmp"] {
+        let p = d.join(name);
+        let (code, _, err) = run(&["render", &example(), "-o", p.to_str().unwrap(), "--size", "16x9", "--spp", "1", "-q"]);
+        assert_eq!(code, 2, "{name}: {err}");
+        assert!(err.contains("ending in .exr"), "{name}: {err}");
+    }
+    let map = d.join("map.png");
+    let (code, _, err) = run(&[
+        "capture", &format!("{ROOT}/scenes/default.toml"), "--at", "0.4,0.2,1.5", "--size", "8x4", "--spp", "1", "-o", map.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("ending in .exr"), "{err}");
+    let entries: Vec<_> = std::fs::read_dir(&d).unwrap().collect();
+    assert!(entries.is_empty(), "nothing may be written: {entries:?}");
+    // A time limit too long for a Duration is no limit, not a panic.
+    let (code, _, err) = run(&["render", &example(), "-o", o, "--size", "16x9", "--spp", "1", "-q", "--time-limit", "1e30"]);
+    assert_eq!(code, 0, "{err}");
+}
+
+/// A negative exposure (which the parser used to take for an unknown flag) darkens the PNG
+/// preview and leaves the EXR as it is.
+#[test]
+fn negative_exposure_darkens_the_preview_only() {
+    let d = tmpdir("exposure");
+    let mean_png = |p: &Path| {
+        let img = image::open(p).unwrap().to_rgb8();
+        img.pixels().map(|px| px.0.iter().map(|&c| c as f64).sum::<f64>()).sum::<f64>() / img.pixels().len() as f64
+    };
+    let mut means = Vec::new();
+    for (name, stops) in [("plain.exr", "0"), ("dark.exr", "-2")] {
+        let out = d.join(name);
+        let (code, _, err) =
+            run(&["render", &example(), "-o", out.to_str().unwrap(), "--size", "32x18", "--spp", "2", "-q", "--exposure", stops]);
+        assert_eq!(code, 0, "{err}");
+        means.push(mean_png(&out.with_extension("png")));
+    }
+    assert!(means[1] < 0.75 * means[0], "two stops down must darken the preview: {means:?}");
+    let a = lightdepth::compare::Image::load(&d.join("plain.exr")).unwrap();
+    let b = lightdepth::compare::Image::load(&d.join("dark.exr")).unwrap();
+    assert_eq!(a.rgb, b.rgb, "exposure is a preview setting; the EXR is the same");
+}
+
 /// The Embree instruction-set override: a value it does not take is bad input (exit 2, the
 /// variable and the accepted values named, no output written); a valid one renders.
 #[test]
