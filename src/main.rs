@@ -181,8 +181,9 @@ fn parse_region(s: &str) -> Result<[u32; 4], String> {
 }
 fn parse_size(s: &str) -> Result<(u32, u32), String> {
     let v = numbers::<u32>(s, 'x', 2, "WIDTHxHEIGHT, e.g. 640x360")?;
-    if v[0] == 0 || v[1] == 0 || v[0] > 65536 || v[1] > 65536 {
-        return Err(format!("size '{s}' out of range: each side must be 1..=65536"));
+    let max = lightdepth::scene::MAX_FRAME_SIDE;
+    if v[0] == 0 || v[1] == 0 || v[0] > max || v[1] > max {
+        return Err(format!("size '{s}' out of range: each side must be 1..={max}"));
     }
     Ok((v[0], v[1]))
 }
@@ -248,6 +249,44 @@ fn parse_vec3(s: &str) -> Result<Vec3, String> {
         return Err(format!("'{s}' is not a finite point"));
     }
     Ok(p)
+}
+
+/// Bytes a frame of `pixels` needs at its peak, when it is written: the film's sums, their means
+/// and the EXR's channel buffers (the PNG's bytes are few beside them).
+fn frame_bytes(pixels: u64, passes: Passes) -> u64 {
+    let film = std::mem::size_of::<lightdepth::film::PixelSum>() as u64;
+    // The kept channels and the sample count (`spp.Y`, under adaptive sampling), f32 each.
+    let kept = match passes {
+        Passes::All => lightdepth::film::EXR_CHANNELS.len(),
+        Passes::Beauty => 4,
+    };
+    pixels * (2 * film + 2 * (kept as u64 + 1) * 4)
+}
+
+/// Refuse a frame that cannot fit in the memory available now (Linux's `MemAvailable`): it
+/// would end in an allocation failure or the OOM killer hours into the render, not an error.
+/// Where the figure cannot be read, nothing is checked.
+fn check_frame_memory(width: u32, height: u32, pixels: u64, passes: Passes) -> Result<()> {
+    let Some(available) = std::fs::read_to_string("/proc/meminfo").ok().and_then(|m| {
+        m.lines()
+            .find_map(|l| l.strip_prefix("MemAvailable:"))
+            .and_then(|v| v.trim().trim_end_matches("kB").trim().parse::<u64>().ok())
+            .map(|kb| kb * 1024)
+    }) else {
+        return Ok(());
+    };
+    let need = frame_bytes(pixels, passes);
+    if need > available {
+        let gib = |b: u64| b as f64 / (1u64 << 30) as f64;
+        return Err(BadInput(format!(
+            "a {width}x{height} frame needs about {:.1} GiB for its film and EXR, more than the {:.1} GiB of memory available: \
+             render it in parts with --region, or smaller",
+            gib(need),
+            gib(available)
+        ))
+        .into());
+    }
+    Ok(())
 }
 
 /// Errors that stand for bad input rather than a failing render.
@@ -395,6 +434,7 @@ fn cmd_render(a: RenderArgs) -> Result<Outcome> {
             Region { x0, y0, x1, y1 }
         }
     };
+    check_frame_memory(width, height, region.pixel_count() as u64, a.passes.unwrap_or(scene.settings.passes))?;
     let mut map = match lighting {
         Lighting::Full => None,
         _ => Some(scene.load_map()?.ok_or_else(|| {
@@ -459,6 +499,7 @@ fn cmd_capture(a: CaptureArgs) -> Result<Outcome> {
     }
     let spp = a.common.spp.unwrap_or(scene.settings.spp);
     let (width, height) = a.size;
+    check_frame_memory(width, height, width as u64 * height as u64, Passes::All)?;
     // The map convention itself: light space = world axes, Z up (see the README).
     let camera = Camera::Equirect { position: a.at, orientation: glam::Quat::IDENTITY, stereo: None };
     let interrupt = interrupt_flag()?;

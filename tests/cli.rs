@@ -169,6 +169,39 @@ fn unusable_numbers_and_output_names_exit_2_and_write_nothing() {
     assert_eq!(code, 0, "{err}");
 }
 
+/// A frame too large for the memory there is is refused before anything is loaded or
+/// rendered, not left to the allocator or the OOM killer; a region of it renders. A scene
+/// file's sides are bounded as --size's are.
+#[test]
+fn a_frame_larger_than_memory_is_refused_up_front() {
+    let d = tmpdir("huge");
+    let out = d.join("huge.exr");
+    let o = out.to_str().unwrap();
+    let (code, _, err) = run(&["render", &example(), "-o", o, "--size", "65536x65536", "-q"]);
+    // 65536² pixels need about 1.1 TiB: refused wherever less memory is available.
+    let available_gib = std::fs::read_to_string("/proc/meminfo").ok().and_then(|m| {
+        m.lines().find_map(|l| l.strip_prefix("MemAvailable:")).and_then(|v| v.trim().trim_end_matches("kB").trim().parse::<u64>().ok())
+    }).map(|kb| kb >> 20);
+    if available_gib.is_some_and(|g| g < 1000) {
+        assert_eq!(code, 2, "{err}");
+        assert!(err.contains("65536x65536 frame needs about") && err.contains("--region"), "{err}");
+        assert!(!out.exists());
+    }
+    let (code, _, err) = run(&["render", &example(), "-o", o, "--size", "65536x65536", "--region", "0,0,8,8", "--spp", "1", "-q"]);
+    assert_eq!(code, 0, "a small region of a huge frame renders: {err}");
+    let scene = d.join("wide.toml");
+    std::fs::write(
+        &scene,
+        "[render]\nwidth = 70000\nheight = 18\nspp = 1\nlighting = \"full\"\n\n[materials.m]\ntype = \"diffuse\"\n\n\
+         [[mesh]]\nname = \"ball\"\nclass = \"synthetic\"\nmaterial = \"m\"\nshape = \"sphere\"\ncenter = [0.0, 0.0, 0.0]\nradius = 1.0\n\n\
+         [[camera]]\ntype = \"perspective\"\nposition = [0.0, -5.0, 0.0]\nlook_at = [0.0, 0.0, 0.0]\nup = [0.0, 0.0, 1.0]\nfov = 40.0\n",
+    )
+    .unwrap();
+    let (code, _, err) = run(&["render", scene.to_str().unwrap(), "-o", o, "-q"]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("width = 70000") && err.contains("at most 65536"), "{err}");
+}
+
 /// A negative exposure (which the parser used to take for an unknown flag) darkens the PNG
 /// preview and leaves the EXR as it is.
 #[test]

@@ -30,7 +30,7 @@ use crate::texture::Texture;
 use crate::visibility::PrimClass;
 
 pub use mesh::{MeshTransform, RawMesh};
-pub use settings::{AdaptiveSampling, LightPatches, Lighting, Passes, PixelFilter, RenderSettings, SamplerKind, SupportBounce, SupportEstimator};
+pub use settings::{MAX_FRAME_SIDE, AdaptiveSampling, LightPatches, Lighting, Passes, PixelFilter, RenderSettings, SamplerKind, SupportBounce, SupportEstimator};
 
 /// A triangle mesh in world space.
 #[derive(Clone, Debug, PartialEq)]
@@ -308,6 +308,9 @@ fn render_settings(ctx: &Ctx<'_>, r: file::RenderTable) -> Result<RenderSettings
     }
     if s.width == 0 || s.height == 0 || s.spp == 0 {
         return ctx.err_file(format!("[render] width, height and spp must be >= 1 (got {}x{}, spp {})", s.width, s.height, s.spp));
+    }
+    if s.width > MAX_FRAME_SIDE || s.height > MAX_FRAME_SIDE {
+        return ctx.err_file(format!("[render] width = {}, height = {}: expected each side at most {MAX_FRAME_SIDE}", s.width, s.height));
     }
     if let Some(c) = s.clamp_indirect
         && !(c.is_finite() && c > 0.0) {

@@ -223,6 +223,9 @@ impl AdaptiveSampling {
     pub const DEFAULT_MIN_SPP: u32 = 16;
 }
 
+/// The largest frame side, in pixels, that a scene file or the command line may ask for.
+pub const MAX_FRAME_SIDE: u32 = 65536;
+
 /// The `[render]` table.
 #[derive(Clone, Debug, PartialEq)]
 pub struct RenderSettings {
