@@ -386,6 +386,17 @@ impl EngineFn<lightdepth::render::RenderOutcome> for Job<'_> {
 }
 
 
+/// An interrupted render that took no sample at all has nothing to keep: it writes nothing
+/// (a black image would replace the file a previous render left at `output`) and exits as
+/// interrupted.
+fn nothing_to_keep(o: &lightdepth::render::RenderOutcome, output: &Path) -> Option<Outcome> {
+    let empty = o.film.pixels.iter().all(|p| p.samples == 0);
+    (o.interrupted && empty).then(|| {
+        eprintln!("lightdepth: interrupted before the first sample: nothing written ({} left as it was)", output.display());
+        Outcome::Interrupted
+    })
+}
+
 fn print_summary(o: &lightdepth::render::RenderOutcome, quiet: bool) {
     if quiet {
         return;
@@ -480,6 +491,9 @@ fn cmd_render(a: RenderArgs) -> Result<Outcome> {
     let job = Job { scene: &scene, map: map.as_ref(), opts: Options::from_settings(&scene.settings, lighting), req };
     let outcome = pool.install(|| with_engine(a.common.accel, &inputs, job))?;
     print_summary(&outcome, a.common.quiet);
+    if let Some(o) = nothing_to_keep(&outcome, &a.output) {
+        return Ok(o);
+    }
     film::write_exr(&outcome.film, &a.output, req_passes)?;
     let png = a.output.with_extension("png");
     film::write_png(&outcome.film, &png, a.exposure)?;
@@ -525,10 +539,14 @@ fn cmd_capture(a: CaptureArgs) -> Result<Outcome> {
     let job = Job { scene: &scene, map: None, opts: Options::from_settings(&scene.settings, Lighting::Full), req };
     let outcome = pool.install(|| with_engine(a.common.accel, &inputs, job))?;
     print_summary(&outcome, a.common.quiet);
+    if let Some(o) = nothing_to_keep(&outcome, &a.output) {
+        return Ok(o);
+    }
     let means = outcome.film.means();
     let radiance: Vec<Vec3> = means.iter().map(|p| p.radiance).collect();
     let depth: Vec<f32> = means.iter().map(|p| if p.depth < film::MISS_DEPTH { p.depth } else { f32::INFINITY }).collect();
-    if radiance.iter().all(|c| *c == Vec3::ZERO) {
+    // (An interrupted capture keeps what it has, black or not.)
+    if !outcome.interrupted && radiance.iter().all(|c| *c == Vec3::ZERO) {
         bail!(anyhow!(BadInput(format!(
             "{}: the capture at {} is black: the scene has no emitters visible from there",
             a.scene.display(),
@@ -648,4 +666,27 @@ fn cmd_export(a: ExportArgs) -> Result<Outcome> {
         film::write_atomically(&path, |tmp| std::fs::write(tmp, text.as_bytes()).map_err(|e| e.to_string()))?;
     }
     Ok(Outcome::Done)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use lightdepth::film::{Film, Region};
+    use lightdepth::render::RenderOutcome;
+
+    fn outcome(samples: u32, interrupted: bool) -> RenderOutcome {
+        let mut film = Film::new(4, 4, Region::full(4, 4));
+        film.pixels[5].samples = samples;
+        RenderOutcome { film, stopped_early: interrupted, interrupted, elapsed: Duration::ZERO, counters: Default::default() }
+    }
+
+    /// Only an interrupted render without a single sample skips writing; one sample anywhere,
+    /// or a render that was not interrupted, writes.
+    #[test]
+    fn only_an_interrupted_render_without_samples_writes_nothing() {
+        let out = Path::new("frame.exr");
+        assert!(matches!(nothing_to_keep(&outcome(0, true), out), Some(Outcome::Interrupted)));
+        assert!(nothing_to_keep(&outcome(1, true), out).is_none());
+        assert!(nothing_to_keep(&outcome(0, false), out).is_none());
+    }
 }
