@@ -353,6 +353,27 @@ pub fn write_atomically(
     }
 }
 
+/// Check, before a render spends its time, that [`write_atomically`] will be able to write
+/// `path`: its folder exists or can be made, a file can be created there (probed through the
+/// same temporary name, removed again) and `path` is not a folder.
+pub fn check_writable(path: &Path) -> Result<(), FilmError> {
+    let err = |message: String| FilmError::Write { path: path.to_path_buf(), message };
+    if path.is_dir() {
+        return Err(err("it is a folder".into()));
+    }
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(|e| err(format!("cannot create folder: {e}")))?;
+    }
+    let name = path.file_name().ok_or_else(|| err("not a file name".into()))?;
+    let tmp = path.with_file_name(format!(".{}.{}.tmp", name.to_string_lossy(), std::process::id()));
+    std::fs::OpenOptions::new()
+        .write(true)
+        .create_new(true)
+        .open(&tmp)
+        .map_err(|e| err(format!("cannot create a file in its folder: {e}")))?;
+    std::fs::remove_file(&tmp).map_err(|e| err(format!("cannot remove the probe '{}': {e}", tmp.display())))
+}
+
 /// The channels of the beauty EXR, in compositor naming (`layer.channel`).
 pub const EXR_CHANNELS: [&str; 18] = [
     "R", "G", "B", "A", "Z", "N.X", "N.Y", "N.Z", "albedo.R", "albedo.G", "albedo.B", "shadow.Y",
@@ -539,6 +560,22 @@ mod tests {
             .filter(|e| e.file_name().to_string_lossy().ends_with(".tmp"))
             .collect();
         assert!(leftovers.is_empty());
+        std::fs::remove_dir_all(&dir).ok();
+    }
+
+    /// The pre-render check accepts a writable path (making its folder, leaving no probe
+    /// behind) and refuses a folder in the output's place.
+    #[test]
+    fn check_writable_makes_the_folder_and_refuses_a_folder() {
+        let dir = std::env::temp_dir().join(format!("ld-film-check-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let out = dir.join("sub").join("frame.exr");
+        check_writable(&out).unwrap();
+        assert!(dir.join("sub").is_dir() && !out.exists());
+        assert_eq!(std::fs::read_dir(dir.join("sub")).unwrap().count(), 0, "no probe left behind");
+        std::fs::create_dir_all(&out).unwrap();
+        let e = check_writable(&out).unwrap_err().to_string();
+        assert!(e.contains("frame.exr") && e.contains("folder"), "{e}");
         std::fs::remove_dir_all(&dir).ok();
     }
 }

@@ -446,6 +446,9 @@ fn cmd_render(a: RenderArgs) -> Result<Outcome> {
         }
     };
     check_frame_memory(width, height, region.pixel_count() as u64, a.passes.unwrap_or(scene.settings.passes))?;
+    // Both outputs are checked before the render rather than found unwritable after it.
+    film::check_writable(&a.output)?;
+    film::check_writable(&a.output.with_extension("png"))?;
     let mut map = match lighting {
         Lighting::Full => None,
         _ => Some(scene.load_map()?.ok_or_else(|| {
@@ -514,6 +517,7 @@ fn cmd_capture(a: CaptureArgs) -> Result<Outcome> {
     let spp = a.common.spp.unwrap_or(scene.settings.spp);
     let (width, height) = a.size;
     check_frame_memory(width, height, width as u64 * height as u64, Passes::All)?;
+    film::check_writable(&a.output)?;
     // The map convention itself: light space = world axes, Z up (see the README).
     let camera = Camera::Equirect { position: a.at, orientation: glam::Quat::IDENTITY, stereo: None };
     let interrupt = interrupt_flag()?;

@@ -202,6 +202,19 @@ fn a_frame_larger_than_memory_is_refused_up_front() {
     assert!(err.contains("width = 70000") && err.contains("at most 65536"), "{err}");
 }
 
+/// An output that cannot be written is found before the render, not after it: exit 3 and no
+/// render summary.
+#[test]
+fn an_unwritable_output_fails_before_rendering() {
+    let d = tmpdir("unwritable");
+    let out = d.join("taken.exr");
+    std::fs::create_dir_all(&out).unwrap();
+    let (code, _, err) = run(&["render", &example(), "-o", out.to_str().unwrap(), "--size", "16x9", "--spp", "1"]);
+    assert_eq!(code, 3, "{err}");
+    assert!(err.contains("taken.exr") && err.contains("folder"), "{err}");
+    assert!(!err.contains("samples per pixel"), "it must not have rendered: {err}");
+}
+
 /// A negative exposure (which the parser used to take for an unknown flag) darkens the PNG
 /// preview and leaves the EXR as it is.
 #[test]
