@@ -60,6 +60,16 @@ pub struct RenderOutcome {
 
 /// Most samples a pixel takes in one pass.
 const MAX_PASS: u32 = 16;
+/// The time the rest of a render will take, from the `elapsed` time its first `done` of
+/// `total` samples per pixel took, capped by what a time limit leaves. `None` before any sample.
+fn time_left(elapsed: Duration, done: u32, total: u32, limit: Option<Duration>) -> Option<Duration> {
+    if done == 0 {
+        return None;
+    }
+    let rest = elapsed.mul_f64(total.saturating_sub(done) as f64 / done as f64);
+    Some(limit.map_or(rest, |l| rest.min(l.saturating_sub(elapsed))))
+}
+
 /// Least time between two plain progress lines (without a terminal).
 const PROGRESS_INTERVAL: Duration = Duration::from_secs(2);
 
@@ -251,7 +261,13 @@ pub fn render<E: RayEngine>(integrator: &Integrator<'_, E>, req: &RenderRequest<
                 None => {
                     let last = pass_index + 1 == plan.len() || stop.load(Ordering::Relaxed);
                     if last || last_line.is_none_or(|t| t.elapsed() >= PROGRESS_INTERVAL) {
-                        eprintln!("lightdepth: {msg}");
+                        let left = if last { None } else { time_left(start.elapsed(), first, req.spp, req.time_limit) };
+                        let left = left.map_or(String::new(), |t| {
+                            // Adaptive sampling skips converged pixels in later passes: the
+                            // estimate from the passes so far is then an upper bound.
+                            format!(", {}about {:.0} s left", if req.adaptive.is_some() { "at most " } else { "" }, t.as_secs_f64())
+                        });
+                        eprintln!("lightdepth: {msg}{left}");
                         last_line = Some(Instant::now());
                     }
                 }
@@ -276,7 +292,19 @@ pub fn render<E: RayEngine>(integrator: &Integrator<'_, E>, req: &RenderRequest<
 
 #[cfg(test)]
 mod tests {
-    use super::passes;
+    use super::{passes, time_left};
+    use std::time::Duration;
+
+    /// The estimate scales the time so far by the samples still to take, and a time limit caps it.
+    #[test]
+    fn time_left_scales_by_the_samples_to_go_and_stops_at_the_limit() {
+        let s = Duration::from_secs;
+        assert_eq!(time_left(s(10), 0, 64, None), None);
+        assert_eq!(time_left(s(10), 16, 64, None), Some(s(30)));
+        assert_eq!(time_left(s(10), 64, 64, None), Some(s(0)));
+        assert_eq!(time_left(s(10), 16, 64, Some(s(25))), Some(s(15)));
+        assert_eq!(time_left(s(30), 16, 64, Some(s(25))), Some(s(0)));
+    }
 
     #[test]
     fn passes_sum_to_spp() {
