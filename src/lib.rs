@@ -6,6 +6,7 @@
 //! materials, textures and BSDFs, the sampler, the integrator and the film. The `lightdepth` binary is a
 //! thin CLI over it.
 
+pub mod console;
 pub mod accel;
 pub mod ray;
 pub mod visibility;

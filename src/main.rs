@@ -13,6 +13,7 @@ use anyhow::{Context, Result, anyhow, bail};
 use clap::{Args, Parser, Subcommand};
 use glam::Vec3;
 
+use lightdepth::{out, say};
 use lightdepth::accel::{self, AccelKind, MeshInput, RayEngine};
 use lightdepth::camera::Camera;
 use lightdepth::compare;
@@ -321,7 +322,7 @@ fn main() -> ExitCode {
         Ok(Outcome::Interrupted) => ExitCode::from(130),
         Ok(Outcome::OverThreshold) => ExitCode::from(1),
         Err(e) => {
-            eprintln!("lightdepth: error: {e:#}");
+            say!("lightdepth: error: {e:#}");
             let bad_input = e.chain().any(|c| {
                 c.is::<BadInput>()
                     || c.is::<lightdepth::scene::SceneError>()
@@ -392,7 +393,7 @@ impl EngineFn<lightdepth::render::RenderOutcome> for Job<'_> {
 fn nothing_to_keep(o: &lightdepth::render::RenderOutcome, output: &Path) -> Option<Outcome> {
     let empty = o.film.pixels.iter().all(|p| p.samples == 0);
     (o.interrupted && empty).then(|| {
-        eprintln!("lightdepth: interrupted before the first sample: nothing written ({} left as it was)", output.display());
+        say!("lightdepth: interrupted before the first sample: nothing written ({} left as it was)", output.display());
         Outcome::Interrupted
     })
 }
@@ -410,7 +411,7 @@ fn print_summary(o: &lightdepth::render::RenderOutcome, quiet: bool) {
     } else {
         String::new()
     };
-    eprintln!(
+    say!(
         "lightdepth: {:.2} s, {}..{} samples per pixel{adaptive}, {:.2} Mrays/s ({} closest, {} shadow){}",
         secs,
         min,
@@ -501,7 +502,7 @@ fn cmd_render(a: RenderArgs) -> Result<Outcome> {
     let png = a.output.with_extension("png");
     film::write_png(&outcome.film, &png, a.exposure)?;
     if !a.common.quiet {
-        eprintln!("lightdepth: wrote {} and {}", a.output.display(), png.display());
+        say!("lightdepth: wrote {} and {}", a.output.display(), png.display());
     }
     Ok(if outcome.interrupted { Outcome::Interrupted } else { Outcome::Done })
 }
@@ -559,7 +560,7 @@ fn cmd_capture(a: CaptureArgs) -> Result<Outcome> {
     }
     film::write_map_exr(&a.output, width as usize, height as usize, &radiance, &depth)?;
     if !a.common.quiet {
-        eprintln!("lightdepth: wrote {} ({}x{}, depth in A)", a.output.display(), width, height);
+        say!("lightdepth: wrote {} ({}x{}, depth in A)", a.output.display(), width, height);
     }
     Ok(if outcome.interrupted { Outcome::Interrupted } else { Outcome::Done })
 }
@@ -577,19 +578,19 @@ fn cmd_compare(a: CompareArgs) -> Result<Outcome> {
         (None, None) => compare::Mask::All,
     };
     let (m, test, reference) = compare::compare_files(&a.test, &a.reference, &mask)?;
-    println!("pixels     {}", m.pixels);
-    println!("rmse       {:.6e}", m.rmse);
-    println!("relmse     {:.6e}", m.rel_mse);
-    println!("mae        {:.6e}", m.mae);
-    println!("max        {:.6e}", m.max_error);
-    println!("mean       {:.6e} (reference {:.6e})", m.mean_test, m.mean_reference);
+    out!("pixels     {}", m.pixels);
+    out!("rmse       {:.6e}", m.rmse);
+    out!("relmse     {:.6e}", m.rel_mse);
+    out!("mae        {:.6e}", m.mae);
+    out!("max        {:.6e}", m.max_error);
+    out!("mean       {:.6e} (reference {:.6e})", m.mean_test, m.mean_reference);
     if let Some(png) = &a.error_png {
         let sel = compare::mask_pixels(&test, &reference, &a.reference, &mask)?;
         compare::write_error_png(&test, &reference, &sel, a.error_scale, png)?;
     }
     match a.max_relmse {
         Some(x) if !(m.rel_mse <= x) => {
-            eprintln!("lightdepth: relMSE {:.4e} exceeds --max-relmse {x}", m.rel_mse);
+            say!("lightdepth: relMSE {:.4e} exceeds --max-relmse {x}", m.rel_mse);
             Ok(Outcome::OverThreshold)
         }
         _ => Ok(Outcome::Done),

@@ -267,7 +267,7 @@ pub fn render<E: RayEngine>(integrator: &Integrator<'_, E>, req: &RenderRequest<
                             // estimate from the passes so far is then an upper bound.
                             format!(", {}about {:.0} s left", if req.adaptive.is_some() { "at most " } else { "" }, t.as_secs_f64())
                         });
-                        eprintln!("lightdepth: {msg}{left}");
+                        crate::say!("lightdepth: {msg}{left}");
                         last_line = Some(Instant::now());
                     }
                 }

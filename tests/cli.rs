@@ -215,6 +215,35 @@ fn an_unwritable_output_fails_before_rendering() {
     assert!(!err.contains("samples per pixel"), "it must not have rendered: {err}");
 }
 
+/// A log reader that goes away (`lightdepth render … 2>&1 | head -1`) costs the messages, not
+/// the render: progress and summary lines to a closed pipe used to panic (exit 101) and lose
+/// the image.
+#[test]
+fn a_closed_stderr_does_not_stop_the_render() {
+    let d = tmpdir("closed-stderr");
+    let out = d.join("frame.exr");
+    let mut child = Command::new(BIN)
+        .args(["render", &example(), "-o", out.to_str().unwrap(), "--size", "32x18", "--spp", "4"])
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("binary runs");
+    drop(child.stderr.take()); // the reader exits before the first line
+    let status = child.wait().unwrap();
+    assert_eq!(status.code(), Some(0));
+    assert!(out.exists() && d.join("frame.png").exists());
+    // The comparison's metrics to a closed stdout: the same.
+    let mut child = Command::new(BIN)
+        .args(["compare", out.to_str().unwrap(), out.to_str().unwrap()])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("binary runs");
+    drop(child.stdout.take());
+    assert_eq!(child.wait().unwrap().code(), Some(0));
+}
+
 /// A negative exposure (which the parser used to take for an unknown flag) darkens the PNG
 /// preview and leaves the EXR as it is.
 #[test]
