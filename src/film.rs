@@ -366,9 +366,12 @@ pub fn check_writable(path: &Path) -> Result<(), FilmError> {
     }
     let name = path.file_name().ok_or_else(|| err("not a file name".into()))?;
     let tmp = path.with_file_name(format!(".{}.{}.tmp", name.to_string_lossy(), std::process::id()));
+    // `truncate`, not `create_new`: a run killed mid-write (SIGKILL, the OOM killer) leaves its
+    // temporary behind, and a later run can have the same process id.
     std::fs::OpenOptions::new()
         .write(true)
-        .create_new(true)
+        .create(true)
+        .truncate(true)
         .open(&tmp)
         .map_err(|e| err(format!("cannot create a file in its folder: {e}")))?;
     std::fs::remove_file(&tmp).map_err(|e| err(format!("cannot remove the probe '{}': {e}", tmp.display())))
@@ -564,7 +567,8 @@ mod tests {
     }
 
     /// The pre-render check accepts a writable path (making its folder, leaving no probe
-    /// behind) and refuses a folder in the output's place.
+    /// behind, not stopped by a stale temporary of the same name) and refuses a folder in the
+    /// output's place.
     #[test]
     fn check_writable_makes_the_folder_and_refuses_a_folder() {
         let dir = std::env::temp_dir().join(format!("ld-film-check-{}", std::process::id()));
@@ -573,6 +577,10 @@ mod tests {
         check_writable(&out).unwrap();
         assert!(dir.join("sub").is_dir() && !out.exists());
         assert_eq!(std::fs::read_dir(dir.join("sub")).unwrap().count(), 0, "no probe left behind");
+        // A temporary a killed run with this process id left behind does not block the probe.
+        let stale = dir.join("sub").join(format!(".frame.exr.{}.tmp", std::process::id()));
+        std::fs::write(&stale, b"left by a killed run").unwrap();
+        check_writable(&out).unwrap();
         std::fs::create_dir_all(&out).unwrap();
         let e = check_writable(&out).unwrap_err().to_string();
         assert!(e.contains("frame.exr") && e.contains("folder"), "{e}");

@@ -94,7 +94,7 @@ struct Common {
     /// Ray engine.
     #[arg(long, default_value = "embree", value_parser = parse_accel)]
     accel: AccelKind,
-    /// Stop after this many seconds and write what has converged.
+    /// Stop after this many seconds (> 0; 0 = no limit) and write what has converged.
     #[arg(long, value_name = "S", allow_negative_numbers = true, value_parser = parse_seconds)]
     time_limit: Option<Duration>,
     /// No progress output.
@@ -197,11 +197,12 @@ fn parse_threads(s: &str) -> Result<usize, String> {
         _ => Err(format!("expected 0 (all cores) to {MAX_THREADS} worker threads, got '{s}'")),
     }
 }
-/// A time limit in seconds: finite and positive; past what a `Duration` holds, no limit.
+/// A time limit in seconds: finite and positive; 0, or more than a `Duration` holds, is no limit.
 fn parse_seconds(s: &str) -> Result<Duration, String> {
     match s.trim().parse::<f64>() {
+        Ok(0.0) => Ok(Duration::MAX),
         Ok(t) if t.is_finite() && t > 0.0 => Ok(Duration::try_from_secs_f64(t).unwrap_or(Duration::MAX)),
-        _ => Err(format!("expected a number of seconds > 0, got '{s}'")),
+        _ => Err(format!("expected a number of seconds > 0 (0: no limit), got '{s}'")),
     }
 }
 /// PNG exposure in stops: finite, within ±64 (a factor of 2^64 either way).
@@ -264,16 +265,22 @@ fn frame_bytes(pixels: u64, passes: Passes) -> u64 {
     pixels * (2 * film + 2 * (kept as u64 + 1) * 4)
 }
 
-/// Refuse a frame that cannot fit in the memory available now (Linux's `MemAvailable`): it
-/// would end in an allocation failure or the OOM killer hours into the render, not an error.
-/// Where the figure cannot be read, nothing is checked.
+/// Refuse a frame that cannot fit in the memory available now (Linux's `MemAvailable`, or what
+/// a container's cgroup limit leaves, whichever is less): it would end in an allocation failure
+/// or the OOM killer hours into the render, not an error. Where neither figure can be read,
+/// nothing is checked.
 fn check_frame_memory(width: u32, height: u32, pixels: u64, passes: Passes) -> Result<()> {
-    let Some(available) = std::fs::read_to_string("/proc/meminfo").ok().and_then(|m| {
+    let meminfo = std::fs::read_to_string("/proc/meminfo").ok().and_then(|m| {
         m.lines()
             .find_map(|l| l.strip_prefix("MemAvailable:"))
             .and_then(|v| v.trim().trim_end_matches("kB").trim().parse::<u64>().ok())
             .map(|kb| kb * 1024)
-    }) else {
+    });
+    // A container's memory limit (cgroup v2), which /proc/meminfo does not show: what is left
+    // under it.
+    let read = |f: &str| std::fs::read_to_string(format!("/sys/fs/cgroup/{f}")).ok().and_then(|v| v.trim().parse::<u64>().ok());
+    let cgroup = read("memory.max").map(|max| max.saturating_sub(read("memory.current").unwrap_or(0)));
+    let Some(available) = [meminfo, cgroup].into_iter().flatten().min() else {
         return Ok(());
     };
     let need = frame_bytes(pixels, passes);
@@ -295,6 +302,7 @@ fn check_frame_memory(width: u32, height: u32, pixels: u64, passes: Passes) -> R
 #[error("{0}")]
 struct BadInput(String);
 
+#[derive(Debug)]
 enum Outcome {
     Done,
     Interrupted,
@@ -387,15 +395,18 @@ impl EngineFn<lightdepth::render::RenderOutcome> for Job<'_> {
 }
 
 
-/// An interrupted render that took no sample at all has nothing to keep: it writes nothing
-/// (a black image would replace the file a previous render left at `output`) and exits as
-/// interrupted.
-fn nothing_to_keep(o: &lightdepth::render::RenderOutcome, output: &Path) -> Option<Outcome> {
-    let empty = o.film.pixels.iter().all(|p| p.samples == 0);
-    (o.interrupted && empty).then(|| {
+/// A render stopped (interrupted, or out of time) before it took a single sample has nothing to
+/// keep: it writes nothing, since a black image would replace the file a previous render left at
+/// `output`. Interrupted, it exits as interrupted; out of time, it is an error (exit 3).
+fn nothing_to_keep(o: &lightdepth::render::RenderOutcome, output: &Path) -> Result<Option<Outcome>> {
+    if !o.stopped_early || o.film.pixels.iter().any(|p| p.samples > 0) {
+        return Ok(None);
+    }
+    if o.interrupted {
         say!("lightdepth: interrupted before the first sample: nothing written ({} left as it was)", output.display());
-        Outcome::Interrupted
-    })
+        return Ok(Some(Outcome::Interrupted));
+    }
+    bail!("the time limit ran out before the first sample: nothing written ({} left as it was)", output.display())
 }
 
 fn print_summary(o: &lightdepth::render::RenderOutcome, quiet: bool) {
@@ -447,9 +458,6 @@ fn cmd_render(a: RenderArgs) -> Result<Outcome> {
         }
     };
     check_frame_memory(width, height, region.pixel_count() as u64, a.passes.unwrap_or(scene.settings.passes))?;
-    // Both outputs are checked before the render rather than found unwritable after it.
-    film::check_writable(&a.output)?;
-    film::check_writable(&a.output.with_extension("png"))?;
     let mut map = match lighting {
         Lighting::Full => None,
         _ => Some(scene.load_map()?.ok_or_else(|| {
@@ -473,6 +481,10 @@ fn cmd_render(a: RenderArgs) -> Result<Outcome> {
         }),
         Some(t) => return Err(BadInput(format!("--noise-threshold {t}: expected a finite number >= 0 (0 turns adaptive sampling off)")).into()),
     };
+    // Both outputs are checked before the render rather than found unwritable after it, and
+    // after every input check, so that bad input creates no output folder.
+    film::check_writable(&a.output)?;
+    film::check_writable(&a.output.with_extension("png"))?;
     let interrupt = interrupt_flag()?;
     let req = RenderRequest {
         camera,
@@ -495,7 +507,7 @@ fn cmd_render(a: RenderArgs) -> Result<Outcome> {
     let job = Job { scene: &scene, map: map.as_ref(), opts: Options::from_settings(&scene.settings, lighting), req };
     let outcome = pool.install(|| with_engine(a.common.accel, &inputs, job))?;
     print_summary(&outcome, a.common.quiet);
-    if let Some(o) = nothing_to_keep(&outcome, &a.output) {
+    if let Some(o) = nothing_to_keep(&outcome, &a.output)? {
         return Ok(o);
     }
     film::write_exr(&outcome.film, &a.output, req_passes)?;
@@ -517,7 +529,8 @@ fn cmd_capture(a: CaptureArgs) -> Result<Outcome> {
     }
     let spp = a.common.spp.unwrap_or(scene.settings.spp);
     let (width, height) = a.size;
-    check_frame_memory(width, height, width as u64 * height as u64, Passes::All)?;
+    // The map holds RGBA (depth in A): the beauty pass's channels.
+    check_frame_memory(width, height, width as u64 * height as u64, Passes::Beauty)?;
     film::check_writable(&a.output)?;
     // The map convention itself: light space = world axes, Z up (see the README).
     let camera = Camera::Equirect { position: a.at, orientation: glam::Quat::IDENTITY, stereo: None };
@@ -544,14 +557,14 @@ fn cmd_capture(a: CaptureArgs) -> Result<Outcome> {
     let job = Job { scene: &scene, map: None, opts: Options::from_settings(&scene.settings, Lighting::Full), req };
     let outcome = pool.install(|| with_engine(a.common.accel, &inputs, job))?;
     print_summary(&outcome, a.common.quiet);
-    if let Some(o) = nothing_to_keep(&outcome, &a.output) {
+    if let Some(o) = nothing_to_keep(&outcome, &a.output)? {
         return Ok(o);
     }
     let means = outcome.film.means();
     let radiance: Vec<Vec3> = means.iter().map(|p| p.radiance).collect();
     let depth: Vec<f32> = means.iter().map(|p| if p.depth < film::MISS_DEPTH { p.depth } else { f32::INFINITY }).collect();
-    // (An interrupted capture keeps what it has, black or not.)
-    if !outcome.interrupted && radiance.iter().all(|c| *c == Vec3::ZERO) {
+    // (A capture stopped early keeps what it has, black or not.)
+    if !outcome.stopped_early && radiance.iter().all(|c| *c == Vec3::ZERO) {
         bail!(anyhow!(BadInput(format!(
             "{}: the capture at {} is black: the scene has no emitters visible from there",
             a.scene.display(),
@@ -685,13 +698,18 @@ mod tests {
         RenderOutcome { film, stopped_early: interrupted, interrupted, elapsed: Duration::ZERO, counters: Default::default() }
     }
 
-    /// Only an interrupted render without a single sample skips writing; one sample anywhere,
-    /// or a render that was not interrupted, writes.
+    /// Only a render stopped early without a single sample skips writing; one sample anywhere,
+    /// or a render that ran to the end, writes.
     #[test]
     fn only_an_interrupted_render_without_samples_writes_nothing() {
         let out = Path::new("frame.exr");
-        assert!(matches!(nothing_to_keep(&outcome(0, true), out), Some(Outcome::Interrupted)));
-        assert!(nothing_to_keep(&outcome(1, true), out).is_none());
-        assert!(nothing_to_keep(&outcome(0, false), out).is_none());
+        assert!(matches!(nothing_to_keep(&outcome(0, true), out), Ok(Some(Outcome::Interrupted))));
+        assert!(matches!(nothing_to_keep(&outcome(1, true), out), Ok(None)));
+        assert!(matches!(nothing_to_keep(&outcome(0, false), out), Ok(None)));
+        // Out of time before the first sample: an error, and nothing written.
+        let mut timed_out = outcome(0, false);
+        timed_out.stopped_early = true;
+        let e = nothing_to_keep(&timed_out, out).unwrap_err().to_string();
+        assert!(e.contains("time limit") && e.contains("frame.exr"), "{e}");
     }
 }

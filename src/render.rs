@@ -262,11 +262,9 @@ pub fn render<E: RayEngine>(integrator: &Integrator<'_, E>, req: &RenderRequest<
                     let last = pass_index + 1 == plan.len() || stop.load(Ordering::Relaxed);
                     if last || last_line.is_none_or(|t| t.elapsed() >= PROGRESS_INTERVAL) {
                         let left = if last { None } else { time_left(start.elapsed(), first, req.spp, req.time_limit) };
-                        let left = left.map_or(String::new(), |t| {
-                            // Adaptive sampling skips converged pixels in later passes: the
-                            // estimate from the passes so far is then an upper bound.
-                            format!(", {}about {:.0} s left", if req.adaptive.is_some() { "at most " } else { "" }, t.as_secs_f64())
-                        });
+                        // (Under adaptive sampling later passes skip converged pixels, so the
+                        // estimate from the passes so far tends to be high.)
+                        let left = left.map_or(String::new(), |t| format!(", about {:.0} s left", t.as_secs_f64()));
                         crate::say!("lightdepth: {msg}{left}");
                         last_line = Some(Instant::now());
                     }

@@ -135,7 +135,6 @@ fn unusable_numbers_and_output_names_exit_2_and_write_nothing() {
     let cases: &[(&[&str], &str)] = &[
         (&["--spp", "0"], "--spp"),
         (&["--time-limit", "inf"], "seconds > 0"),
-        (&["--time-limit", "0"], "seconds > 0"),
         (&["--time-limit", "-1"], "seconds > 0"),
         (&["--time-limit", "nan"], "seconds > 0"),
         (&["--threads", "100000"], "to 1024 worker threads"),
@@ -164,9 +163,11 @@ fn unusable_numbers_and_output_names_exit_2_and_write_nothing() {
     assert!(err.contains("ending in .exr"), "{err}");
     let entries: Vec<_> = std::fs::read_dir(&d).unwrap().collect();
     assert!(entries.is_empty(), "nothing may be written: {entries:?}");
-    // A time limit too long for a Duration is no limit, not a panic.
-    let (code, _, err) = run(&["render", &example(), "-o", o, "--size", "16x9", "--spp", "1", "-q", "--time-limit", "1e30"]);
-    assert_eq!(code, 0, "{err}");
+    // A time limit too long for a Duration is no limit, not a panic; 0 is no limit too.
+    for t in ["1e30", "0"] {
+        let (code, _, err) = run(&["render", &example(), "-o", o, "--size", "16x9", "--spp", "1", "-q", "--time-limit", t]);
+        assert_eq!(code, 0, "--time-limit {t}: {err}");
+    }
 }
 
 /// A frame too large for the memory there is is refused before anything is loaded or
@@ -177,12 +178,13 @@ fn a_frame_larger_than_memory_is_refused_up_front() {
     let d = tmpdir("huge");
     let out = d.join("huge.exr");
     let o = out.to_str().unwrap();
-    let (code, _, err) = run(&["render", &example(), "-o", o, "--size", "65536x65536", "-q"]);
-    // 65536² pixels need about 1.1 TiB: refused wherever less memory is available.
+    // 65536² pixels need about 1.1 TiB: refused wherever less memory is available (and run
+    // only there, since elsewhere it would render for real).
     let available_gib = std::fs::read_to_string("/proc/meminfo").ok().and_then(|m| {
         m.lines().find_map(|l| l.strip_prefix("MemAvailable:")).and_then(|v| v.trim().trim_end_matches("kB").trim().parse::<u64>().ok())
     }).map(|kb| kb >> 20);
     if available_gib.is_some_and(|g| g < 1000) {
+        let (code, _, err) = run(&["render", &example(), "-o", o, "--size", "65536x65536", "-q"]);
         assert_eq!(code, 2, "{err}");
         assert!(err.contains("65536x65536 frame needs about") && err.contains("--region"), "{err}");
         assert!(!out.exists());
@@ -215,33 +217,32 @@ fn an_unwritable_output_fails_before_rendering() {
     assert!(!err.contains("samples per pixel"), "it must not have rendered: {err}");
 }
 
-/// A log reader that goes away (`lightdepth render … 2>&1 | head -1`) costs the messages, not
-/// the render: progress and summary lines to a closed pipe used to panic (exit 101) and lose
-/// the image.
+/// Messages that cannot be written cost the messages, not the render: a log reader that went
+/// away (`lightdepth render … 2>&1 | head -1`) or a full disk under the log used to panic at the
+/// next progress line (exit 101) and lose the image. `/dev/full` fails every write, which makes
+/// the test independent of pipe buffering.
 #[test]
-fn a_closed_stderr_does_not_stop_the_render() {
+fn unwritable_stderr_and_stdout_do_not_stop_the_render() {
+    let Ok(full) = std::fs::OpenOptions::new().write(true).open("/dev/full") else { return };
     let d = tmpdir("closed-stderr");
     let out = d.join("frame.exr");
-    let mut child = Command::new(BIN)
+    let status = Command::new(BIN)
         .args(["render", &example(), "-o", out.to_str().unwrap(), "--size", "32x18", "--spp", "4"])
         .stdin(Stdio::null())
         .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
+        .stderr(full.try_clone().unwrap())
+        .status()
         .expect("binary runs");
-    drop(child.stderr.take()); // the reader exits before the first line
-    let status = child.wait().unwrap();
     assert_eq!(status.code(), Some(0));
     assert!(out.exists() && d.join("frame.png").exists());
-    // The comparison's metrics to a closed stdout: the same.
-    let mut child = Command::new(BIN)
+    // The comparison's metrics to a stdout that cannot be written: the exit status still counts.
+    let status = Command::new(BIN)
         .args(["compare", out.to_str().unwrap(), out.to_str().unwrap()])
-        .stdout(Stdio::piped())
+        .stdout(full)
         .stderr(Stdio::null())
-        .spawn()
+        .status()
         .expect("binary runs");
-    drop(child.stdout.take());
-    assert_eq!(child.wait().unwrap().code(), Some(0));
+    assert_eq!(status.code(), Some(0));
 }
 
 /// A negative exposure (which the parser used to take for an unknown flag) darkens the PNG
