@@ -265,22 +265,32 @@ fn frame_bytes(pixels: u64, passes: Passes) -> u64 {
     pixels * (2 * film + 2 * (kept as u64 + 1) * 4)
 }
 
-/// Refuse a frame that cannot fit in the memory available now (Linux's `MemAvailable`, or what
-/// a container's cgroup limit leaves, whichever is less): it would end in an allocation failure
-/// or the OOM killer hours into the render, not an error. Where neither figure can be read,
-/// nothing is checked.
-fn check_frame_memory(width: u32, height: u32, pixels: u64, passes: Passes) -> Result<()> {
-    let meminfo = std::fs::read_to_string("/proc/meminfo").ok().and_then(|m| {
+/// Bytes of memory available, from the text of `/proc/meminfo` (`MemAvailable`) and of a cgroup
+/// v2's `memory.max` and `memory.current` (a container's limit, which meminfo does not show; "max"
+/// is no limit): the lesser of the two where both are known.
+fn available_memory(meminfo: Option<&str>, cgroup_max: Option<&str>, cgroup_current: Option<&str>) -> Option<u64> {
+    let meminfo = meminfo.and_then(|m| {
         m.lines()
             .find_map(|l| l.strip_prefix("MemAvailable:"))
             .and_then(|v| v.trim().trim_end_matches("kB").trim().parse::<u64>().ok())
             .map(|kb| kb * 1024)
     });
-    // A container's memory limit (cgroup v2), which /proc/meminfo does not show: what is left
-    // under it.
-    let read = |f: &str| std::fs::read_to_string(format!("/sys/fs/cgroup/{f}")).ok().and_then(|v| v.trim().parse::<u64>().ok());
-    let cgroup = read("memory.max").map(|max| max.saturating_sub(read("memory.current").unwrap_or(0)));
-    let Some(available) = [meminfo, cgroup].into_iter().flatten().min() else {
+    let number = |v: Option<&str>| v.and_then(|v| v.trim().parse::<u64>().ok());
+    let cgroup = number(cgroup_max).map(|max| max.saturating_sub(number(cgroup_current).unwrap_or(0)));
+    [meminfo, cgroup].into_iter().flatten().min()
+}
+
+/// Refuse a frame that cannot fit in the memory available now (Linux's `MemAvailable`, or what
+/// a container's cgroup limit leaves, whichever is less): it would end in an allocation failure
+/// or the OOM killer hours into the render, not an error. Where neither figure can be read,
+/// nothing is checked.
+fn check_frame_memory(width: u32, height: u32, pixels: u64, passes: Passes) -> Result<()> {
+    let read = |f: &str| std::fs::read_to_string(f).ok();
+    let Some(available) = available_memory(
+        read("/proc/meminfo").as_deref(),
+        read("/sys/fs/cgroup/memory.max").as_deref(),
+        read("/sys/fs/cgroup/memory.current").as_deref(),
+    ) else {
         return Ok(());
     };
     let need = frame_bytes(pixels, passes);
@@ -696,6 +706,18 @@ mod tests {
         let mut film = Film::new(4, 4, Region::full(4, 4));
         film.pixels[5].samples = samples;
         RenderOutcome { film, stopped_early: interrupted, interrupted, elapsed: Duration::ZERO, counters: Default::default() }
+    }
+
+    /// Available memory is the lesser of meminfo's figure and what a cgroup limit leaves.
+    #[test]
+    fn available_memory_takes_the_tighter_of_meminfo_and_the_cgroup() {
+        let meminfo = "MemTotal:       24000000 kB\nMemAvailable:   20000000 kB\n";
+        assert_eq!(available_memory(Some(meminfo), None, None), Some(20_000_000 * 1024));
+        assert_eq!(available_memory(Some(meminfo), Some("max\n"), Some("123\n")), Some(20_000_000 * 1024));
+        assert_eq!(available_memory(Some(meminfo), Some("8589934592\n"), Some("1073741824\n")), Some(7 << 30));
+        assert_eq!(available_memory(None, Some("8589934592\n"), None), Some(8 << 30));
+        assert_eq!(available_memory(None, None, None), None);
+        assert_eq!(available_memory(Some("garbage"), Some("max"), None), None);
     }
 
     /// Only a render stopped early without a single sample skips writing; one sample anywhere,
