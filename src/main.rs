@@ -212,24 +212,24 @@ fn parse_exposure(s: &str) -> Result<f32, String> {
         _ => Err(format!("expected an exposure in stops from -64 to 64, got '{s}'")),
     }
 }
-/// An output image path: OpenEXR, so its name ends in `.exr` (any case). Another name would
-/// hold EXR data under the wrong extension, or, for `x.png`, be overwritten by the preview.
-fn parse_exr_path(s: &str) -> Result<PathBuf, String> {
+/// `s` as a path if its file name ends in `.EXT` (any case), else the error, naming the
+/// extension and `why`.
+fn path_with_extension(s: &str, ext: &str, why: &str) -> Result<PathBuf, String> {
     let p = PathBuf::from(s);
-    if p.extension().is_some_and(|e| e.eq_ignore_ascii_case("exr")) && p.file_stem().is_some() {
+    if p.extension().is_some_and(|e| e.eq_ignore_ascii_case(ext)) && p.file_stem().is_some() {
         Ok(p)
     } else {
-        Err(format!("expected a file name ending in .exr (the output is an OpenEXR image), got '{s}'"))
+        Err(format!("expected a file name ending in .{ext}{why}, got '{s}'"))
     }
 }
-/// An image path whose name ends in `.png` (any case): the format the file is written in.
+/// An output image path: OpenEXR, so its name ends in `.exr`. Another name would hold EXR data
+/// under the wrong extension, or, for `x.png`, be overwritten by the preview.
+fn parse_exr_path(s: &str) -> Result<PathBuf, String> {
+    path_with_extension(s, "exr", " (the output is an OpenEXR image)")
+}
+/// An image path whose name ends in `.png`: the format the file is written in.
 fn parse_png_path(s: &str) -> Result<PathBuf, String> {
-    let p = PathBuf::from(s);
-    if p.extension().is_some_and(|e| e.eq_ignore_ascii_case("png")) && p.file_stem().is_some() {
-        Ok(p)
-    } else {
-        Err(format!("expected a file name ending in .png, got '{s}'"))
-    }
+    path_with_extension(s, "png", "")
 }
 fn parse_finite(s: &str) -> Result<f32, String> {
     s.trim().parse::<f32>().ok().filter(|x| x.is_finite()).ok_or_else(|| format!("expected a finite number, got '{s}'"))
