@@ -387,7 +387,10 @@ pub const EXR_CHANNELS: [&str; 18] = [
 /// (nearest first-hit distance), N (world normal), albedo, shadow (support shadow ratio),
 /// delta (beauty − plate, to add over the original plate) and plate. A region is written as the
 /// data window of the full display window.
-pub fn write_exr(film: &Film, path: &Path, passes: crate::scene::Passes) -> Result<(), FilmError> {
+///
+/// `comments`, if given, goes into the header's standard `comments` attribute (what Nuke's and
+/// OpenEXR's viewers show as the image's notes): how the frame was made.
+pub fn write_exr(film: &Film, path: &Path, passes: crate::scene::Passes, comments: Option<&str>) -> Result<(), FilmError> {
     use exr::prelude::*;
     let means = film.means();
     // Beauty only: R, G, B and A, the first four columns.
@@ -430,7 +433,9 @@ pub fn write_exr(film: &Film, path: &Path, passes: crate::scene::Passes) -> Resu
     let r = film.region;
     let mut attrs = LayerAttributes::named("beauty");
     attrs.layer_position = Vec2(r.x0 as i32, r.y0 as i32);
-    attrs.software_name = Some(Text::from("lightdepth"));
+    attrs.software_name = Some(Text::from(concat!("lightdepth ", env!("CARGO_PKG_VERSION"))));
+    // `Text` holds 8-bit characters: anything else becomes '?' rather than failing the write.
+    attrs.comments = comments.map(|c| Text::from(c.chars().map(|ch| if ch.is_ascii() { ch } else { '?' }).collect::<String>().as_str()));
     let layer = Layer::new(
         (r.width() as usize, r.height() as usize),
         attrs,
@@ -539,7 +544,7 @@ mod tests {
             p.add(&s);
         }
         let exr_path = dir.join("a.exr");
-        write_exr(&film, &exr_path, crate::scene::Passes::All).unwrap();
+        write_exr(&film, &exr_path, crate::scene::Passes::All, Some("a note")).unwrap();
         write_png(&film, &dir.join("a.png"), 0.0).unwrap();
         let img = exr::prelude::read_all_flat_layers_from_file(&exr_path).unwrap();
         let layer = &img.layer_data[0];
@@ -551,7 +556,7 @@ mod tests {
         }
         // Beauty only: R, G, B, A and nothing else.
         let beauty_path = dir.join("b.exr");
-        write_exr(&film, &beauty_path, crate::scene::Passes::Beauty).unwrap();
+        write_exr(&film, &beauty_path, crate::scene::Passes::Beauty, None).unwrap();
         let img = exr::prelude::read_all_flat_layers_from_file(&beauty_path).unwrap();
         let mut names: Vec<String> = img.layer_data[0].channel_data.list.iter().map(|c| c.name.to_string()).collect();
         names.sort();

@@ -419,6 +419,31 @@ fn nothing_to_keep(o: &lightdepth::render::RenderOutcome, output: &Path) -> Resu
     bail!("the time limit ran out before the first sample: nothing written ({} left as it was)", output.display())
 }
 
+/// How a frame was made, for its EXR's `comments`: scene, camera, lighting, samples, seed,
+/// engine, time, and whether it stopped early.
+fn render_notes(a: &RenderArgs, scene: &Scene, lighting: Lighting, o: &lightdepth::render::RenderOutcome) -> String {
+    let (min, max) = o.film.sample_range();
+    let camera = scene.camera(a.camera.as_deref()).map_or("?", |c| c.name.as_str());
+    let accel = match a.common.accel {
+        AccelKind::Embree => "embree",
+        AccelKind::Bvh => "bvh",
+    };
+    let stopped = if o.interrupted {
+        ", interrupted"
+    } else if o.stopped_early {
+        ", stopped by the time limit"
+    } else {
+        ""
+    };
+    format!(
+        "{}: camera {camera}, {lighting} lighting, {min}..{max} of {} samples per pixel, seed {}, {accel}, {:.2} s{stopped}",
+        a.scene.display(),
+        scene.settings.spp,
+        scene.settings.seed,
+        o.elapsed.as_secs_f64()
+    )
+}
+
 fn print_summary(o: &lightdepth::render::RenderOutcome, quiet: bool) {
     if quiet {
         return;
@@ -520,7 +545,8 @@ fn cmd_render(a: RenderArgs) -> Result<Outcome> {
     if let Some(o) = nothing_to_keep(&outcome, &a.output)? {
         return Ok(o);
     }
-    film::write_exr(&outcome.film, &a.output, req_passes)?;
+    let notes = render_notes(&a, &scene, lighting, &outcome);
+    film::write_exr(&outcome.film, &a.output, req_passes, Some(&notes))?;
     let png = a.output.with_extension("png");
     film::write_png(&outcome.film, &png, a.exposure)?;
     if !a.common.quiet {

@@ -52,6 +52,14 @@ fn render_writes_exr_and_png() {
         assert!(img.channel(c).is_some(), "missing channel {c}");
     }
     assert!(img.rgb.iter().all(|c| c.is_finite()));
+    // The header says how the frame was made.
+    let meta = exr::meta::MetaData::read_from_file(&out, false).unwrap();
+    let attrs = &meta.headers[0].own_attributes;
+    let comments = attrs.comments.as_ref().map(|t| t.to_string()).unwrap_or_default();
+    for part in ["example.toml", "camera ", "light-depth lighting", "2..2 of 2 samples per pixel", "seed ", "embree"] {
+        assert!(comments.contains(part), "comments lack '{part}': {comments}");
+    }
+    assert!(attrs.software_name.as_ref().is_some_and(|t| t.to_string().starts_with("lightdepth ")));
     // Beauty only: the same RGBA, bit for bit, and no other channel.
     let beauty = d.join("beauty.exr");
     let (code, _, err) =
