@@ -420,7 +420,7 @@ fn nothing_to_keep(o: &lightdepth::render::RenderOutcome, output: &Path) -> Resu
 }
 
 /// How a frame was made, for its EXR's `comments`: scene, camera, lighting, samples, seed,
-/// engine, time, and whether it stopped early.
+/// engine, and whether it stopped early.
 fn render_notes(a: &RenderArgs, scene: &Scene, lighting: Lighting, o: &lightdepth::render::RenderOutcome) -> String {
     let (min, max) = o.film.sample_range();
     let camera = scene.camera(a.camera.as_deref()).map_or("?", |c| c.name.as_str());
@@ -435,12 +435,12 @@ fn render_notes(a: &RenderArgs, scene: &Scene, lighting: Lighting, o: &lightdept
     } else {
         ""
     };
+    // No render time: the same scene, seed and samples give the same file, byte for byte.
     format!(
-        "{}: camera {camera}, {lighting} lighting, {min}..{max} of {} samples per pixel, seed {}, {accel}, {:.2} s{stopped}",
+        "{}: camera {camera}, {lighting} lighting, {min}..{max} of {} samples per pixel, seed {}, {accel}{stopped}",
         a.scene.display(),
         scene.settings.spp,
         scene.settings.seed,
-        o.elapsed.as_secs_f64()
     )
 }
 

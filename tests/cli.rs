@@ -60,6 +60,12 @@ fn render_writes_exr_and_png() {
         assert!(comments.contains(part), "comments lack '{part}': {comments}");
     }
     assert!(attrs.software_name.as_ref().is_some_and(|t| t.to_string().starts_with("lightdepth ")));
+    // Nothing in the file varies from run to run: a second render of the same frame is the same
+    // file, byte for byte.
+    let again = d.join("again.exr");
+    let (code, _, err) = run(&["render", &example(), "-o", again.to_str().unwrap(), "--size", "32x18", "--spp", "2", "-q"]);
+    assert_eq!(code, 0, "{err}");
+    assert!(std::fs::read(&out).unwrap() == std::fs::read(&again).unwrap(), "two renders of one frame differ");
     // Beauty only: the same RGBA, bit for bit, and no other channel.
     let beauty = d.join("beauty.exr");
     let (code, _, err) =
