@@ -336,11 +336,7 @@ pub fn write_atomically(
     write: impl FnOnce(&Path) -> Result<(), String>,
 ) -> Result<(), FilmError> {
     let err = |message: String| FilmError::Write { path: path.to_path_buf(), message };
-    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).map_err(|e| err(format!("cannot create folder: {e}")))?;
-    }
-    let name = path.file_name().ok_or_else(|| err("not a file name".into()))?;
-    let tmp = path.with_file_name(format!(".{}.{}.tmp", name.to_string_lossy(), std::process::id()));
+    let tmp = temporary_for(path)?;
     match write(&tmp) {
         Ok(()) => std::fs::rename(&tmp, path).map_err(|e| {
             let _ = std::fs::remove_file(&tmp);
@@ -353,6 +349,17 @@ pub fn write_atomically(
     }
 }
 
+/// The temporary name [`write_atomically`] writes `path` through (`.NAME.PID.tmp` beside it),
+/// after making `path`'s folder.
+fn temporary_for(path: &Path) -> Result<std::path::PathBuf, FilmError> {
+    let err = |message: String| FilmError::Write { path: path.to_path_buf(), message };
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(|e| err(format!("cannot create folder: {e}")))?;
+    }
+    let name = path.file_name().ok_or_else(|| err("not a file name".into()))?;
+    Ok(path.with_file_name(format!(".{}.{}.tmp", name.to_string_lossy(), std::process::id())))
+}
+
 /// Check, before a render spends its time, that [`write_atomically`] will be able to write
 /// `path`: its folder exists or can be made, a file can be created there (probed through the
 /// same temporary name, removed again) and `path` is not a folder.
@@ -361,11 +368,7 @@ pub fn check_writable(path: &Path) -> Result<(), FilmError> {
     if path.is_dir() {
         return Err(err("it is a folder".into()));
     }
-    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).map_err(|e| err(format!("cannot create folder: {e}")))?;
-    }
-    let name = path.file_name().ok_or_else(|| err("not a file name".into()))?;
-    let tmp = path.with_file_name(format!(".{}.{}.tmp", name.to_string_lossy(), std::process::id()));
+    let tmp = temporary_for(path)?;
     // `truncate`, not `create_new`: a run killed mid-write (SIGKILL, the OOM killer) leaves its
     // temporary behind, and a later run can have the same process id.
     std::fs::OpenOptions::new()

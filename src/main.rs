@@ -421,9 +421,8 @@ fn nothing_to_keep(o: &lightdepth::render::RenderOutcome, output: &Path) -> Resu
 
 /// How a frame was made, for its EXR's `comments`: scene, camera, lighting, samples, seed,
 /// engine, and whether it stopped early.
-fn render_notes(a: &RenderArgs, scene: &Scene, lighting: Lighting, o: &lightdepth::render::RenderOutcome) -> String {
+fn render_notes(a: &RenderArgs, scene: &Scene, camera: &str, lighting: Lighting, o: &lightdepth::render::RenderOutcome) -> String {
     let (min, max) = o.film.sample_range();
-    let camera = scene.camera(a.camera.as_deref()).map_or("?", |c| c.name.as_str());
     let accel = match a.common.accel {
         AccelKind::Embree => "embree",
         AccelKind::Bvh => "bvh",
@@ -506,7 +505,8 @@ fn cmd_render(a: RenderArgs) -> Result<Outcome> {
     if lighting == Lighting::Directional {
         map.as_mut().map(LightDepthMap::make_directional);
     }
-    let camera: &Camera = &scene.camera(a.camera.as_deref())?.camera;
+    let named_camera = scene.camera(a.camera.as_deref())?;
+    let camera: &Camera = &named_camera.camera;
     let adaptive = match a.noise_threshold {
         None => scene.settings.adaptive,
         Some(0.0) => None,
@@ -545,7 +545,7 @@ fn cmd_render(a: RenderArgs) -> Result<Outcome> {
     if let Some(o) = nothing_to_keep(&outcome, &a.output)? {
         return Ok(o);
     }
-    let notes = render_notes(&a, &scene, lighting, &outcome);
+    let notes = render_notes(&a, &scene, &named_camera.name, lighting, &outcome);
     film::write_exr(&outcome.film, &a.output, req_passes, Some(&notes))?;
     let png = a.output.with_extension("png");
     film::write_png(&outcome.film, &png, a.exposure)?;
