@@ -391,8 +391,8 @@ pub const EXR_CHANNELS: [&str; 18] = [
 /// delta (beauty − plate, to add over the original plate) and plate. A region is written as the
 /// data window of the full display window.
 ///
-/// `comments`, if given, goes into the header's standard `comments` attribute (what Nuke's and
-/// OpenEXR's viewers show as the image's notes): how the frame was made.
+/// `comments`, if given, goes into the header's standard `comments` attribute: how the frame
+/// was made.
 pub fn write_exr(film: &Film, path: &Path, passes: crate::scene::Passes, comments: Option<&str>) -> Result<(), FilmError> {
     use exr::prelude::*;
     let means = film.means();
