@@ -28,7 +28,7 @@ use crate::lights::{TriangleLights, luminance};
 use crate::emitters::MapSurfaces;
 use crate::map::{LightDepthMap, MapPoint, Occlusion};
 use crate::material::Material;
-use crate::ray::{Hit, Ray, offset_origin};
+use crate::ray::{Hit, Ray, interpolation_error, offset_origin, offset_origin_coarse};
 use crate::sampler::Sampler;
 use crate::texture::Texture;
 use crate::scene::{Lighting, Scene, SupportEstimator};
@@ -133,6 +133,9 @@ enum Prev {
 #[derive(Clone, Copy, Debug)]
 struct Surf {
     p: Vec3,
+    /// Per-coordinate bound on the rounding in `p` ([`interpolation_error`]), for offsetting
+    /// the rays that leave it.
+    p_err: Vec3,
     /// Unit geometric normal; for opaque surfaces flipped to face the incoming ray.
     ng: Vec3,
     /// Unit shading normal, on the same side as `ng`.
@@ -404,6 +407,7 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
         );
         let (u, v) = (hit.u, hit.v);
         let p = v0 * (1.0 - u - v) + v1 * u + v2 * v;
+        let p_err = interpolation_error(v0, v1, v2, u, v);
         let mut ng = hit.ng.normalize_or_zero();
         if ng == Vec3::ZERO {
             ng = (v1 - v0).cross(v2 - v0).normalize_or(-ray.dir.normalize_or(Vec3::Z));
@@ -431,7 +435,7 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
         if cs * cg <= 0.0 {
             ns = ng;
         }
-        Surf { p, ng, ns, mesh: hit.geom_id, prim: hit.prim_id, class, material, view: None }
+        Surf { p, p_err, ng, ns, mesh: hit.geom_id, prim: hit.prim_id, class, material, view: None }
     }
 
     /// The texture coordinates at a hit (zero on a mesh without them; the scene loader makes
@@ -499,11 +503,11 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
         }
     }
 
-    /// Shadow ray from `p` (normal side `n_side`) to a light at `end` (`None`: direction `wi`
+    /// Shadow ray from surface point `s` (normal side `n_side`) to a light at `end` (`None`: direction `wi`
     /// to infinity).
     #[inline]
-    fn shadow_ray(&self, p: Vec3, n_side: Vec3, wi: Vec3, end: Option<Vec3>, margin: f32) -> Ray {
-        let org = offset_origin(p, n_side);
+    fn shadow_ray(&self, s: &Surf, n_side: Vec3, wi: Vec3, end: Option<Vec3>, margin: f32) -> Ray {
+        let org = offset_origin(s.p, n_side, s.p_err);
         match end {
             Some(x) => Ray::segment(org, x, margin),
             None => Ray::new(org, wi),
@@ -530,7 +534,7 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
         } else {
             let uc = ((uc - self.map_select) / (1.0 - self.map_select)).min(1.0 - f32::EPSILON);
             let ls = self.tri_lights.sample(uc, u, s.p)?;
-            let end = offset_origin(ls.position, if ls.normal.dot(ls.wi) > 0.0 { -ls.normal } else { ls.normal });
+            let end = offset_origin_coarse(ls.position, if ls.normal.dot(ls.wi) > 0.0 { -ls.normal } else { ls.normal });
             (ls.wi, ls.radiance, ls.pdf * (1.0 - self.map_select), Some(end), 1e-4)
         };
         let transmissive = bsdf.is_transmissive();
@@ -543,7 +547,7 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
             return None;
         }
         let side = if wi.dot(s.ng) > 0.0 { s.ng } else { -s.ng };
-        let ray = self.shadow_ray(s.p, side, wi, end, margin);
+        let ray = self.shadow_ray(s, side, wi, end, margin);
         Some((ray, f * le * (wi_l.z.abs() / pdf) * mis(pdf, pdf_b)))
     }
 
@@ -575,7 +579,7 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
                 continue;
             }
             sum_w += w;
-            let ray = self.shadow_ray(s.p, n, ls.wi, ls.position, self.opts.shadow_margin);
+            let ray = self.shadow_ray(s, n, ls.wi, ls.position, self.opts.shadow_margin);
             c.shadow_rays += 1;
             if !self.engine.occluded(&ray, PrimClass::Support) {
                 sum_vw += w;
@@ -616,9 +620,9 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
         if cos <= 0.0 {
             return Vec3::ZERO;
         }
-        let end = offset_origin(ls.position, if ls.normal.dot(ls.wi) > 0.0 { -ls.normal } else { ls.normal });
+        let end = offset_origin_coarse(ls.position, if ls.normal.dot(ls.wi) > 0.0 { -ls.normal } else { ls.normal });
         c.shadow_rays += 1;
-        if self.engine.occluded(&self.shadow_ray(s.p, n, ls.wi, Some(end), 1e-4), PrimClass::Support) {
+        if self.engine.occluded(&self.shadow_ray(s, n, ls.wi, Some(end), 1e-4), PrimClass::Support) {
             return Vec3::ZERO;
         }
         let pdf_b = self.support_bounce_pdf(org, n, ls.wi);
@@ -843,7 +847,7 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
                     let n = s.ng;
                     // The bounce's cones are drawn from the ray's own origin, so that they hold
                     // every direction in which the ray can meet a synthetic object.
-                    let org = offset_origin(s.p, n);
+                    let org = offset_origin(s.p, n, s.p_err);
                     let e = self.support_emitters(&s, n, org, rho, sampler, c);
                     self.add(&mut l, beta * e, depth, c);
                     // The sphere pick takes pair 3, which support vertices leave unused (pair 7 is
@@ -926,7 +930,7 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
                     beta *= bs.weight;
                     diffuse_seen |= !bs.delta;
                     prev = Prev::Scatter { p: s.p, pdf: bs.pdf, delta: bs.delta };
-                    ray = Ray::new(offset_origin(s.p, if below { -s.ng } else { s.ng }), wi);
+                    ray = Ray::new(offset_origin(s.p, if below { -s.ng } else { s.ng }, s.p_err), wi);
                 }
             }
             depth += 1;

@@ -145,6 +145,33 @@ fn far_from_the_origin() {
     assert!(sa > 10 && (sa as f64 - sb as f64).abs() < 0.3 * sa as f64, "shadow pixels {sa} vs {sb}");
 }
 
+/// Close up on the ball's contact shadow (the ball hangs 1 cm over the floor), 1e4 units out: the
+/// floor there is as dark as near the origin. Ray offsets follow the rounding of each hit
+/// point's own coordinates ([`lightdepth::ray::interpolation_error`]); the old bound, 32 ulps of
+/// the largest coordinate, lifted the floor's shadow rays 4 cm, into the ball, and darkened a
+/// ring of floor around the contact that the window lights.
+#[test]
+fn contact_shadow_far_from_the_origin() {
+    let o = Vec3::new(0.0, 0.0, 1.5);
+    let cam = |s: Vec3| camera(Vec3::new(0.75, -0.25, 0.35) + s, Vec3::new(0.3, 0.2, 0.0) + s);
+    let shift = Vec3::new(1e4, -1e4, 1e4);
+    let near = scene(&(room("", Vec3::ZERO) + &cam(Vec3::ZERO)));
+    let far = scene(&(room("", shift) + &cam(shift)));
+    let s = Setup { spp: 64, size: (64, 48), ..Setup::default() };
+    let a = render_scene(&near, Some(&room_map(o, Vec3::ZERO, plain)), &s);
+    let b = render_scene(&far, Some(&room_map(o, shift, plain)), &s);
+    assert_all_finite(&b, "contact shadow far from the origin");
+    // The floor pixels in the ball's shadow near the origin (shadow ratio below 0.8).
+    let core: Vec<usize> = (0..a.means().len())
+        .filter(|&i| a.means()[i].alpha == 0.0 && b.means()[i].alpha == 0.0 && a.means()[i].shadow < 0.8)
+        .collect();
+    let mean = |r: &Rendered| core.iter().map(|&i| r.means()[i].radiance.x as f64).sum::<f64>() / core.len() as f64;
+    let (ma, mb) = (mean(&a), mean(&b));
+    eprintln!("the contact shadow over {} pixels: near {ma:.4}, far {mb:.4}", core.len());
+    // Measured: 0.1546 near, 0.1514 far (2%); with the old bound 0.1339 far (13% darker).
+    assert!(core.len() > 100 && (ma - mb).abs() < 0.06 * ma, "near {ma} vs far {mb}");
+}
+
 #[test]
 fn coherent_batches_mask_invalid_rays_and_partial_packets() {
     // Debian's Embree aborts on an invalid ray in an active lane, so packets must mask them;
