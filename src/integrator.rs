@@ -827,6 +827,12 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
                 PrimClass::Support => {
                     let w = match prev {
                         Prev::Camera => 1.0,
+                        // Without the map's support pixels told apart (directional lights: the
+                        // directional mode, or a map without depth), the light sample in this
+                        // direction is a light at infinity behind this support surface, which
+                        // blocks shadow rays from the synthetic point: light sampling never brings
+                        // this light, so the BSDF ray takes it whole.
+                        Prev::Scatter { delta: false, .. } if self.surfaces.is_none() => 1.0,
                         Prev::Scatter { p, pdf, delta } => {
                             if delta { 1.0 } else { mis(pdf, self.map_light_at(p, s.p, s.view.as_ref(), ray.dir).1) }
                         }

@@ -420,3 +420,68 @@ fn modes_differ_where_depth_matters() {
     let differ = ld.means().iter().zip(dir.means()).filter(|(a, b)| (a.radiance - b.radiance).abs().max_element() > 0.05).count();
     assert!(differ > 100, "only {differ} pixels differ between the modes");
 }
+
+/// A ball high over a support floor, under a map that is dim above the horizon and bright
+/// below it, in directional mode: the ball's underside is lit by the floor, which only BSDF rays
+/// can reach, because the light sample in each such direction is a light at infinity behind the
+/// floor, and support blocks shadow rays from synthetic points. With the floor as environment
+/// instead (which blocks nothing, so light sampling reaches the same light), the ball must get the
+/// same light within the floor's share of the ball's shadow. The BSDF ray's MIS weight used to
+/// count the light sample that could never arrive: the underside came out 40% too dark.
+#[test]
+fn directional_mode_keeps_the_light_a_support_floor_sends_up() {
+    let ball_over = |floor_class: &str| {
+        format!(
+            r#"
+[materials.white]
+type = "diffuse"
+albedo = 0.8
+
+[materials.grey]
+type = "diffuse"
+albedo = 0.5
+
+[[mesh]]
+name = "floor"
+class = "{floor_class}"
+material = "grey"
+shape = "quad"
+corners = [[-200.0, -200.0, 0.0], [200.0, -200.0, 0.0], [200.0, 200.0, 0.0], [-200.0, 200.0, 0.0]]
+
+[[mesh]]
+name = "ball"
+class = "synthetic"
+material = "white"
+shape = "sphere"
+center = [0.0, 0.0, 6.0]
+radius = 0.3
+
+[[camera]]
+type = "perspective"
+position = [0.0, -2.0, 5.0]
+look_at = [0.0, 0.0, 6.0]
+up = [0.0, 0.0, 1.0]
+fov = 20.0
+"#
+        )
+    };
+    // The map origin at the ball, so that the floor, where support points look up M by position
+    // from it, is all below its horizon.
+    let map = map_from_fn(64, 32, Vec3::new(0.0, 0.0, 6.0), |d| (Vec3::splat(if d.z < 0.0 { 4.0 } else { 0.5 }), f32::INFINITY));
+    let s = Setup {
+        spp: 64,
+        size: (40, 40),
+        opts: Options { lighting: Lighting::Directional, ..Options::default() },
+        ..Setup::default()
+    };
+    let ball_mean = |class: &str| {
+        let r = render_scene(&scene(&ball_over(class)), Some(&map), &s);
+        assert_all_finite(&r, class);
+        let on: Vec<_> = r.means().iter().filter(|p| p.alpha > 0.999).map(|p| p.radiance.x as f64).collect();
+        assert!(on.len() > 200, "{class}: the ball covers {} pixels", on.len());
+        on.iter().sum::<f64>() / on.len() as f64
+    };
+    let (support, environment) = (ball_mean("support"), ball_mean("environment"));
+    eprintln!("ball over a support floor {support:.4}, over an environment floor {environment:.4}");
+    assert!((support - environment).abs() < 0.03 * environment, "support floor {support}, environment floor {environment}");
+}
