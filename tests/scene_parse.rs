@@ -209,6 +209,28 @@ fn bad_meshes_name_the_mesh_and_the_first_bad_index() {
 }
 
 #[test]
+fn procedural_segment_counts_are_bounded() {
+    // A mistyped count (4294967295) used to try to allocate billions of vertices and abort the
+    // process; counts below the shape's minimum were silently raised to it.
+    for (shape, key, value) in [
+        ("sphere", "segments", "0"),
+        ("sphere", "segments", "4097"),
+        ("sphere", "segments", "4294967295"),
+        ("sphere", "rings", "1"),
+        ("sphere", "rings", "4294967295"),
+        ("disk", "segments", "2"),
+        ("disk", "segments", "4294967295"),
+    ] {
+        let e = err(&format!("[[mesh]]\nname = \"m\"\nshape = \"{shape}\"\n{key} = {value}\n"));
+        has(&e, &["scene.toml:1:", "mesh 'm'", &format!("{shape} {key} = {value}"), "to 4096"]);
+    }
+    // The bounds themselves are fine, and the default rings of a 3-segment sphere are 2.
+    parse("[[mesh]]\nshape = \"sphere\"\nsegments = 3\n").unwrap();
+    parse("[[mesh]]\nshape = \"sphere\"\nsegments = 4096\nrings = 2\n").unwrap();
+    parse("[[mesh]]\nshape = \"disk\"\nsegments = 4096\n").unwrap();
+}
+
+#[test]
 fn mesh_files_load_in_every_format() {
     let dir = tmp_dir("formats");
     // One quad (two triangles) in each format, z = 0, normal +Z, texture coordinates (x, y) in

@@ -481,6 +481,11 @@ fn material(
 
 const SHAPES: [&str; 5] = ["sphere", "quad", "rect", "box", "disk"];
 
+/// The most `segments` (or `rings`) a procedural sphere or disk takes: 4096 × 2048 is a sphere
+/// of 17 million triangles already, and a mistyped count must not try to allocate the machine
+/// away before anything is rendered.
+pub const MAX_SEGMENTS: u32 = 4096;
+
 fn build_mesh(
     ctx: &Ctx<'_>,
     index: usize,
@@ -542,7 +547,14 @@ fn build_mesh(
                         return Err(bad(format!("sphere radius = {r}: expected > 0")));
                     }
                     let seg = m.segments.unwrap_or(64);
-                    mesh::sphere(center, r, seg, m.rings.unwrap_or(seg / 2))
+                    if !(3..=MAX_SEGMENTS).contains(&seg) {
+                        return Err(bad(format!("sphere segments = {seg}: expected 3 to {MAX_SEGMENTS}")));
+                    }
+                    let rings = m.rings.unwrap_or((seg / 2).max(2));
+                    if !(2..=MAX_SEGMENTS).contains(&rings) {
+                        return Err(bad(format!("sphere rings = {rings}: expected 2 to {MAX_SEGMENTS}")));
+                    }
+                    mesh::sphere(center, r, seg, rings)
                 }
                 "quad" | "rect" => {
                     check_params("a quad", &["corners", "center", "size", "normal", "tangent"])?;
@@ -588,7 +600,11 @@ fn build_mesh(
                     if !(r.is_finite() && r > 0.0) {
                         return Err(bad(format!("disk radius = {r}: expected > 0")));
                     }
-                    match mesh::disk(center, r, v3(m.normal.unwrap_or([0.0, 0.0, 1.0])), m.segments.unwrap_or(64)) {
+                    let seg = m.segments.unwrap_or(64);
+                    if !(3..=MAX_SEGMENTS).contains(&seg) {
+                        return Err(bad(format!("disk segments = {seg}: expected 3 to {MAX_SEGMENTS}")));
+                    }
+                    match mesh::disk(center, r, v3(m.normal.unwrap_or([0.0, 0.0, 1.0])), seg) {
                         Some(d) => d,
                         None => return Err(bad("disk normal is zero".into())),
                     }
