@@ -9,6 +9,12 @@ use glam::Vec3;
 use std::fmt;
 use std::str::FromStr;
 
+/// The largest emitted radiance a material may have (per component). Far above any physical
+/// light (the sun's disc is about 2·10⁷ W/(sr·m²)), and low enough that the film's sums of
+/// samples (and their squares, for adaptive sampling) stay finite in `f32`: an emitter of
+/// 3·10³⁸, still a finite `f32`, put Inf pixels in the image.
+pub const MAX_RADIANCE: f32 = 1e16;
+
 /// A surface material.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Material {
@@ -96,7 +102,9 @@ impl Material {
             }
             Material::Mirror { reflectance } => rgb01("reflectance", reflectance),
             Material::Emissive { radiance, albedo, .. } => {
-                nonneg("radiance", radiance)?;
+                if !(radiance.is_finite() && radiance.min_element() >= 0.0 && radiance.max_element() <= MAX_RADIANCE) {
+                    return Err(format!("radiance = {radiance}: expected components in [0, {MAX_RADIANCE:e}]"));
+                }
                 rgb01("albedo", albedo)
             }
         }
@@ -194,5 +202,12 @@ mod tests {
         assert!(Material::Dielectric { ior: 1.5, roughness: 0.3 }.validate().is_ok());
         assert!(Material::Conductor { eta: Vec3::ONE, k: Vec3::ONE, roughness: f32::NAN }.validate().is_err());
         assert!(Material::Emissive { radiance: Vec3::splat(10.0), albedo: Vec3::ZERO, two_sided: true }.validate().is_ok());
+        let e = |r: f32| Material::Emissive { radiance: Vec3::new(1.0, r, 1.0), albedo: Vec3::ZERO, two_sided: true }.validate();
+        assert!(e(MAX_RADIANCE).is_ok());
+        // Finite, but its samples' sums overflow the film (Inf pixels).
+        for bad in [3e38, 1e17, f32::INFINITY, f32::NAN, -1.0] {
+            let err = e(bad).unwrap_err();
+            assert!(err.contains("radiance") && err.contains("[0, 1e16]"), "{bad}: {err}");
+        }
     }
 }

@@ -338,6 +338,16 @@ fn map_table_and_render_defaults() {
     assert_eq!(r.clamp_indirect, Some(20.0));
     let frosted = parse("[materials.g]\ntype = \"dielectric\"\nior = 1.4\nroughness = 0.3\n").unwrap();
     assert!(frosted.materials.contains(&Material::Dielectric { ior: 1.4, roughness: 0.3 }));
+    // A negative strength is refused as itself (it made radiance = 1 read as "radiance = -2",
+    // and a negative radiance with it passed as positive).
+    for (radiance, strength) in [("1", "-2"), ("-1", "-1"), ("0", "nan"), ("1", "inf")] {
+        let e = err(&format!("[materials.l]\ntype = \"emissive\"\nradiance = {radiance}\nstrength = {strength}\n"));
+        has(&e, &["scene.toml:1:", "material 'l'", &format!("strength = {}", strength.replace("nan", "NaN")), ">= 0"]);
+    }
+    let e = err("[materials.l]\ntype = \"emissive\"\nradiance = 3e38\n");
+    has(&e, &["material 'l'", "radiance = [3", "[0, 1e16]"]);
+    let e = err("[materials.l]\ntype = \"emissive\"\nradiance = 1e10\nstrength = 1e10\n");
+    has(&e, &["material 'l'", "radiance = [10000000000000000000", "[0, 1e16]"]);
     let e = err("[materials.g]\ntype = \"dielectric\"\nroughness = 2\n");
     has(&e, &["material 'g'", "roughness = 2", "[0, 1]"]);
     assert_eq!(parse("").unwrap().settings.passes, lightdepth::scene::Passes::All);

@@ -468,8 +468,12 @@ fn material(
             let Some(r) = m.radiance else {
                 return ctx.err(span, format!("material '{name}': an emissive material needs radiance = [r, g, b]"));
             };
+            let strength = m.strength.unwrap_or(1.0);
+            if !(strength.is_finite() && strength >= 0.0) {
+                return ctx.err(span, format!("material '{name}': strength = {strength}: expected a finite number >= 0"));
+            }
             Material::Emissive {
-                radiance: v3(r.0) * m.strength.unwrap_or(1.0),
+                radiance: v3(r.0) * strength,
                 albedo: c(m.albedo, 0.0),
                 two_sided: m.two_sided.unwrap_or(true),
             }
