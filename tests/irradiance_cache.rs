@@ -123,3 +123,25 @@ fn support_estimator_expectation_is_e0() {
         assert!(rel < 5e-3, "{p}: {mc} vs {exact}");
     }
 }
+
+/// A map whose depths lie very far away (1e13 map units: a sky written as a large finite depth)
+/// lights a support plane as a map without depth does. The cube of such a distance overflowed
+/// the cache's f32 terms, so E0 was 0 and the shadows on support surfaces vanished.
+#[test]
+fn very_far_depths_light_like_directional_ones() {
+    let (w, h) = (32, 16);
+    let floor = quad(-2.0, 2.0, -1.6, 1.6, 0.0);
+    let e0 = |depth: Option<f32>, scale: f32| {
+        let mut t = MapTransform::at(Vec3::new(0.4, 0.2, 1.5));
+        t.scale = scale;
+        let map = LightDepthMap::from_pixels(w, h, vec![Vec3::ONE; w * h], depth.map(|z| vec![z; w * h]), t, None).unwrap();
+        let cache = IrradianceCache::new(&map, [CacheMesh { class: PrimClass::Support, positions: &floor.0, indices: &floor.1 }], None);
+        cache.e0(0, 0, Vec3::new(0.3, -0.2, 0.0), Vec3::Z).expect("support triangle").0
+    };
+    let directional = e0(None, 1.0);
+    assert!((directional.x - std::f32::consts::PI).abs() < 0.05, "{directional}");
+    for (z, scale) in [(1e13, 1.0), (3e30, 1.0), (1e7, 1e6)] {
+        let far = e0(Some(z), scale);
+        assert!((far - directional).abs().max_element() < 1e-3 * directional.x, "depth {z} at scale {scale}: {far} against {directional}");
+    }
+}

@@ -3,8 +3,8 @@
 //! A map pixel holds the radiance seen from the capture point (the map origin) in one direction
 //! and `z`, the distance to the surface that emitted it. Each pixel with a finite depth is a small
 //! emitting patch at `x = LTW(z·ω)` that faces the receiver; pixels without one (no depth, z ≤ 0,
-//! NaN, +Inf, beyond `far`) are directional lights. The map owns the equirect convention
-//! ([`equirect`]), its placement in the world ([`transform`]), the sampling tables
+//! NaN, +Inf, beyond `far` or [`MAX_LIGHT_DISTANCE`]) are directional lights. The map owns the
+//! equirect convention ([`equirect`]), its placement in the world ([`transform`]), the sampling tables
 //! ([`distribution`]) and the file formats ([`load`]); the integrator only sees
 //! [`LightDepthMap`]'s lookups, samples and pdfs.
 //!
@@ -136,6 +136,14 @@ pub struct Texel {
     pub depth: f32,
 }
 
+/// The farthest a positioned map light may be, in world units (depth · scale); a pixel deeper
+/// than this is directional. This is Blender's depth for the background, and at it the parallax
+/// across a scene a kilometre wide is 10⁻⁷ rad, below what an `f32` direction resolves: a light
+/// there already is a light at infinity. Beyond about 7·10¹², the cube of the distance in the
+/// support irradiance's `f32` terms overflowed, E0 became 0 and the shadows on support surfaces
+/// vanished without a word.
+pub const MAX_LIGHT_DISTANCE: f32 = 1e10;
+
 /// Relative distance by which a point must lie beyond the map's recorded depth to count as
 /// hidden from the map origin ([`Occlusion::Behind`]): above half-float depth precision
 /// (1e-3) and the change of a surface's depth between neighbouring pixels down to grazing angles
@@ -191,7 +199,8 @@ pub struct LightDepthMap {
 
 impl LightDepthMap {
     /// Build from pixels: `radiance` (and `depth`, light-space units) row-major, row 0 = top.
-    /// Depth values z ≤ 0, NaN, +Inf or > `far` become directional. Radiance must be finite and
+    /// Depth values z ≤ 0, NaN, +Inf, > `far` or farther than [`MAX_LIGHT_DISTANCE`] in world
+    /// units become directional. Radiance must be finite and
     /// non-negative (infinite radiance is rejected: no estimator of it is finite).
     pub fn from_pixels(
         width: usize,
@@ -262,7 +271,7 @@ impl LightDepthMap {
                 if d.len() != n {
                     return Err(invalid(format!("{} depth values for {width}x{height} = {n} pixels", d.len())));
                 }
-                let far = far.unwrap_or(f32::INFINITY);
+                let far = far.unwrap_or(f32::INFINITY).min(MAX_LIGHT_DISTANCE / transform.scale);
                 d.par_iter_mut().for_each(|z| {
                     if !(*z > 0.0 && z.is_finite() && *z <= far) {
                         *z = f32::INFINITY;
