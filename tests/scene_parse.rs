@@ -319,6 +319,72 @@ fn mesh_files_load_in_every_format() {
 }
 
 #[test]
+fn malformed_gltf_accessors_are_named_not_panicked_on() {
+    let dir = tmp_dir("gltf-accessors");
+    // One triangle: 3 positions (36 bytes) and 3 u16 indices (6 bytes, padded to 8).
+    let mut bin = Vec::new();
+    for c in [0f32, 0., 0., 1., 0., 0., 0., 1., 0.] {
+        bin.extend_from_slice(&c.to_le_bytes());
+    }
+    for i in [0u16, 1, 2, 0] {
+        bin.extend_from_slice(&i.to_le_bytes());
+    }
+    std::fs::write(dir.join("t.bin"), &bin).unwrap();
+    // The file with `edit` applied to its JSON text: (what to replace, with what).
+    let gltf = |edit: (&str, &str)| {
+        r#"{"asset":{"version":"2.0"},"scenes":[{"nodes":[0]}],"nodes":[{"mesh":0}],
+          "meshes":[{"primitives":[{"attributes":{"POSITION":0},"indices":1}]}],
+          "buffers":[{"uri":"t.bin","byteLength":44}],
+          "bufferViews":[{"buffer":0,"byteLength":36},{"buffer":0,"byteOffset":36,"byteLength":6}],
+          "accessors":[{"bufferView":0,"componentType":5126,"count":3,"type":"VEC3","min":[0,0,0],"max":[1,1,0]},
+                       {"bufferView":1,"componentType":5123,"count":3,"type":"SCALAR"}]}"#
+            .replace(edit.0, edit.1)
+    };
+    let file = dir.join("scene.toml");
+    let load = |name: &str, text: String| {
+        std::fs::write(dir.join(name), text).unwrap();
+        std::fs::write(&file, format!("[[mesh]]\nname = \"t\"\nfile = \"{name}\"\n")).unwrap();
+        Scene::load(&file).map(|s| s.meshes[0].indices.len())
+    };
+    assert_eq!(load("ok.gltf", gltf(("", ""))).unwrap(), 1);
+    // Each of these panicked inside the gltf crate (exit 101), was read silently as other
+    // bytes, or was reported as a primitive "without positions".
+    for (name, edit, needles) in [
+        ("stride.gltf", (r#""byteLength":36}"#, r#""byteLength":36,"byteStride":4}"#), &["accessor 0 (POSITION)", "byteStride 4", "12-byte"][..]),
+        ("float-indices.gltf", (r#""componentType":5123"#, r#""componentType":5126"#), &["accessor 1 (indices)", "F32", "U16 or U32"][..]),
+        ("no-accessor.gltf", (r#""POSITION":0"#, r#""POSITION":9"#), &["attributes.POSITION", "accessor 9 does not exist"][..]),
+        ("index-count.gltf", (r#""count":3,"type":"SCALAR""#, r#""count":1000,"type":"SCALAR""#), &["accessor 1 (indices)", "1000 elements", "need 2000 bytes", "holds 6"][..]),
+        ("vec2.gltf", (r#""type":"VEC3""#, r#""type":"VEC2""#), &["accessor 0 (POSITION)", "Vec2 of F32", "expected Vec3 of F32"][..]),
+        ("count.gltf", (r#""count":3,"type":"VEC3""#, r#""count":30,"type":"VEC3""#), &["accessor 0 (POSITION)", "30 elements", "holds 36"][..]),
+        ("view.gltf", (r#""byteLength":36}"#, r#""byteLength":3600}"#), &["buffer view 0 ends at byte 3600", "buffer 0 (44 bytes)"][..]),
+    ] {
+        let e = load(name, gltf(edit)).map(|_| ()).unwrap_err().to_string();
+        has(&e, &["scene.toml:1:1", "mesh 't'", name]);
+        has(&e, needles);
+    }
+    // The same triangle as a binary .glb (JSON chunk, then the buffer as the BIN chunk).
+    let json = gltf((r#""uri":"t.bin","#, "")).into_bytes();
+    let pad = |mut v: Vec<u8>, with: u8| {
+        v.resize(v.len().div_ceil(4) * 4, with);
+        v
+    };
+    let (json, blob) = (pad(json, b' '), pad(bin.clone(), 0));
+    let mut glb = Vec::new();
+    glb.extend_from_slice(b"glTF");
+    glb.extend_from_slice(&2u32.to_le_bytes());
+    glb.extend_from_slice(&(12 + 8 + json.len() as u32 + 8 + blob.len() as u32).to_le_bytes());
+    for (kind, chunk) in [(b"JSON", &json), (b"BIN\0", &blob)] {
+        glb.extend_from_slice(&(chunk.len() as u32).to_le_bytes());
+        glb.extend_from_slice(kind);
+        glb.extend_from_slice(chunk);
+    }
+    std::fs::write(dir.join("t.glb"), &glb).unwrap();
+    std::fs::write(&file, "[[mesh]]\nfile = \"t.glb\"\n").unwrap();
+    let s = Scene::load(&file).unwrap();
+    assert_eq!((s.meshes[0].positions.len(), s.meshes[0].indices.len()), (3, 1));
+}
+
+#[test]
 fn map_table_and_render_defaults() {
     let s = parse("[map]\nradiance = \"r.hdr\"\ndepth = \"d.exr\"\nscale = 2\nup = \"+Y\"\nfar = 50\nintensity = 0.5\nrotation = [0, 0, 90]\n").unwrap();
     let m = s.map.unwrap();

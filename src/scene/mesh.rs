@@ -343,8 +343,82 @@ fn load_ply<R: Read>(r: &mut R) -> Result<RawMesh, String> {
     Ok(m)
 }
 
+/// Can accessor `a` be read as `what` (`dims` of one of `types`) within its buffer view? The
+/// gltf crate's readers assume a valid file: a byteStride shorter than an element panics in
+/// them, an index accessor of floats reaches an `unreachable!`, a VEC2 position is read as VEC3
+/// (other bytes), and an accessor that overruns its view reads as absent.
+fn check_accessor(a: &gltf::Accessor, what: &str, dims: gltf::accessor::Dimensions, types: &[gltf::accessor::DataType]) -> Result<(), String> {
+    let at = format!("accessor {} ({what})", a.index());
+    if a.dimensions() != dims || !types.contains(&a.data_type()) {
+        let types: Vec<String> = types.iter().map(|t| format!("{t:?}")).collect();
+        return Err(format!("{at} holds {:?} of {:?}: expected {dims:?} of {}", a.dimensions(), a.data_type(), types.join(" or ")));
+    }
+    if a.count() == 0 {
+        return Err(format!("{at} has no elements"));
+    }
+    // The bytes `count` elements of `size` from `offset` need in `view`, as the reader takes them.
+    let fits = |view: gltf::buffer::View, offset: usize, count: usize, size: usize, role: &str| -> Result<(), String> {
+        let stride = view.stride().unwrap_or(size);
+        if stride < size {
+            return Err(format!("{at}: {role}buffer view {} has byteStride {stride}, less than its {size}-byte elements", view.index()));
+        }
+        let end = view.offset() as u128 + view.length() as u128;
+        if end > view.buffer().length() as u128 {
+            return Err(format!(
+                "{at}: {role}buffer view {} ends at byte {end}, past the end of buffer {} ({} bytes)",
+                view.index(),
+                view.buffer().index(),
+                view.buffer().length()
+            ));
+        }
+        let need = (count as u128 - 1) * stride as u128 + offset as u128 + size as u128;
+        if need > view.length() as u128 {
+            return Err(format!(
+                "{at}: {role}{count} elements from byte {offset} need {need} bytes of buffer view {}, which holds {}",
+                view.index(),
+                view.length()
+            ));
+        }
+        Ok(())
+    };
+    if let Some(view) = a.view() {
+        fits(view, a.offset(), a.count(), a.size(), "")?;
+    }
+    if let Some(sparse) = a.sparse() {
+        let n = sparse.count();
+        if n > 0 {
+            fits(sparse.indices().view(), sparse.indices().offset(), n, sparse.indices().index_type().size(), "sparse indices: ")?;
+            fits(sparse.values().view(), sparse.values().offset(), n, a.size(), "sparse values: ")?;
+        }
+    }
+    Ok(())
+}
+
 fn load_gltf(path: &Path) -> Result<RawMesh, String> {
-    let g = gltf::Gltf::open(path).map_err(|e| format!("cannot read glTF: {e}"))?;
+    // Parsed without validation first: the crate's validation indexes the accessor list with a
+    // primitive's POSITION index unchecked (a panic on an index past the list).
+    let bytes = std::fs::read(path).map_err(|e| format!("cannot read glTF: {e}"))?;
+    let gltf::Gltf { document, blob } = gltf::Gltf::from_slice_without_validation(&bytes).map_err(|e| format!("cannot read glTF: {e}"))?;
+    let json = document.into_json();
+    for (mi, mesh) in json.meshes.iter().enumerate() {
+        for (pi, prim) in mesh.primitives.iter().enumerate() {
+            for (semantic, index) in &prim.attributes {
+                if index.value() >= json.accessors.len() {
+                    return Err(format!(
+                        "cannot read glTF: meshes[{mi}].primitives[{pi}].attributes.{}: accessor {} does not exist (the file has {})",
+                        match semantic {
+                            gltf::json::validation::Checked::Valid(s) => s.to_string(),
+                            gltf::json::validation::Checked::Invalid => "?".into(),
+                        },
+                        index.value(),
+                        json.accessors.len()
+                    ));
+                }
+            }
+        }
+    }
+    let document = gltf::Document::from_json(json).map_err(|e| format!("cannot read glTF: {e}"))?;
+    let g = gltf::Gltf { document, blob };
     let buffers = gltf::import_buffers(&g.document, path.parent(), g.blob.clone())
         .map_err(|e| format!("cannot read glTF buffers: {e}"))?;
     let mut out = RawMesh::default();
@@ -368,6 +442,22 @@ fn load_gltf(path: &Path) -> Result<RawMesh, String> {
                         mesh.name().unwrap_or("?"),
                         prim.mode()
                     ));
+                }
+                {
+                    use gltf::Semantic;
+                    use gltf::accessor::{DataType as T, Dimensions as D};
+                    let mesh_at = |e: String| format!("glTF mesh '{}' (mesh {}): {e}", mesh.name().unwrap_or("?"), mesh.index());
+                    let position = prim.get(&Semantic::Positions);
+                    for (accessor, what, dims, types) in [
+                        (position, "POSITION", D::Vec3, &[T::F32][..]),
+                        (prim.get(&Semantic::Normals), "NORMAL", D::Vec3, &[T::F32][..]),
+                        (prim.get(&Semantic::TexCoords(0)), "TEXCOORD_0", D::Vec2, &[T::F32, T::U8, T::U16][..]),
+                        (prim.indices(), "indices", D::Scalar, &[T::U8, T::U16, T::U32][..]),
+                    ] {
+                        if let Some(a) = accessor {
+                            check_accessor(&a, what, dims, types).map_err(mesh_at)?;
+                        }
+                    }
                 }
                 let reader = prim.reader(|b| buffers.get(b.index()).map(|d| &d.0[..]));
                 let positions: Vec<Vec3> = reader
