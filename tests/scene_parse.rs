@@ -557,6 +557,18 @@ fn albedo_textures_load_once_and_bad_ones_are_named() {
     let e = load("[materials.a]\ntype = \"diffuse\"\nalbedo_texture = \"t.png\"\n[[mesh]]\nname = \"bare\"\nfile = \"bare.obj\"\nmaterial = \"a\"\n")
         .unwrap_err();
     has(&e, &["s.toml:4:", "mesh 'bare'", "material 'a'", "no texture coordinates"]);
+    // One that has them, but not all finite, is told so (it used to read as having none).
+    std::fs::write(dir.join("nan-uv.obj"), "v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nvt nan 0\nvt 0 1\nf 1/1 2/2 3/3\n").unwrap();
+    let e = load("[materials.a]\ntype = \"diffuse\"\nalbedo_texture = \"t.png\"\n[[mesh]]\nname = \"nan-uv\"\nfile = \"nan-uv.obj\"\nmaterial = \"a\"\n")
+        .unwrap_err();
+    has(&e, &["s.toml:4:", "mesh 'nan-uv'", "material 'a'", "texture coordinates are unusable", "texture coordinate 1 is not finite"]);
+    // Without a texture such coordinates are dropped, as before.
+    let s = Scene::load(&{
+        std::fs::write(dir.join("s2.toml"), "[[mesh]]\nfile = \"nan-uv.obj\"\n").unwrap();
+        dir.join("s2.toml")
+    })
+    .unwrap();
+    assert!(s.meshes[0].uvs.is_none());
 }
 
 #[test]

@@ -129,11 +129,21 @@ impl RawMesh {
                 }
             }
         }
-        if let Some(uv) = &self.uvs
-            && (uv.len() != n || uv.iter().any(|v| !v.is_finite())) {
-                self.uvs = None;
-            }
+        if self.uv_problem().is_some() {
+            self.uvs = None;
+        }
         Ok(())
+    }
+
+    /// Why the texture coordinates are unusable (a count other than the vertices', or a
+    /// non-finite one), if the mesh has them and they are; [`Self::validate`] drops them then.
+    pub fn uv_problem(&self) -> Option<String> {
+        let uv = self.uvs.as_ref()?;
+        if uv.len() != self.positions.len() {
+            return Some(format!("{} texture coordinates for {} vertices", uv.len(), self.positions.len()));
+        }
+        let i = uv.iter().position(|v| !v.is_finite())?;
+        Some(format!("texture coordinate {i} is not finite: {}", uv[i]))
     }
 }
 

@@ -174,24 +174,9 @@ impl Scene {
         }
 
         let mut meshes = Vec::new();
-        let mut mesh_spans = Vec::new();
         for (i, m) in raw.mesh.into_iter().enumerate() {
             let span = m.span();
-            mesh_spans.push(span.clone());
             meshes.push(build_mesh(&ctx, i, m.into_inner(), span, &mut materials, &mut material_names)?);
-        }
-
-        for (m, span) in meshes.iter().zip(&mesh_spans) {
-            let textured = matches!(materials[m.material as usize], Material::Diffuse { texture: Some(_), .. });
-            if textured && m.uvs.is_none() {
-                return ctx.err(
-                    span.clone(),
-                    format!(
-                        "mesh '{}': material '{}' has an albedo_texture, but the mesh has no texture coordinates",
-                        m.name, material_names[m.material as usize]
-                    ),
-                );
-            }
         }
 
         let mut cameras: Vec<NamedCamera> = Vec::new();
@@ -640,6 +625,7 @@ fn build_mesh(
     if m.smooth == Some(false) {
         raw.normals = None;
     }
+    let uv_problem = raw.uv_problem();
     raw.validate().map_err(bad)?;
 
     // Material.
@@ -664,6 +650,15 @@ fn build_mesh(
             }
         },
     };
+
+    if matches!(materials[material as usize], Material::Diffuse { texture: Some(_), .. }) && raw.uvs.is_none() {
+        // A texture needs the coordinates; say why a mesh that had some cannot use them.
+        let why = match uv_problem {
+            Some(p) => format!("the mesh's texture coordinates are unusable ({p})"),
+            None => "the mesh has no texture coordinates".to_string(),
+        };
+        return Err(bad(format!("material '{}' has an albedo_texture, but {why}", names[material as usize])));
+    }
 
     Ok(Mesh {
         name,
