@@ -194,6 +194,13 @@ fn bad_meshes_name_the_mesh_and_the_first_bad_index() {
     has(&e, &["mesh 'bad-obj'", "vertex 3", "not finite"]);
     let e = load("[[mesh]]\nname = \"bad-ply\"\nfile = \"oob.ply\"\n");
     has(&e, &["mesh 'bad-ply'", "triangle 1", "out of range"]);
+    // Meshes the ray engines would skip whole (every triangle degenerate) rendered as nothing.
+    std::fs::write(dir.join("line.obj"), "v 0 0 0\nv 1 0 0\nv 2 0 0\nf 1 2 3\nf 1 1 2\n").unwrap();
+    std::fs::write(dir.join("huge.obj"), "v 0 0 0\nv 1e38 0 0\nv 0 1e38 0\nf 1 2 3\n").unwrap();
+    for (name, what) in [("line", "file = \"line.obj\""), ("huge", "file = \"huge.obj\""), ("collinear", "shape = \"quad\"\ncorners = [[0,0,0],[1,0,0],[2,0,0],[3,0,0]]"), ("giant", "shape = \"sphere\"\nradius = 1e37")] {
+        let e = load(&format!("[[mesh]]\nname = \"{name}\"\n{what}\n"));
+        has(&e, &["scene.toml:1:1", &format!("mesh '{name}'"), "triangles are degenerate", "triangle 0"]);
+    }
     let e = load("[[mesh]]\nname = \"nan-ball\"\nshape = \"sphere\"\ncenter = [nan, 0, 0]\n");
     has(&e, &["mesh 'nan-ball'", "vertex 0", "not finite"]);
     let e = load("[[mesh]]\nfile = \"meshes/missing.obj\"\n");

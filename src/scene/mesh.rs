@@ -120,6 +120,16 @@ impl RawMesh {
         if self.indices.is_empty() {
             return Err("has no triangles".into());
         }
+        // The ray engines skip degenerate triangles: a mesh of nothing else would be invisible.
+        if self.indices.iter().all(|&t| crate::accel::is_degenerate(&self.positions, t)) {
+            let [a, b, c] = self.indices[0].map(|i| self.positions[i as usize]);
+            return Err(format!(
+                "all {} triangles are degenerate (a repeated vertex, zero area, or an area too large for f32), \
+                 nothing would render: triangle 0 is {:?} at {a}, {b}, {c}",
+                self.indices.len(),
+                self.indices[0]
+            ));
+        }
         if let Some(nrm) = &mut self.normals {
             if nrm.len() != n || nrm.iter().any(|v| !v.is_finite() || v.length_squared() < 1e-12) {
                 self.normals = None;
