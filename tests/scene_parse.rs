@@ -404,6 +404,11 @@ fn map_table_and_render_defaults() {
     assert_eq!((r.max_bounces, r.rr_depth, r.clamp_indirect), (8, 3, None));
     let e = err("[map]\nradiance = \"r.exr\"\nscale = 0\n");
     has(&e, &["scale"]);
+    // A NaN angle is reported as the angles written, not as the quaternion made from them.
+    let e = err("[map]\nradiance = \"r.exr\"\nrotation = [nan, 0, 90]\n");
+    has(&e, &["scene.toml", "[map] rotation = [NaN, 0, 90]", "Euler angles in degrees"]);
+    let e = err("[[camera]]\nname = \"pano\"\ntype = \"equirect\"\nposition = [0, 0, 1]\nrotation = [0, inf, 0]\n");
+    has(&e, &["scene.toml:1:1", "camera 'pano'", "rotation = [0, inf, 0]", "Euler angles in degrees"]);
     let e = err("[render]\nspp = 0\n");
     has(&e, &["spp"]);
     let r = parse("[render]\nfilter = \"blackman-harris\"\nfilter_radius = 2\nclamp_indirect = 20\naccel = \"bvh\"\n").unwrap().settings;

@@ -316,10 +316,21 @@ fn render_settings(ctx: &Ctx<'_>, r: file::RenderTable) -> Result<RenderSettings
     Ok(s)
 }
 
+/// A `rotation` as written (XYZ Euler degrees), checked before it becomes a quaternion (whose
+/// NaNs would be all the message could show).
+fn euler_degrees(rotation: Option<[f32; 3]>) -> Result<Vec3, String> {
+    let r = v3(rotation.unwrap_or([0.0; 3]));
+    if !r.is_finite() {
+        return Err(format!("rotation = {r}: expected finite XYZ Euler angles in degrees"));
+    }
+    Ok(r)
+}
+
 fn map_spec(ctx: &Ctx<'_>, m: file::MapTable) -> Result<MapSpec, SceneError> {
+    let rotation = euler_degrees(m.rotation).or_else(|e| ctx.err_file(format!("[map] {e}")))?;
     let transform = MapTransform::new(
         v3(m.origin.unwrap_or([0.0; 3])),
-        v3(m.rotation.unwrap_or([0.0; 3])),
+        rotation,
         m.scale.unwrap_or(1.0),
         m.up.map_or(Up::Z, |u| u.0),
     );
@@ -756,7 +767,8 @@ fn camera(ctx: &Ctx<'_>, index: usize, c: file::CameraTable, span: std::ops::Ran
                     None => return ctx.err(s.span(), format!("camera '{name}': an equirect camera's up is \"+Z\" or \"+Y\" (like [map] up)")),
                 },
             };
-            let orientation = euler_xyz_deg(v3(c.rotation.unwrap_or([0.0; 3]))) * up.to_world();
+            let rotation = euler_degrees(c.rotation).or_else(|e| ctx.err(span.clone(), format!("camera '{name}': {e}")))?;
+            let orientation = euler_xyz_deg(rotation) * up.to_world();
             let stereo = match &c.stereo {
                 None => {
                     if c.ipd.is_some() || c.pole_merge.is_some() {
