@@ -148,6 +148,23 @@ fn bad_inputs_name_the_file_and_what_was_expected() {
     let mut s = MapSpec::new("rgb.exr");
     s.intensity = f32::NAN;
     check(s, &["rgb.exr", "intensity"]);
+    // An intensity that takes finite radiance to Inf says so (the message named only the
+    // pixel's "inf", which the file does not hold).
+    let rgb: Vec<image::Rgb<f32>> = (0..W * H).map(|i| image::Rgb([1.0, 0.5 + i as f32, 1.0])).collect();
+    let f = std::fs::File::create(dir.join("pano.hdr")).unwrap();
+    image::codecs::hdr::HdrEncoder::new(std::io::BufWriter::new(f)).encode(&rgb, W, H).unwrap();
+    // Products beyond 1e16, finite or not, overflowed the map's sampling sums (its light was
+    // dropped, or the pixel named as "inf").
+    for (file, channel) in [("rgb.exr", "channel R is 0.25, and 7"), ("pano.hdr", "channel R is 1, and 3")] {
+        let mut s = MapSpec::new(file);
+        s.intensity = 3e38;
+        check(s, &[file, "(0, 0)", channel, "after [map] intensity = 3000", "[0, 1e16]", "lower the intensity"]);
+    }
+    // A file's own radiance beyond the bound.
+    let mut huge = ramp(1.0);
+    huge[2] = 3e38;
+    write_exr(&dir.join("huge.exr"), W, H, vec![("R", ramp(1.0)), ("G", ramp(1.0)), ("B", huge)], false);
+    check(MapSpec::new("huge.exr"), &["huge.exr", "(2, 0)", "channel B is 300000000000000000000000000000000000000", "[0, 1e16]"]);
     // Named channel that is not there.
     let mut s = MapSpec::new("rgb.exr");
     s.depth_channel = Some("ViewLayer.Depth.Z".into());

@@ -20,7 +20,7 @@ use glam::Vec3;
 use half::f16;
 use rayon::prelude::*;
 
-use super::{LightDepthMap, MapError, MapSpec};
+use super::{LightDepthMap, MapError, MapSpec, usable_radiance};
 
 /// One EXR channel, borrowed.
 #[derive(Clone, Copy)]
@@ -303,11 +303,12 @@ fn convert_radiance(path: &Path, chans: [Chan<'_>; 3], w: usize, h: usize, inten
                 }
                 let mut first = None;
                 for (x, px) in row.iter_mut().enumerate() {
-                    let c = Vec3::new(buf[0][x], buf[1][x], buf[2][x]) * intensity;
-                    if first.is_none() && !(c.is_finite() && c.min_element() >= 0.0) {
-                        // The value after `intensity` (what failed).
-                        let k = (0..3).find(|&k| !(c[k].is_finite() && c[k] >= 0.0)).unwrap_or(0);
-                        first = Some((y * w + x, ['R', 'G', 'B'][k], c[k]));
+                    let raw = Vec3::new(buf[0][x], buf[1][x], buf[2][x]);
+                    let c = raw * intensity;
+                    if first.is_none() && !c.to_array().into_iter().all(usable_radiance) {
+                        // The value after `intensity` (what failed), and the file's.
+                        let k = (0..3).find(|&k| !usable_radiance(c[k])).unwrap_or(0);
+                        first = Some((y * w + x, k, c[k], raw[k]));
                     }
                     *px = c;
                 }
@@ -316,10 +317,27 @@ fn convert_radiance(path: &Path, chans: [Chan<'_>; 3], w: usize, h: usize, inten
         )
         .filter_map(|f| f)
         .min_by_key(|f| f.0);
-    if let Some((i, channel, value)) = bad {
-        return Err(MapError::BadRadiance { source_name: path.display().to_string(), x: i % w, y: i / w, channel, value });
+    if let Some((i, k, value, raw)) = bad {
+        return Err(bad_radiance(path, (i % w, i / w), k, value, raw, intensity));
     }
     Ok(radiance)
+}
+
+/// The error for the first unusable radiance value: the file's own, or, when the file's value
+/// is fine and `intensity` took it out of range, one that says so (the file holds no Inf).
+fn bad_radiance(path: &Path, (x, y): (usize, usize), k: usize, value: f32, raw: f32, intensity: f32) -> MapError {
+    let channel = ['R', 'G', 'B'][k];
+    if usable_radiance(raw) {
+        return MapError::Invalid {
+            source_name: path.display().to_string(),
+            message: format!(
+                "radiance at pixel ({x}, {y}) channel {channel} is {raw}, and {value} after [map] intensity = {intensity}: \
+                 expected a value in [0, {:e}] (lower the intensity)",
+                crate::material::MAX_RADIANCE
+            ),
+        };
+    }
+    MapError::BadRadiance { source_name: path.display().to_string(), x, y, channel, value }
 }
 
 fn load_hdr_radiance(path: &Path, intensity: f32) -> Result<Loaded, MapError> {
@@ -333,7 +351,12 @@ fn load_hdr_radiance(path: &Path, intensity: f32) -> Result<Loaded, MapError> {
         .into_rgb32f();
     let (w, h) = (img.width() as usize, img.height() as usize);
     let raw = img.into_raw();
-    let radiance = raw.par_chunks_exact(3).map(|c| Vec3::new(c[0], c[1], c[2]) * intensity).collect();
+    let radiance: Vec<Vec3> = raw.par_chunks_exact(3).map(|c| Vec3::new(c[0], c[1], c[2]) * intensity).collect();
+    // RGBE holds neither NaN nor negatives, but `intensity` can overflow it.
+    if let Some(i) = radiance.par_iter().position_first(|c| !c.to_array().into_iter().all(usable_radiance)) {
+        let k = (0..3).find(|&k| !usable_radiance(radiance[i][k])).unwrap_or(0);
+        return Err(bad_radiance(path, (i % w.max(1), i / w.max(1)), k, radiance[i][k], raw[3 * i + k], intensity));
+    }
     Ok(Loaded { width: w, height: h, radiance, depth: None })
 }
 

@@ -40,6 +40,14 @@ fn sampling_weight(radiance: Vec3, solid_angle: f64) -> f64 {
     luminance(radiance) as f64 * solid_angle
 }
 
+/// Can a map pixel have this radiance component? In [0, [`crate::material::MAX_RADIANCE`]]
+/// (the emitters' bound): larger finite values overflowed the `f32` sums of the sampling
+/// distribution, and the light they stood for was dropped.
+#[inline]
+pub(crate) fn usable_radiance(v: f32) -> bool {
+    (0.0..=crate::material::MAX_RADIANCE).contains(&v)
+}
+
 /// Rec. 709 / sRGB-primaries luminance of linear RGB.
 #[inline]
 pub fn luminance(c: Vec3) -> f32 {
@@ -64,7 +72,7 @@ pub enum MapError {
     Subsampled { path: PathBuf, channel: String, sampling: (usize, usize) },
     #[error("{source_name}: size mismatch: {what} is {got_w}x{got_h}, expected {want_w}x{want_h}")]
     SizeMismatch { source_name: String, what: String, got_w: usize, got_h: usize, want_w: usize, want_h: usize },
-    #[error("{source_name}: radiance at pixel ({x}, {y}) channel {channel} is {value}: expected a finite value >= 0")]
+    #[error("{source_name}: radiance at pixel ({x}, {y}) channel {channel} is {value}: expected a value in [0, {:e}]", crate::material::MAX_RADIANCE)]
     BadRadiance { source_name: String, x: usize, y: usize, channel: char, value: f32 },
     #[error("{source_name}: invalid map: {message}")]
     Invalid { source_name: String, message: String },
@@ -249,13 +257,13 @@ impl LightDepthMap {
         let first_bad = if radiance_checked {
             None
         } else {
-            radiance.par_iter().position_first(|c| !(c.is_finite() && c.min_element() >= 0.0))
+            radiance.par_iter().position_first(|c| !c.to_array().into_iter().all(usable_radiance))
         };
         if let Some(i) = first_bad {
             let c = radiance[i];
             let (channel, value) = [('R', c.x), ('G', c.y), ('B', c.z)]
                 .into_iter()
-                .find(|&(_, v)| !(v.is_finite() && v >= 0.0))
+                .find(|&(_, v)| !usable_radiance(v))
                 .unwrap_or(('R', c.x));
             return Err(MapError::BadRadiance {
                 source_name: source_name.to_string(),
