@@ -204,7 +204,14 @@ fn bad_meshes_name_the_mesh_and_the_first_bad_index() {
     let e = load("[[mesh]]\nname = \"nan-ball\"\nshape = \"sphere\"\ncenter = [nan, 0, 0]\n");
     has(&e, &["mesh 'nan-ball'", "vertex 0", "not finite"]);
     let e = load("[[mesh]]\nfile = \"meshes/missing.obj\"\n");
-    has(&e, &["scene.toml:2:8", "meshes/missing.obj", &dir.join("meshes/missing.obj").display().to_string()]);
+    has(&e, &["scene.toml:2:8", "meshes/missing.obj", "not found", &dir.join("meshes/missing.obj").display().to_string()]);
+    // A folder in a file's place is called one (it was reported as "not found").
+    std::fs::create_dir_all(dir.join("folder.obj")).unwrap();
+    let e = load("[[mesh]]\nfile = \"folder.obj\"\n");
+    has(&e, &["scene.toml:2:8", "mesh file 'folder.obj' is a folder, not a file", &dir.join("folder.obj").display().to_string()]);
+    std::fs::write(&file, "[map]\nradiance = \"folder.obj\"\n").unwrap();
+    let e = Scene::load(&file).unwrap().load_map().unwrap_err().to_string();
+    has(&e, &["scene.toml", "[map]", "map file 'folder.obj' is a folder, not a file"]);
     // Missing map files are reported when the map is loaded.
     std::fs::write(&file, "[map]\nradiance = \"maps/none.exr\"\n").unwrap();
     let s = Scene::load(&file).unwrap();

@@ -189,7 +189,8 @@ fn find_named<'a, 'b>(chans: &'b [NamedChan<'a>], name: &str) -> Option<&'b Name
 fn resolve(written: &Path, base_dir: &Path) -> Result<PathBuf, MapError> {
     let resolved = if written.is_absolute() { written.to_path_buf() } else { base_dir.join(written) };
     if !resolved.is_file() {
-        return Err(MapError::NotFound { written: written.display().to_string(), resolved });
+        let folder = resolved.is_dir();
+        return Err(MapError::NotFound { written: written.display().to_string(), resolved, folder });
     }
     Ok(resolved)
 }

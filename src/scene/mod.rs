@@ -74,9 +74,9 @@ pub enum SceneError {
     /// A semantic problem; `location` is `file:line:col` (or just the file).
     #[error("{location}: {message}")]
     Invalid { location: String, message: String },
-    /// A file the scene refers to does not exist.
-    #[error("{location}: {what} file '{written}' not found (resolved to '{}')", resolved.display())]
-    MissingFile { location: String, what: &'static str, written: String, resolved: PathBuf },
+    /// A file the scene refers to does not exist (or is a folder: `folder`).
+    #[error("{location}: {what} file '{written}' {} (resolved to '{}')", if *folder { "is a folder, not a file" } else { "not found" }, resolved.display())]
+    MissingFile { location: String, what: &'static str, written: String, resolved: PathBuf, folder: bool },
     /// The map could not be loaded.
     /// (The map error is part of the message, not a `source`, so that error chains do not
     /// print it twice.)
@@ -129,7 +129,8 @@ impl Ctx<'_> {
     fn existing_file(&self, written: &Spanned<String>, what: &'static str) -> Result<PathBuf, SceneError> {
         let resolved = self.resolve(written.get_ref());
         if !resolved.is_file() {
-            return Err(SceneError::MissingFile { location: self.at(written.span()), what, written: written.get_ref().clone(), resolved });
+            let folder = resolved.is_dir();
+            return Err(SceneError::MissingFile { location: self.at(written.span()), what, written: written.get_ref().clone(), resolved, folder });
         }
         Ok(resolved)
     }
