@@ -201,6 +201,11 @@ fn bad_meshes_name_the_mesh_and_the_first_bad_index() {
         let e = load(&format!("[[mesh]]\nname = \"{name}\"\n{what}\n"));
         has(&e, &["scene.toml:1:1", &format!("mesh '{name}'"), "triangles are degenerate", "triangle 0"]);
     }
+    // A negative side mirrored a quad to face away from its normal; a zero one flattened it.
+    for size in ["[-1, 1]", "[2, 0]", "[inf, 1]", "[1, nan]"] {
+        let e = load(&format!("[[mesh]]\nname = \"card\"\nshape = \"quad\"\nnormal = [0, 0, 1]\nsize = {size}\n"));
+        has(&e, &["scene.toml:1:1", "mesh 'card'", "quad size = [", "width and height > 0"]);
+    }
     let e = load("[[mesh]]\nname = \"nan-ball\"\nshape = \"sphere\"\ncenter = [nan, 0, 0]\n");
     has(&e, &["mesh 'nan-ball'", "vertex 0", "not finite"]);
     let e = load("[[mesh]]\nfile = \"meshes/missing.obj\"\n");

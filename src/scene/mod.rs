@@ -570,7 +570,9 @@ fn build_mesh(
                     } else {
                         let size = match m.size.as_deref() {
                             None => Vec2::ONE,
-                            Some([w, h]) => Vec2::new(*w, *h),
+                            Some([w, h]) if *w > 0.0 && *h > 0.0 && w.is_finite() && h.is_finite() => Vec2::new(*w, *h),
+                            // A negative side mirrored the quad: it faced away from its normal.
+                            Some([w, h]) => return Err(bad(format!("quad size = [{w}, {h}]: expected a finite width and height > 0"))),
                             Some(other) => return Err(bad(format!("a quad's size is [width, height], got {} numbers", other.len()))),
                         };
                         let n = v3(m.normal.unwrap_or([0.0, 0.0, 1.0]));
