@@ -194,10 +194,29 @@ fn bad_meshes_name_the_mesh_and_the_first_bad_index() {
     has(&e, &["mesh 'bad-obj'", "vertex 3", "not finite"]);
     let e = load("[[mesh]]\nname = \"bad-ply\"\nfile = \"oob.ply\"\n");
     has(&e, &["mesh 'bad-ply'", "triangle 1", "out of range"]);
+    // Meshes the ray engines would skip whole (every triangle degenerate) rendered as nothing.
+    std::fs::write(dir.join("line.obj"), "v 0 0 0\nv 1 0 0\nv 2 0 0\nf 1 2 3\nf 1 1 2\n").unwrap();
+    std::fs::write(dir.join("huge.obj"), "v 0 0 0\nv 1e38 0 0\nv 0 1e38 0\nf 1 2 3\n").unwrap();
+    for (name, what) in [("line", "file = \"line.obj\""), ("huge", "file = \"huge.obj\""), ("collinear", "shape = \"quad\"\ncorners = [[0,0,0],[1,0,0],[2,0,0],[3,0,0]]"), ("giant", "shape = \"sphere\"\nradius = 1e37")] {
+        let e = load(&format!("[[mesh]]\nname = \"{name}\"\n{what}\n"));
+        has(&e, &["scene.toml:1:1", &format!("mesh '{name}'"), "triangles are degenerate", "triangle 0"]);
+    }
+    // A negative side mirrored a quad to face away from its normal; a zero one flattened it.
+    for size in ["[-1, 1]", "[2, 0]", "[inf, 1]", "[1, nan]"] {
+        let e = load(&format!("[[mesh]]\nname = \"card\"\nshape = \"quad\"\nnormal = [0, 0, 1]\nsize = {size}\n"));
+        has(&e, &["scene.toml:1:1", "mesh 'card'", "quad size = [", "width and height > 0"]);
+    }
     let e = load("[[mesh]]\nname = \"nan-ball\"\nshape = \"sphere\"\ncenter = [nan, 0, 0]\n");
     has(&e, &["mesh 'nan-ball'", "vertex 0", "not finite"]);
     let e = load("[[mesh]]\nfile = \"meshes/missing.obj\"\n");
-    has(&e, &["scene.toml:2:8", "meshes/missing.obj", &dir.join("meshes/missing.obj").display().to_string()]);
+    has(&e, &["scene.toml:2:8", "meshes/missing.obj", "not found", &dir.join("meshes/missing.obj").display().to_string()]);
+    // A folder in a file's place is called one (it was reported as "not found").
+    std::fs::create_dir_all(dir.join("folder.obj")).unwrap();
+    let e = load("[[mesh]]\nfile = \"folder.obj\"\n");
+    has(&e, &["scene.toml:2:8", "mesh file 'folder.obj' is a folder, not a file", &dir.join("folder.obj").display().to_string()]);
+    std::fs::write(&file, "[map]\nradiance = \"folder.obj\"\n").unwrap();
+    let e = Scene::load(&file).unwrap().load_map().unwrap_err().to_string();
+    has(&e, &["scene.toml", "[map]", "map file 'folder.obj' is a folder, not a file"]);
     // Missing map files are reported when the map is loaded.
     std::fs::write(&file, "[map]\nradiance = \"maps/none.exr\"\n").unwrap();
     let s = Scene::load(&file).unwrap();
@@ -206,6 +225,28 @@ fn bad_meshes_name_the_mesh_and_the_first_bad_index() {
     // The scene file itself.
     let e = Scene::load(&dir.join("nope.toml")).unwrap_err().to_string();
     has(&e, &["nope.toml", "cannot be read"]);
+}
+
+#[test]
+fn procedural_segment_counts_are_bounded() {
+    // A mistyped count (4294967295) used to try to allocate billions of vertices and abort the
+    // process; counts below the shape's minimum were silently raised to it.
+    for (shape, key, value) in [
+        ("sphere", "segments", "0"),
+        ("sphere", "segments", "4097"),
+        ("sphere", "segments", "4294967295"),
+        ("sphere", "rings", "1"),
+        ("sphere", "rings", "4294967295"),
+        ("disk", "segments", "2"),
+        ("disk", "segments", "4294967295"),
+    ] {
+        let e = err(&format!("[[mesh]]\nname = \"m\"\nshape = \"{shape}\"\n{key} = {value}\n"));
+        has(&e, &["scene.toml:1:", "mesh 'm'", &format!("{shape} {key} = {value}"), "to 4096"]);
+    }
+    // The bounds themselves are fine, and the default rings of a 3-segment sphere are 2.
+    parse("[[mesh]]\nshape = \"sphere\"\nsegments = 3\n").unwrap();
+    parse("[[mesh]]\nshape = \"sphere\"\nsegments = 4096\nrings = 2\n").unwrap();
+    parse("[[mesh]]\nshape = \"disk\"\nsegments = 4096\n").unwrap();
 }
 
 #[test]
@@ -297,6 +338,72 @@ fn mesh_files_load_in_every_format() {
 }
 
 #[test]
+fn malformed_gltf_accessors_are_named_not_panicked_on() {
+    let dir = tmp_dir("gltf-accessors");
+    // One triangle: 3 positions (36 bytes) and 3 u16 indices (6 bytes, padded to 8).
+    let mut bin = Vec::new();
+    for c in [0f32, 0., 0., 1., 0., 0., 0., 1., 0.] {
+        bin.extend_from_slice(&c.to_le_bytes());
+    }
+    for i in [0u16, 1, 2, 0] {
+        bin.extend_from_slice(&i.to_le_bytes());
+    }
+    std::fs::write(dir.join("t.bin"), &bin).unwrap();
+    // The file with `edit` applied to its JSON text: (what to replace, with what).
+    let gltf = |edit: (&str, &str)| {
+        r#"{"asset":{"version":"2.0"},"scenes":[{"nodes":[0]}],"nodes":[{"mesh":0}],
+          "meshes":[{"primitives":[{"attributes":{"POSITION":0},"indices":1}]}],
+          "buffers":[{"uri":"t.bin","byteLength":44}],
+          "bufferViews":[{"buffer":0,"byteLength":36},{"buffer":0,"byteOffset":36,"byteLength":6}],
+          "accessors":[{"bufferView":0,"componentType":5126,"count":3,"type":"VEC3","min":[0,0,0],"max":[1,1,0]},
+                       {"bufferView":1,"componentType":5123,"count":3,"type":"SCALAR"}]}"#
+            .replace(edit.0, edit.1)
+    };
+    let file = dir.join("scene.toml");
+    let load = |name: &str, text: String| {
+        std::fs::write(dir.join(name), text).unwrap();
+        std::fs::write(&file, format!("[[mesh]]\nname = \"t\"\nfile = \"{name}\"\n")).unwrap();
+        Scene::load(&file).map(|s| s.meshes[0].indices.len())
+    };
+    assert_eq!(load("ok.gltf", gltf(("", ""))).unwrap(), 1);
+    // Each of these panicked inside the gltf crate (exit 101), was read silently as other
+    // bytes, or was reported as a primitive "without positions".
+    for (name, edit, needles) in [
+        ("stride.gltf", (r#""byteLength":36}"#, r#""byteLength":36,"byteStride":4}"#), &["accessor 0 (POSITION)", "byteStride 4", "12-byte"][..]),
+        ("float-indices.gltf", (r#""componentType":5123"#, r#""componentType":5126"#), &["accessor 1 (indices)", "F32", "U16 or U32"][..]),
+        ("no-accessor.gltf", (r#""POSITION":0"#, r#""POSITION":9"#), &["attributes.POSITION", "accessor 9 does not exist"][..]),
+        ("index-count.gltf", (r#""count":3,"type":"SCALAR""#, r#""count":1000,"type":"SCALAR""#), &["accessor 1 (indices)", "1000 elements", "need 2000 bytes", "holds 6"][..]),
+        ("vec2.gltf", (r#""type":"VEC3""#, r#""type":"VEC2""#), &["accessor 0 (POSITION)", "Vec2 of F32", "expected Vec3 of F32"][..]),
+        ("count.gltf", (r#""count":3,"type":"VEC3""#, r#""count":30,"type":"VEC3""#), &["accessor 0 (POSITION)", "30 elements", "holds 36"][..]),
+        ("view.gltf", (r#""byteLength":36}"#, r#""byteLength":3600}"#), &["buffer view 0 ends at byte 3600", "buffer 0 (44 bytes)"][..]),
+    ] {
+        let e = load(name, gltf(edit)).map(|_| ()).unwrap_err().to_string();
+        has(&e, &["scene.toml:1:1", "mesh 't'", name]);
+        has(&e, needles);
+    }
+    // The same triangle as a binary .glb (JSON chunk, then the buffer as the BIN chunk).
+    let json = gltf((r#""uri":"t.bin","#, "")).into_bytes();
+    let pad = |mut v: Vec<u8>, with: u8| {
+        v.resize(v.len().div_ceil(4) * 4, with);
+        v
+    };
+    let (json, blob) = (pad(json, b' '), pad(bin.clone(), 0));
+    let mut glb = Vec::new();
+    glb.extend_from_slice(b"glTF");
+    glb.extend_from_slice(&2u32.to_le_bytes());
+    glb.extend_from_slice(&(12 + 8 + json.len() as u32 + 8 + blob.len() as u32).to_le_bytes());
+    for (kind, chunk) in [(b"JSON", &json), (b"BIN\0", &blob)] {
+        glb.extend_from_slice(&(chunk.len() as u32).to_le_bytes());
+        glb.extend_from_slice(kind);
+        glb.extend_from_slice(chunk);
+    }
+    std::fs::write(dir.join("t.glb"), &glb).unwrap();
+    std::fs::write(&file, "[[mesh]]\nfile = \"t.glb\"\n").unwrap();
+    let s = Scene::load(&file).unwrap();
+    assert_eq!((s.meshes[0].positions.len(), s.meshes[0].indices.len()), (3, 1));
+}
+
+#[test]
 fn map_table_and_render_defaults() {
     let s = parse("[map]\nradiance = \"r.hdr\"\ndepth = \"d.exr\"\nscale = 2\nup = \"+Y\"\nfar = 50\nintensity = 0.5\nrotation = [0, 0, 90]\n").unwrap();
     let m = s.map.unwrap();
@@ -309,6 +416,11 @@ fn map_table_and_render_defaults() {
     assert_eq!((r.max_bounces, r.rr_depth, r.clamp_indirect), (8, 3, None));
     let e = err("[map]\nradiance = \"r.exr\"\nscale = 0\n");
     has(&e, &["scale"]);
+    // A NaN angle is reported as the angles written, not as the quaternion made from them.
+    let e = err("[map]\nradiance = \"r.exr\"\nrotation = [nan, 0, 90]\n");
+    has(&e, &["scene.toml", "[map] rotation = [NaN, 0, 90]", "Euler angles in degrees"]);
+    let e = err("[[camera]]\nname = \"pano\"\ntype = \"equirect\"\nposition = [0, 0, 1]\nrotation = [0, inf, 0]\n");
+    has(&e, &["scene.toml:1:1", "camera 'pano'", "rotation = [0, inf, 0]", "Euler angles in degrees"]);
     let e = err("[render]\nspp = 0\n");
     has(&e, &["spp"]);
     let r = parse("[render]\nfilter = \"blackman-harris\"\nfilter_radius = 2\nclamp_indirect = 20\naccel = \"bvh\"\n").unwrap().settings;
@@ -316,6 +428,16 @@ fn map_table_and_render_defaults() {
     assert_eq!(r.clamp_indirect, Some(20.0));
     let frosted = parse("[materials.g]\ntype = \"dielectric\"\nior = 1.4\nroughness = 0.3\n").unwrap();
     assert!(frosted.materials.contains(&Material::Dielectric { ior: 1.4, roughness: 0.3 }));
+    // A negative strength is refused as itself (it made radiance = 1 read as "radiance = -2",
+    // and a negative radiance with it passed as positive).
+    for (radiance, strength) in [("1", "-2"), ("-1", "-1"), ("0", "nan"), ("1", "inf")] {
+        let e = err(&format!("[materials.l]\ntype = \"emissive\"\nradiance = {radiance}\nstrength = {strength}\n"));
+        has(&e, &["scene.toml:1:", "material 'l'", &format!("strength = {}", strength.replace("nan", "NaN")), ">= 0"]);
+    }
+    let e = err("[materials.l]\ntype = \"emissive\"\nradiance = 3e38\n");
+    has(&e, &["material 'l'", "radiance = [3", "[0, 1e16]"]);
+    let e = err("[materials.l]\ntype = \"emissive\"\nradiance = 1e10\nstrength = 1e10\n");
+    has(&e, &["material 'l'", "radiance = [10000000000000000000", "[0, 1e16]"]);
     let e = err("[materials.g]\ntype = \"dielectric\"\nroughness = 2\n");
     has(&e, &["material 'g'", "roughness = 2", "[0, 1]"]);
     assert_eq!(parse("").unwrap().settings.passes, lightdepth::scene::Passes::All);
@@ -459,6 +581,18 @@ fn albedo_textures_load_once_and_bad_ones_are_named() {
     let e = load("[materials.a]\ntype = \"diffuse\"\nalbedo_texture = \"t.png\"\n[[mesh]]\nname = \"bare\"\nfile = \"bare.obj\"\nmaterial = \"a\"\n")
         .unwrap_err();
     has(&e, &["s.toml:4:", "mesh 'bare'", "material 'a'", "no texture coordinates"]);
+    // One that has them, but not all finite, is told so (it used to read as having none).
+    std::fs::write(dir.join("nan-uv.obj"), "v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nvt nan 0\nvt 0 1\nf 1/1 2/2 3/3\n").unwrap();
+    let e = load("[materials.a]\ntype = \"diffuse\"\nalbedo_texture = \"t.png\"\n[[mesh]]\nname = \"nan-uv\"\nfile = \"nan-uv.obj\"\nmaterial = \"a\"\n")
+        .unwrap_err();
+    has(&e, &["s.toml:4:", "mesh 'nan-uv'", "material 'a'", "texture coordinates are unusable", "texture coordinate 1 is not finite"]);
+    // Without a texture such coordinates are dropped, as before.
+    let s = Scene::load(&{
+        std::fs::write(dir.join("s2.toml"), "[[mesh]]\nfile = \"nan-uv.obj\"\n").unwrap();
+        dir.join("s2.toml")
+    })
+    .unwrap();
+    assert!(s.meshes[0].uvs.is_none());
 }
 
 #[test]

@@ -3,8 +3,8 @@
 //! A map pixel holds the radiance seen from the capture point (the map origin) in one direction
 //! and `z`, the distance to the surface that emitted it. Each pixel with a finite depth is a small
 //! emitting patch at `x = LTW(z·ω)` that faces the receiver; pixels without one (no depth, z ≤ 0,
-//! NaN, +Inf, beyond `far`) are directional lights. The map owns the equirect convention
-//! ([`equirect`]), its placement in the world ([`transform`]), the sampling tables
+//! NaN, +Inf, beyond `far` or [`MAX_LIGHT_DISTANCE`]) are directional lights. The map owns the
+//! equirect convention ([`equirect`]), its placement in the world ([`transform`]), the sampling tables
 //! ([`distribution`]) and the file formats ([`load`]); the integrator only sees
 //! [`LightDepthMap`]'s lookups, samples and pdfs.
 //!
@@ -40,6 +40,14 @@ fn sampling_weight(radiance: Vec3, solid_angle: f64) -> f64 {
     luminance(radiance) as f64 * solid_angle
 }
 
+/// Can a map pixel have this radiance component? In [0, [`crate::material::MAX_RADIANCE`]]
+/// (the emitters' bound): larger finite values overflowed the `f32` sums of the sampling
+/// distribution, and the light they stood for was dropped.
+#[inline]
+pub(crate) fn usable_radiance(v: f32) -> bool {
+    (0.0..=crate::material::MAX_RADIANCE).contains(&v)
+}
+
 /// Rec. 709 / sRGB-primaries luminance of linear RGB.
 #[inline]
 pub fn luminance(c: Vec3) -> f32 {
@@ -50,8 +58,8 @@ pub fn luminance(c: Vec3) -> f32 {
 /// the in-memory source) and what was expected.
 #[derive(Debug, thiserror::Error)]
 pub enum MapError {
-    #[error("light-depth map file '{written}' not found (resolved to '{}')", resolved.display())]
-    NotFound { written: String, resolved: PathBuf },
+    #[error("light-depth map file '{written}' {} (resolved to '{}')", if *folder { "is a folder, not a file" } else { "not found" }, resolved.display())]
+    NotFound { written: String, resolved: PathBuf, folder: bool },
     #[error("{}: cannot read: {message}", path.display())]
     Read { path: PathBuf, message: String },
     #[error("{}: unsupported map format '{ext}': expected an OpenEXR (.exr) or Radiance HDR (.hdr) file{extra}", path.display())]
@@ -64,7 +72,7 @@ pub enum MapError {
     Subsampled { path: PathBuf, channel: String, sampling: (usize, usize) },
     #[error("{source_name}: size mismatch: {what} is {got_w}x{got_h}, expected {want_w}x{want_h}")]
     SizeMismatch { source_name: String, what: String, got_w: usize, got_h: usize, want_w: usize, want_h: usize },
-    #[error("{source_name}: radiance at pixel ({x}, {y}) channel {channel} is {value}: expected a finite value >= 0")]
+    #[error("{source_name}: radiance at pixel ({x}, {y}) channel {channel} is {value}: expected a value in [0, {:e}]", crate::material::MAX_RADIANCE)]
     BadRadiance { source_name: String, x: usize, y: usize, channel: char, value: f32 },
     #[error("{source_name}: invalid map: {message}")]
     Invalid { source_name: String, message: String },
@@ -136,6 +144,14 @@ pub struct Texel {
     pub depth: f32,
 }
 
+/// The farthest a positioned map light may be, in world units (depth · scale); a pixel deeper
+/// than this is directional. This is Blender's depth for the background, and at it the parallax
+/// across a scene a kilometre wide is 10⁻⁷ rad, below what an `f32` direction resolves: a light
+/// there already is a light at infinity. Beyond about 7·10¹², the cube of the distance in the
+/// support irradiance's `f32` terms overflowed, E0 became 0 and the shadows on support surfaces
+/// vanished without a word.
+pub const MAX_LIGHT_DISTANCE: f32 = 1e10;
+
 /// Relative distance by which a point must lie beyond the map's recorded depth to count as
 /// hidden from the map origin ([`Occlusion::Behind`]): above half-float depth precision
 /// (1e-3) and the change of a surface's depth between neighbouring pixels down to grazing angles
@@ -191,7 +207,8 @@ pub struct LightDepthMap {
 
 impl LightDepthMap {
     /// Build from pixels: `radiance` (and `depth`, light-space units) row-major, row 0 = top.
-    /// Depth values z ≤ 0, NaN, +Inf or > `far` become directional. Radiance must be finite and
+    /// Depth values z ≤ 0, NaN, +Inf, > `far` or farther than [`MAX_LIGHT_DISTANCE`] in world
+    /// units become directional. Radiance must be finite and
     /// non-negative (infinite radiance is rejected: no estimator of it is finite).
     pub fn from_pixels(
         width: usize,
@@ -240,13 +257,13 @@ impl LightDepthMap {
         let first_bad = if radiance_checked {
             None
         } else {
-            radiance.par_iter().position_first(|c| !(c.is_finite() && c.min_element() >= 0.0))
+            radiance.par_iter().position_first(|c| !c.to_array().into_iter().all(usable_radiance))
         };
         if let Some(i) = first_bad {
             let c = radiance[i];
             let (channel, value) = [('R', c.x), ('G', c.y), ('B', c.z)]
                 .into_iter()
-                .find(|&(_, v)| !(v.is_finite() && v >= 0.0))
+                .find(|&(_, v)| !usable_radiance(v))
                 .unwrap_or(('R', c.x));
             return Err(MapError::BadRadiance {
                 source_name: source_name.to_string(),
@@ -262,7 +279,7 @@ impl LightDepthMap {
                 if d.len() != n {
                     return Err(invalid(format!("{} depth values for {width}x{height} = {n} pixels", d.len())));
                 }
-                let far = far.unwrap_or(f32::INFINITY);
+                let far = far.unwrap_or(f32::INFINITY).min(MAX_LIGHT_DISTANCE / transform.scale);
                 d.par_iter_mut().for_each(|z| {
                     if !(*z > 0.0 && z.is_finite() && *z <= far) {
                         *z = f32::INFINITY;

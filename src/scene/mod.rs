@@ -74,9 +74,9 @@ pub enum SceneError {
     /// A semantic problem; `location` is `file:line:col` (or just the file).
     #[error("{location}: {message}")]
     Invalid { location: String, message: String },
-    /// A file the scene refers to does not exist.
-    #[error("{location}: {what} file '{written}' not found (resolved to '{}')", resolved.display())]
-    MissingFile { location: String, what: &'static str, written: String, resolved: PathBuf },
+    /// A file the scene refers to does not exist (or is a folder: `folder`).
+    #[error("{location}: {what} file '{written}' {} (resolved to '{}')", if *folder { "is a folder, not a file" } else { "not found" }, resolved.display())]
+    MissingFile { location: String, what: &'static str, written: String, resolved: PathBuf, folder: bool },
     /// The map could not be loaded.
     /// (The map error is part of the message, not a `source`, so that error chains do not
     /// print it twice.)
@@ -129,7 +129,8 @@ impl Ctx<'_> {
     fn existing_file(&self, written: &Spanned<String>, what: &'static str) -> Result<PathBuf, SceneError> {
         let resolved = self.resolve(written.get_ref());
         if !resolved.is_file() {
-            return Err(SceneError::MissingFile { location: self.at(written.span()), what, written: written.get_ref().clone(), resolved });
+            let folder = resolved.is_dir();
+            return Err(SceneError::MissingFile { location: self.at(written.span()), what, written: written.get_ref().clone(), resolved, folder });
         }
         Ok(resolved)
     }
@@ -174,24 +175,9 @@ impl Scene {
         }
 
         let mut meshes = Vec::new();
-        let mut mesh_spans = Vec::new();
         for (i, m) in raw.mesh.into_iter().enumerate() {
             let span = m.span();
-            mesh_spans.push(span.clone());
             meshes.push(build_mesh(&ctx, i, m.into_inner(), span, &mut materials, &mut material_names)?);
-        }
-
-        for (m, span) in meshes.iter().zip(&mesh_spans) {
-            let textured = matches!(materials[m.material as usize], Material::Diffuse { texture: Some(_), .. });
-            if textured && m.uvs.is_none() {
-                return ctx.err(
-                    span.clone(),
-                    format!(
-                        "mesh '{}': material '{}' has an albedo_texture, but the mesh has no texture coordinates",
-                        m.name, material_names[m.material as usize]
-                    ),
-                );
-            }
         }
 
         let mut cameras: Vec<NamedCamera> = Vec::new();
@@ -331,10 +317,21 @@ fn render_settings(ctx: &Ctx<'_>, r: file::RenderTable) -> Result<RenderSettings
     Ok(s)
 }
 
+/// A `rotation` as written (XYZ Euler degrees), checked before it becomes a quaternion (whose
+/// NaNs would be all the message could show).
+fn euler_degrees(rotation: Option<[f32; 3]>) -> Result<Vec3, String> {
+    let r = v3(rotation.unwrap_or([0.0; 3]));
+    if !r.is_finite() {
+        return Err(format!("rotation = {r}: expected finite XYZ Euler angles in degrees"));
+    }
+    Ok(r)
+}
+
 fn map_spec(ctx: &Ctx<'_>, m: file::MapTable) -> Result<MapSpec, SceneError> {
+    let rotation = euler_degrees(m.rotation).or_else(|e| ctx.err_file(format!("[map] {e}")))?;
     let transform = MapTransform::new(
         v3(m.origin.unwrap_or([0.0; 3])),
-        v3(m.rotation.unwrap_or([0.0; 3])),
+        rotation,
         m.scale.unwrap_or(1.0),
         m.up.map_or(Up::Z, |u| u.0),
     );
@@ -468,8 +465,12 @@ fn material(
             let Some(r) = m.radiance else {
                 return ctx.err(span, format!("material '{name}': an emissive material needs radiance = [r, g, b]"));
             };
+            let strength = m.strength.unwrap_or(1.0);
+            if !(strength.is_finite() && strength >= 0.0) {
+                return ctx.err(span, format!("material '{name}': strength = {strength}: expected a finite number >= 0"));
+            }
             Material::Emissive {
-                radiance: v3(r.0) * m.strength.unwrap_or(1.0),
+                radiance: v3(r.0) * strength,
                 albedo: c(m.albedo, 0.0),
                 two_sided: m.two_sided.unwrap_or(true),
             }
@@ -480,6 +481,11 @@ fn material(
 }
 
 const SHAPES: [&str; 5] = ["sphere", "quad", "rect", "box", "disk"];
+
+/// The most `segments` (or `rings`) a procedural sphere or disk takes: 4096 × 2048 is a sphere
+/// of 17 million triangles already, and a mistyped count must not try to allocate the machine
+/// away before anything is rendered.
+pub const MAX_SEGMENTS: u32 = 4096;
 
 fn build_mesh(
     ctx: &Ctx<'_>,
@@ -542,7 +548,14 @@ fn build_mesh(
                         return Err(bad(format!("sphere radius = {r}: expected > 0")));
                     }
                     let seg = m.segments.unwrap_or(64);
-                    mesh::sphere(center, r, seg, m.rings.unwrap_or(seg / 2))
+                    if !(3..=MAX_SEGMENTS).contains(&seg) {
+                        return Err(bad(format!("sphere segments = {seg}: expected 3 to {MAX_SEGMENTS}")));
+                    }
+                    let rings = m.rings.unwrap_or((seg / 2).max(2));
+                    if !(2..=MAX_SEGMENTS).contains(&rings) {
+                        return Err(bad(format!("sphere rings = {rings}: expected 2 to {MAX_SEGMENTS}")));
+                    }
+                    mesh::sphere(center, r, seg, rings)
                 }
                 "quad" | "rect" => {
                     check_params("a quad", &["corners", "center", "size", "normal", "tangent"])?;
@@ -557,7 +570,9 @@ fn build_mesh(
                     } else {
                         let size = match m.size.as_deref() {
                             None => Vec2::ONE,
-                            Some([w, h]) => Vec2::new(*w, *h),
+                            Some([w, h]) if *w > 0.0 && *h > 0.0 && w.is_finite() && h.is_finite() => Vec2::new(*w, *h),
+                            // A negative side mirrored the quad: it faced away from its normal.
+                            Some([w, h]) => return Err(bad(format!("quad size = [{w}, {h}]: expected a finite width and height > 0"))),
                             Some(other) => return Err(bad(format!("a quad's size is [width, height], got {} numbers", other.len()))),
                         };
                         let n = v3(m.normal.unwrap_or([0.0, 0.0, 1.0]));
@@ -588,7 +603,11 @@ fn build_mesh(
                     if !(r.is_finite() && r > 0.0) {
                         return Err(bad(format!("disk radius = {r}: expected > 0")));
                     }
-                    match mesh::disk(center, r, v3(m.normal.unwrap_or([0.0, 0.0, 1.0])), m.segments.unwrap_or(64)) {
+                    let seg = m.segments.unwrap_or(64);
+                    if !(3..=MAX_SEGMENTS).contains(&seg) {
+                        return Err(bad(format!("disk segments = {seg}: expected 3 to {MAX_SEGMENTS}")));
+                    }
+                    match mesh::disk(center, r, v3(m.normal.unwrap_or([0.0, 0.0, 1.0])), seg) {
                         Some(d) => d,
                         None => return Err(bad("disk normal is zero".into())),
                     }
@@ -620,6 +639,7 @@ fn build_mesh(
     if m.smooth == Some(false) {
         raw.normals = None;
     }
+    let uv_problem = raw.uv_problem();
     raw.validate().map_err(bad)?;
 
     // Material.
@@ -644,6 +664,15 @@ fn build_mesh(
             }
         },
     };
+
+    if matches!(materials[material as usize], Material::Diffuse { texture: Some(_), .. }) && raw.uvs.is_none() {
+        // A texture needs the coordinates; say why a mesh that had some cannot use them.
+        let why = match uv_problem {
+            Some(p) => format!("the mesh's texture coordinates are unusable ({p})"),
+            None => "the mesh has no texture coordinates".to_string(),
+        };
+        return Err(bad(format!("material '{}' has an albedo_texture, but {why}", names[material as usize])));
+    }
 
     Ok(Mesh {
         name,
@@ -741,7 +770,8 @@ fn camera(ctx: &Ctx<'_>, index: usize, c: file::CameraTable, span: std::ops::Ran
                     None => return ctx.err(s.span(), format!("camera '{name}': an equirect camera's up is \"+Z\" or \"+Y\" (like [map] up)")),
                 },
             };
-            let orientation = euler_xyz_deg(v3(c.rotation.unwrap_or([0.0; 3]))) * up.to_world();
+            let rotation = euler_degrees(c.rotation).or_else(|e| ctx.err(span.clone(), format!("camera '{name}': {e}")))?;
+            let orientation = euler_xyz_deg(rotation) * up.to_world();
             let stereo = match &c.stereo {
                 None => {
                     if c.ipd.is_some() || c.pole_merge.is_some() {
