@@ -16,7 +16,7 @@ use glam::{Vec3, Vec3A};
 use lightdepth::accel::{
     BuildQuality, BvhEngine, EmbreeEngine, EmbreeOptions, MeshInput, OcclusionMode, RayEngine, thread_pool,
 };
-use lightdepth::ray::{Ray, offset_origin};
+use lightdepth::ray::{Ray, offset_origin_coarse};
 use lightdepth::visibility::PrimClass;
 use obvhs::BvhBuildParams;
 use obvhs::cwbvh::CwBvh;
@@ -185,7 +185,7 @@ fn ray_sets(mesh: &Mesh, engine: &dyn RayEngine) -> RaySets {
             if n.dot(r.dir) > 0.0 {
                 n = -n;
             }
-            Some((offset_origin(r.at(h.t), n), n))
+            Some((offset_origin_coarse(r.at(h.t), n), n))
         })
         .collect();
     assert!(!firsts.is_empty(), "the camera sees nothing of {}", mesh.name);

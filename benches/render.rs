@@ -24,7 +24,7 @@ use lightdepth::accel::{self, ALL_CLASSES, RayEngine, bvh::BvhEngine, embree::Em
 use lightdepth::bsdf::{Frame, cosine_hemisphere};
 use lightdepth::film::{FilterSampler, Region};
 use lightdepth::integrator::{Integrator, Options};
-use lightdepth::ray::{Hit, Ray, offset_origin};
+use lightdepth::ray::{Hit, Ray, offset_origin_coarse};
 use lightdepth::render::{RenderRequest, render};
 use lightdepth::sampler::Sampler;
 use lightdepth::scene::Scene;
@@ -236,7 +236,7 @@ fn ray_set<E: RayEngine>(engine: &E, scene: &Scene, map: &lightdepth::map::Light
                     if n.dot(r.dir) > 0.0 {
                         n = -n;
                     }
-                    let o = offset_origin(p, n);
+                    let o = offset_origin_coarse(p, n);
                     set.bounce.push(Ray::new(o, Frame::from_normal(n).to_world(cosine_hemisphere(s.next_2d()))));
                     if let Some(ls) = map.sample(s.next_2d(), p) {
                         set.shadow.push(match ls.position {

@@ -93,7 +93,8 @@ pub fn offset_origin(p: Vec3, ng: Vec3, p_err: Vec3) -> Vec3 {
 
 /// [`offset_origin`] for a point whose computation is not known: ~32 ulps of its largest
 /// coordinate plus [`OFFSET_FLOOR`]. Used for light-sample points on emitters, where a larger
-/// offset only ends a shadow ray a little earlier.
+/// offset only ends a shadow ray a little earlier, and by the benches for points taken along
+/// the ray (`org + t·dir`), whose rounding the interpolation bound does not cover.
 #[inline]
 pub fn offset_origin_coarse(p: Vec3, ng: Vec3) -> Vec3 {
     let err = p.abs().max_element() * (32.0 * f32::EPSILON) + OFFSET_FLOOR;
