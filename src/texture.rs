@@ -111,16 +111,52 @@ impl Texture {
 
     fn load_exr(path: &Path) -> Result<Texture, String> {
         use exr::prelude::read_first_rgba_layer_from_file;
-        let img = read_first_rgba_layer_from_file(
+        let rgba = read_first_rgba_layer_from_file(
             path,
             |res, _| (res.width(), vec![Vec3::ZERO; res.width() * res.height()]),
             |(w, texels): &mut (usize, Vec<Vec3>), p, (r, g, b, _a): (f32, f32, f32, f32)| {
                 texels[p.y() * *w + p.x()] = Vec3::new(r, g, b);
             },
-        )
-        .map_err(|e| format!("cannot read OpenEXR: {e}"))?;
-        let (w, texels) = img.layer_data.channel_data.pixels;
-        let h = texels.len() / w.max(1);
+        );
+        match rgba {
+            Ok(img) => {
+                let (w, texels) = img.layer_data.channel_data.pixels;
+                let h = texels.len() / w.max(1);
+                Texture::from_texels(w, h, texels)
+            }
+            // No R, G, B layer: a grey (Y) image, as EXR stores one, or a clear error that names
+            // the channels the file has.
+            Err(exr::error::Error::Invalid(_)) | Err(exr::error::Error::NotSupported(_)) => Self::load_grey_exr(path),
+            Err(e) => Err(format!("cannot read OpenEXR: {e}")),
+        }
+    }
+
+    /// An EXR texture without R, G and B: its first layer's `Y` channel as grey.
+    fn load_grey_exr(path: &Path) -> Result<Texture, String> {
+        use exr::prelude::*;
+        let img = read()
+            .no_deep_data()
+            .largest_resolution_level()
+            .all_channels()
+            .first_valid_layer()
+            .all_attributes()
+            .from_file(path)
+            .map_err(|e| format!("cannot read OpenEXR: {e}"))?;
+        let layer = &img.layer_data;
+        let channels = &layer.channel_data.list;
+        let is_y = |c: &AnyChannel<FlatSamples>| {
+            let name = c.name.to_string();
+            name == "Y" || name.ends_with(".Y")
+        };
+        let Some(y) = channels.iter().find(|c| is_y(c)) else {
+            let names: Vec<String> = channels.iter().map(|c| c.name.to_string()).collect();
+            return Err(format!(
+                "cannot read OpenEXR: expected R, G and B channels, or Y for a grey image; the file has {}",
+                if names.is_empty() { "none".to_string() } else { names.join(", ") }
+            ));
+        };
+        let (w, h) = (layer.size.0, layer.size.1);
+        let texels = (0..w * h).map(|i| Vec3::splat(y.sample_data.value_by_flat_index(i).to_f32())).collect();
         Texture::from_texels(w, h, texels)
     }
 
@@ -231,6 +267,33 @@ mod tests {
         let bad_exr = dir.join("bad.exr");
         std::fs::write(&bad_exr, b"\x76\x2f\x31\x01 truncated").unwrap();
         assert!(Texture::load(&bad_exr).unwrap_err().contains("OpenEXR"));
+        // An EXR with neither R, G, B nor Y names what it holds.
+        let odd = dir.join("odd.exr");
+        write_exr_channels(&odd, 2, 1, vec![("Z", vec![1.0, 2.0]), ("A", vec![1.0, 1.0])]);
+        let e = Texture::load(&odd).unwrap_err();
+        assert!(e.contains("R, G and B") && e.contains("A, Z"), "{e}");
+    }
+
+    fn write_exr_channels(path: &Path, w: usize, h: usize, chans: Vec<(&str, Vec<f32>)>) {
+        use exr::prelude::*;
+        let list: SmallVec<[AnyChannel<FlatSamples>; 4]> =
+            chans.into_iter().map(|(n, v)| AnyChannel::new(n, FlatSamples::F32(v))).collect();
+        let layer = Layer::new((w, h), LayerAttributes::default(), Encoding::FAST_LOSSLESS, AnyChannels::sort(list));
+        Image::from_layer(layer).write().to_file(path).unwrap();
+    }
+
+    /// A grey EXR (one `Y` channel, as Nuke and OpenImageIO write one) loads as grey texels.
+    #[test]
+    fn grey_exr_textures_load_as_grey() {
+        let dir = std::env::temp_dir().join(format!("lightdepth-texture-grey-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("grey.exr");
+        write_exr_channels(&path, 3, 2, vec![("Y", vec![0.0, 0.25, 0.5, 0.75, 1.0, 0.125])]);
+        let t = Texture::load(&path).unwrap();
+        assert_eq!((t.width(), t.height()), (3, 2));
+        assert_eq!(t.texel(1, 0), Vec3::splat(0.25));
+        assert_eq!(t.texel(2, 1), Vec3::splat(0.125));
+        assert_eq!(t.max_value(), 1.0);
     }
 
     #[test]
