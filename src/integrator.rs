@@ -503,6 +503,20 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
         }
     }
 
+    /// What a BSDF ray from `p` that escapes every mesh along `dir` finds: the map pixel seen from
+    /// the map origin along `dir` (piecewise constant, as light sampling draws it), and the pdf
+    /// with which NEE at `p` draws that pixel's light: 0 for a pixel on a support mesh, which
+    /// [`Self::nee_sample`] never draws (so the BSDF ray takes that light whole). The pixel's
+    /// positioned light lies along `dir` from the map origin, not from `p`, so the pairing is the
+    /// design's approximation anyway; NEE's emitter-cosine ratio, evaluated towards the pixel's
+    /// centre, moved a shadow catcher's mean by −0.09% and is left out.
+    #[inline]
+    fn escaped_map_light(&self, m: &LightDepthMap, p: Vec3, dir: Vec3) -> (Vec3, f32) {
+        let (lp, (x, y)) = m.pdf_dir_pixel(p, dir);
+        let (le, pdf) = (m.pixel_radiance(x, y), self.map_select * lp);
+        (le, if self.texel_on_support(x as u32, y as u32) { 0.0 } else { pdf })
+    }
+
     /// Shadow ray from surface point `s` (normal side `n_side`) to a light at `end` (`None`: direction `wi`
     /// to infinity).
     #[inline]
@@ -764,8 +778,8 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
                         (le, 1.0)
                     }
                     (Prev::Scatter { p, pdf, delta: false }, Some(m)) => {
-                        let (lp, (x, y)) = m.pdf_dir_pixel(p, ray.dir);
-                        (m.pixel_radiance(x, y), mis(pdf, self.map_select * lp))
+                        let (le, lp) = self.escaped_map_light(m, p, ray.dir);
+                        (le, mis(pdf, lp))
                     }
                     (Prev::Scatter { .. }, _) => (self.escaped(ray.dir, false), 1.0),
                     // A support vertex's escaped light is already in M.
@@ -963,6 +977,81 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// An escaped BSDF ray pairs with light sampling as NEE draws: the pixel it finds has pdf 0
+    /// when it lies on a support mesh (NEE never draws those, so the BSDF ray must take that
+    /// light whole) and otherwise the map's pdf of it. A shadow catcher: a support floor and a ball beyond its edge, no walls, so rays
+    /// from the ball escape downward in directions the map origin sees as floor.
+    #[test]
+    fn escaped_rays_pair_with_light_sampling_as_nee_draws() {
+        let toml = r#"
+[materials.grey]
+type = "diffuse"
+albedo = 0.5
+
+[[mesh]]
+name = "floor"
+class = "support"
+material = "grey"
+shape = "quad"
+corners = [[-2.0, -2.0, 0.0], [2.0, -2.0, 0.0], [2.0, 2.0, 0.0], [-2.0, 2.0, 0.0]]
+
+[[mesh]]
+name = "ball"
+class = "synthetic"
+material = "grey"
+shape = "sphere"
+center = [3.0, 0.0, 0.5]
+radius = 0.2
+
+[[camera]]
+type = "perspective"
+position = [0.0, -5.0, 1.0]
+look_at = [0.0, 0.0, 0.5]
+up = [0.0, 0.0, 1.0]
+fov = 40.0
+"#;
+        let scene = Scene::from_toml_str(toml, std::path::Path::new("inline.toml")).unwrap();
+        let origin = Vec3::new(0.0, 0.0, 1.0);
+        let (w, h) = (64usize, 32usize);
+        let (mut radiance, mut depth) = (Vec::new(), Vec::new());
+        for y in 0..h {
+            for x in 0..w {
+                let d = crate::map::equirect::uv_to_dir(crate::map::equirect::pixel_center_uv(x, y, w, h));
+                // The floor where the origin sees it (bright), the sky beyond (dim, at infinity).
+                let t = if d.z < 0.0 { -origin.z / d.z } else { f32::INFINITY };
+                let q = origin + d * t;
+                let on_floor = t.is_finite() && q.x.abs() < 2.0 && q.y.abs() < 2.0;
+                radiance.push(Vec3::splat(if on_floor { 2.0 } else { 0.3 }));
+                depth.push(if on_floor { t } else { f32::INFINITY });
+            }
+        }
+        let map = LightDepthMap::from_pixels(w, h, radiance, Some(depth), crate::map::MapTransform::at(origin), None).unwrap();
+        let engine = crate::accel::EmbreeEngine::new(&scene.mesh_inputs()).unwrap();
+        let it = Integrator::new(&engine, &scene, Some(&map), Options::default());
+        let p = Vec3::new(3.0, 0.0, 0.28); // the ball's underside
+        let (mut on_support, mut elsewhere) = (0, 0);
+        for i in 0..2000 {
+            // Directions over the lower hemisphere and a little above the horizon.
+            let (a, b) = (i as f32 * 0.618_034 % 1.0, (i as f32 + 0.5) / 2000.0);
+            let (sp, cp) = (a * std::f32::consts::TAU).sin_cos();
+            let z = 0.2 - 1.2 * b;
+            let r = (1.0 - z * z).max(0.0).sqrt();
+            let dir = Vec3::new(r * cp, r * sp, z);
+            let (lp, (x, y)) = map.pdf_dir_pixel(p, dir);
+            let (le, pdf) = it.escaped_map_light(&map, p, dir);
+            assert_eq!(le, map.pixel_radiance(x, y));
+            if it.texel_on_support(x as u32, y as u32) {
+                assert!(lp > 0.0, "the map alone would draw pixel ({x}, {y})");
+                assert_eq!(pdf, 0.0, "pixel ({x}, {y}) lies on the floor, which NEE never draws, yet pdf {pdf}");
+                on_support += 1;
+            } else if lp > 0.0 {
+                assert_eq!(pdf, it.map_select * lp, "pixel ({x}, {y})");
+                elsewhere += 1;
+            }
+        }
+        assert!(on_support > 200 && elsewhere > 200, "{on_support} directions onto floor pixels, {elsewhere} elsewhere");
+    }
 
     /// The one-surface fast path of [`MapSurfaces::showing`] gives [`surface_m`] exactly what
     /// the four-pixel evaluation gives (the same surfaces with no footprint marked uniform), for
