@@ -194,6 +194,14 @@ fn bad_meshes_name_the_mesh_and_the_first_bad_index() {
     has(&e, &["mesh 'bad-obj'", "vertex 3", "not finite"]);
     let e = load("[[mesh]]\nname = \"bad-ply\"\nfile = \"oob.ply\"\n");
     has(&e, &["mesh 'bad-ply'", "triangle 1", "out of range"]);
+    // A double beyond f32 is reported as read (inf), before a transform turns it into NaNs.
+    std::fs::write(
+        dir.join("far.ply"),
+        "ply\nformat ascii 1.0\nelement vertex 3\nproperty double x\nproperty double y\nproperty double z\nelement face 1\nproperty list uchar int vertex_indices\nend_header\n0 0 0\n1e300 0 0\n0 1 0\n3 0 1 2\n",
+    )
+    .unwrap();
+    let e = load("[[mesh]]\nname = \"far\"\nfile = \"far.ply\"\nrotate = [0, 0, 30]\n");
+    has(&e, &["mesh 'far'", "vertex 1 is not finite: [inf, 0, 0] before the mesh's transform", "±3.4e38"]);
     // Meshes the ray engines would skip whole (every triangle degenerate) rendered as nothing.
     std::fs::write(dir.join("line.obj"), "v 0 0 0\nv 1 0 0\nv 2 0 0\nf 1 2 3\nf 1 1 2\n").unwrap();
     std::fs::write(dir.join("huge.obj"), "v 0 0 0\nv 1e38 0 0\nv 0 1e38 0\nf 1 2 3\n").unwrap();

@@ -632,6 +632,14 @@ fn build_mesh(
     if !(t.translate.is_finite() && t.rotate.is_finite()) {
         return Err(bad("translate and rotate must be finite".into()));
     }
+    // The file's own coordinates first, so that one beyond f32 (a PLY double of 1e300, read as
+    // inf) is reported as read, not as the NaN the transform makes of it.
+    if let Some(i) = raw.positions.iter().position(|p| !p.is_finite()) {
+        return Err(bad(format!(
+            "vertex {i} is not finite: {} before the mesh's transform (as read into 32-bit floats): expected coordinates within ±3.4e38",
+            raw.positions[i]
+        )));
+    }
     raw.transform(&t);
     if m.flip_normals.unwrap_or(false) {
         raw.flip();
