@@ -60,13 +60,18 @@ pub struct RenderOutcome {
 
 /// Most samples a pixel takes in one pass.
 const MAX_PASS: u32 = 16;
-/// The time the rest of a render will take, from the `elapsed` time its first `done` of
-/// `total` samples per pixel took, capped by what a time limit leaves. `None` before any sample.
-fn time_left(elapsed: Duration, done: u32, total: u32, limit: Option<Duration>) -> Option<Duration> {
-    if done == 0 {
+/// The time the rest of a render will take, `elapsed` after its first `done` of `total` samples
+/// per pixel, capped by what a time limit leaves: at the rate of the passes after the first,
+/// which ended at `first_pass` (time, samples per pixel). The first pass also builds the tables
+/// that are filled on first use (support lights, E0's grid nodes): on the default frame it took
+/// 0.3 s for one sample per pixel against about 0.1 s for each later one, and an estimate from it
+/// said 21 s where 3 s were left. `None` until a pass after the first has ended.
+fn time_left(elapsed: Duration, done: u32, total: u32, limit: Option<Duration>, first_pass: Option<(Duration, u32)>) -> Option<Duration> {
+    let (t1, d1) = first_pass?;
+    if done <= d1 {
         return None;
     }
-    let rest = elapsed.mul_f64(total.saturating_sub(done) as f64 / done as f64);
+    let rest = elapsed.saturating_sub(t1).mul_f64(total.saturating_sub(done) as f64 / (done - d1) as f64);
     Some(limit.map_or(rest, |l| rest.min(l.saturating_sub(elapsed))))
 }
 
@@ -217,6 +222,7 @@ pub fn render<E: RayEngine>(integrator: &Integrator<'_, E>, req: &RenderRequest<
     let mut first = 0u32;
     let mut completed = 0;
     let mut last_line: Option<Instant> = None;
+    let mut first_pass: Option<(Duration, u32)> = None;
     for (pass_index, &n) in plan.iter().enumerate() {
         if stop.load(Ordering::Relaxed) {
             break;
@@ -244,6 +250,9 @@ pub fn render<E: RayEngine>(integrator: &Integrator<'_, E>, req: &RenderRequest<
         if !stop.load(Ordering::Relaxed) {
             completed += 1;
         }
+        if pass_index == 0 {
+            first_pass = Some((start.elapsed(), first));
+        }
         if req.progress {
             let msg = format!(
                 "pass {}/{}: {} of {} samples per pixel, {:.1} s",
@@ -261,7 +270,7 @@ pub fn render<E: RayEngine>(integrator: &Integrator<'_, E>, req: &RenderRequest<
                 None => {
                     let last = pass_index + 1 == plan.len() || stop.load(Ordering::Relaxed);
                     if last || last_line.is_none_or(|t| t.elapsed() >= PROGRESS_INTERVAL) {
-                        let left = if last { None } else { time_left(start.elapsed(), first, req.spp, req.time_limit) };
+                        let left = if last { None } else { time_left(start.elapsed(), first, req.spp, req.time_limit, first_pass) };
                         // (Under adaptive sampling later passes skip converged pixels, so the
                         // estimate from the passes so far tends to be high.)
                         let left = left.map_or(String::new(), |t| format!(", about {:.0} s left", t.as_secs_f64()));
@@ -293,15 +302,19 @@ mod tests {
     use super::{passes, time_left};
     use std::time::Duration;
 
-    /// The estimate scales the time so far by the samples still to take, and a time limit caps it.
+    /// The estimate scales the time the passes after the first took by the samples still to
+    /// take, and a time limit caps it; the first pass alone, which also builds tables, gives none.
     #[test]
     fn time_left_scales_by_the_samples_to_go_and_stops_at_the_limit() {
         let s = Duration::from_secs;
-        assert_eq!(time_left(s(10), 0, 64, None), None);
-        assert_eq!(time_left(s(10), 16, 64, None), Some(s(30)));
-        assert_eq!(time_left(s(10), 64, 64, None), Some(s(0)));
-        assert_eq!(time_left(s(10), 16, 64, Some(s(25))), Some(s(15)));
-        assert_eq!(time_left(s(30), 16, 64, Some(s(25))), Some(s(0)));
+        let first = Some((s(4), 1));
+        assert_eq!(time_left(s(10), 0, 64, None, None), None);
+        assert_eq!(time_left(s(4), 1, 64, None, first), None);
+        // 15 samples in the 6 s after the first pass: 0.4 s each, 48 to go.
+        assert_eq!(time_left(s(10), 16, 64, None, first), Some(Duration::from_millis(19_200)));
+        assert_eq!(time_left(s(10), 64, 64, None, first), Some(s(0)));
+        assert_eq!(time_left(s(10), 16, 64, Some(s(25)), first), Some(s(15)));
+        assert_eq!(time_left(s(30), 16, 64, Some(s(25)), first), Some(s(0)));
     }
 
     #[test]
