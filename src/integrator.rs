@@ -178,14 +178,33 @@ pub struct Integrator<'a, E: RayEngine> {
     hidden_fallback: bool,
 }
 
-/// Power heuristic (β = 2) weight of a strategy with pdf `a` against one with pdf `b`.
+/// Power heuristic (β = 2) weight of a strategy with pdf `a` against one with pdf `b`. Where
+/// the squares overflow (pdfs beyond ~1.8e19), the weight comes from the pdfs' ratio instead;
+/// with no other strategy (b not > 0) it is 1.
 #[inline]
 fn mis(a: f32, b: f32) -> f32 {
     let (a2, b2) = (a * a, b * b);
-    if !(a2 + b2 > 0.0) || !(a2 + b2).is_finite() {
-        return if b > 0.0 { 0.0 } else { 1.0 };
+    if a2 + b2 > 0.0 && (a2 + b2).is_finite() {
+        return a2 / (a2 + b2);
     }
-    a2 / (a2 + b2)
+    if !(b > 0.0) {
+        return 1.0;
+    }
+    if !(a > 0.0) {
+        return 0.0;
+    }
+    // Both positive, a square overflowed (or a pdf is +inf): 1/(1 + (b/a)²) from the smaller ratio.
+    if a == b {
+        return 0.5;
+    }
+    if a > b {
+        let r = b / a;
+        1.0 / (1.0 + r * r)
+    } else {
+        let r = a / b;
+        let r2 = r * r;
+        r2 / (1.0 + r2)
+    }
 }
 
 /// M at room point `p` (bilinear), through its [`MapPoint`] when the path loop has made one.
@@ -977,6 +996,32 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The power heuristic, also where the pdfs' squares overflow (the weight of a huge pdf
+    /// against a small one was 0 instead of 1).
+    #[test]
+    fn mis_weights_hold_beyond_the_squares_range() {
+        assert_eq!(mis(1.0, 1.0), 0.5);
+        assert_eq!(mis(3.0, 4.0), 9.0 / 25.0);
+        assert_eq!(mis(2.0, 0.0), 1.0);
+        assert_eq!(mis(0.0, 0.0), 1.0);
+        assert_eq!(mis(0.0, 2.0), 0.0);
+        assert_eq!(mis(1e30, 1.0), 1.0);
+        assert!(mis(1.0, 1e30) < 1e-30);
+        assert_eq!(mis(1e30, 1e30), 0.5);
+        assert!((mis(3e30, 4e30) - 9.0 / 25.0).abs() < 1e-6);
+        assert_eq!(mis(f32::INFINITY, 1.0), 1.0);
+        assert_eq!(mis(1.0, f32::INFINITY), 0.0);
+        assert_eq!(mis(f32::INFINITY, f32::INFINITY), 0.5);
+        for (a, b) in [(f32::NAN, 1.0), (1.0, f32::NAN), (f32::NAN, f32::NAN), (f32::NAN, f32::INFINITY)] {
+            let w = mis(a, b);
+            assert!((0.0..=1.0).contains(&w), "mis({a}, {b}) = {w}");
+        }
+        // Complementary weights sum to one, across the range.
+        for (a, b) in [(1e-20f32, 3e-20f32), (0.5, 7.0), (2e19, 5e19), (1e38, 2e37)] {
+            assert!((mis(a, b) + mis(b, a) - 1.0).abs() < 1e-6, "{a}, {b}");
+        }
+    }
 
     /// An escaped BSDF ray pairs with light sampling as NEE draws: the pixel it finds has pdf 0
     /// when it lies on a support mesh (NEE never draws those, so the BSDF ray must take that
