@@ -193,18 +193,10 @@ fn mis(a: f32, b: f32) -> f32 {
     if !(a > 0.0) {
         return 0.0;
     }
-    // Both positive, a square overflowed (or a pdf is +inf): 1/(1 + (b/a)²) from the smaller ratio.
-    if a == b {
-        return 0.5;
-    }
-    if a > b {
-        let r = b / a;
-        1.0 / (1.0 + r * r)
-    } else {
-        let r = a / b;
-        let r2 = r * r;
-        r2 / (1.0 + r2)
-    }
+    // Both positive and a square overflowed (or a pdf is +inf): a²/(a² + b²) = 1/(1 + (b/a)²),
+    // which goes to 0 as (b/a)² overflows; two infinite pdfs weigh alike.
+    let r = b / a;
+    if r.is_nan() { 0.5 } else { 1.0 / (1.0 + r * r) }
 }
 
 /// M at room point `p` (bilinear), through its [`MapPoint`] when the path loop has made one.
@@ -536,8 +528,8 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
         (le, if self.texel_on_support(x as u32, y as u32) { 0.0 } else { pdf })
     }
 
-    /// Shadow ray from surface point `s` (normal side `n_side`) to a light at `end` (`None`: direction `wi`
-    /// to infinity).
+    /// Shadow ray from surface point `s` (normal side `n_side`) to a light at `end` (`None`:
+    /// direction `wi` to infinity).
     #[inline]
     fn shadow_ray(&self, s: &Surf, n_side: Vec3, wi: Vec3, end: Option<Vec3>, margin: f32) -> Ray {
         let org = offset_origin(s.p, n_side, s.p_err);
@@ -1025,8 +1017,9 @@ mod tests {
 
     /// An escaped BSDF ray pairs with light sampling as NEE draws: the pixel it finds has pdf 0
     /// when it lies on a support mesh (NEE never draws those, so the BSDF ray must take that
-    /// light whole) and otherwise the map's pdf of it. A shadow catcher: a support floor and a ball beyond its edge, no walls, so rays
-    /// from the ball escape downward in directions the map origin sees as floor.
+    /// light whole) and otherwise the map's pdf of it. A shadow catcher: a support floor and a
+    /// ball beyond its edge, no walls, so rays from the ball escape downward in directions the
+    /// map origin sees as floor.
     #[test]
     fn escaped_rays_pair_with_light_sampling_as_nee_draws() {
         let toml = r#"

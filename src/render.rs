@@ -63,9 +63,10 @@ const MAX_PASS: u32 = 16;
 /// The time the rest of a render will take, `elapsed` after its first `done` of `total` samples
 /// per pixel, capped by what a time limit leaves: at the rate of the passes after the first,
 /// which ended at `first_pass` (time, samples per pixel). The first pass also builds the tables
-/// that are filled on first use (support lights, E0's grid nodes): on the default frame it took
-/// 0.3 s for one sample per pixel against about 0.1 s for each later one, and an estimate from it
-/// said 21 s where 3 s were left. `None` until a pass after the first has ended.
+/// that are filled on first use (support lights, E0's grid nodes): on the default scene at
+/// 320×180, 64 spp, it took 0.3 s for one sample per pixel against about 0.05 s for each later
+/// one, and an estimate from it said 21 s where 3 s were left. `None` until a pass after the
+/// first has ended.
 fn time_left(elapsed: Duration, done: u32, total: u32, limit: Option<Duration>, first_pass: Option<(Duration, u32)>) -> Option<Duration> {
     let (t1, d1) = first_pass?;
     if done <= d1 {

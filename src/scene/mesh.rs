@@ -103,11 +103,16 @@ impl RawMesh {
         }
     }
 
+    /// The first vertex with a coordinate that is not finite.
+    pub fn non_finite_vertex(&self) -> Option<usize> {
+        self.positions.iter().position(|p| !p.is_finite())
+    }
+
     /// First problem, if any: a non-finite vertex, an index out of range, no triangles.
     /// Unusable normals (non-finite or zero) or uv/normal arrays of the wrong length drop that
     /// attribute instead (shading falls back to the geometric normal).
     pub fn validate(&mut self) -> Result<(), String> {
-        if let Some(i) = self.positions.iter().position(|p| !p.is_finite()) {
+        if let Some(i) = self.non_finite_vertex() {
             return Err(format!("vertex {i} is not finite: {}", self.positions[i]));
         }
         let n = self.positions.len();

@@ -634,7 +634,7 @@ fn build_mesh(
     }
     // The file's own coordinates first, so that one beyond f32 (a PLY double of 1e300, read as
     // inf) is reported as read, not as the NaN the transform makes of it.
-    if let Some(i) = raw.positions.iter().position(|p| !p.is_finite()) {
+    if let Some(i) = raw.non_finite_vertex() {
         return Err(bad(format!(
             "vertex {i} is not finite: {} before the mesh's transform (as read into 32-bit floats): expected coordinates within ±3.4e38",
             raw.positions[i]
