@@ -80,17 +80,40 @@ impl PixelSum {
         self.lum2 += squared_luminance(s.radiance);
     }
 
-    /// Has this pixel taken enough samples under `a` (see [`AdaptiveSampling`])?
-    pub fn converged(&self, a: &AdaptiveSampling) -> bool {
-        if self.samples < a.min_spp.max(2) {
-            return false;
+    /// The relative noise that adaptive sampling tests: the standard error of the mean
+    /// luminance over the square root of the mean (floored at 1e-4). `None` below two samples.
+    fn noise(&self) -> Option<f64> {
+        if self.samples < 2 {
+            return None;
         }
         let n = self.samples as f64;
         let mean = crate::lights::luminance(self.radiance) as f64 / n;
         // The sample variance of the luminance, then the standard error of its mean.
         let var = ((self.lum2 as f64 - n * mean * mean) / (n - 1.0)).max(0.0);
-        let error = (var / n).sqrt() / mean.max(1e-4).sqrt();
-        error < a.threshold as f64
+        Some((var / n).sqrt() / mean.max(1e-4).sqrt())
+    }
+
+    /// Has this pixel taken enough samples under `a` (see [`AdaptiveSampling`])?
+    pub fn converged(&self, a: &AdaptiveSampling) -> bool {
+        self.samples >= a.min_spp.max(2) && self.noise().is_some_and(|e| e < a.threshold as f64)
+    }
+
+    /// The samples this pixel is likely still to take under `a`, of `spp` in all: the noise
+    /// falls as 1/√n, so it reaches the threshold after n·(noise/threshold)² samples (at least
+    /// `min_spp`, at most `spp`). For the time-left estimate only; with fewer than two samples,
+    /// all of the rest.
+    pub fn samples_to_go(&self, a: &AdaptiveSampling, spp: u32) -> u32 {
+        if self.converged(a) {
+            return 0;
+        }
+        let need = match self.noise() {
+            Some(e) => {
+                let t = (a.threshold as f64).max(f64::MIN_POSITIVE);
+                (self.samples as f64 * (e / t).powi(2)).ceil().min(spp as f64) as u32
+            }
+            None => spp,
+        };
+        need.max(a.min_spp).min(spp).saturating_sub(self.samples)
     }
 
     /// Add one sample's beauty and alpha only (the [`crate::scene::Passes::Beauty`] film); the
@@ -534,6 +557,39 @@ mod tests {
         let m = p.mean();
         assert!(m.radiance.is_finite() && m.depth.is_finite());
         assert_eq!(m.depth, MISS_DEPTH);
+    }
+
+    /// The prediction of the samples a pixel still takes is where its noise test first passes,
+    /// for a pixel whose samples keep their spread; 0 once converged, all the rest before two
+    /// samples, never past `spp`.
+    #[test]
+    fn samples_to_go_predicts_where_the_noise_test_passes() {
+        let a = AdaptiveSampling { threshold: 0.05, min_spp: 16 };
+        let mut p = PixelSum::EMPTY;
+        let mut s = SampleValue::BLACK;
+        let mut add = |p: &mut PixelSum, i: u32| {
+            // Luminance alternating 0.5 and 1.5 (grey, so luminance = the value).
+            s.radiance = Vec3::splat(if i.is_multiple_of(2) { 0.5 } else { 1.5 });
+            p.add(&s);
+            p.track(&s);
+        };
+        add(&mut p, 0);
+        assert_eq!(p.samples_to_go(&a, 1000), 999);
+        for i in 1..16 {
+            add(&mut p, i);
+        }
+        let predicted = p.samples + p.samples_to_go(&a, 1000);
+        assert!(predicted > 16, "{predicted}");
+        assert_eq!(p.samples_to_go(&a, 40), 40 - 16);
+        let mut i = 16;
+        while !p.converged(&a) {
+            add(&mut p, i);
+            i += 1;
+        }
+        // The two-valued stream's variance estimate settles, so the prediction lands within
+        // a few samples of where the test passes (here at about 400).
+        assert!(p.samples.abs_diff(predicted) <= predicted / 20, "{} against {predicted}", p.samples);
+        assert_eq!(p.samples_to_go(&a, 1000), 0);
     }
 
     #[test]

@@ -60,20 +60,33 @@ pub struct RenderOutcome {
 
 /// Most samples a pixel takes in one pass.
 const MAX_PASS: u32 = 16;
-/// The time the rest of a render will take, `elapsed` after its first `done` of `total` samples
-/// per pixel, capped by what a time limit leaves: at the rate of the passes after the first,
-/// which ended at `first_pass` (time, samples per pixel). The first pass also builds the tables
-/// that are filled on first use (support lights, E0's grid nodes): on the default scene at
-/// 320×180, 64 spp, it took 0.3 s for one sample per pixel against about 0.05 s for each later
-/// one, and an estimate from it said 21 s where 3 s were left. `None` until a pass after the
-/// first has ended.
-fn time_left(elapsed: Duration, done: u32, total: u32, limit: Option<Duration>, first_pass: Option<(Duration, u32)>) -> Option<Duration> {
-    let (t1, d1) = first_pass?;
-    if done <= d1 {
-        return None;
-    }
-    let rest = elapsed.saturating_sub(t1).mul_f64(total.saturating_sub(done) as f64 / (done - d1) as f64);
+/// The time the rest of a render will take, `elapsed` into it: `work_left` pixel samples at the
+/// rate since `mark`, the time at which `work_done` stood at the mark's count (the end of the
+/// first pass, or the previous progress line); capped by what a time limit leaves.
+///
+/// The first pass is never in the rate: it also builds the tables that are filled on first use
+/// (support lights, E0's grid nodes), and on the default scene at 320×180, 64 spp, it took 0.3 s
+/// for one sample per pixel against about 0.05 s for each later one (an estimate from it said
+/// 21 s where 3 s were left). The latest passes' rate rather than the mean since the first
+/// pass, because under adaptive sampling the pixels still sampling are the noisy ones, whose
+/// samples cost more: on the default scene at 640×360, 1024 spp, noise threshold 0.01, a pixel
+/// sample took about 1.5× as long after 100 samples per pixel as in the first 16. `None` until
+/// work has been done since the mark.
+fn time_left(elapsed: Duration, mark: Option<(Duration, u64)>, work_done: u64, work_left: u64, limit: Option<Duration>) -> Option<Duration> {
+    let (t0, w0) = mark?;
+    let work = work_done.checked_sub(w0).filter(|&w| w > 0)?;
+    let rest = elapsed.saturating_sub(t0).mul_f64(work_left as f64 / work as f64);
     Some(limit.map_or(rest, |l| rest.min(l.saturating_sub(elapsed))))
+}
+
+/// Pixel samples the rest of a render is likely to take after `done` of `spp` samples per
+/// pixel: all of them for every pixel, or under adaptive sampling each pixel's own prediction
+/// ([`PixelSum::samples_to_go`]).
+fn work_left(film: &Film, adaptive: Option<AdaptiveSampling>, done: u32, spp: u32) -> u64 {
+    match adaptive {
+        None => film.pixels.len() as u64 * spp.saturating_sub(done) as u64,
+        Some(a) => film.pixels.par_iter().map(|px| px.samples_to_go(&a, spp) as u64).sum(),
+    }
 }
 
 /// Least time between two plain progress lines (without a terminal).
@@ -117,7 +130,8 @@ struct RowPass<'r, 'a> {
 /// captures, they were reloaded at every path's start (about 80 instructions per sample, by
 /// callgrind), because the compiler had to assume the Embree calls in between might change them.
 #[inline(never)]
-fn render_row<E: RayEngine>(integrator: &Integrator<'_, E>, row: &RowPass<'_, '_>, pixels: &mut [PixelSum], c: &mut Counters) {
+/// Returns the number of pixels that took samples (all but the converged ones).
+fn render_row<E: RayEngine>(integrator: &Integrator<'_, E>, row: &RowPass<'_, '_>, pixels: &mut [PixelSum], c: &mut Counters) -> u64 {
     let RowPass { y, x0, first, n, inv_size, camera, req } = *row;
     let beauty_only = req.passes == Passes::Beauty;
     let tracked = req.adaptive.is_some();
@@ -131,11 +145,13 @@ fn render_row<E: RayEngine>(integrator: &Integrator<'_, E>, row: &RowPass<'_, '_
     let mut plate_of = [0usize; MAX_PASS as usize];
     let mut plate_hits = [None; MAX_PASS as usize];
     let has_lens = camera.has_lens();
+    let mut sampled = 0;
     for (i, px) in pixels.iter_mut().enumerate() {
         // A converged pixel stays converged: its sums no longer change.
         if req.adaptive.is_some_and(|a| px.converged(&a)) {
             continue;
         }
+        sampled += 1;
         let x = x0 + i as u32;
         let pixel_id = y as u64 * req.width as u64 + x as u64;
         let pixel_y = (y as f32 + 0.5) * inv_size.y;
@@ -193,6 +209,7 @@ fn render_row<E: RayEngine>(integrator: &Integrator<'_, E>, row: &RowPass<'_, '_
             }
         }
     }
+    sampled
 }
 
 /// Render `req` with `integrator`. Runs in the current rayon pool.
@@ -209,11 +226,13 @@ pub fn render<E: RayEngine>(integrator: &Integrator<'_, E>, req: &RenderRequest<
     let closest = AtomicU64::new(0);
     let nonfinite = AtomicU64::new(0);
     let plan = passes(req.spp);
-    let total_rows = (plan.len() * region.height() as usize) as u64;
+    // The bar counts pixel samples: all of them, or under adaptive sampling those taken so far
+    // and those predicted (its length is updated after each pass).
+    let total_work = region.pixel_count() as u64 * req.spp as u64;
     let bar = (req.progress && std::io::stderr().is_terminal()).then(|| {
-        let b = indicatif::ProgressBar::new(total_rows);
+        let b = indicatif::ProgressBar::new(total_work);
         b.set_style(
-            indicatif::ProgressStyle::with_template("{elapsed_precise} [{bar:40}] {percent}% {msg} eta {eta}")
+            indicatif::ProgressStyle::with_template("{elapsed_precise} [{bar:40}] {percent}% {msg}")
                 .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
         );
         b
@@ -223,11 +242,15 @@ pub fn render<E: RayEngine>(integrator: &Integrator<'_, E>, req: &RenderRequest<
     let mut first = 0u32;
     let mut completed = 0;
     let mut last_line: Option<Instant> = None;
-    let mut first_pass: Option<(Duration, u32)> = None;
+    // Pixel samples rendered since the first pass, and where the time-left estimate's rate
+    // window starts (time, work done then).
+    let mut work_done = 0u64;
+    let mut mark: Option<(Duration, u64)> = None;
     for (pass_index, &n) in plan.iter().enumerate() {
         if stop.load(Ordering::Relaxed) {
             break;
         }
+        let pass_work = AtomicU64::new(0);
         film.pixels.par_chunks_mut(width.max(1)).enumerate().for_each(|(row, pixels)| {
             if stop.load(Ordering::Relaxed) {
                 return;
@@ -239,12 +262,13 @@ pub fn render<E: RayEngine>(integrator: &Integrator<'_, E>, req: &RenderRequest<
             let y = region.y0 + row as u32;
             let mut c = Counters::default();
             let row = RowPass { y, x0: region.x0, first, n, inv_size, camera: &camera, req };
-            render_row(integrator, &row, pixels, &mut c);
+            let sampled = render_row(integrator, &row, pixels, &mut c);
+            pass_work.fetch_add(sampled * n as u64, Ordering::Relaxed);
             closest.fetch_add(c.closest_rays, Ordering::Relaxed);
             shadow.fetch_add(c.shadow_rays, Ordering::Relaxed);
             nonfinite.fetch_add(c.non_finite, Ordering::Relaxed);
             if let Some(b) = &bar {
-                b.inc(1);
+                b.inc(sampled * n as u64);
             }
         });
         first += n;
@@ -252,11 +276,32 @@ pub fn render<E: RayEngine>(integrator: &Integrator<'_, E>, req: &RenderRequest<
             completed += 1;
         }
         if pass_index == 0 {
-            first_pass = Some((start.elapsed(), first));
+            mark = Some((start.elapsed(), 0));
+        } else {
+            work_done += pass_work.load(Ordering::Relaxed);
         }
         if req.progress {
+            let last = pass_index + 1 == plan.len() || stop.load(Ordering::Relaxed);
+            // Plain lines (no terminal: a log, a farm's job output): the first and last pass,
+            // and between them at most one line per PROGRESS_INTERVAL, so a long render does
+            // not write hundreds of lines. The bar's message is updated after every pass.
+            let line_due = last || last_line.is_none_or(|t| t.elapsed() >= PROGRESS_INTERVAL);
+            let to_go = (!last && (bar.is_some() || line_due)).then(|| work_left(&film, req.adaptive, first, req.spp));
+            let left = if let Some(to_go) = to_go {
+                let now = start.elapsed();
+                let left = time_left(now, mark, work_done, to_go, req.time_limit);
+                // The rate window moves on once it is PROGRESS_INTERVAL long, so that it holds
+                // enough passes to be steady and only the latest ones.
+                if left.is_some() && mark.is_some_and(|(t, _)| now.saturating_sub(t) >= PROGRESS_INTERVAL) {
+                    mark = Some((now, work_done));
+                }
+                left
+            } else {
+                None
+            };
+            let left = left.map_or(String::new(), |t| format!(", about {:.0} s left", t.as_secs_f64()));
             let msg = format!(
-                "pass {}/{}: {} of {} samples per pixel, {:.1} s",
+                "pass {}/{}: {} of {} samples per pixel, {:.1} s{left}",
                 pass_index + 1,
                 plan.len(),
                 first,
@@ -264,21 +309,17 @@ pub fn render<E: RayEngine>(integrator: &Integrator<'_, E>, req: &RenderRequest<
                 start.elapsed().as_secs_f64()
             );
             match &bar {
-                Some(b) => b.set_message(msg),
-                // Plain lines (no terminal: a log, a farm's job output): the first and last pass,
-                // and between them at most one line per PROGRESS_INTERVAL, so a long render does
-                // not write hundreds of lines.
-                None => {
-                    let last = pass_index + 1 == plan.len() || stop.load(Ordering::Relaxed);
-                    if last || last_line.is_none_or(|t| t.elapsed() >= PROGRESS_INTERVAL) {
-                        let left = if last { None } else { time_left(start.elapsed(), first, req.spp, req.time_limit, first_pass) };
-                        // (Under adaptive sampling later passes skip converged pixels, so the
-                        // estimate from the passes so far tends to be high.)
-                        let left = left.map_or(String::new(), |t| format!(", about {:.0} s left", t.as_secs_f64()));
-                        crate::say!("lightdepth: {msg}{left}");
-                        last_line = Some(Instant::now());
+                Some(b) => {
+                    if let Some(to_go) = to_go {
+                        b.set_length(b.position() + to_go);
                     }
+                    b.set_message(msg);
                 }
+                None if line_due => {
+                    crate::say!("lightdepth: {msg}");
+                    last_line = Some(Instant::now());
+                }
+                None => {}
             }
         }
     }
@@ -303,19 +344,23 @@ mod tests {
     use super::{passes, time_left};
     use std::time::Duration;
 
-    /// The estimate scales the time the passes after the first took by the samples still to
-    /// take, and a time limit caps it; the first pass alone, which also builds tables, gives none.
+    /// The estimate scales the time since its mark (the first pass's end, or the previous
+    /// estimate) by the pixel samples still to take over those taken since; a time limit caps
+    /// it; with no work since the mark (the first pass alone, which also builds tables) there is
+    /// none.
     #[test]
-    fn time_left_scales_by_the_samples_to_go_and_stops_at_the_limit() {
+    fn time_left_scales_by_the_work_to_go_and_stops_at_the_limit() {
         let s = Duration::from_secs;
-        let first = Some((s(4), 1));
-        assert_eq!(time_left(s(10), 0, 64, None, None), None);
-        assert_eq!(time_left(s(4), 1, 64, None, first), None);
-        // 15 samples in the 6 s after the first pass: 0.4 s each, 48 to go.
-        assert_eq!(time_left(s(10), 16, 64, None, first), Some(Duration::from_millis(19_200)));
-        assert_eq!(time_left(s(10), 64, 64, None, first), Some(s(0)));
-        assert_eq!(time_left(s(10), 16, 64, Some(s(25)), first), Some(s(15)));
-        assert_eq!(time_left(s(30), 16, 64, Some(s(25)), first), Some(s(0)));
+        let mark = Some((s(4), 0));
+        assert_eq!(time_left(s(10), None, 15, 64, None), None);
+        assert_eq!(time_left(s(4), mark, 0, 64, None), None);
+        // 15 pixel samples in the 6 s after the mark: 0.4 s each, 48 to go.
+        assert_eq!(time_left(s(10), mark, 15, 48, None), Some(Duration::from_millis(19_200)));
+        // Only the work since a later mark counts: 10 samples in 2 s.
+        assert_eq!(time_left(s(10), Some((s(8), 5)), 15, 48, None), Some(Duration::from_millis(9_600)));
+        assert_eq!(time_left(s(10), mark, 15, 0, None), Some(s(0)));
+        assert_eq!(time_left(s(10), mark, 15, 48, Some(s(25))), Some(s(15)));
+        assert_eq!(time_left(s(30), mark, 15, 48, Some(s(25))), Some(s(0)));
     }
 
     #[test]
