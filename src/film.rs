@@ -360,7 +360,14 @@ pub fn write_atomically(
 ) -> Result<(), FilmError> {
     let err = |message: String| FilmError::Write { path: path.to_path_buf(), message };
     let tmp = temporary_for(path)?;
-    match write(&tmp) {
+    pending().push(tmp.clone());
+    let written = write(&tmp);
+    // The rename and the end of the entry happen under the lock, so that
+    // `remove_pending_temporaries` sees either the temporary file or the renamed one, never a
+    // file it would remove after the rename.
+    let mut list = pending();
+    list.retain(|p| p != &tmp);
+    match written {
         Ok(()) => std::fs::rename(&tmp, path).map_err(|e| {
             let _ = std::fs::remove_file(&tmp);
             err(format!("cannot rename from '{}': {e}", tmp.display()))
@@ -370,6 +377,26 @@ pub fn write_atomically(
             Err(err(m))
         }
     }
+}
+
+/// The temporary files [`write_atomically`] is writing now.
+static PENDING: std::sync::Mutex<Vec<std::path::PathBuf>> = std::sync::Mutex::new(Vec::new());
+
+fn pending() -> std::sync::MutexGuard<'static, Vec<std::path::PathBuf>> {
+    // A writer that panicked left the list as it was: still the right list.
+    PENDING.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+/// Remove the temporary files being written now, and keep the lock, so that no write renames
+/// one into place afterwards: for a process about to exit in the middle of a write (a second
+/// Ctrl-C), which then leaves the previous file under each name as it was and no `.tmp` beside
+/// it. Returns the guard; the caller exits while holding it.
+pub fn remove_pending_temporaries() -> std::sync::MutexGuard<'static, Vec<std::path::PathBuf>> {
+    let list = pending();
+    for p in list.iter() {
+        let _ = std::fs::remove_file(p);
+    }
+    list
 }
 
 /// The temporary name [`write_atomically`] writes `path` through (`.NAME.PID.tmp` beside it),

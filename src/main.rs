@@ -6,7 +6,7 @@
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::sync::Arc;
-use std::sync::atomic::AtomicBool;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
 use anyhow::{Context, Result, anyhow, bail};
@@ -359,12 +359,23 @@ fn load_scene(path: &Path) -> Result<Scene> {
 
 fn interrupt_flag() -> Result<Arc<AtomicBool>> {
     let flag = Arc::new(AtomicBool::new(false));
-    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
-        // A second signal while the first is being handled exits at once.
-        signal_hook::flag::register_conditional_shutdown(sig, 130, flag.clone())
-            .context("installing signal handler")?;
-        signal_hook::flag::register(sig, flag.clone()).context("installing signal handler")?;
-    }
+    let mut signals = signal_hook::iterator::Signals::new([signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM])
+        .context("installing signal handler")?;
+    let seen = flag.clone();
+    // The first signal asks the render to stop and write what it has; a second one exits at
+    // once, with the temporary files of any write in progress removed (from this thread, not
+    // the signal handler).
+    std::thread::Builder::new()
+        .name("lightdepth-signals".into())
+        .spawn(move || {
+            for _ in signals.forever() {
+                if seen.swap(true, Ordering::SeqCst) {
+                    let _held = lightdepth::film::remove_pending_temporaries();
+                    std::process::exit(130);
+                }
+            }
+        })
+        .context("starting the signal thread")?;
     Ok(flag)
 }
 

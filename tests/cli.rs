@@ -340,6 +340,49 @@ fn sigterm_writes_the_image_so_far_and_exits_130() {
     assert!(lit > img.rgb.len() / 2, "the partial image has content");
 }
 
+/// A second signal during the write of the output exits at once, and takes the temporary file
+/// with it: the previous file under the output's name stays as it was, or (had the EXR's rename
+/// come first) the new one is whole; no `.NAME.PID.tmp` is left beside it.
+#[test]
+fn a_second_signal_during_the_write_leaves_no_temporary_file() {
+    let d = tmpdir("second-signal");
+    let out = d.join("frame.exr");
+    std::fs::write(&out, "the previous frame").unwrap();
+    let mut child = Command::new(BIN)
+        .args(["render", &example(), "-o", out.to_str().unwrap(), "--size", "1536x768", "--spp", "1", "-q"])
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let pid = child.id().to_string();
+    // The EXR is being written once its temporary file has bytes (the pre-render check makes
+    // and removes an empty one under the same name).
+    let tmp = d.join(format!(".frame.exr.{pid}.tmp"));
+    let start = Instant::now();
+    while !std::fs::metadata(&tmp).is_ok_and(|m| m.len() > 0) {
+        assert!(child.try_wait().unwrap().is_none(), "the render ended before its write was seen");
+        assert!(start.elapsed() < Duration::from_secs(120), "no write started");
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    for _ in 0..2 {
+        assert!(Command::new("kill").args(["-INT", &pid]).status().unwrap().success());
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    let status = child.wait().unwrap();
+    let mut err = String::new();
+    use std::io::Read;
+    child.stderr.take().unwrap().read_to_string(&mut err).unwrap();
+    assert_eq!(status.code(), Some(130), "{err}");
+    no_temporaries(&d);
+    let kept = std::fs::read(&out).unwrap();
+    assert!(
+        kept == b"the previous frame" || lightdepth::compare::Image::load(&out).is_ok(),
+        "the output is neither the previous file nor a whole image ({} bytes)",
+        kept.len()
+    );
+}
+
 #[test]
 fn time_limit_stops_early_and_writes_the_image() {
     let d = tmpdir("timelimit");
