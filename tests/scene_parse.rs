@@ -638,3 +638,27 @@ fn stereo_panoramas_parse_and_bad_ones_are_named() {
     has(&err(&cam("stereo = \"left\"\npole_merge = [80, 70]\n")), &["camera 'vr'", "pole_merge = [80, 70]"]);
     has(&err("[[camera]]\ntype = \"perspective\"\nposition = [0,0,0]\nlook_at = [1,0,0]\nstereo = \"left\"\n"), &["'stereo' does not apply to a perspective camera"]);
 }
+
+#[test]
+fn duplicate_mesh_and_camera_names_are_refused() {
+    // Two meshes of one name: `--camera`'s mesh counterparts (and messages) picked one silently.
+    let ball = |name: &str| format!("[[mesh]]\nname = \"{name}\"\nshape = \"sphere\"\n");
+    let e = err(&(ball("ball") + &ball("floor") + &ball("ball")));
+    has(&e, &["/virtual/scene.toml:8:8", "mesh 0 (line 2) and mesh 2 (line 8) are both named \"ball\": names must be unique"]);
+    // Cameras too: `--camera NAME` picked the first silently.
+    let cam = |name: &str| format!("[[camera]]\nname = \"{name}\"\ntype = \"equirect\"\nposition = [0,0,0]\n");
+    let e = err(&(cam("main") + &cam("main")));
+    has(&e, &["/virtual/scene.toml:6:8", "camera 0 (line 2) and camera 1 (line 6) are both named \"main\": names must be unique"]);
+    // A name that is another entry's default name (`<shape or file stem>#<index>`, `camera<index>`)
+    // is a duplicate too, and the message says where the default comes from.
+    let e = err(&(ball("sphere#1") + "[[mesh]]\nshape = \"sphere\"\n"));
+    has(&e, &["scene.toml:4:1", "mesh 0 (line 2) and mesh 1 (line 4) are both named \"sphere#1\"", "mesh 1 has no name and gets that one by default"]);
+    let e = err(&("[[camera]]\ntype = \"equirect\"\nposition = [0,0,0]\n".to_string() + &cam("camera0")));
+    has(&e, &["scene.toml:5:8", "camera 0 (line 1) and camera 1 (line 5) are both named \"camera0\"", "camera 0 has no name and gets that one by default"]);
+    // Unnamed meshes and cameras keep their distinct default names.
+    let s = parse(&("[[mesh]]\nshape = \"sphere\"\n".repeat(3) + &"[[camera]]\ntype = \"equirect\"\nposition = [0,0,0]\n".repeat(2))).unwrap();
+    assert_eq!(s.meshes.iter().map(|m| m.name.as_str()).collect::<Vec<_>>(), ["sphere#0", "sphere#1", "sphere#2"]);
+    assert_eq!(s.cameras.iter().map(|c| c.name.as_str()).collect::<Vec<_>>(), ["camera0", "camera1"]);
+    // Names differing only in case are different names.
+    parse(&(ball("Ball") + &ball("ball"))).unwrap();
+}

@@ -158,7 +158,8 @@ pub struct MaterialTable {
 #[derive(Debug, Default, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct MeshTable {
-    pub name: Option<String>,
+    /// Unique among the meshes (kept with its place, for the duplicate-name error).
+    pub name: Option<Spanned<String>>,
     pub class: Option<Spanned<Parsed<crate::visibility::PrimClass>>>,
     pub material: Option<Spanned<String>>,
     pub file: Option<Spanned<String>>,
@@ -188,7 +189,8 @@ pub struct MeshTable {
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct CameraTable {
-    pub name: Option<String>,
+    /// Unique among the cameras (kept with its place, for the duplicate-name error).
+    pub name: Option<Spanned<String>>,
     #[serde(rename = "type")]
     pub ty: Spanned<String>,
     pub position: Option<[f32; 3]>,

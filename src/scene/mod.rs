@@ -174,20 +174,25 @@ impl Scene {
             material_names.push(name);
         }
 
+        // Names first, so that a duplicate is reported before any mesh file is read.
+        let named = |name: String, written: &Option<Spanned<String>>, table| Named { name, written: written.as_ref().map(|n| n.span()), table };
+        let mesh_names: Vec<_> =
+            raw.mesh.iter().enumerate().map(|(i, m)| named(mesh_name(m.get_ref(), i), &m.get_ref().name, m.span())).collect();
+        unique_names(&ctx, "mesh", &mesh_names)?;
+        let camera_names: Vec<_> =
+            raw.camera.iter().enumerate().map(|(i, c)| named(camera_name(c.get_ref(), i), &c.get_ref().name, c.span())).collect();
+        unique_names(&ctx, "camera", &camera_names)?;
+
         let mut meshes = Vec::new();
         for (i, m) in raw.mesh.into_iter().enumerate() {
             let span = m.span();
             meshes.push(build_mesh(&ctx, i, m.into_inner(), span, &mut materials, &mut material_names)?);
         }
 
-        let mut cameras: Vec<NamedCamera> = Vec::new();
+        let mut cameras = Vec::new();
         for (i, c) in raw.camera.into_iter().enumerate() {
             let span = c.span();
-            let cam = camera(&ctx, i, c.into_inner(), span.clone())?;
-            if cameras.iter().any(|k| k.name == cam.name) {
-                return ctx.err(span, format!("camera name '{}' is used twice", cam.name));
-            }
-            cameras.push(cam);
+            cameras.push(camera(&ctx, i, c.into_inner(), span)?);
         }
 
         Ok(Scene {
@@ -480,6 +485,61 @@ fn material(
     Ok(mat)
 }
 
+/// Mesh `index`'s name: its `name`, or `<file stem or shape>#<index>`.
+fn mesh_name(m: &file::MeshTable, index: usize) -> String {
+    if let Some(n) = &m.name {
+        return n.get_ref().clone();
+    }
+    let default_name = match (&m.file, &m.shape) {
+        (Some(f), _) => Path::new(f.get_ref()).file_stem().and_then(|s| s.to_str()).unwrap_or("mesh").to_string(),
+        (None, Some(s)) => s.get_ref().clone(),
+        _ => "mesh".into(),
+    };
+    format!("{default_name}#{index}")
+}
+
+/// Camera `index`'s name: its `name`, or `camera<index>`.
+fn camera_name(c: &file::CameraTable, index: usize) -> String {
+    c.name.as_ref().map_or_else(|| format!("camera{index}"), |n| n.get_ref().clone())
+}
+
+/// A `[[mesh]]` or `[[camera]]` table's name, for [`unique_names`].
+struct Named {
+    name: String,
+    /// Where its `name` is written; `None`: it has none, and `name` is its default.
+    written: Option<std::ops::Range<usize>>,
+    /// The table.
+    table: std::ops::Range<usize>,
+}
+
+impl Named {
+    fn at(&self) -> std::ops::Range<usize> {
+        self.written.clone().unwrap_or_else(|| self.table.clone())
+    }
+}
+
+/// The names of the `[[mesh]]` or `[[camera]]` tables (`kind`) must be unique: `--camera NAME`
+/// and the messages would otherwise pick one of two silently. The error is at the second entry
+/// and names both, by index (from 0, as the default names count) and line.
+fn unique_names(ctx: &Ctx<'_>, kind: &str, entries: &[Named]) -> Result<(), SceneError> {
+    let line = |i: usize| line_col(ctx.text, entries[i].at().start).0;
+    let mut first: HashMap<&str, usize> = HashMap::new();
+    for (i, e) in entries.iter().enumerate() {
+        let Some(&j) = first.get(e.name.as_str()) else {
+            first.insert(&e.name, i);
+            continue;
+        };
+        // A default name can only collide with a written one (the defaults hold the index).
+        let unnamed = [j, i].into_iter().find(|&k| entries[k].written.is_none());
+        let why = unnamed.map_or(String::new(), |k| format!(" ({kind} {k} has no name and gets that one by default)"));
+        return ctx.err(
+            e.at(),
+            format!("{kind} {j} (line {}) and {kind} {i} (line {}) are both named \"{}\"{why}: names must be unique", line(j), line(i), e.name),
+        );
+    }
+    Ok(())
+}
+
 const SHAPES: [&str; 5] = ["sphere", "quad", "rect", "box", "disk"];
 
 /// The most `segments` (or `rings`) a procedural sphere or disk takes: 4096 × 2048 is a sphere
@@ -495,14 +555,7 @@ fn build_mesh(
     materials: &mut Vec<Material>,
     names: &mut Vec<String>,
 ) -> Result<Mesh, SceneError> {
-    let default_name = match (&m.file, &m.shape) {
-        (Some(f), _) => {
-            Path::new(f.get_ref()).file_stem().and_then(|s| s.to_str()).unwrap_or("mesh").to_string()
-        }
-        (None, Some(s)) => s.get_ref().clone(),
-        _ => "mesh".into(),
-    };
-    let name = m.name.clone().unwrap_or_else(|| format!("{default_name}#{index}"));
+    let name = mesh_name(&m, index);
     let bad = |msg: String| SceneError::Invalid { location: ctx.at(span.clone()), message: format!("mesh '{name}': {msg}") };
 
     let class = m.class.as_ref().map_or(PrimClass::Synthetic, |c| c.get_ref().0);
@@ -717,7 +770,7 @@ fn up_vector(ctx: &Ctx<'_>, up: &Option<Spanned<toml::Value>>, view: Vec3) -> Re
 }
 
 fn camera(ctx: &Ctx<'_>, index: usize, c: file::CameraTable, span: std::ops::Range<usize>) -> Result<NamedCamera, SceneError> {
-    let name = c.name.clone().unwrap_or_else(|| format!("camera{index}"));
+    let name = camera_name(&c, index);
     let ty = c.ty.get_ref().as_str();
     let need = |v: Option<[f32; 3]>, field: &str| -> Result<Vec3, SceneError> {
         v.map(v3).ok_or(()).or_else(|_| ctx.err(span.clone(), format!("camera '{name}': a {ty} camera needs {field} = [x, y, z]")))
