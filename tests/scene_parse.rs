@@ -191,7 +191,8 @@ fn bad_meshes_name_the_mesh_and_the_first_bad_index() {
         Scene::load(&file).map(|_| ()).unwrap_err().to_string()
     };
     let e = load("[[mesh]]\nname = \"bad-obj\"\nfile = \"nan.obj\"\n");
-    has(&e, &["mesh 'bad-obj'", "vertex 3", "not finite"]);
+    // An OBJ's is at its line and by the file's numbering (tobj renumbers the vertices).
+    has(&e, &["mesh 'bad-obj'", "nan.obj:4: vertex 4 is not finite: [NaN, 1, 0]", "(mesh vertex 3)"]);
     let e = load("[[mesh]]\nname = \"bad-ply\"\nfile = \"oob.ply\"\n");
     has(&e, &["mesh 'bad-ply'", "triangle 1", "out of range"]);
     // A double beyond f32 is reported as read (inf), before a transform turns it into NaNs.
@@ -661,4 +662,66 @@ fn duplicate_mesh_and_camera_names_are_refused() {
     assert_eq!(s.cameras.iter().map(|c| c.name.as_str()).collect::<Vec<_>>(), ["camera0", "camera1"]);
     // Names differing only in case are different names.
     parse(&(ball("Ball") + &ball("ball"))).unwrap();
+}
+
+#[test]
+fn obj_errors_name_the_line() {
+    // tobj's errors carry no line; the loader finds it (on the error path only).
+    let dir = tmp_dir("objlines");
+    let file = dir.join("scene.toml");
+    let load = |obj: &str| {
+        std::fs::write(dir.join("m.obj"), obj).unwrap();
+        std::fs::write(&file, "[[mesh]]\nname = \"m\"\nfile = \"m.obj\"\n").unwrap();
+        Scene::load(&file).map(|_| ()).unwrap_err().to_string()
+    };
+    let obj = dir.join("m.obj").display().to_string();
+    let at = |line: usize| format!("mesh 'm': {obj}:{line}: ");
+    let tri = "# a triangle\nv 0 0 0\nv 1 0 0\n\nv 0 1 0\n";
+    // A face index past the vertices: positive, relative (negative) and zero.
+    let e = load(&format!("{tri}f 1 2 3\nf 1 2 99999\n"));
+    has(&e, &[&at(7), "face vertex index out of bounds", "face index 99999 is past the 3 vertices read so far"]);
+    let e = load(&format!("{tri}f -1 -2 -3\nf -1 -2 -4\n"));
+    has(&e, &[&at(7), "face vertex index out of bounds", "face index -4 counts back past the first of the 3 vertices read so far"]);
+    let e = load(&format!("{tri}f 0 1 2\n"));
+    has(&e, &[&at(6), "face index 0", "OBJ indices start at 1"]);
+    // A line element (`l`) with a bad index is found too.
+    let e = load(&format!("{tri}f 1 2 3\nl 1 7\n"));
+    has(&e, &[&at(7), "face index 7 is past the 3 vertices read so far"]);
+    // A forward reference within an object is accepted (as tobj does), so the line blamed is
+    // the one past every vertex, not the earlier forward one.
+    let e = load("o a\nf 4 5 6\nv 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nv 1 0 1\nv 0 1 1\nf 1 2 9\n");
+    has(&e, &[&at(9), "face index 9 is past the 6 vertices read so far"]);
+    // Texture coordinate and normal indices.
+    let e = load(&format!("{tri}vt 0 0\nf 1/1 2/1 3/5\n"));
+    has(&e, &[&at(7), "face texcoord index out of bounds", "texture coordinate index 5 is past the 1 texture coordinates read so far"]);
+    let e = load(&format!("{tri}vn 0 0 1\nf 1//1 2//1 3//2\n"));
+    has(&e, &[&at(7), "face normal index out of bounds", "normal index 2 is past the 1 normals read so far"]);
+    // Malformed numbers on v, vt and vn lines, and a malformed face.
+    let e = load(&format!("{tri}v 1 2 x\nf 1 2 3\n"));
+    has(&e, &[&at(6), "position parse error", "'x' is not a number"]);
+    let e = load(&format!("{tri}v 1 2\nf 1 2 3\n"));
+    has(&e, &[&at(6), "position parse error", "a v line needs 3 coordinates (x y z), this one has 2"]);
+    let e = load(&format!("v 0 0 0\nv 1,0 0 0\n{tri}"));
+    has(&e, &[&at(2), "'1,0' is not a number"]);
+    let e = load(&format!("{tri}vt 0.5 q\nf 1 2 3\n"));
+    has(&e, &[&at(6), "texcoord parse error", "'q' is not a number"]);
+    let e = load(&format!("{tri}vn 0 0 one\nf 1 2 3\n"));
+    has(&e, &[&at(6), "normal parse error", "'one' is not a number"]);
+    let e = load(&format!("{tri}f 1 2 3x\n"));
+    has(&e, &[&at(6), "face parse error", "'3x' is not a vertex reference"]);
+    // A face of fewer than 3 vertices: tobj makes it a degenerate triangle, which rendered as
+    // nothing; it is an error now (with none, tobj's "invalid polygon").
+    let e = load(&format!("{tri}f 1 2 3\nf 1 2\n"));
+    has(&e, &[&at(7), "a face needs at least 3 vertices, this one has 2"]);
+    let e = load(&format!("{tri}f 1 2 3\nf 3\n"));
+    has(&e, &[&at(7), "a face needs at least 3 vertices, this one has 1"]);
+    let e = load(&format!("{tri}f\nf 1 2 3\n"));
+    has(&e, &[&at(6), "invalid polygon", "a face needs at least 3 vertices, this one has none"]);
+    // A non-finite vertex is reported at its line, by the file's own numbering.
+    let e = load(&format!("{tri}v 0 inf 0\nv 1e39 0 0\nf 1 2 3\nf 1 2 5\n"));
+    has(&e, &[&at(7), "vertex 5 is not finite: [inf, 0, 0]", "±3.4e38"]);
+    // Line elements stay accepted (tobj turns them into degenerate triangles the ray engines
+    // skip), as do degenerate faces written with three vertices.
+    std::fs::write(dir.join("m.obj"), format!("{tri}f 1 2 3\nl 1 2\nf 1 2 2\n")).unwrap();
+    Scene::load(&file).unwrap();
 }

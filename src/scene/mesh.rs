@@ -270,29 +270,66 @@ pub fn disk(center: Vec3, radius: f32, normal: Vec3, segments: u32) -> Option<Ra
 // ---------------------------------------------------------------------------------------------
 // Files.
 
+/// Why a mesh file cannot be used, and the line of the file where (OBJ), if known.
+#[derive(Clone, Debug, PartialEq)]
+pub struct FileError {
+    /// 1-based.
+    pub line: Option<usize>,
+    pub message: String,
+}
+
+impl From<String> for FileError {
+    fn from(message: String) -> FileError {
+        FileError { line: None, message }
+    }
+}
+
+impl FileError {
+    /// The message after the file's name, `path:line: message` or `path: message`.
+    pub fn at(&self, path: &Path) -> String {
+        match self.line {
+            Some(l) => format!("{}:{l}: {}", path.display(), self.message),
+            None => format!("{}: {}", path.display(), self.message),
+        }
+    }
+}
+
 /// Load a mesh file by extension: `.obj`, `.ply`, `.ply.gz`, `.gltf`, `.glb`. All objects /
 /// primitives in the file are merged into one mesh (glTF node transforms applied; glTF is Y-up
 /// and is not converted: rotate it by [90, 0, 0] to stand it in a Z-up world).
-pub fn load_file(path: &Path) -> Result<RawMesh, String> {
+pub fn load_file(path: &Path) -> Result<RawMesh, FileError> {
     let name = path.file_name().and_then(|s| s.to_str()).unwrap_or("").to_ascii_lowercase();
     if name.ends_with(".obj") {
         load_obj(path)
     } else if name.ends_with(".ply.gz") {
         let f = File::open(path).map_err(|e| e.to_string())?;
-        load_ply(&mut BufReader::new(flate2::read::GzDecoder::new(f)))
+        Ok(load_ply(&mut BufReader::new(flate2::read::GzDecoder::new(f)))?)
     } else if name.ends_with(".ply") {
         let f = File::open(path).map_err(|e| e.to_string())?;
-        load_ply(&mut BufReader::new(f))
+        Ok(load_ply(&mut BufReader::new(f))?)
     } else if name.ends_with(".gltf") || name.ends_with(".glb") {
-        load_gltf(path)
+        Ok(load_gltf(path)?)
     } else {
-        Err("unsupported mesh format: expected .obj, .ply, .ply.gz, .gltf or .glb".into())
+        Err("unsupported mesh format: expected .obj, .ply, .ply.gz, .gltf or .glb".to_string().into())
     }
 }
 
-fn load_obj(path: &Path) -> Result<RawMesh, String> {
+fn load_obj(path: &Path) -> Result<RawMesh, FileError> {
+    use super::obj_lines::{self, Problem};
+    // tobj's errors carry no line: the file is scanned for it then (and only then).
+    let at_line = |problem: Problem, message: String| match obj_lines::find(path, problem) {
+        Some((line, what)) if message.is_empty() => FileError { line: Some(line), message: what },
+        Some((line, what)) => FileError { line: Some(line), message: format!("{message}: {what}") },
+        None => FileError { line: None, message },
+    };
     let opts = tobj::LoadOptions { single_index: true, triangulate: true, ..Default::default() };
-    let (models, _materials) = tobj::load_obj(path, &opts).map_err(|e| format!("cannot read OBJ: {e}"))?;
+    let (models, _materials) = tobj::load_obj(path, &opts).map_err(|e| {
+        let message = format!("cannot read OBJ: {e}");
+        match Problem::of(&e) {
+            Some(p) => at_line(p, message),
+            None => message.into(),
+        }
+    })?;
     let mut out = RawMesh::default();
     for model in models {
         let m = model.mesh;
@@ -302,10 +339,27 @@ fn load_obj(path: &Path) -> Result<RawMesh, String> {
             .then(|| m.normals.chunks_exact(3).map(|c| Vec3::new(c[0], c[1], c[2])).collect());
         let uvs = (m.texcoords.len() == 2 * n && n > 0).then(|| m.texcoords.chunks_exact(2).map(|c| Vec2::new(c[0], c[1])).collect());
         if m.indices.len() % 3 != 0 {
-            return Err(format!("OBJ object '{}' has {} indices, not a multiple of 3", model.name, m.indices.len()));
+            return Err(format!("OBJ object '{}' has {} indices, not a multiple of 3", model.name, m.indices.len()).into());
         }
         let indices = m.indices.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
         out.append(RawMesh { positions, normals, uvs, indices });
+    }
+    // tobj makes a face of one or two vertices a degenerate triangle [a, a, a] or [a, b, b], as
+    // it does a line element (`l`) and as a face written `f 1 2 2` comes out: only a scan can
+    // tell the first kind, an error, from the others.
+    if out.indices.iter().any(|t| t[1] == t[2])
+        && let Some((line, message)) = obj_lines::find(path, Problem::ShortFace)
+    {
+        return Err(FileError { line: Some(line), message });
+    }
+    // The scene checks every mesh's vertices too, but without the line (nor the file's own
+    // numbering: tobj renumbers the vertices in the order the faces use them).
+    if let Some(i) = out.non_finite_vertex() {
+        let e = at_line(Problem::NonFinite, String::new());
+        if e.line.is_some() {
+            let message = format!("{} (mesh vertex {i}): expected coordinates within ±3.4e38", e.message);
+            return Err(FileError { message, ..e });
+        }
     }
     Ok(out)
 }

@@ -13,6 +13,7 @@
 
 pub mod file;
 pub mod mesh;
+mod obj_lines;
 pub mod settings;
 
 use std::collections::HashMap;
@@ -29,7 +30,7 @@ use crate::material::{ConductorPreset, Material};
 use crate::texture::Texture;
 use crate::visibility::PrimClass;
 
-pub use mesh::{MeshTransform, RawMesh};
+pub use mesh::{FileError, MeshTransform, RawMesh};
 pub use settings::{MAX_FRAME_SIDE, AdaptiveSampling, LightPatches, Lighting, Passes, PixelFilter, RenderSettings, SamplerKind, SupportBounce, SupportEstimator};
 
 /// A triangle mesh in world space.
@@ -588,7 +589,7 @@ fn build_mesh(
         (Some(f), None) => {
             check_params("a mesh file", &[])?;
             let resolved = ctx.existing_file(f, "mesh")?;
-            mesh::load_file(&resolved).map_err(|e| bad(format!("{}: {e}", resolved.display())))?
+            mesh::load_file(&resolved).map_err(|e| bad(e.at(&resolved)))?
         }
         (None, Some(shape)) => {
             let s = shape.get_ref().as_str();
