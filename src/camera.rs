@@ -108,12 +108,56 @@ pub struct ThinLens {
 }
 
 impl ThinLens {
+    /// The fastest f-number: f/0.5 is the limit of a lens in air (N = 1 / (2 NA), and the
+    /// numerical aperture NA = sin θ of the cone the lens takes in is below 1); the fastest made
+    /// are about f/0.7 (Zeiss's 50 mm Planar for NASA, and Kubrick).
+    pub const MIN_FSTOP: f32 = 0.5;
+    /// The slowest: f/10000, past the slowest pinhole cameras (f/100 to f/1000). Slower is a
+    /// pinhole in effect, and its radius can underflow; leave the aperture out for one.
+    pub const MAX_FSTOP: f32 = 10000.0;
+    /// The nearest focus distance, in scene units. A thin lens's ray direction is
+    /// `dir · focus − offset`, normalised from its squared length, which underflows `f32` below
+    /// about 1e-15; a millionth of a unit (a micrometre in a metre scene) leaves a margin.
+    pub const MIN_FOCUS: f32 = 1e-6;
+    /// The farthest focus distance: 10¹⁰ scene units, beyond which a map's depth counts as
+    /// infinitely far. Focused there a lens is focused at infinity already, and `dir · focus`
+    /// overflows `f32` above about 1e38 (the ray was lost, a black pixel).
+    pub const MAX_FOCUS: f32 = 1e10;
+
+    /// Why this lens is unusable, if it is. The radius is at most the focus distance: a lens of
+    /// focal length f at f/N has an aperture radius of f / (2N), at most f at N ≥ 0.5, and it
+    /// focuses only beyond f, so no lens has a larger aperture than its focus distance (the rays
+    /// from the rim of such an aperture reach the plane in focus at over 45°). Any real shallow
+    /// focus, however extreme, is well inside that.
+    pub fn problem(&self) -> Option<String> {
+        if !(self.radius > 0.0 && self.radius.is_finite()) {
+            return Some(format!("aperture radius = {}: expected a finite number > 0", self.radius));
+        }
+        if !(Self::MIN_FOCUS..=Self::MAX_FOCUS).contains(&self.focus_distance) {
+            return Some(format!("focus_distance = {}: expected a distance from 1e-6 to 1e10 scene units", self.focus_distance));
+        }
+        if self.radius > self.focus_distance {
+            return Some(format!(
+                "aperture radius = {}: expected at most the focus distance, {} (no lens has a wider aperture)",
+                self.radius, self.focus_distance
+            ));
+        }
+        None
+    }
+
     /// The aperture radius of a lens of focal length `focal_mm` at f-number `fstop`, in scene
     /// units of `metres_per_unit` metres: half the entrance pupil's diameter `f/N`.
     pub fn radius_from_fstop(focal_mm: f32, fstop: f32, metres_per_unit: f32) -> f32 {
         focal_mm / (2.0 * fstop) * 1e-3 / metres_per_unit
     }
 }
+
+/// The narrowest field of view a perspective or fisheye camera takes, in degrees (3.6 arc
+/// seconds; across 1000 pixels that is about the resolution of `f32` directions already).
+pub const MIN_FOV: f32 = 1e-3;
+/// The widest field of view a perspective camera takes, in degrees: the image plane's half
+/// extent `tan(fov / 2)` is 1146 there, and at 180 it is infinite.
+pub const MAX_PERSPECTIVE_FOV: f32 = 179.9;
 
 /// The field of view, in degrees, of a lens of focal length `focal_mm` on a film back
 /// `sensor_mm` wide (both in millimetres): `2·atan(sensor / 2f)`.
@@ -180,18 +224,13 @@ impl Camera {
         match *self {
             Camera::Perspective { position, look_at, up, fov_deg, lens, .. } => {
                 view(position, look_at, up)?;
-                if !(fov_deg > 0.0 && fov_deg < 180.0) {
-                    return Err(format!("fov = {fov_deg}: expected degrees in (0, 180)"));
+                if !(MIN_FOV..=MAX_PERSPECTIVE_FOV).contains(&fov_deg) {
+                    return Err(format!("fov = {fov_deg}: expected degrees from {MIN_FOV} to {MAX_PERSPECTIVE_FOV}"));
                 }
-                if let Some(l) = lens {
-                    if !(l.radius > 0.0 && l.radius.is_finite()) {
-                        return Err(format!("aperture radius = {}: expected a finite number > 0", l.radius));
-                    }
-                    if !(l.focus_distance > 0.0 && l.focus_distance.is_finite()) {
-                        return Err(format!("focus_distance = {}: expected a finite number > 0", l.focus_distance));
-                    }
+                match lens.and_then(|l| l.problem()) {
+                    Some(p) => Err(p),
+                    None => Ok(()),
                 }
-                Ok(())
             }
             Camera::Equirect { position, orientation, stereo } => {
                 if !position.is_finite() {
@@ -213,8 +252,8 @@ impl Camera {
             }
             Camera::Fisheye { position, look_at, up, fov_deg } => {
                 view(position, look_at, up)?;
-                if !(fov_deg > 0.0 && fov_deg <= 360.0) {
-                    return Err(format!("fov = {fov_deg}: expected degrees in (0, 360]"));
+                if !(MIN_FOV..=360.0).contains(&fov_deg) {
+                    return Err(format!("fov = {fov_deg}: expected degrees from {MIN_FOV} to 360"));
                 }
                 Ok(())
             }
@@ -236,7 +275,7 @@ impl Camera {
         let projection = match *self {
             Camera::Perspective { position, look_at, up, fov_deg, fov_axis, .. } => {
                 let (f, r, u) = basis(position, look_at, up);
-                let t = (fov_deg.clamp(1e-3, 179.9).to_radians() * 0.5).tan();
+                let t = (fov_deg.clamp(MIN_FOV, MAX_PERSPECTIVE_FOV).to_radians() * 0.5).tan();
                 // Half extents of the image plane at distance 1.
                 let (tx, ty) = match fov_axis {
                     FovAxis::Vertical => (t * aspect, t),
@@ -256,7 +295,7 @@ impl Camera {
             },
             Camera::Fisheye { position, look_at, up, fov_deg } => {
                 let (f, r, u) = basis(position, look_at, up);
-                Projection::Fisheye { f, r, u, half_fov: fov_deg.clamp(1e-3, 360.0).to_radians() * 0.5 }
+                Projection::Fisheye { f, r, u, half_fov: fov_deg.clamp(MIN_FOV, 360.0).to_radians() * 0.5 }
             }
         };
         let lens = match *self {
@@ -528,6 +567,11 @@ mod tests {
         assert!(lens(f32::INFINITY, 2.0).validate().unwrap_err().contains("aperture radius"));
         assert!(lens(0.1, 0.0).validate().unwrap_err().contains("focus_distance"));
         assert!(lens(0.1, f32::NAN).validate().unwrap_err().contains("focus_distance"));
+        // An aperture wider than the focus distance, and a focus beyond 1e10, are no lens's.
+        assert!(lens(6.0, 5.0).validate().unwrap_err().contains("at most the focus distance, 5"));
+        assert!(lens(5.0, 5.0).validate().is_ok());
+        assert!(lens(0.1, 1e11).validate().unwrap_err().contains("focus_distance = 100000000000: expected a distance from 1e-6 to 1e10"));
+        assert!(lens(1e-7, 1e-6).validate().is_ok() && lens(1e-8, 1e-7).validate().is_err());
         // Whatever the lens sample, a ray is finite or absent.
         let cam = lens(0.1, 1e-30).prepare(1.0);
         for u in [Vec2::ZERO, Vec2::ONE, Vec2::NAN, Vec2::splat(0.5)] {

@@ -527,9 +527,9 @@ fn camera_lenses_parse_and_bad_ones_are_named() {
         ("focal_length = 50\nfstop = 2\naperture_radius = 0.1\n", "either aperture_radius or fstop"),
         ("focus_distance = 2\n", "focus_distance needs an aperture"),
         ("unit_scale = 0.01\n", "unit_scale only converts fstop"),
-        ("aperture_radius = -0.1\n", "aperture_radius = -0.1: expected a finite number > 0"),
+        ("aperture_radius = -0.1\n", "aperture_radius = -0.1: expected a finite radius >= 0"),
         ("focal_length = 0\n", "focal_length = 0: expected a finite number > 0"),
-        ("aperture_radius = 0.1\nfocus_distance = -1\n", "focus_distance = -1: expected a finite number > 0"),
+        ("aperture_radius = 0.1\nfocus_distance = -1\n", "focus_distance = -1: expected a distance from 1e-6 to 1e10 scene units"),
         ("focal_length = 50\nfstop = 0\n", "fstop = 0"),
         ("focal_length = 50\nfstop = 2\naperture_radius = 0\n", "either aperture_radius or fstop"),
         ("aperture_radius = 0.1\nunit_scale = 0.01\n", "aperture_radius is in scene units already"),
@@ -724,4 +724,57 @@ fn obj_errors_name_the_line() {
     // skip), as do degenerate faces written with three vertices.
     std::fs::write(dir.join("m.obj"), format!("{tri}f 1 2 3\nl 1 2\nf 1 2 2\n")).unwrap();
     Scene::load(&file).unwrap();
+}
+
+#[test]
+fn lens_values_are_bounded_and_the_range_is_stated() {
+    use lightdepth::camera::ThinLens;
+    // look_at is 5 units away: the focus distance unless focus_distance says otherwise.
+    let cam = |extra: &str| format!("[[camera]]\nname = \"shot\"\ntype = \"perspective\"\nposition = [0,0,0]\nlook_at = [0,3,4]\n{extra}");
+    let lens = |extra: &str| match parse(&cam(extra)).unwrap_or_else(|e| panic!("{extra}: {e}")).cameras[0].camera {
+        Camera::Perspective { lens, .. } => lens,
+        c => panic!("{c:?}"),
+    };
+    let bad = [
+        // No lens in air is faster than f/0.5 (the fastest made are about f/0.7).
+        ("focal_length = 50\nfstop = 1e-30\n", "fstop = 1e-30: expected an f-number from 0.5 to 10000"),
+        ("focal_length = 50\nfstop = 0.3\n", "fstop = 0.3: expected an f-number from 0.5 to 10000"),
+        ("focal_length = 50\nfstop = 1e30\n", "fstop = 1e30: expected an f-number from 0.5 to 10000"),
+        ("focal_length = 50\nfstop = inf\n", "fstop = inf: expected an f-number from 0.5 to 10000"),
+        ("focal_length = 50\nfstop = nan\n", "fstop = NaN: expected an f-number from 0.5 to 10000"),
+        // An aperture wider than the focus distance: no lens focuses like that.
+        ("aperture_radius = 1e30\n", "aperture_radius = 1e30: expected at most the focus distance, 5 scene units (the distance to look_at)"),
+        ("aperture_radius = 6\nfocus_distance = 5.5\n", "aperture_radius = 6: expected at most the focus distance, 5.5 scene units (focus_distance)"),
+        ("aperture_radius = inf\n", "aperture_radius = inf: expected a finite radius >= 0"),
+        ("aperture_radius = -0.1\n", "aperture_radius = -0.1: expected a finite radius >= 0"),
+        // f/0.5 at 50 mm in micrometre units: a radius of 50000 units, focused 5 units away.
+        (
+            "focal_length = 50\nfstop = 0.5\nunit_scale = 1e-6\n",
+            "fstop = 0.5 gives an aperture radius of 50000 scene units (focal_length / (2 fstop), at unit_scale = 1e-6 m a unit): expected at most the focus distance, 5 scene units",
+        ),
+        ("focal_length = 50\nfstop = 2\nunit_scale = 1e38\n", "gives an aperture radius of 1.25e-40 scene units (focal_length / (2 fstop), at unit_scale = 1e38 m a unit): too small for 32-bit floats"),
+        ("aperture_radius = 0.1\nfocus_distance = 1e30\n", "focus_distance = 1e30: expected a distance from 1e-6 to 1e10 scene units"),
+        ("aperture_radius = 1e-9\nfocus_distance = 1e-30\n", "focus_distance = 1e-30: expected a distance from 1e-6 to 1e10 scene units"),
+        ("aperture_radius = 0\nfocus_distance = 1e30\n", "focus_distance = 1e30: expected a distance from 1e-6 to 1e10 scene units"),
+        // The field of view a focal length gives must be one the camera renders (it was clamped
+        // to 0.001 degrees silently), as must `fov` itself.
+        ("focal_length = 1e30\n", "focal_length = 1e30: gives a field of view of 2.06"),
+        ("focal_length = 1e-7\n", "focal_length = 1e-7: gives a field of view of 180 degrees, expected 0.001 to 179.9"),
+        ("fov = 1e-5\n", "fov = 0.00001: expected degrees from 0.001 to 179.9"),
+        ("fov = 179.95\n", "fov = 179.95: expected degrees from 0.001 to 179.9"),
+    ];
+    for (extra, needle) in bad {
+        let e = err(&cam(extra));
+        has(&e, &["scene.toml:1:", "camera 'shot'", needle]);
+    }
+    // The bounds themselves, and a legitimately extreme shallow focus, are fine.
+    assert_eq!(lens("focal_length = 50\nfstop = 0.5\n").map(|l| l.radius), Some(ThinLens::radius_from_fstop(50.0, 0.5, 1.0)));
+    assert!(lens("focal_length = 50\nfstop = 10000\n").is_some());
+    assert_eq!(lens("aperture_radius = 5\n"), Some(ThinLens { radius: 5.0, focus_distance: 5.0 }));
+    assert_eq!(lens("aperture_radius = 0.5\nfocus_distance = 1e10\n"), Some(ThinLens { radius: 0.5, focus_distance: 1e10 }));
+    assert_eq!(lens("aperture_radius = 1e-7\nfocus_distance = 1e-6\n"), Some(ThinLens { radius: 1e-7, focus_distance: 1e-6 }));
+    assert!(lens("fov = 0.001\n").is_none() && lens("fov = 179.9\n").is_none());
+    // A fisheye's field of view is bounded below the same way.
+    let e = err("[[camera]]\ntype = \"fisheye\"\nposition = [0,0,0]\nlook_at = [0,0,1]\nfov = 1e-5\n");
+    has(&e, &["fov = 0.00001: expected degrees from 0.001 to 360"]);
 }

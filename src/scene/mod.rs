@@ -24,7 +24,7 @@ use glam::{Vec2, Vec3};
 use toml::Spanned;
 
 use crate::accel::MeshInput;
-use crate::camera::{Camera, FovAxis, NamedCamera, Stereo, StereoLayout, ThinLens, fov_from_focal_length};
+use crate::camera::{Camera, FovAxis, MAX_PERSPECTIVE_FOV, MIN_FOV, NamedCamera, Stereo, StereoLayout, ThinLens, fov_from_focal_length};
 use crate::map::{LightDepthMap, MapError, MapSpec, MapTransform, Up, euler_xyz_deg};
 use crate::material::{ConductorPreset, Material};
 use crate::texture::Texture;
@@ -936,8 +936,12 @@ fn perspective_lens(
             (fov.unwrap_or(50.0), axis)
         }
     };
-    if !(fov_deg > 0.0 && fov_deg < 180.0) && focal.is_some() {
-        return Err(fail(format!("focal_length = {}: gives a field of view of {fov_deg} degrees, expected less than 180", c.focal_length.unwrap_or(0.0))));
+    if focal.is_some() && !(MIN_FOV..=MAX_PERSPECTIVE_FOV).contains(&fov_deg) {
+        return Err(fail(format!(
+            "focal_length = {}: gives a field of view of {} degrees, expected {MIN_FOV} to {MAX_PERSPECTIVE_FOV}",
+            num(c.focal_length.unwrap_or(0.0)),
+            num(fov_deg)
+        )));
     }
     let unit_scale = positive("unit_scale", c.unit_scale)?;
     if c.aperture_radius.is_some() && c.fstop.is_some() {
@@ -946,20 +950,65 @@ fn perspective_lens(
     if unit_scale.is_some() && c.fstop.is_none() {
         return Err(fail("unit_scale only converts fstop's aperture to scene units; aperture_radius is in scene units already".into()));
     }
+    if let Some(r) = c.aperture_radius.filter(|r| !(*r >= 0.0 && r.is_finite())) {
+        return Err(fail(format!("aperture_radius = {}: expected a finite radius >= 0 (0: a pinhole)", num(r))));
+    }
+    if let Some(n) = c.fstop.filter(|n| !(ThinLens::MIN_FSTOP..=ThinLens::MAX_FSTOP).contains(n)) {
+        return Err(fail(format!(
+            "fstop = {}: expected an f-number from {} to {} (f/0.5 is the limit of a lens in air; for a pinhole leave the aperture out)",
+            num(n),
+            ThinLens::MIN_FSTOP,
+            ThinLens::MAX_FSTOP
+        )));
+    }
+    // The focus distance given, or else the distance to look_at, and which it is.
+    let (focus, focus_from) = match c.focus_distance {
+        Some(d) => (d, "focus_distance"),
+        None => (look_distance, "the distance to look_at"),
+    };
+    let check_focus = || -> Result<(), SceneError> {
+        if !(ThinLens::MIN_FOCUS..=ThinLens::MAX_FOCUS).contains(&focus) {
+            let what = if c.focus_distance.is_some() { format!("focus_distance = {}", num(focus)) } else { format!("the focus distance, {focus_from}, {}", num(focus)) };
+            return Err(fail(format!("{what}: expected a distance from 1e-6 to 1e10 scene units")));
+        }
+        Ok(())
+    };
     // At most one of the two is given (above); `aperture_radius = 0` is a pinhole.
-    let radius = match (positive("aperture_radius", c.aperture_radius.filter(|&r| r != 0.0))?, positive("fstop", c.fstop)?) {
-        (Some(r), _) => Some(r),
+    let radius = match (c.aperture_radius.filter(|&r| r != 0.0), c.fstop) {
+        (Some(r), _) => Some((r, format!("aperture_radius = {}", num(r)))),
         (None, Some(n)) => match focal {
-            Some(f) => Some(ThinLens::radius_from_fstop(f, n, unit_scale.unwrap_or(1.0))),
+            Some(f) => {
+                let u = unit_scale.unwrap_or(1.0);
+                let r = ThinLens::radius_from_fstop(f, n, u);
+                let what = format!(
+                    "fstop = {} gives an aperture radius of {} scene units (focal_length / (2 fstop), at unit_scale = {} m a unit)",
+                    num(n),
+                    num(r),
+                    num(u)
+                );
+                if !(r >= f32::MIN_POSITIVE) {
+                    return Err(fail(format!("{what}: too small for 32-bit floats; check unit_scale and the film back")));
+                }
+                Some((r, what))
+            }
             None => return Err(fail("fstop needs focal_length (the aperture is focal_length / fstop across)".into())),
         },
         (None, None) => None,
     };
     let lens = match radius {
-        Some(radius) => Some(ThinLens { radius, focus_distance: positive("focus_distance", c.focus_distance)?.unwrap_or(look_distance) }),
+        Some((radius, what)) => {
+            check_focus()?;
+            // No lens has a wider aperture than its focus distance: see ThinLens::problem.
+            if radius > focus {
+                return Err(fail(format!("{what}: expected at most the focus distance, {} scene units ({focus_from})", num(focus))));
+            }
+            Some(ThinLens { radius, focus_distance: focus })
+        }
         // `aperture_radius = 0` turns a lens off and keeps its focus setting.
         None if c.aperture_radius.is_some() => {
-            positive("focus_distance", c.focus_distance)?;
+            if c.focus_distance.is_some() {
+                check_focus()?;
+            }
             None
         }
         None if c.focus_distance.is_some() => {
@@ -968,6 +1017,11 @@ fn perspective_lens(
         None => None,
     };
     Ok((fov_deg, fov_axis, lens))
+}
+
+/// `x` for a message: as written for everyday magnitudes, in exponent form (`1e30`) for others.
+fn num(x: f32) -> String {
+    if x != 0.0 && !(x.abs() >= 1e-4 && x.abs() < 1e6) && !x.is_nan() { format!("{x:e}") } else { format!("{x}") }
 }
 
 /// Every mesh name → index, for callers that look meshes up by name.
