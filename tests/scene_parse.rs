@@ -191,7 +191,8 @@ fn bad_meshes_name_the_mesh_and_the_first_bad_index() {
         Scene::load(&file).map(|_| ()).unwrap_err().to_string()
     };
     let e = load("[[mesh]]\nname = \"bad-obj\"\nfile = \"nan.obj\"\n");
-    has(&e, &["mesh 'bad-obj'", "vertex 3", "not finite"]);
+    // An OBJ's is at its line and by the file's numbering (tobj renumbers the vertices).
+    has(&e, &["mesh 'bad-obj'", "nan.obj:4: vertex 4 is not finite: [NaN, 1, 0]", "(mesh vertex 3)"]);
     let e = load("[[mesh]]\nname = \"bad-ply\"\nfile = \"oob.ply\"\n");
     has(&e, &["mesh 'bad-ply'", "triangle 1", "out of range"]);
     // A double beyond f32 is reported as read (inf), before a transform turns it into NaNs.
@@ -526,9 +527,9 @@ fn camera_lenses_parse_and_bad_ones_are_named() {
         ("focal_length = 50\nfstop = 2\naperture_radius = 0.1\n", "either aperture_radius or fstop"),
         ("focus_distance = 2\n", "focus_distance needs an aperture"),
         ("unit_scale = 0.01\n", "unit_scale only converts fstop"),
-        ("aperture_radius = -0.1\n", "aperture_radius = -0.1: expected a finite number > 0"),
+        ("aperture_radius = -0.1\n", "aperture_radius = -0.1: expected a finite radius >= 0"),
         ("focal_length = 0\n", "focal_length = 0: expected a finite number > 0"),
-        ("aperture_radius = 0.1\nfocus_distance = -1\n", "focus_distance = -1: expected a finite number > 0"),
+        ("aperture_radius = 0.1\nfocus_distance = -1\n", "focus_distance = -1: expected a distance from 1e-6 to 1e10 scene units"),
         ("focal_length = 50\nfstop = 0\n", "fstop = 0"),
         ("focal_length = 50\nfstop = 2\naperture_radius = 0\n", "either aperture_radius or fstop"),
         ("aperture_radius = 0.1\nunit_scale = 0.01\n", "aperture_radius is in scene units already"),
@@ -637,4 +638,143 @@ fn stereo_panoramas_parse_and_bad_ones_are_named() {
     has(&err(&cam("stereo = \"left\"\nipd = -1\n")), &["camera 'vr'", "ipd = -1"]);
     has(&err(&cam("stereo = \"left\"\npole_merge = [80, 70]\n")), &["camera 'vr'", "pole_merge = [80, 70]"]);
     has(&err("[[camera]]\ntype = \"perspective\"\nposition = [0,0,0]\nlook_at = [1,0,0]\nstereo = \"left\"\n"), &["'stereo' does not apply to a perspective camera"]);
+}
+
+#[test]
+fn duplicate_mesh_and_camera_names_are_refused() {
+    // Two meshes of one name: `--camera`'s mesh counterparts (and messages) picked one silently.
+    let ball = |name: &str| format!("[[mesh]]\nname = \"{name}\"\nshape = \"sphere\"\n");
+    let e = err(&(ball("ball") + &ball("floor") + &ball("ball")));
+    has(&e, &["/virtual/scene.toml:8:8", "mesh 0 (line 2) and mesh 2 (line 8) are both named \"ball\": names must be unique"]);
+    // Cameras too: `--camera NAME` picked the first silently.
+    let cam = |name: &str| format!("[[camera]]\nname = \"{name}\"\ntype = \"equirect\"\nposition = [0,0,0]\n");
+    let e = err(&(cam("main") + &cam("main")));
+    has(&e, &["/virtual/scene.toml:6:8", "camera 0 (line 2) and camera 1 (line 6) are both named \"main\": names must be unique"]);
+    // A name that is another entry's default name (`<shape or file stem>#<index>`, `camera<index>`)
+    // is a duplicate too, and the message says where the default comes from.
+    let e = err(&(ball("sphere#1") + "[[mesh]]\nshape = \"sphere\"\n"));
+    has(&e, &["scene.toml:4:1", "mesh 0 (line 2) and mesh 1 (line 4) are both named \"sphere#1\"", "mesh 1 has no name and gets that one by default"]);
+    let e = err(&("[[camera]]\ntype = \"equirect\"\nposition = [0,0,0]\n".to_string() + &cam("camera0")));
+    has(&e, &["scene.toml:5:8", "camera 0 (line 1) and camera 1 (line 5) are both named \"camera0\"", "camera 0 has no name and gets that one by default"]);
+    // Unnamed meshes and cameras keep their distinct default names.
+    let s = parse(&("[[mesh]]\nshape = \"sphere\"\n".repeat(3) + &"[[camera]]\ntype = \"equirect\"\nposition = [0,0,0]\n".repeat(2))).unwrap();
+    assert_eq!(s.meshes.iter().map(|m| m.name.as_str()).collect::<Vec<_>>(), ["sphere#0", "sphere#1", "sphere#2"]);
+    assert_eq!(s.cameras.iter().map(|c| c.name.as_str()).collect::<Vec<_>>(), ["camera0", "camera1"]);
+    // Names differing only in case are different names.
+    parse(&(ball("Ball") + &ball("ball"))).unwrap();
+}
+
+#[test]
+fn obj_errors_name_the_line() {
+    // tobj's errors carry no line; the loader finds it (on the error path only).
+    let dir = tmp_dir("objlines");
+    let file = dir.join("scene.toml");
+    let load = |obj: &str| {
+        std::fs::write(dir.join("m.obj"), obj).unwrap();
+        std::fs::write(&file, "[[mesh]]\nname = \"m\"\nfile = \"m.obj\"\n").unwrap();
+        Scene::load(&file).map(|_| ()).unwrap_err().to_string()
+    };
+    let obj = dir.join("m.obj").display().to_string();
+    let at = |line: usize| format!("mesh 'm': {obj}:{line}: ");
+    let tri = "# a triangle\nv 0 0 0\nv 1 0 0\n\nv 0 1 0\n";
+    // A face index past the vertices: positive, relative (negative) and zero.
+    let e = load(&format!("{tri}f 1 2 3\nf 1 2 99999\n"));
+    has(&e, &[&at(7), "face vertex index out of bounds", "face index 99999 is past the 3 vertices read so far"]);
+    let e = load(&format!("{tri}f -1 -2 -3\nf -1 -2 -4\n"));
+    has(&e, &[&at(7), "face vertex index out of bounds", "face index -4 counts back past the first of the 3 vertices read so far"]);
+    let e = load(&format!("{tri}f 0 1 2\n"));
+    has(&e, &[&at(6), "face index 0", "OBJ indices start at 1"]);
+    // A line element (`l`) with a bad index is found too.
+    let e = load(&format!("{tri}f 1 2 3\nl 1 7\n"));
+    has(&e, &[&at(7), "face index 7 is past the 3 vertices read so far"]);
+    // A forward reference within an object is accepted (as tobj does), so the line blamed is
+    // the one past every vertex, not the earlier forward one.
+    let e = load("o a\nf 4 5 6\nv 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nv 1 0 1\nv 0 1 1\nf 1 2 9\n");
+    has(&e, &[&at(9), "face index 9 is past the 6 vertices read so far"]);
+    // Texture coordinate and normal indices.
+    let e = load(&format!("{tri}vt 0 0\nf 1/1 2/1 3/5\n"));
+    has(&e, &[&at(7), "face texcoord index out of bounds", "texture coordinate index 5 is past the 1 texture coordinates read so far"]);
+    let e = load(&format!("{tri}vn 0 0 1\nf 1//1 2//1 3//2\n"));
+    has(&e, &[&at(7), "face normal index out of bounds", "normal index 2 is past the 1 normals read so far"]);
+    // Malformed numbers on v, vt and vn lines, and a malformed face.
+    let e = load(&format!("{tri}v 1 2 x\nf 1 2 3\n"));
+    has(&e, &[&at(6), "position parse error", "'x' is not a number"]);
+    let e = load(&format!("{tri}v 1 2\nf 1 2 3\n"));
+    has(&e, &[&at(6), "position parse error", "a v line needs 3 coordinates (x y z), this one has 2"]);
+    let e = load(&format!("v 0 0 0\nv 1,0 0 0\n{tri}"));
+    has(&e, &[&at(2), "'1,0' is not a number"]);
+    let e = load(&format!("{tri}vt 0.5 q\nf 1 2 3\n"));
+    has(&e, &[&at(6), "texcoord parse error", "'q' is not a number"]);
+    let e = load(&format!("{tri}vn 0 0 one\nf 1 2 3\n"));
+    has(&e, &[&at(6), "normal parse error", "'one' is not a number"]);
+    let e = load(&format!("{tri}f 1 2 3x\n"));
+    has(&e, &[&at(6), "face parse error", "'3x' is not a vertex reference"]);
+    // A face of fewer than 3 vertices: tobj makes it a degenerate triangle, which rendered as
+    // nothing; it is an error now (with none, tobj's "invalid polygon").
+    let e = load(&format!("{tri}f 1 2 3\nf 1 2\n"));
+    has(&e, &[&at(7), "a face needs at least 3 vertices, this one has 2"]);
+    let e = load(&format!("{tri}f 1 2 3\nf 3\n"));
+    has(&e, &[&at(7), "a face needs at least 3 vertices, this one has 1"]);
+    let e = load(&format!("{tri}f\nf 1 2 3\n"));
+    has(&e, &[&at(6), "invalid polygon", "a face needs at least 3 vertices, this one has none"]);
+    // A non-finite vertex is reported at its line, by the file's own numbering.
+    let e = load(&format!("{tri}v 0 inf 0\nv 1e39 0 0\nf 1 2 3\nf 1 2 5\n"));
+    has(&e, &[&at(7), "vertex 5 is not finite: [inf, 0, 0]", "±3.4e38"]);
+    // Line elements stay accepted (tobj turns them into degenerate triangles the ray engines
+    // skip), as do degenerate faces written with three vertices.
+    std::fs::write(dir.join("m.obj"), format!("{tri}f 1 2 3\nl 1 2\nf 1 2 2\n")).unwrap();
+    Scene::load(&file).unwrap();
+}
+
+#[test]
+fn lens_values_are_bounded_and_the_range_is_stated() {
+    use lightdepth::camera::ThinLens;
+    // look_at is 5 units away: the focus distance unless focus_distance says otherwise.
+    let cam = |extra: &str| format!("[[camera]]\nname = \"shot\"\ntype = \"perspective\"\nposition = [0,0,0]\nlook_at = [0,3,4]\n{extra}");
+    let lens = |extra: &str| match parse(&cam(extra)).unwrap_or_else(|e| panic!("{extra}: {e}")).cameras[0].camera {
+        Camera::Perspective { lens, .. } => lens,
+        c => panic!("{c:?}"),
+    };
+    let bad = [
+        // No lens in air is faster than f/0.5 (the fastest made are about f/0.7).
+        ("focal_length = 50\nfstop = 1e-30\n", "fstop = 1e-30: expected an f-number from 0.5 to 10000"),
+        ("focal_length = 50\nfstop = 0.3\n", "fstop = 0.3: expected an f-number from 0.5 to 10000"),
+        ("focal_length = 50\nfstop = 1e30\n", "fstop = 1e30: expected an f-number from 0.5 to 10000"),
+        ("focal_length = 50\nfstop = inf\n", "fstop = inf: expected an f-number from 0.5 to 10000"),
+        ("focal_length = 50\nfstop = nan\n", "fstop = NaN: expected an f-number from 0.5 to 10000"),
+        // An aperture wider than the focus distance: no lens focuses like that.
+        ("aperture_radius = 1e30\n", "aperture_radius = 1e30: expected at most the focus distance, 5 scene units (the distance to look_at)"),
+        ("aperture_radius = 6\nfocus_distance = 5.5\n", "aperture_radius = 6: expected at most the focus distance, 5.5 scene units (focus_distance)"),
+        ("aperture_radius = inf\n", "aperture_radius = inf: expected a finite radius >= 0"),
+        ("aperture_radius = -0.1\n", "aperture_radius = -0.1: expected a finite radius >= 0"),
+        // f/0.5 at 50 mm in micrometre units: a radius of 50000 units, focused 5 units away.
+        (
+            "focal_length = 50\nfstop = 0.5\nunit_scale = 1e-6\n",
+            "fstop = 0.5 gives an aperture radius of 50000 scene units (focal_length / (2 fstop), at unit_scale = 1e-6 m a unit): expected at most the focus distance, 5 scene units",
+        ),
+        ("focal_length = 50\nfstop = 2\nunit_scale = 1e38\n", "gives an aperture radius of 1.25e-40 scene units (focal_length / (2 fstop), at unit_scale = 1e38 m a unit): too small for 32-bit floats"),
+        ("aperture_radius = 0.1\nfocus_distance = 1e30\n", "focus_distance = 1e30: expected a distance from 1e-6 to 1e10 scene units"),
+        ("aperture_radius = 1e-9\nfocus_distance = 1e-30\n", "focus_distance = 1e-30: expected a distance from 1e-6 to 1e10 scene units"),
+        ("aperture_radius = 0\nfocus_distance = 1e30\n", "focus_distance = 1e30: expected a distance from 1e-6 to 1e10 scene units"),
+        // The field of view a focal length gives must be one the camera renders (it was clamped
+        // to 0.001 degrees silently), as must `fov` itself.
+        ("focal_length = 1e30\n", "focal_length = 1e30: gives a field of view of 2.06"),
+        ("focal_length = 1e-7\n", "focal_length = 1e-7: gives a field of view of 180 degrees, expected 0.001 to 179.9"),
+        ("fov = 1e-5\n", "fov = 0.00001: expected degrees from 0.001 to 179.9"),
+        ("fov = 179.95\n", "fov = 179.95: expected degrees from 0.001 to 179.9"),
+    ];
+    for (extra, needle) in bad {
+        let e = err(&cam(extra));
+        has(&e, &["scene.toml:1:", "camera 'shot'", needle]);
+    }
+    // The bounds themselves, and a legitimately extreme shallow focus, are fine.
+    assert_eq!(lens("focal_length = 50\nfstop = 0.5\n").map(|l| l.radius), Some(ThinLens::radius_from_fstop(50.0, 0.5, 1.0)));
+    assert!(lens("focal_length = 50\nfstop = 10000\n").is_some());
+    assert_eq!(lens("aperture_radius = 5\n"), Some(ThinLens { radius: 5.0, focus_distance: 5.0 }));
+    assert_eq!(lens("aperture_radius = 0.5\nfocus_distance = 1e10\n"), Some(ThinLens { radius: 0.5, focus_distance: 1e10 }));
+    assert_eq!(lens("aperture_radius = 1e-7\nfocus_distance = 1e-6\n"), Some(ThinLens { radius: 1e-7, focus_distance: 1e-6 }));
+    assert!(lens("fov = 0.001\n").is_none() && lens("fov = 179.9\n").is_none());
+    // A fisheye's field of view is bounded below the same way.
+    let e = err("[[camera]]\ntype = \"fisheye\"\nposition = [0,0,0]\nlook_at = [0,0,1]\nfov = 1e-5\n");
+    has(&e, &["fov = 0.00001: expected degrees from 0.001 to 360"]);
 }

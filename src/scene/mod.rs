@@ -13,6 +13,7 @@
 
 pub mod file;
 pub mod mesh;
+mod obj_lines;
 pub mod settings;
 
 use std::collections::HashMap;
@@ -23,13 +24,13 @@ use glam::{Vec2, Vec3};
 use toml::Spanned;
 
 use crate::accel::MeshInput;
-use crate::camera::{Camera, FovAxis, NamedCamera, Stereo, StereoLayout, ThinLens, fov_from_focal_length};
+use crate::camera::{Camera, FovAxis, MAX_PERSPECTIVE_FOV, MIN_FOV, NamedCamera, Stereo, StereoLayout, ThinLens, fov_from_focal_length};
 use crate::map::{LightDepthMap, MapError, MapSpec, MapTransform, Up, euler_xyz_deg};
 use crate::material::{ConductorPreset, Material};
 use crate::texture::Texture;
 use crate::visibility::PrimClass;
 
-pub use mesh::{MeshTransform, RawMesh};
+pub use mesh::{FileError, MeshTransform, RawMesh};
 pub use settings::{MAX_FRAME_SIDE, AdaptiveSampling, LightPatches, Lighting, Passes, PixelFilter, RenderSettings, SamplerKind, SupportBounce, SupportEstimator};
 
 /// A triangle mesh in world space.
@@ -174,20 +175,25 @@ impl Scene {
             material_names.push(name);
         }
 
+        // Names first, so that a duplicate is reported before any mesh file is read.
+        let named = |name: String, written: &Option<Spanned<String>>, table| Named { name, written: written.as_ref().map(|n| n.span()), table };
+        let mesh_names: Vec<_> =
+            raw.mesh.iter().enumerate().map(|(i, m)| named(mesh_name(m.get_ref(), i), &m.get_ref().name, m.span())).collect();
+        unique_names(&ctx, "mesh", &mesh_names)?;
+        let camera_names: Vec<_> =
+            raw.camera.iter().enumerate().map(|(i, c)| named(camera_name(c.get_ref(), i), &c.get_ref().name, c.span())).collect();
+        unique_names(&ctx, "camera", &camera_names)?;
+
         let mut meshes = Vec::new();
         for (i, m) in raw.mesh.into_iter().enumerate() {
             let span = m.span();
             meshes.push(build_mesh(&ctx, i, m.into_inner(), span, &mut materials, &mut material_names)?);
         }
 
-        let mut cameras: Vec<NamedCamera> = Vec::new();
+        let mut cameras = Vec::new();
         for (i, c) in raw.camera.into_iter().enumerate() {
             let span = c.span();
-            let cam = camera(&ctx, i, c.into_inner(), span.clone())?;
-            if cameras.iter().any(|k| k.name == cam.name) {
-                return ctx.err(span, format!("camera name '{}' is used twice", cam.name));
-            }
-            cameras.push(cam);
+            cameras.push(camera(&ctx, i, c.into_inner(), span)?);
         }
 
         Ok(Scene {
@@ -480,6 +486,61 @@ fn material(
     Ok(mat)
 }
 
+/// Mesh `index`'s name: its `name`, or `<file stem or shape>#<index>`.
+fn mesh_name(m: &file::MeshTable, index: usize) -> String {
+    if let Some(n) = &m.name {
+        return n.get_ref().clone();
+    }
+    let default_name = match (&m.file, &m.shape) {
+        (Some(f), _) => Path::new(f.get_ref()).file_stem().and_then(|s| s.to_str()).unwrap_or("mesh").to_string(),
+        (None, Some(s)) => s.get_ref().clone(),
+        _ => "mesh".into(),
+    };
+    format!("{default_name}#{index}")
+}
+
+/// Camera `index`'s name: its `name`, or `camera<index>`.
+fn camera_name(c: &file::CameraTable, index: usize) -> String {
+    c.name.as_ref().map_or_else(|| format!("camera{index}"), |n| n.get_ref().clone())
+}
+
+/// A `[[mesh]]` or `[[camera]]` table's name, for [`unique_names`].
+struct Named {
+    name: String,
+    /// Where its `name` is written; `None`: it has none, and `name` is its default.
+    written: Option<std::ops::Range<usize>>,
+    /// The table.
+    table: std::ops::Range<usize>,
+}
+
+impl Named {
+    fn at(&self) -> std::ops::Range<usize> {
+        self.written.clone().unwrap_or_else(|| self.table.clone())
+    }
+}
+
+/// The names of the `[[mesh]]` or `[[camera]]` tables (`kind`) must be unique: `--camera NAME`
+/// and the messages would otherwise pick one of two silently. The error is at the second entry
+/// and names both, by index (from 0, as the default names count) and line.
+fn unique_names(ctx: &Ctx<'_>, kind: &str, entries: &[Named]) -> Result<(), SceneError> {
+    let line = |i: usize| line_col(ctx.text, entries[i].at().start).0;
+    let mut first: HashMap<&str, usize> = HashMap::new();
+    for (i, e) in entries.iter().enumerate() {
+        let Some(&j) = first.get(e.name.as_str()) else {
+            first.insert(&e.name, i);
+            continue;
+        };
+        // A default name can only collide with a written one (the defaults hold the index).
+        let unnamed = [j, i].into_iter().find(|&k| entries[k].written.is_none());
+        let why = unnamed.map_or(String::new(), |k| format!(" ({kind} {k} has no name and gets that one by default)"));
+        return ctx.err(
+            e.at(),
+            format!("{kind} {j} (line {}) and {kind} {i} (line {}) are both named \"{}\"{why}: names must be unique", line(j), line(i), e.name),
+        );
+    }
+    Ok(())
+}
+
 const SHAPES: [&str; 5] = ["sphere", "quad", "rect", "box", "disk"];
 
 /// The most `segments` (or `rings`) a procedural sphere or disk takes: 4096 × 2048 is a sphere
@@ -495,14 +556,7 @@ fn build_mesh(
     materials: &mut Vec<Material>,
     names: &mut Vec<String>,
 ) -> Result<Mesh, SceneError> {
-    let default_name = match (&m.file, &m.shape) {
-        (Some(f), _) => {
-            Path::new(f.get_ref()).file_stem().and_then(|s| s.to_str()).unwrap_or("mesh").to_string()
-        }
-        (None, Some(s)) => s.get_ref().clone(),
-        _ => "mesh".into(),
-    };
-    let name = m.name.clone().unwrap_or_else(|| format!("{default_name}#{index}"));
+    let name = mesh_name(&m, index);
     let bad = |msg: String| SceneError::Invalid { location: ctx.at(span.clone()), message: format!("mesh '{name}': {msg}") };
 
     let class = m.class.as_ref().map_or(PrimClass::Synthetic, |c| c.get_ref().0);
@@ -535,7 +589,7 @@ fn build_mesh(
         (Some(f), None) => {
             check_params("a mesh file", &[])?;
             let resolved = ctx.existing_file(f, "mesh")?;
-            mesh::load_file(&resolved).map_err(|e| bad(format!("{}: {e}", resolved.display())))?
+            mesh::load_file(&resolved).map_err(|e| bad(e.at(&resolved)))?
         }
         (None, Some(shape)) => {
             let s = shape.get_ref().as_str();
@@ -717,7 +771,7 @@ fn up_vector(ctx: &Ctx<'_>, up: &Option<Spanned<toml::Value>>, view: Vec3) -> Re
 }
 
 fn camera(ctx: &Ctx<'_>, index: usize, c: file::CameraTable, span: std::ops::Range<usize>) -> Result<NamedCamera, SceneError> {
-    let name = c.name.clone().unwrap_or_else(|| format!("camera{index}"));
+    let name = camera_name(&c, index);
     let ty = c.ty.get_ref().as_str();
     let need = |v: Option<[f32; 3]>, field: &str| -> Result<Vec3, SceneError> {
         v.map(v3).ok_or(()).or_else(|_| ctx.err(span.clone(), format!("camera '{name}': a {ty} camera needs {field} = [x, y, z]")))
@@ -882,8 +936,12 @@ fn perspective_lens(
             (fov.unwrap_or(50.0), axis)
         }
     };
-    if !(fov_deg > 0.0 && fov_deg < 180.0) && focal.is_some() {
-        return Err(fail(format!("focal_length = {}: gives a field of view of {fov_deg} degrees, expected less than 180", c.focal_length.unwrap_or(0.0))));
+    if focal.is_some() && !(MIN_FOV..=MAX_PERSPECTIVE_FOV).contains(&fov_deg) {
+        return Err(fail(format!(
+            "focal_length = {}: gives a field of view of {} degrees, expected {MIN_FOV} to {MAX_PERSPECTIVE_FOV}",
+            num(c.focal_length.unwrap_or(0.0)),
+            num(fov_deg)
+        )));
     }
     let unit_scale = positive("unit_scale", c.unit_scale)?;
     if c.aperture_radius.is_some() && c.fstop.is_some() {
@@ -892,20 +950,65 @@ fn perspective_lens(
     if unit_scale.is_some() && c.fstop.is_none() {
         return Err(fail("unit_scale only converts fstop's aperture to scene units; aperture_radius is in scene units already".into()));
     }
+    if let Some(r) = c.aperture_radius.filter(|r| !(*r >= 0.0 && r.is_finite())) {
+        return Err(fail(format!("aperture_radius = {}: expected a finite radius >= 0 (0: a pinhole)", num(r))));
+    }
+    if let Some(n) = c.fstop.filter(|n| !(ThinLens::MIN_FSTOP..=ThinLens::MAX_FSTOP).contains(n)) {
+        return Err(fail(format!(
+            "fstop = {}: expected an f-number from {} to {} (f/0.5 is the limit of a lens in air; for a pinhole leave the aperture out)",
+            num(n),
+            ThinLens::MIN_FSTOP,
+            ThinLens::MAX_FSTOP
+        )));
+    }
+    // The focus distance given, or else the distance to look_at, and which it is.
+    let (focus, focus_from) = match c.focus_distance {
+        Some(d) => (d, "focus_distance"),
+        None => (look_distance, "the distance to look_at"),
+    };
+    let check_focus = || -> Result<(), SceneError> {
+        if !(ThinLens::MIN_FOCUS..=ThinLens::MAX_FOCUS).contains(&focus) {
+            let what = if c.focus_distance.is_some() { format!("focus_distance = {}", num(focus)) } else { format!("the focus distance, {focus_from}, {}", num(focus)) };
+            return Err(fail(format!("{what}: expected a distance from 1e-6 to 1e10 scene units")));
+        }
+        Ok(())
+    };
     // At most one of the two is given (above); `aperture_radius = 0` is a pinhole.
-    let radius = match (positive("aperture_radius", c.aperture_radius.filter(|&r| r != 0.0))?, positive("fstop", c.fstop)?) {
-        (Some(r), _) => Some(r),
+    let radius = match (c.aperture_radius.filter(|&r| r != 0.0), c.fstop) {
+        (Some(r), _) => Some((r, format!("aperture_radius = {}", num(r)))),
         (None, Some(n)) => match focal {
-            Some(f) => Some(ThinLens::radius_from_fstop(f, n, unit_scale.unwrap_or(1.0))),
+            Some(f) => {
+                let u = unit_scale.unwrap_or(1.0);
+                let r = ThinLens::radius_from_fstop(f, n, u);
+                let what = format!(
+                    "fstop = {} gives an aperture radius of {} scene units (focal_length / (2 fstop), at unit_scale = {} m a unit)",
+                    num(n),
+                    num(r),
+                    num(u)
+                );
+                if !(r >= f32::MIN_POSITIVE) {
+                    return Err(fail(format!("{what}: too small for 32-bit floats; check unit_scale and the film back")));
+                }
+                Some((r, what))
+            }
             None => return Err(fail("fstop needs focal_length (the aperture is focal_length / fstop across)".into())),
         },
         (None, None) => None,
     };
     let lens = match radius {
-        Some(radius) => Some(ThinLens { radius, focus_distance: positive("focus_distance", c.focus_distance)?.unwrap_or(look_distance) }),
+        Some((radius, what)) => {
+            check_focus()?;
+            // No lens has a wider aperture than its focus distance: see ThinLens::problem.
+            if radius > focus {
+                return Err(fail(format!("{what}: expected at most the focus distance, {} scene units ({focus_from})", num(focus))));
+            }
+            Some(ThinLens { radius, focus_distance: focus })
+        }
         // `aperture_radius = 0` turns a lens off and keeps its focus setting.
         None if c.aperture_radius.is_some() => {
-            positive("focus_distance", c.focus_distance)?;
+            if c.focus_distance.is_some() {
+                check_focus()?;
+            }
             None
         }
         None if c.focus_distance.is_some() => {
@@ -914,6 +1017,11 @@ fn perspective_lens(
         None => None,
     };
     Ok((fov_deg, fov_axis, lens))
+}
+
+/// `x` for a message: as written for everyday magnitudes, in exponent form (`1e30`) for others.
+fn num(x: f32) -> String {
+    if x != 0.0 && !(x.abs() >= 1e-4 && x.abs() < 1e6) && !x.is_nan() { format!("{x:e}") } else { format!("{x}") }
 }
 
 /// Every mesh name → index, for callers that look meshes up by name.
