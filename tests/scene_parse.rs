@@ -778,3 +778,29 @@ fn lens_values_are_bounded_and_the_range_is_stated() {
     let e = err("[[camera]]\ntype = \"fisheye\"\nposition = [0,0,0]\nlook_at = [0,0,1]\nfov = 1e-5\n");
     has(&e, &["fov = 0.00001: expected degrees from 0.001 to 360"]);
 }
+
+/// A bad value in `[render]` or `[map]` is reported at its line and column, as a TOML error or
+/// a mesh's is, so that an editor can jump to it.
+#[test]
+fn render_and_map_values_are_reported_at_their_line() {
+    let cases: [(&str, &str, &[&str]); 13] = [
+        ("[render]\nwidth = 0\n", "scene.toml:2:9:", &["width = 0"]),
+        ("[render]\nspp = 4\nheight = 70000\n", "scene.toml:3:10:", &["height = 70000", "65536"]),
+        ("[render]\n\nspp = 0\n", "scene.toml:3:7:", &["spp = 0"]),
+        ("[render]\nclamp_indirect = -2\n", "scene.toml:2:18:", &["clamp_indirect = -2"]),
+        ("[render]\ncaustic_roughness = 2\n", "scene.toml:2:21:", &["caustic_roughness = 2"]),
+        ("[render]\nfilter_radius = 40\n", "scene.toml:2:17:", &["filter_radius = 40"]),
+        ("[render]\nnoise_threshold = -1\n", "scene.toml:2:19:", &["noise_threshold = -1"]),
+        ("[render]\nnoise_threshold = 0.1\nadaptive_min_spp = 0\n", "scene.toml:3:20:", &["adaptive_min_spp = 0"]),
+        ("[render]\nadaptive_min_spp = 8\n", "scene.toml:2:20:", &["needs noise_threshold"]),
+        ("[map]\nradiance = \"r.exr\"\nintensity = -1\n", "scene.toml:3:13:", &["intensity = -1"]),
+        ("[map]\nradiance = \"r.exr\"\nfar = 0\n", "scene.toml:3:7:", &["far = 0"]),
+        ("[map]\nradiance = \"r.exr\"\nscale = -3\n", "scene.toml:3:9:", &["scale = -3", "> 0"]),
+        ("[map]\nradiance = \"r.exr\"\nrotation = [0, nan, 0]\n", "scene.toml:3:12:", &["rotation", "Euler"]),
+    ];
+    for (text, at, words) in cases {
+        let e = err(text);
+        has(&e, &[at]);
+        has(&e, words);
+    }
+}

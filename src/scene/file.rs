@@ -98,24 +98,24 @@ pub struct SceneFile {
 #[derive(Debug, Default, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RenderTable {
-    pub width: Option<u32>,
-    pub height: Option<u32>,
-    pub spp: Option<u32>,
+    pub width: Option<Spanned<u32>>,
+    pub height: Option<Spanned<u32>>,
+    pub spp: Option<Spanned<u32>>,
     pub max_bounces: Option<u32>,
     pub rr_depth: Option<u32>,
     pub seed: Option<u64>,
-    pub clamp_indirect: Option<f32>,
-    pub caustic_roughness: Option<f32>,
+    pub clamp_indirect: Option<Spanned<f32>>,
+    pub caustic_roughness: Option<Spanned<f32>>,
     pub lighting: Option<Parsed<super::Lighting>>,
     pub support_estimator: Option<Parsed<super::SupportEstimator>>,
     pub light_patches: Option<Parsed<super::LightPatches>>,
     pub support_bounce: Option<Parsed<super::SupportBounce>>,
     pub filter: Option<Parsed<super::PixelFilter>>,
-    pub filter_radius: Option<f32>,
+    pub filter_radius: Option<Spanned<f32>>,
     pub sampler: Option<Parsed<super::SamplerKind>>,
     pub passes: Option<Parsed<super::Passes>>,
-    pub noise_threshold: Option<f32>,
-    pub adaptive_min_spp: Option<u32>,
+    pub noise_threshold: Option<Spanned<f32>>,
+    pub adaptive_min_spp: Option<Spanned<u32>>,
     pub accel: Option<Parsed<crate::accel::AccelKind>>,
 }
 
@@ -126,12 +126,12 @@ pub struct MapTable {
     pub radiance: String,
     pub depth: Option<String>,
     pub depth_channel: Option<String>,
-    pub origin: Option<[f32; 3]>,
-    pub rotation: Option<[f32; 3]>,
-    pub scale: Option<f32>,
+    pub origin: Option<Spanned<[f32; 3]>>,
+    pub rotation: Option<Spanned<[f32; 3]>>,
+    pub scale: Option<Spanned<f32>>,
     pub up: Option<Parsed<crate::map::Up>>,
-    pub far: Option<f32>,
-    pub intensity: Option<f32>,
+    pub far: Option<Spanned<f32>>,
+    pub intensity: Option<Spanned<f32>>,
 }
 
 /// `[materials.NAME]`: a `type` and the parameters of that type.

@@ -266,14 +266,14 @@ impl Scene {
 fn render_settings(ctx: &Ctx<'_>, r: file::RenderTable) -> Result<RenderSettings, SceneError> {
     let d = RenderSettings::default();
     let mut s = RenderSettings {
-        width: r.width.unwrap_or(d.width),
-        height: r.height.unwrap_or(d.height),
-        spp: r.spp.unwrap_or(d.spp),
+        width: r.width.as_ref().map_or(d.width, |v| *v.get_ref()),
+        height: r.height.as_ref().map_or(d.height, |v| *v.get_ref()),
+        spp: r.spp.as_ref().map_or(d.spp, |v| *v.get_ref()),
         max_bounces: r.max_bounces.unwrap_or(d.max_bounces),
         rr_depth: r.rr_depth.unwrap_or(d.rr_depth),
         seed: r.seed.unwrap_or(d.seed),
-        clamp_indirect: r.clamp_indirect,
-        caustic_roughness: r.caustic_roughness,
+        clamp_indirect: r.clamp_indirect.as_ref().map(|v| *v.get_ref()),
+        caustic_roughness: r.caustic_roughness.as_ref().map(|v| *v.get_ref()),
         lighting: r.lighting.map_or(d.lighting, |p| p.0),
         support_estimator: r.support_estimator.map_or(d.support_estimator, |p| p.0),
         light_patches: r.light_patches.map_or(d.light_patches, |p| p.0),
@@ -284,39 +284,53 @@ fn render_settings(ctx: &Ctx<'_>, r: file::RenderTable) -> Result<RenderSettings
         adaptive: None,
         accel: r.accel.map_or(d.accel, |p| p.0),
     };
-    match (r.noise_threshold, r.adaptive_min_spp) {
-        (Some(t), _) if !(t.is_finite() && t > 0.0) => {
-            return ctx.err_file(format!("[render] noise_threshold = {t}: expected a finite number > 0 (omit it to take spp samples everywhere)"));
+    // Each message is at the value it is about (`file:line:column`), or at the file for a value
+    // left to its default.
+    let at = |v: Option<std::ops::Range<usize>>, message: String| match v {
+        Some(span) => ctx.err(span, message),
+        None => ctx.err_file(message),
+    };
+    let span_of = |v: &Option<Spanned<u32>>| v.as_ref().map(|v| v.span());
+    match (&r.noise_threshold, &r.adaptive_min_spp) {
+        (Some(t), _) if !(t.get_ref().is_finite() && *t.get_ref() > 0.0) => {
+            return at(Some(t.span()), format!("[render] noise_threshold = {}: expected a finite number > 0 (omit it to take spp samples everywhere)", t.get_ref()));
         }
         (Some(threshold), min) => {
-            let min_spp = min.unwrap_or(AdaptiveSampling::DEFAULT_MIN_SPP);
+            let min_spp = min.as_ref().map_or(AdaptiveSampling::DEFAULT_MIN_SPP, |m| *m.get_ref());
             if min_spp == 0 {
-                return ctx.err_file("[render] adaptive_min_spp = 0: expected at least 1 sample");
+                return at(span_of(min), "[render] adaptive_min_spp = 0: expected at least 1 sample".into());
             }
-            s.adaptive = Some(AdaptiveSampling { threshold, min_spp });
+            s.adaptive = Some(AdaptiveSampling { threshold: *threshold.get_ref(), min_spp });
         }
-        (None, Some(_)) => return ctx.err_file("[render] adaptive_min_spp needs noise_threshold (adaptive sampling is off without it)"),
+        (None, Some(m)) => {
+            return at(Some(m.span()), "[render] adaptive_min_spp needs noise_threshold (adaptive sampling is off without it)".into());
+        }
         (None, None) => {}
     }
-    if s.width == 0 || s.height == 0 || s.spp == 0 {
-        return ctx.err_file(format!("[render] width, height and spp must be >= 1 (got {}x{}, spp {})", s.width, s.height, s.spp));
+    for (name, v, value) in [("width", &r.width, s.width), ("height", &r.height, s.height), ("spp", &r.spp, s.spp)] {
+        if value == 0 {
+            return at(span_of(v), format!("[render] {name} = 0: expected at least 1"));
+        }
+        if name != "spp" && value > MAX_FRAME_SIDE {
+            return at(span_of(v), format!("[render] {name} = {value}: expected at most {MAX_FRAME_SIDE} pixels"));
+        }
     }
-    if s.width > MAX_FRAME_SIDE || s.height > MAX_FRAME_SIDE {
-        return ctx.err_file(format!("[render] width = {}, height = {}: expected each side at most {MAX_FRAME_SIDE}", s.width, s.height));
-    }
+    let span_f = |v: &Option<Spanned<f32>>| v.as_ref().map(|v| v.span());
     if let Some(c) = s.clamp_indirect
         && !(c.is_finite() && c > 0.0) {
-            return ctx.err_file(format!("[render] clamp_indirect = {c}: expected a finite number > 0 (omit it for no clamp)"));
+            return at(span_f(&r.clamp_indirect), format!("[render] clamp_indirect = {c}: expected a finite number > 0 (omit it for no clamp)"));
         }
     if let Some(c) = s.caustic_roughness
         && !(c.is_finite() && c > 0.0 && c <= 1.0) {
-            return ctx.err_file(format!(
-                "[render] caustic_roughness = {c}: expected a roughness in (0, 1] (omit it for exact specular caustics)"
-            ));
+            return at(
+                span_f(&r.caustic_roughness),
+                format!("[render] caustic_roughness = {c}: expected a roughness in (0, 1] (omit it for exact specular caustics)"),
+            );
         }
-    if let Some(rad) = r.filter_radius {
+    if let Some(v) = &r.filter_radius {
+        let rad = *v.get_ref();
         if !(rad.is_finite() && (0.5..=16.0).contains(&rad)) {
-            return ctx.err_file(format!("[render] filter_radius = {rad}: expected pixels in [0.5, 16]"));
+            return at(Some(v.span()), format!("[render] filter_radius = {rad}: expected pixels in [0.5, 16]"));
         }
         s.filter = s.filter.with_radius(rad);
     }
@@ -334,28 +348,41 @@ fn euler_degrees(rotation: Option<[f32; 3]>) -> Result<Vec3, String> {
 }
 
 fn map_spec(ctx: &Ctx<'_>, m: file::MapTable) -> Result<MapSpec, SceneError> {
-    let rotation = euler_degrees(m.rotation).or_else(|e| ctx.err_file(format!("[map] {e}")))?;
-    let transform = MapTransform::new(
-        v3(m.origin.unwrap_or([0.0; 3])),
-        rotation,
-        m.scale.unwrap_or(1.0),
-        m.up.map_or(Up::Z, |u| u.0),
-    );
-    transform.validate().map_err(|e| SceneError::Invalid { location: ctx.file.display().to_string(), message: format!("[map] {e}") })?;
-    if let Some(f) = m.far
-        && !(f > 0.0) {
-            return ctx.err_file(format!("[map] far = {f}: expected a distance > 0 (map units)"));
+    let at = |v: std::ops::Range<usize>, message: String| ctx.err(v, message);
+    let value = |v: &Option<Spanned<[f32; 3]>>| v.as_ref().map(|v| *v.get_ref());
+    let rotation = match euler_degrees(value(&m.rotation)) {
+        Ok(r) => r,
+        // Only a written rotation can be bad.
+        Err(e) => return at(m.rotation.as_ref().map_or(0..0, |v| v.span()), format!("[map] {e}")),
+    };
+    let origin = v3(value(&m.origin).unwrap_or([0.0; 3]));
+    if let Some(o) = &m.origin
+        && !origin.is_finite() {
+            return at(o.span(), format!("[map] origin = {origin}: expected a finite point"));
         }
-    let intensity = m.intensity.unwrap_or(1.0);
-    if !(intensity.is_finite() && intensity >= 0.0) {
-        return ctx.err_file(format!("[map] intensity = {intensity}: expected a finite number >= 0"));
-    }
+    let scale = m.scale.as_ref().map_or(1.0, |v| *v.get_ref());
+    if let Some(v) = &m.scale
+        && !(scale.is_finite() && scale > 0.0) {
+            return at(v.span(), format!("[map] scale = {scale}: expected a finite number > 0 (world units per map unit)"));
+        }
+    let transform = MapTransform::new(origin, rotation, scale, m.up.map_or(Up::Z, |u| u.0));
+    transform.validate().map_err(|e| SceneError::Invalid { location: ctx.file.display().to_string(), message: format!("[map] {e}") })?;
+    let far = m.far.as_ref().map(|v| *v.get_ref());
+    if let (Some(v), Some(f)) = (&m.far, far)
+        && !(f > 0.0) {
+            return at(v.span(), format!("[map] far = {f}: expected a distance > 0 (map units)"));
+        }
+    let intensity = m.intensity.as_ref().map_or(1.0, |v| *v.get_ref());
+    if let Some(v) = &m.intensity
+        && !(intensity.is_finite() && intensity >= 0.0) {
+            return at(v.span(), format!("[map] intensity = {intensity}: expected a finite number >= 0"));
+        }
     Ok(MapSpec {
         radiance: PathBuf::from(m.radiance),
         depth: m.depth.map(PathBuf::from),
         depth_channel: m.depth_channel,
         transform,
-        far: m.far,
+        far,
         intensity,
     })
 }
