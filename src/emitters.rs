@@ -72,6 +72,7 @@ pub struct MapSurfaces {
     ///
     /// [`uniform_footprint`]: MapSurfaces::uniform_footprint
     uniform: Vec<u64>,
+    agreement: DepthAgreement,
 }
 
 /// Bit `i` of bitset `b`.
@@ -117,21 +118,86 @@ fn depth_gradient_normal(map: &LightDepthMap, origin: Vec3, x: usize, y: usize) 
 /// positioned texel `t` lies on, looking past synthetic geometry (the map was captured without
 /// it), and whether that mesh is support; `None` where the first such hit is not within
 /// tolerance of the texel's depth.
+/// Also the distance to that first hit, if there is one (for [`DepthAgreement`]).
 fn modelled_normal<E: RayEngine>(
     engine: &E,
     class_of: &(impl Fn(u32) -> PrimClass + Sync),
     origin: Vec3,
     t: &crate::map::Texel,
-) -> (Option<Vec3>, bool) {
-    let Some(hit) = first_modelled_hit(engine, class_of, Ray::new(origin, t.dir_world)) else { return (None, false) };
+) -> (Option<Vec3>, bool, Option<f32>) {
+    let Some(hit) = first_modelled_hit(engine, class_of, Ray::new(origin, t.dir_world)) else { return (None, false, None) };
     if (hit.t - t.depth).abs() >= depth_tolerance(t) {
-        return (None, false);
+        return (None, false, Some(hit.t));
     }
     let mut n = hit.ng.normalize_or_zero();
     if n.dot(t.dir_world) > 0.0 {
         n = -n;
     }
-    ((n != Vec3::ZERO).then_some(n), class_of(hit.geom_id) == PrimClass::Support)
+    ((n != Vec3::ZERO).then_some(n), class_of(hit.geom_id) == PrimClass::Support, Some(hit.t))
+}
+
+/// How the map's depths agree with the modelled meshes around its origin: a map whose depth is
+/// in other units than the scene (`[map] scale`), or placed or turned otherwise than the room
+/// (`origin`, `rotation`, `up`), finds almost none of its pixels on the meshes, and then every
+/// support surface loses its shadows and light sampling there goes wrong, with nothing else to
+/// tell.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct DepthAgreement {
+    /// Positioned pixels whose centre ray from the map origin meets a modelled mesh.
+    pub seen: usize,
+    /// Of those, the pixels whose depth is that hit's distance (within the scan's tolerance).
+    pub agreeing: usize,
+    /// The median, over `seen`, of the pixel's depth over the hit's distance.
+    pub median_ratio: f32,
+}
+
+impl DepthAgreement {
+    /// Fewer agreeing pixels than this share of those seen is a map that does not fit the room.
+    /// On the default scene a capture of the modelled room agrees at 99.8% of them; the same map
+    /// with its origin moved by 20 cm agrees at 82%, by 1 m at 67%, turned by 10° at 75% and by
+    /// 90° at 55% (a box room is nearly symmetric), and with `scale = 100` at none. Unmodelled
+    /// real objects (furniture left out) and a rough model take a share too, so the test is for
+    /// gross mistakes: depth in other units above all.
+    pub const MIN_SHARE: f64 = 0.5;
+
+    /// A sentence for the user when the map does not fit the modelled meshes; `None` when it
+    /// does, or when too few pixels see a mesh to tell (fewer than 64).
+    pub fn warning(&self) -> Option<String> {
+        if self.seen < 64 || self.agreeing as f64 >= Self::MIN_SHARE * self.seen as f64 {
+            return None;
+        }
+        let r = self.median_ratio;
+        let hint = if (0.8..=1.25).contains(&r) {
+            "the distances match, so check [map] origin, rotation and up".to_string()
+        } else {
+            format!("the map's depth is a median {} times the meshes' distance there: check [map] scale (world units per map depth unit)", if (1e-3..1e4).contains(&r) { format!("{r:.3}") } else { format!("{r:.2e}") })
+        };
+        Some(format!(
+            "the map's depth lies on the modelled meshes at only {} of the {} pixels that see one from the map origin ({:.0}%); {hint}",
+            self.agreeing,
+            self.seen,
+            100.0 * self.agreeing as f64 / self.seen as f64
+        ))
+    }
+}
+
+/// [`DepthAgreement`] over the scanned pixels: (the centre ray's hit agrees, depth over hit
+/// distance or NaN without a hit).
+fn depth_agreement(pixels: impl Iterator<Item = (bool, f32)>) -> DepthAgreement {
+    let (mut agreeing, mut ratios) = (0, Vec::new());
+    for (agrees, ratio) in pixels {
+        if ratio.is_finite() {
+            agreeing += agrees as usize;
+            ratios.push(ratio);
+        }
+    }
+    let seen = ratios.len();
+    let median_ratio = if seen == 0 {
+        f32::NAN
+    } else {
+        *ratios.select_nth_unstable_by(seen / 2, f32::total_cmp).1
+    };
+    DepthAgreement { seen, agreeing, median_ratio }
 }
 
 /// Largest angle between a receiver's normal and a map pixel's emitter normal for the pixel to
@@ -240,13 +306,14 @@ impl MapSurfaces {
         // One pass per pixel: the modelled mesh its light lies on (normal, support bit), else
         // the normal of the surface the map's depths describe (walls a user did not model),
         // then that normal's 1/cos_o at the pixel centre, packed.
-        let (emit, flags): (Vec<[i16; 4]>, Vec<u8>) = (0..w * h)
+        let scanned: Vec<([i16; 4], u8, f32)> = (0..w * h)
             .into_par_iter()
             .map(|i| {
                 let (x, y) = (i % w, i / w);
                 let t = map.texel(x, y);
-                let Some(c) = t.position else { return ([0; 4], 0) };
-                let (modelled, support) = modelled_normal(engine, &class_of, origin, &t);
+                let Some(c) = t.position else { return ([0; 4], 0, f32::NAN) };
+                let (modelled, support, hit_t) = modelled_normal(engine, &class_of, origin, &t);
+                let ratio = hit_t.map_or(f32::NAN, |d| t.depth / d);
                 let edge = has_deeper_neighbour(map, x, y, t.depth);
                 // A silhouette pixel's depth may lie on a mesh its centre ray missed; then that
                 // mesh decides whether the pixel is support too.
@@ -254,18 +321,29 @@ impl MapSurfaces {
                 let on_modelled = modelled.is_some() || near.is_some();
                 let support = support || near == Some(PrimClass::Support);
                 let bits = on_modelled as u8 | (support as u8) << 1 | (edge as u8) << 2;
+                // The agreement counts the centre ray's own verdict (`modelled`), not the
+                // footprint's.
+                let bits = bits | (modelled.is_some() as u8) << 3;
                 let Some(n) = modelled.or_else(|| depth_gradient_normal(map, origin, x, y)) else {
-                    return ([0; 4], bits);
+                    return ([0; 4], bits, ratio);
                 };
                 let co = n.dot((origin - c).normalize_or_zero()).max(MIN_COS_ORIGIN);
-                (encode(n, 1.0 / co), bits)
+                (encode(n, 1.0 / co), bits, ratio)
             })
-            .unzip();
+            .collect();
+        let emit: Vec<[i16; 4]> = scanned.iter().map(|p| p.0).collect();
+        let flags: Vec<u8> = scanned.iter().map(|p| p.1).collect();
+        let agreement = depth_agreement(scanned.into_iter().map(|p| (p.1 >> 3 & 1 != 0, p.2)));
         let flag = |k: u8| pack_bits(w * h, |i| flags[i] >> k & 1 != 0);
         let (modelled, support, silhouette) = (flag(0), flag(1), flag(2));
         let crease = creases(w, h, &emit);
         let uniform = uniform_footprints(w, h, &emit, &modelled, &silhouette, &crease);
-        MapSurfaces { width: w, origin, emit, modelled, support, silhouette, crease, uniform }
+        MapSurfaces { width: w, origin, emit, modelled, support, silhouette, crease, uniform, agreement }
+    }
+
+    /// How the map's depths agree with the modelled meshes ([`DepthAgreement`]).
+    pub fn agreement(&self) -> DepthAgreement {
+        self.agreement
     }
 
     pub fn origin(&self) -> Vec3 {
@@ -476,7 +554,8 @@ pub(crate) fn random_surfaces(w: usize, h: usize, seed: u64) -> MapSurfaces {
     let silhouette = random_bits(0.04);
     let crease = random_bits(0.04);
     let uniform = uniform_footprints(w, h, &emit, &modelled, &silhouette, &crease);
-    MapSurfaces { width: w, origin: Vec3::ZERO, emit, modelled, support: vec![0; (w * h).div_ceil(64)], silhouette, crease, uniform }
+    let agreement = DepthAgreement { seen: 0, agreeing: 0, median_ratio: f32::NAN };
+    MapSurfaces { width: w, origin: Vec3::ZERO, emit, modelled, support: vec![0; (w * h).div_ceil(64)], silhouette, crease, uniform, agreement }
 }
 
 #[cfg(test)]
@@ -604,7 +683,7 @@ mod tests {
     fn pixel_ratio_is_cos_ratio_at_the_centre() {
         let (origin, c, n) = (Vec3::new(1.0, 0.5, 1.5), Vec3::new(0.0, 0.0, 3.0), Vec3::NEG_Z);
         let co = n.dot((origin - c).normalize());
-        let s = MapSurfaces { width: 2, origin, emit: vec![encode(n, 1.0 / co), [0; 4]], modelled: vec![1], support: vec![0], silhouette: vec![0], crease: vec![0], uniform: vec![0] };
+        let s = MapSurfaces { width: 2, origin, emit: vec![encode(n, 1.0 / co), [0; 4]], modelled: vec![1], support: vec![0], silhouette: vec![0], crease: vec![0], uniform: vec![0], agreement: DepthAgreement { seen: 0, agreeing: 0, median_ratio: f32::NAN } };
         for p in [Vec3::new(0.2, -0.3, 0.0), Vec3::new(-1.5, 1.0, 1.0), Vec3::new(3.0, 0.0, 2.9)] {
             let wi = (c - p).normalize();
             let (r, want) = (s.ratio(0, 0, wi), cos_ratio(n, origin, c, p));
@@ -625,5 +704,33 @@ mod tests {
         assert!((cos_ratio(n, origin, x, Vec3::new(0.0, 0.0, 1.0)) - 2.0).abs() < 1e-5);
         // The surface faces away from p.
         assert_eq!(cos_ratio(n, Vec3::ZERO, x, Vec3::new(0.0, 0.0, 3.0)), 0.0);
+    }
+}
+
+#[cfg(test)]
+mod agreement_tests {
+    use super::*;
+
+    /// The warning comes below half the seen pixels agreeing, points at the scale when the
+    /// distances differ and at the placement when they match, and stays quiet with too few
+    /// pixels to tell.
+    #[test]
+    fn a_map_that_does_not_fit_the_room_is_told() {
+        let a = |seen, agreeing, median_ratio| DepthAgreement { seen, agreeing, median_ratio };
+        assert_eq!(a(1000, 998, 1.0).warning(), None);
+        assert_eq!(a(1000, 500, 1.0).warning(), None);
+        let w = a(1000, 0, 100.0).warning().unwrap();
+        assert!(w.contains("0 of the 1000") && w.contains("100.000 times") && w.contains("[map] scale"), "{w}");
+        let w = a(1000, 300, 1.01).warning().unwrap();
+        assert!(w.contains("(30%)") && w.contains("origin, rotation and up") && !w.contains("scale"), "{w}");
+        assert!(a(1000, 10, 1e-6).warning().unwrap().contains("1.00e-6 times"));
+        assert_eq!(a(63, 0, 100.0).warning(), None);
+    }
+
+    #[test]
+    fn the_agreement_counts_only_pixels_whose_ray_meets_a_mesh() {
+        let px = [(true, 1.0), (false, 3.0), (false, f32::NAN), (true, 0.98), (false, 50.0)];
+        assert_eq!(depth_agreement(px.into_iter()), DepthAgreement { seen: 4, agreeing: 2, median_ratio: 3.0 });
+        assert!(depth_agreement(std::iter::empty()).median_ratio.is_nan());
     }
 }

@@ -397,6 +397,12 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
         &self.opts
     }
 
+    /// A warning for the user when the map's depths do not fit the modelled room (see
+    /// [`crate::emitters::DepthAgreement`]); `None` when they do, or without a room to test.
+    pub fn map_depth_warning(&self) -> Option<String> {
+        self.surfaces.as_ref()?.agreement().warning()
+    }
+
     /// The class a mesh is shaded as in the current mode.
     #[inline]
     fn class_of(&self, mesh: u32) -> PrimClass {

@@ -411,6 +411,9 @@ struct Job<'a> {
 impl EngineFn<lightdepth::render::RenderOutcome> for Job<'_> {
     fn call<E: RayEngine>(self, engine: &E) -> lightdepth::render::RenderOutcome {
         let integrator = Integrator::new(engine, self.scene, self.map, self.opts);
+        if let Some(w) = integrator.map_depth_warning() {
+            say!("lightdepth: warning: {w}");
+        }
         render(&integrator, &self.req)
     }
 }

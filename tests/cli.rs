@@ -432,3 +432,27 @@ fn capture_round_trips_through_the_map_loader() {
     let zenith = map.texel(32, 0);
     assert!(zenith.depth < 1.0 && zenith.radiance.x > 5.0, "the lamp is above the capture point: {zenith:?}");
 }
+
+/// A map whose depth is in other units than the scene (here `scale = 100` on the default scene,
+/// whose map is in metres like its room) is told, naming `[map] scale`; the default scene as
+/// shipped renders without a warning.
+#[test]
+fn a_map_in_other_units_than_the_room_is_warned_about() {
+    let d = tmpdir("map-units");
+    let text = std::fs::read_to_string(format!("{ROOT}/scenes/default.toml")).unwrap();
+    let text = text.replace("\"maps/room.exr\"", &format!("\"{ROOT}/scenes/maps/room.exr\""));
+    assert!(text.contains(&format!("{ROOT}/scenes/maps/room.exr")), "the default scene's map is maps/room.exr");
+    let render = |name: &str, text: &str| {
+        let scene = d.join(name);
+        std::fs::write(&scene, text).unwrap();
+        let out = d.join(format!("{name}.exr"));
+        run(&["render", scene.to_str().unwrap(), "-o", out.to_str().unwrap(), "--size", "32x18", "--spp", "1", "-q"])
+    };
+    let (code, _, err) = render("as_shipped.toml", &text);
+    assert_eq!(code, 0, "{err}");
+    assert!(!err.contains("warning"), "{err}");
+    let (code, _, err) = render("scaled.toml", &text.replacen("[map]\n", "[map]\nscale = 100\n", 1));
+    assert_eq!(code, 0, "{err}");
+    assert!(err.contains("warning: the map's depth lies on the modelled meshes at only 0 of the"), "{err}");
+    assert!(err.contains("check [map] scale"), "{err}");
+}
