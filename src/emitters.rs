@@ -181,16 +181,17 @@ impl DepthAgreement {
     }
 }
 
-/// [`DepthAgreement`] over the scanned pixels: (the centre ray's hit agrees, depth over hit
-/// distance or NaN without a hit).
-fn depth_agreement(pixels: impl Iterator<Item = (bool, f32)>) -> DepthAgreement {
-    let (mut agreeing, mut ratios) = (0, Vec::new());
-    for (agrees, ratio) in pixels {
-        if ratio.is_finite() {
-            agreeing += agrees as usize;
-            ratios.push(ratio);
-        }
+/// Per scanned pixel, its flag bits and its depth over the distance to its modelled hit.
+type FlagsAndRatios = (Vec<u8>, Vec<f32>);
+
+/// [`DepthAgreement`] over the scanned pixels: per pixel, does the centre ray's hit agree, and
+/// its depth over the hit's distance (NaN without a hit).
+fn depth_agreement(agrees: impl Iterator<Item = bool>, mut ratios: Vec<f32>) -> DepthAgreement {
+    let mut agreeing = 0;
+    for (a, r) in agrees.zip(&ratios) {
+        agreeing += (a && r.is_finite()) as usize;
     }
+    ratios.retain(|r| r.is_finite());
     let seen = ratios.len();
     let median_ratio = if seen == 0 {
         f32::NAN
@@ -306,12 +307,12 @@ impl MapSurfaces {
         // One pass per pixel: the modelled mesh its light lies on (normal, support bit), else
         // the normal of the surface the map's depths describe (walls a user did not model),
         // then that normal's 1/cos_o at the pixel centre, packed.
-        let scanned: Vec<([i16; 4], u8, f32)> = (0..w * h)
+        let (emit, (flags, ratios)): (Vec<[i16; 4]>, FlagsAndRatios) = (0..w * h)
             .into_par_iter()
             .map(|i| {
                 let (x, y) = (i % w, i / w);
                 let t = map.texel(x, y);
-                let Some(c) = t.position else { return ([0; 4], 0, f32::NAN) };
+                let Some(c) = t.position else { return ([0; 4], (0, f32::NAN)) };
                 let (modelled, support, hit_t) = modelled_normal(engine, &class_of, origin, &t);
                 let ratio = hit_t.map_or(f32::NAN, |d| t.depth / d);
                 let edge = has_deeper_neighbour(map, x, y, t.depth);
@@ -325,15 +326,13 @@ impl MapSurfaces {
                 // footprint's.
                 let bits = bits | (modelled.is_some() as u8) << 3;
                 let Some(n) = modelled.or_else(|| depth_gradient_normal(map, origin, x, y)) else {
-                    return ([0; 4], bits, ratio);
+                    return ([0; 4], (bits, ratio));
                 };
                 let co = n.dot((origin - c).normalize_or_zero()).max(MIN_COS_ORIGIN);
-                (encode(n, 1.0 / co), bits, ratio)
+                (encode(n, 1.0 / co), (bits, ratio))
             })
-            .collect();
-        let emit: Vec<[i16; 4]> = scanned.iter().map(|p| p.0).collect();
-        let flags: Vec<u8> = scanned.iter().map(|p| p.1).collect();
-        let agreement = depth_agreement(scanned.into_iter().map(|p| (p.1 >> 3 & 1 != 0, p.2)));
+            .unzip();
+        let agreement = depth_agreement(flags.iter().map(|f| f >> 3 & 1 != 0), ratios);
         let flag = |k: u8| pack_bits(w * h, |i| flags[i] >> k & 1 != 0);
         let (modelled, support, silhouette) = (flag(0), flag(1), flag(2));
         let crease = creases(w, h, &emit);
@@ -729,8 +728,9 @@ mod agreement_tests {
 
     #[test]
     fn the_agreement_counts_only_pixels_whose_ray_meets_a_mesh() {
-        let px = [(true, 1.0), (false, 3.0), (false, f32::NAN), (true, 0.98), (false, 50.0)];
-        assert_eq!(depth_agreement(px.into_iter()), DepthAgreement { seen: 4, agreeing: 2, median_ratio: 3.0 });
-        assert!(depth_agreement(std::iter::empty()).median_ratio.is_nan());
+        let agrees = [true, false, false, true, false];
+        let ratios = vec![1.0, 3.0, f32::NAN, 0.98, 50.0];
+        assert_eq!(depth_agreement(agrees.into_iter(), ratios), DepthAgreement { seen: 4, agreeing: 2, median_ratio: 3.0 });
+        assert!(depth_agreement(std::iter::empty(), Vec::new()).median_ratio.is_nan());
     }
 }

@@ -98,13 +98,15 @@ impl PixelSum {
         self.samples >= a.min_spp.max(2) && self.noise().is_some_and(|e| e < a.threshold as f64)
     }
 
-    /// The samples this pixel is likely still to take under `a`, of `spp` in all: the noise
-    /// falls as 1/√n, so it reaches the threshold after n·(noise/threshold)² samples (at least
-    /// `min_spp`, at most `spp`). For the time-left estimate only; with fewer than two samples,
-    /// all of the rest.
-    pub fn samples_to_go(&self, a: &AdaptiveSampling, spp: u32) -> u32 {
+    /// The samples this pixel is likely to have taken when its noise test passes under `a`, of
+    /// `spp` in all (its sample count if it has converged): the noise falls as 1/√n, so it
+    /// reaches the threshold after n·(noise/threshold)² samples (at least `min_spp` and one more
+    /// than it has, at most `spp`). Per sample: the render tests the noise only between passes,
+    /// so the caller rounds this up to the end of a pass. For the time-left estimate only; with
+    /// fewer than two samples, `spp`.
+    pub fn samples_needed(&self, a: &AdaptiveSampling, spp: u32) -> u32 {
         if self.converged(a) {
-            return 0;
+            return self.samples;
         }
         let need = match self.noise() {
             Some(e) => {
@@ -113,7 +115,7 @@ impl PixelSum {
             }
             None => spp,
         };
-        need.max(a.min_spp).min(spp).saturating_sub(self.samples)
+        need.max(a.min_spp).max(self.samples.saturating_add(1)).min(spp)
     }
 
     /// Add one sample's beauty and alpha only (the [`crate::scene::Passes::Beauty`] film); the
@@ -360,13 +362,13 @@ pub fn write_atomically(
 ) -> Result<(), FilmError> {
     let err = |message: String| FilmError::Write { path: path.to_path_buf(), message };
     let tmp = temporary_for(path)?;
-    pending().push(tmp.clone());
+    let guard = Pending::register(&tmp);
     let written = write(&tmp);
     // The rename and the end of the entry happen under the lock, so that
     // `remove_pending_temporaries` sees either the temporary file or the renamed one, never a
     // file it would remove after the rename.
     let mut list = pending();
-    list.retain(|p| p != &tmp);
+    guard.finish(&mut list);
     match written {
         Ok(()) => std::fs::rename(&tmp, path).map_err(|e| {
             let _ = std::fs::remove_file(&tmp);
@@ -375,6 +377,33 @@ pub fn write_atomically(
         Err(m) => {
             let _ = std::fs::remove_file(&tmp);
             Err(err(m))
+        }
+    }
+}
+
+/// A temporary file's entry in [`PENDING`] while it is written. Dropped without
+/// [`Pending::finish`] (the writer panicked), it takes the entry and the half-written file away.
+struct Pending(Option<std::path::PathBuf>);
+
+impl Pending {
+    fn register(tmp: &Path) -> Pending {
+        pending().push(tmp.to_path_buf());
+        Pending(Some(tmp.to_path_buf()))
+    }
+
+    /// End the entry, with the list's lock held by the caller.
+    fn finish(mut self, list: &mut Vec<std::path::PathBuf>) {
+        if let Some(tmp) = self.0.take() {
+            list.retain(|p| p != &tmp);
+        }
+    }
+}
+
+impl Drop for Pending {
+    fn drop(&mut self) {
+        if let Some(tmp) = self.0.take() {
+            pending().retain(|p| p != &tmp);
+            let _ = std::fs::remove_file(&tmp);
         }
     }
 }
@@ -586,11 +615,11 @@ mod tests {
         assert_eq!(m.depth, MISS_DEPTH);
     }
 
-    /// The prediction of the samples a pixel still takes is where its noise test first passes,
-    /// for a pixel whose samples keep their spread; 0 once converged, all the rest before two
-    /// samples, never past `spp`.
+    /// The prediction of the samples a pixel takes is where its noise test first passes, for a
+    /// pixel whose samples keep their spread; its own count once converged, all of `spp` before
+    /// two samples, never past `spp`, always one more than it has while it has not converged.
     #[test]
-    fn samples_to_go_predicts_where_the_noise_test_passes() {
+    fn samples_needed_predicts_where_the_noise_test_passes() {
         let a = AdaptiveSampling { threshold: 0.05, min_spp: 16 };
         let mut p = PixelSum::EMPTY;
         let mut s = SampleValue::BLACK;
@@ -601,22 +630,50 @@ mod tests {
             p.track(&s);
         };
         add(&mut p, 0);
-        assert_eq!(p.samples_to_go(&a, 1000), 999);
+        assert_eq!(p.samples_needed(&a, 1000), 1000);
         for i in 1..16 {
             add(&mut p, i);
         }
-        let predicted = p.samples + p.samples_to_go(&a, 1000);
+        let predicted = p.samples_needed(&a, 1000);
         assert!(predicted > 16, "{predicted}");
-        assert_eq!(p.samples_to_go(&a, 40), 40 - 16);
+        assert_eq!(p.samples_needed(&a, 40), 40);
         let mut i = 16;
         while !p.converged(&a) {
             add(&mut p, i);
             i += 1;
         }
-        // The two-valued stream's variance estimate settles, so the prediction lands within
-        // a few samples of where the test passes (here at about 400).
-        assert!(p.samples.abs_diff(predicted) <= predicted / 20, "{} against {predicted}", p.samples);
-        assert_eq!(p.samples_to_go(&a, 1000), 0);
+        // The two-valued stream's variance estimate settles, so the prediction from 16 samples
+        // (107) lands within a few samples of where the test passes (102).
+        assert!(p.samples.abs_diff(predicted) <= predicted / 10, "{} against {predicted}", p.samples);
+        assert_eq!(p.samples_needed(&a, 1000), p.samples);
+        // At the threshold exactly the test (noise < threshold) has not passed: one more at least.
+        let mut q = PixelSum::EMPTY;
+        for i in 0..16 {
+            add(&mut q, i);
+        }
+        let at = AdaptiveSampling { threshold: q.noise().unwrap() as f32, min_spp: 16 };
+        if !q.converged(&at) {
+            assert!(q.samples_needed(&at, 1000) > 16);
+        }
+    }
+
+    /// A writer that panics leaves neither its half-written temporary file nor its entry among
+    /// the files a second Ctrl-C would remove.
+    #[test]
+    fn a_panicking_writer_leaves_no_temporary_file() {
+        let dir = std::env::temp_dir().join(format!("ld-film-panic-{}", std::process::id()));
+        let path = dir.join("frame.exr");
+        let result = std::panic::catch_unwind(|| {
+            write_atomically(&path, |tmp| {
+                std::fs::write(tmp, b"half a frame").unwrap();
+                panic!("the encoder failed");
+            })
+        });
+        assert!(result.is_err());
+        let left: Vec<_> = std::fs::read_dir(&dir).unwrap().filter_map(|e| e.ok()).map(|e| e.file_name()).collect();
+        assert!(left.is_empty(), "{left:?}");
+        assert!(!pending().iter().any(|p| p.starts_with(&dir)));
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]

@@ -371,7 +371,9 @@ fn interrupt_flag() -> Result<Arc<AtomicBool>> {
             for _ in signals.forever() {
                 if seen.swap(true, Ordering::SeqCst) {
                     let _held = lightdepth::film::remove_pending_temporaries();
-                    std::process::exit(130);
+                    // `_exit`: no atexit handlers or C++ static destructors (Embree's, TBB's)
+                    // run while worker threads are still inside them.
+                    signal_hook::low_level::exit(130);
                 }
             }
         })

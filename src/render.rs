@@ -62,7 +62,7 @@ pub struct RenderOutcome {
 const MAX_PASS: u32 = 16;
 /// The time the rest of a render will take, `elapsed` into it: `work_left` pixel samples at the
 /// rate since `mark`, the time at which `work_done` stood at the mark's count (the end of the
-/// first pass, or the previous progress line); capped by what a time limit leaves.
+/// first pass, or a pass 2 to 4 s ago); capped by what a time limit leaves.
 ///
 /// The first pass is never in the rate: it also builds the tables that are filled on first use
 /// (support lights, E0's grid nodes), and on the default scene at 320×180, 64 spp, it took 0.3 s
@@ -81,12 +81,34 @@ fn time_left(elapsed: Duration, mark: Option<(Duration, u64)>, work_done: u64, w
 
 /// Pixel samples the rest of a render is likely to take after `done` of `spp` samples per
 /// pixel: all of them for every pixel, or under adaptive sampling each pixel's own prediction
-/// ([`PixelSum::samples_to_go`]).
+/// ([`PixelSum::samples_needed`]) taken up to the end of the pass in which the render will find
+/// it converged (the noise is tested between passes).
 fn work_left(film: &Film, adaptive: Option<AdaptiveSampling>, done: u32, spp: u32) -> u64 {
     match adaptive {
         None => film.pixels.len() as u64 * spp.saturating_sub(done) as u64,
-        Some(a) => film.pixels.par_iter().map(|px| px.samples_to_go(&a, spp) as u64).sum(),
+        Some(a) => {
+            let ends = pass_ends(spp);
+            film.pixels
+                .par_iter()
+                .map(|px| {
+                    let need = px.samples_needed(&a, spp);
+                    let end = ends.get(ends.partition_point(|&e| e < need)).copied().unwrap_or(spp);
+                    end.saturating_sub(px.samples) as u64
+                })
+                .sum()
+        }
     }
+}
+
+/// The samples per pixel at the end of each pass of [`passes`]`(spp)`.
+fn pass_ends(spp: u32) -> Vec<u32> {
+    passes(spp)
+        .iter()
+        .scan(0, |done, &n| {
+            *done += n;
+            Some(*done)
+        })
+        .collect()
 }
 
 /// Least time between two plain progress lines (without a terminal).
@@ -246,6 +268,7 @@ pub fn render<E: RayEngine>(integrator: &Integrator<'_, E>, req: &RenderRequest<
     // window starts (time, work done then).
     let mut work_done = 0u64;
     let mut mark: Option<(Duration, u64)> = None;
+    let mut next_mark: Option<(Duration, u64)> = None;
     for (pass_index, &n) in plan.iter().enumerate() {
         if stop.load(Ordering::Relaxed) {
             break;
@@ -275,10 +298,23 @@ pub fn render<E: RayEngine>(integrator: &Integrator<'_, E>, req: &RenderRequest<
         if !stop.load(Ordering::Relaxed) {
             completed += 1;
         }
+        let now = start.elapsed();
         if pass_index == 0 {
-            mark = Some((start.elapsed(), 0));
+            mark = Some((now, 0));
         } else {
             work_done += pass_work.load(Ordering::Relaxed);
+        }
+        // The rate window: from `mark` to now, at least PROGRESS_INTERVAL long once it can be
+        // (so that it holds enough passes to be steady) and at most twice that (so that it holds
+        // only the latest ones): a new start is noted each PROGRESS_INTERVAL and taken up one
+        // interval later.
+        if let Some((t, _)) = next_mark.or(mark)
+            && now.saturating_sub(t) >= PROGRESS_INTERVAL
+        {
+            if next_mark.is_some() {
+                mark = next_mark;
+            }
+            next_mark = Some((now, work_done));
         }
         if req.progress {
             let last = pass_index + 1 == plan.len() || stop.load(Ordering::Relaxed);
@@ -288,14 +324,7 @@ pub fn render<E: RayEngine>(integrator: &Integrator<'_, E>, req: &RenderRequest<
             let line_due = last || last_line.is_none_or(|t| t.elapsed() >= PROGRESS_INTERVAL);
             let to_go = (!last && (bar.is_some() || line_due)).then(|| work_left(&film, req.adaptive, first, req.spp));
             let left = if let Some(to_go) = to_go {
-                let now = start.elapsed();
-                let left = time_left(now, mark, work_done, to_go, req.time_limit);
-                // The rate window moves on once it is PROGRESS_INTERVAL long, so that it holds
-                // enough passes to be steady and only the latest ones.
-                if left.is_some() && mark.is_some_and(|(t, _)| now.saturating_sub(t) >= PROGRESS_INTERVAL) {
-                    mark = Some((now, work_done));
-                }
-                left
+                time_left(now, mark, work_done, to_go, req.time_limit)
             } else {
                 None
             };
@@ -341,11 +370,11 @@ pub fn render<E: RayEngine>(integrator: &Integrator<'_, E>, req: &RenderRequest<
 
 #[cfg(test)]
 mod tests {
-    use super::{passes, time_left};
+    use super::{pass_ends, passes, time_left};
     use std::time::Duration;
 
-    /// The estimate scales the time since its mark (the first pass's end, or the previous
-    /// estimate) by the pixel samples still to take over those taken since; a time limit caps
+    /// The estimate scales the time since its mark (the first pass's end, or a pass 2 to 4 s
+    /// before) by the pixel samples still to take over those taken since; a time limit caps
     /// it; with no work since the mark (the first pass alone, which also builds tables) there is
     /// none.
     #[test]
@@ -371,5 +400,6 @@ mod tests {
             assert!(p.iter().all(|&n| (1..=16).contains(&n)));
         }
         assert_eq!(passes(8), vec![1, 1, 2, 4]);
+        assert_eq!(pass_ends(70), vec![1, 2, 4, 8, 16, 32, 48, 64, 70]);
     }
 }

@@ -4,7 +4,9 @@
 //! fails, or when the loaded mesh shows a problem tobj lets through (a face of one or two
 //! vertices, which it makes a degenerate triangle; a vertex that is not finite), the file is read
 //! once more, here, line by line, following tobj 4's rules, to find the first line with that
-//! problem. A successful load never comes here.
+//! problem. A load without such signs never comes here; one whose mesh holds a triangle with
+//! a repeated vertex (`[a, b, b]`: also what tobj makes of a line element `l` and of a face
+//! written `f 1 2 2`, both accepted) reads the file once more to tell them from a short face.
 //!
 //! tobj's rules, from its source: a `v` line is `x y z`, `x y z w` (divided by w, which must not
 //! be 0) or `x y z r g b`; `vt` takes the first 2 numbers, `vn` 3; an `f` or `l` line lists
@@ -314,7 +316,7 @@ impl Scan {
         // tobj's colours are a list apart, as long as the coloured `v` lines: a vertex past it
         // has none.
         for (line, index) in std::mem::take(&mut self.vertex_refs) {
-            if self.colors > 0 && index * 3 + 2 >= self.colors && index < self.positions {
+            if self.colors > 0 && index < self.positions && index.saturating_mul(3).saturating_add(2) >= self.colors {
                 let m = format!(
                     "vertex {} has no colour, but {} of the `v` lines have one (r g b after x y z): give every vertex a colour or none",
                     index + 1,
