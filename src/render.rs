@@ -60,44 +60,102 @@ pub struct RenderOutcome {
 
 /// Most samples a pixel takes in one pass.
 const MAX_PASS: u32 = 16;
-/// The time the rest of a render will take, `elapsed` into it: `work_left` pixel samples at the
-/// rate since `mark`, the time at which `work_done` stood at the mark's count (the end of the
-/// first pass, or a pass 2 to 4 s ago); capped by what a time limit leaves.
+/// The time the rest of a render will take, `elapsed` into it: `cost_left` (thread time the
+/// pixel samples still to take will cost) at the pace since `mark`, in which the rows took
+/// `cost_done` of thread time; capped by what a time limit leaves. The mark is the end of the
+/// first pass, or a pass 2 to 4 s ago.
 ///
-/// The first pass is never in the rate: it also builds the tables that are filled on first use
+/// The first pass is never in the pace: it also builds the tables that are filled on first use
 /// (support lights, E0's grid nodes), and on the default scene at 320×180, 64 spp, it took 0.3 s
 /// for one sample per pixel against about 0.05 s for each later one (an estimate from it said
-/// 21 s where 3 s were left). The latest passes' rate rather than the mean since the first
-/// pass, because under adaptive sampling the pixels still sampling are the noisy ones, whose
-/// samples cost more: on the default scene at 640×360, 1024 spp, noise threshold 0.01, a pixel
-/// sample took about 1.5× as long after 100 samples per pixel as in the first 16. `None` until
-/// work has been done since the mark.
-fn time_left(elapsed: Duration, mark: Option<(Duration, u64)>, work_done: u64, work_left: u64, limit: Option<Duration>) -> Option<Duration> {
-    let (t0, w0) = mark?;
-    let work = work_done.checked_sub(w0).filter(|&w| w > 0)?;
-    let rest = elapsed.saturating_sub(t0).mul_f64(work_left as f64 / work as f64);
+/// 21 s where 3 s were left). The latest passes' pace rather than the mean since the first pass,
+/// and costs per row rather than one per pixel sample, because under adaptive sampling the
+/// pixels still sampling are the noisy ones, whose samples cost more, and the rows that hold them
+/// leave the threads less to share. `None` until work has been done since the mark.
+fn time_left(elapsed: Duration, mark: Option<Duration>, cost_done: f64, cost_left: f64, limit: Option<Duration>) -> Option<Duration> {
+    let t0 = mark?;
+    if !(cost_done > 0.0) {
+        return None;
+    }
+    let rest = elapsed.saturating_sub(t0).mul_f64((cost_left / cost_done).min(1e9));
     Some(limit.map_or(rest, |l| rest.min(l.saturating_sub(elapsed))))
 }
 
-/// Pixel samples the rest of a render is likely to take after `done` of `spp` samples per
-/// pixel: all of them for every pixel, or under adaptive sampling each pixel's own prediction
+/// Per row of the region, the thread time its passes took and the pixel samples they took, since
+/// the rate window's start (`mark`) and since the next start (`next_mark`).
+struct RowCosts {
+    since_mark: Vec<[AtomicU64; 2]>,
+    since_next: Vec<[AtomicU64; 2]>,
+}
+
+impl RowCosts {
+    fn new(rows: usize) -> RowCosts {
+        let zeros = || (0..rows).map(|_| [AtomicU64::new(0), AtomicU64::new(0)]).collect();
+        RowCosts { since_mark: zeros(), since_next: zeros() }
+    }
+
+    fn add(&self, row: usize, nanos: u64, samples: u64) {
+        for set in [&self.since_mark, &self.since_next] {
+            set[row][0].fetch_add(nanos, Ordering::Relaxed);
+            set[row][1].fetch_add(samples, Ordering::Relaxed);
+        }
+    }
+
+    /// The window moves on: what was counted since the next start is now since the start, and
+    /// the next start is now.
+    fn advance(&mut self) {
+        std::mem::swap(&mut self.since_mark, &mut self.since_next);
+        self.restart_next();
+    }
+
+    /// The next start is now.
+    fn restart_next(&mut self) {
+        for c in &self.since_next {
+            c[0].store(0, Ordering::Relaxed);
+            c[1].store(0, Ordering::Relaxed);
+        }
+    }
+
+    /// (thread time since the mark, the thread time `left[r]` more pixel samples of each row
+    /// `r` will take at its own cost per sample since the mark), in nanoseconds. A row that took
+    /// no samples since the mark is costed at the mean.
+    fn done_and_left(&self, left: &[u64]) -> (f64, f64) {
+        let get = |c: &[AtomicU64; 2]| (c[0].load(Ordering::Relaxed) as f64, c[1].load(Ordering::Relaxed) as f64);
+        let (t, n) = self.since_mark.iter().map(get).fold((0.0, 0.0), |(a, b), (t, n)| (a + t, b + n));
+        let mean = if n > 0.0 { t / n } else { 0.0 };
+        let cost = self
+            .since_mark
+            .iter()
+            .zip(left)
+            .map(|(c, &l)| {
+                let (t, n) = get(c);
+                l as f64 * if n > 0.0 { t / n } else { mean }
+            })
+            .sum();
+        (t, cost)
+    }
+}
+
+/// Pixel samples each row of the region is likely still to take after `done` of `spp` samples
+/// per pixel: all of them for every pixel, or under adaptive sampling each pixel's own prediction
 /// ([`PixelSum::samples_needed`]) taken up to the end of the pass in which the render will find
 /// it converged (the noise is tested between passes).
-fn work_left(film: &Film, adaptive: Option<AdaptiveSampling>, done: u32, spp: u32) -> u64 {
-    match adaptive {
-        None => film.pixels.len() as u64 * spp.saturating_sub(done) as u64,
-        Some(a) => {
-            let ends = pass_ends(spp);
-            film.pixels
-                .par_iter()
+fn work_left(film: &Film, width: usize, adaptive: Option<AdaptiveSampling>, done: u32, spp: u32) -> Vec<u64> {
+    let ends = pass_ends(spp);
+    film.pixels
+        .par_chunks(width.max(1))
+        .map(|row| match adaptive {
+            None => row.len() as u64 * spp.saturating_sub(done) as u64,
+            Some(a) => row
+                .iter()
                 .map(|px| {
                     let need = px.samples_needed(&a, spp);
                     let end = ends.get(ends.partition_point(|&e| e < need)).copied().unwrap_or(spp);
                     end.saturating_sub(px.samples) as u64
                 })
-                .sum()
-        }
-    }
+                .sum(),
+        })
+        .collect()
 }
 
 /// The samples per pixel at the end of each pass of [`passes`]`(spp)`.
@@ -266,14 +324,13 @@ pub fn render<E: RayEngine>(integrator: &Integrator<'_, E>, req: &RenderRequest<
     let mut last_line: Option<Instant> = None;
     // Pixel samples rendered since the first pass, and where the time-left estimate's rate
     // window starts (time, work done then).
-    let mut work_done = 0u64;
-    let mut mark: Option<(Duration, u64)> = None;
-    let mut next_mark: Option<(Duration, u64)> = None;
+    let mut mark: Option<Duration> = None;
+    let mut next_mark: Option<Duration> = None;
+    let mut costs = RowCosts::new(region.height() as usize);
     for (pass_index, &n) in plan.iter().enumerate() {
         if stop.load(Ordering::Relaxed) {
             break;
         }
-        let pass_work = AtomicU64::new(0);
         film.pixels.par_chunks_mut(width.max(1)).enumerate().for_each(|(row, pixels)| {
             if stop.load(Ordering::Relaxed) {
                 return;
@@ -285,8 +342,11 @@ pub fn render<E: RayEngine>(integrator: &Integrator<'_, E>, req: &RenderRequest<
             let y = region.y0 + row as u32;
             let mut c = Counters::default();
             let row = RowPass { y, x0: region.x0, first, n, inv_size, camera: &camera, req };
+            let t0 = Instant::now();
             let sampled = render_row(integrator, &row, pixels, &mut c);
-            pass_work.fetch_add(sampled * n as u64, Ordering::Relaxed);
+            if pass_index > 0 {
+                costs.add(y as usize - region.y0 as usize, t0.elapsed().as_nanos() as u64, sampled * n as u64);
+            }
             closest.fetch_add(c.closest_rays, Ordering::Relaxed);
             shadow.fetch_add(c.shadow_rays, Ordering::Relaxed);
             nonfinite.fetch_add(c.non_finite, Ordering::Relaxed);
@@ -300,21 +360,22 @@ pub fn render<E: RayEngine>(integrator: &Integrator<'_, E>, req: &RenderRequest<
         }
         let now = start.elapsed();
         if pass_index == 0 {
-            mark = Some((now, 0));
-        } else {
-            work_done += pass_work.load(Ordering::Relaxed);
+            mark = Some(now);
         }
         // The rate window: from `mark` to now, at least PROGRESS_INTERVAL long once it can be
         // (so that it holds enough passes to be steady) and at most twice that (so that it holds
         // only the latest ones): a new start is noted each PROGRESS_INTERVAL and taken up one
         // interval later.
-        if let Some((t, _)) = next_mark.or(mark)
+        if let Some(t) = next_mark.or(mark)
             && now.saturating_sub(t) >= PROGRESS_INTERVAL
         {
             if next_mark.is_some() {
                 mark = next_mark;
+                costs.advance();
+            } else {
+                costs.restart_next();
             }
-            next_mark = Some((now, work_done));
+            next_mark = Some(now);
         }
         if req.progress {
             let last = pass_index + 1 == plan.len() || stop.load(Ordering::Relaxed);
@@ -322,12 +383,12 @@ pub fn render<E: RayEngine>(integrator: &Integrator<'_, E>, req: &RenderRequest<
             // and between them at most one line per PROGRESS_INTERVAL, so a long render does
             // not write hundreds of lines. The bar's message is updated after every pass.
             let line_due = last || last_line.is_none_or(|t| t.elapsed() >= PROGRESS_INTERVAL);
-            let to_go = (!last && (bar.is_some() || line_due)).then(|| work_left(&film, req.adaptive, first, req.spp));
-            let left = if let Some(to_go) = to_go {
-                time_left(now, mark, work_done, to_go, req.time_limit)
-            } else {
-                None
-            };
+            let rows_to_go = (!last && (bar.is_some() || line_due)).then(|| work_left(&film, width, req.adaptive, first, req.spp));
+            let to_go = rows_to_go.as_ref().map(|r| r.iter().sum::<u64>());
+            let left = rows_to_go.and_then(|r| {
+                let (done, left) = costs.done_and_left(&r);
+                time_left(now, mark, done, left, req.time_limit)
+            });
             let left = left.map_or(String::new(), |t| format!(", about {:.0} s left", t.as_secs_f64()));
             let msg = format!(
                 "pass {}/{}: {} of {} samples per pixel, {:.1} s{left}",
@@ -370,26 +431,43 @@ pub fn render<E: RayEngine>(integrator: &Integrator<'_, E>, req: &RenderRequest<
 
 #[cfg(test)]
 mod tests {
-    use super::{pass_ends, passes, time_left};
+    use super::{RowCosts, pass_ends, passes, time_left};
     use std::time::Duration;
 
     /// The estimate scales the time since its mark (the first pass's end, or a pass 2 to 4 s
-    /// before) by the pixel samples still to take over those taken since; a time limit caps
-    /// it; with no work since the mark (the first pass alone, which also builds tables) there is
-    /// none.
+    /// before) by the thread time still to spend over that spent since; a time limit caps it;
+    /// with nothing done since the mark (the first pass alone, which also builds tables) there
+    /// is none.
     #[test]
-    fn time_left_scales_by_the_work_to_go_and_stops_at_the_limit() {
+    fn time_left_scales_by_the_cost_to_go_and_stops_at_the_limit() {
         let s = Duration::from_secs;
-        let mark = Some((s(4), 0));
-        assert_eq!(time_left(s(10), None, 15, 64, None), None);
-        assert_eq!(time_left(s(4), mark, 0, 64, None), None);
-        // 15 pixel samples in the 6 s after the mark: 0.4 s each, 48 to go.
-        assert_eq!(time_left(s(10), mark, 15, 48, None), Some(Duration::from_millis(19_200)));
-        // Only the work since a later mark counts: 10 samples in 2 s.
-        assert_eq!(time_left(s(10), Some((s(8), 5)), 15, 48, None), Some(Duration::from_millis(9_600)));
-        assert_eq!(time_left(s(10), mark, 15, 0, None), Some(s(0)));
-        assert_eq!(time_left(s(10), mark, 15, 48, Some(s(25))), Some(s(15)));
-        assert_eq!(time_left(s(30), mark, 15, 48, Some(s(25))), Some(s(0)));
+        let mark = Some(s(4));
+        assert_eq!(time_left(s(10), None, 15.0, 64.0, None), None);
+        assert_eq!(time_left(s(4), mark, 0.0, 64.0, None), None);
+        // 15 units of work in the 6 s after the mark: 0.4 s each, 48 to go.
+        assert_eq!(time_left(s(10), mark, 15.0, 48.0, None), Some(Duration::from_millis(19_200)));
+        assert_eq!(time_left(s(10), mark, 15.0, 0.0, None), Some(s(0)));
+        assert_eq!(time_left(s(10), mark, 15.0, 48.0, Some(s(25))), Some(s(15)));
+        assert_eq!(time_left(s(30), mark, 15.0, 48.0, Some(s(25))), Some(s(0)));
+    }
+
+    /// Each row's samples to go are costed at that row's own time per sample in the window; a
+    /// row without samples in it at the mean; the window's start moves on with `advance`.
+    #[test]
+    fn rows_are_costed_at_their_own_pace() {
+        let mut c = RowCosts::new(3);
+        c.add(0, 100, 10); // 10 ns a sample
+        c.add(1, 600, 20); // 30 ns a sample
+        // Row 2 took nothing: the mean, 700 / 30 ns a sample.
+        let (done, left) = c.done_and_left(&[5, 2, 3]);
+        assert_eq!(done, 700.0);
+        assert!((left - (50.0 + 60.0 + 70.0)).abs() < 1e-9, "{left}");
+        c.restart_next();
+        c.add(0, 40, 1);
+        c.advance();
+        assert_eq!(c.done_and_left(&[1, 0, 0]), (40.0, 40.0));
+        c.advance();
+        assert_eq!(c.done_and_left(&[1, 1, 1]), (0.0, 0.0));
     }
 
     #[test]
