@@ -138,7 +138,17 @@ struct Forward {
     target: Target,
     /// 0-based.
     index: usize,
-    message: String,
+    /// As written, and how many of its kind had been read at its line (the message is made
+    /// only if it is reported: a file written faces first has one of these per reference).
+    written: isize,
+    read: usize,
+}
+
+impl Forward {
+    fn message(&self) -> String {
+        let (what, many) = self.target.words();
+        format!("{what} {} is past the {} {many} read so far", self.written, self.read)
+    }
 }
 
 #[derive(Default)]
@@ -286,9 +296,9 @@ impl Scan {
             }
         }
         if index >= read {
-            let message = format!("{what} {r} is past the {read} {many} read so far");
-            self.so_far.entry(target.problem()).or_insert((line, message.clone()));
-            self.forward.push(Forward { line, target, index, message });
+            let f = Forward { line, target, index, written: r, read };
+            self.so_far.entry(target.problem()).or_insert_with(|| (line, f.message()));
+            self.forward.push(f);
         }
     }
 
@@ -308,7 +318,7 @@ impl Scan {
                 Target::Normal => (self.normals, self.normals > 0),
             };
             if checked && f.index >= read {
-                self.note(f.target.problem(), f.line, f.message);
+                self.note(f.target.problem(), f.line, f.message());
             } else if f.target == Target::Vertex {
                 self.non_finite_use(f.index);
             }
