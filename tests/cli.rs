@@ -349,7 +349,7 @@ fn a_second_signal_during_the_write_leaves_no_temporary_file() {
     let out = d.join("frame.exr");
     std::fs::write(&out, "the previous frame").unwrap();
     let mut child = Command::new(BIN)
-        .args(["render", &example(), "-o", out.to_str().unwrap(), "--size", "1536x768", "--spp", "1", "-q"])
+        .args(["render", &example(), "-o", out.to_str().unwrap(), "--size", "2048x1024", "--spp", "1", "-q"])
         .stdin(Stdio::null())
         .stdout(Stdio::null())
         .stderr(Stdio::piped())
@@ -365,9 +365,12 @@ fn a_second_signal_during_the_write_leaves_no_temporary_file() {
         assert!(start.elapsed() < Duration::from_secs(120), "no write started");
         std::thread::sleep(Duration::from_millis(1));
     }
+    // The two signals 100 ms apart: signals of one kind that arrive before the handling thread
+    // reads them count once (a person's two presses of Ctrl-C are farther apart than that), and
+    // the EXR and PNG writes of this frame take over a second.
     for _ in 0..2 {
         assert!(Command::new("kill").args(["-INT", &pid]).status().unwrap().success());
-        std::thread::sleep(Duration::from_millis(5));
+        std::thread::sleep(Duration::from_millis(100));
     }
     let status = child.wait().unwrap();
     let mut err = String::new();
