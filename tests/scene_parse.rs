@@ -684,9 +684,9 @@ fn obj_errors_name_the_line() {
     has(&e, &[&at(7), "face vertex index out of bounds", "face index -4 counts back past the first of the 3 vertices read so far"]);
     let e = load(&format!("{tri}f 0 1 2\n"));
     has(&e, &[&at(6), "face index 0", "OBJ indices start at 1"]);
-    // A line element (`l`) with a bad index is found too.
-    let e = load(&format!("{tri}f 1 2 3\nl 1 7\n"));
-    has(&e, &[&at(7), "face index 7 is past the 3 vertices read so far"]);
+    // Line elements (`l`) are skipped, their references too; the lines keep their numbers.
+    let e = load(&format!("{tri}l 1 7\nl 1 2 3\nf 1 2 3\nf 1 2 9\n"));
+    has(&e, &[&at(9), "face index 9 is past the 3 vertices read so far"]);
     // A forward reference within an object is accepted (as tobj does), so the line blamed is
     // the one past every vertex, not the earlier forward one.
     let e = load("o a\nf 4 5 6\nv 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nv 1 0 1\nv 0 1 1\nf 1 2 9\n");
@@ -803,4 +803,17 @@ fn render_and_map_values_are_reported_at_their_line() {
         has(&e, &[at]);
         has(&e, words);
     }
+}
+
+/// An OBJ's line elements (`l`, as CAD and scan tools write outlines and guides) are not
+/// surfaces: they are skipped, where tobj read a polyline of three or more points as a filled
+/// polygon and one of two as a degenerate triangle.
+#[test]
+fn obj_line_elements_are_not_rendered_as_faces() {
+    let dir = tmp_dir("objpolyline");
+    std::fs::write(dir.join("m.obj"), "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 1 1 0\nf 1 2 3\nl 1 2 4 3 1\n  l 2 4\nl\t3 4\n").unwrap();
+    let file = dir.join("scene.toml");
+    std::fs::write(&file, "[[mesh]]\nname = \"m\"\nfile = \"m.obj\"\n").unwrap();
+    let scene = Scene::load(&file).unwrap();
+    assert_eq!(scene.meshes[0].indices.len(), 1, "{:?}", scene.meshes[0].indices);
 }

@@ -7,7 +7,7 @@
 //! counter-clockwise seen from the front, the side the normals point to.
 
 use std::fs::File;
-use std::io::{BufReader, Read};
+use std::io::{BufRead, BufReader, Read};
 use std::path::Path;
 
 use glam::{Mat3, Mat4, Quat, Vec2, Vec3};
@@ -314,6 +314,41 @@ pub fn load_file(path: &Path) -> Result<RawMesh, FileError> {
     }
 }
 
+/// An OBJ file as tobj is given it: each line element (a line whose first word is `l`) as an
+/// empty line, so that the lines keep their numbers.
+struct WithoutLineElements<R> {
+    inner: R,
+    line: Vec<u8>,
+    pos: usize,
+}
+
+impl<R: BufRead> WithoutLineElements<R> {
+    fn new(inner: R) -> Self {
+        WithoutLineElements { inner, line: Vec::new(), pos: 0 }
+    }
+}
+
+impl<R: BufRead> Read for WithoutLineElements<R> {
+    fn read(&mut self, out: &mut [u8]) -> std::io::Result<usize> {
+        if self.pos == self.line.len() {
+            self.line.clear();
+            self.pos = 0;
+            if self.inner.read_until(b'\n', &mut self.line)? == 0 {
+                return Ok(0);
+            }
+            let first = self.line.split(|b| b.is_ascii_whitespace()).find(|w| !w.is_empty());
+            if first == Some(b"l") {
+                self.line.clear();
+                self.line.push(b'\n');
+            }
+        }
+        let n = out.len().min(self.line.len() - self.pos);
+        out[..n].copy_from_slice(&self.line[self.pos..self.pos + n]);
+        self.pos += n;
+        Ok(n)
+    }
+}
+
 fn load_obj(path: &Path) -> Result<RawMesh, FileError> {
     use super::obj_lines::{self, Problem};
     // tobj's errors carry no line: the file is scanned for it then (and only then).
@@ -323,7 +358,12 @@ fn load_obj(path: &Path) -> Result<RawMesh, FileError> {
         None => FileError { line: None, message },
     };
     let opts = tobj::LoadOptions { single_index: true, triangulate: true, ..Default::default() };
-    let (models, _materials) = tobj::load_obj(path, &opts).map_err(|e| {
+    let file = File::open(path).map_err(|e| format!("cannot read OBJ: {e}"))?;
+    // Line elements are skipped: tobj reads `l` like `f`, so a polyline of three or more points
+    // became a filled polygon. Materials are the scene's, so `mtllib` files are not read.
+    let mut reader = BufReader::new(WithoutLineElements::new(BufReader::new(file)));
+    let no_mtl = |_: &Path| -> tobj::MTLLoadResult { Err(tobj::LoadError::OpenFileFailed) };
+    let (models, _materials) = tobj::load_obj_buf(&mut reader, &opts, no_mtl).map_err(|e| {
         let message = format!("cannot read OBJ: {e}");
         match Problem::of(&e) {
             Some(p) => at_line(p, message),
@@ -345,8 +385,8 @@ fn load_obj(path: &Path) -> Result<RawMesh, FileError> {
         out.append(RawMesh { positions, normals, uvs, indices });
     }
     // tobj makes a face of one or two vertices a degenerate triangle [a, a, a] or [a, b, b], as
-    // it does a line element (`l`) and as a face written `f 1 2 2` comes out: only a scan can
-    // tell the first kind, an error, from the others.
+    // a face written `f 1 2 2` comes out: only a scan can tell the first kind, an error, from
+    // the other.
     if out.indices.iter().any(|t| t[1] == t[2])
         && let Some((line, message)) = obj_lines::find(path, Problem::ShortFace)
     {

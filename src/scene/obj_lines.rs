@@ -5,11 +5,12 @@
 //! vertices, which it makes a degenerate triangle; a vertex that is not finite), the file is read
 //! once more, here, line by line, following tobj 4's rules, to find the first line with that
 //! problem. A load without such signs never comes here; one whose mesh holds a triangle with
-//! a repeated vertex (`[a, b, b]`: also what tobj makes of a line element `l` and of a face
-//! written `f 1 2 2`, both accepted) reads the file once more to tell them from a short face.
+//! a repeated vertex (`[a, b, b]`: also what tobj makes of a face written `f 1 2 2`, which is
+//! accepted) reads the file once more to tell it from a short face. Line elements (`l`) are
+//! skipped by the loader, and here.
 //!
 //! tobj's rules, from its source: a `v` line is `x y z`, `x y z w` (divided by w, which must not
-//! be 0) or `x y z r g b`; `vt` takes the first 2 numbers, `vn` 3; an `f` or `l` line lists
+//! be 0) or `x y z r g b`; `vt` takes the first 2 numbers, `vn` 3; an `f` line lists
 //! `v`, `v/vt`, `v/vt/vn` or `v//vn` references, positive from 1 or negative counting back from
 //! the last read. The references are resolved when an object ends (at `o`, `g` or the end of the
 //! file; also at some `usemtl`, which this scan does not follow), against everything read by
@@ -31,9 +32,9 @@ pub(crate) enum Problem {
     Position,
     Texcoord,
     Normal,
-    /// An `f`/`l` line whose references do not parse (face parse error).
+    /// An `f` line whose references do not parse (face parse error).
     Face,
-    /// An `f`/`l` line with no references (invalid polygon).
+    /// An `f` line with no references (invalid polygon).
     EmptyFace,
     /// An `f` line of one or two vertices (tobj makes it a degenerate triangle).
     ShortFace,
@@ -195,7 +196,8 @@ impl Scan {
                 }
                 self.normals += 1;
             }
-            Some(kind @ ("f" | "l")) => self.face(line, kind, words),
+            // Line elements are skipped by the loader (see `mesh::load_obj`).
+            Some("f") => self.face(line, words),
             Some("o" | "g") => self.end_object(),
             Some("usemtl") if text.split_once(' ').is_none_or(|(_, n)| n.trim().is_empty()) => {
                 self.note(Problem::Usemtl, line, "usemtl needs a material name".into());
@@ -233,7 +235,7 @@ impl Scan {
         }
     }
 
-    fn face<'a>(&mut self, line: usize, kind: &str, words: impl Iterator<Item = &'a str>) {
+    fn face<'a>(&mut self, line: usize, words: impl Iterator<Item = &'a str>) {
         let mut n = 0;
         for word in words {
             n += 1;
@@ -259,9 +261,8 @@ impl Scan {
             }
         }
         match n {
-            0 if kind == "f" => self.note(Problem::EmptyFace, line, "a face needs at least 3 vertices, this one has none".into()),
-            0 => self.note(Problem::EmptyFace, line, "a line needs at least 2 vertices, this one has none".into()),
-            1 | 2 if kind == "f" => {
+            0 => self.note(Problem::EmptyFace, line, "a face needs at least 3 vertices, this one has none".into()),
+            1 | 2 => {
                 let m = format!("a face needs at least 3 vertices, this one has {n} (a line is written `l`)");
                 self.note(Problem::ShortFace, line, m);
             }
