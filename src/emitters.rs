@@ -117,8 +117,8 @@ fn depth_gradient_normal(map: &LightDepthMap, origin: Vec3, x: usize, y: usize) 
 /// The normal (facing the map `origin`) of the environment or support mesh that the light of
 /// positioned texel `t` lies on, looking past synthetic geometry (the map was captured without
 /// it), and whether that mesh is support; `None` where the first such hit is not within
-/// tolerance of the texel's depth.
-/// Also the distance to that first hit, if there is one (for [`DepthAgreement`]).
+/// tolerance of the texel's depth; and the distance to that first hit, if there is one (for
+/// [`DepthAgreement`]).
 fn modelled_normal<E: RayEngine>(
     engine: &E,
     class_of: &(impl Fn(u32) -> PrimClass + Sync),
@@ -138,9 +138,10 @@ fn modelled_normal<E: RayEngine>(
 
 /// How the map's depths agree with the modelled meshes around its origin: a map whose depth is
 /// in other units than the scene (`[map] scale`), or placed or turned otherwise than the room
-/// (`origin`, `rotation`, `up`), finds almost none of its pixels on the meshes, and then every
-/// support surface loses its shadows and light sampling there goes wrong, with nothing else to
-/// tell.
+/// (`origin`, `rotation`, `up`), finds almost none of its pixels on the meshes; then the room's
+/// points the map cannot see, its support pixels and its lights' surfaces are all taken wrongly
+/// (with `scale = 100` on the default scene the table top is painted onto the floor), with
+/// nothing else to tell.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct DepthAgreement {
     /// Positioned pixels whose centre ray from the map origin meets a modelled mesh.
@@ -152,6 +153,9 @@ pub struct DepthAgreement {
 }
 
 impl DepthAgreement {
+    /// Nothing scanned (maps built in tests).
+    pub const NONE: DepthAgreement = DepthAgreement { seen: 0, agreeing: 0, median_ratio: f32::NAN };
+
     /// Fewer agreeing pixels than this share of those seen is a map that does not fit the room.
     /// On the default scene a capture of the modelled room agrees at 99.8% of them; the same map
     /// with its origin moved by 20 cm agrees at 82%, by 1 m at 67%, turned by 10° at 75% and by
@@ -553,8 +557,7 @@ pub(crate) fn random_surfaces(w: usize, h: usize, seed: u64) -> MapSurfaces {
     let silhouette = random_bits(0.04);
     let crease = random_bits(0.04);
     let uniform = uniform_footprints(w, h, &emit, &modelled, &silhouette, &crease);
-    let agreement = DepthAgreement { seen: 0, agreeing: 0, median_ratio: f32::NAN };
-    MapSurfaces { width: w, origin: Vec3::ZERO, emit, modelled, support: vec![0; (w * h).div_ceil(64)], silhouette, crease, uniform, agreement }
+    MapSurfaces { width: w, origin: Vec3::ZERO, emit, modelled, support: vec![0; (w * h).div_ceil(64)], silhouette, crease, uniform, agreement: DepthAgreement::NONE }
 }
 
 #[cfg(test)]
@@ -682,7 +685,7 @@ mod tests {
     fn pixel_ratio_is_cos_ratio_at_the_centre() {
         let (origin, c, n) = (Vec3::new(1.0, 0.5, 1.5), Vec3::new(0.0, 0.0, 3.0), Vec3::NEG_Z);
         let co = n.dot((origin - c).normalize());
-        let s = MapSurfaces { width: 2, origin, emit: vec![encode(n, 1.0 / co), [0; 4]], modelled: vec![1], support: vec![0], silhouette: vec![0], crease: vec![0], uniform: vec![0], agreement: DepthAgreement { seen: 0, agreeing: 0, median_ratio: f32::NAN } };
+        let s = MapSurfaces { width: 2, origin, emit: vec![encode(n, 1.0 / co), [0; 4]], modelled: vec![1], support: vec![0], silhouette: vec![0], crease: vec![0], uniform: vec![0], agreement: DepthAgreement::NONE };
         for p in [Vec3::new(0.2, -0.3, 0.0), Vec3::new(-1.5, 1.0, 1.0), Vec3::new(3.0, 0.0, 2.9)] {
             let wi = (c - p).normalize();
             let (r, want) = (s.ratio(0, 0, wi), cos_ratio(n, origin, c, p));

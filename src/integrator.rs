@@ -178,6 +178,13 @@ pub struct Integrator<'a, E: RayEngine> {
     hidden_fallback: bool,
 }
 
+/// Where a shadow ray to an emitter sample `ls` ends: the sample point lifted off its triangle
+/// towards the receiver (by the coarse bound: the ray only ends a little early).
+#[inline]
+fn shadow_end(ls: &crate::lights::TriangleLightSample) -> Vec3 {
+    offset_origin_coarse(ls.position, if ls.normal.dot(ls.wi) > 0.0 { -ls.normal } else { ls.normal })
+}
+
 /// Power heuristic (β = 2) weight of a strategy with pdf `a` against one with pdf `b`. Where
 /// the squares overflow (pdfs beyond ~1.8e19), the weight comes from the pdfs' ratio instead;
 /// with no other strategy (b not > 0) it is 1.
@@ -565,7 +572,7 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
         } else {
             let uc = ((uc - self.map_select) / (1.0 - self.map_select)).min(1.0 - f32::EPSILON);
             let ls = self.tri_lights.sample(uc, u, s.p)?;
-            let end = offset_origin_coarse(ls.position, if ls.normal.dot(ls.wi) > 0.0 { -ls.normal } else { ls.normal });
+            let end = shadow_end(&ls);
             (ls.wi, ls.radiance, ls.pdf * (1.0 - self.map_select), Some(end), 1e-4)
         };
         let transmissive = bsdf.is_transmissive();
@@ -651,7 +658,7 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
         if cos <= 0.0 {
             return Vec3::ZERO;
         }
-        let end = offset_origin_coarse(ls.position, if ls.normal.dot(ls.wi) > 0.0 { -ls.normal } else { ls.normal });
+        let end = shadow_end(&ls);
         c.shadow_rays += 1;
         if self.engine.occluded(&self.shadow_ray(s, n, ls.wi, Some(end), 1e-4), PrimClass::Support) {
             return Vec3::ZERO;

@@ -209,8 +209,8 @@ struct RowPass<'r, 'a> {
 /// settings and table pointers are loaded once per row. Reached through the rayon closure's
 /// captures, they were reloaded at every path's start (about 80 instructions per sample, by
 /// callgrind), because the compiler had to assume the Embree calls in between might change them.
-#[inline(never)]
 /// Returns the number of pixels that took samples (all but the converged ones).
+#[inline(never)]
 fn render_row<E: RayEngine>(integrator: &Integrator<'_, E>, row: &RowPass<'_, '_>, pixels: &mut [PixelSum], c: &mut Counters) -> u64 {
     let RowPass { y, x0, first, n, inv_size, camera, req } = *row;
     let beauty_only = req.passes == Passes::Beauty;
@@ -322,8 +322,8 @@ pub fn render<E: RayEngine>(integrator: &Integrator<'_, E>, req: &RenderRequest<
     let mut first = 0u32;
     let mut completed = 0;
     let mut last_line: Option<Instant> = None;
-    // Pixel samples rendered since the first pass, and where the time-left estimate's rate
-    // window starts (time, work done then).
+    // The time-left estimate's rate window: its start, the next start, and the rows' thread
+    // time and pixel samples since each.
     let mut mark: Option<Duration> = None;
     let mut next_mark: Option<Duration> = None;
     let mut costs = RowCosts::new(region.height() as usize);

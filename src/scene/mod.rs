@@ -116,6 +116,14 @@ impl Ctx<'_> {
         Err(SceneError::Invalid { location: self.at(span), message: message.into() })
     }
 
+    /// [`Self::err`] at `span` where the value is written, else at the file.
+    fn err_at<T>(&self, span: Option<std::ops::Range<usize>>, message: impl Into<String>) -> Result<T, SceneError> {
+        match span {
+            Some(span) => self.err(span, message),
+            None => self.err_file(message),
+        }
+    }
+
     fn err_file<T>(&self, message: impl Into<String>) -> Result<T, SceneError> {
         Err(SceneError::Invalid { location: self.file.display().to_string(), message: message.into() })
     }
@@ -266,14 +274,14 @@ impl Scene {
 fn render_settings(ctx: &Ctx<'_>, r: file::RenderTable) -> Result<RenderSettings, SceneError> {
     let d = RenderSettings::default();
     let mut s = RenderSettings {
-        width: r.width.as_ref().map_or(d.width, |v| *v.get_ref()),
-        height: r.height.as_ref().map_or(d.height, |v| *v.get_ref()),
-        spp: r.spp.as_ref().map_or(d.spp, |v| *v.get_ref()),
+        width: value(&r.width).unwrap_or(d.width),
+        height: value(&r.height).unwrap_or(d.height),
+        spp: value(&r.spp).unwrap_or(d.spp),
         max_bounces: r.max_bounces.unwrap_or(d.max_bounces),
         rr_depth: r.rr_depth.unwrap_or(d.rr_depth),
         seed: r.seed.unwrap_or(d.seed),
-        clamp_indirect: r.clamp_indirect.as_ref().map(|v| *v.get_ref()),
-        caustic_roughness: r.caustic_roughness.as_ref().map(|v| *v.get_ref()),
+        clamp_indirect: value(&r.clamp_indirect),
+        caustic_roughness: value(&r.caustic_roughness),
         lighting: r.lighting.map_or(d.lighting, |p| p.0),
         support_estimator: r.support_estimator.map_or(d.support_estimator, |p| p.0),
         light_patches: r.light_patches.map_or(d.light_patches, |p| p.0),
@@ -284,57 +292,60 @@ fn render_settings(ctx: &Ctx<'_>, r: file::RenderTable) -> Result<RenderSettings
         adaptive: None,
         accel: r.accel.map_or(d.accel, |p| p.0),
     };
-    // Each message is at the value it is about (`file:line:column`), or at the file for a value
-    // left to its default.
-    let at = |v: Option<std::ops::Range<usize>>, message: String| match v {
-        Some(span) => ctx.err(span, message),
-        None => ctx.err_file(message),
-    };
-    let span_of = |v: &Option<Spanned<u32>>| v.as_ref().map(|v| v.span());
-    match (&r.noise_threshold, &r.adaptive_min_spp) {
-        (Some(t), _) if !(t.get_ref().is_finite() && *t.get_ref() > 0.0) => {
-            return at(Some(t.span()), format!("[render] noise_threshold = {}: expected a finite number > 0 (omit it to take spp samples everywhere)", t.get_ref()));
+    // Each message is at the value it is about (`file:line:column`).
+    let (threshold, min) = (&r.noise_threshold, &r.adaptive_min_spp);
+    match (value(threshold), value(min)) {
+        (Some(t), _) if !(t.is_finite() && t > 0.0) => {
+            return ctx.err_at(span(threshold), format!("[render] noise_threshold = {t}: expected a finite number > 0 (omit it to take spp samples everywhere)"));
         }
-        (Some(threshold), min) => {
-            let min_spp = min.as_ref().map_or(AdaptiveSampling::DEFAULT_MIN_SPP, |m| *m.get_ref());
+        (Some(threshold), min_spp) => {
+            let min_spp = min_spp.unwrap_or(AdaptiveSampling::DEFAULT_MIN_SPP);
             if min_spp == 0 {
-                return at(span_of(min), "[render] adaptive_min_spp = 0: expected at least 1 sample".into());
+                return ctx.err_at(span(min), "[render] adaptive_min_spp = 0: expected at least 1 sample");
             }
-            s.adaptive = Some(AdaptiveSampling { threshold: *threshold.get_ref(), min_spp });
+            s.adaptive = Some(AdaptiveSampling { threshold, min_spp });
         }
-        (None, Some(m)) => {
-            return at(Some(m.span()), "[render] adaptive_min_spp needs noise_threshold (adaptive sampling is off without it)".into());
+        (None, Some(_)) => {
+            return ctx.err_at(span(min), "[render] adaptive_min_spp needs noise_threshold (adaptive sampling is off without it)");
         }
         (None, None) => {}
     }
-    for (name, v, value) in [("width", &r.width, s.width), ("height", &r.height, s.height), ("spp", &r.spp, s.spp)] {
-        if value == 0 {
-            return at(span_of(v), format!("[render] {name} = 0: expected at least 1"));
+    for (name, v, got) in [("width", &r.width, s.width), ("height", &r.height, s.height), ("spp", &r.spp, s.spp)] {
+        if got == 0 {
+            return ctx.err_at(span(v), format!("[render] {name} = 0: expected at least 1"));
         }
-        if name != "spp" && value > MAX_FRAME_SIDE {
-            return at(span_of(v), format!("[render] {name} = {value}: expected at most {MAX_FRAME_SIDE} pixels"));
+        if name != "spp" && got > MAX_FRAME_SIDE {
+            return ctx.err_at(span(v), format!("[render] {name} = {got}: expected at most {MAX_FRAME_SIDE} pixels"));
         }
     }
-    let span_f = |v: &Option<Spanned<f32>>| v.as_ref().map(|v| v.span());
     if let Some(c) = s.clamp_indirect
         && !(c.is_finite() && c > 0.0) {
-            return at(span_f(&r.clamp_indirect), format!("[render] clamp_indirect = {c}: expected a finite number > 0 (omit it for no clamp)"));
+            return ctx.err_at(span(&r.clamp_indirect), format!("[render] clamp_indirect = {c}: expected a finite number > 0 (omit it for no clamp)"));
         }
     if let Some(c) = s.caustic_roughness
         && !(c.is_finite() && c > 0.0 && c <= 1.0) {
-            return at(
-                span_f(&r.caustic_roughness),
+            return ctx.err_at(
+                span(&r.caustic_roughness),
                 format!("[render] caustic_roughness = {c}: expected a roughness in (0, 1] (omit it for exact specular caustics)"),
             );
         }
-    if let Some(v) = &r.filter_radius {
-        let rad = *v.get_ref();
+    if let Some(rad) = value(&r.filter_radius) {
         if !(rad.is_finite() && (0.5..=16.0).contains(&rad)) {
-            return at(Some(v.span()), format!("[render] filter_radius = {rad}: expected pixels in [0.5, 16]"));
+            return ctx.err_at(span(&r.filter_radius), format!("[render] filter_radius = {rad}: expected pixels in [0.5, 16]"));
         }
         s.filter = s.filter.with_radius(rad);
     }
     Ok(s)
+}
+
+/// The value of an optional field kept with its place in the text.
+fn value<T: Copy>(v: &Option<Spanned<T>>) -> Option<T> {
+    v.as_ref().map(|v| *v.get_ref())
+}
+
+/// Where an optional field is written, if it is.
+fn span<T>(v: &Option<Spanned<T>>) -> Option<std::ops::Range<usize>> {
+    v.as_ref().map(|v| v.span())
 }
 
 /// A `rotation` as written (XYZ Euler degrees), checked before it becomes a quaternion (whose
@@ -348,35 +359,30 @@ fn euler_degrees(rotation: Option<[f32; 3]>) -> Result<Vec3, String> {
 }
 
 fn map_spec(ctx: &Ctx<'_>, m: file::MapTable) -> Result<MapSpec, SceneError> {
-    let at = |v: std::ops::Range<usize>, message: String| ctx.err(v, message);
-    let value = |v: &Option<Spanned<[f32; 3]>>| v.as_ref().map(|v| *v.get_ref());
+    // Only a written value can be bad, so each message is at its `file:line:column`.
     let rotation = match euler_degrees(value(&m.rotation)) {
         Ok(r) => r,
-        // Only a written rotation can be bad.
-        Err(e) => return at(m.rotation.as_ref().map_or(0..0, |v| v.span()), format!("[map] {e}")),
+        Err(e) => return ctx.err_at(span(&m.rotation), format!("[map] {e}")),
     };
     let origin = v3(value(&m.origin).unwrap_or([0.0; 3]));
-    if let Some(o) = &m.origin
-        && !origin.is_finite() {
-            return at(o.span(), format!("[map] origin = {origin}: expected a finite point"));
-        }
-    let scale = m.scale.as_ref().map_or(1.0, |v| *v.get_ref());
-    if let Some(v) = &m.scale
-        && !(scale.is_finite() && scale > 0.0) {
-            return at(v.span(), format!("[map] scale = {scale}: expected a finite number > 0 (world units per map unit)"));
-        }
+    if !origin.is_finite() {
+        return ctx.err_at(span(&m.origin), format!("[map] origin = {origin}: expected a finite point"));
+    }
+    let scale = value(&m.scale).unwrap_or(1.0);
+    if !(scale.is_finite() && scale > 0.0) {
+        return ctx.err_at(span(&m.scale), format!("[map] scale = {scale}: expected a finite number > 0 (world units per map unit)"));
+    }
     let transform = MapTransform::new(origin, rotation, scale, m.up.map_or(Up::Z, |u| u.0));
     transform.validate().map_err(|e| SceneError::Invalid { location: ctx.file.display().to_string(), message: format!("[map] {e}") })?;
-    let far = m.far.as_ref().map(|v| *v.get_ref());
-    if let (Some(v), Some(f)) = (&m.far, far)
+    let far = value(&m.far);
+    if let Some(f) = far
         && !(f > 0.0) {
-            return at(v.span(), format!("[map] far = {f}: expected a distance > 0 (map units)"));
+            return ctx.err_at(span(&m.far), format!("[map] far = {f}: expected a distance > 0 (map units)"));
         }
-    let intensity = m.intensity.as_ref().map_or(1.0, |v| *v.get_ref());
-    if let Some(v) = &m.intensity
-        && !(intensity.is_finite() && intensity >= 0.0) {
-            return at(v.span(), format!("[map] intensity = {intensity}: expected a finite number >= 0"));
-        }
+    let intensity = value(&m.intensity).unwrap_or(1.0);
+    if !(intensity.is_finite() && intensity >= 0.0) {
+        return ctx.err_at(span(&m.intensity), format!("[map] intensity = {intensity}: expected a finite number >= 0"));
+    }
     Ok(MapSpec {
         radiance: PathBuf::from(m.radiance),
         depth: m.depth.map(PathBuf::from),
