@@ -25,17 +25,29 @@ use lightdepth::scene::{Lighting, Passes, Scene};
 use lightdepth::visibility::PrimClass;
 
 #[derive(Parser)]
-#[command(name = "lightdepth", version, about = "Path-trace synthetic objects into captured 360° scenes lit by light-depth maps")]
+#[command(
+    name = "lightdepth",
+    version,
+    about = "Path-trace synthetic objects into captured 360° scenes lit by light-depth maps",
+    after_help = EXIT_STATUS
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
 }
 
+/// The exit statuses, shown under every command's help.
+const EXIT_STATUS: &str = "Exit status: 0 success, 1 comparison over --max-relmse, 2 bad input (the message names the \
+file, the field and what was expected), 3 render or output failure, 130 interrupted (Ctrl-C or SIGTERM: the image \
+converged so far is written).";
+
 #[derive(Subcommand)]
 enum Command {
     /// Render a scene to a multi-channel EXR (and a PNG preview beside it).
+    #[command(after_help = EXIT_STATUS)]
     Render(RenderArgs),
     /// Render a modelled scene in full mode as an equirectangular light-depth map (depth in A).
+    #[command(after_help = EXIT_STATUS)]
     Capture(CaptureArgs),
     /// Write every mesh of a scene, in world space, as binary PLY (mesh_000.ply, …) plus the
     /// conductor presets (presets.txt) and the default camera (camera.txt), for cross-checks
@@ -44,11 +56,13 @@ enum Command {
     ExportMeshes(ExportArgs),
     /// Error metrics of a render against a reference (RMSE, relMSE, MAE, max), optionally in a
     /// mask, with a false-colour error PNG; `--max-relmse` sets the exit code.
+    #[command(after_help = EXIT_STATUS)]
     Compare(CompareArgs),
 }
 
 #[derive(Args)]
 struct ExportArgs {
+    /// The scene file (TOML).
     scene: PathBuf,
     /// Output folder.
     #[arg(short, long)]
@@ -64,6 +78,7 @@ struct CompareArgs {
     /// Compare only where this channel (e.g. A, shadow.Y) is above --threshold (prefix with ! to invert).
     #[arg(long, value_name = "CHANNEL")]
     mask: Option<String>,
+    /// The mask channel's value above which a pixel is compared.
     #[arg(long, default_value_t = 0.5, allow_negative_numbers = true, value_parser = parse_finite)]
     threshold: f32,
     /// Compare only the pixels [x0, x1) × [y0, y1).
@@ -91,8 +106,8 @@ struct Common {
     /// Sampler seed (overrides the scene's).
     #[arg(long)]
     seed: Option<u64>,
-    /// Ray engine.
-    #[arg(long, default_value = "embree", value_parser = parse_accel)]
+    /// Ray engine: embree (Intel Embree) or bvh (the pure-Rust BVH).
+    #[arg(long, value_name = "embree|bvh", default_value = "embree", value_parser = parse_accel)]
     accel: AccelKind,
     /// Stop after this many seconds (> 0; 0 = no limit) and write what has converged.
     #[arg(long, value_name = "S", allow_negative_numbers = true, value_parser = parse_seconds)]
@@ -104,6 +119,7 @@ struct Common {
 
 #[derive(Args)]
 struct RenderArgs {
+    /// The scene file (TOML; see scenes/default.toml).
     scene: PathBuf,
     /// Output EXR (a PNG preview is written beside it).
     #[arg(short, long, default_value = "out/render.exr", value_parser = parse_exr_path)]
@@ -116,26 +132,28 @@ struct RenderArgs {
     /// Render only the pixels [x0, x1) × [y0, y1).
     #[arg(long, value_name = "x0,y0,x1,y1", value_parser = parse_region)]
     region: Option<[u32; 4]>,
-    /// Lighting mode (overrides the scene's).
-    #[arg(long, value_parser = parse_lighting)]
+    /// Lighting mode (overrides the scene's): light-depth (the map's positioned lights), directional
+    /// (the map as lights at infinity, depth ignored) or full (every mesh as modelled, no map).
+    #[arg(long, value_name = "MODE", value_parser = parse_lighting)]
     lighting: Option<Lighting>,
     /// Frame size (overrides the scene's), e.g. 640x360.
     #[arg(long, value_name = "WxH", value_parser = parse_size)]
     size: Option<(u32, u32)>,
     /// Passes in the EXR (overrides the scene's): all, or beauty (RGBA only).
-    #[arg(long, value_parser = parse_passes)]
+    #[arg(long, value_name = "all|beauty", value_parser = parse_passes)]
     passes: Option<Passes>,
     /// Adaptive sampling threshold (overrides the scene's noise_threshold; 0 = off): pixels stop
     /// once their noise is below it, after adaptive_min_spp samples (16).
     #[arg(long, value_name = "X", allow_negative_numbers = true)]
     noise_threshold: Option<f32>,
     /// Exposure of the PNG preview in stops (-64 to 64).
-    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true, value_parser = parse_exposure)]
+    #[arg(long, value_name = "STOPS", default_value_t = 0.0, allow_negative_numbers = true, value_parser = parse_exposure)]
     exposure: f32,
 }
 
 #[derive(Args)]
 struct CaptureArgs {
+    /// The scene file (TOML) of the modelled room.
     scene: PathBuf,
     /// Capture point (world space).
     #[arg(long, value_name = "x,y,z", value_parser = parse_vec3)]

@@ -136,6 +136,29 @@ fn bad_region_and_bad_accel_exit_2() {
     assert!(err.contains("embree or bvh"), "{err}");
 }
 
+/// Each command's help names the values its options take and the exit statuses, which scripts
+/// depend on; every lighting mode and engine the help names is accepted.
+#[test]
+fn help_names_the_choices_and_the_exit_statuses() {
+    for cmd in ["render", "capture", "compare"] {
+        let (code, out, err) = run(&[cmd, "--help"]);
+        assert_eq!(code, 0, "{err}");
+        for status in ["0 success", "1 comparison", "2 bad input", "3 render or output failure", "130 interrupted"] {
+            assert!(out.contains(status), "{cmd} --help lacks '{status}':\n{out}");
+        }
+    }
+    let (_, out, _) = run(&["render", "--help"]);
+    for want in ["<SCENE>  The scene file", "--accel <embree|bvh>", "--passes <all|beauty>", "light-depth (", "directional (", "full ("] {
+        assert!(out.contains(want), "render --help lacks '{want}':\n{out}");
+    }
+    for (opt, value) in [("--accel", "embree"), ("--accel", "bvh"), ("--lighting", "light-depth"), ("--lighting", "directional"), ("--lighting", "full"), ("--passes", "all"), ("--passes", "beauty")] {
+        // A bad size stops the run after the options parsed: exit 2 naming the size, not the option.
+        let (code, _, err) = run(&["render", &example(), opt, value, "--size", "0x0", "-q"]);
+        assert_eq!(code, 2, "{opt} {value}: {err}");
+        assert!(!err.contains(opt), "{opt} {value} refused: {err}");
+    }
+}
+
 /// Numbers and output names the command line cannot use are refused up front (exit 2, the
 /// option and what it takes named), before anything is rendered or written: a zero sample
 /// count (a black frame otherwise), time limits a `Duration` cannot hold (a panic otherwise),
