@@ -41,12 +41,24 @@ pub enum CompareError {
     Write(#[from] FilmError),
 }
 
+/// What went wrong reading `path` as OpenEXR: a file that is readable but does not start with
+/// OpenEXR's magic number is named as such (the exr crate says "file identifier missing").
+fn read_failure(path: &Path, e: exr::error::Error) -> String {
+    let mut magic = [0u8; 4];
+    let readable = std::fs::File::open(path).and_then(|mut f| std::io::Read::read_exact(&mut f, &mut magic)).is_ok();
+    if readable && magic != [0x76, 0x2f, 0x31, 0x01] {
+        "not an OpenEXR file: compare reads OpenEXR images (a render's .exr, not its PNG preview)".into()
+    } else {
+        e.to_string()
+    }
+}
+
 impl Image {
     /// Load the first layer of an OpenEXR file. Colour is R, G, B (with or without a layer
     /// prefix such as `beauty.`), or Y for greyscale.
     pub fn load(path: &Path) -> Result<Image, CompareError> {
         let img = exr::prelude::read_all_flat_layers_from_file(path)
-            .map_err(|e| CompareError::Read { path: path.to_path_buf(), message: e.to_string() })?;
+            .map_err(|e| CompareError::Read { path: path.to_path_buf(), message: read_failure(path, e) })?;
         let layer = img
             .layer_data
             .into_iter()

@@ -176,6 +176,11 @@ fn bad_input_exits_2_naming_the_file() {
     let garbage = d.join("garbage.exr");
     std::fs::write(&garbage, b"not an exr").unwrap();
     check(&["compare", s(&t), s(&garbage)], s(&garbage));
+    check(&["compare", s(&t), s(&garbage)], "not an OpenEXR file");
+    // A PNG preview given in place of its EXR is named as what it is.
+    let png = d.join("preview.png");
+    image::RgbImage::new(2, 2).save(&png).unwrap();
+    check(&["compare", s(&png), s(&r)], "not an OpenEXR file");
     // A different size names both files.
     let small = d.join("small.exr");
     lightdepth::film::write_map_exr(&small, 2, 2, &[Vec3::ONE; 4], &[0.0; 4]).unwrap();
