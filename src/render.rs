@@ -60,10 +60,12 @@ pub struct RenderOutcome {
 
 /// Most samples a pixel takes in one pass.
 const MAX_PASS: u32 = 16;
-/// The time the rest of a render will take, `elapsed` into it: `cost_left` (thread time the
-/// pixel samples still to take will cost) at the pace since `mark`, in which the rows took
-/// `cost_done` of thread time; capped by what a time limit leaves. The mark is the end of the
-/// first pass, or a pass 2 to 4 s ago.
+/// The time the rest of a render will take, `elapsed` into it, pass by pass: each pass still to
+/// come is given as (the thread time its rows will take, the thread time of its costliest row).
+/// A pass lasts its rows' thread time shared over the threads as busy as they were since `mark`
+/// (the rows took `cost_done` of thread time in that window), and at least as long as its
+/// costliest row, which runs on one thread. Capped by what a time limit leaves. The mark is the
+/// end of the first pass, or a pass 2 to 4 s ago.
 ///
 /// The first pass is never in the pace: it also builds the tables that are filled on first use
 /// (support lights, E0's grid nodes), and on the default scene at 320×180, 64 spp, it took 0.3 s
@@ -71,13 +73,18 @@ const MAX_PASS: u32 = 16;
 /// 21 s where 3 s were left). The latest passes' pace rather than the mean since the first pass,
 /// and costs per row rather than one per pixel sample, because under adaptive sampling the
 /// pixels still sampling are the noisy ones, whose samples cost more, and the rows that hold them
-/// leave the threads less to share. `None` until work has been done since the mark.
-fn time_left(elapsed: Duration, mark: Option<Duration>, cost_done: f64, cost_left: f64, limit: Option<Duration>) -> Option<Duration> {
-    let t0 = mark?;
-    if !(cost_done > 0.0) {
+/// leave the threads less to share: at the end of an adaptive render the last passes hold a
+/// few rows, and each takes a thread of its own while the others wait. `None` until work has
+/// been done since the mark.
+fn time_left(elapsed: Duration, mark: Option<Duration>, cost_done: f64, passes_left: &[(f64, f64)], limit: Option<Duration>) -> Option<Duration> {
+    let window = elapsed.checked_sub(mark?)?.as_secs_f64();
+    if !(cost_done > 0.0 && window > 0.0) {
         return None;
     }
-    let rest = elapsed.saturating_sub(t0).mul_f64((cost_left / cost_done).min(1e9));
+    // Thread seconds per second in the window: how many threads the rows kept busy.
+    let busy = cost_done * 1e-9 / window;
+    let rest: f64 = passes_left.iter().map(|&(sum, max)| (sum * 1e-9 / busy).max(max * 1e-9)).sum();
+    let rest = Duration::from_secs_f64(rest.clamp(0.0, 1e9));
     Some(limit.map_or(rest, |l| rest.min(l.saturating_sub(elapsed))))
 }
 
@@ -116,46 +123,92 @@ impl RowCosts {
         }
     }
 
-    /// (thread time since the mark, the thread time `left[r]` more pixel samples of each row
-    /// `r` will take at its own cost per sample since the mark), in nanoseconds. A row that took
-    /// no samples since the mark is costed at the mean.
-    fn done_and_left(&self, left: &[u64]) -> (f64, f64) {
+    /// (thread time since the mark, each row's thread time per pixel sample since the mark), in
+    /// nanoseconds. A row that took no samples since the mark is costed at the mean.
+    fn done_and_rates(&self) -> (f64, Vec<f64>) {
         let get = |c: &[AtomicU64; 2]| (c[0].load(Ordering::Relaxed) as f64, c[1].load(Ordering::Relaxed) as f64);
         let (t, n) = self.since_mark.iter().map(get).fold((0.0, 0.0), |(a, b), (t, n)| (a + t, b + n));
         let mean = if n > 0.0 { t / n } else { 0.0 };
-        let cost = self
+        let rates = self
             .since_mark
             .iter()
-            .zip(left)
-            .map(|(c, &l)| {
+            .map(|c| {
                 let (t, n) = get(c);
-                l as f64 * if n > 0.0 { t / n } else { mean }
+                if n > 0.0 { t / n } else { mean }
             })
-            .sum();
-        (t, cost)
+            .collect();
+        (t, rates)
     }
 }
 
-/// Pixel samples each row of the region is likely still to take after `done` of `spp` samples
-/// per pixel: all of them for every pixel, or under adaptive sampling each pixel's own prediction
-/// ([`PixelSum::samples_needed`]) taken up to the end of the pass in which the render will find
-/// it converged (the noise is tested between passes).
-fn work_left(film: &Film, width: usize, adaptive: Option<AdaptiveSampling>, done: u32, spp: u32) -> Vec<u64> {
+/// The work still to do, pass by pass: for each row of the region and each pass still to come,
+/// how many of the row's pixels are likely to take that pass's samples.
+struct WorkLeft {
+    /// The sizes (samples per pixel) of the passes still to come.
+    sizes: Vec<u32>,
+    /// Row-major: row `r`'s count for the `k`-th pass to come at `r * sizes.len() + k`.
+    active: Vec<u32>,
+}
+
+impl WorkLeft {
+    /// Pixel samples still to take.
+    fn samples(&self) -> u64 {
+        let k = self.sizes.len().max(1);
+        self.active.chunks(k).map(|row| row.iter().zip(&self.sizes).map(|(&a, &n)| a as u64 * n as u64).sum::<u64>()).sum()
+    }
+
+    /// Per pass to come, (the thread time of all its rows, of its costliest row) at each row's
+    /// `rates` (thread time per pixel sample).
+    fn pass_costs(&self, rates: &[f64]) -> Vec<(f64, f64)> {
+        let k = self.sizes.len();
+        let mut out = vec![(0.0f64, 0.0f64); k];
+        if k == 0 {
+            return out;
+        }
+        for (row, &rate) in self.active.chunks(k).zip(rates) {
+            for ((o, &a), &n) in out.iter_mut().zip(row).zip(&self.sizes) {
+                let c = a as f64 * n as f64 * rate;
+                o.0 += c;
+                o.1 = o.1.max(c);
+            }
+        }
+        out
+    }
+}
+
+/// The pixels of each row of the region likely to take samples in each pass from pass `next` of
+/// `plan` (the pass sizes of [`passes`]`(spp)`) on: every pixel in every pass, or under adaptive
+/// sampling each pixel until the end of the pass in which the render will find it converged by
+/// its own prediction ([`PixelSum::samples_needed`]; the noise is tested between passes).
+fn work_left(film: &Film, width: usize, adaptive: Option<AdaptiveSampling>, plan: &[u32], next: usize) -> WorkLeft {
+    let spp: u32 = plan.iter().sum();
+    let sizes = plan.get(next..).unwrap_or_default().to_vec();
     let ends = pass_ends(spp);
-    film.pixels
+    let k = sizes.len();
+    let rows: Vec<Vec<u32>> = film
+        .pixels
         .par_chunks(width.max(1))
         .map(|row| match adaptive {
-            None => row.len() as u64 * spp.saturating_sub(done) as u64,
-            Some(a) => row
-                .iter()
-                .map(|px| {
+            None => vec![row.len() as u32; k],
+            Some(a) => {
+                // How many of the row's pixels take their last samples in each pass to come,
+                // then summed from the last pass back: those still sampling in each pass.
+                let mut last = vec![0u32; k];
+                for px in row {
                     let need = px.samples_needed(&a, spp);
-                    let end = ends.get(ends.partition_point(|&e| e < need)).copied().unwrap_or(spp);
-                    end.saturating_sub(px.samples) as u64
-                })
-                .sum(),
+                    let end = ends.partition_point(|&e| e < need);
+                    if let Some(slot) = end.checked_sub(next).and_then(|i| last.get_mut(i.min(k.saturating_sub(1)))) {
+                        *slot += 1;
+                    }
+                }
+                for i in (0..k.saturating_sub(1)).rev() {
+                    last[i] += last[i + 1];
+                }
+                last
+            }
         })
-        .collect()
+        .collect();
+    WorkLeft { sizes, active: rows.concat() }
 }
 
 /// The samples per pixel at the end of each pass of [`passes`]`(spp)`.
@@ -383,11 +436,11 @@ pub fn render<E: RayEngine>(integrator: &Integrator<'_, E>, req: &RenderRequest<
             // and between them at most one line per PROGRESS_INTERVAL, so a long render does
             // not write hundreds of lines. The bar's message is updated after every pass.
             let line_due = last || last_line.is_none_or(|t| t.elapsed() >= PROGRESS_INTERVAL);
-            let rows_to_go = (!last && (bar.is_some() || line_due)).then(|| work_left(&film, width, req.adaptive, first, req.spp));
-            let to_go = rows_to_go.as_ref().map(|r| r.iter().sum::<u64>());
-            let left = rows_to_go.and_then(|r| {
-                let (done, left) = costs.done_and_left(&r);
-                time_left(now, mark, done, left, req.time_limit)
+            let work = (!last && (bar.is_some() || line_due)).then(|| work_left(&film, width, req.adaptive, &plan, pass_index + 1));
+            let to_go = work.as_ref().map(WorkLeft::samples);
+            let left = work.and_then(|w| {
+                let (done, rates) = costs.done_and_rates();
+                time_left(now, mark, done, &w.pass_costs(&rates), req.time_limit)
             });
             let left = left.map_or(String::new(), |t| format!(", about {:.0} s left", t.as_secs_f64()));
             let msg = format!(
@@ -431,43 +484,99 @@ pub fn render<E: RayEngine>(integrator: &Integrator<'_, E>, req: &RenderRequest<
 
 #[cfg(test)]
 mod tests {
-    use super::{RowCosts, pass_ends, passes, time_left};
+    use super::{RowCosts, WorkLeft, pass_ends, passes, time_left, work_left};
+    use crate::scene::AdaptiveSampling;
+    use glam::Vec3;
     use std::time::Duration;
 
-    /// The estimate scales the time since its mark (the first pass's end, or a pass 2 to 4 s
-    /// before) by the thread time still to spend over that spent since; a time limit caps it;
-    /// with nothing done since the mark (the first pass alone, which also builds tables) there
-    /// is none.
+    /// A pass to come lasts its rows' thread time over the threads the window kept busy, and at
+    /// least its costliest row's; a time limit caps the sum; with nothing done since the mark
+    /// (the first pass alone, which also builds tables) there is no estimate.
     #[test]
-    fn time_left_scales_by_the_cost_to_go_and_stops_at_the_limit() {
+    fn time_left_shares_each_pass_over_the_busy_threads_and_stops_at_the_limit() {
         let s = Duration::from_secs;
         let mark = Some(s(4));
-        assert_eq!(time_left(s(10), None, 15.0, 64.0, None), None);
-        assert_eq!(time_left(s(4), mark, 0.0, 64.0, None), None);
-        // 15 units of work in the 6 s after the mark: 0.4 s each, 48 to go.
-        assert_eq!(time_left(s(10), mark, 15.0, 48.0, None), Some(Duration::from_millis(19_200)));
-        assert_eq!(time_left(s(10), mark, 15.0, 0.0, None), Some(s(0)));
-        assert_eq!(time_left(s(10), mark, 15.0, 48.0, Some(s(25))), Some(s(15)));
-        assert_eq!(time_left(s(30), mark, 15.0, 48.0, Some(s(25))), Some(s(0)));
+        let ms = Duration::from_millis;
+        // 12 thread seconds in the 6 s since the mark: two threads busy.
+        let two = 12e9;
+        assert_eq!(time_left(s(10), None, two, &[(8e9, 1e9)], None), None);
+        assert_eq!(time_left(s(4), mark, two, &[(8e9, 1e9)], None), None);
+        assert_eq!(time_left(s(10), mark, 0.0, &[(8e9, 1e9)], None), None);
+        // 8 thread seconds over two threads; then 2 over two, but one row alone takes 1.5 s.
+        assert_eq!(time_left(s(10), mark, two, &[(8e9, 1e9), (2e9, 1.5e9)], None), Some(ms(5_500)));
+        // One thread busy in the window (6 thread seconds): the same work takes twice as long,
+        // where no row alone holds it up.
+        assert_eq!(time_left(s(10), mark, 6e9, &[(8e9, 1e9)], None), Some(s(8)));
+        assert_eq!(time_left(s(10), mark, two, &[], None), Some(s(0)));
+        assert_eq!(time_left(s(10), mark, two, &[(8e9, 1e9), (2e9, 1.5e9)], Some(s(12))), Some(s(2)));
+        assert_eq!(time_left(s(30), mark, two, &[(8e9, 1e9)], Some(s(25))), Some(s(0)));
     }
 
-    /// Each row's samples to go are costed at that row's own time per sample in the window; a
-    /// row without samples in it at the mean; the window's start moves on with `advance`.
+    /// Each row is costed at its own time per sample in the window; a row without samples in it
+    /// at the mean; the window's start moves on with `advance`.
     #[test]
     fn rows_are_costed_at_their_own_pace() {
         let mut c = RowCosts::new(3);
         c.add(0, 100, 10); // 10 ns a sample
         c.add(1, 600, 20); // 30 ns a sample
         // Row 2 took nothing: the mean, 700 / 30 ns a sample.
-        let (done, left) = c.done_and_left(&[5, 2, 3]);
+        let (done, rates) = c.done_and_rates();
         assert_eq!(done, 700.0);
-        assert!((left - (50.0 + 60.0 + 70.0)).abs() < 1e-9, "{left}");
+        assert_eq!(rates[..2], [10.0, 30.0]);
+        assert!((rates[2] - 700.0 / 30.0).abs() < 1e-9, "{rates:?}");
         c.restart_next();
         c.add(0, 40, 1);
         c.advance();
-        assert_eq!(c.done_and_left(&[1, 0, 0]), (40.0, 40.0));
+        assert_eq!(c.done_and_rates(), (40.0, vec![40.0; 3]));
         c.advance();
-        assert_eq!(c.done_and_left(&[1, 1, 1]), (0.0, 0.0));
+        assert_eq!(c.done_and_rates(), (0.0, vec![0.0; 3]));
+    }
+
+    /// The work to come, pass by pass: its pixel samples, and per pass the rows' thread time and
+    /// the costliest row's.
+    #[test]
+    fn work_left_costs_each_pass_by_its_rows() {
+        // Passes of 4 and 8 samples to come; row 0 has 3 pixels in both, row 1 one pixel in the
+        // first only.
+        let w = WorkLeft { sizes: vec![4, 8], active: vec![3, 3, 1, 0] };
+        assert_eq!(w.samples(), 3 * 4 + 3 * 8 + 4);
+        let c = w.pass_costs(&[10.0, 100.0]);
+        assert_eq!(c, vec![(120.0 + 400.0, 400.0), (240.0, 240.0)]);
+        assert_eq!(WorkLeft { sizes: vec![], active: vec![] }.pass_costs(&[1.0]), vec![]);
+    }
+
+    /// Without adaptive sampling every pixel takes every pass to come; with it, a converged
+    /// pixel takes none and the others take passes up to the one in which they are predicted to
+    /// converge.
+    #[test]
+    fn work_left_follows_each_pixels_prediction() {
+        use crate::film::{Film, Region};
+        use crate::film::SampleValue;
+        let plan = passes(64); // 1, 1, 2, 4, 8, 16, 16, 16: ends 1, 2, 4, 8, 16, 32, 48, 64
+        let mut film = Film::new(3, 1, Region::full(3, 1));
+        let w = work_left(&film, 3, None, &plan, 5);
+        assert_eq!((w.sizes.clone(), w.active.clone()), (vec![16, 16, 16], vec![3, 3, 3]));
+        // 16 samples each: pixel 0 constant (converged), pixels 1 and 2 noisy.
+        for (i, px) in film.pixels.iter_mut().enumerate() {
+            for k in 0..16 {
+                let v = match i {
+                    0 => 1.0,
+                    1 => [0.9, 1.1][k % 2],
+                    _ => [0.0, 2.0][k % 2],
+                };
+                let s = SampleValue { radiance: Vec3::splat(v), ..SampleValue::BLACK };
+                px.add(&s);
+                px.track(&s);
+            }
+        }
+        let a = AdaptiveSampling { threshold: 0.02, min_spp: 16 };
+        let need: Vec<u32> = film.pixels.iter().map(|p| p.samples_needed(&a, 64)).collect();
+        assert_eq!(need[0], 16, "{need:?}");
+        assert!(need[1] > 16 && need[1] <= 32 && need[2] > 48, "{need:?}");
+        // After pass 5 (16 samples): pixel 1 takes pass 6 only, pixel 2 passes 6 to 8.
+        let w = work_left(&film, 3, Some(a), &plan, 5);
+        assert_eq!(w.active, vec![2, 1, 1]);
+        assert_eq!(w.samples(), 16 * 4);
     }
 
     #[test]
