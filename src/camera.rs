@@ -174,6 +174,22 @@ fn basis(position: Vec3, look_at: Vec3, up: Vec3) -> (Vec3, Vec3, Vec3) {
     (f, r, u)
 }
 
+/// The part of a [`Camera`] a [`Camera::check`] problem is in.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum CameraPart {
+    Position,
+    LookAt,
+    Up,
+    /// The field of view (perspective: given as `fov` or as a focal length).
+    Fov,
+    /// The thin lens (perspective).
+    Lens,
+    /// The equirect camera's orientation (its `up` and `rotation`).
+    Orientation,
+    Ipd,
+    PoleMerge,
+}
+
 /// A camera with a name, as the scene file defines it.
 #[derive(Clone, Debug, PartialEq)]
 pub struct NamedCamera {
@@ -209,15 +225,22 @@ impl Camera {
 
     /// Why this camera cannot render, if it cannot.
     pub fn validate(&self) -> Result<(), String> {
+        self.check().map_err(|(_, message)| message)
+    }
+
+    /// [`Self::validate`], with the part of the camera the problem is in (so that a scene file
+    /// can point at the field that sets it).
+    pub fn check(&self) -> Result<(), (CameraPart, String)> {
         let view = |position: Vec3, look_at: Vec3, up: Vec3| {
-            if !(position.is_finite() && look_at.is_finite() && up.is_finite()) {
-                return Err("position, look_at and up must be finite".to_string());
+            let not_finite = [(CameraPart::Position, position), (CameraPart::LookAt, look_at), (CameraPart::Up, up)];
+            if let Some(&(part, _)) = not_finite.iter().find(|(_, v)| !v.is_finite()) {
+                return Err((part, "position, look_at and up must be finite".to_string()));
             }
             let Some(f) = safe_normalize(look_at - position) else {
-                return Err(format!("look_at {look_at} equals position {position}"));
+                return Err((CameraPart::LookAt, format!("look_at {look_at} equals position {position}")));
             };
             if safe_normalize(f.cross(up)).is_none() {
-                return Err(format!("up {up} is zero or parallel to the view direction {f}"));
+                return Err((CameraPart::Up, format!("up {up} is zero or parallel to the view direction {f}")));
             }
             Ok(())
         };
@@ -225,27 +248,27 @@ impl Camera {
             Camera::Perspective { position, look_at, up, fov_deg, lens, .. } => {
                 view(position, look_at, up)?;
                 if !(MIN_FOV..=MAX_PERSPECTIVE_FOV).contains(&fov_deg) {
-                    return Err(format!("fov = {fov_deg}: expected degrees from {MIN_FOV} to {MAX_PERSPECTIVE_FOV}"));
+                    return Err((CameraPart::Fov, format!("fov = {fov_deg}: expected degrees from {MIN_FOV} to {MAX_PERSPECTIVE_FOV}")));
                 }
                 match lens.and_then(|l| l.problem()) {
-                    Some(p) => Err(p),
+                    Some(p) => Err((CameraPart::Lens, p)),
                     None => Ok(()),
                 }
             }
             Camera::Equirect { position, orientation, stereo } => {
                 if !position.is_finite() {
-                    return Err("position must be finite".into());
+                    return Err((CameraPart::Position, "position must be finite".into()));
                 }
                 if !(orientation.is_finite() && (orientation.length() - 1.0).abs() < 1e-3) {
-                    return Err("orientation must be a unit quaternion".into());
+                    return Err((CameraPart::Orientation, "orientation must be a unit quaternion".into()));
                 }
                 if let Some(s) = stereo {
                     if !(s.ipd >= 0.0 && s.ipd.is_finite()) {
-                        return Err(format!("ipd = {}: expected a finite distance >= 0", s.ipd));
+                        return Err((CameraPart::Ipd, format!("ipd = {}: expected a finite distance >= 0", s.ipd)));
                     }
                     let (a, b) = (s.pole_merge_from, s.pole_merge_to);
                     if !(a >= 0.0 && a < b && b <= 90.0) {
-                        return Err(format!("pole_merge = [{a}, {b}]: expected elevations in degrees with 0 <= from < to <= 90"));
+                        return Err((CameraPart::PoleMerge, format!("pole_merge = [{a}, {b}]: expected elevations in degrees with 0 <= from < to <= 90")));
                     }
                 }
                 Ok(())
@@ -253,7 +276,7 @@ impl Camera {
             Camera::Fisheye { position, look_at, up, fov_deg } => {
                 view(position, look_at, up)?;
                 if !(MIN_FOV..=360.0).contains(&fov_deg) {
-                    return Err(format!("fov = {fov_deg}: expected degrees from {MIN_FOV} to 360"));
+                    return Err((CameraPart::Fov, format!("fov = {fov_deg}: expected degrees from {MIN_FOV} to 360")));
                 }
                 Ok(())
             }

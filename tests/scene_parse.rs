@@ -167,7 +167,7 @@ fn unknown_names_list_the_valid_ones() {
     let e = err("[[camera]]\ntype = \"orthographic\"\n");
     has(&e, &["scene.toml:2:8", "orthographic", "perspective, equirect, fisheye"]);
     let e = err("[[camera]]\ntype = \"perspective\"\nposition = [0,0,0]\nlook_at = [0,0,0]\n");
-    has(&e, &["scene.toml:1:", "look_at", "equals position"]);
+    has(&e, &["scene.toml:4:11", "look_at", "equals position"]);
 
     let s = parse("[[camera]]\nname = \"a\"\ntype = \"perspective\"\nposition = [0,0,0]\nlook_at = [1,0,0]\n[[camera]]\nname = \"b\"\ntype = \"equirect\"\nposition = [0,0,0]\n").unwrap();
     let e = s.camera(Some("c")).unwrap_err().to_string();
@@ -429,7 +429,7 @@ fn map_table_and_render_defaults() {
     let e = err("[map]\nradiance = \"r.exr\"\nrotation = [nan, 0, 90]\n");
     has(&e, &["scene.toml", "[map] rotation = [NaN, 0, 90]", "Euler angles in degrees"]);
     let e = err("[[camera]]\nname = \"pano\"\ntype = \"equirect\"\nposition = [0, 0, 1]\nrotation = [0, inf, 0]\n");
-    has(&e, &["scene.toml:1:1", "camera 'pano'", "rotation = [0, inf, 0]", "Euler angles in degrees"]);
+    has(&e, &["scene.toml:5:12", "camera 'pano'", "rotation = [0, inf, 0]", "Euler angles in degrees"]);
     let e = err("[render]\nspp = 0\n");
     has(&e, &["spp"]);
     let r = parse("[render]\nfilter = \"blackman-harris\"\nfilter_radius = 2\nclamp_indirect = 20\naccel = \"bvh\"\n").unwrap().settings;
@@ -537,7 +537,10 @@ fn camera_lenses_parse_and_bad_ones_are_named() {
     ];
     for (extra, needle) in bad {
         let e = err(&cam(extra));
-        has(&e, &["scene.toml:1:", "camera 'shot'", needle]);
+        // At the field, written from line 6 on (camera_values_are_reported_at_their_line
+        // checks the lines), not at the table on line 1.
+        has(&e, &["scene.toml:", "camera 'shot'", needle]);
+        assert!(!e.contains("scene.toml:1:"), "{e}");
     }
     // Blender's sensor fits: Auto spans the larger image dimension, Vertical the sensor height.
     match parsed("focal_length = 50\nsensor_fit = \"auto\"\n") {
@@ -765,7 +768,10 @@ fn lens_values_are_bounded_and_the_range_is_stated() {
     ];
     for (extra, needle) in bad {
         let e = err(&cam(extra));
-        has(&e, &["scene.toml:1:", "camera 'shot'", needle]);
+        // At the field, written from line 6 on (camera_values_are_reported_at_their_line
+        // checks the lines), not at the table on line 1.
+        has(&e, &["scene.toml:", "camera 'shot'", needle]);
+        assert!(!e.contains("scene.toml:1:"), "{e}");
     }
     // The bounds themselves, and a legitimately extreme shallow focus, are fine.
     assert_eq!(lens("focal_length = 50\nfstop = 0.5\n").map(|l| l.radius), Some(ThinLens::radius_from_fstop(50.0, 0.5, 1.0)));
@@ -816,4 +822,69 @@ fn obj_line_elements_are_not_rendered_as_faces() {
     std::fs::write(&file, "[[mesh]]\nname = \"m\"\nfile = \"m.obj\"\n").unwrap();
     let scene = Scene::load(&file).unwrap();
     assert_eq!(scene.meshes[0].indices.len(), 1, "{:?}", scene.meshes[0].indices);
+}
+
+/// A bad value in a `[[camera]]` table is reported at its own line and column, as `[render]`
+/// and `[map]` values are; a missing one at the table.
+#[test]
+fn camera_values_are_reported_at_their_line() {
+    // Lines 1 to 5, after a blank line 1; what is added starts at line 6.
+    let persp = |extra: &str| format!("\n[[camera]]\ntype = \"perspective\"\nposition = [0,0,0]\nlook_at = [0,3,4]\n{extra}");
+    let equi = |extra: &str| format!("\n[[camera]]\ntype = \"equirect\"\nposition = [0,0,0]\n{extra}");
+    let cases: Vec<(String, &str, &[&str])> = vec![
+        (persp("fov = 200\n"), "scene.toml:6:7:", &["fov = 200: expected degrees"]),
+        (persp("\nfocal_length = 0\n"), "scene.toml:7:16:", &["focal_length = 0: expected a finite number > 0"]),
+        (persp("focal_length = 1e-7\n"), "scene.toml:6:16:", &["gives a field of view of 180 degrees"]),
+        (persp("focal_length = 50\nfov = 40\n"), "scene.toml:7:7:", &["either fov or focal_length"]),
+        (persp("focal_length = 50\nfov_axis = \"vertical\"\n"), "scene.toml:7:12:", &["fov_axis goes with fov"]),
+        (persp("\nsensor_width = 36\n"), "scene.toml:7:16:", &["need focal_length"]),
+        (persp("focal_length = 50\nsensor_height = 24\n"), "scene.toml:7:17:", &["sensor_height goes with sensor_fit"]),
+        (persp("focal_length = 50\nsensor_fit = \"vertical\"\nsensor_width = 36\n"), "scene.toml:8:16:", &["spans sensor_height"]),
+        (persp("fstop = 2\n"), "scene.toml:6:9:", &["fstop needs focal_length"]),
+        (persp("focal_length = 50\n\nfstop = 0.3\n"), "scene.toml:8:9:", &["fstop = 0.3: expected an f-number"]),
+        (persp("focal_length = 50\nfstop = 2\naperture_radius = 0.1\n"), "scene.toml:8:19:", &["either aperture_radius or fstop"]),
+        (persp("aperture_radius = -0.1\n"), "scene.toml:6:19:", &["aperture_radius = -0.1: expected a finite radius >= 0"]),
+        (persp("aperture_radius = 1e30\n"), "scene.toml:6:19:", &["aperture_radius = 1e30: expected at most the focus distance"]),
+        (persp("aperture_radius = 0.1\nfocus_distance = -1\n"), "scene.toml:7:18:", &["focus_distance = -1: expected a distance"]),
+        (persp("focus_distance = 2\n"), "scene.toml:6:18:", &["focus_distance needs an aperture"]),
+        (persp("unit_scale = 0.01\n"), "scene.toml:6:14:", &["unit_scale only converts fstop"]),
+        (persp("rotation = [0, 0, 0]\n"), "scene.toml:6:12:", &["'rotation' does not apply to a perspective camera"]),
+        (persp("stereo = \"left\"\n"), "scene.toml:6:10:", &["'stereo' does not apply to a perspective camera"]),
+        (persp("up = [0, 3, 4]\n"), "scene.toml:6:6:", &["is zero or parallel to the view direction"]),
+        // The focus distance comes from look_at when none is given.
+        (
+            "\n[[camera]]\ntype = \"perspective\"\nposition = [0,0,0]\nlook_at = [0,0,1e12]\naperture_radius = 0.1\n".into(),
+            "scene.toml:5:11:",
+            &["the focus distance, the distance to look_at, 1e12: expected a distance"],
+        ),
+        ("\n[[camera]]\ntype = \"perspective\"\nposition = [0,0,0]\nlook_at = [0,0,0]\n".into(), "scene.toml:5:11:", &["equals position"]),
+        ("\n[[camera]]\ntype = \"perspective\"\nposition = [nan,0,0]\nlook_at = [0,0,1]\n".into(), "scene.toml:4:12:", &["position, look_at and up must be finite"]),
+        ("\n[[camera]]\ntype = \"fisheye\"\nposition = [0,0,0]\nlook_at = [0,0,inf]\n".into(), "scene.toml:5:11:", &["position, look_at and up must be finite"]),
+        ("\n[[camera]]\ntype = \"fisheye\"\nposition = [0,0,0]\nlook_at = [0,0,1]\nfov = 400\n".into(), "scene.toml:6:7:", &["fov = 400: expected degrees from 0.001 to 360"]),
+        (
+            "\n[[camera]]\ntype = \"fisheye\"\nposition = [0,0,0]\nlook_at = [0,0,1]\n\nfocal_length = 20\n".into(),
+            "scene.toml:7:16:",
+            &["'focal_length' does not apply to a fisheye camera"],
+        ),
+        (equi("look_at = [1, 0, 0]\n"), "scene.toml:5:11:", &["'look_at' does not apply to an equirect camera"]),
+        (equi("fov = 90\n"), "scene.toml:5:7:", &["'fov' does not apply to an equirect camera"]),
+        (equi("aperture_radius = 0.1\n"), "scene.toml:5:19:", &["'aperture_radius' does not apply to an equirect camera"]),
+        (equi("rotation = [0, nan, 0]\n"), "scene.toml:5:12:", &["rotation", "Euler"]),
+        (equi("\npole_merge = [45, 80]\n"), "scene.toml:6:14:", &["ipd and pole_merge need stereo"]),
+        (equi("stereo = \"left\"\nipd = -1\n"), "scene.toml:6:7:", &["ipd = -1: expected a finite distance >= 0"]),
+        (equi("stereo = \"left\"\npole_merge = [80, 70]\n"), "scene.toml:6:14:", &["pole_merge = [80, 70]"]),
+        ("\n[[camera]]\ntype = \"equirect\"\nposition = [0,-inf,0]\n".into(), "scene.toml:4:12:", &["position must be finite"]),
+        // A missing field is reported at the table.
+        ("\n[[camera]]\ntype = \"fisheye\"\nlook_at = [1,0,0]\n".into(), "scene.toml:2:1:", &["a fisheye camera needs position = [x, y, z]"]),
+        ("\n[[camera]]\ntype = \"perspective\"\nposition = [1,0,0]\n".into(), "scene.toml:2:1:", &["a perspective camera needs look_at = [x, y, z]"]),
+    ];
+    let mut wrong = Vec::new();
+    for (text, at, words) in &cases {
+        let e = err(text);
+        has(&e, words);
+        if !e.contains(at) {
+            wrong.push(format!("{at} expected: {e}"));
+        }
+    }
+    assert!(wrong.is_empty(), "{} of {} at the wrong place:\n{}", wrong.len(), cases.len(), wrong.join("\n"));
 }

@@ -185,7 +185,7 @@ pub struct MeshTable {
     pub scale: Option<Scale>,
 }
 
-/// `[[camera]]`.
+/// `[[camera]]`. Every field is kept with its place, for the messages about it.
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct CameraTable {
@@ -193,34 +193,34 @@ pub struct CameraTable {
     pub name: Option<Spanned<String>>,
     #[serde(rename = "type")]
     pub ty: Spanned<String>,
-    pub position: Option<[f32; 3]>,
-    pub look_at: Option<[f32; 3]>,
+    pub position: Option<Spanned<[f32; 3]>>,
+    pub look_at: Option<Spanned<[f32; 3]>>,
     /// A vector for perspective/fisheye; `"+Z"`/`"+Y"` for equirect.
     pub up: Option<Spanned<toml::Value>>,
-    pub fov: Option<f32>,
+    pub fov: Option<Spanned<f32>>,
     /// `"vertical"` or `"horizontal"`: the image axis `fov` spans (perspective).
     pub fov_axis: Option<Spanned<String>>,
     /// Focal length in mm, instead of `fov` (perspective).
-    pub focal_length: Option<f32>,
+    pub focal_length: Option<Spanned<f32>>,
     /// Film back width in mm, with `focal_length` (perspective).
-    pub sensor_width: Option<f32>,
+    pub sensor_width: Option<Spanned<f32>>,
     /// Film back height in mm, with `sensor_fit = "vertical"` (perspective).
-    pub sensor_height: Option<f32>,
+    pub sensor_height: Option<Spanned<f32>>,
     /// `"horizontal"`, `"vertical"` or `"auto"`: the image axis the film back spans (perspective).
     pub sensor_fit: Option<Spanned<String>>,
     /// Thin-lens aperture radius in scene units (perspective).
-    pub aperture_radius: Option<f32>,
+    pub aperture_radius: Option<Spanned<f32>>,
     /// f-number, with `focal_length`, instead of `aperture_radius` (perspective).
-    pub fstop: Option<f32>,
+    pub fstop: Option<Spanned<f32>>,
     /// Metres per scene unit, for `fstop` (Blender's Unit Scale).
-    pub unit_scale: Option<f32>,
+    pub unit_scale: Option<Spanned<f32>>,
     /// Distance of the plane in focus along the view direction, in scene units (perspective).
-    pub focus_distance: Option<f32>,
-    pub rotation: Option<[f32; 3]>,
+    pub focus_distance: Option<Spanned<f32>>,
+    pub rotation: Option<Spanned<[f32; 3]>>,
     /// `"top-bottom"`, `"left"` or `"right"`: omni-directional stereo (equirect).
     pub stereo: Option<Spanned<String>>,
     /// Interocular distance in scene units, with `stereo` (equirect).
-    pub ipd: Option<f32>,
+    pub ipd: Option<Spanned<f32>>,
     /// `[from, to]` elevations in degrees over which the eyes merge towards the poles (equirect).
-    pub pole_merge: Option<[f32; 2]>,
+    pub pole_merge: Option<Spanned<[f32; 2]>>,
 }

@@ -17,6 +17,7 @@ mod obj_lines;
 pub mod settings;
 
 use std::collections::HashMap;
+use std::ops::Range;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
@@ -24,7 +25,7 @@ use glam::{Vec2, Vec3};
 use toml::Spanned;
 
 use crate::accel::MeshInput;
-use crate::camera::{Camera, FovAxis, MAX_PERSPECTIVE_FOV, MIN_FOV, NamedCamera, Stereo, StereoLayout, ThinLens, fov_from_focal_length};
+use crate::camera::{Camera, CameraPart, FovAxis, MAX_PERSPECTIVE_FOV, MIN_FOV, NamedCamera, Stereo, StereoLayout, ThinLens, fov_from_focal_length};
 use crate::map::{LightDepthMap, MapError, MapSpec, MapTransform, Up, euler_xyz_deg};
 use crate::material::{ConductorPreset, Material};
 use crate::texture::Texture;
@@ -803,74 +804,100 @@ fn up_vector(ctx: &Ctx<'_>, up: &Option<Spanned<toml::Value>>, view: Vec3) -> Re
     }
 }
 
-fn camera(ctx: &Ctx<'_>, index: usize, c: file::CameraTable, span: std::ops::Range<usize>) -> Result<NamedCamera, SceneError> {
+/// The first of `spans` written in the text, if any is.
+fn first_written<const N: usize>(spans: [Option<Range<usize>>; N]) -> Option<Range<usize>> {
+    spans.into_iter().flatten().min_by_key(|s| s.start)
+}
+
+/// The last of `spans` written in the text, if any is: of two fields that cannot go together,
+/// the one added to the other.
+fn last_written<const N: usize>(spans: [Option<Range<usize>>; N]) -> Option<Range<usize>> {
+    spans.into_iter().flatten().max_by_key(|s| s.start)
+}
+
+/// A [`SceneError`] about a camera: at the field it is about (`Some`: where that is written),
+/// or at the camera's table (`None`: a field that is missing).
+type CameraError<'a> = dyn Fn(Option<Range<usize>>, String) -> SceneError + 'a;
+
+fn camera(ctx: &Ctx<'_>, index: usize, c: file::CameraTable, table: Range<usize>) -> Result<NamedCamera, SceneError> {
     let name = camera_name(&c, index);
     let ty = c.ty.get_ref().as_str();
-    let need = |v: Option<[f32; 3]>, field: &str| -> Result<Vec3, SceneError> {
-        v.map(v3).ok_or(()).or_else(|_| ctx.err(span.clone(), format!("camera '{name}': a {ty} camera needs {field} = [x, y, z]")))
+    // Each message is at the field it is about (`file:line:column`), one about a missing field
+    // at the table.
+    let bad = |field: Option<Range<usize>>, message: String| SceneError::Invalid {
+        location: ctx.at(field.unwrap_or_else(|| table.clone())),
+        message: format!("camera '{name}': {message}"),
     };
-    let not_for = |field: &str, present: bool| -> Result<(), SceneError> {
-        if present {
-            let article = if ty.starts_with(['a', 'e', 'i', 'o', 'u']) { "an" } else { "a" };
-            return ctx.err(span.clone(), format!("camera '{name}': '{field}' does not apply to {article} {ty} camera"));
+    let need = |v: &Option<Spanned<[f32; 3]>>, field: &str| -> Result<Vec3, SceneError> {
+        value(v).map(v3).ok_or_else(|| bad(None, format!("a {ty} camera needs {field} = [x, y, z]")))
+    };
+    let not_for = |field: &str, written: Option<Range<usize>>| -> Result<(), SceneError> {
+        match written {
+            Some(at) => {
+                let article = if ty.starts_with(['a', 'e', 'i', 'o', 'u']) { "an" } else { "a" };
+                Err(bad(Some(at), format!("'{field}' does not apply to {article} {ty} camera")))
+            }
+            None => Ok(()),
         }
-        Ok(())
     };
     if ty != "equirect" {
-        for (field, present) in [("stereo", c.stereo.is_some()), ("ipd", c.ipd.is_some()), ("pole_merge", c.pole_merge.is_some())] {
-            not_for(field, present)?;
+        for (field, written) in [("stereo", span(&c.stereo)), ("ipd", span(&c.ipd)), ("pole_merge", span(&c.pole_merge))] {
+            not_for(field, written)?;
         }
     }
     if ty != "perspective" {
         let lens_keys = [
-            ("fov_axis", c.fov_axis.is_some()),
-            ("focal_length", c.focal_length.is_some()),
-            ("sensor_width", c.sensor_width.is_some()),
-            ("sensor_height", c.sensor_height.is_some()),
-            ("sensor_fit", c.sensor_fit.is_some()),
-            ("aperture_radius", c.aperture_radius.is_some()),
-            ("fstop", c.fstop.is_some()),
-            ("unit_scale", c.unit_scale.is_some()),
-            ("focus_distance", c.focus_distance.is_some()),
+            ("fov_axis", span(&c.fov_axis)),
+            ("focal_length", span(&c.focal_length)),
+            ("sensor_width", span(&c.sensor_width)),
+            ("sensor_height", span(&c.sensor_height)),
+            ("sensor_fit", span(&c.sensor_fit)),
+            ("aperture_radius", span(&c.aperture_radius)),
+            ("fstop", span(&c.fstop)),
+            ("unit_scale", span(&c.unit_scale)),
+            ("focus_distance", span(&c.focus_distance)),
         ];
-        for (field, present) in lens_keys {
-            not_for(field, present)?;
+        for (field, written) in lens_keys {
+            not_for(field, written)?;
         }
     }
     let camera = match ty {
         "perspective" => {
-            not_for("rotation", c.rotation.is_some())?;
-            let position = need(c.position, "position")?;
-            let look_at = need(c.look_at, "look_at")?;
+            not_for("rotation", span(&c.rotation))?;
+            let position = need(&c.position, "position")?;
+            let look_at = need(&c.look_at, "look_at")?;
             let up = up_vector(ctx, &c.up, look_at - position)?;
-            let (fov_deg, fov_axis, lens) = perspective_lens(ctx, &name, &c, (look_at - position).length(), &span)?;
+            let (fov_deg, fov_axis, lens) = perspective_lens(&c, (look_at - position).length(), &bad)?;
             Camera::Perspective { position, look_at, up, fov_deg, fov_axis, lens }
         }
         "fisheye" => {
-            not_for("rotation", c.rotation.is_some())?;
-            let position = need(c.position, "position")?;
-            let look_at = need(c.look_at, "look_at")?;
+            not_for("rotation", span(&c.rotation))?;
+            let position = need(&c.position, "position")?;
+            let look_at = need(&c.look_at, "look_at")?;
             let up = up_vector(ctx, &c.up, look_at - position)?;
-            Camera::Fisheye { position, look_at, up, fov_deg: c.fov.unwrap_or(180.0) }
+            Camera::Fisheye { position, look_at, up, fov_deg: value(&c.fov).unwrap_or(180.0) }
         }
         "equirect" => {
-            not_for("look_at", c.look_at.is_some())?;
-            not_for("fov", c.fov.is_some())?;
-            let position = need(c.position, "position")?;
+            not_for("look_at", span(&c.look_at))?;
+            not_for("fov", span(&c.fov))?;
+            let position = need(&c.position, "position")?;
             let up = match &c.up {
                 None => Up::Z,
                 Some(s) => match s.get_ref().as_str().map(str::parse::<Up>) {
                     Some(Ok(u)) => u,
-                    Some(Err(e)) => return ctx.err(s.span(), format!("camera '{name}': {e}")),
-                    None => return ctx.err(s.span(), format!("camera '{name}': an equirect camera's up is \"+Z\" or \"+Y\" (like [map] up)")),
+                    Some(Err(e)) => return Err(bad(Some(s.span()), e.to_string())),
+                    None => return Err(bad(Some(s.span()), "an equirect camera's up is \"+Z\" or \"+Y\" (like [map] up)".into())),
                 },
             };
-            let rotation = euler_degrees(c.rotation).or_else(|e| ctx.err(span.clone(), format!("camera '{name}': {e}")))?;
+            let rotation = euler_degrees(value(&c.rotation)).map_err(|e| bad(span(&c.rotation), e))?;
             let orientation = euler_xyz_deg(rotation) * up.to_world();
             let stereo = match &c.stereo {
                 None => {
                     if c.ipd.is_some() || c.pole_merge.is_some() {
-                        return ctx.err(span, format!("camera '{name}': ipd and pole_merge need stereo = \"top-bottom\", \"left\" or \"right\""));
+                        return Err(bad(
+                            first_written([span(&c.ipd), span(&c.pole_merge)]),
+                            "ipd and pole_merge need stereo = \"top-bottom\", \"left\" or \"right\"".into(),
+                        ));
                     }
                     None
                 }
@@ -880,55 +907,60 @@ fn camera(ctx: &Ctx<'_>, index: usize, c: file::CameraTable, span: std::ops::Ran
                         "left" => StereoLayout::Left,
                         "right" => StereoLayout::Right,
                         other => {
-                            return ctx.err(
-                                s.span(),
-                                format!("camera '{name}': stereo '{other}': expected \"top-bottom\" (left eye above), \"left\" or \"right\""),
-                            );
+                            return Err(bad(
+                                Some(s.span()),
+                                format!("stereo '{other}': expected \"top-bottom\" (left eye above), \"left\" or \"right\""),
+                            ));
                         }
                     };
-                    let [pole_merge_from, pole_merge_to] = c.pole_merge.unwrap_or(Stereo::DEFAULT_POLE_MERGE);
-                    Some(Stereo { layout, ipd: c.ipd.unwrap_or(Stereo::DEFAULT_IPD), pole_merge_from, pole_merge_to })
+                    let [pole_merge_from, pole_merge_to] = value(&c.pole_merge).unwrap_or(Stereo::DEFAULT_POLE_MERGE);
+                    Some(Stereo { layout, ipd: value(&c.ipd).unwrap_or(Stereo::DEFAULT_IPD), pole_merge_from, pole_merge_to })
                 }
             };
             Camera::Equirect { position, orientation, stereo }
         }
         other => {
-            return ctx.err(
-                c.ty.span(),
-                format!("camera '{name}': unknown type '{other}': expected one of {}", Camera::TYPES.join(", ")),
-            );
+            return Err(bad(Some(c.ty.span()), format!("unknown type '{other}': expected one of {}", Camera::TYPES.join(", "))));
         }
     };
-    camera.validate().or_else(|e| ctx.err(span, format!("camera '{name}': {e}")))?;
+    camera.check().map_err(|(part, e)| {
+        // The field that sets that part; a default is at the table.
+        let field = match part {
+            CameraPart::Position => span(&c.position),
+            CameraPart::LookAt => span(&c.look_at),
+            CameraPart::Up => span(&c.up),
+            CameraPart::Fov => first_written([span(&c.fov), span(&c.focal_length)]),
+            CameraPart::Lens => first_written([span(&c.aperture_radius), span(&c.fstop), span(&c.focus_distance)]),
+            CameraPart::Orientation => first_written([span(&c.up), span(&c.rotation)]),
+            CameraPart::Ipd => span(&c.ipd),
+            CameraPart::PoleMerge => span(&c.pole_merge),
+        };
+        bad(field, e)
+    })?;
     Ok(NamedCamera { name, camera })
 }
 
 /// A perspective camera's field of view and lens from its table: `fov` (and `fov_axis`) or
 /// `focal_length` on `sensor_width`; a thin lens from `aperture_radius`, or from `fstop` with
 /// `focal_length` (and `unit_scale`), focused at `focus_distance` or else on `look_at`
-/// (`look_distance` away).
-fn perspective_lens(
-    ctx: &Ctx<'_>,
-    name: &str,
-    c: &file::CameraTable,
-    look_distance: f32,
-    span: &std::ops::Range<usize>,
-) -> Result<(f32, FovAxis, Option<ThinLens>), SceneError> {
-    let fail = |message: String| SceneError::Invalid { location: ctx.at(span.clone()), message: format!("camera '{name}': {message}") };
-    let positive = |field: &str, v: Option<f32>| -> Result<Option<f32>, SceneError> {
-        match v {
-            Some(x) if !(x > 0.0 && x.is_finite()) => Err(fail(format!("{field} = {x}: expected a finite number > 0"))),
-            _ => Ok(v),
+/// (`look_distance` away). `bad` makes the error about a field.
+fn perspective_lens(c: &file::CameraTable, look_distance: f32, bad: &CameraError<'_>) -> Result<(f32, FovAxis, Option<ThinLens>), SceneError> {
+    let positive = |field: &str, v: &Option<Spanned<f32>>| -> Result<Option<f32>, SceneError> {
+        match value(v) {
+            Some(x) if !(x > 0.0 && x.is_finite()) => Err(bad(span(v), format!("{field} = {x}: expected a finite number > 0"))),
+            x => Ok(x),
         }
     };
-    let focal = positive("focal_length", c.focal_length)?;
-    let sensor = positive("sensor_width", c.sensor_width)?;
-    let sensor_height = positive("sensor_height", c.sensor_height)?;
-    let (fov_deg, fov_axis) = match (c.fov, focal) {
-        (Some(_), Some(_)) => return Err(fail("give either fov or focal_length, not both".into())),
+    let focal = positive("focal_length", &c.focal_length)?;
+    let sensor = positive("sensor_width", &c.sensor_width)?;
+    let sensor_height = positive("sensor_height", &c.sensor_height)?;
+    let (fov_deg, fov_axis) = match (value(&c.fov), focal) {
+        (Some(_), Some(_)) => {
+            return Err(bad(last_written([span(&c.fov), span(&c.focal_length)]), "give either fov or focal_length, not both".into()));
+        }
         (None, Some(f)) => {
             if c.fov_axis.is_some() {
-                return Err(fail("fov_axis goes with fov; with focal_length the film back's axis is sensor_fit".into()));
+                return Err(bad(span(&c.fov_axis), "fov_axis goes with fov; with focal_length the film back's axis is sensor_fit".into()));
             }
             // Blender's three fits: the width across the image's width, or across its larger
             // dimension; or the height down its height.
@@ -936,79 +968,92 @@ fn perspective_lens(
             match fit {
                 None | Some(("horizontal" | "auto", _)) => {
                     if sensor_height.is_some() {
-                        return Err(fail("sensor_height goes with sensor_fit = \"vertical\" (the other fits use sensor_width)".into()));
+                        return Err(bad(
+                            span(&c.sensor_height),
+                            "sensor_height goes with sensor_fit = \"vertical\" (the other fits use sensor_width)".into(),
+                        ));
                     }
                     let axis = if fit.is_some_and(|(f, _)| f == "auto") { FovAxis::Larger } else { FovAxis::Horizontal };
                     (fov_from_focal_length(f, sensor.unwrap_or(36.0)), axis)
                 }
                 Some(("vertical", _)) => {
                     if sensor.is_some() {
-                        return Err(fail("sensor_fit = \"vertical\" spans sensor_height (24 mm unless given), not sensor_width".into()));
+                        return Err(bad(
+                            span(&c.sensor_width),
+                            "sensor_fit = \"vertical\" spans sensor_height (24 mm unless given), not sensor_width".into(),
+                        ));
                     }
                     (fov_from_focal_length(f, sensor_height.unwrap_or(24.0)), FovAxis::Vertical)
                 }
                 Some((other, at)) => {
-                    return ctx.err(at, format!("camera '{name}': sensor_fit '{other}': expected \"horizontal\", \"vertical\" or \"auto\""));
+                    return Err(bad(Some(at), format!("sensor_fit '{other}': expected \"horizontal\", \"vertical\" or \"auto\"")));
                 }
             }
         }
         (fov, None) => {
             if sensor.is_some() || sensor_height.is_some() || c.sensor_fit.is_some() {
-                return Err(fail("sensor_width, sensor_height and sensor_fit need focal_length".into()));
+                return Err(bad(
+                    first_written([span(&c.sensor_width), span(&c.sensor_height), span(&c.sensor_fit)]),
+                    "sensor_width, sensor_height and sensor_fit need focal_length".into(),
+                ));
             }
             let axis = match c.fov_axis.as_ref().map(|s| s.get_ref().as_str()) {
                 None | Some("vertical") => FovAxis::Vertical,
                 Some("horizontal") => FovAxis::Horizontal,
                 Some(other) => {
-                    return ctx.err(
-                        c.fov_axis.as_ref().map_or(span.clone(), |s| s.span()),
-                        format!("camera '{name}': fov_axis '{other}': expected \"vertical\" or \"horizontal\""),
-                    );
+                    return Err(bad(span(&c.fov_axis), format!("fov_axis '{other}': expected \"vertical\" or \"horizontal\"")));
                 }
             };
             (fov.unwrap_or(50.0), axis)
         }
     };
-    if focal.is_some() && !(MIN_FOV..=MAX_PERSPECTIVE_FOV).contains(&fov_deg) {
-        return Err(fail(format!(
-            "focal_length = {}: gives a field of view of {} degrees, expected {MIN_FOV} to {MAX_PERSPECTIVE_FOV}",
-            num(c.focal_length.unwrap_or(0.0)),
-            num(fov_deg)
-        )));
+    if let Some(f) = focal
+        && !(MIN_FOV..=MAX_PERSPECTIVE_FOV).contains(&fov_deg) {
+            return Err(bad(
+                span(&c.focal_length),
+                format!("focal_length = {}: gives a field of view of {} degrees, expected {MIN_FOV} to {MAX_PERSPECTIVE_FOV}", num(f), num(fov_deg)),
+            ));
+        }
+    let unit_scale = positive("unit_scale", &c.unit_scale)?;
+    let (aperture, fstop) = (value(&c.aperture_radius), value(&c.fstop));
+    if aperture.is_some() && fstop.is_some() {
+        return Err(bad(last_written([span(&c.aperture_radius), span(&c.fstop)]), "give either aperture_radius or fstop, not both".into()));
     }
-    let unit_scale = positive("unit_scale", c.unit_scale)?;
-    if c.aperture_radius.is_some() && c.fstop.is_some() {
-        return Err(fail("give either aperture_radius or fstop, not both".into()));
+    if unit_scale.is_some() && fstop.is_none() {
+        return Err(bad(
+            span(&c.unit_scale),
+            "unit_scale only converts fstop's aperture to scene units; aperture_radius is in scene units already".into(),
+        ));
     }
-    if unit_scale.is_some() && c.fstop.is_none() {
-        return Err(fail("unit_scale only converts fstop's aperture to scene units; aperture_radius is in scene units already".into()));
+    if let Some(r) = aperture.filter(|r| !(*r >= 0.0 && r.is_finite())) {
+        return Err(bad(span(&c.aperture_radius), format!("aperture_radius = {}: expected a finite radius >= 0 (0: a pinhole)", num(r))));
     }
-    if let Some(r) = c.aperture_radius.filter(|r| !(*r >= 0.0 && r.is_finite())) {
-        return Err(fail(format!("aperture_radius = {}: expected a finite radius >= 0 (0: a pinhole)", num(r))));
+    if let Some(n) = fstop.filter(|n| !(ThinLens::MIN_FSTOP..=ThinLens::MAX_FSTOP).contains(n)) {
+        return Err(bad(
+            span(&c.fstop),
+            format!(
+                "fstop = {}: expected an f-number from {} to {} (f/0.5 is the limit of a lens in air; for a pinhole leave the aperture out)",
+                num(n),
+                ThinLens::MIN_FSTOP,
+                ThinLens::MAX_FSTOP
+            ),
+        ));
     }
-    if let Some(n) = c.fstop.filter(|n| !(ThinLens::MIN_FSTOP..=ThinLens::MAX_FSTOP).contains(n)) {
-        return Err(fail(format!(
-            "fstop = {}: expected an f-number from {} to {} (f/0.5 is the limit of a lens in air; for a pinhole leave the aperture out)",
-            num(n),
-            ThinLens::MIN_FSTOP,
-            ThinLens::MAX_FSTOP
-        )));
-    }
-    // The focus distance given, or else the distance to look_at, and which it is.
-    let (focus, focus_from) = match c.focus_distance {
-        Some(d) => (d, "focus_distance"),
-        None => (look_distance, "the distance to look_at"),
+    // The focus distance given, or else the distance to look_at, which it is and where.
+    let (focus, focus_from, focus_at) = match value(&c.focus_distance) {
+        Some(d) => (d, "focus_distance", span(&c.focus_distance)),
+        None => (look_distance, "the distance to look_at", span(&c.look_at)),
     };
     let check_focus = || -> Result<(), SceneError> {
         if !(ThinLens::MIN_FOCUS..=ThinLens::MAX_FOCUS).contains(&focus) {
             let what = if c.focus_distance.is_some() { format!("focus_distance = {}", num(focus)) } else { format!("the focus distance, {focus_from}, {}", num(focus)) };
-            return Err(fail(format!("{what}: expected a distance from 1e-6 to 1e10 scene units")));
+            return Err(bad(focus_at.clone(), format!("{what}: expected a distance from 1e-6 to 1e10 scene units")));
         }
         Ok(())
     };
     // At most one of the two is given (above); `aperture_radius = 0` is a pinhole.
-    let radius = match (c.aperture_radius.filter(|&r| r != 0.0), c.fstop) {
-        (Some(r), _) => Some((r, format!("aperture_radius = {}", num(r)))),
+    let radius = match (aperture.filter(|&r| r != 0.0), fstop) {
+        (Some(r), _) => Some((r, format!("aperture_radius = {}", num(r)), span(&c.aperture_radius))),
         (None, Some(n)) => match focal {
             Some(f) => {
                 let u = unit_scale.unwrap_or(1.0);
@@ -1020,32 +1065,32 @@ fn perspective_lens(
                     num(u)
                 );
                 if !(r >= f32::MIN_POSITIVE) {
-                    return Err(fail(format!("{what}: too small for 32-bit floats; check unit_scale and the film back")));
+                    return Err(bad(span(&c.fstop), format!("{what}: too small for 32-bit floats; check unit_scale and the film back")));
                 }
-                Some((r, what))
+                Some((r, what, span(&c.fstop)))
             }
-            None => return Err(fail("fstop needs focal_length (the aperture is focal_length / fstop across)".into())),
+            None => return Err(bad(span(&c.fstop), "fstop needs focal_length (the aperture is focal_length / fstop across)".into())),
         },
         (None, None) => None,
     };
     let lens = match radius {
-        Some((radius, what)) => {
+        Some((radius, what, at)) => {
             check_focus()?;
             // No lens has a wider aperture than its focus distance: see ThinLens::problem.
             if radius > focus {
-                return Err(fail(format!("{what}: expected at most the focus distance, {} scene units ({focus_from})", num(focus))));
+                return Err(bad(at, format!("{what}: expected at most the focus distance, {} scene units ({focus_from})", num(focus))));
             }
             Some(ThinLens { radius, focus_distance: focus })
         }
         // `aperture_radius = 0` turns a lens off and keeps its focus setting.
-        None if c.aperture_radius.is_some() => {
+        None if aperture.is_some() => {
             if c.focus_distance.is_some() {
                 check_focus()?;
             }
             None
         }
         None if c.focus_distance.is_some() => {
-            return Err(fail("focus_distance needs an aperture (aperture_radius or fstop); this camera is a pinhole".into()));
+            return Err(bad(span(&c.focus_distance), "focus_distance needs an aperture (aperture_radius or fstop); this camera is a pinhole".into()));
         }
         None => None,
     };
