@@ -888,3 +888,49 @@ fn camera_values_are_reported_at_their_line() {
     }
     assert!(wrong.is_empty(), "{} of {} at the wrong place:\n{}", wrong.len(), cases.len(), wrong.join("\n"));
 }
+
+/// A texture coordinate or normal index of 0 in an OBJ face is an error at its line: OBJ
+/// indices start at 1, and tobj took such a reference as absent, so the mesh silently lost its
+/// texture coordinates or normals.
+#[test]
+fn obj_texcoord_and_normal_index_0_is_an_error_at_its_line() {
+    let dir = tmp_dir("objzero");
+    let file = dir.join("scene.toml");
+    std::fs::write(&file, "[[mesh]]\nname = \"m\"\nfile = \"m.obj\"\n").unwrap();
+    let load = |obj: &str| {
+        std::fs::write(dir.join("m.obj"), obj).unwrap();
+        Scene::load(&file).map_err(|e| e.to_string())
+    };
+    let obj = dir.join("m.obj").display().to_string();
+    let at = |line: usize| format!("mesh 'm': {obj}:{line}: ");
+    // Lines 1 to 6: three vertices, a texture coordinate, a normal.
+    let tri = "v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\n\nvn 0 0 1\n";
+    let vt0 = "texture coordinate index 0: expected a texture coordinate index from 1, or negative";
+    let vn0 = "normal index 0: expected a normal index from 1, or negative";
+    let cases: [(String, usize, &str); 7] = [
+        (format!("{tri}f 1/0/0 2/0/0 3/0/0\n"), 7, vt0),
+        (format!("{tri}f 1/1/1 2/1/1 3/1/1\nf 1/1/1 2/0/1 3/1/1\n"), 8, vt0),
+        (format!("{tri}f 1/1/1 2/1/0 3/1/1\n"), 7, vn0),
+        (format!("{tri}f 1//1 2//1 3//0\n"), 7, vn0),
+        // Written otherwise, it is still 0.
+        (format!("{tri}f 1/-0 2/1 3/1\n"), 7, vt0),
+        (format!("{tri}f 1/1/1 2/1/1 3/1/+0\n"), 7, vn0),
+        // In a file without texture coordinates, too.
+        ("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1/0 2/0 3/0\n".into(), 4, vt0),
+    ];
+    let mut wrong = Vec::new();
+    for (text, line, needle) in &cases {
+        match load(text) {
+            Ok(_) => wrong.push(format!("loaded: {text:?}")),
+            Err(e) if !(e.contains(&at(*line)) && e.contains(needle) && e.contains("OBJ indices start at 1")) => {
+                wrong.push(format!("{text:?}: {e}"))
+            }
+            Err(_) => {}
+        }
+    }
+    assert!(wrong.is_empty(), "{} of {}:\n{}", wrong.len(), cases.len(), wrong.join("\n"));
+    // Leading zeros are not 0: such a face loads, with its texture coordinates and normals.
+    let s = load("v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nvt 1 0\nvt 0 1\nvn 0 0 1\nf 1/01/001 2/02/1 3/03/01\n").unwrap();
+    assert!(s.meshes[0].uvs.is_some() && s.meshes[0].normals.is_some());
+    assert_eq!(s.meshes[0].uvs.as_ref().unwrap()[2], Vec2::new(0.0, 1.0));
+}

@@ -315,20 +315,40 @@ pub fn load_file(path: &Path) -> Result<RawMesh, FileError> {
 }
 
 /// An OBJ file as tobj is given it: each line element (a line whose first word is `l`) as an
-/// empty line, so that the lines keep their numbers.
-struct WithoutLineElements<R> {
+/// empty line, so that the lines keep their numbers. On the way it notes a sign of a texture
+/// coordinate or normal index of 0 in a face, which tobj takes as absent.
+struct TobjInput<R> {
     inner: R,
     line: Vec<u8>,
     pos: usize,
+    /// A face line holds a `/0` (or `/-0`, `/+0`): an index of 0, or one with a leading zero.
+    maybe_zero_index: bool,
 }
 
-impl<R: BufRead> WithoutLineElements<R> {
+impl<R: BufRead> TobjInput<R> {
     fn new(inner: R) -> Self {
-        WithoutLineElements { inner, line: Vec::new(), pos: 0 }
+        TobjInput { inner, line: Vec::new(), pos: 0, maybe_zero_index: false }
     }
 }
 
-impl<R: BufRead> Read for WithoutLineElements<R> {
+/// Does `line` hold a `/` followed by `0`, `-0` or `+0`? The good path reads every face line
+/// through this, so a first pass that vectorizes (no early exit) looks for a `/` before `0`, `-`
+/// or `+`, and only a line with one (also one with a negative reference) is looked at closer.
+fn may_hold_index_0(line: &[u8]) -> bool {
+    let Some(after) = line.get(1..) else { return false };
+    let suspect = line.iter().zip(after).fold(0u8, |found, (&a, &b)| found | u8::from((a == b'/') & ((b == b'0') | (b == b'-') | (b == b'+'))));
+    suspect != 0
+        && line.iter().enumerate().any(|(i, &b)| {
+            b == b'/'
+                && match line.get(i + 1) {
+                    Some(b'0') => true,
+                    Some(b'-' | b'+') => line.get(i + 2) == Some(&b'0'),
+                    _ => false,
+                }
+        })
+}
+
+impl<R: BufRead> Read for TobjInput<R> {
     fn read(&mut self, out: &mut [u8]) -> std::io::Result<usize> {
         if self.pos == self.line.len() {
             self.line.clear();
@@ -340,6 +360,8 @@ impl<R: BufRead> Read for WithoutLineElements<R> {
             if first == Some(b"l") {
                 self.line.clear();
                 self.line.push(b'\n');
+            } else if first == Some(b"f") && !self.maybe_zero_index {
+                self.maybe_zero_index = may_hold_index_0(&self.line);
             }
         }
         let n = out.len().min(self.line.len() - self.pos);
@@ -361,7 +383,7 @@ fn load_obj(path: &Path) -> Result<RawMesh, FileError> {
     let file = File::open(path).map_err(|e| format!("cannot read OBJ: {e}"))?;
     // Line elements are skipped: tobj reads `l` like `f`, so a polyline of three or more points
     // became a filled polygon. Materials are the scene's, so `mtllib` files are not read.
-    let mut reader = BufReader::new(WithoutLineElements::new(BufReader::new(file)));
+    let mut reader = BufReader::new(TobjInput::new(BufReader::new(file)));
     let no_mtl = |_: &Path| -> tobj::MTLLoadResult { Err(tobj::LoadError::OpenFileFailed) };
     let (models, _materials) = tobj::load_obj_buf(&mut reader, &opts, no_mtl).map_err(|e| {
         let message = format!("cannot read OBJ: {e}");
@@ -370,6 +392,13 @@ fn load_obj(path: &Path) -> Result<RawMesh, FileError> {
             None => message.into(),
         }
     })?;
+    // tobj takes a texture coordinate or normal index of 0 as absent, and the mesh then lacks
+    // them: a face that may hold one is looked for.
+    if reader.get_ref().maybe_zero_index
+        && let Some((line, message)) = obj_lines::find(path, Problem::ZeroIndex)
+    {
+        return Err(FileError { line: Some(line), message });
+    }
     let mut out = RawMesh::default();
     for model in models {
         let m = model.mesh;
@@ -644,5 +673,15 @@ mod tests {
         let mut b = box_mesh(Vec3::splat(-1.0), Vec3::splat(1.0), false);
         b.transform(&MeshTransform { scale: Vec3::new(-1.0, 2.0, 1.0), translate: Vec3::X, ..Default::default() });
         check_outward(&b, Vec3::X);
+    }
+
+    #[test]
+    fn a_zero_index_is_suspected_where_one_may_be() {
+        for line in ["f 1/0 2/1 3/1\n", "f 1//0", "f 1/2/-0 2/2/2", "f 1/+0/1", "f 1/05/1 2/1/1 3/1/1\n", "/0"] {
+            assert!(may_hold_index_0(line.as_bytes()), "{line}");
+        }
+        for line in ["f 1/10 2/1 3/1\n", "f 1/-1/-2 2/+3/-10", "f 10 20 30", "f 1/", "f 1/-", "", "/", "f 1/2/3 0 0"] {
+            assert!(!may_hold_index_0(line.as_bytes()), "{line}");
+        }
     }
 }

@@ -6,7 +6,9 @@
 //! once more, here, line by line, following tobj 4's rules, to find the first line with that
 //! problem. A load without such signs never comes here; one whose mesh holds a triangle with
 //! a repeated vertex (`[a, b, b]`: also what tobj makes of a face written `f 1 2 2`, which is
-//! accepted) reads the file once more to tell it from a short face. Line elements (`l`) are
+//! accepted) reads the file once more to tell it from a short face, and one with a face line
+//! holding a `/0` (also the start of an index written with a leading zero, `1/05`) to tell a
+//! texture coordinate or normal index of 0 ([`Problem::ZeroIndex`]). Line elements (`l`) are
 //! skipped by the loader, and here.
 //!
 //! tobj's rules, from its source: a `v` line is `x y z`, `x y z w` (divided by w, which must not
@@ -15,7 +17,9 @@
 //! the last read. The references are resolved when an object ends (at `o`, `g` or the end of the
 //! file; also at some `usemtl`, which this scan does not follow), against everything read by
 //! then; a texture coordinate or normal reference is checked only if the file has some, and a
-//! `vt`/`vn` reference that comes out as 0 (or as −1 back) counts as absent.
+//! `vt`/`vn` reference that comes out as 0 (written 0, or −1 back) counts as absent. One written
+//! 0 is an error here all the same, with or without `vt`/`vn` lines in the file: OBJ indices
+//! start at 1, and tobj's mesh would silently lack its texture coordinates or normals.
 
 use std::collections::HashMap;
 use std::io::{BufRead, BufReader};
@@ -47,6 +51,8 @@ pub(crate) enum Problem {
     Usemtl,
     /// A vertex a face uses that is not finite once read into `f32`.
     NonFinite,
+    /// A texture coordinate or normal reference written 0 (tobj takes it as absent).
+    ZeroIndex,
 }
 
 impl Problem {
@@ -278,13 +284,17 @@ impl Scan {
             Target::Texcoord => self.texcoords,
             Target::Normal => self.normals,
         };
+        if r == 0 {
+            // tobj reports a vertex index of 0 and takes a texture coordinate or normal index
+            // of 0 as absent.
+            let problem = if target == Target::Vertex { Problem::VertexIndex } else { Problem::ZeroIndex };
+            let m = format!("{what} 0: expected a {what} from 1, or negative to count back from the last read (OBJ indices start at 1)");
+            return self.note(problem, line, m);
+        }
         let resolved = if r < 0 { read as isize + r } else { r - 1 };
         // tobj takes a texture coordinate or normal reference that comes out at −1 as absent.
         if resolved == -1 && target != Target::Vertex {
             return;
-        }
-        if r == 0 {
-            return self.note(target.problem(), line, format!("{what} 0: OBJ indices start at 1 (negative ones count back from the last read)"));
         }
         if resolved < 0 {
             return self.note(target.problem(), line, format!("{what} {r} counts back past the first of the {read} {many} read so far"));
@@ -375,8 +385,12 @@ mod tests {
         assert_eq!((line, m.as_str()), (2, "face index 1 is past the 0 vertices read so far"));
         // A texture coordinate reference in a file without any is not checked (tobj ignores it).
         assert_eq!(first("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1/9 2/9 3/9\n", Problem::TexcoordIndex), None);
-        // Nor is one that comes out as absent (0, or −1 back).
-        assert_eq!(first("v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nf 1/0 2/-2 3/1\n", Problem::TexcoordIndex), None);
+        // Nor is one that comes out as absent (0, or −1 back), but 0 is a problem of its own.
+        let zero = "v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nf 1/-2 2/1 3/1\nf 1/0 2/-2 3/1\n";
+        assert_eq!(first(zero, Problem::TexcoordIndex), None);
+        let (line, m) = first(zero, Problem::ZeroIndex).unwrap();
+        assert_eq!(line, 6, "{m}");
+        assert!(m.starts_with("texture coordinate index 0: expected a texture coordinate index from 1, or negative"), "{m}");
     }
 
     #[test]
