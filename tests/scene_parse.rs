@@ -194,7 +194,8 @@ fn bad_meshes_name_the_mesh_and_the_first_bad_index() {
     // An OBJ's is at its line and by the file's numbering (tobj renumbers the vertices).
     has(&e, &["mesh 'bad-obj'", "nan.obj:4: vertex 4 is not finite: [NaN, 1, 0]", "(mesh vertex 3)"]);
     let e = load("[[mesh]]\nname = \"bad-ply\"\nfile = \"oob.ply\"\n");
-    has(&e, &["mesh 'bad-ply'", "triangle 1", "out of range"]);
+    // A PLY's is the face as written, at its line (ASCII).
+    has(&e, &["mesh 'bad-ply'", "oob.ply:14: face 1: vertex index 7 is out of range: expected 0 to 2"]);
     // A double beyond f32 is reported as read (inf), before a transform turns it into NaNs.
     std::fs::write(
         dir.join("far.ply"),
@@ -933,4 +934,74 @@ fn obj_texcoord_and_normal_index_0_is_an_error_at_its_line() {
     let s = load("v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nvt 1 0\nvt 0 1\nvn 0 0 1\nf 1/01/001 2/02/1 3/03/01\n").unwrap();
     assert!(s.meshes[0].uvs.is_some() && s.meshes[0].normals.is_some());
     assert_eq!(s.meshes[0].uvs.as_ref().unwrap()[2], Vec2::new(0.0, 1.0));
+}
+
+/// An ASCII PLY line that does not read, or a face whose vertex index is out of range, is
+/// reported at its line (`m.ply:14: …`), saying which element it is and what is wrong; in a
+/// binary PLY, by the element's index.
+#[test]
+fn ply_errors_name_the_line_or_the_element() {
+    use std::io::Write;
+    let dir = tmp_dir("plylines");
+    let file = dir.join("scene.toml");
+    let load = |name: &str, bytes: &[u8]| {
+        std::fs::write(dir.join(name), bytes).unwrap();
+        std::fs::write(&file, format!("[[mesh]]\nname = \"m\"\nfile = \"{name}\"\n")).unwrap();
+        Scene::load(&file).map(|_| ()).map_err(|e| e.to_string())
+    };
+    // 11 header lines; vertices on lines 12 to 14, faces on 15 and 16.
+    let header = "ply\nformat ascii 1.0\ncomment made by hand\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\n\
+                  property uchar red\nelement face 2\nproperty list uchar int vertex_indices\nend_header\n";
+    let good = ["0 0 0 255", "1 0 0 0", "0 1 0 0", "3 0 1 2", "3 0 2 1"];
+    let with = |line: usize, text: &str| {
+        let mut lines = good.to_vec();
+        lines[line - 12] = text;
+        format!("{header}{}\n", lines.join("\n"))
+    };
+    assert!(load("m.ply", with(12, good[0]).as_bytes()).is_ok());
+    let cases: Vec<(String, usize, &[&str])> = vec![
+        (with(14, "0 1 x 0"), 14, &["cannot read PLY", "vertex 2", "'0 1 x 0'", "'x' is not a number"]),
+        (with(13, "1 0"), 13, &["vertex 1", "'1 0'", "z: expected a float, but the line ends after 2 values"]),
+        (with(12, "0 0 0 300"), 12, &["vertex 0", "red = 300: expected a uchar"]),
+        (with(16, "3 0 1"), 16, &["face 1", "vertex_indices: expected 3 values after the list's length, the line has 2"]),
+        (with(16, "3 0 2 5"), 16, &["face 1", "vertex index 5 is out of range: expected 0 to 2 (the file has 3 vertices)"]),
+        (with(15, "3 0 -1 2"), 15, &["face 0", "vertex index -1 is out of range: expected 0 to 2"]),
+        (format!("{header}{}\n", good[..4].join("\n")), 15, &["the file ends after line 15", "before face 1 (the header declares 2 face elements)"]),
+    ];
+    let mut wrong = Vec::new();
+    for (text, line, needles) in &cases {
+        let at = format!("m.ply:{line}: ");
+        match load("m.ply", text.as_bytes()) {
+            Ok(()) => wrong.push(format!("loaded: {text:?}")),
+            Err(e) if !(e.contains(&at) && needles.iter().all(|n| e.contains(n)) && !e.contains('\n')) => wrong.push(format!("{at} {needles:?}: {e}")),
+            Err(_) => {}
+        }
+    }
+    // Compressed too.
+    let mut gz = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::fast());
+    gz.write_all(with(14, "0 1 x 0").as_bytes()).unwrap();
+    match load("m.ply.gz", &gz.finish().unwrap()) {
+        Err(e) if e.contains("m.ply.gz:14: ") && e.contains("'x' is not a number") => {}
+        other => wrong.push(format!("m.ply.gz:14: {other:?}")),
+    }
+    // A binary file has no lines: the element is named by its index.
+    let mut binary = b"ply\nformat binary_little_endian 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\n\
+                       element face 1\nproperty list uchar int vertex_indices\nend_header\n"
+        .to_vec();
+    for v in [0f32, 0., 0., 1., 0., 0., 0., 1., 0.] {
+        binary.extend(v.to_le_bytes());
+    }
+    binary.push(3);
+    for i in [0i32, 1, 7] {
+        binary.extend(i.to_le_bytes());
+    }
+    match load("b.ply", &binary) {
+        Err(e) if e.contains("b.ply: face 0: vertex index 7 is out of range: expected 0 to 2") => {}
+        other => wrong.push(format!("binary, index: {other:?}")),
+    }
+    match load("b.ply", &binary[..binary.len() - 2]) {
+        Err(e) if e.contains("b.ply: cannot read PLY: face 0: ") && !e.contains("Line") && !e.contains('\n') => {}
+        other => wrong.push(format!("binary, truncated: {other:?}")),
+    }
+    assert!(wrong.is_empty(), "{} of {}:\n{}", wrong.len(), cases.len() + 3, wrong.join("\n"));
 }

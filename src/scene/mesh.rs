@@ -270,7 +270,7 @@ pub fn disk(center: Vec3, radius: f32, normal: Vec3, segments: u32) -> Option<Ra
 // ---------------------------------------------------------------------------------------------
 // Files.
 
-/// Why a mesh file cannot be used, and the line of the file where (OBJ), if known.
+/// Why a mesh file cannot be used, and the line of the file where (OBJ, ASCII PLY), if known.
 #[derive(Clone, Debug, PartialEq)]
 pub struct FileError {
     /// 1-based.
@@ -302,11 +302,11 @@ pub fn load_file(path: &Path) -> Result<RawMesh, FileError> {
     if name.ends_with(".obj") {
         load_obj(path)
     } else if name.ends_with(".ply.gz") {
-        let f = File::open(path).map_err(|e| e.to_string())?;
-        Ok(load_ply(&mut BufReader::new(flate2::read::GzDecoder::new(f)))?)
+        let open = || File::open(path).map(|f| BufReader::new(flate2::read::GzDecoder::new(f)));
+        load_ply(open().map_err(|e| e.to_string())?, || open().ok())
     } else if name.ends_with(".ply") {
-        let f = File::open(path).map_err(|e| e.to_string())?;
-        Ok(load_ply(&mut BufReader::new(f))?)
+        let open = || File::open(path).map(BufReader::new);
+        load_ply(open().map_err(|e| e.to_string())?, || open().ok())
     } else if name.ends_with(".gltf") || name.ends_with(".glb") {
         Ok(load_gltf(path)?)
     } else {
@@ -433,11 +433,22 @@ fn load_obj(path: &Path) -> Result<RawMesh, FileError> {
     Ok(out)
 }
 
-fn load_ply<R: Read>(r: &mut R) -> Result<RawMesh, String> {
-    use ply_rs_bw::parser::Parser;
+/// Load a PLY from `r`; `again` opens the file once more, to read the line of an error
+/// ([`super::ply_lines`]).
+fn load_ply<R: BufRead, A: BufRead>(r: R, again: impl FnOnce() -> Option<A>) -> Result<RawMesh, FileError> {
+    use super::ply_lines;
+    use ply_rs_bw::parser::{Parser, Reader};
     use ply_rs_bw::ply::{DefaultElement, Property};
-    let ply = Parser::<DefaultElement>::new().read_ply(r).map_err(|e| format!("cannot read PLY: {e}"))?;
-    let verts = ply.payload.get("vertex").ok_or("PLY file has no 'vertex' element")?;
+    let parser = Parser::<DefaultElement>::new();
+    let mut reader = Reader::new(r);
+    let header = parser
+        .read_header(&mut reader)
+        .map_err(|e| FileError { line: e.line(), message: format!("cannot read PLY: {}", ply_lines::flat(&e)) })?;
+    let places = ply_lines::Payload { header: &header, first: reader.line() };
+    let payload = parser
+        .read_payload(&mut reader, &header)
+        .map_err(|e| places.error(&e, |line| again().and_then(|f| ply_lines::line_text(f, line))))?;
+    let verts = payload.get("vertex").ok_or("PLY file has no 'vertex' element".to_string())?;
     let get = |e: &DefaultElement, k: &str| e.get(k).and_then(Property::to_f32_lossy);
     let mut m = RawMesh::default();
     let mut normals = Vec::new();
@@ -445,7 +456,7 @@ fn load_ply<R: Read>(r: &mut R) -> Result<RawMesh, String> {
     let (mut has_n, mut has_uv) = (true, true);
     for (i, v) in verts.iter().enumerate() {
         let (Some(x), Some(y), Some(z)) = (get(v, "x"), get(v, "y"), get(v, "z")) else {
-            return Err(format!("PLY vertex {i} lacks x, y or z"));
+            return Err(format!("PLY vertex {i} lacks x, y or z").into());
         };
         m.positions.push(Vec3::new(x, y, z));
         match (get(v, "nx"), get(v, "ny"), get(v, "nz")) {
@@ -470,21 +481,30 @@ fn load_ply<R: Read>(r: &mut R) -> Result<RawMesh, String> {
     if has_uv && !m.positions.is_empty() {
         m.uvs = Some(uvs);
     }
-    if let Some(faces) = ply.payload.get("face") {
+    if let Some(faces) = payload.get("face") {
+        let n = m.positions.len();
         for (fi, f) in faces.iter().enumerate() {
             let list = f
                 .get("vertex_indices")
                 .or_else(|| f.get("vertex_index"))
                 .ok_or_else(|| format!("PLY face {fi} has no vertex_indices list"))?;
-            let idx = match list {
-                Property::ListInt(v) => v.iter().map(|&i| u32::try_from(i).unwrap_or(u32::MAX)).collect(),
-                Property::ListShort(v) => v.iter().map(|&i| u32::try_from(i).unwrap_or(u32::MAX)).collect(),
-                Property::ListChar(v) => v.iter().map(|&i| u32::try_from(i).unwrap_or(u32::MAX)).collect(),
-                other => other.to_u32_list().ok_or_else(|| format!("PLY face {fi}: vertex_indices is not a list of integers"))?,
+            // As written (a negative one too), to check against the vertices.
+            let idx: Vec<i64> = match list {
+                Property::ListChar(v) => v.iter().map(|&i| i64::from(i)).collect(),
+                Property::ListUChar(v) => v.iter().map(|&i| i64::from(i)).collect(),
+                Property::ListShort(v) => v.iter().map(|&i| i64::from(i)).collect(),
+                Property::ListUShort(v) => v.iter().map(|&i| i64::from(i)).collect(),
+                Property::ListInt(v) => v.iter().map(|&i| i64::from(i)).collect(),
+                Property::ListUInt(v) => v.iter().map(|&i| i64::from(i)).collect(),
+                _ => return Err(format!("PLY face {fi}: vertex_indices is not a list of integers").into()),
             };
-            let idx: Vec<u32> = idx;
+            if let Some(&i) = idx.iter().find(|&&i| !(0..n as i64).contains(&i)) {
+                let range = if n == 0 { "none, the file has no vertices".to_string() } else { format!("0 to {} (the file has {n} vertices)", n - 1) };
+                let message = format!("face {fi}: vertex index {i} is out of range: expected {range}");
+                return Err(FileError { line: places.line_of("face", fi), message });
+            }
             for k in 1..idx.len().saturating_sub(1) {
-                m.indices.push([idx[0], idx[k], idx[k + 1]]);
+                m.indices.push([idx[0] as u32, idx[k] as u32, idx[k + 1] as u32]);
             }
         }
     }

@@ -14,6 +14,7 @@
 pub mod file;
 pub mod mesh;
 mod obj_lines;
+mod ply_lines;
 pub mod settings;
 
 use std::collections::HashMap;
