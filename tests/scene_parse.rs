@@ -167,7 +167,7 @@ fn unknown_names_list_the_valid_ones() {
     let e = err("[[camera]]\ntype = \"orthographic\"\n");
     has(&e, &["scene.toml:2:8", "orthographic", "perspective, equirect, fisheye"]);
     let e = err("[[camera]]\ntype = \"perspective\"\nposition = [0,0,0]\nlook_at = [0,0,0]\n");
-    has(&e, &["scene.toml:1:", "look_at", "equals position"]);
+    has(&e, &["scene.toml:4:11", "look_at", "equals position"]);
 
     let s = parse("[[camera]]\nname = \"a\"\ntype = \"perspective\"\nposition = [0,0,0]\nlook_at = [1,0,0]\n[[camera]]\nname = \"b\"\ntype = \"equirect\"\nposition = [0,0,0]\n").unwrap();
     let e = s.camera(Some("c")).unwrap_err().to_string();
@@ -194,7 +194,8 @@ fn bad_meshes_name_the_mesh_and_the_first_bad_index() {
     // An OBJ's is at its line and by the file's numbering (tobj renumbers the vertices).
     has(&e, &["mesh 'bad-obj'", "nan.obj:4: vertex 4 is not finite: [NaN, 1, 0]", "(mesh vertex 3)"]);
     let e = load("[[mesh]]\nname = \"bad-ply\"\nfile = \"oob.ply\"\n");
-    has(&e, &["mesh 'bad-ply'", "triangle 1", "out of range"]);
+    // A PLY's is the face as written, at its line (ASCII).
+    has(&e, &["mesh 'bad-ply'", "oob.ply:14: face 1: vertex index 7 is out of range: expected 0 to 2"]);
     // A double beyond f32 is reported as read (inf), before a transform turns it into NaNs.
     std::fs::write(
         dir.join("far.ply"),
@@ -429,7 +430,7 @@ fn map_table_and_render_defaults() {
     let e = err("[map]\nradiance = \"r.exr\"\nrotation = [nan, 0, 90]\n");
     has(&e, &["scene.toml", "[map] rotation = [NaN, 0, 90]", "Euler angles in degrees"]);
     let e = err("[[camera]]\nname = \"pano\"\ntype = \"equirect\"\nposition = [0, 0, 1]\nrotation = [0, inf, 0]\n");
-    has(&e, &["scene.toml:1:1", "camera 'pano'", "rotation = [0, inf, 0]", "Euler angles in degrees"]);
+    has(&e, &["scene.toml:5:12", "camera 'pano'", "rotation = [0, inf, 0]", "Euler angles in degrees"]);
     let e = err("[render]\nspp = 0\n");
     has(&e, &["spp"]);
     let r = parse("[render]\nfilter = \"blackman-harris\"\nfilter_radius = 2\nclamp_indirect = 20\naccel = \"bvh\"\n").unwrap().settings;
@@ -537,7 +538,10 @@ fn camera_lenses_parse_and_bad_ones_are_named() {
     ];
     for (extra, needle) in bad {
         let e = err(&cam(extra));
-        has(&e, &["scene.toml:1:", "camera 'shot'", needle]);
+        // At the field, written from line 6 on (camera_values_are_reported_at_their_line
+        // checks the lines), not at the table on line 1.
+        has(&e, &["scene.toml:", "camera 'shot'", needle]);
+        assert!(!e.contains("scene.toml:1:"), "{e}");
     }
     // Blender's sensor fits: Auto spans the larger image dimension, Vertical the sensor height.
     match parsed("focal_length = 50\nsensor_fit = \"auto\"\n") {
@@ -765,7 +769,10 @@ fn lens_values_are_bounded_and_the_range_is_stated() {
     ];
     for (extra, needle) in bad {
         let e = err(&cam(extra));
-        has(&e, &["scene.toml:1:", "camera 'shot'", needle]);
+        // At the field, written from line 6 on (camera_values_are_reported_at_their_line
+        // checks the lines), not at the table on line 1.
+        has(&e, &["scene.toml:", "camera 'shot'", needle]);
+        assert!(!e.contains("scene.toml:1:"), "{e}");
     }
     // The bounds themselves, and a legitimately extreme shallow focus, are fine.
     assert_eq!(lens("focal_length = 50\nfstop = 0.5\n").map(|l| l.radius), Some(ThinLens::radius_from_fstop(50.0, 0.5, 1.0)));
@@ -816,4 +823,185 @@ fn obj_line_elements_are_not_rendered_as_faces() {
     std::fs::write(&file, "[[mesh]]\nname = \"m\"\nfile = \"m.obj\"\n").unwrap();
     let scene = Scene::load(&file).unwrap();
     assert_eq!(scene.meshes[0].indices.len(), 1, "{:?}", scene.meshes[0].indices);
+}
+
+/// A bad value in a `[[camera]]` table is reported at its own line and column, as `[render]`
+/// and `[map]` values are; a missing one at the table.
+#[test]
+fn camera_values_are_reported_at_their_line() {
+    // Lines 1 to 5, after a blank line 1; what is added starts at line 6.
+    let persp = |extra: &str| format!("\n[[camera]]\ntype = \"perspective\"\nposition = [0,0,0]\nlook_at = [0,3,4]\n{extra}");
+    let equi = |extra: &str| format!("\n[[camera]]\ntype = \"equirect\"\nposition = [0,0,0]\n{extra}");
+    let cases: Vec<(String, &str, &[&str])> = vec![
+        (persp("fov = 200\n"), "scene.toml:6:7:", &["fov = 200: expected degrees"]),
+        (persp("\nfocal_length = 0\n"), "scene.toml:7:16:", &["focal_length = 0: expected a finite number > 0"]),
+        (persp("focal_length = 1e-7\n"), "scene.toml:6:16:", &["gives a field of view of 180 degrees"]),
+        (persp("focal_length = 50\nfov = 40\n"), "scene.toml:7:7:", &["either fov or focal_length"]),
+        (persp("focal_length = 50\nfov_axis = \"vertical\"\n"), "scene.toml:7:12:", &["fov_axis goes with fov"]),
+        (persp("\nsensor_width = 36\n"), "scene.toml:7:16:", &["need focal_length"]),
+        (persp("focal_length = 50\nsensor_height = 24\n"), "scene.toml:7:17:", &["sensor_height goes with sensor_fit"]),
+        (persp("focal_length = 50\nsensor_fit = \"vertical\"\nsensor_width = 36\n"), "scene.toml:8:16:", &["spans sensor_height"]),
+        (persp("fstop = 2\n"), "scene.toml:6:9:", &["fstop needs focal_length"]),
+        (persp("focal_length = 50\n\nfstop = 0.3\n"), "scene.toml:8:9:", &["fstop = 0.3: expected an f-number"]),
+        (persp("focal_length = 50\nfstop = 2\naperture_radius = 0.1\n"), "scene.toml:8:19:", &["either aperture_radius or fstop"]),
+        (persp("aperture_radius = -0.1\n"), "scene.toml:6:19:", &["aperture_radius = -0.1: expected a finite radius >= 0"]),
+        (persp("aperture_radius = 1e30\n"), "scene.toml:6:19:", &["aperture_radius = 1e30: expected at most the focus distance"]),
+        (persp("aperture_radius = 0.1\nfocus_distance = -1\n"), "scene.toml:7:18:", &["focus_distance = -1: expected a distance"]),
+        (persp("focus_distance = 2\n"), "scene.toml:6:18:", &["focus_distance needs an aperture"]),
+        (persp("unit_scale = 0.01\n"), "scene.toml:6:14:", &["unit_scale only converts fstop"]),
+        (persp("rotation = [0, 0, 0]\n"), "scene.toml:6:12:", &["'rotation' does not apply to a perspective camera"]),
+        (persp("stereo = \"left\"\n"), "scene.toml:6:10:", &["'stereo' does not apply to a perspective camera"]),
+        (persp("up = [0, 3, 4]\n"), "scene.toml:6:6:", &["is zero or parallel to the view direction"]),
+        // The focus distance comes from look_at when none is given.
+        (
+            "\n[[camera]]\ntype = \"perspective\"\nposition = [0,0,0]\nlook_at = [0,0,1e12]\naperture_radius = 0.1\n".into(),
+            "scene.toml:5:11:",
+            &["the focus distance, the distance to look_at, 1e12: expected a distance"],
+        ),
+        ("\n[[camera]]\ntype = \"perspective\"\nposition = [0,0,0]\nlook_at = [0,0,0]\n".into(), "scene.toml:5:11:", &["equals position"]),
+        ("\n[[camera]]\ntype = \"perspective\"\nposition = [nan,0,0]\nlook_at = [0,0,1]\n".into(), "scene.toml:4:12:", &["position, look_at and up must be finite"]),
+        ("\n[[camera]]\ntype = \"fisheye\"\nposition = [0,0,0]\nlook_at = [0,0,inf]\n".into(), "scene.toml:5:11:", &["position, look_at and up must be finite"]),
+        ("\n[[camera]]\ntype = \"fisheye\"\nposition = [0,0,0]\nlook_at = [0,0,1]\nfov = 400\n".into(), "scene.toml:6:7:", &["fov = 400: expected degrees from 0.001 to 360"]),
+        (
+            "\n[[camera]]\ntype = \"fisheye\"\nposition = [0,0,0]\nlook_at = [0,0,1]\n\nfocal_length = 20\n".into(),
+            "scene.toml:7:16:",
+            &["'focal_length' does not apply to a fisheye camera"],
+        ),
+        (equi("look_at = [1, 0, 0]\n"), "scene.toml:5:11:", &["'look_at' does not apply to an equirect camera"]),
+        (equi("fov = 90\n"), "scene.toml:5:7:", &["'fov' does not apply to an equirect camera"]),
+        (equi("aperture_radius = 0.1\n"), "scene.toml:5:19:", &["'aperture_radius' does not apply to an equirect camera"]),
+        (equi("rotation = [0, nan, 0]\n"), "scene.toml:5:12:", &["rotation", "Euler"]),
+        (equi("\npole_merge = [45, 80]\n"), "scene.toml:6:14:", &["ipd and pole_merge need stereo"]),
+        (equi("stereo = \"left\"\nipd = -1\n"), "scene.toml:6:7:", &["ipd = -1: expected a finite distance >= 0"]),
+        (equi("stereo = \"left\"\npole_merge = [80, 70]\n"), "scene.toml:6:14:", &["pole_merge = [80, 70]"]),
+        ("\n[[camera]]\ntype = \"equirect\"\nposition = [0,-inf,0]\n".into(), "scene.toml:4:12:", &["position must be finite"]),
+        // A missing field is reported at the table.
+        ("\n[[camera]]\ntype = \"fisheye\"\nlook_at = [1,0,0]\n".into(), "scene.toml:2:1:", &["a fisheye camera needs position = [x, y, z]"]),
+        ("\n[[camera]]\ntype = \"perspective\"\nposition = [1,0,0]\n".into(), "scene.toml:2:1:", &["a perspective camera needs look_at = [x, y, z]"]),
+    ];
+    let mut wrong = Vec::new();
+    for (text, at, words) in &cases {
+        let e = err(text);
+        has(&e, words);
+        if !e.contains(at) {
+            wrong.push(format!("{at} expected: {e}"));
+        }
+    }
+    assert!(wrong.is_empty(), "{} of {} at the wrong place:\n{}", wrong.len(), cases.len(), wrong.join("\n"));
+}
+
+/// A texture coordinate or normal index of 0 in an OBJ face is an error at its line: OBJ
+/// indices start at 1, and tobj took such a reference as absent, so the mesh silently lost its
+/// texture coordinates or normals.
+#[test]
+fn obj_texcoord_and_normal_index_0_is_an_error_at_its_line() {
+    let dir = tmp_dir("objzero");
+    let file = dir.join("scene.toml");
+    std::fs::write(&file, "[[mesh]]\nname = \"m\"\nfile = \"m.obj\"\n").unwrap();
+    let load = |obj: &str| {
+        std::fs::write(dir.join("m.obj"), obj).unwrap();
+        Scene::load(&file).map_err(|e| e.to_string())
+    };
+    let obj = dir.join("m.obj").display().to_string();
+    let at = |line: usize| format!("mesh 'm': {obj}:{line}: ");
+    // Lines 1 to 6: three vertices, a texture coordinate, a normal.
+    let tri = "v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\n\nvn 0 0 1\n";
+    let vt0 = "texture coordinate index 0: expected a texture coordinate index from 1, or negative";
+    let vn0 = "normal index 0: expected a normal index from 1, or negative";
+    let cases: [(String, usize, &str); 7] = [
+        (format!("{tri}f 1/0/0 2/0/0 3/0/0\n"), 7, vt0),
+        (format!("{tri}f 1/1/1 2/1/1 3/1/1\nf 1/1/1 2/0/1 3/1/1\n"), 8, vt0),
+        (format!("{tri}f 1/1/1 2/1/0 3/1/1\n"), 7, vn0),
+        (format!("{tri}f 1//1 2//1 3//0\n"), 7, vn0),
+        // Written otherwise, it is still 0.
+        (format!("{tri}f 1/-0 2/1 3/1\n"), 7, vt0),
+        (format!("{tri}f 1/1/1 2/1/1 3/1/+0\n"), 7, vn0),
+        // In a file without texture coordinates, too.
+        ("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1/0 2/0 3/0\n".into(), 4, vt0),
+    ];
+    let mut wrong = Vec::new();
+    for (text, line, needle) in &cases {
+        match load(text) {
+            Ok(_) => wrong.push(format!("loaded: {text:?}")),
+            Err(e) if !(e.contains(&at(*line)) && e.contains(needle) && e.contains("OBJ indices start at 1")) => {
+                wrong.push(format!("{text:?}: {e}"))
+            }
+            Err(_) => {}
+        }
+    }
+    assert!(wrong.is_empty(), "{} of {}:\n{}", wrong.len(), cases.len(), wrong.join("\n"));
+    // Leading zeros are not 0: such a face loads, with its texture coordinates and normals.
+    let s = load("v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nvt 1 0\nvt 0 1\nvn 0 0 1\nf 1/01/001 2/02/1 3/03/01\n").unwrap();
+    assert!(s.meshes[0].uvs.is_some() && s.meshes[0].normals.is_some());
+    assert_eq!(s.meshes[0].uvs.as_ref().unwrap()[2], Vec2::new(0.0, 1.0));
+}
+
+/// An ASCII PLY line that does not read, or a face whose vertex index is out of range, is
+/// reported at its line (`m.ply:14: …`), saying which element it is and what is wrong; in a
+/// binary PLY, by the element's index.
+#[test]
+fn ply_errors_name_the_line_or_the_element() {
+    use std::io::Write;
+    let dir = tmp_dir("plylines");
+    let file = dir.join("scene.toml");
+    let load = |name: &str, bytes: &[u8]| {
+        std::fs::write(dir.join(name), bytes).unwrap();
+        std::fs::write(&file, format!("[[mesh]]\nname = \"m\"\nfile = \"{name}\"\n")).unwrap();
+        Scene::load(&file).map(|_| ()).map_err(|e| e.to_string())
+    };
+    // 11 header lines; vertices on lines 12 to 14, faces on 15 and 16.
+    let header = "ply\nformat ascii 1.0\ncomment made by hand\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\n\
+                  property uchar red\nelement face 2\nproperty list uchar int vertex_indices\nend_header\n";
+    let good = ["0 0 0 255", "1 0 0 0", "0 1 0 0", "3 0 1 2", "3 0 2 1"];
+    let with = |line: usize, text: &str| {
+        let mut lines = good.to_vec();
+        lines[line - 12] = text;
+        format!("{header}{}\n", lines.join("\n"))
+    };
+    assert!(load("m.ply", with(12, good[0]).as_bytes()).is_ok());
+    let cases: Vec<(String, usize, &[&str])> = vec![
+        (with(14, "0 1 x 0"), 14, &["cannot read PLY", "vertex 2", "'0 1 x 0'", "'x' is not a number"]),
+        (with(13, "1 0"), 13, &["vertex 1", "'1 0'", "z: expected a float, but the line ends after 2 values"]),
+        (with(12, "0 0 0 300"), 12, &["vertex 0", "red = 300: expected a uchar"]),
+        (with(16, "3 0 1"), 16, &["face 1", "vertex_indices: expected 3 values after the list's length, the line has 2"]),
+        (with(16, "3 0 2 5"), 16, &["face 1", "vertex index 5 is out of range: expected 0 to 2 (the file has 3 vertices)"]),
+        (with(15, "3 0 -1 2"), 15, &["face 0", "vertex index -1 is out of range: expected 0 to 2"]),
+        (format!("{header}{}\n", good[..4].join("\n")), 15, &["the file ends after line 15", "before face 1 (the header declares 2 face elements)"]),
+    ];
+    let mut wrong = Vec::new();
+    for (text, line, needles) in &cases {
+        let at = format!("m.ply:{line}: ");
+        match load("m.ply", text.as_bytes()) {
+            Ok(()) => wrong.push(format!("loaded: {text:?}")),
+            Err(e) if !(e.contains(&at) && needles.iter().all(|n| e.contains(n)) && !e.contains('\n')) => wrong.push(format!("{at} {needles:?}: {e}")),
+            Err(_) => {}
+        }
+    }
+    // Compressed too.
+    let mut gz = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::fast());
+    gz.write_all(with(14, "0 1 x 0").as_bytes()).unwrap();
+    match load("m.ply.gz", &gz.finish().unwrap()) {
+        Err(e) if e.contains("m.ply.gz:14: ") && e.contains("'x' is not a number") => {}
+        other => wrong.push(format!("m.ply.gz:14: {other:?}")),
+    }
+    // A binary file has no lines: the element is named by its index.
+    let mut binary = b"ply\nformat binary_little_endian 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\n\
+                       element face 1\nproperty list uchar int vertex_indices\nend_header\n"
+        .to_vec();
+    for v in [0f32, 0., 0., 1., 0., 0., 0., 1., 0.] {
+        binary.extend(v.to_le_bytes());
+    }
+    binary.push(3);
+    for i in [0i32, 1, 7] {
+        binary.extend(i.to_le_bytes());
+    }
+    match load("b.ply", &binary) {
+        Err(e) if e.contains("b.ply: face 0: vertex index 7 is out of range: expected 0 to 2") => {}
+        other => wrong.push(format!("binary, index: {other:?}")),
+    }
+    match load("b.ply", &binary[..binary.len() - 2]) {
+        Err(e) if e.contains("b.ply: cannot read PLY: face 0: ") && !e.contains("Line") && !e.contains('\n') => {}
+        other => wrong.push(format!("binary, truncated: {other:?}")),
+    }
+    assert!(wrong.is_empty(), "{} of {}:\n{}", wrong.len(), cases.len() + 3, wrong.join("\n"));
 }
