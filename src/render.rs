@@ -88,7 +88,7 @@ fn time_left(elapsed: Duration, mark: Option<Duration>, cost_done: f64, passes_l
     Some(limit.map_or(rest, |l| rest.min(l.saturating_sub(elapsed))))
 }
 
-/// Per row of the region, the thread time its passes took and the pixel samples they took, since
+/// Per row of the region, the thread time its passes took and the ray queries they made, since
 /// the rate window's start (`mark`) and since the next start (`next_mark`).
 struct RowCosts {
     since_mark: Vec<[AtomicU64; 2]>,
@@ -101,10 +101,10 @@ impl RowCosts {
         RowCosts { since_mark: zeros(), since_next: zeros() }
     }
 
-    fn add(&self, row: usize, nanos: u64, samples: u64) {
+    fn add(&self, row: usize, nanos: u64, rays: u64) {
         for set in [&self.since_mark, &self.since_next] {
             set[row][0].fetch_add(nanos, Ordering::Relaxed);
-            set[row][1].fetch_add(samples, Ordering::Relaxed);
+            set[row][1].fetch_add(rays, Ordering::Relaxed);
         }
     }
 
@@ -123,8 +123,8 @@ impl RowCosts {
         }
     }
 
-    /// (thread time since the mark, each row's thread time per pixel sample since the mark), in
-    /// nanoseconds. A row that took no samples since the mark is costed at the mean.
+    /// (thread time since the mark, each row's thread time per ray query since the mark), in
+    /// nanoseconds. A row that made no queries since the mark is costed at the mean.
     fn done_and_rates(&self) -> (f64, Vec<f64>) {
         let get = |c: &[AtomicU64; 2]| (c[0].load(Ordering::Relaxed) as f64, c[1].load(Ordering::Relaxed) as f64);
         let (t, n) = self.since_mark.iter().map(get).fold((0.0, 0.0), |(a, b), (t, n)| (a + t, b + n));
@@ -142,32 +142,31 @@ impl RowCosts {
 }
 
 /// The work still to do, pass by pass: for each row of the region and each pass still to come,
-/// how many of the row's pixels are likely to take that pass's samples.
+/// the ray queries a sample of each of the row's pixels likely to take that pass makes, summed.
+/// A pixel's queries per sample are its own so far: under adaptive sampling the pixels that
+/// sample longest are the costly ones (glass, contact shadows), and costing each row's rest at
+/// the row's mean put the estimate 14% low on the default scene.
 struct WorkLeft {
     /// The sizes (samples per pixel) of the passes still to come.
     sizes: Vec<u32>,
-    /// Row-major: row `r`'s count for the `k`-th pass to come at `r * sizes.len() + k`.
-    active: Vec<u32>,
+    /// Row-major: row `r`'s sum for the `k`-th pass to come at `r * sizes.len() + k`.
+    rays: Vec<f64>,
+    /// Pixel samples still to take.
+    samples: u64,
 }
 
 impl WorkLeft {
-    /// Pixel samples still to take.
-    fn samples(&self) -> u64 {
-        let k = self.sizes.len().max(1);
-        self.active.chunks(k).map(|row| row.iter().zip(&self.sizes).map(|(&a, &n)| a as u64 * n as u64).sum::<u64>()).sum()
-    }
-
     /// Per pass to come, (the thread time of all its rows, of its costliest row) at each row's
-    /// `rates` (thread time per pixel sample).
+    /// `rates` (thread time per ray query).
     fn pass_costs(&self, rates: &[f64]) -> Vec<(f64, f64)> {
         let k = self.sizes.len();
         let mut out = vec![(0.0f64, 0.0f64); k];
         if k == 0 {
             return out;
         }
-        for (row, &rate) in self.active.chunks(k).zip(rates) {
-            for ((o, &a), &n) in out.iter_mut().zip(row).zip(&self.sizes) {
-                let c = a as f64 * n as f64 * rate;
+        for (row, &rate) in self.rays.chunks(k).zip(rates) {
+            for ((o, &r), &n) in out.iter_mut().zip(row).zip(&self.sizes) {
+                let c = r * n as f64 * rate;
                 o.0 += c;
                 o.1 = o.1.max(c);
             }
@@ -176,39 +175,46 @@ impl WorkLeft {
     }
 }
 
-/// The pixels of each row of the region likely to take samples in each pass from pass `next` of
-/// `plan` (the pass sizes of [`passes`]`(spp)`) on: every pixel in every pass, or under adaptive
-/// sampling each pixel until the end of the pass in which the render will find it converged by
-/// its own prediction ([`PixelSum::samples_needed`]; the noise is tested between passes).
-fn work_left(film: &Film, width: usize, adaptive: Option<AdaptiveSampling>, plan: &[u32], next: usize) -> WorkLeft {
+/// The work of each row of the region in each pass from pass `next` of `plan` (the pass sizes of
+/// [`passes`]`(spp)`) on, from each pixel's ray queries so far (`rays`, beside the film's
+/// pixels): every pixel takes every pass, or under adaptive sampling each pixel takes passes
+/// until the end of the one in which the render will find it converged by its own prediction
+/// ([`PixelSum::samples_needed`]; the noise is tested between passes).
+fn work_left(film: &Film, rays: &[u32], width: usize, adaptive: Option<AdaptiveSampling>, plan: &[u32], next: usize) -> WorkLeft {
     let spp: u32 = plan.iter().sum();
     let sizes = plan.get(next..).unwrap_or_default().to_vec();
     let ends = pass_ends(spp);
     let k = sizes.len();
-    let rows: Vec<Vec<u32>> = film
+    let per_row: Vec<(Vec<f64>, u64)> = film
         .pixels
         .par_chunks(width.max(1))
-        .map(|row| match adaptive {
-            None => vec![row.len() as u32; k],
-            Some(a) => {
-                // How many of the row's pixels take their last samples in each pass to come,
-                // then summed from the last pass back: those still sampling in each pass.
-                let mut last = vec![0u32; k];
-                for px in row {
-                    let need = px.samples_needed(&a, spp);
-                    let end = ends.partition_point(|&e| e < need);
-                    if let Some(slot) = end.checked_sub(next).and_then(|i| last.get_mut(i.min(k.saturating_sub(1)))) {
-                        *slot += 1;
-                    }
+        .zip(rays.par_chunks(width.max(1)))
+        .map(|(row, rays)| {
+            // What each pixel adds to the passes it takes: its ray queries per sample, summed
+            // into the pass of its last samples and then from the last pass back.
+            let mut last = vec![0f64; k];
+            let mut samples = 0u64;
+            for (px, &r) in row.iter().zip(rays) {
+                let end = match adaptive {
+                    None => k.saturating_sub(1),
+                    Some(a) => match ends.partition_point(|&e| e < px.samples_needed(&a, spp)).checked_sub(next) {
+                        Some(i) => i.min(k.saturating_sub(1)),
+                        None => continue,
+                    },
+                };
+                if let Some(slot) = last.get_mut(end) {
+                    *slot += r as f64 / px.samples.max(1) as f64;
+                    samples += sizes[..=end].iter().map(|&n| n as u64).sum::<u64>();
                 }
-                for i in (0..k.saturating_sub(1)).rev() {
-                    last[i] += last[i + 1];
-                }
-                last
             }
+            for i in (0..k.saturating_sub(1)).rev() {
+                last[i] += last[i + 1];
+            }
+            (last, samples)
         })
         .collect();
-    WorkLeft { sizes, active: rows.concat() }
+    let samples = per_row.iter().map(|r| r.1).sum();
+    WorkLeft { sizes, rays: per_row.into_iter().flat_map(|r| r.0).collect(), samples }
 }
 
 /// The samples per pixel at the end of each pass of [`passes`]`(spp)`.
@@ -264,7 +270,7 @@ struct RowPass<'r, 'a> {
 /// callgrind), because the compiler had to assume the Embree calls in between might change them.
 /// Returns the number of pixels that took samples (all but the converged ones).
 #[inline(never)]
-fn render_row<E: RayEngine>(integrator: &Integrator<'_, E>, row: &RowPass<'_, '_>, pixels: &mut [PixelSum], c: &mut Counters) -> u64 {
+fn render_row<E: RayEngine>(integrator: &Integrator<'_, E>, row: &RowPass<'_, '_>, pixels: &mut [PixelSum], rays_of: &mut [u32], c: &mut Counters) -> u64 {
     let RowPass { y, x0, first, n, inv_size, camera, req } = *row;
     let beauty_only = req.passes == Passes::Beauty;
     let tracked = req.adaptive.is_some();
@@ -279,12 +285,13 @@ fn render_row<E: RayEngine>(integrator: &Integrator<'_, E>, row: &RowPass<'_, '_
     let mut plate_hits = [None; MAX_PASS as usize];
     let has_lens = camera.has_lens();
     let mut sampled = 0;
-    for (i, px) in pixels.iter_mut().enumerate() {
+    for (i, (px, rays_of)) in pixels.iter_mut().zip(rays_of).enumerate() {
         // A converged pixel stays converged: its sums no longer change.
         if req.adaptive.is_some_and(|a| px.converged(&a)) {
             continue;
         }
         sampled += 1;
+        let queries = c.closest_rays + c.shadow_rays;
         let x = x0 + i as u32;
         let pixel_id = y as u64 * req.width as u64 + x as u64;
         let pixel_y = (y as f32 + 0.5) * inv_size.y;
@@ -341,6 +348,7 @@ fn render_row<E: RayEngine>(integrator: &Integrator<'_, E>, row: &RowPass<'_, '_
                 px.track(&value);
             }
         }
+        *rays_of = rays_of.saturating_add((c.closest_rays + c.shadow_rays - queries).min(u32::MAX as u64) as u32);
     }
     sampled
 }
@@ -380,11 +388,13 @@ pub fn render<E: RayEngine>(integrator: &Integrator<'_, E>, req: &RenderRequest<
     let mut mark: Option<Duration> = None;
     let mut next_mark: Option<Duration> = None;
     let mut costs = RowCosts::new(region.height() as usize);
+    // Each pixel's ray queries so far, for the time-left estimate (4 bytes a pixel).
+    let mut rays = vec![0u32; film.pixels.len()];
     for (pass_index, &n) in plan.iter().enumerate() {
         if stop.load(Ordering::Relaxed) {
             break;
         }
-        film.pixels.par_chunks_mut(width.max(1)).enumerate().for_each(|(row, pixels)| {
+        film.pixels.par_chunks_mut(width.max(1)).zip(rays.par_chunks_mut(width.max(1))).enumerate().for_each(|(row, (pixels, rays))| {
             if stop.load(Ordering::Relaxed) {
                 return;
             }
@@ -396,9 +406,9 @@ pub fn render<E: RayEngine>(integrator: &Integrator<'_, E>, req: &RenderRequest<
             let mut c = Counters::default();
             let row = RowPass { y, x0: region.x0, first, n, inv_size, camera: &camera, req };
             let t0 = Instant::now();
-            let sampled = render_row(integrator, &row, pixels, &mut c);
+            let sampled = render_row(integrator, &row, pixels, rays, &mut c);
             if pass_index > 0 {
-                costs.add(y as usize - region.y0 as usize, t0.elapsed().as_nanos() as u64, sampled * n as u64);
+                costs.add(y as usize - region.y0 as usize, t0.elapsed().as_nanos() as u64, c.closest_rays + c.shadow_rays);
             }
             closest.fetch_add(c.closest_rays, Ordering::Relaxed);
             shadow.fetch_add(c.shadow_rays, Ordering::Relaxed);
@@ -436,8 +446,8 @@ pub fn render<E: RayEngine>(integrator: &Integrator<'_, E>, req: &RenderRequest<
             // and between them at most one line per PROGRESS_INTERVAL, so a long render does
             // not write hundreds of lines. The bar's message is updated after every pass.
             let line_due = last || last_line.is_none_or(|t| t.elapsed() >= PROGRESS_INTERVAL);
-            let work = (!last && (bar.is_some() || line_due)).then(|| work_left(&film, width, req.adaptive, &plan, pass_index + 1));
-            let to_go = work.as_ref().map(WorkLeft::samples);
+            let work = (!last && (bar.is_some() || line_due)).then(|| work_left(&film, &rays, width, req.adaptive, &plan, pass_index + 1));
+            let to_go = work.as_ref().map(|w| w.samples);
             let left = work.and_then(|w| {
                 let (done, rates) = costs.done_and_rates();
                 time_left(now, mark, done, &w.pass_costs(&rates), req.time_limit)
@@ -517,9 +527,9 @@ mod tests {
     #[test]
     fn rows_are_costed_at_their_own_pace() {
         let mut c = RowCosts::new(3);
-        c.add(0, 100, 10); // 10 ns a sample
-        c.add(1, 600, 20); // 30 ns a sample
-        // Row 2 took nothing: the mean, 700 / 30 ns a sample.
+        c.add(0, 100, 10); // 10 ns a query
+        c.add(1, 600, 20); // 30 ns a query
+        // Row 2 made none: the mean, 700 / 30 ns a query.
         let (done, rates) = c.done_and_rates();
         assert_eq!(done, 700.0);
         assert_eq!(rates[..2], [10.0, 30.0]);
@@ -532,31 +542,28 @@ mod tests {
         assert_eq!(c.done_and_rates(), (0.0, vec![0.0; 3]));
     }
 
-    /// The work to come, pass by pass: its pixel samples, and per pass the rows' thread time and
-    /// the costliest row's.
+    /// Per pass to come, the rows' thread time and the costliest row's: each row's ray queries
+    /// in the pass at its own time per query.
     #[test]
     fn work_left_costs_each_pass_by_its_rows() {
-        // Passes of 4 and 8 samples to come; row 0 has 3 pixels in both, row 1 one pixel in the
-        // first only.
-        let w = WorkLeft { sizes: vec![4, 8], active: vec![3, 3, 1, 0] };
-        assert_eq!(w.samples(), 3 * 4 + 3 * 8 + 4);
+        // Passes of 4 and 8 samples to come; row 0's pixels make 3 queries a sample in both
+        // passes, row 1's one pixel 1 in the first only.
+        let w = WorkLeft { sizes: vec![4, 8], rays: vec![3.0, 3.0, 1.0, 0.0], samples: 0 };
         let c = w.pass_costs(&[10.0, 100.0]);
         assert_eq!(c, vec![(120.0 + 400.0, 400.0), (240.0, 240.0)]);
-        assert_eq!(WorkLeft { sizes: vec![], active: vec![] }.pass_costs(&[1.0]), vec![]);
+        assert_eq!(WorkLeft { sizes: vec![], rays: vec![], samples: 0 }.pass_costs(&[1.0]), vec![]);
     }
 
     /// Without adaptive sampling every pixel takes every pass to come; with it, a converged
     /// pixel takes none and the others take passes up to the one in which they are predicted to
-    /// converge.
+    /// converge. Each brings its own ray queries per sample so far.
     #[test]
     fn work_left_follows_each_pixels_prediction() {
-        use crate::film::{Film, Region};
-        use crate::film::SampleValue;
+        use crate::film::{Film, Region, SampleValue};
         let plan = passes(64); // 1, 1, 2, 4, 8, 16, 16, 16: ends 1, 2, 4, 8, 16, 32, 48, 64
         let mut film = Film::new(3, 1, Region::full(3, 1));
-        let w = work_left(&film, 3, None, &plan, 5);
-        assert_eq!((w.sizes.clone(), w.active.clone()), (vec![16, 16, 16], vec![3, 3, 3]));
-        // 16 samples each: pixel 0 constant (converged), pixels 1 and 2 noisy.
+        // 16 samples each: pixel 0 constant (converged), pixels 1 and 2 noisy; 1, 2 and 4 ray
+        // queries a sample.
         for (i, px) in film.pixels.iter_mut().enumerate() {
             for k in 0..16 {
                 let v = match i {
@@ -569,14 +576,16 @@ mod tests {
                 px.track(&s);
             }
         }
+        let rays = [16, 32, 64];
+        let w = work_left(&film, &rays, 3, None, &plan, 5);
+        assert_eq!((w.sizes.clone(), w.rays.clone(), w.samples), (vec![16, 16, 16], vec![7.0; 3], 3 * 48));
         let a = AdaptiveSampling { threshold: 0.02, min_spp: 16 };
         let need: Vec<u32> = film.pixels.iter().map(|p| p.samples_needed(&a, 64)).collect();
         assert_eq!(need[0], 16, "{need:?}");
         assert!(need[1] > 16 && need[1] <= 32 && need[2] > 48, "{need:?}");
         // After pass 5 (16 samples): pixel 1 takes pass 6 only, pixel 2 passes 6 to 8.
-        let w = work_left(&film, 3, Some(a), &plan, 5);
-        assert_eq!(w.active, vec![2, 1, 1]);
-        assert_eq!(w.samples(), 16 * 4);
+        let w = work_left(&film, &rays, 3, Some(a), &plan, 5);
+        assert_eq!((w.rays.clone(), w.samples), (vec![6.0, 4.0, 4.0], 16 * 4));
     }
 
     #[test]
