@@ -144,6 +144,10 @@ fn modelled_normal<E: RayEngine>(
 /// nothing else to tell.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct DepthAgreement {
+    /// The map origin (world space).
+    pub origin: Vec3,
+    /// Positioned pixels (those with a finite depth).
+    pub scanned: usize,
     /// Positioned pixels whose centre ray from the map origin meets a modelled mesh.
     pub seen: usize,
     /// Of those, the pixels whose depth is that hit's distance (within the scan's tolerance).
@@ -154,7 +158,7 @@ pub struct DepthAgreement {
 
 impl DepthAgreement {
     /// Nothing scanned (maps built in tests).
-    pub const NONE: DepthAgreement = DepthAgreement { seen: 0, agreeing: 0, median_ratio: f32::NAN };
+    pub const NONE: DepthAgreement = DepthAgreement { origin: Vec3::ZERO, scanned: 0, seen: 0, agreeing: 0, median_ratio: f32::NAN };
 
     /// Fewer agreeing pixels than this share of those seen is a map that does not fit the room.
     /// On the default scene a capture of the modelled room agrees at 99.8% of them; the same map
@@ -165,8 +169,23 @@ impl DepthAgreement {
     pub const MIN_SHARE: f64 = 0.5;
 
     /// A sentence for the user when the map does not fit the modelled meshes; `None` when it
-    /// does, or when too few pixels see a mesh to tell (fewer than 64).
+    /// does, or when too few pixels see a mesh to tell (1 to 63). When no pixel at all sees
+    /// one, the origin is not in the modelled place (a capture point in other units or axes
+    /// than the scene, or mistyped): every light is then placed around the wrong point, and
+    /// the scan has nothing to compare.
     pub fn warning(&self) -> Option<String> {
+        if self.seen == 0 && self.scanned >= 64 {
+            // Short forms for far-off values: 1e30, not 31 digits.
+            let num = |v: f32| if v != 0.0 && !(1e-3..1e6).contains(&v.abs()) { format!("{v:e}") } else { format!("{v}") };
+            let o = self.origin;
+            return Some(format!(
+                "none of the map's {} pixels with a depth sees a modelled (support or environment) mesh from the map origin [{}, {}, {}]: check [map] origin (the capture point, in the scene's units), up and rotation",
+                self.scanned,
+                num(o.x),
+                num(o.y),
+                num(o.z)
+            ));
+        }
         if self.seen < 64 || self.agreeing as f64 >= Self::MIN_SHARE * self.seen as f64 {
             return None;
         }
@@ -174,7 +193,7 @@ impl DepthAgreement {
         let hint = if (0.8..=1.25).contains(&r) {
             "the distances match, so check [map] origin, rotation and up".to_string()
         } else {
-            format!("the map's depth is a median {} times the meshes' distance there: check [map] scale (world units per map depth unit)", if (1e-3..1e4).contains(&r) { format!("{r:.3}") } else { format!("{r:.2e}") })
+            format!("the map's depth is a median {} times the meshes' distance there: check [map] scale (world units per map depth unit) and origin", if (1e-3..1e4).contains(&r) { format!("{r:.3}") } else { format!("{r:.2e}") })
         };
         Some(format!(
             "the map's depth lies on the modelled meshes at only {} of the {} pixels that see one from the map origin ({:.0}%); {hint}",
@@ -190,10 +209,11 @@ type FlagsAndRatios = (Vec<u8>, Vec<f32>);
 
 /// [`DepthAgreement`] over the scanned pixels: per pixel, does the centre ray's hit agree, and
 /// its depth over the hit's distance (NaN without a hit).
-fn depth_agreement(agrees: impl Iterator<Item = bool>, mut ratios: Vec<f32>) -> DepthAgreement {
-    let mut agreeing = 0;
-    for (a, r) in agrees.zip(&ratios) {
+fn depth_agreement(origin: Vec3, agrees: impl Iterator<Item = (bool, bool)>, mut ratios: Vec<f32>) -> DepthAgreement {
+    let (mut agreeing, mut scanned) = (0, 0);
+    for ((positioned, a), r) in agrees.zip(&ratios) {
         agreeing += (a && r.is_finite()) as usize;
+        scanned += positioned as usize;
     }
     ratios.retain(|r| r.is_finite());
     let seen = ratios.len();
@@ -202,7 +222,7 @@ fn depth_agreement(agrees: impl Iterator<Item = bool>, mut ratios: Vec<f32>) -> 
     } else {
         *ratios.select_nth_unstable_by(seen / 2, f32::total_cmp).1
     };
-    DepthAgreement { seen, agreeing, median_ratio }
+    DepthAgreement { origin, scanned, seen, agreeing, median_ratio }
 }
 
 /// Largest angle between a receiver's normal and a map pixel's emitter normal for the pixel to
@@ -328,7 +348,7 @@ impl MapSurfaces {
                 let bits = on_modelled as u8 | (support as u8) << 1 | (edge as u8) << 2;
                 // The agreement counts the centre ray's own verdict (`modelled`), not the
                 // footprint's.
-                let bits = bits | (modelled.is_some() as u8) << 3;
+                let bits = bits | (modelled.is_some() as u8) << 3 | 1 << 4;
                 let Some(n) = modelled.or_else(|| depth_gradient_normal(map, origin, x, y)) else {
                     return ([0; 4], (bits, ratio));
                 };
@@ -336,7 +356,7 @@ impl MapSurfaces {
                 (encode(n, 1.0 / co), (bits, ratio))
             })
             .unzip();
-        let agreement = depth_agreement(flags.iter().map(|f| f >> 3 & 1 != 0), ratios);
+        let agreement = depth_agreement(origin, flags.iter().map(|f| (f >> 4 & 1 != 0, f >> 3 & 1 != 0)), ratios);
         let flag = |k: u8| pack_bits(w * h, |i| flags[i] >> k & 1 != 0);
         let (modelled, support, silhouette) = (flag(0), flag(1), flag(2));
         let crease = creases(w, h, &emit);
@@ -714,11 +734,11 @@ mod agreement_tests {
     use super::*;
 
     /// The warning comes below half the seen pixels agreeing, points at the scale when the
-    /// distances differ and at the placement when they match, and stays quiet with too few
-    /// pixels to tell.
+    /// distances differ and at the placement when they match, stays quiet with too few pixels
+    /// to tell, and names the origin when no pixel sees a modelled mesh at all.
     #[test]
     fn a_map_that_does_not_fit_the_room_is_told() {
-        let a = |seen, agreeing, median_ratio| DepthAgreement { seen, agreeing, median_ratio };
+        let a = |seen, agreeing, median_ratio| DepthAgreement { origin: Vec3::ZERO, scanned: 2000, seen, agreeing, median_ratio };
         assert_eq!(a(1000, 998, 1.0).warning(), None);
         assert_eq!(a(1000, 500, 1.0).warning(), None);
         let w = a(1000, 0, 100.0).warning().unwrap();
@@ -727,13 +747,21 @@ mod agreement_tests {
         assert!(w.contains("(30%)") && w.contains("origin, rotation and up") && !w.contains("scale"), "{w}");
         assert!(a(1000, 10, 1e-6).warning().unwrap().contains("1.00e-6 times"));
         assert_eq!(a(63, 0, 100.0).warning(), None);
+        assert_eq!(a(1, 0, 100.0).warning(), None);
+        let far = DepthAgreement { origin: Vec3::new(1e30, 0.0, 2.5), ..a(0, 0, f32::NAN) };
+        let w = far.warning().unwrap();
+        assert!(w.contains("none of the map's 2000 pixels") && w.contains("[1e30, 0, 2.5]") && w.contains("[map] origin"), "{w}");
+        // A map with too few pixels with a depth tells nothing.
+        assert_eq!(DepthAgreement { scanned: 63, ..far }.warning(), None);
     }
 
     #[test]
     fn the_agreement_counts_only_pixels_whose_ray_meets_a_mesh() {
-        let agrees = [true, false, false, true, false];
-        let ratios = vec![1.0, 3.0, f32::NAN, 0.98, 50.0];
-        assert_eq!(depth_agreement(agrees.into_iter(), ratios), DepthAgreement { seen: 4, agreeing: 2, median_ratio: 3.0 });
-        assert!(depth_agreement(std::iter::empty(), Vec::new()).median_ratio.is_nan());
+        // (positioned, agrees) per pixel; the last is not positioned.
+        let agrees = [(true, true), (true, false), (true, false), (true, true), (true, false), (false, false)];
+        let ratios = vec![1.0, 3.0, f32::NAN, 0.98, 50.0, f32::NAN];
+        let o = Vec3::ONE;
+        assert_eq!(depth_agreement(o, agrees.into_iter(), ratios), DepthAgreement { origin: o, scanned: 5, seen: 4, agreeing: 2, median_ratio: 3.0 });
+        assert!(depth_agreement(o, std::iter::empty(), Vec::new()).median_ratio.is_nan());
     }
 }

@@ -460,8 +460,8 @@ fn capture_round_trips_through_the_map_loader() {
 }
 
 /// A map whose depth is in other units than the scene (here `scale = 100` on the default scene,
-/// whose map is in metres like its room) is told, naming `[map] scale`; the default scene as
-/// shipped renders without a warning.
+/// whose map is in metres like its room) is told, naming `[map] scale`, and so is an origin from
+/// which the map sees none of the room; the default scene as shipped renders without a warning.
 #[test]
 fn a_map_in_other_units_than_the_room_is_warned_about() {
     let d = tmpdir("map-units");
@@ -481,4 +481,11 @@ fn a_map_in_other_units_than_the_room_is_warned_about() {
     assert_eq!(code, 0, "{err}");
     assert!(err.contains("warning: the map's depth lies on the modelled meshes at only 0 of the"), "{err}");
     assert!(err.contains("check [map] scale"), "{err}");
+    // An origin in millimetres (the room is in metres) sees none of the room: the warning names
+    // the origin.
+    assert!(text.contains("origin = [0.4, 0.2, 1.5]"), "the default scene's map origin");
+    let (code, _, err) = render("origin_mm.toml", &text.replacen("origin = [0.4, 0.2, 1.5]", "origin = [400, 200, 1500]", 1));
+    assert_eq!(code, 0, "{err}");
+    assert!(err.contains("warning: none of the map's 131072 pixels with a depth sees a modelled"), "{err}");
+    assert!(err.contains("map origin [400, 200, 1500]: check [map] origin"), "{err}");
 }
