@@ -782,7 +782,9 @@ fn build_mesh(
     })
 }
 
-fn up_vector(ctx: &Ctx<'_>, up: &Option<Spanned<toml::Value>>, view: Vec3) -> Result<Vec3, SceneError> {
+/// A perspective or fisheye camera's `up`: the vector written, or a default away from `view`.
+/// `bad` makes the error about it.
+fn up_vector(up: &Option<Spanned<toml::Value>>, view: Vec3, bad: &CameraError<'_>) -> Result<Vec3, SceneError> {
     match up {
         None => {
             // +Z unless looking straight up or down, then +Y.
@@ -800,7 +802,7 @@ fn up_vector(ctx: &Ctx<'_>, up: &Option<Spanned<toml::Value>>, view: Vec3) -> Re
                 }
                 _ => None,
             };
-            arr.map(v3).ok_or(()).or_else(|_| ctx.err(s.span(), "up: expected a vector [x, y, z]"))
+            arr.map(v3).ok_or_else(|| bad(Some(s.span()), "up: expected a vector [x, y, z]".into()))
         }
     }
 }
@@ -867,7 +869,7 @@ fn camera(ctx: &Ctx<'_>, index: usize, c: file::CameraTable, table: Range<usize>
             not_for("rotation", span(&c.rotation))?;
             let position = need(&c.position, "position")?;
             let look_at = need(&c.look_at, "look_at")?;
-            let up = up_vector(ctx, &c.up, look_at - position)?;
+            let up = up_vector(&c.up, look_at - position, &bad)?;
             let (fov_deg, fov_axis, lens) = perspective_lens(&c, (look_at - position).length(), &bad)?;
             Camera::Perspective { position, look_at, up, fov_deg, fov_axis, lens }
         }
@@ -875,7 +877,7 @@ fn camera(ctx: &Ctx<'_>, index: usize, c: file::CameraTable, table: Range<usize>
             not_for("rotation", span(&c.rotation))?;
             let position = need(&c.position, "position")?;
             let look_at = need(&c.look_at, "look_at")?;
-            let up = up_vector(ctx, &c.up, look_at - position)?;
+            let up = up_vector(&c.up, look_at - position, &bad)?;
             Camera::Fisheye { position, look_at, up, fov_deg: value(&c.fov).unwrap_or(180.0) }
         }
         "equirect" => {
