@@ -65,45 +65,51 @@ impl Material {
 
     /// Why these parameters are unusable, if they are.
     pub fn validate(&self) -> Result<(), String> {
-        let rgb01 = |name: &str, v: Vec3| {
+        self.check().map_err(|(_, e)| e)
+    }
+
+    /// [`Self::validate`], with the parameter the problem is in (`"albedo"`, `"eta"`, `"k"`,
+    /// `"roughness"`, `"ior"`, `"reflectance"` or `"radiance"`, as the scene file names them).
+    pub fn check(&self) -> Result<(), (&'static str, String)> {
+        let rgb01 = |name: &'static str, v: Vec3| {
             if v.is_finite() && v.min_element() >= 0.0 && v.max_element() <= 1.0 {
                 Ok(())
             } else {
-                Err(format!("{name} = {v}: expected each component in [0, 1]"))
+                Err((name, format!("{name} = {v}: expected each component in [0, 1]")))
             }
         };
-        let nonneg = |name: &str, v: Vec3| {
+        let nonneg = |name: &'static str, v: Vec3| {
             if v.is_finite() && v.min_element() >= 0.0 {
                 Ok(())
             } else {
-                Err(format!("{name} = {v}: expected finite components >= 0"))
+                Err((name, format!("{name} = {v}: expected finite components >= 0")))
             }
         };
         match *self {
             Material::Diffuse { albedo, .. } => rgb01("albedo", albedo),
             Material::Conductor { eta, k, roughness } => {
                 if !(eta.is_finite() && eta.min_element() > 0.0) {
-                    return Err(format!("eta = {eta}: expected finite components > 0"));
+                    return Err(("eta", format!("eta = {eta}: expected finite components > 0")));
                 }
                 nonneg("k", k)?;
                 if !(0.0..=1.0).contains(&roughness) {
-                    return Err(format!("roughness = {roughness}: expected a value in [0, 1]"));
+                    return Err(("roughness", format!("roughness = {roughness}: expected a value in [0, 1]")));
                 }
                 Ok(())
             }
             Material::Dielectric { ior, roughness } => {
                 if !(ior.is_finite() && ior >= 1.0) {
-                    return Err(format!("ior = {ior}: expected a finite value >= 1"));
+                    return Err(("ior", format!("ior = {ior}: expected a finite value >= 1")));
                 }
                 if !(0.0..=1.0).contains(&roughness) {
-                    return Err(format!("roughness = {roughness}: expected a value in [0, 1]"));
+                    return Err(("roughness", format!("roughness = {roughness}: expected a value in [0, 1]")));
                 }
                 Ok(())
             }
             Material::Mirror { reflectance } => rgb01("reflectance", reflectance),
             Material::Emissive { radiance, albedo, .. } => {
                 if !(radiance.is_finite() && radiance.min_element() >= 0.0 && radiance.max_element() <= MAX_RADIANCE) {
-                    return Err(format!("radiance = {radiance}: expected components in [0, {MAX_RADIANCE:e}]"));
+                    return Err(("radiance", format!("radiance = {radiance}: expected components in [0, {MAX_RADIANCE:e}]")));
                 }
                 rgb01("albedo", albedo)
             }

@@ -442,7 +442,7 @@ fn map_table_and_render_defaults() {
     // and a negative radiance with it passed as positive).
     for (radiance, strength) in [("1", "-2"), ("-1", "-1"), ("0", "nan"), ("1", "inf")] {
         let e = err(&format!("[materials.l]\ntype = \"emissive\"\nradiance = {radiance}\nstrength = {strength}\n"));
-        has(&e, &["scene.toml:1:", "material 'l'", &format!("strength = {}", strength.replace("nan", "NaN")), ">= 0"]);
+        has(&e, &["scene.toml:4:12", "material 'l'", &format!("strength = {}", strength.replace("nan", "NaN")), ">= 0"]);
     }
     let e = err("[materials.l]\ntype = \"emissive\"\nradiance = 3e38\n");
     has(&e, &["material 'l'", "radiance = [3", "[0, 1e16]"]);

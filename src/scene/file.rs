@@ -134,24 +134,25 @@ pub struct MapTable {
     pub intensity: Option<Spanned<f32>>,
 }
 
-/// `[materials.NAME]`: a `type` and the parameters of that type.
+/// `[materials.NAME]`: a `type` and the parameters of that type. Every field is kept with its
+/// place, for the messages about it.
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct MaterialTable {
     #[serde(rename = "type")]
     pub ty: Spanned<String>,
-    pub albedo: Option<Color>,
+    pub albedo: Option<Spanned<Color>>,
     /// An image file whose colour multiplies `albedo` (diffuse).
     pub albedo_texture: Option<Spanned<String>>,
     pub preset: Option<Spanned<String>>,
-    pub eta: Option<Color>,
-    pub k: Option<Color>,
-    pub roughness: Option<f32>,
-    pub ior: Option<f32>,
-    pub reflectance: Option<Color>,
-    pub radiance: Option<Color>,
-    pub strength: Option<f32>,
-    pub two_sided: Option<bool>,
+    pub eta: Option<Spanned<Color>>,
+    pub k: Option<Spanned<Color>>,
+    pub roughness: Option<Spanned<f32>>,
+    pub ior: Option<Spanned<f32>>,
+    pub reflectance: Option<Spanned<Color>>,
+    pub radiance: Option<Spanned<Color>>,
+    pub strength: Option<Spanned<f32>>,
+    pub two_sided: Option<Spanned<bool>>,
 }
 
 /// `[[mesh]]`: a file or a procedural shape, a class, a material and a transform.

@@ -179,8 +179,8 @@ impl Scene {
         let mut material_names = Vec::new();
         let mut textures = Textures::default();
         for (name, m) in raw.materials {
-            let span = m.span();
-            let mat = material(&ctx, &name, m.into_inner(), span, &mut textures)?;
+            let table = m.span();
+            let mat = material(&ctx, &name, m.into_inner(), table, &mut textures)?;
             materials.push(mat);
             material_names.push(name);
         }
@@ -434,24 +434,23 @@ impl Textures {
     }
 }
 
-fn material(
-    ctx: &Ctx<'_>,
-    name: &str,
-    m: file::MaterialTable,
-    span: std::ops::Range<usize>,
-    textures: &mut Textures,
-) -> Result<Material, SceneError> {
-    let present: Vec<(&str, bool)> = vec![
-        ("albedo", m.albedo.is_some()),
-        ("albedo_texture", m.albedo_texture.is_some()),
-        ("preset", m.preset.is_some()),
-        ("eta", m.eta.is_some()),
-        ("k", m.k.is_some()),
-        ("roughness", m.roughness.is_some()),
-        ("ior", m.ior.is_some()),
-        ("reflectance", m.reflectance.is_some()),
-        ("radiance", m.radiance.is_some()),
-        ("strength", m.strength.is_some()),
+fn material(ctx: &Ctx<'_>, name: &str, m: file::MaterialTable, table: Range<usize>, textures: &mut Textures) -> Result<Material, SceneError> {
+    // Each message is at the field it is about (`file:line:column`), one about a missing field
+    // at the table.
+    let bad = |field: Option<Range<usize>>, message: String| -> SceneError {
+        SceneError::Invalid { location: ctx.at(field.unwrap_or_else(|| table.clone())), message: format!("material '{name}': {message}") }
+    };
+    let written: [(&str, Option<Range<usize>>); 10] = [
+        ("albedo", span(&m.albedo)),
+        ("albedo_texture", span(&m.albedo_texture)),
+        ("preset", span(&m.preset)),
+        ("eta", span(&m.eta)),
+        ("k", span(&m.k)),
+        ("roughness", span(&m.roughness)),
+        ("ior", span(&m.ior)),
+        ("reflectance", span(&m.reflectance)),
+        ("radiance", span(&m.radiance)),
+        ("strength", span(&m.strength)),
     ];
     let ty = m.ty.get_ref().as_str();
     let allowed: &[&str] = match ty {
@@ -461,63 +460,60 @@ fn material(
         "mirror" => &["reflectance"],
         "emissive" => &["radiance", "strength", "albedo"],
         _ => {
-            return ctx.err(
-                m.ty.span(),
-                format!("material '{name}': unknown type '{ty}': expected one of {}", Material::TYPES.join(", ")),
-            );
+            return Err(bad(Some(m.ty.span()), format!("unknown type '{ty}': expected one of {}", Material::TYPES.join(", "))));
         }
     };
-    if let Some((field, _)) = present.iter().find(|(f, p)| *p && !allowed.contains(f)) {
-        return ctx.err(
-            span,
-            format!("material '{name}': '{field}' does not apply to type '{ty}' (it takes: {})", allowed.join(", ")),
-        );
+    // The first written (in the text) of those the type does not take.
+    let misplaced = written.iter().filter_map(|(f, at)| at.clone().filter(|_| !allowed.contains(f)).map(|at| (*f, at))).min_by_key(|(_, at)| at.start);
+    if let Some((field, at)) = misplaced {
+        return Err(bad(Some(at), format!("'{field}' does not apply to type '{ty}' (it takes: {})", allowed.join(", "))));
     }
-    let c = |x: Option<file::Color>, d: f32| x.map_or(Vec3::splat(d), |c| v3(c.0));
+    let c = |x: &Option<Spanned<file::Color>>, d: f32| value(x).map_or(Vec3::splat(d), |c| v3(c.0));
     let mat = match ty {
         "diffuse" => match &m.albedo_texture {
-            None => Material::Diffuse { albedo: c(m.albedo, 0.8), texture: None },
+            None => Material::Diffuse { albedo: c(&m.albedo, 0.8), texture: None },
             Some(t) => {
                 // A texture stands for the colour: the albedo only scales it (1 unless given).
-                let albedo = c(m.albedo, 1.0);
+                let albedo = c(&m.albedo, 1.0);
                 Material::Diffuse { albedo, texture: Some(textures.albedo(ctx, name, t, albedo)?) }
             }
         },
         "conductor" => {
             let (eta, k) = match &m.preset {
                 Some(p) => {
-                    let preset: ConductorPreset = p.get_ref().parse().or_else(|e: String| ctx.err(p.span(), format!("material '{name}': {e}")))?;
+                    let preset: ConductorPreset = p.get_ref().parse().map_err(|e: String| bad(Some(p.span()), e))?;
                     preset.eta_k()
                 }
-                None => match (m.eta, m.k) {
+                None => match (value(&m.eta), value(&m.k)) {
                     (Some(e), Some(k)) => (v3(e.0), v3(k.0)),
                     _ => {
-                        return ctx.err(span, format!("material '{name}': a conductor needs preset = \"gold\" (or silver, copper, aluminium) or both eta and k"));
+                        return Err(bad(None, "a conductor needs preset = \"gold\" (or silver, copper, aluminium) or both eta and k".into()));
                     }
                 },
             };
-            let eta = m.eta.map_or(eta, |e| v3(e.0));
-            let k = m.k.map_or(k, |x| v3(x.0));
-            Material::Conductor { eta, k, roughness: m.roughness.unwrap_or(0.0) }
+            let eta = value(&m.eta).map_or(eta, |e| v3(e.0));
+            let k = value(&m.k).map_or(k, |x| v3(x.0));
+            Material::Conductor { eta, k, roughness: value(&m.roughness).unwrap_or(0.0) }
         }
-        "dielectric" => Material::Dielectric { ior: m.ior.unwrap_or(1.5), roughness: m.roughness.unwrap_or(0.0) },
-        "mirror" => Material::Mirror { reflectance: c(m.reflectance, 1.0) },
+        "dielectric" => Material::Dielectric { ior: value(&m.ior).unwrap_or(1.5), roughness: value(&m.roughness).unwrap_or(0.0) },
+        "mirror" => Material::Mirror { reflectance: c(&m.reflectance, 1.0) },
         _ => {
-            let Some(r) = m.radiance else {
-                return ctx.err(span, format!("material '{name}': an emissive material needs radiance = [r, g, b]"));
+            let Some(r) = value(&m.radiance) else {
+                return Err(bad(None, "an emissive material needs radiance = [r, g, b]".into()));
             };
-            let strength = m.strength.unwrap_or(1.0);
+            let strength = value(&m.strength).unwrap_or(1.0);
             if !(strength.is_finite() && strength >= 0.0) {
-                return ctx.err(span, format!("material '{name}': strength = {strength}: expected a finite number >= 0"));
+                return Err(bad(span(&m.strength), format!("strength = {strength}: expected a finite number >= 0")));
             }
             Material::Emissive {
                 radiance: v3(r.0) * strength,
-                albedo: c(m.albedo, 0.0),
-                two_sided: m.two_sided.unwrap_or(true),
+                albedo: c(&m.albedo, 0.0),
+                two_sided: value(&m.two_sided).unwrap_or(true),
             }
         }
     };
-    mat.validate().or_else(|e| ctx.err(span, format!("material '{name}': {e}")))?;
+    // At the parameter that is bad; a default one (a preset's eta with a k given) at the table.
+    mat.check().map_err(|(part, e)| bad(written.iter().find(|(f, _)| *f == part).and_then(|(_, at)| at.clone()), e))?;
     Ok(mat)
 }
 
