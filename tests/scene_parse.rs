@@ -214,7 +214,7 @@ fn bad_meshes_name_the_mesh_and_the_first_bad_index() {
     // A negative side mirrored a quad to face away from its normal; a zero one flattened it.
     for size in ["[-1, 1]", "[2, 0]", "[inf, 1]", "[1, nan]"] {
         let e = load(&format!("[[mesh]]\nname = \"card\"\nshape = \"quad\"\nnormal = [0, 0, 1]\nsize = {size}\n"));
-        has(&e, &["scene.toml:1:1", "mesh 'card'", "quad size = [", "width and height > 0"]);
+        has(&e, &["scene.toml:5:8", "mesh 'card'", "quad size = [", "width and height > 0"]);
     }
     let e = load("[[mesh]]\nname = \"nan-ball\"\nshape = \"sphere\"\ncenter = [nan, 0, 0]\n");
     has(&e, &["mesh 'nan-ball'", "vertex 0", "not finite"]);
@@ -251,7 +251,7 @@ fn procedural_segment_counts_are_bounded() {
         ("disk", "segments", "4294967295"),
     ] {
         let e = err(&format!("[[mesh]]\nname = \"m\"\nshape = \"{shape}\"\n{key} = {value}\n"));
-        has(&e, &["scene.toml:1:", "mesh 'm'", &format!("{shape} {key} = {value}"), "to 4096"]);
+        has(&e, &["scene.toml:4:", "mesh 'm'", &format!("{shape} {key} = {value}"), "to 4096"]);
     }
     // The bounds themselves are fine, and the default rings of a 3-segment sphere are 2.
     parse("[[mesh]]\nshape = \"sphere\"\nsegments = 3\n").unwrap();
@@ -388,7 +388,7 @@ fn malformed_gltf_accessors_are_named_not_panicked_on() {
         ("view.gltf", (r#""byteLength":36}"#, r#""byteLength":3600}"#), &["buffer view 0 ends at byte 3600", "buffer 0 (44 bytes)"][..]),
     ] {
         let e = load(name, gltf(edit)).map(|_| ()).unwrap_err().to_string();
-        has(&e, &["scene.toml:1:1", "mesh 't'", name]);
+        has(&e, &["scene.toml:3:8", "mesh 't'", name]);
         has(&e, needles);
     }
     // The same triangle as a binary .glb (JSON chunk, then the buffer as the BIN chunk).
@@ -593,12 +593,12 @@ fn albedo_textures_load_once_and_bad_ones_are_named() {
     std::fs::write(dir.join("bare.obj"), "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n").unwrap();
     let e = load("[materials.a]\ntype = \"diffuse\"\nalbedo_texture = \"t.png\"\n[[mesh]]\nname = \"bare\"\nfile = \"bare.obj\"\nmaterial = \"a\"\n")
         .unwrap_err();
-    has(&e, &["s.toml:4:", "mesh 'bare'", "material 'a'", "no texture coordinates"]);
+    has(&e, &["s.toml:7:12", "mesh 'bare'", "material 'a'", "no texture coordinates"]);
     // One that has them, but not all finite, is told so (it used to read as having none).
     std::fs::write(dir.join("nan-uv.obj"), "v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nvt nan 0\nvt 0 1\nf 1/1 2/2 3/3\n").unwrap();
     let e = load("[materials.a]\ntype = \"diffuse\"\nalbedo_texture = \"t.png\"\n[[mesh]]\nname = \"nan-uv\"\nfile = \"nan-uv.obj\"\nmaterial = \"a\"\n")
         .unwrap_err();
-    has(&e, &["s.toml:4:", "mesh 'nan-uv'", "material 'a'", "texture coordinates are unusable", "texture coordinate 1 is not finite"]);
+    has(&e, &["s.toml:7:12", "mesh 'nan-uv'", "material 'a'", "texture coordinates are unusable", "texture coordinate 1 is not finite"]);
     // Without a texture such coordinates are dropped, as before.
     let s = Scene::load(&{
         std::fs::write(dir.join("s2.toml"), "[[mesh]]\nfile = \"nan-uv.obj\"\n").unwrap();
@@ -1004,4 +1004,73 @@ fn ply_errors_name_the_line_or_the_element() {
         other => wrong.push(format!("binary, truncated: {other:?}")),
     }
     assert!(wrong.is_empty(), "{} of {}:\n{}", wrong.len(), cases.len() + 3, wrong.join("\n"));
+}
+
+/// A bad value in a `[[mesh]]` or `[materials.NAME]` table is reported at its own line and
+/// column, as `[render]`, `[map]` and `[[camera]]` values are; a missing one at the table; of two
+/// that cannot go together, the one written later.
+#[test]
+fn mesh_and_material_values_are_reported_at_their_line() {
+    // Lines 1 to 4, after a blank line 1; what is added starts at line 5.
+    let shape = |s: &str, extra: &str| format!("\n[[mesh]]\nname = \"m\"\nshape = \"{s}\"\n{extra}");
+    // Lines 1 to 3; what is added starts at line 4.
+    let mat = |ty: &str, extra: &str| format!("\n[materials.m]\ntype = \"{ty}\"\n{extra}");
+    let corners = "corners = [[0,0,0],[1,0,0],[1,1,0],[0,1,0]]";
+    let cases: Vec<(String, &str, &[&str])> = vec![
+        (shape("sphere", "radius = -1\n"), "scene.toml:5:10:", &["mesh 'm': sphere radius = -1: expected > 0"]),
+        (shape("sphere", "\nsegments = 2\n"), "scene.toml:6:12:", &["sphere segments = 2: expected 3 to 4096"]),
+        (shape("sphere", "rings = 1\n"), "scene.toml:5:9:", &["sphere rings = 1: expected 2 to 4096"]),
+        (shape("sphere", &format!("{corners}\n")), "scene.toml:5:11:", &["'corners' does not apply to a sphere"]),
+        (shape("sphere", "file = \"m.obj\"\n"), "scene.toml:5:8:", &["give either file = ... or shape = ..., not both"]),
+        ("\n[[mesh]]\nfile = \"m.obj\"\nshape = \"disk\"\n".into(), "scene.toml:4:9:", &["give either file = ... or shape = ..., not both"]),
+        ("\n[[mesh]]\nfile = \"m.obj\"\n\nradius = 2\n".into(), "scene.toml:5:10:", &["'radius' does not apply to a mesh file"]),
+        (shape("quad", "corners = [[0,0,0],[1,0,0],[1,1,0]]\n"), "scene.toml:5:11:", &["a quad needs 4 corners, got 3"]),
+        (shape("quad", &format!("{corners}\ncenter = [0,0,0]\n")), "scene.toml:6:10:", &["either corners = [[..] x4] or center/size/normal, not both"]),
+        (shape("quad", &format!("normal = [0,0,1]\n{corners}\n")), "scene.toml:6:11:", &["either corners = [[..] x4] or center/size/normal, not both"]),
+        (shape("quad", "size = [-1, 1]\n"), "scene.toml:5:8:", &["quad size = [-1, 1]: expected a finite width and height > 0"]),
+        (shape("quad", "size = [1, 2, 3]\n"), "scene.toml:5:8:", &["a quad's size is [width, height], got 3 numbers"]),
+        (shape("quad", "normal = [0, 0, 0]\n"), "scene.toml:5:10:", &["quad normal is zero or tangent is parallel to it"]),
+        (shape("quad", "normal = [0, 0, 1]\ntangent = [0, 0, 2]\n"), "scene.toml:6:11:", &["quad normal is zero or tangent is parallel to it"]),
+        (shape("box", "min = [0,0,0]\nmax = [1,1,1]\ncenter = [0,0,0]\n"), "scene.toml:7:10:", &["a box needs min and max, or center and size = [x, y, z]"]),
+        (shape("box", "size = [1, 1]\n"), "scene.toml:5:8:", &["a box needs min and max, or center and size = [x, y, z]"]),
+        (shape("box", "min = [1,1,1]\nmax = [0,2,2]\n"), "scene.toml:6:7:", &["box min [1, 1, 1] must be below max [0, 2, 2]"]),
+        (shape("disk", "radius = 0\n"), "scene.toml:5:10:", &["disk radius = 0: expected > 0"]),
+        (shape("disk", "segments = 2\n"), "scene.toml:5:12:", &["disk segments = 2: expected 3 to 4096"]),
+        (shape("disk", "normal = [0, 0, 0]\n"), "scene.toml:5:10:", &["disk normal is zero"]),
+        (shape("disk", "inward = true\n"), "scene.toml:5:10:", &["'inward' does not apply to a disk"]),
+        (shape("disk", "scale = [1, 0, 1]\n"), "scene.toml:5:9:", &["scale [1, 0, 1] must be finite and non-zero"]),
+        (shape("disk", "translate = [nan, 0, 0]\n"), "scene.toml:5:13:", &["translate and rotate must be finite"]),
+        (shape("disk", "translate = [1, 0, 0]\nrotate = [0, inf, 0]\n"), "scene.toml:6:10:", &["translate and rotate must be finite"]),
+        (mat("diffuse", "ior = 1.5\n"), "scene.toml:4:7:", &["material 'm': 'ior' does not apply to type 'diffuse'"]),
+        (mat("diffuse", "albedo = 2\n"), "scene.toml:4:10:", &["material 'm': albedo = [2, 2, 2]: expected each component in [0, 1]"]),
+        (mat("mirror", "\nreflectance = -1\n"), "scene.toml:5:15:", &["reflectance = [-1, -1, -1]"]),
+        (mat("dielectric", "ior = 0.5\n"), "scene.toml:4:7:", &["ior = 0.5: expected a finite value >= 1"]),
+        (mat("dielectric", "ior = 1.5\nroughness = 2\n"), "scene.toml:5:13:", &["roughness = 2: expected a value in [0, 1]"]),
+        (mat("conductor", "eta = 0\nk = 1\n"), "scene.toml:4:7:", &["eta = [0, 0, 0]: expected finite components > 0"]),
+        (mat("conductor", "preset = \"gold\"\nk = -1\n"), "scene.toml:5:5:", &["k = [-1, -1, -1]: expected finite components >= 0"]),
+        (mat("conductor", "preset = \"gold\"\nroughness = 3\n"), "scene.toml:5:13:", &["roughness = 3: expected a value in [0, 1]"]),
+        (mat("emissive", "radiance = -1\n"), "scene.toml:4:12:", &["radiance = [-1, -1, -1]"]),
+        (mat("emissive", "radiance = 1\nstrength = -2\n"), "scene.toml:5:12:", &["strength = -2: expected a finite number >= 0"]),
+        (mat("emissive", "radiance = 1\nalbedo = 2\n"), "scene.toml:5:10:", &["albedo = [2, 2, 2]"]),
+        (mat("emissive", "radiance = 1\n\nroughness = 0.5\n"), "scene.toml:6:13:", &["'roughness' does not apply to type 'emissive'"]),
+        // The camera's up vector is named with its camera, as its other messages are.
+        (
+            "\n[[camera]]\ntype = \"perspective\"\nposition = [0,0,0]\nlook_at = [0,3,4]\nup = \"+Z\"\n".into(),
+            "scene.toml:6:6:",
+            &["camera 'camera0': up: expected a vector [x, y, z]"],
+        ),
+        // A missing field is reported at the table.
+        ("\n[[mesh]]\nname = \"m\"\n".into(), "scene.toml:2:1:", &["mesh 'm': needs file = \"path\" or shape = one of"]),
+        (shape("box", "center = [0,0,0]\n"), "scene.toml:2:1:", &["a box needs min and max, or center and size = [x, y, z]"]),
+        (mat("conductor", "eta = 1\n"), "scene.toml:2:1:", &["a conductor needs preset = \"gold\""]),
+        (mat("emissive", "strength = 2\n"), "scene.toml:2:1:", &["an emissive material needs radiance = [r, g, b]"]),
+    ];
+    let mut wrong = Vec::new();
+    for (text, at, words) in &cases {
+        let e = err(text);
+        if !(e.contains(at) && words.iter().all(|w| e.contains(w))) {
+            wrong.push(format!("{at} {words:?} expected: {e}"));
+        }
+    }
+    assert!(wrong.is_empty(), "{} of {} wrong:\n{}", wrong.len(), cases.len(), wrong.join("\n"));
 }

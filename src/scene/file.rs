@@ -155,7 +155,8 @@ pub struct MaterialTable {
     pub two_sided: Option<Spanned<bool>>,
 }
 
-/// `[[mesh]]`: a file or a procedural shape, a class, a material and a transform.
+/// `[[mesh]]`: a file or a procedural shape, a class, a material and a transform. Every field is
+/// kept with its place, for the messages about it.
 #[derive(Debug, Default, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct MeshTable {
@@ -166,24 +167,24 @@ pub struct MeshTable {
     pub file: Option<Spanned<String>>,
     pub shape: Option<Spanned<String>>,
     // Shape parameters.
-    pub center: Option<[f32; 3]>,
-    pub radius: Option<f32>,
-    pub segments: Option<u32>,
-    pub rings: Option<u32>,
-    pub corners: Option<Vec<[f32; 3]>>,
-    pub size: Option<Vec<f32>>,
-    pub normal: Option<[f32; 3]>,
-    pub tangent: Option<[f32; 3]>,
-    pub min: Option<[f32; 3]>,
-    pub max: Option<[f32; 3]>,
-    pub inward: Option<bool>,
+    pub center: Option<Spanned<[f32; 3]>>,
+    pub radius: Option<Spanned<f32>>,
+    pub segments: Option<Spanned<u32>>,
+    pub rings: Option<Spanned<u32>>,
+    pub corners: Option<Spanned<Vec<[f32; 3]>>>,
+    pub size: Option<Spanned<Vec<f32>>>,
+    pub normal: Option<Spanned<[f32; 3]>>,
+    pub tangent: Option<Spanned<[f32; 3]>>,
+    pub min: Option<Spanned<[f32; 3]>>,
+    pub max: Option<Spanned<[f32; 3]>>,
+    pub inward: Option<Spanned<bool>>,
     // Any mesh.
-    pub flip_normals: Option<bool>,
-    pub smooth: Option<bool>,
+    pub flip_normals: Option<Spanned<bool>>,
+    pub smooth: Option<Spanned<bool>>,
     // Transform.
-    pub translate: Option<[f32; 3]>,
-    pub rotate: Option<[f32; 3]>,
-    pub scale: Option<Scale>,
+    pub translate: Option<Spanned<[f32; 3]>>,
+    pub rotate: Option<Spanned<[f32; 3]>>,
+    pub scale: Option<Spanned<Scale>>,
 }
 
 /// `[[camera]]`. Every field is kept with its place, for the messages about it.

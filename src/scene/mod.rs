@@ -196,8 +196,8 @@ impl Scene {
 
         let mut meshes = Vec::new();
         for (i, m) in raw.mesh.into_iter().enumerate() {
-            let span = m.span();
-            meshes.push(build_mesh(&ctx, i, m.into_inner(), span, &mut materials, &mut material_names)?);
+            let table = m.span();
+            meshes.push(build_mesh(&ctx, i, m.into_inner(), table, &mut materials, &mut material_names)?);
         }
 
         let mut cameras = Vec::new();
@@ -583,157 +583,188 @@ fn build_mesh(
     ctx: &Ctx<'_>,
     index: usize,
     m: file::MeshTable,
-    span: std::ops::Range<usize>,
+    table: Range<usize>,
     materials: &mut Vec<Material>,
     names: &mut Vec<String>,
 ) -> Result<Mesh, SceneError> {
     let name = mesh_name(&m, index);
-    let bad = |msg: String| SceneError::Invalid { location: ctx.at(span.clone()), message: format!("mesh '{name}': {msg}") };
+    // Each message is at the field it is about (`file:line:column`); one about a missing field,
+    // or about the mesh as a whole (its triangles), at the table.
+    let bad = |field: Option<Range<usize>>, message: String| SceneError::Invalid {
+        location: ctx.at(field.unwrap_or_else(|| table.clone())),
+        message: format!("mesh '{name}': {message}"),
+    };
 
     let class = m.class.as_ref().map_or(PrimClass::Synthetic, |c| c.get_ref().0);
 
-    // Shape parameters present, for "does not apply" checks.
-    let params: [(&str, bool); 11] = [
-        ("center", m.center.is_some()),
-        ("radius", m.radius.is_some()),
-        ("segments", m.segments.is_some()),
-        ("rings", m.rings.is_some()),
-        ("corners", m.corners.is_some()),
-        ("size", m.size.is_some()),
-        ("normal", m.normal.is_some()),
-        ("tangent", m.tangent.is_some()),
-        ("min", m.min.is_some()),
-        ("max", m.max.is_some()),
-        ("inward", m.inward.is_some()),
+    // Shape parameters written, for "does not apply" checks.
+    let params: [(&str, Option<Range<usize>>); 11] = [
+        ("center", span(&m.center)),
+        ("radius", span(&m.radius)),
+        ("segments", span(&m.segments)),
+        ("rings", span(&m.rings)),
+        ("corners", span(&m.corners)),
+        ("size", span(&m.size)),
+        ("normal", span(&m.normal)),
+        ("tangent", span(&m.tangent)),
+        ("min", span(&m.min)),
+        ("max", span(&m.max)),
+        ("inward", span(&m.inward)),
     ];
     let check_params = |what: &str, allowed: &[&str]| -> Result<(), SceneError> {
-        if let Some((p, _)) = params.iter().find(|(p, on)| *on && !allowed.contains(p)) {
+        // The first written (in the text) of those the shape does not take.
+        let misplaced = params.iter().filter_map(|(p, at)| at.clone().filter(|_| !allowed.contains(p)).map(|at| (*p, at))).min_by_key(|(_, at)| at.start);
+        if let Some((p, at)) = misplaced {
             let takes = if allowed.is_empty() { "no shape parameters".to_string() } else { allowed.join(", ") };
-            return ctx.err(span.clone(), format!("mesh '{name}': '{p}' does not apply to {what} (it takes: {takes})"));
+            return Err(bad(Some(at), format!("'{p}' does not apply to {what} (it takes: {takes})")));
         }
         Ok(())
     };
+    let size = m.size.as_ref().map(|s| s.get_ref().as_slice());
 
     let mut raw = match (&m.file, &m.shape) {
-        (Some(_), Some(_)) => return Err(bad("give either file = ... or shape = ..., not both".into())),
-        (None, None) => return Err(bad(format!("needs file = \"path\" or shape = one of {}", SHAPES.join(", ")))),
+        (Some(_), Some(_)) => return Err(bad(last_written([span(&m.file), span(&m.shape)]), "give either file = ... or shape = ..., not both".into())),
+        (None, None) => return Err(bad(None, format!("needs file = \"path\" or shape = one of {}", SHAPES.join(", ")))),
         (Some(f), None) => {
             check_params("a mesh file", &[])?;
             let resolved = ctx.existing_file(f, "mesh")?;
-            mesh::load_file(&resolved).map_err(|e| bad(e.at(&resolved)))?
+            // The file's own problem is at its line in it; here, at the `file` that names it.
+            mesh::load_file(&resolved).map_err(|e| bad(Some(f.span()), e.at(&resolved)))?
         }
         (None, Some(shape)) => {
             let s = shape.get_ref().as_str();
-            let center = v3(m.center.unwrap_or([0.0; 3]));
+            let center = v3(value(&m.center).unwrap_or([0.0; 3]));
             match s {
                 "sphere" => {
                     check_params("a sphere", &["center", "radius", "segments", "rings"])?;
-                    let r = m.radius.unwrap_or(1.0);
+                    let r = value(&m.radius).unwrap_or(1.0);
                     if !(r.is_finite() && r > 0.0) {
-                        return Err(bad(format!("sphere radius = {r}: expected > 0")));
+                        return Err(bad(span(&m.radius), format!("sphere radius = {r}: expected > 0")));
                     }
-                    let seg = m.segments.unwrap_or(64);
+                    let seg = value(&m.segments).unwrap_or(64);
                     if !(3..=MAX_SEGMENTS).contains(&seg) {
-                        return Err(bad(format!("sphere segments = {seg}: expected 3 to {MAX_SEGMENTS}")));
+                        return Err(bad(span(&m.segments), format!("sphere segments = {seg}: expected 3 to {MAX_SEGMENTS}")));
                     }
-                    let rings = m.rings.unwrap_or((seg / 2).max(2));
+                    let rings = value(&m.rings).unwrap_or((seg / 2).max(2));
                     if !(2..=MAX_SEGMENTS).contains(&rings) {
-                        return Err(bad(format!("sphere rings = {rings}: expected 2 to {MAX_SEGMENTS}")));
+                        return Err(bad(span(&m.rings), format!("sphere rings = {rings}: expected 2 to {MAX_SEGMENTS}")));
                     }
                     mesh::sphere(center, r, seg, rings)
                 }
                 "quad" | "rect" => {
                     check_params("a quad", &["corners", "center", "size", "normal", "tangent"])?;
                     if let Some(c) = &m.corners {
-                        if m.center.is_some() || m.size.is_some() || m.normal.is_some() || m.tangent.is_some() {
-                            return Err(bad("give a quad either corners = [[..] x4] or center/size/normal, not both".into()));
+                        let placed = first_written([span(&m.center), span(&m.size), span(&m.normal), span(&m.tangent)]);
+                        if placed.is_some() {
+                            return Err(bad(
+                                last_written([Some(c.span()), placed]),
+                                "give a quad either corners = [[..] x4] or center/size/normal, not both".into(),
+                            ));
                         }
+                        let c = c.get_ref();
                         if c.len() != 4 {
-                            return Err(bad(format!("a quad needs 4 corners, got {}", c.len())));
+                            return Err(bad(span(&m.corners), format!("a quad needs 4 corners, got {}", c.len())));
                         }
                         mesh::quad_corners([v3(c[0]), v3(c[1]), v3(c[2]), v3(c[3])])
                     } else {
-                        let size = match m.size.as_deref() {
+                        let size = match size {
                             None => Vec2::ONE,
                             Some([w, h]) if *w > 0.0 && *h > 0.0 && w.is_finite() && h.is_finite() => Vec2::new(*w, *h),
                             // A negative side mirrored the quad: it faced away from its normal.
-                            Some([w, h]) => return Err(bad(format!("quad size = [{w}, {h}]: expected a finite width and height > 0"))),
-                            Some(other) => return Err(bad(format!("a quad's size is [width, height], got {} numbers", other.len()))),
+                            Some([w, h]) => {
+                                return Err(bad(span(&m.size), format!("quad size = [{w}, {h}]: expected a finite width and height > 0")));
+                            }
+                            Some(other) => return Err(bad(span(&m.size), format!("a quad's size is [width, height], got {} numbers", other.len()))),
                         };
-                        let n = v3(m.normal.unwrap_or([0.0, 0.0, 1.0]));
-                        match mesh::quad(center, size, n, m.tangent.map(v3)) {
+                        let n = v3(value(&m.normal).unwrap_or([0.0, 0.0, 1.0]));
+                        match mesh::quad(center, size, n, value(&m.tangent).map(v3)) {
                             Some(q) => q,
-                            None => return Err(bad("quad normal is zero or tangent is parallel to it".into())),
+                            // A zero normal is written (the default is +Z); else the tangent is.
+                            None => {
+                                let at = if n == Vec3::ZERO || m.tangent.is_none() { span(&m.normal) } else { span(&m.tangent) };
+                                return Err(bad(at, "quad normal is zero or tangent is parallel to it".into()));
+                            }
                         }
                     }
                 }
                 "box" => {
                     check_params("a box", &["min", "max", "center", "size", "inward"])?;
-                    let (mn, mx) = match (m.min, m.max, m.size.as_deref()) {
+                    let (mn, mx) = match (value(&m.min), value(&m.max), size) {
                         (Some(a), Some(b), None) if m.center.is_none() => (v3(a), v3(b)),
                         (None, None, Some([x, y, z])) => {
                             let h = Vec3::new(*x, *y, *z) * 0.5;
                             (center - h, center + h)
                         }
-                        _ => return Err(bad("a box needs min and max, or center and size = [x, y, z]".into())),
+                        _ => {
+                            // Both ways given: at the later of the two; a size of other than
+                            // three numbers: at it; else one is incomplete, at the table.
+                            let corners = first_written([span(&m.min), span(&m.max)]);
+                            let centred = first_written([span(&m.center), span(&m.size)]);
+                            let at = match (&corners, &centred, size) {
+                                (Some(_), Some(_), _) => last_written([corners, centred]),
+                                (None, _, Some(s)) if s.len() != 3 => span(&m.size),
+                                _ => None,
+                            };
+                            return Err(bad(at, "a box needs min and max, or center and size = [x, y, z]".into()));
+                        }
                     };
                     if !(mx.cmpgt(mn).all()) {
-                        return Err(bad(format!("box min {mn} must be below max {mx} on every axis")));
+                        return Err(bad(last_written([span(&m.min), span(&m.max)]), format!("box min {mn} must be below max {mx} on every axis")));
                     }
-                    mesh::box_mesh(mn, mx, m.inward.unwrap_or(false))
+                    mesh::box_mesh(mn, mx, value(&m.inward).unwrap_or(false))
                 }
                 "disk" => {
                     check_params("a disk", &["center", "radius", "normal", "segments"])?;
-                    let r = m.radius.unwrap_or(1.0);
+                    let r = value(&m.radius).unwrap_or(1.0);
                     if !(r.is_finite() && r > 0.0) {
-                        return Err(bad(format!("disk radius = {r}: expected > 0")));
+                        return Err(bad(span(&m.radius), format!("disk radius = {r}: expected > 0")));
                     }
-                    let seg = m.segments.unwrap_or(64);
+                    let seg = value(&m.segments).unwrap_or(64);
                     if !(3..=MAX_SEGMENTS).contains(&seg) {
-                        return Err(bad(format!("disk segments = {seg}: expected 3 to {MAX_SEGMENTS}")));
+                        return Err(bad(span(&m.segments), format!("disk segments = {seg}: expected 3 to {MAX_SEGMENTS}")));
                     }
-                    match mesh::disk(center, r, v3(m.normal.unwrap_or([0.0, 0.0, 1.0])), seg) {
+                    match mesh::disk(center, r, v3(value(&m.normal).unwrap_or([0.0, 0.0, 1.0])), seg) {
                         Some(d) => d,
-                        None => return Err(bad("disk normal is zero".into())),
+                        None => return Err(bad(span(&m.normal), "disk normal is zero".into())),
                     }
                 }
                 other => {
-                    return ctx.err(shape.span(), format!("mesh '{name}': unknown shape '{other}': expected one of {}", SHAPES.join(", ")));
+                    return Err(bad(Some(shape.span()), format!("unknown shape '{other}': expected one of {}", SHAPES.join(", "))));
                 }
             }
         }
     };
 
     // Transform.
-    let scale = m.scale.map_or(Vec3::ONE, |s| v3(s.0));
+    let scale = value(&m.scale).map_or(Vec3::ONE, |s| v3(s.0));
     if !(scale.is_finite() && scale.abs().min_element() > 0.0) {
-        return Err(bad(format!("scale {scale} must be finite and non-zero on every axis")));
+        return Err(bad(span(&m.scale), format!("scale {scale} must be finite and non-zero on every axis")));
     }
-    let t = MeshTransform {
-        translate: v3(m.translate.unwrap_or([0.0; 3])),
-        rotate: euler_xyz_deg(v3(m.rotate.unwrap_or([0.0; 3]))),
-        scale,
-    };
-    if !(t.translate.is_finite() && t.rotate.is_finite()) {
-        return Err(bad("translate and rotate must be finite".into()));
+    let (translate, rotate) = (v3(value(&m.translate).unwrap_or([0.0; 3])), v3(value(&m.rotate).unwrap_or([0.0; 3])));
+    if !translate.is_finite() {
+        return Err(bad(span(&m.translate), "translate and rotate must be finite".into()));
+    }
+    let t = MeshTransform { translate, rotate: euler_xyz_deg(rotate), scale };
+    if !(rotate.is_finite() && t.rotate.is_finite()) {
+        return Err(bad(span(&m.rotate), "translate and rotate must be finite".into()));
     }
     // The file's own coordinates first, so that one beyond f32 (a PLY double of 1e300, read as
     // inf) is reported as read, not as the NaN the transform makes of it.
     if let Some(i) = raw.non_finite_vertex() {
-        return Err(bad(format!(
+        return Err(bad(None, format!(
             "vertex {i} is not finite: {} before the mesh's transform (as read into 32-bit floats): expected coordinates within ±3.4e38",
             raw.positions[i]
         )));
     }
     raw.transform(&t);
-    if m.flip_normals.unwrap_or(false) {
+    if value(&m.flip_normals).unwrap_or(false) {
         raw.flip();
     }
-    if m.smooth == Some(false) {
+    if value(&m.smooth) == Some(false) {
         raw.normals = None;
     }
     let uv_problem = raw.uv_problem();
-    raw.validate().map_err(bad)?;
+    raw.validate().map_err(|e| bad(None, e))?;
 
     // Material.
     let material = match &m.material {
@@ -745,7 +776,7 @@ fn build_mesh(
                 } else {
                     format!("defined materials: {}", names.join(", "))
                 };
-                return ctx.err(mname.span(), format!("mesh '{name}': unknown material '{}': {defined}", mname.get_ref()));
+                return Err(bad(Some(mname.span()), format!("unknown material '{}': {defined}", mname.get_ref())));
             }
         },
         None => match names.iter().position(|n| n == "default") {
@@ -764,7 +795,8 @@ fn build_mesh(
             Some(p) => format!("the mesh's texture coordinates are unusable ({p})"),
             None => "the mesh has no texture coordinates".to_string(),
         };
-        return Err(bad(format!("material '{}' has an albedo_texture, but {why}", names[material as usize])));
+        // At the `material` that gives the texture (the default material has none).
+        return Err(bad(span(&m.material), format!("material '{}' has an albedo_texture, but {why}", names[material as usize])));
     }
 
     Ok(Mesh {
