@@ -134,27 +134,29 @@ pub struct MapTable {
     pub intensity: Option<Spanned<f32>>,
 }
 
-/// `[materials.NAME]`: a `type` and the parameters of that type.
+/// `[materials.NAME]`: a `type` and the parameters of that type. Every field is kept with its
+/// place, for the messages about it.
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct MaterialTable {
     #[serde(rename = "type")]
     pub ty: Spanned<String>,
-    pub albedo: Option<Color>,
+    pub albedo: Option<Spanned<Color>>,
     /// An image file whose colour multiplies `albedo` (diffuse).
     pub albedo_texture: Option<Spanned<String>>,
     pub preset: Option<Spanned<String>>,
-    pub eta: Option<Color>,
-    pub k: Option<Color>,
-    pub roughness: Option<f32>,
-    pub ior: Option<f32>,
-    pub reflectance: Option<Color>,
-    pub radiance: Option<Color>,
-    pub strength: Option<f32>,
-    pub two_sided: Option<bool>,
+    pub eta: Option<Spanned<Color>>,
+    pub k: Option<Spanned<Color>>,
+    pub roughness: Option<Spanned<f32>>,
+    pub ior: Option<Spanned<f32>>,
+    pub reflectance: Option<Spanned<Color>>,
+    pub radiance: Option<Spanned<Color>>,
+    pub strength: Option<Spanned<f32>>,
+    pub two_sided: Option<Spanned<bool>>,
 }
 
-/// `[[mesh]]`: a file or a procedural shape, a class, a material and a transform.
+/// `[[mesh]]`: a file or a procedural shape, a class, a material and a transform. Every field is
+/// kept with its place, for the messages about it.
 #[derive(Debug, Default, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct MeshTable {
@@ -165,24 +167,24 @@ pub struct MeshTable {
     pub file: Option<Spanned<String>>,
     pub shape: Option<Spanned<String>>,
     // Shape parameters.
-    pub center: Option<[f32; 3]>,
-    pub radius: Option<f32>,
-    pub segments: Option<u32>,
-    pub rings: Option<u32>,
-    pub corners: Option<Vec<[f32; 3]>>,
-    pub size: Option<Vec<f32>>,
-    pub normal: Option<[f32; 3]>,
-    pub tangent: Option<[f32; 3]>,
-    pub min: Option<[f32; 3]>,
-    pub max: Option<[f32; 3]>,
-    pub inward: Option<bool>,
+    pub center: Option<Spanned<[f32; 3]>>,
+    pub radius: Option<Spanned<f32>>,
+    pub segments: Option<Spanned<u32>>,
+    pub rings: Option<Spanned<u32>>,
+    pub corners: Option<Spanned<Vec<[f32; 3]>>>,
+    pub size: Option<Spanned<Vec<f32>>>,
+    pub normal: Option<Spanned<[f32; 3]>>,
+    pub tangent: Option<Spanned<[f32; 3]>>,
+    pub min: Option<Spanned<[f32; 3]>>,
+    pub max: Option<Spanned<[f32; 3]>>,
+    pub inward: Option<Spanned<bool>>,
     // Any mesh.
-    pub flip_normals: Option<bool>,
-    pub smooth: Option<bool>,
+    pub flip_normals: Option<Spanned<bool>>,
+    pub smooth: Option<Spanned<bool>>,
     // Transform.
-    pub translate: Option<[f32; 3]>,
-    pub rotate: Option<[f32; 3]>,
-    pub scale: Option<Scale>,
+    pub translate: Option<Spanned<[f32; 3]>>,
+    pub rotate: Option<Spanned<[f32; 3]>>,
+    pub scale: Option<Spanned<Scale>>,
 }
 
 /// `[[camera]]`. Every field is kept with its place, for the messages about it.
