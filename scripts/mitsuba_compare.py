@@ -157,13 +157,16 @@ def main():
         mi_times.append(time.perf_counter() - t0)
         if mi_img is None:
             mi_img = np.array(img)
-            mi.Bitmap(mi_img).write(str(out / "mitsuba.exr"))
         p = subprocess.run([args.lightdepth, "render", str(scene_path), "-o", str(ld_exr), "--spp", str(spp),
                             "--threads", str(args.threads), "--seed", str(run), "--lighting", "full",
                             "--passes", args.passes, "--noise-threshold", "0"],
                            capture_output=True, text=True, check=True)
         ld_times.append(float(re.search(r"lightdepth: ([0-9.]+) s,", p.stderr).group(1)))
+    # Mitsuba's OpenEXR reader and writer wait forever on their thread pool when Dr.Jit has one
+    # thread (--threads 1): the images are read and written after the timed runs, with two.
+    dr.set_thread_count(max(args.threads, 2))
     ld_img = read_exr_rgb(ld_exr)
+    mi.Bitmap(mi_img).write(str(out / "mitsuba.exr"))
 
     samples = w * h * spp
     mi_t, ld_t = statistics.median(mi_times), statistics.median(ld_times)
