@@ -1053,6 +1053,8 @@ fn mesh_and_material_values_are_reported_at_their_line() {
         (mat("emissive", "radiance = 1\nstrength = -2\n"), "scene.toml:5:12:", &["strength = -2: expected a finite number >= 0"]),
         (mat("emissive", "radiance = 1\nalbedo = 2\n"), "scene.toml:5:10:", &["albedo = [2, 2, 2]"]),
         (mat("emissive", "radiance = 1\n\nroughness = 0.5\n"), "scene.toml:6:13:", &["'roughness' does not apply to type 'emissive'"]),
+        // Only emitters have sides that shine; `two_sided` elsewhere was silently ignored.
+        (mat("diffuse", "albedo = 0.5\ntwo_sided = false\n"), "scene.toml:5:13:", &["'two_sided' does not apply to type 'diffuse' (it takes: albedo, albedo_texture)"]),
         // The camera's up vector is named with its camera, as its other messages are.
         (
             "\n[[camera]]\ntype = \"perspective\"\nposition = [0,0,0]\nlook_at = [0,3,4]\nup = \"+Z\"\n".into(),

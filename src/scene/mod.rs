@@ -440,7 +440,7 @@ fn material(ctx: &Ctx<'_>, name: &str, m: file::MaterialTable, table: Range<usiz
     let bad = |field: Option<Range<usize>>, message: String| -> SceneError {
         SceneError::Invalid { location: ctx.at(field.unwrap_or_else(|| table.clone())), message: format!("material '{name}': {message}") }
     };
-    let written: [(&str, Option<Range<usize>>); 10] = [
+    let written: [(&str, Option<Range<usize>>); 11] = [
         ("albedo", span(&m.albedo)),
         ("albedo_texture", span(&m.albedo_texture)),
         ("preset", span(&m.preset)),
@@ -451,6 +451,7 @@ fn material(ctx: &Ctx<'_>, name: &str, m: file::MaterialTable, table: Range<usiz
         ("reflectance", span(&m.reflectance)),
         ("radiance", span(&m.radiance)),
         ("strength", span(&m.strength)),
+        ("two_sided", span(&m.two_sided)),
     ];
     let ty = m.ty.get_ref().as_str();
     let allowed: &[&str] = match ty {
@@ -458,7 +459,7 @@ fn material(ctx: &Ctx<'_>, name: &str, m: file::MaterialTable, table: Range<usiz
         "conductor" => &["preset", "eta", "k", "roughness"],
         "dielectric" => &["ior", "roughness"],
         "mirror" => &["reflectance"],
-        "emissive" => &["radiance", "strength", "albedo"],
+        "emissive" => &["radiance", "strength", "albedo", "two_sided"],
         _ => {
             return Err(bad(Some(m.ty.span()), format!("unknown type '{ty}': expected one of {}", Material::TYPES.join(", "))));
         }
