@@ -217,7 +217,7 @@ fn bad_meshes_name_the_mesh_and_the_first_bad_index() {
         has(&e, &["scene.toml:5:8", "mesh 'card'", "quad size = [", "width and height > 0"]);
     }
     let e = load("[[mesh]]\nname = \"nan-ball\"\nshape = \"sphere\"\ncenter = [nan, 0, 0]\n");
-    has(&e, &["mesh 'nan-ball'", "vertex 0", "not finite"]);
+    has(&e, &["scene.toml:4:10", "mesh 'nan-ball'", "center = [NaN, 0, 0]", "finite"]);
     let e = load("[[mesh]]\nfile = \"meshes/missing.obj\"\n");
     has(&e, &["scene.toml:2:8", "meshes/missing.obj", "not found", &dir.join("meshes/missing.obj").display().to_string()]);
     // A folder in a file's place is called one (it was reported as "not found").
@@ -1038,6 +1038,13 @@ fn mesh_and_material_values_are_reported_at_their_line() {
         (shape("disk", "segments = 2\n"), "scene.toml:5:12:", &["disk segments = 2: expected 3 to 4096"]),
         (shape("disk", "normal = [0, 0, 0]\n"), "scene.toml:5:10:", &["disk normal is zero"]),
         (shape("disk", "inward = true\n"), "scene.toml:5:10:", &["'inward' does not apply to a disk"]),
+        // Coordinates that are not finite in 32 bits, at their field (they surfaced as a vertex
+        // of the mesh at the table, or as "min must be below max" at max, or "normal is zero").
+        (shape("sphere", "radius = 1\ncenter = [nan, 0, 0]\n"), "scene.toml:6:10:", &["center = [NaN, 0, 0]: expected finite coordinates"]),
+        (shape("sphere", "center = [1e39, 0, 0]\n"), "scene.toml:5:10:", &["center = [inf, 0, 0]: expected finite coordinates"]),
+        (shape("box", "min = [nan, 0, 0]\nmax = [1, 1, 1]\n"), "scene.toml:5:7:", &["min = [NaN, 0, 0]: expected finite coordinates"]),
+        (shape("disk", "normal = [nan, 0, 1]\n"), "scene.toml:5:10:", &["normal = [NaN, 0, 1]: expected finite coordinates"]),
+        (shape("quad", "corners = [[nan, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]]\n"), "scene.toml:5:11:", &["corners: expected finite coordinates"]),
         (shape("disk", "scale = [1, 0, 1]\n"), "scene.toml:5:9:", &["scale [1, 0, 1] must be finite and non-zero"]),
         (shape("disk", "translate = [nan, 0, 0]\n"), "scene.toml:5:13:", &["translate and rotate must be finite"]),
         (shape("disk", "translate = [1, 0, 0]\nrotate = [0, inf, 0]\n"), "scene.toml:6:10:", &["translate and rotate must be finite"]),

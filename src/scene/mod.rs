@@ -634,6 +634,19 @@ fn build_mesh(
         }
         (None, Some(shape)) => {
             let s = shape.get_ref().as_str();
+            // Coordinates must be finite as read into 32-bit floats (1e39 is infinite there); a
+            // NaN would otherwise surface as a vertex of the mesh, or fail a later check ("must
+            // be below max", "normal is zero") that names something else. (A quad's size has its
+            // own check.)
+            let vectors = [("center", &m.center), ("normal", &m.normal), ("tangent", &m.tangent), ("min", &m.min), ("max", &m.max)];
+            for (field, v) in vectors {
+                if let Some(v) = v.as_ref().filter(|v| !v3(*v.get_ref()).is_finite()) {
+                    return Err(bad(Some(v.span()), format!("{field} = {}: expected finite coordinates (within ±3.4e38)", v3(*v.get_ref()))));
+                }
+            }
+            if let Some(c) = m.corners.as_ref().filter(|c| !c.get_ref().iter().flatten().all(|x| x.is_finite())) {
+                return Err(bad(Some(c.span()), "corners: expected finite coordinates (within ±3.4e38)".into()));
+            }
             let center = v3(value(&m.center).unwrap_or([0.0; 3]));
             match s {
                 "sphere" => {
