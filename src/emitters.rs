@@ -144,8 +144,6 @@ fn modelled_normal<E: RayEngine>(
 /// nothing else to tell.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct DepthAgreement {
-    /// The map origin (world space).
-    pub origin: Vec3,
     /// Positioned pixels (those with a finite depth).
     pub scanned: usize,
     /// Positioned pixels whose centre ray from the map origin meets a modelled mesh.
@@ -158,7 +156,7 @@ pub struct DepthAgreement {
 
 impl DepthAgreement {
     /// Nothing scanned (maps built in tests).
-    pub const NONE: DepthAgreement = DepthAgreement { origin: Vec3::ZERO, scanned: 0, seen: 0, agreeing: 0, median_ratio: f32::NAN };
+    pub const NONE: DepthAgreement = DepthAgreement { scanned: 0, seen: 0, agreeing: 0, median_ratio: f32::NAN };
 
     /// Fewer agreeing pixels than this share of those seen is a map that does not fit the room.
     /// On the default scene a capture of the modelled room agrees at 99.8% of them; the same map
@@ -168,16 +166,16 @@ impl DepthAgreement {
     /// gross mistakes: depth in other units above all.
     pub const MIN_SHARE: f64 = 0.5;
 
-    /// A sentence for the user when the map does not fit the modelled meshes; `None` when it
-    /// does, or when too few pixels see a mesh to tell (1 to 63). When no pixel at all sees
-    /// one, the origin is not in the modelled place (a capture point in other units or axes
+    /// A sentence for the user when the map, whose origin is `origin` (world space), does not
+    /// fit the modelled meshes; `None` when it does, or when too few pixels see a mesh to tell
+    /// (1 to 63). When no pixel at all sees one, the origin is not in the modelled place (a capture point in other units or axes
     /// than the scene, or mistyped): every light is then placed around the wrong point, and
     /// the scan has nothing to compare.
-    pub fn warning(&self) -> Option<String> {
+    pub fn warning(&self, origin: Vec3) -> Option<String> {
         if self.seen == 0 && self.scanned >= 64 {
             // Short forms for far-off values: 1e30, not 31 digits.
             let num = |v: f32| if v != 0.0 && !(1e-3..1e6).contains(&v.abs()) { format!("{v:e}") } else { format!("{v}") };
-            let o = self.origin;
+            let o = origin;
             return Some(format!(
                 "none of the map's {} pixels with a depth sees a modelled (support or environment) mesh from the map origin [{}, {}, {}]: check [map] origin (the capture point, in the scene's units), up and rotation",
                 self.scanned,
@@ -209,7 +207,7 @@ type FlagsAndRatios = (Vec<u8>, Vec<f32>);
 
 /// [`DepthAgreement`] over the scanned pixels: per pixel, does the centre ray's hit agree, and
 /// its depth over the hit's distance (NaN without a hit).
-fn depth_agreement(origin: Vec3, agrees: impl Iterator<Item = (bool, bool)>, mut ratios: Vec<f32>) -> DepthAgreement {
+fn depth_agreement(agrees: impl Iterator<Item = (bool, bool)>, mut ratios: Vec<f32>) -> DepthAgreement {
     let (mut agreeing, mut scanned) = (0, 0);
     for ((positioned, a), r) in agrees.zip(&ratios) {
         agreeing += (a && r.is_finite()) as usize;
@@ -222,7 +220,7 @@ fn depth_agreement(origin: Vec3, agrees: impl Iterator<Item = (bool, bool)>, mut
     } else {
         *ratios.select_nth_unstable_by(seen / 2, f32::total_cmp).1
     };
-    DepthAgreement { origin, scanned, seen, agreeing, median_ratio }
+    DepthAgreement { scanned, seen, agreeing, median_ratio }
 }
 
 /// Largest angle between a receiver's normal and a map pixel's emitter normal for the pixel to
@@ -356,7 +354,7 @@ impl MapSurfaces {
                 (encode(n, 1.0 / co), (bits, ratio))
             })
             .unzip();
-        let agreement = depth_agreement(origin, flags.iter().map(|f| (f >> 4 & 1 != 0, f >> 3 & 1 != 0)), ratios);
+        let agreement = depth_agreement(flags.iter().map(|f| (f >> 4 & 1 != 0, f >> 3 & 1 != 0)), ratios);
         let flag = |k: u8| pack_bits(w * h, |i| flags[i] >> k & 1 != 0);
         let (modelled, support, silhouette) = (flag(0), flag(1), flag(2));
         let crease = creases(w, h, &emit);
@@ -738,21 +736,21 @@ mod agreement_tests {
     /// to tell, and names the origin when no pixel sees a modelled mesh at all.
     #[test]
     fn a_map_that_does_not_fit_the_room_is_told() {
-        let a = |seen, agreeing, median_ratio| DepthAgreement { origin: Vec3::ZERO, scanned: 2000, seen, agreeing, median_ratio };
-        assert_eq!(a(1000, 998, 1.0).warning(), None);
-        assert_eq!(a(1000, 500, 1.0).warning(), None);
-        let w = a(1000, 0, 100.0).warning().unwrap();
+        let a = |seen, agreeing, median_ratio| DepthAgreement { scanned: 2000, seen, agreeing, median_ratio };
+        assert_eq!(a(1000, 998, 1.0).warning(Vec3::ZERO), None);
+        assert_eq!(a(1000, 500, 1.0).warning(Vec3::ZERO), None);
+        let w = a(1000, 0, 100.0).warning(Vec3::ZERO).unwrap();
         assert!(w.contains("0 of the 1000") && w.contains("100.000 times") && w.contains("[map] scale"), "{w}");
-        let w = a(1000, 300, 1.01).warning().unwrap();
+        let w = a(1000, 300, 1.01).warning(Vec3::ZERO).unwrap();
         assert!(w.contains("(30%)") && w.contains("origin, rotation and up") && !w.contains("scale"), "{w}");
-        assert!(a(1000, 10, 1e-6).warning().unwrap().contains("1.00e-6 times"));
-        assert_eq!(a(63, 0, 100.0).warning(), None);
-        assert_eq!(a(1, 0, 100.0).warning(), None);
-        let far = DepthAgreement { origin: Vec3::new(1e30, 0.0, 2.5), ..a(0, 0, f32::NAN) };
-        let w = far.warning().unwrap();
+        assert!(a(1000, 10, 1e-6).warning(Vec3::ZERO).unwrap().contains("1.00e-6 times"));
+        assert_eq!(a(63, 0, 100.0).warning(Vec3::ZERO), None);
+        assert_eq!(a(1, 0, 100.0).warning(Vec3::ZERO), None);
+        let far = a(0, 0, f32::NAN);
+        let w = far.warning(Vec3::new(1e30, 0.0, 2.5)).unwrap();
         assert!(w.contains("none of the map's 2000 pixels") && w.contains("[1e30, 0, 2.5]") && w.contains("[map] origin"), "{w}");
         // A map with too few pixels with a depth tells nothing.
-        assert_eq!(DepthAgreement { scanned: 63, ..far }.warning(), None);
+        assert_eq!(DepthAgreement { scanned: 63, ..far }.warning(Vec3::new(1e30, 0.0, 2.5)), None);
     }
 
     #[test]
@@ -760,8 +758,7 @@ mod agreement_tests {
         // (positioned, agrees) per pixel; the last is not positioned.
         let agrees = [(true, true), (true, false), (true, false), (true, true), (true, false), (false, false)];
         let ratios = vec![1.0, 3.0, f32::NAN, 0.98, 50.0, f32::NAN];
-        let o = Vec3::ONE;
-        assert_eq!(depth_agreement(o, agrees.into_iter(), ratios), DepthAgreement { origin: o, scanned: 5, seen: 4, agreeing: 2, median_ratio: 3.0 });
-        assert!(depth_agreement(o, std::iter::empty(), Vec::new()).median_ratio.is_nan());
+        assert_eq!(depth_agreement(agrees.into_iter(), ratios), DepthAgreement { scanned: 5, seen: 4, agreeing: 2, median_ratio: 3.0 });
+        assert!(depth_agreement(std::iter::empty(), Vec::new()).median_ratio.is_nan());
     }
 }

@@ -407,7 +407,8 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
     /// A warning for the user when the map's depths do not fit the modelled room (see
     /// [`crate::emitters::DepthAgreement`]); `None` when they do, or without a room to test.
     pub fn map_depth_warning(&self) -> Option<String> {
-        self.surfaces.as_ref()?.agreement().warning()
+        let s = self.surfaces.as_ref()?;
+        s.agreement().warning(s.origin())
     }
 
     /// The class a mesh is shaded as in the current mode.

@@ -204,7 +204,7 @@ fn work_left(film: &Film, rays: &[u32], width: usize, adaptive: Option<AdaptiveS
                 };
                 if let Some(slot) = last.get_mut(end) {
                     *slot += r as f64 / px.samples.max(1) as f64;
-                    samples += sizes[..=end].iter().map(|&n| n as u64).sum::<u64>();
+                    samples += ends[next + end].saturating_sub(px.samples) as u64;
                 }
             }
             for i in (0..k.saturating_sub(1)).rev() {

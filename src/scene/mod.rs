@@ -126,6 +126,13 @@ impl Ctx<'_> {
         }
     }
 
+    /// An error about a field of the table at `table`, for the thing `what` it defines ("mesh
+    /// 'floor'"): at the field (`Some`: where it is written), or at the table (`None`: a field
+    /// that is missing, or the table as a whole).
+    fn field_error(&self, what: &str, table: &Range<usize>, field: Option<Range<usize>>, message: String) -> SceneError {
+        SceneError::Invalid { location: self.at(field.unwrap_or_else(|| table.clone())), message: format!("{what}: {message}") }
+    }
+
     fn err_file<T>(&self, message: impl Into<String>) -> Result<T, SceneError> {
         Err(SceneError::Invalid { location: self.file.display().to_string(), message: message.into() })
     }
@@ -437,9 +444,8 @@ impl Textures {
 fn material(ctx: &Ctx<'_>, name: &str, m: file::MaterialTable, table: Range<usize>, textures: &mut Textures) -> Result<Material, SceneError> {
     // Each message is at the field it is about (`file:line:column`), one about a missing field
     // at the table.
-    let bad = |field: Option<Range<usize>>, message: String| -> SceneError {
-        SceneError::Invalid { location: ctx.at(field.unwrap_or_else(|| table.clone())), message: format!("material '{name}': {message}") }
-    };
+    let what = format!("material '{name}'");
+    let bad = |field: Option<Range<usize>>, message: String| ctx.field_error(&what, &table, field, message);
     let written: [(&str, Option<Range<usize>>); 11] = [
         ("albedo", span(&m.albedo)),
         ("albedo_texture", span(&m.albedo_texture)),
@@ -464,9 +470,7 @@ fn material(ctx: &Ctx<'_>, name: &str, m: file::MaterialTable, table: Range<usiz
             return Err(bad(Some(m.ty.span()), format!("unknown type '{ty}': expected one of {}", Material::TYPES.join(", "))));
         }
     };
-    // The first written (in the text) of those the type does not take.
-    let misplaced = written.iter().filter_map(|(f, at)| at.clone().filter(|_| !allowed.contains(f)).map(|at| (*f, at))).min_by_key(|(_, at)| at.start);
-    if let Some((field, at)) = misplaced {
+    if let Some((field, at)) = first_not_taken(&written, allowed) {
         return Err(bad(Some(at), format!("'{field}' does not apply to type '{ty}' (it takes: {})", allowed.join(", "))));
     }
     let c = |x: &Option<Spanned<file::Color>>, d: f32| value(x).map_or(Vec3::splat(d), |c| v3(c.0));
@@ -591,10 +595,8 @@ fn build_mesh(
     let name = mesh_name(&m, index);
     // Each message is at the field it is about (`file:line:column`); one about a missing field,
     // or about the mesh as a whole (its triangles), at the table.
-    let bad = |field: Option<Range<usize>>, message: String| SceneError::Invalid {
-        location: ctx.at(field.unwrap_or_else(|| table.clone())),
-        message: format!("mesh '{name}': {message}"),
-    };
+    let what = format!("mesh '{name}'");
+    let bad = |field: Option<Range<usize>>, message: String| ctx.field_error(&what, &table, field, message);
 
     let class = m.class.as_ref().map_or(PrimClass::Synthetic, |c| c.get_ref().0);
 
@@ -613,9 +615,7 @@ fn build_mesh(
         ("inward", span(&m.inward)),
     ];
     let check_params = |what: &str, allowed: &[&str]| -> Result<(), SceneError> {
-        // The first written (in the text) of those the shape does not take.
-        let misplaced = params.iter().filter_map(|(p, at)| at.clone().filter(|_| !allowed.contains(p)).map(|at| (*p, at))).min_by_key(|(_, at)| at.start);
-        if let Some((p, at)) = misplaced {
+        if let Some((p, at)) = first_not_taken(&params, allowed) {
             let takes = if allowed.is_empty() { "no shape parameters".to_string() } else { allowed.join(", ") };
             return Err(bad(Some(at), format!("'{p}' does not apply to {what} (it takes: {takes})")));
         }
@@ -854,6 +854,12 @@ fn first_written<const N: usize>(spans: [Option<Range<usize>>; N]) -> Option<Ran
     spans.into_iter().flatten().min_by_key(|s| s.start)
 }
 
+/// Of the `written` fields (name, where written if it is), the first in the text that is not
+/// among those `taken`.
+fn first_not_taken<'n>(written: &[(&'n str, Option<Range<usize>>)], taken: &[&str]) -> Option<(&'n str, Range<usize>)> {
+    written.iter().filter(|(f, _)| !taken.contains(f)).filter_map(|(f, at)| Some((*f, at.clone()?))).min_by_key(|(_, at)| at.start)
+}
+
 /// The last of `spans` written in the text, if any is: of two fields that cannot go together,
 /// the one added to the other.
 fn last_written<const N: usize>(spans: [Option<Range<usize>>; N]) -> Option<Range<usize>> {
@@ -869,10 +875,8 @@ fn camera(ctx: &Ctx<'_>, index: usize, c: file::CameraTable, table: Range<usize>
     let ty = c.ty.get_ref().as_str();
     // Each message is at the field it is about (`file:line:column`), one about a missing field
     // at the table.
-    let bad = |field: Option<Range<usize>>, message: String| SceneError::Invalid {
-        location: ctx.at(field.unwrap_or_else(|| table.clone())),
-        message: format!("camera '{name}': {message}"),
-    };
+    let what = format!("camera '{name}'");
+    let bad = |field: Option<Range<usize>>, message: String| ctx.field_error(&what, &table, field, message);
     let need = |v: &Option<Spanned<[f32; 3]>>, field: &str| -> Result<Vec3, SceneError> {
         value(v).map(v3).ok_or_else(|| bad(None, format!("a {ty} camera needs {field} = [x, y, z]")))
     };
