@@ -56,6 +56,9 @@ pub struct RenderOutcome {
     pub interrupted: bool,
     pub elapsed: Duration,
     pub counters: Counters,
+    /// Each pixel's ray queries so far, beside the film's pixels (for the time-left estimate;
+    /// what a resumed render starts from with the film).
+    pub rays: Vec<u32>,
 }
 
 /// Most samples a pixel takes in one pass.
@@ -254,9 +257,10 @@ const REAL_CLASSES: u32 = class_bits(&[PrimClass::Support, PrimClass::Environmen
 struct RowPass<'r, 'a> {
     y: u32,
     x0: u32,
-    /// Index of the pass's first sample, and the samples it adds to each pixel.
-    first: u32,
-    n: u32,
+    /// The samples per pixel at the pass's end: each pixel takes its samples from the count it
+    /// has up to this (the pass's size, except in a resumed render, whose pixels can start
+    /// anywhere in the pass).
+    end: u32,
     inv_size: Vec2,
     camera: &'r PreparedCamera,
     req: &'r RenderRequest<'a>,
@@ -268,10 +272,10 @@ struct RowPass<'r, 'a> {
 /// settings and table pointers are loaded once per row. Reached through the rayon closure's
 /// captures, they were reloaded at every path's start (about 80 instructions per sample, by
 /// callgrind), because the compiler had to assume the Embree calls in between might change them.
-/// Returns the number of pixels that took samples (all but the converged ones).
+/// Returns the number of pixel samples taken.
 #[inline(never)]
 fn render_row<E: RayEngine>(integrator: &Integrator<'_, E>, row: &RowPass<'_, '_>, pixels: &mut [PixelSum], rays_of: &mut [u32], c: &mut Counters) -> u64 {
-    let RowPass { y, x0, first, n, inv_size, camera, req } = *row;
+    let RowPass { y, x0, end, inv_size, camera, req } = *row;
     let beauty_only = req.passes == Passes::Beauty;
     let tracked = req.adaptive.is_some();
     // One pass's camera rays of a pixel are traced together (a coherent batch: Embree
@@ -287,10 +291,12 @@ fn render_row<E: RayEngine>(integrator: &Integrator<'_, E>, row: &RowPass<'_, '_
     let mut sampled = 0;
     for (i, (px, rays_of)) in pixels.iter_mut().zip(rays_of).enumerate() {
         // A converged pixel stays converged: its sums no longer change.
-        if req.adaptive.is_some_and(|a| px.converged(&a)) {
+        if px.samples >= end || req.adaptive.is_some_and(|a| px.converged(&a)) {
             continue;
         }
-        sampled += 1;
+        // At most MAX_PASS: a pixel has at least the previous pass's end (see `render_from`).
+        let (first, n) = (px.samples, (end - px.samples).min(MAX_PASS));
+        sampled += n as u64;
         let queries = c.closest_rays + c.shadow_rays;
         let x = x0 + i as u32;
         let pixel_id = y as u64 * req.width as u64 + x as u64;
@@ -355,9 +361,55 @@ fn render_row<E: RayEngine>(integrator: &Integrator<'_, E>, row: &RowPass<'_, '_
 
 /// Render `req` with `integrator`. Runs in the current rayon pool.
 pub fn render<E: RayEngine>(integrator: &Integrator<'_, E>, req: &RenderRequest<'_>) -> RenderOutcome {
+    render_from(integrator, req, None)
+}
+
+/// Where a resumed render starts: the film and per-pixel ray queries an earlier render of the
+/// same request left (its [`RenderOutcome::film`] and [`RenderOutcome::rays`]).
+#[derive(Clone, Debug)]
+pub struct Start {
+    pub film: Film,
+    pub rays: Vec<u32>,
+}
+
+/// [`render`], continuing from `start` if given: each pixel goes on from the samples it has, in
+/// the same passes, so a render stopped early and resumed, or resumed with more samples per
+/// pixel, gives the image a single render would have. The pass plan is the whole request's; a
+/// pixel takes no samples in the passes that end at or below its count, and in the first pass
+/// that ends above it, the samples from its count up to that end (at most a pass's size, as the
+/// pass before ended at or below its count). `start` must be of `req`'s region (else it is
+/// ignored and the render starts afresh).
+pub fn render_from<E: RayEngine>(integrator: &Integrator<'_, E>, req: &RenderRequest<'_>, start_from: Option<Start>) -> RenderOutcome {
+    render_with_checkpoints(integrator, req, start_from, None)
+}
+
+/// Writes of the render so far while it runs, so that a render that is killed (SIGKILL, a crash,
+/// a lost machine) keeps what it had at the last one: `write` is called with the film and the
+/// per-pixel ray queries at the end of the first pass that ends `every` or more after the
+/// previous call (or the start), except after the last pass and once the render is stopping
+/// (its caller writes the outcome then). The threads wait while it runs.
+pub struct Checkpoints<'c> {
+    pub every: Duration,
+    pub write: &'c mut (dyn FnMut(&Film, &[u32]) + Send),
+}
+
+/// [`render_from`] with [`Checkpoints`].
+pub fn render_with_checkpoints<E: RayEngine>(
+    integrator: &Integrator<'_, E>,
+    req: &RenderRequest<'_>,
+    start_from: Option<Start>,
+    mut checkpoints: Option<Checkpoints<'_>>,
+) -> RenderOutcome {
     let start = Instant::now();
     let region = req.region;
-    let mut film = Film::new(req.width, req.height, region);
+    let (mut film, mut rays) = match start_from {
+        Some(s) if s.film.region == region && s.film.width == req.width && s.film.height == req.height && s.rays.len() == s.film.pixels.len() && s.film.pixels.len() == region.pixel_count() => (s.film, s.rays),
+        _ => {
+            let film = Film::new(req.width, req.height, region);
+            let rays = vec![0u32; film.pixels.len()];
+            (film, rays)
+        }
+    };
     film.adaptive = req.adaptive.is_some();
     let aspect = req.width as f32 / req.height.max(1) as f32;
     let camera = req.camera.prepare(aspect);
@@ -372,6 +424,7 @@ pub fn render<E: RayEngine>(integrator: &Integrator<'_, E>, req: &RenderRequest<
     let total_work = region.pixel_count() as u64 * req.spp as u64;
     let bar = (req.progress && std::io::stderr().is_terminal()).then(|| {
         let b = indicatif::ProgressBar::new(total_work);
+        b.set_position(film.pixels.iter().map(|p| p.samples.min(req.spp) as u64).sum());
         b.set_style(
             indicatif::ProgressStyle::with_template("{elapsed_precise} [{bar:40}] {percent}% {msg}")
                 .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
@@ -388,12 +441,16 @@ pub fn render<E: RayEngine>(integrator: &Integrator<'_, E>, req: &RenderRequest<
     let mut mark: Option<Duration> = None;
     let mut next_mark: Option<Duration> = None;
     let mut costs = RowCosts::new(region.height() as usize);
-    // Each pixel's ray queries so far, for the time-left estimate (4 bytes a pixel).
-    let mut rays = vec![0u32; film.pixels.len()];
+    let mut warmed = false;
+    let mut last_checkpoint = Duration::ZERO;
+    // Whether the pass took any samples (in a resumed render, the passes its film already holds
+    // take none).
+    let took = AtomicBool::new(false);
     for (pass_index, &n) in plan.iter().enumerate() {
         if stop.load(Ordering::Relaxed) {
             break;
         }
+        took.store(false, Ordering::Relaxed);
         film.pixels.par_chunks_mut(width.max(1)).zip(rays.par_chunks_mut(width.max(1))).enumerate().for_each(|(row, (pixels, rays))| {
             if stop.load(Ordering::Relaxed) {
                 return;
@@ -404,17 +461,20 @@ pub fn render<E: RayEngine>(integrator: &Integrator<'_, E>, req: &RenderRequest<
             }
             let y = region.y0 + row as u32;
             let mut c = Counters::default();
-            let row = RowPass { y, x0: region.x0, first, n, inv_size, camera: &camera, req };
+            let row = RowPass { y, x0: region.x0, end: first + n, inv_size, camera: &camera, req };
             let t0 = Instant::now();
             let sampled = render_row(integrator, &row, pixels, rays, &mut c);
-            if pass_index > 0 {
+            if sampled > 0 {
+                took.store(true, Ordering::Relaxed);
+            }
+            if warmed {
                 costs.add(y as usize - region.y0 as usize, t0.elapsed().as_nanos() as u64, c.closest_rays + c.shadow_rays);
             }
             closest.fetch_add(c.closest_rays, Ordering::Relaxed);
             shadow.fetch_add(c.shadow_rays, Ordering::Relaxed);
             nonfinite.fetch_add(c.non_finite, Ordering::Relaxed);
             if let Some(b) = &bar {
-                b.inc(sampled * n as u64);
+                b.inc(sampled);
             }
         });
         first += n;
@@ -422,13 +482,25 @@ pub fn render<E: RayEngine>(integrator: &Integrator<'_, E>, req: &RenderRequest<
             completed += 1;
         }
         let now = start.elapsed();
-        if pass_index == 0 {
+        // The rate window starts after the first pass that took samples (the first pass, unless
+        // the render resumes), as that pass also built the tables filled on first use.
+        if !warmed && took.load(Ordering::Relaxed) {
+            warmed = true;
             mark = Some(now);
         }
         // The rate window: from `mark` to now, at least PROGRESS_INTERVAL long once it can be
         // (so that it holds enough passes to be steady) and at most twice that (so that it holds
         // only the latest ones): a new start is noted each PROGRESS_INTERVAL and taken up one
         // interval later.
+        if let Some(c) = checkpoints.as_mut()
+            && pass_index + 1 < plan.len()
+            && !stop.load(Ordering::Relaxed)
+            && took.load(Ordering::Relaxed)
+            && now.saturating_sub(last_checkpoint) >= c.every
+        {
+            (c.write)(&film, &rays);
+            last_checkpoint = start.elapsed();
+        }
         if let Some(t) = next_mark.or(mark)
             && now.saturating_sub(t) >= PROGRESS_INTERVAL
         {
@@ -445,7 +517,7 @@ pub fn render<E: RayEngine>(integrator: &Integrator<'_, E>, req: &RenderRequest<
             // Plain lines (no terminal: a log, a farm's job output): the first and last pass,
             // and between them at most one line per PROGRESS_INTERVAL, so a long render does
             // not write hundreds of lines. The bar's message is updated after every pass.
-            let line_due = last || last_line.is_none_or(|t| t.elapsed() >= PROGRESS_INTERVAL);
+            let line_due = last || (took.load(Ordering::Relaxed) && last_line.is_none_or(|t| t.elapsed() >= PROGRESS_INTERVAL));
             let work = (!last && (bar.is_some() || line_due)).then(|| work_left(&film, &rays, width, req.adaptive, &plan, pass_index + 1));
             let to_go = work.as_ref().map(|w| w.samples);
             let left = work.and_then(|w| {
@@ -489,6 +561,7 @@ pub fn render<E: RayEngine>(integrator: &Integrator<'_, E>, req: &RenderRequest<
             non_finite: nonfinite.into_inner(),
         },
         film,
+        rays,
     }
 }
 

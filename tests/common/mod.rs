@@ -12,7 +12,7 @@ use lightdepth::camera::Camera;
 use lightdepth::film::{Film, FilterSampler, PixelMean, Region};
 use lightdepth::integrator::{Counters, Integrator, Options};
 use lightdepth::map::{LightDepthMap, MapTransform};
-use lightdepth::render::{RenderRequest, render};
+use lightdepth::render::{RenderRequest, render_from};
 use lightdepth::scene::{Lighting, Scene};
 use lightdepth::visibility::PrimClass;
 
@@ -74,6 +74,8 @@ pub struct Setup {
     pub filter: Option<FilterSampler>,
     pub passes: lightdepth::scene::Passes,
     pub adaptive: Option<lightdepth::scene::AdaptiveSampling>,
+    /// Go on from this film (a resumed render); `None` starts afresh.
+    pub start: Option<lightdepth::render::Start>,
 }
 
 impl Default for Setup {
@@ -90,6 +92,7 @@ impl Default for Setup {
             filter: None,
             passes: lightdepth::scene::Passes::All,
             adaptive: None,
+            start: None,
         }
     }
 }
@@ -97,6 +100,8 @@ impl Default for Setup {
 pub struct Rendered {
     pub film: Film,
     pub counters: Counters,
+    /// Each pixel's ray queries (what a resumed render starts from with the film).
+    pub rays: Vec<u32>,
 }
 
 impl Rendered {
@@ -130,8 +135,8 @@ fn run<E: RayEngine>(
         interrupt: None,
         progress: false,
     };
-    let out = render(&integrator, &req);
-    Rendered { film: out.film, counters: out.counters }
+    let out = render_from(&integrator, &req, s.start.clone());
+    Rendered { film: out.film, counters: out.counters, rays: out.rays }
 }
 
 /// Render `scene` lit by `map` (directional mode: pass a directional map) with setup `s`.
