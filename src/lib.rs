@@ -30,3 +30,4 @@ pub mod texture;
 pub mod scene;
 pub mod integrator;
 pub mod render;
+pub mod resume;

@@ -3,6 +3,7 @@
 //! Exit codes: 0 success, 2 bad input (command line, scene, map, mesh), 3 render or output
 //! failure, 130 interrupted (the image converged so far has been written).
 
+use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::sync::Arc;
@@ -17,10 +18,10 @@ use lightdepth::{out, say};
 use lightdepth::accel::{self, AccelKind, MeshInput, RayEngine};
 use lightdepth::camera::Camera;
 use lightdepth::compare;
-use lightdepth::film::{self, Region};
+use lightdepth::film::{self, Film, Region};
 use lightdepth::integrator::{Integrator, Options};
 use lightdepth::map::LightDepthMap;
-use lightdepth::render::{RenderRequest, render};
+use lightdepth::render::{RenderRequest, render_with_checkpoints};
 use lightdepth::scene::{Lighting, Passes, Scene};
 use lightdepth::visibility::PrimClass;
 
@@ -149,6 +150,16 @@ struct RenderArgs {
     /// Exposure of the PNG preview in stops (-64 to 64).
     #[arg(long, value_name = "STOPS", default_value_t = 0.0, allow_negative_numbers = true, value_parser = parse_exposure)]
     exposure: f32,
+    /// Keep the film's sums beside the output (OUT.resume) and go on from the ones an earlier
+    /// --resume render of the same scene and settings left there: a render stopped early
+    /// continues, and one with more --spp adds samples, to the image a single render would give.
+    #[arg(long)]
+    resume: bool,
+    /// Every S seconds (at the end of a pass), write the image so far, and with --resume its
+    /// sums, so that a render that is killed (SIGKILL, a crash, a lost machine) keeps what it
+    /// had then. The render waits while they are written.
+    #[arg(long, value_name = "S", allow_negative_numbers = true, value_parser = parse_interval)]
+    checkpoint: Option<Duration>,
 }
 
 #[derive(Args)]
@@ -224,6 +235,13 @@ fn parse_seconds(s: &str) -> Result<Duration, String> {
     }
 }
 /// PNG exposure in stops: finite, within ±64 (a factor of 2^64 either way).
+fn parse_interval(s: &str) -> Result<Duration, String> {
+    match s.trim().parse::<f64>() {
+        Ok(v) if v.is_finite() && v > 0.0 && v <= 1e9 => Ok(Duration::from_secs_f64(v)),
+        _ => Err(format!("'{s}' is not a number of seconds > 0")),
+    }
+}
+
 fn parse_exposure(s: &str) -> Result<f32, String> {
     match s.trim().parse::<f32>() {
         Ok(e) if e.is_finite() && e.abs() <= 64.0 => Ok(e),
@@ -426,6 +444,8 @@ struct Job<'a> {
     map: Option<&'a LightDepthMap>,
     opts: Options,
     req: RenderRequest<'a>,
+    start: Option<lightdepth::render::Start>,
+    checkpoints: Option<lightdepth::render::Checkpoints<'a>>,
 }
 
 impl EngineFn<lightdepth::render::RenderOutcome> for Job<'_> {
@@ -434,7 +454,7 @@ impl EngineFn<lightdepth::render::RenderOutcome> for Job<'_> {
         if let Some(w) = integrator.map_depth_warning() {
             say!("lightdepth: warning: {w}");
         }
-        render(&integrator, &self.req)
+        render_with_checkpoints(&integrator, &self.req, self.start, self.checkpoints)
     }
 }
 
@@ -455,18 +475,11 @@ fn nothing_to_keep(o: &lightdepth::render::RenderOutcome, output: &Path) -> Resu
 
 /// How a frame was made, for its EXR's `comments`: scene, camera, lighting, samples, seed,
 /// engine, and whether it stopped early.
-fn render_notes(a: &RenderArgs, scene: &Scene, camera: &str, lighting: Lighting, o: &lightdepth::render::RenderOutcome) -> String {
-    let (min, max) = o.film.sample_range();
+fn render_notes(a: &RenderArgs, scene: &Scene, camera: &str, lighting: Lighting, film: &Film, stopped: &str) -> String {
+    let (min, max) = film.sample_range();
     let accel = match a.common.accel {
         AccelKind::Embree => "embree",
         AccelKind::Bvh => "bvh",
-    };
-    let stopped = if o.interrupted {
-        ", interrupted"
-    } else if o.stopped_early {
-        ", stopped by the time limit"
-    } else {
-        ""
     };
     // No render time: the same scene, seed and samples give the same file, byte for byte.
     format!(
@@ -500,6 +513,34 @@ fn print_summary(o: &lightdepth::render::RenderOutcome, quiet: bool) {
         o.counters.shadow_rays,
         if o.counters.non_finite > 0 { format!(", {} non-finite contributions dropped", o.counters.non_finite) } else { String::new() }
     );
+}
+
+/// Where and how a render's outputs are written.
+struct Outputs<'a> {
+    args: &'a RenderArgs,
+    scene: &'a Scene,
+    camera: &'a str,
+    lighting: Lighting,
+    passes: Passes,
+    /// With `--resume`: the sums' file and what they depend on.
+    resume: Option<(&'a Path, &'a lightdepth::resume::Provenance)>,
+}
+
+/// Write the EXR, its PNG preview and with `--resume` the sums, each through a temporary name;
+/// `stopped` ends the EXR's notes (", interrupted" and the like). Returns what was written.
+fn write_outputs(o: &Outputs<'_>, film: &Film, rays: &[u32], stopped: &str) -> Result<String> {
+    let a = o.args;
+    let notes = render_notes(a, o.scene, o.camera, o.lighting, film, stopped);
+    film::write_exr(film, &a.output, o.passes, Some(&notes))?;
+    let png = a.output.with_extension("png");
+    film::write_png(film, &png, a.exposure)?;
+    Ok(match o.resume {
+        Some((path, p)) => {
+            lightdepth::resume::write(path, p, film, rays)?;
+            format!("{}, {} and {}", a.output.display(), png.display(), path.display())
+        }
+        None => format!("{} and {}", a.output.display(), png.display()),
+    })
 }
 
 fn cmd_render(a: RenderArgs) -> Result<Outcome> {
@@ -554,6 +595,10 @@ fn cmd_render(a: RenderArgs) -> Result<Outcome> {
     // after every input check, so that bad input creates no output folder.
     film::check_writable(&a.output)?;
     film::check_writable(&a.output.with_extension("png"))?;
+    let state = a.resume.then(|| a.output.with_extension("resume"));
+    if let Some(s) = &state {
+        film::check_writable(s)?;
+    }
     let interrupt = interrupt_flag()?;
     let req = RenderRequest {
         camera,
@@ -570,21 +615,65 @@ fn cmd_render(a: RenderArgs) -> Result<Outcome> {
         interrupt: Some(interrupt.clone()),
         progress: !a.common.quiet,
     };
+    let provenance = state.as_ref().map(|_| {
+        let engine = match a.common.accel {
+            AccelKind::Embree => format!("embree ({})", accel::embree::EmbreeIsa::from_env().map_or("?", |i| i.name())),
+            AccelKind::Bvh => "bvh".to_string(),
+        };
+        lightdepth::resume::provenance(&scene, map.as_ref(), &req, &named_camera.name, lighting, &engine)
+    });
+    let start = match (&state, &provenance) {
+        (Some(path), Some(now)) => match lightdepth::resume::read(path).map_err(|e| BadInput(e.to_string()))? {
+            Some(saved) => {
+                let start = saved.check(now, req.spp, path).map_err(|e| BadInput(e.to_string()))?;
+                if !a.common.quiet {
+                    let (min, max) = start.film.sample_range();
+                    say!("lightdepth: going on from {}: {min}..{max} samples per pixel", path.display());
+                }
+                Some(start)
+            }
+            None => {
+                if !a.common.quiet {
+                    say!("lightdepth: no {} yet: starting afresh", path.display());
+                }
+                None
+            }
+        },
+        _ => None,
+    };
     let inputs = engine_inputs(&scene, lighting);
     let pool = accel::thread_pool(a.common.threads)?;
-    let req_passes = req.passes;
-    let job = Job { scene: &scene, map: map.as_ref(), opts: Options::from_settings(&scene.settings, lighting), req };
+    let outputs = Outputs {
+        args: &a,
+        scene: &scene,
+        camera: &named_camera.name,
+        lighting,
+        passes: req.passes,
+        resume: state.as_deref().zip(provenance.as_ref()),
+    };
+    let mut checkpoint = |film: &Film, rays: &[u32]| match write_outputs(&outputs, film, rays, ", checkpoint") {
+        Ok(wrote) if !a.common.quiet && !std::io::stderr().is_terminal() => say!("lightdepth: checkpoint: wrote {wrote}"),
+        Ok(_) => {}
+        // The render goes on: its outcome is written at the end as usual.
+        Err(e) => say!("lightdepth: warning: checkpoint not written: {e:#}"),
+    };
+    let checkpoints = a.checkpoint.map(|every| lightdepth::render::Checkpoints { every, write: &mut checkpoint });
+    let job = Job { scene: &scene, map: map.as_ref(), opts: Options::from_settings(&scene.settings, lighting), req, start, checkpoints };
     let outcome = pool.install(|| with_engine(a.common.accel, &inputs, job))?;
     print_summary(&outcome, a.common.quiet);
     if let Some(o) = nothing_to_keep(&outcome, &a.output)? {
         return Ok(o);
     }
-    let notes = render_notes(&a, &scene, &named_camera.name, lighting, &outcome);
-    film::write_exr(&outcome.film, &a.output, req_passes, Some(&notes))?;
-    let png = a.output.with_extension("png");
-    film::write_png(&outcome.film, &png, a.exposure)?;
+    let stopped = if outcome.interrupted {
+        ", interrupted"
+    } else if outcome.stopped_early {
+        ", stopped by the time limit"
+    } else {
+        ""
+    };
+    let wrote = write_outputs(&outputs, &outcome.film, &outcome.rays, stopped)?;
     if !a.common.quiet {
-        say!("lightdepth: wrote {} and {}", a.output.display(), png.display());
+        say!("lightdepth: wrote {wrote}");
     }
     Ok(if outcome.interrupted { Outcome::Interrupted } else { Outcome::Done })
 }
@@ -624,7 +713,7 @@ fn cmd_capture(a: CaptureArgs) -> Result<Outcome> {
     };
     let inputs = engine_inputs(&scene, Lighting::Full);
     let pool = accel::thread_pool(a.common.threads)?;
-    let job = Job { scene: &scene, map: None, opts: Options::from_settings(&scene.settings, Lighting::Full), req };
+    let job = Job { scene: &scene, map: None, opts: Options::from_settings(&scene.settings, Lighting::Full), req, start: None, checkpoints: None };
     let outcome = pool.install(|| with_engine(a.common.accel, &inputs, job))?;
     print_summary(&outcome, a.common.quiet);
     if let Some(o) = nothing_to_keep(&outcome, &a.output)? {
@@ -765,7 +854,7 @@ mod tests {
     fn outcome(samples: u32, interrupted: bool) -> RenderOutcome {
         let mut film = Film::new(4, 4, Region::full(4, 4));
         film.pixels[5].samples = samples;
-        RenderOutcome { film, stopped_early: interrupted, interrupted, elapsed: Duration::ZERO, counters: Default::default() }
+        RenderOutcome { film, stopped_early: interrupted, interrupted, elapsed: Duration::ZERO, counters: Default::default(), rays: vec![0; 4] }
     }
 
     /// Available memory is the lesser of meminfo's figure and what a cgroup limit leaves.

@@ -160,6 +160,16 @@ impl Texture {
         Texture::from_texels(w, h, texels)
     }
 
+    /// Feed the texture's size and texels to `d`.
+    pub fn digest(&self, d: &mut crate::resume::Digest) {
+        d.u32(self.width as u32);
+        d.u32(self.height as u32);
+        match &self.texels {
+            Texels::Srgb8(t) => t.iter().for_each(|b| d.bytes(b)),
+            Texels::Linear(t) => d.vec3s(t),
+        }
+    }
+
     pub fn width(&self) -> usize {
         self.width
     }

@@ -177,6 +177,9 @@ fn unusable_numbers_and_output_names_exit_2_and_write_nothing() {
         (&["--threads", "100000"], "to 1024 worker threads"),
         (&["--exposure", "nan"], "from -64 to 64"),
         (&["--exposure", "1e9"], "from -64 to 64"),
+        (&["--checkpoint", "0"], "seconds > 0"),
+        (&["--checkpoint", "-5"], "seconds > 0"),
+        (&["--checkpoint", "soon"], "seconds > 0"),
     ];
     let ex = example();
     for (extra, expect) in cases {
@@ -488,4 +491,115 @@ fn a_map_in_other_units_than_the_room_is_warned_about() {
     assert_eq!(code, 0, "{err}");
     assert!(err.contains("warning: none of the map's 131072 pixels with a depth sees a modelled"), "{err}");
     assert!(err.contains("map origin [400, 200, 1500]: check [map] origin"), "{err}");
+}
+
+/// The `comments` attribute of an EXR's header (how the frame was made).
+fn exr_comments(path: &Path) -> String {
+    let meta = exr::meta::MetaData::read_from_file(path, false).unwrap();
+    meta.headers[0].own_attributes.comments.as_ref().map(|t| t.to_string()).unwrap_or_default()
+}
+
+/// `--resume` keeps the film's sums beside the output (`r.resume` beside `r.exr`). A render
+/// stopped by its time limit and resumed, after one that went on from fewer samples per pixel,
+/// writes the single render's file byte for byte. Sums of other settings, more samples than
+/// asked for or a damaged file are refused with the reason (exit 2), and the outputs are left
+/// as they were.
+#[test]
+fn a_resumed_render_writes_the_single_renders_file() {
+    let d = tmpdir("resume");
+    let ex = example();
+    let out = |name: &str| d.join(name).to_str().unwrap().to_string();
+    let render = |extra: &[&str]| {
+        let mut args = vec!["render", ex.as_str(), "--size", "160x90"];
+        args.extend_from_slice(extra);
+        run(&args)
+    };
+    let (code, _, err) = render(&["-o", &out("single.exr"), "--spp", "32", "-q"]);
+    assert_eq!(code, 0, "{err}");
+    let (code, _, err) = render(&["-o", &out("r.exr"), "--spp", "8", "--resume"]);
+    assert_eq!(code, 0, "{err}");
+    assert!(err.contains("no ") && err.contains("r.resume yet: starting afresh"), "{err}");
+    assert!(d.join("r.resume").exists() && d.join("r.exr").exists() && d.join("r.png").exists(), "{err}");
+    // Stopped by the time limit: its sums are kept, and the next render goes on from them.
+    let mut stopped = false;
+    for limit in ["0.1", "0.2"] {
+        let (code, _, err) = render(&["-o", &out("r.exr"), "--spp", "32", "--resume", "--time-limit", limit]);
+        assert_eq!(code, 0, "{err}");
+        assert!(err.contains("going on from") && err.contains("r.resume"), "{err}");
+        stopped |= exr_comments(&d.join("r.exr")).contains("stopped by the time limit");
+    }
+    assert!(stopped, "neither time limit stopped the render early");
+    let (code, _, err) = render(&["-o", &out("r.exr"), "--spp", "32", "--resume", "-q"]);
+    assert_eq!(code, 0, "{err}");
+    let single = std::fs::read(d.join("single.exr")).unwrap();
+    assert!(std::fs::read(d.join("r.exr")).unwrap() == single, "the resumed render's file differs from the single render's");
+    no_temporaries(&d);
+
+    // What is refused, and leaves r.exr and r.resume as they were.
+    let state = std::fs::read(d.join("r.resume")).unwrap();
+    let r_exr = out("r.exr");
+    let refused = |extra: &[&str], expect: &[&str]| {
+        let mut args = vec!["-o", r_exr.as_str(), "--resume", "-q"];
+        args.extend_from_slice(extra);
+        let (code, _, err) = render(&args);
+        assert_eq!(code, 2, "{extra:?}: {err}");
+        for e in expect {
+            assert!(err.contains(e), "{extra:?}: '{e}' not in: {err}");
+        }
+        assert!(std::fs::read(d.join("r.exr")).unwrap() == single, "{extra:?} changed the output");
+    };
+    refused(&["--spp", "32", "--seed", "5"], &["r.resume", "seed 1, and this render has seed 5", "remove the file"]);
+    refused(&["--spp", "32", "--lighting", "directional"], &["lighting light-depth, and this render has lighting directional"]);
+    refused(&["--spp", "32", "--accel", "bvh"], &["ray engine embree"]);
+    refused(&["--spp", "32", "--camera", "lens"], &["camera"]);
+    refused(&["--spp", "16"], &["up to 32 samples per pixel, more than the 16"]);
+    assert!(std::fs::read(d.join("r.resume")).unwrap() == state);
+    std::fs::write(d.join("r.resume"), &state[..state.len() / 2]).unwrap();
+    refused(&["--spp", "32"], &["r.resume", "not a complete lightdepth resume file", "bytes long"]);
+    // The same scene with another material is other sums.
+    let text = std::fs::read_to_string(&ex).unwrap().replace("roughness = 0.25", "roughness = 0.3");
+    let edited = d.join("edited.toml");
+    std::fs::write(&edited, text.replace("\"maps/", &format!("\"{ROOT}/scenes/maps/")).replace("\"textures/", &format!("\"{ROOT}/scenes/textures/"))).unwrap();
+    std::fs::write(d.join("r.resume"), &state).unwrap();
+    let (code, _, err) = run(&["render", edited.to_str().unwrap(), "--size", "160x90", "-o", &out("r.exr"), "--spp", "32", "--resume", "-q"]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("other materials than this render's"), "{err}");
+}
+
+/// `--checkpoint` writes the image and (with `--resume`) its sums while the render runs: a
+/// render killed outright (SIGKILL: no handler runs) keeps the last checkpoint, an image whose
+/// header says so, and a render resumed from it writes the single render's file byte for byte.
+#[test]
+fn a_killed_render_keeps_its_last_checkpoint_and_resumes_from_it() {
+    let d = tmpdir("checkpoint");
+    let ex = example();
+    let (single, out) = (d.join("single.exr"), d.join("k.exr"));
+    let args = |o: &Path| ["render", ex.as_str(), "--size", "160x90", "--spp", "256", "-o", o.to_str().unwrap()].map(String::from);
+    let (code, _, err) = run(&args(&single).iter().map(String::as_str).chain(["-q"]).collect::<Vec<_>>());
+    assert_eq!(code, 0, "{err}");
+    let mut child = Command::new(BIN)
+        .args(args(&out))
+        .args(["--resume", "--checkpoint", "0.2", "-q"])
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let start = Instant::now();
+    while !d.join("k.resume").exists() {
+        assert!(child.try_wait().unwrap().is_none(), "the render ended before a checkpoint was seen");
+        assert!(start.elapsed() < Duration::from_secs(120), "no checkpoint written");
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    child.kill().unwrap();
+    child.wait().unwrap();
+    // The checkpoint's image is whole and says what it is.
+    let img = lightdepth::compare::Image::load(&out).unwrap();
+    assert!(img.rgb.iter().all(|c| c.is_finite()));
+    let notes = exr_comments(&out);
+    assert!(notes.contains(", checkpoint") && notes.contains("of 256 samples per pixel"), "{notes}");
+    let (code, _, err) = run(&args(&out).iter().map(String::as_str).chain(["--resume"]).collect::<Vec<_>>());
+    assert_eq!(code, 0, "{err}");
+    assert!(err.contains("going on from"), "{err}");
+    assert!(std::fs::read(&out).unwrap() == std::fs::read(&single).unwrap(), "the resumed render's file differs from the single render's");
 }

@@ -347,6 +347,16 @@ impl LightDepthMap {
         self.depth = Vec::new();
     }
 
+    /// Feed what the map's lighting depends on (size, radiance, depth, transform) to `d`.
+    pub fn digest(&self, d: &mut crate::resume::Digest) {
+        d.u32(self.width as u32);
+        d.u32(self.height as u32);
+        d.vec3s(&self.radiance);
+        d.u32(self.depth.len() as u32);
+        self.depth.iter().for_each(|&z| d.f32(z));
+        d.debug(&self.transform);
+    }
+
     /// Heap bytes held (radiance, depth, sampling tables).
     pub fn heap_bytes(&self) -> usize {
         self.radiance.capacity() * std::mem::size_of::<Vec3>()
