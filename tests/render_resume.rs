@@ -76,7 +76,8 @@ fn a_render_stopped_in_a_pass_and_resumed_is_the_single_render() {
 fn a_finished_render_goes_on_to_more_samples() {
     let (sc, map) = room_scene();
     let single = render(&sc, &map, 64, None, None, None, 2);
-    for had in [1u32, 8, 16, 48] {
+    // 20 and 37 are not pass ends: the pass they stop in is finished in smaller packets.
+    for had in [1u32, 8, 16, 20, 37, 48] {
         let first = render(&sc, &map, had, None, None, None, 2);
         let traced = first.counters.closest_rays;
         let more = render(&sc, &map, 64, None, None, Some(Start { film: first.film, rays: first.rays }), 2);
