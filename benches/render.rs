@@ -71,6 +71,7 @@ fn render_timed<E: RayEngine>(
         time_limit: None,
         interrupt: None,
         progress: false,
+        cryptomatte: false,
     };
     at_start();
     let t = Instant::now();

@@ -230,11 +230,13 @@ pub struct Film {
     pub pixels: Vec<PixelSum>,
     /// Rendered with adaptive sampling: the EXR then also holds each pixel's sample count.
     pub adaptive: bool,
+    /// Each pixel's samples per mesh for the ID mattes, beside `pixels`; empty without them.
+    pub ids: Vec<crate::cryptomatte::IdCounts>,
 }
 
 impl Film {
     pub fn new(width: u32, height: u32, region: Region) -> Film {
-        Film { width, height, region, pixels: vec![PixelSum::EMPTY; region.pixel_count()], adaptive: false }
+        Film { width, height, region, pixels: vec![PixelSum::EMPTY; region.pixel_count()], adaptive: false, ids: Vec::new() }
     }
 
     /// Mean values of every pixel, row-major over the region.
@@ -471,8 +473,15 @@ pub const EXR_CHANNELS: [&str; 18] = [
 /// data window of the full display window.
 ///
 /// `comments`, if given, goes into the header's standard `comments` attribute: how the frame
-/// was made.
-pub fn write_exr(film: &Film, path: &Path, passes: crate::scene::Passes, comments: Option<&str>) -> Result<(), FilmError> {
+/// was made. With `ids` (the names the meshes' IDs stand for) and ID counts in the film, the
+/// Cryptomatte layers are added, with their metadata ([`crate::cryptomatte`]).
+pub fn write_exr(
+    film: &Film,
+    path: &Path,
+    passes: crate::scene::Passes,
+    comments: Option<&str>,
+    ids: Option<&crate::cryptomatte::Names>,
+) -> Result<(), FilmError> {
     use exr::prelude::*;
     let means = film.means();
     // Beauty only: R, G, B and A, the first four columns.
@@ -512,8 +521,20 @@ pub fn write_exr(film: &Film, path: &Path, passes: crate::scene::Passes, comment
         // Where adaptive sampling spent its samples.
         list.push(AnyChannel::new("spp.Y", FlatSamples::F32(film.pixels.iter().map(|p| p.samples as f32).collect())));
     }
+    let mut crypto_attrs = Vec::new();
+    if let Some(names) = ids.filter(|_| film.ids.len() == film.pixels.len() && !film.ids.is_empty()) {
+        let samples: Vec<u32> = film.pixels.iter().map(|p| p.samples).collect();
+        for layer in crate::cryptomatte::layers(&film.ids, &samples, names) {
+            list.extend(layer.channels.into_iter().map(|(n, v)| AnyChannel::new(n.as_str(), FlatSamples::F32(v))));
+            crypto_attrs.extend(layer.attributes);
+        }
+    }
     let r = film.region;
     let mut attrs = LayerAttributes::named("beauty");
+    for (k, v) in crypto_attrs {
+        // Names and values are ASCII (the manifest escapes the rest).
+        attrs.other.insert(Text::from(k.as_str()), AttributeValue::Text(Text::from(v.as_str())));
+    }
     attrs.layer_position = Vec2(r.x0 as i32, r.y0 as i32);
     attrs.software_name = Some(Text::from(concat!("lightdepth ", env!("CARGO_PKG_VERSION"))));
     // `Text` holds 8-bit characters: anything else becomes '?' rather than failing the write.
@@ -687,7 +708,7 @@ mod tests {
             p.add(&s);
         }
         let exr_path = dir.join("a.exr");
-        write_exr(&film, &exr_path, crate::scene::Passes::All, Some("a note")).unwrap();
+        write_exr(&film, &exr_path, crate::scene::Passes::All, Some("a note"), None).unwrap();
         write_png(&film, &dir.join("a.png"), 0.0).unwrap();
         let img = exr::prelude::read_all_flat_layers_from_file(&exr_path).unwrap();
         let layer = &img.layer_data[0];
@@ -699,7 +720,7 @@ mod tests {
         }
         // Beauty only: R, G, B, A and nothing else.
         let beauty_path = dir.join("b.exr");
-        write_exr(&film, &beauty_path, crate::scene::Passes::Beauty, None).unwrap();
+        write_exr(&film, &beauty_path, crate::scene::Passes::Beauty, None, None).unwrap();
         let img = exr::prelude::read_all_flat_layers_from_file(&beauty_path).unwrap();
         let mut names: Vec<String> = img.layer_data[0].channel_data.list.iter().map(|c| c.name.to_string()).collect();
         names.sort();

@@ -19,6 +19,7 @@ pub mod trig;
 
 
 pub mod compare;
+pub mod cryptomatte;
 pub mod map;
 pub mod irradiance;
 pub mod support_lights;

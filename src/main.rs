@@ -155,6 +155,10 @@ struct RenderArgs {
     /// continues, and one with more --spp adds samples, to the image a single render would give.
     #[arg(long)]
     resume: bool,
+    /// Write ID mattes (Cryptomatte layers by mesh and by material name) into the EXR, as
+    /// `cryptomatte = true` in [render] does.
+    #[arg(long)]
+    cryptomatte: bool,
     /// Every S seconds (at the end of a pass), write the image so far, and with --resume its
     /// sums, so that a render that is killed (SIGKILL, a crash, a lost machine) keeps what it
     /// had then. The render waits while they are written.
@@ -291,14 +295,16 @@ fn parse_vec3(s: &str) -> Result<Vec3, String> {
 
 /// Bytes a frame of `pixels` needs at its peak, when it is written: the film's sums, their means
 /// and the EXR's channel buffers (the PNG's bytes are few beside them).
-fn frame_bytes(pixels: u64, passes: Passes) -> u64 {
+fn frame_bytes(pixels: u64, passes: Passes, cryptomatte: bool) -> u64 {
     let film = std::mem::size_of::<lightdepth::film::PixelSum>() as u64;
+    // The ID mattes: each pixel's counts, and 24 channels of 4 bytes, gathered and written.
+    let ids = if cryptomatte { std::mem::size_of::<lightdepth::cryptomatte::IdCounts>() as u64 + 2 * 24 * 4 } else { 0 };
     // The kept channels and the sample count (`spp.Y`, under adaptive sampling), f32 each.
     let kept = match passes {
         Passes::All => lightdepth::film::EXR_CHANNELS.len(),
         Passes::Beauty => 4,
     };
-    pixels * (2 * film + 2 * (kept as u64 + 1) * 4)
+    pixels * (2 * film + 2 * (kept as u64 + 1) * 4 + ids)
 }
 
 /// Bytes of memory available, from the text of `/proc/meminfo` (`MemAvailable`) and of a cgroup
@@ -320,7 +326,7 @@ fn available_memory(meminfo: Option<&str>, cgroup_max: Option<&str>, cgroup_curr
 /// a container's cgroup limit leaves, whichever is less): it would end in an allocation failure
 /// or the OOM killer hours into the render, not an error. Where neither figure can be read,
 /// nothing is checked.
-fn check_frame_memory(width: u32, height: u32, pixels: u64, passes: Passes) -> Result<()> {
+fn check_frame_memory(width: u32, height: u32, pixels: u64, passes: Passes, cryptomatte: bool) -> Result<()> {
     let read = |f: &str| std::fs::read_to_string(f).ok();
     let Some(available) = available_memory(
         read("/proc/meminfo").as_deref(),
@@ -329,7 +335,7 @@ fn check_frame_memory(width: u32, height: u32, pixels: u64, passes: Passes) -> R
     ) else {
         return Ok(());
     };
-    let need = frame_bytes(pixels, passes);
+    let need = frame_bytes(pixels, passes, cryptomatte);
     if need > available {
         let gib = |b: u64| b as f64 / (1u64 << 30) as f64;
         return Err(BadInput(format!(
@@ -524,6 +530,8 @@ struct Outputs<'a> {
     passes: Passes,
     /// With `--resume`: the sums' file and what they depend on.
     resume: Option<(&'a Path, &'a lightdepth::resume::Provenance)>,
+    /// With ID mattes: the names their IDs stand for.
+    ids: Option<lightdepth::cryptomatte::Names>,
 }
 
 /// Write the EXR, its PNG preview and with `--resume` the sums, each through a temporary name;
@@ -531,7 +539,7 @@ struct Outputs<'a> {
 fn write_outputs(o: &Outputs<'_>, film: &Film, rays: &[u32], stopped: &str) -> Result<String> {
     let a = o.args;
     let notes = render_notes(a, o.scene, o.camera, o.lighting, film, stopped);
-    film::write_exr(film, &a.output, o.passes, Some(&notes))?;
+    film::write_exr(film, &a.output, o.passes, Some(&notes), o.ids.as_ref())?;
     let png = a.output.with_extension("png");
     film::write_png(film, &png, a.exposure)?;
     Ok(match o.resume {
@@ -566,7 +574,13 @@ fn cmd_render(a: RenderArgs) -> Result<Outcome> {
             Region { x0, y0, x1, y1 }
         }
     };
-    check_frame_memory(width, height, region.pixel_count() as u64, a.passes.unwrap_or(scene.settings.passes))?;
+    check_frame_memory(
+        width,
+        height,
+        region.pixel_count() as u64,
+        a.passes.unwrap_or(scene.settings.passes),
+        a.cryptomatte || scene.settings.cryptomatte,
+    )?;
     let mut map = match lighting {
         Lighting::Full => None,
         _ => Some(scene.load_map()?.ok_or_else(|| {
@@ -600,6 +614,7 @@ fn cmd_render(a: RenderArgs) -> Result<Outcome> {
         film::check_writable(s)?;
     }
     let interrupt = interrupt_flag()?;
+    let cryptomatte = a.cryptomatte || scene.settings.cryptomatte;
     let req = RenderRequest {
         camera,
         width,
@@ -614,6 +629,7 @@ fn cmd_render(a: RenderArgs) -> Result<Outcome> {
         time_limit: a.common.time_limit,
         interrupt: Some(interrupt.clone()),
         progress: !a.common.quiet,
+        cryptomatte,
     };
     let provenance = state.as_ref().map(|_| {
         let engine = match a.common.accel {
@@ -650,6 +666,7 @@ fn cmd_render(a: RenderArgs) -> Result<Outcome> {
         lighting,
         passes: req.passes,
         resume: state.as_deref().zip(provenance.as_ref()),
+        ids: cryptomatte.then(|| lightdepth::cryptomatte::Names::of(&scene)),
     };
     let mut checkpoint = |film: &Film, rays: &[u32]| match write_outputs(&outputs, film, rays, ", checkpoint") {
         Ok(wrote) if !a.common.quiet && !std::io::stderr().is_terminal() => say!("lightdepth: checkpoint: wrote {wrote}"),
@@ -689,7 +706,7 @@ fn cmd_capture(a: CaptureArgs) -> Result<Outcome> {
     let spp = a.common.spp.unwrap_or(scene.settings.spp);
     let (width, height) = a.size;
     // The map holds RGBA (depth in A): the beauty pass's channels.
-    check_frame_memory(width, height, width as u64 * height as u64, Passes::Beauty)?;
+    check_frame_memory(width, height, width as u64 * height as u64, Passes::Beauty, false)?;
     film::check_writable(&a.output)?;
     // The map convention itself: light space = world axes, Z up (see the README).
     let camera = Camera::Equirect { position: a.at, orientation: glam::Quat::IDENTITY, stereo: None };
@@ -710,6 +727,7 @@ fn cmd_capture(a: CaptureArgs) -> Result<Outcome> {
         time_limit: a.common.time_limit,
         interrupt: Some(interrupt.clone()),
         progress: !a.common.quiet,
+        cryptomatte: false,
     };
     let inputs = engine_inputs(&scene, Lighting::Full);
     let pool = accel::thread_pool(a.common.threads)?;

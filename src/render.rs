@@ -17,6 +17,7 @@ use rayon::prelude::*;
 
 use crate::accel::{RayEngine, class_bits};
 use crate::camera::{Camera, PreparedCamera};
+use crate::cryptomatte::IdCounts;
 use crate::film::{Film, FilterSampler, PixelSum, Region, SampleValue};
 use crate::integrator::{Counters, Integrator};
 use crate::ray::Ray;
@@ -44,6 +45,8 @@ pub struct RenderRequest<'a> {
     pub interrupt: Option<Arc<AtomicBool>>,
     /// Print progress to stderr (a bar on a terminal, plain lines otherwise).
     pub progress: bool,
+    /// Count each pixel's samples per mesh for the ID mattes ([`Film::ids`]).
+    pub cryptomatte: bool,
 }
 
 /// What came out.
@@ -274,7 +277,14 @@ struct RowPass<'r, 'a> {
 /// callgrind), because the compiler had to assume the Embree calls in between might change them.
 /// Returns the number of pixel samples taken.
 #[inline(never)]
-fn render_row<E: RayEngine>(integrator: &Integrator<'_, E>, row: &RowPass<'_, '_>, pixels: &mut [PixelSum], rays_of: &mut [u32], c: &mut Counters) -> u64 {
+fn render_row<E: RayEngine>(
+    integrator: &Integrator<'_, E>,
+    row: &RowPass<'_, '_>,
+    pixels: &mut [PixelSum],
+    rays_of: &mut [u32],
+    mut ids: Option<&mut [IdCounts]>,
+    c: &mut Counters,
+) -> u64 {
     let RowPass { y, x0, end, inv_size, camera, req } = *row;
     let beauty_only = req.passes == Passes::Beauty;
     let tracked = req.adaptive.is_some();
@@ -335,6 +345,9 @@ fn render_row<E: RayEngine>(integrator: &Integrator<'_, E>, row: &RowPass<'_, '_
             let value = match samplers[k].as_mut() {
                 Some(sampler) => {
                     let j = slot[k];
+                    if let (Some(ids), Some(h)) = (ids.as_deref_mut(), hits[j]) {
+                        ids[i].add(h.geom_id);
+                    }
                     let plate = plate_hits.get(plate_of[j]).copied().flatten();
                     integrator.li_traced(rays[j], hits[j], plate, sampler, c)
                 }
@@ -411,6 +424,11 @@ pub fn render_with_checkpoints<E: RayEngine>(
         }
     };
     film.adaptive = req.adaptive.is_some();
+    if !req.cryptomatte {
+        film.ids = Vec::new();
+    } else if film.ids.len() != film.pixels.len() {
+        film.ids = vec![IdCounts::EMPTY; film.pixels.len()];
+    }
     let aspect = req.width as f32 / req.height.max(1) as f32;
     let camera = req.camera.prepare(aspect);
     let stop = AtomicBool::new(false);
@@ -451,7 +469,14 @@ pub fn render_with_checkpoints<E: RayEngine>(
             break;
         }
         took.store(false, Ordering::Relaxed);
-        film.pixels.par_chunks_mut(width.max(1)).zip(rays.par_chunks_mut(width.max(1))).enumerate().for_each(|(row, (pixels, rays))| {
+        // Each row's ID counts, if the ID mattes are kept.
+        let id_rows: Vec<Option<&mut [IdCounts]>> = if film.ids.is_empty() {
+            (0..region.height()).map(|_| None).collect()
+        } else {
+            film.ids.chunks_mut(width.max(1)).map(Some).collect()
+        };
+        let rows = film.pixels.par_chunks_mut(width.max(1)).zip(rays.par_chunks_mut(width.max(1))).zip(id_rows);
+        rows.enumerate().for_each(|(row, ((pixels, rays), ids))| {
             if stop.load(Ordering::Relaxed) {
                 return;
             }
@@ -463,7 +488,7 @@ pub fn render_with_checkpoints<E: RayEngine>(
             let mut c = Counters::default();
             let row = RowPass { y, x0: region.x0, end: first + n, inv_size, camera: &camera, req };
             let t0 = Instant::now();
-            let sampled = render_row(integrator, &row, pixels, rays, &mut c);
+            let sampled = render_row(integrator, &row, pixels, rays, ids, &mut c);
             if sampled > 0 {
                 took.store(true, Ordering::Relaxed);
             }

@@ -11,9 +11,11 @@
 //!
 //! Layout (little-endian): the 16-byte [`MAGIC`], a `u32` format version, the entries (a `u32`
 //! count, then per entry a `u32` length and the key's UTF-8 bytes, the same for the value), the
-//! frame's width and height and the region's `x0 y0 x1 y1` (`u32` each), then per pixel of the
-//! region 18 `u32` words (the [`PixelSum`] fields in declaration order, floats as their bits,
-//! then the ray count), and last the CRC-32 of every byte before it.
+//! frame's width and height and the region's `x0 y0 x1 y1` and 1 if the film keeps ID counts
+//! for the ID mattes, else 0 (`u32` each), then per pixel of the region 18 `u32` words (the
+//! [`PixelSum`] fields in declaration order, floats as their bits, then the ray count), then
+//! with ID counts per pixel the [`IdCounts`]' ids and counts (16 words), and last the CRC-32 of
+//! every byte before it.
 
 use std::fmt::Write as _;
 use std::io::{BufReader, BufWriter, Read, Write};
@@ -21,6 +23,7 @@ use std::path::{Path, PathBuf};
 
 use glam::Vec3;
 
+use crate::cryptomatte::{IdCounts, SLOTS};
 use crate::film::{Film, FilmError, PixelSum, Region};
 use crate::render::Start;
 
@@ -196,6 +199,7 @@ pub fn provenance(
     p.push("seed", req.seed.to_string());
     p.push("passes", format!("{:?}", req.passes).to_lowercase());
     p.push("sampler", format!("{:?}", req.sampler).to_lowercase());
+    p.push("ID mattes", if req.cryptomatte { "on" } else { "off" });
     p.push(
         "adaptive sampling",
         req.adaptive.map_or("off".to_string(), |a| format!("noise threshold {}, from {} samples", a.threshold, a.min_spp)),
@@ -212,6 +216,7 @@ pub fn provenance(
         lighting: Default::default(),
         accel: Default::default(),
         sampler: Default::default(),
+        cryptomatte: false,
         ..scene.settings.clone()
     };
     let mut d = Digest::new();
@@ -349,7 +354,8 @@ pub fn write(path: &Path, provenance: &Provenance, film: &Film, rays: &[u32]) ->
             }
         }
         let r = film.region;
-        for v in [film.width, film.height, r.x0, r.y0, r.x1, r.y1] {
+        let with_ids = film.ids.len() == film.pixels.len() && !film.ids.is_empty();
+        for v in [film.width, film.height, r.x0, r.y0, r.x1, r.y1, with_ids as u32] {
             put(&mut w, v).map_err(io)?;
         }
         let mut bytes = [0u8; WORDS * 4];
@@ -358,6 +364,15 @@ pub fn write(path: &Path, provenance: &Provenance, film: &Film, rays: &[u32]) ->
                 chunk.copy_from_slice(&word.to_le_bytes());
             }
             w.write_all(&bytes).map_err(io)?;
+        }
+        if with_ids {
+            let mut bytes = [0u8; SLOTS * 8];
+            for c in &film.ids {
+                for (chunk, word) in bytes.chunks_exact_mut(4).zip(c.ids.iter().chain(&c.counts)) {
+                    chunk.copy_from_slice(&word.to_le_bytes());
+                }
+                w.write_all(&bytes).map_err(io)?;
+            }
         }
         let crc = w.crc.clone().finalize();
         w.inner.write_all(&crc.to_le_bytes()).map_err(io)?;
@@ -433,19 +448,23 @@ pub fn read(path: &Path) -> Result<Option<Saved>, ResumeError> {
         let [k, v] = text;
         provenance.entries.push((k, v));
     }
-    let mut dims = [0u32; 6];
+    let mut dims = [0u32; 7];
     for d in &mut dims {
         *d = word(&mut r)?;
     }
-    let [width, height, x0, y0, x1, y1] = dims;
+    let [width, height, x0, y0, x1, y1, with_ids] = dims;
+    if with_ids > 1 {
+        return Err(corrupt(format!("its ID-count flag is {with_ids}")));
+    }
     let region = Region { x0, y0, x1, y1 };
     if !(x0 < x1 && y0 < y1 && x1 <= width && y1 <= height) {
         return Err(corrupt(format!("its region {x0},{y0},{x1},{y1} does not lie in its {width}x{height} frame")));
     }
     let pixels = region.pixel_count() as u64;
     // The file's size must match before the film is allocated.
-    let header = 16 + 4 + 4 + provenance.entries.iter().map(|(k, v)| 8 + k.len() + v.len()).sum::<usize>() as u64 + 24;
-    let expected = header + pixels * (WORDS as u64 * 4) + 4;
+    let header = 16 + 4 + 4 + provenance.entries.iter().map(|(k, v)| 8 + k.len() + v.len()).sum::<usize>() as u64 + 28;
+    let per_pixel = WORDS as u64 * 4 + with_ids as u64 * SLOTS as u64 * 8;
+    let expected = header + pixels * per_pixel + 4;
     if size != expected {
         return Err(corrupt(format!("it is {size} bytes long, and a {}x{} region's sums take {expected}", x1 - x0, y1 - y0)));
     }
@@ -459,6 +478,15 @@ pub fn read(path: &Path) -> Result<Option<Saved>, ResumeError> {
             *v = u32::from_le_bytes([chunk[0], chunk[1], chunk[2], chunk[3]]);
         }
         (*p, *n) = pixel_from_words(&w);
+    }
+    if with_ids == 1 {
+        film.ids = vec![IdCounts::EMPTY; film.pixels.len()];
+        let mut bytes = [0u8; SLOTS * 8];
+        for c in &mut film.ids {
+            r.read_exact(&mut bytes).map_err(short)?;
+            let mut words = bytes.chunks_exact(4).map(|b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]));
+            c.ids.iter_mut().chain(c.counts.iter_mut()).for_each(|v| *v = words.next().unwrap_or(0));
+        }
     }
     let sum = r.crc.clone().finalize();
     let mut tail = [0u8; 4];
@@ -482,6 +510,10 @@ mod tests {
             p.samples = i as u32 * 3;
         }
         let rays = (0..f.pixels.len() as u32).map(|i| i * 7).collect();
+        f.ids = vec![IdCounts::EMPTY; f.pixels.len()];
+        for (i, c) in f.ids.iter_mut().enumerate() {
+            (0..i as u32).for_each(|m| c.add(m % 3));
+        }
         (f, rays)
     }
 
@@ -508,6 +540,13 @@ mod tests {
         for (a, b) in saved.start.film.pixels.iter().zip(&f.pixels) {
             assert_eq!(pixel_words(a, 0), pixel_words(b, 0));
         }
+        assert_eq!(saved.start.film.ids, f.ids);
+        // Without ID counts the file has none.
+        let mut plain = f.clone();
+        plain.ids.clear();
+        write(&path, &provenance(), &plain, &rays).unwrap();
+        assert!(read(&path).unwrap().unwrap().start.film.ids.is_empty());
+        write(&path, &provenance(), &f, &rays).unwrap();
         let start = saved.check(&provenance(), 15, &path).unwrap();
         assert_eq!(start.film.sample_range(), (0, 15));
         assert!(read(&dir.join("none.resume")).unwrap().is_none());

@@ -105,3 +105,25 @@ fn an_adaptive_render_resumes_to_the_same_decisions() {
     let more = render(&sc, &map, 128, a, None, Some(Start { film: first.film, rays: first.rays }), 2);
     assert_same(&more.film, &single.film, "adaptive, 32 then 128");
 }
+
+/// The ID mattes' per-mesh sample counts go on with the sums.
+#[test]
+fn id_counts_resume_with_the_sums() {
+    let (sc, map) = room_scene();
+    let setup = |spp: u32, region: Option<Region>, start: Option<Start>| Setup { spp, region, start, size: SIZE, cryptomatte: true, ..Setup::default() };
+    let single = render_scene(&sc, Some(&map), &setup(32, None, None));
+    assert_eq!(single.film.ids.len(), single.film.pixels.len());
+    assert!(single.film.ids.iter().any(|c| c.ids[1] != 0), "some pixel should see two meshes");
+    let mut low = render_scene(&sc, Some(&map), &setup(16, None, None));
+    let top = render_scene(&sc, Some(&map), &setup(32, Some(Region { x0: 0, y0: 0, x1: SIZE.0, y1: 7 }), None));
+    let n = top.film.pixels.len();
+    low.film.pixels[..n].copy_from_slice(&top.film.pixels);
+    low.film.ids[..n].copy_from_slice(&top.film.ids);
+    low.rays[..n].copy_from_slice(&top.rays);
+    let resumed = render_scene(&sc, Some(&map), &setup(32, None, Some(Start { film: low.film, rays: low.rays })));
+    assert_same(&resumed.film, &single.film, "with ID counts");
+    assert_eq!(resumed.film.ids, single.film.ids);
+    // Without the mattes the film keeps no counts.
+    let plain = render(&sc, &map, 4, None, None, None, 2);
+    assert!(plain.film.ids.is_empty());
+}

@@ -298,6 +298,7 @@ fn render_settings(ctx: &Ctx<'_>, r: file::RenderTable) -> Result<RenderSettings
         filter: r.filter.map_or(d.filter, |p| p.0),
         sampler: r.sampler.map_or(d.sampler, |p| p.0),
         passes: r.passes.map_or(d.passes, |p| p.0),
+        cryptomatte: r.cryptomatte.unwrap_or(d.cryptomatte),
         adaptive: None,
         accel: r.accel.map_or(d.accel, |p| p.0),
     };

@@ -253,6 +253,8 @@ pub struct RenderSettings {
     pub filter: PixelFilter,
     pub sampler: SamplerKind,
     pub passes: Passes,
+    /// ID mattes (Cryptomatte layers by mesh and by material) in the EXR.
+    pub cryptomatte: bool,
     /// Adaptive sampling; `None` gives every pixel `spp` samples.
     pub adaptive: Option<AdaptiveSampling>,
     /// Ray-engine backend.
@@ -277,6 +279,7 @@ impl Default for RenderSettings {
             filter: PixelFilter::default(),
             sampler: SamplerKind::default(),
             passes: Passes::default(),
+            cryptomatte: false,
             adaptive: None,
             accel: AccelKind::default(),
         }

@@ -76,6 +76,8 @@ pub struct Setup {
     pub adaptive: Option<lightdepth::scene::AdaptiveSampling>,
     /// Go on from this film (a resumed render); `None` starts afresh.
     pub start: Option<lightdepth::render::Start>,
+    /// Count the samples per mesh for the ID mattes.
+    pub cryptomatte: bool,
 }
 
 impl Default for Setup {
@@ -93,6 +95,7 @@ impl Default for Setup {
             passes: lightdepth::scene::Passes::All,
             adaptive: None,
             start: None,
+            cryptomatte: false,
         }
     }
 }
@@ -134,6 +137,7 @@ fn run<E: RayEngine>(
         time_limit: None,
         interrupt: None,
         progress: false,
+        cryptomatte: s.cryptomatte,
     };
     let out = render_from(&integrator, &req, s.start.clone());
     Rendered { film: out.film, counters: out.counters, rays: out.rays }
