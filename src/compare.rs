@@ -43,7 +43,7 @@ pub enum CompareError {
 
 /// What went wrong reading `path` as OpenEXR: a file that is readable but does not start with
 /// OpenEXR's magic number is named as such (the exr crate says "file identifier missing").
-fn read_failure(path: &Path, e: exr::error::Error) -> String {
+pub fn read_failure(path: &Path, e: exr::error::Error) -> String {
     let mut magic = [0u8; 4];
     let readable = std::fs::File::open(path).and_then(|mut f| std::io::Read::read_exact(&mut f, &mut magic)).is_ok();
     if readable && magic != [0x76, 0x2f, 0x31, 0x01] {

@@ -580,26 +580,24 @@ pub fn srgb_encode(x: f32) -> f32 {
 
 /// Write an 8-bit sRGB PNG preview of the beauty pass at `exposure` stops.
 pub fn write_png(film: &Film, path: &Path, exposure: f32) -> Result<(), FilmError> {
-    let scale = 2f32.powf(exposure);
     let r = film.region;
-    let bytes: Vec<u8> = film
-        .pixels
+    let rgb: Vec<Vec3> = film.pixels.iter().map(|p| p.mean().radiance).collect();
+    write_png_rgb(path, r.width(), r.height(), &rgb, exposure)
+}
+
+/// Write linear `rgb` (row-major, `width × height`) as an 8-bit sRGB PNG at `exposure` stops.
+pub fn write_png_rgb(path: &Path, width: u32, height: u32, rgb: &[Vec3], exposure: f32) -> Result<(), FilmError> {
+    let scale = 2f32.powf(exposure);
+    let bytes: Vec<u8> = rgb
         .iter()
-        .flat_map(|p| {
-            let c = p.mean().radiance * scale;
+        .flat_map(|&c| {
+            let c = c * scale;
             [c.x, c.y, c.z].map(|v| (srgb_encode(v) * 255.0 + 0.5) as u8)
         })
         .collect();
     write_atomically(path, |tmp| {
-        image::save_buffer_with_format(
-            tmp,
-            &bytes,
-            r.width(),
-            r.height(),
-            image::ExtendedColorType::Rgb8,
-            image::ImageFormat::Png,
-        )
-        .map_err(|e| e.to_string())
+        image::save_buffer_with_format(tmp, &bytes, width, height, image::ExtendedColorType::Rgb8, image::ImageFormat::Png)
+            .map_err(|e| e.to_string())
     })
 }
 

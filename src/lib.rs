@@ -32,3 +32,4 @@ pub mod scene;
 pub mod integrator;
 pub mod render;
 pub mod resume;
+pub mod stitch;

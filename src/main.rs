@@ -59,6 +59,27 @@ enum Command {
     /// mask, with a false-colour error PNG; `--max-relmse` sets the exit code.
     #[command(after_help = EXIT_STATUS)]
     Compare(CompareArgs),
+    /// Join region renders of one frame (render --region, each to its own EXR) into one EXR and
+    /// its PNG preview. The parts must agree bit for bit where they overlap, as regions of one
+    /// render do.
+    #[command(after_help = EXIT_STATUS)]
+    Stitch(StitchArgs),
+}
+
+#[derive(Args)]
+struct StitchArgs {
+    /// The region renders (EXR).
+    #[arg(required = true)]
+    parts: Vec<PathBuf>,
+    /// Output EXR (a PNG preview is written beside it).
+    #[arg(short, long, value_parser = parse_exr_path)]
+    output: PathBuf,
+    /// Write pixels no part covers as 0 instead of stopping.
+    #[arg(long)]
+    allow_gaps: bool,
+    /// Exposure of the PNG preview in stops (-64 to 64).
+    #[arg(long, value_name = "STOPS", default_value_t = 0.0, allow_negative_numbers = true, value_parser = parse_exposure)]
+    exposure: f32,
 }
 
 #[derive(Args)]
@@ -375,6 +396,7 @@ fn main() -> ExitCode {
         Command::Render(a) => cmd_render(a),
         Command::Capture(a) => cmd_capture(a),
         Command::Compare(a) => cmd_compare(a),
+        Command::Stitch(a) => cmd_stitch(a),
         Command::ExportMeshes(a) => cmd_export(a),
     };
     match result {
@@ -389,6 +411,7 @@ fn main() -> ExitCode {
                     || c.is::<lightdepth::map::MapError>()
                     || c.downcast_ref::<lightdepth::accel::AccelError>().is_some_and(|e| matches!(e, lightdepth::accel::AccelError::BadSetting { .. }))
                     || c.downcast_ref::<compare::CompareError>().is_some_and(|e| !matches!(e, compare::CompareError::Write(_)))
+                    || c.downcast_ref::<lightdepth::stitch::StitchError>().is_some_and(|e| !matches!(e, lightdepth::stitch::StitchError::Write(_)))
             });
             ExitCode::from(if bad_input { 2 } else { 3 })
         }
@@ -753,6 +776,28 @@ fn cmd_capture(a: CaptureArgs) -> Result<Outcome> {
         say!("lightdepth: wrote {} ({}x{}, depth in A)", a.output.display(), width, height);
     }
     Ok(if outcome.interrupted { Outcome::Interrupted } else { Outcome::Done })
+}
+
+fn cmd_stitch(a: StitchArgs) -> Result<Outcome> {
+    use lightdepth::stitch;
+    let parts = a.parts.iter().map(|p| stitch::read_part(p)).collect::<Result<Vec<_>, _>>()?;
+    let joined = stitch::stitch(&parts, a.allow_gaps)?;
+    film::check_writable(&a.output)?;
+    film::check_writable(&a.output.with_extension("png"))?;
+    stitch::write(&joined, &a.output, a.exposure)?;
+    let (w, h) = joined.size;
+    let gaps = if joined.gaps > 0 { format!(", {} pixels uncovered (written as 0)", joined.gaps) } else { String::new() };
+    say!(
+        "lightdepth: stitched {} regions into {w}x{h} pixels at ({}, {}) of the {}x{} frame{gaps}: wrote {} and {}",
+        parts.len(),
+        joined.origin.0,
+        joined.origin.1,
+        joined.frame.0,
+        joined.frame.1,
+        a.output.display(),
+        a.output.with_extension("png").display()
+    );
+    Ok(Outcome::Done)
 }
 
 fn cmd_compare(a: CompareArgs) -> Result<Outcome> {
