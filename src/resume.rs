@@ -460,11 +460,11 @@ pub fn read(path: &Path) -> Result<Option<Saved>, ResumeError> {
     if !(x0 < x1 && y0 < y1 && x1 <= width && y1 <= height) {
         return Err(corrupt(format!("its region {x0},{y0},{x1},{y1} does not lie in its {width}x{height} frame")));
     }
-    let pixels = region.pixel_count() as u64;
+    let pixels = (x1 - x0) as u64 * (y1 - y0) as u64;
     // The file's size must match before the film is allocated.
     let header = 16 + 4 + 4 + provenance.entries.iter().map(|(k, v)| 8 + k.len() + v.len()).sum::<usize>() as u64 + 28;
     let per_pixel = WORDS as u64 * 4 + with_ids as u64 * SLOTS as u64 * 8;
-    let expected = header + pixels * per_pixel + 4;
+    let expected = pixels.checked_mul(per_pixel).and_then(|b| b.checked_add(header + 4)).unwrap_or(u64::MAX);
     if size != expected {
         return Err(corrupt(format!("it is {size} bytes long, and a {}x{} region's sums take {expected}", x1 - x0, y1 - y0)));
     }
@@ -573,6 +573,18 @@ mod tests {
         let mut version = good.clone();
         version[16] = 9;
         assert!(msg(&version).contains("version 9"));
+        // Every truncation and every flipped bit is an error, never a panic or a film of
+        // another size.
+        for n in 0..good.len() {
+            assert!(msg(&good[..n]).contains("not a complete"), "cut at {n}");
+        }
+        for i in 0..good.len() {
+            for bit in 0..8 {
+                let mut b = good.clone();
+                b[i] ^= 1 << bit;
+                assert!(!msg(&b).is_empty(), "byte {i} bit {bit} went unnoticed");
+            }
+        }
         std::fs::write(&path, &good).unwrap();
 
         let saved = || read(&path).unwrap().unwrap();
