@@ -15,6 +15,13 @@
 
 use std::io::Cursor;
 
+/// The layers' names. The `lightdepth.` part is a layer name as Blender writes one
+/// (`ViewLayer.CryptoObject`): Blender's Cryptomatte node keys a file only when its Cryptomatte
+/// channels are named `layer.pass.channel`, and Nuke's gizmo reads such names (it maps the dot
+/// to `_`, as Nuke's EXR reader does).
+pub const OBJECT: &str = "lightdepth.CryptoObject";
+pub const MATERIAL: &str = "lightdepth.CryptoMaterial";
+
 /// Distinct meshes counted per pixel.
 pub const SLOTS: usize = 8;
 /// Ranks written per layer (the specification's suggested 6: three RGBA channel sets).
@@ -114,10 +121,10 @@ pub fn layers(ids: &[IdCounts], samples: &[u32], names: &Names) -> Vec<Layer> {
     let mesh_bits: Vec<u32> = names.meshes.iter().map(|n| id_bits(n)).collect();
     let material_bits: Vec<u32> = names.materials.iter().map(|n| id_bits(n)).collect();
     let of_material = |mesh: usize| names.material_of.get(mesh).and_then(|&m| material_bits.get(m as usize)).copied().unwrap_or(0);
-    let object = layer("CryptoObject", ids, samples, |mesh| mesh_bits.get(mesh).copied().unwrap_or(0), names.meshes.iter().zip(&mesh_bits));
+    let object = layer(OBJECT, ids, samples, |mesh| mesh_bits.get(mesh).copied().unwrap_or(0), names.meshes.iter().zip(&mesh_bits));
     let used: Vec<bool> = (0..names.materials.len()).map(|m| names.material_of.contains(&(m as u32))).collect();
     let material = layer(
-        "CryptoMaterial",
+        MATERIAL,
         ids,
         samples,
         of_material,
@@ -215,23 +222,23 @@ mod tests {
         let l = layers(&[c], &[10], &names);
         let ch = |l: &Layer, n: &str| l.channels.iter().find(|(c, _)| c == n).unwrap().1[0];
         let obj = &l[0];
-        assert_eq!(ch(obj, "CryptoObject00.R").to_bits(), id_bits("ball"));
-        assert_eq!(ch(obj, "CryptoObject00.G"), 0.4);
-        assert_eq!(ch(obj, "CryptoObject00.B").to_bits(), id_bits("cube"));
-        assert_eq!(ch(obj, "CryptoObject00.A"), 0.4);
-        assert_eq!(ch(obj, "CryptoObject01.R").to_bits(), id_bits("floor"));
-        assert_eq!(ch(obj, "CryptoObject01.G"), 0.1);
-        assert_eq!((ch(obj, "CryptoObject01.B"), ch(obj, "CryptoObject02.A")), (0.0, 0.0));
+        assert_eq!(ch(obj, "lightdepth.CryptoObject00.R").to_bits(), id_bits("ball"));
+        assert_eq!(ch(obj, "lightdepth.CryptoObject00.G"), 0.4);
+        assert_eq!(ch(obj, "lightdepth.CryptoObject00.B").to_bits(), id_bits("cube"));
+        assert_eq!(ch(obj, "lightdepth.CryptoObject00.A"), 0.4);
+        assert_eq!(ch(obj, "lightdepth.CryptoObject01.R").to_bits(), id_bits("floor"));
+        assert_eq!(ch(obj, "lightdepth.CryptoObject01.G"), 0.1);
+        assert_eq!((ch(obj, "lightdepth.CryptoObject01.B"), ch(obj, "lightdepth.CryptoObject02.A")), (0.0, 0.0));
         assert_eq!(obj.channels.len(), 12);
         let mat = &l[1];
         // gold: the cube's 4 and mesh 1's 3.
-        assert_eq!(ch(mat, "CryptoMaterial00.R").to_bits(), id_bits("gold"));
-        assert_eq!(ch(mat, "CryptoMaterial00.G"), 0.7);
+        assert_eq!(ch(mat, "lightdepth.CryptoMaterial00.R").to_bits(), id_bits("gold"));
+        assert_eq!(ch(mat, "lightdepth.CryptoMaterial00.G"), 0.7);
         let manifest = &mat.attributes.iter().find(|(k, _)| k.ends_with("/manifest")).unwrap().1;
         assert!(manifest.contains("\"gold\":\"f0666add\"") && !manifest.contains("unused"), "{manifest}");
         let manifest = &obj.attributes.iter().find(|(k, _)| k.ends_with("/manifest")).unwrap().1;
         assert_eq!(manifest.matches("\"ball\"").count(), 1, "{manifest}");
-        assert!(obj.attributes.iter().any(|(k, v)| k == &format!("cryptomatte/{}/name", key("CryptoObject")) && v == "CryptoObject"));
+        assert!(obj.attributes.iter().any(|(k, v)| k == &format!("cryptomatte/{}/name", key(OBJECT)) && v == OBJECT));
         // A ninth mesh in one pixel is not counted; the eight kept are.
         let mut full = IdCounts::EMPTY;
         (0..9).for_each(|m| full.add(m));

@@ -530,15 +530,19 @@ pub fn write_exr(
         }
     }
     let r = film.region;
-    let mut attrs = LayerAttributes::named("beauty");
+    // No layer (part) name: Blender puts a part's name before its channels' names, and then finds
+    // no Cryptomatte layer under the metadata's name.
+    let mut attrs = LayerAttributes {
+        layer_position: Vec2(r.x0 as i32, r.y0 as i32),
+        software_name: Some(Text::from(concat!("lightdepth ", env!("CARGO_PKG_VERSION")))),
+        // `Text` holds 8-bit characters: anything else becomes '?' rather than failing the write.
+        comments: comments.map(|c| Text::from(c.chars().map(|ch| if ch.is_ascii() { ch } else { '?' }).collect::<String>().as_str())),
+        ..LayerAttributes::default()
+    };
     for (k, v) in crypto_attrs {
         // Names and values are ASCII (the manifest escapes the rest).
         attrs.other.insert(Text::from(k.as_str()), AttributeValue::Text(Text::from(v.as_str())));
     }
-    attrs.layer_position = Vec2(r.x0 as i32, r.y0 as i32);
-    attrs.software_name = Some(Text::from(concat!("lightdepth ", env!("CARGO_PKG_VERSION"))));
-    // `Text` holds 8-bit characters: anything else becomes '?' rather than failing the write.
-    attrs.comments = comments.map(|c| Text::from(c.chars().map(|ch| if ch.is_ascii() { ch } else { '?' }).collect::<String>().as_str()));
     let layer = Layer::new(
         (r.width() as usize, r.height() as usize),
         attrs,

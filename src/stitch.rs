@@ -186,11 +186,15 @@ pub fn write(s: &Stitched, path: &Path, exposure: f32) -> Result<(), StitchError
     use exr::prelude::*;
     let list: SmallVec<[AnyChannel<FlatSamples>; 4]> =
         s.channels.iter().map(|(n, v)| AnyChannel::new(n.as_str(), FlatSamples::F32(v.clone()))).collect();
-    let mut attrs = LayerAttributes::named("beauty");
-    attrs.layer_position = Vec2(s.origin.0 as i32, s.origin.1 as i32);
-    attrs.software_name = Some(Text::from(concat!("lightdepth ", env!("CARGO_PKG_VERSION"))));
+    // No layer (part) name: Blender puts a part's name before its channels' names, and then finds
+    // no Cryptomatte layer under the metadata's name.
     let ascii = |t: &str| t.chars().map(|ch| if ch.is_ascii() { ch } else { '?' }).collect::<String>();
-    attrs.comments = Some(Text::from(ascii(&s.comments).as_str()));
+    let mut attrs = LayerAttributes {
+        layer_position: Vec2(s.origin.0 as i32, s.origin.1 as i32),
+        software_name: Some(Text::from(concat!("lightdepth ", env!("CARGO_PKG_VERSION")))),
+        comments: Some(Text::from(ascii(&s.comments).as_str())),
+        ..LayerAttributes::default()
+    };
     for (k, v) in &s.text {
         attrs.other.insert(Text::from(ascii(k).as_str()), AttributeValue::Text(Text::from(ascii(v).as_str())));
     }

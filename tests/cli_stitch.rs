@@ -42,7 +42,7 @@ fn regions_stitch_into_the_single_render_and_strangers_are_refused() {
     let (joined, single) = (lightdepth::stitch::read_part(&out).unwrap(), lightdepth::stitch::read_part(&full).unwrap());
     assert_eq!((joined.frame, joined.origin, joined.size), (single.frame, single.origin, single.size));
     assert_eq!(joined.channels.keys().collect::<Vec<_>>(), single.channels.keys().collect::<Vec<_>>());
-    assert!(joined.channels.keys().any(|k| k.starts_with("CryptoObject")));
+    assert!(joined.channels.keys().any(|k| k.starts_with("lightdepth.CryptoObject")));
     for (name, v) in &single.channels {
         let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
         assert!(bits(v) == bits(&joined.channels[name]), "channel {name} differs from the single render's");

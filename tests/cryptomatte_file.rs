@@ -1,5 +1,5 @@
 //! The ID mattes as a compositor reads them: a render with `--cryptomatte` has, for
-//! `CryptoObject` and `CryptoMaterial`, the metadata the Cryptomatte 1.1 specification requires
+//! `lightdepth.CryptoObject` and `lightdepth.CryptoMaterial`, the metadata the Cryptomatte 1.1 specification requires
 //! and a manifest, and the mattes decoded from the file by the specification's rule (sum the
 //! coverages of the ranks whose ID is the name's) agree with the rest of the frame: the
 //! synthetic meshes' mattes add up to the alpha pass, a material used by one mesh has that
@@ -14,6 +14,8 @@ const ROOT: &str = env!("CARGO_MANIFEST_DIR");
 struct Exr {
     channels: HashMap<String, Vec<f32>>,
     attributes: HashMap<String, String>,
+    /// The part's name, if it has one (Blender puts it before the channels' names).
+    part_name: Option<String>,
 }
 
 fn read(path: &std::path::Path) -> Exr {
@@ -30,7 +32,7 @@ fn read(path: &std::path::Path) -> Exr {
             _ => None,
         })
         .collect();
-    Exr { channels, attributes }
+    Exr { channels, attributes, part_name: layer.attributes.layer_name.as_ref().map(|t| t.to_string()) }
 }
 
 /// Per Cryptomatte layer name: its manifest (name → ID) and the matte of a name.
@@ -72,22 +74,25 @@ fn id_mattes_decode_to_the_frames_own_coverage() {
         .unwrap();
     assert!(status.success());
     let e = read(&out);
-    let objects = manifest(&e, "CryptoObject");
-    let materials = manifest(&e, "CryptoMaterial");
+    // Blender keys the mattes only when the channels' names are the whole `layer.pass.channel`:
+    // a part name would come before them.
+    assert_eq!(e.part_name, None);
+    let objects = manifest(&e, "lightdepth.CryptoObject");
+    let materials = manifest(&e, "lightdepth.CryptoMaterial");
     for name in ["gold_ball", "mirror_ball", "glass_ball", "table_top", "floor", "carpet"] {
         assert!(objects.contains_key(name), "{name} not in the manifest: {objects:?}");
     }
     assert!(materials.contains_key("gold"));
     // Every camera ray in the closed room hits a mesh.
     let all: Vec<f32> = objects.values().fold(vec![0.0; e.channels["R"].len()], |acc, &id| {
-        acc.iter().zip(matte(&e, "CryptoObject", id)).map(|(a, b)| a + b).collect()
+        acc.iter().zip(matte(&e, "lightdepth.CryptoObject", id)).map(|(a, b)| a + b).collect()
     });
     assert!(all.iter().all(|&c| (c - 1.0).abs() < 1e-5), "coverage sums: {:?}", all.iter().copied().fold((f32::MAX, 0f32), |(lo, hi), c| (lo.min(c), hi.max(c))));
     // The synthetic meshes' mattes add up to the alpha pass (synthetic coverage).
     let synthetic = ["mirror_ball", "glass_ball", "gold_ball", "red_ball", "blue_ball", "carpet"];
     let mut sum = vec![0f32; all.len()];
     for name in synthetic {
-        for (s, m) in sum.iter_mut().zip(matte(&e, "CryptoObject", objects[name])) {
+        for (s, m) in sum.iter_mut().zip(matte(&e, "lightdepth.CryptoObject", objects[name])) {
             *s += m;
         }
     }
@@ -96,8 +101,8 @@ fn id_mattes_decode_to_the_frames_own_coverage() {
     assert!(worst < 1e-5, "synthetic mattes against alpha: worst {worst}");
     assert!(alpha.iter().filter(|&&a| a > 0.0 && a < 1.0).count() > 20, "the frame should have soft edges");
     // Gold is the gold ball's material only.
-    assert_eq!(matte(&e, "CryptoMaterial", materials["gold"]), matte(&e, "CryptoObject", objects["gold_ball"]));
-    assert!(matte(&e, "CryptoObject", objects["gold_ball"]).contains(&1.0));
+    assert_eq!(matte(&e, "lightdepth.CryptoMaterial", materials["gold"]), matte(&e, "lightdepth.CryptoObject", objects["gold_ball"]));
+    assert!(matte(&e, "lightdepth.CryptoObject", objects["gold_ball"]).contains(&1.0));
 
     // Without --cryptomatte the file has no ID layers.
     let plain = dir.join("p.exr");
