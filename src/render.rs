@@ -260,9 +260,10 @@ const REAL_CLASSES: u32 = class_bits(&[PrimClass::Support, PrimClass::Environmen
 struct RowPass<'r, 'a> {
     y: u32,
     x0: u32,
-    /// The samples per pixel at the pass's end: each pixel takes its samples from the count it
-    /// has up to this (the pass's size, except in a resumed render, whose pixels can start
+    /// The samples per pixel at the pass's start and end: each pixel takes its samples from the
+    /// count it has up to `end` (from `start`, except in a resumed render, whose pixels can start
     /// anywhere in the pass).
+    start: u32,
     end: u32,
     inv_size: Vec2,
     camera: &'r PreparedCamera,
@@ -285,7 +286,7 @@ fn render_row<E: RayEngine>(
     mut ids: Option<&mut [IdCounts]>,
     c: &mut Counters,
 ) -> u64 {
-    let RowPass { y, x0, end, inv_size, camera, req } = *row;
+    let RowPass { y, x0, start, end, inv_size, camera, req } = *row;
     let beauty_only = req.passes == Passes::Beauty;
     let tracked = req.adaptive.is_some();
     // One pass's camera rays of a pixel are traced together (a coherent batch: Embree
@@ -300,8 +301,11 @@ fn render_row<E: RayEngine>(
     let has_lens = camera.has_lens();
     let mut sampled = 0;
     for (i, (px, rays_of)) in pixels.iter_mut().zip(rays_of).enumerate() {
-        // A converged pixel stays converged: its sums no longer change.
-        if px.samples >= end || req.adaptive.is_some_and(|a| px.converged(&a)) {
+        // The noise is tested at the pass's start, as in a single render. A pixel below the
+        // start stopped at an earlier pass's start, converged, and stays so: its sums no longer
+        // change. A resumed pixel inside the pass (an earlier render's samples per pixel ended
+        // there) was not converged at its start, and takes its samples to the end.
+        if px.samples >= end || px.samples < start || (px.samples == start && req.adaptive.is_some_and(|a| px.converged(&a))) {
             continue;
         }
         // At most MAX_PASS: a pixel has at least the previous pass's end (see `render_from`).
@@ -486,7 +490,7 @@ pub fn render_with_checkpoints<E: RayEngine>(
             }
             let y = region.y0 + row as u32;
             let mut c = Counters::default();
-            let row = RowPass { y, x0: region.x0, end: first + n, inv_size, camera: &camera, req };
+            let row = RowPass { y, x0: region.x0, start: first, end: first + n, inv_size, camera: &camera, req };
             let t0 = Instant::now();
             let sampled = render_row(integrator, &row, pixels, rays, ids, &mut c);
             if sampled > 0 {

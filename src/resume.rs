@@ -5,7 +5,7 @@
 //! The file holds the sums exactly (their `f32` bits), so a render resumed from it gives the
 //! image a single render would have, byte for byte ([`crate::render::render_from`]). What the
 //! sums depend on is kept as named entries ([`Provenance`]): the frame, region, camera, lighting,
-//! ray engine, seed, passes, sampler and adaptive sampling as values, and the `[render]` table,
+//! ray engine, seed, passes, sampler and adaptive sampling (which may be made stricter) as values, and the `[render]` table,
 //! materials (with their textures), meshes and map as digests of their loaded contents. A render
 //! goes on from a file only if every entry is equal, and otherwise says which one differs.
 //!
@@ -41,8 +41,8 @@ pub enum ResumeError {
     Read { path: PathBuf, message: String },
     #[error("'{}' is not a complete lightdepth resume file ({message}): remove it to start afresh", path.display())]
     Corrupt { path: PathBuf, message: String },
-    #[error("'{}' holds sums rendered with {key} {was}, and this render has {key} {now}: render with the same {key} to go on from them, or remove the file to start afresh", path.display())]
-    Differs { path: PathBuf, key: String, was: String, now: String },
+    #[error("'{}' holds sums rendered with {key} {was}, and this render has {key} {now}: {hint}, or remove the file to start afresh", path.display())]
+    Differs { path: PathBuf, key: String, was: String, now: String, hint: String },
     #[error("'{}' holds sums rendered with other {key} than this render's ({what}): render with the same to go on from them, or remove the file to start afresh", path.display())]
     Changed { path: PathBuf, key: String, what: &'static str },
     #[error("'{}' holds up to {had} samples per pixel, more than the {asked} this render asks for: ask for at least {had} (--spp {had}), or remove the file to start afresh", path.display())]
@@ -79,12 +79,17 @@ impl Provenance {
     }
 
     /// `Ok` if `self` (the file's) and `now` (this render's) have the same entries, else the
-    /// first that differs.
+    /// first that differs. Adaptive sampling may be made stricter: a lower noise threshold, a
+    /// higher minimum, or none at all. A pixel the earlier render stopped went on sampling
+    /// under the stricter rule, and one the stricter rule stops was stopped no earlier by the
+    /// looser one, so every pixel takes the samples a single render with the stricter rule
+    /// gives it.
     fn check(&self, now: &Provenance, path: &Path) -> Result<(), ResumeError> {
         for (key, value) in &now.entries {
             let was = self.entries.iter().find(|(k, _)| k == key).map(|(_, v)| v.as_str());
             match was {
                 Some(w) if w == value => {}
+                Some(w) if stricter(key, w, value) => {}
                 Some(w) if w.starts_with('#') && value.starts_with('#') => {
                     return Err(ResumeError::Changed { path: path.into(), key: key.clone(), what: digest_covers(key) });
                 }
@@ -94,14 +99,37 @@ impl Provenance {
                         key: key.clone(),
                         was: w.unwrap_or("(none recorded)").to_string(),
                         now: value.clone(),
+                        hint: hint(key),
                     });
                 }
             }
         }
         if let Some((key, was)) = self.entries.iter().find(|(k, _)| !now.entries.iter().any(|(n, _)| n == k)) {
-            return Err(ResumeError::Differs { path: path.into(), key: key.clone(), was: was.clone(), now: "(none)".into() });
+            return Err(ResumeError::Differs { path: path.into(), key: key.clone(), was: was.clone(), now: "(none)".into(), hint: hint(key) });
         }
         Ok(())
+    }
+}
+
+/// The adaptive-sampling entries' keys.
+const THRESHOLD: &str = "noise threshold";
+const MINIMUM: &str = "adaptive minimum";
+
+/// Whether `now` is a stricter adaptive rule than `was` for `key` (see [`Provenance::check`]).
+fn stricter(key: &str, was: &str, now: &str) -> bool {
+    let num = |s: &str| s.parse::<f64>().ok();
+    match key {
+        THRESHOLD => now == "off" || matches!((num(was), num(now)), (Some(w), Some(n)) if n <= w),
+        MINIMUM => now == "off" || matches!((num(was), num(now)), (Some(w), Some(n)) if n >= w),
+        _ => false,
+    }
+}
+
+fn hint(key: &str) -> String {
+    match key {
+        THRESHOLD => "go on with the same or a lower --noise-threshold (or 0, none)".into(),
+        MINIMUM => "go on with the same or a higher adaptive_min_spp".into(),
+        _ => format!("render with the same {key} to go on from them"),
     }
 }
 
@@ -200,10 +228,8 @@ pub fn provenance(
     p.push("passes", format!("{:?}", req.passes).to_lowercase());
     p.push("sampler", format!("{:?}", req.sampler).to_lowercase());
     p.push("ID mattes", if req.cryptomatte { "on" } else { "off" });
-    p.push(
-        "adaptive sampling",
-        req.adaptive.map_or("off".to_string(), |a| format!("noise threshold {}, from {} samples", a.threshold, a.min_spp)),
-    );
+    p.push(THRESHOLD, req.adaptive.map_or("off".to_string(), |a| a.threshold.to_string()));
+    p.push(MINIMUM, req.adaptive.map_or("off".to_string(), |a| a.min_spp.to_string()));
     // The rest of [render], with what the entries above already hold (or what may change) set
     // to one value.
     let settings = crate::scene::RenderSettings {

@@ -553,6 +553,8 @@ fn a_resumed_render_writes_the_single_renders_file() {
     refused(&["--spp", "32", "--accel", "bvh"], &["ray engine embree"]);
     refused(&["--spp", "32", "--camera", "lens"], &["camera"]);
     refused(&["--spp", "16"], &["up to 32 samples per pixel, more than the 16"]);
+    // Adaptive sampling may only be made stricter: these sums took every sample.
+    refused(&["--spp", "32", "--noise-threshold", "0.05"], &["noise threshold off, and this render has noise threshold 0.05", "a lower --noise-threshold"]);
     assert!(std::fs::read(d.join("r.resume")).unwrap() == state);
     std::fs::write(d.join("r.resume"), &state[..state.len() / 2]).unwrap();
     refused(&["--spp", "32"], &["r.resume", "not a complete lightdepth resume file", "bytes long"]);

@@ -101,9 +101,27 @@ fn an_adaptive_render_resumes_to_the_same_decisions() {
     let start = stopped_mid_pass(&sc, &map, 48, 64, 13, a);
     let resumed = render(&sc, &map, 128, a, None, Some(start), 2);
     assert_same(&resumed.film, &single.film, "adaptive, stopped in a pass");
-    let first = render(&sc, &map, 32, a, None, None, 2);
-    let more = render(&sc, &map, 128, a, None, Some(Start { film: first.film, rays: first.rays }), 2);
-    assert_same(&more.film, &single.film, "adaptive, 32 then 128");
+    // 40 ends inside the pass from 32 to 48: the noise is tested at 48 next, as in the single
+    // render, not at 40.
+    for had in [32, 40] {
+        let first = render(&sc, &map, had, a, None, None, 2);
+        let more = render(&sc, &map, 128, a, None, Some(Start { film: first.film, rays: first.rays }), 2);
+        assert_same(&more.film, &single.film, &format!("adaptive, {had} then 128"));
+    }
+    // A stricter rule goes on to the single render of that rule: a lower threshold, a higher
+    // minimum, or none.
+    let strict = Some(AdaptiveSampling { threshold: 0.01, min_spp: 32 });
+    for (rule, what) in [(strict, "stricter"), (None, "none")] {
+        let single = render(&sc, &map, 128, rule, None, None, 2);
+        let first = render(&sc, &map, 64, a, None, None, 2);
+        let mut more = render(&sc, &map, 128, rule, None, Some(Start { film: first.film, rays: first.rays }), 2);
+        if rule.is_none() {
+            // The squared luminances are summed under adaptive sampling only (for its noise
+            // test; they are not written): the earlier render's stay in the film.
+            more.film.pixels.iter_mut().for_each(|p| p.lum2 = 0.0);
+        }
+        assert_same(&more.film, &single.film, &format!("adaptive 0.02 then {what}"));
+    }
 }
 
 /// The ID mattes' per-mesh sample counts go on with the sums.
