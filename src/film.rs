@@ -366,19 +366,82 @@ pub fn write_atomically(
     let tmp = temporary_for(path)?;
     let guard = Pending::register(&tmp);
     let written = write(&tmp);
-    // The rename and the end of the entry happen under the lock, so that
-    // `remove_pending_temporaries` sees either the temporary file or the renamed one, never a
-    // file it would remove after the rename.
-    let mut list = pending();
-    guard.finish(&mut list);
     match written {
-        Ok(()) => std::fs::rename(&tmp, path).map_err(|e| {
-            let _ = std::fs::remove_file(&tmp);
-            err(format!("cannot rename from '{}': {e}", tmp.display()))
-        }),
+        Ok(()) => {
+            // Inside `write_together`, the rename waits for the group's.
+            let ungrouped = GROUP.with(|g| match g.borrow_mut().as_mut() {
+                Some(group) => {
+                    group.push((guard, path.to_path_buf()));
+                    None
+                }
+                None => Some(guard),
+            });
+            match ungrouped {
+                Some(guard) => rename_into_place(guard, &tmp, path),
+                None => Ok(()),
+            }
+        }
         Err(m) => {
+            let mut list = pending();
+            guard.finish(&mut list);
             let _ = std::fs::remove_file(&tmp);
             Err(err(m))
+        }
+    }
+}
+
+/// Rename `tmp` to `path`, ending its entry in [`PENDING`]. The rename and the end of the entry
+/// happen under the lock, so that `remove_pending_temporaries` sees either the temporary file or
+/// the renamed one, never a file it would remove after the rename.
+fn rename_into_place(guard: Pending, tmp: &Path, path: &Path) -> Result<(), FilmError> {
+    let mut list = pending();
+    rename_locked(guard, tmp, path, &mut list)
+}
+
+fn rename_locked(guard: Pending, tmp: &Path, path: &Path, list: &mut Vec<std::path::PathBuf>) -> Result<(), FilmError> {
+    guard.finish(list);
+    std::fs::rename(tmp, path).map_err(|e| {
+        let _ = std::fs::remove_file(tmp);
+        FilmError::Write { path: path.to_path_buf(), message: format!("cannot rename from '{}': {e}", tmp.display()) }
+    })
+}
+
+thread_local! {
+    /// The files written inside [`write_together`] on this thread, waiting for their renames.
+    static GROUP: std::cell::RefCell<Option<Vec<(Pending, std::path::PathBuf)>>> = const { std::cell::RefCell::new(None) };
+}
+
+/// Run `write`, whose [`write_atomically`] calls (on this thread) leave their files under their
+/// temporary names, then rename them all into place together, under the lock that
+/// [`remove_pending_temporaries`] takes: a process that exits in the middle (a second Ctrl-C)
+/// leaves either every previous file or every new one, never a new EXR beside the previous
+/// PNG. If `write` fails, none is renamed and the temporary files are removed.
+pub fn write_together<T>(write: impl FnOnce() -> Result<T, FilmError>) -> Result<T, FilmError> {
+    GROUP.with(|g| *g.borrow_mut() = Some(Vec::new()));
+    let result = write();
+    let files = GROUP.with(|g| g.borrow_mut().take()).unwrap_or_default();
+    let mut list = pending();
+    match result {
+        Ok(v) => {
+            let mut first_error = None;
+            for (guard, path) in files {
+                let tmp = guard.0.clone().unwrap_or_default();
+                if first_error.is_some() {
+                    guard.finish(&mut list);
+                    let _ = std::fs::remove_file(&tmp);
+                } else if let Err(e) = rename_locked(guard, &tmp, &path, &mut list) {
+                    first_error = Some(e);
+                }
+            }
+            first_error.map_or(Ok(v), Err)
+        }
+        Err(e) => {
+            for (guard, _) in files {
+                let tmp = guard.0.clone().unwrap_or_default();
+                guard.finish(&mut list);
+                let _ = std::fs::remove_file(&tmp);
+            }
+            Err(e)
         }
     }
 }
@@ -696,6 +759,43 @@ mod tests {
         let left: Vec<_> = std::fs::read_dir(&dir).unwrap().filter_map(|e| e.ok()).map(|e| e.file_name()).collect();
         assert!(left.is_empty(), "{left:?}");
         assert!(!pending().iter().any(|p| p.starts_with(&dir)));
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    /// Files written together are renamed into place together, after the last is written: until
+    /// then the previous files stay under their names (what a second Ctrl-C, which removes the
+    /// temporary files under the same lock, leaves); a failure renames none and leaves no
+    /// temporary file.
+    #[test]
+    fn files_written_together_replace_the_previous_ones_together() {
+        let dir = std::env::temp_dir().join(format!("ld-film-together-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let (a, b) = (dir.join("frame.exr"), dir.join("frame.png"));
+        std::fs::write(&a, "old a").unwrap();
+        std::fs::write(&b, "old b").unwrap();
+        let write = |path: &Path, text: &'static str| write_atomically(path, |tmp| std::fs::write(tmp, text).map_err(|e| e.to_string()));
+        write_together(|| {
+            write(&a, "new a")?;
+            assert_eq!(std::fs::read_to_string(&a).unwrap(), "old a", "renamed before the group's end");
+            assert!(pending().iter().any(|p| p.starts_with(&dir)), "the temporary file is not among those a second Ctrl-C removes");
+            write(&b, "new b")?;
+            assert_eq!(std::fs::read_to_string(&b).unwrap(), "old b");
+            Ok(())
+        })
+        .unwrap();
+        assert_eq!((std::fs::read_to_string(&a).unwrap(), std::fs::read_to_string(&b).unwrap()), ("new a".into(), "new b".into()));
+        let failed = write_together(|| {
+            write(&a, "newer a")?;
+            Err::<(), _>(FilmError::Write { path: b.clone(), message: "disk full".into() })
+        });
+        assert!(failed.is_err());
+        assert_eq!(std::fs::read_to_string(&a).unwrap(), "new a");
+        let left: Vec<_> = std::fs::read_dir(&dir).unwrap().filter_map(|e| e.ok()).map(|e| e.file_name()).collect();
+        assert_eq!(left.len(), 2, "{left:?}");
+        assert!(!pending().iter().any(|p| p.starts_with(&dir)));
+        // Outside a group each file is renamed at once.
+        write(&a, "alone").unwrap();
+        assert_eq!(std::fs::read_to_string(&a).unwrap(), "alone");
         std::fs::remove_dir_all(&dir).unwrap();
     }
 

@@ -559,17 +559,22 @@ struct Outputs<'a> {
 
 /// Write the EXR, its PNG preview and with `--resume` the sums, each through a temporary name;
 /// `stopped` ends the EXR's notes (", interrupted" and the like). Returns what was written.
+/// The three are renamed into place together ([`film::write_together`]), so that they always
+/// belong to one render.
 fn write_outputs(o: &Outputs<'_>, film: &Film, rays: &[u32], stopped: &str) -> Result<String> {
     let a = o.args;
     let notes = render_notes(a, o.scene, o.camera, o.lighting, film, stopped);
-    film::write_exr(film, &a.output, o.passes, Some(&notes), o.ids.as_ref())?;
     let png = a.output.with_extension("png");
-    film::write_png(film, &png, a.exposure)?;
-    Ok(match o.resume {
-        Some((path, p)) => {
+    film::write_together(|| {
+        film::write_exr(film, &a.output, o.passes, Some(&notes), o.ids.as_ref())?;
+        film::write_png(film, &png, a.exposure)?;
+        if let Some((path, p)) = o.resume {
             lightdepth::resume::write(path, p, film, rays)?;
-            format!("{}, {} and {}", a.output.display(), png.display(), path.display())
         }
+        Ok(())
+    })?;
+    Ok(match o.resume {
+        Some((path, _)) => format!("{}, {} and {}", a.output.display(), png.display(), path.display()),
         None => format!("{} and {}", a.output.display(), png.display()),
     })
 }

@@ -201,7 +201,6 @@ pub fn write(s: &Stitched, path: &Path, exposure: f32) -> Result<(), StitchError
     let layer = Layer::new(s.size, attrs, Encoding::SMALL_LOSSLESS, AnyChannels::sort(list));
     let mut image = Image::from_layer(layer);
     image.attributes.display_window = IntegerBounds::new(Vec2(0, 0), Vec2(s.frame.0, s.frame.1));
-    crate::film::write_atomically(path, |tmp| image.write().to_file(tmp).map_err(|e| e.to_string()))?;
     let get = |n: &str| s.channels.get(n);
     let n = s.size.0 * s.size.1;
     let rgb: Vec<Vec3> = match (get("R"), get("G"), get("B"), get("Y")) {
@@ -209,6 +208,10 @@ pub fn write(s: &Stitched, path: &Path, exposure: f32) -> Result<(), StitchError
         (_, _, _, Some(y)) => y.iter().map(|&v| Vec3::splat(v)).collect(),
         _ => vec![Vec3::ZERO; n],
     };
-    crate::film::write_png_rgb(&path.with_extension("png"), s.size.0 as u32, s.size.1 as u32, &rgb, exposure)?;
+    // The EXR and its preview are renamed into place together.
+    crate::film::write_together(|| {
+        crate::film::write_atomically(path, |tmp| image.write().to_file(tmp).map_err(|e| e.to_string()))?;
+        crate::film::write_png_rgb(&path.with_extension("png"), s.size.0 as u32, s.size.1 as u32, &rgb, exposure)
+    })?;
     Ok(())
 }

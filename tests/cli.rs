@@ -373,7 +373,9 @@ fn sigterm_writes_the_image_so_far_and_exits_130() {
 fn a_second_signal_during_the_write_leaves_no_temporary_file() {
     let d = tmpdir("second-signal");
     let out = d.join("frame.exr");
+    let png = d.join("frame.png");
     std::fs::write(&out, "the previous frame").unwrap();
+    std::fs::write(&png, "the previous preview").unwrap();
     let mut child = Command::new(BIN)
         .args(["render", &example(), "-o", out.to_str().unwrap(), "--size", "2048x1024", "--spp", "1", "-q"])
         .stdin(Stdio::null())
@@ -404,12 +406,13 @@ fn a_second_signal_during_the_write_leaves_no_temporary_file() {
     child.stderr.take().unwrap().read_to_string(&mut err).unwrap();
     assert_eq!(status.code(), Some(130), "{err}");
     no_temporaries(&d);
-    let kept = std::fs::read(&out).unwrap();
-    assert!(
-        kept == b"the previous frame" || lightdepth::compare::Image::load(&out).is_ok(),
-        "the output is neither the previous file nor a whole image ({} bytes)",
-        kept.len()
-    );
+    // The EXR and the PNG are renamed together: both are the previous files (the signal came
+    // during the EXR's write), or (had the renames come first) both are new and whole.
+    let (kept, kept_png) = (std::fs::read(&out).unwrap(), std::fs::read(&png).unwrap());
+    let previous = kept == b"the previous frame" && kept_png == b"the previous preview";
+    let new = lightdepth::compare::Image::load(&out).is_ok() && kept_png.starts_with(b"\x89PNG");
+    assert!(previous || new, "the outputs are not one render's: {} and {} bytes", kept.len(), kept_png.len());
+    assert!(previous, "the signal came during the EXR's write, yet the new files were renamed into place");
 }
 
 #[test]
