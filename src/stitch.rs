@@ -37,6 +37,8 @@ pub struct Part {
     pub comments: Option<String>,
     /// Text attributes other than the comments (the ID mattes' metadata).
     pub text: BTreeMap<String, String>,
+    /// The part's name, if the file gives one (lightdepth's do not).
+    pub part_name: Option<String>,
 }
 
 /// Read a region render.
@@ -74,6 +76,7 @@ pub fn read_part(path: &Path) -> Result<Part, StitchError> {
         channels,
         comments: layer.attributes.comments.as_ref().map(|t| t.to_string()),
         text,
+        part_name: layer.attributes.layer_name.as_ref().map(|t| t.to_string()),
     })
 }
 

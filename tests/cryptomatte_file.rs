@@ -11,38 +11,17 @@ use std::process::Command;
 const BIN: &str = env!("CARGO_BIN_EXE_lightdepth");
 const ROOT: &str = env!("CARGO_MANIFEST_DIR");
 
-struct Exr {
-    channels: HashMap<String, Vec<f32>>,
-    attributes: HashMap<String, String>,
-    /// The part's name, if it has one (Blender puts it before the channels' names).
-    part_name: Option<String>,
-}
-
-fn read(path: &std::path::Path) -> Exr {
-    use exr::prelude::*;
-    let img = read_all_flat_layers_from_file(path).unwrap();
-    let layer = &img.layer_data[0];
-    let channels = layer.channel_data.list.iter().map(|c| (c.name.to_string(), c.sample_data.values_as_f32().collect())).collect();
-    let attributes = layer
-        .attributes
-        .other
-        .iter()
-        .filter_map(|(k, v)| match v {
-            AttributeValue::Text(t) => Some((k.to_string(), t.to_string())),
-            _ => None,
-        })
-        .collect();
-    Exr { channels, attributes, part_name: layer.attributes.layer_name.as_ref().map(|t| t.to_string()) }
-}
+/// The file's channels and text attributes (as `lightdepth stitch` reads a part).
+type Exr = lightdepth::stitch::Part;
 
 /// Per Cryptomatte layer name: its manifest (name → ID) and the matte of a name.
 fn manifest(e: &Exr, layer: &str) -> HashMap<String, f32> {
-    let key = e.attributes.iter().find(|(k, v)| k.ends_with("/name") && *v == layer).map(|(k, _)| k.split('/').nth(1).unwrap().to_string());
-    let key = key.unwrap_or_else(|| panic!("no metadata for {layer}: {:?}", e.attributes.keys()));
-    assert_eq!(e.attributes[&format!("cryptomatte/{key}/hash")], "MurmurHash3_32");
-    assert_eq!(e.attributes[&format!("cryptomatte/{key}/conversion")], "uint32_to_float32");
+    let key = e.text.iter().find(|(k, v)| k.ends_with("/name") && *v == layer).map(|(k, _)| k.split('/').nth(1).unwrap().to_string());
+    let key = key.unwrap_or_else(|| panic!("no metadata for {layer}: {:?}", e.text.keys()));
+    assert_eq!(e.text[&format!("cryptomatte/{key}/hash")], "MurmurHash3_32");
+    assert_eq!(e.text[&format!("cryptomatte/{key}/conversion")], "uint32_to_float32");
     assert_eq!(key.len(), 7);
-    let m: HashMap<String, String> = serde_json::from_str(&e.attributes[&format!("cryptomatte/{key}/manifest")]).unwrap();
+    let m: HashMap<String, String> = serde_json::from_str(&e.text[&format!("cryptomatte/{key}/manifest")]).unwrap();
     m.into_iter().map(|(n, hex)| (n, f32::from_bits(u32::from_str_radix(&hex, 16).unwrap()))).collect()
 }
 
@@ -73,7 +52,7 @@ fn id_mattes_decode_to_the_frames_own_coverage() {
         .status()
         .unwrap();
     assert!(status.success());
-    let e = read(&out);
+    let e = lightdepth::stitch::read_part(&out).unwrap();
     // Blender keys the mattes only when the channels' names are the whole `layer.pass.channel`:
     // a part name would come before them.
     assert_eq!(e.part_name, None);
@@ -108,7 +87,7 @@ fn id_mattes_decode_to_the_frames_own_coverage() {
     let plain = dir.join("p.exr");
     let status = Command::new(BIN).args(["render", &scene, "--size", "16x9", "--spp", "1", "-q", "-o", plain.to_str().unwrap()]).status().unwrap();
     assert!(status.success());
-    let p = read(&plain);
-    assert!(!p.channels.keys().any(|c| c.starts_with("Crypto")) && !p.attributes.keys().any(|k| k.starts_with("cryptomatte/")));
+    let p = lightdepth::stitch::read_part(&plain).unwrap();
+    assert!(!p.channels.keys().any(|c| c.starts_with("Crypto")) && !p.text.keys().any(|k| k.starts_with("cryptomatte/")));
     let _ = std::fs::remove_dir_all(&dir);
 }
