@@ -535,17 +535,33 @@ pub const EXR_CHANNELS: [&str; 18] = [
 /// delta (beauty − plate, to add over the original plate) and plate. A region is written as the
 /// data window of the full display window.
 ///
-/// `comments`, if given, goes into the header's standard `comments` attribute: how the frame
-/// was made. With `ids` (the names the meshes' IDs stand for) and ID counts in the film, the
-/// Cryptomatte layers are added, with their metadata ([`crate::cryptomatte`]).
-pub fn write_exr(
-    film: &Film,
-    path: &Path,
-    passes: crate::scene::Passes,
-    comments: Option<&str>,
-    ids: Option<&crate::cryptomatte::Names>,
-) -> Result<(), FilmError> {
+/// What [`write_exr`] writes besides the film.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct ExrOptions<'a> {
+    pub passes: crate::scene::Passes,
+    /// The header's standard `comments` attribute: how the frame was made.
+    pub comments: Option<&'a str>,
+    /// With the names the meshes' IDs stand for (and ID counts in the film), the Cryptomatte
+    /// layers are added, with their metadata ([`crate::cryptomatte`]).
+    pub ids: Option<&'a crate::cryptomatte::Names>,
+    /// Store the image passes as 16-bit floats (half the size); depth, sample counts and ID
+    /// mattes stay 32-bit. Values beyond half's range (±65504) are written as ±65504, not as
+    /// infinities.
+    pub half: bool,
+}
+
+/// The largest finite 16-bit float.
+pub const HALF_MAX: f32 = 65504.0;
+
+/// `v` as a 16-bit float, clamped to the finite range.
+fn to_half(v: f32) -> half::f16 {
+    half::f16::from_f32(if v.is_nan() { 0.0 } else { v.clamp(-HALF_MAX, HALF_MAX) })
+}
+
+/// Write the film as described in [`ExrOptions`].
+pub fn write_exr(film: &Film, path: &Path, o: &ExrOptions<'_>) -> Result<(), FilmError> {
     use exr::prelude::*;
+    let (passes, comments, ids) = (o.passes, o.comments, o.ids);
     let means = film.means();
     // Beauty only: R, G, B and A, the first four columns.
     let keep = match passes {
@@ -578,7 +594,16 @@ pub fn write_exr(
         .iter()
         .zip(values)
         .take(keep)
-        .map(|(name, value)| AnyChannel::new(*name, FlatSamples::F32(means.iter().map(value).collect())))
+        .map(|(name, value)| {
+            // Depth in metres can pass half's range and needs its precision (a compositor's
+            // depth of field or fog): it stays 32-bit.
+            let samples = if o.half && *name != "Z" {
+                FlatSamples::F16(means.iter().map(|p| to_half(value(p))).collect())
+            } else {
+                FlatSamples::F32(means.iter().map(value).collect())
+            };
+            AnyChannel::new(*name, samples)
+        })
         .collect();
     if film.adaptive && passes == crate::scene::Passes::All {
         // Where adaptive sampling spent its samples.
@@ -799,6 +824,30 @@ mod tests {
         std::fs::remove_dir_all(&dir).unwrap();
     }
 
+    /// Half floats beyond their range are written as ±65504, not as infinities, and NaN never
+    /// reaches the file; depth stays 32-bit.
+    #[test]
+    fn half_floats_stay_finite() {
+        let dir = std::env::temp_dir().join(format!("ld-film-half-{}", std::process::id()));
+        let mut film = Film::new(2, 1, Region::full(2, 1));
+        let mut s = SampleValue::BLACK;
+        s.radiance = Vec3::new(1e6, 1e-9, 0.0);
+        // delta.B = 0 - 1e6.
+        s.plate = Vec3::new(0.0, 0.0, 1e6);
+        s.depth = 1e6;
+        film.pixels[0].add(&s);
+        let path = dir.join("h.exr");
+        write_exr(&film, &path, &ExrOptions { half: true, ..Default::default() }).unwrap();
+        let img = exr::prelude::read_all_flat_layers_from_file(&path).unwrap();
+        let ch = |n: &str| img.layer_data[0].channel_data.list.iter().find(|c| c.name.to_string() == n).unwrap().sample_data.values_as_f32().collect::<Vec<_>>();
+        assert_eq!(ch("R")[0], HALF_MAX);
+        assert_eq!(ch("delta.B")[0], -HALF_MAX);
+        assert!(ch("G")[0].is_finite() && ch("G")[0] >= 0.0);
+        assert_eq!(ch("Z")[0], 1e6);
+        assert!(img.layer_data[0].channel_data.list.iter().all(|c| c.sample_data.values_as_f32().all(f32::is_finite)));
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
     #[test]
     fn exr_and_png_are_written_atomically_and_read_back() {
         let dir = std::env::temp_dir().join(format!("ld-film-{}", std::process::id()));
@@ -810,7 +859,7 @@ mod tests {
             p.add(&s);
         }
         let exr_path = dir.join("a.exr");
-        write_exr(&film, &exr_path, crate::scene::Passes::All, Some("a note"), None).unwrap();
+        write_exr(&film, &exr_path, &ExrOptions { comments: Some("a note"), ..Default::default() }).unwrap();
         write_png(&film, &dir.join("a.png"), 0.0).unwrap();
         let img = exr::prelude::read_all_flat_layers_from_file(&exr_path).unwrap();
         let layer = &img.layer_data[0];
@@ -822,7 +871,7 @@ mod tests {
         }
         // Beauty only: R, G, B, A and nothing else.
         let beauty_path = dir.join("b.exr");
-        write_exr(&film, &beauty_path, crate::scene::Passes::Beauty, None, None).unwrap();
+        write_exr(&film, &beauty_path, &ExrOptions { passes: crate::scene::Passes::Beauty, ..Default::default() }).unwrap();
         let img = exr::prelude::read_all_flat_layers_from_file(&beauty_path).unwrap();
         let mut names: Vec<String> = img.layer_data[0].channel_data.list.iter().map(|c| c.name.to_string()).collect();
         names.sort();

@@ -180,6 +180,11 @@ struct RenderArgs {
     /// `cryptomatte = true` in [render] does.
     #[arg(long)]
     cryptomatte: bool,
+    /// Store the EXR's image passes as 16-bit floats, half the file (depth, sample counts and ID
+    /// mattes stay 32-bit; values beyond ±65504 are written as ±65504), as `half_float = true`
+    /// in [render] does.
+    #[arg(long)]
+    half: bool,
     /// Every S seconds (at the end of a pass), write the image so far, and with --resume its
     /// sums, so that a render that is killed (SIGKILL, a crash, a lost machine) keeps what it
     /// had then. The render waits while they are written.
@@ -555,6 +560,8 @@ struct Outputs<'a> {
     resume: Option<(&'a Path, &'a lightdepth::resume::Provenance)>,
     /// With ID mattes: the names their IDs stand for.
     ids: Option<lightdepth::cryptomatte::Names>,
+    /// The image passes as 16-bit floats.
+    half: bool,
 }
 
 /// Write the EXR, its PNG preview and with `--resume` the sums, each through a temporary name;
@@ -566,7 +573,8 @@ fn write_outputs(o: &Outputs<'_>, film: &Film, rays: &[u32], stopped: &str) -> R
     let notes = render_notes(a, o.scene, o.camera, o.lighting, film, stopped);
     let png = a.output.with_extension("png");
     film::write_together(|| {
-        film::write_exr(film, &a.output, o.passes, Some(&notes), o.ids.as_ref())?;
+        let exr = film::ExrOptions { passes: o.passes, comments: Some(&notes), ids: o.ids.as_ref(), half: o.half };
+        film::write_exr(film, &a.output, &exr)?;
         film::write_png(film, &png, a.exposure)?;
         if let Some((path, p)) = o.resume {
             lightdepth::resume::write(path, p, film, rays)?;
@@ -695,6 +703,7 @@ fn cmd_render(a: RenderArgs) -> Result<Outcome> {
         passes: req.passes,
         resume: state.as_deref().zip(provenance.as_ref()),
         ids: cryptomatte.then(|| lightdepth::cryptomatte::Names::of(&scene)),
+        half: a.half || scene.settings.half_float,
     };
     let mut checkpoint = |film: &Film, rays: &[u32]| match write_outputs(&outputs, film, rays, ", checkpoint") {
         Ok(wrote) if !a.common.quiet && !std::io::stderr().is_terminal() => say!("lightdepth: checkpoint: wrote {wrote}"),

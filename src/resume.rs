@@ -243,6 +243,8 @@ pub fn provenance(
         accel: Default::default(),
         sampler: Default::default(),
         cryptomatte: false,
+        // How the EXR stores its values, not what the sums are.
+        half_float: false,
         ..scene.settings.clone()
     };
     let mut d = Digest::new();

@@ -7,7 +7,7 @@
 //! the same channels and ID-matte metadata, and wherever two overlap their values must be equal;
 //! pixels no part covers are an error unless gaps are allowed (they are then 0).
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 
 use glam::Vec3;
@@ -39,6 +39,8 @@ pub struct Part {
     pub text: BTreeMap<String, String>,
     /// The part's name, if the file gives one (lightdepth's do not).
     pub part_name: Option<String>,
+    /// The channels stored as 16-bit floats (`render --half`).
+    pub half: BTreeSet<String>,
 }
 
 /// Read a region render.
@@ -59,6 +61,7 @@ pub fn read_part(path: &Path) -> Result<Part, StitchError> {
         return Err(err(format!("its data window ({dx}, {dy}) {w}x{h} does not lie inside its {fw}x{fh} display window")));
     }
     let channels = layer.channel_data.list.iter().map(|c| (c.name.to_string(), c.sample_data.values_as_f32().collect())).collect();
+    let half = layer.channel_data.list.iter().filter(|c| matches!(c.sample_data, FlatSamples::F16(_))).map(|c| c.name.to_string()).collect();
     let text = layer
         .attributes
         .other
@@ -77,6 +80,7 @@ pub fn read_part(path: &Path) -> Result<Part, StitchError> {
         comments: layer.attributes.comments.as_ref().map(|t| t.to_string()),
         text,
         part_name: layer.attributes.layer_name.as_ref().map(|t| t.to_string()),
+        half,
     })
 }
 
@@ -89,6 +93,8 @@ pub struct Stitched {
     pub channels: BTreeMap<String, Vec<f32>>,
     pub comments: String,
     pub text: BTreeMap<String, String>,
+    /// The channels the parts store as 16-bit floats (written so again: no precision is lost).
+    pub half: BTreeSet<String>,
     /// Pixels no part covered (0 in every channel; only with gaps allowed).
     pub gaps: usize,
 }
@@ -118,6 +124,13 @@ pub fn stitch(parts: &[Part], allow_gaps: bool) -> Result<Stitched, StitchError>
                 p.channels.keys().cloned().collect::<Vec<_>>().join(", "),
                 first.path.display(),
                 names.iter().map(|s| s.as_str()).collect::<Vec<_>>().join(", ")
+            ));
+        }
+        if p.half != first.half {
+            return mismatch(format!(
+                "'{}' and '{}' store their channels at different precisions (one was rendered with --half)",
+                p.path.display(),
+                first.path.display()
             ));
         }
         if p.text != first.text {
@@ -180,7 +193,16 @@ pub fn stitch(parts: &[Part], allow_gaps: bool) -> Result<Stitched, StitchError>
         Some(c) => format!("{c}; stitched from {} regions", parts.len()),
         None => format!("stitched from {} regions", parts.len()),
     };
-    Ok(Stitched { frame: first.frame, origin: (x0, y0), size: (w, h), channels, comments, text: first.text.clone(), gaps })
+    Ok(Stitched {
+        frame: first.frame,
+        origin: (x0, y0),
+        size: (w, h),
+        channels,
+        comments,
+        text: first.text.clone(),
+        half: first.half.clone(),
+        gaps,
+    })
 }
 
 /// Write `s` as one EXR (its rectangle as the data window of the frame) and a PNG preview of
@@ -188,7 +210,17 @@ pub fn stitch(parts: &[Part], allow_gaps: bool) -> Result<Stitched, StitchError>
 pub fn write(s: &Stitched, path: &Path, exposure: f32) -> Result<(), StitchError> {
     use exr::prelude::*;
     let list: SmallVec<[AnyChannel<FlatSamples>; 4]> =
-        s.channels.iter().map(|(n, v)| AnyChannel::new(n.as_str(), FlatSamples::F32(v.clone()))).collect();
+        s.channels
+            .iter()
+            .map(|(n, v)| {
+                let samples = if s.half.contains(n) {
+                    FlatSamples::F16(v.iter().map(|&x| half::f16::from_f32(x)).collect())
+                } else {
+                    FlatSamples::F32(v.clone())
+                };
+                AnyChannel::new(n.as_str(), samples)
+            })
+            .collect();
     // No layer (part) name: Blender puts a part's name before its channels' names, and then finds
     // no Cryptomatte layer under the metadata's name.
     let ascii = |t: &str| t.chars().map(|ch| if ch.is_ascii() { ch } else { '?' }).collect::<String>();

@@ -608,3 +608,44 @@ fn a_killed_render_keeps_its_last_checkpoint_and_resumes_from_it() {
     assert!(err.contains("going on from"), "{err}");
     assert!(std::fs::read(&out).unwrap() == std::fs::read(&single).unwrap(), "the resumed render's file differs from the single render's");
 }
+
+/// `--half` stores the image passes as 16-bit floats: each value is the 32-bit render's,
+/// rounded to half (and clamped to its finite range); depth, the sample counts and the ID mattes
+/// stay 32-bit; the file is well under half the size. Stitching half parts keeps them half.
+#[test]
+fn half_floats_store_the_image_passes_and_keep_depth_and_ids_full() {
+    let d = tmpdir("half");
+    let ex = example();
+    let out = |n: &str| d.join(n).to_str().unwrap().to_string();
+    for (name, extra) in [("full.exr", vec![]), ("half.exr", vec!["--half"])] {
+        let mut args = vec!["render", ex.as_str(), "--size", "64x36", "--spp", "16", "--noise-threshold", "0.05", "--cryptomatte", "-q", "-o"];
+        let o = out(name);
+        args.push(&o);
+        args.extend(extra);
+        let (code, _, err) = run(&args);
+        assert_eq!(code, 0, "{err}");
+    }
+    let full = lightdepth::stitch::read_part(&d.join("full.exr")).unwrap();
+    let half = lightdepth::stitch::read_part(&d.join("half.exr")).unwrap();
+    assert!(full.half.is_empty());
+    for name in full.channels.keys() {
+        let expect_half = !(name == "Z" || name == "spp.Y" || name.contains("Crypto"));
+        assert_eq!(half.half.contains(name), expect_half, "{name}");
+        for (&h, &f) in half.channels[name].iter().zip(&full.channels[name]) {
+            let want = if expect_half { half::f16::from_f32(f.clamp(-65504.0, 65504.0)).to_f32() } else { f };
+            assert_eq!(h.to_bits(), want.to_bits(), "{name}: {h} for {f}");
+        }
+    }
+    let size = |n: &str| std::fs::metadata(d.join(n)).unwrap().len();
+    assert!(size("half.exr") * 10 < size("full.exr") * 7, "{} against {} bytes", size("half.exr"), size("full.exr"));
+    // Stitched, half parts stay half.
+    for (name, region) in [("a.exr", "0,0,64,18"), ("b.exr", "0,18,64,36")] {
+        let o = out(name);
+        let (code, _, err) = run(&["render", &ex, "--size", "64x36", "--spp", "2", "--half", "-q", "--region", region, "-o", &o]);
+        assert_eq!(code, 0, "{err}");
+    }
+    let (code, _, err) = run(&["stitch", &out("a.exr"), &out("b.exr"), "-o", &out("ab.exr")]);
+    assert_eq!(code, 0, "{err}");
+    let ab = lightdepth::stitch::read_part(&d.join("ab.exr")).unwrap();
+    assert!(ab.half.contains("R") && !ab.half.contains("Z"));
+}

@@ -262,7 +262,7 @@ fn main() -> Result<()> {
         Ok(frame(&engine, &scene, None, opts, &camera, a.size, a.truth_spp, filter.clone()))
     })?;
     eprintln!("accuracy: ground truth {}x{} at {} spp in {truth_s:.1} s", a.size.0, a.size.1, a.truth_spp);
-    film::write_exr(&truth, &a.output.join("truth.exr"), Passes::All, None, None)?;
+    film::write_exr(&truth, &a.output.join("truth.exr"), &film::ExrOptions::default())?;
     let truth_rgb = rgb(&truth);
     let all = vec![true; truth_rgb.len()];
 
@@ -282,7 +282,7 @@ fn main() -> Result<()> {
             eprintln!("accuracy: {:18} {spp:5} spp {secs:8.2} CPU s ({wall:6.2} s wall)  relMSE {:.4e}  RMSE {:.4e}", c.name, e.rel_mse, e.rmse);
             if spp == a.max_spp {
                 let name = c.name.replace(' ', "-");
-                film::write_exr(&film, &a.output.join(format!("{name}.exr")), Passes::All, None, None)?;
+                film::write_exr(&film, &a.output.join(format!("{name}.exr")), &film::ExrOptions::default())?;
             }
             rows.push(Row { config: c.name, spp, seconds: secs, wall, m: e });
         }

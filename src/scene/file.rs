@@ -115,6 +115,7 @@ pub struct RenderTable {
     pub sampler: Option<Parsed<super::SamplerKind>>,
     pub passes: Option<Parsed<super::Passes>>,
     pub cryptomatte: Option<bool>,
+    pub half_float: Option<bool>,
     pub noise_threshold: Option<Spanned<f32>>,
     pub adaptive_min_spp: Option<Spanned<u32>>,
     pub accel: Option<Parsed<crate::accel::AccelKind>>,

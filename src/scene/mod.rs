@@ -299,6 +299,7 @@ fn render_settings(ctx: &Ctx<'_>, r: file::RenderTable) -> Result<RenderSettings
         sampler: r.sampler.map_or(d.sampler, |p| p.0),
         passes: r.passes.map_or(d.passes, |p| p.0),
         cryptomatte: r.cryptomatte.unwrap_or(d.cryptomatte),
+        half_float: r.half_float.unwrap_or(d.half_float),
         adaptive: None,
         accel: r.accel.map_or(d.accel, |p| p.0),
     };

@@ -255,6 +255,8 @@ pub struct RenderSettings {
     pub passes: Passes,
     /// ID mattes (Cryptomatte layers by mesh and by material) in the EXR.
     pub cryptomatte: bool,
+    /// The EXR's image passes as 16-bit floats.
+    pub half_float: bool,
     /// Adaptive sampling; `None` gives every pixel `spp` samples.
     pub adaptive: Option<AdaptiveSampling>,
     /// Ray-engine backend.
@@ -280,6 +282,7 @@ impl Default for RenderSettings {
             sampler: SamplerKind::default(),
             passes: Passes::default(),
             cryptomatte: false,
+            half_float: false,
             adaptive: None,
             accel: AccelKind::default(),
         }
