@@ -648,4 +648,11 @@ fn half_floats_store_the_image_passes_and_keep_depth_and_ids_full() {
     assert_eq!(code, 0, "{err}");
     let ab = lightdepth::stitch::read_part(&d.join("ab.exr")).unwrap();
     assert!(ab.half.contains("R") && !ab.half.contains("Z"));
+    // A half part and a 32-bit one are refused.
+    let o = out("b32.exr");
+    let (code, _, err) = run(&["render", &ex, "--size", "64x36", "--spp", "2", "-q", "--region", "0,18,64,36", "-o", &o]);
+    assert_eq!(code, 0, "{err}");
+    let (code, _, err) = run(&["stitch", &out("a.exr"), &o, "-o", &out("mixed.exr")]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("different precisions"), "{err}");
 }
