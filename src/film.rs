@@ -244,6 +244,11 @@ impl Film {
         self.pixels.iter().map(PixelSum::mean).collect()
     }
 
+    /// Whether the film keeps ID counts for the ID mattes, one per pixel.
+    pub fn has_ids(&self) -> bool {
+        !self.ids.is_empty() && self.ids.len() == self.pixels.len()
+    }
+
     /// Smallest and largest per-pixel sample counts.
     pub fn sample_range(&self) -> (u32, u32) {
         let min = self.pixels.iter().map(|p| p.samples).min().unwrap_or(0);
@@ -610,7 +615,7 @@ pub fn write_exr(film: &Film, path: &Path, o: &ExrOptions<'_>) -> Result<(), Fil
         list.push(AnyChannel::new("spp.Y", FlatSamples::F32(film.pixels.iter().map(|p| p.samples as f32).collect())));
     }
     let mut crypto_attrs = Vec::new();
-    if let Some(names) = ids.filter(|_| film.ids.len() == film.pixels.len() && !film.ids.is_empty()) {
+    if let Some(names) = ids.filter(|_| film.has_ids()) {
         let samples: Vec<u32> = film.pixels.iter().map(|p| p.samples).collect();
         for layer in crate::cryptomatte::layers(&film.ids, &samples, names) {
             list.extend(layer.channels.into_iter().map(|(n, v)| AnyChannel::new(n.as_str(), FlatSamples::F32(v))));
@@ -618,28 +623,49 @@ pub fn write_exr(film: &Film, path: &Path, o: &ExrOptions<'_>) -> Result<(), Fil
         }
     }
     let r = film.region;
+    let window = ExrWindow {
+        frame: (film.width as usize, film.height as usize),
+        origin: (r.x0 as usize, r.y0 as usize),
+        size: (r.width() as usize, r.height() as usize),
+    };
+    write_exr_channels(path, &window, list, comments, &crypto_attrs)
+}
+
+/// Where a region's pixels lie in its frame.
+pub struct ExrWindow {
+    /// The frame's size (the display window).
+    pub frame: (usize, usize),
+    /// The region's first pixel and size (the data window).
+    pub origin: (usize, usize),
+    pub size: (usize, usize),
+}
+
+/// Write `channels` (row-major over the window's region) as lightdepth's one-part EXR, with
+/// `comments` and the text attributes `text`, through a temporary name.
+pub fn write_exr_channels(
+    path: &Path,
+    window: &ExrWindow,
+    channels: exr::prelude::SmallVec<[exr::prelude::AnyChannel<exr::prelude::FlatSamples>; 4]>,
+    comments: Option<&str>,
+    text: &[(String, String)],
+) -> Result<(), FilmError> {
+    use exr::prelude::*;
+    // `Text` holds 8-bit characters: anything else becomes '?' rather than failing the write.
+    let ascii = |t: &str| Text::from(t.chars().map(|ch| if ch.is_ascii() { ch } else { '?' }).collect::<String>().as_str());
     // No layer (part) name: Blender puts a part's name before its channels' names, and then finds
     // no Cryptomatte layer under the metadata's name.
     let mut attrs = LayerAttributes {
-        layer_position: Vec2(r.x0 as i32, r.y0 as i32),
+        layer_position: Vec2(window.origin.0 as i32, window.origin.1 as i32),
         software_name: Some(Text::from(concat!("lightdepth ", env!("CARGO_PKG_VERSION")))),
-        // `Text` holds 8-bit characters: anything else becomes '?' rather than failing the write.
-        comments: comments.map(|c| Text::from(c.chars().map(|ch| if ch.is_ascii() { ch } else { '?' }).collect::<String>().as_str())),
+        comments: comments.map(ascii),
         ..LayerAttributes::default()
     };
-    for (k, v) in crypto_attrs {
-        // Names and values are ASCII (the manifest escapes the rest).
-        attrs.other.insert(Text::from(k.as_str()), AttributeValue::Text(Text::from(v.as_str())));
+    for (k, v) in text {
+        attrs.other.insert(ascii(k), AttributeValue::Text(ascii(v)));
     }
-    let layer = Layer::new(
-        (r.width() as usize, r.height() as usize),
-        attrs,
-        Encoding::SMALL_LOSSLESS,
-        AnyChannels::sort(list),
-    );
+    let layer = Layer::new(window.size, attrs, Encoding::SMALL_LOSSLESS, AnyChannels::sort(channels));
     let mut image = Image::from_layer(layer);
-    image.attributes.display_window =
-        IntegerBounds::new(Vec2(0, 0), Vec2(film.width as usize, film.height as usize));
+    image.attributes.display_window = IntegerBounds::new(Vec2(0, 0), Vec2(window.frame.0, window.frame.1));
     write_atomically(path, |tmp| image.write().to_file(tmp).map_err(|e| e.to_string()))
 }
 

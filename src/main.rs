@@ -599,6 +599,8 @@ fn cmd_render(a: RenderArgs) -> Result<Outcome> {
     if let Some(seed) = a.common.seed {
         scene.settings.seed = seed;
     }
+    scene.settings.cryptomatte |= a.cryptomatte;
+    scene.settings.half_float |= a.half;
     let lighting = a.lighting.unwrap_or(scene.settings.lighting);
     let (width, height) = (scene.settings.width, scene.settings.height);
     let region = match a.region {
@@ -615,7 +617,7 @@ fn cmd_render(a: RenderArgs) -> Result<Outcome> {
         height,
         region.pixel_count() as u64,
         a.passes.unwrap_or(scene.settings.passes),
-        a.cryptomatte || scene.settings.cryptomatte,
+        scene.settings.cryptomatte,
     )?;
     let mut map = match lighting {
         Lighting::Full => None,
@@ -650,7 +652,6 @@ fn cmd_render(a: RenderArgs) -> Result<Outcome> {
         film::check_writable(s)?;
     }
     let interrupt = interrupt_flag()?;
-    let cryptomatte = a.cryptomatte || scene.settings.cryptomatte;
     let req = RenderRequest {
         camera,
         width,
@@ -665,7 +666,7 @@ fn cmd_render(a: RenderArgs) -> Result<Outcome> {
         time_limit: a.common.time_limit,
         interrupt: Some(interrupt.clone()),
         progress: !a.common.quiet,
-        cryptomatte,
+        cryptomatte: scene.settings.cryptomatte,
     };
     let provenance = state.as_ref().map(|_| {
         let engine = match a.common.accel {
@@ -702,8 +703,8 @@ fn cmd_render(a: RenderArgs) -> Result<Outcome> {
         lighting,
         passes: req.passes,
         resume: state.as_deref().zip(provenance.as_ref()),
-        ids: cryptomatte.then(|| lightdepth::cryptomatte::Names::of(&scene)),
-        half: a.half || scene.settings.half_float,
+        ids: scene.settings.cryptomatte.then(|| lightdepth::cryptomatte::Names::of(&scene)),
+        half: scene.settings.half_float,
     };
     let mut checkpoint = |film: &Film, rays: &[u32]| match write_outputs(&outputs, film, rays, ", checkpoint") {
         Ok(wrote) if !a.common.quiet && !std::io::stderr().is_terminal() => say!("lightdepth: checkpoint: wrote {wrote}"),

@@ -364,47 +364,51 @@ impl<W: Write> Write for Summed<W> {
     }
 }
 
+/// Write `words` little-endian.
+fn put_words(w: &mut impl Write, words: impl IntoIterator<Item = u32>) -> std::io::Result<()> {
+    words.into_iter().try_for_each(|v| w.write_all(&v.to_le_bytes()))
+}
+
+/// Read `N` little-endian words.
+fn get_words<const N: usize>(r: &mut impl Read) -> std::io::Result<[u32; N]> {
+    let mut out = [0u32; N];
+    for v in &mut out {
+        let mut b = [0u8; 4];
+        r.read_exact(&mut b)?;
+        *v = u32::from_le_bytes(b);
+    }
+    Ok(out)
+}
+
 /// Write `film`'s sums and `rays` with `provenance` to `path`, through a temporary name
 /// ([`crate::film::write_atomically`]).
 pub fn write(path: &Path, provenance: &Provenance, film: &Film, rays: &[u32]) -> Result<(), FilmError> {
     crate::film::write_atomically(path, |tmp| {
         let file = std::fs::File::create(tmp).map_err(|e| e.to_string())?;
-        let mut w = Summed { inner: BufWriter::with_capacity(1 << 20, file), crc: crc32fast::Hasher::new() };
+        // The sum under the buffer, so that it is updated a buffer at a time.
+        let mut w = BufWriter::with_capacity(1 << 20, Summed { inner: file, crc: crc32fast::Hasher::new() });
         let io = |e: std::io::Error| e.to_string();
         w.write_all(MAGIC).map_err(io)?;
-        let put = |w: &mut Summed<_>, v: u32| w.write_all(&v.to_le_bytes());
-        put(&mut w, VERSION).map_err(io)?;
-        put(&mut w, provenance.entries.len() as u32).map_err(io)?;
+        put_words(&mut w, [VERSION, provenance.entries.len() as u32]).map_err(io)?;
         for (k, v) in &provenance.entries {
             for s in [k, v] {
-                put(&mut w, s.len() as u32).map_err(io)?;
+                put_words(&mut w, [s.len() as u32]).map_err(io)?;
                 w.write_all(s.as_bytes()).map_err(io)?;
             }
         }
         let r = film.region;
-        let with_ids = film.ids.len() == film.pixels.len() && !film.ids.is_empty();
-        for v in [film.width, film.height, r.x0, r.y0, r.x1, r.y1, with_ids as u32] {
-            put(&mut w, v).map_err(io)?;
-        }
-        let mut bytes = [0u8; WORDS * 4];
+        let with_ids = film.has_ids();
+        put_words(&mut w, [film.width, film.height, r.x0, r.y0, r.x1, r.y1, with_ids as u32]).map_err(io)?;
         for (p, &n) in film.pixels.iter().zip(rays.iter().chain(std::iter::repeat(&0))) {
-            for (chunk, word) in bytes.chunks_exact_mut(4).zip(pixel_words(p, n)) {
-                chunk.copy_from_slice(&word.to_le_bytes());
-            }
-            w.write_all(&bytes).map_err(io)?;
+            put_words(&mut w, pixel_words(p, n)).map_err(io)?;
         }
         if with_ids {
-            let mut bytes = [0u8; SLOTS * 8];
             for c in &film.ids {
-                for (chunk, word) in bytes.chunks_exact_mut(4).zip(c.ids.iter().chain(&c.counts)) {
-                    chunk.copy_from_slice(&word.to_le_bytes());
-                }
-                w.write_all(&bytes).map_err(io)?;
+                put_words(&mut w, c.ids.iter().chain(&c.counts).copied()).map_err(io)?;
             }
         }
-        let crc = w.crc.clone().finalize();
-        w.inner.write_all(&crc.to_le_bytes()).map_err(io)?;
-        let file = w.inner.into_inner().map_err(|e| e.error().to_string())?;
+        let Summed { inner: mut file, crc } = w.into_inner().map_err(|e| e.error().to_string())?;
+        file.write_all(&crc.finalize().to_le_bytes()).map_err(io)?;
         file.sync_all().map_err(io)
     })
 }
@@ -448,11 +452,7 @@ pub fn read(path: &Path) -> Result<Option<Saved>, ResumeError> {
     if &magic != MAGIC {
         return Err(corrupt("it does not start with lightdepth's resume header".into()));
     }
-    let word = |r: &mut Checked<_>| -> Result<u32, ResumeError> {
-        let mut b = [0u8; 4];
-        r.read_exact(&mut b).map_err(short)?;
-        Ok(u32::from_le_bytes(b))
-    };
+    let word = |r: &mut Checked<_>| -> Result<u32, ResumeError> { Ok(get_words::<1>(r).map_err(short)?[0]) };
     let version = word(&mut r)?;
     if version != VERSION {
         return Err(corrupt(format!("its format is version {version}; this lightdepth reads version {VERSION}")));
@@ -476,11 +476,7 @@ pub fn read(path: &Path) -> Result<Option<Saved>, ResumeError> {
         let [k, v] = text;
         provenance.entries.push((k, v));
     }
-    let mut dims = [0u32; 7];
-    for d in &mut dims {
-        *d = word(&mut r)?;
-    }
-    let [width, height, x0, y0, x1, y1, with_ids] = dims;
+    let [width, height, x0, y0, x1, y1, with_ids] = get_words::<7>(&mut r).map_err(short)?;
     if with_ids > 1 {
         return Err(corrupt(format!("its ID-count flag is {with_ids}")));
     }
@@ -498,22 +494,15 @@ pub fn read(path: &Path) -> Result<Option<Saved>, ResumeError> {
     }
     let mut film = Film::new(width, height, region);
     let mut rays = vec![0u32; film.pixels.len()];
-    let mut bytes = [0u8; WORDS * 4];
     for (p, n) in film.pixels.iter_mut().zip(rays.iter_mut()) {
-        r.read_exact(&mut bytes).map_err(short)?;
-        let mut w = [0u32; WORDS];
-        for (v, chunk) in w.iter_mut().zip(bytes.chunks_exact(4)) {
-            *v = u32::from_le_bytes([chunk[0], chunk[1], chunk[2], chunk[3]]);
-        }
-        (*p, *n) = pixel_from_words(&w);
+        (*p, *n) = pixel_from_words(&get_words::<WORDS>(&mut r).map_err(short)?);
     }
     if with_ids == 1 {
         film.ids = vec![IdCounts::EMPTY; film.pixels.len()];
-        let mut bytes = [0u8; SLOTS * 8];
         for c in &mut film.ids {
-            r.read_exact(&mut bytes).map_err(short)?;
-            let mut words = bytes.chunks_exact(4).map(|b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]));
-            c.ids.iter_mut().chain(c.counts.iter_mut()).for_each(|v| *v = words.next().unwrap_or(0));
+            let w = get_words::<{ SLOTS * 2 }>(&mut r).map_err(short)?;
+            c.ids.copy_from_slice(&w[..SLOTS]);
+            c.counts.copy_from_slice(&w[SLOTS..]);
         }
     }
     let sum = r.crc.clone().finalize();

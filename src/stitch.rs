@@ -221,21 +221,8 @@ pub fn write(s: &Stitched, path: &Path, exposure: f32) -> Result<(), StitchError
                 AnyChannel::new(n.as_str(), samples)
             })
             .collect();
-    // No layer (part) name: Blender puts a part's name before its channels' names, and then finds
-    // no Cryptomatte layer under the metadata's name.
-    let ascii = |t: &str| t.chars().map(|ch| if ch.is_ascii() { ch } else { '?' }).collect::<String>();
-    let mut attrs = LayerAttributes {
-        layer_position: Vec2(s.origin.0 as i32, s.origin.1 as i32),
-        software_name: Some(Text::from(concat!("lightdepth ", env!("CARGO_PKG_VERSION")))),
-        comments: Some(Text::from(ascii(&s.comments).as_str())),
-        ..LayerAttributes::default()
-    };
-    for (k, v) in &s.text {
-        attrs.other.insert(Text::from(ascii(k).as_str()), AttributeValue::Text(Text::from(ascii(v).as_str())));
-    }
-    let layer = Layer::new(s.size, attrs, Encoding::SMALL_LOSSLESS, AnyChannels::sort(list));
-    let mut image = Image::from_layer(layer);
-    image.attributes.display_window = IntegerBounds::new(Vec2(0, 0), Vec2(s.frame.0, s.frame.1));
+    let window = crate::film::ExrWindow { frame: s.frame, origin: s.origin, size: s.size };
+    let text: Vec<(String, String)> = s.text.iter().map(|(k, v)| (k.clone(), v.clone())).collect();
     let get = |n: &str| s.channels.get(n);
     let n = s.size.0 * s.size.1;
     let rgb: Vec<Vec3> = match (get("R"), get("G"), get("B"), get("Y")) {
@@ -245,7 +232,7 @@ pub fn write(s: &Stitched, path: &Path, exposure: f32) -> Result<(), StitchError
     };
     // The EXR and its preview are renamed into place together.
     crate::film::write_together(|| {
-        crate::film::write_atomically(path, |tmp| image.write().to_file(tmp).map_err(|e| e.to_string()))?;
+        crate::film::write_exr_channels(path, &window, list, Some(&s.comments), &text)?;
         crate::film::write_png_rgb(&path.with_extension("png"), s.size.0 as u32, s.size.1 as u32, &rgb, exposure)
     })?;
     Ok(())
