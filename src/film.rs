@@ -666,7 +666,68 @@ pub fn write_exr_channels(
     let layer = Layer::new(window.size, attrs, Encoding::SMALL_LOSSLESS, AnyChannels::sort(channels));
     let mut image = Image::from_layer(layer);
     image.attributes.display_window = IntegerBounds::new(Vec2(0, 0), Vec2(window.frame.0, window.frame.1));
-    write_atomically(path, |tmp| image.write().to_file(tmp).map_err(|e| e.to_string()))
+    write_atomically(path, |tmp| {
+        image.write().to_file(tmp).map_err(|e| e.to_string())?;
+        sort_header_attributes(tmp).map_err(|e| format!("cannot order its header: {e}"))
+    })
+}
+
+/// Put the attributes of the one-part EXR at `path` in name order, in place. The exr crate
+/// writes the attributes it does not know (the ID mattes' metadata) in a `HashMap`'s order,
+/// which changes from run to run; OpenEXR allows any order, and the header keeps its length,
+/// so the offsets after it stay right. The same render then gives the same file, byte for byte.
+fn sort_header_attributes(path: &Path) -> std::io::Result<()> {
+    use std::io::{Read, Seek, SeekFrom, Write};
+    let bad = |m: &str| std::io::Error::new(std::io::ErrorKind::InvalidData, m.to_string());
+    let mut file = std::fs::OpenOptions::new().read(true).write(true).open(path)?;
+    let mut r = std::io::BufReader::new(&mut file);
+    let mut start = [0u8; 8];
+    r.read_exact(&mut start)?;
+    // A single-part scanline file: the version field's flag bits (tiled, long names, deep,
+    // multi-part) are all clear.
+    if start[5] != 0 || start[6] != 0 || start[7] != 0 {
+        return Err(bad("not a single-part scanline file"));
+    }
+    let read_name = |r: &mut std::io::BufReader<&mut std::fs::File>| -> std::io::Result<Vec<u8>> {
+        let mut s = Vec::new();
+        let mut b = [0u8; 1];
+        loop {
+            r.read_exact(&mut b)?;
+            if b[0] == 0 {
+                return Ok(s);
+            }
+            s.push(b[0]);
+            if s.len() > 255 {
+                return Err(bad("attribute name too long"));
+            }
+        }
+    };
+    let mut attributes: Vec<(Vec<u8>, Vec<u8>)> = Vec::new();
+    loop {
+        let name = read_name(&mut r)?;
+        if name.is_empty() {
+            break;
+        }
+        let kind = read_name(&mut r)?;
+        let mut size = [0u8; 4];
+        r.read_exact(&mut size)?;
+        let n = u32::from_le_bytes(size) as usize;
+        let mut value = vec![0u8; n];
+        r.read_exact(&mut value)?;
+        let mut bytes = Vec::with_capacity(name.len() + kind.len() + 6 + n);
+        bytes.extend_from_slice(&name);
+        bytes.push(0);
+        bytes.extend_from_slice(&kind);
+        bytes.push(0);
+        bytes.extend_from_slice(&size);
+        bytes.extend_from_slice(&value);
+        attributes.push((name, bytes));
+    }
+    drop(r);
+    attributes.sort_by(|a, b| a.0.cmp(&b.0));
+    let header: Vec<u8> = attributes.into_iter().flat_map(|(_, b)| b).collect();
+    file.seek(SeekFrom::Start(8))?;
+    file.write_all(&header)
 }
 
 /// Write a light-depth map as one-part RGBA float EXR with radial depth in A (the convention of

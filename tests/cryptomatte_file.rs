@@ -83,6 +83,15 @@ fn id_mattes_decode_to_the_frames_own_coverage() {
     assert_eq!(matte(&e, "lightdepth.CryptoMaterial", materials["gold"]), matte(&e, "lightdepth.CryptoObject", objects["gold_ball"]));
     assert!(matte(&e, "lightdepth.CryptoObject", objects["gold_ball"]).contains(&1.0));
 
+    // The same render is the same file, byte for byte (the metadata's order included).
+    let again = dir.join("again.exr");
+    let status = Command::new(BIN)
+        .args(["render", &scene, "--size", "96x54", "--spp", "16", "--cryptomatte", "-q", "-o", again.to_str().unwrap()])
+        .status()
+        .unwrap();
+    assert!(status.success());
+    assert!(std::fs::read(&out).unwrap() == std::fs::read(&again).unwrap(), "two renders of one frame with ID mattes differ");
+
     // Without --cryptomatte the file has no ID layers.
     let plain = dir.join("p.exr");
     let status = Command::new(BIN).args(["render", &scene, "--size", "16x9", "--spp", "1", "-q", "-o", plain.to_str().unwrap()]).status().unwrap();
