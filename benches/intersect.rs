@@ -16,8 +16,8 @@ use glam::{Vec3, Vec3A};
 use lightdepth::accel::{
     BuildQuality, BvhEngine, EmbreeEngine, EmbreeOptions, MeshInput, OcclusionMode, RayEngine, thread_pool,
 };
-use lightdepth::ray::{Ray, offset_origin_coarse};
-use lightdepth::visibility::PrimClass;
+use lightdepth::core::ray::{Ray, offset_origin_coarse};
+use lightdepth::core::visibility::PrimClass;
 use obvhs::BvhBuildParams;
 use obvhs::cwbvh::CwBvh;
 use obvhs::cwbvh::builder::build_cwbvh_from_tris;

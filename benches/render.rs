@@ -24,14 +24,15 @@ use glam::{Vec2, Vec3};
 use rayon::prelude::*;
 
 use lightdepth::accel::{self, ALL_CLASSES, RayEngine, bvh::BvhEngine, embree::EmbreeEngine};
-use lightdepth::bsdf::{Frame, cosine_hemisphere};
-use lightdepth::film::{FilterSampler, Region};
-use lightdepth::integrator::{Integrator, Options};
-use lightdepth::ray::{Hit, Ray, offset_origin_coarse};
+use lightdepth::shading::bsdf::{Frame, cosine_hemisphere};
+use lightdepth::image::film::Region;
+use lightdepth::image::filter::FilterSampler;
+use lightdepth::method::integrator::{Integrator, Options};
+use lightdepth::core::ray::{Hit, Ray, offset_origin_coarse};
 use lightdepth::render::{RenderRequest, render};
-use lightdepth::sampler::Sampler;
+use lightdepth::shading::sampler::Sampler;
 use lightdepth::scene::{Lighting, Scene};
-use lightdepth::visibility::PrimClass;
+use lightdepth::core::visibility::PrimClass;
 
 fn env_or<T: std::str::FromStr>(k: &str, d: T) -> T {
     std::env::var(k).ok().and_then(|v| v.parse().ok()).unwrap_or(d)
@@ -279,7 +280,7 @@ fn raw_rate<E: RayEngine>(engine: &E, set: &RaySet, reps: usize, coherent: bool)
             set.camera.par_iter().filter(|r| engine.intersect(r).is_some()).count()
         };
         hits += set.bounce.par_iter().filter(|r| engine.intersect(r).is_some()).count();
-        hits += set.shadow.par_iter().filter(|r| engine.occluded(r, lightdepth::visibility::PrimClass::Synthetic)).count();
+        hits += set.shadow.par_iter().filter(|r| engine.occluded(r, lightdepth::core::visibility::PrimClass::Synthetic)).count();
     }
     std::hint::black_box(hits);
     ((set.camera.len() + set.bounce.len() + set.shadow.len()) * reps) as f64 / t.elapsed().as_secs_f64()
@@ -305,7 +306,7 @@ fn main() {
         .unwrap_or((640u32, 360u32));
     let spp = env_or("LIGHTDEPTH_BENCH_SPP", 64u32);
     let runs = env_or("LIGHTDEPTH_BENCH_RUNS", 5usize);
-    let inputs = scene.mesh_inputs();
+    let inputs = scene.engine_inputs(scene.settings.lighting);
     let pool = accel::thread_pool(0).expect("pool");
     pool.install(|| {
         let embree = EmbreeEngine::new(&inputs).expect("embree");

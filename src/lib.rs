@@ -1,36 +1,40 @@
-//! lightdepth — path-traces synthetic objects into captured 360° scenes lit by light-depth maps.
+//! lightdepth: path-traces synthetic objects into captured 360° scenes lit by light-depth maps.
 //!
-//! A light-depth map is an HDR panorama with per-pixel distance: each pixel becomes a positioned
-//! light. The library is laid out one concept per module: the ray engine ([`accel`]) with its
-//! visibility table ([`visibility`]), the map ([`map`]), the scene file ([`scene`]), cameras,
-//! materials, textures and BSDFs, the sampler, the integrator and the film. The `lightdepth` binary is a
-//! thin CLI over it.
+//! A light-depth map is an HDR panorama with per-pixel distance, so each pixel is a positioned
+//! light rather than one at infinity. The crate is layered, bottom to top; a module imports only
+//! from its own layer or below (`tests/layering.rs` checks it; `docs/architecture.md` draws it):
+//!
+//! | layer | owns |
+//! |---|---|
+//! | [`core`] | math, hashing and sampling helpers, rays, primitive classes and the visibility table, checksums, console messages |
+//! | [`accel`], [`map`] | the ray engines (Embree, the pure-Rust BVH); light-depth maps |
+//! | [`scene`] | the scene file, settings, meshes, cameras, materials, textures |
+//! | [`shading`] | BSDFs, the sampler, emissive triangles |
+//! | [`image`] | film accumulation, pixel filters, light passes, ID mattes |
+//! | [`method`] | the integrator (eq. 1–3), E0, support-light tables, support bounces, map surfaces |
+//! | [`render`] | the pass, thread and interrupt driver |
+//! | [`output`] | EXR and PNG files, atomic writes, resume files, stitching, comparison |
+//! | [`cli`] | the command line: arguments and one module per command |
+//!
+//! `unsafe` is denied everywhere but at the Embree boundary (`accel::embree`).
 
-pub mod console;
+#![deny(unsafe_code)]
+
+pub mod core;
+
 pub mod accel;
-pub mod ray;
-pub mod visibility;
-pub mod sampler;
-pub mod bsdf;
-pub mod film;
-pub mod light_passes;
-pub mod lights;
-pub mod trig;
-
-
-
-pub mod compare;
-pub mod cryptomatte;
 pub mod map;
-pub mod irradiance;
-pub mod support_lights;
-pub mod support_bounce;
-pub mod emitters;
-pub mod camera;
-pub mod material;
-pub mod texture;
+
 pub mod scene;
-pub mod integrator;
+
+pub mod shading;
+
+pub mod image;
+
+pub mod method;
+
 pub mod render;
-pub mod resume;
-pub mod stitch;
+
+pub mod output;
+
+pub mod cli;

@@ -8,8 +8,8 @@ mod accel_common;
 use accel_common::{Mesh, Rng, inputs};
 use glam::Vec3;
 use lightdepth::accel::{ALL_CLASSES, BvhEngine, EmbreeEngine, EmbreeOptions, OcclusionMode, RayEngine, class_bits};
-use lightdepth::ray::{Hit, Ray};
-use lightdepth::visibility::PrimClass;
+use lightdepth::core::ray::{Hit, Ray};
+use lightdepth::core::visibility::PrimClass;
 
 /// A room-like scene: a support floor with a synthetic carpet lying on it, synthetic
 /// boxes standing on it, environment walls and ceiling, a support table top.

@@ -8,8 +8,8 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use accel_common::{Mesh, Rng, inputs};
 use glam::Vec3;
 use lightdepth::accel::{BvhEngine, EmbreeEngine, RayEngine, flush_denormals_enabled, thread_pool};
-use lightdepth::ray::{Hit, Ray};
-use lightdepth::visibility::PrimClass;
+use lightdepth::core::ray::{Hit, Ray};
+use lightdepth::core::visibility::PrimClass;
 use rayon::prelude::*;
 
 fn blob(seed: u64, n: usize) -> Vec<Mesh> {

@@ -13,8 +13,8 @@ mod accel_common;
 use accel_common::{Mesh, Rng, inputs};
 use glam::Vec3;
 use lightdepth::accel::{BvhEngine, EmbreeEngine, EmbreeIsa, EmbreeOptions, OcclusionMode, RayEngine};
-use lightdepth::ray::{Hit, Ray};
-use lightdepth::visibility::PrimClass;
+use lightdepth::core::ray::{Hit, Ray};
+use lightdepth::core::visibility::PrimClass;
 
 /// Closed UV sphere of radius ~1 with smooth-ish radial noise, `rings` × `segs` quads.
 fn noisy_sphere(rings: u32, segs: u32, rng: &mut Rng) -> Mesh {

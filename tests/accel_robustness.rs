@@ -6,8 +6,8 @@ mod accel_common;
 use accel_common::{Mesh, engines, inputs};
 use glam::Vec3;
 use lightdepth::accel::{AccelError, AccelKind, BvhEngine, EmbreeEngine, MeshInput, build_engine};
-use lightdepth::ray::Ray;
-use lightdepth::visibility::PrimClass;
+use lightdepth::core::ray::Ray;
+use lightdepth::core::visibility::PrimClass;
 
 fn both_errors(meshes: &[MeshInput]) -> [String; 2] {
     let e = EmbreeEngine::new(meshes).err().expect("embree must reject this input");

@@ -4,8 +4,8 @@ mod accel_common;
 
 use accel_common::{Mesh, engines};
 use glam::Vec3;
-use lightdepth::ray::Ray;
-use lightdepth::visibility::{PrimClass, blocks};
+use lightdepth::core::ray::Ray;
+use lightdepth::core::visibility::{PrimClass, blocks};
 
 /// Scene of one cell: the origin's own surface at z = 0 (class `origin`), a blocker square at
 /// z = 1 (class `hit`), and an environment square at z = 2 on which the light point lies.

@@ -46,9 +46,9 @@ fn render_writes_exr_and_png() {
     assert_eq!(code, 0, "{err}");
     assert!(out.exists() && d.join("frame.png").exists());
     no_temporaries(&d);
-    let img = lightdepth::compare::Image::load(&out).unwrap();
+    let img = lightdepth::output::compare::Image::load(&out).unwrap();
     assert_eq!((img.width, img.height), (32, 18));
-    for c in lightdepth::film::EXR_CHANNELS {
+    for c in lightdepth::output::exr::EXR_CHANNELS {
         assert!(img.channel(c).is_some(), "missing channel {c}");
     }
     assert!(img.rgb.iter().all(|c| c.is_finite()));
@@ -71,10 +71,10 @@ fn render_writes_exr_and_png() {
     let (code, _, err) =
         run(&["render", &example(), "-o", beauty.to_str().unwrap(), "--size", "32x18", "--spp", "2", "-q", "--passes", "beauty"]);
     assert_eq!(code, 0, "{err}");
-    let b = lightdepth::compare::Image::load(&beauty).unwrap();
+    let b = lightdepth::output::compare::Image::load(&beauty).unwrap();
     assert_eq!(b.rgb, img.rgb);
     assert_eq!(b.channel("A"), img.channel("A"));
-    for c in &lightdepth::film::EXR_CHANNELS[4..] {
+    for c in &lightdepth::output::exr::EXR_CHANNELS[4..] {
         assert!(b.channel(c).is_none(), "beauty-only EXR has channel {c}");
     }
     // Adaptive sampling adds the per-pixel sample count and says so in the summary.
@@ -83,7 +83,7 @@ fn render_writes_exr_and_png() {
         run(&["render", &example(), "-o", adaptive.to_str().unwrap(), "--size", "32x18", "--spp", "32", "--noise-threshold", "0.05"]);
     assert_eq!(code, 0, "{err}");
     assert!(err.contains("(adaptive: mean"), "{err}");
-    let a = lightdepth::compare::Image::load(&adaptive).unwrap();
+    let a = lightdepth::output::compare::Image::load(&adaptive).unwrap();
     let spp = a.channel("spp.Y").expect("spp.Y channel");
     assert!(spp.iter().all(|&n| (16.0..=32.0).contains(&n)) && spp.iter().any(|&n| n < 32.0), "{spp:?}");
     assert!(img.channel("spp.Y").is_none(), "a fixed render has no spp channel");
@@ -303,8 +303,8 @@ fn negative_exposure_darkens_the_preview_only() {
         means.push(mean_png(&out.with_extension("png")));
     }
     assert!(means[1] < 0.75 * means[0], "two stops down must darken the preview: {means:?}");
-    let a = lightdepth::compare::Image::load(&d.join("plain.exr")).unwrap();
-    let b = lightdepth::compare::Image::load(&d.join("dark.exr")).unwrap();
+    let a = lightdepth::output::compare::Image::load(&d.join("plain.exr")).unwrap();
+    let b = lightdepth::output::compare::Image::load(&d.join("dark.exr")).unwrap();
     assert_eq!(a.rgb, b.rgb, "exposure is a preview setting; the EXR is the same");
 }
 
@@ -360,7 +360,7 @@ fn sigterm_writes_the_image_so_far_and_exits_130() {
     assert_eq!(status.code(), Some(130), "{err}");
     assert!(out.exists(), "no partial image: {err}");
     no_temporaries(&d);
-    let img = lightdepth::compare::Image::load(&out).unwrap();
+    let img = lightdepth::output::compare::Image::load(&out).unwrap();
     assert!(img.rgb.iter().all(|c| c.is_finite()));
     let lit = img.rgb.iter().filter(|c| c.max_element() > 0.0).count();
     assert!(lit > img.rgb.len() / 2, "the partial image has content");
@@ -410,7 +410,7 @@ fn a_second_signal_during_the_write_leaves_no_temporary_file() {
     // during the EXR's write), or (had the renames come first) both are new and whole.
     let (kept, kept_png) = (std::fs::read(&out).unwrap(), std::fs::read(&png).unwrap());
     let previous = kept == b"the previous frame" && kept_png == b"the previous preview";
-    let new = lightdepth::compare::Image::load(&out).is_ok() && kept_png.starts_with(b"\x89PNG");
+    let new = lightdepth::output::compare::Image::load(&out).is_ok() && kept_png.starts_with(b"\x89PNG");
     assert!(previous || new, "the outputs are not one render's: {} and {} bytes", kept.len(), kept_png.len());
     assert!(previous, "the signal came during the EXR's write, yet the new files were renamed into place");
 }
@@ -600,7 +600,7 @@ fn a_killed_render_keeps_its_last_checkpoint_and_resumes_from_it() {
     child.kill().unwrap();
     child.wait().unwrap();
     // The checkpoint's image is whole and says what it is.
-    let img = lightdepth::compare::Image::load(&out).unwrap();
+    let img = lightdepth::output::compare::Image::load(&out).unwrap();
     assert!(img.rgb.iter().all(|c| c.is_finite()));
     let notes = exr_comments(&out);
     assert!(notes.contains(", checkpoint") && notes.contains("of 256 samples per pixel"), "{notes}");
@@ -626,8 +626,8 @@ fn half_floats_store_the_image_passes_and_keep_depth_and_ids_full() {
         let (code, _, err) = run(&args);
         assert_eq!(code, 0, "{err}");
     }
-    let full = lightdepth::stitch::read_part(&d.join("full.exr")).unwrap();
-    let half = lightdepth::stitch::read_part(&d.join("half.exr")).unwrap();
+    let full = lightdepth::output::stitch::read_part(&d.join("full.exr")).unwrap();
+    let half = lightdepth::output::stitch::read_part(&d.join("half.exr")).unwrap();
     assert!(full.half.is_empty());
     for name in full.channels.keys() {
         let expect_half = !(name == "Z" || name == "spp.Y" || name.contains("Crypto"));
@@ -647,7 +647,7 @@ fn half_floats_store_the_image_passes_and_keep_depth_and_ids_full() {
     }
     let (code, _, err) = run(&["stitch", &out("a.exr"), &out("b.exr"), "-o", &out("ab.exr")]);
     assert_eq!(code, 0, "{err}");
-    let ab = lightdepth::stitch::read_part(&d.join("ab.exr")).unwrap();
+    let ab = lightdepth::output::stitch::read_part(&d.join("ab.exr")).unwrap();
     assert!(ab.half.contains("R") && !ab.half.contains("Z"));
     // A half part and a 32-bit one are refused.
     let o = out("b32.exr");
@@ -668,10 +668,10 @@ fn light_passes_add_up_to_the_beauty_in_the_file() {
     let out = |n: &str| d.join(n).to_str().unwrap().to_string();
     let (code, _, err) = run(&["render", &ex, "--size", "64x36", "--spp", "8", "--light-passes", "-q", "-o", &out("lp.exr")]);
     assert_eq!(code, 0, "{err}");
-    let e = lightdepth::stitch::read_part(&d.join("lp.exr")).unwrap();
+    let e = lightdepth::output::stitch::read_part(&d.join("lp.exr")).unwrap();
     for (c, channel) in ["R", "G", "B"].iter().enumerate() {
         let mut sum = vec![0f32; e.channels[*channel].len()];
-        for name in lightdepth::light_passes::NAMES {
+        for name in lightdepth::image::light_passes::NAMES {
             let v = e.channels.get(&format!("{name}.{channel}")).unwrap_or_else(|| panic!("no {name}.{channel}"));
             sum.iter_mut().zip(v).for_each(|(s, v)| *s += v);
         }
@@ -684,7 +684,7 @@ fn light_passes_add_up_to_the_beauty_in_the_file() {
     // Without the flag there are none.
     let (code, _, err) = run(&["render", &ex, "--size", "64x36", "--spp", "2", "-q", "-o", &out("plain.exr")]);
     assert_eq!(code, 0, "{err}");
-    let plain = lightdepth::stitch::read_part(&d.join("plain.exr")).unwrap();
+    let plain = lightdepth::output::stitch::read_part(&d.join("plain.exr")).unwrap();
     assert!(!plain.channels.contains_key("support.R") && !plain.channels.contains_key("diffuse_direct.R"));
     // `light_passes = true` in [render] does what the flag does.
     let text = std::fs::read_to_string(&ex).unwrap().replacen("[render]", "[render]\nlight_passes = true", 1);
@@ -693,7 +693,7 @@ fn light_passes_add_up_to_the_beauty_in_the_file() {
     let (code, _, err) = run(&["render", scene.to_str().unwrap(), "--size", "64x36", "--spp", "8", "-q", "-o", &out("file.exr")]);
     assert_eq!(code, 0, "{err}");
     // The same pixels (the header's notes name the scene file).
-    assert!(lightdepth::stitch::read_part(&d.join("file.exr")).unwrap().channels == e.channels);
+    assert!(lightdepth::output::stitch::read_part(&d.join("file.exr")).unwrap().channels == e.channels);
     // Half floats, and two regions stitched.
     for (name, region) in [("a.exr", "0,0,64,20"), ("b.exr", "0,16,64,36")] {
         let (code, _, err) = run(&["render", &ex, "--size", "64x36", "--spp", "8", "--light-passes", "--half", "-q", "--region", region, "-o", &out(name)]);
@@ -701,10 +701,10 @@ fn light_passes_add_up_to_the_beauty_in_the_file() {
     }
     let (code, _, err) = run(&["stitch", &out("a.exr"), &out("b.exr"), "-o", &out("ab.exr")]);
     assert_eq!(code, 0, "{err}");
-    let ab = lightdepth::stitch::read_part(&d.join("ab.exr")).unwrap();
+    let ab = lightdepth::output::stitch::read_part(&d.join("ab.exr")).unwrap();
     assert!(ab.half.contains("diffuse_direct.R") && !ab.half.contains("Z"));
     for (k, v) in &e.channels {
-        if k.contains('.') && lightdepth::light_passes::NAMES.contains(&k.split('.').next().unwrap()) {
+        if k.contains('.') && lightdepth::image::light_passes::NAMES.contains(&k.split('.').next().unwrap()) {
             for (i, (h, f)) in ab.channels[k].iter().zip(v).enumerate() {
                 assert_eq!(*h, half::f16::from_f32(f.clamp(-65504.0, 65504.0)).to_f32(), "{k}, pixel {i}");
             }
@@ -730,7 +730,7 @@ fn exr_compression_is_chosen_and_lossless_ones_keep_every_bit() {
         args.extend_from_slice(extra);
         let (code, _, err) = run(&args);
         assert_eq!(code, 0, "{extra:?}: {err}");
-        lightdepth::stitch::read_part(&d.join(name)).unwrap()
+        lightdepth::output::stitch::read_part(&d.join(name)).unwrap()
     };
     let zip = render("zip.exr", &[]);
     assert_eq!(zip.compression, Some(ExrCompression::Zip));
@@ -772,7 +772,7 @@ fn exr_compression_is_chosen_and_lossless_ones_keep_every_bit() {
     std::fs::write(&edited, fix(text.replacen("[render]", "[render]\nexr_compression = \"piz\"", 1))).unwrap();
     let (code, _, err) = run(&["render", edited.to_str().unwrap(), "--size", "48x27", "--spp", "1", "-q", "-o", &out("file.exr")]);
     assert_eq!(code, 0, "{err}");
-    assert_eq!(lightdepth::stitch::read_part(&d.join("file.exr")).unwrap().compression, Some(ExrCompression::Piz));
+    assert_eq!(lightdepth::output::stitch::read_part(&d.join("file.exr")).unwrap().compression, Some(ExrCompression::Piz));
     std::fs::write(&edited, fix(text.replacen("[render]", "[render]\nexr_compression = \"lzw\"", 1))).unwrap();
     let (code, _, err) = run(&["render", edited.to_str().unwrap(), "-q", "-o", &out("file2.exr")]);
     assert_eq!(code, 2, "{err}");
@@ -782,11 +782,11 @@ fn exr_compression_is_chosen_and_lossless_ones_keep_every_bit() {
         render(name, &["--compression", "piz", "--region", region]);
     }
     assert_eq!(run(&["stitch", &out("a.exr"), &out("b.exr"), "-o", &out("ab.exr")]).0, 0);
-    let ab = lightdepth::stitch::read_part(&d.join("ab.exr")).unwrap();
+    let ab = lightdepth::output::stitch::read_part(&d.join("ab.exr")).unwrap();
     assert_eq!(ab.compression, Some(ExrCompression::Piz));
     assert!(ab.channels == zip.channels);
     assert_eq!(run(&["stitch", &out("a.exr"), &out("b.exr"), "-o", &out("ab2.exr"), "--compression", "rle"]).0, 0);
-    assert_eq!(lightdepth::stitch::read_part(&d.join("ab2.exr")).unwrap().compression, Some(ExrCompression::Rle));
+    assert_eq!(lightdepth::output::stitch::read_part(&d.join("ab2.exr")).unwrap().compression, Some(ExrCompression::Rle));
     // Lossy parts round their overlap each in its own blocks: refused, saying why.
     render("la.exr", &["--compression", "dwaa", "--region", "0,0,48,20"]);
     render("lb.exr", &["--compression", "dwaa", "--region", "0,10,48,27"]);

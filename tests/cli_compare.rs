@@ -21,7 +21,7 @@ fn dir(test: &str) -> PathBuf {
 
 /// A 4×2 RGBA float EXR: the colours row-major, A as given.
 fn write(path: &Path, rgb: &[Vec3], a: &[f32]) {
-    lightdepth::film::write_map_exr(path, 4, 2, rgb, a).unwrap();
+    lightdepth::output::exr::write_map_exr(path, 4, 2, rgb, a).unwrap();
 }
 
 /// Reference: every pixel 1. Test: row 0 equal, row 1 = 2 (an error of 1 in each channel), and
@@ -183,7 +183,7 @@ fn bad_input_exits_2_naming_the_file() {
     check(&["compare", s(&png), s(&r)], "not an OpenEXR file");
     // A different size names both files.
     let small = d.join("small.exr");
-    lightdepth::film::write_map_exr(&small, 2, 2, &[Vec3::ONE; 4], &[0.0; 4]).unwrap();
+    lightdepth::output::exr::write_map_exr(&small, 2, 2, &[Vec3::ONE; 4], &[0.0; 4]).unwrap();
     check(&["compare", s(&t), s(&small)], s(&small));
     // An unknown mask channel names the channel and lists the file's channels.
     check(&["compare", s(&t), s(&r), "--mask", "shadow.Y"], "shadow.Y");

@@ -39,7 +39,7 @@ fn regions_stitch_into_the_single_render_and_strangers_are_refused() {
     assert_eq!(code, 0, "{err}");
     assert!(err.contains("stitched 3 regions into 64x36 pixels"), "{err}");
     assert!(d.join("joined.png").exists());
-    let (joined, single) = (lightdepth::stitch::read_part(&out).unwrap(), lightdepth::stitch::read_part(&full).unwrap());
+    let (joined, single) = (lightdepth::output::stitch::read_part(&out).unwrap(), lightdepth::output::stitch::read_part(&full).unwrap());
     assert_eq!((joined.frame, joined.origin, joined.size), (single.frame, single.origin, single.size));
     assert_eq!(joined.channels.keys().collect::<Vec<_>>(), single.channels.keys().collect::<Vec<_>>());
     assert!(joined.channels.keys().any(|k| k.starts_with("lightdepth.CryptoObject")));
@@ -80,7 +80,7 @@ fn regions_stitch_into_the_single_render_and_strangers_are_refused() {
     let (code, err) = run(&["stitch", &s(&a), &s(&b), "--allow-gaps", "-o", &s(&gappy)]);
     assert_eq!(code, 0, "{err}");
     assert!(err.contains("384 pixels uncovered (written as 0)"), "{err}");
-    let g = lightdepth::stitch::read_part(&gappy).unwrap();
+    let g = lightdepth::output::stitch::read_part(&gappy).unwrap();
     assert_eq!(g.channels["R"][20 * 64 + 40], 0.0);
     let _ = std::fs::remove_dir_all(&d);
 }

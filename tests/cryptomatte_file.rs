@@ -12,7 +12,7 @@ const BIN: &str = env!("CARGO_BIN_EXE_lightdepth");
 const ROOT: &str = env!("CARGO_MANIFEST_DIR");
 
 /// The file's channels and text attributes (as `lightdepth stitch` reads a part).
-type Exr = lightdepth::stitch::Part;
+type Exr = lightdepth::output::stitch::Part;
 
 /// Per Cryptomatte layer name: its manifest (name → ID) and the matte of a name.
 fn manifest(e: &Exr, layer: &str) -> HashMap<String, f32> {
@@ -52,7 +52,7 @@ fn id_mattes_decode_to_the_frames_own_coverage() {
         .status()
         .unwrap();
     assert!(status.success());
-    let e = lightdepth::stitch::read_part(&out).unwrap();
+    let e = lightdepth::output::stitch::read_part(&out).unwrap();
     // Blender keys the mattes only when the channels' names are the whole `layer.pass.channel`:
     // a part name would come before them.
     assert_eq!(e.part_name, None);
@@ -96,7 +96,7 @@ fn id_mattes_decode_to_the_frames_own_coverage() {
     let plain = dir.join("p.exr");
     let status = Command::new(BIN).args(["render", &scene, "--size", "16x9", "--spp", "1", "-q", "-o", plain.to_str().unwrap()]).status().unwrap();
     assert!(status.success());
-    let p = lightdepth::stitch::read_part(&plain).unwrap();
+    let p = lightdepth::output::stitch::read_part(&plain).unwrap();
     assert!(!p.channels.keys().any(|c| c.starts_with("Crypto")) && !p.text.keys().any(|k| k.starts_with("cryptomatte/")));
     let _ = std::fs::remove_dir_all(&dir);
 }

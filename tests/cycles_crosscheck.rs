@@ -8,8 +8,8 @@ mod common;
 
 use common::*;
 use glam::Vec3;
-use lightdepth::film::Region;
-use lightdepth::integrator::Options;
+use lightdepth::image::film::Region;
+use lightdepth::method::integrator::Options;
 use lightdepth::map::{LightDepthMap, MapSpec};
 use lightdepth::scene::Lighting;
 
@@ -74,7 +74,7 @@ fn full_mode_matches_cycles_on_the_fixture_room() {
         size: (w, h),
         opts: Options { lighting: Lighting::Full, max_bounces: 12, ..Options::default() },
         // As `capture` does: each pixel integrates its own solid angle only.
-        filter: Some(lightdepth::film::FilterSampler::box_filter()),
+        filter: Some(lightdepth::image::filter::FilterSampler::box_filter()),
         ..Setup::default()
     };
     let ours = render_scene(&scene, None, &s);

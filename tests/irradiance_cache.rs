@@ -3,9 +3,9 @@
 //! top, including points close to the walls.
 
 use glam::Vec3;
-use lightdepth::irradiance::{CacheMesh, IrradianceCache};
+use lightdepth::method::irradiance::{CacheMesh, IrradianceCache};
 use lightdepth::map::{LightDepthMap, MapSpec, MapTransform};
-use lightdepth::visibility::PrimClass;
+use lightdepth::core::visibility::PrimClass;
 
 const MAP: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures/blender5/room_rgba_depth_in_alpha.exr");
 
@@ -17,7 +17,7 @@ fn quad(x0: f32, x1: f32, y0: f32, y1: f32, z: f32) -> (Vec<Vec3>, Vec<[u32; 3]>
 }
 
 fn hash01(i: u32, k: u32) -> f32 {
-    let h = lightdepth::sampler::mix64(((i as u64) << 32) | k as u64);
+    let h = lightdepth::core::hash::mix64(((i as u64) << 32) | k as u64);
     (h >> 40) as f32 / (1u64 << 24) as f32
 }
 
@@ -99,8 +99,8 @@ fn cached_e0_matches_brute_force_on_floor_and_table() {
 /// points on the floor, near a wall and on the table.
 #[test]
 fn support_estimator_expectation_is_e0() {
-    use lightdepth::irradiance::support_sample_weight;
-    use lightdepth::sampler::Sampler;
+    use lightdepth::method::irradiance::support_sample_weight;
+    use lightdepth::shading::sampler::Sampler;
     let mut spec = MapSpec::new(MAP);
     spec.transform = MapTransform::at(Vec3::new(0.4, 0.2, 1.5));
     let map = LightDepthMap::load(&spec, std::path::Path::new(".")).expect("fixture map loads");

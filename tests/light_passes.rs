@@ -9,9 +9,10 @@ mod common;
 
 use common::*;
 use glam::Vec3;
-use lightdepth::film::{Film, FilterSampler};
-use lightdepth::integrator::Options;
-use lightdepth::light_passes::{COUNT, LightPass, NAMES};
+use lightdepth::image::film::Film;
+use lightdepth::image::filter::FilterSampler;
+use lightdepth::method::integrator::Options;
+use lightdepth::image::light_passes::{COUNT, LightPass, NAMES};
 use lightdepth::map::LightDepthMap;
 use lightdepth::render::Start;
 use lightdepth::scene::{Lighting, Scene};

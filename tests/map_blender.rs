@@ -4,7 +4,8 @@
 use std::path::Path;
 
 use glam::Vec3;
-use lightdepth::map::{LightDepthMap, MapSpec, MapTransform, luminance};
+use lightdepth::core::color::luminance;
+use lightdepth::map::{LightDepthMap, MapSpec, MapTransform};
 
 const DIR: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures/blender5");
 const ORIGIN: Vec3 = Vec3::new(0.4, 0.2, 1.5);

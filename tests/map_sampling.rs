@@ -9,7 +9,8 @@ use std::f64::consts::PI;
 use map_common::{Rng, test_radiance};
 use glam::{Quat, Vec2, Vec3};
 use lightdepth::map::equirect::{dir_to_uv, pixel_center_uv, pixel_solid_angle, uv_to_dir, uv_to_pixel};
-use lightdepth::map::{LightDepthMap, MapTransform, Up, luminance};
+use lightdepth::core::color::luminance;
+use lightdepth::map::{LightDepthMap, MapTransform, Up};
 
 fn tilted() -> MapTransform {
     MapTransform::new(Vec3::new(0.3, -1.0, 2.0), Vec3::new(20.0, -35.0, 110.0), 1.7, Up::Y)

@@ -9,8 +9,8 @@ mod common;
 use common::hard_cases::{camera, plain, room, room_map};
 use common::*;
 use glam::Vec3;
-use lightdepth::compare::metrics;
-use lightdepth::film::{PixelSum, Region};
+use lightdepth::output::compare::metrics;
+use lightdepth::image::film::{PixelSum, Region};
 use lightdepth::map::LightDepthMap;
 use lightdepth::scene::{AdaptiveSampling, Scene};
 

@@ -8,8 +8,8 @@ mod common;
 
 use common::hard_cases::ceiling_lamp_map;
 use common::*;
-use lightdepth::film::PixelMean;
-use lightdepth::integrator::Options;
+use lightdepth::image::film::PixelMean;
+use lightdepth::method::integrator::Options;
 
 /// The mirror ball and the camera, after [`GREY_ROOM`].
 const BALL: &str = r#"

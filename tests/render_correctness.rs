@@ -8,8 +8,8 @@ use common::hard_cases::box_depth;
 use common::*;
 use glam::Vec3;
 use lightdepth::accel::AccelKind;
-use lightdepth::film::Region;
-use lightdepth::integrator::Options;
+use lightdepth::image::film::Region;
+use lightdepth::method::integrator::Options;
 use lightdepth::scene::{Lighting, SupportEstimator};
 
 const SPHERE_CAMERA: &str = r#"
@@ -45,7 +45,7 @@ rings = 48
 /// (convex object, no interreflection); with albedo 1 it vanishes into the background.
 #[test]
 fn white_furnace() {
-    use lightdepth::sampler::SamplerKind;
+    use lightdepth::shading::sampler::SamplerKind;
     for (albedo, sampler) in [(1.0f32, SamplerKind::Sobol), (0.5, SamplerKind::Sobol), (0.5, SamplerKind::Independent)] {
         let scene = scene(&furnace_scene(albedo));
         let map = map_from_fn(64, 32, Vec3::ZERO, |_| (Vec3::splat(1.0), f32::INFINITY));
@@ -321,7 +321,7 @@ fn thread_count_does_not_change_the_image() {
     let three = render_scene(&scene, Some(&map), &Setup { threads: 3, ..Setup::default() });
     assert_eq!(one.film.pixels, two.film.pixels);
     assert_eq!(one.film.pixels, three.film.pixels);
-    let ind = lightdepth::sampler::SamplerKind::Independent;
+    let ind = lightdepth::shading::sampler::SamplerKind::Independent;
     let one_i = render_scene(&scene, Some(&map), &Setup { threads: 1, sampler: ind, ..Setup::default() });
     let three_i = render_scene(&scene, Some(&map), &Setup { threads: 3, sampler: ind, ..Setup::default() });
     assert_eq!(one_i.film.pixels, three_i.film.pixels, "independent sampler");

@@ -8,9 +8,9 @@ mod common;
 
 use common::*;
 use glam::Vec3;
-use lightdepth::camera::{Camera, FovAxis, ThinLens};
-use lightdepth::film::FilterSampler;
-use lightdepth::integrator::Options;
+use lightdepth::scene::camera::{Camera, FovAxis, ThinLens};
+use lightdepth::image::filter::FilterSampler;
+use lightdepth::method::integrator::Options;
 use lightdepth::scene::Lighting;
 
 const W: u32 = 96;

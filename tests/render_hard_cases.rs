@@ -96,7 +96,7 @@ fn ball_in_the_hard_cases(name: &str, material: &str, s: &Setup) -> (Rendered, l
 #[test]
 fn regularized_mirror_caustics_in_the_hard_cases() {
     let mirror = "[materials.mirror]\ntype = \"mirror\"\nreflectance = 0.95\n";
-    let s = Setup { opts: lightdepth::integrator::Options { caustic_alpha: Some(0.25), ..Default::default() }, ..Setup::default() };
+    let s = Setup { opts: lightdepth::method::integrator::Options { caustic_alpha: Some(0.25), ..Default::default() }, ..Setup::default() };
     let (r, scene) = ball_in_the_hard_cases("mirror", mirror, &s);
     // The regularized lobes are exercised: the image is not the exact one.
     let exact = render_scene(&scene, Some(&degenerate_map(Vec3::new(0.0, 0.0, 1.5))), &Setup::default());
@@ -126,7 +126,7 @@ fn light_passes_in_the_hard_cases() {
     // Both of the frosted ball's lobes are reached: its light samples' reflection, and what it
     // refracts (met inside it first, so indirect: a closed object's own far side blocks a light
     // sample through it).
-    use lightdepth::light_passes::LightPass;
+    use lightdepth::image::light_passes::LightPass;
     let total = |p: LightPass| r.film.lights.iter().map(|l| l.0[p as usize].x).sum::<f32>();
     assert!(total(LightPass::SpecularDirect) > 0.0 && total(LightPass::TransmissionIndirect) > 0.0);
     let o = Vec3::new(0.0, 0.0, 1.5);
@@ -168,7 +168,7 @@ fn far_from_the_origin() {
 
 /// Close up on the ball's contact shadow (the ball hangs 1 cm over the floor), 1e4 units out: the
 /// floor there is as dark as near the origin. Ray offsets follow the rounding of each hit
-/// point's own coordinates ([`lightdepth::ray::interpolation_error`]); the old bound, 32 ulps of
+/// point's own coordinates ([`lightdepth::core::ray::interpolation_error`]); the old bound, 32 ulps of
 /// the largest coordinate, lifted the floor's shadow rays 4 cm, into the ball, and darkened a
 /// ring of floor around the contact that the window lights.
 #[test]
@@ -198,10 +198,10 @@ fn coherent_batches_mask_invalid_rays_and_partial_packets() {
     // Debian's Embree aborts on an invalid ray in an active lane, so packets must mask them;
     // batches of every size up to past one packet must answer as single rays do.
     use lightdepth::accel::{BvhEngine, EmbreeEngine, RayEngine};
-    use lightdepth::ray::Ray;
+    use lightdepth::core::ray::Ray;
     let cam = camera(Vec3::new(-1.5, -1.5, 1.2), Vec3::new(0.3, 0.2, 0.1));
     let sc = scene(&(room("", Vec3::ZERO) + &cam));
-    let inputs = sc.mesh_inputs();
+    let inputs = sc.engine_inputs(sc.settings.lighting);
     let (e, b) = (EmbreeEngine::new(&inputs).unwrap(), BvhEngine::new(&inputs).unwrap());
     let org = Vec3::new(-1.5, -1.5, 1.2);
     let mut pool: Vec<Ray> = (0..20)
@@ -244,7 +244,7 @@ fn coherent_batches_match_single_rays() {
     for s in [Vec3::ZERO, shift] {
         let cam = camera(Vec3::new(-1.5, -1.5, 1.2) + s, Vec3::new(0.3, 0.2, 0.1) + s);
         let sc = scene(&(room("", s) + &cam));
-        let inputs = sc.mesh_inputs();
+        let inputs = sc.engine_inputs(sc.settings.lighting);
         let (e, b) = (EmbreeEngine::new(&inputs).unwrap(), BvhEngine::new(&inputs).unwrap());
         let cam = sc.camera(None).unwrap().camera.prepare(48.0 / 32.0);
         let (mut total, mut differ, mut ties) = (0, 0, 0);

@@ -8,10 +8,10 @@ mod common;
 
 use common::*;
 use glam::{Vec2, Vec3};
-use lightdepth::camera::Camera;
-use lightdepth::film::FilterSampler;
-use lightdepth::integrator::Options;
-use lightdepth::emitters::MapSurfaces;
+use lightdepth::scene::camera::Camera;
+use lightdepth::image::filter::FilterSampler;
+use lightdepth::method::integrator::Options;
+use lightdepth::method::map_surfaces::MapSurfaces;
 use lightdepth::map::{LightDepthMap, Occlusion};
 use lightdepth::scene::Lighting;
 
@@ -117,7 +117,7 @@ fn floor_pixels(camera: &Camera) -> (Vec<usize>, Vec<usize>) {
     (under, open)
 }
 
-fn mean_of(px: &[lightdepth::film::PixelMean], idx: &[usize], f: impl Fn(&lightdepth::film::PixelMean) -> Vec3) -> Vec3 {
+fn mean_of(px: &[lightdepth::image::film::PixelMean], idx: &[usize], f: impl Fn(&lightdepth::image::film::PixelMean) -> Vec3) -> Vec3 {
     idx.iter().map(|&i| f(&px[i])).sum::<Vec3>() / idx.len() as f32
 }
 
@@ -221,7 +221,7 @@ radius = 0.15
 "#;
     let scene = scene(&format!("{ROOM}{ball}"));
     let map = capture_map(&scene, CAPTURE_AT, (256, 128), 4, 7);
-    let inputs = scene.mesh_inputs();
+    let inputs = scene.engine_inputs(Lighting::LightDepth);
     let engine = lightdepth::accel::EmbreeEngine::new(&inputs).expect("embree");
     let surfaces = MapSurfaces::scan(&map, &engine, |g| scene.meshes[g as usize].class);
     // A table-top point straight behind the ball as seen from the capture point.
@@ -265,7 +265,7 @@ fn ld_and_truth(
     camera: &Camera,
     size: (u32, u32),
     (ld_spp, truth_spp): (u32, u32),
-) -> (Vec<lightdepth::film::PixelMean>, Vec<lightdepth::film::PixelMean>) {
+) -> (Vec<lightdepth::image::film::PixelMean>, Vec<lightdepth::image::film::PixelMean>) {
     let render = |lighting: Lighting, spp: u32| {
         let opts = Options { lighting, max_bounces: scene.settings.max_bounces, ..Options::default() };
         let s = Setup { spp, size, opts, ..Setup::default() };

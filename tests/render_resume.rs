@@ -8,7 +8,7 @@ mod common;
 use common::hard_cases::{camera, plain, room, room_map};
 use common::*;
 use glam::Vec3;
-use lightdepth::film::{Film, Region};
+use lightdepth::image::film::{Film, Region};
 use lightdepth::map::LightDepthMap;
 use lightdepth::render::Start;
 use lightdepth::scene::{AdaptiveSampling, Scene};

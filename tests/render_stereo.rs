@@ -7,8 +7,8 @@ mod common;
 
 use common::*;
 use glam::Vec3;
-use lightdepth::film::FilterSampler;
-use lightdepth::integrator::Options;
+use lightdepth::image::filter::FilterSampler;
+use lightdepth::method::integrator::Options;
 use lightdepth::scene::Lighting;
 
 const W: u32 = 256;

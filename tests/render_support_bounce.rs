@@ -11,7 +11,7 @@ mod common;
 use common::hard_cases::ceiling_lamp_map;
 use common::*;
 use glam::Vec3;
-use lightdepth::integrator::Options;
+use lightdepth::method::integrator::Options;
 
 const CAMERA: &str = r#"
 [[camera]]
@@ -102,10 +102,10 @@ fn guided_support_bounce_keeps_the_floor_light_and_cuts_its_noise() {
         .collect();
     let floor: Vec<usize> = (0..reference.len()).filter(|&i| reference[i].alpha == 0.0).collect();
     assert!(lit.len() > 100, "the objects should light part of the floor ({} pixels)", lit.len());
-    let mean = |px: &[lightdepth::film::PixelMean], set: &[usize]| {
+    let mean = |px: &[lightdepth::image::film::PixelMean], set: &[usize]| {
         set.iter().map(|&i| luminance(px[i].radiance)).sum::<f64>() / set.len() as f64
     };
-    let rel_mse = |a: &[lightdepth::film::PixelMean], b: &[lightdepth::film::PixelMean]| {
+    let rel_mse = |a: &[lightdepth::image::film::PixelMean], b: &[lightdepth::image::film::PixelMean]| {
         lit.iter()
             .map(|&i| {
                 let (x, y) = (luminance(a[i].radiance), luminance(b[i].radiance));

@@ -6,9 +6,9 @@ mod common;
 use common::*;
 use glam::{Vec2, Vec3};
 use lightdepth::accel::AccelKind;
-use lightdepth::film::FilterSampler;
-use lightdepth::integrator::Options;
-use lightdepth::texture::{Texture, srgb_to_linear};
+use lightdepth::image::filter::FilterSampler;
+use lightdepth::method::integrator::Options;
+use lightdepth::scene::texture::{Texture, srgb_to_linear};
 
 const N: u32 = 32;
 

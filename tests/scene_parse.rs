@@ -4,11 +4,11 @@
 use std::path::{Path, PathBuf};
 
 use glam::{Vec2, Vec3};
-use lightdepth::camera::Camera;
+use lightdepth::scene::camera::Camera;
 use lightdepth::map::{LightDepthMap, MapTransform, Up};
-use lightdepth::material::Material;
+use lightdepth::scene::material::Material;
 use lightdepth::scene::{Lighting, PixelFilter, Scene, SupportEstimator};
-use lightdepth::visibility::PrimClass;
+use lightdepth::core::visibility::PrimClass;
 
 const ROOT: &str = env!("CARGO_MANIFEST_DIR");
 
@@ -82,7 +82,7 @@ fn the_example_scene_says_what_it_means() {
     assert!(gold.positions.iter().all(|p| ((*p - Vec3::new(0.9, -0.4, 0.3)).length() - 0.3).abs() < 1e-5));
     assert!(gold.normals.as_ref().unwrap().iter().all(|n| (n.length() - 1.0).abs() < 1e-5));
     assert!(matches!(s.materials[gold.material as usize], Material::Conductor { roughness, .. } if roughness == 0.25));
-    assert_eq!(s.mesh_inputs().len(), s.meshes.len());
+    assert_eq!(s.engine_inputs(s.settings.lighting).len(), s.meshes.len());
     assert_eq!(s.camera(None).unwrap().name, "main");
     assert!(matches!(s.camera(Some("dome")).unwrap().camera, Camera::Fisheye { .. }));
 }
@@ -492,7 +492,7 @@ fn truncated_and_garbled_files_give_errors_not_panics() {
 
 #[test]
 fn camera_lenses_parse_and_bad_ones_are_named() {
-    use lightdepth::camera::{FovAxis, ThinLens};
+    use lightdepth::scene::camera::{FovAxis, ThinLens};
     let cam = |extra: &str| format!("[[camera]]\nname = \"shot\"\ntype = \"perspective\"\nposition = [0,0,0]\nlook_at = [0,3,4]\n{extra}");
     let parsed = |extra: &str| parse(&cam(extra)).unwrap().cameras[0].camera;
     // A 35 mm lens on a Super 35 back (24.89 mm) at f/2.8, scene in centimetres, focused on
@@ -623,7 +623,7 @@ fn adaptive_sampling_settings() {
 
 #[test]
 fn stereo_panoramas_parse_and_bad_ones_are_named() {
-    use lightdepth::camera::{Stereo, StereoLayout};
+    use lightdepth::scene::camera::{Stereo, StereoLayout};
     let cam = |extra: &str| format!("[[camera]]\nname = \"vr\"\ntype = \"equirect\"\nposition = [0,0,1.6]\n{extra}");
     match parse(&cam("stereo = \"top-bottom\"\n")).unwrap().cameras[0].camera {
         Camera::Equirect { stereo: Some(s), .. } => {
@@ -732,7 +732,7 @@ fn obj_errors_name_the_line() {
 
 #[test]
 fn lens_values_are_bounded_and_the_range_is_stated() {
-    use lightdepth::camera::ThinLens;
+    use lightdepth::scene::camera::ThinLens;
     // look_at is 5 units away: the focus distance unless focus_distance says otherwise.
     let cam = |extra: &str| format!("[[camera]]\nname = \"shot\"\ntype = \"perspective\"\nposition = [0,0,0]\nlook_at = [0,3,4]\n{extra}");
     let lens = |extra: &str| match parse(&cam(extra)).unwrap_or_else(|e| panic!("{extra}: {e}")).cameras[0].camera {

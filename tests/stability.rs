@@ -34,9 +34,9 @@ mod common;
 use common::hard_cases::*;
 use common::*;
 use glam::Vec3;
-use lightdepth::compare::metrics;
+use lightdepth::output::compare::metrics;
 use lightdepth::map::LightDepthMap;
-use lightdepth::integrator::Options;
+use lightdepth::method::integrator::Options;
 use lightdepth::scene::{Scene, SupportEstimator};
 
 const REFERENCE_SPP: u32 = 1024;

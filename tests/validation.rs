@@ -15,10 +15,11 @@ use std::sync::OnceLock;
 
 use common::*;
 use glam::{Vec2, Vec3};
-use lightdepth::camera::Camera;
-use lightdepth::compare::{Metrics, metrics};
-use lightdepth::film::{FilterSampler, PixelMean};
-use lightdepth::integrator::Options;
+use lightdepth::scene::camera::Camera;
+use lightdepth::output::compare::{Metrics, metrics};
+use lightdepth::image::film::PixelMean;
+use lightdepth::image::filter::FilterSampler;
+use lightdepth::method::integrator::Options;
 use lightdepth::map::LightDepthMap;
 use lightdepth::scene::{Lighting, Scene, SupportEstimator};
 
@@ -348,7 +349,7 @@ const FLOOR_ALBEDO: Vec3 = Vec3::new(0.45, 0.4, 0.35);
 /// the support estimator use. Returns (all texels, lamp texels, all texels re-weighted with
 /// each texel's true emitter cosine towards `p` over the one towards the capture point).
 fn texel_irradiance(map: &LightDepthMap, p: Vec3) -> (f32, f32, f32) {
-    use lightdepth::irradiance::{outside_slab, support_light_weight};
+    use lightdepth::method::irradiance::{outside_slab, support_light_weight};
     let n = Vec3::Z;
     let (mut all, mut lamp, mut true_cos) = (0.0, 0.0, 0.0);
     for y in 0..map.height() {
@@ -429,10 +430,10 @@ fn map_texels_with_true_emitter_cosines_give_the_room_irradiance() {
 /// surface the texel lies on (`emitters::MapSurfaces`), in E0 and in every pdf alike.
 #[test]
 fn e0_gives_the_lamp_its_share_of_the_irradiance() {
-    use lightdepth::emitters::MapSurfaces;
-    use lightdepth::irradiance::{CacheMesh, IrradianceCache};
+    use lightdepth::method::map_surfaces::MapSurfaces;
+    use lightdepth::method::irradiance::{CacheMesh, IrradianceCache};
     let f = fixture();
-    let inputs = f.scene.mesh_inputs();
+    let inputs = f.scene.engine_inputs(Lighting::LightDepth);
     let engine = lightdepth::accel::embree::EmbreeEngine::new(&inputs).expect("engine");
     let surfaces = MapSurfaces::scan(&f.map, &engine, |g| f.scene.meshes[g as usize].class);
     let facing = IrradianceCache::new(
@@ -515,8 +516,8 @@ fn shadows_have_the_depth_of_the_truth() {
 fn unmodelled_walls_take_their_normals_from_the_depths() {
     let f = fixture();
     let mut scene = load_scene();
-    scene.meshes.retain(|m| m.class != lightdepth::visibility::PrimClass::Environment);
-    assert!(scene.meshes.iter().all(|m| m.class != lightdepth::visibility::PrimClass::Environment));
+    scene.meshes.retain(|m| m.class != lightdepth::core::visibility::PrimClass::Environment);
+    assert!(scene.meshes.iter().all(|m| m.class != lightdepth::core::visibility::PrimClass::Environment));
     for (ci, cam) in CAMERAS.iter().enumerate() {
         let v = &f.views[ci];
         let st = &scene.settings;

@@ -31,8 +31,8 @@ use obvhs::bvh2::builder::build_bvh2_from_tris;
 use obvhs::triangle::Triangle;
 
 use super::{ALL_CLASSES, AccelError, BuildStats, MeshInput, RayEngine, prepare, ray_is_valid, triangle_normal};
-use crate::ray::{Hit, Ray};
-use crate::visibility::{PrimClass, blocking_mask};
+use crate::core::ray::{Hit, Ray};
+use crate::core::visibility::{PrimClass, blocking_mask};
 
 /// A triangle in Embree's layout minus the normal (40 bytes: traversal is bound by memory
 /// latency, so fewer cache lines beat a precomputed `Ng`). [`PackedTri::ng`] is

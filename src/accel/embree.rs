@@ -21,8 +21,8 @@ use std::time::Instant;
 use glam::Vec3;
 
 use super::{ALL_CLASSES, AccelError, BuildStats, MeshInput, RayEngine, prepare, ray_is_valid};
-use crate::ray::{Hit, Ray};
-use crate::visibility::{PrimClass, blocking_mask, blocks};
+use crate::core::ray::{Hit, Ray};
+use crate::core::visibility::{PrimClass, blocking_mask, blocks};
 
 /// The generated bindings. Only this module sees them.
 #[allow(non_camel_case_types, non_snake_case, non_upper_case_globals, dead_code, unsafe_op_in_unsafe_fn)]

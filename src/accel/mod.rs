@@ -2,7 +2,7 @@
 //!
 //! [`RayEngine`] is the one interface the integrator traces through. Two backends implement it
 //! with identical semantics: Debian's Embree 3 over FFI (`embree`) and a pure-Rust BVH (`bvh`).
-//! Occlusion applies the visibility table of [`crate::visibility`] keyed on the class of the
+//! Occlusion applies the visibility table of [`crate::core::visibility`] keyed on the class of the
 //! ray's origin and the class of each hit geometry. Geometry ids are indices into the slice of
 //! [`MeshInput`] the engine was built from.
 //!
@@ -13,15 +13,17 @@
 #![deny(unsafe_code)]
 
 pub mod bvh;
+pub mod dispatch;
 pub mod embree;
 
 pub use bvh::BvhEngine;
+pub use dispatch::{EngineFn, with_engine};
 pub use embree::{BuildQuality, EmbreeEngine, EmbreeIsa, EmbreeOptions, OcclusionMode};
 
 use glam::Vec3;
 
-use crate::ray::{Hit, Ray};
-use crate::visibility::PrimClass;
+use crate::core::ray::{Hit, Ray};
+use crate::core::visibility::PrimClass;
 
 /// One triangle mesh handed to an engine builder, borrowed for the duration of the build.
 #[derive(Clone, Copy, Debug)]
@@ -98,7 +100,7 @@ pub trait RayEngine: Send + Sync {
 }
 
 /// The bit set of `classes` that [`RayEngine::intersect_among`] takes: bit `c as u32` for class
-/// `c`, as in [`crate::visibility::blocking_mask`].
+/// `c`, as in [`crate::core::visibility::blocking_mask`].
 pub const fn class_bits(classes: &[PrimClass]) -> u32 {
     let mut m = 0;
     let mut i = 0;

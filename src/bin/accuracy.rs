@@ -17,15 +17,17 @@ use anyhow::{Context, Result, bail};
 use clap::Parser;
 use glam::{Quat, Vec3};
 
-use lightdepth::accel::{self, AccelKind, MeshInput, RayEngine, bvh::BvhEngine, embree::EmbreeEngine};
-use lightdepth::camera::Camera;
-use lightdepth::compare::{Metrics, metrics};
-use lightdepth::film::{self, Film, FilterSampler, Region};
-use lightdepth::integrator::{Integrator, Options};
+use lightdepth::accel::{self, AccelKind, RayEngine};
+use lightdepth::scene::camera::Camera;
+use lightdepth::output::compare::{Metrics, metrics};
+use lightdepth::image::film::{Film, Region};
+use lightdepth::image::filter::FilterSampler;
+use lightdepth::output::exr;
+use lightdepth::method::integrator::{Integrator, Options};
 use lightdepth::map::{LightDepthMap, MapTransform};
 use lightdepth::render::{RenderRequest, render};
 use lightdepth::scene::{Lighting, Passes, Scene, SupportEstimator};
-use lightdepth::visibility::PrimClass;
+use lightdepth::core::visibility::PrimClass;
 
 #[derive(Parser)]
 #[command(name = "accuracy", about = "Error of the light-depth method against ground truth, and its cost in time")]
@@ -188,12 +190,27 @@ fn frame<E: RayEngine>(
     (out.film, cpu, wall)
 }
 
-fn inputs_for(scene: &Scene, lighting: Lighting) -> Vec<MeshInput<'_>> {
-    let mut inputs = scene.mesh_inputs();
-    if lighting == Lighting::Full {
-        inputs.iter_mut().for_each(|m| m.class = PrimClass::Synthetic);
+/// One configuration's ladder of frames, on whichever engine [`accel::with_engine`] builds;
+/// `each` gets every rung's (spp, film, CPU seconds, wall seconds) as it is rendered.
+struct Ladder<'a> {
+    scene: &'a Scene,
+    map: &'a LightDepthMap,
+    opts: Options,
+    camera: &'a Camera,
+    size: (u32, u32),
+    rungs: &'a [u32],
+    filter: &'a FilterSampler,
+    each: &'a mut (dyn FnMut(u32, Film, f64, f64) -> Result<()> + Send),
+}
+
+impl accel::EngineFn<Result<()>> for Ladder<'_> {
+    fn call<E: RayEngine>(self, engine: &E) -> Result<()> {
+        for &spp in self.rungs {
+            let (film, secs, wall) = frame(engine, self.scene, Some(self.map), self.opts, self.camera, self.size, spp, self.filter.clone());
+            (self.each)(spp, film, secs, wall)?;
+        }
+        Ok(())
     }
-    inputs
 }
 
 fn rgb(film: &Film) -> Vec<Vec3> {
@@ -204,14 +221,14 @@ fn rgb(film: &Film) -> Vec<Vec3> {
 fn capture(scene: &Scene, at: Vec3, size: (u32, u32), spp: u32) -> Result<LightDepthMap> {
     let mut room = scene.clone();
     room.meshes.retain(|m| m.class != PrimClass::Synthetic);
-    let inputs = inputs_for(&room, Lighting::Full);
-    let engine = EmbreeEngine::new(&inputs)?;
+    let inputs = room.engine_inputs(Lighting::Full);
+    let engine = accel::EmbreeEngine::new(&inputs)?;
     let camera = Camera::Equirect { position: at, orientation: Quat::IDENTITY, stereo: None };
     let opts = options(&room, Lighting::Full, SupportEstimator::default());
     let (film, _, _) = frame(&engine, &room, None, opts, &camera, size, spp, FilterSampler::box_filter());
     let means = film.means();
     let radiance: Vec<Vec3> = means.iter().map(|p| p.radiance).collect();
-    let depth: Vec<f32> = means.iter().map(|p| if p.depth < film::MISS_DEPTH { p.depth } else { f32::INFINITY }).collect();
+    let depth: Vec<f32> = means.iter().map(|p| if p.depth < lightdepth::image::film::MISS_DEPTH { p.depth } else { f32::INFINITY }).collect();
     Ok(LightDepthMap::from_pixels(size.0 as usize, size.1 as usize, radiance, Some(depth), MapTransform::at(at), None)?)
 }
 
@@ -249,7 +266,7 @@ fn main() -> Result<()> {
         let path = scene.base_dir().join(&spec.radiance);
         let (w, h) = (map.width(), map.height());
         let depth: Vec<f32> = (0..h).flat_map(|y| (0..w).map(move |x| (x, y))).map(|(x, y)| map.texel(x, y).depth).collect();
-        if let Err(e) = film::write_map_exr(&path, w, h, map.radiance(), &depth) {
+        if let Err(e) = exr::write_map_exr(&path, w, h, map.radiance(), &depth) {
             eprintln!("accuracy: could not write the map to {}: {e}", path.display());
         }
     }
@@ -257,36 +274,34 @@ fn main() -> Result<()> {
     dir_map.make_directional();
 
     let (truth, truth_s, _) = pool.install(|| -> Result<_> {
-        let inputs = inputs_for(&scene, Lighting::Full);
-        let engine = EmbreeEngine::new(&inputs)?;
+        let inputs = scene.engine_inputs(Lighting::Full);
+        let engine = accel::EmbreeEngine::new(&inputs)?;
         let opts = options(&scene, Lighting::Full, SupportEstimator::default());
         Ok(frame(&engine, &scene, None, opts, &camera, a.size, a.truth_spp, filter.clone()))
     })?;
     eprintln!("accuracy: ground truth {}x{} at {} spp in {truth_s:.1} s", a.size.0, a.size.1, a.truth_spp);
-    film::write_exr(&truth, &a.output.join("truth.exr"), &film::ExrOptions::default())?;
+    exr::write_exr(&truth, &a.output.join("truth.exr"), &exr::ExrOptions::default())?;
     let truth_rgb = rgb(&truth);
     let all = vec![true; truth_rgb.len()];
 
     let ladder: Vec<u32> = (0..=a.max_spp.trailing_zeros()).map(|k| 1u32 << k).collect();
     let mut rows: Vec<Row> = Vec::new();
-    let ld_inputs = inputs_for(&scene, Lighting::LightDepth);
-    let (embree, bvh) = (EmbreeEngine::new(&ld_inputs)?, BvhEngine::new(&ld_inputs)?);
     for c in CONFIGS {
         let m = if c.lighting == Lighting::Directional { &dir_map } else { &map };
         let opts = Options { emitter_cosines: c.surface, ..options(&scene, c.lighting, c.estimator) };
-        for &spp in &ladder {
-            let (film, secs, wall) = pool.install(|| match c.accel {
-                AccelKind::Embree => frame(&embree, &scene, Some(m), opts, &camera, a.size, spp, filter.clone()),
-                AccelKind::Bvh => frame(&bvh, &scene, Some(m), opts, &camera, a.size, spp, filter.clone()),
-            });
+        let inputs = scene.engine_inputs(c.lighting);
+        let mut each = |spp: u32, film: Film, secs: f64, wall: f64| -> Result<()> {
             let e = metrics(&rgb(&film), &truth_rgb, &all);
             eprintln!("accuracy: {:18} {spp:5} spp {secs:8.2} CPU s ({wall:6.2} s wall)  relMSE {:.4e}  RMSE {:.4e}", c.name, e.rel_mse, e.rmse);
             if spp == a.max_spp {
                 let name = c.name.replace(' ', "-");
-                film::write_exr(&film, &a.output.join(format!("{name}.exr")), &film::ExrOptions::default())?;
+                exr::write_exr(&film, &a.output.join(format!("{name}.exr")), &exr::ExrOptions::default())?;
             }
             rows.push(Row { config: c.name, spp, seconds: secs, wall, m: e });
-        }
+            Ok(())
+        };
+        let job = Ladder { scene: &scene, map: m, opts, camera: &camera, size: a.size, rungs: &ladder, filter: &filter, each: &mut each };
+        pool.install(|| accel::with_engine(c.accel, &inputs, job))??;
     }
 
     let mut csv = String::from("config,lighting,estimator,accel,spp,cpu_seconds,wall_seconds,rel_mse,rmse,mae,max_error,mean,mean_truth\n");

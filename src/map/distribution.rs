@@ -245,7 +245,7 @@ mod tests {
         let d = Distribution2D::build(w, h, wt);
         let mut rng = 0x1234_5678_9abc_def0u64;
         let mut next = || {
-            rng = crate::sampler::mix64(rng.wrapping_add(0x9e37_79b9_7f4a_7c15));
+            rng = crate::core::hash::mix64(rng.wrapping_add(0x9e37_79b9_7f4a_7c15));
             (rng >> 40) as f32 / (1u64 << 24) as f32
         };
         let edges = [0.0f32, 0.5, 0.25, 1.0 - f32::EPSILON / 2.0];

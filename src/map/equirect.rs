@@ -13,7 +13,7 @@
 use glam::{Vec2, Vec3};
 use std::f64::consts::PI as PI64;
 
-use crate::trig;
+use crate::core::trig;
 
 const TAU: f32 = std::f32::consts::TAU;
 const PI: f32 = std::f32::consts::PI;
@@ -132,7 +132,7 @@ pub fn uv_to_dir(uv: Vec2) -> Vec3 {
 pub(crate) fn dir_from_cos_theta(cos_theta: f32, u: f32) -> Vec3 {
     let ct = cos_theta.clamp(-1.0, 1.0);
     let st = (1.0 - ct * ct).max(0.0).sqrt();
-    let (sp, cp) = crate::trig::sin_cos_turns(0.5 - u);
+    let (sp, cp) = crate::core::trig::sin_cos_turns(0.5 - u);
     Vec3::new(st * cp, st * sp, ct)
 }
 
@@ -199,7 +199,7 @@ mod tests {
     fn fast_atan2_matches_libm() {
         let mut rng = 0xdead_beef_u64;
         let mut next = || {
-            rng = crate::sampler::mix64(rng.wrapping_add(1));
+            rng = crate::core::hash::mix64(rng.wrapping_add(1));
             (rng >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
         };
         let mut worst = 0.0f64;
@@ -232,7 +232,7 @@ mod tests {
         let (w, h) = (8192usize, 4096usize);
         let mut rng = 7u64;
         let mut next = || {
-            rng = crate::sampler::mix64(rng.wrapping_add(1));
+            rng = crate::core::hash::mix64(rng.wrapping_add(1));
             (rng >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
         };
         let mut differ = 0;

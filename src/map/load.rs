@@ -334,7 +334,7 @@ fn bad_radiance(path: &Path, (x, y): (usize, usize), k: usize, value: f32, raw: 
             message: format!(
                 "radiance at pixel ({x}, {y}) channel {channel} is {raw}, and {value} after [map] intensity = {intensity}: \
                  expected a value in [0, {:e}] (lower the intensity)",
-                crate::material::MAX_RADIANCE
+                crate::core::color::MAX_RADIANCE
             ),
         };
     }

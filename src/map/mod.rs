@@ -30,7 +30,8 @@ use glam::{DVec3, Vec2, Vec3};
 use std::f64::consts::PI as PI64;
 use rayon::prelude::*;
 
-use crate::trig;
+use crate::core::color::{MAX_RADIANCE, luminance};
+use crate::core::trig;
 use distribution::Distribution2D;
 pub use transform::{MapTransform, Up, euler_xyz_deg};
 
@@ -40,18 +41,12 @@ fn sampling_weight(radiance: Vec3, solid_angle: f64) -> f64 {
     luminance(radiance) as f64 * solid_angle
 }
 
-/// Can a map pixel have this radiance component? In [0, [`crate::material::MAX_RADIANCE`]]
+/// Can a map pixel have this radiance component? In [0, [`MAX_RADIANCE`]]
 /// (the emitters' bound): larger finite values overflowed the `f32` sums of the sampling
 /// distribution, and the light they stood for was dropped.
 #[inline]
 pub(crate) fn usable_radiance(v: f32) -> bool {
-    (0.0..=crate::material::MAX_RADIANCE).contains(&v)
-}
-
-/// Rec. 709 / sRGB-primaries luminance of linear RGB.
-#[inline]
-pub fn luminance(c: Vec3) -> f32 {
-    0.2126 * c.x + 0.7152 * c.y + 0.0722 * c.z
+    (0.0..=MAX_RADIANCE).contains(&v)
 }
 
 /// Everything that can go wrong building or loading a map. Every message names the file (or
@@ -72,7 +67,7 @@ pub enum MapError {
     Subsampled { path: PathBuf, channel: String, sampling: (usize, usize) },
     #[error("{source_name}: size mismatch: {what} is {got_w}x{got_h}, expected {want_w}x{want_h}")]
     SizeMismatch { source_name: String, what: String, got_w: usize, got_h: usize, want_w: usize, want_h: usize },
-    #[error("{source_name}: radiance at pixel ({x}, {y}) channel {channel} is {value}: expected a value in [0, {:e}]", crate::material::MAX_RADIANCE)]
+    #[error("{source_name}: radiance at pixel ({x}, {y}) channel {channel} is {value}: expected a value in [0, {:e}]", MAX_RADIANCE)]
     BadRadiance { source_name: String, x: usize, y: usize, channel: char, value: f32 },
     #[error("{source_name}: invalid map: {message}")]
     Invalid { source_name: String, message: String },
@@ -348,7 +343,7 @@ impl LightDepthMap {
     }
 
     /// Feed what the map's lighting depends on (size, radiance, depth, transform) to `d`.
-    pub fn digest(&self, d: &mut crate::resume::Digest) {
+    pub fn digest(&self, d: &mut crate::core::checksum::Digest) {
         d.u32(self.width as u32);
         d.u32(self.height as u32);
         d.vec3s(&self.radiance);

@@ -166,7 +166,7 @@ pub struct MaterialTable {
 pub struct MeshTable {
     /// Unique among the meshes (kept with its place, for the duplicate-name error).
     pub name: Option<Spanned<String>>,
-    pub class: Option<Spanned<Parsed<crate::visibility::PrimClass>>>,
+    pub class: Option<Spanned<Parsed<crate::core::visibility::PrimClass>>>,
     pub material: Option<Spanned<String>>,
     pub file: Option<Spanned<String>>,
     pub shape: Option<Spanned<String>>,

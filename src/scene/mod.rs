@@ -11,11 +11,14 @@
 // NaN-rejecting comparisons (`!(x > 0.0)`) are deliberate throughout.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
+pub mod camera;
 pub mod file;
+pub mod material;
 pub mod mesh;
 mod obj_lines;
 mod ply_lines;
 pub mod settings;
+pub mod texture;
 
 use std::collections::HashMap;
 use std::ops::Range;
@@ -26,11 +29,11 @@ use glam::{Vec2, Vec3};
 use toml::Spanned;
 
 use crate::accel::MeshInput;
-use crate::camera::{Camera, CameraPart, FovAxis, MAX_PERSPECTIVE_FOV, MIN_FOV, NamedCamera, Stereo, StereoLayout, ThinLens, fov_from_focal_length};
+use crate::scene::camera::{Camera, CameraPart, FovAxis, MAX_PERSPECTIVE_FOV, MIN_FOV, NamedCamera, Stereo, StereoLayout, ThinLens, fov_from_focal_length};
 use crate::map::{LightDepthMap, MapError, MapSpec, MapTransform, Up, euler_xyz_deg};
-use crate::material::{ConductorPreset, Material};
-use crate::texture::Texture;
-use crate::visibility::PrimClass;
+use crate::scene::material::{ConductorPreset, Material};
+use crate::scene::texture::Texture;
+use crate::core::visibility::PrimClass;
 
 pub use mesh::{FileError, MeshTransform, RawMesh};
 pub use settings::{MAX_FRAME_SIDE, AdaptiveSampling, ExrCompression, LightPatches, Lighting, Passes, PixelFilter, RenderSettings, SamplerKind, SupportBounce, SupportEstimator};
@@ -266,11 +269,20 @@ impl Scene {
         }
     }
 
-    /// The meshes as ray-engine input (geometry id = index into [`Scene::meshes`]).
-    pub fn mesh_inputs(&self) -> Vec<MeshInput<'_>> {
+    /// The meshes as ray-engine input for a render in `lighting` (geometry id = index into
+    /// [`Scene::meshes`]). In full lighting every mesh is ordinary geometry that blocks light, so
+    /// each is synthetic there, whatever its class in the file; the map-lit modes keep the
+    /// classes, which the engine's occlusion table reads.
+    pub fn engine_inputs(&self, lighting: Lighting) -> Vec<MeshInput<'_>> {
         self.meshes
             .iter()
-            .map(|m| MeshInput { name: &m.name, positions: &m.positions, indices: &m.indices, class: m.class })
+            .map(|m| {
+                let class = match lighting {
+                    Lighting::Full => PrimClass::Synthetic,
+                    Lighting::LightDepth | Lighting::Directional => m.class,
+                };
+                MeshInput { name: &m.name, positions: &m.positions, indices: &m.indices, class }
+            })
             .collect()
     }
 

@@ -35,7 +35,7 @@ pub enum SupportEstimator {
     ControlVariate,
 }
 
-/// What a map pixel's light is as a patch (see [`crate::emitters`]).
+/// What a map pixel's light is as a patch (see [`crate::method::map_surfaces`]).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Hash)]
 pub enum LightPatches {
     /// A patch on the surface the pixel's light lies on, seen from each receiver at its true
@@ -58,7 +58,7 @@ pub enum SupportBounce {
     Cosine,
 }
 
-/// How sample values are generated (see [`crate::sampler`]).
+/// How sample values are generated (see [`crate::shading::sampler`]).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Hash)]
 pub enum SamplerKind {
     /// Owen-scrambled Sobol points, stratified per dimension pair (`"sobol"`).
@@ -306,7 +306,7 @@ pub struct RenderSettings {
     pub clamp_indirect: Option<f32>,
     /// Roughness (as materials give it; GGX α = roughness²) that mirrors, smooth conductors and
     /// glass take on paths that have already scattered diffusely
-    /// ([`crate::bsdf::Bsdf::regularized`]); `None` = exact specular caustics.
+    /// ([`crate::shading::bsdf::Bsdf::regularized`]); `None` = exact specular caustics.
     pub caustic_roughness: Option<f32>,
     pub lighting: Lighting,
     pub support_estimator: SupportEstimator,

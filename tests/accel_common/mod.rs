@@ -3,7 +3,7 @@
 
 use glam::Vec3;
 use lightdepth::accel::{BvhEngine, EmbreeEngine, EmbreeOptions, MeshInput, OcclusionMode, RayEngine};
-use lightdepth::visibility::PrimClass;
+use lightdepth::core::visibility::PrimClass;
 
 /// An owned mesh; `input()` borrows it as a `MeshInput`.
 #[derive(Clone, Debug)]

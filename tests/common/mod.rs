@@ -7,14 +7,15 @@ pub mod hard_cases;
 use std::path::Path;
 
 use glam::Vec3;
-use lightdepth::accel::{self, AccelKind, MeshInput, RayEngine, bvh::BvhEngine, embree::EmbreeEngine};
-use lightdepth::camera::Camera;
-use lightdepth::film::{Film, FilterSampler, PixelMean, Region};
-use lightdepth::integrator::{Counters, Integrator, Options};
+use lightdepth::accel::{self, AccelKind, RayEngine};
+use lightdepth::scene::camera::Camera;
+use lightdepth::image::film::{Film, PixelMean, Region};
+use lightdepth::image::filter::FilterSampler;
+use lightdepth::method::integrator::{Counters, Integrator, Options};
 use lightdepth::map::{LightDepthMap, MapTransform};
 use lightdepth::render::{RenderRequest, render_from};
 use lightdepth::scene::{Lighting, Scene};
-use lightdepth::visibility::PrimClass;
+use lightdepth::core::visibility::PrimClass;
 
 /// A grey room [-2, 2]² × [0, 3]: a support floor (material `grey`, albedo 0.5) and an inward
 /// environment box whose floor lies 1 mm below it.
@@ -69,7 +70,7 @@ pub struct Setup {
     pub region: Option<Region>,
     pub opts: Options,
     pub seed: u64,
-    pub sampler: lightdepth::sampler::SamplerKind,
+    pub sampler: lightdepth::shading::sampler::SamplerKind,
     /// Pixel filter; `None` is the default Gaussian of radius 1.5.
     pub filter: Option<FilterSampler>,
     pub passes: lightdepth::scene::Passes,
@@ -92,7 +93,7 @@ impl Default for Setup {
             region: None,
             opts: Options::default(),
             seed: 1,
-            sampler: lightdepth::sampler::SamplerKind::Sobol,
+            sampler: lightdepth::shading::sampler::SamplerKind::Sobol,
             filter: None,
             passes: lightdepth::scene::Passes::All,
             adaptive: None,
@@ -113,6 +114,21 @@ pub struct Rendered {
 impl Rendered {
     pub fn means(&self) -> Vec<PixelMean> {
         self.film.means()
+    }
+}
+
+/// A render of the helpers below, for whichever engine [`accel::with_engine`] builds.
+struct Job<'a> {
+    scene: &'a Scene,
+    map: Option<&'a LightDepthMap>,
+    s: &'a Setup,
+    camera: &'a Camera,
+    filter: FilterSampler,
+}
+
+impl accel::EngineFn<Rendered> for Job<'_> {
+    fn call<E: RayEngine>(self, engine: &E) -> Rendered {
+        run(engine, self.scene, self.map, self.s, self.camera, self.filter)
     }
 }
 
@@ -161,15 +177,10 @@ pub fn render_with_camera(
     camera: &Camera,
     filter: FilterSampler,
 ) -> Rendered {
-    let mut inputs: Vec<MeshInput> = scene.mesh_inputs();
-    if s.opts.lighting == Lighting::Full {
-        inputs.iter_mut().for_each(|m| m.class = PrimClass::Synthetic);
-    }
+    let inputs = scene.engine_inputs(s.opts.lighting);
     let pool = accel::thread_pool(s.threads).expect("thread pool");
-    pool.install(|| match s.accel {
-        AccelKind::Embree => run(&EmbreeEngine::new(&inputs).expect("embree"), scene, map, s, camera, filter),
-        AccelKind::Bvh => run(&BvhEngine::new(&inputs).expect("bvh"), scene, map, s, camera, filter),
-    })
+    let job = Job { scene, map, s, camera, filter };
+    pool.install(|| accel::with_engine(s.accel, &inputs, job)).expect("engine build")
 }
 
 /// Every pass of every pixel is finite.
@@ -206,7 +217,7 @@ pub fn capture_map(scene: &Scene, at: Vec3, size: (u32, u32), spp: u32, seed: u6
     let means = r.means();
     let radiance: Vec<Vec3> = means.iter().map(|p| p.radiance).collect();
     let depth: Vec<f32> =
-        means.iter().map(|p| if p.depth < lightdepth::film::MISS_DEPTH { p.depth } else { f32::INFINITY }).collect();
+        means.iter().map(|p| if p.depth < lightdepth::image::film::MISS_DEPTH { p.depth } else { f32::INFINITY }).collect();
     LightDepthMap::from_pixels(size.0 as usize, size.1 as usize, radiance, Some(depth), MapTransform::at(at), None)
         .expect("captured map is valid")
 }

@@ -11,7 +11,8 @@
 use glam::{Vec2, Vec3};
 use std::f32::consts::{FRAC_1_PI, PI};
 
-use crate::trig::{sin_cos_small, sin_cos_turns};
+use crate::core::sampling::concentric_disk;
+use crate::core::trig::sin_cos_turns;
 
 /// An orthonormal frame around a normal.
 #[derive(Clone, Copy, Debug)]
@@ -75,26 +76,6 @@ pub fn cosine_hemisphere(u: Vec2) -> Vec3 {
     let d = concentric_disk(u);
     let z = (1.0 - d.length_squared()).max(0.0).sqrt();
     Vec3::new(d.x, d.y, z)
-}
-
-/// Shirley–Chiu concentric map from the unit square to the unit disk.
-#[inline]
-pub fn concentric_disk(u: Vec2) -> Vec2 {
-    let o = u * 2.0 - Vec2::ONE;
-    if o.x == 0.0 && o.y == 0.0 {
-        return Vec2::ZERO;
-    }
-    // θ = φ in the first case and π/2 − φ in the second, with |φ| ≤ π/4. Which case holds is a
-    // coin flip per sample, so both are computed and selected instead of branched on (a
-    // mispredicted branch costs more than the few extra multiplies).
-    // The selects are blends by m ∈ {0, 1} (exact: one term is ±0), which the compiler keeps
-    // branch-free.
-    let m = (o.x.abs() > o.y.abs()) as u32 as f32;
-    let blend = |x: f32, y: f32| m * x + (1.0 - m) * y;
-    let (r, t) = (blend(o.x, o.y), blend(o.y, o.x));
-    let (s, c) = sin_cos_small((PI / 4.0) * (t / r));
-    let (a, b) = (r * c, r * s);
-    Vec2::new(blend(a, b), blend(b, a))
 }
 
 /// Unpolarized Fresnel reflectance of a conductor with complex IOR `eta + i k`, per channel.
@@ -510,7 +491,7 @@ mod tests {
     }
 
     fn hash_u(i: u32, k: u32) -> f32 {
-        let h = crate::sampler::mix64(((i as u64) << 32) | k as u64);
+        let h = crate::core::hash::mix64(((i as u64) << 32) | k as u64);
         (h >> 40) as f32 / (1u64 << 24) as f32
     }
 

@@ -25,8 +25,8 @@ use rayon::prelude::*;
 
 use crate::accel::RayEngine;
 use crate::map::{HIDDEN_MARGIN, LightDepthMap};
-use crate::ray::Ray;
-use crate::visibility::PrimClass;
+use crate::core::ray::Ray;
+use crate::core::visibility::PrimClass;
 
 /// Smallest emitter cosine towards the map origin that is trusted: a surface seen more obliquely
 /// than ~84° from the capture point has a footprint the map cannot resolve.
@@ -280,7 +280,7 @@ fn first_modelled_hit<E: RayEngine>(
     engine: &E,
     class_of: &(impl Fn(u32) -> PrimClass + Sync),
     mut ray: Ray,
-) -> Option<crate::ray::Hit> {
+) -> Option<crate::core::ray::Hit> {
     for _ in 0..64 {
         let h = engine.intersect(&ray)?;
         if class_of(h.geom_id) != PrimClass::Synthetic {
@@ -551,7 +551,7 @@ pub(crate) fn random_surfaces(w: usize, h: usize, seed: u64) -> MapSurfaces {
     let normals = [Vec3::Z, Vec3::new(0.6, 0.0, 0.8), Vec3::X];
     let mut rng = seed;
     let mut next = |k: u64| {
-        rng = crate::sampler::mix64(rng.wrapping_add(0x9e37_79b9_7f4a_7c15));
+        rng = crate::core::hash::mix64(rng.wrapping_add(0x9e37_79b9_7f4a_7c15));
         rng % k
     };
     // Mostly one normal, so that uniform footprints occur; some pixels without a normal.
@@ -594,7 +594,7 @@ mod tests {
     /// the capture point) away from the room's edges, and nothing at the poles.
     #[test]
     fn depth_gradient_gives_the_walls_normals() {
-        let map = crate::support_lights::tests::room();
+        let map = crate::method::support_lights::tests::room();
         let o = map.transform().origin;
         let (w, h) = (map.width(), map.height());
         let mut checked = 0;
@@ -666,7 +666,7 @@ mod tests {
         let s = random_surfaces(w, h, 0x2545_f491_4f6c_dd1d);
         let mut rng = 0x9e37_79b9_7f4a_7c15u64;
         let mut next = |k: u64| {
-            rng = crate::sampler::mix64(rng.wrapping_add(0x2545_f491_4f6c_dd1d));
+            rng = crate::core::hash::mix64(rng.wrapping_add(0x2545_f491_4f6c_dd1d));
             rng % k
         };
         let map = LightDepthMap::from_pixels(w, h, vec![Vec3::ONE; w * h], Some(vec![1.0; w * h]), Default::default(), None).unwrap();

@@ -22,7 +22,7 @@ pub enum StitchError {
     #[error("{0}")]
     Mismatch(String),
     #[error(transparent)]
-    Write(#[from] crate::film::FilmError),
+    Write(#[from] crate::output::atomic::WriteError),
 }
 
 /// One region render as read back.
@@ -51,7 +51,7 @@ pub struct Part {
 pub fn read_part(path: &Path) -> Result<Part, StitchError> {
     use exr::prelude::*;
     let err = |message: String| StitchError::Read { path: path.to_path_buf(), message };
-    let img = read_all_flat_layers_from_file(path).map_err(|e| err(crate::compare::read_failure(path, e)))?;
+    let img = read_all_flat_layers_from_file(path).map_err(|e| err(crate::output::compare::read_failure(path, e)))?;
     if img.layer_data.len() != 1 {
         return Err(err(format!("it has {} parts; a region render has one", img.layer_data.len())));
     }
@@ -89,11 +89,11 @@ pub fn read_part(path: &Path) -> Result<Part, StitchError> {
     })
 }
 
-/// lightdepth's name for an exr crate compression method (the one [`crate::film`] writes it
+/// lightdepth's name for an exr crate compression method (the one [`crate::image::film`] writes it
 /// with, whatever its parameters).
 fn compression_of(c: exr::compression::Compression) -> Option<ExrCompression> {
     let d = std::mem::discriminant(&c);
-    ExrCompression::ALL.iter().copied().find(|&e| std::mem::discriminant(&crate::film::exr_method(e)) == d)
+    ExrCompression::ALL.iter().copied().find(|&e| std::mem::discriminant(&crate::output::exr::exr_method(e)) == d)
 }
 
 /// The parts joined: a region (the smallest rectangle holding them all) of the frame.
@@ -250,7 +250,7 @@ pub fn write(s: &Stitched, path: &Path, exposure: f32, compression: ExrCompressi
                 AnyChannel::new(n.as_str(), samples)
             })
             .collect();
-    let window = crate::film::ExrWindow { frame: s.frame, origin: s.origin, size: s.size };
+    let window = crate::output::exr::ExrWindow { frame: s.frame, origin: s.origin, size: s.size };
     let text: Vec<(String, String)> = s.text.iter().map(|(k, v)| (k.clone(), v.clone())).collect();
     let get = |n: &str| s.channels.get(n);
     let n = s.size.0 * s.size.1;
@@ -260,9 +260,9 @@ pub fn write(s: &Stitched, path: &Path, exposure: f32, compression: ExrCompressi
         _ => vec![Vec3::ZERO; n],
     };
     // The EXR and its preview are renamed into place together.
-    crate::film::write_together(|| {
-        crate::film::write_exr_channels(path, &window, list, Some(&s.comments), &text, compression)?;
-        crate::film::write_png_rgb(&path.with_extension("png"), s.size.0 as u32, s.size.1 as u32, &rgb, exposure)
+    crate::output::atomic::write_together(|| {
+        crate::output::exr::write_exr_channels(path, &window, list, Some(&s.comments), &text, compression)?;
+        crate::output::png::write_png_rgb(&path.with_extension("png"), s.size.0 as u32, s.size.1 as u32, &rgb, exposure)
     })?;
     Ok(())
 }

@@ -128,7 +128,7 @@ mod tests {
     fn offset_clears_the_exact_plane_by_the_interpolation_bound() {
         let mut rng = 0x9e37_79b9_7f4a_7c15u64;
         let mut next = || {
-            rng = crate::sampler::mix64(rng.wrapping_add(0x9e37_79b9_7f4a_7c15));
+            rng = crate::core::hash::mix64(rng.wrapping_add(0x9e37_79b9_7f4a_7c15));
             (rng >> 40) as f32 / (1u64 << 24) as f32
         };
         for &scale in &[1.0f32, 1e3, 1e4, 1e5, 1e6] {

@@ -19,21 +19,22 @@ use std::f32::consts::PI;
 use glam::{Vec2, Vec3};
 
 use crate::accel::RayEngine;
-use crate::bsdf::{Bsdf, Frame, cosine_hemisphere};
-use crate::film::SampleValue;
-use crate::light_passes::{LightPass, LightSums, Lobe, Route, pass_for};
-use crate::irradiance::{CacheMesh, IrradianceCache, support_sample_weight};
-use crate::support_lights::SupportLights;
-use crate::support_bounce::SyntheticBounds;
-use crate::lights::{TriangleLights, luminance};
-use crate::emitters::MapSurfaces;
+use crate::shading::bsdf::{Bsdf, Frame, cosine_hemisphere};
+use crate::image::film::SampleValue;
+use crate::image::light_passes::{LightPass, LightSums, Lobe, Route, pass_for};
+use crate::method::irradiance::{CacheMesh, IrradianceCache, support_sample_weight};
+use crate::method::support_lights::SupportLights;
+use crate::method::support_bounce::SyntheticBounds;
+use crate::core::color::luminance;
+use crate::shading::emissive::TriangleLights;
+use crate::method::map_surfaces::MapSurfaces;
 use crate::map::{LightDepthMap, MapPoint, Occlusion};
-use crate::material::Material;
-use crate::ray::{Hit, Ray, interpolation_error, offset_origin, offset_origin_coarse};
-use crate::sampler::Sampler;
-use crate::texture::Texture;
+use crate::scene::material::Material;
+use crate::core::ray::{Hit, Ray, interpolation_error, offset_origin, offset_origin_coarse};
+use crate::shading::sampler::Sampler;
+use crate::scene::texture::Texture;
 use crate::scene::{Lighting, Scene, SupportEstimator};
-use crate::visibility::PrimClass;
+use crate::core::visibility::PrimClass;
 
 /// Sampler dimension pairs reserved per path vertex.
 const DIMS_PER_VERTEX: u32 = 8;
@@ -59,7 +60,7 @@ pub struct Options {
     /// Relative margin by which shadow rays stop short of a reconstructed light point.
     pub shadow_margin: f32,
     /// Weight map lights by their true emitter cosines, with normals from the modelled room or
-    /// the map's depth gradient ([`crate::emitters`], the scene's `light_patches = "surface"`,
+    /// the map's depth gradient ([`crate::method::map_surfaces`], the scene's `light_patches = "surface"`,
     /// the default) instead of
     /// DESIGN §2's facing patch. It gives the lamp its true share of E0, so that synthetic
     /// objects' shadows on support surfaces get their true depth (docs/accuracy.md).
@@ -182,7 +183,7 @@ pub struct Integrator<'a, E: RayEngine> {
 /// Where a shadow ray to an emitter sample `ls` ends: the sample point lifted off its triangle
 /// towards the receiver (by the coarse bound: the ray only ends a little early).
 #[inline]
-fn shadow_end(ls: &crate::lights::TriangleLightSample) -> Vec3 {
+fn shadow_end(ls: &crate::shading::emissive::TriangleLightSample) -> Vec3 {
     offset_origin_coarse(ls.position, if ls.normal.dot(ls.wi) > 0.0 { -ls.normal } else { ls.normal })
 }
 
@@ -273,7 +274,7 @@ fn emission_of(m: &Material) -> Option<(Vec3, bool)> {
 }
 
 impl<'a, E: RayEngine> Integrator<'a, E> {
-    /// Set up for `scene` traced through `engine` (built from `scene.mesh_inputs()` in order).
+    /// Set up for `scene` traced through `engine` (built from `scene.engine_inputs(..)` in order).
     /// `map` is required for the map-lit modes; in `directional` mode it must already be
     /// directional ([`LightDepthMap::make_directional`]).
     pub fn new(engine: &'a E, scene: &'a Scene, map: Option<&'a LightDepthMap>, opts: Options) -> Self {
@@ -358,7 +359,7 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
     }
 
     /// The emitter-cosine factor of a positioned map light of pixel `(x, y)` reached along unit
-    /// `wi` (see [`crate::emitters`]); 1 with facing patches or without surfaces.
+    /// `wi` (see [`crate::method::map_surfaces`]); 1 with facing patches or without surfaces.
     // Always: the path loop has a copy with and one without light passes, and one call site
     // each no longer gets the inliner's bonus for a function's only caller.
     #[inline(always)]
@@ -408,7 +409,7 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
     }
 
     /// A warning for the user when the map's depths do not fit the modelled room (see
-    /// [`crate::emitters::DepthAgreement`]); `None` when they do, or without a room to test.
+    /// [`crate::method::map_surfaces::DepthAgreement`]); `None` when they do, or without a room to test.
     pub fn map_depth_warning(&self) -> Option<String> {
         let s = self.surfaces.as_ref()?;
         s.agreement().warning(s.origin())
@@ -769,7 +770,7 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
     }
 
     /// [`Self::li_traced`], also splitting the sample's light into `split` by light pass
-    /// ([`crate::light_passes`]). The beauty is [`Self::li_traced`]'s bit for bit.
+    /// ([`crate::image::light_passes`]). The beauty is [`Self::li_traced`]'s bit for bit.
     #[inline]
     pub fn li_traced_split(
         &self,
@@ -1155,7 +1156,7 @@ fov = 40.0
             }
         }
         let map = LightDepthMap::from_pixels(w, h, radiance, Some(depth), crate::map::MapTransform::at(origin), None).unwrap();
-        let engine = crate::accel::EmbreeEngine::new(&scene.mesh_inputs()).unwrap();
+        let engine = crate::accel::EmbreeEngine::new(&scene.engine_inputs(scene.settings.lighting)).unwrap();
         let it = Integrator::new(&engine, &scene, Some(&map), Options::default());
         let p = Vec3::new(3.0, 0.0, 0.28); // the ball's underside
         let (mut on_support, mut elsewhere) = (0, 0);
@@ -1187,13 +1188,13 @@ fov = 40.0
     #[test]
     fn surface_m_fast_path_equals_the_general_one() {
         let (w, h) = (9usize, 6usize);
-        let surfaces = crate::emitters::random_surfaces(w, h, 0x5851_f42d_4c95_7f2d);
+        let surfaces = crate::method::map_surfaces::random_surfaces(w, h, 0x5851_f42d_4c95_7f2d);
         let general = surfaces.without_uniform();
         let radiance: Vec<Vec3> = (0..w * h).map(|i| Vec3::new(i as f32 * 0.37 % 1.0, (i * i) as f32 % 3.0, 0.5)).collect();
         let map = LightDepthMap::from_pixels(w, h, radiance, Some(vec![2.0; w * h]), Default::default(), None).unwrap();
         let mut rng = 0x2545_f491_4f6c_dd1du64;
         let mut next = || {
-            rng = crate::sampler::mix64(rng.wrapping_add(0x9e37_79b9_7f4a_7c15));
+            rng = crate::core::hash::mix64(rng.wrapping_add(0x9e37_79b9_7f4a_7c15));
             (rng >> 40) as f32 / (1u64 << 24) as f32
         };
         let normals = [Vec3::Z, Vec3::new(0.6, 0.0, 0.8), Vec3::X, Vec3::new(0.0, 0.48, 0.877).normalize(), Vec3::NEG_Z];

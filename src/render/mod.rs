@@ -16,15 +16,16 @@ use glam::{Vec2, Vec3};
 use rayon::prelude::*;
 
 use crate::accel::{RayEngine, class_bits};
-use crate::camera::{Camera, PreparedCamera};
-use crate::cryptomatte::IdCounts;
-use crate::light_passes::LightSums;
-use crate::film::{Film, FilterSampler, PixelSum, Region, SampleValue};
-use crate::integrator::{Counters, Integrator};
-use crate::ray::Ray;
-use crate::sampler::{Sampler, SamplerKind};
+use crate::scene::camera::{Camera, PreparedCamera};
+use crate::image::cryptomatte::IdCounts;
+use crate::image::light_passes::LightSums;
+use crate::image::film::{Film, PixelSum, Region, SampleValue};
+use crate::image::filter::FilterSampler;
+use crate::method::integrator::{Counters, Integrator};
+use crate::core::ray::Ray;
+use crate::shading::sampler::{Sampler, SamplerKind};
 use crate::scene::{AdaptiveSampling, Passes};
-use crate::visibility::PrimClass;
+use crate::core::visibility::PrimClass;
 
 /// What to render.
 pub struct RenderRequest<'a> {
@@ -48,7 +49,7 @@ pub struct RenderRequest<'a> {
     pub progress: bool,
     /// Count each pixel's samples per mesh for the ID mattes ([`Film::ids`]).
     pub cryptomatte: bool,
-    /// Split each sample's light by light pass ([`Film::lights`], [`crate::light_passes`]).
+    /// Split each sample's light by light pass ([`Film::lights`], [`crate::image::light_passes`]).
     pub light_passes: bool,
 }
 
@@ -689,7 +690,7 @@ mod tests {
     /// converge. Each brings its own ray queries per sample so far.
     #[test]
     fn work_left_follows_each_pixels_prediction() {
-        use crate::film::{Film, Region, SampleValue};
+        use crate::image::film::{Film, Region, SampleValue};
         let plan = passes(64); // 1, 1, 2, 4, 8, 16, 16, 16: ends 1, 2, 4, 8, 16, 32, 48, 64
         let mut film = Film::new(3, 1, Region::full(3, 1));
         // 16 samples each: pixel 0 constant (converged), pixels 1 and 2 noisy; 1, 2 and 4 ray

@@ -24,11 +24,11 @@ use std::sync::{OnceLock, RwLock};
 
 use glam::{DVec3, Vec3};
 
-use crate::trig;
-use crate::bsdf::Frame;
-use crate::emitters::{MIN_COS_ORIGIN, MapSurfaces};
+use crate::core::trig;
+use crate::shading::bsdf::Frame;
+use crate::method::map_surfaces::{MIN_COS_ORIGIN, MapSurfaces};
 use crate::map::{LightDepthMap, MapLightSample};
-use crate::visibility::PrimClass;
+use crate::core::visibility::PrimClass;
 
 /// Half-thickness of the receiver-plane slab, relative to the light's depth.
 pub const SLAB: f32 = 2e-3;
@@ -55,7 +55,7 @@ pub fn support_light_weight(h: f32, d2: f32, area: f32) -> f32 {
     if w.is_finite() { w } else { 0.0 }
 }
 
-/// [`support_light_weight`] times the emitter-cosine factor ([`crate::emitters::cos_ratio`])
+/// [`support_light_weight`] times the emitter-cosine factor ([`crate::method::map_surfaces::cos_ratio`])
 /// for one positioned texel at `x` with emitter normal `e` and `inv_co` = 1/cos_o (0: facing
 /// model), branch-free.
 #[inline(always)]
@@ -74,7 +74,7 @@ fn texel_term(p: Vec3, n: Vec3, x: [f32; 3], area: f32, slab: f32, e: [f32; 3], 
 /// The support estimator's weight `M·cos·dω_p / pdf` of one map light sample `ls` at receiver
 /// `p` with unit normal `n`, in the regularized patch model that E0 sums, so that its expectation
 /// over any distribution of map lights whose pdf `ls` carries (`LightDepthMap::sample`, the
-/// support guides of [`crate::support_lights`]) is exactly what [`IrradianceCache::exact`]
+/// support guides of [`crate::method::support_lights`]) is exactly what [`IrradianceCache::exact`]
 /// computes (up to the pixel-centre approximation). Zero below the horizon and for texels in the receiver's slab.
 pub fn support_sample_weight(map: &LightDepthMap, p: Vec3, n: Vec3, ls: &MapLightSample) -> Vec3 {
     let cos = n.dot(ls.wi);
@@ -134,7 +134,7 @@ struct TexelSet {
     area: Vec<f32>,
     slab: Vec<f32>,
     /// Emitter normal (facing the map origin) and 1/cos_o, for the true-cosine patch of
-    /// [`crate::emitters`]; `inv_co = 0` keeps the facing model for that texel.
+    /// [`crate::method::map_surfaces`]; `inv_co = 0` keeps the facing model for that texel.
     ex: Vec<f32>,
     ey: Vec<f32>,
     ez: Vec<f32>,
@@ -158,7 +158,7 @@ impl TexelSet {
                     for x_px in bx..(bx + f).min(w) {
                         let t = map.texel(x_px, y);
                         let m = t.radiance.as_dvec3() * t.solid_angle as f64;
-                        let lum = crate::lights::luminance(t.radiance) as f64 * t.solid_angle as f64 + 1e-30;
+                        let lum = crate::core::color::luminance(t.radiance) as f64 * t.solid_angle as f64 + 1e-30;
                         match t.position {
                             Some(x) => {
                                 let z = t.depth as f64;
@@ -339,7 +339,7 @@ pub struct CacheMesh<'a> {
 
 impl IrradianceCache {
     /// Build for the support meshes among `meshes` (all meshes, in engine geometry order).
-    /// `surfaces` gives the texels' emitter normals ([`crate::emitters`]); `None` keeps the
+    /// `surfaces` gives the texels' emitter normals ([`crate::method::map_surfaces`]); `None` keeps the
     /// facing-patch model for all of them.
     pub fn new<'a>(
         map: &LightDepthMap,

@@ -11,7 +11,7 @@ use std::f32::consts::PI;
 
 use glam::{BVec4A, Vec2, Vec3, Vec4};
 
-use crate::bsdf::{Frame, cosine_hemisphere};
+use crate::shading::bsdf::{Frame, cosine_hemisphere};
 
 /// Most bounding spheres kept: the sample and its pdf visit every one.
 pub const MAX_SPHERES: usize = 16;
@@ -250,7 +250,7 @@ impl SyntheticBounds {
             let cos_max = m.cos_max[g][j];
             let cos_t = (1.0 - one_minus).max(cos_max);
             let sin_t = (one_minus * (2.0 - one_minus)).max(0.0).sqrt();
-            let (sp, cp) = crate::trig::sin_cos_turns(u.y);
+            let (sp, cp) = crate::core::trig::sin_cos_turns(u.y);
             (Frame::from_normal(axis).to_world(Vec3::new(sin_t * cp, sin_t * sp, cos_t)), Some(pick))
         };
         let pdf = self.mixture_pdf(&m, p, n, wi, own);
@@ -274,7 +274,7 @@ impl SyntheticBounds {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::sampler::mix64;
+    use crate::core::hash::mix64;
 
     fn uniforms(seed: u64) -> impl FnMut() -> f32 {
         let mut s = seed;

@@ -16,9 +16,9 @@
 
 use glam::{Quat, Vec2, Vec3};
 
-use crate::bsdf::concentric_disk;
+use crate::core::sampling::concentric_disk;
 use crate::map::equirect::{safe_normalize, uv_to_dir};
-use crate::ray::Ray;
+use crate::core::ray::Ray;
 
 /// A projection and its placement.
 #[derive(Clone, Copy, Debug, PartialEq)]

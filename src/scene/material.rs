@@ -9,11 +9,7 @@ use glam::Vec3;
 use std::fmt;
 use std::str::FromStr;
 
-/// The largest emitted radiance a material may have (per component). Far above any physical
-/// light (the sun's disc is about 2·10⁷ W/(sr·m²)), and low enough that the film's sums of
-/// samples (and their squares, for adaptive sampling) stay finite in `f32`: an emitter of
-/// 3·10³⁸, still a finite `f32`, put Inf pixels in the image.
-pub const MAX_RADIANCE: f32 = 1e16;
+use crate::core::color::MAX_RADIANCE;
 
 /// A surface material.
 #[derive(Clone, Copy, Debug, PartialEq)]

@@ -11,7 +11,7 @@ use std::path::{Path, PathBuf};
 
 use glam::Vec3;
 
-use crate::film::{self, FilmError};
+use crate::output::atomic::{WriteError, write_atomically};
 
 /// A loaded image: RGB plus every other channel by name.
 #[derive(Clone, Debug)]
@@ -38,7 +38,7 @@ pub enum CompareError {
     #[error("the mask selects no pixel")]
     EmptyMask,
     #[error(transparent)]
-    Write(#[from] FilmError),
+    Write(#[from] WriteError),
 }
 
 /// What went wrong reading `path` as OpenEXR: a file that is readable but does not start with
@@ -234,7 +234,7 @@ pub fn write_error_png(test: &Image, reference: &Image, select: &[bool], scale: 
         })
         .collect();
     let (w, h) = (test.width as u32, test.height as u32);
-    film::write_atomically(path, |tmp| {
+    write_atomically(path, |tmp| {
         image::save_buffer_with_format(tmp, &bytes, w, h, image::ExtendedColorType::Rgb8, image::ImageFormat::Png)
             .map_err(|e| e.to_string())
     })?;

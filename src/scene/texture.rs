@@ -161,7 +161,7 @@ impl Texture {
     }
 
     /// Feed the texture's size and texels to `d`.
-    pub fn digest(&self, d: &mut crate::resume::Digest) {
+    pub fn digest(&self, d: &mut crate::core::checksum::Digest) {
         d.u32(self.width as u32);
         d.u32(self.height as u32);
         match &self.texels {

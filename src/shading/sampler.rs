@@ -15,6 +15,8 @@
 
 use glam::Vec2;
 
+use crate::core::hash::mix64;
+
 pub use crate::scene::SamplerKind;
 
 /// A sampler for one camera sample of one pixel. Dimensions are handed out in order.
@@ -26,16 +28,6 @@ pub struct Sampler {
     rev_index: u32,
     dim: u32,
     independent: bool,
-}
-
-/// 64-bit mixing function (a SplitMix64 finalizer).
-#[inline]
-pub fn mix64(mut x: u64) -> u64 {
-    x ^= x >> 30;
-    x = x.wrapping_mul(0xbf58_476d_1ce4_e5b9);
-    x ^= x >> 27;
-    x = x.wrapping_mul(0x94d0_49bb_1331_11eb);
-    x ^ (x >> 31)
 }
 
 /// Laine–Karras style permutation: a hash that only propagates bits upward.

@@ -7,6 +7,8 @@
 
 use glam::{Vec2, Vec3};
 
+use crate::core::color::luminance;
+
 /// A light sample on an emissive triangle.
 #[derive(Clone, Copy, Debug)]
 pub struct TriangleLightSample {
@@ -43,12 +45,6 @@ pub struct TriangleLights {
     cdf: Vec<f32>,
     /// For each mesh, the index of its first triangle in `tris`, or `u32::MAX` if it emits nothing.
     mesh_offset: Vec<u32>,
-}
-
-/// Luminance (Rec. 709).
-#[inline]
-pub fn luminance(c: Vec3) -> f32 {
-    0.2126 * c.x + 0.7152 * c.y + 0.0722 * c.z
 }
 
 impl TriangleLights {

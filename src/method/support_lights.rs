@@ -35,12 +35,13 @@ use std::sync::OnceLock;
 
 use glam::{Vec2, Vec3};
 
-use crate::emitters::MapSurfaces;
-use crate::irradiance::{IrradianceCache, outside_slab, support_light_weight};
+use crate::method::map_surfaces::MapSurfaces;
+use crate::method::irradiance::{IrradianceCache, outside_slab, support_light_weight};
 #[cfg(doc)]
-use crate::irradiance::{MAX_TILES, TILE_CELLS};
+use crate::method::irradiance::{MAX_TILES, TILE_CELLS};
 use crate::map::distribution::{CellSample, Distribution2D};
-use crate::map::{LightDepthMap, MapLightSample, luminance};
+use crate::core::color::luminance;
+use crate::map::{LightDepthMap, MapLightSample};
 
 /// Share of each table's probability that follows the map's own distribution.
 pub const MAP_FRACTION: f32 = 0.25;
@@ -358,9 +359,9 @@ fn build(
 #[cfg(test)]
 pub(crate) mod tests {
     use super::*;
-    use crate::irradiance::{CacheMesh, support_sample_weight};
+    use crate::method::irradiance::{CacheMesh, support_sample_weight};
     use crate::map::MapTransform;
-    use crate::visibility::PrimClass;
+    use crate::core::visibility::PrimClass;
 
     /// A 4 × 4 × 3 m box room captured at (−1.2, 0, 1.5), lit by a small bright lamp on the
     /// ceiling at (1.2, 0, 3): seen obliquely from the capture point, head-on from the floor
@@ -415,7 +416,7 @@ pub(crate) mod tests {
         let side = cache.plane_side(0, 0, Vec3::Z).expect("support triangle");
         let mut rng = 0x2545_f491_4f6c_dd1du64;
         let mut next = || {
-            rng = crate::sampler::mix64(rng.wrapping_add(0x9e37_79b9_7f4a_7c15));
+            rng = crate::core::hash::mix64(rng.wrapping_add(0x9e37_79b9_7f4a_7c15));
             (rng >> 40) as f32 / (1u64 << 24) as f32
         };
         for p in [Vec3::new(1.2, 0.0, 0.0), Vec3::new(-1.0, 1.0, 0.0), Vec3::new(0.5, -1.5, 0.0)] {
@@ -450,7 +451,7 @@ pub(crate) mod tests {
         let e0 = cache.exact(p, Vec3::Z).x as f64;
         let mut rng = 0x9e37_79b9_7f4a_7c15u64;
         let mut next = || {
-            rng = crate::sampler::mix64(rng.wrapping_add(0x2545_f491_4f6c_dd1d));
+            rng = crate::core::hash::mix64(rng.wrapping_add(0x2545_f491_4f6c_dd1d));
             (rng >> 40) as f32 / (1u64 << 24) as f32
         };
         let (mut s1, mut s2) = (0.0f64, 0.0f64);

@@ -18,16 +18,17 @@
 //! with light passes per pixel the [`LightSums`]' 30 floats, and last the CRC-32 of every byte
 //! before it.
 
-use std::fmt::Write as _;
 use std::io::{BufReader, BufWriter, Read, Write};
 use std::path::{Path, PathBuf};
 
 use glam::Vec3;
 
-use crate::cryptomatte::{IdCounts, SLOTS};
-use crate::film::{Film, FilmError, PixelSum, Region};
-use crate::light_passes::{self, LightSums};
+use crate::image::cryptomatte::{IdCounts, SLOTS};
+use crate::image::film::{Film, PixelSum, Region};
+use crate::output::atomic::WriteError;
+use crate::image::light_passes::{self, LightSums};
 use crate::render::Start;
+use crate::core::checksum::Digest;
 
 /// The file's first bytes.
 pub const MAGIC: &[u8; 16] = b"lightdepth-sums\n";
@@ -138,72 +139,6 @@ fn hint(key: &str) -> String {
         THRESHOLD => "go on with the same or a lower --noise-threshold (or 0, none)".into(),
         MINIMUM => "go on with the same or a higher adaptive_min_spp".into(),
         _ => format!("render with the same {key} to go on from them"),
-    }
-}
-
-/// A CRC-32 of loaded contents: values are fed as their bytes (floats as their bits), and
-/// `Debug` output streams in through [`std::fmt::Write`].
-#[derive(Clone, Default)]
-pub struct Digest {
-    crc: crc32fast::Hasher,
-    buf: Vec<u8>,
-}
-
-impl Digest {
-    pub fn new() -> Digest {
-        Digest { crc: crc32fast::Hasher::new(), buf: Vec::with_capacity(1 << 16) }
-    }
-
-    pub fn bytes(&mut self, b: &[u8]) {
-        if self.buf.len() + b.len() > self.buf.capacity() {
-            self.flush();
-        }
-        if b.len() > self.buf.capacity() {
-            self.crc.update(b);
-        } else {
-            self.buf.extend_from_slice(b);
-        }
-    }
-
-    pub fn u32(&mut self, v: u32) {
-        self.bytes(&v.to_le_bytes());
-    }
-
-    pub fn f32(&mut self, v: f32) {
-        self.u32(v.to_bits());
-    }
-
-    pub fn vec3s(&mut self, v: &[Vec3]) {
-        self.u32(v.len() as u32);
-        for p in v {
-            self.f32(p.x);
-            self.f32(p.y);
-            self.f32(p.z);
-        }
-    }
-
-    /// `x`'s `Debug` output (floats in it print exactly: the shortest text that reads back to
-    /// the same value).
-    pub fn debug(&mut self, x: &impl std::fmt::Debug) {
-        let _ = write!(self, "{x:?}");
-        self.u32(0);
-    }
-
-    fn flush(&mut self) {
-        self.crc.update(&self.buf);
-        self.buf.clear();
-    }
-
-    pub fn finish(mut self) -> u32 {
-        self.flush();
-        self.crc.finalize()
-    }
-}
-
-impl std::fmt::Write for Digest {
-    fn write_str(&mut self, s: &str) -> std::fmt::Result {
-        self.bytes(s.as_bytes());
-        Ok(())
     }
 }
 
@@ -392,9 +327,9 @@ fn get_words<const N: usize>(r: &mut impl Read) -> std::io::Result<[u32; N]> {
 }
 
 /// Write `film`'s sums and `rays` with `provenance` to `path`, through a temporary name
-/// ([`crate::film::write_atomically`]).
-pub fn write(path: &Path, provenance: &Provenance, film: &Film, rays: &[u32]) -> Result<(), FilmError> {
-    crate::film::write_atomically(path, |tmp| {
+/// ([`crate::output::atomic::write_atomically`]).
+pub fn write(path: &Path, provenance: &Provenance, film: &Film, rays: &[u32]) -> Result<(), WriteError> {
+    crate::output::atomic::write_atomically(path, |tmp| {
         let file = std::fs::File::create(tmp).map_err(|e| e.to_string())?;
         // The sum under the buffer, so that it is updated a buffer at a time.
         let mut w = BufWriter::with_capacity(1 << 20, Summed { inner: file, crc: crc32fast::Hasher::new() });

@@ -1,0 +1,297 @@
+//! `lightdepth render`: a scene to a multi-channel EXR and its PNG preview, with the overrides,
+//! resume files and checkpoints the command line offers.
+
+use std::io::IsTerminal;
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+use anyhow::Result;
+use clap::Args;
+
+use crate::accel::{self, AccelKind};
+use crate::cli::args::*;
+use crate::cli::memory::check_frame_memory;
+use crate::cli::{BadInput, Job, Outcome, interrupt_flag, load_scene, nothing_to_keep, print_summary};
+use crate::image::film::{Film, Region};
+use crate::image::filter::FilterSampler;
+use crate::map::LightDepthMap;
+use crate::method::integrator::Options;
+use crate::output::{atomic, exr, png};
+use crate::render::RenderRequest;
+use crate::say;
+use crate::scene::camera::Camera;
+use crate::scene::{ExrCompression, Lighting, Passes, Scene};
+
+#[derive(Args)]
+pub(crate) struct RenderArgs {
+    /// The scene file (TOML; see scenes/default.toml).
+    pub(crate) scene: PathBuf,
+    /// Output EXR (a PNG preview is written beside it).
+    #[arg(short, long, default_value = "out/render.exr", value_parser = parse_exr_path)]
+    pub(crate) output: PathBuf,
+    #[command(flatten)]
+    pub(crate) common: Common,
+    /// Camera name from the scene file (default: the first).
+    #[arg(long)]
+    pub(crate) camera: Option<String>,
+    /// Render only the pixels [x0, x1) × [y0, y1).
+    #[arg(long, value_name = "x0,y0,x1,y1", value_parser = parse_region)]
+    pub(crate) region: Option<[u32; 4]>,
+    /// Lighting mode (overrides the scene's): light-depth (the map's positioned lights), directional
+    /// (the map as lights at infinity, depth ignored) or full (every mesh as modelled, no map).
+    #[arg(long, value_name = "MODE", value_parser = parse_lighting)]
+    pub(crate) lighting: Option<Lighting>,
+    /// Frame size (overrides the scene's), e.g. 640x360.
+    #[arg(long, value_name = "WxH", value_parser = parse_size)]
+    pub(crate) size: Option<(u32, u32)>,
+    /// Passes in the EXR (overrides the scene's): all, or beauty (RGBA only).
+    #[arg(long, value_name = "all|beauty", value_parser = parse_passes)]
+    pub(crate) passes: Option<Passes>,
+    /// Adaptive sampling threshold (overrides the scene's noise_threshold; 0 = off): pixels stop
+    /// once their noise is below it, after adaptive_min_spp samples (16).
+    #[arg(long, value_name = "X", allow_negative_numbers = true)]
+    pub(crate) noise_threshold: Option<f32>,
+    /// Exposure of the PNG preview in stops (-64 to 64).
+    #[arg(long, value_name = "STOPS", default_value_t = 0.0, allow_negative_numbers = true, value_parser = parse_exposure)]
+    pub(crate) exposure: f32,
+    /// Keep the film's sums beside the output (OUT.resume) and go on from the ones an earlier
+    /// --resume render of the same scene and settings left there: a render stopped early
+    /// continues, and one with more --spp adds samples, to the image a single render would give.
+    #[arg(long)]
+    pub(crate) resume: bool,
+    /// Write ID mattes (Cryptomatte layers by mesh and by material name) into the EXR, as
+    /// `cryptomatte = true` in [render] does.
+    #[arg(long)]
+    pub(crate) cryptomatte: bool,
+    /// Store the EXR's image passes as 16-bit floats, half the file (depth, sample counts and ID
+    /// mattes stay 32-bit; values beyond ±65504 are written as ±65504), as `half_float = true`
+    /// in [render] does.
+    #[arg(long)]
+    pub(crate) half: bool,
+    /// Write light passes into the EXR: the beauty split into environment, emission, support,
+    /// support_cg and diffuse, specular and transmission light, direct and indirect, which add up
+    /// to the beauty (as `light_passes = true` in [render] does).
+    #[arg(long)]
+    pub(crate) light_passes: bool,
+    /// How the EXR's pixels are compressed: none, rle, zips, zip (the default), piz (lossless);
+    /// pxr24, b44, b44a, dwaa, dwab (lossy), as `exr_compression` in [render] says.
+    #[arg(long, value_name = "NAME", value_parser = parse_compression)]
+    pub(crate) compression: Option<ExrCompression>,
+    /// Every S seconds (at the end of a pass), write the image so far, and with --resume its
+    /// sums, so that a render that is killed (SIGKILL, a crash, a lost machine) keeps what it
+    /// had then. The render waits while they are written.
+    #[arg(long, value_name = "S", allow_negative_numbers = true, value_parser = parse_interval)]
+    pub(crate) checkpoint: Option<Duration>,
+}
+
+/// How a frame was made, for its EXR's `comments`: scene, camera, lighting, samples, seed,
+/// engine, and whether it stopped early.
+pub(crate) fn render_notes(a: &RenderArgs, scene: &Scene, camera: &str, lighting: Lighting, film: &Film, stopped: &str) -> String {
+    let (min, max) = film.sample_range();
+    let accel = match a.common.accel {
+        AccelKind::Embree => "embree",
+        AccelKind::Bvh => "bvh",
+    };
+    // No render time: the same scene, seed and samples give the same file, byte for byte.
+    format!(
+        "{}: camera {camera}, {lighting} lighting, {min}..{max} of {} samples per pixel, seed {}, {accel}{stopped}",
+        a.scene.display(),
+        scene.settings.spp,
+        scene.settings.seed,
+    )
+}
+
+/// Where and how a render's outputs are written.
+pub(crate) struct Outputs<'a> {
+    args: &'a RenderArgs,
+    scene: &'a Scene,
+    camera: &'a str,
+    lighting: Lighting,
+    passes: Passes,
+    /// With `--resume`: the sums' file and what they depend on.
+    resume: Option<(&'a Path, &'a crate::output::resume::Provenance)>,
+    /// With ID mattes: the names their IDs stand for.
+    ids: Option<crate::image::cryptomatte::Names>,
+    /// The image passes as 16-bit floats.
+    half: bool,
+    compression: ExrCompression,
+}
+
+/// Write the EXR, its PNG preview and with `--resume` the sums, each through a temporary name;
+/// `stopped` ends the EXR's notes (", interrupted" and the like). Returns what was written.
+/// The three are renamed into place together ([`atomic::write_together`]), so that they always
+/// belong to one render.
+pub(crate) fn write_outputs(o: &Outputs<'_>, film: &Film, rays: &[u32], stopped: &str) -> Result<String> {
+    let a = o.args;
+    let notes = render_notes(a, o.scene, o.camera, o.lighting, film, stopped);
+    let png = a.output.with_extension("png");
+    atomic::write_together(|| {
+        let exr = exr::ExrOptions { passes: o.passes, comments: Some(&notes), ids: o.ids.as_ref(), half: o.half, compression: o.compression };
+        exr::write_exr(film, &a.output, &exr)?;
+        png::write_png(film, &png, a.exposure)?;
+        if let Some((path, p)) = o.resume {
+            crate::output::resume::write(path, p, film, rays)?;
+        }
+        Ok(())
+    })?;
+    Ok(match o.resume {
+        Some((path, _)) => format!("{}, {} and {}", a.output.display(), png.display(), path.display()),
+        None => format!("{} and {}", a.output.display(), png.display()),
+    })
+}
+
+pub(crate) fn run(a: RenderArgs) -> Result<Outcome> {
+    let mut scene = load_scene(&a.scene)?;
+    if let Some((w, h)) = a.size {
+        scene.settings.width = w;
+        scene.settings.height = h;
+    }
+    if let Some(spp) = a.common.spp {
+        scene.settings.spp = spp;
+    }
+    if let Some(seed) = a.common.seed {
+        scene.settings.seed = seed;
+    }
+    scene.settings.cryptomatte |= a.cryptomatte;
+    scene.settings.half_float |= a.half;
+    scene.settings.light_passes |= a.light_passes;
+    if let Some(c) = a.compression {
+        scene.settings.exr_compression = c;
+    }
+    if let Some(m) = scene.settings.exr_compression.refused_with_ids().filter(|_| scene.settings.cryptomatte) {
+        return Err(BadInput(format!("{}: {m}", a.scene.display())).into());
+    }
+    let lighting = a.lighting.unwrap_or(scene.settings.lighting);
+    let (width, height) = (scene.settings.width, scene.settings.height);
+    let region = match a.region {
+        None => Region::full(width, height),
+        Some([x0, y0, x1, y1]) => {
+            if x1 > width || y1 > height {
+                return Err(BadInput(format!("--region {x0},{y0},{x1},{y1} lies outside the {width}x{height} frame")).into());
+            }
+            Region { x0, y0, x1, y1 }
+        }
+    };
+    check_frame_memory(
+        width,
+        height,
+        region.pixel_count() as u64,
+        a.passes.unwrap_or(scene.settings.passes),
+        scene.settings.cryptomatte,
+        scene.settings.light_passes,
+    )?;
+    let mut map = match lighting {
+        Lighting::Full => None,
+        _ => Some(scene.load_map()?.ok_or_else(|| {
+            BadInput(format!(
+                "{}: lighting '{}' needs a [map] table (or render with --lighting full)",
+                a.scene.display(),
+                lighting
+            ))
+        })?),
+    };
+    if lighting == Lighting::Directional {
+        map.as_mut().map(LightDepthMap::make_directional);
+    }
+    let named_camera = scene.camera(a.camera.as_deref())?;
+    let camera: &Camera = &named_camera.camera;
+    let adaptive = match a.noise_threshold {
+        None => scene.settings.adaptive,
+        Some(0.0) => None,
+        Some(t) if t.is_finite() && t > 0.0 => Some(crate::scene::AdaptiveSampling {
+            threshold: t,
+            min_spp: scene.settings.adaptive.map_or(crate::scene::AdaptiveSampling::DEFAULT_MIN_SPP, |a| a.min_spp),
+        }),
+        Some(t) => return Err(BadInput(format!("--noise-threshold {t}: expected a finite number >= 0 (0 turns adaptive sampling off)")).into()),
+    };
+    // Both outputs are checked before the render rather than found unwritable after it, and
+    // after every input check, so that bad input creates no output folder.
+    atomic::check_writable(&a.output)?;
+    atomic::check_writable(&a.output.with_extension("png"))?;
+    let state = a.resume.then(|| a.output.with_extension("resume"));
+    if let Some(s) = &state {
+        atomic::check_writable(s)?;
+    }
+    let interrupt = interrupt_flag()?;
+    let req = RenderRequest {
+        camera,
+        width,
+        height,
+        region,
+        spp: scene.settings.spp,
+        seed: scene.settings.seed,
+        sampler: scene.settings.sampler,
+        passes: a.passes.unwrap_or(scene.settings.passes),
+        adaptive,
+        filter: FilterSampler::for_filter(&scene.settings.filter),
+        time_limit: a.common.time_limit,
+        interrupt: Some(interrupt.clone()),
+        progress: !a.common.quiet,
+        cryptomatte: scene.settings.cryptomatte,
+        light_passes: scene.settings.light_passes,
+    };
+    let provenance = state.as_ref().map(|_| {
+        let engine = match a.common.accel {
+            AccelKind::Embree => format!("embree ({})", accel::embree::EmbreeIsa::from_env().map_or("?", |i| i.name())),
+            AccelKind::Bvh => "bvh".to_string(),
+        };
+        crate::output::resume::provenance(&scene, map.as_ref(), &req, &named_camera.name, lighting, &engine)
+    });
+    let start = match (&state, &provenance) {
+        (Some(path), Some(now)) => match crate::output::resume::read(path).map_err(|e| BadInput(e.to_string()))? {
+            Some(saved) => {
+                let start = saved.check(now, req.spp, path).map_err(|e| BadInput(e.to_string()))?;
+                if !a.common.quiet {
+                    let (min, max) = start.film.sample_range();
+                    say!("lightdepth: going on from {}: {min}..{max} samples per pixel", path.display());
+                }
+                Some(start)
+            }
+            None => {
+                if !a.common.quiet {
+                    say!("lightdepth: no {} yet: starting afresh", path.display());
+                }
+                None
+            }
+        },
+        _ => None,
+    };
+    let inputs = scene.engine_inputs(lighting);
+    let pool = accel::thread_pool(a.common.threads)?;
+    let outputs = Outputs {
+        args: &a,
+        scene: &scene,
+        camera: &named_camera.name,
+        lighting,
+        passes: req.passes,
+        resume: state.as_deref().zip(provenance.as_ref()),
+        ids: scene.settings.cryptomatte.then(|| crate::image::cryptomatte::Names::of(&scene)),
+        half: scene.settings.half_float,
+        compression: scene.settings.exr_compression,
+    };
+    let mut checkpoint = |film: &Film, rays: &[u32]| match write_outputs(&outputs, film, rays, ", checkpoint") {
+        Ok(wrote) if !a.common.quiet && !std::io::stderr().is_terminal() => say!("lightdepth: checkpoint: wrote {wrote}"),
+        Ok(_) => {}
+        // The render goes on: its outcome is written at the end as usual.
+        Err(e) => say!("lightdepth: warning: checkpoint not written: {e:#}"),
+    };
+    let checkpoints = a.checkpoint.map(|every| crate::render::Checkpoints { every, write: &mut checkpoint });
+    let job = Job { scene: &scene, map: map.as_ref(), opts: Options::from_settings(&scene.settings, lighting), req, start, checkpoints };
+    let outcome = pool.install(|| accel::with_engine(a.common.accel, &inputs, job))?;
+    print_summary(&outcome, a.common.quiet);
+    if let Some(o) = nothing_to_keep(&outcome, &a.output)? {
+        return Ok(o);
+    }
+    let stopped = if outcome.interrupted {
+        ", interrupted"
+    } else if outcome.stopped_early {
+        ", stopped by the time limit"
+    } else {
+        ""
+    };
+    let wrote = write_outputs(&outputs, &outcome.film, &outcome.rays, stopped)?;
+    if !a.common.quiet {
+        say!("lightdepth: wrote {wrote}");
+    }
+    Ok(if outcome.interrupted { Outcome::Interrupted } else { Outcome::Done })
+}

@@ -1,0 +1,38 @@
+//! The tonemapped 8-bit sRGB PNG preview.
+
+use std::path::Path;
+
+use glam::Vec3;
+
+use crate::image::film::Film;
+use crate::output::atomic::{WriteError, write_atomically};
+
+/// sRGB transfer function of a linear value (clamped to [0, 1]).
+#[inline]
+pub fn srgb_encode(x: f32) -> f32 {
+    let x = if x.is_finite() { x.clamp(0.0, 1.0) } else { 0.0 };
+    if x <= 0.003_130_8 { 12.92 * x } else { 1.055 * x.powf(1.0 / 2.4) - 0.055 }
+}
+
+/// Write an 8-bit sRGB PNG preview of the beauty pass at `exposure` stops.
+pub fn write_png(film: &Film, path: &Path, exposure: f32) -> Result<(), WriteError> {
+    let r = film.region;
+    let rgb: Vec<Vec3> = film.pixels.iter().map(|p| p.mean().radiance).collect();
+    write_png_rgb(path, r.width(), r.height(), &rgb, exposure)
+}
+
+/// Write linear `rgb` (row-major, `width × height`) as an 8-bit sRGB PNG at `exposure` stops.
+pub fn write_png_rgb(path: &Path, width: u32, height: u32, rgb: &[Vec3], exposure: f32) -> Result<(), WriteError> {
+    let scale = 2f32.powf(exposure);
+    let bytes: Vec<u8> = rgb
+        .iter()
+        .flat_map(|&c| {
+            let c = c * scale;
+            [c.x, c.y, c.z].map(|v| (srgb_encode(v) * 255.0 + 0.5) as u8)
+        })
+        .collect();
+    write_atomically(path, |tmp| {
+        image::save_buffer_with_format(tmp, &bytes, width, height, image::ExtendedColorType::Rgb8, image::ImageFormat::Png)
+            .map_err(|e| e.to_string())
+    })
+}
