@@ -46,7 +46,7 @@ done
 for which in old new; do
   bin=$old; [ $which = new ] && bin=$new
   "$bin" capture scenes/validation/room.toml --without-synthetic --at 0.3,1.0,1.3 \
-    --size 128x64 --spp 16 -o "$out/capture.$which.exr" >/dev/null
+    --size 128x64 --spp 16 -q -o "$out/capture.$which.exr"
 done
 total=$((total + 1))
 if cmp -s "$out/capture.old.exr" "$out/capture.new.exr"; then echo "same      capture"; else

@@ -182,7 +182,7 @@ pub(crate) fn run(a: RenderArgs) -> Result<Outcome> {
     )?;
     let mut map = match lighting {
         Lighting::Full => None,
-        _ => Some(scene.load_map()?.ok_or_else(|| {
+        Lighting::LightDepth | Lighting::Directional => Some(scene.load_map()?.ok_or_else(|| {
             BadInput(format!(
                 "{}: lighting '{}' needs a [map] table (or render with --lighting full)",
                 a.scene.display(),

@@ -2,7 +2,7 @@
 //! or support mesh its light point lies on (else of the surface the map's depths describe), and
 //! whether that mesh is support.
 //!
-//! DESIGN §2 takes every map pixel to be a patch *facing the receiver*. That weights a pixel by
+//! The facing model takes every map pixel to be a patch *facing the receiver*. That weights a pixel by
 //! its area as seen from the capture point, which is wrong whenever the receiver sees the
 //! surface at another angle. Example: a ceiling lamp seen obliquely from the capture point (cos
 //! 0.53) but nearly head-on from the floor under an object (cos 0.85) gets about 0.6 of its

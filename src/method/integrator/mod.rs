@@ -14,23 +14,28 @@
 //! Only what the scene calls for is simulated: without synthetic meshes a support point is
 //! exactly M(p̂) (no E0, no shadow rays) and paths end at p1.
 
-use std::f32::consts::PI;
+mod environment;
+mod support;
+mod synthetic;
+
+use environment::captured_m;
+use synthetic::{bsdf_of, emission_of, mis};
 
 use glam::{Vec2, Vec3};
 
 use crate::accel::RayEngine;
-use crate::shading::bsdf::{Bsdf, Frame, cosine_hemisphere};
+use crate::shading::bsdf::{Bsdf, Frame};
 use crate::image::film::SampleValue;
 use crate::image::light_passes::{LightPass, LightSums, Lobe, Route, pass_for};
-use crate::method::irradiance::{CacheMesh, IrradianceCache, support_sample_weight};
+use crate::method::irradiance::{CacheMesh, IrradianceCache};
 use crate::method::support_lights::SupportLights;
 use crate::method::support_bounce::SyntheticBounds;
 use crate::core::color::luminance;
 use crate::shading::emissive::TriangleLights;
 use crate::method::map_surfaces::MapSurfaces;
-use crate::map::{LightDepthMap, MapPoint, Occlusion};
+use crate::map::{LightDepthMap, MapPoint};
 use crate::scene::material::Material;
-use crate::core::ray::{Hit, Ray, interpolation_error, offset_origin, offset_origin_coarse};
+use crate::core::ray::{Hit, Ray, interpolation_error, offset_origin};
 use crate::shading::sampler::Sampler;
 use crate::scene::texture::Texture;
 use crate::scene::{Lighting, Scene, SupportEstimator};
@@ -61,8 +66,7 @@ pub struct Options {
     pub shadow_margin: f32,
     /// Weight map lights by their true emitter cosines, with normals from the modelled room or
     /// the map's depth gradient ([`crate::method::map_surfaces`], the scene's `light_patches = "surface"`,
-    /// the default) instead of
-    /// DESIGN §2's facing patch. It gives the lamp its true share of E0, so that synthetic
+    /// the default) instead of the facing patch (docs/method.md §5). It gives the lamp its true share of E0, so that synthetic
     /// objects' shadows on support surfaces get their true depth (docs/accuracy.md).
     pub emitter_cosines: bool,
     /// Send support vertices' bounces towards the synthetic objects ([`SyntheticBounds`])
@@ -180,99 +184,6 @@ pub struct Integrator<'a, E: RayEngine> {
     hidden_fallback: bool,
 }
 
-/// Where a shadow ray to an emitter sample `ls` ends: the sample point lifted off its triangle
-/// towards the receiver (by the coarse bound: the ray only ends a little early).
-#[inline]
-fn shadow_end(ls: &crate::shading::emissive::TriangleLightSample) -> Vec3 {
-    offset_origin_coarse(ls.position, if ls.normal.dot(ls.wi) > 0.0 { -ls.normal } else { ls.normal })
-}
-
-/// Power heuristic (β = 2) weight of a strategy with pdf `a` against one with pdf `b`. Where
-/// the squares overflow (pdfs beyond ~1.8e19), the weight comes from the pdfs' ratio instead;
-/// with no other strategy (b not > 0) it is 1.
-#[inline]
-fn mis(a: f32, b: f32) -> f32 {
-    let (a2, b2) = (a * a, b * b);
-    if a2 + b2 > 0.0 && (a2 + b2).is_finite() {
-        return a2 / (a2 + b2);
-    }
-    if !(b > 0.0) {
-        return 1.0;
-    }
-    if !(a > 0.0) {
-        return 0.0;
-    }
-    // Both positive and a square overflowed (or a pdf is +inf): a²/(a² + b²) = 1/(1 + (b/a)²),
-    // which goes to 0 as (b/a)² overflows; two infinite pdfs weigh alike.
-    let r = b / a;
-    if r.is_nan() { 0.5 } else { 1.0 / (1.0 + r * r) }
-}
-
-/// M at room point `p` (bilinear), through its [`MapPoint`] when the path loop has made one.
-#[inline]
-fn captured_m(m: &LightDepthMap, p: Vec3, view: Option<&MapPoint>) -> Vec3 {
-    view.map_or_else(|| m.radiance_point(p), |v| m.radiance_at(v))
-}
-
-/// M at a room point viewed as `v` whose surface has unit normal `n` (facing the map origin):
-/// the bilinear lookup over only those of its four pixels that show that surface
-/// ([`MapSurfaces::shows_surface`]), so that a floor point next to a wall, or a table's edge,
-/// does not take the other surface's colour, and without the silhouette pixels among them while
-/// another shows the surface ([`MapSurfaces::on_silhouette`]: a table top's edge pixel holds
-/// some of the floor beyond the edge), nor the pixels at a crease ([`MapSurfaces::on_crease`]:
-/// a pixel at the foot of a wall holds some of the wall). `None` when none of the four shows the surface.
-#[inline]
-fn surface_m(m: &LightDepthMap, surfaces: &MapSurfaces, v: &MapPoint, n: Vec3) -> Option<Vec3> {
-    let taps = m.bilinear_taps(v);
-    let (shows, clean) = surfaces.showing(&taps, n);
-    // Silhouette and crease pixels blend the surface with what lies behind its edge or beside
-    // it: left out while a clean pixel shows the surface.
-    let use_mask = if clean != 0 { clean } else { shows };
-    let (mut sum, mut w, mut flat, mut k) = (Vec3::ZERO, 0.0f32, Vec3::ZERO, 0u32);
-    for (i, &(x, y, t)) in taps.iter().enumerate() {
-        if use_mask & (1 << i) != 0 {
-            let c = m.pixel_radiance(x, y);
-            (sum, w, flat, k) = (sum + c * t, w + t, flat + c, k + 1);
-        }
-    }
-    // Only pixels of zero weight show the surface (the point sits on a pixel centre's column or
-    // row): their plain mean.
-    let c = if w > 0.0 { sum / w } else { flat / k as f32 };
-    (k > 0 && c.is_finite()).then_some(c)
-}
-
-/// Bsdf for a material.
-pub fn bsdf_of(m: &Material) -> Bsdf {
-    match *m {
-        Material::Diffuse { albedo, .. } => Bsdf::Lambert { albedo },
-        Material::Emissive { albedo, .. } => Bsdf::Lambert { albedo },
-        Material::Mirror { reflectance } => Bsdf::Mirror { reflectance },
-        Material::Dielectric { ior, roughness } => {
-            let alpha = roughness * roughness;
-            if alpha < Bsdf::MIN_ALPHA {
-                Bsdf::SmoothDielectric { eta: ior }
-            } else {
-                Bsdf::RoughDielectric { eta: ior, alpha }
-            }
-        }
-        Material::Conductor { eta, k, roughness } => {
-            let alpha = roughness * roughness;
-            if alpha < Bsdf::MIN_ALPHA {
-                Bsdf::SmoothConductor { eta, k }
-            } else {
-                Bsdf::RoughConductor { eta, k, alpha }
-            }
-        }
-    }
-}
-
-fn emission_of(m: &Material) -> Option<(Vec3, bool)> {
-    match *m {
-        Material::Emissive { radiance, two_sided, .. } if luminance(radiance) > 0.0 => Some((radiance, two_sided)),
-        _ => None,
-    }
-}
-
 impl<'a, E: RayEngine> Integrator<'a, E> {
     /// Set up for `scene` traced through `engine` (built from `scene.engine_inputs(..)` in order).
     /// `map` is required for the map-lit modes; in `directional` mode it must already be
@@ -344,58 +255,6 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
             has_synthetic,
             surfaces,
             hidden_fallback,
-        }
-    }
-
-    /// Does map pixel `(x, y)` lie on a support mesh? Such lights are the support surface
-    /// itself: from a synthetic point they are reached by BSDF rays that hit the support mesh,
-    /// whose radiance includes the synthetic objects' shadows on it, and never by NEE (which
-    /// could only see the unshadowed M, and whose shadow ray would be blocked by the very surface
-    /// that emits the light at shallow angles — sampled points keep their pixel's depth and lie up
-    /// to half a footprint off the surface).
-    #[inline]
-    fn texel_on_support(&self, x: u32, y: u32) -> bool {
-        self.surfaces.as_ref().is_some_and(|s| s.on_support(x, y))
-    }
-
-    /// The emitter-cosine factor of a positioned map light of pixel `(x, y)` reached along unit
-    /// `wi` (see [`crate::method::map_surfaces`]); 1 with facing patches or without surfaces.
-    // Always: the path loop has a copy with and one without light passes, and one call site
-    // each no longer gets the inliner's bonus for a function's only caller.
-    #[inline(always)]
-    fn emitter_ratio(&self, x: u32, y: u32, wi: Vec3) -> f32 {
-        match &self.surfaces {
-            Some(s) if self.opts.emitter_cosines => s.ratio(x, y, wi),
-            _ => 1.0,
-        }
-    }
-
-    /// Does the map lack a photograph of the room point `s` (viewed as `v`)? Yes when the map
-    /// origin is behind the face being looked at, or when a nearer pixel that lies on a
-    /// modelled room mesh fills the map in its direction (the table in front of the floor under
-    /// it). A nearer pixel on no modelled mesh is a real object left out of the scene: its
-    /// captured colour on the surface behind it is the best estimate there is (and exactly
-    /// right from the capture point), so such points keep the map.
-    fn map_cannot_see(&self, m: &LightDepthMap, v: &MapPoint, s: &Surf) -> bool {
-        match m.hides(v, s.p, s.ng) {
-            // None of its four pixels shows this surface, and one of them lies on a modelled
-            // mesh (the thin front face of a table top, seen edge-on from the capture point):
-            // what they show is that mesh.
-            Occlusion::Visible => self.surfaces.as_ref().is_some_and(|f| f.shows_only_another_mesh(&m.bilinear_taps(v), s.ng)),
-            Occlusion::BackFacing => true,
-            Occlusion::Behind { pixel: (x, y) } => {
-                self.surfaces.as_ref().is_some_and(|f| f.on_modelled(x as u32, y as u32))
-            }
-        }
-    }
-
-    /// M at room point `s` (its [`MapPoint`] set): the surface-aware lookup ([`surface_m`]) when
-    /// the room is modelled, else the bilinear one.
-    #[inline]
-    fn m_of(&self, m: &LightDepthMap, s: &Surf) -> Vec3 {
-        match (&self.surfaces, s.view.as_ref()) {
-            (Some(f), Some(v)) => surface_m(m, f, v, s.ng).unwrap_or_else(|| m.radiance_at(v)),
-            _ => captured_m(m, s.p, s.view.as_ref()),
         }
     }
 
@@ -477,75 +336,6 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
         uv[tri[0] as usize] * (1.0 - hit.u - hit.v) + uv[tri[1] as usize] * hit.u + uv[tri[2] as usize] * hit.v
     }
 
-    /// Radiance of the map along an escaped ray (zero in full mode or without a map).
-    /// `seen` (a camera ray) gets the bilinear lookup; rays that MIS against light sampling get
-    /// the piecewise-constant pixel that light sampling itself uses, or a bright pixel would leak
-    /// into its neighbours' footprint with a BSDF-side MIS weight near 1 (fireflies).
-    #[inline]
-    fn escaped(&self, dir: Vec3, seen: bool) -> Vec3 {
-        match self.map {
-            Some(m) if seen => m.radiance_dir(dir),
-            Some(m) => m.radiance_dir_nearest(dir),
-            None => Vec3::ZERO,
-        }
-    }
-
-    /// Captured radiance of an environment (or support) point q reached along `dir`; `seen` as
-    /// for [`Self::escaped`].
-    #[inline]
-    fn captured(&self, q: Vec3, view: Option<&MapPoint>, dir: Vec3, seen: bool) -> Vec3 {
-        match (self.map, self.opts.lighting) {
-            (Some(m), Lighting::LightDepth) if seen => captured_m(m, q, view),
-            (Some(m), Lighting::LightDepth) => m.radiance_point_nearest(q),
-            (Some(m), _) if seen => m.radiance_dir(dir),
-            (Some(m), _) => m.radiance_dir_nearest(dir),
-            (None, _) => Vec3::ZERO,
-        }
-    }
-
-    /// What a BSDF ray from `p` that reaches environment/support point `q` along `dir` finds:
-    /// the captured radiance there as light sampling sees it (the piecewise-constant pixel), and
-    /// the pdf with which NEE at `p` would have produced that map light (0 for lights NEE never
-    /// draws). One pixel lookup serves both.
-    #[inline]
-    fn map_light_at(&self, p: Vec3, q: Vec3, view: Option<&MapPoint>, dir: Vec3) -> (Vec3, f32) {
-        match (self.map, self.opts.lighting) {
-            (Some(m), Lighting::LightDepth) => {
-                let (pdf, (x, y)) = match view {
-                    Some(v) => m.pdf_at(p, v),
-                    None => m.pdf_point_pixel(p, q),
-                };
-                let le = m.pixel_radiance(x, y);
-                let pdf = self.map_select * pdf;
-                if self.surfaces.is_none() {
-                    return (le, pdf);
-                }
-                let (x, y) = (x as u32, y as u32);
-                if self.texel_on_support(x, y) {
-                    return (le, 0.0);
-                }
-                let r = self.emitter_ratio(x, y, (q - p).normalize_or_zero());
-                (le, if r > 0.0 { pdf / r } else { 0.0 })
-            }
-            (Some(m), _) => (m.radiance_dir_nearest(dir), self.map_select * m.pdf_dir(p, dir)),
-            (None, _) => (Vec3::ZERO, 0.0),
-        }
-    }
-
-    /// What a BSDF ray from `p` that escapes every mesh along `dir` finds: the map pixel seen from
-    /// the map origin along `dir` (piecewise constant, as light sampling draws it), and the pdf
-    /// with which NEE at `p` draws that pixel's light: 0 for a pixel on a support mesh, which
-    /// [`Self::nee_sample`] never draws (so the BSDF ray takes that light whole). The pixel's
-    /// positioned light lies along `dir` from the map origin, not from `p`, so the pairing is the
-    /// design's approximation anyway; NEE's emitter-cosine ratio, evaluated towards the pixel's
-    /// centre, moved a shadow catcher's mean by −0.09% and is left out.
-    #[inline]
-    fn escaped_map_light(&self, m: &LightDepthMap, p: Vec3, dir: Vec3) -> (Vec3, f32) {
-        let (lp, (x, y)) = m.pdf_dir_pixel(p, dir);
-        let (le, pdf) = (m.pixel_radiance(x, y), self.map_select * lp);
-        (le, if self.texel_on_support(x as u32, y as u32) { 0.0 } else { pdf })
-    }
-
     /// Shadow ray from surface point `s` (normal side `n_side`) to a light at `end` (`None`:
     /// direction `wi` to infinity).
     #[inline]
@@ -554,183 +344,6 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
         match end {
             Some(x) => Ray::segment(org, x, margin),
             None => Ray::new(org, wi),
-        }
-    }
-
-    /// Next-event estimation at a scattering vertex: the shadow ray to a sampled light and the
-    /// contribution it brings if nothing blocks it (`None` when the sample brings nothing).
-    // Always: the path loop has a copy with and one without light passes, and one call site
-    // each no longer gets the inliner's bonus for a function's only caller.
-    #[inline(always)]
-    fn nee_sample(&self, s: &Surf, frame: &Frame, wo_l: Vec3, bsdf: &Bsdf, sampler: &mut Sampler) -> Option<(Ray, Vec3)> {
-        let uc = sampler.next_1d();
-        let u = sampler.next_2d();
-        let (wi, le, pdf, end, margin) = if uc < self.map_select {
-            let map = self.map?;
-            let ls = map.sample(u, s.p)?;
-            if self.texel_on_support(ls.pixel.0, ls.pixel.1) {
-                return None;
-            }
-            let r = if ls.position.is_some() { self.emitter_ratio(ls.pixel.0, ls.pixel.1, ls.wi) } else { 1.0 };
-            if !(r > 0.0) {
-                return None;
-            }
-            (ls.wi, ls.radiance, ls.pdf * self.map_select / r, ls.position, self.opts.shadow_margin)
-        } else {
-            let uc = ((uc - self.map_select) / (1.0 - self.map_select)).min(1.0 - f32::EPSILON);
-            let ls = self.tri_lights.sample(uc, u, s.p)?;
-            let end = shadow_end(&ls);
-            (ls.wi, ls.radiance, ls.pdf * (1.0 - self.map_select), Some(end), 1e-4)
-        };
-        let transmissive = bsdf.is_transmissive();
-        if !transmissive && wi.dot(s.ng) <= 0.0 {
-            return None;
-        }
-        let wi_l = frame.to_local(wi);
-        let (f, pdf_b) = bsdf.eval(wo_l, wi_l);
-        if f == Vec3::ZERO {
-            return None;
-        }
-        let side = if wi.dot(s.ng) > 0.0 { s.ng } else { -s.ng };
-        let ray = self.shadow_ray(s, side, wi, end, margin);
-        Some((ray, f * le * (wi_l.z.abs() / pdf) * mis(pdf, pdf_b)))
-    }
-
-    /// Radiance a support point sends towards `wo` (eq. 3 or a variant), with its shadow ratio
-    /// the Lambertian albedo π·ES that continues the path, and the captured radiance M(p̂).
-    fn support(&self, s: &Surf, wo: Vec3, depth: u32, sampler: &mut Sampler, c: &mut Counters) -> (Vec3, f32, Vec3, Vec3) {
-        let Some(map) = self.map else { return (Vec3::ZERO, 1.0, Vec3::ZERO, Vec3::ZERO) };
-        let m = self.m_of(map, s);
-        let Some(cache) = self.e0.as_ref().filter(|_| self.has_synthetic) else {
-            return (m, 1.0, Vec3::ZERO, m);
-        };
-        let Some(side) = cache.plane_side(s.mesh, s.prim, wo) else { return (m, 1.0, Vec3::ZERO, m) };
-        let (e0, n) = cache.e0_on(side, s.p);
-        let n_samples = self.opts.support_samples.clamp(1, 32);
-        let emitter_normals = self.surfaces.as_ref().filter(|_| self.opts.emitter_cosines);
-        let (mut sum_w, mut sum_vw) = (Vec3::ZERO, Vec3::ZERO);
-        for j in 0..n_samples {
-            sampler.set_dimension(SUPPORT_DIMS + depth * 64 + 2 * j);
-            let u = sampler.next_2d();
-            let uc = sampler.next_1d();
-            let sampled = match &self.support_lights {
-                Some(lights) => lights.sample(cache, map, emitter_normals, side, uc, u, s.p),
-                None => map.sample(u, s.p),
-            };
-            let Some(ls) = sampled else { continue };
-            let r = if ls.position.is_some() { self.emitter_ratio(ls.pixel.0, ls.pixel.1, ls.wi) } else { 1.0 };
-            let w = support_sample_weight(map, s.p, n, &ls) * r;
-            if w == Vec3::ZERO {
-                continue;
-            }
-            sum_w += w;
-            let ray = self.shadow_ray(s, n, ls.wi, ls.position, self.opts.shadow_margin);
-            c.shadow_rays += 1;
-            if !self.engine.occluded(&ray, PrimClass::Support) {
-                sum_vw += w;
-            }
-        }
-        let nf = n_samples as f32;
-        let safe_div = |a: Vec3, b: Vec3, fallback: Vec3| {
-            Vec3::select(b.cmpgt(Vec3::ZERO), a / b.max(Vec3::splat(f32::MIN_POSITIVE)), fallback)
-        };
-        let lo = match self.opts.support_estimator {
-            SupportEstimator::Eq3 => m * safe_div(sum_vw / nf, e0, Vec3::ZERO),
-            SupportEstimator::Ratio => m * safe_div(sum_vw, sum_w, Vec3::ONE),
-            // Not clamped at 0: a blocked sample may weigh more than E0 (light sampling follows
-            // the plane's averaged weights and the map's luminance, not this receiver's
-            // weights), and clamping each such sample
-            // would make shadows too light. The pixel's mean is clamped instead (`PixelSum::mean`).
-            SupportEstimator::ControlVariate => m * (Vec3::ONE - safe_div(sum_w - sum_vw, e0 * nf, Vec3::ZERO)),
-        };
-        let lm = luminance(m);
-        let shadow = match luminance(lo) / lm {
-            r if lm > 0.0 && r.is_finite() => r.min(4.0),
-            _ => 1.0,
-        };
-        let rho = safe_div(m * PI, e0, Vec3::ZERO).clamp(Vec3::ZERO, Vec3::ONE);
-        (lo, shadow, rho, m)
-    }
-
-    /// NEE from a support point towards synthetic emitters (their light on the real surface),
-    /// MIS-weighted against the bounce drawn from `org`, the bounce ray's origin.
-    fn support_emitters(&self, s: &Surf, n: Vec3, org: Vec3, rho: Vec3, sampler: &mut Sampler, c: &mut Counters) -> Vec3 {
-        if self.tri_lights.is_empty() {
-            return Vec3::ZERO;
-        }
-        let uc = sampler.next_1d();
-        let u = sampler.next_2d();
-        let Some(ls) = self.tri_lights.sample(uc, u, s.p) else { return Vec3::ZERO };
-        let cos = n.dot(ls.wi);
-        if cos <= 0.0 {
-            return Vec3::ZERO;
-        }
-        let end = shadow_end(&ls);
-        c.shadow_rays += 1;
-        if self.engine.occluded(&self.shadow_ray(s, n, ls.wi, Some(end), 1e-4), PrimClass::Support) {
-            return Vec3::ZERO;
-        }
-        let pdf_b = self.support_bounce_pdf(org, n, ls.wi);
-        rho / PI * ls.radiance * (cos / ls.pdf) * mis(ls.pdf, pdf_b)
-    }
-
-    /// A support vertex's bounce from `p` (unit normal `n`): direction, solid-angle pdf, and the
-    /// Lambertian's cos/(π·pdf), which multiplies the albedo π·ES (exactly 1 for cosine sampling).
-    /// The direction takes the sampler's next pair; a guided bounce picks its sphere from
-    /// dimension `pick_dim`.
-    // Always: the path loop has a copy with and one without light passes, and one call site
-    // each no longer gets the inliner's bonus for a function's only caller.
-    #[inline(always)]
-    fn support_bounce(&self, p: Vec3, n: Vec3, sampler: &mut Sampler, pick_dim: u32) -> Option<(Vec3, f32, f32)> {
-        match &self.support_bounce {
-            Some(b) => {
-                let u = sampler.next_2d();
-                sampler.set_dimension(pick_dim);
-                let (wi, pdf) = b.sample(p, n, sampler.next_1d(), u)?;
-                let cos = n.dot(wi);
-                (cos > 0.0).then(|| (wi, pdf, cos / (PI * pdf)))
-            }
-            None => {
-                let wi_l = cosine_hemisphere(sampler.next_2d());
-                (wi_l.z > 0.0).then(|| (Frame::from_normal(n).to_world(wi_l), wi_l.z / PI, 1.0))
-            }
-        }
-    }
-
-    /// The pdf with which [`Self::support_bounce`] at `p` draws unit `wi`.
-    #[inline]
-    fn support_bounce_pdf(&self, p: Vec3, n: Vec3, wi: Vec3) -> f32 {
-        match &self.support_bounce {
-            Some(b) => b.pdf(p, n, wi),
-            None => n.dot(wi).max(0.0) / PI,
-        }
-    }
-
-    /// Does a camera ray whose closest hit is `hit` need the plate behind it (the captured
-    /// radiance of the real place the synthetic objects cover)? Yes when `hit` is shaded as
-    /// synthetic outside full mode: the caller then traces the camera ray among the real classes
-    /// and hands the result to [`Self::li_traced`].
-    #[inline]
-    pub fn wants_plate(&self, hit: &Hit) -> bool {
-        self.opts.lighting != Lighting::Full && self.scene.meshes[hit.geom_id as usize].class == PrimClass::Synthetic
-    }
-
-    /// The plate along camera ray `ray` from its closest hit among the real classes (`None`:
-    /// the ray leaves the modelled place).
-    fn plate(&self, ray: &Ray, behind: Option<Hit>) -> Vec3 {
-        let Some(h) = behind else { return self.escaped(ray.dir, true) };
-        let mut s = self.surface(ray, &h);
-        match (self.map, self.opts.lighting) {
-            // As the beauty's own lookups take it where the camera sees the room directly, so that
-            // the delta pass is what the objects change.
-            (Some(m), Lighting::LightDepth) => {
-                s.view = Some(m.view_point(s.p));
-                self.m_of(m, &s)
-            }
-            _ => match s.class {
-                PrimClass::Support => self.map.map_or(Vec3::ZERO, |m| m.radiance_point(s.p)),
-                _ => self.captured(s.p, None, ray.dir, true),
-            },
         }
     }
 
@@ -901,9 +514,11 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
                 PrimClass::Environment => {
                     let (le, w) = match prev {
                         Prev::Camera => {
-                            let le = match self.map {
-                                Some(m) if self.opts.lighting == Lighting::LightDepth => self.m_of(m, &s),
-                                _ => self.captured(s.p, s.view.as_ref(), ray.dir, true),
+                            let le = match (self.map, self.opts.lighting) {
+                                (Some(m), Lighting::LightDepth) => self.m_of(m, &s),
+                                (_, Lighting::LightDepth | Lighting::Directional | Lighting::Full) => {
+                                    self.captured(s.p, s.view.as_ref(), ray.dir, true)
+                                }
                             };
                             out.plate = le;
                             out.albedo = Vec3::ZERO;
@@ -1078,6 +693,7 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
 
 #[cfg(test)]
 mod tests {
+    use super::environment::surface_m;
     use super::*;
 
     /// The power heuristic, also where the pdfs' squares overflow (the weight of a huge pdf
