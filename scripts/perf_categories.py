@@ -8,7 +8,7 @@
 
 Samples outside `render_row` count as outside the render loop, and samples whose innermost frame
 is in libembree3 (unsymbolized) as Embree. Each other sample goes to the first category, in the
-order of CATEGORIES below, whose patterns its stack matches (inlined frames included). BENCHMARKS.md ("Session 9") lists the shares this gave.
+order of CATEGORIES below, whose patterns its stack matches (inlined frames included). BENCHMARKS.md lists the shares this gives.
 """
 import collections
 import sys

@@ -71,7 +71,7 @@ fn environment_never_blocks_even_across_the_whole_segment() {
 
 #[test]
 fn synthetic_point_lit_by_a_patch_of_its_support_floor() {
-    // DESIGN §3: a light reconstructed on the floor lies on the floor mesh. The shadow ray from a
+    // A light reconstructed on the floor lies on the floor mesh. The shadow ray from a
     // synthetic sphere point to it must stop short, or the emitting floor itself blocks it.
     let mut floor = Mesh::new("floor", PrimClass::Support);
     floor.square_z(0.0, 0.0, 0.0, 10.0);

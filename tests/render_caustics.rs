@@ -68,7 +68,7 @@ fn floor_stats(px: &[PixelMean], (w, h): (u32, u32)) -> (f64, usize, usize) {
     (sum / n as f64, n, spikes)
 }
 
-/// Under both patch models (the facing one of DESIGN §2 and the surface one, the default), with
+/// Under both patch models (the facing one and the surface one, the default), with
 /// the floor's bounce over the cosine hemisphere: the firefly count scales with the floor's
 /// albedo estimate π·M/E0, through which every bounce off the floor passes, and the surface
 /// model's E0 makes that albedo 14% higher on this floor (mean 0.184 against 0.161; measured). Its

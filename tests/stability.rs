@@ -173,9 +173,8 @@ fn grazing_rays_along_the_floor() {
 
 /// The same with eq. 3, whose samples weigh the light by `w/E0` unblocked as well as blocked.
 /// Next to a wall corner, one support-light table for the whole floor drew the nearby wall texels
-/// far less often than they matter there: relMSE 6.5, 14.0, 2.9 at 4, 16, 64 spp, not
-/// decreasing, and this test was ignored until session 11. With a table per tile of the floor
-/// it reads 1.22, 0.224, 0.050 (one table for the floor, as the code is now: 542, 105, 11).
+/// far less often than they matter there (relMSE 6.5, 14.0, 2.9 at 4, 16, 64 spp, not
+/// decreasing). With a table per tile of the floor it reads 1.22, 0.224, 0.050.
 #[test]
 fn grazing_rays_along_the_floor_eq3() {
     let errs = converges(grazing_case(SupportEstimator::Eq3), true);

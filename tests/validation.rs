@@ -1,4 +1,4 @@
-//! Validation of the method against ground truth (DESIGN.md §6), correctness not time.
+//! Validation of the method against ground truth (docs/accuracy.md), correctness not time.
 //!
 //! The scene `scenes/validation/room.toml` is a modelled room lit by a lamp. Its empty room is
 //! captured here as a light-depth map (full mode, equirect, at the map origin); the CG objects are
@@ -282,7 +282,7 @@ fn light_depth_is_close_to_ground_truth() {
 ///
 /// Light-depth is required to have at most 0.6× the baseline's error in the shadow, 0.05× in the
 /// mirror and 0.5× in the rest, and to stay under absolute bounds with margin over the measured
-/// values. (The table is of session 1's facing patch model. With the surface model, light-depth
+/// values. (The table is of the facing patch model. With the surface model, light-depth
 /// measures 0.018 / 0.018 / 0.016 from the capture point and 0.013 / 0.018 / 0.014 displaced:
 /// see [`shadows_have_the_depth_of_the_truth`].)
 #[test]
@@ -420,7 +420,7 @@ fn map_texels_with_true_emitter_cosines_give_the_room_irradiance() {
 /// E0 (the unoccluded irradiance of eq. 3) is the room's true irradiance at the floor, so that a
 /// synthetic object blocking the lamp removes the right fraction of the light.
 ///
-/// DESIGN §2's patch model takes every texel to face the receiver, i.e. weights a texel by its
+/// The facing patch model takes every texel to face the receiver, i.e. weights a texel by its
 /// area seen from the capture point. The lamp panel is seen at cos 0.53 from the capture point
 /// but at cos ~0.85 from the floor under the objects, while the upper walls are seen head-on
 /// from the capture point and at grazing angles from the floor. With the facing model the
@@ -476,9 +476,9 @@ fn e0_gives_the_lamp_its_share_of_the_irradiance() {
 /// model (`light_patches = "surface"`, emitter cosines from the modelled room) gives the lamp its
 /// share of E0, and the control variate is not clamped per sample. Measured (128 spp, mean of the
 /// shadow region against the truth's): 0.1034 vs 0.1000 from the capture point, 0.0653 vs 0.0655
-/// from the displaced camera, relMSE 0.018 and 0.013 in the shadow. The facing model of DESIGN
-/// §2 (rendered here with the same unclamped estimator and guided light samples) gives 0.148
-/// and 0.099 (relMSE 0.27 and 0.16; sessions 1–7, with the per-sample clamp: 0.153 and 0.104):
+/// from the displaced camera, relMSE 0.018 and 0.013 in the shadow. The facing model
+/// (rendered here with the same unclamped estimator and guided light samples) gives 0.148
+/// and 0.099 (relMSE 0.27 and 0.16):
 /// shadows ~50% too light. This test requires the facing model to stay that far off, so that it
 /// shows what the surface model fixes.
 #[test]

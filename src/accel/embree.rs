@@ -60,8 +60,8 @@ pub enum BuildQuality {
 /// it gets the best it has below.
 ///
 /// The default is AVX2. On an Intel Xeon with AVX-512, capping Embree at AVX2 made the default
-/// frame 5% and the Mitsuba comparison's scene 4% faster (paired, BENCHMARKS.md, session 13); on
-/// an AMD EPYC, forcing AVX2 was within noise of AVX-512 (session 4). `LIGHTDEPTH_EMBREE_ISA`
+/// frame 5% and the Mitsuba comparison's scene 4% faster (paired, BENCHMARKS.md); on an AMD
+/// EPYC, forcing AVX2 was within noise of AVX-512. `LIGHTDEPTH_EMBREE_ISA`
 /// overrides it ([`EmbreeIsa::from_env`]). Hit points may differ between Embree's kernels in
 /// their last bits, so images rendered with different caps differ by noise; the same cap on the
 /// same CPU renders the same image.

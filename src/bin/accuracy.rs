@@ -1,5 +1,5 @@
 //! `make accuracy`: the method's error against a full ground-truth render, and what accuracy costs
-//! in time (issue 5).
+//! in time.
 //!
 //! On the validation scene (`scenes/validation/room.toml`) this captures the empty room's
 //! light-depth map, renders a high-spp ground truth (full mode) once, then renders an spp ladder
@@ -104,7 +104,7 @@ struct Config {
     lighting: Lighting,
     estimator: SupportEstimator,
     accel: AccelKind,
-    /// The surface patch model (`light_patches = "surface"`) rather than DESIGN §2's facing one.
+    /// The surface patch model (`light_patches = "surface"`) rather than the facing one (docs/method.md §5).
     surface: bool,
 }
 
@@ -582,7 +582,7 @@ fn plot(rows: &[Row], path: &Path, a: &Args, threads: usize) -> Result<()> {
                 "light-depth eq3" => "eq3",
                 "light-depth ratio" => "ratio",
                 "light-depth BVH" => "light-depth (pure-Rust BVH)",
-                "light-depth facing" => "light-depth, facing patches (DESIGN §2)",
+                "light-depth facing" => "light-depth, facing patches",
                 n => n,
             };
             chart

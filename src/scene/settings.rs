@@ -20,10 +20,10 @@ pub enum Lighting {
     Full,
 }
 
-/// Estimator of the support-surface term (eq. 3 and its variants, DESIGN §4).
+/// Estimator of the support-surface term (eq. 3 and its variants, docs/method.md §6).
 ///
 /// The default is the control variate: it is exactly M wherever nothing synthetic blocks and, on
-/// the validation room, its noise constant is 1/626 of eq. 3's (docs/accuracy.md).
+/// the validation room, eq. 3's noise constant is 1.9× its own (docs/accuracy.md).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Hash)]
 pub enum SupportEstimator {
     /// Eq. 3 as written: ES = M / E0 times the light estimate (`"eq3"`).
@@ -43,7 +43,7 @@ pub enum LightPatches {
     /// map's depths describe; pixels with neither normal (silhouettes, poles) as `Facing`.
     #[default]
     Surface,
-    /// DESIGN §2: every pixel a patch facing the receiver (`"facing"`).
+    /// Every pixel a patch facing the receiver (`"facing"`; docs/method.md §5).
     Facing,
 }
 
