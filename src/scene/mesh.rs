@@ -12,6 +12,8 @@ use std::path::Path;
 
 use glam::{Mat3, Mat4, Quat, Vec2, Vec3};
 
+use super::mesh_error::FileError;
+
 /// A mesh before it is placed in the scene.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct RawMesh {
@@ -269,30 +271,6 @@ pub fn disk(center: Vec3, radius: f32, normal: Vec3, segments: u32) -> Option<Ra
 
 // ---------------------------------------------------------------------------------------------
 // Files.
-
-/// Why a mesh file cannot be used, and the line of the file where (OBJ, ASCII PLY), if known.
-#[derive(Clone, Debug, PartialEq)]
-pub struct FileError {
-    /// 1-based.
-    pub line: Option<usize>,
-    pub message: String,
-}
-
-impl From<String> for FileError {
-    fn from(message: String) -> FileError {
-        FileError { line: None, message }
-    }
-}
-
-impl FileError {
-    /// The message after the file's name, `path:line: message` or `path: message`.
-    pub fn at(&self, path: &Path) -> String {
-        match self.line {
-            Some(l) => format!("{}:{l}: {}", path.display(), self.message),
-            None => format!("{}: {}", path.display(), self.message),
-        }
-    }
-}
 
 /// Load a mesh file by extension: `.obj`, `.ply`, `.ply.gz`, `.gltf`, `.glb`. All objects /
 /// primitives in the file are merged into one mesh (glTF node transforms applied; glTF is Y-up

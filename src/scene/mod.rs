@@ -15,6 +15,7 @@ pub mod camera;
 pub mod file;
 pub mod material;
 pub mod mesh;
+pub mod mesh_error;
 mod obj_lines;
 mod ply_lines;
 pub mod settings;
@@ -35,7 +36,8 @@ use crate::scene::material::{ConductorPreset, Material};
 use crate::scene::texture::Texture;
 use crate::core::visibility::PrimClass;
 
-pub use mesh::{FileError, MeshTransform, RawMesh};
+pub use mesh::{MeshTransform, RawMesh};
+pub use mesh_error::FileError;
 pub use settings::{MAX_FRAME_SIDE, AdaptiveSampling, ExrCompression, LightPatches, Lighting, Passes, PixelFilter, RenderSettings, SamplerKind, SupportBounce, SupportEstimator};
 
 /// A triangle mesh in world space.

@@ -16,7 +16,7 @@ use std::io::{BufRead, ErrorKind};
 use ply_rs_bw::parser::ParseError;
 use ply_rs_bw::ply::{ElementDef, Encoding, Header, PropertyType, ScalarType};
 
-use super::mesh::FileError;
+use super::mesh_error::FileError;
 
 /// Where the elements of a PLY payload are: in the header's order, from ply-rs-bw's line
 /// `first` (the line after `end_header`).
