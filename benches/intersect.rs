@@ -60,9 +60,8 @@ impl Rng {
 // Scenes
 
 fn load_dragon() -> Option<Mesh> {
-    let path = std::env::var("LIGHTDEPTH_DRAGON").unwrap_or_else(|_| {
-        concat!(env!("CARGO_MANIFEST_DIR"), "/data/dragon_vrip.ply.gz").to_string()
-    });
+    let path = std::env::var("LIGHTDEPTH_DRAGON")
+        .unwrap_or_else(|_| concat!(env!("CARGO_MANIFEST_DIR"), "/data/dragon_vrip.ply.gz").to_string());
     let file = match std::fs::File::open(&path) {
         Ok(f) => f,
         Err(e) => {
@@ -89,7 +88,10 @@ fn load_dragon() -> Option<Mesh> {
         Some(P::Double(v)) => *v as f32,
         _ => f32::NAN,
     };
-    let positions: Vec<Vec3> = ply.payload.get("vertex")?.iter()
+    let positions: Vec<Vec3> = ply
+        .payload
+        .get("vertex")?
+        .iter()
         .map(|v| Vec3::new(scalar(v.get("x")), scalar(v.get("y")), scalar(v.get("z"))))
         .collect();
     let mut indices = Vec::new();
@@ -273,11 +275,8 @@ fn interleaved_min(label: &str, n: usize, contenders: &[(&str, &dyn Fn() -> usiz
             best[k] = best[k].min(t.elapsed().as_secs_f64());
         }
     }
-    let line: Vec<String> = contenders
-        .iter()
-        .zip(&best)
-        .map(|((name, _), t)| format!("{name} {:.3}", BATCH as f64 / t / 1e6))
-        .collect();
+    let line: Vec<String> =
+        contenders.iter().zip(&best).map(|((name, _), t)| format!("{name} {:.3}", BATCH as f64 / t / 1e6)).collect();
     eprintln!("MIN-OF-{n} {label} Mrays/s: {}", line.join(", "));
 }
 
@@ -286,36 +285,59 @@ fn queries(c: &mut Criterion, mesh: &Mesh) {
     let embree = EmbreeEngine::new(&inp).expect("embree build");
     let bvh = BvhEngine::new(&inp).expect("bvh build");
     let st = bvh.build_stats();
-    eprintln!("BUILD-IN-QUERIES {} bvh: {:.3} s ({:.3} s per million), {:.1} bytes/triangle", mesh.name, st.build_seconds, st.build_seconds * 1e6 / st.triangles as f64, st.bytes as f64 / st.triangles as f64);
+    eprintln!(
+        "BUILD-IN-QUERIES {} bvh: {:.3} s ({:.3} s per million), {:.1} bytes/triangle",
+        mesh.name,
+        st.build_seconds,
+        st.build_seconds * 1e6 / st.triangles as f64,
+        st.bytes as f64 / st.triangles as f64
+    );
     let raw = RawObvhs::new(&[mesh]);
     let sets = ray_sets(mesh, &embree);
     let s = &mesh.name;
     if std::env::var_os("LIGHTDEPTH_BENCH_QUICK").is_some() {
         let o = PrimClass::Synthetic;
-        interleaved_min(&format!("closest/incoherent/{s}"), 15, &[
-            ("embree", &|| count_hits(&embree, &sets.bounce)),
-            ("bvh", &|| count_hits(&bvh, &sets.bounce)),
-            ("obvhs", &|| sets.bounce.iter().filter(|r| raw.intersect(r)).count()),
-        ]);
-        interleaved_min(&format!("closest/coherent/{s}"), 15, &[
-            ("embree", &|| count_hits(&embree, &sets.camera)),
-            ("bvh", &|| count_hits(&bvh, &sets.camera)),
-            ("obvhs", &|| sets.camera.iter().filter(|r| raw.intersect(r)).count()),
-        ]);
-        interleaved_min(&format!("occluded/incoherent/{s}"), 15, &[
-            ("embree", &|| count_occluded(&embree, &sets.bounce_segments, o)),
-            ("bvh", &|| count_occluded(&bvh, &sets.bounce_segments, o)),
-            ("obvhs", &|| sets.bounce_segments.iter().filter(|r| raw.occluded(r)).count()),
-        ]);
-        interleaved_min(&format!("overhead/incoherent/{s}"), 15, &[
-            ("raw-rtcIntersect1", &|| embree.raw_intersect1_batch(&sets.bounce).0),
-            ("wrapper-intersect", &|| count_hits(&embree, &sets.bounce)),
-        ]);
+        interleaved_min(
+            &format!("closest/incoherent/{s}"),
+            15,
+            &[
+                ("embree", &|| count_hits(&embree, &sets.bounce)),
+                ("bvh", &|| count_hits(&bvh, &sets.bounce)),
+                ("obvhs", &|| sets.bounce.iter().filter(|r| raw.intersect(r)).count()),
+            ],
+        );
+        interleaved_min(
+            &format!("closest/coherent/{s}"),
+            15,
+            &[
+                ("embree", &|| count_hits(&embree, &sets.camera)),
+                ("bvh", &|| count_hits(&bvh, &sets.camera)),
+                ("obvhs", &|| sets.camera.iter().filter(|r| raw.intersect(r)).count()),
+            ],
+        );
+        interleaved_min(
+            &format!("occluded/incoherent/{s}"),
+            15,
+            &[
+                ("embree", &|| count_occluded(&embree, &sets.bounce_segments, o)),
+                ("bvh", &|| count_occluded(&bvh, &sets.bounce_segments, o)),
+                ("obvhs", &|| sets.bounce_segments.iter().filter(|r| raw.occluded(r)).count()),
+            ],
+        );
+        interleaved_min(
+            &format!("overhead/incoherent/{s}"),
+            15,
+            &[
+                ("raw-rtcIntersect1", &|| embree.raw_intersect1_batch(&sets.bounce).0),
+                ("wrapper-intersect", &|| count_hits(&embree, &sets.bounce)),
+            ],
+        );
         return;
     }
 
     for (kind, rays) in [("coherent", &sets.camera), ("incoherent", &sets.bounce)] {
-        let (e, b, o) = (count_hits(&embree, rays), count_hits(&bvh, rays), rays.iter().filter(|r| raw.intersect(r)).count());
+        let (e, b, o) =
+            (count_hits(&embree, rays), count_hits(&bvh, rays), rays.iter().filter(|r| raw.intersect(r)).count());
         eprintln!("check {s} closest {kind}: hits embree {e}, bvh {b}, obvhs {o}");
         let mut g = c.benchmark_group(format!("closest/{kind}/{s}"));
         g.throughput(Throughput::Elements(rays.len() as u64));
@@ -323,15 +345,23 @@ fn queries(c: &mut Criterion, mesh: &Mesh) {
         g.bench_function("bvh", |bch| bch.iter(|| black_box(count_hits(&bvh, rays))));
         g.bench_function("obvhs", |bch| bch.iter(|| black_box(rays.iter().filter(|r| raw.intersect(r)).count())));
         g.finish();
-        interleaved_min(&format!("closest/{kind}/{s}"), 9, &[
-            ("embree", &|| count_hits(&embree, rays)),
-            ("bvh", &|| count_hits(&bvh, rays)),
-            ("obvhs", &|| rays.iter().filter(|r| raw.intersect(r)).count()),
-        ]);
+        interleaved_min(
+            &format!("closest/{kind}/{s}"),
+            9,
+            &[
+                ("embree", &|| count_hits(&embree, rays)),
+                ("bvh", &|| count_hits(&bvh, rays)),
+                ("obvhs", &|| rays.iter().filter(|r| raw.intersect(r)).count()),
+            ],
+        );
     }
     for (kind, rays) in [("coherent", &sets.shadow), ("incoherent", &sets.bounce_segments)] {
         let o = PrimClass::Synthetic;
-        let (e, b, r) = (count_occluded(&embree, rays, o), count_occluded(&bvh, rays, o), rays.iter().filter(|r| raw.occluded(r)).count());
+        let (e, b, r) = (
+            count_occluded(&embree, rays, o),
+            count_occluded(&bvh, rays, o),
+            rays.iter().filter(|r| raw.occluded(r)).count(),
+        );
         eprintln!("check {s} occlusion {kind}: occluded embree {e}, bvh {b}, obvhs {r}");
         let mut g = c.benchmark_group(format!("occluded/{kind}/{s}"));
         g.throughput(Throughput::Elements(rays.len() as u64));
@@ -339,11 +369,15 @@ fn queries(c: &mut Criterion, mesh: &Mesh) {
         g.bench_function("bvh", |bch| bch.iter(|| black_box(count_occluded(&bvh, rays, o))));
         g.bench_function("obvhs", |bch| bch.iter(|| black_box(rays.iter().filter(|r| raw.occluded(r)).count())));
         g.finish();
-        interleaved_min(&format!("occluded/{kind}/{s}"), 9, &[
-            ("embree", &|| count_occluded(&embree, rays, o)),
-            ("bvh", &|| count_occluded(&bvh, rays, o)),
-            ("obvhs", &|| rays.iter().filter(|r| raw.occluded(r)).count()),
-        ]);
+        interleaved_min(
+            &format!("occluded/{kind}/{s}"),
+            9,
+            &[
+                ("embree", &|| count_occluded(&embree, rays, o)),
+                ("bvh", &|| count_occluded(&bvh, rays, o)),
+                ("obvhs", &|| rays.iter().filter(|r| raw.occluded(r)).count()),
+            ],
+        );
     }
 
     // The wrapper's overhead over bare rtcIntersect1 (same scene, same rays).
@@ -353,10 +387,14 @@ fn queries(c: &mut Criterion, mesh: &Mesh) {
     g.bench_function("raw-rtcIntersect1", |bch| bch.iter(|| black_box(embree.raw_intersect1_batch(&sets.bounce))));
     g.bench_function("wrapper-intersect", |bch| bch.iter(|| black_box(count_hits(&embree, &sets.bounce))));
     g.finish();
-    interleaved_min(&format!("overhead/incoherent/{s}"), 9, &[
-        ("raw-rtcIntersect1", &|| embree.raw_intersect1_batch(&sets.bounce).0),
-        ("wrapper-intersect", &|| count_hits(&embree, &sets.bounce)),
-    ]);
+    interleaved_min(
+        &format!("overhead/incoherent/{s}"),
+        9,
+        &[
+            ("raw-rtcIntersect1", &|| embree.raw_intersect1_batch(&sets.bounce).0),
+            ("wrapper-intersect", &|| count_hits(&embree, &sets.bounce)),
+        ],
+    );
 }
 
 /// Filter callback vs geometry masks. The dragon is *support* and a synthetic ball sits beside
@@ -376,7 +414,9 @@ fn filter_vs_mask(c: &mut Criterion, dragon: &Mesh) {
     let scene = [support.input(), ball.input()];
     let baseline_scene = [dragon.input(), ball.input()];
     let filter = EmbreeEngine::new(&scene).expect("embree");
-    let mask = EmbreeEngine::with_options(&scene, EmbreeOptions { occlusion: OcclusionMode::Mask, ..Default::default() }).expect("embree");
+    let mask =
+        EmbreeEngine::with_options(&scene, EmbreeOptions { occlusion: OcclusionMode::Mask, ..Default::default() })
+            .expect("embree");
     let baseline = EmbreeEngine::new(&baseline_scene).expect("embree");
     let bvh = BvhEngine::new(&scene).expect("bvh");
     let rays = ray_sets(dragon, &baseline).bounce_segments;
@@ -391,18 +431,24 @@ fn filter_vs_mask(c: &mut Criterion, dragon: &Mesh) {
         let mut g = c.benchmark_group(format!("visibility/{case}/dragon"));
         g.throughput(Throughput::Elements(rays.len() as u64));
         if origin == PrimClass::Synthetic {
-            g.bench_function("embree-no-callback", |b| b.iter(|| black_box(count_occluded(&baseline, &rays, PrimClass::Synthetic))));
+            g.bench_function("embree-no-callback", |b| {
+                b.iter(|| black_box(count_occluded(&baseline, &rays, PrimClass::Synthetic)))
+            });
         }
         g.bench_function("embree-filter", |b| b.iter(|| black_box(count_occluded(&filter, &rays, origin))));
         g.bench_function("embree-mask", |b| b.iter(|| black_box(count_occluded(&mask, &rays, origin))));
         g.bench_function("bvh", |b| b.iter(|| black_box(count_occluded(&bvh, &rays, origin))));
         g.finish();
-        interleaved_min(&format!("visibility/{case}/dragon"), 9, &[
-            ("embree-no-callback", &|| count_occluded(&baseline, &rays, PrimClass::Synthetic)),
-            ("embree-filter", &|| count_occluded(&filter, &rays, origin)),
-            ("embree-mask", &|| count_occluded(&mask, &rays, origin)),
-            ("bvh", &|| count_occluded(&bvh, &rays, origin)),
-        ]);
+        interleaved_min(
+            &format!("visibility/{case}/dragon"),
+            9,
+            &[
+                ("embree-no-callback", &|| count_occluded(&baseline, &rays, PrimClass::Synthetic)),
+                ("embree-filter", &|| count_occluded(&filter, &rays, origin)),
+                ("embree-mask", &|| count_occluded(&mask, &rays, origin)),
+                ("bvh", &|| count_occluded(&bvh, &rays, origin)),
+            ],
+        );
     }
 }
 
@@ -412,9 +458,18 @@ fn builds(c: &mut Criterion, mesh: &Mesh) {
     let all = EmbreeOptions { quality: BuildQuality::Medium, build_threads: 0, ..Default::default() };
     // One measured build of each for the report (bytes do not vary between runs).
     for (name, stats, peak) in [
-        ("embree-medium-1thread", { let e = EmbreeEngine::with_options(&inp, one).unwrap(); (e.build_stats(), e.peak_embree_bytes()) }),
-        ("embree-medium-allthreads", { let e = EmbreeEngine::with_options(&inp, all).unwrap(); (e.build_stats(), e.peak_embree_bytes()) }),
-        ("bvh-1thread", { let b = BvhEngine::new(&inp).unwrap(); (b.build_stats(), 0) }),
+        ("embree-medium-1thread", {
+            let e = EmbreeEngine::with_options(&inp, one).unwrap();
+            (e.build_stats(), e.peak_embree_bytes())
+        }),
+        ("embree-medium-allthreads", {
+            let e = EmbreeEngine::with_options(&inp, all).unwrap();
+            (e.build_stats(), e.peak_embree_bytes())
+        }),
+        ("bvh-1thread", {
+            let b = BvhEngine::new(&inp).unwrap();
+            (b.build_stats(), 0)
+        }),
     ]
     .map(|(n, (s, p))| (n, s, p))
     {
@@ -426,14 +481,22 @@ fn builds(c: &mut Criterion, mesh: &Mesh) {
             stats.build_seconds * 1e6 / stats.triangles as f64,
             stats.bytes,
             stats.bytes as f64 / stats.triangles as f64,
-            if peak > 0 { format!(", Embree peak {:.1} bytes/triangle", peak as f64 / stats.triangles as f64) } else { String::new() }
+            if peak > 0 {
+                format!(", Embree peak {:.1} bytes/triangle", peak as f64 / stats.triangles as f64)
+            } else {
+                String::new()
+            }
         );
     }
     let mut g = c.benchmark_group(format!("build/{}", mesh.name));
     g.sample_size(10).measurement_time(Duration::from_secs(8)).warm_up_time(Duration::from_millis(100));
     g.throughput(Throughput::Elements(mesh.indices.len() as u64));
-    g.bench_function(BenchmarkId::from_parameter("embree-medium-1thread"), |b| b.iter(|| EmbreeEngine::with_options(&inp, one).unwrap()));
-    g.bench_function(BenchmarkId::from_parameter("embree-medium-allthreads"), |b| b.iter(|| EmbreeEngine::with_options(&inp, all).unwrap()));
+    g.bench_function(BenchmarkId::from_parameter("embree-medium-1thread"), |b| {
+        b.iter(|| EmbreeEngine::with_options(&inp, one).unwrap())
+    });
+    g.bench_function(BenchmarkId::from_parameter("embree-medium-allthreads"), |b| {
+        b.iter(|| EmbreeEngine::with_options(&inp, all).unwrap())
+    });
     g.bench_function(BenchmarkId::from_parameter("bvh-1thread"), |b| b.iter(|| BvhEngine::new(&inp).unwrap()));
     g.finish();
 }
@@ -449,7 +512,12 @@ fn main() {
         let t = Instant::now();
         let dragon = load_dragon();
         if let Some(d) = &dragon {
-            eprintln!("dragon: {} vertices, {} triangles, loaded in {:.1} s", d.positions.len(), d.indices.len(), t.elapsed().as_secs_f64());
+            eprintln!(
+                "dragon: {} vertices, {} triangles, loaded in {:.1} s",
+                d.positions.len(),
+                d.indices.len(),
+                t.elapsed().as_secs_f64()
+            );
         }
         // LIGHTDEPTH_BENCH_QUICK=1: only the dragon query benches (for tuning; skips the rest of the setup).
         let quick = std::env::var_os("LIGHTDEPTH_BENCH_QUICK").is_some();

@@ -9,8 +9,8 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use criterion::{Criterion, criterion_group, criterion_main};
+use exr::prelude::{Blocks, Compression, Image, Layer, LayerAttributes, LineOrder};
 use exr::prelude::{Encoding, SpecificChannels, WritableImage};
-use exr::prelude::{Image, Layer, LayerAttributes, Compression, LineOrder, Blocks};
 use glam::Vec3;
 use lightdepth::map::equirect::{pixel_center_uv, uv_to_dir};
 use lightdepth::map::{LightDepthMap, MapSpec, MapTransform};
@@ -36,12 +36,14 @@ fn write_map(path: &Path, w: usize, h: usize) {
             }
         }
         let base = 0.2 + 0.8 * (0.5 + 0.5 * (8.0 * d.x).sin() * (5.0 * d.y).cos());
-        let hot = if d.z > 0.95 { 2000.0 } else { 0.0 } + if (d - Vec3::new(0.6, 0.6, 0.52).normalize()).length() < 0.02 { 6e4 } else { 0.0 };
+        let hot = if d.z > 0.95 { 2000.0 } else { 0.0 }
+            + if (d - Vec3::new(0.6, 0.6, 0.52).normalize()).length() < 0.02 { 6e4 } else { 0.0 };
         let r = base + hot;
         (half::f16::from_f32(r), half::f16::from_f32(r * 0.9), half::f16::from_f32(r * 0.8), half::f16::from_f32(t))
     };
     let channels = SpecificChannels::rgba(pixel);
-    let encoding = Encoding { compression: Compression::ZIP16, blocks: Blocks::ScanLines, line_order: LineOrder::Increasing };
+    let encoding =
+        Encoding { compression: Compression::ZIP16, blocks: Blocks::ScanLines, line_order: LineOrder::Increasing };
     let layer = Layer::new((w, h), LayerAttributes::default(), encoding, channels);
     Image::from_layer(layer).write().to_file(path).expect("write the benchmark map");
 }
@@ -59,7 +61,12 @@ fn setup() -> (PathBuf, PathBuf, usize, usize) {
     if !file.is_file() {
         let t = Instant::now();
         write_map(&file, w, h);
-        eprintln!("wrote {} ({:.1} MB) in {:.2?}", file.display(), std::fs::metadata(&file).map_or(0.0, |m| m.len() as f64 / 1e6), t.elapsed());
+        eprintln!(
+            "wrote {} ({:.1} MB) in {:.2?}",
+            file.display(),
+            std::fs::metadata(&file).map_or(0.0, |m| m.len() as f64 / 1e6),
+            t.elapsed()
+        );
     }
     (dir, file, w, h)
 }

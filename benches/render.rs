@@ -24,15 +24,15 @@ use glam::{Vec2, Vec3};
 use rayon::prelude::*;
 
 use lightdepth::accel::{self, ALL_CLASSES, RayEngine, bvh::BvhEngine, embree::EmbreeEngine};
-use lightdepth::shading::bsdf::{Frame, cosine_hemisphere};
+use lightdepth::core::ray::{Hit, Ray, offset_origin_coarse};
+use lightdepth::core::visibility::PrimClass;
 use lightdepth::image::film::Region;
 use lightdepth::image::filter::FilterSampler;
 use lightdepth::method::integrator::{Integrator, Options};
-use lightdepth::core::ray::{Hit, Ray, offset_origin_coarse};
 use lightdepth::render::{RenderRequest, render};
-use lightdepth::shading::sampler::Sampler;
 use lightdepth::scene::{Lighting, Scene};
-use lightdepth::core::visibility::PrimClass;
+use lightdepth::shading::bsdf::{Frame, cosine_hemisphere};
+use lightdepth::shading::sampler::Sampler;
 
 fn env_or<T: std::str::FromStr>(k: &str, d: T) -> T {
     std::env::var(k).ok().and_then(|v| v.parse().ok()).unwrap_or(d)
@@ -89,7 +89,11 @@ fn render_timed<E: RayEngine>(
 #[derive(Clone, Copy)]
 enum Query {
     /// A coherent batch: `len` rays of the log's `batch_rays` from `start`, among `classes`.
-    Batch { start: u32, len: u32, classes: u32 },
+    Batch {
+        start: u32,
+        len: u32,
+        classes: u32,
+    },
     /// A closest hit among `classes`.
     Closest(Ray, u32),
     Occluded(Ray, PrimClass),
@@ -170,7 +174,8 @@ const REPLAY_CHUNK: usize = 4096;
 /// Replay the recorded queries on `engine` in parallel (each thread's log cut into ordered
 /// chunks), with nothing else going on. Returns (seconds, rays).
 fn replay<E: RayEngine>(engine: &E, logs: &[Log]) -> (f64, u64) {
-    let chunks: Vec<(&Log, &[Query])> = logs.iter().flat_map(|l| l.queries.chunks(REPLAY_CHUNK).map(move |c| (l, c))).collect();
+    let chunks: Vec<(&Log, &[Query])> =
+        logs.iter().flat_map(|l| l.queries.chunks(REPLAY_CHUNK).map(move |c| (l, c))).collect();
     let t = Instant::now();
     let (hits, rays) = chunks
         .par_iter()
@@ -280,7 +285,11 @@ fn raw_rate<E: RayEngine>(engine: &E, set: &RaySet, reps: usize, coherent: bool)
             set.camera.par_iter().filter(|r| engine.intersect(r).is_some()).count()
         };
         hits += set.bounce.par_iter().filter(|r| engine.intersect(r).is_some()).count();
-        hits += set.shadow.par_iter().filter(|r| engine.occluded(r, lightdepth::core::visibility::PrimClass::Synthetic)).count();
+        hits += set
+            .shadow
+            .par_iter()
+            .filter(|r| engine.occluded(r, lightdepth::core::visibility::PrimClass::Synthetic))
+            .count();
     }
     std::hint::black_box(hits);
     ((set.camera.len() + set.bounce.len() + set.shadow.len()) * reps) as f64 / t.elapsed().as_secs_f64()
@@ -288,7 +297,8 @@ fn raw_rate<E: RayEngine>(engine: &E, set: &RaySet, reps: usize, coherent: bool)
 
 fn main() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let scene_path = std::env::var("LIGHTDEPTH_BENCH_SCENE").map(Into::into).unwrap_or_else(|_| root.join("scenes/default.toml"));
+    let scene_path =
+        std::env::var("LIGHTDEPTH_BENCH_SCENE").map(Into::into).unwrap_or_else(|_| root.join("scenes/default.toml"));
     let mut scene = Scene::load(&scene_path).unwrap_or_else(|e| panic!("{}: {e}", scene_path.display()));
     if let Ok(l) = std::env::var("LIGHTDEPTH_BENCH_LIGHTING") {
         scene.settings.lighting = match l.as_str() {

@@ -47,11 +47,8 @@ fn rays(n: usize) -> Vec<Ray> {
     (0..n)
         .map(|i| {
             let o = Vec3::new(rng.range(-3.0, 3.0), rng.range(-3.0, 3.0), rng.range(0.2, 2.3));
-            let target = if i % 2 == 0 {
-                Vec3::new(rng.range(-0.5, 1.5), rng.range(-1.5, 0.5), 0.0)
-            } else {
-                o + rng.unit()
-            };
+            let target =
+                if i % 2 == 0 { Vec3::new(rng.range(-0.5, 1.5), rng.range(-1.5, 0.5), 0.0) } else { o + rng.unit() };
             Ray::new(o, target - o)
         })
         .collect()
@@ -61,7 +58,12 @@ const SUBSETS: [u32; 7] = [0b001, 0b010, 0b100, 0b011, 0b101, 0b110, 0b111];
 
 /// The meshes of `classes` only, and the original index of each.
 fn only(meshes: &[Mesh], classes: u32) -> (Vec<Mesh>, Vec<u32>) {
-    meshes.iter().enumerate().filter(|(_, m)| classes & (1 << m.class as u32) != 0).map(|(i, m)| (m.clone(), i as u32)).unzip()
+    meshes
+        .iter()
+        .enumerate()
+        .filter(|(_, m)| classes & (1 << m.class as u32) != 0)
+        .map(|(i, m)| (m.clone(), i as u32))
+        .unzip()
 }
 
 /// `got` is `want`, or (where surfaces coincide) another triangle at the same distance of a
@@ -71,7 +73,8 @@ fn same(got: Option<Hit>, want: Option<Hit>, meshes: &[Mesh], classes: u32) -> b
         (None, None) => true,
         (Some(x), Some(y)) => {
             let tie = (x.t - y.t).abs() <= 1e-5 * y.t.abs().max(1.0);
-            tie && ((x.geom_id, x.prim_id) == (y.geom_id, y.prim_id) || classes & (1 << meshes[x.geom_id as usize].class as u32) != 0)
+            tie && ((x.geom_id, x.prim_id) == (y.geom_id, y.prim_id)
+                || classes & (1 << meshes[x.geom_id as usize].class as u32) != 0)
         }
         _ => false,
     }
@@ -94,7 +97,13 @@ fn check(name: &str, engine: &dyn RayEngine, meshes: &[Mesh], rays: &[Ray]) {
                 bad.push(format!("ray {i}: single {got:?}, coherent {:?}, want {want:?}", coherent[i]));
             }
         }
-        assert!(bad.is_empty(), "{name}, classes {classes:03b}: {} of {} rays differ, e.g. {}", bad.len(), rays.len(), bad[0]);
+        assert!(
+            bad.is_empty(),
+            "{name}, classes {classes:03b}: {} of {} rays differ, e.g. {}",
+            bad.len(),
+            rays.len(),
+            bad[0]
+        );
     }
 }
 
@@ -109,7 +118,8 @@ fn among_matches_an_engine_of_only_those_classes() {
     check("bvh", &BvhEngine::new(&inp).unwrap(), &meshes, &rays);
     // The carpet really is in the way of these rays: among all classes they hit it.
     let engine = BvhEngine::new(&inp).unwrap();
-    let on_carpet = rays.iter().filter(|r| engine.intersect_among(r, ALL_CLASSES).is_some_and(|h| h.geom_id == 1)).count();
+    let on_carpet =
+        rays.iter().filter(|r| engine.intersect_among(r, ALL_CLASSES).is_some_and(|h| h.geom_id == 1)).count();
     assert!(on_carpet > 500, "only {on_carpet} rays hit the carpet");
 }
 

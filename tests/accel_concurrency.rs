@@ -26,12 +26,14 @@ fn blob(seed: u64, n: usize) -> Vec<Mesh> {
 
 fn rays(n: usize) -> Vec<Ray> {
     let mut rng = Rng(5);
-    (0..n).map(|_| {
-        let o = rng.unit() * 3.0;
-        let mut r = Ray::new(o, rng.in_ball(1.2) - o);
-        r.tfar = rng.range(0.5, 2.0);
-        r
-    }).collect()
+    (0..n)
+        .map(|_| {
+            let o = rng.unit() * 3.0;
+            let mut r = Ray::new(o, rng.in_ball(1.2) - o);
+            r.tfar = rng.range(0.5, 2.0);
+            r
+        })
+        .collect()
 }
 
 type Answer = (Option<Hit>, bool, bool);
@@ -41,7 +43,11 @@ fn answers(engine: &dyn RayEngine, rays: &[Ray]) -> Vec<Answer> {
         .map(|r| {
             let mut unbounded = *r;
             unbounded.tfar = f32::INFINITY;
-            (engine.intersect(&unbounded), engine.occluded(r, PrimClass::Synthetic), engine.occluded(r, PrimClass::Support))
+            (
+                engine.intersect(&unbounded),
+                engine.occluded(r, PrimClass::Synthetic),
+                engine.occluded(r, PrimClass::Support),
+            )
         })
         .collect()
 }
@@ -99,7 +105,8 @@ fn dropping_one_engine_while_another_is_in_use() {
                 s.spawn(move || {
                     let mut rounds = 0;
                     while !done.load(Ordering::Relaxed) || rounds < 2 {
-                        let (engine, reference): (&dyn RayEngine, _) = if (k + rounds) % 2 == 0 { (ke, ref_e) } else { (kb, ref_b) };
+                        let (engine, reference): (&dyn RayEngine, _) =
+                            if (k + rounds) % 2 == 0 { (ke, ref_e) } else { (kb, ref_b) };
                         assert_eq!(&answers(engine, rays), reference, "worker {k} round {rounds}");
                         rounds += 1;
                     }
@@ -146,14 +153,19 @@ fn thread_pool_sets_ftz_daz_on_every_worker_and_traces() {
     let bvh = BvhEngine::new(&inp).unwrap();
     let rays = rays(4_000);
     let reference = answers(&engine, &rays);
-    let got: Vec<Answer> = pool.install(|| rays.par_iter().map(|r| answers(&engine, std::slice::from_ref(r))[0]).collect());
+    let got: Vec<Answer> =
+        pool.install(|| rays.par_iter().map(|r| answers(&engine, std::slice::from_ref(r))[0]).collect());
     assert_eq!(got, reference);
     // Hit/miss agree with the BVH inside the pool too (the FTZ mode changes nothing here).
-    let b: Vec<bool> = pool.install(|| rays.par_iter().map(|r| {
-        let mut u = *r;
-        u.tfar = f32::INFINITY;
-        bvh.intersect(&u).is_some()
-    }).collect());
+    let b: Vec<bool> = pool.install(|| {
+        rays.par_iter()
+            .map(|r| {
+                let mut u = *r;
+                u.tfar = f32::INFINITY;
+                bvh.intersect(&u).is_some()
+            })
+            .collect()
+    });
     let mismatches = b.iter().zip(&reference).filter(|(x, y)| **x != y.0.is_some()).count();
     assert!(mismatches * 1000 < rays.len(), "{mismatches}");
     let _ = Vec3::ZERO;

@@ -74,7 +74,9 @@ fn environment(rng: &mut Rng) -> Mesh {
     let mut m = Mesh::new("environment", PrimClass::Environment);
     let h = 4.0;
     let corners: Vec<Vec3> = (0..8)
-        .map(|i| Vec3::new(if i & 1 == 0 { -h } else { h }, if i & 2 == 0 { -h } else { h }, if i & 4 == 0 { -h } else { h }))
+        .map(|i| {
+            Vec3::new(if i & 1 == 0 { -h } else { h }, if i & 2 == 0 { -h } else { h }, if i & 4 == 0 { -h } else { h })
+        })
         .collect();
     m.positions.extend(&corners);
     for q in [[0, 1, 3, 2], [4, 6, 7, 5], [0, 4, 5, 1], [2, 3, 7, 6], [0, 2, 6, 4], [1, 5, 7, 3]] {
@@ -230,7 +232,8 @@ fn embree_and_bvh_agree_on_120k_rays() {
                         // Same t on two triangles: a shared edge or coincident surfaces.
                         other_tri += 1;
                         if !(near_edge(&scene, r, x) && near_edge(&scene, r, y)) {
-                            failures.push(format!("ray {i}: same t, different triangles, not at an edge: {x:?} vs {y:?}"));
+                            failures
+                                .push(format!("ray {i}: same t, different triangles, not at an edge: {x:?} vs {y:?}"));
                         }
                     } else {
                         // Same triangle: barycentrics and normal must agree too.
@@ -269,13 +272,23 @@ fn embree_and_bvh_agree_on_120k_rays() {
         if !agree {
             // The nearer of the two answers must be an edge hit the other backend slipped past.
             let (nearer, embree_nearer) = match (&a, &b) {
-                (Some(x), Some(y)) => if x.t < y.t { (x, true) } else { (y, false) },
+                (Some(x), Some(y)) => {
+                    if x.t < y.t {
+                        (x, true)
+                    } else {
+                        (y, false)
+                    }
+                }
                 (Some(x), None) => (x, true),
                 (None, Some(y)) => (y, false),
                 (None, None) => unreachable!(),
             };
             // The other backend slipped through the edge.
-            if embree_nearer { bvh_slipped += 1 } else { embree_slipped += 1 }
+            if embree_nearer {
+                bvh_slipped += 1
+            } else {
+                embree_slipped += 1
+            }
             if near_edge(&scene, r, nearer) {
                 edge_excused += 1;
                 if i % 5 == 4 {
@@ -318,10 +331,8 @@ fn embree_and_bvh_agree_on_120k_rays() {
             let flips = [lo, hi].iter().any(|s| embree.occluded(s, origin) != f || bvh.occluded(s, origin) != b);
             let mut long = seg;
             long.tfar *= 1.0 + 1e-4;
-            let edge = hits_along(&embree, &long)
-                .iter()
-                .chain(&hits_along(&bvh, &long))
-                .any(|h| near_edge(&scene, &long, h));
+            let edge =
+                hits_along(&embree, &long).iter().chain(&hits_along(&bvh, &long)).any(|h| near_edge(&scene, &long, h));
             if flips || edge {
                 occl_excused += 1;
                 if i % 5 == 4 {
@@ -344,7 +355,12 @@ fn embree_and_bvh_agree_on_120k_rays() {
          from the edge-aimed rays)",
         n / 2
     );
-    assert!(failures.is_empty(), "{} unexplained disagreements:\n{}", failures.len(), failures[..failures.len().min(20)].join("\n"));
+    assert!(
+        failures.is_empty(),
+        "{} unexplained disagreements:\n{}",
+        failures.len(),
+        failures[..failures.len().min(20)].join("\n")
+    );
     // Sanity: the scene is actually exercised.
     assert!(hits > n * 9 / 10, "only {hits} hits");
     assert!(occluded_count > n / 20 && occluded_count < n / 2 - n / 20, "{occluded_count} occluded");
@@ -361,7 +377,6 @@ fn embree_and_bvh_agree_on_120k_rays() {
     assert!(occl_excused_targeted * 2 * 20 < targeted, "{occl_excused_targeted} edge-aimed segments");
     assert!(t_abs_only * 10_000 < n, "{t_abs_only} t agreements needed the absolute test");
 }
-
 
 /// Every instruction-set cap builds a working Embree device whose hits are the BVH's, with the
 /// same edge allowance as above: a cap only changes which of Embree's kernels run.
@@ -383,12 +398,21 @@ fn every_embree_isa_cap_agrees_with_the_bvh() {
             hits += a.is_some() as usize;
             let agree = match (&a, b) {
                 (None, None) => true,
-                (Some(x), Some(y)) => t_agrees(r, x.t, y.t).0 && ((x.geom_id, x.prim_id) == (y.geom_id, y.prim_id) || near_edge(&scene, r, x)),
+                (Some(x), Some(y)) => {
+                    t_agrees(r, x.t, y.t).0
+                        && ((x.geom_id, x.prim_id) == (y.geom_id, y.prim_id) || near_edge(&scene, r, x))
+                }
                 _ => false,
             };
             if !agree {
                 let nearer = match (&a, b) {
-                    (Some(x), Some(y)) => if x.t < y.t { x } else { y },
+                    (Some(x), Some(y)) => {
+                        if x.t < y.t {
+                            x
+                        } else {
+                            y
+                        }
+                    }
                     (Some(x), None) | (None, Some(x)) => x,
                     (None, None) => unreachable!(),
                 };
@@ -434,7 +458,11 @@ fn every_embree_isa_cap_agrees_with_the_bvh() {
                     _ => false,
                 };
                 let at_edge = || h.iter().chain(&single).any(|x| near_edge(&scene, r, x));
-                assert!(same || at_edge(), "{}: batch {start}..{end}: {r:?}: packet {h:?} vs single {single:?}", isa.name());
+                assert!(
+                    same || at_edge(),
+                    "{}: batch {start}..{end}: {r:?}: packet {h:?} vs single {single:?}",
+                    isa.name()
+                );
             }
             start = end;
         }

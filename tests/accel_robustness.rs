@@ -83,7 +83,12 @@ fn degenerate_triangles_are_skipped_counted_and_ids_kept() {
 #[test]
 fn non_finite_vertices_are_rejected_with_mesh_and_index() {
     for bad in [f32::NAN, f32::INFINITY, f32::NEG_INFINITY] {
-        let good = Mesh { name: "ok".into(), positions: vec![Vec3::ZERO, Vec3::X, Vec3::Y], indices: vec![[0, 1, 2]], class: PrimClass::Support };
+        let good = Mesh {
+            name: "ok".into(),
+            positions: vec![Vec3::ZERO, Vec3::X, Vec3::Y],
+            indices: vec![[0, 1, 2]],
+            class: PrimClass::Support,
+        };
         let mut m = Mesh::new("teapot lid", PrimClass::Synthetic);
         m.positions = vec![Vec3::ZERO, Vec3::X, Vec3::Y, Vec3::new(1.0, bad, 0.0), Vec3::new(bad, 0.0, 0.0)];
         m.indices = vec![[0, 1, 2]]; // the bad vertices are not even referenced: still rejected

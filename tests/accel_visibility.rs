@@ -78,15 +78,14 @@ fn synthetic_point_lit_by_a_patch_of_its_support_floor() {
     let mut sphere = Mesh::new("ball", PrimClass::Synthetic);
     // A small closed octahedron at height 1 standing in for the sphere.
     let c = Vec3::new(0.0, 0.0, 1.0);
-    let [px, nx, py, ny, pz, nz] =
-        [Vec3::X, -Vec3::X, Vec3::Y, -Vec3::Y, Vec3::Z, -Vec3::Z].map(|d| c + d * 0.3);
+    let [px, nx, py, ny, pz, nz] = [Vec3::X, -Vec3::X, Vec3::Y, -Vec3::Y, Vec3::Z, -Vec3::Z].map(|d| c + d * 0.3);
     for (a, b) in [(px, py), (py, nx), (nx, ny), (ny, px)] {
         sphere.tri(a, b, pz);
         sphere.tri(b, a, nz);
     }
     let scene = vec![floor, sphere];
     // A point on the lower part of the ball, facing down and sideways.
-    let p = c + Vec3::new(0.2, 0.0, -0.1 - 1e-3) ;
+    let p = c + Vec3::new(0.2, 0.0, -0.1 - 1e-3);
     // Light points on the floor, the kind a half-float depth puts a hair above or below it.
     for (name, engine) in engines(&scene) {
         for (i, dz) in [0.0f32, 1e-4, -1e-4].into_iter().enumerate() {

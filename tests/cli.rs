@@ -42,7 +42,8 @@ fn no_temporaries(dir: &Path) {
 fn render_writes_exr_and_png() {
     let d = tmpdir("render");
     let out = d.join("frame.exr");
-    let (code, _, err) = run(&["render", &example(), "-o", out.to_str().unwrap(), "--size", "32x18", "--spp", "2", "-q"]);
+    let (code, _, err) =
+        run(&["render", &example(), "-o", out.to_str().unwrap(), "--size", "32x18", "--spp", "2", "-q"]);
     assert_eq!(code, 0, "{err}");
     assert!(out.exists() && d.join("frame.png").exists());
     no_temporaries(&d);
@@ -63,13 +64,25 @@ fn render_writes_exr_and_png() {
     // Nothing in the file varies from run to run: a second render of the same frame is the same
     // file, byte for byte.
     let again = d.join("again.exr");
-    let (code, _, err) = run(&["render", &example(), "-o", again.to_str().unwrap(), "--size", "32x18", "--spp", "2", "-q"]);
+    let (code, _, err) =
+        run(&["render", &example(), "-o", again.to_str().unwrap(), "--size", "32x18", "--spp", "2", "-q"]);
     assert_eq!(code, 0, "{err}");
     assert!(std::fs::read(&out).unwrap() == std::fs::read(&again).unwrap(), "two renders of one frame differ");
     // Beauty only: the same RGBA, bit for bit, and no other channel.
     let beauty = d.join("beauty.exr");
-    let (code, _, err) =
-        run(&["render", &example(), "-o", beauty.to_str().unwrap(), "--size", "32x18", "--spp", "2", "-q", "--passes", "beauty"]);
+    let (code, _, err) = run(&[
+        "render",
+        &example(),
+        "-o",
+        beauty.to_str().unwrap(),
+        "--size",
+        "32x18",
+        "--spp",
+        "2",
+        "-q",
+        "--passes",
+        "beauty",
+    ]);
     assert_eq!(code, 0, "{err}");
     let b = lightdepth::output::compare::Image::load(&beauty).unwrap();
     assert_eq!(b.rgb, img.rgb);
@@ -79,8 +92,18 @@ fn render_writes_exr_and_png() {
     }
     // Adaptive sampling adds the per-pixel sample count and says so in the summary.
     let adaptive = d.join("adaptive.exr");
-    let (code, _, err) =
-        run(&["render", &example(), "-o", adaptive.to_str().unwrap(), "--size", "32x18", "--spp", "32", "--noise-threshold", "0.05"]);
+    let (code, _, err) = run(&[
+        "render",
+        &example(),
+        "-o",
+        adaptive.to_str().unwrap(),
+        "--size",
+        "32x18",
+        "--spp",
+        "32",
+        "--noise-threshold",
+        "0.05",
+    ]);
     assert_eq!(code, 0, "{err}");
     assert!(err.contains("(adaptive: mean"), "{err}");
     let a = lightdepth::output::compare::Image::load(&adaptive).unwrap();
@@ -116,7 +139,8 @@ fn syntax_error_gives_line_and_column_and_exits_2() {
 fn missing_map_is_named_once_as_written_and_resolved() {
     let d = tmpdir("nomap");
     let f = d.join("s.toml");
-    std::fs::write(&f, "[map]\nradiance = \"gone.exr\"\n[[camera]]\ntype = \"equirect\"\nposition = [0, 0, 1]\n").unwrap();
+    std::fs::write(&f, "[map]\nradiance = \"gone.exr\"\n[[camera]]\ntype = \"equirect\"\nposition = [0, 0, 1]\n")
+        .unwrap();
     let (code, _, err) = run(&["render", f.to_str().unwrap(), "-q"]);
     assert_eq!(code, 2, "{err}");
     assert!(err.contains("gone.exr") && err.contains(d.join("gone.exr").to_str().unwrap()), "{err}");
@@ -148,10 +172,25 @@ fn help_names_the_choices_and_the_exit_statuses() {
         }
     }
     let (_, out, _) = run(&["render", "--help"]);
-    for want in ["<SCENE>  The scene file", "--accel <embree|bvh>", "--passes <all|beauty>", "light-depth (", "directional (", "full ("] {
+    for want in [
+        "<SCENE>  The scene file",
+        "--accel <embree|bvh>",
+        "--passes <all|beauty>",
+        "light-depth (",
+        "directional (",
+        "full (",
+    ] {
         assert!(out.contains(want), "render --help lacks '{want}':\n{out}");
     }
-    for (opt, value) in [("--accel", "embree"), ("--accel", "bvh"), ("--lighting", "light-depth"), ("--lighting", "directional"), ("--lighting", "full"), ("--passes", "all"), ("--passes", "beauty")] {
+    for (opt, value) in [
+        ("--accel", "embree"),
+        ("--accel", "bvh"),
+        ("--lighting", "light-depth"),
+        ("--lighting", "directional"),
+        ("--lighting", "full"),
+        ("--passes", "all"),
+        ("--passes", "beauty"),
+    ] {
         // A bad size stops the run after the options parsed: exit 2 naming the size, not the option.
         let (code, _, err) = run(&["render", &example(), opt, value, "--size", "0x0", "-q"]);
         assert_eq!(code, 2, "{opt} {value}: {err}");
@@ -191,13 +230,23 @@ fn unusable_numbers_and_output_names_exit_2_and_write_nothing() {
     }
     for name in ["frame.png", "frame", "frame.exr.tmp"] {
         let p = d.join(name);
-        let (code, _, err) = run(&["render", &example(), "-o", p.to_str().unwrap(), "--size", "16x9", "--spp", "1", "-q"]);
+        let (code, _, err) =
+            run(&["render", &example(), "-o", p.to_str().unwrap(), "--size", "16x9", "--spp", "1", "-q"]);
         assert_eq!(code, 2, "{name}: {err}");
         assert!(err.contains("ending in .exr"), "{name}: {err}");
     }
     let map = d.join("map.png");
     let (code, _, err) = run(&[
-        "capture", &format!("{ROOT}/scenes/default.toml"), "--at", "0.4,0.2,1.5", "--size", "8x4", "--spp", "1", "-o", map.to_str().unwrap(),
+        "capture",
+        &format!("{ROOT}/scenes/default.toml"),
+        "--at",
+        "0.4,0.2,1.5",
+        "--size",
+        "8x4",
+        "--spp",
+        "1",
+        "-o",
+        map.to_str().unwrap(),
     ]);
     assert_eq!(code, 2, "{err}");
     assert!(err.contains("ending in .exr"), "{err}");
@@ -205,7 +254,8 @@ fn unusable_numbers_and_output_names_exit_2_and_write_nothing() {
     assert!(entries.is_empty(), "nothing may be written: {entries:?}");
     // A time limit too long for a Duration is no limit, not a panic; 0 is no limit too.
     for t in ["1e30", "0"] {
-        let (code, _, err) = run(&["render", &example(), "-o", o, "--size", "16x9", "--spp", "1", "-q", "--time-limit", t]);
+        let (code, _, err) =
+            run(&["render", &example(), "-o", o, "--size", "16x9", "--spp", "1", "-q", "--time-limit", t]);
         assert_eq!(code, 0, "--time-limit {t}: {err}");
     }
 }
@@ -220,16 +270,22 @@ fn a_frame_larger_than_memory_is_refused_up_front() {
     let o = out.to_str().unwrap();
     // 65536² pixels need about 1.1 TiB: refused wherever less memory is available (and run
     // only there, since elsewhere it would render for real).
-    let available_gib = std::fs::read_to_string("/proc/meminfo").ok().and_then(|m| {
-        m.lines().find_map(|l| l.strip_prefix("MemAvailable:")).and_then(|v| v.trim().trim_end_matches("kB").trim().parse::<u64>().ok())
-    }).map(|kb| kb >> 20);
+    let available_gib = std::fs::read_to_string("/proc/meminfo")
+        .ok()
+        .and_then(|m| {
+            m.lines()
+                .find_map(|l| l.strip_prefix("MemAvailable:"))
+                .and_then(|v| v.trim().trim_end_matches("kB").trim().parse::<u64>().ok())
+        })
+        .map(|kb| kb >> 20);
     if available_gib.is_some_and(|g| g < 1000) {
         let (code, _, err) = run(&["render", &example(), "-o", o, "--size", "65536x65536", "-q"]);
         assert_eq!(code, 2, "{err}");
         assert!(err.contains("65536x65536 frame needs about") && err.contains("--region"), "{err}");
         assert!(!out.exists());
     }
-    let (code, _, err) = run(&["render", &example(), "-o", o, "--size", "65536x65536", "--region", "0,0,8,8", "--spp", "1", "-q"]);
+    let (code, _, err) =
+        run(&["render", &example(), "-o", o, "--size", "65536x65536", "--region", "0,0,8,8", "--spp", "1", "-q"]);
     assert_eq!(code, 0, "a small region of a huge frame renders: {err}");
     let scene = d.join("wide.toml");
     std::fs::write(
@@ -297,8 +353,19 @@ fn negative_exposure_darkens_the_preview_only() {
     let mut means = Vec::new();
     for (name, stops) in [("plain.exr", "0"), ("dark.exr", "-2")] {
         let out = d.join(name);
-        let (code, _, err) =
-            run(&["render", &example(), "-o", out.to_str().unwrap(), "--size", "32x18", "--spp", "2", "-q", "--exposure", stops]);
+        let (code, _, err) = run(&[
+            "render",
+            &example(),
+            "-o",
+            out.to_str().unwrap(),
+            "--size",
+            "32x18",
+            "--spp",
+            "2",
+            "-q",
+            "--exposure",
+            stops,
+        ]);
         assert_eq!(code, 0, "{err}");
         means.push(mean_png(&out.with_extension("png")));
     }
@@ -316,12 +383,20 @@ fn bad_embree_isa_setting_exits_2() {
     let out = d.join("isa.exr");
     let args = ["render", &example(), "--size", "16x9", "--spp", "1", "-q", "-o", out.to_str().unwrap()];
     let run_with = |isa: &str| {
-        let o = Command::new(BIN).args(args).env("LIGHTDEPTH_EMBREE_ISA", isa).stdin(Stdio::null()).output().expect("binary runs");
+        let o = Command::new(BIN)
+            .args(args)
+            .env("LIGHTDEPTH_EMBREE_ISA", isa)
+            .stdin(Stdio::null())
+            .output()
+            .expect("binary runs");
         (o.status.code().unwrap_or(-1), String::from_utf8_lossy(&o.stderr).into_owned())
     };
     let (code, err) = run_with("avx1024");
     assert_eq!(code, 2, "{err}");
-    assert!(err.contains("LIGHTDEPTH_EMBREE_ISA") && err.contains("avx1024") && err.contains("sse4.2, avx, avx2, avx512"), "{err}");
+    assert!(
+        err.contains("LIGHTDEPTH_EMBREE_ISA") && err.contains("avx1024") && err.contains("sse4.2, avx, avx2, avx512"),
+        "{err}"
+    );
     assert!(!out.exists(), "nothing is written on bad input");
     no_temporaries(&d);
     let (code, err) = run_with("SSE4.2");
@@ -420,7 +495,16 @@ fn time_limit_stops_early_and_writes_the_image() {
     let d = tmpdir("timelimit");
     let out = d.join("t.exr");
     let (code, _, err) = run(&[
-        "render", &example(), "-o", out.to_str().unwrap(), "--size", "96x54", "--spp", "100000", "--time-limit", "1",
+        "render",
+        &example(),
+        "-o",
+        out.to_str().unwrap(),
+        "--size",
+        "96x54",
+        "--spp",
+        "100000",
+        "--time-limit",
+        "1",
     ]);
     assert_eq!(code, 0, "{err}");
     assert!(out.exists());
@@ -450,8 +534,18 @@ fn capture_round_trips_through_the_map_loader() {
     let d = tmpdir("capture");
     let out = d.join("map.exr");
     let (code, _, err) = run(&[
-        "capture", &format!("{ROOT}/scenes/default.toml"), "--without-synthetic", "--at", "0.4,0.2,1.5", "--size", "64x32", "--spp", "8", "-o",
-        out.to_str().unwrap(), "-q",
+        "capture",
+        &format!("{ROOT}/scenes/default.toml"),
+        "--without-synthetic",
+        "--at",
+        "0.4,0.2,1.5",
+        "--size",
+        "64x32",
+        "--spp",
+        "8",
+        "-o",
+        out.to_str().unwrap(),
+        "-q",
     ]);
     assert_eq!(code, 0, "{err}");
     no_temporaries(&d);
@@ -490,7 +584,8 @@ fn a_map_in_other_units_than_the_room_is_warned_about() {
     // An origin in millimetres (the room is in metres) sees none of the room: the warning names
     // the origin.
     assert!(text.contains("origin = [0.4, 0.2, 1.5]"), "the default scene's map origin");
-    let (code, _, err) = render("origin_mm.toml", &text.replacen("origin = [0.4, 0.2, 1.5]", "origin = [400, 200, 1500]", 1));
+    let (code, _, err) =
+        render("origin_mm.toml", &text.replacen("origin = [0.4, 0.2, 1.5]", "origin = [400, 200, 1500]", 1));
     assert_eq!(code, 0, "{err}");
     assert!(err.contains("warning: none of the map's 131072 pixels with a depth sees a modelled"), "{err}");
     assert!(err.contains("map origin [400, 200, 1500]: check [map] origin"), "{err}");
@@ -535,7 +630,10 @@ fn a_resumed_render_writes_the_single_renders_file() {
     let (code, _, err) = render(&["-o", &out("r.exr"), "--spp", "32", "--resume", "-q"]);
     assert_eq!(code, 0, "{err}");
     let single = std::fs::read(d.join("single.exr")).unwrap();
-    assert!(std::fs::read(d.join("r.exr")).unwrap() == single, "the resumed render's file differs from the single render's");
+    assert!(
+        std::fs::read(d.join("r.exr")).unwrap() == single,
+        "the resumed render's file differs from the single render's"
+    );
     no_temporaries(&d);
 
     // What is refused, and leaves r.exr and r.resume as they were.
@@ -552,22 +650,44 @@ fn a_resumed_render_writes_the_single_renders_file() {
         assert!(std::fs::read(d.join("r.exr")).unwrap() == single, "{extra:?} changed the output");
     };
     refused(&["--spp", "32", "--seed", "5"], &["r.resume", "seed 1, and this render has seed 5", "remove the file"]);
-    refused(&["--spp", "32", "--lighting", "directional"], &["lighting light-depth, and this render has lighting directional"]);
+    refused(
+        &["--spp", "32", "--lighting", "directional"],
+        &["lighting light-depth, and this render has lighting directional"],
+    );
     refused(&["--spp", "32", "--accel", "bvh"], &["ray engine embree"]);
     refused(&["--spp", "32", "--camera", "lens"], &["camera"]);
     refused(&["--spp", "16"], &["up to 32 samples per pixel, more than the 16"]);
     refused(&["--spp", "32", "--light-passes"], &["light passes off, and this render has light passes on"]);
     // Adaptive sampling may only be made stricter: these sums took every sample.
-    refused(&["--spp", "32", "--noise-threshold", "0.05"], &["noise threshold off, and this render has noise threshold 0.05", "a lower --noise-threshold"]);
+    refused(
+        &["--spp", "32", "--noise-threshold", "0.05"],
+        &["noise threshold off, and this render has noise threshold 0.05", "a lower --noise-threshold"],
+    );
     assert!(std::fs::read(d.join("r.resume")).unwrap() == state);
     std::fs::write(d.join("r.resume"), &state[..state.len() / 2]).unwrap();
     refused(&["--spp", "32"], &["r.resume", "not a complete lightdepth resume file", "bytes long"]);
     // The same scene with another material is other sums.
     let text = std::fs::read_to_string(&ex).unwrap().replace("roughness = 0.25", "roughness = 0.3");
     let edited = d.join("edited.toml");
-    std::fs::write(&edited, text.replace("\"maps/", &format!("\"{ROOT}/scenes/maps/")).replace("\"textures/", &format!("\"{ROOT}/scenes/textures/"))).unwrap();
+    std::fs::write(
+        &edited,
+        text.replace("\"maps/", &format!("\"{ROOT}/scenes/maps/"))
+            .replace("\"textures/", &format!("\"{ROOT}/scenes/textures/")),
+    )
+    .unwrap();
     std::fs::write(d.join("r.resume"), &state).unwrap();
-    let (code, _, err) = run(&["render", edited.to_str().unwrap(), "--size", "160x90", "-o", &out("r.exr"), "--spp", "32", "--resume", "-q"]);
+    let (code, _, err) = run(&[
+        "render",
+        edited.to_str().unwrap(),
+        "--size",
+        "160x90",
+        "-o",
+        &out("r.exr"),
+        "--spp",
+        "32",
+        "--resume",
+        "-q",
+    ]);
     assert_eq!(code, 2, "{err}");
     assert!(err.contains("other materials than this render's"), "{err}");
 }
@@ -580,7 +700,9 @@ fn a_killed_render_keeps_its_last_checkpoint_and_resumes_from_it() {
     let d = tmpdir("checkpoint");
     let ex = example();
     let (single, out) = (d.join("single.exr"), d.join("k.exr"));
-    let args = |o: &Path| ["render", ex.as_str(), "--size", "160x90", "--spp", "256", "-o", o.to_str().unwrap()].map(String::from);
+    let args = |o: &Path| {
+        ["render", ex.as_str(), "--size", "160x90", "--spp", "256", "-o", o.to_str().unwrap()].map(String::from)
+    };
     let (code, _, err) = run(&args(&single).iter().map(String::as_str).chain(["-q"]).collect::<Vec<_>>());
     assert_eq!(code, 0, "{err}");
     let mut child = Command::new(BIN)
@@ -607,7 +729,10 @@ fn a_killed_render_keeps_its_last_checkpoint_and_resumes_from_it() {
     let (code, _, err) = run(&args(&out).iter().map(String::as_str).chain(["--resume"]).collect::<Vec<_>>());
     assert_eq!(code, 0, "{err}");
     assert!(err.contains("going on from"), "{err}");
-    assert!(std::fs::read(&out).unwrap() == std::fs::read(&single).unwrap(), "the resumed render's file differs from the single render's");
+    assert!(
+        std::fs::read(&out).unwrap() == std::fs::read(&single).unwrap(),
+        "the resumed render's file differs from the single render's"
+    );
 }
 
 /// `--half` stores the image passes as 16-bit floats: each value is the 32-bit render's,
@@ -619,7 +744,19 @@ fn half_floats_store_the_image_passes_and_keep_depth_and_ids_full() {
     let ex = example();
     let out = |n: &str| d.join(n).to_str().unwrap().to_string();
     for (name, extra) in [("full.exr", vec![]), ("half.exr", vec!["--half"])] {
-        let mut args = vec!["render", ex.as_str(), "--size", "64x36", "--spp", "16", "--noise-threshold", "0.05", "--cryptomatte", "-q", "-o"];
+        let mut args = vec![
+            "render",
+            ex.as_str(),
+            "--size",
+            "64x36",
+            "--spp",
+            "16",
+            "--noise-threshold",
+            "0.05",
+            "--cryptomatte",
+            "-q",
+            "-o",
+        ];
         let o = out(name);
         args.push(&o);
         args.extend(extra);
@@ -642,7 +779,8 @@ fn half_floats_store_the_image_passes_and_keep_depth_and_ids_full() {
     // Stitched, half parts stay half.
     for (name, region) in [("a.exr", "0,0,64,18"), ("b.exr", "0,18,64,36")] {
         let o = out(name);
-        let (code, _, err) = run(&["render", &ex, "--size", "64x36", "--spp", "2", "--half", "-q", "--region", region, "-o", &o]);
+        let (code, _, err) =
+            run(&["render", &ex, "--size", "64x36", "--spp", "2", "--half", "-q", "--region", region, "-o", &o]);
         assert_eq!(code, 0, "{err}");
     }
     let (code, _, err) = run(&["stitch", &out("a.exr"), &out("b.exr"), "-o", &out("ab.exr")]);
@@ -651,7 +789,8 @@ fn half_floats_store_the_image_passes_and_keep_depth_and_ids_full() {
     assert!(ab.half.contains("R") && !ab.half.contains("Z"));
     // A half part and a 32-bit one are refused.
     let o = out("b32.exr");
-    let (code, _, err) = run(&["render", &ex, "--size", "64x36", "--spp", "2", "-q", "--region", "0,18,64,36", "-o", &o]);
+    let (code, _, err) =
+        run(&["render", &ex, "--size", "64x36", "--spp", "2", "-q", "--region", "0,18,64,36", "-o", &o]);
     assert_eq!(code, 0, "{err}");
     let (code, _, err) = run(&["stitch", &out("a.exr"), &o, "-o", &out("mixed.exr")]);
     assert_eq!(code, 2, "{err}");
@@ -666,7 +805,8 @@ fn light_passes_add_up_to_the_beauty_in_the_file() {
     let d = tmpdir("light-passes");
     let ex = example();
     let out = |n: &str| d.join(n).to_str().unwrap().to_string();
-    let (code, _, err) = run(&["render", &ex, "--size", "64x36", "--spp", "8", "--light-passes", "-q", "-o", &out("lp.exr")]);
+    let (code, _, err) =
+        run(&["render", &ex, "--size", "64x36", "--spp", "8", "--light-passes", "-q", "-o", &out("lp.exr")]);
     assert_eq!(code, 0, "{err}");
     let e = lightdepth::output::stitch::read_part(&d.join("lp.exr")).unwrap();
     for (c, channel) in ["R", "G", "B"].iter().enumerate() {
@@ -678,7 +818,10 @@ fn light_passes_add_up_to_the_beauty_in_the_file() {
         for (i, (s, b)) in sum.iter().zip(&e.channels[*channel]).enumerate() {
             // The beauty is clamped at 0 as a whole (the support control variate's mean can dip
             // below 0 at few samples), the passes are not.
-            assert!((s.max(0.0) - b).abs() <= 1e-4 * b.abs().max(1e-2), "channel {c}, pixel {i}: passes {s}, beauty {b}");
+            assert!(
+                (s.max(0.0) - b).abs() <= 1e-4 * b.abs().max(1e-2),
+                "channel {c}, pixel {i}: passes {s}, beauty {b}"
+            );
         }
     }
     // Without the flag there are none.
@@ -689,14 +832,34 @@ fn light_passes_add_up_to_the_beauty_in_the_file() {
     // `light_passes = true` in [render] does what the flag does.
     let text = std::fs::read_to_string(&ex).unwrap().replacen("[render]", "[render]\nlight_passes = true", 1);
     let scene = d.join("lp.toml");
-    std::fs::write(&scene, text.replace("\"maps/", &format!("\"{ROOT}/scenes/maps/")).replace("\"textures/", &format!("\"{ROOT}/scenes/textures/"))).unwrap();
-    let (code, _, err) = run(&["render", scene.to_str().unwrap(), "--size", "64x36", "--spp", "8", "-q", "-o", &out("file.exr")]);
+    std::fs::write(
+        &scene,
+        text.replace("\"maps/", &format!("\"{ROOT}/scenes/maps/"))
+            .replace("\"textures/", &format!("\"{ROOT}/scenes/textures/")),
+    )
+    .unwrap();
+    let (code, _, err) =
+        run(&["render", scene.to_str().unwrap(), "--size", "64x36", "--spp", "8", "-q", "-o", &out("file.exr")]);
     assert_eq!(code, 0, "{err}");
     // The same pixels (the header's notes name the scene file).
     assert!(lightdepth::output::stitch::read_part(&d.join("file.exr")).unwrap().channels == e.channels);
     // Half floats, and two regions stitched.
     for (name, region) in [("a.exr", "0,0,64,20"), ("b.exr", "0,16,64,36")] {
-        let (code, _, err) = run(&["render", &ex, "--size", "64x36", "--spp", "8", "--light-passes", "--half", "-q", "--region", region, "-o", &out(name)]);
+        let (code, _, err) = run(&[
+            "render",
+            &ex,
+            "--size",
+            "64x36",
+            "--spp",
+            "8",
+            "--light-passes",
+            "--half",
+            "-q",
+            "--region",
+            region,
+            "-o",
+            &out(name),
+        ]);
         assert_eq!(code, 0, "{err}");
     }
     let (code, _, err) = run(&["stitch", &out("a.exr"), &out("b.exr"), "-o", &out("ab.exr")]);
@@ -756,23 +919,46 @@ fn exr_compression_is_chosen_and_lossless_ones_keep_every_bit() {
             }
         }
     }
-    assert!(std::fs::metadata(d.join("dwaa.exr")).unwrap().len() * 2 < std::fs::metadata(d.join("zip.exr")).unwrap().len());
+    assert!(
+        std::fs::metadata(d.join("dwaa.exr")).unwrap().len() * 2 < std::fs::metadata(d.join("zip.exr")).unwrap().len()
+    );
     // With ID mattes, a compression that changes 32-bit values is refused up front.
-    let (code, _, err) = run(&["render", &ex, "--size", "48x27", "--spp", "1", "--cryptomatte", "--compression", "dwaa", "-q", "-o", &out("ids.exr")]);
+    let (code, _, err) = run(&[
+        "render",
+        &ex,
+        "--size",
+        "48x27",
+        "--spp",
+        "1",
+        "--cryptomatte",
+        "--compression",
+        "dwaa",
+        "-q",
+        "-o",
+        &out("ids.exr"),
+    ]);
     assert_eq!(code, 2, "{err}");
     assert!(err.contains("dwaa compression would change the ID mattes' IDs") && err.contains("lossless"), "{err}");
     assert!(!d.join("ids.exr").exists());
-    let (code, _, err) = run(&["render", &ex, "--size", "48x27", "--spp", "1", "--compression", "zstd", "-q", "-o", &out("bad.exr")]);
+    let (code, _, err) =
+        run(&["render", &ex, "--size", "48x27", "--spp", "1", "--compression", "zstd", "-q", "-o", &out("bad.exr")]);
     assert_eq!(code, 2, "{err}");
     assert!(err.contains("zstd") && err.contains("piz"), "{err}");
     // In the scene file.
     let text = std::fs::read_to_string(&ex).unwrap();
     let edited = d.join("c.toml");
-    let fix = |t: String| t.replace("\"maps/", &format!("\"{ROOT}/scenes/maps/")).replace("\"textures/", &format!("\"{ROOT}/scenes/textures/"));
+    let fix = |t: String| {
+        t.replace("\"maps/", &format!("\"{ROOT}/scenes/maps/"))
+            .replace("\"textures/", &format!("\"{ROOT}/scenes/textures/"))
+    };
     std::fs::write(&edited, fix(text.replacen("[render]", "[render]\nexr_compression = \"piz\"", 1))).unwrap();
-    let (code, _, err) = run(&["render", edited.to_str().unwrap(), "--size", "48x27", "--spp", "1", "-q", "-o", &out("file.exr")]);
+    let (code, _, err) =
+        run(&["render", edited.to_str().unwrap(), "--size", "48x27", "--spp", "1", "-q", "-o", &out("file.exr")]);
     assert_eq!(code, 0, "{err}");
-    assert_eq!(lightdepth::output::stitch::read_part(&d.join("file.exr")).unwrap().compression, Some(ExrCompression::Piz));
+    assert_eq!(
+        lightdepth::output::stitch::read_part(&d.join("file.exr")).unwrap().compression,
+        Some(ExrCompression::Piz)
+    );
     std::fs::write(&edited, fix(text.replacen("[render]", "[render]\nexr_compression = \"lzw\"", 1))).unwrap();
     let (code, _, err) = run(&["render", edited.to_str().unwrap(), "-q", "-o", &out("file2.exr")]);
     assert_eq!(code, 2, "{err}");
@@ -786,7 +972,10 @@ fn exr_compression_is_chosen_and_lossless_ones_keep_every_bit() {
     assert_eq!(ab.compression, Some(ExrCompression::Piz));
     assert!(ab.channels == zip.channels);
     assert_eq!(run(&["stitch", &out("a.exr"), &out("b.exr"), "-o", &out("ab2.exr"), "--compression", "rle"]).0, 0);
-    assert_eq!(lightdepth::output::stitch::read_part(&d.join("ab2.exr")).unwrap().compression, Some(ExrCompression::Rle));
+    assert_eq!(
+        lightdepth::output::stitch::read_part(&d.join("ab2.exr")).unwrap().compression,
+        Some(ExrCompression::Rle)
+    );
     // Lossy parts round their overlap each in its own blocks: refused, saying why.
     render("la.exr", &["--compression", "dwaa", "--region", "0,0,48,20"]);
     render("lb.exr", &["--compression", "dwaa", "--region", "0,10,48,27"]);
@@ -796,7 +985,8 @@ fn exr_compression_is_chosen_and_lossless_ones_keep_every_bit() {
     // Parts with ID mattes are not stitched into a compression that changes their IDs.
     render("ids_a.exr", &["--cryptomatte", "--region", "0,0,48,14"]);
     render("ids_b.exr", &["--cryptomatte", "--region", "0,14,48,27"]);
-    let (code, _, err) = run(&["stitch", &out("ids_a.exr"), &out("ids_b.exr"), "-o", &out("ids.exr"), "--compression", "pxr24"]);
+    let (code, _, err) =
+        run(&["stitch", &out("ids_a.exr"), &out("ids_b.exr"), "-o", &out("ids.exr"), "--compression", "pxr24"]);
     assert_eq!(code, 2, "{err}");
     assert!(err.contains("pxr24 compression would change the ID mattes' IDs"), "{err}");
     assert!(!d.join("ids.exr").exists());

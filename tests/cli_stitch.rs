@@ -16,7 +16,18 @@ fn run(args: &[&str]) -> (i32, String) {
 fn render(dir: &Path, name: &str, extra: &[&str]) -> PathBuf {
     let out = dir.join(name);
     let scene = format!("{ROOT}/scenes/example.toml");
-    let mut args = vec!["render", scene.as_str(), "--size", "64x36", "--spp", "4", "--cryptomatte", "-q", "-o", out.to_str().unwrap()];
+    let mut args = vec![
+        "render",
+        scene.as_str(),
+        "--size",
+        "64x36",
+        "--spp",
+        "4",
+        "--cryptomatte",
+        "-q",
+        "-o",
+        out.to_str().unwrap(),
+    ];
     args.extend_from_slice(extra);
     let (code, err) = run(&args);
     assert_eq!(code, 0, "{err}");
@@ -39,7 +50,8 @@ fn regions_stitch_into_the_single_render_and_strangers_are_refused() {
     assert_eq!(code, 0, "{err}");
     assert!(err.contains("stitched 3 regions into 64x36 pixels"), "{err}");
     assert!(d.join("joined.png").exists());
-    let (joined, single) = (lightdepth::output::stitch::read_part(&out).unwrap(), lightdepth::output::stitch::read_part(&full).unwrap());
+    let (joined, single) =
+        (lightdepth::output::stitch::read_part(&out).unwrap(), lightdepth::output::stitch::read_part(&full).unwrap());
     assert_eq!((joined.frame, joined.origin, joined.size), (single.frame, single.origin, single.size));
     assert_eq!(joined.channels.keys().collect::<Vec<_>>(), single.channels.keys().collect::<Vec<_>>());
     assert!(joined.channels.keys().any(|k| k.starts_with("lightdepth.CryptoObject")));
@@ -70,7 +82,10 @@ fn regions_stitch_into_the_single_render_and_strangers_are_refused() {
     refused(&[&a, &small], "of a 32x18 frame");
     let plain = render(&d, "plain.exr", &["--region", "39,19,64,36"]);
     let _ = std::fs::remove_file(&plain);
-    assert_eq!(run(&["render", &scene, "--size", "64x36", "--spp", "4", "-q", "--region", "39,19,64,36", "-o", &s(&plain)]).0, 0);
+    assert_eq!(
+        run(&["render", &scene, "--size", "64x36", "--spp", "4", "-q", "--region", "39,19,64,36", "-o", &s(&plain)]).0,
+        0
+    );
     refused(&[&a, &b, &plain], "has the channels");
     let text = d.join("notes.exr");
     std::fs::write(&text, "not an image").unwrap();

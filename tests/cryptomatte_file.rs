@@ -16,7 +16,11 @@ type Exr = lightdepth::output::stitch::Part;
 
 /// Per Cryptomatte layer name: its manifest (name → ID) and the matte of a name.
 fn manifest(e: &Exr, layer: &str) -> HashMap<String, f32> {
-    let key = e.text.iter().find(|(k, v)| k.ends_with("/name") && *v == layer).map(|(k, _)| k.split('/').nth(1).unwrap().to_string());
+    let key = e
+        .text
+        .iter()
+        .find(|(k, v)| k.ends_with("/name") && *v == layer)
+        .map(|(k, _)| k.split('/').nth(1).unwrap().to_string());
     let key = key.unwrap_or_else(|| panic!("no metadata for {layer}: {:?}", e.text.keys()));
     assert_eq!(e.text[&format!("cryptomatte/{key}/hash")], "MurmurHash3_32");
     assert_eq!(e.text[&format!("cryptomatte/{key}/conversion")], "uint32_to_float32");
@@ -66,7 +70,11 @@ fn id_mattes_decode_to_the_frames_own_coverage() {
     let all: Vec<f32> = objects.values().fold(vec![0.0; e.channels["R"].len()], |acc, &id| {
         acc.iter().zip(matte(&e, "lightdepth.CryptoObject", id)).map(|(a, b)| a + b).collect()
     });
-    assert!(all.iter().all(|&c| (c - 1.0).abs() < 1e-5), "coverage sums: {:?}", all.iter().copied().fold((f32::MAX, 0f32), |(lo, hi), c| (lo.min(c), hi.max(c))));
+    assert!(
+        all.iter().all(|&c| (c - 1.0).abs() < 1e-5),
+        "coverage sums: {:?}",
+        all.iter().copied().fold((f32::MAX, 0f32), |(lo, hi), c| (lo.min(c), hi.max(c)))
+    );
     // The synthetic meshes' mattes add up to the alpha pass (synthetic coverage).
     let synthetic = ["mirror_ball", "glass_ball", "gold_ball", "red_ball", "blue_ball", "carpet"];
     let mut sum = vec![0f32; all.len()];
@@ -80,23 +88,45 @@ fn id_mattes_decode_to_the_frames_own_coverage() {
     assert!(worst < 1e-5, "synthetic mattes against alpha: worst {worst}");
     assert!(alpha.iter().filter(|&&a| a > 0.0 && a < 1.0).count() > 20, "the frame should have soft edges");
     // Gold is the gold ball's material only.
-    assert_eq!(matte(&e, "lightdepth.CryptoMaterial", materials["gold"]), matte(&e, "lightdepth.CryptoObject", objects["gold_ball"]));
+    assert_eq!(
+        matte(&e, "lightdepth.CryptoMaterial", materials["gold"]),
+        matte(&e, "lightdepth.CryptoObject", objects["gold_ball"])
+    );
     assert!(matte(&e, "lightdepth.CryptoObject", objects["gold_ball"]).contains(&1.0));
 
     // The same render is the same file, byte for byte (the metadata's order included).
     let again = dir.join("again.exr");
     let status = Command::new(BIN)
-        .args(["render", &scene, "--size", "96x54", "--spp", "16", "--cryptomatte", "-q", "-o", again.to_str().unwrap()])
+        .args([
+            "render",
+            &scene,
+            "--size",
+            "96x54",
+            "--spp",
+            "16",
+            "--cryptomatte",
+            "-q",
+            "-o",
+            again.to_str().unwrap(),
+        ])
         .status()
         .unwrap();
     assert!(status.success());
-    assert!(std::fs::read(&out).unwrap() == std::fs::read(&again).unwrap(), "two renders of one frame with ID mattes differ");
+    assert!(
+        std::fs::read(&out).unwrap() == std::fs::read(&again).unwrap(),
+        "two renders of one frame with ID mattes differ"
+    );
 
     // Without --cryptomatte the file has no ID layers.
     let plain = dir.join("p.exr");
-    let status = Command::new(BIN).args(["render", &scene, "--size", "16x9", "--spp", "1", "-q", "-o", plain.to_str().unwrap()]).status().unwrap();
+    let status = Command::new(BIN)
+        .args(["render", &scene, "--size", "16x9", "--spp", "1", "-q", "-o", plain.to_str().unwrap()])
+        .status()
+        .unwrap();
     assert!(status.success());
     let p = lightdepth::output::stitch::read_part(&plain).unwrap();
-    assert!(!p.channels.keys().any(|c| c.starts_with("Crypto")) && !p.text.keys().any(|k| k.starts_with("cryptomatte/")));
+    assert!(
+        !p.channels.keys().any(|c| c.starts_with("Crypto")) && !p.text.keys().any(|k| k.starts_with("cryptomatte/"))
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }

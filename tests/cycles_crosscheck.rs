@@ -9,8 +9,8 @@ mod common;
 use common::*;
 use glam::Vec3;
 use lightdepth::image::film::Region;
-use lightdepth::method::integrator::Options;
 use lightdepth::map::{LightDepthMap, MapSpec};
+use lightdepth::method::integrator::Options;
 use lightdepth::scene::Lighting;
 
 const ROOM: &str = r#"

@@ -3,9 +3,9 @@
 //! top, including points close to the walls.
 
 use glam::Vec3;
-use lightdepth::method::irradiance::{CacheMesh, IrradianceCache};
-use lightdepth::map::{LightDepthMap, MapSpec, MapTransform};
 use lightdepth::core::visibility::PrimClass;
+use lightdepth::map::{LightDepthMap, MapSpec, MapTransform};
+use lightdepth::method::irradiance::{CacheMesh, IrradianceCache};
 
 const MAP: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures/blender5/room_rgba_depth_in_alpha.exr");
 
@@ -105,7 +105,11 @@ fn support_estimator_expectation_is_e0() {
     spec.transform = MapTransform::at(Vec3::new(0.4, 0.2, 1.5));
     let map = LightDepthMap::load(&spec, std::path::Path::new(".")).expect("fixture map loads");
     let floor = quad(-2.0, 2.0, -1.6, 1.6, 0.0);
-    let cache = IrradianceCache::new(&map, [CacheMesh { class: PrimClass::Support, positions: &floor.0, indices: &floor.1 }], None);
+    let cache = IrradianceCache::new(
+        &map,
+        [CacheMesh { class: PrimClass::Support, positions: &floor.0, indices: &floor.1 }],
+        None,
+    );
     for p in [Vec3::new(0.3, 0.2, 0.0), Vec3::new(-1.9, 1.0, 0.0), Vec3::new(1.2, -1.2, 0.0)] {
         let n = Vec3::Z;
         let samples = 1u32 << 19;
@@ -134,14 +138,22 @@ fn very_far_depths_light_like_directional_ones() {
     let e0 = |depth: Option<f32>, scale: f32| {
         let mut t = MapTransform::at(Vec3::new(0.4, 0.2, 1.5));
         t.scale = scale;
-        let map = LightDepthMap::from_pixels(w, h, vec![Vec3::ONE; w * h], depth.map(|z| vec![z; w * h]), t, None).unwrap();
-        let cache = IrradianceCache::new(&map, [CacheMesh { class: PrimClass::Support, positions: &floor.0, indices: &floor.1 }], None);
+        let map =
+            LightDepthMap::from_pixels(w, h, vec![Vec3::ONE; w * h], depth.map(|z| vec![z; w * h]), t, None).unwrap();
+        let cache = IrradianceCache::new(
+            &map,
+            [CacheMesh { class: PrimClass::Support, positions: &floor.0, indices: &floor.1 }],
+            None,
+        );
         cache.e0(0, 0, Vec3::new(0.3, -0.2, 0.0), Vec3::Z).expect("support triangle").0
     };
     let directional = e0(None, 1.0);
     assert!((directional.x - std::f32::consts::PI).abs() < 0.05, "{directional}");
     for (z, scale) in [(1e13, 1.0), (3e30, 1.0), (1e7, 1e6)] {
         let far = e0(Some(z), scale);
-        assert!((far - directional).abs().max_element() < 1e-3 * directional.x, "depth {z} at scale {scale}: {far} against {directional}");
+        assert!(
+            (far - directional).abs().max_element() < 1e-3 * directional.x,
+            "depth {z} at scale {scale}: {far} against {directional}"
+        );
     }
 }

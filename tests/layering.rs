@@ -131,10 +131,13 @@ fn code_only(src: &str) -> String {
             let len = if rest.get(1) == Some(&b'\\') {
                 rest[2..].iter().position(|&c| c == b'\'').map(|p| p + 3)
             } else {
-                let ch = std::str::from_utf8(&rest[1..rest.len().min(6)]).ok().or_else(|| {
-                    (2..6).rev().find_map(|k| std::str::from_utf8(&rest[1..rest.len().min(k)]).ok())
-                });
-                ch.and_then(|s| s.chars().next()).map(|c| c.len_utf8()).filter(|&n| rest.get(1 + n) == Some(&b'\'')).map(|n| n + 2)
+                let ch = std::str::from_utf8(&rest[1..rest.len().min(6)])
+                    .ok()
+                    .or_else(|| (2..6).rev().find_map(|k| std::str::from_utf8(&rest[1..rest.len().min(k)]).ok()));
+                ch.and_then(|s| s.chars().next())
+                    .map(|c| c.len_utf8())
+                    .filter(|&n| rest.get(1 + n) == Some(&b'\''))
+                    .map(|n| n + 2)
             };
             match len {
                 Some(n) => {
@@ -291,7 +294,11 @@ fn edges(src: &Path) -> (Vec<Edge>, BTreeSet<String>, Vec<String>) {
                     // `super::` from module `a::b::c` (file a/b/c.rs or a/b/c/mod.rs) is `a::b`;
                     // inside an inline `mod tests` it is the file's own module.
                     let inline = tests.iter().any(|&(s, e)| s <= at && at <= e);
-                    if inline { module.clone() } else { module.rsplit_once("::").map_or(String::new(), |(p, _)| p.to_string()) }
+                    if inline {
+                        module.clone()
+                    } else {
+                        module.rsplit_once("::").map_or(String::new(), |(p, _)| p.to_string())
+                    }
                 };
                 let in_test = tests.iter().any(|&(s, e)| s <= at && at <= e);
                 let line = code[..at].matches('\n').count() + 1;
@@ -416,7 +423,14 @@ mod tests {
         edges.iter().filter(|e| e.from == "shading::probe").map(|e| (e.to.clone(), e.in_test)).collect();
     found.sort();
     std::fs::remove_dir_all(&dir).unwrap();
-    let expect = [("core::ray", false), ("map", false), ("map::equirect", false), ("method::integrator", true), ("scene", false), ("shading::sibling", false)];
+    let expect = [
+        ("core::ray", false),
+        ("map", false),
+        ("map::equirect", false),
+        ("method::integrator", true),
+        ("scene", false),
+        ("shading::sibling", false),
+    ];
     assert_eq!(found, expect.map(|(m, t)| (m.to_string(), t)));
     assert!(layer_of("method::integrator") > layer_of("shading::probe"));
 }

@@ -11,9 +11,9 @@ use common::*;
 use glam::Vec3;
 use lightdepth::image::film::Film;
 use lightdepth::image::filter::FilterSampler;
-use lightdepth::method::integrator::Options;
 use lightdepth::image::light_passes::{COUNT, LightPass, NAMES};
 use lightdepth::map::LightDepthMap;
+use lightdepth::method::integrator::Options;
 use lightdepth::render::Start;
 use lightdepth::scene::{Lighting, Scene};
 
@@ -80,7 +80,11 @@ fn check_sums(with: &Film, without: &Film, what: &str) {
         let total: Vec3 = parts.iter().copied().sum();
         let scale: f32 = parts.iter().map(|v| v.abs().max_element()).sum::<f32>() + 1e-6;
         let err = (total - p.radiance).abs().max_element();
-        assert!(err <= 1e-5 * scale, "{what}: pixel {i}: passes add up to {total}, the beauty is {} ({parts:?})", p.radiance);
+        assert!(
+            err <= 1e-5 * scale,
+            "{what}: pixel {i}: passes add up to {total}, the beauty is {} ({parts:?})",
+            p.radiance
+        );
     }
 }
 
@@ -112,12 +116,22 @@ fn light_passes_add_up_to_the_beauty_and_lie_where_their_light_comes_from() {
                 // their material, and their light is still their class's).
                 real += 1;
                 for p in lobes {
-                    assert_eq!(pass(&with.film, i, p), Vec3::ZERO, "{what}: pixel {i} sees only the room, and has {}", NAMES[p as usize]);
+                    assert_eq!(
+                        pass(&with.film, i, p),
+                        Vec3::ZERO,
+                        "{what}: pixel {i} sees only the room, and has {}",
+                        NAMES[p as usize]
+                    );
                 }
             } else if m.alpha == 1.0 {
                 synthetic += 1;
                 for p in [LightPass::Environment, LightPass::Support, LightPass::SupportCg] {
-                    assert_eq!(pass(&with.film, i, p), Vec3::ZERO, "{what}: pixel {i} sees only synthetic objects, and has {}", NAMES[p as usize]);
+                    assert_eq!(
+                        pass(&with.film, i, p),
+                        Vec3::ZERO,
+                        "{what}: pixel {i} sees only synthetic objects, and has {}",
+                        NAMES[p as usize]
+                    );
                 }
             }
         }
@@ -153,11 +167,19 @@ fn in_full_lighting_the_lamp_is_emission_and_the_room_is_shaded_by_lobe() {
     for p in [LightPass::Environment, LightPass::Support, LightPass::SupportCg] {
         assert_eq!(t[p as usize], 0.0, "full: {}", NAMES[p as usize]);
     }
-    for p in [LightPass::Emission, LightPass::DiffuseDirect, LightPass::DiffuseIndirect, LightPass::SpecularDirect, LightPass::TransmissionIndirect] {
+    for p in [
+        LightPass::Emission,
+        LightPass::DiffuseDirect,
+        LightPass::DiffuseIndirect,
+        LightPass::SpecularDirect,
+        LightPass::TransmissionIndirect,
+    ] {
         assert!(t[p as usize] > 0.0, "full: {} is empty: {t:?}", NAMES[p as usize]);
     }
     // The lamp's pixels hold its radiance as emission.
-    let lamp = (0..with.film.pixels.len()).filter(|&i| pass(&with.film, i, LightPass::Emission).x > 19.0 * with.film.pixels[i].samples as f32).count();
+    let lamp = (0..with.film.pixels.len())
+        .filter(|&i| pass(&with.film, i, LightPass::Emission).x > 19.0 * with.film.pixels[i].samples as f32)
+        .count();
     assert!(lamp > 0, "no pixel shows the lamp at its radiance");
 }
 

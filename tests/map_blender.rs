@@ -59,7 +59,12 @@ fn check_facts(m: &LightDepthMap, name: &str) {
                 n += 1;
                 let p = t.position.unwrap_or_else(|| panic!("{name}: lamp pixel ({x},{y}) has no position"));
                 assert!(
-                    p.x > 0.3 - tol && p.x < 0.9 + tol && p.y > -0.3 - tol && p.y < 0.3 + tol && p.z > z_lo && p.z < z_hi,
+                    p.x > 0.3 - tol
+                        && p.x < 0.9 + tol
+                        && p.y > -0.3 - tol
+                        && p.y < 0.3 + tol
+                        && p.z > z_lo
+                        && p.z < z_hi,
                     "{name}: lamp pixel ({x},{y}) (>= {frac} of max) light at {p}"
                 );
             }

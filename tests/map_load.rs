@@ -3,7 +3,9 @@
 
 use std::path::{Path, PathBuf};
 
-use exr::prelude::{AnyChannel, AnyChannels, Encoding, FlatSamples, Image, Layer, LayerAttributes, SmallVec, WritableImage};
+use exr::prelude::{
+    AnyChannel, AnyChannels, Encoding, FlatSamples, Image, Layer, LayerAttributes, SmallVec, WritableImage,
+};
 use half::f16;
 use lightdepth::map::{LightDepthMap, MapSpec};
 
@@ -17,7 +19,11 @@ fn write_exr(path: &Path, w: usize, h: usize, chans: Vec<(&str, Vec<f32>)>, half
     let list: SmallVec<[AnyChannel<FlatSamples>; 4]> = chans
         .into_iter()
         .map(|(n, v)| {
-            let data = if half { FlatSamples::F16(v.iter().map(|&x| f16::from_f32(x)).collect()) } else { FlatSamples::F32(v) };
+            let data = if half {
+                FlatSamples::F16(v.iter().map(|&x| f16::from_f32(x)).collect())
+            } else {
+                FlatSamples::F32(v)
+            };
             AnyChannel::new(n, data)
         })
         .collect();
@@ -41,8 +47,20 @@ fn load(dir: &Path, spec: MapSpec) -> Result<LightDepthMap, String> {
 fn rgb_plus_z_and_rgb_plus_depth() {
     let dir = tmp_dir("rgbz");
     let z = ramp(3.0);
-    write_exr(&dir.join("z.exr"), W, H, vec![("R", ramp(1.0)), ("G", ramp(2.0)), ("B", ramp(0.5)), ("Z", z.clone())], false);
-    write_exr(&dir.join("depth.exr"), W, H, vec![("R", ramp(1.0)), ("G", ramp(2.0)), ("B", ramp(0.5)), ("depth", z.clone())], true);
+    write_exr(
+        &dir.join("z.exr"),
+        W,
+        H,
+        vec![("R", ramp(1.0)), ("G", ramp(2.0)), ("B", ramp(0.5)), ("Z", z.clone())],
+        false,
+    );
+    write_exr(
+        &dir.join("depth.exr"),
+        W,
+        H,
+        vec![("R", ramp(1.0)), ("G", ramp(2.0)), ("B", ramp(0.5)), ("depth", z.clone())],
+        true,
+    );
     for (file, tol) in [("z.exr", 1e-6), ("depth.exr", 2e-3)] {
         let m = load(&dir, MapSpec::new(file)).unwrap();
         assert!(m.has_depth(), "{file}");
@@ -57,7 +75,13 @@ fn rgb_plus_z_and_rgb_plus_depth() {
 #[test]
 fn rgba_alpha_is_depth_unless_it_is_coverage() {
     let dir = tmp_dir("rgba");
-    write_exr(&dir.join("ones.exr"), W, H, vec![("R", ramp(1.0)), ("G", ramp(1.0)), ("B", ramp(1.0)), ("A", vec![1.0; W * H])], true);
+    write_exr(
+        &dir.join("ones.exr"),
+        W,
+        H,
+        vec![("R", ramp(1.0)), ("G", ramp(1.0)), ("B", ramp(1.0)), ("A", vec![1.0; W * H])],
+        true,
+    );
     let m = load(&dir, MapSpec::new("ones.exr")).unwrap();
     assert!(!m.has_depth(), "alpha exactly 1 everywhere is coverage, not depth");
     let mut spec = MapSpec::new("ones.exr");
@@ -164,7 +188,10 @@ fn bad_inputs_name_the_file_and_what_was_expected() {
     let mut huge = ramp(1.0);
     huge[2] = 3e38;
     write_exr(&dir.join("huge.exr"), W, H, vec![("R", ramp(1.0)), ("G", ramp(1.0)), ("B", huge)], false);
-    check(MapSpec::new("huge.exr"), &["huge.exr", "(2, 0)", "channel B is 300000000000000000000000000000000000000", "[0, 1e16]"]);
+    check(
+        MapSpec::new("huge.exr"),
+        &["huge.exr", "(2, 0)", "channel B is 300000000000000000000000000000000000000", "[0, 1e16]"],
+    );
     // Named channel that is not there.
     let mut s = MapSpec::new("rgb.exr");
     s.depth_channel = Some("ViewLayer.Depth.Z".into());

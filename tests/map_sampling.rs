@@ -6,11 +6,11 @@ mod map_common;
 
 use std::f64::consts::PI;
 
-use map_common::{Rng, test_radiance};
 use glam::{Quat, Vec2, Vec3};
-use lightdepth::map::equirect::{dir_to_uv, pixel_center_uv, pixel_solid_angle, uv_to_dir, uv_to_pixel};
 use lightdepth::core::color::luminance;
+use lightdepth::map::equirect::{dir_to_uv, pixel_center_uv, pixel_solid_angle, uv_to_dir, uv_to_pixel};
 use lightdepth::map::{LightDepthMap, MapTransform, Up};
+use map_common::{Rng, test_radiance};
 
 fn tilted() -> MapTransform {
     MapTransform::new(Vec3::new(0.3, -1.0, 2.0), Vec3::new(20.0, -35.0, 110.0), 1.7, Up::Y)
@@ -102,7 +102,8 @@ fn samples_follow_luminance_times_solid_angle() {
 #[test]
 fn directions_are_uniform_in_solid_angle_within_a_pixel() {
     // Two pixels: upper and lower hemisphere. Within each, cos θ must be uniform.
-    let map = LightDepthMap::from_pixels(1, 2, vec![Vec3::ONE, Vec3::splat(3.0)], None, MapTransform::default(), None).unwrap();
+    let map = LightDepthMap::from_pixels(1, 2, vec![Vec3::ONE, Vec3::splat(3.0)], None, MapTransform::default(), None)
+        .unwrap();
     let bins = 10;
     let mut up = vec![0usize; bins];
     let mut down = vec![0usize; bins];
@@ -184,7 +185,10 @@ fn pdf_at_a_point_off_the_origin_matches_brute_force() {
             }
         }
         eprintln!("p_l {p_l}: brute force {integral}, facing-model expectation {expected}");
-        assert!((integral - expected).abs() < 0.01 * expected, "p_l {p_l}: brute force {integral}, expected {expected}");
+        assert!(
+            (integral - expected).abs() < 0.01 * expected,
+            "p_l {p_l}: brute force {integral}, expected {expected}"
+        );
         if p_l.length() < 0.1 {
             assert!((integral - 1.0).abs() < 0.01, "near the origin ∫ pdf dω = {integral}");
         }
@@ -273,7 +277,9 @@ fn one_bright_pixel_lands_where_the_ltw_puts_it() {
 fn depth_rules_and_guards() {
     let (w, h) = (4, 2);
     let depth = vec![-1.0, 0.0, f32::NAN, f32::INFINITY, 5.0, 50.0, 1e-30, 1.0];
-    let map = LightDepthMap::from_pixels(w, h, vec![Vec3::ONE; w * h], Some(depth), MapTransform::default(), Some(10.0)).unwrap();
+    let map =
+        LightDepthMap::from_pixels(w, h, vec![Vec3::ONE; w * h], Some(depth), MapTransform::default(), Some(10.0))
+            .unwrap();
     assert!(map.has_depth());
     for x in 0..4 {
         assert!(map.texel(x, 0).position.is_none() && map.texel(x, 0).depth == f32::INFINITY, "pixel {x}");
@@ -290,14 +296,16 @@ fn depth_rules_and_guards() {
                 assert!((s.wi.length() - 1.0).abs() < 1e-3);
             }
             let d = rng.sphere();
-            for v in [map.pdf_dir(p, d), map.pdf_point(p, d), map.pdf_point(p, Vec3::ZERO), map.pdf_dir(p, Vec3::ZERO)] {
+            for v in [map.pdf_dir(p, d), map.pdf_point(p, d), map.pdf_point(p, Vec3::ZERO), map.pdf_dir(p, Vec3::ZERO)]
+            {
                 assert!(v.is_finite() && v >= 0.0, "{v}");
             }
             assert!(map.radiance_point(p).is_finite() && map.radiance_dir(d).is_finite());
         }
     }
     // Sampled exactly at its own light position: no sample rather than an infinite pdf.
-    let one = LightDepthMap::from_pixels(1, 1, vec![Vec3::ONE], Some(vec![2.0]), MapTransform::default(), None).unwrap();
+    let one =
+        LightDepthMap::from_pixels(1, 1, vec![Vec3::ONE], Some(vec![2.0]), MapTransform::default(), None).unwrap();
     let s = one.sample(Vec2::new(0.5, 0.5), Vec3::ZERO).unwrap();
     assert!(one.sample(Vec2::new(0.5, 0.5), s.position.unwrap()).is_none());
     assert_eq!(one.pdf_point(s.position.unwrap(), s.position.unwrap()), 0.0);
@@ -323,7 +331,9 @@ fn bad_radiance_is_an_error_naming_pixel_and_value() {
         let e = LightDepthMap::from_pixels(3, 2, rad, None, MapTransform::default(), None).unwrap_err().to_string();
         assert!(e.contains("(1, 1)") && e.contains(what) && e.contains("channel G"), "{e}");
     }
-    let e = LightDepthMap::from_pixels(3, 2, vec![Vec3::ONE; 5], None, MapTransform::default(), None).unwrap_err().to_string();
+    let e = LightDepthMap::from_pixels(3, 2, vec![Vec3::ONE; 5], None, MapTransform::default(), None)
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("5 radiance values") && e.contains("3x2"), "{e}");
     let bad_t = MapTransform { scale: 0.0, ..Default::default() };
     let e = LightDepthMap::from_pixels(1, 1, vec![Vec3::ONE], None, bad_t, None).unwrap_err().to_string();

@@ -9,9 +9,9 @@ mod common;
 use common::hard_cases::{camera, plain, room, room_map};
 use common::*;
 use glam::Vec3;
-use lightdepth::output::compare::metrics;
 use lightdepth::image::film::{PixelSum, Region};
 use lightdepth::map::LightDepthMap;
+use lightdepth::output::compare::metrics;
 use lightdepth::scene::{AdaptiveSampling, Scene};
 
 /// The hard-case room (support floor, white ball) seen from afar, so that most of the frame is
@@ -101,7 +101,10 @@ fn the_unshadowed_floor_stops_at_the_minimum_and_the_ball_takes_more() {
     }
     // Nearly all of them: pixels on the floor's edges with the walls mix two surfaces within the
     // filter's footprint, which is noise the threshold rightly spends samples on.
-    assert!(floor > 100 && floor_min * 100 >= floor * 95, "unshadowed room pixels at the minimum: {floor_min} of {floor}");
+    assert!(
+        floor > 100 && floor_min * 100 >= floor * 95,
+        "unshadowed room pixels at the minimum: {floor_min} of {floor}"
+    );
     assert!(ball > 20 && ball_more * 2 > ball, "ball pixels past the minimum: {ball_more} of {ball}");
 }
 
@@ -113,7 +116,8 @@ fn for_the_same_samples_adaptive_is_closer_to_converged() {
     let total: u32 = adaptive.iter().map(|p| p.samples).sum();
     // A uniform render with at least as many samples in all.
     let uniform_spp = total.div_ceil(adaptive.len() as u32);
-    let uniform: Vec<Vec3> = render_with(&sc, &map, uniform_spp, None, 2, None).iter().map(|p| p.mean().radiance).collect();
+    let uniform: Vec<Vec3> =
+        render_with(&sc, &map, uniform_spp, None, 2, None).iter().map(|p| p.mean().radiance).collect();
     let adaptive: Vec<Vec3> = adaptive.iter().map(|p| p.mean().radiance).collect();
     let all = vec![true; reference.len()];
     let (ea, eu) = (metrics(&adaptive, &reference, &all).rel_mse, metrics(&uniform, &reference, &all).rel_mse);

@@ -46,7 +46,8 @@ rings = 48
 #[test]
 fn white_furnace() {
     use lightdepth::shading::sampler::SamplerKind;
-    for (albedo, sampler) in [(1.0f32, SamplerKind::Sobol), (0.5, SamplerKind::Sobol), (0.5, SamplerKind::Independent)] {
+    for (albedo, sampler) in [(1.0f32, SamplerKind::Sobol), (0.5, SamplerKind::Sobol), (0.5, SamplerKind::Independent)]
+    {
         let scene = scene(&furnace_scene(albedo));
         let map = map_from_fn(64, 32, Vec3::ZERO, |_| (Vec3::splat(1.0), f32::INFINITY));
         let mut s = Setup { spp: 64, size: (40, 40), sampler, ..Setup::default() };
@@ -92,7 +93,6 @@ fn glass_furnace() {
 /// The modelled room for the support tests ([`GREY_ROOM`]), lit by a map whose pixels are a grey
 /// room with a bright window patch, depth = distance to the room's box.
 const ROOM: &str = GREY_ROOM;
-
 
 /// Map origin at (0, 0, 1.5); the room is grey 0.3 with a bright patch (the "window") on the +X
 /// wall around height 2, and a dimmer floor.
@@ -235,7 +235,12 @@ fov = 90.0
     let um = mean(&umbra.iter().map(|u| u.0).collect::<Vec<_>>());
     let lm = mean(&lit);
     eprintln!("shadow ratio: umbra {um:.3} over {} pixels, lit {lm:.3} over {} pixels", umbra.len(), lit.len());
-    assert!(umbra.len() >= 8 && lit.len() > 500, "classification found {} umbra and {} lit pixels", umbra.len(), lit.len());
+    assert!(
+        umbra.len() >= 8 && lit.len() > 500,
+        "classification found {} umbra and {} lit pixels",
+        umbra.len(),
+        lit.len()
+    );
     // The umbra lies on the side away from the window.
     assert!(umbra.iter().all(|u| u.1.x < -0.2), "umbra pixels must lie at -X");
     // The window carries ~95% of the light: the umbra keeps only the rest.
@@ -382,7 +387,11 @@ max = [1.2, 1.2, 0.008]
         let z = box_depth(o, d);
         let x = o + d * z;
         let c = if x.z < 0.01 {
-            if ((x.x * 10.0).floor() + (x.y * 10.0).floor()) as i64 % 2 == 0 { Vec3::splat(0.8) } else { Vec3::splat(0.1) }
+            if ((x.x * 10.0).floor() + (x.y * 10.0).floor()) as i64 % 2 == 0 {
+                Vec3::splat(0.8)
+            } else {
+                Vec3::splat(0.1)
+            }
         } else {
             Vec3::splat(0.3)
         };
@@ -417,7 +426,12 @@ fn modes_differ_where_depth_matters() {
     let dir = render_scene(&scene, Some(&dir_map), &s);
     assert_all_finite(&ld, "light-depth");
     assert_all_finite(&dir, "directional");
-    let differ = ld.means().iter().zip(dir.means()).filter(|(a, b)| (a.radiance - b.radiance).abs().max_element() > 0.05).count();
+    let differ = ld
+        .means()
+        .iter()
+        .zip(dir.means())
+        .filter(|(a, b)| (a.radiance - b.radiance).abs().max_element() > 0.05)
+        .count();
     assert!(differ > 100, "only {differ} pixels differ between the modes");
 }
 
@@ -467,7 +481,9 @@ fov = 20.0
     };
     // The map origin at the ball, so that the floor, where support points look up M by position
     // from it, is all below its horizon.
-    let map = map_from_fn(64, 32, Vec3::new(0.0, 0.0, 6.0), |d| (Vec3::splat(if d.z < 0.0 { 4.0 } else { 0.5 }), f32::INFINITY));
+    let map = map_from_fn(64, 32, Vec3::new(0.0, 0.0, 6.0), |d| {
+        (Vec3::splat(if d.z < 0.0 { 4.0 } else { 0.5 }), f32::INFINITY)
+    });
     let s = Setup {
         spp: 64,
         size: (40, 40),
@@ -483,5 +499,8 @@ fov = 20.0
     };
     let (support, environment) = (ball_mean("support"), ball_mean("environment"));
     eprintln!("ball over a support floor {support:.4}, over an environment floor {environment:.4}");
-    assert!((support - environment).abs() < 0.03 * environment, "support floor {support}, environment floor {environment}");
+    assert!(
+        (support - environment).abs() < 0.03 * environment,
+        "support floor {support}, environment floor {environment}"
+    );
 }

@@ -8,10 +8,10 @@ mod common;
 
 use common::*;
 use glam::Vec3;
-use lightdepth::scene::camera::{Camera, FovAxis, ThinLens};
 use lightdepth::image::filter::FilterSampler;
 use lightdepth::method::integrator::Options;
 use lightdepth::scene::Lighting;
+use lightdepth::scene::camera::{Camera, FovAxis, ThinLens};
 
 const W: u32 = 96;
 const H: u32 = 64;
@@ -40,7 +40,14 @@ fn balls_scene() -> String {
 }
 
 fn camera(lens: Option<ThinLens>) -> Camera {
-    Camera::Perspective { position: Vec3::ZERO, look_at: Vec3::X, up: Vec3::Z, fov_deg: VFOV, fov_axis: FovAxis::Vertical, lens }
+    Camera::Perspective {
+        position: Vec3::ZERO,
+        look_at: Vec3::X,
+        up: Vec3::Z,
+        fov_deg: VFOV,
+        fov_axis: FovAxis::Vertical,
+        lens,
+    }
 }
 
 fn render(lens: Option<ThinLens>, threads: usize) -> Vec<f32> {
@@ -97,11 +104,16 @@ fn blur_follows_the_thin_lens_circle_of_confusion() {
         let (sum_p, c_p, r2_p) = spot(&pinhole, cx);
         let (sum_d, c_d, r2_d) = spot(&dof, cx);
         let blurred = blur_radius(r2_d, r2_p);
-        eprintln!("ball at {z}: blur {blurred:.3} px (thin lens {expected:.3}), light {sum_d:.3} vs {sum_p:.3} (pinhole)");
+        eprintln!(
+            "ball at {z}: blur {blurred:.3} px (thin lens {expected:.3}), light {sum_d:.3} vs {sum_p:.3} (pinhole)"
+        );
         if z == FOCUS {
             assert!(blurred < 0.2, "the ball on the plane in focus stays sharp: {blurred} px");
         } else {
-            assert!((blurred - expected).abs() < 0.03 * expected, "ball at {z}: blur {blurred} px, thin lens {expected} px");
+            assert!(
+                (blurred - expected).abs() < 0.03 * expected,
+                "ball at {z}: blur {blurred} px, thin lens {expected} px"
+            );
         }
         // The lens moves no light out of the spot and no spot off the ball's image.
         assert!((sum_d / sum_p - 1.0).abs() < 0.04, "ball at {z}: light {sum_d} with the lens, {sum_p} without");

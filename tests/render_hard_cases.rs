@@ -6,8 +6,8 @@
 mod common;
 
 use common::hard_cases::{camera, degenerate_map, plain, room, room_map};
-use common::*;
 use common::scene as scene_from;
+use common::*;
 use glam::Vec3;
 
 #[test]
@@ -43,7 +43,8 @@ fn ball_lit_by_a_bright_patch_of_floor() {
     assert_all_finite(&lit, "floor patch");
     // The lower half of the ball: synthetic pixels whose normal points down.
     let underside = |r: &Rendered| {
-        let v: Vec<f32> = r.means().iter().filter(|p| p.alpha > 0.99 && p.normal.z < -0.2).map(|p| p.radiance.x).collect();
+        let v: Vec<f32> =
+            r.means().iter().filter(|p| p.alpha > 0.99 && p.normal.z < -0.2).map(|p| p.radiance.x).collect();
         (v.iter().sum::<f32>() / v.len().max(1) as f32, v.len())
     };
     // Reference: the same floor as environment, which never blocks a shadow ray and is never
@@ -55,7 +56,9 @@ fn ball_lit_by_a_bright_patch_of_floor() {
     let env_floor = scene_from(&text.replacen("class = \"support\"", "class = \"environment\"", 1));
     let reference = render_scene(&env_floor, Some(&room_map(o, Vec3::ZERO, bright_patch)), &s);
     let ((l, nl), (d, _), (e, _)) = (underside(&lit), underside(&dark), underside(&reference));
-    eprintln!("underside of the ball: {l:.3} lit by the floor patch, {e:.3} with a non-blocking floor, {d:.3} without the patch ({nl} pixels)");
+    eprintln!(
+        "underside of the ball: {l:.3} lit by the floor patch, {e:.3} with a non-blocking floor, {d:.3} without the patch ({nl} pixels)"
+    );
     assert!(nl > 20);
     assert!(l > 5.0 * d.max(1e-3), "the bright floor patch must light the ball: {l} vs {d}");
     // The reference reaches the patch partly by NEE, whose patch model takes every texel to
@@ -79,15 +82,20 @@ fn zero_infinite_and_nan_depths_and_a_1e6_pixel() {
 /// Every pass must be finite; returns the degenerate-depth render and its scene.
 fn ball_in_the_hard_cases(name: &str, material: &str, s: &Setup) -> (Rendered, lightdepth::scene::Scene) {
     let o = Vec3::new(0.0, 0.0, 1.5);
-    let with_ball = |shift: Vec3| room(material, shift).replace("material = \"white\"", &format!("material = \"{name}\""));
+    let with_ball =
+        |shift: Vec3| room(material, shift).replace("material = \"white\"", &format!("material = \"{name}\""));
     let looking = scene(&(with_ball(Vec3::ZERO) + &camera(Vec3::new(-1.5, -1.5, 1.2), Vec3::new(0.3, 0.2, 0.1))));
     let degenerate = render_scene(&looking, Some(&degenerate_map(o)), s);
     assert_all_finite(&degenerate, &format!("{name}, zero/inf/NaN depth, 1e6 pixel"));
     let grazing = scene(&(with_ball(Vec3::ZERO) + &camera(Vec3::new(-1.9, -1.9, 1e-4), Vec3::new(1.9, 1.9, 1e-4))));
     assert_all_finite(&render_scene(&grazing, Some(&room_map(o, Vec3::ZERO, plain)), s), &format!("{name}, grazing"));
     let shift = Vec3::new(1e4, -1e4, 1e4);
-    let far = scene(&(with_ball(shift) + &camera(Vec3::new(-1.5, -1.5, 1.2) + shift, Vec3::new(0.3, 0.2, 0.1) + shift)));
-    assert_all_finite(&render_scene(&far, Some(&room_map(o, shift, plain)), s), &format!("{name}, far from the origin"));
+    let far =
+        scene(&(with_ball(shift) + &camera(Vec3::new(-1.5, -1.5, 1.2) + shift, Vec3::new(0.3, 0.2, 0.1) + shift)));
+    assert_all_finite(
+        &render_scene(&far, Some(&room_map(o, shift, plain)), s),
+        &format!("{name}, far from the origin"),
+    );
     (degenerate, looking)
 }
 
@@ -96,7 +104,10 @@ fn ball_in_the_hard_cases(name: &str, material: &str, s: &Setup) -> (Rendered, l
 #[test]
 fn regularized_mirror_caustics_in_the_hard_cases() {
     let mirror = "[materials.mirror]\ntype = \"mirror\"\nreflectance = 0.95\n";
-    let s = Setup { opts: lightdepth::method::integrator::Options { caustic_alpha: Some(0.25), ..Default::default() }, ..Setup::default() };
+    let s = Setup {
+        opts: lightdepth::method::integrator::Options { caustic_alpha: Some(0.25), ..Default::default() },
+        ..Setup::default()
+    };
     let (r, scene) = ball_in_the_hard_cases("mirror", mirror, &s);
     // The regularized lobes are exercised: the image is not the exact one.
     let exact = render_scene(&scene, Some(&degenerate_map(Vec3::new(0.0, 0.0, 1.5))), &Setup::default());
@@ -131,7 +142,10 @@ fn light_passes_in_the_hard_cases() {
     assert!(total(LightPass::SpecularDirect) > 0.0 && total(LightPass::TransmissionIndirect) > 0.0);
     let o = Vec3::new(0.0, 0.0, 1.5);
     let at_origin = scene_from(&(room("", Vec3::ZERO) + &camera(o, Vec3::new(1.0, 0.6, 0.9))));
-    assert_all_finite(&render_scene(&at_origin, Some(&room_map(o, Vec3::ZERO, plain)), &with), "light passes, camera at the map origin");
+    assert_all_finite(
+        &render_scene(&at_origin, Some(&room_map(o, Vec3::ZERO, plain)), &with),
+        "light passes, camera at the map origin",
+    );
 }
 
 /// Grazing: the camera a hair above the support floor, looking along it.
@@ -253,7 +267,10 @@ fn coherent_batches_match_single_rays() {
                 let rays: Vec<_> = (0..16)
                     .filter_map(|k| {
                         let j = glam::Vec2::new((k % 4) as f32 + 0.5, (k / 4) as f32 + 0.5) / 4.0;
-                        cam.generate_ray(glam::Vec2::new((x as f32 + j.x) / 48.0, (y as f32 + j.y) / 32.0), glam::Vec2::splat(0.5))
+                        cam.generate_ray(
+                            glam::Vec2::new((x as f32 + j.x) / 48.0, (y as f32 + j.y) / 32.0),
+                            glam::Vec2::splat(0.5),
+                        )
                     })
                     .collect();
                 for engine in [&e as &dyn RayEngine, &b as &dyn RayEngine] {

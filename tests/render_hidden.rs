@@ -8,12 +8,12 @@ mod common;
 
 use common::*;
 use glam::{Vec2, Vec3};
-use lightdepth::scene::camera::Camera;
 use lightdepth::image::filter::FilterSampler;
+use lightdepth::map::{LightDepthMap, Occlusion};
 use lightdepth::method::integrator::Options;
 use lightdepth::method::map_surfaces::MapSurfaces;
-use lightdepth::map::{LightDepthMap, Occlusion};
 use lightdepth::scene::Lighting;
+use lightdepth::scene::camera::Camera;
 
 const CAPTURE_AT: Vec3 = Vec3::new(0.0, 0.0, 1.6);
 
@@ -117,7 +117,11 @@ fn floor_pixels(camera: &Camera) -> (Vec<usize>, Vec<usize>) {
     (under, open)
 }
 
-fn mean_of(px: &[lightdepth::image::film::PixelMean], idx: &[usize], f: impl Fn(&lightdepth::image::film::PixelMean) -> Vec3) -> Vec3 {
+fn mean_of(
+    px: &[lightdepth::image::film::PixelMean],
+    idx: &[usize],
+    f: impl Fn(&lightdepth::image::film::PixelMean) -> Vec3,
+) -> Vec3 {
     idx.iter().map(|&i| f(&px[i])).sum::<Vec3>() / idx.len() as f32
 }
 
@@ -300,8 +304,14 @@ fn floor_along_the_tables_silhouette_is_not_tinted_by_it() {
     let want = mean_of(&truth, &band, |p| p.radiance);
     // Redness: the table is red (0.7, 0.12, 0.08), the floor blue-grey (0.3, 0.35, 0.45).
     let (r_got, r_want) = (got.x / got.z, want.x / want.z);
-    eprintln!("band of {} pixels: light-depth {got} (red/blue {r_got:.3}), truth {want} (red/blue {r_want:.3})", band.len());
-    assert!((r_got / r_want - 1.0).abs() < 0.05, "the floor along the silhouette is tinted: {r_got:.3} against {r_want:.3}");
+    eprintln!(
+        "band of {} pixels: light-depth {got} (red/blue {r_got:.3}), truth {want} (red/blue {r_want:.3})",
+        band.len()
+    );
+    assert!(
+        (r_got / r_want - 1.0).abs() < 0.05,
+        "the floor along the silhouette is tinted: {r_got:.3} against {r_want:.3}"
+    );
     let rel = ((got - want).abs() / want).max_element();
     assert!(rel < 0.1, "the floor along the silhouette: {got} vs truth {want}");
 }
@@ -367,7 +377,13 @@ fn table_top_along_its_edge_is_not_tinted_by_the_floor() {
     let (got, want) = (mean_of(&ld, &band, |p| p.radiance), mean_of(&truth, &band, |p| p.radiance));
     // Blueness: the table is red (0.7, 0.12, 0.08), the floor blue-grey (0.3, 0.35, 0.45).
     let (b_got, b_want) = (got.z / got.x, want.z / want.x);
-    eprintln!("table top along its edge, {} pixels: light-depth {got} (blue/red {b_got:.4}), truth {want} (blue/red {b_want:.4})", band.len());
+    eprintln!(
+        "table top along its edge, {} pixels: light-depth {got} (blue/red {b_got:.4}), truth {want} (blue/red {b_want:.4})",
+        band.len()
+    );
     // Measured: 9.5% bluer than the truth (40% with the silhouette pixels blended in).
-    assert!((b_got / b_want - 1.0).abs() < 0.2, "the table top along its edge is tinted: blue/red {b_got:.4} against {b_want:.4}");
+    assert!(
+        (b_got / b_want - 1.0).abs() < 0.2,
+        "the table top along its edge is tinted: blue/red {b_got:.4} against {b_want:.4}"
+    );
 }

@@ -22,7 +22,15 @@ fn room_scene() -> (Scene, LightDepthMap) {
 
 const SIZE: (u32, u32) = (40, 24);
 
-fn render(sc: &Scene, map: &LightDepthMap, spp: u32, adaptive: Option<AdaptiveSampling>, region: Option<Region>, start: Option<Start>, threads: usize) -> Rendered {
+fn render(
+    sc: &Scene,
+    map: &LightDepthMap,
+    spp: u32,
+    adaptive: Option<AdaptiveSampling>,
+    region: Option<Region>,
+    start: Option<Start>,
+    threads: usize,
+) -> Rendered {
     let s = Setup { spp, adaptive, region, start, threads, size: SIZE, ..Setup::default() };
     let r = render_scene(sc, Some(map), &s);
     assert_all_finite(&r, "resume room");
@@ -42,7 +50,14 @@ fn assert_same(a: &Film, b: &Film, what: &str) {
 /// each row, so this is what one leaves). Made from a full render of `low` samples and a region
 /// render of the first rows at `high`, which renders exactly the pixels it has in the full
 /// frame.
-fn stopped_mid_pass(sc: &Scene, map: &LightDepthMap, low: u32, high: u32, rows: u32, adaptive: Option<AdaptiveSampling>) -> Start {
+fn stopped_mid_pass(
+    sc: &Scene,
+    map: &LightDepthMap,
+    low: u32,
+    high: u32,
+    rows: u32,
+    adaptive: Option<AdaptiveSampling>,
+) -> Start {
     let mut full = render(sc, map, low, adaptive, None, None, 2);
     let top = render(sc, map, high, adaptive, Some(Region { x0: 0, y0: 0, x1: SIZE.0, y1: rows }), None, 2);
     let n = top.film.pixels.len();
@@ -62,7 +77,10 @@ fn a_render_stopped_in_a_pass_and_resumed_is_the_single_render() {
     for threads in [2, 1] {
         let resumed = render(&sc, &map, 48, None, None, Some(start.clone()), threads);
         assert_same(&resumed.film, &single.film, &format!("resumed on {threads} threads"));
-        assert!(resumed.counters.closest_rays < single.counters.closest_rays * 3 / 4, "the samples it had were taken again");
+        assert!(
+            resumed.counters.closest_rays < single.counters.closest_rays * 3 / 4,
+            "the samples it had were taken again"
+        );
     }
     // A region is resumed as its own film.
     let region = Region { x0: 5, y0: 3, x1: 30, y1: 20 };
@@ -86,7 +104,8 @@ fn a_finished_render_goes_on_to_more_samples() {
         assert_eq!(traced + more.counters.closest_rays, single.counters.closest_rays, "{had} then 64");
     }
     // The same film resumed by a render that has nothing left to do is unchanged.
-    let again = render(&sc, &map, 64, None, None, Some(Start { film: single.film.clone(), rays: single.rays.clone() }), 2);
+    let again =
+        render(&sc, &map, 64, None, None, Some(Start { film: single.film.clone(), rays: single.rays.clone() }), 2);
     assert_same(&again.film, &single.film, "64 then 64");
     assert_eq!(again.counters.closest_rays + again.counters.shadow_rays, 0);
 }
@@ -128,7 +147,14 @@ fn an_adaptive_render_resumes_to_the_same_decisions() {
 #[test]
 fn id_counts_resume_with_the_sums() {
     let (sc, map) = room_scene();
-    let setup = |spp: u32, region: Option<Region>, start: Option<Start>| Setup { spp, region, start, size: SIZE, cryptomatte: true, ..Setup::default() };
+    let setup = |spp: u32, region: Option<Region>, start: Option<Start>| Setup {
+        spp,
+        region,
+        start,
+        size: SIZE,
+        cryptomatte: true,
+        ..Setup::default()
+    };
     let single = render_scene(&sc, Some(&map), &setup(32, None, None));
     assert_eq!(single.film.ids.len(), single.film.pixels.len());
     assert!(single.film.ids.iter().any(|c| c.ids[1] != 0), "some pixel should see two meshes");

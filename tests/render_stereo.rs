@@ -73,7 +73,11 @@ fn the_eyes_see_a_near_ball_apart_by_the_ods_disparity() {
     // asin(ipd / 2d) from the centre's; the left eye (on the +Y side) looks a little towards −Y,
     // which is to the right in the panorama (larger u).
     let shift = (IPD / (2.0 * d)).asin() / std::f32::consts::TAU * W as f32;
-    eprintln!("left eye at column {lx:.2}, right eye at {rx:.2}; expected {:.2} and {:.2}", 128.0 + shift, 128.0 - shift);
+    eprintln!(
+        "left eye at column {lx:.2}, right eye at {rx:.2}; expected {:.2} and {:.2}",
+        128.0 + shift,
+        128.0 - shift
+    );
     assert!((lx - (128.0 + shift)).abs() < 0.3, "left eye's ball at column {lx}, expected {}", 128.0 + shift);
     assert!((rx - (128.0 - shift)).abs() < 0.3, "right eye's ball at column {rx}, expected {}", 128.0 - shift);
     // Same height in both halves (the horizon), and the same light.

@@ -98,7 +98,9 @@ fn guided_support_bounce_keeps_the_floor_light_and_cuts_its_noise() {
     // over 2% in a long cosine render.
     let reference = render(false, 9, 512);
     let lit: Vec<usize> = (0..reference.len())
-        .filter(|&i| reference[i].alpha == 0.0 && luminance(reference[i].radiance) > 1.02 * luminance(reference[i].plate) + 1e-3)
+        .filter(|&i| {
+            reference[i].alpha == 0.0 && luminance(reference[i].radiance) > 1.02 * luminance(reference[i].plate) + 1e-3
+        })
         .collect();
     let floor: Vec<usize> = (0..reference.len()).filter(|&i| reference[i].alpha == 0.0).collect();
     assert!(lit.len() > 100, "the objects should light part of the floor ({} pixels)", lit.len());
@@ -121,7 +123,8 @@ fn guided_support_bounce_keeps_the_floor_light_and_cuts_its_noise() {
         })
         .into();
     let (noise_g, noise_c) = (rel_mse(&g1, &g2), rel_mse(&c1, &c2));
-    let (floor_g, floor_c) = ((mean(&g1, &floor) + mean(&g2, &floor)) / 2.0, (mean(&c1, &floor) + mean(&c2, &floor)) / 2.0);
+    let (floor_g, floor_c) =
+        ((mean(&g1, &floor) + mean(&g2, &floor)) / 2.0, (mean(&c1, &floor) + mean(&c2, &floor)) / 2.0);
     eprintln!(
         "lit floor pixels {}: light the objects add {added_g:.5} guided, {added_c:.5} cosine, {added_ref:.5} reference; \
          two-seed relMSE {noise_g:.3e} guided, {noise_c:.3e} cosine; floor mean {floor_g:.5} guided, {floor_c:.5} cosine",

@@ -81,10 +81,12 @@ fn a_textured_card_shows_its_texture_the_right_way_up() {
         assert!((ratio - Vec3::ONE).abs().max_element() < 0.01, "{accel:?}: beauty / albedo = {ratio}");
         // Orientation: near each corner of the image the closest of the file's 16 texels
         // (decoded from sRGB) is the file's own corner texel, row 0 at the top.
-        let decoded: Vec<Vec3> = texels.iter().map(|t| Vec3::from_array(t.map(|c| srgb_to_linear(c as f32 / 255.0)))).collect();
+        let decoded: Vec<Vec3> =
+            texels.iter().map(|t| Vec3::from_array(t.map(|c| srgb_to_linear(c as f32 / 255.0)))).collect();
         for (texel, (x, y)) in [(0usize, (4u32, 4u32)), (3, (27, 4)), (12, (4, 27)), (15, (27, 27))] {
             let got = means[(y * N + x) as usize].albedo;
-            let nearest = (0..16).min_by(|&a, &b| (decoded[a] - got).length().total_cmp(&(decoded[b] - got).length())).unwrap();
+            let nearest =
+                (0..16).min_by(|&a, &b| (decoded[a] - got).length().total_cmp(&(decoded[b] - got).length())).unwrap();
             assert_eq!(nearest, texel, "{accel:?}: pixel ({x}, {y}) is {got}, nearest to texel {nearest}");
         }
     }

@@ -4,11 +4,11 @@
 use std::path::{Path, PathBuf};
 
 use glam::{Vec2, Vec3};
-use lightdepth::scene::camera::Camera;
+use lightdepth::core::visibility::PrimClass;
 use lightdepth::map::{LightDepthMap, MapTransform, Up};
+use lightdepth::scene::camera::Camera;
 use lightdepth::scene::material::Material;
 use lightdepth::scene::{Lighting, PixelFilter, Scene, SupportEstimator};
-use lightdepth::core::visibility::PrimClass;
 
 const ROOT: &str = env!("CARGO_MANIFEST_DIR");
 
@@ -158,7 +158,9 @@ fn unknown_names_list_the_valid_ones() {
     has(&e, &["material 'm'", "'ior' does not apply", "albedo"]);
     let e = err("[materials.m]\ntype = \"conductor\"\npreset = \"brass\"\n");
     has(&e, &["scene.toml:3:", "brass", "gold, silver, copper, aluminium"]);
-    let e = err("[materials.red]\ntype = \"diffuse\"\n[materials.blue]\ntype = \"diffuse\"\n[[mesh]]\nshape = \"sphere\"\nmaterial = \"green\"\n");
+    let e = err(
+        "[materials.red]\ntype = \"diffuse\"\n[materials.blue]\ntype = \"diffuse\"\n[[mesh]]\nshape = \"sphere\"\nmaterial = \"green\"\n",
+    );
     has(&e, &["scene.toml:7:12", "green", "blue, red"]);
     let e = err("[[mesh]]\nshape = \"cone\"\n");
     has(&e, &["scene.toml:2:", "cone", "sphere, quad, rect, box, disk"]);
@@ -207,7 +209,12 @@ fn bad_meshes_name_the_mesh_and_the_first_bad_index() {
     // Meshes the ray engines would skip whole (every triangle degenerate) rendered as nothing.
     std::fs::write(dir.join("line.obj"), "v 0 0 0\nv 1 0 0\nv 2 0 0\nf 1 2 3\nf 1 1 2\n").unwrap();
     std::fs::write(dir.join("huge.obj"), "v 0 0 0\nv 1e38 0 0\nv 0 1e38 0\nf 1 2 3\n").unwrap();
-    for (name, what) in [("line", "file = \"line.obj\""), ("huge", "file = \"huge.obj\""), ("collinear", "shape = \"quad\"\ncorners = [[0,0,0],[1,0,0],[2,0,0],[3,0,0]]"), ("giant", "shape = \"sphere\"\nradius = 1e37")] {
+    for (name, what) in [
+        ("line", "file = \"line.obj\""),
+        ("huge", "file = \"huge.obj\""),
+        ("collinear", "shape = \"quad\"\ncorners = [[0,0,0],[1,0,0],[2,0,0],[3,0,0]]"),
+        ("giant", "shape = \"sphere\"\nradius = 1e37"),
+    ] {
         let e = load(&format!("[[mesh]]\nname = \"{name}\"\n{what}\n"));
         has(&e, &["scene.toml:1:1", &format!("mesh '{name}'"), "triangles are degenerate", "triangle 0"]);
     }
@@ -219,11 +226,21 @@ fn bad_meshes_name_the_mesh_and_the_first_bad_index() {
     let e = load("[[mesh]]\nname = \"nan-ball\"\nshape = \"sphere\"\ncenter = [nan, 0, 0]\n");
     has(&e, &["scene.toml:4:10", "mesh 'nan-ball'", "center = [NaN, 0, 0]", "finite"]);
     let e = load("[[mesh]]\nfile = \"meshes/missing.obj\"\n");
-    has(&e, &["scene.toml:2:8", "meshes/missing.obj", "not found", &dir.join("meshes/missing.obj").display().to_string()]);
+    has(
+        &e,
+        &["scene.toml:2:8", "meshes/missing.obj", "not found", &dir.join("meshes/missing.obj").display().to_string()],
+    );
     // A folder in a file's place is called one (it was reported as "not found").
     std::fs::create_dir_all(dir.join("folder.obj")).unwrap();
     let e = load("[[mesh]]\nfile = \"folder.obj\"\n");
-    has(&e, &["scene.toml:2:8", "mesh file 'folder.obj' is a folder, not a file", &dir.join("folder.obj").display().to_string()]);
+    has(
+        &e,
+        &[
+            "scene.toml:2:8",
+            "mesh file 'folder.obj' is a folder, not a file",
+            &dir.join("folder.obj").display().to_string(),
+        ],
+    );
     std::fs::write(&file, "[map]\nradiance = \"folder.obj\"\n").unwrap();
     let e = Scene::load(&file).unwrap().load_map().unwrap_err().to_string();
     has(&e, &["scene.toml", "[map]", "map file 'folder.obj' is a folder, not a file"]);
@@ -264,7 +281,11 @@ fn mesh_files_load_in_every_format() {
     let dir = tmp_dir("formats");
     // One quad (two triangles) in each format, z = 0, normal +Z, texture coordinates (x, y) in
     // OBJ's and Blender's convention (v up; glTF writes 1 − v, its origin being top-left).
-    std::fs::write(dir.join("q.obj"), "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nvt 0 0\nvt 1 0\nvt 1 1\nvt 0 1\nvn 0 0 1\nf 1/1/1 2/2/1 3/3/1 4/4/1\n").unwrap();
+    std::fs::write(
+        dir.join("q.obj"),
+        "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nvt 0 0\nvt 1 0\nvt 1 1\nvt 0 1\nvn 0 0 1\nf 1/1/1 2/2/1 3/3/1 4/4/1\n",
+    )
+    .unwrap();
     let ply = "ply\nformat ascii 1.0\nelement vertex 4\nproperty float x\nproperty float y\nproperty float z\nproperty float nx\nproperty float ny\nproperty float nz\nproperty float s\nproperty float t\nelement face 1\nproperty list uchar int vertex_indices\nend_header\n0 0 0 0 0 1 0 0\n1 0 0 0 0 1 1 0\n1 1 0 0 0 1 1 1\n0 1 0 0 0 1 0 1\n4 0 1 2 3\n";
     std::fs::write(dir.join("q.ply"), ply).unwrap();
     {
@@ -379,13 +400,41 @@ fn malformed_gltf_accessors_are_named_not_panicked_on() {
     // Each of these panicked inside the gltf crate (exit 101), was read silently as other
     // bytes, or was reported as a primitive "without positions".
     for (name, edit, needles) in [
-        ("stride.gltf", (r#""byteLength":36}"#, r#""byteLength":36,"byteStride":4}"#), &["accessor 0 (POSITION)", "byteStride 4", "12-byte"][..]),
-        ("float-indices.gltf", (r#""componentType":5123"#, r#""componentType":5126"#), &["accessor 1 (indices)", "F32", "U16 or U32"][..]),
-        ("no-accessor.gltf", (r#""POSITION":0"#, r#""POSITION":9"#), &["attributes.POSITION", "accessor 9 does not exist"][..]),
-        ("index-count.gltf", (r#""count":3,"type":"SCALAR""#, r#""count":1000,"type":"SCALAR""#), &["accessor 1 (indices)", "1000 elements", "need 2000 bytes", "holds 6"][..]),
-        ("vec2.gltf", (r#""type":"VEC3""#, r#""type":"VEC2""#), &["accessor 0 (POSITION)", "Vec2 of F32", "expected Vec3 of F32"][..]),
-        ("count.gltf", (r#""count":3,"type":"VEC3""#, r#""count":30,"type":"VEC3""#), &["accessor 0 (POSITION)", "30 elements", "holds 36"][..]),
-        ("view.gltf", (r#""byteLength":36}"#, r#""byteLength":3600}"#), &["buffer view 0 ends at byte 3600", "buffer 0 (44 bytes)"][..]),
+        (
+            "stride.gltf",
+            (r#""byteLength":36}"#, r#""byteLength":36,"byteStride":4}"#),
+            &["accessor 0 (POSITION)", "byteStride 4", "12-byte"][..],
+        ),
+        (
+            "float-indices.gltf",
+            (r#""componentType":5123"#, r#""componentType":5126"#),
+            &["accessor 1 (indices)", "F32", "U16 or U32"][..],
+        ),
+        (
+            "no-accessor.gltf",
+            (r#""POSITION":0"#, r#""POSITION":9"#),
+            &["attributes.POSITION", "accessor 9 does not exist"][..],
+        ),
+        (
+            "index-count.gltf",
+            (r#""count":3,"type":"SCALAR""#, r#""count":1000,"type":"SCALAR""#),
+            &["accessor 1 (indices)", "1000 elements", "need 2000 bytes", "holds 6"][..],
+        ),
+        (
+            "vec2.gltf",
+            (r#""type":"VEC3""#, r#""type":"VEC2""#),
+            &["accessor 0 (POSITION)", "Vec2 of F32", "expected Vec3 of F32"][..],
+        ),
+        (
+            "count.gltf",
+            (r#""count":3,"type":"VEC3""#, r#""count":30,"type":"VEC3""#),
+            &["accessor 0 (POSITION)", "30 elements", "holds 36"][..],
+        ),
+        (
+            "view.gltf",
+            (r#""byteLength":36}"#, r#""byteLength":3600}"#),
+            &["buffer view 0 ends at byte 3600", "buffer 0 (44 bytes)"][..],
+        ),
     ] {
         let e = load(name, gltf(edit)).map(|_| ()).unwrap_err().to_string();
         has(&e, &["scene.toml:3:8", "mesh 't'", name]);
@@ -433,7 +482,9 @@ fn map_table_and_render_defaults() {
     has(&e, &["scene.toml:5:12", "camera 'pano'", "rotation = [0, inf, 0]", "Euler angles in degrees"]);
     let e = err("[render]\nspp = 0\n");
     has(&e, &["spp"]);
-    let r = parse("[render]\nfilter = \"blackman-harris\"\nfilter_radius = 2\nclamp_indirect = 20\naccel = \"bvh\"\n").unwrap().settings;
+    let r = parse("[render]\nfilter = \"blackman-harris\"\nfilter_radius = 2\nclamp_indirect = 20\naccel = \"bvh\"\n")
+        .unwrap()
+        .settings;
     assert_eq!(r.filter, PixelFilter::BlackmanHarris { radius: 2.0 });
     assert_eq!(r.clamp_indirect, Some(20.0));
     let frosted = parse("[materials.g]\ntype = \"dielectric\"\nior = 1.4\nroughness = 0.3\n").unwrap();
@@ -442,7 +493,10 @@ fn map_table_and_render_defaults() {
     // and a negative radiance with it passed as positive).
     for (radiance, strength) in [("1", "-2"), ("-1", "-1"), ("0", "nan"), ("1", "inf")] {
         let e = err(&format!("[materials.l]\ntype = \"emissive\"\nradiance = {radiance}\nstrength = {strength}\n"));
-        has(&e, &["scene.toml:4:12", "material 'l'", &format!("strength = {}", strength.replace("nan", "NaN")), ">= 0"]);
+        has(
+            &e,
+            &["scene.toml:4:12", "material 'l'", &format!("strength = {}", strength.replace("nan", "NaN")), ">= 0"],
+        );
     }
     let e = err("[materials.l]\ntype = \"emissive\"\nradiance = 3e38\n");
     has(&e, &["material 'l'", "radiance = [3", "[0, 1e16]"]);
@@ -484,7 +538,8 @@ fn truncated_and_garbled_files_give_errors_not_panics() {
             }
         }
         // Swap a digit for a letter in the rest of the file.
-        let garbled: String = text.chars().enumerate().map(|(i, c)| if i == cut && c.is_ascii_digit() { 'x' } else { c }).collect();
+        let garbled: String =
+            text.chars().enumerate().map(|(i, c)| if i == cut && c.is_ascii_digit() { 'x' } else { c }).collect();
         let _ = Scene::from_toml_str(&garbled, &file);
     }
     assert!(errors > 0);
@@ -493,7 +548,9 @@ fn truncated_and_garbled_files_give_errors_not_panics() {
 #[test]
 fn camera_lenses_parse_and_bad_ones_are_named() {
     use lightdepth::scene::camera::{FovAxis, ThinLens};
-    let cam = |extra: &str| format!("[[camera]]\nname = \"shot\"\ntype = \"perspective\"\nposition = [0,0,0]\nlook_at = [0,3,4]\n{extra}");
+    let cam = |extra: &str| {
+        format!("[[camera]]\nname = \"shot\"\ntype = \"perspective\"\nposition = [0,0,0]\nlook_at = [0,3,4]\n{extra}")
+    };
     let parsed = |extra: &str| parse(&cam(extra)).unwrap().cameras[0].camera;
     // A 35 mm lens on a Super 35 back (24.89 mm) at f/2.8, scene in centimetres, focused on
     // look_at (5 units away) unless told otherwise.
@@ -530,7 +587,10 @@ fn camera_lenses_parse_and_bad_ones_are_named() {
         ("unit_scale = 0.01\n", "unit_scale only converts fstop"),
         ("aperture_radius = -0.1\n", "aperture_radius = -0.1: expected a finite radius >= 0"),
         ("focal_length = 0\n", "focal_length = 0: expected a finite number > 0"),
-        ("aperture_radius = 0.1\nfocus_distance = -1\n", "focus_distance = -1: expected a distance from 1e-6 to 1e10 scene units"),
+        (
+            "aperture_radius = 0.1\nfocus_distance = -1\n",
+            "focus_distance = -1: expected a distance from 1e-6 to 1e10 scene units",
+        ),
         ("focal_length = 50\nfstop = 0\n", "fstop = 0"),
         ("focal_length = 50\nfstop = 2\naperture_radius = 0\n", "either aperture_radius or fstop"),
         ("aperture_radius = 0.1\nunit_scale = 0.01\n", "aperture_radius is in scene units already"),
@@ -556,7 +616,10 @@ fn camera_lenses_parse_and_bad_ones_are_named() {
     }
     has(&err(&cam("focal_length = 50\nsensor_fit = \"diagonal\"\n")), &["scene.toml:7:14", "'diagonal'", "\"auto\""]);
     // A bad fov_axis is pointed at where it is written.
-    has(&err(&cam("fov_axis = \"diagonal\"\n")), &["scene.toml:6:12", "'diagonal'", "expected \"vertical\" or \"horizontal\""]);
+    has(
+        &err(&cam("fov_axis = \"diagonal\"\n")),
+        &["scene.toml:6:12", "'diagonal'", "expected \"vertical\" or \"horizontal\""],
+    );
     let e = err("[[camera]]\ntype = \"fisheye\"\nposition = [0,0,0]\nlook_at = [0,0,1]\naperture_radius = 0.1\n");
     has(&e, &["'aperture_radius' does not apply to a fisheye camera"]);
     let e = err("[[camera]]\ntype = \"equirect\"\nposition = [0,0,0]\nfocal_length = 20\n");
@@ -585,7 +648,8 @@ fn albedo_textures_load_once_and_bad_ones_are_named() {
     has(&e, &["s.toml:3:18", "texture file 'nope.png' not found", "nope.png"]);
     let e = load(&format!("[materials.a]\ntype = \"diffuse\"\nalbedo_texture = \"broken.png\"\n{quad}")).unwrap_err();
     has(&e, &["s.toml:3:18", "material 'a'", "broken.png", "cannot"]);
-    let e = load(&format!("[materials.a]\ntype = \"diffuse\"\nalbedo = 2\nalbedo_texture = \"t.png\"\n{quad}")).unwrap_err();
+    let e = load(&format!("[materials.a]\ntype = \"diffuse\"\nalbedo = 2\nalbedo_texture = \"t.png\"\n{quad}"))
+        .unwrap_err();
     has(&e, &["material 'a'", "reaches 2", "≤ 1"]);
     let e = load("[materials.a]\ntype = \"mirror\"\nalbedo_texture = \"t.png\"\n").unwrap_err();
     has(&e, &["'albedo_texture' does not apply to type 'mirror'"]);
@@ -595,10 +659,20 @@ fn albedo_textures_load_once_and_bad_ones_are_named() {
         .unwrap_err();
     has(&e, &["s.toml:7:12", "mesh 'bare'", "material 'a'", "no texture coordinates"]);
     // One that has them, but not all finite, is told so (it used to read as having none).
-    std::fs::write(dir.join("nan-uv.obj"), "v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nvt nan 0\nvt 0 1\nf 1/1 2/2 3/3\n").unwrap();
+    std::fs::write(dir.join("nan-uv.obj"), "v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nvt nan 0\nvt 0 1\nf 1/1 2/2 3/3\n")
+        .unwrap();
     let e = load("[materials.a]\ntype = \"diffuse\"\nalbedo_texture = \"t.png\"\n[[mesh]]\nname = \"nan-uv\"\nfile = \"nan-uv.obj\"\nmaterial = \"a\"\n")
         .unwrap_err();
-    has(&e, &["s.toml:7:12", "mesh 'nan-uv'", "material 'a'", "texture coordinates are unusable", "texture coordinate 1 is not finite"]);
+    has(
+        &e,
+        &[
+            "s.toml:7:12",
+            "mesh 'nan-uv'",
+            "material 'a'",
+            "texture coordinates are unusable",
+            "texture coordinate 1 is not finite",
+        ],
+    );
     // Without a texture such coordinates are dropped, as before.
     let s = Scene::load(&{
         std::fs::write(dir.join("s2.toml"), "[[mesh]]\nfile = \"nan-uv.obj\"\n").unwrap();
@@ -627,7 +701,10 @@ fn stereo_panoramas_parse_and_bad_ones_are_named() {
     let cam = |extra: &str| format!("[[camera]]\nname = \"vr\"\ntype = \"equirect\"\nposition = [0,0,1.6]\n{extra}");
     match parse(&cam("stereo = \"top-bottom\"\n")).unwrap().cameras[0].camera {
         Camera::Equirect { stereo: Some(s), .. } => {
-            assert_eq!(s, Stereo { layout: StereoLayout::TopBottom, ipd: 0.064, pole_merge_from: 60.0, pole_merge_to: 75.0 })
+            assert_eq!(
+                s,
+                Stereo { layout: StereoLayout::TopBottom, ipd: 0.064, pole_merge_from: 60.0, pole_merge_to: 75.0 }
+            )
         }
         c => panic!("{c:?}"),
     }
@@ -641,7 +718,10 @@ fn stereo_panoramas_parse_and_bad_ones_are_named() {
     has(&err(&cam("ipd = 0.06\n")), &["camera 'vr'", "need stereo"]);
     has(&err(&cam("stereo = \"left\"\nipd = -1\n")), &["camera 'vr'", "ipd = -1"]);
     has(&err(&cam("stereo = \"left\"\npole_merge = [80, 70]\n")), &["camera 'vr'", "pole_merge = [80, 70]"]);
-    has(&err("[[camera]]\ntype = \"perspective\"\nposition = [0,0,0]\nlook_at = [1,0,0]\nstereo = \"left\"\n"), &["'stereo' does not apply to a perspective camera"]);
+    has(
+        &err("[[camera]]\ntype = \"perspective\"\nposition = [0,0,0]\nlook_at = [1,0,0]\nstereo = \"left\"\n"),
+        &["'stereo' does not apply to a perspective camera"],
+    );
 }
 
 #[test]
@@ -649,19 +729,49 @@ fn duplicate_mesh_and_camera_names_are_refused() {
     // Two meshes of one name: `--camera`'s mesh counterparts (and messages) picked one silently.
     let ball = |name: &str| format!("[[mesh]]\nname = \"{name}\"\nshape = \"sphere\"\n");
     let e = err(&(ball("ball") + &ball("floor") + &ball("ball")));
-    has(&e, &["/virtual/scene.toml:8:8", "mesh 0 (line 2) and mesh 2 (line 8) are both named \"ball\": names must be unique"]);
+    has(
+        &e,
+        &[
+            "/virtual/scene.toml:8:8",
+            "mesh 0 (line 2) and mesh 2 (line 8) are both named \"ball\": names must be unique",
+        ],
+    );
     // Cameras too: `--camera NAME` picked the first silently.
     let cam = |name: &str| format!("[[camera]]\nname = \"{name}\"\ntype = \"equirect\"\nposition = [0,0,0]\n");
     let e = err(&(cam("main") + &cam("main")));
-    has(&e, &["/virtual/scene.toml:6:8", "camera 0 (line 2) and camera 1 (line 6) are both named \"main\": names must be unique"]);
+    has(
+        &e,
+        &[
+            "/virtual/scene.toml:6:8",
+            "camera 0 (line 2) and camera 1 (line 6) are both named \"main\": names must be unique",
+        ],
+    );
     // A name that is another entry's default name (`<shape or file stem>#<index>`, `camera<index>`)
     // is a duplicate too, and the message says where the default comes from.
     let e = err(&(ball("sphere#1") + "[[mesh]]\nshape = \"sphere\"\n"));
-    has(&e, &["scene.toml:4:1", "mesh 0 (line 2) and mesh 1 (line 4) are both named \"sphere#1\"", "mesh 1 has no name and gets that one by default"]);
+    has(
+        &e,
+        &[
+            "scene.toml:4:1",
+            "mesh 0 (line 2) and mesh 1 (line 4) are both named \"sphere#1\"",
+            "mesh 1 has no name and gets that one by default",
+        ],
+    );
     let e = err(&("[[camera]]\ntype = \"equirect\"\nposition = [0,0,0]\n".to_string() + &cam("camera0")));
-    has(&e, &["scene.toml:5:8", "camera 0 (line 1) and camera 1 (line 5) are both named \"camera0\"", "camera 0 has no name and gets that one by default"]);
+    has(
+        &e,
+        &[
+            "scene.toml:5:8",
+            "camera 0 (line 1) and camera 1 (line 5) are both named \"camera0\"",
+            "camera 0 has no name and gets that one by default",
+        ],
+    );
     // Unnamed meshes and cameras keep their distinct default names.
-    let s = parse(&("[[mesh]]\nshape = \"sphere\"\n".repeat(3) + &"[[camera]]\ntype = \"equirect\"\nposition = [0,0,0]\n".repeat(2))).unwrap();
+    let s = parse(
+        &("[[mesh]]\nshape = \"sphere\"\n".repeat(3)
+            + &"[[camera]]\ntype = \"equirect\"\nposition = [0,0,0]\n".repeat(2)),
+    )
+    .unwrap();
     assert_eq!(s.meshes.iter().map(|m| m.name.as_str()).collect::<Vec<_>>(), ["sphere#0", "sphere#1", "sphere#2"]);
     assert_eq!(s.cameras.iter().map(|c| c.name.as_str()).collect::<Vec<_>>(), ["camera0", "camera1"]);
     // Names differing only in case are different names.
@@ -685,7 +795,14 @@ fn obj_errors_name_the_line() {
     let e = load(&format!("{tri}f 1 2 3\nf 1 2 99999\n"));
     has(&e, &[&at(7), "face vertex index out of bounds", "face index 99999 is past the 3 vertices read so far"]);
     let e = load(&format!("{tri}f -1 -2 -3\nf -1 -2 -4\n"));
-    has(&e, &[&at(7), "face vertex index out of bounds", "face index -4 counts back past the first of the 3 vertices read so far"]);
+    has(
+        &e,
+        &[
+            &at(7),
+            "face vertex index out of bounds",
+            "face index -4 counts back past the first of the 3 vertices read so far",
+        ],
+    );
     let e = load(&format!("{tri}f 0 1 2\n"));
     has(&e, &[&at(6), "face index 0", "OBJ indices start at 1"]);
     // Line elements (`l`) are skipped, their references too; the lines keep their numbers.
@@ -697,7 +814,14 @@ fn obj_errors_name_the_line() {
     has(&e, &[&at(9), "face index 9 is past the 6 vertices read so far"]);
     // Texture coordinate and normal indices.
     let e = load(&format!("{tri}vt 0 0\nf 1/1 2/1 3/5\n"));
-    has(&e, &[&at(7), "face texcoord index out of bounds", "texture coordinate index 5 is past the 1 texture coordinates read so far"]);
+    has(
+        &e,
+        &[
+            &at(7),
+            "face texcoord index out of bounds",
+            "texture coordinate index 5 is past the 1 texture coordinates read so far",
+        ],
+    );
     let e = load(&format!("{tri}vn 0 0 1\nf 1//1 2//1 3//2\n"));
     has(&e, &[&at(7), "face normal index out of bounds", "normal index 2 is past the 1 normals read so far"]);
     // Malformed numbers on v, vt and vn lines, and a malformed face.
@@ -734,7 +858,9 @@ fn obj_errors_name_the_line() {
 fn lens_values_are_bounded_and_the_range_is_stated() {
     use lightdepth::scene::camera::ThinLens;
     // look_at is 5 units away: the focus distance unless focus_distance says otherwise.
-    let cam = |extra: &str| format!("[[camera]]\nname = \"shot\"\ntype = \"perspective\"\nposition = [0,0,0]\nlook_at = [0,3,4]\n{extra}");
+    let cam = |extra: &str| {
+        format!("[[camera]]\nname = \"shot\"\ntype = \"perspective\"\nposition = [0,0,0]\nlook_at = [0,3,4]\n{extra}")
+    };
     let lens = |extra: &str| match parse(&cam(extra)).unwrap_or_else(|e| panic!("{extra}: {e}")).cameras[0].camera {
         Camera::Perspective { lens, .. } => lens,
         c => panic!("{c:?}"),
@@ -747,8 +873,14 @@ fn lens_values_are_bounded_and_the_range_is_stated() {
         ("focal_length = 50\nfstop = inf\n", "fstop = inf: expected an f-number from 0.5 to 10000"),
         ("focal_length = 50\nfstop = nan\n", "fstop = NaN: expected an f-number from 0.5 to 10000"),
         // An aperture wider than the focus distance: no lens focuses like that.
-        ("aperture_radius = 1e30\n", "aperture_radius = 1e30: expected at most the focus distance, 5 scene units (the distance to look_at)"),
-        ("aperture_radius = 6\nfocus_distance = 5.5\n", "aperture_radius = 6: expected at most the focus distance, 5.5 scene units (focus_distance)"),
+        (
+            "aperture_radius = 1e30\n",
+            "aperture_radius = 1e30: expected at most the focus distance, 5 scene units (the distance to look_at)",
+        ),
+        (
+            "aperture_radius = 6\nfocus_distance = 5.5\n",
+            "aperture_radius = 6: expected at most the focus distance, 5.5 scene units (focus_distance)",
+        ),
         ("aperture_radius = inf\n", "aperture_radius = inf: expected a finite radius >= 0"),
         ("aperture_radius = -0.1\n", "aperture_radius = -0.1: expected a finite radius >= 0"),
         // f/0.5 at 50 mm in micrometre units: a radius of 50000 units, focused 5 units away.
@@ -756,10 +888,22 @@ fn lens_values_are_bounded_and_the_range_is_stated() {
             "focal_length = 50\nfstop = 0.5\nunit_scale = 1e-6\n",
             "fstop = 0.5 gives an aperture radius of 50000 scene units (focal_length / (2 fstop), at unit_scale = 1e-6 m a unit): expected at most the focus distance, 5 scene units",
         ),
-        ("focal_length = 50\nfstop = 2\nunit_scale = 1e38\n", "gives an aperture radius of 1.25e-40 scene units (focal_length / (2 fstop), at unit_scale = 1e38 m a unit): too small for 32-bit floats"),
-        ("aperture_radius = 0.1\nfocus_distance = 1e30\n", "focus_distance = 1e30: expected a distance from 1e-6 to 1e10 scene units"),
-        ("aperture_radius = 1e-9\nfocus_distance = 1e-30\n", "focus_distance = 1e-30: expected a distance from 1e-6 to 1e10 scene units"),
-        ("aperture_radius = 0\nfocus_distance = 1e30\n", "focus_distance = 1e30: expected a distance from 1e-6 to 1e10 scene units"),
+        (
+            "focal_length = 50\nfstop = 2\nunit_scale = 1e38\n",
+            "gives an aperture radius of 1.25e-40 scene units (focal_length / (2 fstop), at unit_scale = 1e38 m a unit): too small for 32-bit floats",
+        ),
+        (
+            "aperture_radius = 0.1\nfocus_distance = 1e30\n",
+            "focus_distance = 1e30: expected a distance from 1e-6 to 1e10 scene units",
+        ),
+        (
+            "aperture_radius = 1e-9\nfocus_distance = 1e-30\n",
+            "focus_distance = 1e-30: expected a distance from 1e-6 to 1e10 scene units",
+        ),
+        (
+            "aperture_radius = 0\nfocus_distance = 1e30\n",
+            "focus_distance = 1e30: expected a distance from 1e-6 to 1e10 scene units",
+        ),
         // The field of view a focal length gives must be one the camera renders (it was clamped
         // to 0.001 degrees silently), as must `fov` itself.
         ("focal_length = 1e30\n", "focal_length = 1e30: gives a field of view of 2.06"),
@@ -775,11 +919,20 @@ fn lens_values_are_bounded_and_the_range_is_stated() {
         assert!(!e.contains("scene.toml:1:"), "{e}");
     }
     // The bounds themselves, and a legitimately extreme shallow focus, are fine.
-    assert_eq!(lens("focal_length = 50\nfstop = 0.5\n").map(|l| l.radius), Some(ThinLens::radius_from_fstop(50.0, 0.5, 1.0)));
+    assert_eq!(
+        lens("focal_length = 50\nfstop = 0.5\n").map(|l| l.radius),
+        Some(ThinLens::radius_from_fstop(50.0, 0.5, 1.0))
+    );
     assert!(lens("focal_length = 50\nfstop = 10000\n").is_some());
     assert_eq!(lens("aperture_radius = 5\n"), Some(ThinLens { radius: 5.0, focus_distance: 5.0 }));
-    assert_eq!(lens("aperture_radius = 0.5\nfocus_distance = 1e10\n"), Some(ThinLens { radius: 0.5, focus_distance: 1e10 }));
-    assert_eq!(lens("aperture_radius = 1e-7\nfocus_distance = 1e-6\n"), Some(ThinLens { radius: 1e-7, focus_distance: 1e-6 }));
+    assert_eq!(
+        lens("aperture_radius = 0.5\nfocus_distance = 1e10\n"),
+        Some(ThinLens { radius: 0.5, focus_distance: 1e10 })
+    );
+    assert_eq!(
+        lens("aperture_radius = 1e-7\nfocus_distance = 1e-6\n"),
+        Some(ThinLens { radius: 1e-7, focus_distance: 1e-6 })
+    );
     assert!(lens("fov = 0.001\n").is_none() && lens("fov = 179.9\n").is_none());
     // A fisheye's field of view is bounded below the same way.
     let e = err("[[camera]]\ntype = \"fisheye\"\nposition = [0,0,0]\nlook_at = [0,0,1]\nfov = 1e-5\n");
@@ -818,7 +971,8 @@ fn render_and_map_values_are_reported_at_their_line() {
 #[test]
 fn obj_line_elements_are_not_rendered_as_faces() {
     let dir = tmp_dir("objpolyline");
-    std::fs::write(dir.join("m.obj"), "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 1 1 0\nf 1 2 3\nl 1 2 4 3 1\n  l 2 4\nl\t3 4\n").unwrap();
+    std::fs::write(dir.join("m.obj"), "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 1 1 0\nf 1 2 3\nl 1 2 4 3 1\n  l 2 4\nl\t3 4\n")
+        .unwrap();
     let file = dir.join("scene.toml");
     std::fs::write(&file, "[[mesh]]\nname = \"m\"\nfile = \"m.obj\"\n").unwrap();
     let scene = Scene::load(&file).unwrap();
@@ -830,7 +984,8 @@ fn obj_line_elements_are_not_rendered_as_faces() {
 #[test]
 fn camera_values_are_reported_at_their_line() {
     // Lines 1 to 5, after a blank line 1; what is added starts at line 6.
-    let persp = |extra: &str| format!("\n[[camera]]\ntype = \"perspective\"\nposition = [0,0,0]\nlook_at = [0,3,4]\n{extra}");
+    let persp =
+        |extra: &str| format!("\n[[camera]]\ntype = \"perspective\"\nposition = [0,0,0]\nlook_at = [0,3,4]\n{extra}");
     let equi = |extra: &str| format!("\n[[camera]]\ntype = \"equirect\"\nposition = [0,0,0]\n{extra}");
     let cases: Vec<(String, &str, &[&str])> = vec![
         (persp("fov = 200\n"), "scene.toml:6:7:", &["fov = 200: expected degrees"]),
@@ -840,13 +995,33 @@ fn camera_values_are_reported_at_their_line() {
         (persp("focal_length = 50\nfov_axis = \"vertical\"\n"), "scene.toml:7:12:", &["fov_axis goes with fov"]),
         (persp("\nsensor_width = 36\n"), "scene.toml:7:16:", &["need focal_length"]),
         (persp("focal_length = 50\nsensor_height = 24\n"), "scene.toml:7:17:", &["sensor_height goes with sensor_fit"]),
-        (persp("focal_length = 50\nsensor_fit = \"vertical\"\nsensor_width = 36\n"), "scene.toml:8:16:", &["spans sensor_height"]),
+        (
+            persp("focal_length = 50\nsensor_fit = \"vertical\"\nsensor_width = 36\n"),
+            "scene.toml:8:16:",
+            &["spans sensor_height"],
+        ),
         (persp("fstop = 2\n"), "scene.toml:6:9:", &["fstop needs focal_length"]),
         (persp("focal_length = 50\n\nfstop = 0.3\n"), "scene.toml:8:9:", &["fstop = 0.3: expected an f-number"]),
-        (persp("focal_length = 50\nfstop = 2\naperture_radius = 0.1\n"), "scene.toml:8:19:", &["either aperture_radius or fstop"]),
-        (persp("aperture_radius = -0.1\n"), "scene.toml:6:19:", &["aperture_radius = -0.1: expected a finite radius >= 0"]),
-        (persp("aperture_radius = 1e30\n"), "scene.toml:6:19:", &["aperture_radius = 1e30: expected at most the focus distance"]),
-        (persp("aperture_radius = 0.1\nfocus_distance = -1\n"), "scene.toml:7:18:", &["focus_distance = -1: expected a distance"]),
+        (
+            persp("focal_length = 50\nfstop = 2\naperture_radius = 0.1\n"),
+            "scene.toml:8:19:",
+            &["either aperture_radius or fstop"],
+        ),
+        (
+            persp("aperture_radius = -0.1\n"),
+            "scene.toml:6:19:",
+            &["aperture_radius = -0.1: expected a finite radius >= 0"],
+        ),
+        (
+            persp("aperture_radius = 1e30\n"),
+            "scene.toml:6:19:",
+            &["aperture_radius = 1e30: expected at most the focus distance"],
+        ),
+        (
+            persp("aperture_radius = 0.1\nfocus_distance = -1\n"),
+            "scene.toml:7:18:",
+            &["focus_distance = -1: expected a distance"],
+        ),
         (persp("focus_distance = 2\n"), "scene.toml:6:18:", &["focus_distance needs an aperture"]),
         (persp("unit_scale = 0.01\n"), "scene.toml:6:14:", &["unit_scale only converts fstop"]),
         (persp("rotation = [0, 0, 0]\n"), "scene.toml:6:12:", &["'rotation' does not apply to a perspective camera"]),
@@ -854,14 +1029,31 @@ fn camera_values_are_reported_at_their_line() {
         (persp("up = [0, 3, 4]\n"), "scene.toml:6:6:", &["is zero or parallel to the view direction"]),
         // The focus distance comes from look_at when none is given.
         (
-            "\n[[camera]]\ntype = \"perspective\"\nposition = [0,0,0]\nlook_at = [0,0,1e12]\naperture_radius = 0.1\n".into(),
+            "\n[[camera]]\ntype = \"perspective\"\nposition = [0,0,0]\nlook_at = [0,0,1e12]\naperture_radius = 0.1\n"
+                .into(),
             "scene.toml:5:11:",
             &["the focus distance, the distance to look_at, 1e12: expected a distance"],
         ),
-        ("\n[[camera]]\ntype = \"perspective\"\nposition = [0,0,0]\nlook_at = [0,0,0]\n".into(), "scene.toml:5:11:", &["equals position"]),
-        ("\n[[camera]]\ntype = \"perspective\"\nposition = [nan,0,0]\nlook_at = [0,0,1]\n".into(), "scene.toml:4:12:", &["position, look_at and up must be finite"]),
-        ("\n[[camera]]\ntype = \"fisheye\"\nposition = [0,0,0]\nlook_at = [0,0,inf]\n".into(), "scene.toml:5:11:", &["position, look_at and up must be finite"]),
-        ("\n[[camera]]\ntype = \"fisheye\"\nposition = [0,0,0]\nlook_at = [0,0,1]\nfov = 400\n".into(), "scene.toml:6:7:", &["fov = 400: expected degrees from 0.001 to 360"]),
+        (
+            "\n[[camera]]\ntype = \"perspective\"\nposition = [0,0,0]\nlook_at = [0,0,0]\n".into(),
+            "scene.toml:5:11:",
+            &["equals position"],
+        ),
+        (
+            "\n[[camera]]\ntype = \"perspective\"\nposition = [nan,0,0]\nlook_at = [0,0,1]\n".into(),
+            "scene.toml:4:12:",
+            &["position, look_at and up must be finite"],
+        ),
+        (
+            "\n[[camera]]\ntype = \"fisheye\"\nposition = [0,0,0]\nlook_at = [0,0,inf]\n".into(),
+            "scene.toml:5:11:",
+            &["position, look_at and up must be finite"],
+        ),
+        (
+            "\n[[camera]]\ntype = \"fisheye\"\nposition = [0,0,0]\nlook_at = [0,0,1]\nfov = 400\n".into(),
+            "scene.toml:6:7:",
+            &["fov = 400: expected degrees from 0.001 to 360"],
+        ),
         (
             "\n[[camera]]\ntype = \"fisheye\"\nposition = [0,0,0]\nlook_at = [0,0,1]\n\nfocal_length = 20\n".into(),
             "scene.toml:7:16:",
@@ -869,15 +1061,31 @@ fn camera_values_are_reported_at_their_line() {
         ),
         (equi("look_at = [1, 0, 0]\n"), "scene.toml:5:11:", &["'look_at' does not apply to an equirect camera"]),
         (equi("fov = 90\n"), "scene.toml:5:7:", &["'fov' does not apply to an equirect camera"]),
-        (equi("aperture_radius = 0.1\n"), "scene.toml:5:19:", &["'aperture_radius' does not apply to an equirect camera"]),
+        (
+            equi("aperture_radius = 0.1\n"),
+            "scene.toml:5:19:",
+            &["'aperture_radius' does not apply to an equirect camera"],
+        ),
         (equi("rotation = [0, nan, 0]\n"), "scene.toml:5:12:", &["rotation", "Euler"]),
         (equi("\npole_merge = [45, 80]\n"), "scene.toml:6:14:", &["ipd and pole_merge need stereo"]),
         (equi("stereo = \"left\"\nipd = -1\n"), "scene.toml:6:7:", &["ipd = -1: expected a finite distance >= 0"]),
         (equi("stereo = \"left\"\npole_merge = [80, 70]\n"), "scene.toml:6:14:", &["pole_merge = [80, 70]"]),
-        ("\n[[camera]]\ntype = \"equirect\"\nposition = [0,-inf,0]\n".into(), "scene.toml:4:12:", &["position must be finite"]),
+        (
+            "\n[[camera]]\ntype = \"equirect\"\nposition = [0,-inf,0]\n".into(),
+            "scene.toml:4:12:",
+            &["position must be finite"],
+        ),
         // A missing field is reported at the table.
-        ("\n[[camera]]\ntype = \"fisheye\"\nlook_at = [1,0,0]\n".into(), "scene.toml:2:1:", &["a fisheye camera needs position = [x, y, z]"]),
-        ("\n[[camera]]\ntype = \"perspective\"\nposition = [1,0,0]\n".into(), "scene.toml:2:1:", &["a perspective camera needs look_at = [x, y, z]"]),
+        (
+            "\n[[camera]]\ntype = \"fisheye\"\nlook_at = [1,0,0]\n".into(),
+            "scene.toml:2:1:",
+            &["a fisheye camera needs position = [x, y, z]"],
+        ),
+        (
+            "\n[[camera]]\ntype = \"perspective\"\nposition = [1,0,0]\n".into(),
+            "scene.toml:2:1:",
+            &["a perspective camera needs look_at = [x, y, z]"],
+        ),
     ];
     let mut wrong = Vec::new();
     for (text, at, words) in &cases {
@@ -963,17 +1171,31 @@ fn ply_errors_name_the_line_or_the_element() {
         (with(14, "0 1 x 0"), 14, &["cannot read PLY", "vertex 2", "'0 1 x 0'", "'x' is not a number"]),
         (with(13, "1 0"), 13, &["vertex 1", "'1 0'", "z: expected a float, but the line ends after 2 values"]),
         (with(12, "0 0 0 300"), 12, &["vertex 0", "red = 300: expected a uchar"]),
-        (with(16, "3 0 1"), 16, &["face 1", "vertex_indices: expected 3 values after the list's length, the line has 2"]),
-        (with(16, "3 0 2 5"), 16, &["face 1", "vertex index 5 is out of range: expected 0 to 2 (the file has 3 vertices)"]),
+        (
+            with(16, "3 0 1"),
+            16,
+            &["face 1", "vertex_indices: expected 3 values after the list's length, the line has 2"],
+        ),
+        (
+            with(16, "3 0 2 5"),
+            16,
+            &["face 1", "vertex index 5 is out of range: expected 0 to 2 (the file has 3 vertices)"],
+        ),
         (with(15, "3 0 -1 2"), 15, &["face 0", "vertex index -1 is out of range: expected 0 to 2"]),
-        (format!("{header}{}\n", good[..4].join("\n")), 15, &["the file ends after line 15", "before face 1 (the header declares 2 face elements)"]),
+        (
+            format!("{header}{}\n", good[..4].join("\n")),
+            15,
+            &["the file ends after line 15", "before face 1 (the header declares 2 face elements)"],
+        ),
     ];
     let mut wrong = Vec::new();
     for (text, line, needles) in &cases {
         let at = format!("m.ply:{line}: ");
         match load("m.ply", text.as_bytes()) {
             Ok(()) => wrong.push(format!("loaded: {text:?}")),
-            Err(e) if !(e.contains(&at) && needles.iter().all(|n| e.contains(n)) && !e.contains('\n')) => wrong.push(format!("{at} {needles:?}: {e}")),
+            Err(e) if !(e.contains(&at) && needles.iter().all(|n| e.contains(n)) && !e.contains('\n')) => {
+                wrong.push(format!("{at} {needles:?}: {e}"))
+            }
             Err(_) => {}
         }
     }
@@ -1021,47 +1243,147 @@ fn mesh_and_material_values_are_reported_at_their_line() {
         (shape("sphere", "\nsegments = 2\n"), "scene.toml:6:12:", &["sphere segments = 2: expected 3 to 4096"]),
         (shape("sphere", "rings = 1\n"), "scene.toml:5:9:", &["sphere rings = 1: expected 2 to 4096"]),
         (shape("sphere", &format!("{corners}\n")), "scene.toml:5:11:", &["'corners' does not apply to a sphere"]),
-        (shape("sphere", "file = \"m.obj\"\n"), "scene.toml:5:8:", &["give either file = ... or shape = ..., not both"]),
-        ("\n[[mesh]]\nfile = \"m.obj\"\nshape = \"disk\"\n".into(), "scene.toml:4:9:", &["give either file = ... or shape = ..., not both"]),
-        ("\n[[mesh]]\nfile = \"m.obj\"\n\nradius = 2\n".into(), "scene.toml:5:10:", &["'radius' does not apply to a mesh file"]),
-        (shape("quad", "corners = [[0,0,0],[1,0,0],[1,1,0]]\n"), "scene.toml:5:11:", &["a quad needs 4 corners, got 3"]),
-        (shape("quad", &format!("{corners}\ncenter = [0,0,0]\n")), "scene.toml:6:10:", &["either corners = [[..] x4] or center/size/normal, not both"]),
-        (shape("quad", &format!("normal = [0,0,1]\n{corners}\n")), "scene.toml:6:11:", &["either corners = [[..] x4] or center/size/normal, not both"]),
-        (shape("quad", "size = [-1, 1]\n"), "scene.toml:5:8:", &["quad size = [-1, 1]: expected a finite width and height > 0"]),
+        (
+            shape("sphere", "file = \"m.obj\"\n"),
+            "scene.toml:5:8:",
+            &["give either file = ... or shape = ..., not both"],
+        ),
+        (
+            "\n[[mesh]]\nfile = \"m.obj\"\nshape = \"disk\"\n".into(),
+            "scene.toml:4:9:",
+            &["give either file = ... or shape = ..., not both"],
+        ),
+        (
+            "\n[[mesh]]\nfile = \"m.obj\"\n\nradius = 2\n".into(),
+            "scene.toml:5:10:",
+            &["'radius' does not apply to a mesh file"],
+        ),
+        (
+            shape("quad", "corners = [[0,0,0],[1,0,0],[1,1,0]]\n"),
+            "scene.toml:5:11:",
+            &["a quad needs 4 corners, got 3"],
+        ),
+        (
+            shape("quad", &format!("{corners}\ncenter = [0,0,0]\n")),
+            "scene.toml:6:10:",
+            &["either corners = [[..] x4] or center/size/normal, not both"],
+        ),
+        (
+            shape("quad", &format!("normal = [0,0,1]\n{corners}\n")),
+            "scene.toml:6:11:",
+            &["either corners = [[..] x4] or center/size/normal, not both"],
+        ),
+        (
+            shape("quad", "size = [-1, 1]\n"),
+            "scene.toml:5:8:",
+            &["quad size = [-1, 1]: expected a finite width and height > 0"],
+        ),
         (shape("quad", "size = [1, 2, 3]\n"), "scene.toml:5:8:", &["a quad's size is [width, height], got 3 numbers"]),
-        (shape("quad", "normal = [0, 0, 0]\n"), "scene.toml:5:10:", &["quad normal is zero or tangent is parallel to it"]),
-        (shape("quad", "normal = [0, 0, 1]\ntangent = [0, 0, 2]\n"), "scene.toml:6:11:", &["quad normal is zero or tangent is parallel to it"]),
-        (shape("box", "min = [0,0,0]\nmax = [1,1,1]\ncenter = [0,0,0]\n"), "scene.toml:7:10:", &["a box needs min and max, or center and size = [x, y, z]"]),
-        (shape("box", "size = [1, 1]\n"), "scene.toml:5:8:", &["a box needs min and max, or center and size = [x, y, z]"]),
-        (shape("box", "min = [1,1,1]\nmax = [0,2,2]\n"), "scene.toml:6:7:", &["box min [1, 1, 1] must be below max [0, 2, 2]"]),
+        (
+            shape("quad", "normal = [0, 0, 0]\n"),
+            "scene.toml:5:10:",
+            &["quad normal is zero or tangent is parallel to it"],
+        ),
+        (
+            shape("quad", "normal = [0, 0, 1]\ntangent = [0, 0, 2]\n"),
+            "scene.toml:6:11:",
+            &["quad normal is zero or tangent is parallel to it"],
+        ),
+        (
+            shape("box", "min = [0,0,0]\nmax = [1,1,1]\ncenter = [0,0,0]\n"),
+            "scene.toml:7:10:",
+            &["a box needs min and max, or center and size = [x, y, z]"],
+        ),
+        (
+            shape("box", "size = [1, 1]\n"),
+            "scene.toml:5:8:",
+            &["a box needs min and max, or center and size = [x, y, z]"],
+        ),
+        (
+            shape("box", "min = [1,1,1]\nmax = [0,2,2]\n"),
+            "scene.toml:6:7:",
+            &["box min [1, 1, 1] must be below max [0, 2, 2]"],
+        ),
         (shape("disk", "radius = 0\n"), "scene.toml:5:10:", &["disk radius = 0: expected > 0"]),
         (shape("disk", "segments = 2\n"), "scene.toml:5:12:", &["disk segments = 2: expected 3 to 4096"]),
         (shape("disk", "normal = [0, 0, 0]\n"), "scene.toml:5:10:", &["disk normal is zero"]),
         (shape("disk", "inward = true\n"), "scene.toml:5:10:", &["'inward' does not apply to a disk"]),
         // Coordinates that are not finite in 32 bits, at their field (they surfaced as a vertex
         // of the mesh at the table, or as "min must be below max" at max, or "normal is zero").
-        (shape("sphere", "radius = 1\ncenter = [nan, 0, 0]\n"), "scene.toml:6:10:", &["center = [NaN, 0, 0]: expected finite coordinates"]),
-        (shape("sphere", "center = [1e39, 0, 0]\n"), "scene.toml:5:10:", &["center = [inf, 0, 0]: expected finite coordinates"]),
-        (shape("box", "min = [nan, 0, 0]\nmax = [1, 1, 1]\n"), "scene.toml:5:7:", &["min = [NaN, 0, 0]: expected finite coordinates"]),
-        (shape("disk", "normal = [nan, 0, 1]\n"), "scene.toml:5:10:", &["normal = [NaN, 0, 1]: expected finite coordinates"]),
-        (shape("quad", "corners = [[nan, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]]\n"), "scene.toml:5:11:", &["corners: expected finite coordinates"]),
+        (
+            shape("sphere", "radius = 1\ncenter = [nan, 0, 0]\n"),
+            "scene.toml:6:10:",
+            &["center = [NaN, 0, 0]: expected finite coordinates"],
+        ),
+        (
+            shape("sphere", "center = [1e39, 0, 0]\n"),
+            "scene.toml:5:10:",
+            &["center = [inf, 0, 0]: expected finite coordinates"],
+        ),
+        (
+            shape("box", "min = [nan, 0, 0]\nmax = [1, 1, 1]\n"),
+            "scene.toml:5:7:",
+            &["min = [NaN, 0, 0]: expected finite coordinates"],
+        ),
+        (
+            shape("disk", "normal = [nan, 0, 1]\n"),
+            "scene.toml:5:10:",
+            &["normal = [NaN, 0, 1]: expected finite coordinates"],
+        ),
+        (
+            shape("quad", "corners = [[nan, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]]\n"),
+            "scene.toml:5:11:",
+            &["corners: expected finite coordinates"],
+        ),
         (shape("disk", "scale = [1, 0, 1]\n"), "scene.toml:5:9:", &["scale [1, 0, 1] must be finite and non-zero"]),
         (shape("disk", "translate = [nan, 0, 0]\n"), "scene.toml:5:13:", &["translate and rotate must be finite"]),
-        (shape("disk", "translate = [1, 0, 0]\nrotate = [0, inf, 0]\n"), "scene.toml:6:10:", &["translate and rotate must be finite"]),
+        (
+            shape("disk", "translate = [1, 0, 0]\nrotate = [0, inf, 0]\n"),
+            "scene.toml:6:10:",
+            &["translate and rotate must be finite"],
+        ),
         (mat("diffuse", "ior = 1.5\n"), "scene.toml:4:7:", &["material 'm': 'ior' does not apply to type 'diffuse'"]),
-        (mat("diffuse", "albedo = 2\n"), "scene.toml:4:10:", &["material 'm': albedo = [2, 2, 2]: expected each component in [0, 1]"]),
+        (
+            mat("diffuse", "albedo = 2\n"),
+            "scene.toml:4:10:",
+            &["material 'm': albedo = [2, 2, 2]: expected each component in [0, 1]"],
+        ),
         (mat("mirror", "\nreflectance = -1\n"), "scene.toml:5:15:", &["reflectance = [-1, -1, -1]"]),
         (mat("dielectric", "ior = 0.5\n"), "scene.toml:4:7:", &["ior = 0.5: expected a finite value >= 1"]),
-        (mat("dielectric", "ior = 1.5\nroughness = 2\n"), "scene.toml:5:13:", &["roughness = 2: expected a value in [0, 1]"]),
+        (
+            mat("dielectric", "ior = 1.5\nroughness = 2\n"),
+            "scene.toml:5:13:",
+            &["roughness = 2: expected a value in [0, 1]"],
+        ),
         (mat("conductor", "eta = 0\nk = 1\n"), "scene.toml:4:7:", &["eta = [0, 0, 0]: expected finite components > 0"]),
-        (mat("conductor", "preset = \"gold\"\nk = -1\n"), "scene.toml:5:5:", &["k = [-1, -1, -1]: expected finite components >= 0"]),
-        (mat("conductor", "preset = \"gold\"\nroughness = 3\n"), "scene.toml:5:13:", &["roughness = 3: expected a value in [0, 1]"]),
+        (
+            mat("conductor", "preset = \"gold\"\nk = -1\n"),
+            "scene.toml:5:5:",
+            &["k = [-1, -1, -1]: expected finite components >= 0"],
+        ),
+        (
+            mat("conductor", "preset = \"gold\"\nroughness = 3\n"),
+            "scene.toml:5:13:",
+            &["roughness = 3: expected a value in [0, 1]"],
+        ),
         (mat("emissive", "radiance = -1\n"), "scene.toml:4:12:", &["radiance = [-1, -1, -1]"]),
-        (mat("emissive", "radiance = 1\nstrength = -2\n"), "scene.toml:5:12:", &["strength = -2: expected a finite number >= 0"]),
+        (
+            mat("emissive", "radiance = 1\nstrength = -2\n"),
+            "scene.toml:5:12:",
+            &["strength = -2: expected a finite number >= 0"],
+        ),
         (mat("emissive", "radiance = 1\nalbedo = 2\n"), "scene.toml:5:10:", &["albedo = [2, 2, 2]"]),
-        (mat("emissive", "radiance = 1\n\nroughness = 0.5\n"), "scene.toml:6:13:", &["'roughness' does not apply to type 'emissive'"]),
+        (
+            mat("emissive", "radiance = 1\n\nroughness = 0.5\n"),
+            "scene.toml:6:13:",
+            &["'roughness' does not apply to type 'emissive'"],
+        ),
         // Only emitters have sides that shine; `two_sided` elsewhere was silently ignored.
-        (mat("diffuse", "albedo = 0.5\ntwo_sided = false\n"), "scene.toml:5:13:", &["'two_sided' does not apply to type 'diffuse' (it takes: albedo, albedo_texture)"]),
+        (
+            mat("diffuse", "albedo = 0.5\ntwo_sided = false\n"),
+            "scene.toml:5:13:",
+            &["'two_sided' does not apply to type 'diffuse' (it takes: albedo, albedo_texture)"],
+        ),
         // The camera's up vector is named with its camera, as its other messages are.
         (
             "\n[[camera]]\ntype = \"perspective\"\nposition = [0,0,0]\nlook_at = [0,3,4]\nup = \"+Z\"\n".into(),
@@ -1069,8 +1391,16 @@ fn mesh_and_material_values_are_reported_at_their_line() {
             &["camera 'camera0': up: expected a vector [x, y, z]"],
         ),
         // A missing field is reported at the table.
-        ("\n[[mesh]]\nname = \"m\"\n".into(), "scene.toml:2:1:", &["mesh 'm': needs file = \"path\" or shape = one of"]),
-        (shape("box", "center = [0,0,0]\n"), "scene.toml:2:1:", &["a box needs min and max, or center and size = [x, y, z]"]),
+        (
+            "\n[[mesh]]\nname = \"m\"\n".into(),
+            "scene.toml:2:1:",
+            &["mesh 'm': needs file = \"path\" or shape = one of"],
+        ),
+        (
+            shape("box", "center = [0,0,0]\n"),
+            "scene.toml:2:1:",
+            &["a box needs min and max, or center and size = [x, y, z]"],
+        ),
         (mat("conductor", "eta = 1\n"), "scene.toml:2:1:", &["a conductor needs preset = \"gold\""]),
         (mat("emissive", "strength = 2\n"), "scene.toml:2:1:", &["an emissive material needs radiance = [r, g, b]"]),
     ];

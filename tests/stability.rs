@@ -34,9 +34,9 @@ mod common;
 use common::hard_cases::*;
 use common::*;
 use glam::Vec3;
-use lightdepth::output::compare::metrics;
 use lightdepth::map::LightDepthMap;
 use lightdepth::method::integrator::Options;
+use lightdepth::output::compare::metrics;
 use lightdepth::scene::{Scene, SupportEstimator};
 
 const REFERENCE_SPP: u32 = 1024;
@@ -94,7 +94,11 @@ fn converges(case: Case, check_fireflies: bool) -> [f64; 3] {
     );
     assert!(errs[0] > errs[1] && errs[1] > errs[2], "{}: relMSE not strictly decreasing: {errs:?}", case.name);
     assert!(slope > SLOPE.0 && slope < SLOPE.1, "{}: log-log slope {slope} (relMSE {errs:?})", case.name);
-    assert!(!check_fireflies || max_err < FIREFLY * ref_max, "{}: firefly: max error {max_err} at 64 spp, reference max {ref_max}", case.name);
+    assert!(
+        !check_fireflies || max_err < FIREFLY * ref_max,
+        "{}: firefly: max error {max_err} at 64 spp, reference max {ref_max}",
+        case.name
+    );
     [errs[0], errs[1], errs[2]]
 }
 
@@ -103,7 +107,10 @@ const O: Vec3 = Vec3::new(0.0, 0.0, 1.5);
 #[test]
 fn camera_at_the_map_origin() {
     let scene = scene(&(room("", Vec3::ZERO) + &camera(O, Vec3::new(1.0, 0.6, 0.9))));
-    converges(Case { name: "camera at the map origin", scene, map: room_map(O, Vec3::ZERO, plain), opts: Options::default() }, true);
+    converges(
+        Case { name: "camera at the map origin", scene, map: room_map(O, Vec3::ZERO, plain), opts: Options::default() },
+        true,
+    );
 }
 
 #[test]
@@ -115,7 +122,15 @@ fn shading_points_at_light_positions() {
     let patch = |x: Vec3| {
         if x.z < 0.01 && (x.x - 0.3).abs() < 0.5 && (x.y - 0.2).abs() < 0.5 { Vec3::splat(50.0) } else { plain(x) }
     };
-    converges(Case { name: "lights on the floor", scene: scene(&text), map: room_map(O, Vec3::ZERO, patch), opts: Options::default() }, true);
+    converges(
+        Case {
+            name: "lights on the floor",
+            scene: scene(&text),
+            map: room_map(O, Vec3::ZERO, patch),
+            opts: Options::default(),
+        },
+        true,
+    );
 }
 
 #[test]
@@ -185,5 +200,13 @@ fn grazing_rays_along_the_floor_eq3() {
 fn far_from_the_origin() {
     let shift = Vec3::new(1e4, -1e4, 1e4);
     let text = room("", shift) + &camera(Vec3::new(-1.5, -1.5, 1.2) + shift, Vec3::new(0.3, 0.2, 0.1) + shift);
-    converges(Case { name: "1e4 from the origin", scene: scene(&text), map: room_map(O, shift, plain), opts: Options::default() }, true);
+    converges(
+        Case {
+            name: "1e4 from the origin",
+            scene: scene(&text),
+            map: room_map(O, shift, plain),
+            opts: Options::default(),
+        },
+        true,
+    );
 }

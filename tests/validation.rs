@@ -15,12 +15,12 @@ use std::sync::OnceLock;
 
 use common::*;
 use glam::{Vec2, Vec3};
-use lightdepth::scene::camera::Camera;
-use lightdepth::output::compare::{Metrics, metrics};
 use lightdepth::image::film::PixelMean;
 use lightdepth::image::filter::FilterSampler;
-use lightdepth::method::integrator::Options;
 use lightdepth::map::LightDepthMap;
+use lightdepth::method::integrator::Options;
+use lightdepth::output::compare::{Metrics, metrics};
+use lightdepth::scene::camera::Camera;
 use lightdepth::scene::{Lighting, Scene, SupportEstimator};
 
 /// Capture point (the scene's `[map] origin`).
@@ -146,7 +146,8 @@ fn regions(camera: &Camera, truth: &[PixelMean]) -> Regions {
     let (w, h) = FRAME;
     let aspect = w as f32 / h as f32;
     let n = (w * h) as usize;
-    let mut r = Regions { shadow: vec![false; n], mirror: vec![false; n], rest: vec![false; n], far_floor: vec![false; n] };
+    let mut r =
+        Regions { shadow: vec![false; n], mirror: vec![false; n], rest: vec![false; n], far_floor: vec![false; n] };
     let lamp: Vec<Vec3> = (0..49)
         .map(|i| {
             let (u, v) = ((i % 7) as f32 / 6.0, (i / 7) as f32 / 6.0);
@@ -156,7 +157,9 @@ fn regions(camera: &Camera, truth: &[PixelMean]) -> Regions {
     for y in 0..h {
         for x in 0..w {
             let i = (y * w + x) as usize;
-            let ray = camera.generate_ray(Vec2::new((x as f32 + 0.5) / w as f32, (y as f32 + 0.5) / h as f32), aspect).unwrap();
+            let ray = camera
+                .generate_ray(Vec2::new((x as f32 + 0.5) / w as f32, (y as f32 + 0.5) / h as f32), aspect)
+                .unwrap();
             let d = ray.dir.normalize();
             let t_ball = [DIFFUSE_BALL, MIRROR_BALL].map(|b| ray_sphere(ray.org, d, b).unwrap_or(f32::INFINITY));
             let t_floor = if d.z < 0.0 { -ray.org.z / d.z } else { f32::INFINITY };
@@ -166,10 +169,8 @@ fn regions(camera: &Camera, truth: &[PixelMean]) -> Regions {
                 continue;
             }
             let q = ray.org + d * t_floor;
-            let on_floor = t_floor < t_ball[0].min(t_ball[1])
-                && truth[i].alpha == 0.0
-                && q.x.abs() < 1.95
-                && q.y.abs() < 1.55;
+            let on_floor =
+                t_floor < t_ball[0].min(t_ball[1]) && truth[i].alpha == 0.0 && q.x.abs() < 1.95 && q.y.abs() < 1.55;
             if on_floor {
                 let blocked = lamp
                     .iter()
@@ -196,7 +197,6 @@ fn count(sel: &[bool]) -> usize {
     sel.iter().filter(|&&b| b).count()
 }
 
-
 struct Errors {
     all: Metrics,
     shadow: Metrics,
@@ -207,7 +207,12 @@ struct Errors {
 fn errors(test: &[PixelMean], v: &View) -> Errors {
     let (t, r) = (rgb(test), rgb(&v.truth));
     let e = |sel: &[bool]| metrics(&t, &r, sel);
-    Errors { all: e(&vec![true; t.len()]), shadow: e(&v.regions.shadow), mirror: e(&v.regions.mirror), rest: e(&v.regions.rest) }
+    Errors {
+        all: e(&vec![true; t.len()]),
+        shadow: e(&v.regions.shadow),
+        mirror: e(&v.regions.mirror),
+        rest: e(&v.regions.rest),
+    }
 }
 
 fn report(cam: &str, v: &View) -> (Errors, Errors) {
@@ -223,7 +228,12 @@ fn report(cam: &str, v: &View) -> (Errors, Errors) {
     for (name, e) in [("light-depth", &ld), ("directional", &dir)] {
         eprintln!(
             "{cam}: {name:12} relMSE all {:.3e} shadow {:.3e} mirror {:.3e} rest {:.3e}; shadow mean {:.4} (truth {:.4})",
-            e.all.rel_mse, e.shadow.rel_mse, e.mirror.rel_mse, e.rest.rel_mse, e.shadow.mean_test, e.shadow.mean_reference
+            e.all.rel_mse,
+            e.shadow.rel_mse,
+            e.mirror.rel_mse,
+            e.rest.rel_mse,
+            e.shadow.mean_test,
+            e.shadow.mean_reference
         );
     }
     (ld, dir)
@@ -252,7 +262,10 @@ fn ground_truth_noise_is_small() {
     let v = &f.views[0];
     let other = render(&f.scene, None, CAMERAS[0], Lighting::Full, EST, TRUTH_SPP, 12).means();
     let e = errors(&other, v);
-    eprintln!("truth vs truth: relMSE all {:.3e} shadow {:.3e} mirror {:.3e} rest {:.3e}", e.all.rel_mse, e.shadow.rel_mse, e.mirror.rel_mse, e.rest.rel_mse);
+    eprintln!(
+        "truth vs truth: relMSE all {:.3e} shadow {:.3e} mirror {:.3e} rest {:.3e}",
+        e.all.rel_mse, e.shadow.rel_mse, e.mirror.rel_mse, e.rest.rel_mse
+    );
     assert!(e.all.rel_mse < 0.025, "{}", e.all.rel_mse);
     assert!(e.shadow.rel_mse < 0.03 && e.mirror.rel_mse < 0.05, "{} {}", e.shadow.rel_mse, e.mirror.rel_mse);
 }
@@ -325,7 +338,12 @@ fn far_support_floor_matches_the_capture() {
         let plate_vs_truth = metrics(&plate, &rgb(&v.truth), sel);
         eprintln!(
             "{cam}: far floor relMSE vs plate {:.3e}, vs truth {:.3e}, plate vs truth {:.3e}; mean {:.4} plate {:.4} truth {:.4}",
-            vs_plate.rel_mse, vs_truth.rel_mse, plate_vs_truth.rel_mse, vs_plate.mean_test, vs_plate.mean_reference, vs_truth.mean_reference
+            vs_plate.rel_mse,
+            vs_truth.rel_mse,
+            plate_vs_truth.rel_mse,
+            vs_plate.mean_test,
+            vs_plate.mean_reference,
+            vs_truth.mean_reference
         );
         assert!(vs_plate.rel_mse < 5e-3, "{cam}: relMSE vs plate {}", vs_plate.rel_mse);
         assert!(vs_truth.rel_mse < 0.02, "{cam}: relMSE vs truth {}", vs_truth.rel_mse);
@@ -391,7 +409,11 @@ fn lamp_irradiance(p: Vec3) -> f32 {
     let mut e = 0.0;
     for i in 0..k {
         for j in 0..k {
-            let q = Vec3::new(LAMP.0[0] + sx * (i as f32 + 0.5) / k as f32, LAMP.1[0] + sy * (j as f32 + 0.5) / k as f32, LAMP.2);
+            let q = Vec3::new(
+                LAMP.0[0] + sx * (i as f32 + 0.5) / k as f32,
+                LAMP.1[0] + sy * (j as f32 + 0.5) / k as f32,
+                LAMP.2,
+            );
             let v = q - p;
             let d2 = v.length_squared();
             // Radiance 40, both cosines v.z/|v| (panel facing down, floor facing up).
@@ -430,8 +452,8 @@ fn map_texels_with_true_emitter_cosines_give_the_room_irradiance() {
 /// surface the texel lies on (`emitters::MapSurfaces`), in E0 and in every pdf alike.
 #[test]
 fn e0_gives_the_lamp_its_share_of_the_irradiance() {
-    use lightdepth::method::map_surfaces::MapSurfaces;
     use lightdepth::method::irradiance::{CacheMesh, IrradianceCache};
+    use lightdepth::method::map_surfaces::MapSurfaces;
     let f = fixture();
     let inputs = f.scene.engine_inputs(Lighting::LightDepth);
     let engine = lightdepth::accel::embree::EmbreeEngine::new(&inputs).expect("engine");
@@ -471,7 +493,6 @@ fn e0_gives_the_lamp_its_share_of_the_irradiance() {
     assert!(facing_better <= 1, "the facing model is closer at {facing_better} points");
 }
 
-
 /// The shadows of the CG objects on the support floor have the truth's depth: the surface patch
 /// model (`light_patches = "surface"`, emitter cosines from the modelled room) gives the lamp its
 /// share of E0, and the control variate is not clamped per sample. Measured (128 spp, mean of the
@@ -503,8 +524,15 @@ fn shadows_have_the_depth_of_the_truth() {
         let c = &f.scene.camera(Some(cam)).unwrap().camera;
         let r = render_with_camera(&f.scene, Some(&f.map), &s, c, FilterSampler::gaussian(1.5)).means();
         let e = errors(&r, v);
-        eprintln!("{cam}: facing model shadow mean {:.4} (truth {:.4}), relMSE {:.3e}", e.shadow.mean_test, e.shadow.mean_reference, e.shadow.rel_mse);
-        assert!(e.shadow.mean_test > 1.25 * e.shadow.mean_reference, "{cam}: the facing model's shadow {}", e.shadow.mean_test);
+        eprintln!(
+            "{cam}: facing model shadow mean {:.4} (truth {:.4}), relMSE {:.3e}",
+            e.shadow.mean_test, e.shadow.mean_reference, e.shadow.rel_mse
+        );
+        assert!(
+            e.shadow.mean_test > 1.25 * e.shadow.mean_reference,
+            "{cam}: the facing model's shadow {}",
+            e.shadow.mean_test
+        );
     }
 }
 
@@ -545,7 +573,11 @@ fn unmodelled_walls_take_their_normals_from_the_depths() {
             );
             means[k] = e.shadow.mean_test / e.shadow.mean_reference;
         }
-        assert!((means[0] - 1.0).abs() < 0.1, "{cam}: shadow at {:.3} of the truth with depth-gradient normals", means[0]);
+        assert!(
+            (means[0] - 1.0).abs() < 0.1,
+            "{cam}: shadow at {:.3} of the truth with depth-gradient normals",
+            means[0]
+        );
         assert!(means[1] > 1.25, "{cam}: the facing model's shadow at {:.3} of the truth", means[1]);
     }
 }

@@ -162,7 +162,9 @@ impl Bvh8 {
                     .iter()
                     .enumerate()
                     .filter(|(_, k)| !is_leaf(**k))
-                    .max_by(|x, y| b.nodes[*x.1 as usize].aabb.half_area().total_cmp(&b.nodes[*y.1 as usize].aabb.half_area()))
+                    .max_by(|x, y| {
+                        b.nodes[*x.1 as usize].aabb.half_area().total_cmp(&b.nodes[*y.1 as usize].aabb.half_area())
+                    })
                     .map(|(i, _)| i);
                 let Some(i) = open else { break };
                 let first = b.nodes[kids[i] as usize].first_index;
@@ -317,12 +319,7 @@ impl TravRay {
     fn new(ray: &Ray) -> TravRay {
         let dir = Vec3A::from(ray.dir) + Vec3A::ZERO;
         let inv = (Vec3A::ONE / dir).clamp(Vec3A::splat(-1e18), Vec3A::splat(1e18));
-        TravRay {
-            org: Vec3A::from(ray.org),
-            dir,
-            inv,
-            tnear: ray.tnear,
-        }
+        TravRay { org: Vec3A::from(ray.org), dir, inv, tnear: ray.tnear }
     }
 }
 
@@ -487,7 +484,14 @@ fn walk_sorted(
 /// [`ALL_CLASSES`]): the BVH-order index of the nearest triangle hit in `(tnear, tfar]` and its
 /// distance (`u32::MAX` if none).
 #[multiversion::multiversion(targets("x86_64+avx2+fma"))]
-fn closest(nodes: &[Node8], blocks: &[TriBlock], r: &TravRay, tfar: f32, classes: u32, stack: &mut [Entry]) -> (u32, f32) {
+fn closest(
+    nodes: &[Node8],
+    blocks: &[TriBlock],
+    r: &TravRay,
+    tfar: f32,
+    classes: u32,
+    stack: &mut [Entry],
+) -> (u32, f32) {
     let r4 = Ray4::new(r);
     let mut best = u32::MAX;
     let mut tfar = tfar;

@@ -78,7 +78,8 @@ pub enum EmbreeIsa {
 impl EmbreeIsa {
     /// The environment variable that overrides the default.
     pub const ENV: &'static str = "LIGHTDEPTH_EMBREE_ISA";
-    pub const ALL: [EmbreeIsa; 5] = [EmbreeIsa::Sse2, EmbreeIsa::Sse42, EmbreeIsa::Avx, EmbreeIsa::Avx2, EmbreeIsa::Avx512];
+    pub const ALL: [EmbreeIsa; 5] =
+        [EmbreeIsa::Sse2, EmbreeIsa::Sse42, EmbreeIsa::Avx, EmbreeIsa::Avx2, EmbreeIsa::Avx512];
 
     /// Embree's name for it in a device configuration (Embree 3 ignores names it does not know,
     /// so these are checked against a literal list in the tests).
@@ -171,11 +172,8 @@ unsafe extern "C" fn on_error(user: *mut c_void, code: sys::RTCError, message: *
     // Embree keeps valid for the duration of the call.
     let (sink, text) = unsafe {
         let sink = &*(user as *const ErrorSink);
-        let text = if message.is_null() {
-            String::new()
-        } else {
-            CStr::from_ptr(message).to_string_lossy().into_owned()
-        };
+        let text =
+            if message.is_null() { String::new() } else { CStr::from_ptr(message).to_string_lossy().into_owned() };
         (sink, text)
     };
     let entry = format!("{} ({})", text, error_name(code));
@@ -454,12 +452,8 @@ impl EmbreeEngine {
         unsafe { sys::rtcCommitScene(engine.scene) };
         engine.device.check("committing the scene")?;
 
-        let own: usize = engine
-            .geoms
-            .iter()
-            .flatten()
-            .map(|g| (g.vertices.capacity() + g.indices.capacity()) * 4)
-            .sum();
+        let own: usize =
+            engine.geoms.iter().flatten().map(|g| (g.vertices.capacity() + g.indices.capacity()) * 4).sum();
         let embree_bytes = engine.device.memory.current.load(Ordering::Relaxed).max(0) as usize;
         engine.stats = BuildStats {
             triangles: prepared.triangles,
@@ -645,7 +639,14 @@ macro_rules! trace_packets {
             for (i, hit) in hits.iter_mut().enumerate() {
                 let h = &packet.hit;
                 *hit = if valid.0[i] != 0 {
-                    Self::hit_from(h.geomID[i], h.primID[i], packet.ray.tfar[i], h.u[i], h.v[i], Vec3::new(h.Ng_x[i], h.Ng_y[i], h.Ng_z[i]))
+                    Self::hit_from(
+                        h.geomID[i],
+                        h.primID[i],
+                        packet.ray.tfar[i],
+                        h.u[i],
+                        h.v[i],
+                        Vec3::new(h.Ng_x[i], h.Ng_y[i], h.Ng_z[i]),
+                    )
                 } else {
                     None
                 };
@@ -808,7 +809,12 @@ mod tests {
         assert_eq!(EmbreeIsa::from_value(Some(OsStr::new("  "))).unwrap(), EmbreeIsa::Avx2);
         assert_eq!(EmbreeIsa::from_value(Some(OsStr::new("SSE4.2"))).unwrap(), EmbreeIsa::Sse42);
         let e = EmbreeIsa::from_value(Some(OsStr::new("avx1024"))).unwrap_err().to_string();
-        assert!(e.contains("LIGHTDEPTH_EMBREE_ISA") && e.contains("\"avx1024\"") && e.contains("sse2, sse4.2, avx, avx2, avx512"), "{e}");
+        assert!(
+            e.contains("LIGHTDEPTH_EMBREE_ISA")
+                && e.contains("\"avx1024\"")
+                && e.contains("sse2, sse4.2, avx, avx2, avx512"),
+            "{e}"
+        );
         #[cfg(unix)]
         {
             use std::os::unix::ffi::OsStrExt;
@@ -823,7 +829,9 @@ mod tests {
             let c = device_config(&EmbreeOptions { max_isa: Some(isa), ..Default::default() }).unwrap();
             assert_eq!(c, format!("verbose=0,max_isa={}", isa.name()));
         }
-        let c = device_config(&EmbreeOptions { max_isa: Some(EmbreeIsa::Sse2), build_threads: 3, ..Default::default() }).unwrap();
+        let c =
+            device_config(&EmbreeOptions { max_isa: Some(EmbreeIsa::Sse2), build_threads: 3, ..Default::default() })
+                .unwrap();
         assert_eq!(c, "verbose=0,max_isa=sse2,threads=3");
     }
 }

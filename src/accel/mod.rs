@@ -121,7 +121,9 @@ pub enum AccelError {
     #[error("mesh '{mesh}': vertex {vertex} is not finite ({position:?}); every coordinate must be a finite number")]
     NonFiniteVertex { mesh: String, vertex: usize, position: [f32; 3] },
     /// A triangle refers to a vertex that does not exist.
-    #[error("mesh '{mesh}': triangle {triangle} refers to vertex {index}, but the mesh has only {vertex_count} vertices")]
+    #[error(
+        "mesh '{mesh}': triangle {triangle} refers to vertex {index}, but the mesh has only {vertex_count} vertices"
+    )]
     IndexOutOfRange { mesh: String, triangle: usize, index: u32, vertex_count: usize },
     /// More meshes or triangles than 32-bit ids can address.
     #[error("{what}: {count} is more than the {max} a ray engine can address")]

@@ -18,16 +18,16 @@ use clap::Parser;
 use glam::{Quat, Vec3};
 
 use lightdepth::accel::{self, AccelKind, RayEngine};
-use lightdepth::scene::camera::Camera;
-use lightdepth::output::compare::{Metrics, metrics};
+use lightdepth::core::visibility::PrimClass;
 use lightdepth::image::film::{Film, Region};
 use lightdepth::image::filter::FilterSampler;
-use lightdepth::output::exr;
-use lightdepth::method::integrator::{Integrator, Options};
 use lightdepth::map::{LightDepthMap, MapTransform};
+use lightdepth::method::integrator::{Integrator, Options};
+use lightdepth::output::compare::{Metrics, metrics};
+use lightdepth::output::exr;
 use lightdepth::render::{RenderRequest, render};
+use lightdepth::scene::camera::Camera;
 use lightdepth::scene::{Lighting, Passes, Scene, SupportEstimator};
-use lightdepth::core::visibility::PrimClass;
 
 #[derive(Parser)]
 #[command(name = "accuracy", about = "Error of the light-depth method against ground truth, and its cost in time")]
@@ -90,7 +90,11 @@ fn read_csv(path: &Path) -> Result<Vec<Row>> {
 }
 
 fn parse_size(s: &str) -> Result<(u32, u32), String> {
-    let v: Vec<u32> = s.split('x').map(|p| p.trim().parse::<u32>()).collect::<Result<_, _>>().map_err(|_| format!("expected WxH, got '{s}'"))?;
+    let v: Vec<u32> = s
+        .split('x')
+        .map(|p| p.trim().parse::<u32>())
+        .collect::<Result<_, _>>()
+        .map_err(|_| format!("expected WxH, got '{s}'"))?;
     match v[..] {
         [w, h] if w > 0 && h > 0 => Ok((w, h)),
         _ => Err(format!("expected WxH, got '{s}'")),
@@ -109,12 +113,48 @@ struct Config {
 }
 
 const CONFIGS: [Config; 6] = [
-    Config { name: "light-depth", lighting: Lighting::LightDepth, estimator: SupportEstimator::ControlVariate, accel: AccelKind::Embree, surface: true },
-    Config { name: "directional", lighting: Lighting::Directional, estimator: SupportEstimator::ControlVariate, accel: AccelKind::Embree, surface: true },
-    Config { name: "light-depth eq3", lighting: Lighting::LightDepth, estimator: SupportEstimator::Eq3, accel: AccelKind::Embree, surface: true },
-    Config { name: "light-depth ratio", lighting: Lighting::LightDepth, estimator: SupportEstimator::Ratio, accel: AccelKind::Embree, surface: true },
-    Config { name: "light-depth facing", lighting: Lighting::LightDepth, estimator: SupportEstimator::ControlVariate, accel: AccelKind::Embree, surface: false },
-    Config { name: "light-depth BVH", lighting: Lighting::LightDepth, estimator: SupportEstimator::ControlVariate, accel: AccelKind::Bvh, surface: true },
+    Config {
+        name: "light-depth",
+        lighting: Lighting::LightDepth,
+        estimator: SupportEstimator::ControlVariate,
+        accel: AccelKind::Embree,
+        surface: true,
+    },
+    Config {
+        name: "directional",
+        lighting: Lighting::Directional,
+        estimator: SupportEstimator::ControlVariate,
+        accel: AccelKind::Embree,
+        surface: true,
+    },
+    Config {
+        name: "light-depth eq3",
+        lighting: Lighting::LightDepth,
+        estimator: SupportEstimator::Eq3,
+        accel: AccelKind::Embree,
+        surface: true,
+    },
+    Config {
+        name: "light-depth ratio",
+        lighting: Lighting::LightDepth,
+        estimator: SupportEstimator::Ratio,
+        accel: AccelKind::Embree,
+        surface: true,
+    },
+    Config {
+        name: "light-depth facing",
+        lighting: Lighting::LightDepth,
+        estimator: SupportEstimator::ControlVariate,
+        accel: AccelKind::Embree,
+        surface: false,
+    },
+    Config {
+        name: "light-depth BVH",
+        lighting: Lighting::LightDepth,
+        estimator: SupportEstimator::ControlVariate,
+        accel: AccelKind::Bvh,
+        surface: true,
+    },
 ];
 
 /// A row of the CSV.
@@ -139,7 +179,6 @@ fn cpu_seconds() -> Option<f64> {
     let ticks = f.get(11)?.parse::<f64>().ok()? + f.get(12)?.parse::<f64>().ok()?;
     Some(ticks / 100.0)
 }
-
 
 fn options(scene: &Scene, lighting: Lighting, estimator: SupportEstimator) -> Options {
     Options { support_estimator: estimator, ..Options::from_settings(&scene.settings, lighting) }
@@ -206,7 +245,8 @@ struct Ladder<'a> {
 impl accel::EngineFn<Result<()>> for Ladder<'_> {
     fn call<E: RayEngine>(self, engine: &E) -> Result<()> {
         for &spp in self.rungs {
-            let (film, secs, wall) = frame(engine, self.scene, Some(self.map), self.opts, self.camera, self.size, spp, self.filter.clone());
+            let (film, secs, wall) =
+                frame(engine, self.scene, Some(self.map), self.opts, self.camera, self.size, spp, self.filter.clone());
             (self.each)(spp, film, secs, wall)?;
         }
         Ok(())
@@ -228,7 +268,10 @@ fn capture(scene: &Scene, at: Vec3, size: (u32, u32), spp: u32) -> Result<LightD
     let (film, _, _) = frame(&engine, &room, None, opts, &camera, size, spp, FilterSampler::box_filter());
     let means = film.means();
     let radiance: Vec<Vec3> = means.iter().map(|p| p.radiance).collect();
-    let depth: Vec<f32> = means.iter().map(|p| if p.depth < lightdepth::image::film::MISS_DEPTH { p.depth } else { f32::INFINITY }).collect();
+    let depth: Vec<f32> = means
+        .iter()
+        .map(|p| if p.depth < lightdepth::image::film::MISS_DEPTH { p.depth } else { f32::INFINITY })
+        .collect();
     Ok(LightDepthMap::from_pixels(size.0 as usize, size.1 as usize, radiance, Some(depth), MapTransform::at(at), None)?)
 }
 
@@ -241,7 +284,8 @@ fn main() -> Result<()> {
     if let Some(csv) = &a.from_csv {
         let rows = read_csv(csv)?;
         std::fs::create_dir_all(&a.output).with_context(|| format!("creating {}", a.output.display()))?;
-        let threads = if a.threads == 0 { std::thread::available_parallelism().map_or(1, |n| n.get()) } else { a.threads };
+        let threads =
+            if a.threads == 0 { std::thread::available_parallelism().map_or(1, |n| n.get()) } else { a.threads };
         plot(&rows, &a.output.join("accuracy.svg"), &a, threads)?;
         let summary = summarize(&rows, &a, threads, f64::NAN, f64::NAN, f64::NAN);
         std::fs::write(a.output.join("summary.md"), &summary)?;
@@ -249,7 +293,8 @@ fn main() -> Result<()> {
         return Ok(());
     }
     let scene = Scene::load(&a.scene)?;
-    let at = scene.map.as_ref().context("the validation scene needs a [map] origin (the capture point)")?.transform.origin;
+    let at =
+        scene.map.as_ref().context("the validation scene needs a [map] origin (the capture point)")?.transform.origin;
     let camera = scene.camera(Some(&a.camera))?.camera;
     let filter = FilterSampler::for_filter(&scene.settings.filter);
     let pool = accel::thread_pool(a.threads)?;
@@ -260,12 +305,16 @@ fn main() -> Result<()> {
         let s = Instant::now();
         capture(&scene, at, a.map_size, a.map_spp).map(|m| (m, s.elapsed().as_secs_f64()))
     })?;
-    eprintln!("accuracy: captured the {}x{} map at {at} ({} spp) in {map_s:.1} s", a.map_size.0, a.map_size.1, a.map_spp);
+    eprintln!(
+        "accuracy: captured the {}x{} map at {at} ({} spp) in {map_s:.1} s",
+        a.map_size.0, a.map_size.1, a.map_spp
+    );
     // Leave the map where the scene's [map] expects it, so the CLI commands of its header work.
     if let Some(spec) = &scene.map {
         let path = scene.base_dir().join(&spec.radiance);
         let (w, h) = (map.width(), map.height());
-        let depth: Vec<f32> = (0..h).flat_map(|y| (0..w).map(move |x| (x, y))).map(|(x, y)| map.texel(x, y).depth).collect();
+        let depth: Vec<f32> =
+            (0..h).flat_map(|y| (0..w).map(move |x| (x, y))).map(|(x, y)| map.texel(x, y).depth).collect();
         if let Err(e) = exr::write_map_exr(&path, w, h, map.radiance(), &depth) {
             eprintln!("accuracy: could not write the map to {}: {e}", path.display());
         }
@@ -292,7 +341,10 @@ fn main() -> Result<()> {
         let inputs = scene.engine_inputs(c.lighting);
         let mut each = |spp: u32, film: Film, secs: f64, wall: f64| -> Result<()> {
             let e = metrics(&rgb(&film), &truth_rgb, &all);
-            eprintln!("accuracy: {:18} {spp:5} spp {secs:8.2} CPU s ({wall:6.2} s wall)  relMSE {:.4e}  RMSE {:.4e}", c.name, e.rel_mse, e.rmse);
+            eprintln!(
+                "accuracy: {:18} {spp:5} spp {secs:8.2} CPU s ({wall:6.2} s wall)  relMSE {:.4e}  RMSE {:.4e}",
+                c.name, e.rel_mse, e.rmse
+            );
             if spp == a.max_spp {
                 let name = c.name.replace(' ', "-");
                 exr::write_exr(&film, &a.output.join(format!("{name}.exr")), &exr::ExrOptions::default())?;
@@ -300,17 +352,40 @@ fn main() -> Result<()> {
             rows.push(Row { config: c.name, spp, seconds: secs, wall, m: e });
             Ok(())
         };
-        let job = Ladder { scene: &scene, map: m, opts, camera: &camera, size: a.size, rungs: &ladder, filter: &filter, each: &mut each };
+        let job = Ladder {
+            scene: &scene,
+            map: m,
+            opts,
+            camera: &camera,
+            size: a.size,
+            rungs: &ladder,
+            filter: &filter,
+            each: &mut each,
+        };
         pool.install(|| accel::with_engine(c.accel, &inputs, job))??;
     }
 
-    let mut csv = String::from("config,lighting,estimator,accel,spp,cpu_seconds,wall_seconds,rel_mse,rmse,mae,max_error,mean,mean_truth\n");
+    let mut csv = String::from(
+        "config,lighting,estimator,accel,spp,cpu_seconds,wall_seconds,rel_mse,rmse,mae,max_error,mean,mean_truth\n",
+    );
     for r in &rows {
         let c = CONFIGS.iter().find(|c| c.name == r.config).unwrap();
         let _ = writeln!(
             csv,
             "{},{},{},{},{},{:.3},{:.4},{:.6e},{:.6e},{:.6e},{:.6e},{:.6e},{:.6e}",
-            r.config, c.lighting, c.estimator, c.accel.name(), r.spp, r.seconds, r.wall, r.m.rel_mse, r.m.rmse, r.m.mae, r.m.max_error, r.m.mean_test, r.m.mean_reference
+            r.config,
+            c.lighting,
+            c.estimator,
+            c.accel.name(),
+            r.spp,
+            r.seconds,
+            r.wall,
+            r.m.rel_mse,
+            r.m.rmse,
+            r.m.mae,
+            r.m.max_error,
+            r.m.mean_test,
+            r.m.mean_reference
         );
     }
     let csv_path = a.output.join("accuracy.csv");
@@ -384,7 +459,15 @@ fn fit_bias(s: &[&Row]) -> Option<(f64, f64)> {
 fn summarize(rows: &[Row], a: &Args, threads: usize, map_s: f64, truth_s: f64, total_s: f64) -> String {
     let mut o = String::new();
     let _ = writeln!(o, "# Accuracy against time — measured figures\n");
-    let _ = write!(o, "Scene `{}`, camera `{}`, {}x{} pixels, {} threads", a.scene.display(), a.camera, a.size.0, a.size.1, threads);
+    let _ = write!(
+        o,
+        "Scene `{}`, camera `{}`, {}x{} pixels, {} threads",
+        a.scene.display(),
+        a.camera,
+        a.size.0,
+        a.size.1,
+        threads
+    );
     if map_s.is_finite() {
         let _ = write!(
             o,
@@ -418,7 +501,8 @@ fn summarize(rows: &[Row], a: &Args, threads: usize, map_s: f64, truth_s: f64, t
     }
     let _ = writeln!(o, "\n## What halving relMSE costs\n");
     let _ = writeln!(o, "Time multiplier per halving of relMSE, between rungs (2.0 = error ∝ 1/time):\n");
-    let _ = writeln!(o, "| config | 1→16 spp | 16→256 spp | 256→{} spp |\n|---|---|---|---|", ladder.last().unwrap_or(&0));
+    let _ =
+        writeln!(o, "| config | 1→16 spp | 16→256 spp | 256→{} spp |\n|---|---|---|---|", ladder.last().unwrap_or(&0));
     for c in CONFIGS {
         let s = series(rows, c.name);
         let at = |spp: u32| s.iter().find(|r| r.spp == spp).copied();
@@ -429,7 +513,14 @@ fn summarize(rows: &[Row], a: &Args, threads: usize, map_s: f64, truth_s: f64, t
             ),
             _ => "–".into(),
         };
-        let _ = writeln!(o, "| {} | {} | {} | {} |", c.name, cell(1, 16), cell(16, 256), cell(256, *ladder.last().unwrap_or(&256)));
+        let _ = writeln!(
+            o,
+            "| {} | {} | {} | {} |",
+            c.name,
+            cell(1, 16),
+            cell(16, 256),
+            cell(256, *ladder.last().unwrap_or(&256))
+        );
     }
     let _ = writeln!(o, "\n## Converged error and noise\n");
     let _ = writeln!(
@@ -439,7 +530,8 @@ fn summarize(rows: &[Row], a: &Args, threads: usize, map_s: f64, truth_s: f64, t
     let _ = writeln!(o, "| config | bias | c | c/bias (spp) |\n|---|---|---|---|");
     for c in CONFIGS {
         if let Some((b, k)) = fit_bias(&series(rows, c.name)) {
-            let _ = writeln!(o, "| {} | {b:.3e} | {k:.3e} | {:.0} |", c.name, if b > 0.0 { k / b } else { f64::INFINITY });
+            let _ =
+                writeln!(o, "| {} | {b:.3e} | {k:.3e} | {:.0} |", c.name, if b > 0.0 { k / b } else { f64::INFINITY });
         }
     }
     let ld = series(rows, "light-depth");
@@ -471,9 +563,14 @@ fn summarize(rows: &[Row], a: &Args, threads: usize, map_s: f64, truth_s: f64, t
                 let _ = writeln!(o, "Light-depth does not reach directional's error at {} spp.", d_last.spp);
             }
         }
-        let ratio: Vec<f64> = ld.iter().zip(&dir).filter(|(l, _)| l.spp >= 16).map(|(l, d)| l.seconds / d.seconds).collect();
+        let ratio: Vec<f64> =
+            ld.iter().zip(&dir).filter(|(l, _)| l.spp >= 16).map(|(l, d)| l.seconds / d.seconds).collect();
         if !ratio.is_empty() {
-            let _ = writeln!(o, "Time per frame, light-depth / directional (16 spp and up): {:.2}×.", ratio.iter().sum::<f64>() / ratio.len() as f64);
+            let _ = writeln!(
+                o,
+                "Time per frame, light-depth / directional (16 spp and up): {:.2}×.",
+                ratio.iter().sum::<f64>() / ratio.len() as f64
+            );
         }
     }
     let _ = writeln!(o, "\n## Support estimators\n");
@@ -483,7 +580,11 @@ fn summarize(rows: &[Row], a: &Args, threads: usize, map_s: f64, truth_s: f64, t
     let _ = writeln!(o, "Time to reach relMSE {target:.3e} (the worst estimator's error at the top of the ladder):\n");
     let cv_t = times[2].1;
     for (n, t) in &times {
-        let label = if *n == "light-depth" { "control variate".to_string() } else { n.trim_start_matches("light-depth ").to_string() };
+        let label = if *n == "light-depth" {
+            "control variate".to_string()
+        } else {
+            n.trim_start_matches("light-depth ").to_string()
+        };
         match (t, cv_t) {
             (Some(t), Some(cv)) => {
                 let _ = writeln!(o, "- {label}: {t:.3} s (efficiency relative to the control variate {:.2})", cv / t);
@@ -496,7 +597,11 @@ fn summarize(rows: &[Row], a: &Args, threads: usize, map_s: f64, truth_s: f64, t
     for spp in [16u32, 256] {
         let e: Vec<String> = ests
             .iter()
-            .filter_map(|n| rows.iter().find(|r| r.config == *n && r.spp == spp).map(|r| format!("{} {:.3e}", n.trim_start_matches("light-depth "), r.m.rel_mse)))
+            .filter_map(|n| {
+                rows.iter()
+                    .find(|r| r.config == *n && r.spp == spp)
+                    .map(|r| format!("{} {:.3e}", n.trim_start_matches("light-depth "), r.m.rel_mse))
+            })
             .collect();
         let _ = writeln!(o, "\nrelMSE at {spp} spp: {}.", e.join(", ").replace("light-depth", "control variate"));
     }
@@ -511,7 +616,11 @@ fn summarize(rows: &[Row], a: &Args, threads: usize, map_s: f64, truth_s: f64, t
             r.iter().sum::<f64>() / r.len() as f64,
             r.iter().copied().fold(f64::INFINITY, f64::min),
             r.iter().copied().fold(0.0, f64::max),
-            if same { "identical within 2% at every rung (same sample streams)" } else { "differ by more than 2% at some rung" }
+            if same {
+                "identical within 2% at every rung (same sample streams)"
+            } else {
+                "differ by more than 2% at some rung"
+            }
         );
     }
     o
@@ -539,7 +648,10 @@ fn plot(rows: &[Row], path: &Path, a: &Args, threads: usize) -> Result<()> {
         _ => RGBColor(220, 140, 0),
     };
     let groups: [(&str, &[&str]); 2] = [
-        ("lighting mode, patch model and ray engine", &["light-depth", "light-depth facing", "directional", "light-depth BVH"]),
+        (
+            "lighting mode, patch model and ray engine",
+            &["light-depth", "light-depth facing", "directional", "light-depth BVH"],
+        ),
         ("support estimator (light-depth, Embree)", &["light-depth", "light-depth eq3", "light-depth ratio"]),
     ];
     for (area, (caption, names)) in panels.iter().zip(groups) {

@@ -78,7 +78,14 @@ pub(crate) fn run(a: CaptureArgs) -> Result<Outcome> {
     };
     let inputs = scene.engine_inputs(Lighting::Full);
     let pool = accel::thread_pool(a.common.threads)?;
-    let job = Job { scene: &scene, map: None, opts: Options::from_settings(&scene.settings, Lighting::Full), req, start: None, checkpoints: None };
+    let job = Job {
+        scene: &scene,
+        map: None,
+        opts: Options::from_settings(&scene.settings, Lighting::Full),
+        req,
+        start: None,
+        checkpoints: None,
+    };
     let outcome = pool.install(|| accel::with_engine(a.common.accel, &inputs, job))?;
     print_summary(&outcome, a.common.quiet);
     if let Some(o) = nothing_to_keep(&outcome, &a.output)? {
@@ -86,7 +93,8 @@ pub(crate) fn run(a: CaptureArgs) -> Result<Outcome> {
     }
     let means = outcome.film.means();
     let radiance: Vec<Vec3> = means.iter().map(|p| p.radiance).collect();
-    let depth: Vec<f32> = means.iter().map(|p| if p.depth < film::MISS_DEPTH { p.depth } else { f32::INFINITY }).collect();
+    let depth: Vec<f32> =
+        means.iter().map(|p| if p.depth < film::MISS_DEPTH { p.depth } else { f32::INFINITY }).collect();
     // (A capture stopped early keeps what it has, black or not.)
     if !outcome.stopped_early && radiance.iter().all(|c| *c == Vec3::ZERO) {
         bail!(anyhow!(BadInput(format!(

@@ -78,7 +78,9 @@ pub(crate) fn run(a: ExportArgs) -> Result<Outcome> {
                     FovAxis::Horizontal => "x",
                     FovAxis::Larger => "larger",
                 };
-                let lens = lens.map_or(String::new(), |l| format!("aperture_radius {}\nfocus_distance {}\n", l.radius, l.focus_distance));
+                let lens = lens.map_or(String::new(), |l| {
+                    format!("aperture_radius {}\nfocus_distance {}\n", l.radius, l.focus_distance)
+                });
                 format!(
                     "type perspective\nposition {}\nlook_at {}\nup {}\nfov {fov_deg}\nfov_axis {axis}\n{lens}",
                     v(position),

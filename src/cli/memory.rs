@@ -11,9 +11,15 @@ use crate::scene::Passes;
 pub(crate) fn frame_bytes(pixels: u64, passes: Passes, cryptomatte: bool, light_passes: bool) -> u64 {
     let film = std::mem::size_of::<crate::image::film::PixelSum>() as u64;
     // The ID mattes: each pixel's counts, and 24 channels of 4 bytes, gathered and written.
-    let ids = if cryptomatte { std::mem::size_of::<crate::image::cryptomatte::IdCounts>() as u64 + 2 * 24 * 4 } else { 0 };
+    let ids =
+        if cryptomatte { std::mem::size_of::<crate::image::cryptomatte::IdCounts>() as u64 + 2 * 24 * 4 } else { 0 };
     // The light passes: each pixel's sums, their means and their channels, gathered and written.
-    let lights = if light_passes { 2 * std::mem::size_of::<crate::image::light_passes::LightSums>() as u64 + 2 * 3 * crate::image::light_passes::COUNT as u64 * 4 } else { 0 };
+    let lights = if light_passes {
+        2 * std::mem::size_of::<crate::image::light_passes::LightSums>() as u64
+            + 2 * 3 * crate::image::light_passes::COUNT as u64 * 4
+    } else {
+        0
+    };
     // The kept channels and the sample count (`spp.Y`, under adaptive sampling), f32 each.
     let kept = match passes {
         Passes::All => crate::output::exr::EXR_CHANNELS.len(),
@@ -25,7 +31,11 @@ pub(crate) fn frame_bytes(pixels: u64, passes: Passes, cryptomatte: bool, light_
 /// Bytes of memory available, from the text of `/proc/meminfo` (`MemAvailable`) and of a cgroup
 /// v2's `memory.max` and `memory.current` (a container's limit, which meminfo does not show; "max"
 /// is no limit): the lesser of the two where both are known.
-pub(crate) fn available_memory(meminfo: Option<&str>, cgroup_max: Option<&str>, cgroup_current: Option<&str>) -> Option<u64> {
+pub(crate) fn available_memory(
+    meminfo: Option<&str>,
+    cgroup_max: Option<&str>,
+    cgroup_current: Option<&str>,
+) -> Option<u64> {
     let meminfo = meminfo.and_then(|m| {
         m.lines()
             .find_map(|l| l.strip_prefix("MemAvailable:"))
@@ -41,7 +51,14 @@ pub(crate) fn available_memory(meminfo: Option<&str>, cgroup_max: Option<&str>, 
 /// a container's cgroup limit leaves, whichever is less): it would end in an allocation failure
 /// or the OOM killer hours into the render, not an error. Where neither figure can be read,
 /// nothing is checked.
-pub(crate) fn check_frame_memory(width: u32, height: u32, pixels: u64, passes: Passes, cryptomatte: bool, light_passes: bool) -> Result<()> {
+pub(crate) fn check_frame_memory(
+    width: u32,
+    height: u32,
+    pixels: u64,
+    passes: Passes,
+    cryptomatte: bool,
+    light_passes: bool,
+) -> Result<()> {
     let read = |f: &str| std::fs::read_to_string(f).ok();
     let Some(available) = available_memory(
         read("/proc/meminfo").as_deref(),

@@ -25,8 +25,8 @@ use crate::accel::{EngineFn, RayEngine};
 use crate::map::LightDepthMap;
 use crate::method::integrator::{Integrator, Options};
 use crate::render::{Checkpoints, RenderOutcome, RenderRequest, Start, render_with_checkpoints};
-use crate::scene::Scene;
 use crate::say;
+use crate::scene::Scene;
 
 use capture::CaptureArgs;
 use compare::CompareArgs;
@@ -75,7 +75,6 @@ enum Command {
     Stitch(StitchArgs),
 }
 
-
 /// Errors that stand for bad input rather than a failing render.
 #[derive(Debug, thiserror::Error)]
 #[error("{0}")]
@@ -118,9 +117,12 @@ pub fn main() -> ExitCode {
                 c.is::<BadInput>()
                     || c.is::<crate::scene::SceneError>()
                     || c.is::<crate::map::MapError>()
-                    || c.downcast_ref::<crate::accel::AccelError>().is_some_and(|e| matches!(e, crate::accel::AccelError::BadSetting { .. }))
-                    || c.downcast_ref::<crate::output::compare::CompareError>().is_some_and(|e| !matches!(e, crate::output::compare::CompareError::Write(_)))
-                    || c.downcast_ref::<crate::output::stitch::StitchError>().is_some_and(|e| !matches!(e, crate::output::stitch::StitchError::Write(_)))
+                    || c.downcast_ref::<crate::accel::AccelError>()
+                        .is_some_and(|e| matches!(e, crate::accel::AccelError::BadSetting { .. }))
+                    || c.downcast_ref::<crate::output::compare::CompareError>()
+                        .is_some_and(|e| !matches!(e, crate::output::compare::CompareError::Write(_)))
+                    || c.downcast_ref::<crate::output::stitch::StitchError>()
+                        .is_some_and(|e| !matches!(e, crate::output::stitch::StitchError::Write(_)))
             });
             ExitCode::from(if bad_input { 2 } else { 3 })
         }
@@ -175,7 +177,6 @@ impl EngineFn<RenderOutcome> for Job<'_> {
     }
 }
 
-
 /// A render stopped (interrupted, or out of time) before it took a single sample has nothing to
 /// keep: it writes nothing, since a black image would replace the file a previous render left at
 /// `output`. Interrupted, it exits as interrupted; out of time, it is an error (exit 3).
@@ -212,7 +213,11 @@ pub(crate) fn print_summary(o: &RenderOutcome, quiet: bool) {
         rays as f64 / secs / 1e6,
         o.counters.closest_rays,
         o.counters.shadow_rays,
-        if o.counters.non_finite > 0 { format!(", {} non-finite contributions dropped", o.counters.non_finite) } else { String::new() }
+        if o.counters.non_finite > 0 {
+            format!(", {} non-finite contributions dropped", o.counters.non_finite)
+        } else {
+            String::new()
+        }
     );
 }
 
@@ -225,7 +230,14 @@ mod tests {
     fn outcome(samples: u32, interrupted: bool) -> RenderOutcome {
         let mut film = Film::new(4, 4, Region::full(4, 4));
         film.pixels[5].samples = samples;
-        RenderOutcome { film, stopped_early: interrupted, interrupted, elapsed: Duration::ZERO, counters: Default::default(), rays: vec![0; 4] }
+        RenderOutcome {
+            film,
+            stopped_early: interrupted,
+            interrupted,
+            elapsed: Duration::ZERO,
+            counters: Default::default(),
+            rays: vec![0; 4],
+        }
     }
 
     /// Only a render stopped early without a single sample skips writing; one sample anywhere,

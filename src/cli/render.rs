@@ -86,7 +86,14 @@ pub(crate) struct RenderArgs {
 
 /// How a frame was made, for its EXR's `comments`: scene, camera, lighting, samples, seed,
 /// engine, and whether it stopped early.
-pub(crate) fn render_notes(a: &RenderArgs, scene: &Scene, camera: &str, lighting: Lighting, film: &Film, stopped: &str) -> String {
+pub(crate) fn render_notes(
+    a: &RenderArgs,
+    scene: &Scene,
+    camera: &str,
+    lighting: Lighting,
+    film: &Film,
+    stopped: &str,
+) -> String {
     let (min, max) = film.sample_range();
     let accel = match a.common.accel {
         AccelKind::Embree => "embree",
@@ -126,7 +133,13 @@ pub(crate) fn write_outputs(o: &Outputs<'_>, film: &Film, rays: &[u32], stopped:
     let notes = render_notes(a, o.scene, o.camera, o.lighting, film, stopped);
     let png = a.output.with_extension("png");
     atomic::write_together(|| {
-        let exr = exr::ExrOptions { passes: o.passes, comments: Some(&notes), ids: o.ids.as_ref(), half: o.half, compression: o.compression };
+        let exr = exr::ExrOptions {
+            passes: o.passes,
+            comments: Some(&notes),
+            ids: o.ids.as_ref(),
+            half: o.half,
+            compression: o.compression,
+        };
         exr::write_exr(film, &a.output, &exr)?;
         png::write_png(film, &png, a.exposure)?;
         if let Some((path, p)) = o.resume {
@@ -167,7 +180,9 @@ pub(crate) fn run(a: RenderArgs) -> Result<Outcome> {
         None => Region::full(width, height),
         Some([x0, y0, x1, y1]) => {
             if x1 > width || y1 > height {
-                return Err(BadInput(format!("--region {x0},{y0},{x1},{y1} lies outside the {width}x{height} frame")).into());
+                return Err(
+                    BadInput(format!("--region {x0},{y0},{x1},{y1} lies outside the {width}x{height} frame")).into()
+                );
             }
             Region { x0, y0, x1, y1 }
         }
@@ -202,7 +217,12 @@ pub(crate) fn run(a: RenderArgs) -> Result<Outcome> {
             threshold: t,
             min_spp: scene.settings.adaptive.map_or(crate::scene::AdaptiveSampling::DEFAULT_MIN_SPP, |a| a.min_spp),
         }),
-        Some(t) => return Err(BadInput(format!("--noise-threshold {t}: expected a finite number >= 0 (0 turns adaptive sampling off)")).into()),
+        Some(t) => {
+            return Err(BadInput(format!(
+                "--noise-threshold {t}: expected a finite number >= 0 (0 turns adaptive sampling off)"
+            ))
+            .into());
+        }
     };
     // Both outputs are checked before the render rather than found unwritable after it, and
     // after every input check, so that bad input creates no output folder.
@@ -270,13 +290,22 @@ pub(crate) fn run(a: RenderArgs) -> Result<Outcome> {
         compression: scene.settings.exr_compression,
     };
     let mut checkpoint = |film: &Film, rays: &[u32]| match write_outputs(&outputs, film, rays, ", checkpoint") {
-        Ok(wrote) if !a.common.quiet && !std::io::stderr().is_terminal() => say!("lightdepth: checkpoint: wrote {wrote}"),
+        Ok(wrote) if !a.common.quiet && !std::io::stderr().is_terminal() => {
+            say!("lightdepth: checkpoint: wrote {wrote}")
+        }
         Ok(_) => {}
         // The render goes on: its outcome is written at the end as usual.
         Err(e) => say!("lightdepth: warning: checkpoint not written: {e:#}"),
     };
     let checkpoints = a.checkpoint.map(|every| crate::render::Checkpoints { every, write: &mut checkpoint });
-    let job = Job { scene: &scene, map: map.as_ref(), opts: Options::from_settings(&scene.settings, lighting), req, start, checkpoints };
+    let job = Job {
+        scene: &scene,
+        map: map.as_ref(),
+        opts: Options::from_settings(&scene.settings, lighting),
+        req,
+        start,
+        checkpoints,
+    };
     let outcome = pool.install(|| accel::with_engine(a.common.accel, &inputs, job))?;
     print_summary(&outcome, a.common.quiet);
     if let Some(o) = nothing_to_keep(&outcome, &a.output)? {

@@ -39,7 +39,8 @@ pub(crate) fn run(a: StitchArgs) -> Result<Outcome> {
     atomic::check_writable(&a.output.with_extension("png"))?;
     stitch::write(&joined, &a.output, a.exposure, a.compression.unwrap_or(joined.compression))?;
     let (w, h) = joined.size;
-    let gaps = if joined.gaps > 0 { format!(", {} pixels uncovered (written as 0)", joined.gaps) } else { String::new() };
+    let gaps =
+        if joined.gaps > 0 { format!(", {} pixels uncovered (written as 0)", joined.gaps) } else { String::new() };
     say!(
         "lightdepth: stitched {} regions into {w}x{h} pixels at ({}, {}) of the {}x{} frame{gaps}: wrote {} and {}",
         parts.len(),

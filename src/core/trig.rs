@@ -13,8 +13,8 @@ use std::f32::consts::TAU;
 pub fn sin_cos_small(x: f32) -> (f32, f32) {
     let x2 = x * x;
     let s = x * (1.0 + x2 * (-1.0 / 6.0 + x2 * (1.0 / 120.0 + x2 * (-1.0 / 5040.0 + x2 * (1.0 / 362_880.0)))));
-    let c = 1.0
-        + x2 * (-0.5 + x2 * (1.0 / 24.0 + x2 * (-1.0 / 720.0 + x2 * (1.0 / 40_320.0 + x2 * (-1.0 / 3_628_800.0)))));
+    let c =
+        1.0 + x2 * (-0.5 + x2 * (1.0 / 24.0 + x2 * (-1.0 / 720.0 + x2 * (1.0 / 40_320.0 + x2 * (-1.0 / 3_628_800.0)))));
     (s, c)
 }
 
@@ -78,10 +78,37 @@ mod tests {
     #[test]
     fn floor_and_round_are_those_of_f32_bit_for_bit() {
         let mut special = vec![
-            0.0f32, -0.0, 0.5, -0.5, 1.5, -1.5, 2.5, -2.5, 0.499_999_97, -0.499_999_97, 1.0 - f32::EPSILON / 2.0,
-            -(1.0 - f32::EPSILON / 2.0), f32::MIN_POSITIVE, -f32::MIN_POSITIVE, 1e-45, -1e-45, INTEGRAL - 0.5,
-            -(INTEGRAL - 0.5), INTEGRAL, -INTEGRAL, INTEGRAL + 1.0, 3e9, -3e9, f32::MAX, f32::MIN, f32::INFINITY,
-            f32::NEG_INFINITY, f32::NAN, 511.5, -0.25, 4_095.999_8,
+            0.0f32,
+            -0.0,
+            0.5,
+            -0.5,
+            1.5,
+            -1.5,
+            2.5,
+            -2.5,
+            0.499_999_97,
+            -0.499_999_97,
+            1.0 - f32::EPSILON / 2.0,
+            -(1.0 - f32::EPSILON / 2.0),
+            f32::MIN_POSITIVE,
+            -f32::MIN_POSITIVE,
+            1e-45,
+            -1e-45,
+            INTEGRAL - 0.5,
+            -(INTEGRAL - 0.5),
+            INTEGRAL,
+            -INTEGRAL,
+            INTEGRAL + 1.0,
+            3e9,
+            -3e9,
+            f32::MAX,
+            f32::MIN,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+            f32::NAN,
+            511.5,
+            -0.25,
+            4_095.999_8,
         ];
         // Every float of a few binades around the integers, and a sweep of bit patterns.
         let mut bits = 0u32;

@@ -61,10 +61,7 @@ pub struct UnknownClass(pub String);
 impl FromStr for PrimClass {
     type Err = UnknownClass;
     fn from_str(s: &str) -> Result<Self, Self::Err> {
-        PrimClass::ALL
-            .into_iter()
-            .find(|c| c.name() == s)
-            .ok_or_else(|| UnknownClass(s.to_string()))
+        PrimClass::ALL.into_iter().find(|c| c.name() == s).ok_or_else(|| UnknownClass(s.to_string()))
     }
 }
 
@@ -92,10 +89,7 @@ pub fn blocks(origin: PrimClass, hit: PrimClass) -> bool {
 /// class `c` blocks). Lets a backend implement the table with geometry masks instead of a filter.
 #[inline]
 pub fn blocking_mask(origin: PrimClass) -> u32 {
-    PrimClass::ALL
-        .into_iter()
-        .filter(|&h| blocks(origin, h))
-        .fold(0, |m, h| m | h.bit())
+    PrimClass::ALL.into_iter().filter(|&h| blocks(origin, h)).fold(0, |m, h| m | h.bit())
 }
 
 #[cfg(test)]

@@ -120,8 +120,15 @@ pub struct Layer {
 pub fn layers(ids: &[IdCounts], samples: &[u32], names: &Names) -> Vec<Layer> {
     let mesh_bits: Vec<u32> = names.meshes.iter().map(|n| id_bits(n)).collect();
     let material_bits: Vec<u32> = names.materials.iter().map(|n| id_bits(n)).collect();
-    let of_material = |mesh: usize| names.material_of.get(mesh).and_then(|&m| material_bits.get(m as usize)).copied().unwrap_or(0);
-    let object = layer(OBJECT, ids, samples, |mesh| mesh_bits.get(mesh).copied().unwrap_or(0), names.meshes.iter().zip(&mesh_bits));
+    let of_material =
+        |mesh: usize| names.material_of.get(mesh).and_then(|&m| material_bits.get(m as usize)).copied().unwrap_or(0);
+    let object = layer(
+        OBJECT,
+        ids,
+        samples,
+        |mesh| mesh_bits.get(mesh).copied().unwrap_or(0),
+        names.meshes.iter().zip(&mesh_bits),
+    );
     let used: Vec<bool> = (0..names.materials.len()).map(|m| names.material_of.contains(&(m as u32))).collect();
     let material = layer(
         MATERIAL,
@@ -164,11 +171,8 @@ fn layer<'n>(
         }
     }
     let suffix = ["R", "G", "B", "A"];
-    let channels = channels
-        .into_iter()
-        .enumerate()
-        .map(|(i, v)| (format!("{name}{:02}.{}", i / 4, suffix[i % 4]), v))
-        .collect();
+    let channels =
+        channels.into_iter().enumerate().map(|(i, v)| (format!("{name}{:02}.{}", i / 4, suffix[i % 4]), v)).collect();
     let mut entries: Vec<(String, u32)> = manifest.map(|(n, &b)| (n.clone(), b)).collect();
     entries.sort();
     entries.dedup();

@@ -85,7 +85,12 @@ impl Distribution2D {
         Self::build_in(width, height, weight, false)
     }
 
-    fn build_in(width: usize, height: usize, weight: impl Fn(usize, usize) -> f64 + Sync, parallel: bool) -> Distribution2D {
+    fn build_in(
+        width: usize,
+        height: usize,
+        weight: impl Fn(usize, usize) -> f64 + Sync,
+        parallel: bool,
+    ) -> Distribution2D {
         let w = |x, y| {
             let v = weight(x, y);
             if v.is_finite() && v > 0.0 { v } else { 0.0 }
@@ -240,7 +245,13 @@ mod tests {
         // A peaked, gappy distribution (zero runs, one dominant cell) on an awkward size.
         let (w, h) = (37, 23);
         let wt = |x: usize, y: usize| -> f64 {
-            if (x * 7 + y * 3).is_multiple_of(5) { 0.0 } else if (x, y) == (11, 7) { 1e4 } else { ((x * y) % 13) as f64 }
+            if (x * 7 + y * 3).is_multiple_of(5) {
+                0.0
+            } else if (x, y) == (11, 7) {
+                1e4
+            } else {
+                ((x * y) % 13) as f64
+            }
         };
         let d = Distribution2D::build(w, h, wt);
         let mut rng = 0x1234_5678_9abc_def0u64;

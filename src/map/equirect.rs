@@ -204,13 +204,10 @@ mod tests {
         };
         let mut worst = 0.0f64;
         let specials = [0.0f32, -0.0, 1.0, -1.0, 1e-30, -1e-30, 3e38, -3e38, 1e-45];
-        let pairs = specials
-            .iter()
-            .flat_map(|&a| specials.iter().map(move |&b| (a, b)))
-            .chain((0..200_000).map(|i| {
-                let scale = if i % 3 == 0 { 1e-3 } else { 1.0 };
-                ((next() * scale) as f32, next() as f32)
-            }));
+        let pairs = specials.iter().flat_map(|&a| specials.iter().map(move |&b| (a, b))).chain((0..200_000).map(|i| {
+            let scale = if i % 3 == 0 { 1e-3 } else { 1.0 };
+            ((next() * scale) as f32, next() as f32)
+        }));
         for (y, x) in pairs {
             let exact = (y as f64).atan2(x as f64);
             let got = fast_atan2(y, x) as f64;

@@ -247,13 +247,16 @@ struct Loaded {
     depth: Option<Vec<f32>>,
 }
 
-fn load_exr_radiance(path: &Path, wanted: &DepthWanted<'_>, depth_elsewhere: bool, intensity: f32) -> Result<Loaded, MapError> {
+fn load_exr_radiance(
+    path: &Path,
+    wanted: &DepthWanted<'_>,
+    depth_elsewhere: bool,
+    intensity: f32,
+) -> Result<Loaded, MapError> {
     let img = read_exr(path)?;
     let chans = channels_of(path, &img)?;
-    let [r, g, b] = find_rgb(&chans).ok_or_else(|| MapError::NoRadianceChannels {
-        path: path.to_path_buf(),
-        channels: channel_list(&chans),
-    })?;
+    let [r, g, b] = find_rgb(&chans)
+        .ok_or_else(|| MapError::NoRadianceChannels { path: path.to_path_buf(), channels: channel_list(&chans) })?;
     let (w, h) = (r.width, r.height);
     check_size(path, g, w, h)?;
     check_size(path, b, w, h)?;
@@ -274,7 +277,9 @@ fn load_exr_radiance(path: &Path, wanted: &DepthWanted<'_>, depth_elsewhere: boo
                 Some(z) => Some(z),
                 None => alpha.filter(|a| (0..a.data.len()).into_par_iter().any(|i| a.data.get(i) != 1.0)),
             },
-            DepthWanted::Alpha => Some(alpha.ok_or_else(|| no_depth(" (depth_channel = \"A\")".into(), ", or A for depth in alpha"))?),
+            DepthWanted::Alpha => {
+                Some(alpha.ok_or_else(|| no_depth(" (depth_channel = \"A\")".into(), ", or A for depth in alpha"))?)
+            }
             DepthWanted::Z => Some(find_z(&chans).ok_or_else(|| no_depth(" (depth_channel = \"Z\")".into(), ""))?),
             DepthWanted::Named(n) => Some(find_named(&chans, n).ok_or_else(|| no_depth(format!(" named '{n}'"), ""))?),
         }
@@ -291,7 +296,13 @@ fn load_exr_radiance(path: &Path, wanted: &DepthWanted<'_>, depth_elsewhere: boo
 
 /// Interleave three channels into RGB, scaled by `intensity`, and check every value (finite,
 /// >= 0) in the same pass. Parallel over rows.
-fn convert_radiance(path: &Path, chans: [Chan<'_>; 3], w: usize, h: usize, intensity: f32) -> Result<Vec<Vec3>, MapError> {
+fn convert_radiance(
+    path: &Path,
+    chans: [Chan<'_>; 3],
+    w: usize,
+    h: usize,
+    intensity: f32,
+) -> Result<Vec<Vec3>, MapError> {
     let mut radiance = vec![Vec3::ZERO; w * h];
     let bad = radiance
         .par_chunks_mut(w.max(1))
@@ -431,12 +442,18 @@ pub(crate) fn load(spec: &MapSpec, base_dir: &Path) -> Result<LightDepthMap, Map
 }
 
 pub(crate) fn write_exr(map: &LightDepthMap, path: &Path) -> Result<(), MapError> {
-    use exr::prelude::{Blocks, Compression, Encoding, Layer, LayerAttributes, LineOrder, SpecificChannels, WritableImage};
+    use exr::prelude::{
+        Blocks, Compression, Encoding, Layer, LayerAttributes, LineOrder, SpecificChannels, WritableImage,
+    };
     let (w, h) = (map.width(), map.height());
     let rad = map.radiance();
     let depth = map.depth_light();
-    let encoding = Encoding { compression: Compression::ZIP16, blocks: Blocks::ScanLines, line_order: LineOrder::Increasing };
-    let err = |e: exr::error::Error| MapError::Read { path: path.to_path_buf(), message: format!("cannot write OpenEXR: {e}") };
+    let encoding =
+        Encoding { compression: Compression::ZIP16, blocks: Blocks::ScanLines, line_order: LineOrder::Increasing };
+    let err = |e: exr::error::Error| MapError::Read {
+        path: path.to_path_buf(),
+        message: format!("cannot write OpenEXR: {e}"),
+    };
     if depth.is_empty() {
         let px = |p: exr::math::Vec2<usize>| {
             let c = rad[p.1 * w + p.0];

@@ -27,8 +27,8 @@ pub mod transform;
 use std::path::{Path, PathBuf};
 
 use glam::{DVec3, Vec2, Vec3};
-use std::f64::consts::PI as PI64;
 use rayon::prelude::*;
+use std::f64::consts::PI as PI64;
 
 use crate::core::color::{MAX_RADIANCE, luminance};
 use crate::core::trig;
@@ -67,7 +67,10 @@ pub enum MapError {
     Subsampled { path: PathBuf, channel: String, sampling: (usize, usize) },
     #[error("{source_name}: size mismatch: {what} is {got_w}x{got_h}, expected {want_w}x{want_h}")]
     SizeMismatch { source_name: String, what: String, got_w: usize, got_h: usize, want_w: usize, want_h: usize },
-    #[error("{source_name}: radiance at pixel ({x}, {y}) channel {channel} is {value}: expected a value in [0, {:e}]", MAX_RADIANCE)]
+    #[error(
+        "{source_name}: radiance at pixel ({x}, {y}) channel {channel} is {value}: expected a value in [0, {:e}]",
+        MAX_RADIANCE
+    )]
     BadRadiance { source_name: String, x: usize, y: usize, channel: char, value: f32 },
     #[error("{source_name}: invalid map: {message}")]
     Invalid { source_name: String, message: String },
@@ -245,9 +248,10 @@ impl LightDepthMap {
         }
         transform.validate().map_err(invalid)?;
         if let Some(f) = far
-            && !(f > 0.0) {
-                return Err(invalid(format!("far = {f}: expected a number > 0")));
-            }
+            && !(f > 0.0)
+        {
+            return Err(invalid(format!("far = {f}: expected a number > 0")));
+        }
         // Radiance: first bad pixel in row-major order.
         let first_bad = if radiance_checked {
             None
@@ -298,7 +302,18 @@ impl LightDepthMap {
                 (phi.sin() as f32, phi.cos() as f32)
             })
             .collect();
-        Ok(LightDepthMap { width, height, radiance, depth, transform, dist, row_omega, row_cos, row_centre, col_centre })
+        Ok(LightDepthMap {
+            width,
+            height,
+            radiance,
+            depth,
+            transform,
+            dist,
+            row_omega,
+            row_cos,
+            row_centre,
+            col_centre,
+        })
     }
 
     /// Write the map as a light-depth EXR (float, ZIP): RGBA with the light-space depth in A
@@ -411,7 +426,11 @@ impl LightDepthMap {
         // u in [0, 1) puts x0 in [-1, w): one wrap at most, without an integer division. Any
         // other value (NaN casts to 0) takes the general wrap.
         let x0i = x0f as i64;
-        let x0 = if (-1..w).contains(&x0i) { (x0i + if x0i < 0 { w } else { 0 }) as usize } else { x0i.rem_euclid(w) as usize };
+        let x0 = if (-1..w).contains(&x0i) {
+            (x0i + if x0i < 0 { w } else { 0 }) as usize
+        } else {
+            x0i.rem_euclid(w) as usize
+        };
         let x1 = if x0 + 1 == self.width { 0 } else { x0 + 1 };
         let y0 = (trig::floor(fy) as usize).min(self.height - 1);
         let y1 = (y0 + 1).min(self.height - 1);
@@ -617,11 +636,7 @@ impl LightDepthMap {
             return 0.0;
         }
         let z = self.z(x, y);
-        if z.is_finite() {
-            self.positioned(q as f64, z, omega, p).map(|r| r.3).unwrap_or(0.0)
-        } else {
-            q
-        }
+        if z.is_finite() { self.positioned(q as f64, z, omega, p).map(|r| r.3).unwrap_or(0.0) } else { q }
     }
 
     /// Pdf (solid angle at `p`) with which [`sample`](Self::sample) produces the pixel seen
@@ -676,7 +691,8 @@ impl LightDepthMap {
         let (x, y) = (x.min(self.width - 1), y.min(self.height - 1));
         let l = self.centre_dir(x, y);
         let z = self.z(x, y);
-        let (position, depth) = match z.is_finite().then(|| (self.transform.ltw_point(l * z), z * self.transform.scale)) {
+        let (position, depth) = match z.is_finite().then(|| (self.transform.ltw_point(l * z), z * self.transform.scale))
+        {
             Some((x, d)) if x.is_finite() && d.is_finite() => (Some(x), d),
             _ => (None, f32::INFINITY),
         };
@@ -736,8 +752,15 @@ mod tests {
     #[test]
     fn bilinear_columns_wrap_like_rem_euclid() {
         for width in [1usize, 2, 3, 512] {
-            let map = LightDepthMap::from_pixels(width, 4, vec![Vec3::ONE; width * 4], None, MapTransform::at(Vec3::ZERO), None)
-                .expect("valid map");
+            let map = LightDepthMap::from_pixels(
+                width,
+                4,
+                vec![Vec3::ONE; width * 4],
+                None,
+                MapTransform::at(Vec3::ZERO),
+                None,
+            )
+            .expect("valid map");
             let mut us: Vec<f32> = (0..=4000).map(|i| i as f32 / 4000.0).collect();
             us.extend([-1e-9, -0.3, 1.0 - f32::EPSILON / 2.0, 1.2, -7.5, 123.4, 1e9, -1e9, f32::NAN]);
             for u in us {

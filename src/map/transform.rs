@@ -47,7 +47,9 @@ impl fmt::Display for Up {
 
 /// An up-axis name that is neither Z nor Y.
 #[derive(Debug, thiserror::Error)]
-#[error("unknown up axis '{0}': expected \"+Z\" (Blender) or \"+Y\" (glTF); \"z\", \"Z\", \"y\", \"Y\" are accepted too")]
+#[error(
+    "unknown up axis '{0}': expected \"+Z\" (Blender) or \"+Y\" (glTF); \"z\", \"Z\", \"y\", \"Y\" are accepted too"
+)]
 pub struct UnknownUp(pub String);
 
 impl FromStr for Up {

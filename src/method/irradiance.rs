@@ -25,10 +25,10 @@ use std::sync::{OnceLock, RwLock};
 use glam::{DVec3, Vec3};
 
 use crate::core::trig;
-use crate::shading::bsdf::Frame;
-use crate::method::map_surfaces::{MIN_COS_ORIGIN, MapSurfaces};
-use crate::map::{LightDepthMap, MapLightSample};
 use crate::core::visibility::PrimClass;
+use crate::map::{LightDepthMap, MapLightSample};
+use crate::method::map_surfaces::{MIN_COS_ORIGIN, MapSurfaces};
+use crate::shading::bsdf::Frame;
 
 /// Half-thickness of the receiver-plane slab, relative to the light's depth.
 pub const SLAB: f32 = 2e-3;
@@ -228,52 +228,52 @@ impl TexelSet {
 /// and picked at run time.
 #[multiversion::multiversion(targets("x86_64+avx2+fma", "x86_64+avx"))]
 fn positioned_sum(set: &TexelSet, p: Vec3, n: Vec3) -> DVec3 {
-        const CHUNK: usize = 512;
-        let mut total = DVec3::ZERO;
-        let t = set;
-        let len = t.px.len();
-        let mut start = 0;
-        while start < len {
-            let end = (start + CHUNK).min(len);
-            let (px, py, pz) = (&t.px[start..end], &t.py[start..end], &t.pz[start..end]);
-            let (wr, wg, wb) = (&t.wr[start..end], &t.wg[start..end], &t.wb[start..end]);
-            let (area, slab) = (&t.area[start..end], &t.slab[start..end]);
-            let (ex, ey, ez, ic) = (&t.ex[start..end], &t.ey[start..end], &t.ez[start..end], &t.inv_co[start..end]);
-            // Eight independent lanes (a fixed summation order) so that the loop vectorizes.
-            const L: usize = 8;
-            let (mut ar, mut ag, mut ab) = ([0.0f32; L], [0.0f32; L], [0.0f32; L]);
-            let lanes = px.len() / L * L;
-            let arr = |v: &[f32], b: usize| -> [f32; L] { v[b..b + L].try_into().unwrap_or([0.0; L]) };
-            for base in (0..lanes).step_by(L) {
-                let (x, y, z) = (arr(px, base), arr(py, base), arr(pz, base));
-                let (a, sl) = (arr(area, base), arr(slab, base));
-                let (r, gg, b) = (arr(wr, base), arr(wg, base), arr(wb, base));
-                let (e0, e1, e2, ic8) = (arr(ex, base), arr(ey, base), arr(ez, base), arr(ic, base));
-                for lane in 0..L {
-                    let g = texel_term(
-                        p,
-                        n,
-                        [x[lane], y[lane], z[lane]],
-                        a[lane],
-                        sl[lane],
-                        [e0[lane], e1[lane], e2[lane]],
-                        ic8[lane],
-                    );
-                    ar[lane] += r[lane] * g;
-                    ag[lane] += gg[lane] * g;
-                    ab[lane] += b[lane] * g;
-                }
+    const CHUNK: usize = 512;
+    let mut total = DVec3::ZERO;
+    let t = set;
+    let len = t.px.len();
+    let mut start = 0;
+    while start < len {
+        let end = (start + CHUNK).min(len);
+        let (px, py, pz) = (&t.px[start..end], &t.py[start..end], &t.pz[start..end]);
+        let (wr, wg, wb) = (&t.wr[start..end], &t.wg[start..end], &t.wb[start..end]);
+        let (area, slab) = (&t.area[start..end], &t.slab[start..end]);
+        let (ex, ey, ez, ic) = (&t.ex[start..end], &t.ey[start..end], &t.ez[start..end], &t.inv_co[start..end]);
+        // Eight independent lanes (a fixed summation order) so that the loop vectorizes.
+        const L: usize = 8;
+        let (mut ar, mut ag, mut ab) = ([0.0f32; L], [0.0f32; L], [0.0f32; L]);
+        let lanes = px.len() / L * L;
+        let arr = |v: &[f32], b: usize| -> [f32; L] { v[b..b + L].try_into().unwrap_or([0.0; L]) };
+        for base in (0..lanes).step_by(L) {
+            let (x, y, z) = (arr(px, base), arr(py, base), arr(pz, base));
+            let (a, sl) = (arr(area, base), arr(slab, base));
+            let (r, gg, b) = (arr(wr, base), arr(wg, base), arr(wb, base));
+            let (e0, e1, e2, ic8) = (arr(ex, base), arr(ey, base), arr(ez, base), arr(ic, base));
+            for lane in 0..L {
+                let g = texel_term(
+                    p,
+                    n,
+                    [x[lane], y[lane], z[lane]],
+                    a[lane],
+                    sl[lane],
+                    [e0[lane], e1[lane], e2[lane]],
+                    ic8[lane],
+                );
+                ar[lane] += r[lane] * g;
+                ag[lane] += gg[lane] * g;
+                ab[lane] += b[lane] * g;
             }
-            for i in lanes..px.len() {
-                let g = texel_term(p, n, [px[i], py[i], pz[i]], area[i], slab[i], [ex[i], ey[i], ez[i]], ic[i]);
-                ar[0] += wr[i] * g;
-                ag[0] += wg[i] * g;
-                ab[0] += wb[i] * g;
-            }
-            let (ar, ag, ab) = (ar.iter().sum::<f32>(), ag.iter().sum::<f32>(), ab.iter().sum::<f32>());
-            total += DVec3::new(ar as f64, ag as f64, ab as f64);
-            start = end;
         }
+        for i in lanes..px.len() {
+            let g = texel_term(p, n, [px[i], py[i], pz[i]], area[i], slab[i], [ex[i], ey[i], ez[i]], ic[i]);
+            ar[0] += wr[i] * g;
+            ag[0] += wg[i] * g;
+            ab[0] += wb[i] * g;
+        }
+        let (ar, ag, ab) = (ar.iter().sum::<f32>(), ag.iter().sum::<f32>(), ab.iter().sum::<f32>());
+        total += DVec3::new(ar as f64, ag as f64, ab as f64);
+        start = end;
+    }
     total
 }
 
@@ -494,7 +494,13 @@ impl IrradianceCache {
     }
 
     /// `k × k` points spread over the range `(ulo, uhi, vlo, vhi)` (in grid cells) of `plane`.
-    fn points_in(&self, plane: u32, front: bool, k: usize, (ulo, uhi, vlo, vhi): (f32, f32, f32, f32)) -> (Vec<Vec3>, Vec3) {
+    fn points_in(
+        &self,
+        plane: u32,
+        front: bool,
+        k: usize,
+        (ulo, uhi, vlo, vhi): (f32, f32, f32, f32),
+    ) -> (Vec<Vec3>, Vec3) {
         let pl = &self.planes[plane as usize];
         let at = |lo: f32, hi: f32, i: usize| (lo + (hi - lo) * (i as f32 + 0.5) / k as f32) * self.cell;
         let points = (0..k * k)
@@ -523,7 +529,9 @@ impl IrradianceCache {
             return *slot.get_or_init(|| self.node_value(plane, front, i, j));
         }
         let key: NodeKey = (plane, front, i, j);
-        let h = (plane as usize).wrapping_mul(31) ^ (i as usize).wrapping_mul(73_856_093) ^ (j as usize).wrapping_mul(19_349_663);
+        let h = (plane as usize).wrapping_mul(31)
+            ^ (i as usize).wrapping_mul(73_856_093)
+            ^ (j as usize).wrapping_mul(19_349_663);
         let shard = &self.shards[h % SHARDS];
         if let Some(v) = shard.read().ok().and_then(|m| m.get(&key).copied()) {
             return v;

@@ -24,9 +24,9 @@ use glam::Vec3;
 use rayon::prelude::*;
 
 use crate::accel::RayEngine;
-use crate::map::{HIDDEN_MARGIN, LightDepthMap};
 use crate::core::ray::Ray;
 use crate::core::visibility::PrimClass;
+use crate::map::{HIDDEN_MARGIN, LightDepthMap};
 
 /// Smallest emitter cosine towards the map origin that is trusted: a surface seen more obliquely
 /// than ~84° from the capture point has a footprint the map cannot resolve.
@@ -125,7 +125,9 @@ fn modelled_normal<E: RayEngine>(
     origin: Vec3,
     t: &crate::map::Texel,
 ) -> (Option<Vec3>, bool, Option<f32>) {
-    let Some(hit) = first_modelled_hit(engine, class_of, Ray::new(origin, t.dir_world)) else { return (None, false, None) };
+    let Some(hit) = first_modelled_hit(engine, class_of, Ray::new(origin, t.dir_world)) else {
+        return (None, false, None);
+    };
     if (hit.t - t.depth).abs() >= depth_tolerance(t) {
         return (None, false, Some(hit.t));
     }
@@ -174,7 +176,8 @@ impl DepthAgreement {
     pub fn warning(&self, origin: Vec3) -> Option<String> {
         if self.seen == 0 && self.scanned >= 64 {
             // Short forms for far-off values: 1e30, not 31 digits.
-            let num = |v: f32| if v != 0.0 && !(1e-3..1e6).contains(&v.abs()) { format!("{v:e}") } else { format!("{v}") };
+            let num =
+                |v: f32| if v != 0.0 && !(1e-3..1e6).contains(&v.abs()) { format!("{v:e}") } else { format!("{v}") };
             let o = origin;
             return Some(format!(
                 "none of the map's {} pixels with a depth sees a modelled (support or environment) mesh from the map origin [{}, {}, {}]: check [map] origin (the capture point, in the scene's units), up and rotation",
@@ -191,7 +194,10 @@ impl DepthAgreement {
         let hint = if (0.8..=1.25).contains(&r) {
             "the distances match, so check [map] origin, rotation and up".to_string()
         } else {
-            format!("the map's depth is a median {} times the meshes' distance there: check [map] scale (world units per map depth unit) and origin", if (1e-3..1e4).contains(&r) { format!("{r:.3}") } else { format!("{r:.2e}") })
+            format!(
+                "the map's depth is a median {} times the meshes' distance there: check [map] scale (world units per map depth unit) and origin",
+                if (1e-3..1e4).contains(&r) { format!("{r:.3}") } else { format!("{r:.2e}") }
+            )
         };
         Some(format!(
             "the map's depth lies on the modelled meshes at only {} of the {} pixels that see one from the map origin ({:.0}%); {hint}",
@@ -215,11 +221,7 @@ fn depth_agreement(agrees: impl Iterator<Item = (bool, bool)>, mut ratios: Vec<f
     }
     ratios.retain(|r| r.is_finite());
     let seen = ratios.len();
-    let median_ratio = if seen == 0 {
-        f32::NAN
-    } else {
-        *ratios.select_nth_unstable_by(seen / 2, f32::total_cmp).1
-    };
+    let median_ratio = if seen == 0 { f32::NAN } else { *ratios.select_nth_unstable_by(seen / 2, f32::total_cmp).1 };
     DepthAgreement { scanned, seen, agreeing, median_ratio }
 }
 
@@ -323,7 +325,11 @@ impl MapSurfaces {
     /// Cast a ray from the map origin through every pixel centre; where it hits an environment or
     /// support mesh (`class_of` a geometry id) within tolerance of the pixel's depth, record the
     /// hit's normal (facing the origin) and whether it is support.
-    pub fn scan<E: RayEngine>(map: &LightDepthMap, engine: &E, class_of: impl Fn(u32) -> PrimClass + Sync) -> MapSurfaces {
+    pub fn scan<E: RayEngine>(
+        map: &LightDepthMap,
+        engine: &E,
+        class_of: impl Fn(u32) -> PrimClass + Sync,
+    ) -> MapSurfaces {
         let (w, h) = (map.width(), map.height());
         let origin = map.transform().origin;
         // One pass per pixel: the modelled mesh its light lies on (normal, support bit), else
@@ -340,7 +346,9 @@ impl MapSurfaces {
                 let edge = has_deeper_neighbour(map, x, y, t.depth);
                 // A silhouette pixel's depth may lie on a mesh its centre ray missed; then that
                 // mesh decides whether the pixel is support too.
-                let near = (modelled.is_none() && edge).then(|| footprint_on_modelled(engine, &class_of, map, x, y, &t)).flatten();
+                let near = (modelled.is_none() && edge)
+                    .then(|| footprint_on_modelled(engine, &class_of, map, x, y, &t))
+                    .flatten();
                 let on_modelled = modelled.is_some() || near.is_some();
                 let support = support || near == Some(PrimClass::Support);
                 let bits = on_modelled as u8 | (support as u8) << 1 | (edge as u8) << 2;
@@ -494,7 +502,12 @@ impl MapSurfaces {
     /// Heap bytes held.
     pub fn heap_bytes(&self) -> usize {
         self.emit.len() * 8
-            + (self.modelled.len() + self.support.len() + self.silhouette.len() + self.crease.len() + self.uniform.len()) * 8
+            + (self.modelled.len()
+                + self.support.len()
+                + self.silhouette.len()
+                + self.crease.len()
+                + self.uniform.len())
+                * 8
     }
 }
 
@@ -528,7 +541,14 @@ fn pack_bits(n: usize, f: impl Fn(usize) -> bool + Sync) -> Vec<u64> {
 /// footprint `{x0, x1} × {y0, y1}` (`x1` the next column, wrapping; `y1` the next row, clamped)
 /// has one emitter normal (the 1/cos_o part may differ), no silhouette or crease pixel, and one
 /// modelled bit.
-fn uniform_footprints(w: usize, h: usize, emit: &[[i16; 4]], modelled: &[u64], silhouette: &[u64], crease: &[u64]) -> Vec<u64> {
+fn uniform_footprints(
+    w: usize,
+    h: usize,
+    emit: &[[i16; 4]],
+    modelled: &[u64],
+    silhouette: &[u64],
+    crease: &[u64],
+) -> Vec<u64> {
     pack_bits(w * h, |i| {
         let (x0, y0) = (i % w, i / w);
         let y1 = (y0 + 1).min(h - 1);
@@ -575,7 +595,17 @@ pub(crate) fn random_surfaces(w: usize, h: usize, seed: u64) -> MapSurfaces {
     let silhouette = random_bits(0.04);
     let crease = random_bits(0.04);
     let uniform = uniform_footprints(w, h, &emit, &modelled, &silhouette, &crease);
-    MapSurfaces { width: w, origin: Vec3::ZERO, emit, modelled, support: vec![0; (w * h).div_ceil(64)], silhouette, crease, uniform, agreement: DepthAgreement::NONE }
+    MapSurfaces {
+        width: w,
+        origin: Vec3::ZERO,
+        emit,
+        modelled,
+        support: vec![0; (w * h).div_ceil(64)],
+        silhouette,
+        crease,
+        uniform,
+        agreement: DepthAgreement::NONE,
+    }
 }
 
 #[cfg(test)]
@@ -636,7 +666,8 @@ mod tests {
     #[test]
     fn creases_are_where_a_neighbour_shows_another_surface() {
         let (w, h) = (6usize, 4usize);
-        let (floor, wall, tilted) = (encode(Vec3::Z, 1.0), encode(Vec3::X, 1.0), encode(Vec3::new(0.0, 0.34, 0.94).normalize(), 1.0));
+        let (floor, wall, tilted) =
+            (encode(Vec3::Z, 1.0), encode(Vec3::X, 1.0), encode(Vec3::new(0.0, 0.34, 0.94).normalize(), 1.0));
         // Row 0: wall; rows 1-3: floor, but (5, 3) tilted by 20° and (2, 3) without a normal.
         let mut emit = vec![floor; w * h];
         emit[..w].fill(wall);
@@ -669,17 +700,28 @@ mod tests {
             rng = crate::core::hash::mix64(rng.wrapping_add(0x2545_f491_4f6c_dd1d));
             rng % k
         };
-        let map = LightDepthMap::from_pixels(w, h, vec![Vec3::ONE; w * h], Some(vec![1.0; w * h]), Default::default(), None).unwrap();
+        let map =
+            LightDepthMap::from_pixels(w, h, vec![Vec3::ONE; w * h], Some(vec![1.0; w * h]), Default::default(), None)
+                .unwrap();
         let (mut marked, mut unmarked) = (0, 0);
         for k in 0..4000 {
             // Directions over the whole sphere, some exactly on pixel centres' rows and columns.
-            let uv = glam::Vec2::new((next(1 << 20) as f32 + 0.5) / (1 << 20) as f32, next(1 << 20) as f32 / (1 << 20) as f32);
-            let uv = if k % 5 == 0 { crate::map::equirect::pixel_center_uv(next(w as u64) as usize, next(h as u64) as usize, w, h) } else { uv };
+            let uv = glam::Vec2::new(
+                (next(1 << 20) as f32 + 0.5) / (1 << 20) as f32,
+                next(1 << 20) as f32 / (1 << 20) as f32,
+            );
+            let uv = if k % 5 == 0 {
+                crate::map::equirect::pixel_center_uv(next(w as u64) as usize, next(h as u64) as usize, w, h)
+            } else {
+                uv
+            };
             let v = map.view_point(crate::map::equirect::uv_to_dir(uv));
             let taps = map.bilinear_taps(&v);
             let (x0, y0) = (taps[0].0 as u32, taps[0].1 as u32);
             let px = |i: usize| (taps[i].0 as u32, taps[i].1 as u32);
-            let same_normal = (1..4).all(|i| s.emit[px(i).1 as usize * w + px(i).0 as usize][..3] == s.emit[y0 as usize * w + x0 as usize][..3]);
+            let same_normal = (1..4).all(|i| {
+                s.emit[px(i).1 as usize * w + px(i).0 as usize][..3] == s.emit[y0 as usize * w + x0 as usize][..3]
+            });
             let clean = (0..4).all(|i| !s.blends_surfaces(px(i).0, px(i).1));
             let one_modelled = (1..4).all(|i| s.on_modelled(px(i).0, px(i).1) == s.on_modelled(x0, y0));
             assert_eq!(s.uniform_footprint(x0, y0), same_normal && clean && one_modelled, "footprint at {x0},{y0}");
@@ -690,7 +732,10 @@ mod tests {
             marked += 1;
             for n in normals.iter().chain(&[Vec3::new(0.0, 0.8, 0.6), Vec3::NEG_Z]) {
                 let first = s.shows_surface(x0, y0, *n);
-                assert!((0..4).all(|i| s.shows_surface(px(i).0, px(i).1, *n) == first), "footprint at {x0},{y0}, normal {n}");
+                assert!(
+                    (0..4).all(|i| s.shows_surface(px(i).0, px(i).1, *n) == first),
+                    "footprint at {x0},{y0}, normal {n}"
+                );
             }
             assert!((0..4).all(|i| s.on_modelled(px(i).0, px(i).1) == s.on_modelled(x0, y0)));
         }
@@ -703,7 +748,17 @@ mod tests {
     fn pixel_ratio_is_cos_ratio_at_the_centre() {
         let (origin, c, n) = (Vec3::new(1.0, 0.5, 1.5), Vec3::new(0.0, 0.0, 3.0), Vec3::NEG_Z);
         let co = n.dot((origin - c).normalize());
-        let s = MapSurfaces { width: 2, origin, emit: vec![encode(n, 1.0 / co), [0; 4]], modelled: vec![1], support: vec![0], silhouette: vec![0], crease: vec![0], uniform: vec![0], agreement: DepthAgreement::NONE };
+        let s = MapSurfaces {
+            width: 2,
+            origin,
+            emit: vec![encode(n, 1.0 / co), [0; 4]],
+            modelled: vec![1],
+            support: vec![0],
+            silhouette: vec![0],
+            crease: vec![0],
+            uniform: vec![0],
+            agreement: DepthAgreement::NONE,
+        };
         for p in [Vec3::new(0.2, -0.3, 0.0), Vec3::new(-1.5, 1.0, 1.0), Vec3::new(3.0, 0.0, 2.9)] {
             let wi = (c - p).normalize();
             let (r, want) = (s.ratio(0, 0, wi), cos_ratio(n, origin, c, p));
@@ -748,7 +803,10 @@ mod agreement_tests {
         assert_eq!(a(1, 0, 100.0).warning(Vec3::ZERO), None);
         let far = a(0, 0, f32::NAN);
         let w = far.warning(Vec3::new(1e30, 0.0, 2.5)).unwrap();
-        assert!(w.contains("none of the map's 2000 pixels") && w.contains("[1e30, 0, 2.5]") && w.contains("[map] origin"), "{w}");
+        assert!(
+            w.contains("none of the map's 2000 pixels") && w.contains("[1e30, 0, 2.5]") && w.contains("[map] origin"),
+            "{w}"
+        );
         // A map with too few pixels with a depth tells nothing.
         assert_eq!(DepthAgreement { scanned: 63, ..far }.warning(Vec3::new(1e30, 0.0, 2.5)), None);
     }
@@ -758,7 +816,10 @@ mod agreement_tests {
         // (positioned, agrees) per pixel; the last is not positioned.
         let agrees = [(true, true), (true, false), (true, false), (true, true), (true, false), (false, false)];
         let ratios = vec![1.0, 3.0, f32::NAN, 0.98, 50.0, f32::NAN];
-        assert_eq!(depth_agreement(agrees.into_iter(), ratios), DepthAgreement { scanned: 5, seen: 4, agreeing: 2, median_ratio: 3.0 });
+        assert_eq!(
+            depth_agreement(agrees.into_iter(), ratios),
+            DepthAgreement { scanned: 5, seen: 4, agreeing: 2, median_ratio: 3.0 }
+        );
         assert!(depth_agreement(std::iter::empty(), Vec::new()).median_ratio.is_nan());
     }
 }

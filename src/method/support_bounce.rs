@@ -356,9 +356,10 @@ mod tests {
     /// direction lies in that sphere's cone and has its cone's pdf.
     #[test]
     fn unused_lanes_are_never_drawn() {
-        for (c, p) in
-            [(Vec3::new(0.0, 0.0, 1.0), Vec3::new(0.0, 0.0, -1.0)), (Vec3::new(0.0, 0.0, 3.0), Vec3::new(0.0, 0.0, 1.0))]
-        {
+        for (c, p) in [
+            (Vec3::new(0.0, 0.0, 1.0), Vec3::new(0.0, 0.0, -1.0)),
+            (Vec3::new(0.0, 0.0, 3.0), Vec3::new(0.0, 0.0, 1.0)),
+        ] {
             let one = [ball(c, 0.5)];
             let b = SyntheticBounds::new(one.iter().map(|m| &m[..]));
             assert_eq!((b.count, b.groups), (1, 1));
@@ -380,17 +381,26 @@ mod tests {
     /// and a one-vertex mesh (nothing to see) is never drawn.
     #[test]
     fn hard_cases_stay_finite() {
-        let m = [ball(Vec3::splat(1e4), 0.05), ball(Vec3::new(0.0, 0.0, 1.0), 1.0), ball(Vec3::new(0.0, 100.0, 50.0), 0.1)];
+        let m =
+            [ball(Vec3::splat(1e4), 0.05), ball(Vec3::new(0.0, 0.0, 1.0), 1.0), ball(Vec3::new(0.0, 100.0, 50.0), 0.1)];
         let b = SyntheticBounds::new(m.iter().map(|m| &m[..]));
         let mut next = uniforms(3);
-        for p in
-            [Vec3::ZERO, Vec3::new(0.0, 0.0, 2.0), Vec3::new(0.0, 0.0, 1.0), Vec3::splat(1e4 - 1.0), Vec3::new(0.0, 0.0, -0.5)]
-        {
+        for p in [
+            Vec3::ZERO,
+            Vec3::new(0.0, 0.0, 2.0),
+            Vec3::new(0.0, 0.0, 1.0),
+            Vec3::splat(1e4 - 1.0),
+            Vec3::new(0.0, 0.0, -0.5),
+        ] {
             for _ in 0..1000 {
                 let got = b.sample(p, Vec3::Z, next(), Vec2::new(next(), next()));
                 let (wi, pdf) = got.unwrap_or_else(|| panic!("no sample at {p}"));
                 assert!(wi.is_finite() && pdf.is_finite() && pdf > 0.0, "{p} {wi} {pdf}");
-                assert!((b.pdf(p, Vec3::Z, wi) / pdf - 1.0).abs() < 1e-3, "{p}: pdf {pdf} against {}", b.pdf(p, Vec3::Z, wi));
+                assert!(
+                    (b.pdf(p, Vec3::Z, wi) / pdf - 1.0).abs() < 1e-3,
+                    "{p}: pdf {pdf} against {}",
+                    b.pdf(p, Vec3::Z, wi)
+                );
             }
         }
         assert!(b.sample(Vec3::splat(f32::NAN), Vec3::Z, 0.5, Vec2::splat(0.5)).is_none());
@@ -402,12 +412,16 @@ mod tests {
     /// Many meshes are grouped into at most MAX_SPHERES spheres that still bound every mesh.
     #[test]
     fn many_meshes_are_grouped_and_still_bounded() {
-        let meshes: Vec<Vec<Vec3>> = (0..100).map(|i| ball(Vec3::new(i as f32 * 0.7, (i % 7) as f32, 0.0), 0.1)).collect();
+        let meshes: Vec<Vec<Vec3>> =
+            (0..100).map(|i| ball(Vec3::new(i as f32 * 0.7, (i % 7) as f32, 0.0), 0.1)).collect();
         let b = SyntheticBounds::new(meshes.iter().map(|m| &m[..]));
         assert!(b.count <= MAX_SPHERES && !b.is_empty());
         for m in &meshes {
             for v in m {
-                assert!((0..b.count).any(|i| b.centre(i).distance(*v) <= b.radius2[i / 4][i % 4].sqrt()), "{v} unbounded");
+                assert!(
+                    (0..b.count).any(|i| b.centre(i).distance(*v) <= b.radius2[i / 4][i % 4].sqrt()),
+                    "{v} unbounded"
+                );
             }
         }
     }

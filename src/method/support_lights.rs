@@ -35,13 +35,13 @@ use std::sync::OnceLock;
 
 use glam::{Vec2, Vec3};
 
-use crate::method::map_surfaces::MapSurfaces;
+use crate::core::color::luminance;
+use crate::map::distribution::{CellSample, Distribution2D};
+use crate::map::{LightDepthMap, MapLightSample};
 use crate::method::irradiance::{IrradianceCache, outside_slab, support_light_weight};
 #[cfg(doc)]
 use crate::method::irradiance::{MAX_TILES, TILE_CELLS};
-use crate::map::distribution::{CellSample, Distribution2D};
-use crate::core::color::luminance;
-use crate::map::{LightDepthMap, MapLightSample};
+use crate::method::map_surfaces::MapSurfaces;
 
 /// Share of each table's probability that follows the map's own distribution.
 pub const MAP_FRACTION: f32 = 0.25;
@@ -126,8 +126,11 @@ impl Texels {
                     }
                 }
                 // One pixel: exactly its own values.
-                let (lum, omega) =
-                    if f == 1 { (luminance(c.radiance), c.solid_angle) } else { ((power / omega) as f32, omega as f32) };
+                let (lum, omega) = if f == 1 {
+                    (luminance(c.radiance), c.solid_angle)
+                } else {
+                    ((power / omega) as f32, omega as f32)
+                };
                 t.lum.push(lum);
                 match c.position {
                     Some(p) => {
@@ -219,7 +222,8 @@ impl SupportLights {
                 // A plane kept untiled (the budget) has one table for all its points.
                 let tile = if tiles.len() > 1 { cache.tile_of(plane, p) } else { 0 };
                 tiles.get(tile).and_then(|t| {
-                    t.get_or_init(|| build(texels(), cache, surfaces, plane, front, (tiles.len() > 1).then_some(tile))).as_ref()
+                    t.get_or_init(|| build(texels(), cache, surfaces, plane, front, (tiles.len() > 1).then_some(tile)))
+                        .as_ref()
                 })
             }
             _ => None,
@@ -324,7 +328,13 @@ fn build(
                 }
                 // The emitter-cosine factor as `MapSurfaces::ratio` gives it, from the
                 // receiver's direction to the texel centre; 1 for facing patches.
-                let (x, y) = centre_pixel(texels.map_size.0, texels.map_size.1, texels.f, i % texels.cells.0, i / texels.cells.0);
+                let (x, y) = centre_pixel(
+                    texels.map_size.0,
+                    texels.map_size.1,
+                    texels.f,
+                    i % texels.cells.0,
+                    i / texels.cells.0,
+                );
                 let (ne, inv_co) = surfaces.and_then(|s| s.emitter(x as u32, y as u32)).unwrap_or((Vec3::ZERO, 0.0));
                 let sum: f32 = points
                     .iter()
@@ -359,9 +369,9 @@ fn build(
 #[cfg(test)]
 pub(crate) mod tests {
     use super::*;
-    use crate::method::irradiance::{CacheMesh, support_sample_weight};
-    use crate::map::MapTransform;
     use crate::core::visibility::PrimClass;
+    use crate::map::MapTransform;
+    use crate::method::irradiance::{CacheMesh, support_sample_weight};
 
     /// A 4 × 4 × 3 m box room captured at (−1.2, 0, 1.5), lit by a small bright lamp on the
     /// ceiling at (1.2, 0, 3): seen obliquely from the capture point, head-on from the floor
@@ -372,7 +382,10 @@ pub(crate) mod tests {
         let (mut rad, mut depth) = (Vec::new(), Vec::new());
         for y in 0..h {
             for x in 0..w {
-                let d = crate::map::equirect::uv_to_dir(Vec2::new((x as f32 + 0.5) / w as f32, (y as f32 + 0.5) / h as f32));
+                let d = crate::map::equirect::uv_to_dir(Vec2::new(
+                    (x as f32 + 0.5) / w as f32,
+                    (y as f32 + 0.5) / h as f32,
+                ));
                 let t = |lo: f32, hi: f32, o: f32, d: f32| {
                     if d > 0.0 {
                         (hi - o) / d
@@ -405,11 +418,18 @@ pub(crate) mod tests {
 
     fn guided_e0_and_spread(map: &LightDepthMap, max_cells: usize) {
         let map = map.clone();
-        let positions =
-            [Vec3::new(-2.0, -2.0, 0.0), Vec3::new(2.0, -2.0, 0.0), Vec3::new(2.0, 2.0, 0.0), Vec3::new(-2.0, 2.0, 0.0)];
+        let positions = [
+            Vec3::new(-2.0, -2.0, 0.0),
+            Vec3::new(2.0, -2.0, 0.0),
+            Vec3::new(2.0, 2.0, 0.0),
+            Vec3::new(-2.0, 2.0, 0.0),
+        ];
         let indices = [[0u32, 1, 2], [0, 2, 3]];
-        let cache =
-            IrradianceCache::new(&map, [CacheMesh { class: PrimClass::Support, positions: &positions, indices: &indices }], None);
+        let cache = IrradianceCache::new(
+            &map,
+            [CacheMesh { class: PrimClass::Support, positions: &positions, indices: &indices }],
+            None,
+        );
         let lights = SupportLights::with_limits(&cache, &map, BUDGET, max_cells);
         eprintln!("cells of {0}×{0} pixels", lights.f);
         assert_eq!(lights.f, if max_cells == MAX_CELLS { 1 } else { 3 });
@@ -446,7 +466,13 @@ pub(crate) mod tests {
     }
 
     /// Mean and variance of `w/E0` over `n` draws of `lights` at floor point `p` (normal +Z).
-    fn w_over_e0(lights: &SupportLights, cache: &IrradianceCache, map: &LightDepthMap, p: Vec3, n: usize) -> (f64, f64) {
+    fn w_over_e0(
+        lights: &SupportLights,
+        cache: &IrradianceCache,
+        map: &LightDepthMap,
+        p: Vec3,
+        n: usize,
+    ) -> (f64, f64) {
         let side = cache.plane_side(0, 0, Vec3::Z).expect("support triangle");
         let e0 = cache.exact(p, Vec3::Z).x as f64;
         let mut rng = 0x9e37_79b9_7f4a_7c15u64;
@@ -467,10 +493,18 @@ pub(crate) mod tests {
     }
 
     fn floor_cache(map: &LightDepthMap) -> IrradianceCache {
-        const POSITIONS: [Vec3; 4] =
-            [Vec3::new(-2.0, -2.0, 0.0), Vec3::new(2.0, -2.0, 0.0), Vec3::new(2.0, 2.0, 0.0), Vec3::new(-2.0, 2.0, 0.0)];
+        const POSITIONS: [Vec3; 4] = [
+            Vec3::new(-2.0, -2.0, 0.0),
+            Vec3::new(2.0, -2.0, 0.0),
+            Vec3::new(2.0, 2.0, 0.0),
+            Vec3::new(-2.0, 2.0, 0.0),
+        ];
         let indices = [[0u32, 1, 2], [0, 2, 3]];
-        IrradianceCache::new(map, [CacheMesh { class: PrimClass::Support, positions: &POSITIONS, indices: &indices }], None)
+        IrradianceCache::new(
+            map,
+            [CacheMesh { class: PrimClass::Support, positions: &POSITIONS, indices: &indices }],
+            None,
+        )
     }
 
     /// A plane's tiles cover its range: each tile's points fall in that tile, the floor's 4 m
@@ -509,7 +543,8 @@ pub(crate) mod tests {
         let whole = SupportLights::with_budget(&cache, &map, 2 * per_table);
         assert_eq!((tiled.guided_planes(), whole.guided_planes()), (1, 1));
         for p in [Vec3::new(1.2, 0.0, 0.0), Vec3::new(-1.8, -1.8, 0.0), Vec3::new(-1.5, 1.0, 0.0)] {
-            let ((m_t, v_t), (m_w, v_w)) = (w_over_e0(&tiled, &cache, &map, p, 200_000), w_over_e0(&whole, &cache, &map, p, 200_000));
+            let ((m_t, v_t), (m_w, v_w)) =
+                (w_over_e0(&tiled, &cache, &map, p, 200_000), w_over_e0(&whole, &cache, &map, p, 200_000));
             eprintln!("{p}: E[w/E0] tiled {m_t:.4} (var {v_t:.4}), whole plane {m_w:.4} (var {v_w:.4})");
             // Within four standard errors (the whole-plane table's spread near the corner is
             // heavy-tailed), plus the pixel-centre approximation's 0.5%.
@@ -536,8 +571,11 @@ pub(crate) mod tests {
             Vec3::new(0.0, 1.0, 0.7),
         ];
         let indices = [[4u32, 5, 6], [4, 6, 7], [0, 1, 2], [0, 2, 3]];
-        let cache =
-            IrradianceCache::new(&map, [CacheMesh { class: PrimClass::Support, positions: &positions, indices: &indices }], None);
+        let cache = IrradianceCache::new(
+            &map,
+            [CacheMesh { class: PrimClass::Support, positions: &positions, indices: &indices }],
+            None,
+        );
         let per_plane = 2 * (map.width() * map.height() * 5 + 4096);
         let lights = SupportLights::with_budget(&cache, &map, per_plane);
         assert_eq!((cache.plane_count(), lights.guided_planes()), (2, 1));

@@ -14,10 +14,7 @@ pub enum WriteError {
 
 /// Write a file through a temporary name in the same folder, then rename it into place, so a
 /// failed or interrupted write never leaves a half-written file under the final name.
-pub fn write_atomically(
-    path: &Path,
-    write: impl FnOnce(&Path) -> Result<(), String>,
-) -> Result<(), WriteError> {
+pub fn write_atomically(path: &Path, write: impl FnOnce(&Path) -> Result<(), String>) -> Result<(), WriteError> {
     let err = |message: String| WriteError::Write { path: path.to_path_buf(), message };
     let tmp = temporary_for(path)?;
     let guard = Pending::register(&tmp);
@@ -54,7 +51,12 @@ fn rename_into_place(guard: Pending, tmp: &Path, path: &Path) -> Result<(), Writ
     rename_locked(guard, tmp, path, &mut list)
 }
 
-fn rename_locked(guard: Pending, tmp: &Path, path: &Path, list: &mut Vec<std::path::PathBuf>) -> Result<(), WriteError> {
+fn rename_locked(
+    guard: Pending,
+    tmp: &Path,
+    path: &Path,
+    list: &mut Vec<std::path::PathBuf>,
+) -> Result<(), WriteError> {
     guard.finish(list);
     std::fs::rename(tmp, path).map_err(|e| {
         let _ = std::fs::remove_file(tmp);
@@ -208,17 +210,25 @@ mod tests {
         let (a, b) = (dir.join("frame.exr"), dir.join("frame.png"));
         std::fs::write(&a, "old a").unwrap();
         std::fs::write(&b, "old b").unwrap();
-        let write = |path: &Path, text: &'static str| write_atomically(path, |tmp| std::fs::write(tmp, text).map_err(|e| e.to_string()));
+        let write = |path: &Path, text: &'static str| {
+            write_atomically(path, |tmp| std::fs::write(tmp, text).map_err(|e| e.to_string()))
+        };
         write_together(|| {
             write(&a, "new a")?;
             assert_eq!(std::fs::read_to_string(&a).unwrap(), "old a", "renamed before the group's end");
-            assert!(pending().iter().any(|p| p.starts_with(&dir)), "the temporary file is not among those a second Ctrl-C removes");
+            assert!(
+                pending().iter().any(|p| p.starts_with(&dir)),
+                "the temporary file is not among those a second Ctrl-C removes"
+            );
             write(&b, "new b")?;
             assert_eq!(std::fs::read_to_string(&b).unwrap(), "old b");
             Ok(())
         })
         .unwrap();
-        assert_eq!((std::fs::read_to_string(&a).unwrap(), std::fs::read_to_string(&b).unwrap()), ("new a".into(), "new b".into()));
+        assert_eq!(
+            (std::fs::read_to_string(&a).unwrap(), std::fs::read_to_string(&b).unwrap()),
+            ("new a".into(), "new b".into())
+        );
         let failed = write_together(|| {
             write(&a, "newer a")?;
             Err::<(), _>(WriteError::Write { path: b.clone(), message: "disk full".into() })

@@ -116,24 +116,32 @@ pub enum Mask {
     All,
     /// Pixels where `channel` (of the test image, else the reference) exceeds `threshold`;
     /// `invert` selects the others.
-    Channel { name: String, threshold: f32, invert: bool },
+    Channel {
+        name: String,
+        threshold: f32,
+        invert: bool,
+    },
     /// `[x0, y0, x1, y1)`.
     Region([usize; 4]),
 }
 
 /// Per-pixel selection for `mask`.
-pub fn mask_pixels(test: &Image, reference: &Image, reference_path: &Path, mask: &Mask) -> Result<Vec<bool>, CompareError> {
+pub fn mask_pixels(
+    test: &Image,
+    reference: &Image,
+    reference_path: &Path,
+    mask: &Mask,
+) -> Result<Vec<bool>, CompareError> {
     let n = test.width * test.height;
     let sel = match mask {
         Mask::All => vec![true; n],
         Mask::Channel { name, threshold, invert } => {
-            let c = test.channel(name).or_else(|| reference.channel(name)).ok_or_else(|| {
-                CompareError::NoMaskChannel {
+            let c =
+                test.channel(name).or_else(|| reference.channel(name)).ok_or_else(|| CompareError::NoMaskChannel {
                     name: name.clone(),
                     path: reference_path.to_path_buf(),
                     channels: reference.channel_names(),
-                }
-            })?;
+                })?;
             c.iter().map(|&v| (v > *threshold) != *invert).collect()
         }
         Mask::Region(r) => {
@@ -203,13 +211,8 @@ pub fn compare_files(test: &Path, reference: &Path, mask: &Mask) -> Result<(Metr
 
 /// A perceptually ordered colour ramp (black → blue → magenta → orange → yellow) for t in [0, 1].
 fn ramp(t: f32) -> [u8; 3] {
-    const STOPS: [[f32; 3]; 5] = [
-        [0.0, 0.0, 0.0],
-        [0.15, 0.1, 0.55],
-        [0.7, 0.15, 0.55],
-        [0.98, 0.5, 0.1],
-        [1.0, 1.0, 0.6],
-    ];
+    const STOPS: [[f32; 3]; 5] =
+        [[0.0, 0.0, 0.0], [0.15, 0.1, 0.55], [0.7, 0.15, 0.55], [0.98, 0.5, 0.1], [1.0, 1.0, 0.6]];
     let t = if t.is_finite() { t.clamp(0.0, 1.0) } else { 1.0 } * (STOPS.len() - 1) as f32;
     let i = (t as usize).min(STOPS.len() - 2);
     let f = t - i as f32;
@@ -219,7 +222,13 @@ fn ramp(t: f32) -> [u8; 3] {
 
 /// Write a false-colour PNG of the per-pixel relative error |a − b| / (|b| + 0.1), saturating at
 /// `scale`; pixels outside the mask are drawn dark grey.
-pub fn write_error_png(test: &Image, reference: &Image, select: &[bool], scale: f32, path: &Path) -> Result<(), CompareError> {
+pub fn write_error_png(
+    test: &Image,
+    reference: &Image,
+    select: &[bool],
+    scale: f32,
+    path: &Path,
+) -> Result<(), CompareError> {
     let bytes: Vec<u8> = test
         .rgb
         .iter()

@@ -11,8 +11,8 @@ use crate::output::atomic::{WriteError, write_atomically};
 
 /// The channels of the beauty EXR, in compositor naming (`layer.channel`).
 pub const EXR_CHANNELS: [&str; 18] = [
-    "R", "G", "B", "A", "Z", "N.X", "N.Y", "N.Z", "albedo.R", "albedo.G", "albedo.B", "shadow.Y",
-    "delta.R", "delta.G", "delta.B", "plate.R", "plate.G", "plate.B",
+    "R", "G", "B", "A", "Z", "N.X", "N.Y", "N.Z", "albedo.R", "albedo.G", "albedo.B", "shadow.Y", "delta.R", "delta.G",
+    "delta.B", "plate.R", "plate.G", "plate.B",
 ];
 
 /// Write the film as one multi-channel OpenEXR: beauty RGBA (A = synthetic coverage), Z
@@ -174,7 +174,8 @@ pub fn write_exr_channels(
 ) -> Result<(), WriteError> {
     use exr::prelude::*;
     // `Text` holds 8-bit characters: anything else becomes '?' rather than failing the write.
-    let ascii = |t: &str| Text::from(t.chars().map(|ch| if ch.is_ascii() { ch } else { '?' }).collect::<String>().as_str());
+    let ascii =
+        |t: &str| Text::from(t.chars().map(|ch| if ch.is_ascii() { ch } else { '?' }).collect::<String>().as_str());
     // No layer (part) name: Blender puts a part's name before its channels' names, and then finds
     // no Cryptomatte layer under the metadata's name.
     let mut attrs = LayerAttributes {
@@ -293,7 +294,17 @@ mod tests {
         let path = dir.join("h.exr");
         write_exr(&film, &path, &ExrOptions { half: true, ..Default::default() }).unwrap();
         let img = exr::prelude::read_all_flat_layers_from_file(&path).unwrap();
-        let ch = |n: &str| img.layer_data[0].channel_data.list.iter().find(|c| c.name.to_string() == n).unwrap().sample_data.values_as_f32().collect::<Vec<_>>();
+        let ch = |n: &str| {
+            img.layer_data[0]
+                .channel_data
+                .list
+                .iter()
+                .find(|c| c.name.to_string() == n)
+                .unwrap()
+                .sample_data
+                .values_as_f32()
+                .collect::<Vec<_>>()
+        };
         assert_eq!(ch("R")[0], HALF_MAX);
         assert_eq!(ch("delta.B")[0], -HALF_MAX);
         assert!(ch("G")[0].is_finite() && ch("G")[0] >= 0.0);
@@ -325,7 +336,8 @@ mod tests {
         }
         // Beauty only: R, G, B, A and nothing else.
         let beauty_path = dir.join("b.exr");
-        write_exr(&film, &beauty_path, &ExrOptions { passes: crate::scene::Passes::Beauty, ..Default::default() }).unwrap();
+        write_exr(&film, &beauty_path, &ExrOptions { passes: crate::scene::Passes::Beauty, ..Default::default() })
+            .unwrap();
         let img = exr::prelude::read_all_flat_layers_from_file(&beauty_path).unwrap();
         let mut names: Vec<String> = img.layer_data[0].channel_data.list.iter().map(|c| c.name.to_string()).collect();
         names.sort();

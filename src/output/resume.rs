@@ -23,12 +23,12 @@ use std::path::{Path, PathBuf};
 
 use glam::Vec3;
 
+use crate::core::checksum::Digest;
 use crate::image::cryptomatte::{IdCounts, SLOTS};
 use crate::image::film::{Film, PixelSum, Region};
-use crate::output::atomic::WriteError;
 use crate::image::light_passes::{self, LightSums};
+use crate::output::atomic::WriteError;
 use crate::render::Start;
-use crate::core::checksum::Digest;
 
 /// The file's first bytes.
 pub const MAGIC: &[u8; 16] = b"lightdepth-sums\n";
@@ -111,7 +111,13 @@ impl Provenance {
             }
         }
         if let Some((key, was)) = self.entries.iter().find(|(k, _)| !now.entries.iter().any(|(n, _)| n == k)) {
-            return Err(ResumeError::Differs { path: path.into(), key: key.clone(), was: was.clone(), now: "(none)".into(), hint: hint(key) });
+            return Err(ResumeError::Differs {
+                path: path.into(),
+                key: key.clone(),
+                was: was.clone(),
+                now: "(none)".into(),
+                hint: hint(key),
+            });
         }
         Ok(())
     }
@@ -443,7 +449,11 @@ pub fn read(path: &Path) -> Result<Option<Saved>, ResumeError> {
     let per_pixel = WORDS as u64 * 4 + with_ids as u64 * SLOTS as u64 * 8 + with_lights as u64 * LIGHT_WORDS as u64 * 4;
     let expected = pixels.checked_mul(per_pixel).and_then(|b| b.checked_add(header + 4)).unwrap_or(u64::MAX);
     if size != expected {
-        return Err(corrupt(format!("it is {size} bytes long, and a {}x{} region's sums take {expected}", x1 - x0, y1 - y0)));
+        return Err(corrupt(format!(
+            "it is {size} bytes long, and a {}x{} region's sums take {expected}",
+            x1 - x0,
+            y1 - y0
+        )));
     }
     let mut film = Film::new(width, height, region);
     let mut rays = vec![0u32; film.pixels.len()];

@@ -62,10 +62,19 @@ pub fn read_part(path: &Path) -> Result<Part, StitchError> {
     let (w, h) = (layer.size.width(), layer.size.height());
     let (fw, fh) = (display.size.width(), display.size.height());
     if dx < 0 || dy < 0 || dx as usize + w > fw || dy as usize + h > fh {
-        return Err(err(format!("its data window ({dx}, {dy}) {w}x{h} does not lie inside its {fw}x{fh} display window")));
+        return Err(err(format!(
+            "its data window ({dx}, {dy}) {w}x{h} does not lie inside its {fw}x{fh} display window"
+        )));
     }
-    let channels = layer.channel_data.list.iter().map(|c| (c.name.to_string(), c.sample_data.values_as_f32().collect())).collect();
-    let half = layer.channel_data.list.iter().filter(|c| matches!(c.sample_data, FlatSamples::F16(_))).map(|c| c.name.to_string()).collect();
+    let channels =
+        layer.channel_data.list.iter().map(|c| (c.name.to_string(), c.sample_data.values_as_f32().collect())).collect();
+    let half = layer
+        .channel_data
+        .list
+        .iter()
+        .filter(|c| matches!(c.sample_data, FlatSamples::F16(_)))
+        .map(|c| c.name.to_string())
+        .collect();
     let text = layer
         .attributes
         .other
@@ -238,18 +247,18 @@ pub fn write(s: &Stitched, path: &Path, exposure: f32, compression: ExrCompressi
     if let Some(m) = compression.refused_with_ids().filter(|_| s.text.keys().any(|k| k.starts_with("cryptomatte/"))) {
         return Err(StitchError::Mismatch(m));
     }
-    let list: SmallVec<[AnyChannel<FlatSamples>; 4]> =
-        s.channels
-            .iter()
-            .map(|(n, v)| {
-                let samples = if s.half.contains(n) {
-                    FlatSamples::F16(v.iter().map(|&x| half::f16::from_f32(x)).collect())
-                } else {
-                    FlatSamples::F32(v.clone())
-                };
-                AnyChannel::new(n.as_str(), samples)
-            })
-            .collect();
+    let list: SmallVec<[AnyChannel<FlatSamples>; 4]> = s
+        .channels
+        .iter()
+        .map(|(n, v)| {
+            let samples = if s.half.contains(n) {
+                FlatSamples::F16(v.iter().map(|&x| half::f16::from_f32(x)).collect())
+            } else {
+                FlatSamples::F32(v.clone())
+            };
+            AnyChannel::new(n.as_str(), samples)
+        })
+        .collect();
     let window = crate::output::exr::ExrWindow { frame: s.frame, origin: s.origin, size: s.size };
     let text: Vec<(String, String)> = s.text.iter().map(|(k, v)| (k.clone(), v.clone())).collect();
     let get = |n: &str| s.channels.get(n);

@@ -16,16 +16,16 @@ use glam::{Vec2, Vec3};
 use rayon::prelude::*;
 
 use crate::accel::{RayEngine, class_bits};
-use crate::scene::camera::{Camera, PreparedCamera};
+use crate::core::ray::Ray;
+use crate::core::visibility::PrimClass;
 use crate::image::cryptomatte::IdCounts;
-use crate::image::light_passes::LightSums;
 use crate::image::film::{Film, PixelSum, Region, SampleValue};
 use crate::image::filter::FilterSampler;
+use crate::image::light_passes::LightSums;
 use crate::method::integrator::{Counters, Integrator};
-use crate::core::ray::Ray;
-use crate::shading::sampler::{Sampler, SamplerKind};
+use crate::scene::camera::{Camera, PreparedCamera};
 use crate::scene::{AdaptiveSampling, Passes};
-use crate::core::visibility::PrimClass;
+use crate::shading::sampler::{Sampler, SamplerKind};
 
 /// What to render.
 pub struct RenderRequest<'a> {
@@ -86,7 +86,13 @@ const MAX_PASS: u32 = 16;
 /// leave the threads less to share: at the end of an adaptive render the last passes hold a
 /// few rows, and each takes a thread of its own while the others wait. `None` until work has
 /// been done since the mark.
-fn time_left(elapsed: Duration, mark: Option<Duration>, cost_done: f64, passes_left: &[(f64, f64)], limit: Option<Duration>) -> Option<Duration> {
+fn time_left(
+    elapsed: Duration,
+    mark: Option<Duration>,
+    cost_done: f64,
+    passes_left: &[(f64, f64)],
+    limit: Option<Duration>,
+) -> Option<Duration> {
     let window = elapsed.checked_sub(mark?)?.as_secs_f64();
     if !(cost_done > 0.0 && window > 0.0) {
         return None;
@@ -190,7 +196,14 @@ impl WorkLeft {
 /// pixels): every pixel takes every pass, or under adaptive sampling each pixel takes passes
 /// until the end of the one in which the render will find it converged by its own prediction
 /// ([`PixelSum::samples_needed`]; the noise is tested between passes).
-fn work_left(film: &Film, rays: &[u32], width: usize, adaptive: Option<AdaptiveSampling>, plan: &[u32], next: usize) -> WorkLeft {
+fn work_left(
+    film: &Film,
+    rays: &[u32],
+    width: usize,
+    adaptive: Option<AdaptiveSampling>,
+    plan: &[u32],
+    next: usize,
+) -> WorkLeft {
     let spp: u32 = plan.iter().sum();
     let sizes = plan.get(next..).unwrap_or_default().to_vec();
     let ends = pass_ends(spp);
@@ -313,7 +326,10 @@ fn render_row<E: RayEngine, const SPLIT: bool>(
         // start stopped at an earlier pass's start, converged, and stays so: its sums no longer
         // change. A resumed pixel inside the pass (an earlier render's samples per pixel ended
         // there) was not converged at its start, and takes its samples to the end.
-        if px.samples >= end || px.samples < start || (px.samples == start && req.adaptive.is_some_and(|a| px.converged(&a))) {
+        if px.samples >= end
+            || px.samples < start
+            || (px.samples == start && req.adaptive.is_some_and(|a| px.converged(&a)))
+        {
             continue;
         }
         // At most MAX_PASS: a pixel has at least the previous pass's end (see `render_from`).
@@ -351,7 +367,11 @@ fn render_row<E: RayEngine, const SPLIT: bool>(
         }
         if behind > 0 {
             c.closest_rays += behind as u64;
-            integrator.engine().intersect_coherent_among(&plate_rays[..behind], &mut plate_hits[..behind], REAL_CLASSES);
+            integrator.engine().intersect_coherent_among(
+                &plate_rays[..behind],
+                &mut plate_hits[..behind],
+                REAL_CLASSES,
+            );
         }
         for k in 0..n as usize {
             let value = match samplers[k].as_mut() {
@@ -427,7 +447,11 @@ pub struct Start {
 /// that ends above it, the samples from its count up to that end (at most a pass's size, as the
 /// pass before ended at or below its count). `start` must be of `req`'s region (else it is
 /// ignored and the render starts afresh).
-pub fn render_from<E: RayEngine>(integrator: &Integrator<'_, E>, req: &RenderRequest<'_>, start_from: Option<Start>) -> RenderOutcome {
+pub fn render_from<E: RayEngine>(
+    integrator: &Integrator<'_, E>,
+    req: &RenderRequest<'_>,
+    start_from: Option<Start>,
+) -> RenderOutcome {
     render_with_checkpoints(integrator, req, start_from, None)
 }
 
@@ -451,7 +475,15 @@ pub fn render_with_checkpoints<E: RayEngine>(
     let start = Instant::now();
     let region = req.region;
     let (mut film, mut rays) = match start_from {
-        Some(s) if s.film.region == region && s.film.width == req.width && s.film.height == req.height && s.rays.len() == s.film.pixels.len() && s.film.pixels.len() == region.pixel_count() => (s.film, s.rays),
+        Some(s)
+            if s.film.region == region
+                && s.film.width == req.width
+                && s.film.height == req.height
+                && s.rays.len() == s.film.pixels.len()
+                && s.film.pixels.len() == region.pixel_count() =>
+        {
+            (s.film, s.rays)
+        }
         _ => {
             let film = Film::new(req.width, req.height, region);
             let rays = vec![0u32; film.pixels.len()];
@@ -505,7 +537,12 @@ pub fn render_with_checkpoints<E: RayEngine>(
         // Each row's ID counts and light-pass sums, if they are kept.
         let id_rows = rows_of(&mut film.ids, width, region.height());
         let light_rows = rows_of(&mut film.lights, width, region.height());
-        let rows = film.pixels.par_chunks_mut(width.max(1)).zip(rays.par_chunks_mut(width.max(1))).zip(id_rows).zip(light_rows);
+        let rows = film
+            .pixels
+            .par_chunks_mut(width.max(1))
+            .zip(rays.par_chunks_mut(width.max(1)))
+            .zip(id_rows)
+            .zip(light_rows);
         rows.enumerate().for_each(|(row, (((pixels, rays), ids), lights))| {
             if stop.load(Ordering::Relaxed) {
                 return;
@@ -526,7 +563,11 @@ pub fn render_with_checkpoints<E: RayEngine>(
                 took.store(true, Ordering::Relaxed);
             }
             if warmed {
-                costs.add(y as usize - region.y0 as usize, t0.elapsed().as_nanos() as u64, c.closest_rays + c.shadow_rays);
+                costs.add(
+                    y as usize - region.y0 as usize,
+                    t0.elapsed().as_nanos() as u64,
+                    c.closest_rays + c.shadow_rays,
+                );
             }
             closest.fetch_add(c.closest_rays, Ordering::Relaxed);
             shadow.fetch_add(c.shadow_rays, Ordering::Relaxed);
@@ -575,8 +616,10 @@ pub fn render_with_checkpoints<E: RayEngine>(
             // Plain lines (no terminal: a log, a farm's job output): the first and last pass,
             // and between them at most one line per PROGRESS_INTERVAL, so a long render does
             // not write hundreds of lines. The bar's message is updated after every pass.
-            let line_due = last || (took.load(Ordering::Relaxed) && last_line.is_none_or(|t| t.elapsed() >= PROGRESS_INTERVAL));
-            let work = (!last && (bar.is_some() || line_due)).then(|| work_left(&film, &rays, width, req.adaptive, &plan, pass_index + 1));
+            let line_due =
+                last || (took.load(Ordering::Relaxed) && last_line.is_none_or(|t| t.elapsed() >= PROGRESS_INTERVAL));
+            let work = (!last && (bar.is_some() || line_due))
+                .then(|| work_left(&film, &rays, width, req.adaptive, &plan, pass_index + 1));
             let to_go = work.as_ref().map(|w| w.samples);
             let left = work.and_then(|w| {
                 let (done, rates) = costs.done_and_rates();

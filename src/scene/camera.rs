@@ -16,9 +16,9 @@
 
 use glam::{Quat, Vec2, Vec3};
 
+use crate::core::ray::Ray;
 use crate::core::sampling::concentric_disk;
 use crate::map::equirect::{safe_normalize, uv_to_dir};
-use crate::core::ray::Ray;
 
 /// A projection and its placement.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -134,7 +134,10 @@ impl ThinLens {
             return Some(format!("aperture radius = {}: expected a finite number > 0", self.radius));
         }
         if !(Self::MIN_FOCUS..=Self::MAX_FOCUS).contains(&self.focus_distance) {
-            return Some(format!("focus_distance = {}: expected a distance from 1e-6 to 1e10 scene units", self.focus_distance));
+            return Some(format!(
+                "focus_distance = {}: expected a distance from 1e-6 to 1e10 scene units",
+                self.focus_distance
+            ));
         }
         if self.radius > self.focus_distance {
             return Some(format!(
@@ -209,9 +212,9 @@ impl Camera {
     /// Where rays start.
     pub fn position(&self) -> Vec3 {
         match *self {
-            Camera::Perspective { position, .. } | Camera::Equirect { position, .. } | Camera::Fisheye { position, .. } => {
-                position
-            }
+            Camera::Perspective { position, .. }
+            | Camera::Equirect { position, .. }
+            | Camera::Fisheye { position, .. } => position,
         }
     }
 
@@ -248,7 +251,10 @@ impl Camera {
             Camera::Perspective { position, look_at, up, fov_deg, lens, .. } => {
                 view(position, look_at, up)?;
                 if !(MIN_FOV..=MAX_PERSPECTIVE_FOV).contains(&fov_deg) {
-                    return Err((CameraPart::Fov, format!("fov = {fov_deg}: expected degrees from {MIN_FOV} to {MAX_PERSPECTIVE_FOV}")));
+                    return Err((
+                        CameraPart::Fov,
+                        format!("fov = {fov_deg}: expected degrees from {MIN_FOV} to {MAX_PERSPECTIVE_FOV}"),
+                    ));
                 }
                 match lens.and_then(|l| l.problem()) {
                     Some(p) => Err((CameraPart::Lens, p)),
@@ -268,7 +274,12 @@ impl Camera {
                     }
                     let (a, b) = (s.pole_merge_from, s.pole_merge_to);
                     if !(a >= 0.0 && a < b && b <= 90.0) {
-                        return Err((CameraPart::PoleMerge, format!("pole_merge = [{a}, {b}]: expected elevations in degrees with 0 <= from < to <= 90")));
+                        return Err((
+                            CameraPart::PoleMerge,
+                            format!(
+                                "pole_merge = [{a}, {b}]: expected elevations in degrees with 0 <= from < to <= 90"
+                            ),
+                        ));
                     }
                 }
                 Ok(())
@@ -335,12 +346,29 @@ impl Camera {
 #[derive(Clone, Copy, Debug)]
 enum Projection {
     /// Forward, and right/up scaled by the image-plane half extents at distance 1.
-    Perspective { f: Vec3, r: Vec3, u: Vec3 },
-    Equirect { orientation: Quat },
+    Perspective {
+        f: Vec3,
+        r: Vec3,
+        u: Vec3,
+    },
+    Equirect {
+        orientation: Quat,
+    },
     /// Omni-directional stereo: the eye(s), half the interocular distance and the pole-merge
     /// elevations in radians.
-    Stereo { orientation: Quat, layout: StereoLayout, half_ipd: f32, merge_from: f32, merge_to: f32 },
-    Fisheye { f: Vec3, r: Vec3, u: Vec3, half_fov: f32 },
+    Stereo {
+        orientation: Quat,
+        layout: StereoLayout,
+        half_ipd: f32,
+        merge_from: f32,
+        merge_to: f32,
+    },
+    Fisheye {
+        f: Vec3,
+        r: Vec3,
+        u: Vec3,
+        half_fov: f32,
+    },
 }
 
 /// A thin lens in world space: the aperture's right and up half axes, and the focus distance.
@@ -530,7 +558,8 @@ mod tests {
         let pin = Camera::perspective(Vec3::new(0.3, -2.0, 1.0), Vec3::new(1.3, 0.0, 1.5), Vec3::Z, 40.0).prepare(1.5);
         assert!(!pin.has_lens());
         for film in [Vec2::splat(0.5), Vec2::new(0.0, 1.0), Vec2::new(0.8, 0.3)] {
-            let (a, b) = (lens.generate_ray(film, Vec2::splat(0.5)).unwrap(), pin.generate_ray(film, Vec2::splat(0.1)).unwrap());
+            let (a, b) =
+                (lens.generate_ray(film, Vec2::splat(0.5)).unwrap(), pin.generate_ray(film, Vec2::splat(0.1)).unwrap());
             assert_eq!(a.org, b.org);
             assert!((a.dir - b.dir).length() < 1e-6, "{film}: {} against {}", a.dir, b.dir);
         }
@@ -567,7 +596,10 @@ mod tests {
             lens: None,
         };
         for aspect in [16.0f32 / 9.0, 1.0, 9.0 / 16.0] {
-            let (left, top) = (auto.generate_ray(Vec2::new(0.0, 0.5), aspect).unwrap().dir, auto.generate_ray(Vec2::new(0.5, 0.0), aspect).unwrap().dir);
+            let (left, top) = (
+                auto.generate_ray(Vec2::new(0.0, 0.5), aspect).unwrap().dir,
+                auto.generate_ray(Vec2::new(0.5, 0.0), aspect).unwrap().dir,
+            );
             let larger = if aspect >= 1.0 { left.y / left.x } else { top.z / top.x };
             assert!((larger - 18.0 / 50.0).abs() < 1e-5, "{aspect}: {left} {top}");
         }
@@ -593,7 +625,12 @@ mod tests {
         // An aperture wider than the focus distance, and a focus beyond 1e10, are no lens's.
         assert!(lens(6.0, 5.0).validate().unwrap_err().contains("at most the focus distance, 5"));
         assert!(lens(5.0, 5.0).validate().is_ok());
-        assert!(lens(0.1, 1e11).validate().unwrap_err().contains("focus_distance = 100000000000: expected a distance from 1e-6 to 1e10"));
+        assert!(
+            lens(0.1, 1e11)
+                .validate()
+                .unwrap_err()
+                .contains("focus_distance = 100000000000: expected a distance from 1e-6 to 1e10")
+        );
         assert!(lens(1e-7, 1e-6).validate().is_ok() && lens(1e-8, 1e-7).validate().is_err());
         // Whatever the lens sample, a ray is finite or absent.
         let cam = lens(0.1, 1e-30).prepare(1.0);

@@ -74,7 +74,10 @@ impl<'de> Deserialize<'de> for Scale {
     fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
         // Same shape as a colour: one number or three.
         Color::deserialize(d).map(|c| Scale(c.0)).map_err(|e: D::Error| {
-            de::Error::custom(e.to_string().replace("a colour: [r, g, b] or a single number for grey", "a scale: one number or [x, y, z]"))
+            de::Error::custom(
+                e.to_string()
+                    .replace("a colour: [r, g, b] or a single number for grey", "a scale: one number or [x, y, z]"),
+            )
         })
     }
 }

@@ -105,7 +105,10 @@ impl Material {
             Material::Mirror { reflectance } => rgb01("reflectance", reflectance),
             Material::Emissive { radiance, albedo, .. } => {
                 if !(radiance.is_finite() && radiance.min_element() >= 0.0 && radiance.max_element() <= MAX_RADIANCE) {
-                    return Err(("radiance", format!("radiance = {radiance}: expected components in [0, {MAX_RADIANCE:e}]")));
+                    return Err((
+                        "radiance",
+                        format!("radiance = {radiance}: expected components in [0, {MAX_RADIANCE:e}]"),
+                    ));
                 }
                 rgb01("albedo", albedo)
             }
@@ -162,9 +165,10 @@ impl FromStr for ConductorPreset {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, String> {
         let s2 = if s == "aluminum" { "aluminium" } else { s };
-        ConductorPreset::ALL.into_iter().find(|p| p.name() == s2).ok_or_else(|| {
-            format!("unknown conductor preset '{s}': expected one of gold, silver, copper, aluminium")
-        })
+        ConductorPreset::ALL
+            .into_iter()
+            .find(|p| p.name() == s2)
+            .ok_or_else(|| format!("unknown conductor preset '{s}': expected one of gold, silver, copper, aluminium"))
     }
 }
 
@@ -203,8 +207,12 @@ mod tests {
         assert!(Material::Dielectric { ior: 1.5, roughness: f32::NAN }.validate().is_err());
         assert!(Material::Dielectric { ior: 1.5, roughness: 0.3 }.validate().is_ok());
         assert!(Material::Conductor { eta: Vec3::ONE, k: Vec3::ONE, roughness: f32::NAN }.validate().is_err());
-        assert!(Material::Emissive { radiance: Vec3::splat(10.0), albedo: Vec3::ZERO, two_sided: true }.validate().is_ok());
-        let e = |r: f32| Material::Emissive { radiance: Vec3::new(1.0, r, 1.0), albedo: Vec3::ZERO, two_sided: true }.validate();
+        assert!(
+            Material::Emissive { radiance: Vec3::splat(10.0), albedo: Vec3::ZERO, two_sided: true }.validate().is_ok()
+        );
+        let e = |r: f32| {
+            Material::Emissive { radiance: Vec3::new(1.0, r, 1.0), albedo: Vec3::ZERO, two_sided: true }.validate()
+        };
         assert!(e(MAX_RADIANCE).is_ok());
         // Finite, but its samples' sums overflow the film (Inf pixels).
         for bad in [3e38, 1e17, f32::INFINITY, f32::NAN, -1.0] {

@@ -119,10 +119,7 @@ impl RawMesh {
         }
         let n = self.positions.len();
         if let Some(t) = self.indices.iter().position(|tri| tri.iter().any(|&i| i as usize >= n)) {
-            return Err(format!(
-                "triangle {t} has vertex index out of range: {:?} with {n} vertices",
-                self.indices[t]
-            ));
+            return Err(format!("triangle {t} has vertex index out of range: {:?} with {n} vertices", self.indices[t]));
         }
         if self.indices.is_empty() {
             return Err("has no triangles".into());
@@ -314,7 +311,10 @@ impl<R: BufRead> TobjInput<R> {
 /// or `+`, and only a line with one (also one with a negative reference) is looked at closer.
 fn may_hold_index_0(line: &[u8]) -> bool {
     let Some(after) = line.get(1..) else { return false };
-    let suspect = line.iter().zip(after).fold(0u8, |found, (&a, &b)| found | u8::from((a == b'/') & ((b == b'0') | (b == b'-') | (b == b'+'))));
+    let suspect = line
+        .iter()
+        .zip(after)
+        .fold(0u8, |found, (&a, &b)| found | u8::from((a == b'/') & ((b == b'0') | (b == b'-') | (b == b'+'))));
     suspect != 0
         && line.iter().enumerate().any(|(i, &b)| {
             b == b'/'
@@ -384,9 +384,12 @@ fn load_obj(path: &Path) -> Result<RawMesh, FileError> {
         let n = positions.len();
         let normals = (m.normals.len() == 3 * n && n > 0)
             .then(|| m.normals.chunks_exact(3).map(|c| Vec3::new(c[0], c[1], c[2])).collect());
-        let uvs = (m.texcoords.len() == 2 * n && n > 0).then(|| m.texcoords.chunks_exact(2).map(|c| Vec2::new(c[0], c[1])).collect());
+        let uvs = (m.texcoords.len() == 2 * n && n > 0)
+            .then(|| m.texcoords.chunks_exact(2).map(|c| Vec2::new(c[0], c[1])).collect());
         if m.indices.len() % 3 != 0 {
-            return Err(format!("OBJ object '{}' has {} indices, not a multiple of 3", model.name, m.indices.len()).into());
+            return Err(
+                format!("OBJ object '{}' has {} indices, not a multiple of 3", model.name, m.indices.len()).into()
+            );
         }
         let indices = m.indices.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
         out.append(RawMesh { positions, normals, uvs, indices });
@@ -477,7 +480,11 @@ fn load_ply<R: BufRead, A: BufRead>(r: R, again: impl FnOnce() -> Option<A>) -> 
                 _ => return Err(format!("PLY face {fi}: vertex_indices is not a list of integers").into()),
             };
             if let Some(&i) = idx.iter().find(|&&i| !(0..n as i64).contains(&i)) {
-                let range = if n == 0 { "none, the file has no vertices".to_string() } else { format!("0 to {} (the file has {n} vertices)", n - 1) };
+                let range = if n == 0 {
+                    "none, the file has no vertices".to_string()
+                } else {
+                    format!("0 to {} (the file has {n} vertices)", n - 1)
+                };
                 let message = format!("face {fi}: vertex index {i} is out of range: expected {range}");
                 return Err(FileError { line: places.line_of("face", fi), message });
             }
@@ -493,11 +500,21 @@ fn load_ply<R: BufRead, A: BufRead>(r: R, again: impl FnOnce() -> Option<A>) -> 
 /// gltf crate's readers assume a valid file: a byteStride shorter than an element panics in
 /// them, an index accessor of floats reaches an `unreachable!`, a VEC2 position is read as VEC3
 /// (other bytes), and an accessor that overruns its view reads as absent.
-fn check_accessor(a: &gltf::Accessor, what: &str, dims: gltf::accessor::Dimensions, types: &[gltf::accessor::DataType]) -> Result<(), String> {
+fn check_accessor(
+    a: &gltf::Accessor,
+    what: &str,
+    dims: gltf::accessor::Dimensions,
+    types: &[gltf::accessor::DataType],
+) -> Result<(), String> {
     let at = format!("accessor {} ({what})", a.index());
     if a.dimensions() != dims || !types.contains(&a.data_type()) {
         let types: Vec<String> = types.iter().map(|t| format!("{t:?}")).collect();
-        return Err(format!("{at} holds {:?} of {:?}: expected {dims:?} of {}", a.dimensions(), a.data_type(), types.join(" or ")));
+        return Err(format!(
+            "{at} holds {:?} of {:?}: expected {dims:?} of {}",
+            a.dimensions(),
+            a.data_type(),
+            types.join(" or ")
+        ));
     }
     if a.count() == 0 {
         return Err(format!("{at} has no elements"));
@@ -506,7 +523,10 @@ fn check_accessor(a: &gltf::Accessor, what: &str, dims: gltf::accessor::Dimensio
     let fits = |view: gltf::buffer::View, offset: usize, count: usize, size: usize, role: &str| -> Result<(), String> {
         let stride = view.stride().unwrap_or(size);
         if stride < size {
-            return Err(format!("{at}: {role}buffer view {} has byteStride {stride}, less than its {size}-byte elements", view.index()));
+            return Err(format!(
+                "{at}: {role}buffer view {} has byteStride {stride}, less than its {size}-byte elements",
+                view.index()
+            ));
         }
         let end = view.offset() as u128 + view.length() as u128;
         if end > view.buffer().length() as u128 {
@@ -533,7 +553,13 @@ fn check_accessor(a: &gltf::Accessor, what: &str, dims: gltf::accessor::Dimensio
     if let Some(sparse) = a.sparse() {
         let n = sparse.count();
         if n > 0 {
-            fits(sparse.indices().view(), sparse.indices().offset(), n, sparse.indices().index_type().size(), "sparse indices: ")?;
+            fits(
+                sparse.indices().view(),
+                sparse.indices().offset(),
+                n,
+                sparse.indices().index_type().size(),
+                "sparse indices: ",
+            )?;
             fits(sparse.values().view(), sparse.values().offset(), n, a.size(), "sparse values: ")?;
         }
     }
@@ -544,7 +570,8 @@ fn load_gltf(path: &Path) -> Result<RawMesh, String> {
     // Parsed without validation first: the crate's validation indexes the accessor list with a
     // primitive's POSITION index unchecked (a panic on an index past the list).
     let bytes = std::fs::read(path).map_err(|e| format!("cannot read glTF: {e}"))?;
-    let gltf::Gltf { document, blob } = gltf::Gltf::from_slice_without_validation(&bytes).map_err(|e| format!("cannot read glTF: {e}"))?;
+    let gltf::Gltf { document, blob } =
+        gltf::Gltf::from_slice_without_validation(&bytes).map_err(|e| format!("cannot read glTF: {e}"))?;
     let json = document.into_json();
     for (mi, mesh) in json.meshes.iter().enumerate() {
         for (pi, prim) in mesh.primitives.iter().enumerate() {
@@ -592,7 +619,8 @@ fn load_gltf(path: &Path) -> Result<RawMesh, String> {
                 {
                     use gltf::Semantic;
                     use gltf::accessor::{DataType as T, Dimensions as D};
-                    let mesh_at = |e: String| format!("glTF mesh '{}' (mesh {}): {e}", mesh.name().unwrap_or("?"), mesh.index());
+                    let mesh_at =
+                        |e: String| format!("glTF mesh '{}' (mesh {}): {e}", mesh.name().unwrap_or("?"), mesh.index());
                     let position = prim.get(&Semantic::Positions);
                     for (accessor, what, dims, types) in [
                         (position, "POSITION", D::Vec3, &[T::F32][..]),
@@ -608,13 +636,16 @@ fn load_gltf(path: &Path) -> Result<RawMesh, String> {
                 let reader = prim.reader(|b| buffers.get(b.index()).map(|d| &d.0[..]));
                 let positions: Vec<Vec3> = reader
                     .read_positions()
-                    .ok_or_else(|| format!("glTF mesh '{}' has a primitive without positions", mesh.name().unwrap_or("?")))?
+                    .ok_or_else(|| {
+                        format!("glTF mesh '{}' has a primitive without positions", mesh.name().unwrap_or("?"))
+                    })?
                     .map(Vec3::from)
                     .collect();
                 let normals = reader.read_normals().map(|it| it.map(Vec3::from).collect());
                 // glTF puts the texture origin at the image's top-left; lightdepth, as OBJ and
                 // Blender, at its bottom-left.
-                let uvs = reader.read_tex_coords(0).map(|it| it.into_f32().map(|[u, v]| Vec2::new(u, 1.0 - v)).collect());
+                let uvs =
+                    reader.read_tex_coords(0).map(|it| it.into_f32().map(|[u, v]| Vec2::new(u, 1.0 - v)).collect());
                 let flat: Vec<u32> = match reader.read_indices() {
                     Some(it) => it.into_u32().collect(),
                     None => (0..positions.len() as u32).collect(),

@@ -30,15 +30,21 @@ use glam::{Vec2, Vec3};
 use toml::Spanned;
 
 use crate::accel::MeshInput;
-use crate::scene::camera::{Camera, CameraPart, FovAxis, MAX_PERSPECTIVE_FOV, MIN_FOV, NamedCamera, Stereo, StereoLayout, ThinLens, fov_from_focal_length};
+use crate::core::visibility::PrimClass;
 use crate::map::{LightDepthMap, MapError, MapSpec, MapTransform, Up, euler_xyz_deg};
+use crate::scene::camera::{
+    Camera, CameraPart, FovAxis, MAX_PERSPECTIVE_FOV, MIN_FOV, NamedCamera, Stereo, StereoLayout, ThinLens,
+    fov_from_focal_length,
+};
 use crate::scene::material::{ConductorPreset, Material};
 use crate::scene::texture::Texture;
-use crate::core::visibility::PrimClass;
 
 pub use mesh::{MeshTransform, RawMesh};
 pub use mesh_error::FileError;
-pub use settings::{MAX_FRAME_SIDE, AdaptiveSampling, ExrCompression, LightPatches, Lighting, Passes, PixelFilter, RenderSettings, SamplerKind, SupportBounce, SupportEstimator};
+pub use settings::{
+    AdaptiveSampling, ExrCompression, LightPatches, Lighting, MAX_FRAME_SIDE, Passes, PixelFilter, RenderSettings,
+    SamplerKind, SupportBounce, SupportEstimator,
+};
 
 /// A triangle mesh in world space.
 #[derive(Clone, Debug, PartialEq)]
@@ -134,8 +140,17 @@ impl Ctx<'_> {
     /// An error about a field of the table at `table`, for the thing `what` it defines ("mesh
     /// 'floor'"): at the field (`Some`: where it is written), or at the table (`None`: a field
     /// that is missing, or the table as a whole).
-    fn field_error(&self, what: &str, table: &Range<usize>, field: Option<Range<usize>>, message: String) -> SceneError {
-        SceneError::Invalid { location: self.at(field.unwrap_or_else(|| table.clone())), message: format!("{what}: {message}") }
+    fn field_error(
+        &self,
+        what: &str,
+        table: &Range<usize>,
+        field: Option<Range<usize>>,
+        message: String,
+    ) -> SceneError {
+        SceneError::Invalid {
+            location: self.at(field.unwrap_or_else(|| table.clone())),
+            message: format!("{what}: {message}"),
+        }
     }
 
     fn err_file<T>(&self, message: impl Into<String>) -> Result<T, SceneError> {
@@ -153,7 +168,13 @@ impl Ctx<'_> {
         let resolved = self.resolve(written.get_ref());
         if !resolved.is_file() {
             let folder = resolved.is_dir();
-            return Err(SceneError::MissingFile { location: self.at(written.span()), what, written: written.get_ref().clone(), resolved, folder });
+            return Err(SceneError::MissingFile {
+                location: self.at(written.span()),
+                what,
+                written: written.get_ref().clone(),
+                resolved,
+                folder,
+            });
         }
         Ok(resolved)
     }
@@ -198,12 +219,24 @@ impl Scene {
         }
 
         // Names first, so that a duplicate is reported before any mesh file is read.
-        let named = |name: String, written: &Option<Spanned<String>>, table| Named { name, written: written.as_ref().map(|n| n.span()), table };
-        let mesh_names: Vec<_> =
-            raw.mesh.iter().enumerate().map(|(i, m)| named(mesh_name(m.get_ref(), i), &m.get_ref().name, m.span())).collect();
+        let named = |name: String, written: &Option<Spanned<String>>, table| Named {
+            name,
+            written: written.as_ref().map(|n| n.span()),
+            table,
+        };
+        let mesh_names: Vec<_> = raw
+            .mesh
+            .iter()
+            .enumerate()
+            .map(|(i, m)| named(mesh_name(m.get_ref(), i), &m.get_ref().name, m.span()))
+            .collect();
         unique_names(&ctx, "mesh", &mesh_names)?;
-        let camera_names: Vec<_> =
-            raw.camera.iter().enumerate().map(|(i, c)| named(camera_name(c.get_ref(), i), &c.get_ref().name, c.span())).collect();
+        let camera_names: Vec<_> = raw
+            .camera
+            .iter()
+            .enumerate()
+            .map(|(i, c)| named(camera_name(c.get_ref(), i), &c.get_ref().name, c.span()))
+            .collect();
         unique_names(&ctx, "camera", &camera_names)?;
 
         let mut meshes = Vec::new();
@@ -333,7 +366,10 @@ fn render_settings(ctx: &Ctx<'_>, r: file::RenderTable) -> Result<RenderSettings
             s.adaptive = Some(AdaptiveSampling { threshold, min_spp });
         }
         (None, Some(_)) => {
-            return ctx.err_at(span(min), "[render] adaptive_min_spp needs noise_threshold (adaptive sampling is off without it)");
+            return ctx.err_at(
+                span(min),
+                "[render] adaptive_min_spp needs noise_threshold (adaptive sampling is off without it)",
+            );
         }
         (None, None) => {}
     }
@@ -346,19 +382,29 @@ fn render_settings(ctx: &Ctx<'_>, r: file::RenderTable) -> Result<RenderSettings
         }
     }
     if let Some(c) = s.clamp_indirect
-        && !(c.is_finite() && c > 0.0) {
-            return ctx.err_at(span(&r.clamp_indirect), format!("[render] clamp_indirect = {c}: expected a finite number > 0 (omit it for no clamp)"));
-        }
+        && !(c.is_finite() && c > 0.0)
+    {
+        return ctx.err_at(
+            span(&r.clamp_indirect),
+            format!("[render] clamp_indirect = {c}: expected a finite number > 0 (omit it for no clamp)"),
+        );
+    }
     if let Some(c) = s.caustic_roughness
-        && !(c.is_finite() && c > 0.0 && c <= 1.0) {
-            return ctx.err_at(
-                span(&r.caustic_roughness),
-                format!("[render] caustic_roughness = {c}: expected a roughness in (0, 1] (omit it for exact specular caustics)"),
-            );
-        }
+        && !(c.is_finite() && c > 0.0 && c <= 1.0)
+    {
+        return ctx.err_at(
+            span(&r.caustic_roughness),
+            format!(
+                "[render] caustic_roughness = {c}: expected a roughness in (0, 1] (omit it for exact specular caustics)"
+            ),
+        );
+    }
     if let Some(rad) = value(&r.filter_radius) {
         if !(rad.is_finite() && (0.5..=16.0).contains(&rad)) {
-            return ctx.err_at(span(&r.filter_radius), format!("[render] filter_radius = {rad}: expected pixels in [0.5, 16]"));
+            return ctx.err_at(
+                span(&r.filter_radius),
+                format!("[render] filter_radius = {rad}: expected pixels in [0.5, 16]"),
+            );
         }
         s.filter = s.filter.with_radius(rad);
     }
@@ -397,15 +443,21 @@ fn map_spec(ctx: &Ctx<'_>, m: file::MapTable) -> Result<MapSpec, SceneError> {
     }
     let scale = value(&m.scale).unwrap_or(1.0);
     if !(scale.is_finite() && scale > 0.0) {
-        return ctx.err_at(span(&m.scale), format!("[map] scale = {scale}: expected a finite number > 0 (world units per map unit)"));
+        return ctx.err_at(
+            span(&m.scale),
+            format!("[map] scale = {scale}: expected a finite number > 0 (world units per map unit)"),
+        );
     }
     let transform = MapTransform::new(origin, rotation, scale, m.up.map_or(Up::Z, |u| u.0));
-    transform.validate().map_err(|e| SceneError::Invalid { location: ctx.file.display().to_string(), message: format!("[map] {e}") })?;
+    transform
+        .validate()
+        .map_err(|e| SceneError::Invalid { location: ctx.file.display().to_string(), message: format!("[map] {e}") })?;
     let far = value(&m.far);
     if let Some(f) = far
-        && !(f > 0.0) {
-            return ctx.err_at(span(&m.far), format!("[map] far = {f}: expected a distance > 0 (map units)"));
-        }
+        && !(f > 0.0)
+    {
+        return ctx.err_at(span(&m.far), format!("[map] far = {f}: expected a distance > 0 (map units)"));
+    }
     let intensity = value(&m.intensity).unwrap_or(1.0);
     if !(intensity.is_finite() && intensity >= 0.0) {
         return ctx.err_at(span(&m.intensity), format!("[map] intensity = {intensity}: expected a finite number >= 0"));
@@ -431,13 +483,22 @@ impl Textures {
     /// The index of the texture `written` (a path as the scene file gives it), loading it on
     /// first use. `albedo` is the factor it will be multiplied by, to check the product is a
     /// reflectance.
-    fn albedo(&mut self, ctx: &Ctx<'_>, material: &str, written: &Spanned<String>, albedo: Vec3) -> Result<u32, SceneError> {
+    fn albedo(
+        &mut self,
+        ctx: &Ctx<'_>,
+        material: &str,
+        written: &Spanned<String>,
+        albedo: Vec3,
+    ) -> Result<u32, SceneError> {
         let resolved = ctx.existing_file(written, "texture")?;
         let index = match self.by_path.get(&resolved) {
             Some(&i) => i,
             None => {
                 let t = Texture::load(&resolved).or_else(|e| {
-                    ctx.err(written.span(), format!("material '{name}': albedo_texture '{}': {e}", resolved.display(), name = material))
+                    ctx.err(
+                        written.span(),
+                        format!("material '{name}': albedo_texture '{}': {e}", resolved.display(), name = material),
+                    )
                 })?;
                 self.list.push(Arc::new(t));
                 self.by_path.insert(resolved.clone(), self.list.len() as u32 - 1);
@@ -459,7 +520,13 @@ impl Textures {
     }
 }
 
-fn material(ctx: &Ctx<'_>, name: &str, m: file::MaterialTable, table: Range<usize>, textures: &mut Textures) -> Result<Material, SceneError> {
+fn material(
+    ctx: &Ctx<'_>,
+    name: &str,
+    m: file::MaterialTable,
+    table: Range<usize>,
+    textures: &mut Textures,
+) -> Result<Material, SceneError> {
     // Each message is at the field it is about (`file:line:column`), one about a missing field
     // at the table.
     let what = format!("material '{name}'");
@@ -485,11 +552,17 @@ fn material(ctx: &Ctx<'_>, name: &str, m: file::MaterialTable, table: Range<usiz
         "mirror" => &["reflectance"],
         "emissive" => &["radiance", "strength", "albedo", "two_sided"],
         _ => {
-            return Err(bad(Some(m.ty.span()), format!("unknown type '{ty}': expected one of {}", Material::TYPES.join(", "))));
+            return Err(bad(
+                Some(m.ty.span()),
+                format!("unknown type '{ty}': expected one of {}", Material::TYPES.join(", ")),
+            ));
         }
     };
     if let Some((field, at)) = first_not_taken(&written, allowed) {
-        return Err(bad(Some(at), format!("'{field}' does not apply to type '{ty}' (it takes: {})", allowed.join(", "))));
+        return Err(bad(
+            Some(at),
+            format!("'{field}' does not apply to type '{ty}' (it takes: {})", allowed.join(", ")),
+        ));
     }
     let c = |x: &Option<Spanned<file::Color>>, d: f32| value(x).map_or(Vec3::splat(d), |c| v3(c.0));
     let mat = match ty {
@@ -510,7 +583,11 @@ fn material(ctx: &Ctx<'_>, name: &str, m: file::MaterialTable, table: Range<usiz
                 None => match (value(&m.eta), value(&m.k)) {
                     (Some(e), Some(k)) => (v3(e.0), v3(k.0)),
                     _ => {
-                        return Err(bad(None, "a conductor needs preset = \"gold\" (or silver, copper, aluminium) or both eta and k".into()));
+                        return Err(bad(
+                            None,
+                            "a conductor needs preset = \"gold\" (or silver, copper, aluminium) or both eta and k"
+                                .into(),
+                        ));
                     }
                 },
             };
@@ -518,7 +595,9 @@ fn material(ctx: &Ctx<'_>, name: &str, m: file::MaterialTable, table: Range<usiz
             let k = value(&m.k).map_or(k, |x| v3(x.0));
             Material::Conductor { eta, k, roughness: value(&m.roughness).unwrap_or(0.0) }
         }
-        "dielectric" => Material::Dielectric { ior: value(&m.ior).unwrap_or(1.5), roughness: value(&m.roughness).unwrap_or(0.0) },
+        "dielectric" => {
+            Material::Dielectric { ior: value(&m.ior).unwrap_or(1.5), roughness: value(&m.roughness).unwrap_or(0.0) }
+        }
         "mirror" => Material::Mirror { reflectance: c(&m.reflectance, 1.0) },
         _ => {
             let Some(r) = value(&m.radiance) else {
@@ -589,7 +668,12 @@ fn unique_names(ctx: &Ctx<'_>, kind: &str, entries: &[Named]) -> Result<(), Scen
         let why = unnamed.map_or(String::new(), |k| format!(" ({kind} {k} has no name and gets that one by default)"));
         return ctx.err(
             e.at(),
-            format!("{kind} {j} (line {}) and {kind} {i} (line {}) are both named \"{}\"{why}: names must be unique", line(j), line(i), e.name),
+            format!(
+                "{kind} {j} (line {}) and {kind} {i} (line {}) are both named \"{}\"{why}: names must be unique",
+                line(j),
+                line(i),
+                e.name
+            ),
         );
     }
     Ok(())
@@ -642,8 +726,15 @@ fn build_mesh(
     let size = m.size.as_ref().map(|s| s.get_ref().as_slice());
 
     let mut raw = match (&m.file, &m.shape) {
-        (Some(_), Some(_)) => return Err(bad(last_written([span(&m.file), span(&m.shape)]), "give either file = ... or shape = ..., not both".into())),
-        (None, None) => return Err(bad(None, format!("needs file = \"path\" or shape = one of {}", SHAPES.join(", ")))),
+        (Some(_), Some(_)) => {
+            return Err(bad(
+                last_written([span(&m.file), span(&m.shape)]),
+                "give either file = ... or shape = ..., not both".into(),
+            ));
+        }
+        (None, None) => {
+            return Err(bad(None, format!("needs file = \"path\" or shape = one of {}", SHAPES.join(", "))));
+        }
         (Some(f), None) => {
             check_params("a mesh file", &[])?;
             let resolved = ctx.existing_file(f, "mesh")?;
@@ -656,10 +747,19 @@ fn build_mesh(
             // NaN would otherwise surface as a vertex of the mesh, or fail a later check ("must
             // be below max", "normal is zero") that names something else. (A quad's size has its
             // own check.)
-            let vectors = [("center", &m.center), ("normal", &m.normal), ("tangent", &m.tangent), ("min", &m.min), ("max", &m.max)];
+            let vectors = [
+                ("center", &m.center),
+                ("normal", &m.normal),
+                ("tangent", &m.tangent),
+                ("min", &m.min),
+                ("max", &m.max),
+            ];
             for (field, v) in vectors {
                 if let Some(v) = v.as_ref().filter(|v| !v3(*v.get_ref()).is_finite()) {
-                    return Err(bad(Some(v.span()), format!("{field} = {}: expected finite coordinates (within ±3.4e38)", v3(*v.get_ref()))));
+                    return Err(bad(
+                        Some(v.span()),
+                        format!("{field} = {}: expected finite coordinates (within ±3.4e38)", v3(*v.get_ref())),
+                    ));
                 }
             }
             if let Some(c) = m.corners.as_ref().filter(|c| !c.get_ref().iter().flatten().all(|x| x.is_finite())) {
@@ -675,11 +775,17 @@ fn build_mesh(
                     }
                     let seg = value(&m.segments).unwrap_or(64);
                     if !(3..=MAX_SEGMENTS).contains(&seg) {
-                        return Err(bad(span(&m.segments), format!("sphere segments = {seg}: expected 3 to {MAX_SEGMENTS}")));
+                        return Err(bad(
+                            span(&m.segments),
+                            format!("sphere segments = {seg}: expected 3 to {MAX_SEGMENTS}"),
+                        ));
                     }
                     let rings = value(&m.rings).unwrap_or((seg / 2).max(2));
                     if !(2..=MAX_SEGMENTS).contains(&rings) {
-                        return Err(bad(span(&m.rings), format!("sphere rings = {rings}: expected 2 to {MAX_SEGMENTS}")));
+                        return Err(bad(
+                            span(&m.rings),
+                            format!("sphere rings = {rings}: expected 2 to {MAX_SEGMENTS}"),
+                        ));
                     }
                     mesh::sphere(center, r, seg, rings)
                 }
@@ -704,16 +810,28 @@ fn build_mesh(
                             Some([w, h]) if *w > 0.0 && *h > 0.0 && w.is_finite() && h.is_finite() => Vec2::new(*w, *h),
                             // A negative side mirrored the quad: it faced away from its normal.
                             Some([w, h]) => {
-                                return Err(bad(span(&m.size), format!("quad size = [{w}, {h}]: expected a finite width and height > 0")));
+                                return Err(bad(
+                                    span(&m.size),
+                                    format!("quad size = [{w}, {h}]: expected a finite width and height > 0"),
+                                ));
                             }
-                            Some(other) => return Err(bad(span(&m.size), format!("a quad's size is [width, height], got {} numbers", other.len()))),
+                            Some(other) => {
+                                return Err(bad(
+                                    span(&m.size),
+                                    format!("a quad's size is [width, height], got {} numbers", other.len()),
+                                ));
+                            }
                         };
                         let n = v3(value(&m.normal).unwrap_or([0.0, 0.0, 1.0]));
                         match mesh::quad(center, size, n, value(&m.tangent).map(v3)) {
                             Some(q) => q,
                             // A zero normal is written (the default is +Z); else the tangent is.
                             None => {
-                                let at = if n == Vec3::ZERO || m.tangent.is_none() { span(&m.normal) } else { span(&m.tangent) };
+                                let at = if n == Vec3::ZERO || m.tangent.is_none() {
+                                    span(&m.normal)
+                                } else {
+                                    span(&m.tangent)
+                                };
                                 return Err(bad(at, "quad normal is zero or tangent is parallel to it".into()));
                             }
                         }
@@ -741,7 +859,10 @@ fn build_mesh(
                         }
                     };
                     if !(mx.cmpgt(mn).all()) {
-                        return Err(bad(last_written([span(&m.min), span(&m.max)]), format!("box min {mn} must be below max {mx} on every axis")));
+                        return Err(bad(
+                            last_written([span(&m.min), span(&m.max)]),
+                            format!("box min {mn} must be below max {mx} on every axis"),
+                        ));
                     }
                     mesh::box_mesh(mn, mx, value(&m.inward).unwrap_or(false))
                 }
@@ -753,7 +874,10 @@ fn build_mesh(
                     }
                     let seg = value(&m.segments).unwrap_or(64);
                     if !(3..=MAX_SEGMENTS).contains(&seg) {
-                        return Err(bad(span(&m.segments), format!("disk segments = {seg}: expected 3 to {MAX_SEGMENTS}")));
+                        return Err(bad(
+                            span(&m.segments),
+                            format!("disk segments = {seg}: expected 3 to {MAX_SEGMENTS}"),
+                        ));
                     }
                     match mesh::disk(center, r, v3(value(&m.normal).unwrap_or([0.0, 0.0, 1.0])), seg) {
                         Some(d) => d,
@@ -761,7 +885,10 @@ fn build_mesh(
                     }
                 }
                 other => {
-                    return Err(bad(Some(shape.span()), format!("unknown shape '{other}': expected one of {}", SHAPES.join(", "))));
+                    return Err(bad(
+                        Some(shape.span()),
+                        format!("unknown shape '{other}': expected one of {}", SHAPES.join(", ")),
+                    ));
                 }
             }
         }
@@ -783,10 +910,13 @@ fn build_mesh(
     // The file's own coordinates first, so that one beyond f32 (a PLY double of 1e300, read as
     // inf) is reported as read, not as the NaN the transform makes of it.
     if let Some(i) = raw.non_finite_vertex() {
-        return Err(bad(None, format!(
-            "vertex {i} is not finite: {} before the mesh's transform (as read into 32-bit floats): expected coordinates within ±3.4e38",
-            raw.positions[i]
-        )));
+        return Err(bad(
+            None,
+            format!(
+                "vertex {i} is not finite: {} before the mesh's transform (as read into 32-bit floats): expected coordinates within ±3.4e38",
+                raw.positions[i]
+            ),
+        ));
     }
     raw.transform(&t);
     if value(&m.flip_normals).unwrap_or(false) {
@@ -828,7 +958,10 @@ fn build_mesh(
             None => "the mesh has no texture coordinates".to_string(),
         };
         // At the `material` that gives the texture (the default material has none).
-        return Err(bad(span(&m.material), format!("material '{}' has an albedo_texture, but {why}", names[material as usize])));
+        return Err(bad(
+            span(&m.material),
+            format!("material '{}' has an albedo_texture, but {why}", names[material as usize]),
+        ));
     }
 
     Ok(Mesh {
@@ -875,7 +1008,11 @@ fn first_written<const N: usize>(spans: [Option<Range<usize>>; N]) -> Option<Ran
 /// Of the `written` fields (name, where written if it is), the first in the text that is not
 /// among those `taken`.
 fn first_not_taken<'n>(written: &[(&'n str, Option<Range<usize>>)], taken: &[&str]) -> Option<(&'n str, Range<usize>)> {
-    written.iter().filter(|(f, _)| !taken.contains(f)).filter_map(|(f, at)| Some((*f, at.clone()?))).min_by_key(|(_, at)| at.start)
+    written
+        .iter()
+        .filter(|(f, _)| !taken.contains(f))
+        .filter_map(|(f, at)| Some((*f, at.clone()?)))
+        .min_by_key(|(_, at)| at.start)
 }
 
 /// The last of `spans` written in the text, if any is: of two fields that cannot go together,
@@ -908,7 +1045,9 @@ fn camera(ctx: &Ctx<'_>, index: usize, c: file::CameraTable, table: Range<usize>
         }
     };
     if ty != "equirect" {
-        for (field, written) in [("stereo", span(&c.stereo)), ("ipd", span(&c.ipd)), ("pole_merge", span(&c.pole_merge))] {
+        for (field, written) in
+            [("stereo", span(&c.stereo)), ("ipd", span(&c.ipd)), ("pole_merge", span(&c.pole_merge))]
+        {
             not_for(field, written)?;
         }
     }
@@ -953,7 +1092,12 @@ fn camera(ctx: &Ctx<'_>, index: usize, c: file::CameraTable, table: Range<usize>
                 Some(s) => match s.get_ref().as_str().map(str::parse::<Up>) {
                     Some(Ok(u)) => u,
                     Some(Err(e)) => return Err(bad(Some(s.span()), e.to_string())),
-                    None => return Err(bad(Some(s.span()), "an equirect camera's up is \"+Z\" or \"+Y\" (like [map] up)".into())),
+                    None => {
+                        return Err(bad(
+                            Some(s.span()),
+                            "an equirect camera's up is \"+Z\" or \"+Y\" (like [map] up)".into(),
+                        ));
+                    }
                 },
             };
             let rotation = euler_degrees(value(&c.rotation)).map_err(|e| bad(span(&c.rotation), e))?;
@@ -976,18 +1120,28 @@ fn camera(ctx: &Ctx<'_>, index: usize, c: file::CameraTable, table: Range<usize>
                         other => {
                             return Err(bad(
                                 Some(s.span()),
-                                format!("stereo '{other}': expected \"top-bottom\" (left eye above), \"left\" or \"right\""),
+                                format!(
+                                    "stereo '{other}': expected \"top-bottom\" (left eye above), \"left\" or \"right\""
+                                ),
                             ));
                         }
                     };
                     let [pole_merge_from, pole_merge_to] = value(&c.pole_merge).unwrap_or(Stereo::DEFAULT_POLE_MERGE);
-                    Some(Stereo { layout, ipd: value(&c.ipd).unwrap_or(Stereo::DEFAULT_IPD), pole_merge_from, pole_merge_to })
+                    Some(Stereo {
+                        layout,
+                        ipd: value(&c.ipd).unwrap_or(Stereo::DEFAULT_IPD),
+                        pole_merge_from,
+                        pole_merge_to,
+                    })
                 }
             };
             Camera::Equirect { position, orientation, stereo }
         }
         other => {
-            return Err(bad(Some(c.ty.span()), format!("unknown type '{other}': expected one of {}", Camera::TYPES.join(", "))));
+            return Err(bad(
+                Some(c.ty.span()),
+                format!("unknown type '{other}': expected one of {}", Camera::TYPES.join(", ")),
+            ));
         }
     };
     camera.check().map_err(|(part, e)| {
@@ -1011,10 +1165,16 @@ fn camera(ctx: &Ctx<'_>, index: usize, c: file::CameraTable, table: Range<usize>
 /// `focal_length` on `sensor_width`; a thin lens from `aperture_radius`, or from `fstop` with
 /// `focal_length` (and `unit_scale`), focused at `focus_distance` or else on `look_at`
 /// (`look_distance` away). `bad` makes the error about a field.
-fn perspective_lens(c: &file::CameraTable, look_distance: f32, bad: &CameraError<'_>) -> Result<(f32, FovAxis, Option<ThinLens>), SceneError> {
+fn perspective_lens(
+    c: &file::CameraTable,
+    look_distance: f32,
+    bad: &CameraError<'_>,
+) -> Result<(f32, FovAxis, Option<ThinLens>), SceneError> {
     let positive = |field: &str, v: &Option<Spanned<f32>>| -> Result<Option<f32>, SceneError> {
         match value(v) {
-            Some(x) if !(x > 0.0 && x.is_finite()) => Err(bad(span(v), format!("{field} = {x}: expected a finite number > 0"))),
+            Some(x) if !(x > 0.0 && x.is_finite()) => {
+                Err(bad(span(v), format!("{field} = {x}: expected a finite number > 0")))
+            }
             x => Ok(x),
         }
     };
@@ -1023,11 +1183,17 @@ fn perspective_lens(c: &file::CameraTable, look_distance: f32, bad: &CameraError
     let sensor_height = positive("sensor_height", &c.sensor_height)?;
     let (fov_deg, fov_axis) = match (value(&c.fov), focal) {
         (Some(_), Some(_)) => {
-            return Err(bad(last_written([span(&c.fov), span(&c.focal_length)]), "give either fov or focal_length, not both".into()));
+            return Err(bad(
+                last_written([span(&c.fov), span(&c.focal_length)]),
+                "give either fov or focal_length, not both".into(),
+            ));
         }
         (None, Some(f)) => {
             if c.fov_axis.is_some() {
-                return Err(bad(span(&c.fov_axis), "fov_axis goes with fov; with focal_length the film back's axis is sensor_fit".into()));
+                return Err(bad(
+                    span(&c.fov_axis),
+                    "fov_axis goes with fov; with focal_length the film back's axis is sensor_fit".into(),
+                ));
             }
             // Blender's three fits: the width across the image's width, or across its larger
             // dimension; or the height down its height.
@@ -1037,23 +1203,29 @@ fn perspective_lens(c: &file::CameraTable, look_distance: f32, bad: &CameraError
                     if sensor_height.is_some() {
                         return Err(bad(
                             span(&c.sensor_height),
-                            "sensor_height goes with sensor_fit = \"vertical\" (the other fits use sensor_width)".into(),
+                            "sensor_height goes with sensor_fit = \"vertical\" (the other fits use sensor_width)"
+                                .into(),
                         ));
                     }
-                    let axis = if fit.is_some_and(|(f, _)| f == "auto") { FovAxis::Larger } else { FovAxis::Horizontal };
+                    let axis =
+                        if fit.is_some_and(|(f, _)| f == "auto") { FovAxis::Larger } else { FovAxis::Horizontal };
                     (fov_from_focal_length(f, sensor.unwrap_or(36.0)), axis)
                 }
                 Some(("vertical", _)) => {
                     if sensor.is_some() {
                         return Err(bad(
                             span(&c.sensor_width),
-                            "sensor_fit = \"vertical\" spans sensor_height (24 mm unless given), not sensor_width".into(),
+                            "sensor_fit = \"vertical\" spans sensor_height (24 mm unless given), not sensor_width"
+                                .into(),
                         ));
                     }
                     (fov_from_focal_length(f, sensor_height.unwrap_or(24.0)), FovAxis::Vertical)
                 }
                 Some((other, at)) => {
-                    return Err(bad(Some(at), format!("sensor_fit '{other}': expected \"horizontal\", \"vertical\" or \"auto\"")));
+                    return Err(bad(
+                        Some(at),
+                        format!("sensor_fit '{other}': expected \"horizontal\", \"vertical\" or \"auto\""),
+                    ));
                 }
             }
         }
@@ -1068,32 +1240,47 @@ fn perspective_lens(c: &file::CameraTable, look_distance: f32, bad: &CameraError
                 None | Some("vertical") => FovAxis::Vertical,
                 Some("horizontal") => FovAxis::Horizontal,
                 Some(other) => {
-                    return Err(bad(span(&c.fov_axis), format!("fov_axis '{other}': expected \"vertical\" or \"horizontal\"")));
+                    return Err(bad(
+                        span(&c.fov_axis),
+                        format!("fov_axis '{other}': expected \"vertical\" or \"horizontal\""),
+                    ));
                 }
             };
             (fov.unwrap_or(50.0), axis)
         }
     };
     if let Some(f) = focal
-        && !(MIN_FOV..=MAX_PERSPECTIVE_FOV).contains(&fov_deg) {
-            return Err(bad(
-                span(&c.focal_length),
-                format!("focal_length = {}: gives a field of view of {} degrees, expected {MIN_FOV} to {MAX_PERSPECTIVE_FOV}", num(f), num(fov_deg)),
-            ));
-        }
+        && !(MIN_FOV..=MAX_PERSPECTIVE_FOV).contains(&fov_deg)
+    {
+        return Err(bad(
+            span(&c.focal_length),
+            format!(
+                "focal_length = {}: gives a field of view of {} degrees, expected {MIN_FOV} to {MAX_PERSPECTIVE_FOV}",
+                num(f),
+                num(fov_deg)
+            ),
+        ));
+    }
     let unit_scale = positive("unit_scale", &c.unit_scale)?;
     let (aperture, fstop) = (value(&c.aperture_radius), value(&c.fstop));
     if aperture.is_some() && fstop.is_some() {
-        return Err(bad(last_written([span(&c.aperture_radius), span(&c.fstop)]), "give either aperture_radius or fstop, not both".into()));
+        return Err(bad(
+            last_written([span(&c.aperture_radius), span(&c.fstop)]),
+            "give either aperture_radius or fstop, not both".into(),
+        ));
     }
     if unit_scale.is_some() && fstop.is_none() {
         return Err(bad(
             span(&c.unit_scale),
-            "unit_scale only converts fstop's aperture to scene units; aperture_radius is in scene units already".into(),
+            "unit_scale only converts fstop's aperture to scene units; aperture_radius is in scene units already"
+                .into(),
         ));
     }
     if let Some(r) = aperture.filter(|r| !(*r >= 0.0 && r.is_finite())) {
-        return Err(bad(span(&c.aperture_radius), format!("aperture_radius = {}: expected a finite radius >= 0 (0: a pinhole)", num(r))));
+        return Err(bad(
+            span(&c.aperture_radius),
+            format!("aperture_radius = {}: expected a finite radius >= 0 (0: a pinhole)", num(r)),
+        ));
     }
     if let Some(n) = fstop.filter(|n| !(ThinLens::MIN_FSTOP..=ThinLens::MAX_FSTOP).contains(n)) {
         return Err(bad(
@@ -1113,7 +1300,11 @@ fn perspective_lens(c: &file::CameraTable, look_distance: f32, bad: &CameraError
     };
     let check_focus = || -> Result<(), SceneError> {
         if !(ThinLens::MIN_FOCUS..=ThinLens::MAX_FOCUS).contains(&focus) {
-            let what = if c.focus_distance.is_some() { format!("focus_distance = {}", num(focus)) } else { format!("the focus distance, {focus_from}, {}", num(focus)) };
+            let what = if c.focus_distance.is_some() {
+                format!("focus_distance = {}", num(focus))
+            } else {
+                format!("the focus distance, {focus_from}, {}", num(focus))
+            };
             return Err(bad(focus_at.clone(), format!("{what}: expected a distance from 1e-6 to 1e10 scene units")));
         }
         Ok(())
@@ -1132,11 +1323,19 @@ fn perspective_lens(c: &file::CameraTable, look_distance: f32, bad: &CameraError
                     num(u)
                 );
                 if !(r >= f32::MIN_POSITIVE) {
-                    return Err(bad(span(&c.fstop), format!("{what}: too small for 32-bit floats; check unit_scale and the film back")));
+                    return Err(bad(
+                        span(&c.fstop),
+                        format!("{what}: too small for 32-bit floats; check unit_scale and the film back"),
+                    ));
                 }
                 Some((r, what, span(&c.fstop)))
             }
-            None => return Err(bad(span(&c.fstop), "fstop needs focal_length (the aperture is focal_length / fstop across)".into())),
+            None => {
+                return Err(bad(
+                    span(&c.fstop),
+                    "fstop needs focal_length (the aperture is focal_length / fstop across)".into(),
+                ));
+            }
         },
         (None, None) => None,
     };
@@ -1145,7 +1344,10 @@ fn perspective_lens(c: &file::CameraTable, look_distance: f32, bad: &CameraError
             check_focus()?;
             // No lens has a wider aperture than its focus distance: see ThinLens::problem.
             if radius > focus {
-                return Err(bad(at, format!("{what}: expected at most the focus distance, {} scene units ({focus_from})", num(focus))));
+                return Err(bad(
+                    at,
+                    format!("{what}: expected at most the focus distance, {} scene units ({focus_from})", num(focus)),
+                ));
             }
             Some(ThinLens { radius, focus_distance: focus })
         }
@@ -1157,7 +1359,10 @@ fn perspective_lens(c: &file::CameraTable, look_distance: f32, bad: &CameraError
             None
         }
         None if c.focus_distance.is_some() => {
-            return Err(bad(span(&c.focus_distance), "focus_distance needs an aperture (aperture_radius or fstop); this camera is a pinhole".into()));
+            return Err(bad(
+                span(&c.focus_distance),
+                "focus_distance needs an aperture (aperture_radius or fstop); this camera is a pinhole".into(),
+            ));
         }
         None => None,
     };

@@ -223,9 +223,17 @@ impl Scan {
         match rest[..] {
             [] => {}
             [w] => match w.parse::<f32>() {
-                Ok(0.0) => return self.note(Problem::Position, line, "its weight w is 0 (x y z are divided by it)".into()),
+                Ok(0.0) => {
+                    return self.note(Problem::Position, line, "its weight w is 0 (x y z are divided by it)".into());
+                }
                 Ok(w) => p /= w,
-                Err(_) => return self.note(Problem::Position, line, format!("'{w}' is not a number (the weight w after x y z)")),
+                Err(_) => {
+                    return self.note(
+                        Problem::Position,
+                        line,
+                        format!("'{w}' is not a number (the weight w after x y z)"),
+                    );
+                }
             },
             [_, _, _] => {
                 // tobj keeps the components up to the first that does not parse.
@@ -233,7 +241,11 @@ impl Scan {
             }
             _ => {
                 let n = 3 + rest.len();
-                return self.note(Problem::Position, line, format!("a v line is x y z, x y z w or x y z r g b: this one has {n} values"));
+                return self.note(
+                    Problem::Position,
+                    line,
+                    format!("a v line is x y z, x y z w or x y z r g b: this one has {n} values"),
+                );
             }
         }
         if !p.is_finite() {
@@ -251,7 +263,8 @@ impl Scan {
             let refs = match numbers {
                 Some(r) if r.len() <= 3 => r,
                 _ => {
-                    let m = format!("'{word}' is not a vertex reference (v, v/vt, v/vt/vn or v//vn, each a whole number)");
+                    let m =
+                        format!("'{word}' is not a vertex reference (v, v/vt, v/vt/vn or v//vn, each a whole number)");
                     return self.note(Problem::Face, line, m);
                 }
             };
@@ -288,7 +301,9 @@ impl Scan {
             // tobj reports a vertex index of 0 and takes a texture coordinate or normal index
             // of 0 as absent.
             let problem = if target == Target::Vertex { Problem::VertexIndex } else { Problem::ZeroIndex };
-            let m = format!("{what} 0: expected a {what} from 1, or negative to count back from the last read (OBJ indices start at 1)");
+            let m = format!(
+                "{what} 0: expected a {what} from 1, or negative to count back from the last read (OBJ indices start at 1)"
+            );
             return self.note(problem, line, m);
         }
         let resolved = if r < 0 { read as isize + r } else { r - 1 };
@@ -297,7 +312,11 @@ impl Scan {
             return;
         }
         if resolved < 0 {
-            return self.note(target.problem(), line, format!("{what} {r} counts back past the first of the {read} {many} read so far"));
+            return self.note(
+                target.problem(),
+                line,
+                format!("{what} {r} counts back past the first of the {read} {many} read so far"),
+            );
         }
         let index = resolved as usize;
         if target == Target::Vertex {
@@ -316,7 +335,11 @@ impl Scan {
     /// A face uses vertex `index` (0-based): is it one that is not finite?
     fn non_finite_use(&mut self, index: usize) {
         if let Some(&(at, p)) = self.non_finite.get(&index) {
-            self.note(Problem::NonFinite, at, format!("vertex {} is not finite: {p} as read into 32-bit floats", index + 1));
+            self.note(
+                Problem::NonFinite,
+                at,
+                format!("vertex {} is not finite: {p} as read into 32-bit floats", index + 1),
+            );
         }
     }
 
@@ -350,7 +373,12 @@ impl Scan {
 }
 
 /// Parse `n` numbers from `words` as tobj does (`f32`, extra words ignored), or say why not.
-fn numbers<'a>(words: &mut impl Iterator<Item = &'a str>, n: usize, what: &str, names: &str) -> Result<Vec<f32>, String> {
+fn numbers<'a>(
+    words: &mut impl Iterator<Item = &'a str>,
+    n: usize,
+    what: &str,
+    names: &str,
+) -> Result<Vec<f32>, String> {
     let mut out = Vec::with_capacity(n);
     for w in words.take(n) {
         out.push(w.parse::<f32>().map_err(|_| format!("'{w}' is not a number"))?);
@@ -390,7 +418,10 @@ mod tests {
         assert_eq!(first(zero, Problem::TexcoordIndex), None);
         let (line, m) = first(zero, Problem::ZeroIndex).unwrap();
         assert_eq!(line, 6, "{m}");
-        assert!(m.starts_with("texture coordinate index 0: expected a texture coordinate index from 1, or negative"), "{m}");
+        assert!(
+            m.starts_with("texture coordinate index 0: expected a texture coordinate index from 1, or negative"),
+            "{m}"
+        );
     }
 
     #[test]
@@ -398,7 +429,10 @@ mod tests {
         let p = |t: &str| first(t, Problem::Position).map(|(l, m)| format!("{l}: {m}"));
         assert_eq!(p("v 1 2 3\nv 1 2 3 0.5\nv 1 2 3 1 0 0\n"), None);
         assert_eq!(p("v 1 2 3 0\n").unwrap(), "1: its weight w is 0 (x y z are divided by it)");
-        assert_eq!(p("\nv 1 2 3 1 0\n").unwrap(), "2: a v line is x y z, x y z w or x y z r g b: this one has 5 values");
+        assert_eq!(
+            p("\nv 1 2 3 1 0\n").unwrap(),
+            "2: a v line is x y z, x y z w or x y z r g b: this one has 5 values"
+        );
         assert_eq!(p("v 1 2 3 w\n").unwrap(), "1: 'w' is not a number (the weight w after x y z)");
         let (line, m) = first("v 1 2 3 1e-45\nf 1 1 1\n", Problem::NonFinite).unwrap();
         assert_eq!((line, m.as_str()), (1, "vertex 1 is not finite: [inf, inf, inf] as read into 32-bit floats"));

@@ -77,7 +77,9 @@ impl Payload<'_> {
             }
             None => {
                 let last = line - 1;
-                let message = format!("cannot read PLY: the file ends after line {last}, before {name} {index} (the header declares {declared})");
+                let message = format!(
+                    "cannot read PLY: the file ends after line {last}, before {name} {index} (the header declares {declared})"
+                );
                 FileError { line: Some(last), message }
             }
         }
@@ -126,13 +128,18 @@ fn line_problem(def: &ElementDef, text: &str) -> Option<String> {
             }
             PropertyType::List(_, t) => {
                 // ply-rs-bw reads a list's length as a usize, whatever the header's type.
-                let Some(length) = next.next() else { return Some(format!("{name}: expected a list's length, {}", ends())) };
+                let Some(length) = next.next() else {
+                    return Some(format!("{name}: expected a list's length, {}", ends()));
+                };
                 let Ok(n) = length.parse::<usize>() else {
                     return Some(format!("{name}: a list's length of {length}: expected a whole number >= 0"));
                 };
                 let items: Vec<&&str> = next.by_ref().take(n).collect();
                 if items.len() < n {
-                    return Some(format!("{name}: expected {n} values after the list's length, the line has {}", items.len()));
+                    return Some(format!(
+                        "{name}: expected {n} values after the list's length, the line has {}",
+                        items.len()
+                    ));
                 }
                 if let Some(v) = items.iter().find(|v| !reads_as(t, v)) {
                     return Some(format!("{name}: {v}: expected {}", expected(t)));
@@ -209,14 +216,19 @@ mod tests {
     #[test]
     fn a_line_is_explained_property_by_property() {
         let header = "ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\nproperty char c\nproperty list uchar uint idx\nend_header\n";
-        let header = ply_rs_bw::parser::Parser::<ply_rs_bw::ply::DefaultElement>::new().read_ply_header(&mut header.as_bytes()).unwrap();
+        let header = ply_rs_bw::parser::Parser::<ply_rs_bw::ply::DefaultElement>::new()
+            .read_ply_header(&mut header.as_bytes())
+            .unwrap();
         let def = &header.elements["vertex"];
         let p = |text: &str| line_problem(def, text);
         assert_eq!(p("1.5 -3 2 7 8"), None);
         assert_eq!(p("1.5 -3 2 7 8 9 10"), None, "values after the last are ignored");
         assert_eq!(p("1.5\t-3  2 7 8"), None);
         assert_eq!(p("1.5 -3 2 7 x").unwrap(), "'x' is not a number");
-        assert_eq!(p("1.5").unwrap(), "c: expected a char (a whole number from -128 to 127), but the line ends after 1 value");
+        assert_eq!(
+            p("1.5").unwrap(),
+            "c: expected a char (a whole number from -128 to 127), but the line ends after 1 value"
+        );
         assert_eq!(p("1.5 200 0").unwrap(), "c = 200: expected a char (a whole number from -128 to 127)");
         assert_eq!(p("1.5 1").unwrap(), "idx: expected a list's length, but the line ends after 2 values");
         assert_eq!(p("1.5 1 -2").unwrap(), "idx: a list's length of -2: expected a whole number >= 0");

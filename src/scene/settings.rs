@@ -378,7 +378,8 @@ mod tests {
             assert_eq!(k.to_string().parse::<SamplerKind>().unwrap(), k);
         }
         assert!("halton".parse::<SamplerKind>().unwrap_err().contains("sobol, independent"));
-        for f in [PixelFilter::Box, PixelFilter::Gaussian { radius: 2.0 }, PixelFilter::BlackmanHarris { radius: 1.5 }] {
+        for f in [PixelFilter::Box, PixelFilter::Gaussian { radius: 2.0 }, PixelFilter::BlackmanHarris { radius: 1.5 }]
+        {
             assert_eq!(f.to_string().parse::<PixelFilter>().unwrap(), f);
         }
         let e = "cartoon".parse::<Lighting>().unwrap_err();

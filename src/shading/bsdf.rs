@@ -46,18 +46,37 @@ impl Frame {
 /// The scattering model at a surface point.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Bsdf {
-    Lambert { albedo: Vec3 },
-    SmoothConductor { eta: Vec3, k: Vec3 },
-    RoughConductor { eta: Vec3, k: Vec3, alpha: f32 },
-    Mirror { reflectance: Vec3 },
+    Lambert {
+        albedo: Vec3,
+    },
+    SmoothConductor {
+        eta: Vec3,
+        k: Vec3,
+    },
+    RoughConductor {
+        eta: Vec3,
+        k: Vec3,
+        alpha: f32,
+    },
+    Mirror {
+        reflectance: Vec3,
+    },
     /// A tinted mirror roughened to a GGX lobe of width `alpha` (constant Fresnel
     /// `reflectance`): what [`Bsdf::regularized`] turns a mirror into.
-    RoughMirror { reflectance: Vec3, alpha: f32 },
+    RoughMirror {
+        reflectance: Vec3,
+        alpha: f32,
+    },
     /// Smooth dielectric; `eta` is the interior IOR over the exterior one.
-    SmoothDielectric { eta: f32 },
+    SmoothDielectric {
+        eta: f32,
+    },
     /// Rough dielectric (frosted glass): GGX microfacets of width `alpha`, each a smooth
     /// interface; `eta` as for [`Bsdf::SmoothDielectric`].
-    RoughDielectric { eta: f32, alpha: f32 },
+    RoughDielectric {
+        eta: f32,
+        alpha: f32,
+    },
 }
 
 /// A sampled direction with its throughput weight `f·|cos θi| / pdf`.
@@ -402,9 +421,7 @@ impl Bsdf {
             Bsdf::RoughConductor { eta, k, alpha } => ggx::eval(wo, wi, alpha, |c| fresnel_conductor(c, eta, k)),
             Bsdf::RoughMirror { reflectance, alpha } => ggx::eval(wo, wi, alpha, |_| reflectance),
             Bsdf::RoughDielectric { eta, alpha } => rough_dielectric::eval(wo, wi, eta, alpha),
-            Bsdf::SmoothConductor { .. } | Bsdf::Mirror { .. } | Bsdf::SmoothDielectric { .. } => {
-                (Vec3::ZERO, 0.0)
-            }
+            Bsdf::SmoothConductor { .. } | Bsdf::Mirror { .. } | Bsdf::SmoothDielectric { .. } => (Vec3::ZERO, 0.0),
         }
     }
 
@@ -470,9 +487,7 @@ impl Bsdf {
     pub fn albedo(&self) -> Vec3 {
         match *self {
             Bsdf::Lambert { albedo } => albedo,
-            Bsdf::SmoothConductor { eta, k } | Bsdf::RoughConductor { eta, k, .. } => {
-                fresnel_conductor(1.0, eta, k)
-            }
+            Bsdf::SmoothConductor { eta, k } | Bsdf::RoughConductor { eta, k, .. } => fresnel_conductor(1.0, eta, k),
             Bsdf::Mirror { reflectance } | Bsdf::RoughMirror { reflectance, .. } => reflectance,
             Bsdf::SmoothDielectric { .. } | Bsdf::RoughDielectric { .. } => Vec3::ONE,
         }
@@ -541,7 +556,11 @@ mod tests {
                 let (f, pdf) = b.eval(wo, s.wi);
                 assert!((s.pdf - pdf).abs() <= 2e-3 * pdf, "alpha {alpha}: pdf {} vs eval {pdf}", s.pdf);
                 let w = f * s.wi.z / pdf;
-                assert!((s.weight - w).abs().max_element() <= 2e-3 * w.max_element().max(1e-6), "alpha {alpha}: weight {} vs {w}", s.weight);
+                assert!(
+                    (s.weight - w).abs().max_element() <= 2e-3 * w.max_element().max(1e-6),
+                    "alpha {alpha}: weight {} vs {w}",
+                    s.weight
+                );
             }
         }
     }
@@ -572,9 +591,17 @@ mod tests {
                     energy += (s.weight.x * undo) as f64;
                     if i < 4000 {
                         let (f, pdf) = b.eval(wo, s.wi);
-                        assert!((s.pdf - pdf).abs() <= 2e-3 * pdf, "alpha {alpha} wo {wo}: pdf {} vs eval {pdf}", s.pdf);
+                        assert!(
+                            (s.pdf - pdf).abs() <= 2e-3 * pdf,
+                            "alpha {alpha} wo {wo}: pdf {} vs eval {pdf}",
+                            s.pdf
+                        );
                         let w = f.x * s.wi.z.abs() / pdf;
-                        assert!((s.weight.x - w).abs() <= 2e-3 * w.max(1e-6), "alpha {alpha} wo {wo}: weight {} vs {w}", s.weight.x);
+                        assert!(
+                            (s.weight.x - w).abs() <= 2e-3 * w.max(1e-6),
+                            "alpha {alpha} wo {wo}: weight {} vs {w}",
+                            s.weight.x
+                        );
                         assert!(!s.delta && s.weight.is_finite() && s.wi.is_finite());
                     }
                 }
@@ -585,7 +612,13 @@ mod tests {
                 eprintln!("alpha {alpha} wo.z {:.2}: energy {energy:.4}, accepted {frac:.4}", wo.z);
                 // Single scattering loses what would need a second bounce between microfacets,
                 // more from inside (microfacet total internal reflection) and at large alpha.
-                let low = if alpha < 0.1 { 0.97 } else if alpha < 0.5 { 0.85 } else { 0.5 };
+                let low = if alpha < 0.1 {
+                    0.97
+                } else if alpha < 0.5 {
+                    0.85
+                } else {
+                    0.5
+                };
                 assert!(energy <= 1.005 && energy >= low, "alpha {alpha} wo {wo}: energy {energy}");
             }
         }
@@ -630,15 +663,27 @@ mod tests {
         let (eta, k) = (Vec3::splat(0.2), Vec3::splat(3.0));
         assert_eq!(Bsdf::SmoothConductor { eta, k }.regularized(0.1), Bsdf::RoughConductor { eta, k, alpha: 0.1 });
         // Rough lobes widen to the regularization width, never narrow.
-        assert_eq!(Bsdf::RoughConductor { eta, k, alpha: 0.05 }.regularized(0.1), Bsdf::RoughConductor { eta, k, alpha: 0.1 });
-        assert_eq!(Bsdf::RoughConductor { eta, k, alpha: 0.5 }.regularized(0.1), Bsdf::RoughConductor { eta, k, alpha: 0.5 });
+        assert_eq!(
+            Bsdf::RoughConductor { eta, k, alpha: 0.05 }.regularized(0.1),
+            Bsdf::RoughConductor { eta, k, alpha: 0.1 }
+        );
+        assert_eq!(
+            Bsdf::RoughConductor { eta, k, alpha: 0.5 }.regularized(0.1),
+            Bsdf::RoughConductor { eta, k, alpha: 0.5 }
+        );
         let lambert = Bsdf::Lambert { albedo: Vec3::splat(0.5) };
         assert_eq!(lambert.regularized(0.1), lambert);
         let glass = Bsdf::SmoothDielectric { eta: 1.5 };
         assert_eq!(glass.regularized(0.1), Bsdf::RoughDielectric { eta: 1.5, alpha: 0.1 });
-        assert_eq!(Bsdf::RoughDielectric { eta: 1.5, alpha: 0.3 }.regularized(0.1), Bsdf::RoughDielectric { eta: 1.5, alpha: 0.3 });
+        assert_eq!(
+            Bsdf::RoughDielectric { eta: 1.5, alpha: 0.3 }.regularized(0.1),
+            Bsdf::RoughDielectric { eta: 1.5, alpha: 0.3 }
+        );
         // A width below the smallest usable one is raised to it (a finite-pdf lobe).
-        assert_eq!(mirror.regularized(0.0), Bsdf::RoughMirror { reflectance: Vec3::splat(0.9), alpha: Bsdf::MIN_ALPHA });
+        assert_eq!(
+            mirror.regularized(0.0),
+            Bsdf::RoughMirror { reflectance: Vec3::splat(0.9), alpha: Bsdf::MIN_ALPHA }
+        );
         let r = mirror.regularized(0.1);
         assert!(!r.is_delta() && !r.is_transmissive() && r.albedo() == Vec3::splat(0.9));
     }

@@ -176,13 +176,16 @@ mod tests {
     #[test]
     fn sampled_pdf_matches_pdf_query_and_integrates() {
         // A unit square lamp at z = 1 (two triangles), receiver at the origin.
-        let pos = [Vec3::new(-0.5, -0.5, 1.0), Vec3::new(0.5, -0.5, 1.0), Vec3::new(0.5, 0.5, 1.0), Vec3::new(-0.5, 0.5, 1.0)];
+        let pos = [
+            Vec3::new(-0.5, -0.5, 1.0),
+            Vec3::new(0.5, -0.5, 1.0),
+            Vec3::new(0.5, 0.5, 1.0),
+            Vec3::new(-0.5, 0.5, 1.0),
+        ];
         let idx = [[0u32, 1, 2], [0, 2, 3]];
         let none: [[u32; 3]; 0] = [];
-        let lights = TriangleLights::build([
-            (&pos[..], &none[..], None),
-            (&pos[..], &idx[..], Some((Vec3::ONE, true))),
-        ]);
+        let lights =
+            TriangleLights::build([(&pos[..], &none[..], None), (&pos[..], &idx[..], Some((Vec3::ONE, true)))]);
         assert_eq!(lights.len(), 2);
         let p = Vec3::ZERO;
         // E[1/pdf] = solid angle of the square seen from p.

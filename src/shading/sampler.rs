@@ -95,7 +95,10 @@ static SOBOL1_REV: [[u32; 256]; 4] = {
 #[inline]
 fn sobol1_reversed(i: u32) -> u32 {
     let b = i.to_le_bytes();
-    SOBOL1_REV[0][b[0] as usize] ^ SOBOL1_REV[1][b[1] as usize] ^ SOBOL1_REV[2][b[2] as usize] ^ SOBOL1_REV[3][b[3] as usize]
+    SOBOL1_REV[0][b[0] as usize]
+        ^ SOBOL1_REV[1][b[1] as usize]
+        ^ SOBOL1_REV[2][b[2] as usize]
+        ^ SOBOL1_REV[3][b[3] as usize]
 }
 
 /// Sobol dimension 1 as 32-bit fixed point.
@@ -225,8 +228,10 @@ mod tests {
                         let h1 = mix64(pixel_seed ^ d.wrapping_mul(0x9e37_79b9_7f4a_7c15));
                         let h2 = mix64(h1 ^ 0xd6e8_feb8_6659_fd93);
                         let shuffled = owen_scramble(index, h1 as u32);
-                        let want =
-                            (owen_scramble(sobol0(shuffled), (h1 >> 32) as u32), owen_scramble(sobol1(shuffled), h2 as u32));
+                        let want = (
+                            owen_scramble(sobol0(shuffled), (h1 >> 32) as u32),
+                            owen_scramble(sobol1(shuffled), h2 as u32),
+                        );
                         assert_eq!(s.pair(), want, "seed {seed}, pixel {pixel}, index {index}, dimension {d}");
                     }
                 }

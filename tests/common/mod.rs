@@ -8,14 +8,14 @@ use std::path::Path;
 
 use glam::Vec3;
 use lightdepth::accel::{self, AccelKind, RayEngine};
-use lightdepth::scene::camera::Camera;
+use lightdepth::core::visibility::PrimClass;
 use lightdepth::image::film::{Film, PixelMean, Region};
 use lightdepth::image::filter::FilterSampler;
-use lightdepth::method::integrator::{Counters, Integrator, Options};
 use lightdepth::map::{LightDepthMap, MapTransform};
+use lightdepth::method::integrator::{Counters, Integrator, Options};
 use lightdepth::render::{RenderRequest, render_from};
+use lightdepth::scene::camera::Camera;
 use lightdepth::scene::{Lighting, Scene};
-use lightdepth::core::visibility::PrimClass;
 
 /// A grey room [-2, 2]² × [0, 3]: a support floor (material `grey`, albedo 0.5) and an inward
 /// environment box whose floor lies 1 mm below it.
@@ -216,8 +216,10 @@ pub fn capture_map(scene: &Scene, at: Vec3, size: (u32, u32), spp: u32, seed: u6
     let r = render_with_camera(&room, None, &s, &camera, FilterSampler::box_filter());
     let means = r.means();
     let radiance: Vec<Vec3> = means.iter().map(|p| p.radiance).collect();
-    let depth: Vec<f32> =
-        means.iter().map(|p| if p.depth < lightdepth::image::film::MISS_DEPTH { p.depth } else { f32::INFINITY }).collect();
+    let depth: Vec<f32> = means
+        .iter()
+        .map(|p| if p.depth < lightdepth::image::film::MISS_DEPTH { p.depth } else { f32::INFINITY })
+        .collect();
     LightDepthMap::from_pixels(size.0 as usize, size.1 as usize, radiance, Some(depth), MapTransform::at(at), None)
         .expect("captured map is valid")
 }

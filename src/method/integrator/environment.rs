@@ -59,7 +59,9 @@ impl<E: RayEngine> Integrator<'_, E> {
             // None of its four pixels shows this surface, and one of them lies on a modelled
             // mesh (the thin front face of a table top, seen edge-on from the capture point):
             // what they show is that mesh.
-            Occlusion::Visible => self.surfaces.as_ref().is_some_and(|f| f.shows_only_another_mesh(&m.bilinear_taps(v), s.ng)),
+            Occlusion::Visible => {
+                self.surfaces.as_ref().is_some_and(|f| f.shows_only_another_mesh(&m.bilinear_taps(v), s.ng))
+            }
             Occlusion::BackFacing => true,
             Occlusion::Behind { pixel: (x, y) } => {
                 self.surfaces.as_ref().is_some_and(|f| f.on_modelled(x as u32, y as u32))

@@ -24,22 +24,22 @@ use synthetic::{bsdf_of, emission_of, mis};
 use glam::{Vec2, Vec3};
 
 use crate::accel::RayEngine;
-use crate::shading::bsdf::{Bsdf, Frame};
+use crate::core::color::luminance;
+use crate::core::ray::{Hit, Ray, interpolation_error, offset_origin};
+use crate::core::visibility::PrimClass;
 use crate::image::film::SampleValue;
 use crate::image::light_passes::{LightPass, LightSums, Lobe, Route, pass_for};
-use crate::method::irradiance::{CacheMesh, IrradianceCache};
-use crate::method::support_lights::SupportLights;
-use crate::method::support_bounce::SyntheticBounds;
-use crate::core::color::luminance;
-use crate::shading::emissive::TriangleLights;
-use crate::method::map_surfaces::MapSurfaces;
 use crate::map::{LightDepthMap, MapPoint};
+use crate::method::irradiance::{CacheMesh, IrradianceCache};
+use crate::method::map_surfaces::MapSurfaces;
+use crate::method::support_bounce::SyntheticBounds;
+use crate::method::support_lights::SupportLights;
 use crate::scene::material::Material;
-use crate::core::ray::{Hit, Ray, interpolation_error, offset_origin};
-use crate::shading::sampler::Sampler;
 use crate::scene::texture::Texture;
 use crate::scene::{Lighting, Scene, SupportEstimator};
-use crate::core::visibility::PrimClass;
+use crate::shading::bsdf::{Bsdf, Frame};
+use crate::shading::emissive::TriangleLights;
+use crate::shading::sampler::Sampler;
 
 /// Sampler dimension pairs reserved per path vertex.
 const DIMS_PER_VERTEX: u32 = 8;
@@ -130,9 +130,16 @@ impl std::ops::AddAssign for Counters {
 enum Prev {
     Camera,
     /// A vertex shaded with its material (synthetic, or anything in full mode).
-    Scatter { p: Vec3, pdf: f32, delta: bool },
+    Scatter {
+        p: Vec3,
+        pdf: f32,
+        delta: bool,
+    },
     /// A support vertex continuing towards synthetic objects.
-    Support { p: Vec3, pdf: f32 },
+    Support {
+        p: Vec3,
+        pdf: f32,
+    },
 }
 
 /// A hit resolved to a shading point.
@@ -218,9 +225,7 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
         let has_room = scene.meshes.iter().any(|m| m.class != PrimClass::Synthetic);
         let hidden_fallback = has_room && opts.lighting == Lighting::LightDepth && map.is_some_and(|m| m.has_depth());
         let surfaces = match map {
-            Some(m) if hidden_fallback => {
-                Some(MapSurfaces::scan(m, engine, |g| scene.meshes[g as usize].class))
-            }
+            Some(m) if hidden_fallback => Some(MapSurfaces::scan(m, engine, |g| scene.meshes[g as usize].class)),
             _ => None,
         };
         let e0 = match map {
@@ -235,7 +240,11 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
         let support_bounce = (opts.guided_support_bounce && !full && has_support && has_synthetic)
             .then(|| {
                 SyntheticBounds::new(
-                    scene.meshes.iter().filter(|m| m.class == PrimClass::Synthetic && !m.indices.is_empty()).map(|m| &m.positions[..]),
+                    scene
+                        .meshes
+                        .iter()
+                        .filter(|m| m.class == PrimClass::Synthetic && !m.indices.is_empty())
+                        .map(|m| &m.positions[..]),
                 )
             })
             .filter(|b| !b.is_empty());
@@ -277,22 +286,15 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
     /// The class a mesh is shaded as in the current mode.
     #[inline]
     fn class_of(&self, mesh: u32) -> PrimClass {
-        if self.opts.lighting == Lighting::Full {
-            PrimClass::Synthetic
-        } else {
-            self.scene.meshes[mesh as usize].class
-        }
+        if self.opts.lighting == Lighting::Full { PrimClass::Synthetic } else { self.scene.meshes[mesh as usize].class }
     }
 
     #[inline(always)]
     fn surface(&self, ray: &Ray, hit: &Hit) -> Surf {
         let mesh = &self.scene.meshes[hit.geom_id as usize];
         let tri = mesh.indices[hit.prim_id as usize];
-        let (v0, v1, v2) = (
-            mesh.positions[tri[0] as usize],
-            mesh.positions[tri[1] as usize],
-            mesh.positions[tri[2] as usize],
-        );
+        let (v0, v1, v2) =
+            (mesh.positions[tri[0] as usize], mesh.positions[tri[1] as usize], mesh.positions[tri[2] as usize]);
         let (u, v) = (hit.u, hit.v);
         let p = v0 * (1.0 - u - v) + v1 * u + v2 * v;
         let p_err = interpolation_error(v0, v1, v2, u, v);
@@ -301,8 +303,9 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
             ng = (v1 - v0).cross(v2 - v0).normalize_or(-ray.dir.normalize_or(Vec3::Z));
         }
         let mut ns = match &mesh.normals {
-            Some(n) => (n[tri[0] as usize] * (1.0 - u - v) + n[tri[1] as usize] * u + n[tri[2] as usize] * v)
-                .normalize_or(ng),
+            Some(n) => {
+                (n[tri[0] as usize] * (1.0 - u - v) + n[tri[1] as usize] * u + n[tri[2] as usize] * v).normalize_or(ng)
+            }
             None => ng,
         };
         if ns.dot(ng) < 0.0 {
@@ -310,8 +313,8 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
         }
         let material = mesh.material;
         let class = self.class_of(hit.geom_id);
-        let transmissive = class == PrimClass::Synthetic
-            && self.bsdfs.get(material as usize).is_some_and(|b| b.is_transmissive());
+        let transmissive =
+            class == PrimClass::Synthetic && self.bsdfs.get(material as usize).is_some_and(|b| b.is_transmissive());
         let wo = -ray.dir;
         // Flipping both normals leaves the product of their cosines with `wo` exactly as it was.
         let (cg, cs) = (ng.dot(wo), ns.dot(wo));
@@ -499,7 +502,11 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
             if reshaded {
                 // Seen directly, it is still the room: all its light goes to its class's pass.
                 if SPLIT && depth == 0 {
-                    route = Route::Direct(if s.class == PrimClass::Support { LightPass::Support } else { LightPass::Environment });
+                    route = Route::Direct(if s.class == PrimClass::Support {
+                        LightPass::Support
+                    } else {
+                        LightPass::Environment
+                    });
                     room_first = true;
                 }
                 s.class = PrimClass::Synthetic;
@@ -546,7 +553,11 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
                         // this light, so the BSDF ray takes it whole.
                         Prev::Scatter { delta: false, .. } if self.surfaces.is_none() => 1.0,
                         Prev::Scatter { p, pdf, delta } => {
-                            if delta { 1.0 } else { mis(pdf, self.map_light_at(p, s.p, s.view.as_ref(), ray.dir).1) }
+                            if delta {
+                                1.0
+                            } else {
+                                mis(pdf, self.map_light_at(p, s.p, s.view.as_ref(), ray.dir).1)
+                            }
                         }
                         // Support to support: that light is already in M.
                         Prev::Support { .. } => break,
@@ -593,10 +604,11 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
                             _ => self.plate(&ray, behind),
                         };
                     }
-                    let emitted = self.emission.get(s.material as usize).copied().flatten().filter(|&(_, two_sided)| {
-                        // One-sided emitters shine from their front, the side of the unflipped normal.
-                        two_sided || hit.ng.dot(wo) > 0.0
-                    });
+                    let emitted =
+                        self.emission.get(s.material as usize).copied().flatten().filter(|&(_, two_sided)| {
+                            // One-sided emitters shine from their front, the side of the unflipped normal.
+                            two_sided || hit.ng.dot(wo) > 0.0
+                        });
                     if let Some((le, _)) = emitted {
                         let w = match prev {
                             Prev::Camera => 1.0,
@@ -646,7 +658,8 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
                         c.shadow_rays += 1;
                         if !self.engine.occluded(&shadow_ray, s.class) {
                             let pass = if depth == 0 && !room_first {
-                                let lobe = Lobe::of(bsdf.is_lambertian(), bsdf.is_transmissive(), wo, shadow_ray.dir, s.ng);
+                                let lobe =
+                                    Lobe::of(bsdf.is_lambertian(), bsdf.is_transmissive(), wo, shadow_ray.dir, s.ng);
                                 pass_for(Route::Scattered(lobe), 0)
                             } else {
                                 pass_for(route, depth)
@@ -771,7 +784,8 @@ fov = 40.0
                 depth.push(if on_floor { t } else { f32::INFINITY });
             }
         }
-        let map = LightDepthMap::from_pixels(w, h, radiance, Some(depth), crate::map::MapTransform::at(origin), None).unwrap();
+        let map = LightDepthMap::from_pixels(w, h, radiance, Some(depth), crate::map::MapTransform::at(origin), None)
+            .unwrap();
         let engine = crate::accel::EmbreeEngine::new(&scene.engine_inputs(scene.settings.lighting)).unwrap();
         let it = Integrator::new(&engine, &scene, Some(&map), Options::default());
         let p = Vec3::new(3.0, 0.0, 0.28); // the ball's underside
@@ -795,7 +809,10 @@ fov = 40.0
                 elsewhere += 1;
             }
         }
-        assert!(on_support > 200 && elsewhere > 200, "{on_support} directions onto floor pixels, {elsewhere} elsewhere");
+        assert!(
+            on_support > 200 && elsewhere > 200,
+            "{on_support} directions onto floor pixels, {elsewhere} elsewhere"
+        );
     }
 
     /// The one-surface fast path of [`MapSurfaces::showing`] gives [`surface_m`] exactly what
@@ -806,14 +823,16 @@ fov = 40.0
         let (w, h) = (9usize, 6usize);
         let surfaces = crate::method::map_surfaces::random_surfaces(w, h, 0x5851_f42d_4c95_7f2d);
         let general = surfaces.without_uniform();
-        let radiance: Vec<Vec3> = (0..w * h).map(|i| Vec3::new(i as f32 * 0.37 % 1.0, (i * i) as f32 % 3.0, 0.5)).collect();
+        let radiance: Vec<Vec3> =
+            (0..w * h).map(|i| Vec3::new(i as f32 * 0.37 % 1.0, (i * i) as f32 % 3.0, 0.5)).collect();
         let map = LightDepthMap::from_pixels(w, h, radiance, Some(vec![2.0; w * h]), Default::default(), None).unwrap();
         let mut rng = 0x2545_f491_4f6c_dd1du64;
         let mut next = || {
             rng = crate::core::hash::mix64(rng.wrapping_add(0x9e37_79b9_7f4a_7c15));
             (rng >> 40) as f32 / (1u64 << 24) as f32
         };
-        let normals = [Vec3::Z, Vec3::new(0.6, 0.0, 0.8), Vec3::X, Vec3::new(0.0, 0.48, 0.877).normalize(), Vec3::NEG_Z];
+        let normals =
+            [Vec3::Z, Vec3::new(0.6, 0.0, 0.8), Vec3::X, Vec3::new(0.0, 0.48, 0.877).normalize(), Vec3::NEG_Z];
         let (mut some, mut none, mut uniform) = (0, 0, 0);
         for _ in 0..4000 {
             let d = crate::map::equirect::uv_to_dir(glam::Vec2::new(next(), next()));
@@ -822,10 +841,17 @@ fov = 40.0
             uniform += surfaces.uniform_footprint(t[0].0 as u32, t[0].1 as u32) as u32;
             for n in normals {
                 let (fast, slow) = (surface_m(&map, &surfaces, &v, n), surface_m(&map, &general, &v, n));
-                assert_eq!(fast.map(|c| c.to_array().map(f32::to_bits)), slow.map(|c| c.to_array().map(f32::to_bits)), "at {d}, normal {n}");
+                assert_eq!(
+                    fast.map(|c| c.to_array().map(f32::to_bits)),
+                    slow.map(|c| c.to_array().map(f32::to_bits)),
+                    "at {d}, normal {n}"
+                );
                 if fast.is_some() { some += 1 } else { none += 1 }
             }
         }
-        assert!(some > 1000 && none > 1000 && uniform > 200, "{some} lookups with a value, {none} without, {uniform} points on uniform footprints");
+        assert!(
+            some > 1000 && none > 1000 && uniform > 200,
+            "{some} lookups with a value, {none} without, {uniform} points on uniform footprints"
+        );
     }
 }

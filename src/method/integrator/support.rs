@@ -31,7 +31,14 @@ impl<E: RayEngine> Integrator<'_, E> {
 
     /// Radiance a support point sends towards `wo` (eq. 3 or a variant), with its shadow ratio
     /// the Lambertian albedo π·ES that continues the path, and the captured radiance M(p̂).
-    pub(super) fn support(&self, s: &Surf, wo: Vec3, depth: u32, sampler: &mut Sampler, c: &mut Counters) -> (Vec3, f32, Vec3, Vec3) {
+    pub(super) fn support(
+        &self,
+        s: &Surf,
+        wo: Vec3,
+        depth: u32,
+        sampler: &mut Sampler,
+        c: &mut Counters,
+    ) -> (Vec3, f32, Vec3, Vec3) {
         let Some(map) = self.map else { return (Vec3::ZERO, 1.0, Vec3::ZERO, Vec3::ZERO) };
         let m = self.m_of(map, s);
         let Some(cache) = self.e0.as_ref().filter(|_| self.has_synthetic) else {
@@ -87,7 +94,15 @@ impl<E: RayEngine> Integrator<'_, E> {
 
     /// NEE from a support point towards synthetic emitters (their light on the real surface),
     /// MIS-weighted against the bounce drawn from `org`, the bounce ray's origin.
-    pub(super) fn support_emitters(&self, s: &Surf, n: Vec3, org: Vec3, rho: Vec3, sampler: &mut Sampler, c: &mut Counters) -> Vec3 {
+    pub(super) fn support_emitters(
+        &self,
+        s: &Surf,
+        n: Vec3,
+        org: Vec3,
+        rho: Vec3,
+        sampler: &mut Sampler,
+        c: &mut Counters,
+    ) -> Vec3 {
         if self.tri_lights.is_empty() {
             return Vec3::ZERO;
         }
@@ -114,7 +129,13 @@ impl<E: RayEngine> Integrator<'_, E> {
     // Always: the path loop has a copy with and one without light passes, and one call site
     // each no longer gets the inliner's bonus for a function's only caller.
     #[inline(always)]
-    pub(super) fn support_bounce(&self, p: Vec3, n: Vec3, sampler: &mut Sampler, pick_dim: u32) -> Option<(Vec3, f32, f32)> {
+    pub(super) fn support_bounce(
+        &self,
+        p: Vec3,
+        n: Vec3,
+        sampler: &mut Sampler,
+        pick_dim: u32,
+    ) -> Option<(Vec3, f32, f32)> {
         match &self.support_bounce {
             Some(b) => {
                 let u = sampler.next_2d();

@@ -90,7 +90,14 @@ impl<E: RayEngine> Integrator<'_, E> {
     // Always: the path loop has a copy with and one without light passes, and one call site
     // each no longer gets the inliner's bonus for a function's only caller.
     #[inline(always)]
-    pub(super) fn nee_sample(&self, s: &Surf, frame: &Frame, wo_l: Vec3, bsdf: &Bsdf, sampler: &mut Sampler) -> Option<(Ray, Vec3)> {
+    pub(super) fn nee_sample(
+        &self,
+        s: &Surf,
+        frame: &Frame,
+        wo_l: Vec3,
+        bsdf: &Bsdf,
+        sampler: &mut Sampler,
+    ) -> Option<(Ray, Vec3)> {
         let uc = sampler.next_1d();
         let u = sampler.next_2d();
         let (wi, le, pdf, end, margin) = if uc < self.map_select {
