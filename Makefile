@@ -28,8 +28,9 @@ render: build
 test: deps
 	$(CARGO) test --release
 
-# Clippy and rustdoc over every target, warnings as errors.
+# Formatting (rustfmt.toml), then clippy and rustdoc over every target, warnings as errors.
 lint: deps
+	$(CARGO) fmt --check
 	$(CARGO) clippy --release --all-targets -- -D warnings
 	RUSTDOCFLAGS="-D warnings" $(CARGO) doc --no-deps
 

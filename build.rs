@@ -75,9 +75,7 @@ fn main() {
     };
     let bindings = match bindings {
         Ok(b) => b,
-        Err(e) => fail(&format!(
-            "bindgen could not read ffi/embree.h ({e}); {HEADER_HINT} and {CLANG_HINT}"
-        )),
+        Err(e) => fail(&format!("bindgen could not read ffi/embree.h ({e}); {HEADER_HINT} and {CLANG_HINT}")),
     };
     let out = PathBuf::from(std::env::var_os("OUT_DIR").expect("cargo sets OUT_DIR"));
     if let Err(e) = bindings.write_to_file(out.join("embree_bindings.rs")) {
