@@ -49,7 +49,11 @@ for which in old new; do
     --size 128x64 --spp 16 -q -o "$out/capture.$which.exr"
 done
 total=$((total + 1))
-if cmp -s "$out/capture.old.exr" "$out/capture.new.exr"; then echo "same      capture"; else
-  echo "DIFFERENT capture"; differ=$((differ + 1)); fi
+# (Maps written before their blocks were stored in order may hold the same pixels in
+# another block order: then the pixels are compared, exactly.)
+if cmp -s "$out/capture.old.exr" "$out/capture.new.exr"; then echo "same      capture"
+elif "$new" compare "$out/capture.new.exr" "$out/capture.old.exr" --max-relmse 0 2>/dev/null |
+    grep -q '^max        0.000000e0$'; then echo "same      capture (pixels; blocks in another order)"
+else echo "DIFFERENT capture"; differ=$((differ + 1)); fi
 echo "$((total - differ)) of $total renders byte-identical"
 [ "$differ" -eq 0 ]

@@ -270,7 +270,11 @@ pub fn write_map_exr(
         let z = depth[i];
         (c.x, c.y, c.z, if z.is_finite() { z } else { 0.0 })
     });
-    let image = Image::from_channels((width, height), channels);
+    // Blocks in increasing order: with the crate's default (unspecified) order, tiles compressed
+    // in parallel are stored in the order they finish, so two captures of the same pixels could
+    // differ byte for byte on a busy machine.
+    let encoding = Encoding { line_order: LineOrder::Increasing, ..Encoding::FAST_LOSSLESS };
+    let image = Image::from_encoded_channels((width, height), encoding, channels);
     write_atomically(path, |tmp| image.write().to_file(tmp).map_err(|e| e.to_string()))
 }
 
@@ -350,5 +354,25 @@ mod tests {
             .collect();
         assert!(leftovers.is_empty());
         std::fs::remove_dir_all(&dir).ok();
+    }
+
+    /// A light-depth map's blocks are stored in increasing order, so that the file is a function
+    /// of its pixels alone and not of which compression thread finished first.
+    #[test]
+    fn map_files_store_their_blocks_in_order() {
+        let dir = std::env::temp_dir().join(format!("ld-exr-map-{}", std::process::id()));
+        let path = dir.join("map.exr");
+        let (w, h) = (300, 200);
+        let radiance: Vec<Vec3> = (0..w * h).map(|i| Vec3::splat((i % 97) as f32)).collect();
+        let depth: Vec<f32> = (0..w * h).map(|i| 1.0 + (i % 13) as f32).collect();
+        write_map_exr(&path, w, h, &radiance, &depth).unwrap();
+        let meta = exr::meta::MetaData::read_from_file(&path, false).unwrap();
+        assert_eq!(meta.headers[0].line_order, exr::meta::attribute::LineOrder::Increasing);
+        let first = std::fs::read(&path).unwrap();
+        for _ in 0..4 {
+            write_map_exr(&path, w, h, &radiance, &depth).unwrap();
+            assert!(std::fs::read(&path).unwrap() == first, "the same pixels gave another file");
+        }
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 }
