@@ -5,7 +5,9 @@
 pub mod checksum;
 pub mod color;
 pub mod console;
+pub mod file_check;
 pub mod hash;
+pub mod plain;
 pub mod ray;
 pub mod sampling;
 pub mod trig;

@@ -83,7 +83,10 @@ fn read_exr(path: &Path) -> Result<ExrImage, MapError> {
         .all_layers()
         .all_attributes()
         .from_file(path)
-        .map_err(|e| MapError::Read { path: path.to_path_buf(), message: format!("not a readable OpenEXR file: {e}") })
+        .map_err(|e| MapError::Read {
+            path: path.to_path_buf(),
+            message: format!("not a readable OpenEXR file: {}", crate::core::plain::plain(&e.to_string())),
+        })
 }
 
 fn channels_of<'a>(path: &Path, img: &'a ExrImage) -> Result<Vec<NamedChan<'a>>, MapError> {
@@ -188,9 +191,8 @@ fn find_named<'a, 'b>(chans: &'b [NamedChan<'a>], name: &str) -> Option<&'b Name
 
 fn resolve(written: &Path, base_dir: &Path) -> Result<PathBuf, MapError> {
     let resolved = if written.is_absolute() { written.to_path_buf() } else { base_dir.join(written) };
-    if !resolved.is_file() {
-        let folder = resolved.is_dir();
-        return Err(MapError::NotFound { written: written.display().to_string(), resolved, folder });
+    if let Some(problem) = crate::core::file_check::not_a_file(&resolved) {
+        return Err(MapError::NotFound { written: written.display().to_string(), resolved, problem });
     }
     Ok(resolved)
 }

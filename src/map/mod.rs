@@ -53,8 +53,8 @@ pub(crate) fn usable_radiance(v: f32) -> bool {
 /// the in-memory source) and what was expected.
 #[derive(Debug, thiserror::Error)]
 pub enum MapError {
-    #[error("light-depth map file '{written}' {} (resolved to '{}')", if *folder { "is a folder, not a file" } else { "not found" }, resolved.display())]
-    NotFound { written: String, resolved: PathBuf, folder: bool },
+    #[error("light-depth map file '{written}' {problem} (resolved to '{}')", resolved.display())]
+    NotFound { written: String, resolved: PathBuf, problem: String },
     #[error("{}: cannot read: {message}", path.display())]
     Read { path: PathBuf, message: String },
     #[error("{}: unsupported map format '{ext}': expected an OpenEXR (.exr) or Radiance HDR (.hdr) file{extra}", path.display())]

@@ -33,8 +33,11 @@ pub enum CompareError {
     Size { a: PathBuf, b: PathBuf, aw: usize, ah: usize, bw: usize, bh: usize },
     #[error("mask channel '{name}' is in neither file; '{path}' has: {channels}")]
     NoMaskChannel { name: String, path: PathBuf, channels: String },
-    #[error("mask region {0:?} lies outside the {1}x{2} image")]
-    Region([usize; 4], usize, usize),
+    #[error(
+        "--region {},{},{},{} lies outside '{}', a {width}x{height} image: expected x0 < x1 <= {width} and y0 < y1 <= {height}",
+        region[0], region[1], region[2], region[3], path.display()
+    )]
+    Region { region: [usize; 4], path: PathBuf, width: usize, height: usize },
     #[error("the mask selects no pixel")]
     EmptyMask,
     #[error(transparent)]
@@ -49,7 +52,7 @@ pub fn read_failure(path: &Path, e: exr::error::Error) -> String {
     if readable && magic != [0x76, 0x2f, 0x31, 0x01] {
         "not an OpenEXR file: compare reads OpenEXR images (a render's .exr, not its PNG preview)".into()
     } else {
-        e.to_string()
+        crate::core::plain::plain(&e.to_string())
     }
 }
 
@@ -147,7 +150,12 @@ pub fn mask_pixels(
         Mask::Region(r) => {
             let [x0, y0, x1, y1] = *r;
             if x1 > test.width || y1 > test.height || x0 >= x1 || y0 >= y1 {
-                return Err(CompareError::Region(*r, test.width, test.height));
+                return Err(CompareError::Region {
+                    region: *r,
+                    path: reference_path.to_path_buf(),
+                    width: test.width,
+                    height: test.height,
+                });
             }
             (0..n).map(|i| (x0..x1).contains(&(i % test.width)) && (y0..y1).contains(&(i / test.width))).collect()
         }

@@ -416,15 +416,16 @@ fn load_obj(path: &Path) -> Result<RawMesh, FileError> {
 
 /// Load a PLY from `r`; `again` opens the file once more, to read the line of an error
 /// ([`super::ply_lines`]).
-fn load_ply<R: BufRead, A: BufRead>(r: R, again: impl FnOnce() -> Option<A>) -> Result<RawMesh, FileError> {
+fn load_ply<R: BufRead, A: BufRead>(r: R, again: impl Fn() -> Option<A>) -> Result<RawMesh, FileError> {
     use super::ply_lines;
     use ply_rs_bw::parser::{Parser, Reader};
     use ply_rs_bw::ply::{DefaultElement, Property};
     let parser = Parser::<DefaultElement>::new();
     let mut reader = Reader::new(r);
-    let header = parser
-        .read_header(&mut reader)
-        .map_err(|e| FileError { line: e.line(), message: format!("cannot read PLY: {}", ply_lines::flat(&e)) })?;
+    let header = parser.read_header(&mut reader).map_err(|e| match again().and_then(ply_lines::header_problem) {
+        Some((line, why)) => FileError { line: Some(line), message: format!("cannot read PLY: {why}") },
+        None => FileError { line: e.line(), message: format!("cannot read PLY: {}", ply_lines::flat(&e)) },
+    })?;
     let places = ply_lines::Payload { header: &header, first: reader.line() };
     let payload = parser
         .read_payload(&mut reader, &header)

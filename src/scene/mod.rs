@@ -42,8 +42,8 @@ use crate::scene::texture::Texture;
 pub use mesh::{MeshTransform, RawMesh};
 pub use mesh_error::FileError;
 pub use settings::{
-    AdaptiveSampling, ExrCompression, LightPatches, Lighting, MAX_FRAME_SIDE, Passes, PixelFilter, RenderSettings,
-    SamplerKind, SupportBounce, SupportEstimator,
+    AdaptiveSampling, ExrCompression, LightPatches, Lighting, MAX_FRAME_SIDE, MAX_SPP, Passes, PixelFilter,
+    RenderSettings, SamplerKind, SupportBounce, SupportEstimator,
 };
 
 /// A triangle mesh in world space.
@@ -88,9 +88,10 @@ pub enum SceneError {
     /// A semantic problem; `location` is `file:line:col` (or just the file).
     #[error("{location}: {message}")]
     Invalid { location: String, message: String },
-    /// A file the scene refers to does not exist (or is a folder: `folder`).
-    #[error("{location}: {what} file '{written}' {} (resolved to '{}')", if *folder { "is a folder, not a file" } else { "not found" }, resolved.display())]
-    MissingFile { location: String, what: &'static str, written: String, resolved: PathBuf, folder: bool },
+    /// A file the scene refers to is not a readable file: `problem` says what it is instead
+    /// ([`crate::core::file_check::not_a_file`]).
+    #[error("{location}: {what} file '{written}' {problem} (resolved to '{}')", resolved.display())]
+    MissingFile { location: String, what: &'static str, written: String, resolved: PathBuf, problem: String },
     /// The map could not be loaded.
     /// (The map error is part of the message, not a `source`, so that error chains do not
     /// print it twice.)
@@ -166,14 +167,13 @@ impl Ctx<'_> {
     /// is written if there is no such file.
     fn existing_file(&self, written: &Spanned<String>, what: &'static str) -> Result<PathBuf, SceneError> {
         let resolved = self.resolve(written.get_ref());
-        if !resolved.is_file() {
-            let folder = resolved.is_dir();
+        if let Some(problem) = crate::core::file_check::not_a_file(&resolved) {
             return Err(SceneError::MissingFile {
                 location: self.at(written.span()),
                 what,
                 written: written.get_ref().clone(),
                 resolved,
-                folder,
+                problem,
             });
         }
         Ok(resolved)
@@ -200,7 +200,12 @@ impl Scene {
     pub fn from_toml_str(text: &str, file: &Path) -> Result<Scene, SceneError> {
         let raw: file::SceneFile = toml::from_str(text).map_err(|e| {
             let (line, col) = e.span().map(|s| line_col(text, s.start)).unwrap_or((0, 0));
-            SceneError::Syntax { file: file.to_path_buf(), line, col, message: e.message().trim().to_string() }
+            SceneError::Syntax {
+                file: file.to_path_buf(),
+                line,
+                col,
+                message: crate::core::plain::plain(e.message().trim()),
+            }
         })?;
         let base = file.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
         let ctx = Ctx { text, file, base };
@@ -379,6 +384,9 @@ fn render_settings(ctx: &Ctx<'_>, r: file::RenderTable) -> Result<RenderSettings
         }
         if name != "spp" && got > MAX_FRAME_SIDE {
             return ctx.err_at(span(v), format!("[render] {name} = {got}: expected at most {MAX_FRAME_SIDE} pixels"));
+        }
+        if name == "spp" && got > MAX_SPP {
+            return ctx.err_at(span(v), format!("[render] spp = {got}: expected at most {MAX_SPP} samples per pixel"));
         }
     }
     if let Some(c) = s.clamp_indirect

@@ -231,7 +231,7 @@ impl Scan {
                     return self.note(
                         Problem::Position,
                         line,
-                        format!("'{w}' is not a number (the weight w after x y z)"),
+                        format!("'{}' is not a number (the weight w after x y z)", crate::core::plain::quote(w, 40)),
                     );
                 }
             },
@@ -263,13 +263,19 @@ impl Scan {
             let refs = match numbers {
                 Some(r) if r.len() <= 3 => r,
                 _ => {
-                    let m =
-                        format!("'{word}' is not a vertex reference (v, v/vt, v/vt/vn or v//vn, each a whole number)");
+                    let m = format!(
+                        "'{}' is not a vertex reference (v, v/vt, v/vt/vn or v//vn, each a whole number)",
+                        crate::core::plain::quote(word, 40)
+                    );
                     return self.note(Problem::Face, line, m);
                 }
             };
             let Some(v) = refs[0] else {
-                self.note(Problem::VertexIndex, line, format!("'{word}' has no vertex index"));
+                self.note(
+                    Problem::VertexIndex,
+                    line,
+                    format!("'{}' has no vertex index", crate::core::plain::quote(word, 40)),
+                );
                 continue;
             };
             self.reference(line, Target::Vertex, v);
@@ -381,7 +387,7 @@ fn numbers<'a>(
 ) -> Result<Vec<f32>, String> {
     let mut out = Vec::with_capacity(n);
     for w in words.take(n) {
-        out.push(w.parse::<f32>().map_err(|_| format!("'{w}' is not a number"))?);
+        out.push(w.parse::<f32>().map_err(|_| format!("'{}' is not a number", crate::core::plain::quote(w, 40)))?);
     }
     if out.len() < n {
         return Err(format!("{what} needs {n} coordinates {names}, this one has {}", out.len()));

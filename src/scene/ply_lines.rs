@@ -73,6 +73,7 @@ impl Payload<'_> {
             Some(text) => {
                 let text = text.trim_end_matches(['\n', '\r']);
                 let why = line_problem(def, text).unwrap_or_else(|| flat(e));
+                let text = crate::core::plain::quote(text, 80);
                 FileError { line: Some(line), message: format!("cannot read PLY: {name} {index}: '{text}': {why}") }
             }
             None => {
@@ -95,7 +96,49 @@ fn plural(n: usize, what: &str) -> String {
 pub(crate) fn flat(e: &ParseError) -> String {
     let text = e.to_string();
     let text = e.line().and_then(|l| text.strip_prefix(&format!("Line {l}: "))).unwrap_or(&text);
-    text.split(['\n', '\t']).map(str::trim).filter(|s| !s.is_empty()).collect::<Vec<_>>().join(" ")
+    let text = text.split(['\n', '\t']).map(str::trim).filter(|s| !s.is_empty()).collect::<Vec<_>>().join(" ");
+    crate::core::plain::plain(&text)
+}
+
+/// What is wrong with a PLY header that ply-rs-bw refused, for the two faults its own message
+/// gives in debug formatting: a first line that is not the magic `ply`, and a second `format`
+/// line. The line (from 1) and the reason; `None` for other faults. Reads at most the header's
+/// first 1000 lines, each up to 1 KiB.
+pub(crate) fn header_problem(reader: impl BufRead) -> Option<(usize, String)> {
+    let mut format: Option<(usize, String)> = None;
+    for (i, line) in reader.split(b'\n').take(1000).enumerate() {
+        let bytes = line.ok()?;
+        let text = String::from_utf8_lossy(&bytes[..bytes.len().min(1024)]).trim_end_matches('\r').trim().to_string();
+        let n = i + 1;
+        if n == 1 {
+            if text != "ply" {
+                return Some((
+                    1,
+                    format!(
+                        "the file does not start with the line 'ply' (the PLY magic number): line 1 is '{}'",
+                        crate::core::plain::quote(&text, 60)
+                    ),
+                ));
+            }
+            continue;
+        }
+        if text == "end_header" {
+            return None;
+        }
+        if text.split_whitespace().next() == Some("format") {
+            if let Some((first, was)) = &format {
+                return Some((
+                    n,
+                    format!(
+                        "a second format line, '{}', after '{was}' on line {first}",
+                        crate::core::plain::quote(&text, 60)
+                    ),
+                ));
+            }
+            format = Some((n, crate::core::plain::quote(&text, 60)));
+        }
+    }
+    None
 }
 
 /// Line `line` (from 1) of `reader`, or `None` if it has fewer lines or cannot be read.
@@ -114,7 +157,7 @@ pub(crate) fn line_text(mut reader: impl BufRead, line: usize) -> Option<String>
 fn line_problem(def: &ElementDef, text: &str) -> Option<String> {
     let values: Vec<&str> = text.split([' ', '\t']).filter(|v| !v.is_empty()).collect();
     if let Some(v) = values.iter().find(|v| !is_number(v)) {
-        return Some(format!("'{v}' is not a number"));
+        return Some(format!("'{}' is not a number", crate::core::plain::quote(v, 40)));
     }
     let ends = || format!("but the line ends after {}", plural(values.len(), "value"));
     let mut next = values.iter();

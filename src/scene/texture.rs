@@ -127,7 +127,7 @@ impl Texture {
             // No R, G, B layer: a grey (Y) image, as EXR stores one, or a clear error that names
             // the channels the file has.
             Err(exr::error::Error::Invalid(_)) | Err(exr::error::Error::NotSupported(_)) => Self::load_grey_exr(path),
-            Err(e) => Err(format!("cannot read OpenEXR: {e}")),
+            Err(e) => Err(format!("cannot read OpenEXR: {}", crate::core::plain::plain(&e.to_string()))),
         }
     }
 
@@ -141,7 +141,7 @@ impl Texture {
             .first_valid_layer()
             .all_attributes()
             .from_file(path)
-            .map_err(|e| format!("cannot read OpenEXR: {e}"))?;
+            .map_err(|e| format!("cannot read OpenEXR: {}", crate::core::plain::plain(&e.to_string())))?;
         let layer = &img.layer_data;
         let channels = &layer.channel_data.list;
         let is_y = |c: &AnyChannel<FlatSamples>| {
