@@ -97,5 +97,18 @@ fn regions_stitch_into_the_single_render_and_strangers_are_refused() {
     assert!(err.contains("384 pixels uncovered (written as 0)"), "{err}");
     let g = lightdepth::output::stitch::read_part(&gappy).unwrap();
     assert_eq!(g.channels["R"][20 * 64 + 40], 0.0);
+    // One region alone is not the frame: refused, and nothing written, unless gaps are allowed,
+    // when it is written as the rectangle it covers.
+    let alone = d.join("alone.exr");
+    let (code, err) = run(&["stitch", &s(&a), "-o", &s(&alone)]);
+    assert_eq!(code, 2, "{err}");
+    assert!(
+        err.contains("cover only 64x20 pixels at (0, 0) of the 64x36 frame") && err.contains("--allow-gaps"),
+        "{err}"
+    );
+    assert!(!alone.exists() && !alone.with_extension("png").exists());
+    let (code, err) = run(&["stitch", &s(&a), "--allow-gaps", "-o", &s(&alone)]);
+    assert_eq!(code, 0, "{err}");
+    assert_eq!(lightdepth::output::stitch::read_part(&alone).unwrap().size, (64, 20));
     let _ = std::fs::remove_dir_all(&d);
 }

@@ -3,13 +3,15 @@
 
 use std::path::PathBuf;
 
-use anyhow::Result;
+use std::io::Write;
+
+use anyhow::{Context, Result};
 use clap::Args;
 
 use crate::cli::Outcome;
 use crate::cli::args::*;
 use crate::output::compare;
-use crate::{out, say};
+use crate::say;
 
 #[derive(Args)]
 pub(crate) struct CompareArgs {
@@ -50,12 +52,17 @@ pub(crate) fn run(a: CompareArgs) -> Result<Outcome> {
         (None, None) => compare::Mask::All,
     };
     let (m, test, reference) = compare::compare_files(&a.test, &a.reference, &mask)?;
-    out!("pixels     {}", m.pixels);
-    out!("rmse       {:.6e}", m.rmse);
-    out!("relmse     {:.6e}", m.rel_mse);
-    out!("mae        {:.6e}", m.mae);
-    out!("max        {:.6e}", m.max_error);
-    out!("mean       {:.6e} (reference {:.6e})", m.mean_test, m.mean_reference);
+    // The metrics are this command's output: unlike progress messages, failing to write them
+    // (a full disk, a closed pipe) is an error (exit 3), not something to drop.
+    let text = format!(
+        "pixels     {}\nrmse       {:.6e}\nrelmse     {:.6e}\nmae        {:.6e}\nmax        {:.6e}\nmean       {:.6e} (reference {:.6e})\n",
+        m.pixels, m.rmse, m.rel_mse, m.mae, m.max_error, m.mean_test, m.mean_reference
+    );
+    let mut stdout = std::io::stdout().lock();
+    stdout
+        .write_all(text.as_bytes())
+        .and_then(|()| stdout.flush())
+        .context("cannot write the metrics to standard output")?;
     if let Some(png) = &a.error_png {
         let sel = compare::mask_pixels(&test, &reference, &a.reference, &mask)?;
         compare::write_error_png(&test, &reference, &sel, a.error_scale, png)?;

@@ -5,7 +5,8 @@
 //! so a region holds exactly the pixels the whole frame has there, and regions of one render agree
 //! bit for bit where they overlap. Stitching checks that: the parts must be of one frame size with
 //! the same channels and ID-matte metadata, and wherever two overlap their values must be equal;
-//! pixels no part covers are an error unless gaps are allowed (they are then 0).
+//! the parts must cover the whole frame unless gaps are allowed (then the result is the rectangle
+//! they span, and pixels in it that no part covers are 0).
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
@@ -122,8 +123,8 @@ pub struct Stitched {
     pub gaps: usize,
 }
 
-/// Join `parts` (at least one). With `allow_gaps`, pixels inside the parts' bounding rectangle
-/// that no part covers are 0; otherwise they are an error.
+/// Join `parts` (at least one). Without `allow_gaps` they must cover the whole frame. With it,
+/// the result is the rectangle the parts span, and pixels inside it that no part covers are 0.
 pub fn stitch(parts: &[Part], allow_gaps: bool) -> Result<Stitched, StitchError> {
     let mismatch = |m: String| Err(StitchError::Mismatch(m));
     let Some(first) = parts.first() else { return mismatch("nothing to stitch: name the region renders".into()) };
@@ -208,6 +209,15 @@ pub fn stitch(parts: &[Part], allow_gaps: bool) -> Result<Stitched, StitchError>
                 }
             }
         }
+    }
+    // Without gaps allowed the parts must make the whole frame: a region left out (a farm task
+    // that failed, a part not copied back) is an error, not a smaller frame.
+    if !allow_gaps && (x0, y0, w, h) != (0, 0, first.frame.0, first.frame.1) {
+        return mismatch(format!(
+            "the regions cover only {w}x{h} pixels at ({x0}, {y0}) of the {}x{} frame: render the missing regions, or \
+             stitch with --allow-gaps to write just the rectangle the parts span",
+            first.frame.0, first.frame.1,
+        ));
     }
     let gaps = owner.iter().filter(|&&o| o == u32::MAX).count();
     if gaps > 0 && !allow_gaps {
