@@ -704,6 +704,7 @@ impl BvhEngine {
         let stats = BuildStats {
             triangles: n,
             degenerate_skipped: prepared.degenerate,
+            duplicates_skipped: prepared.duplicates,
             build_seconds: start.elapsed().as_secs_f64(),
             bytes,
         };

@@ -458,6 +458,7 @@ impl EmbreeEngine {
         engine.stats = BuildStats {
             triangles: prepared.triangles,
             degenerate_skipped: prepared.degenerate,
+            duplicates_skipped: prepared.duplicates,
             build_seconds: start.elapsed().as_secs_f64(),
             bytes: embree_bytes + own,
         };

@@ -20,6 +20,8 @@ pub use bvh::BvhEngine;
 pub use dispatch::{EngineFn, with_engine};
 pub use embree::{BuildQuality, EmbreeEngine, EmbreeIsa, EmbreeOptions, OcclusionMode};
 
+use std::collections::HashSet;
+
 use glam::Vec3;
 
 use crate::core::ray::{Hit, Ray};
@@ -149,6 +151,9 @@ pub struct BuildStats {
     pub triangles: usize,
     /// Zero-area (or non-representable-area) triangles skipped.
     pub degenerate_skipped: usize,
+    /// Triangles skipped because an earlier one of the same mesh has the same three vertex
+    /// positions in the same winding (they would be hit in its place).
+    pub duplicates_skipped: usize,
     /// Wall-clock seconds spent building (validation, copies and the structure itself).
     pub build_seconds: f64,
     /// Bytes the engine holds after the build: acceleration structure plus its geometry copies.
@@ -201,10 +206,13 @@ pub(crate) struct Prepared {
     pub meshes: Vec<PreparedMesh>,
     pub triangles: usize,
     pub degenerate: usize,
+    pub duplicates: usize,
 }
 
-/// Validate meshes (finite vertices, indices in range, 32-bit ids) and list the non-degenerate
-/// triangles of each.
+/// Validate meshes (finite vertices, indices in range, 32-bit ids) and list the triangles of
+/// each that are neither degenerate nor a repeat of an earlier one (the same positions in the
+/// same winding: a polygon fanned over and over its few corners makes thousands of them, and a
+/// BVH builder that merges equal boxes pair by pair slows down with their square).
 pub(crate) fn prepare(meshes: &[MeshInput]) -> Result<Prepared, AccelError> {
     // Geometry ids are u32 and u32::MAX is Embree's "invalid id".
     let max_ids = (u32::MAX - 1) as usize;
@@ -212,7 +220,7 @@ pub(crate) fn prepare(meshes: &[MeshInput]) -> Result<Prepared, AccelError> {
         return Err(AccelError::TooLarge { what: "meshes".into(), count: meshes.len(), max: max_ids });
     }
     let mut out = Vec::with_capacity(meshes.len());
-    let (mut triangles, mut degenerate) = (0usize, 0usize);
+    let (mut triangles, mut degenerate, mut duplicates) = (0usize, 0usize, 0usize);
     for m in meshes {
         if m.indices.len() > max_ids {
             return Err(AccelError::TooLarge {
@@ -227,6 +235,7 @@ pub(crate) fn prepare(meshes: &[MeshInput]) -> Result<Prepared, AccelError> {
         }
         let n = m.positions.len();
         let mut kept = Vec::with_capacity(m.indices.len());
+        let mut seen: HashSet<[u32; 9]> = HashSet::with_capacity(m.indices.len());
         for (t, tri) in m.indices.iter().enumerate() {
             if let Some(&bad) = tri.iter().find(|&&i| i as usize >= n) {
                 return Err(AccelError::IndexOutOfRange {
@@ -238,6 +247,8 @@ pub(crate) fn prepare(meshes: &[MeshInput]) -> Result<Prepared, AccelError> {
             }
             if is_degenerate(m.positions, *tri) {
                 degenerate += 1;
+            } else if !seen.insert(triangle_key(m.positions, *tri)) {
+                duplicates += 1;
             } else {
                 kept.push(t as u32);
             }
@@ -245,7 +256,24 @@ pub(crate) fn prepare(meshes: &[MeshInput]) -> Result<Prepared, AccelError> {
         triangles += kept.len();
         out.push(PreparedMesh { kept });
     }
-    Ok(Prepared { meshes: out, triangles, degenerate })
+    Ok(Prepared { meshes: out, triangles, degenerate, duplicates })
+}
+
+/// A triangle's three positions as bits, from its least vertex on in winding order: equal for
+/// two triangles exactly when they coincide with the same orientation.
+fn triangle_key(positions: &[Vec3], tri: [u32; 3]) -> [u32; 9] {
+    let bits = |i: u32| {
+        let p = positions[i as usize];
+        // +0 for -0, so that the two zeros are one position.
+        [(p.x + 0.0).to_bits(), (p.y + 0.0).to_bits(), (p.z + 0.0).to_bits()]
+    };
+    let v = tri.map(bits);
+    let first = (0..3).min_by_key(|&k| v[k]).unwrap_or(0);
+    let mut key = [0u32; 9];
+    for k in 0..3 {
+        key[3 * k..3 * k + 3].copy_from_slice(&v[(first + k) % 3]);
+    }
+    key
 }
 
 /// A rayon pool for ray work: `threads` workers (0 = one per core), each with flush-to-zero and

@@ -14,7 +14,7 @@ use crate::scene::{ExrCompression, Lighting, Passes};
 #[derive(Args)]
 pub(crate) struct Common {
     /// Samples per pixel (overrides the scene's [render] spp).
-    #[arg(long, value_parser = clap::value_parser!(u32).range(1..))]
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=crate::scene::MAX_SPP as i64))]
     pub(crate) spp: Option<u32>,
     /// Worker threads (0 = all cores; at most 1024).
     #[arg(long, default_value_t = 0, value_parser = parse_threads)]

@@ -290,6 +290,10 @@ impl AdaptiveSampling {
 /// The largest frame side, in pixels, that a scene file or the command line may ask for.
 pub const MAX_FRAME_SIDE: u32 = 65536;
 
+/// The most samples per pixel a render takes (2^24): far past any converged frame, and a bound
+/// on the render's pass plan, which holds a few bytes per pass of at most 16 samples.
+pub const MAX_SPP: u32 = 1 << 24;
+
 /// The `[render]` table.
 #[derive(Clone, Debug, PartialEq)]
 pub struct RenderSettings {
