@@ -151,8 +151,8 @@ pub struct BuildStats {
     pub triangles: usize,
     /// Zero-area (or non-representable-area) triangles skipped.
     pub degenerate_skipped: usize,
-    /// Triangles skipped because an earlier one of the same mesh has the same three vertex
-    /// positions in the same winding (they would be hit in its place).
+    /// Triangles skipped because an earlier one of the same mesh has the same three vertices in
+    /// the same winding (they would be hit in its place).
     pub duplicates_skipped: usize,
     /// Wall-clock seconds spent building (validation, copies and the structure itself).
     pub build_seconds: f64,
@@ -210,9 +210,11 @@ pub(crate) struct Prepared {
 }
 
 /// Validate meshes (finite vertices, indices in range, 32-bit ids) and list the triangles of
-/// each that are neither degenerate nor a repeat of an earlier one (the same positions in the
-/// same winding: a polygon fanned over and over its few corners makes thousands of them, and a
-/// BVH builder that merges equal boxes pair by pair slows down with their square).
+/// each that are neither degenerate nor a repeat of an earlier one. Repeats (the same vertices
+/// in the same winding) come from a polygon fanned over and over its few corners, which makes
+/// thousands of them, and a BVH builder that merges equal boxes pair by pair slows down with
+/// their square. They are looked for only in a mesh of more than three triangles per vertex: a
+/// closed surface has about two, so ordinary meshes pay nothing for the check.
 pub(crate) fn prepare(meshes: &[MeshInput]) -> Result<Prepared, AccelError> {
     // Geometry ids are u32 and u32::MAX is Embree's "invalid id".
     let max_ids = (u32::MAX - 1) as usize;
@@ -235,7 +237,7 @@ pub(crate) fn prepare(meshes: &[MeshInput]) -> Result<Prepared, AccelError> {
         }
         let n = m.positions.len();
         let mut kept = Vec::with_capacity(m.indices.len());
-        let mut seen: HashSet<[u32; 9]> = HashSet::with_capacity(m.indices.len());
+        let mut seen: Option<HashSet<[u32; 3]>> = (m.indices.len() > 3 * n).then(HashSet::new);
         for (t, tri) in m.indices.iter().enumerate() {
             if let Some(&bad) = tri.iter().find(|&&i| i as usize >= n) {
                 return Err(AccelError::IndexOutOfRange {
@@ -247,7 +249,7 @@ pub(crate) fn prepare(meshes: &[MeshInput]) -> Result<Prepared, AccelError> {
             }
             if is_degenerate(m.positions, *tri) {
                 degenerate += 1;
-            } else if !seen.insert(triangle_key(m.positions, *tri)) {
+            } else if seen.as_mut().is_some_and(|s| !s.insert(rotated(*tri))) {
                 duplicates += 1;
             } else {
                 kept.push(t as u32);
@@ -259,21 +261,16 @@ pub(crate) fn prepare(meshes: &[MeshInput]) -> Result<Prepared, AccelError> {
     Ok(Prepared { meshes: out, triangles, degenerate, duplicates })
 }
 
-/// A triangle's three positions as bits, from its least vertex on in winding order: equal for
-/// two triangles exactly when they coincide with the same orientation.
-fn triangle_key(positions: &[Vec3], tri: [u32; 3]) -> [u32; 9] {
-    let bits = |i: u32| {
-        let p = positions[i as usize];
-        // +0 for -0, so that the two zeros are one position.
-        [(p.x + 0.0).to_bits(), (p.y + 0.0).to_bits(), (p.z + 0.0).to_bits()]
-    };
-    let v = tri.map(bits);
-    let first = (0..3).min_by_key(|&k| v[k]).unwrap_or(0);
-    let mut key = [0u32; 9];
-    for k in 0..3 {
-        key[3 * k..3 * k + 3].copy_from_slice(&v[(first + k) % 3]);
+/// A triangle's vertex indices from its least one on, in winding order: equal for two
+/// triangles exactly when they have the same vertices and orientation.
+fn rotated([a, b, c]: [u32; 3]) -> [u32; 3] {
+    if a <= b && a <= c {
+        [a, b, c]
+    } else if b <= c {
+        [b, c, a]
+    } else {
+        [c, a, b]
     }
-    key
 }
 
 /// A rayon pool for ray work: `threads` workers (0 = one per core), each with flush-to-zero and
@@ -303,6 +300,27 @@ pub fn build_engine(kind: AccelKind, meshes: &[MeshInput]) -> Result<Box<dyn Ray
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Repeated triangles (same vertices, same winding, any rotation) are skipped in a mesh of
+    /// more than three triangles per vertex; the opposite winding is another triangle; a mesh
+    /// of fewer triangles is not searched.
+    #[test]
+    fn repeats_are_skipped_where_a_mesh_reuses_its_vertices() {
+        assert_eq!(rotated([2, 0, 1]), [0, 1, 2]);
+        assert_eq!(rotated([1, 2, 0]), [0, 1, 2]);
+        assert_ne!(rotated([0, 2, 1]), [0, 1, 2]);
+        let positions = [Vec3::ZERO, Vec3::X, Vec3::Y, Vec3::Z];
+        let mut fan: Vec<[u32; 3]> = [[0, 1, 2], [1, 2, 0], [0, 2, 1], [0, 1, 3]].repeat(4);
+        fan.push([2, 0, 1]);
+        let input = |indices: &[[u32; 3]]| {
+            prepare(&[MeshInput { name: "m", positions: &positions, indices, class: PrimClass::Synthetic }]).unwrap()
+        };
+        let p = input(&fan);
+        assert_eq!((p.triangles, p.duplicates), (3, 14));
+        assert_eq!(p.meshes[0].kept, [0, 2, 3]);
+        let few = input(&fan[..4]);
+        assert_eq!((few.triangles, few.duplicates), (4, 0));
+    }
 
     #[test]
     fn ray_validity_is_embrees() {
