@@ -9,9 +9,31 @@
 #define LD_HAVE_MXCSR 0
 #endif
 
+#if LD_EMBREE_MAJOR == 4
+void ld_rtc_init_ray_query_context(struct RTCRayQueryContext* context)
+{
+    rtcInitRayQueryContext(context);
+}
+
+void ld_rtc_init_intersect_arguments(struct RTCIntersectArguments* args)
+{
+    rtcInitIntersectArguments(args);
+}
+
+void ld_rtc_init_occluded_arguments(struct RTCOccludedArguments* args)
+{
+    rtcInitOccludedArguments(args);
+}
+#else
 void ld_rtc_init_intersect_context(struct RTCIntersectContext* context)
 {
     rtcInitIntersectContext(context);
+}
+#endif
+
+int ld_rtc_header_version(void)
+{
+    return RTC_VERSION;
 }
 
 void ld_rtc_set_ftz_daz(void)

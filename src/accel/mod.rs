@@ -1,7 +1,7 @@
 //! The ray engine: closest-hit and class-aware occlusion queries over triangle meshes.
 //!
 //! [`RayEngine`] is the one interface the integrator traces through. Two backends implement it
-//! with identical semantics: Debian's Embree 3 over FFI (`embree`) and a pure-Rust BVH (`bvh`).
+//! with identical semantics: Embree 3 or 4 over FFI (`embree`) and a pure-Rust BVH (`bvh`).
 //! Occlusion applies the visibility table of [`crate::visibility`] keyed on the class of the
 //! ray's origin and the class of each hit geometry. Geometry ids are indices into the slice of
 //! [`MeshInput`] the engine was built from.
@@ -36,7 +36,7 @@ pub struct MeshInput<'a> {
 /// Which backend answers ray queries.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
 pub enum AccelKind {
-    /// Debian's Embree 3 over FFI.
+    /// Embree (3 or 4, whichever the build links) over FFI.
     #[default]
     Embree,
     /// The pure-Rust BVH.
