@@ -409,6 +409,11 @@ enum Outcome {
 fn main() -> ExitCode {
     let cli = match Cli::try_parse() {
         Ok(c) => c,
+        // The Embree version is the library's own answer, asked only when it is wanted.
+        Err(e) if e.kind() == clap::error::ErrorKind::DisplayVersion => {
+            println!("lightdepth {}\nray engines: {}; pure-Rust BVH", env!("CARGO_PKG_VERSION"), accel::embree::version_report());
+            return ExitCode::SUCCESS;
+        }
         Err(e) => {
             let code = if e.use_stderr() { 2 } else { 0 };
             let _ = e.print();
@@ -530,8 +535,8 @@ fn nothing_to_keep(o: &lightdepth::render::RenderOutcome, output: &Path) -> Resu
 fn render_notes(a: &RenderArgs, scene: &Scene, camera: &str, lighting: Lighting, film: &Film, stopped: &str) -> String {
     let (min, max) = film.sample_range();
     let accel = match a.common.accel {
-        AccelKind::Embree => "embree",
-        AccelKind::Bvh => "bvh",
+        AccelKind::Embree => accel::embree::engine_label(),
+        AccelKind::Bvh => "bvh".to_string(),
     };
     // No render time: the same scene, seed and samples give the same file, byte for byte.
     format!(
@@ -698,7 +703,7 @@ fn cmd_render(a: RenderArgs) -> Result<Outcome> {
     };
     let provenance = state.as_ref().map(|_| {
         let engine = match a.common.accel {
-            AccelKind::Embree => format!("embree ({})", accel::embree::EmbreeIsa::from_env().map_or("?", |i| i.name())),
+            AccelKind::Embree => accel::embree::resume_label(accel::embree::EmbreeIsa::from_env().ok()),
             AccelKind::Bvh => "bvh".to_string(),
         };
         lightdepth::resume::provenance(&scene, map.as_ref(), &req, &named_camera.name, lighting, &engine)
