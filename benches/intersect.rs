@@ -3,6 +3,10 @@
 //! (pinhole camera) and incoherent (cosine bounce) rays; plus the wrapper's overhead over bare
 //! `rtcIntersect1`, filter callback vs geometry masks, and build time and memory.
 //!
+//! `LIGHTDEPTH_BENCH_QUICK=engines` prints only the engine comparison lines (`ENGINE case
+//! contender Mrays/s`) that `scripts/bench-engines.sh` collects from an Embree 3 and an Embree 4
+//! build run alternately.
+//!
 //! Everything runs single-threaded inside `lightdepth::accel::thread_pool(1)` (FTZ/DAZ set), so
 //! the numbers are per core. Fetch the dragon first with `benches/fetch_dragon.sh`; without it the
 //! dragon benches are skipped with a message. `LIGHTDEPTH_DRAGON` overrides the file path.
@@ -281,6 +285,97 @@ fn interleaved_min(label: &str, n: usize, contenders: &[(&str, &dyn Fn() -> usiz
     eprintln!("MIN-OF-{n} {label} Mrays/s: {}", line.join(", "));
 }
 
+/// The camera rays (a square raster, row by row) reordered into 4 × 4 tiles: consecutive chunks
+/// of 16 are the coherent batches of one pixel's samples.
+fn tiles_of_16(camera: &[Ray]) -> Vec<Ray> {
+    let side = (camera.len() as f64).sqrt() as usize;
+    let mut out = Vec::with_capacity(camera.len());
+    for ty in (0..side).step_by(4) {
+        for tx in (0..side).step_by(4) {
+            for y in ty..(ty + 4).min(side) {
+                for x in tx..(tx + 4).min(side) {
+                    out.push(camera[y * side + x]);
+                }
+            }
+        }
+    }
+    out
+}
+
+fn count_coherent_hits(engine: &dyn RayEngine, rays: &[Ray]) -> usize {
+    let mut hits = [None; 16];
+    let mut n = 0;
+    for chunk in rays.chunks(16) {
+        let h = &mut hits[..chunk.len()];
+        engine.intersect_coherent(chunk, h);
+        n += h.iter().filter(|h| h.is_some()).count();
+    }
+    n
+}
+
+/// Embree (this build's major version) against the BVH, and against bare Embree calls, on the
+/// dragon: one `ENGINE case contender Mrays/s` line per contender and case (min of 7 interleaved
+/// runs), for `scripts/bench-engines.sh` to collect across an Embree 3 and an Embree 4 build.
+fn engines(dragon: &Mesh) {
+    let e = format!("embree{}", lightdepth::accel::embree::MAJOR);
+    let inp = [dragon.input()];
+    let embree = EmbreeEngine::new(&inp).expect("embree build");
+    let bvh = BvhEngine::new(&inp).expect("bvh build");
+    let sets = ray_sets(dragon, &embree);
+    let tiles = tiles_of_16(&sets.camera);
+    // The filter's scene: the dragon as support beside a synthetic ball (as in `filter_vs_mask`).
+    let support = dragon.with_class(PrimClass::Support);
+    let (lo, hi) = dragon.bounds();
+    let mut ball = procedural();
+    ball.indices.truncate(2 * 512 * 255);
+    let r = (hi - lo).length() * 0.15;
+    let at = Vec3::new(hi.x + r, (lo.y + hi.y) * 0.5, (lo.z + hi.z) * 0.5);
+    ball.positions.iter_mut().for_each(|p| *p = at + *p * r);
+    ball.name = "ball".into();
+    let scene = [support.input(), ball.input()];
+    let filter = EmbreeEngine::new(&scene).expect("embree");
+    let filter_bvh = BvhEngine::new(&scene).expect("bvh");
+    let segs = &sets.bounce_segments;
+    let n = 7;
+    let cases: Vec<(&str, &[Ray], Vec<(String, Box<dyn Fn() -> usize + '_>)>)> = vec![
+        ("closest/incoherent", &sets.bounce, vec![
+            (e.clone(), Box::new(|| count_hits(&embree, &sets.bounce))),
+            ("bvh".into(), Box::new(|| count_hits(&bvh, &sets.bounce))),
+        ]),
+        ("closest/coherent-packets", &tiles, vec![
+            (e.clone(), Box::new(|| count_coherent_hits(&embree, &tiles))),
+            ("bvh".into(), Box::new(|| count_coherent_hits(&bvh, &tiles))),
+        ]),
+        ("occluded/filter-rejects-much", segs, vec![
+            (e.clone(), Box::new(|| count_occluded(&filter, segs, PrimClass::Support))),
+            ("bvh".into(), Box::new(|| count_occluded(&filter_bvh, segs, PrimClass::Support))),
+        ]),
+        ("occluded/filter-rejects-nothing", segs, vec![
+            (e.clone(), Box::new(|| count_occluded(&filter, segs, PrimClass::Synthetic))),
+            ("bvh".into(), Box::new(|| count_occluded(&filter_bvh, segs, PrimClass::Synthetic))),
+        ]),
+        ("overhead/incoherent", &sets.bounce, vec![
+            (format!("raw-{e}"), Box::new(|| embree.raw_intersect1_batch(&sets.bounce).0)),
+            (format!("wrapper-{e}"), Box::new(|| count_hits(&embree, &sets.bounce))),
+        ]),
+    ];
+    for (case, rays, contenders) in &cases {
+        let answers: Vec<usize> = contenders.iter().map(|(_, f)| f()).collect();
+        eprintln!("check {case}: {answers:?}");
+        let mut best = vec![f64::MAX; contenders.len()];
+        for _ in 0..n {
+            for (k, (_, f)) in contenders.iter().enumerate() {
+                let t = Instant::now();
+                black_box(f());
+                best[k] = best[k].min(t.elapsed().as_secs_f64());
+            }
+        }
+        for ((name, _), t) in contenders.iter().zip(&best) {
+            println!("ENGINE {case} {name} {:.4}", rays.len() as f64 / t / 1e6);
+        }
+    }
+}
+
 fn queries(c: &mut Criterion, mesh: &Mesh) {
     let inp = [mesh.input()];
     let embree = EmbreeEngine::new(&inp).expect("embree build");
@@ -453,6 +548,13 @@ fn main() {
         }
         // LIGHTDEPTH_BENCH_QUICK=1: only the dragon query benches (for tuning; skips the rest of the setup).
         let quick = std::env::var_os("LIGHTDEPTH_BENCH_QUICK").is_some();
+        if std::env::var("LIGHTDEPTH_BENCH_QUICK").as_deref() == Ok("engines") {
+            match &dragon {
+                Some(d) => engines(d),
+                None => eprintln!("SKIP the engine comparison: no dragon (make bench-data)"),
+            }
+            return;
+        }
         if let Some(d) = &dragon {
             queries(&mut c, d);
         }
