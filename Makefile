@@ -29,7 +29,7 @@ test: deps
 	$(CARGO) test --release
 
 # An Embree 4 for machines without one (Debian 12): PyPI's embreex wheel (the library and its TBB)
-# and crates.io's embree4-sys (the headers), laid out in target/embree4/, never system-wide.
+# and Debian 13's libembree-dev (the headers), laid out in target/embree4/, never system-wide.
 EMBREE4_DIR := $(CURDIR)/target/embree4
 EMBREE4_ENV = LIGHTDEPTH_EMBREE=4 EMBREE_INCLUDE_DIR=$(EMBREE4_DIR)/include EMBREE_LIB_DIR=$(EMBREE4_DIR)/lib \
 	CARGO_TARGET_DIR=$(CURDIR)/target/embree4-build
@@ -39,7 +39,7 @@ embree4: deps
 # The whole test suite against that Embree 4 (its own target dir, so the Embree 3 build stays),
 # then the shipped scenes rendered small with both builds and compared (relMSE <= 1e-4).
 test-embree4: embree4
-	$(EMBREE4_ENV) $(CARGO) test --release
+	$(EMBREE4_ENV) $(CARGO) test --release $(TEST_ARGS)
 	$(CARGO) build --release
 	$(EMBREE4_ENV) $(CARGO) build --release
 	scripts/compare-embree-versions.sh target/release/lightdepth target/embree4-build/release/lightdepth

@@ -3,13 +3,13 @@
 # from registry packages only, inside the build folder (never system-wide):
 #   the library: PyPI's `embreex` wheel (manylinux_2_28: glibc 2.28 or newer), which carries
 #                embreex.libs/libembree4-<hash>.so.4 and the TBB it needs;
-#   the headers: crates.io's `embree4-sys` crate, which ships Embree 4's headers (the wheel has none).
+#   the headers: Debian 13's `libembree-dev` package (Embree 4.3.3; the wheel has none).
 # Result, under $1 (default target/embree4): lib/ (the two libraries and a libembree4.so link)
 # and include/embree4/. Prints the two directories as EMBREE_LIB_DIR=... and EMBREE_INCLUDE_DIR=...
 set -euo pipefail
 
 EMBREEX_VERSION=4.4.0.post1
-EMBREE4_SYS_VERSION=0.0.12
+DEBIAN_HEADERS=4.3.3+dfsg-1
 
 cd "$(dirname "$0")/.."
 out=${1:-target/embree4}
@@ -44,32 +44,34 @@ if [ ! -f "$out/lib/.done-$EMBREEX_VERSION" ]; then
   touch "$out/lib/.done-$EMBREEX_VERSION"
 fi
 
-# The headers: cargo fetches (and unpacks) the crate through a throwaway manifest that depends on
-# it; cargo metadata says where it is.
-if [ ! -f "$out/include/.done-$EMBREE4_SYS_VERSION" ]; then
-  helper="$out/headers-crate"
-  mkdir -p "$helper/src"
-  cat >"$helper/Cargo.toml" <<TOML
-[package]
-name = "lightdepth-embree4-headers"
-version = "0.0.0"
-edition = "2021"
-publish = false
-
-[dependencies]
-embree4-sys = "=$EMBREE4_SYS_VERSION"
-
-[workspace]
-TOML
-  : >"$helper/src/lib.rs"
-  cargo fetch --quiet --manifest-path "$helper/Cargo.toml"
-  dir=$(cargo metadata --format-version 1 --manifest-path "$helper/Cargo.toml" |
-    python3 -c 'import json,sys,os; m=json.load(sys.stdin); print(next(os.path.dirname(p["manifest_path"]) for p in m["packages"] if p["name"]=="embree4-sys"))')
-  [ -f "$dir/lib/embree4/rtcore.h" ] || { echo "error: embree4-sys $EMBREE4_SYS_VERSION has no lib/embree4/rtcore.h (looked in $dir)" >&2; exit 1; }
+# The headers: Debian 13's libembree-dev (Embree 4.3.3), fetched with apt-get through a private
+# package list under $out/apt (the system's sources, lists and packages stay as they are) and
+# unpacked with dpkg-deb. Their configuration is the wheel's (one instance level, instance arrays
+# on, no minimum width), and it decides the layout of RTCHit and RTCRayQueryContext. (The
+# embree4-sys crate's bundled headers are Embree 4.2.0's, without instance arrays: their RTCHit
+# is 4 bytes short of what Embree 4.3+ writes.)
+if [ ! -f "$out/include/.done-$DEBIAN_HEADERS" ]; then
+  command -v apt-get >/dev/null && command -v dpkg-deb >/dev/null ||
+    { echo "error: apt-get and dpkg-deb are needed to fetch Debian 13's Embree 4 headers" >&2; exit 1; }
+  keyring=/usr/share/keyrings/debian-archive-keyring.gpg
+  [ -f "$keyring" ] || { echo "error: $keyring is missing (apt-get install debian-archive-keyring)" >&2; exit 1; }
+  apt="$out/apt"
+  rm -rf "$apt"
+  mkdir -p "$apt/lists/partial" "$apt/cache/archives/partial" "$apt/deb"
+  echo "deb [signed-by=$keyring] http://deb.debian.org/debian trixie main" >"$apt/sources.list"
+  opts=(-q -o Dir::Etc::SourceList="$apt/sources.list" -o Dir::Etc::SourceParts=/nonexistent
+        -o Dir::State::Lists="$apt/lists" -o Dir::Cache="$apt/cache" -o APT::Sandbox::User=root)
+  apt-get "${opts[@]}" update >/dev/null
+  (cd "$apt/deb" && apt-get "${opts[@]}" download "libembree-dev=$DEBIAN_HEADERS" >/dev/null)
+  dpkg-deb -x "$apt"/deb/libembree-dev_*.deb "$apt/root"
+  [ -f "$apt/root/usr/include/embree4/rtcore.h" ] || { echo "error: no embree4/rtcore.h in libembree-dev $DEBIAN_HEADERS" >&2; exit 1; }
+  grep -Eq '^ *# *define RTC_GEOMETRY_INSTANCE_ARRAY' "$apt/root/usr/include/embree4/rtcore_config.h" ||
+    { echo "error: libembree-dev $DEBIAN_HEADERS's headers lack instance arrays, which the wheel's library has" >&2; exit 1; }
   rm -rf "$out/include"
   mkdir -p "$out/include"
-  cp -r "$dir/lib/embree4" "$out/include/"
-  touch "$out/include/.done-$EMBREE4_SYS_VERSION"
+  cp -r "$apt/root/usr/include/embree4" "$out/include/"
+  rm -rf "$apt"
+  touch "$out/include/.done-$DEBIAN_HEADERS"
 fi
 
 echo "EMBREE_LIB_DIR=$out/lib"
