@@ -337,7 +337,8 @@ fn engines(dragon: &Mesh) {
     let filter_bvh = BvhEngine::new(&scene).expect("bvh");
     let segs = &sets.bounce_segments;
     let n = 7;
-    let cases: Vec<(&str, &[Ray], Vec<(String, Box<dyn Fn() -> usize + '_>)>)> = vec![
+    type Contenders<'a> = Vec<(String, Box<dyn Fn() -> usize + 'a>)>;
+    let cases: Vec<(&str, &[Ray], Contenders)> = vec![
         ("closest/incoherent", &sets.bounce, vec![
             (e.clone(), Box::new(|| count_hits(&embree, &sets.bounce))),
             ("bvh".into(), Box::new(|| count_hits(&bvh, &sets.bounce))),

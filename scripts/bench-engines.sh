@@ -8,6 +8,9 @@
 # paired (same round) ratios.
 #   make bench-engines            (fetches the dragon and the Embree 4 of make test-embree4)
 # EXTRA_ENV="NAME=VALUE" adds a third contender: the Embree 4 build run with that environment.
+# FRAMES=N (N > 0) then times the default frame (scenes/default.toml, 640x360, 64 spp, every core)
+# N times on each of Embree 3, Embree 4 and the BVH, alternating, with the two release builds'
+# `lightdepth render`, and gives medians and paired ratios.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 rounds=${ROUNDS:-5}
@@ -63,3 +66,35 @@ for case in cases:
         print("    paired ratios (median): " + ", ".join(out))
 PY
 rm -f "$log"
+
+frames=${FRAMES:-0}
+if [ "$frames" -gt 0 ]; then
+  "$cargo" build --release --quiet
+  LIGHTDEPTH_EMBREE=4 EMBREE_INCLUDE_DIR="$e4dir/include" EMBREE_LIB_DIR="$e4dir/lib" \
+    CARGO_TARGET_DIR="$PWD/target/embree4-build" "$cargo" build --release --quiet
+  bin3=target/release/lightdepth
+  bin4=target/embree4-build/release/lightdepth
+  out=$(mktemp -d)
+  times=$(mktemp)
+  for r in $(seq 1 "$frames"); do
+    for c in "embree3 $bin3 embree" "embree4 $bin4 embree" "bvh $bin3 bvh"; do
+      set -- $c
+      t0=$(date +%s.%N)
+      "$2" render scenes/default.toml --accel "$3" -q -o "$out/$1.exr"
+      t1=$(date +%s.%N)
+      echo "$r $1 $(awk "BEGIN { print $t1 - $t0 }")" >>"$times"
+    done
+    echo "frame round $r of $frames: $(tail -3 "$times" | awk '{printf "%s %.2f s  ", $2, $3}')" >&2
+  done
+  python3 - "$times" <<'PY'
+import sys, statistics as st, collections
+t = collections.defaultdict(dict)
+for line in open(sys.argv[1]):
+    r, name, sec = line.split()
+    t[name][int(r)] = float(sec)
+print("default frame (640x360, 64 spp, all cores): " + ", ".join(f"{n} {st.median(v.values()):.2f} s" for n, v in t.items()) + " (median)")
+def ratio(a, b): return st.median(t[a][k] / t[b][k] for k in t[a])
+print(f"    paired time ratios (median): embree4/embree3 {ratio('embree4', 'embree3'):.3f}, bvh/embree3 {ratio('bvh', 'embree3'):.3f}, bvh/embree4 {ratio('bvh', 'embree4'):.3f}")
+PY
+  rm -rf "$out" "$times"
+fi
