@@ -94,6 +94,15 @@ pub(crate) enum Outcome {
 pub fn main() -> ExitCode {
     let cli = match Cli::try_parse() {
         Ok(c) => c,
+        // The Embree version is the library's own answer, asked only when it is wanted.
+        Err(e) if e.kind() == clap::error::ErrorKind::DisplayVersion => {
+            println!(
+                "lightdepth {}\nray engines: {}; pure-Rust BVH",
+                env!("CARGO_PKG_VERSION"),
+                crate::accel::embree::version_report()
+            );
+            return ExitCode::SUCCESS;
+        }
         Err(e) => {
             let code = if e.use_stderr() { 2 } else { 0 };
             let _ = e.print();

@@ -96,8 +96,8 @@ pub(crate) fn render_notes(
 ) -> String {
     let (min, max) = film.sample_range();
     let accel = match a.common.accel {
-        AccelKind::Embree => "embree",
-        AccelKind::Bvh => "bvh",
+        AccelKind::Embree => accel::embree::engine_label(),
+        AccelKind::Bvh => "bvh".to_string(),
     };
     // No render time: the same scene, seed and samples give the same file, byte for byte.
     format!(
@@ -252,7 +252,7 @@ pub(crate) fn run(a: RenderArgs) -> Result<Outcome> {
     };
     let provenance = state.as_ref().map(|_| {
         let engine = match a.common.accel {
-            AccelKind::Embree => format!("embree ({})", accel::embree::EmbreeIsa::from_env().map_or("?", |i| i.name())),
+            AccelKind::Embree => accel::embree::resume_label(accel::embree::EmbreeIsa::from_env().ok()),
             AccelKind::Bvh => "bvh".to_string(),
         };
         crate::output::resume::provenance(&scene, map.as_ref(), &req, &named_camera.name, lighting, &engine)
