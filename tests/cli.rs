@@ -331,14 +331,15 @@ fn unwritable_stderr_and_stdout_do_not_stop_the_render() {
         .expect("binary runs");
     assert_eq!(status.code(), Some(0));
     assert!(out.exists() && d.join("frame.png").exists());
-    // The comparison's metrics to a stdout that cannot be written: the exit status still counts.
+    // The comparison's metrics are its output, not messages: a stdout that cannot take them is
+    // an output failure (tests/fuzz_findings.rs checks the message).
     let status = Command::new(BIN)
         .args(["compare", out.to_str().unwrap(), out.to_str().unwrap()])
         .stdout(full)
         .stderr(Stdio::null())
         .status()
         .expect("binary runs");
-    assert_eq!(status.code(), Some(0));
+    assert_eq!(status.code(), Some(3));
 }
 
 /// A negative exposure (which the parser used to take for an unknown flag) darkens the PNG
