@@ -1,28 +1,20 @@
 //! Embree 4's query calls: `RTCIntersectArguments` / `RTCOccludedArguments` with feature masks;
 //! shadow rays point the arguments' context at an `RTCRayQueryContext` extended by the origin
 //! class, which the occlusion filter reads.
+//!
+//! The filter is a per-geometry occlusion filter (`rtcSetGeometryOccludedFilterFunction`), as on
+//! Embree 3. The other placement Embree 4 offers, `RTCOccludedArguments::filter` with
+//! `RTC_SCENE_FLAG_FILTER_FUNCTION_IN_ARGUMENTS` and the filter enabled on the geometries that may
+//! let rays pass, was measured against it on the dragon (support dragon beside a synthetic ball,
+//! single thread, paired runs): 0.87× and 0.95× the per-geometry filter's rate where the filter
+//! rejects most hits, 1.02× and 0.97× where it rejects none. The feature masks name what the
+//! queries use (triangles; the geometry filter on shadow rays only); Embree documents them for
+//! its SYCL devices, and its CPU kernels may ignore them.
 
 use super::{OcclusionMode, Valid8, Valid16, passes, sys};
 use crate::visibility::PrimClass;
 
 pub(super) const MAJOR: u32 = 4;
-
-/// Where the occlusion filter sits (temporary switch `LIGHTDEPTH_EMBREE4_FILTER`, for timing).
-#[derive(Clone, Copy, PartialEq, Eq)]
-enum Placement {
-    /// `rtcSetGeometryOccludedFilterFunction` on each geometry that may let rays pass.
-    Geometry,
-    /// `RTCOccludedArguments::filter`, enabled on those geometries, with the scene flag
-    /// `RTC_SCENE_FLAG_FILTER_FUNCTION_IN_ARGUMENTS`.
-    Arguments,
-}
-
-fn placement() -> Placement {
-    match std::env::var("LIGHTDEPTH_EMBREE4_FILTER").as_deref() {
-        Ok("arguments") => Placement::Arguments,
-        _ => Placement::Geometry,
-    }
-}
 
 /// The query context of shadow rays: Embree's context followed by the origin class. Embree
 /// passes `RTCOccludedArguments::context` (a pointer to `base`) to the filter callback, which
@@ -49,12 +41,9 @@ unsafe extern "C" fn occlusion_filter(args: *const sys::RTCFilterFunctionNArgume
     }
 }
 
-/// The scene flags the filter's placement needs.
-pub(super) fn scene_flags(mode: OcclusionMode) -> sys::RTCSceneFlags {
-    match (mode, placement()) {
-        (OcclusionMode::Filter, Placement::Arguments) => sys::RTC_SCENE_FLAG_FILTER_FUNCTION_IN_ARGUMENTS,
-        _ => sys::RTC_SCENE_FLAG_NONE,
-    }
+/// The scene flags: none (the filter is per geometry, not in the arguments).
+pub(super) fn scene_flags(_mode: OcclusionMode) -> sys::RTCSceneFlags {
+    sys::RTC_SCENE_FLAG_NONE
 }
 
 /// Install the occlusion filter on a geometry whose hits the visibility table may let pass.
@@ -63,12 +52,7 @@ pub(super) fn scene_flags(mode: OcclusionMode) -> sys::RTCSceneFlags {
 /// `geom` must be a live, uncommitted geometry.
 pub(super) unsafe fn install_occlusion_filter(geom: sys::RTCGeometry) {
     // SAFETY: the caller passes a live geometry.
-    unsafe {
-        match placement() {
-            Placement::Geometry => sys::rtcSetGeometryOccludedFilterFunction(geom, Some(occlusion_filter)),
-            Placement::Arguments => sys::rtcSetGeometryEnableFilterFunctionFromArguments(geom, true),
-        }
-    }
+    unsafe { sys::rtcSetGeometryOccludedFilterFunction(geom, Some(occlusion_filter)) }
 }
 
 /// The arguments of every kind of query, initialised by `rtcInit*Arguments` and narrowed to the
@@ -85,7 +69,7 @@ pub(super) struct Queries {
 }
 
 // Every method: `scene` must be a committed scene of this module's engine (its occlusion filters,
-// if any, installed by `install_occlusion_filter` under the same placement); the ray or packet
+// if any, installed by `install_occlusion_filter`); the ray or packet
 // lives for the call.
 impl Queries {
     pub(super) fn new(_mode: OcclusionMode) -> Queries {
@@ -102,15 +86,7 @@ impl Queries {
         incoherent.feature_mask = sys::RTC_FEATURE_FLAG_TRIANGLE;
         let coherent = sys::RTCIntersectArguments { flags: sys::RTC_RAY_QUERY_FLAG_COHERENT, ..incoherent };
         let plain = sys::RTCOccludedArguments { feature_mask: sys::RTC_FEATURE_FLAG_TRIANGLE, ..filtered };
-        match placement() {
-            Placement::Geometry => {
-                filtered.feature_mask = sys::RTC_FEATURE_FLAG_TRIANGLE | sys::RTC_FEATURE_FLAG_FILTER_FUNCTION_IN_GEOMETRY;
-            }
-            Placement::Arguments => {
-                filtered.feature_mask = sys::RTC_FEATURE_FLAG_TRIANGLE | sys::RTC_FEATURE_FLAG_FILTER_FUNCTION_IN_ARGUMENTS;
-                filtered.filter = Some(occlusion_filter);
-            }
-        }
+        filtered.feature_mask = sys::RTC_FEATURE_FLAG_TRIANGLE | sys::RTC_FEATURE_FLAG_FILTER_FUNCTION_IN_GEOMETRY;
         Queries { incoherent, coherent, filtered, plain, context }
     }
 
