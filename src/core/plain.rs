@@ -72,8 +72,8 @@ fn versions(s: &str) -> String {
     out
 }
 
-/// Each `string "…"` in serde's wording (a debug-quoted string) as the string in single quotes,
-/// or, where it holds control or invisible characters (which could also rewrite the terminal
+/// Each `string "…"` in serde's wording (a debug-quoted string) as the string itself in double
+/// quotes (cut short), or, where it holds control or invisible characters (which could also rewrite the terminal
 /// line), as their code points.
 fn debug_strings(s: &str) -> String {
     let key = "string \"";
@@ -92,7 +92,7 @@ fn debug_strings(s: &str) -> String {
             .map(|c| format!("U+{:04X}", c as u32))
             .collect();
         if odd.is_empty() {
-            out.push_str(&format!("string '{}'", quote(&text, 80)));
+            out.push_str(&format!("string \"{}\"", quote(&text, 80)));
         } else {
             out.push_str(&format!(
                 "string of {} characters with control or invisible ones ({})",
@@ -157,7 +157,7 @@ mod tests {
             plain(r#"invalid type: string "\u{202e}\0x", expected f32"#),
             "invalid type: string of 3 characters with control or invisible ones (U+202E, U+0000), expected f32"
         );
-        assert_eq!(plain(r#"invalid type: string "red", expected f32"#), "invalid type: string 'red', expected f32");
+        assert_eq!(plain(r#"invalid type: string "red", expected f32"#), r#"invalid type: string "red", expected f32"#);
         assert_eq!(plain(r#"unknown variant "a\"b", expected"#), r#"unknown variant "a\"b", expected"#);
         assert_eq!(plain("nothing to change"), "nothing to change");
         assert_eq!(
