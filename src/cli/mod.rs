@@ -8,8 +8,11 @@
 mod args;
 mod capture;
 mod compare;
+mod depth;
 mod export;
+mod fit;
 mod memory;
+mod overlay;
 mod render;
 mod stitch;
 
@@ -30,7 +33,10 @@ use crate::scene::Scene;
 
 use capture::CaptureArgs;
 use compare::CompareArgs;
+use depth::DepthArgs;
 use export::ExportArgs;
+use fit::FitArgs;
+use overlay::OverlayArgs;
 use render::RenderArgs;
 use stitch::StitchArgs;
 
@@ -73,6 +79,18 @@ enum Command {
     /// render do.
     #[command(after_help = EXIT_STATUS)]
     Stitch(StitchArgs),
+    /// A photographed panorama's depth from the modelled room (the [map]'s environment and
+    /// support meshes), written as a light-depth map EXR (RGBA, depth in A).
+    #[command(after_help = EXIT_STATUS)]
+    Depth(DepthArgs),
+    /// Draw the modelled meshes' outlines over the panorama (or a camera's view of it) as a PNG,
+    /// to see whether the model lines up with the photograph.
+    #[command(after_help = EXIT_STATUS)]
+    Overlay(OverlayArgs),
+    /// Fit the [map]'s rotation and origin to panorama pixels of known model points (a CSV of
+    /// x, y, X, Y, Z); prints the [map] values and the residual in pixels.
+    #[command(after_help = EXIT_STATUS)]
+    Fit(FitArgs),
 }
 
 /// Errors that stand for bad input rather than a failing render.
@@ -106,6 +124,9 @@ pub fn main() -> ExitCode {
         Command::Compare(a) => compare::run(a),
         Command::Stitch(a) => stitch::run(a),
         Command::ExportMeshes(a) => export::run(a),
+        Command::Depth(a) => depth::run(a),
+        Command::Overlay(a) => overlay::run(a),
+        Command::Fit(a) => fit::run(a),
     };
     match result {
         Ok(Outcome::Done) => ExitCode::SUCCESS,
@@ -169,6 +190,9 @@ pub(crate) struct Job<'a> {
 
 impl EngineFn<RenderOutcome> for Job<'_> {
     fn call<E: RayEngine>(self, engine: &E) -> RenderOutcome {
+        if let Some(w) = self.map.and_then(LightDepthMap::warning) {
+            say!("lightdepth: warning: {w}");
+        }
         let integrator = Integrator::new(engine, self.scene, self.map, self.opts);
         if let Some(w) = integrator.map_depth_warning() {
             say!("lightdepth: warning: {w}");

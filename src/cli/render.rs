@@ -197,13 +197,15 @@ pub(crate) fn run(a: RenderArgs) -> Result<Outcome> {
     )?;
     let mut map = match lighting {
         Lighting::Full => None,
-        Lighting::LightDepth | Lighting::Directional => Some(scene.load_map()?.ok_or_else(|| {
-            BadInput(format!(
-                "{}: lighting '{}' needs a [map] table (or render with --lighting full)",
-                a.scene.display(),
-                lighting
-            ))
-        })?),
+        Lighting::LightDepth | Lighting::Directional => {
+            Some(scene.load_map_with(a.common.accel)?.ok_or_else(|| {
+                BadInput(format!(
+                    "{}: lighting '{}' needs a [map] table (or render with --lighting full)",
+                    a.scene.display(),
+                    lighting
+                ))
+            })?)
+        }
     };
     if lighting == Lighting::Directional {
         map.as_mut().map(LightDepthMap::make_directional);

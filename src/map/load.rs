@@ -1,7 +1,8 @@
 //! Reading light-depth maps from files.
 //!
-//! Accepted: OpenEXR (half, float or uint channels; single- or multi-part) and Radiance `.hdr`
-//! (radiance only, through the `image` crate). Channels are matched by the last component of
+//! Accepted: OpenEXR (half, float or uint channels; single- or multi-part), Radiance `.hdr`
+//! (radiance only, through the `image` crate) and PNG or JPEG panoramas (radiance only, sRGB
+//! linearised, with a warning that their highlights are clipped). Channels are matched by the last component of
 //! their full name (`<part or layer>.<channel>`), across every part of the file:
 //!
 //! * radiance: `R`, `G`, `B` of one layer, preferring the unnamed layer, then a layer whose name
@@ -245,6 +246,8 @@ struct Loaded {
     height: usize,
     radiance: Vec<Vec3>,
     depth: Option<Vec<f32>>,
+    /// What the user should be told about the file (an 8-bit panorama's clipped highlights).
+    warning: Option<String>,
 }
 
 fn load_exr_radiance(
@@ -291,7 +294,7 @@ fn load_exr_radiance(
         }
         None => None,
     };
-    Ok(Loaded { width: w, height: h, radiance, depth })
+    Ok(Loaded { width: w, height: h, radiance, depth, warning: None })
 }
 
 /// Interleave three channels into RGB, scaled by `intensity`, and check every value (finite,
@@ -369,7 +372,60 @@ fn load_hdr_radiance(path: &Path, intensity: f32) -> Result<Loaded, MapError> {
         let k = (0..3).find(|&k| !usable_radiance(radiance[i][k])).unwrap_or(0);
         return Err(bad_radiance(path, (i % w.max(1), i / w.max(1)), k, radiance[i][k], raw[3 * i + k], intensity));
     }
-    Ok(Loaded { width: w, height: h, radiance, depth: None })
+    Ok(Loaded { width: w, height: h, radiance, depth: None, warning: None })
+}
+
+/// The sRGB transfer function's inverse (IEC 61966-2-1): encoded value in [0, 1] to linear.
+#[inline]
+fn srgb_to_linear(c: f32) -> f32 {
+    if c <= 0.04045 { c / 12.92 } else { ((c + 0.055) / 1.055).powf(2.4) }
+}
+
+/// Encoded values at or above this (254.5/255) are clipped highlights of an 8-bit panorama.
+const CLIPPED: f32 = 254.5 / 255.0;
+
+/// An 8- or 16-bit PNG or a JPEG panorama (what phones and consumer 360° cameras write), read as
+/// sRGB-encoded colour and linearised, times `intensity`. Such a file clips every highlight at
+/// 1: a window or a lamp tens of thousands of times brighter than the walls is stored as white,
+/// so the map's lights are far too weak. The map says so ([`LightDepthMap::warning`]), with the
+/// share of clipped pixels.
+fn load_ldr_radiance(path: &Path, intensity: f32) -> Result<Loaded, MapError> {
+    let read_err = |e: String| MapError::Read {
+        path: path.to_path_buf(),
+        message: format!(
+            "not a readable PNG or JPEG image ({e}): expected an 8- or 16-bit PNG or a JPEG panorama, or an \
+             OpenEXR (.exr) or Radiance HDR (.hdr) file"
+        ),
+    };
+    let img = image::ImageReader::open(path)
+        .map_err(|e| read_err(e.to_string()))?
+        .with_guessed_format()
+        .map_err(|e| read_err(e.to_string()))?
+        .decode()
+        .map_err(|e| read_err(e.to_string()))?;
+    let (w, h) = (img.width() as usize, img.height() as usize);
+    // Encoded values in [0, 1], whatever the bit depth.
+    let encoded = img.into_rgb32f().into_raw();
+    let clipped = encoded.par_chunks_exact(3).filter(|c| c.iter().any(|&v| v >= CLIPPED)).count();
+    let radiance: Vec<Vec3> = encoded
+        .par_chunks_exact(3)
+        .map(|c| Vec3::new(srgb_to_linear(c[0]), srgb_to_linear(c[1]), srgb_to_linear(c[2])) * intensity)
+        .collect();
+    if let Some(i) = radiance.par_iter().position_first(|c| !c.to_array().into_iter().all(usable_radiance)) {
+        let k = (0..3).find(|&k| !usable_radiance(radiance[i][k])).unwrap_or(0);
+        let raw = srgb_to_linear(encoded[3 * i + k]);
+        return Err(bad_radiance(path, (i % w.max(1), i / w.max(1)), k, radiance[i][k], raw, intensity));
+    }
+    let warning = format!(
+        "{}: an 8-bit (LDR) panorama, read as sRGB: its highlights are clipped ({} of its {} pixels are white in a \
+         channel), so its lamps and windows light the scene far too weakly and the CG objects' shadows come out \
+         too soft and too light; raise [map] intensity to compensate, or capture an HDR (bracketed exposures \
+         merged into an .exr or .hdr)",
+        path.display(),
+        clipped,
+        w * h
+    );
+    Ok(Loaded { width: w, height: h, radiance, depth: None, warning: Some(warning) })
 }
 
 fn load_depth_file(path: &Path, wanted: &DepthWanted<'_>, w: usize, h: usize) -> Result<Vec<f32>, MapError> {
@@ -415,19 +471,27 @@ pub(crate) fn load(spec: &MapSpec, base_dir: &Path) -> Result<LightDepthMap, Map
         Some(d) => Some(resolve(d, base_dir)?),
         None => None,
     };
-    let loaded = match ext_of(&rpath).as_str() {
+    let mut loaded = match ext_of(&rpath).as_str() {
         "exr" => load_exr_radiance(&rpath, &wanted, dpath.is_some(), spec.intensity)?,
         "hdr" | "pic" | "rgbe" => load_hdr_radiance(&rpath, spec.intensity)?,
+        "png" | "jpg" | "jpeg" => load_ldr_radiance(&rpath, spec.intensity)?,
         other => {
-            return Err(MapError::UnsupportedFormat { path: rpath.clone(), ext: other.to_string(), extra: "" });
+            return Err(MapError::UnsupportedFormat {
+                path: rpath.clone(),
+                ext: other.to_string(),
+                extra: ", or a PNG or JPEG panorama (8- or 16-bit sRGB)",
+            });
         }
     };
+    let warning = loaded.warning.take();
     let depth = match (&dpath, &wanted) {
+        // Depth from the meshes is the scene's to compute: the file's is not read.
+        _ if spec.from_meshes => None,
         (_, DepthWanted::None) => None,
         (Some(d), _) => Some(load_depth_file(d, &wanted, loaded.width, loaded.height)?),
         (None, _) => loaded.depth,
     };
-    LightDepthMap::build(
+    let mut map = LightDepthMap::build(
         &rpath.display().to_string(),
         loaded.width,
         loaded.height,
@@ -438,7 +502,11 @@ pub(crate) fn load(spec: &MapSpec, base_dir: &Path) -> Result<LightDepthMap, Map
         // EXR radiance was checked while converting; HDR (RGBE) cannot hold NaN or negatives
         // but intensity could overflow it, so it is checked again.
         ext_of(&rpath) == "exr",
-    )
+    )?;
+    if let Some(w) = warning {
+        map.set_warning(w);
+    }
+    Ok(map)
 }
 
 pub(crate) fn write_exr(map: &LightDepthMap, path: &Path) -> Result<(), MapError> {

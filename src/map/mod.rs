@@ -19,6 +19,7 @@
 // NaN-rejecting comparisons (`!(x > 0.0)`) are deliberate throughout.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
+pub mod calibrate;
 pub mod distribution;
 pub mod equirect;
 pub mod load;
@@ -92,6 +93,10 @@ pub struct MapSpec {
     pub far: Option<f32>,
     /// Radiance multiplier (default 1).
     pub intensity: f32,
+    /// `depth = "meshes"`: the depth is not in a file but the distance from the map origin to
+    /// the modelled meshes, which the scene computes ([`LightDepthMap::with_depth`]); the file's
+    /// own depth, if any, is ignored.
+    pub from_meshes: bool,
 }
 
 impl MapSpec {
@@ -104,6 +109,7 @@ impl MapSpec {
             transform: MapTransform::default(),
             far: None,
             intensity: 1.0,
+            from_meshes: false,
         }
     }
 }
@@ -201,6 +207,9 @@ pub struct LightDepthMap {
     /// centre directions without trigonometry per lookup.
     row_centre: Vec<(f32, f32)>,
     col_centre: Vec<(f32, f32)>,
+    /// What the user should know about the file the map came from (an 8-bit panorama's clipped
+    /// highlights), for the command line to print.
+    warning: Option<String>,
 }
 
 impl LightDepthMap {
@@ -313,7 +322,37 @@ impl LightDepthMap {
             row_cos,
             row_centre,
             col_centre,
+            warning: None,
         })
+    }
+
+    /// The same map with `depth` (light-space units, row-major, `INFINITY` where a pixel is
+    /// directional) in place of its own, under the depth rules of [`LightDepthMap::from_pixels`]
+    /// (`far` included): the depth computed from the modelled meshes for `depth = "meshes"`.
+    pub fn with_depth(self, depth: Vec<f32>, far: Option<f32>) -> Result<Self, MapError> {
+        let warning = self.warning.clone();
+        let mut map = Self::build(
+            "depth from the modelled meshes",
+            self.width,
+            self.height,
+            self.radiance,
+            Some(depth),
+            self.transform,
+            far,
+            true,
+        )?;
+        map.warning = warning;
+        Ok(map)
+    }
+
+    /// A warning about the file the map was loaded from, if there is one: an 8-bit (PNG or
+    /// JPEG) panorama clips its highlights, so its lamps and windows light the scene too weakly.
+    pub fn warning(&self) -> Option<&str> {
+        self.warning.as_deref()
+    }
+
+    pub(crate) fn set_warning(&mut self, w: String) {
+        self.warning = Some(w);
     }
 
     /// Write the map as a light-depth EXR (float, ZIP): RGBA with the light-space depth in A

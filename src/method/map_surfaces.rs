@@ -124,18 +124,18 @@ fn modelled_normal<E: RayEngine>(
     class_of: &(impl Fn(u32) -> PrimClass + Sync),
     origin: Vec3,
     t: &crate::map::Texel,
-) -> (Option<Vec3>, bool, Option<f32>) {
+) -> (Option<Vec3>, bool, Option<(f32, Vec3)>) {
     let Some(hit) = first_modelled_hit(engine, class_of, Ray::new(origin, t.dir_world)) else {
         return (None, false, None);
     };
-    if (hit.t - t.depth).abs() >= depth_tolerance(t) {
-        return (None, false, Some(hit.t));
-    }
     let mut n = hit.ng.normalize_or_zero();
     if n.dot(t.dir_world) > 0.0 {
         n = -n;
     }
-    ((n != Vec3::ZERO).then_some(n), class_of(hit.geom_id) == PrimClass::Support, Some(hit.t))
+    if (hit.t - t.depth).abs() >= depth_tolerance(t) {
+        return (None, false, Some((hit.t, n)));
+    }
+    ((n != Vec3::ZERO).then_some(n), class_of(hit.geom_id) == PrimClass::Support, Some((hit.t, n)))
 }
 
 /// How the map's depths agree with the modelled meshes around its origin: a map whose depth is
@@ -154,11 +154,15 @@ pub struct DepthAgreement {
     pub agreeing: usize,
     /// The median, over `seen`, of the pixel's depth over the hit's distance.
     pub median_ratio: f32,
+    /// Which of the placement's parts most likely makes the depths disagree, where fewer than
+    /// [`Misfit::CHECK_BELOW`] of the seen pixels agree ([`Misfit::diagnose`]).
+    pub misfit: Option<Misfit>,
 }
 
 impl DepthAgreement {
     /// Nothing scanned (maps built in tests).
-    pub const NONE: DepthAgreement = DepthAgreement { scanned: 0, seen: 0, agreeing: 0, median_ratio: f32::NAN };
+    pub const NONE: DepthAgreement =
+        DepthAgreement { scanned: 0, seen: 0, agreeing: 0, median_ratio: f32::NAN, misfit: None };
 
     /// Fewer agreeing pixels than this share of those seen is a map that does not fit the room.
     /// On the default scene a capture of the modelled room agrees at 99.8% of them; the same map
@@ -187,11 +191,20 @@ impl DepthAgreement {
                 num(o.z)
             ));
         }
-        if self.seen < 64 || self.agreeing as f64 >= Self::MIN_SHARE * self.seen as f64 {
+        if self.seen < 64 {
             return None;
         }
+        let share = self.agreeing as f64 / self.seen as f64;
         let r = self.median_ratio;
-        let hint = if (0.8..=1.25).contains(&r) {
+        // A placement a little off (an origin some centimetres away, a rotation of a few degrees)
+        // leaves most pixels within the scan's tolerance: it is told when the diagnosis is clear.
+        let clear = self.misfit.filter(|m| m.significant());
+        if share >= Self::MIN_SHARE && clear.is_none() {
+            return None;
+        }
+        let hint = if let Some(m) = clear.filter(|_| (0.8..=1.25).contains(&r)) {
+            m.hint(origin)
+        } else if (0.8..=1.25).contains(&r) {
             "the distances match, so check [map] origin, rotation and up".to_string()
         } else {
             format!(
@@ -208,6 +221,228 @@ impl DepthAgreement {
     }
 }
 
+/// One map pixel's disagreement with the meshes, for [`Misfit::diagnose`]: its world direction
+/// from the origin, its depth and the distance to the modelled hit along it (world units), and
+/// the hit's unit normal (facing the origin).
+#[derive(Clone, Copy, Debug)]
+pub struct MisfitSample {
+    pub dir: Vec3,
+    pub depth: f32,
+    pub hit: f32,
+    pub normal: Vec3,
+}
+
+/// Which part of the map's placement is most likely off, and by how much: the depths' disagreement
+/// with the meshes fitted, one cause at a time, to first order. For a pixel in direction ω whose
+/// ray from the origin meets a plane of normal n at distance t, a map depth z off from t by
+/// `e = z − t` is, for
+///
+/// - a scale off by a factor `1 + a`: `e = a·t`;
+/// - an origin off by δ (the capture point was at `origin − δ`): `e = n·δ / n·ω`;
+/// - a rotation off by the small rotation vector ε (the map turned by ε too far):
+///   `e = t·(ω × n)·ε / n·ω`.
+///
+/// Each is fitted by least squares over the pixels whose disagreement is below 30 % of their
+/// distance (beyond, the ray met another surface than the map saw) and not grazing, trimmed
+/// twice of its worst fifth; the cause whose fit leaves the smallest median residual is the
+/// likely one.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Misfit {
+    pub cause: MisfitCause,
+    /// The scale the depths fit (`[map] scale` over `1 + a`).
+    pub scale: f32,
+    /// The origin's offset δ: the depths fit a capture point at `origin − δ`.
+    pub offset: Vec3,
+    /// The rotation vector ε (radians): the depths fit the map turned back by it.
+    pub rotation: Vec3,
+    /// The median disagreement left by the likely cause's fit over the median disagreement,
+    /// in [0, 1] (small: the cause explains it).
+    pub left: f32,
+    /// The median distance of the pixels fitted (world units).
+    pub median_distance: f32,
+}
+
+/// The part of the placement [`Misfit`] points at.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum MisfitCause {
+    Scale,
+    Origin,
+    Rotation,
+}
+
+impl Misfit {
+    /// The diagnosis is made where fewer than this share of the seen pixels agree: a capture of
+    /// the modelled room agrees at 99.8 %.
+    pub const CHECK_BELOW: f64 = 0.95;
+
+    /// The fit of the likely cause to `samples`, `scale` being the map's `[map] scale`; `None`
+    /// with too few usable samples.
+    pub fn diagnose(samples: &[MisfitSample], scale: f32) -> Option<Misfit> {
+        // Per sample: e, t, the origin row g and the rotation row h (f64).
+        let rows: Vec<(f64, f64, [f64; 3], [f64; 3])> = samples
+            .iter()
+            .filter_map(|s| {
+                let (t, e) = (s.hit as f64, (s.depth - s.hit) as f64);
+                let nw = s.normal.dot(s.dir) as f64;
+                if !(e.abs() < 0.3 * t && nw < -0.25 && t > 0.0) {
+                    return None;
+                }
+                let g = (s.normal.as_dvec3() / nw).to_array();
+                let h = (s.dir.cross(s.normal).as_dvec3() * (t / nw)).to_array();
+                Some((e, t, g, h))
+            })
+            .collect();
+        if rows.len() < 64 {
+            return None;
+        }
+        let median = |mut v: Vec<f64>| {
+            let k = v.len() / 2;
+            *v.select_nth_unstable_by(k, f64::total_cmp).1
+        };
+        let base = median(rows.iter().map(|r| r.0.abs()).collect());
+        if !(base > 0.0) {
+            return None;
+        }
+        let mut distances: Vec<f64> = rows.iter().map(|r| r.1).collect();
+        let median_distance = median(std::mem::take(&mut distances));
+        // A 3-parameter trimmed least-squares fit of e to the rows `pick` gives.
+        let fit3 = |pick: &dyn Fn(&(f64, f64, [f64; 3], [f64; 3])) -> [f64; 3]| {
+            let mut keep: Vec<bool> = vec![true; rows.len()];
+            let mut x = glam::DVec3::ZERO;
+            for _ in 0..3 {
+                let (mut a, mut b) = (glam::DMat3::ZERO, glam::DVec3::ZERO);
+                for (r, _) in rows.iter().zip(&keep).filter(|(_, k)| **k) {
+                    let g = glam::DVec3::from_array(pick(r));
+                    a += glam::DMat3::from_cols(g * g.x, g * g.y, g * g.z);
+                    b += g * r.0;
+                }
+                if a.determinant().abs() < 1e-12 * a.col(0).length().max(1e-300).powi(3) {
+                    return None;
+                }
+                x = a.inverse() * b;
+                let res: Vec<f64> =
+                    rows.iter().map(|r| (r.0 - glam::DVec3::from_array(pick(r)).dot(x)).abs()).collect();
+                let cut = {
+                    let mut v = res.clone();
+                    let k = v.len() * 4 / 5;
+                    *v.select_nth_unstable_by(k, f64::total_cmp).1
+                };
+                keep = res.iter().map(|&v| v <= cut).collect();
+            }
+            let left = median(rows.iter().map(|r| (r.0 - glam::DVec3::from_array(pick(r)).dot(x)).abs()).collect());
+            Some((x, left))
+        };
+        let scale_fit = {
+            // e = a·t, trimmed the same way.
+            let mut a = 0.0;
+            let mut keep: Vec<bool> = vec![true; rows.len()];
+            for _ in 0..3 {
+                let (num, den) = rows
+                    .iter()
+                    .zip(&keep)
+                    .filter(|(_, k)| **k)
+                    .fold((0.0, 0.0), |(n, d), (r, _)| (n + r.0 * r.1, d + r.1 * r.1));
+                a = num / den.max(1e-300);
+                let res: Vec<f64> = rows.iter().map(|r| (r.0 - a * r.1).abs()).collect();
+                let mut v = res.clone();
+                let k = v.len() * 4 / 5;
+                let cut = *v.select_nth_unstable_by(k, f64::total_cmp).1;
+                keep = res.iter().map(|&v| v <= cut).collect();
+            }
+            (a, median(rows.iter().map(|r| (r.0 - a * r.1).abs()).collect()))
+        };
+        let origin_fit = fit3(&|r| r.2);
+        let rotation_fit = fit3(&|r| r.3);
+        let mut best = (MisfitCause::Scale, scale_fit.1);
+        if let Some((_, l)) = origin_fit
+            && l < best.1
+        {
+            best = (MisfitCause::Origin, l);
+        }
+        if let Some((_, l)) = rotation_fit
+            && l < best.1
+        {
+            best = (MisfitCause::Rotation, l);
+        }
+        Some(Misfit {
+            cause: best.0,
+            scale: (scale as f64 / (1.0 + scale_fit.0)) as f32,
+            offset: origin_fit.map_or(Vec3::ZERO, |f| f.0.as_vec3()),
+            rotation: rotation_fit.map_or(Vec3::ZERO, |f| f.0.as_vec3()),
+            left: (best.1 / base) as f32,
+            median_distance: median_distance as f32,
+        })
+    }
+
+    /// Is the diagnosis clear enough to tell: the likely cause leaves at most half the
+    /// disagreement, and its size matters (a scale 2 % off, an origin 1.5 % of the distances
+    /// off, a rotation of 1°)?
+    pub fn significant(&self) -> bool {
+        let size = match self.cause {
+            MisfitCause::Scale => true,
+            MisfitCause::Origin => self.offset.length() > 0.015 * self.median_distance,
+            MisfitCause::Rotation => self.rotation.length() > 1f32.to_radians(),
+        };
+        self.left <= 0.5 && size
+    }
+
+    /// What to tell the user, for a map whose origin is `origin`.
+    pub fn hint(&self, origin: Vec3) -> String {
+        match self.cause {
+            MisfitCause::Scale => format!(
+                "most likely the scale is off: the depths fit [map] scale = {:.4} (check the map's depth units)",
+                self.scale
+            ),
+            MisfitCause::Origin => {
+                let o = origin - self.offset;
+                format!(
+                    "most likely the origin is off: the depths fit a capture point {:.3} away, at [{:.3}, {:.3}, {:.3}] (check [map] origin)",
+                    self.offset.length(),
+                    o.x,
+                    o.y,
+                    o.z
+                )
+            }
+            MisfitCause::Rotation => {
+                let (angle, axis) = (self.rotation.length(), self.rotation.normalize_or_zero());
+                format!(
+                    "most likely the rotation is off: the depths fit the map turned back by {:.1}° about [{:.2}, {:.2}, {:.2}] (check [map] rotation and up)",
+                    angle.to_degrees(),
+                    axis.x,
+                    axis.y,
+                    axis.z
+                )
+            }
+        }
+    }
+}
+
+/// Up to about 65 536 pixels of `map`, on a regular grid, that see a modelled mesh from the map
+/// origin, as [`MisfitSample`]s.
+fn misfit_samples<E: RayEngine>(
+    map: &LightDepthMap,
+    engine: &E,
+    class_of: &(impl Fn(u32) -> PrimClass + Sync),
+) -> Vec<MisfitSample> {
+    let (w, h) = (map.width(), map.height());
+    let stride = ((w * h) as f64 / 65536.0).sqrt().ceil().max(1.0) as usize;
+    let origin = map.transform().origin;
+    (0..h.div_ceil(stride))
+        .into_par_iter()
+        .flat_map_iter(|j| (0..w.div_ceil(stride)).map(move |i| (i * stride, j * stride)))
+        .filter_map(|(x, y)| {
+            let t = map.texel(x, y);
+            t.position?;
+            let hit = first_modelled_hit(engine, class_of, Ray::new(origin, t.dir_world))?;
+            let mut n = hit.ng.normalize_or_zero();
+            if n.dot(t.dir_world) > 0.0 {
+                n = -n;
+            }
+            Some(MisfitSample { dir: t.dir_world, depth: t.depth, hit: hit.t, normal: n })
+        })
+        .collect()
+}
+
 /// Per scanned pixel, its flag bits and its depth over the distance to its modelled hit.
 type FlagsAndRatios = (Vec<u8>, Vec<f32>);
 
@@ -222,7 +457,7 @@ fn depth_agreement(agrees: impl Iterator<Item = (bool, bool)>, mut ratios: Vec<f
     ratios.retain(|r| r.is_finite());
     let seen = ratios.len();
     let median_ratio = if seen == 0 { f32::NAN } else { *ratios.select_nth_unstable_by(seen / 2, f32::total_cmp).1 };
-    DepthAgreement { scanned, seen, agreeing, median_ratio }
+    DepthAgreement { scanned, seen, agreeing, median_ratio, misfit: None }
 }
 
 /// Largest angle between a receiver's normal and a map pixel's emitter normal for the pixel to
@@ -341,8 +576,8 @@ impl MapSurfaces {
                 let (x, y) = (i % w, i / w);
                 let t = map.texel(x, y);
                 let Some(c) = t.position else { return ([0; 4], (0, f32::NAN)) };
-                let (modelled, support, hit_t) = modelled_normal(engine, &class_of, origin, &t);
-                let ratio = hit_t.map_or(f32::NAN, |d| t.depth / d);
+                let (modelled, support, hit) = modelled_normal(engine, &class_of, origin, &t);
+                let ratio = hit.map_or(f32::NAN, |(d, _)| t.depth / d);
                 let edge = has_deeper_neighbour(map, x, y, t.depth);
                 // A silhouette pixel's depth may lie on a mesh its centre ray missed; then that
                 // mesh decides whether the pixel is support too.
@@ -362,7 +597,10 @@ impl MapSurfaces {
                 (encode(n, 1.0 / co), (bits, ratio))
             })
             .unzip();
-        let agreement = depth_agreement(flags.iter().map(|f| (f >> 4 & 1 != 0, f >> 3 & 1 != 0)), ratios);
+        let mut agreement = depth_agreement(flags.iter().map(|f| (f >> 4 & 1 != 0, f >> 3 & 1 != 0)), ratios);
+        if agreement.seen >= 64 && (agreement.agreeing as f64) < Misfit::CHECK_BELOW * agreement.seen as f64 {
+            agreement.misfit = Misfit::diagnose(&misfit_samples(map, engine, &class_of), map.transform().scale);
+        }
         let flag = |k: u8| pack_bits(w * h, |i| flags[i] >> k & 1 != 0);
         let (modelled, support, silhouette) = (flag(0), flag(1), flag(2));
         let crease = creases(w, h, &emit);
@@ -791,7 +1029,8 @@ mod agreement_tests {
     /// to tell, and names the origin when no pixel sees a modelled mesh at all.
     #[test]
     fn a_map_that_does_not_fit_the_room_is_told() {
-        let a = |seen, agreeing, median_ratio| DepthAgreement { scanned: 2000, seen, agreeing, median_ratio };
+        let a =
+            |seen, agreeing, median_ratio| DepthAgreement { scanned: 2000, seen, agreeing, median_ratio, misfit: None };
         assert_eq!(a(1000, 998, 1.0).warning(Vec3::ZERO), None);
         assert_eq!(a(1000, 500, 1.0).warning(Vec3::ZERO), None);
         let w = a(1000, 0, 100.0).warning(Vec3::ZERO).unwrap();
@@ -818,7 +1057,7 @@ mod agreement_tests {
         let ratios = vec![1.0, 3.0, f32::NAN, 0.98, 50.0, f32::NAN];
         assert_eq!(
             depth_agreement(agrees.into_iter(), ratios),
-            DepthAgreement { scanned: 5, seen: 4, agreeing: 2, median_ratio: 3.0 }
+            DepthAgreement { scanned: 5, seen: 4, agreeing: 2, median_ratio: 3.0, misfit: None }
         );
         assert!(depth_agreement(std::iter::empty(), Vec::new()).median_ratio.is_nan());
     }

@@ -43,3 +43,36 @@ pub fn write_png_rgb(path: &Path, width: u32, height: u32, rgb: &[Vec3], exposur
         .map_err(|e| e.to_string())
     })
 }
+
+/// Write `outline` (the panorama or a camera's view with the modelled meshes' outlines,
+/// [`crate::scene::model_view`]) as an 8-bit sRGB PNG: the photograph exposed so that its median
+/// luminance is mid-grey (0.18) at `exposure` 0, the outlines of environment meshes in cyan, of
+/// support meshes in yellow and of synthetic ones in magenta.
+pub fn write_outline_png(
+    path: &Path,
+    outline: &crate::scene::model_view::Outline,
+    exposure: f32,
+) -> Result<(), WriteError> {
+    use crate::core::visibility::PrimClass;
+    let mut lum: Vec<f32> =
+        outline.background.iter().map(|&c| crate::core::color::luminance(c)).filter(|l| *l > 0.0).collect();
+    let median = if lum.is_empty() {
+        1.0
+    } else {
+        let k = lum.len() / 2;
+        *lum.select_nth_unstable_by(k, f32::total_cmp).1
+    };
+    let gain = 0.18 / median.max(1e-12) * 2f32.powf(exposure);
+    let rgb: Vec<Vec3> = outline
+        .background
+        .iter()
+        .zip(&outline.edge)
+        .map(|(&c, e)| match e {
+            Some(PrimClass::Environment) => Vec3::new(0.0, 1.0, 1.0),
+            Some(PrimClass::Support) => Vec3::new(1.0, 0.85, 0.0),
+            Some(PrimClass::Synthetic) => Vec3::new(1.0, 0.0, 1.0),
+            None => c * gain,
+        })
+        .collect();
+    write_png_rgb(path, outline.width as u32, outline.height as u32, &rgb, 0.0)
+}

@@ -16,6 +16,7 @@ pub mod file;
 pub mod material;
 pub mod mesh;
 pub mod mesh_error;
+pub mod model_view;
 mod obj_lines;
 mod ply_lines;
 pub mod settings;
@@ -270,12 +271,60 @@ impl Scene {
 
     /// Load the `[map]`, if the scene has one. (Directional lighting is the caller's choice:
     /// call [`LightDepthMap::make_directional`] for [`Lighting::Directional`].)
+    ///
+    /// With `depth = "meshes"` the depth is computed from the modelled meshes through the
+    /// default ray engine; [`Scene::load_map_with`] names the engine.
     pub fn load_map(&self) -> Result<Option<LightDepthMap>, SceneError> {
-        self.map
-            .as_ref()
-            .map(|spec| LightDepthMap::load(spec, self.base_dir()))
-            .transpose()
-            .map_err(|error| SceneError::Map { file: self.path.clone(), error })
+        self.load_map_with(crate::accel::AccelKind::default())
+    }
+
+    /// [`Scene::load_map`], computing a `depth = "meshes"` map's depth with the ray engine
+    /// `accel` names ([`model_view::depth_from_meshes`]).
+    pub fn load_map_with(&self, accel: crate::accel::AccelKind) -> Result<Option<LightDepthMap>, SceneError> {
+        let Some(spec) = &self.map else { return Ok(None) };
+        let map_err = |error| SceneError::Map { file: self.path.clone(), error };
+        let map = LightDepthMap::load(spec, self.base_dir()).map_err(map_err)?;
+        if !spec.from_meshes {
+            return Ok(Some(map));
+        }
+        let depth = self.depth_from_meshes(&map, accel)?;
+        let depth = depth.into_iter().map(|p| p.depth).collect();
+        map.with_depth(depth, spec.far).map(Some).map_err(map_err)
+    }
+
+    /// The depth of every pixel of `map` (as placed by its transform) from this scene's
+    /// environment and support meshes, with the coverage of each pixel's nearest surface
+    /// ([`model_view::depth_from_meshes`]). Refused when the scene has no such mesh, or when no
+    /// map pixel sees one (an origin outside the modelled room).
+    pub fn depth_from_meshes(
+        &self,
+        map: &LightDepthMap,
+        accel: crate::accel::AccelKind,
+    ) -> Result<Vec<model_view::PixelDepth>, SceneError> {
+        let invalid = |message: String| SceneError::Invalid {
+            location: self.path.display().to_string(),
+            message: format!("[map] depth = \"meshes\": {message}"),
+        };
+        let (inputs, _) = self.modelled_inputs();
+        if inputs.is_empty() {
+            return Err(invalid(
+                "the scene has no environment or support mesh to take the depth from: model the room (floor, walls, \
+                 ceiling) as meshes of class \"environment\" or \"support\""
+                    .into(),
+            ));
+        }
+        let t = map.transform();
+        let job = model_view::DepthJob { transform: t, width: map.width(), height: map.height() };
+        let depth = crate::accel::with_engine(accel, &inputs, job).map_err(|e| invalid(e.to_string()))?;
+        if depth.iter().all(|p| !p.depth.is_finite()) {
+            let o = t.origin;
+            return Err(invalid(format!(
+                "no map pixel sees a modelled mesh from the map origin [{}, {}, {}]: check [map] origin (the \
+                 capture point, in the scene's units), up and rotation",
+                o.x, o.y, o.z
+            )));
+        }
+        Ok(depth)
     }
 
     /// The camera called `name`, or the first one for `None`.
@@ -462,13 +511,23 @@ fn map_spec(ctx: &Ctx<'_>, m: file::MapTable) -> Result<MapSpec, SceneError> {
     if !(intensity.is_finite() && intensity >= 0.0) {
         return ctx.err_at(span(&m.intensity), format!("[map] intensity = {intensity}: expected a finite number >= 0"));
     }
+    // `depth = "meshes"`: the distance to the modelled meshes (a file of that name is written
+    // "./meshes").
+    let from_meshes = m.depth.as_deref() == Some("meshes");
+    if from_meshes && let Some(c) = &m.depth_channel {
+        return ctx.err_file(format!(
+            "[map] depth_channel = \"{c}\" with depth = \"meshes\": the depth is taken from the meshes, not from a \
+             channel; remove one of them"
+        ));
+    }
     Ok(MapSpec {
         radiance: PathBuf::from(m.radiance),
-        depth: m.depth.map(PathBuf::from),
+        depth: m.depth.filter(|_| !from_meshes).map(PathBuf::from),
         depth_channel: m.depth_channel,
         transform,
         far,
         intensity,
+        from_meshes,
     })
 }
 
