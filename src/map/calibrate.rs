@@ -147,7 +147,7 @@ pub fn euler_xyz_of(q: DQuat) -> DVec3 {
 
 /// The residuals (3 per point: the difference of unit directions, whose length is the angle to
 /// first order) and their Jacobian rows (∂/∂ rotation vector, ∂/∂ origin) at rotation `r`
-/// (world, `R·U`) and origin `o`.
+/// (`R`, applied to directions that hold `U` already) and origin `o`.
 fn residuals(dirs: &[DVec3], pts: &[DVec3], r: DQuat, o: DVec3) -> (Vec<f64>, Vec<[f64; 6]>) {
     let mut res = Vec::with_capacity(3 * dirs.len());
     let mut jac = Vec::with_capacity(3 * dirs.len());
@@ -273,7 +273,7 @@ fn best_rotation(a: &[DVec3], b: &[DVec3]) -> DQuat {
     if q.length() > 0.5 { q.normalize() } else { DQuat::IDENTITY }
 }
 
-/// Levenberg–Marquardt from rotation `r` (world, `R·U`) and origin `o`; the final pair, its cost
+/// Levenberg–Marquardt from rotation `r` (`R`) and origin `o`; the final pair, its cost
 /// and the normal matrix there.
 fn refine(dirs: &[DVec3], pts: &[DVec3], mut r: DQuat, mut o: DVec3) -> (DQuat, DVec3, f64, [[f64; 6]; 6]) {
     let mut lambda = 1e-3;
@@ -394,8 +394,8 @@ pub fn fit(
     let residual_px: Vec<f64> =
         dirs.iter().zip(&pts).map(|(d, p)| (r * *d).angle_between((*p - o).normalize()) * px_per_rad).collect();
     let rms_px = (residual_px.iter().map(|v| v * v).sum::<f64>() / residual_px.len() as f64).sqrt();
-    // `r` is `R·U`: the scene's rotation is `R = r·U⁻¹`.
-    let rot = (r * up.inverse()).normalize();
+    // The directions already hold `U`: `r` is the scene's `R`.
+    let rot = r.normalize();
     let transform = MapTransform {
         origin: o.as_vec3(),
         rotation: Quat::from_xyzw(rot.x as f32, rot.y as f32, rot.z as f32, rot.w as f32).normalize(),

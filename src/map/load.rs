@@ -263,7 +263,14 @@ fn load_exr_radiance(
     let (w, h) = (r.width, r.height);
     check_size(path, g, w, h)?;
     check_size(path, b, w, h)?;
-    let radiance = convert_radiance(path, [r.data, g.data, b.data], w, h, intensity)?;
+    let (radiance, negatives) = convert_radiance(path, [r.data, g.data, b.data], w, h, intensity)?;
+    let warning = (negatives > 0).then(|| {
+        format!(
+            "{}: {negatives} radiance values below 0 (lossy compression or a colour conversion leaves them in \
+             photographs) were read as 0",
+            path.display()
+        )
+    });
     let alpha = find_last(&chans, &r.prefix, "A");
     let no_depth = |wanted: String, alpha_hint: &'static str| MapError::NoDepthChannel {
         path: path.to_path_buf(),
@@ -294,19 +301,23 @@ fn load_exr_radiance(
         }
         None => None,
     };
-    Ok(Loaded { width: w, height: h, radiance, depth, warning: None })
+    Ok(Loaded { width: w, height: h, radiance, depth, warning })
 }
 
 /// Interleave three channels into RGB, scaled by `intensity`, and check every value (finite,
-/// >= 0) in the same pass. Parallel over rows.
+/// >= 0) in the same pass. Parallel over rows. Finite negative values, which lossy compression
+/// (DWAA, DWAB, B44) and colour conversions leave in photographs (the hotel room's DWAB file has
+/// some of −2·10⁻⁶), are read as 0 and counted: they are no light, and rejecting the file would
+/// leave a user with no way to use it.
 fn convert_radiance(
     path: &Path,
     chans: [Chan<'_>; 3],
     w: usize,
     h: usize,
     intensity: f32,
-) -> Result<Vec<Vec3>, MapError> {
+) -> Result<(Vec<Vec3>, usize), MapError> {
     let mut radiance = vec![Vec3::ZERO; w * h];
+    let negatives = std::sync::atomic::AtomicUsize::new(0);
     let bad = radiance
         .par_chunks_mut(w.max(1))
         .enumerate()
@@ -317,8 +328,18 @@ fn convert_radiance(
                     c.read_into(y * w, b);
                 }
                 let mut first = None;
+                let mut below = 0;
                 for (x, px) in row.iter_mut().enumerate() {
-                    let raw = Vec3::new(buf[0][x], buf[1][x], buf[2][x]);
+                    // (NaN is not below 0: it stays, and is reported.)
+                    let mut zero_below = |v: f32| {
+                        if v < 0.0 && v.is_finite() {
+                            below += 1;
+                            0.0
+                        } else {
+                            v
+                        }
+                    };
+                    let raw = Vec3::new(zero_below(buf[0][x]), zero_below(buf[1][x]), zero_below(buf[2][x]));
                     let c = raw * intensity;
                     if first.is_none() && !c.to_array().into_iter().all(usable_radiance) {
                         // The value after `intensity` (what failed), and the file's.
@@ -327,6 +348,7 @@ fn convert_radiance(
                     }
                     *px = c;
                 }
+                negatives.fetch_add(below, std::sync::atomic::Ordering::Relaxed);
                 first
             },
         )
@@ -335,7 +357,7 @@ fn convert_radiance(
     if let Some((i, k, value, raw)) = bad {
         return Err(bad_radiance(path, (i % w, i / w), k, value, raw, intensity));
     }
-    Ok(radiance)
+    Ok((radiance, negatives.into_inner()))
 }
 
 /// The error for the first unusable radiance value: the file's own, or, when the file's value

@@ -244,8 +244,8 @@ pub struct MisfitSample {
 ///
 /// Each is fitted by least squares over the pixels whose disagreement is below 30 % of their
 /// distance (beyond, the ray met another surface than the map saw) and not grazing, trimmed
-/// twice of its worst fifth; the cause whose fit leaves the smallest median residual is the
-/// likely one.
+/// twice of its worst fifth; the cause whose fit leaves the smallest mean absolute residual is
+/// the likely one.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Misfit {
     pub cause: MisfitCause,
@@ -255,8 +255,8 @@ pub struct Misfit {
     pub offset: Vec3,
     /// The rotation vector ε (radians): the depths fit the map turned back by it.
     pub rotation: Vec3,
-    /// The median disagreement left by the likely cause's fit over the median disagreement,
-    /// in [0, 1] (small: the cause explains it).
+    /// The mean absolute disagreement left by the likely cause's fit over the mean absolute
+    /// disagreement, in [0, 1] (small: the cause explains it).
     pub left: f32,
     /// The median distance of the pixels fitted (world units).
     pub median_distance: f32,
@@ -299,7 +299,14 @@ impl Misfit {
             let k = v.len() / 2;
             *v.select_nth_unstable_by(k, f64::total_cmp).1
         };
-        let base = median(rows.iter().map(|r| r.0.abs()).collect());
+        // Mean absolute disagreements: pixels a cause leaves in agreement (the floor and the
+        // ceiling, for an origin off along a wall's normal) weigh nothing in any fit, where a
+        // median would be theirs.
+        fn mean(v: impl Iterator<Item = f64>) -> f64 {
+            let (s, n) = v.fold((0.0, 0usize), |(s, n), x| (s + x, n + 1));
+            s / n.max(1) as f64
+        }
+        let base = mean(rows.iter().map(|r| r.0.abs()));
         if !(base > 0.0) {
             return None;
         }
@@ -329,7 +336,7 @@ impl Misfit {
                 };
                 keep = res.iter().map(|&v| v <= cut).collect();
             }
-            let left = median(rows.iter().map(|r| (r.0 - glam::DVec3::from_array(pick(r)).dot(x)).abs()).collect());
+            let left = mean(rows.iter().map(|r| (r.0 - glam::DVec3::from_array(pick(r)).dot(x)).abs()));
             Some((x, left))
         };
         let scale_fit = {
@@ -349,7 +356,7 @@ impl Misfit {
                 let cut = *v.select_nth_unstable_by(k, f64::total_cmp).1;
                 keep = res.iter().map(|&v| v <= cut).collect();
             }
-            (a, median(rows.iter().map(|r| (r.0 - a * r.1).abs()).collect()))
+            (a, mean(rows.iter().map(|r| (r.0 - a * r.1).abs())))
         };
         let origin_fit = fit3(&|r| r.2);
         let rotation_fit = fit3(&|r| r.3);
