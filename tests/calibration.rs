@@ -87,7 +87,8 @@ fn the_residual_grows_with_the_noise() {
     let mut last = (0.0, 0.0);
     for noise in [0.25, 1.0, 4.0] {
         let f = fit(&observed(&t, &room_points(), noise), W, H, &guess, Path::new("points.csv")).unwrap();
-        let angle = f.transform.rotation.angle_between(t.rotation).to_degrees() as f64;
+        let d = |q: glam::Quat| glam::DQuat::from_xyzw(q.x as f64, q.y as f64, q.z as f64, q.w as f64);
+        let angle = d(f.transform.rotation).angle_between(d(t.rotation)).to_degrees();
         let off = (f.origin - t.origin.as_dvec3()).length();
         eprintln!("noise {noise} px: residual {:.3} px RMS, rotation off {angle:.3}°, origin off {off:.4}", f.rms_px);
         assert!(f.rms_px > 0.3 * noise && f.rms_px < 1.5 * noise, "noise {noise}: residual {}", f.rms_px);
