@@ -130,8 +130,8 @@ fn an_edge_pixel_takes_the_nearest_surface_with_its_coverage() {
             assert_eq!(p.coverage, 1.0);
         }
         // The poles: nothing within reach, infinitely far (directional), never NaN.
-        for x in 0..w {
-            assert_eq!(d[x], PixelDepth { depth: f32::INFINITY, coverage: 0.0 });
+        for p in d[..w].iter().chain(&d[(h - 1) * w..]) {
+            assert_eq!(*p, PixelDepth { depth: f32::INFINITY, coverage: 0.0 });
         }
         assert!(d.iter().all(|p| p.depth == f32::INFINITY || (p.depth.is_finite() && p.depth > 0.0)));
     }

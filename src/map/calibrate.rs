@@ -178,7 +178,8 @@ fn cost(dirs: &[DVec3], pts: &[DVec3], r: DQuat, o: DVec3) -> f64 {
 }
 
 /// Solve the symmetric positive (semi)definite `a x = b` by Gaussian elimination with partial
-/// pivoting; `None` when it is singular.
+/// pivoting; `None` when it is singular. (Index loops, as the algorithm is written.)
+#[allow(clippy::needless_range_loop)]
 fn solve6(mut a: [[f64; 6]; 6], mut b: [f64; 6]) -> Option<[f64; 6]> {
     for c in 0..6 {
         let p = (c..6).max_by(|&i, &j| a[i][c].abs().total_cmp(&a[j][c].abs()))?;
@@ -205,6 +206,7 @@ fn solve6(mut a: [[f64; 6]; 6], mut b: [f64; 6]) -> Option<[f64; 6]> {
 
 /// Eigenvalues and eigenvectors (columns) of a symmetric `n × n` matrix by cyclic Jacobi
 /// rotations.
+#[allow(clippy::needless_range_loop)]
 fn jacobi_eigen<const N: usize>(mut a: [[f64; N]; N]) -> ([f64; N], [[f64; N]; N]) {
     let mut v = [[0.0; N]; N];
     for (i, row) in v.iter_mut().enumerate() {

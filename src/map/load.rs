@@ -305,7 +305,7 @@ fn load_exr_radiance(
 }
 
 /// Interleave three channels into RGB, scaled by `intensity`, and check every value (finite,
-/// >= 0) in the same pass. Parallel over rows. Finite negative values, which lossy compression
+/// not negative) in the same pass. Parallel over rows. Finite negative values, which lossy compression
 /// (DWAA, DWAB, B44) and colour conversions leave in photographs (the hotel room's DWAB file has
 /// some of −2·10⁻⁶), are read as 0 and counted: they are no light, and rejecting the file would
 /// leave a user with no way to use it.

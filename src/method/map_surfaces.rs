@@ -262,6 +262,10 @@ pub struct Misfit {
     pub median_distance: f32,
 }
 
+/// A sample's disagreement `e`, its distance `t`, and its rows of the origin and the rotation
+/// models ([`Misfit`]).
+type MisfitRow = (f64, f64, [f64; 3], [f64; 3]);
+
 /// The part of the placement [`Misfit`] points at.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum MisfitCause {
@@ -279,7 +283,7 @@ impl Misfit {
     /// with too few usable samples.
     pub fn diagnose(samples: &[MisfitSample], scale: f32) -> Option<Misfit> {
         // Per sample: e, t, the origin row g and the rotation row h (f64).
-        let rows: Vec<(f64, f64, [f64; 3], [f64; 3])> = samples
+        let rows: Vec<MisfitRow> = samples
             .iter()
             .filter_map(|s| {
                 let (t, e) = (s.hit as f64, (s.depth - s.hit) as f64);
@@ -313,7 +317,7 @@ impl Misfit {
         let mut distances: Vec<f64> = rows.iter().map(|r| r.1).collect();
         let median_distance = median(std::mem::take(&mut distances));
         // A 3-parameter trimmed least-squares fit of e to the rows `pick` gives.
-        let fit3 = |pick: &dyn Fn(&(f64, f64, [f64; 3], [f64; 3])) -> [f64; 3]| {
+        let fit3 = |pick: &dyn Fn(&MisfitRow) -> [f64; 3]| {
             let mut keep: Vec<bool> = vec![true; rows.len()];
             let mut x = glam::DVec3::ZERO;
             for _ in 0..3 {
