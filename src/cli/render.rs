@@ -195,17 +195,17 @@ pub(crate) fn run(a: RenderArgs) -> Result<Outcome> {
         scene.settings.cryptomatte,
         scene.settings.light_passes,
     )?;
+    let engine_kind = a.common.accel;
     let mut map = match lighting {
         Lighting::Full => None,
-        Lighting::LightDepth | Lighting::Directional => {
-            Some(scene.load_map_with(a.common.accel)?.ok_or_else(|| {
-                BadInput(format!(
-                    "{}: lighting '{}' needs a [map] table (or render with --lighting full)",
-                    a.scene.display(),
-                    lighting
-                ))
-            })?)
-        }
+        // (A `depth = "meshes"` map's depth is computed through the engine `--accel` names.)
+        Lighting::LightDepth | Lighting::Directional => Some(scene.load_map_with(engine_kind)?.ok_or_else(|| {
+            BadInput(format!(
+                "{}: lighting '{}' needs a [map] table (or render with --lighting full)",
+                a.scene.display(),
+                lighting
+            ))
+        })?),
     };
     if lighting == Lighting::Directional {
         map.as_mut().map(LightDepthMap::make_directional);
