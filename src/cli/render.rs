@@ -195,9 +195,11 @@ pub(crate) fn run(a: RenderArgs) -> Result<Outcome> {
         scene.settings.cryptomatte,
         scene.settings.light_passes,
     )?;
+    let engine_kind = a.common.accel;
     let mut map = match lighting {
         Lighting::Full => None,
-        Lighting::LightDepth | Lighting::Directional => Some(scene.load_map()?.ok_or_else(|| {
+        // (A `depth = "meshes"` map's depth is computed through the engine `--accel` names.)
+        Lighting::LightDepth | Lighting::Directional => Some(scene.load_map_with(engine_kind)?.ok_or_else(|| {
             BadInput(format!(
                 "{}: lighting '{}' needs a [map] table (or render with --lighting full)",
                 a.scene.display(),
