@@ -26,7 +26,20 @@ fn find_embree_include() -> Option<PathBuf> {
     dirs.into_iter().find(|d| d.join("embree3/rtcore.h").is_file())
 }
 
+/// With the `denoise` feature and an Open Image Denoise named by OIDN_DIR (`make oidn` lays one
+/// out in target/oidn): its `lib` folder goes on the run-time search path of every binary the
+/// package links (the CLI, tests, benches), so that they find the library where it was built
+/// against. A system OIDN found through pkg-config needs nothing.
+fn oidn_rpath() {
+    println!("cargo:rerun-if-env-changed=OIDN_DIR");
+    let Some(dir) = std::env::var_os("OIDN_DIR").filter(|d| !d.is_empty()) else { return };
+    if std::env::var_os("CARGO_FEATURE_DENOISE").is_some() {
+        println!("cargo:rustc-link-arg=-Wl,-rpath,{}", Path::new(&dir).join("lib").display());
+    }
+}
+
 fn main() {
+    oidn_rpath();
     println!("cargo:rerun-if-changed=build.rs");
     println!("cargo:rerun-if-changed=ffi/embree.h");
     println!("cargo:rerun-if-changed=ffi/shim.c");
