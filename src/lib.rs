@@ -10,13 +10,14 @@
 //! | [`accel`], [`map`] | the ray engines (Embree, the pure-Rust BVH); light-depth maps |
 //! | [`scene`] | the scene file, settings, meshes, cameras, materials, textures |
 //! | [`shading`] | BSDFs, the sampler, emissive triangles |
-//! | [`image`] | film accumulation, pixel filters, light passes, ID mattes |
+//! | [`image`] | film accumulation, pixel filters, light passes, ID mattes, the denoiser |
 //! | [`method`] | the integrator (eq. 1–3), E0, support-light tables, support bounces, map surfaces |
 //! | [`render`] | the pass, thread and interrupt driver |
-//! | [`output`] | EXR and PNG files, atomic writes, resume files, stitching, comparison |
+//! | [`output`] | EXR and PNG files, atomic writes, resume files, stitching, which passes are denoised, comparison |
 //! | [`cli`] | the command line: arguments and one module per command |
 //!
-//! `unsafe` is denied everywhere but at the Embree boundary (`accel::embree`).
+//! `unsafe` is denied everywhere but at the Embree boundary (`accel::embree`) and the two Open
+//! Image Denoise calls the safe `oidn` crate lacks (`image::denoise::ffi`).
 
 #![deny(unsafe_code)]
 

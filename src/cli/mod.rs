@@ -121,6 +121,9 @@ pub fn main() -> ExitCode {
                         .is_some_and(|e| matches!(e, crate::accel::AccelError::BadSetting { .. }))
                     || c.downcast_ref::<crate::output::compare::CompareError>()
                         .is_some_and(|e| !matches!(e, crate::output::compare::CompareError::Write(_)))
+                    // No denoiser in this build, or frames it cannot take; a failing one is exit 3.
+                    || c.downcast_ref::<crate::image::denoise::DenoiseError>()
+                        .is_some_and(|e| !matches!(e, crate::image::denoise::DenoiseError::Failed { .. }))
                     || c.downcast_ref::<crate::output::stitch::StitchError>()
                         .is_some_and(|e| !matches!(e, crate::output::stitch::StitchError::Write(_)))
             });

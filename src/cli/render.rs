@@ -82,6 +82,11 @@ pub(crate) struct RenderArgs {
     /// had then. The render waits while they are written.
     #[arg(long, value_name = "S", allow_negative_numbers = true, value_parser = parse_interval)]
     pub(crate) checkpoint: Option<Duration>,
+    /// Denoise the frame with Intel Open Image Denoise as it is written (as `denoise = true` in
+    /// [render] does): the beauty, delta, shadow and light passes; the noisy beauty is kept in
+    /// noisy.R/G/B. Not with --region: denoise region renders after `stitch --denoise`.
+    #[arg(long)]
+    pub(crate) denoise: bool,
 }
 
 /// How a frame was made, for its EXR's `comments`: scene, camera, lighting, samples, seed,
@@ -114,6 +119,7 @@ pub(crate) struct Outputs<'a> {
     scene: &'a Scene,
     camera: &'a str,
     lighting: Lighting,
+    /// The passes written (the render takes all of them when it is denoised, for the guides).
     passes: Passes,
     /// With `--resume`: the sums' file and what they depend on.
     resume: Option<(&'a Path, &'a crate::output::resume::Provenance)>,
@@ -124,13 +130,41 @@ pub(crate) struct Outputs<'a> {
     compression: ExrCompression,
 }
 
+/// A frame denoised as it is written: its channels ([`crate::output::denoise`]) and what the
+/// EXR's notes say of it.
+pub(crate) struct Denoised {
+    channels: crate::output::denoise::Channels,
+    note: String,
+}
+
+/// Denoise the film's image passes.
+fn denoise(film: &Film, denoiser: &crate::image::denoise::Denoiser, quiet: bool) -> Result<Denoised> {
+    let started = std::time::Instant::now();
+    let mut channels = exr::image_channels(film, exr::EXR_CHANNELS.len()).into_iter().collect();
+    let (w, h) = (film.region.width() as usize, film.region.height() as usize);
+    let note = crate::output::denoise::denoise(&mut channels, w, h, denoiser)?;
+    if !quiet {
+        say!("lightdepth: denoised in {:.2} s", started.elapsed().as_secs_f64());
+    }
+    Ok(Denoised { channels, note })
+}
+
 /// Write the EXR, its PNG preview and with `--resume` the sums, each through a temporary name;
-/// `stopped` ends the EXR's notes (", interrupted" and the like). Returns what was written.
-/// The three are renamed into place together ([`atomic::write_together`]), so that they always
-/// belong to one render.
-pub(crate) fn write_outputs(o: &Outputs<'_>, film: &Film, rays: &[u32], stopped: &str) -> Result<String> {
+/// `stopped` ends the EXR's notes (", interrupted" and the like); `denoised` replaces the
+/// film's passes it holds. Returns what was written. The three are renamed into place together
+/// ([`atomic::write_together`]), so that they always belong to one render.
+pub(crate) fn write_outputs(
+    o: &Outputs<'_>,
+    film: &Film,
+    rays: &[u32],
+    stopped: &str,
+    denoised: Option<&Denoised>,
+) -> Result<String> {
     let a = o.args;
-    let notes = render_notes(a, o.scene, o.camera, o.lighting, film, stopped);
+    let mut notes = render_notes(a, o.scene, o.camera, o.lighting, film, stopped);
+    if let Some(d) = denoised {
+        notes = format!("{notes}; {}", d.note);
+    }
     let png = a.output.with_extension("png");
     atomic::write_together(|| {
         let exr = exr::ExrOptions {
@@ -139,9 +173,19 @@ pub(crate) fn write_outputs(o: &Outputs<'_>, film: &Film, rays: &[u32], stopped:
             ids: o.ids.as_ref(),
             half: o.half,
             compression: o.compression,
+            denoised: denoised.map(|d| &d.channels),
         };
         exr::write_exr(film, &a.output, &exr)?;
-        png::write_png(film, &png, a.exposure)?;
+        match denoised {
+            // The preview shows the denoised beauty.
+            Some(d) => {
+                let [r, g, b] = ["R", "G", "B"].map(|k| &d.channels[k]);
+                let rgb: Vec<glam::Vec3> = (0..r.len()).map(|i| glam::Vec3::new(r[i], g[i], b[i])).collect();
+                let reg = film.region;
+                png::write_png_rgb(&png, reg.width(), reg.height(), &rgb, a.exposure)?
+            }
+            None => png::write_png(film, &png, a.exposure)?,
+        }
         if let Some((path, p)) = o.resume {
             crate::output::resume::write(path, p, film, rays)?;
         }
@@ -168,6 +212,7 @@ pub(crate) fn run(a: RenderArgs) -> Result<Outcome> {
     scene.settings.cryptomatte |= a.cryptomatte;
     scene.settings.half_float |= a.half;
     scene.settings.light_passes |= a.light_passes;
+    scene.settings.denoise |= a.denoise;
     if let Some(c) = a.compression {
         scene.settings.exr_compression = c;
     }
@@ -187,11 +232,28 @@ pub(crate) fn run(a: RenderArgs) -> Result<Outcome> {
             Region { x0, y0, x1, y1 }
         }
     };
+    let write_passes = a.passes.unwrap_or(scene.settings.passes);
+    // A denoised frame is rendered with every pass: the albedo and normal guide the denoiser (the
+    // beauty is the same bit for bit), and --passes beauty then writes R G B A and the noisy beauty.
+    let passes = if scene.settings.denoise { Passes::All } else { write_passes };
+    let denoiser = match scene.settings.denoise {
+        false => None,
+        // A region cannot see its neighbours: denoised alone, its edges would not match theirs.
+        true if region != Region::full(width, height) => {
+            return Err(BadInput(format!(
+                "--denoise with --region: a region denoised alone does not match its neighbours at the seams; render the \
+                 regions without --denoise and join them with `lightdepth stitch --denoise` ({})",
+                if a.denoise { "--denoise" } else { "denoise = true in the scene's [render]" }
+            ))
+            .into());
+        }
+        true => Some(crate::image::denoise::Denoiser::new(a.common.threads)?),
+    };
     check_frame_memory(
         width,
         height,
         region.pixel_count() as u64,
-        a.passes.unwrap_or(scene.settings.passes),
+        passes,
         scene.settings.cryptomatte,
         scene.settings.light_passes,
     )?;
@@ -241,7 +303,7 @@ pub(crate) fn run(a: RenderArgs) -> Result<Outcome> {
         spp: scene.settings.spp,
         seed: scene.settings.seed,
         sampler: scene.settings.sampler,
-        passes: a.passes.unwrap_or(scene.settings.passes),
+        passes,
         adaptive,
         filter: FilterSampler::for_filter(&scene.settings.filter),
         time_limit: a.common.time_limit,
@@ -283,13 +345,13 @@ pub(crate) fn run(a: RenderArgs) -> Result<Outcome> {
         scene: &scene,
         camera: &named_camera.name,
         lighting,
-        passes: req.passes,
+        passes: write_passes,
         resume: state.as_deref().zip(provenance.as_ref()),
         ids: scene.settings.cryptomatte.then(|| crate::image::cryptomatte::Names::of(&scene)),
         half: scene.settings.half_float,
         compression: scene.settings.exr_compression,
     };
-    let mut checkpoint = |film: &Film, rays: &[u32]| match write_outputs(&outputs, film, rays, ", checkpoint") {
+    let mut checkpoint = |film: &Film, rays: &[u32]| match write_outputs(&outputs, film, rays, ", checkpoint", None) {
         Ok(wrote) if !a.common.quiet && !std::io::stderr().is_terminal() => {
             say!("lightdepth: checkpoint: wrote {wrote}")
         }
@@ -318,7 +380,11 @@ pub(crate) fn run(a: RenderArgs) -> Result<Outcome> {
     } else {
         ""
     };
-    let wrote = write_outputs(&outputs, &outcome.film, &outcome.rays, stopped)?;
+    let denoised = match &denoiser {
+        Some(d) => Some(denoise(&outcome.film, d, a.common.quiet)?),
+        None => None,
+    };
+    let wrote = write_outputs(&outputs, &outcome.film, &outcome.rays, stopped, denoised.as_ref())?;
     if !a.common.quiet {
         say!("lightdepth: wrote {wrote}");
     }

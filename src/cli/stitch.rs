@@ -29,14 +29,37 @@ pub(crate) struct StitchArgs {
     /// b44a, dwaa, dwab (lossy). Default: the parts' own, if they share one, else zip.
     #[arg(long, value_name = "NAME", value_parser = parse_compression)]
     pub(crate) compression: Option<ExrCompression>,
+    /// Denoise the joined frame with Intel Open Image Denoise (as `render --denoise` does a
+    /// whole frame): the beauty, delta, shadow and light passes; the noisy beauty is kept in
+    /// noisy.R/G/B. Regions are denoised here, after stitching, so that there are no seams.
+    #[arg(long)]
+    pub(crate) denoise: bool,
+    /// Threads for the denoiser (0 = all cores; at most 1024).
+    #[arg(long, default_value_t = 0, value_parser = parse_threads)]
+    pub(crate) threads: usize,
 }
 
 pub(crate) fn run(a: StitchArgs) -> Result<Outcome> {
     use crate::output::stitch;
+    // Before reading the parts: a build without the denoiser says so at once.
+    let denoiser = if a.denoise { Some(crate::image::denoise::Denoiser::new(a.threads)?) } else { None };
     let parts = a.parts.iter().map(|p| stitch::read_part(p)).collect::<Result<Vec<_>, _>>()?;
-    let joined = stitch::stitch(&parts, a.allow_gaps)?;
+    let mut joined = stitch::stitch(&parts, a.allow_gaps)?;
     atomic::check_writable(&a.output)?;
     atomic::check_writable(&a.output.with_extension("png"))?;
+    if let Some(d) = &denoiser {
+        let started = std::time::Instant::now();
+        let (w, h) = joined.size;
+        let note = crate::output::denoise::denoise(&mut joined.channels, w, h, d)?;
+        // The noisy beauty is stored as the beauty was.
+        for (noisy, name) in crate::output::denoise::NOISY.iter().zip(["R", "G", "B"]) {
+            if joined.half.contains(name) {
+                joined.half.insert(noisy.to_string());
+            }
+        }
+        joined.comments = format!("{}; {note}", joined.comments);
+        say!("lightdepth: denoised in {:.2} s", started.elapsed().as_secs_f64());
+    }
     stitch::write(&joined, &a.output, a.exposure, a.compression.unwrap_or(joined.compression))?;
     let (w, h) = joined.size;
     let gaps =

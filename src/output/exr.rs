@@ -36,6 +36,9 @@ pub struct ExrOptions<'a> {
     /// How the pixels are compressed. One that changes 32-bit values is refused with ID mattes,
     /// whose IDs are bit patterns.
     pub compression: crate::scene::ExrCompression,
+    /// A denoised frame ([`crate::output::denoise`]): its channels replace the film's of the same
+    /// name, and its noisy beauty (`noisy.R/G/B`) is added.
+    pub denoised: Option<&'a crate::output::denoise::Channels>,
 }
 
 /// The largest finite 16-bit float.
@@ -53,12 +56,58 @@ pub fn write_exr(film: &Film, path: &Path, o: &ExrOptions<'_>) -> Result<(), Wri
     if let Some(message) = o.compression.refused_with_ids().filter(|_| ids.is_some() && film.has_ids()) {
         return Err(WriteError::Write { path: path.to_path_buf(), message });
     }
-    let means = film.means();
-    // Beauty only: R, G, B and A, the first four columns.
     let keep = match passes {
         crate::scene::Passes::All => EXR_CHANNELS.len(),
         crate::scene::Passes::Beauty => 4,
     };
+    // A denoised frame's channels replace the film's of the same name, and add the noisy beauty.
+    let mut channels = image_channels(film, keep);
+    if let Some(d) = o.denoised {
+        for (name, v) in channels.iter_mut() {
+            if let Some(dv) = d.get(name) {
+                v.clone_from(dv);
+            }
+        }
+        for name in crate::output::denoise::NOISY {
+            if let Some(v) = d.get(name) {
+                channels.push((name.to_string(), v.clone()));
+            }
+        }
+    }
+    let mut list: SmallVec<[AnyChannel<FlatSamples>; 4]> = channels
+        .into_iter()
+        .map(|(name, values)| {
+            // Depth in metres can pass half's range and needs its precision (a compositor's
+            // depth of field or fog): it stays 32-bit.
+            let half = o.half && name != "Z";
+            AnyChannel::new(name.as_str(), image_samples(values.into_iter(), half))
+        })
+        .collect();
+    if film.adaptive && passes == crate::scene::Passes::All {
+        // Where adaptive sampling spent its samples.
+        list.push(AnyChannel::new("spp.Y", FlatSamples::F32(film.pixels.iter().map(|p| p.samples as f32).collect())));
+    }
+    let mut crypto_attrs = Vec::new();
+    if let Some(names) = ids.filter(|_| film.has_ids()) {
+        let samples: Vec<u32> = film.pixels.iter().map(|p| p.samples).collect();
+        for layer in crate::image::cryptomatte::layers(&film.ids, &samples, names) {
+            list.extend(layer.channels.into_iter().map(|(n, v)| AnyChannel::new(n.as_str(), FlatSamples::F32(v))));
+            crypto_attrs.extend(layer.attributes);
+        }
+    }
+    let r = film.region;
+    let window = ExrWindow {
+        frame: (film.width as usize, film.height as usize),
+        origin: (r.x0 as usize, r.y0 as usize),
+        size: (r.width() as usize, r.height() as usize),
+    };
+    write_exr_channels(path, &window, list, comments, &crypto_attrs, o.compression)
+}
+
+/// The film's image passes as the EXR holds them, 32-bit, by name: the first `keep` of
+/// [`EXR_CHANNELS`] (4: the beauty only), then the light passes if the film has them.
+pub fn image_channels(film: &Film, keep: usize) -> Vec<(String, Vec<f32>)> {
+    let means = film.means();
     // Each channel's value of a pixel, in the order of `EXR_CHANNELS`; only the kept ones are
     // gathered.
     let values: [fn(&PixelMean) -> f32; 18] = [
@@ -81,45 +130,22 @@ pub fn write_exr(film: &Film, path: &Path, o: &ExrOptions<'_>) -> Result<(), Wri
         |p| p.plate.y,
         |p| p.plate.z,
     ];
-    let mut list: SmallVec<[AnyChannel<FlatSamples>; 4]> = EXR_CHANNELS
+    let mut list: Vec<(String, Vec<f32>)> = EXR_CHANNELS
         .iter()
         .zip(values)
         .take(keep)
-        .map(|(name, value)| {
-            // Depth in metres can pass half's range and needs its precision (a compositor's
-            // depth of field or fog): it stays 32-bit.
-            AnyChannel::new(*name, image_samples(means.iter().map(value), o.half && *name != "Z"))
-        })
+        .map(|(name, value)| (name.to_string(), means.iter().map(value).collect()))
         .collect();
     if film.has_lights() {
         let means: Vec<crate::image::light_passes::LightSums> =
             film.lights.iter().zip(&film.pixels).map(|(l, p)| l.mean(p.samples)).collect();
         for (k, name) in crate::image::light_passes::NAMES.iter().enumerate() {
             for (c, channel) in ["R", "G", "B"].iter().enumerate() {
-                let samples = image_samples(means.iter().map(|m| m.0[k][c]), o.half);
-                list.push(AnyChannel::new(format!("{name}.{channel}").as_str(), samples));
+                list.push((format!("{name}.{channel}"), means.iter().map(|m| m.0[k][c]).collect()));
             }
         }
     }
-    if film.adaptive && passes == crate::scene::Passes::All {
-        // Where adaptive sampling spent its samples.
-        list.push(AnyChannel::new("spp.Y", FlatSamples::F32(film.pixels.iter().map(|p| p.samples as f32).collect())));
-    }
-    let mut crypto_attrs = Vec::new();
-    if let Some(names) = ids.filter(|_| film.has_ids()) {
-        let samples: Vec<u32> = film.pixels.iter().map(|p| p.samples).collect();
-        for layer in crate::image::cryptomatte::layers(&film.ids, &samples, names) {
-            list.extend(layer.channels.into_iter().map(|(n, v)| AnyChannel::new(n.as_str(), FlatSamples::F32(v))));
-            crypto_attrs.extend(layer.attributes);
-        }
-    }
-    let r = film.region;
-    let window = ExrWindow {
-        frame: (film.width as usize, film.height as usize),
-        origin: (r.x0 as usize, r.y0 as usize),
-        size: (r.width() as usize, r.height() as usize),
-    };
-    write_exr_channels(path, &window, list, comments, &crypto_attrs, o.compression)
+    list
 }
 
 /// An image pass's values, as 16-bit floats (clamped to their range) if `half`.

@@ -196,6 +196,7 @@ pub fn provenance(
         light_passes: false,
         // How the EXR stores its values, not what the sums are.
         half_float: false,
+        denoise: false,
         exr_compression: Default::default(),
         ..scene.settings.clone()
     };

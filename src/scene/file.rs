@@ -120,6 +120,7 @@ pub struct RenderTable {
     pub cryptomatte: Option<bool>,
     pub half_float: Option<bool>,
     pub light_passes: Option<bool>,
+    pub denoise: Option<bool>,
     pub exr_compression: Option<Parsed<super::ExrCompression>>,
     pub noise_threshold: Option<Spanned<f32>>,
     pub adaptive_min_spp: Option<Spanned<u32>>,

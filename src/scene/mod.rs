@@ -348,6 +348,7 @@ fn render_settings(ctx: &Ctx<'_>, r: file::RenderTable) -> Result<RenderSettings
         cryptomatte: r.cryptomatte.unwrap_or(d.cryptomatte),
         half_float: r.half_float.unwrap_or(d.half_float),
         light_passes: r.light_passes.unwrap_or(d.light_passes),
+        denoise: r.denoise.unwrap_or(d.denoise),
         exr_compression: r.exr_compression.map_or(d.exr_compression, |c| c.0),
         adaptive: None,
         accel: r.accel.map_or(d.accel, |p| p.0),

@@ -323,6 +323,8 @@ pub struct RenderSettings {
     pub half_float: bool,
     /// Light passes (the beauty split by lobe and by direct and indirect light) in the EXR.
     pub light_passes: bool,
+    /// Denoise the frame with Open Image Denoise as it is written (`--denoise`).
+    pub denoise: bool,
     /// How the EXR's pixels are compressed.
     pub exr_compression: ExrCompression,
     /// Adaptive sampling; `None` gives every pixel `spp` samples.
@@ -352,6 +354,7 @@ impl Default for RenderSettings {
             cryptomatte: false,
             half_float: false,
             light_passes: false,
+            denoise: false,
             exr_compression: ExrCompression::Zip,
             adaptive: None,
             accel: AccelKind::default(),
