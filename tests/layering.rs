@@ -224,9 +224,9 @@ fn paths(s: &str) -> Vec<String> {
         }
         let (id, rest) = ident(s);
         if id.is_empty() {
-            if s.starts_with('*') {
+            if let Some(rest) = s.strip_prefix('*') {
                 out.push(prefix.to_string());
-                return &s[1..];
+                return rest;
             }
             return s;
         }
@@ -304,10 +304,10 @@ fn edges(src: &Path) -> (Vec<Edge>, BTreeSet<String>, Vec<String>) {
                 let line = code[..at].matches('\n').count() + 1;
                 for p in paths(&code[from..]) {
                     let full = if prefix.is_empty() { p } else { format!("{prefix}::{p}") };
-                    if let Some(to) = target_module(&full, &modules) {
-                        if to != *module {
-                            edges.push(Edge { from: module.clone(), to, in_test, line });
-                        }
+                    if let Some(to) = target_module(&full, &modules)
+                        && to != *module
+                    {
+                        edges.push(Edge { from: module.clone(), to, in_test, line });
                     }
                 }
             }
@@ -375,10 +375,10 @@ fn modules_form_no_cycle() {
     }
     let mut state = BTreeMap::new();
     for &m in graph.keys() {
-        if state.get(m).copied().unwrap_or(0) == 0 {
-            if let Some(cycle) = visit(m, &graph, &mut state, &mut Vec::new()) {
-                panic!("a cycle between modules: {}", cycle.join(" -> "));
-            }
+        if state.get(m).copied().unwrap_or(0) == 0
+            && let Some(cycle) = visit(m, &graph, &mut state, &mut Vec::new())
+        {
+            panic!("a cycle between modules: {}", cycle.join(" -> "));
         }
     }
 }

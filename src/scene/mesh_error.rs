@@ -1,5 +1,5 @@
 //! Why a mesh file cannot be used, and where: the error the mesh loaders ([`super::mesh`]) and
-//! their line finders ([`super::obj_lines`], [`super::ply_lines`]) share.
+//! their line finders (`obj_lines`, `ply_lines`) share.
 
 use std::path::Path;
 
