@@ -8,6 +8,7 @@
 //! gives exit 2 with the message. Without the feature: `--denoise` gives exit 2 before
 //! rendering, with the message that says how to get OIDN, and writes nothing.
 
+#[cfg(feature = "denoise")]
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
@@ -50,6 +51,7 @@ fn render(out: &Path, spp: u32, extra: &[&str]) -> (i32, String) {
     run(&args)
 }
 
+#[cfg(feature = "denoise")]
 fn channels(p: &Path) -> BTreeMap<String, Vec<f32>> {
     lightdepth::output::stitch::read_part(p).unwrap().channels
 }
@@ -281,8 +283,9 @@ mod with_oidn {
             }
         }
         for c in ["R", "G", "B"] {
-            for i in 0..n {
-                assert_eq!(ch[&format!("delta.{c}")][i], ch[c][i] - ch[&format!("plate.{c}")][i]);
+            let (delta, plate) = (&ch[&format!("delta.{c}")], &ch[&format!("plate.{c}")]);
+            for ((d, b), p) in delta.iter().zip(&ch[c]).zip(plate) {
+                assert_eq!(*d, b - p);
             }
         }
         // A frame without a beauty, or with a channel of the wrong size, is bad input.

@@ -69,6 +69,10 @@ pub struct Guides {
 }
 
 impl Guides {
+    /// The frame's width and height.
+    pub fn size(&self) -> (usize, usize) {
+        (self.width, self.height)
+    }
     /// The prefiltered albedo (RGB, row-major).
     pub fn albedo(&self) -> &[f32] {
         &self.albedo
@@ -212,18 +216,21 @@ mod tests {
         assert_eq!(clean_normal(-0.25), -0.25);
     }
 
-    /// A build without the feature says how to get OIDN; one with it makes a CPU device.
+    /// A build without the feature says how to get OIDN.
+    #[cfg(not(feature = "denoise"))]
     #[test]
-    fn new_says_how_to_get_the_library_or_makes_a_device() {
-        match Denoiser::new(1) {
-            Ok(d) => assert!(cfg!(feature = "denoise") && d.version().starts_with("2."), "{}", d.version()),
-            Err(e) => {
-                assert!(!cfg!(feature = "denoise"), "{e}");
-                let m = e.to_string();
-                for needle in ["make oidn", "openimagedenoise", "Fedora `oidn`", "open-image-denoise", "OIDN_DIR"] {
-                    assert!(m.contains(needle), "{needle} missing from: {m}");
-                }
-            }
+    fn without_the_feature_new_says_how_to_get_the_library() {
+        let m = Denoiser::new(1).err().map(|e| e.to_string()).unwrap_or_default();
+        for needle in ["make oidn", "openimagedenoise", "Fedora `oidn`", "open-image-denoise", "OIDN_DIR"] {
+            assert!(m.contains(needle), "{needle} missing from: {m}");
         }
+    }
+
+    /// A build with it makes a CPU device of OIDN 2.
+    #[cfg(feature = "denoise")]
+    #[test]
+    fn with_the_feature_new_makes_a_device() {
+        let d = Denoiser::new(1).unwrap();
+        assert!(d.version().starts_with("2."), "{}", d.version());
     }
 }
