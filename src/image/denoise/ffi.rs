@@ -18,11 +18,14 @@ pub(super) fn cpu_device(threads: usize) -> Result<oidn::Device, String> {
         return Err(error_of(std::ptr::null_mut()).unwrap_or_else(|| "no CPU device".into()));
     }
     let n = i32::try_from(threads).unwrap_or(i32::MAX);
-    // SAFETY: `raw` is a live, not yet committed device; the parameter name is a NUL-terminated
-    // literal. Committing it makes it the committed device `Device::from_raw` asks for, and the
+    // SAFETY: `raw` is a live, not yet committed device; the parameter names are NUL-terminated
+    // literals. Committing it makes it the committed device `Device::from_raw` asks for, and the
     // `Device` then owns the handle (its Drop releases it, also on the error path below).
+    // Threads are not pinned to cores (OIDN's default pins them), as the render's are not: on
+    // a machine shared with other jobs pinned threads wait for their core.
     let device = unsafe {
         oidnSetDeviceInt(raw, c"numThreads".as_ptr(), n);
+        oidnSetDeviceBool(raw, c"setAffinity".as_ptr(), false);
         oidnCommitDevice(raw);
         oidn::Device::from_raw(raw)
     };
