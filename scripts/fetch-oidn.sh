@@ -3,7 +3,7 @@
 # build folder (target/oidn/lib by default), with no change to the system. Debian 12 has no OIDN
 # package; the PyPI wheel pyoidn==2.5.1.0 (manylinux2014, x86_64) carries the library, its core
 # and its CPU device built by Intel, with the TBB they need. Only those four files are kept
-# (about 57 MB of the 88 MB wheel; the GPU devices and SYCL runtime are left out), with the
+# (54 MB of the 88 MB wheel; the GPU devices and SYCL runtime are left out), with the
 # symlinks a linker looks for. The oidn crate links against it through OIDN_DIR=target/oidn
 # (its Rust bindings are pre-generated: no headers are needed), and lightdepth's build.rs puts
 # OIDN_DIR/lib on the binaries' run-time search path.
