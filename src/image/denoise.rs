@@ -42,7 +42,8 @@ pub enum DenoiseError {
 /// [`crate::core::color::MAX_RADIANCE`]).
 const MAX_COLOR: f32 = crate::core::color::MAX_RADIANCE;
 
-/// A colour value as the network takes it: finite, at least 0, at most [`MAX_COLOR`].
+/// A colour value as the network takes it: finite, at least 0, at most
+/// [`crate::core::color::MAX_RADIANCE`].
 #[inline]
 pub fn clean_color(v: f32) -> f32 {
     if v > 0.0 { v.min(MAX_COLOR) } else { 0.0 }
