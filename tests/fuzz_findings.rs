@@ -53,6 +53,27 @@ fn a_corrupt_dwaa_map_is_named_in_plain_words() {
     assert!(!d.join("out/out.exr").exists());
 }
 
+/// A 7 KB DWAA map whose header claims 16 million lines: refused from the header (its blocks
+/// cannot fit in the file) before the reader reserves 4.26 GB, so under an address-space limit
+/// (a container's, a farm's) it is exit 2 with the reason, not an abort.
+#[test]
+fn a_map_header_larger_than_its_file_is_refused_before_allocating() {
+    let d = case("exr-003");
+    std::fs::create_dir_all(d.join("out")).unwrap();
+    let out = Command::new("sh")
+        .arg("-c")
+        .arg("ulimit -v 6000000 && exec \"$0\" render scene.toml -o out/out.exr --size 32x18 --spp 1 -q")
+        .arg(env!("CARGO_BIN_EXE_lightdepth"))
+        .current_dir(&d)
+        .output()
+        .unwrap();
+    let e = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{e}");
+    assert!(e.contains("map.exr") && e.contains("64x16646176") && e.contains("offset table"), "{e}");
+    plain_words(&e);
+    assert!(!d.join("out/out.exr").exists());
+}
+
 #[test]
 fn ply_headers_say_what_is_wrong_and_where() {
     let d = case("mesh-001");

@@ -28,28 +28,8 @@ pub(crate) fn frame_bytes(pixels: u64, passes: Passes, cryptomatte: bool, light_
     pixels * (2 * film + 2 * (kept as u64 + 1) * 4 + ids + lights)
 }
 
-/// Bytes of memory available, from the text of `/proc/meminfo` (`MemAvailable`) and of a cgroup
-/// v2's `memory.max` and `memory.current` (a container's limit, which meminfo does not show; "max"
-/// is no limit): the lesser of the two where both are known.
-pub(crate) fn available_memory(
-    meminfo: Option<&str>,
-    cgroup_max: Option<&str>,
-    cgroup_current: Option<&str>,
-) -> Option<u64> {
-    let meminfo = meminfo.and_then(|m| {
-        m.lines()
-            .find_map(|l| l.strip_prefix("MemAvailable:"))
-            .and_then(|v| v.trim().trim_end_matches("kB").trim().parse::<u64>().ok())
-            .map(|kb| kb * 1024)
-    });
-    let number = |v: Option<&str>| v.and_then(|v| v.trim().parse::<u64>().ok());
-    let cgroup = number(cgroup_max).map(|max| max.saturating_sub(number(cgroup_current).unwrap_or(0)));
-    [meminfo, cgroup].into_iter().flatten().min()
-}
-
-/// Refuse a frame that cannot fit in the memory available now (Linux's `MemAvailable`, or what
-/// a container's cgroup limit leaves, whichever is less): it would end in an allocation failure
-/// or the OOM killer hours into the render, not an error. Where neither figure can be read,
+/// Refuse a frame that cannot fit in the memory available now ([`crate::core::memory`]): it would end in an allocation failure
+/// or the OOM killer hours into the render, not an error. Where no figure can be read,
 /// nothing is checked.
 pub(crate) fn check_frame_memory(
     width: u32,
@@ -59,19 +39,14 @@ pub(crate) fn check_frame_memory(
     cryptomatte: bool,
     light_passes: bool,
 ) -> Result<()> {
-    let read = |f: &str| std::fs::read_to_string(f).ok();
-    let Some(available) = available_memory(
-        read("/proc/meminfo").as_deref(),
-        read("/sys/fs/cgroup/memory.max").as_deref(),
-        read("/sys/fs/cgroup/memory.current").as_deref(),
-    ) else {
+    let Some(available) = crate::core::memory::available() else {
         return Ok(());
     };
     let need = frame_bytes(pixels, passes, cryptomatte, light_passes);
     if need > available {
-        let gib = |b: u64| b as f64 / (1u64 << 30) as f64;
+        use crate::core::memory::size_text as gib;
         return Err(BadInput(format!(
-            "a {width}x{height} frame needs about {:.1} GiB for its film and EXR, more than the {:.1} GiB of memory available: \
+            "a {width}x{height} frame needs about {} for its film and EXR, more than the {} of memory available: \
              render it in parts with --region, or smaller",
             gib(need),
             gib(available)
@@ -79,21 +54,4 @@ pub(crate) fn check_frame_memory(
         .into());
     }
     Ok(())
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    /// Available memory is the lesser of meminfo's figure and what a cgroup limit leaves.
-    #[test]
-    fn available_memory_takes_the_tighter_of_meminfo_and_the_cgroup() {
-        let meminfo = "MemTotal:       24000000 kB\nMemAvailable:   20000000 kB\n";
-        assert_eq!(available_memory(Some(meminfo), None, None), Some(20_000_000 * 1024));
-        assert_eq!(available_memory(Some(meminfo), Some("max\n"), Some("123\n")), Some(20_000_000 * 1024));
-        assert_eq!(available_memory(Some(meminfo), Some("8589934592\n"), Some("1073741824\n")), Some(7 << 30));
-        assert_eq!(available_memory(None, Some("8589934592\n"), None), Some(8 << 30));
-        assert_eq!(available_memory(None, None, None), None);
-        assert_eq!(available_memory(Some("garbage"), Some("max"), None), None);
-    }
 }

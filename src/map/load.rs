@@ -77,6 +77,9 @@ struct NamedChan<'a> {
 type ExrImage = Image<Layers<AnyChannels<FlatSamples>>>;
 
 fn read_exr(path: &Path) -> Result<ExrImage, MapError> {
+    // The samples as read, and the map's own f32 copy of them (plus the depth).
+    crate::core::exr_bounds::check(path, 3, crate::core::memory::available())
+        .map_err(|message| MapError::Read { path: path.to_path_buf(), message })?;
     read()
         .no_deep_data()
         .largest_resolution_level()

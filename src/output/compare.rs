@@ -60,6 +60,8 @@ impl Image {
     /// Load the first layer of an OpenEXR file. Colour is R, G, B (with or without a layer
     /// prefix such as `beauty.`), or Y for greyscale.
     pub fn load(path: &Path) -> Result<Image, CompareError> {
+        crate::core::exr_bounds::check(path, 2, crate::core::memory::available())
+            .map_err(|message| CompareError::Read { path: path.to_path_buf(), message })?;
         let img = exr::prelude::read_all_flat_layers_from_file(path)
             .map_err(|e| CompareError::Read { path: path.to_path_buf(), message: read_failure(path, e) })?;
         let layer = img

@@ -52,6 +52,7 @@ pub struct Part {
 pub fn read_part(path: &Path) -> Result<Part, StitchError> {
     use exr::prelude::*;
     let err = |message: String| StitchError::Read { path: path.to_path_buf(), message };
+    crate::core::exr_bounds::check(path, 2, crate::core::memory::available()).map_err(err)?;
     let img = read_all_flat_layers_from_file(path).map_err(|e| err(crate::output::compare::read_failure(path, e)))?;
     if img.layer_data.len() != 1 {
         return Err(err(format!("it has {} parts; a region render has one", img.layer_data.len())));

@@ -111,6 +111,8 @@ impl Texture {
 
     fn load_exr(path: &Path) -> Result<Texture, String> {
         use exr::prelude::read_first_rgba_layer_from_file;
+        // The texels are f32 RGB, at most the file's samples again.
+        crate::core::exr_bounds::check(path, 2, crate::core::memory::available())?;
         let rgba = read_first_rgba_layer_from_file(
             path,
             |res, _| (res.width(), vec![Vec3::ZERO; res.width() * res.height()]),

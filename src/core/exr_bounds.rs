@@ -1,0 +1,89 @@
+//! Whether an OpenEXR file's header describes an image the file and the memory can hold, checked
+//! before its pixels are read: the reader reserves the header's data window up front, so a
+//! corrupt or hostile header (a few bytes claiming millions of lines) would otherwise become a
+//! multi-gigabyte allocation, an abort under a memory limit. Every EXR input is checked
+//! (maps, textures, `compare` and `stitch` inputs).
+
+use std::path::Path;
+
+/// `Err` with the reason (a clause to follow the file's name and a colon) when the
+/// header of the EXR at `path` cannot be right or its pixels cannot fit in `available` bytes
+/// (`None`: no memory figure known, only the file is checked). `copies` is how many times the
+/// decoded samples are held at once by the caller (the reader's plus its own conversion). A
+/// header that does not parse passes: the reader then reports its own error.
+pub fn check(path: &Path, copies: u64, available: Option<u64>) -> Result<(), String> {
+    let Ok(file_len) = std::fs::metadata(path).map(|m| m.len()) else { return Ok(()) };
+    let Ok(meta) = exr::meta::MetaData::read_from_file(path, false) else { return Ok(()) };
+    // Every block has an 8-byte entry in the offset table that follows the headers, and at
+    // least the 8 bytes of its own position and size, so a file of n bytes holds fewer than
+    // n / 16 blocks (n / 8 counting the table alone, which is what is checked).
+    let blocks: u64 = meta.headers.iter().map(|h| h.chunk_count as u64).sum();
+    if blocks.saturating_mul(8) > file_len {
+        let h = &meta.headers[0];
+        return Err(format!(
+            "the header cannot be right: its data window of {}x{} pixels is stored in {blocks} blocks, \
+             whose offset table alone needs {} bytes, but the file has {file_len} (truncated, or a corrupt header)",
+            h.layer_size.x(),
+            h.layer_size.y(),
+            blocks.saturating_mul(8)
+        ));
+    }
+    let decoded: u64 = meta
+        .headers
+        .iter()
+        .filter(|h| !h.deep)
+        .map(|h| (h.layer_size.area() as u64).saturating_mul(h.channels.bytes_per_pixel as u64))
+        .fold(0u64, u64::saturating_add);
+    let need = decoded.saturating_mul(copies.max(1));
+    if let Some(available) = available.filter(|&a| need > a) {
+        let h = &meta.headers[0];
+        return Err(format!(
+            "its {}x{} pixels need about {} to decode, more than the {} of memory available",
+            h.layer_size.x(),
+            h.layer_size.y(),
+            crate::core::memory::size_text(need),
+            crate::core::memory::size_text(available)
+        ));
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use exr::prelude::*;
+
+    fn write(name: &str, w: usize, h: usize) -> std::path::PathBuf {
+        let dir = std::env::temp_dir().join(format!("lightdepth-exr-bounds-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join(name);
+        write_rgba_file(&path, w, h, |_, _| (0.5f32, 0.5f32, 0.5f32, 1.0f32)).unwrap();
+        path
+    }
+
+    /// A sound file passes with memory to spare and is refused with too little, naming sizes.
+    #[test]
+    fn the_decoded_size_is_checked_against_the_memory() {
+        let path = write("ok.exr", 64, 32);
+        assert_eq!(check(&path, 2, None), Ok(()));
+        assert_eq!(check(&path, 2, Some(1 << 30)), Ok(()));
+        // 64 x 32 pixels of four f32 channels, twice: 64 KiB.
+        let e = check(&path, 2, Some(64 * 1024 - 1)).unwrap_err();
+        assert!(e.contains("64x32") && e.contains("64.0 KiB") && e.contains("memory available"), "{e}");
+        assert_eq!(check(&path, 2, Some(64 * 1024)), Ok(()));
+    }
+
+    /// A header whose data window is taller than the file can hold blocks for is refused
+    /// before any allocation, whatever the memory.
+    #[test]
+    fn a_data_window_the_file_cannot_hold_is_refused() {
+        let path = write("tall.exr", 8, 4);
+        let mut bytes = std::fs::read(&path).unwrap();
+        // The data window's box2i follows its name, type and size; make its yMax 10 million.
+        let at = bytes.windows(10).position(|w| w == b"dataWindow").unwrap() + b"dataWindow\0box2i\0".len() + 4;
+        bytes[at + 12..at + 16].copy_from_slice(&10_000_000i32.to_le_bytes());
+        std::fs::write(&path, &bytes).unwrap();
+        let e = check(&path, 2, None).unwrap_err();
+        assert!(e.contains("8x10000001") && e.contains("offset table"), "{e}");
+    }
+}
