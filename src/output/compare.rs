@@ -253,10 +253,7 @@ pub fn write_error_png(
         })
         .collect();
     let (w, h) = (test.width as u32, test.height as u32);
-    write_atomically(path, |tmp| {
-        image::save_buffer_with_format(tmp, &bytes, w, h, image::ExtendedColorType::Rgb8, image::ImageFormat::Png)
-            .map_err(|e| e.to_string())
-    })?;
+    write_atomically(path, |tmp| crate::output::png::save_rgb8(tmp, &bytes, w, h))?;
     Ok(())
 }
 

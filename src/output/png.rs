@@ -31,17 +31,24 @@ pub fn write_png_rgb(path: &Path, width: u32, height: u32, rgb: &[Vec3], exposur
             [c.x, c.y, c.z].map(|v| (srgb_encode(v) * 255.0 + 0.5) as u8)
         })
         .collect();
-    write_atomically(path, |tmp| {
-        image::save_buffer_with_format(
-            tmp,
-            &bytes,
-            width,
-            height,
-            image::ExtendedColorType::Rgb8,
-            image::ImageFormat::Png,
-        )
-        .map_err(|e| e.to_string())
-    })
+    write_atomically(path, |tmp| save_rgb8(tmp, &bytes, width, height))
+}
+
+/// Save 8-bit RGB `bytes` as a PNG at `path`: encoded in memory, then written and flushed in one
+/// call, so that a full disk or any other write error is reported (the image crate's own file
+/// writer flushes its buffer when it is dropped, where the error is lost, and would leave a
+/// truncated PNG to be renamed into place).
+pub(crate) fn save_rgb8(path: &Path, bytes: &[u8], width: u32, height: u32) -> Result<(), String> {
+    let mut png = Vec::new();
+    image::ImageEncoder::write_image(
+        image::codecs::png::PngEncoder::new(&mut png),
+        bytes,
+        width,
+        height,
+        image::ExtendedColorType::Rgb8,
+    )
+    .map_err(|e| e.to_string())?;
+    std::fs::write(path, &png).map_err(|e| e.to_string())
 }
 
 /// Write `outline` (the panorama or a camera's view with the modelled meshes' outlines,
