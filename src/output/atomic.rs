@@ -164,7 +164,8 @@ fn temporary_for(path: &Path) -> Result<std::path::PathBuf, WriteError> {
 
 /// Check, before a render spends its time, that [`write_atomically`] will be able to write
 /// `path`: its folder exists or can be made, a file can be created there (probed through the
-/// same temporary name, removed again) and `path` is not a folder.
+/// same temporary name, removed again) and `path` is not a folder. Temporaries that killed runs
+/// left beside `path` are removed.
 pub fn check_writable(path: &Path) -> Result<(), WriteError> {
     let err = |message: String| WriteError::Write { path: path.to_path_buf(), message };
     if path.is_dir() {
@@ -179,12 +180,54 @@ pub fn check_writable(path: &Path) -> Result<(), WriteError> {
         .truncate(true)
         .open(&tmp)
         .map_err(|e| err(format!("cannot create a file in its folder: {e}")))?;
-    std::fs::remove_file(&tmp).map_err(|e| err(format!("cannot remove the probe '{}': {e}", tmp.display())))
+    std::fs::remove_file(&tmp).map_err(|e| err(format!("cannot remove the probe '{}': {e}", tmp.display())))?;
+    remove_stale_temporaries(path);
+    Ok(())
+}
+
+/// Remove the temporaries (`.NAME.PID.tmp`) that earlier runs killed in the middle of writing
+/// `path` left beside it (SIGKILL, the OOM killer, a lost machine do not let a process clean
+/// up): those whose process is gone. One of a live process is its write in progress and stays.
+fn remove_stale_temporaries(path: &Path) {
+    let (Some(name), Some(dir)) = (path.file_name(), path.parent()) else { return };
+    let dir = if dir.as_os_str().is_empty() { Path::new(".") } else { dir };
+    let prefix = format!(".{}.", name.to_string_lossy());
+    let Ok(entries) = std::fs::read_dir(dir) else { return };
+    for entry in entries.flatten() {
+        let file = entry.file_name();
+        let file = file.to_string_lossy();
+        let Some(pid) = file.strip_prefix(&prefix).and_then(|rest| rest.strip_suffix(".tmp")) else { continue };
+        let Ok(pid) = pid.parse::<u32>() else { continue };
+        if pid != std::process::id() && !Path::new(&format!("/proc/{pid}")).exists() {
+            let _ = std::fs::remove_file(entry.path());
+        }
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The temporaries of processes that are gone are removed by the next check; those of a
+    /// live process (here this one's parent, which is running) and other files stay.
+    #[test]
+    fn the_temporaries_of_killed_runs_are_removed_before_the_next_write() {
+        let dir = std::env::temp_dir().join(format!("ld-stale-tmp-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("frame.exr");
+        // No process has an id above the kernel's pid_max (at most 2^22).
+        let gone = dir.join(".frame.exr.4194400.tmp");
+        let live = dir.join(format!(".frame.exr.{}.tmp", std::os::unix::process::parent_id()));
+        let other = dir.join(".other.exr.4194400.tmp");
+        for f in [&gone, &live, &other] {
+            std::fs::write(f, b"half a frame").unwrap();
+        }
+        check_writable(&path).unwrap();
+        assert!(!gone.exists(), "a dead run's temporary stays");
+        assert!(live.exists() && other.exists());
+        let _ = std::fs::remove_dir_all(&dir);
+    }
 
     #[test]
     fn a_panicking_writer_leaves_no_temporary_file() {
