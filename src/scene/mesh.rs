@@ -571,6 +571,17 @@ fn load_gltf(path: &Path) -> Result<RawMesh, String> {
     // Parsed without validation first: the crate's validation indexes the accessor list with a
     // primitive's POSITION index unchecked (a panic on an index past the list).
     let bytes = std::fs::read(path).map_err(|e| format!("cannot read glTF: {e}"))?;
+    // A binary glTF's header length is checked here: the crate subtracts the header's 12 bytes
+    // from it unchecked (an overflow on a shorter length; found by fuzzing).
+    if let (Some(b"glTF"), Some(length)) = (bytes.get(..4), bytes.get(8..12)) {
+        let length = u32::from_le_bytes(length.try_into().expect("4 bytes")) as usize;
+        if length < 12 || length > bytes.len() {
+            return Err(format!(
+                "cannot read glTF: the binary header gives the file's length as {length} bytes, expected 12 to {} (the file's size)",
+                bytes.len()
+            ));
+        }
+    }
     let gltf::Gltf { document, blob } =
         gltf::Gltf::from_slice_without_validation(&bytes).map_err(|e| format!("cannot read glTF: {e}"))?;
     let json = document.into_json();
@@ -679,6 +690,27 @@ mod tests {
                 assert!(ng.dot(n[t[0] as usize]) > 0.0, "shading normal on the other side");
             }
         }
+    }
+
+    /// A binary glTF whose header gives a length shorter than the header itself (the fuzzer's
+    /// crash `fuzz/crashes/glb/`, an overflow inside the gltf crate) or longer than the file.
+    #[test]
+    fn a_glb_header_length_outside_the_file_is_refused() {
+        let dir = std::env::temp_dir().join(format!("ld-glb-length-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let crash = Path::new(env!("CARGO_MANIFEST_DIR")).join("fuzz/crashes/glb/crash_2883a210513f7726");
+        let mut long = std::fs::read(&crash).unwrap();
+        long[8..12].copy_from_slice(&1_000_000u32.to_le_bytes());
+        for (name, bytes) in [("short.glb", std::fs::read(&crash).unwrap()), ("long.glb", long)] {
+            let path = dir.join(name);
+            std::fs::write(&path, &bytes).unwrap();
+            let e = load_gltf(&path).unwrap_err();
+            assert!(
+                e.contains("binary header gives the file's length as") && e.contains(&bytes.len().to_string()),
+                "{e}"
+            );
+        }
+        let _ = std::fs::remove_dir_all(&dir);
     }
 
     #[test]
