@@ -4,7 +4,7 @@ CARGO ?= cargo
 SCENE ?= scenes/default.toml
 OUT ?= out/default.exr
 
-.PHONY: all deps build pgo render test test-embree4 embree4 lint lint-embree4 bench bench-data bench-engines accuracy clean-out
+.PHONY: all deps build pgo render test test-embree4 embree4 lint lint-embree4 bench bench-data bench-engines accuracy fuzz clean-out
 
 # Open Image Denoise for --denoise (the `denoise` feature): one named by OIDN_DIR (an absolute
 # path), the one `make oidn` lays out in target/oidn, or a system one found by pkg-config. With
@@ -85,6 +85,12 @@ bench: deps bench-data
 		python3 scripts/mitsuba_compare.py scenes/validation/mitsuba_dof.toml --runs 1 && \
 		python3 scripts/mitsuba_compare.py scenes/validation/mitsuba_textured.toml --runs 1; \
 	else echo "skipping the Mitsuba comparisons: pip install mitsuba numpy, then run python3 scripts/mitsuba_compare.py"; fi
+
+# Coverage-guided fuzzing of every loader with AFL++ (scripts/fuzz.sh; cargo-afl is installed if
+# missing): FUZZ_SECONDS per target (180), under FUZZ_MEMORY_MB (2048). New coverage joins
+# fuzz/corpus/, crashes go to fuzz/crashes/; both are replayed by make test (tests/fuzz_corpus.rs).
+fuzz: deps
+	@scripts/fuzz.sh
 
 # The method's error against a full ground-truth render of the validation scene, and what accuracy
 # costs in time (docs/accuracy.md): writes out/accuracy/accuracy.csv, accuracy.svg (log-log
