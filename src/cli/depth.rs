@@ -8,8 +8,7 @@ use clap::Args;
 
 use crate::accel::{self, AccelKind};
 use crate::cli::args::*;
-use crate::cli::{BadInput, Outcome, load_scene};
-use crate::map::LightDepthMap;
+use crate::cli::{Outcome, PanoramaDepth, load_panorama, load_scene};
 use crate::output::{atomic, exr};
 use crate::say;
 
@@ -34,20 +33,9 @@ pub(crate) struct DepthArgs {
 
 pub(crate) fn run(a: DepthArgs) -> Result<Outcome> {
     let scene = load_scene(&a.scene)?;
-    let Some(spec) = &scene.map else {
-        return Err(
-            BadInput(format!("{}: no [map] table: the depth is computed for its panorama", a.scene.display())).into()
-        );
-    };
-    // The file's radiance as it is (no intensity: the scene that reads the result applies its
-    // own), whatever the scene's depth.
-    let mut spec = spec.clone();
-    spec.intensity = 1.0;
-    spec.from_meshes = true;
-    spec.depth = None;
-    spec.depth_channel = None;
-    let map = LightDepthMap::load(&spec, scene.base_dir())
-        .map_err(|error| crate::scene::SceneError::Map { file: scene.path.clone(), error })?;
+    // The file's radiance as it is (the scene that reads the result applies its own intensity),
+    // whatever the scene's depth.
+    let (_, map) = load_panorama(&scene, PanoramaDepth::FromMeshes, "the depth is computed for its panorama")?;
     if let Some(w) = map.warning() {
         say!("lightdepth: warning: {w}");
     }

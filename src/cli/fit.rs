@@ -6,8 +6,7 @@ use std::path::PathBuf;
 use anyhow::Result;
 use clap::Args;
 
-use crate::cli::{BadInput, Outcome, load_scene};
-use crate::map::LightDepthMap;
+use crate::cli::{BadInput, Outcome, PanoramaDepth, load_panorama, load_scene};
 use crate::map::calibrate::{self, toml_vec3};
 use crate::{out, say};
 
@@ -23,15 +22,7 @@ pub(crate) struct FitArgs {
 
 pub(crate) fn run(a: FitArgs) -> Result<Outcome> {
     let scene = load_scene(&a.scene)?;
-    let Some(spec) = &scene.map else {
-        return Err(BadInput(format!("{}: no [map] table: there is no panorama to place", a.scene.display())).into());
-    };
-    let mut spec = spec.clone();
-    spec.from_meshes = false;
-    spec.depth = None;
-    spec.depth_channel = Some("none".into());
-    let map = LightDepthMap::load(&spec, scene.base_dir())
-        .map_err(|error| crate::scene::SceneError::Map { file: scene.path.clone(), error })?;
+    let (spec, map) = load_panorama(&scene, PanoramaDepth::Ignored, "there is no panorama to place")?;
     let bad = |e: calibrate::CalibrationError| BadInput(e.to_string());
     let points = calibrate::read_correspondences(&a.points).map_err(bad)?;
     let fit = calibrate::fit(&points, map.width(), map.height(), &spec.transform, &a.points).map_err(bad)?;

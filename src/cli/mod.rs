@@ -166,6 +166,44 @@ pub(crate) fn load_scene(path: &Path) -> Result<Scene> {
     Ok(Scene::load(path)?)
 }
 
+/// The depth a calibration command loads a scene's panorama with.
+#[derive(Clone, Copy, PartialEq)]
+pub(crate) enum PanoramaDepth {
+    /// None: only the radiance and its placement (`overlay`, `fit`).
+    Ignored,
+    /// From the modelled meshes, with the file's radiance as it is, without the scene's
+    /// `intensity` (`depth`).
+    FromMeshes,
+}
+
+/// A scene's `[map]` spec, set for `depth`, and the panorama it loads; a scene without `[map]`
+/// is bad input, the message ending with `why` a panorama is needed.
+pub(crate) fn load_panorama(
+    scene: &Scene,
+    depth: PanoramaDepth,
+    why: &str,
+) -> Result<(crate::map::MapSpec, crate::map::LightDepthMap)> {
+    let Some(spec) = &scene.map else {
+        return Err(BadInput(format!("{}: no [map] table: {why}", scene.path.display())).into());
+    };
+    let mut spec = spec.clone();
+    spec.depth = None;
+    match depth {
+        PanoramaDepth::Ignored => {
+            spec.from_meshes = false;
+            spec.depth_channel = Some("none".into());
+        }
+        PanoramaDepth::FromMeshes => {
+            spec.intensity = 1.0;
+            spec.from_meshes = true;
+            spec.depth_channel = None;
+        }
+    }
+    let map = crate::map::LightDepthMap::load(&spec, scene.base_dir())
+        .map_err(|error| crate::scene::SceneError::Map { file: scene.path.clone(), error })?;
+    Ok((spec, map))
+}
+
 pub(crate) fn interrupt_flag() -> Result<Arc<AtomicBool>> {
     let flag = Arc::new(AtomicBool::new(false));
     let mut signals = signal_hook::iterator::Signals::new([signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM])

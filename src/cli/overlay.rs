@@ -8,8 +8,7 @@ use clap::Args;
 
 use crate::accel::{self, AccelKind};
 use crate::cli::args::*;
-use crate::cli::{BadInput, Outcome, load_scene};
-use crate::map::LightDepthMap;
+use crate::cli::{Outcome, PanoramaDepth, load_panorama, load_scene};
 use crate::output::{atomic, png};
 use crate::say;
 use crate::scene::Lighting;
@@ -45,18 +44,8 @@ pub(crate) struct OverlayArgs {
 
 pub(crate) fn run(a: OverlayArgs) -> Result<Outcome> {
     let scene = load_scene(&a.scene)?;
-    let Some(spec) = &scene.map else {
-        return Err(
-            BadInput(format!("{}: no [map] table: there is no panorama to draw over", a.scene.display())).into()
-        );
-    };
     // Only the panorama and its placement are drawn: no depth is read or computed.
-    let mut spec = spec.clone();
-    spec.from_meshes = false;
-    spec.depth = None;
-    spec.depth_channel = Some("none".into());
-    let map = LightDepthMap::load(&spec, scene.base_dir())
-        .map_err(|error| crate::scene::SceneError::Map { file: scene.path.clone(), error })?;
+    let (_, map) = load_panorama(&scene, PanoramaDepth::Ignored, "there is no panorama to draw over")?;
     let camera = match &a.camera {
         None => None,
         Some(name) => {
