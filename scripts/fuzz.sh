@@ -4,13 +4,16 @@
 # beyond it aborts and counts as a crash. The inputs AFL++ keeps (its queue, minimized to those
 # that add coverage) join fuzz/corpus/TARGET/, crashes and hangs go to fuzz/crashes/TARGET/, and
 # a table gives each target's executions, executions per second and crashes. FUZZ_TARGETS names
-# a subset. Needs cargo-afl (installed with `cargo install cargo-afl` if missing) and builds
+# a subset; FUZZ_OUT (default target/fuzz) the work folder, so that two campaigns can run side by
+# side on disjoint targets. Each target's figures are added to fuzz/campaigns.tsv, the running
+# record of how long every loader has been fuzzed in all. Needs cargo-afl (installed with `cargo install cargo-afl` if missing) and builds
 # AFL++ once (`cargo afl config --build`).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 SECONDS_EACH=${FUZZ_SECONDS:-180}
 MEMORY_MB=${FUZZ_MEMORY_MB:-2048}
-OUT=target/fuzz
+OUT=${FUZZ_OUT:-target/fuzz}
+LEDGER=fuzz/campaigns.tsv
 if ! cargo afl --version >/dev/null 2>&1; then
     echo "Installing cargo-afl (cargo install cargo-afl)"
     cargo install --locked cargo-afl
@@ -37,6 +40,7 @@ for t in $TARGETS; do
     rate=$(awk -F' *: *' '$1=="execs_per_sec"{print $2}' "$stats")
     crashes=$(awk -F' *: *' '$1=="saved_crashes"{print $2}' "$stats")
     hangs=$(awk -F' *: *' '$1=="saved_hangs"{print $2}' "$stats")
+    wall=$(awk -F' *: *' '$1=="run_time"{print $2}' "$stats")
     # Keep what found new coverage: the corpus and AFL++'s queue minimized together to the
     # inputs that each add an edge (afl-cmin), by content hash so that reruns do not repeat one;
     # and every crash and hang, for tests/fuzz_corpus.rs to replay.
@@ -52,6 +56,8 @@ for t in $TARGETS; do
         ls fuzz/corpus/"$t"/*"$h"* >/dev/null 2>&1 || cp "$f" "fuzz/corpus/$t/q_$h"
     done
     printf '%-16s %12s %10s %8s %6s %6s\n' "$t" "$execs" "$rate" "$crashes" "$hangs" "$kept" >> "$OUT/summary.txt"
+    [ -f "$LEDGER" ] || printf 'target\tcommit\tseconds\texecutions\tcrashes\thangs\n' > "$LEDGER"
+    printf '%s\t%s\t%s\t%s\t%s\t%s\n' "$t" "$(git rev-parse --short HEAD)" "$wall" "$execs" "$crashes" "$hangs" >> "$LEDGER"
     for kind in crashes hangs; do
         for f in "$OUT/$t"/default/$kind/id:*; do
             [ -f "$f" ] || continue
