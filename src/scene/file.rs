@@ -95,6 +95,41 @@ pub struct SceneFile {
     pub mesh: Vec<Spanned<MeshTable>>,
     #[serde(default)]
     pub camera: Vec<Spanned<CameraTable>>,
+    pub animation: Option<Spanned<AnimationTable>>,
+}
+
+/// `[animation]`: the shot's frame rate and frame range.
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AnimationTable {
+    pub fps: Option<Spanned<f64>>,
+    /// `[first, last]`, inclusive.
+    pub frames: Option<Spanned<[i64; 2]>>,
+}
+
+/// `[[camera.key]]`: a camera's fields at a frame.
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CameraKeyTable {
+    pub frame: Option<Spanned<f64>>,
+    pub position: Option<Spanned<[f32; 3]>>,
+    pub look_at: Option<Spanned<[f32; 3]>>,
+    pub up: Option<Spanned<[f32; 3]>>,
+    pub fov: Option<Spanned<f32>>,
+    pub focal_length: Option<Spanned<f32>>,
+    pub focus_distance: Option<Spanned<f32>>,
+    /// An equirect camera's XYZ Euler degrees.
+    pub rotation: Option<Spanned<[f32; 3]>>,
+}
+
+/// `[[mesh.key]]`: a mesh's transform at a frame.
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MeshKeyTable {
+    pub frame: Option<Spanned<f64>>,
+    pub translate: Option<Spanned<[f32; 3]>>,
+    pub rotate: Option<Spanned<[f32; 3]>>,
+    pub scale: Option<Spanned<Scale>>,
 }
 
 /// `[render]`: every field optional.
@@ -193,6 +228,10 @@ pub struct MeshTable {
     pub translate: Option<Spanned<[f32; 3]>>,
     pub rotate: Option<Spanned<[f32; 3]>>,
     pub scale: Option<Spanned<Scale>>,
+    // Animation.
+    #[serde(default)]
+    pub key: Vec<Spanned<MeshKeyTable>>,
+    pub interpolation: Option<Spanned<String>>,
 }
 
 /// `[[camera]]`. Every field is kept with its place, for the messages about it.
@@ -233,4 +272,15 @@ pub struct CameraTable {
     pub ipd: Option<Spanned<f32>>,
     /// `[from, to]` elevations in degrees over which the eyes merge towards the poles (equirect).
     pub pole_merge: Option<Spanned<[f32; 2]>>,
+    // Animation.
+    #[serde(default)]
+    pub key: Vec<Spanned<CameraKeyTable>>,
+    /// `"linear"` or `"smooth"` between the keys.
+    pub interpolation: Option<Spanned<String>>,
+    /// A Nuke `.chan` track (perspective).
+    pub chan: Option<Spanned<String>>,
+    /// The `.chan` file's rotation order (default `"zxy"`, Nuke's).
+    pub chan_rotation_order: Option<Spanned<String>>,
+    /// `"+Y"` (default: the scene is Y-up like the file) or `"+Z"`.
+    pub chan_up: Option<Spanned<String>>,
 }

@@ -11,7 +11,9 @@
 // NaN-rejecting comparisons (`!(x > 0.0)`) are deliberate throughout.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
+pub mod animation;
 pub mod camera;
+pub mod chan;
 pub mod file;
 pub mod material;
 pub mod mesh;
@@ -75,6 +77,8 @@ pub struct Scene {
     pub settings: RenderSettings,
     /// The image textures the materials refer to (each file loaded once).
     pub textures: Vec<Arc<Texture>>,
+    /// What moves from frame to frame ([`Scene::pose`]); nothing in a still.
+    pub animation: animation::Animation,
 }
 
 /// Everything that can be wrong with a scene file.
@@ -245,17 +249,28 @@ impl Scene {
             .collect();
         unique_names(&ctx, "camera", &camera_names)?;
 
+        let (fps, frames) = animation::animation_table(&ctx, raw.animation)?;
         let mut meshes = Vec::new();
+        let mut moving = Vec::new();
         for (i, m) in raw.mesh.into_iter().enumerate() {
             let table = m.span();
-            meshes.push(build_mesh(&ctx, i, m.into_inner(), table, &mut materials, &mut material_names)?);
+            let (mesh, motion) = build_mesh(&ctx, i, m.into_inner(), table, &mut materials, &mut material_names)?;
+            meshes.push(mesh);
+            moving.extend(motion);
         }
 
         let mut cameras = Vec::new();
+        let mut moving_cameras = Vec::new();
         for (i, c) in raw.camera.into_iter().enumerate() {
             let span = c.span();
-            cameras.push(camera(&ctx, i, c.into_inner(), span)?);
+            let (cam, motion) = animated_camera(&ctx, i, c.into_inner(), span)?;
+            cameras.push(cam);
+            if let Some(m) = motion {
+                moving_cameras.push((i, m));
+            }
         }
+        let frames = frames.or_else(|| animation::key_range(&moving_cameras, &moving));
+        let animation = animation::Animation { fps, frames, cameras: moving_cameras, meshes: moving };
 
         Ok(Scene {
             path: file.to_path_buf(),
@@ -266,7 +281,33 @@ impl Scene {
             map,
             settings,
             textures: textures.list,
+            animation,
         })
+    }
+
+    /// Place the cameras and move the meshes as they are at `frame` (a still scene is the same
+    /// at every frame). Only synthetic meshes move, so the map and everything computed from the
+    /// room stay valid. The error says which mesh cannot be placed at that frame.
+    pub fn pose(&mut self, frame: i64) -> Result<(), SceneError> {
+        let f = frame as f64;
+        for m in &self.animation.meshes {
+            let raw = m.posed(f).map_err(|e| SceneError::Invalid {
+                location: self.path.display().to_string(),
+                message: format!("mesh '{}' at frame {frame}: {e}", self.meshes[m.mesh].name),
+            })?;
+            let mesh = &mut self.meshes[m.mesh];
+            mesh.positions = raw.positions;
+            mesh.normals = raw.normals;
+            mesh.uvs = raw.uvs;
+            mesh.indices = raw.indices;
+        }
+        // Every animated field is set from its track, so posing the camera posed last is the
+        // same as posing the still one.
+        for (i, m) in &self.animation.cameras {
+            let c = &mut self.cameras[*i].camera;
+            *c = m.apply(c, f);
+        }
+        Ok(())
     }
 
     /// The folder relative paths resolve against.
@@ -757,12 +798,13 @@ pub const MAX_SEGMENTS: u32 = 4096;
 fn build_mesh(
     ctx: &Ctx<'_>,
     index: usize,
-    m: file::MeshTable,
+    mut m: file::MeshTable,
     table: Range<usize>,
     materials: &mut Vec<Material>,
     names: &mut Vec<String>,
-) -> Result<Mesh, SceneError> {
+) -> Result<(Mesh, Option<animation::MeshMotion>), SceneError> {
     let name = mesh_name(&m, index);
+    let keys = std::mem::take(&mut m.key);
     // Each message is at the field it is about (`file:line:column`); one about a missing field,
     // or about the mesh as a whole (its triangles), at the table.
     let what = format!("mesh '{name}'");
@@ -986,6 +1028,7 @@ fn build_mesh(
             ),
         ));
     }
+    let local = (!keys.is_empty()).then(|| raw.clone());
     raw.transform(&t);
     if value(&m.flip_normals).unwrap_or(false) {
         raw.flip();
@@ -1032,7 +1075,30 @@ fn build_mesh(
         ));
     }
 
-    Ok(Mesh {
+    let motion = match local {
+        Some(local) => animation::mesh_motion(
+            ctx,
+            &name,
+            index,
+            class,
+            &m.interpolation,
+            keys,
+            local,
+            (translate, rotate, scale),
+            value(&m.flip_normals).unwrap_or(false),
+            value(&m.smooth) != Some(false),
+        )?,
+        None => {
+            if let Some(at) = span(&m.interpolation) {
+                return Err(bad(
+                    Some(at),
+                    "interpolation goes with [[mesh.key]] tables, and this mesh has none".into(),
+                ));
+            }
+            None
+        }
+    };
+    let mesh = Mesh {
         name,
         class,
         material,
@@ -1040,7 +1106,94 @@ fn build_mesh(
         normals: raw.normals,
         uvs: raw.uvs,
         indices: raw.indices,
-    })
+    };
+    Ok((mesh, motion))
+}
+
+/// Camera `index` with its motion: its `[[camera.key]]` tables and `.chan` track. A camera with
+/// a track needs no `position` or `look_at` of its own: the track's first frame gives them.
+fn animated_camera(
+    ctx: &Ctx<'_>,
+    index: usize,
+    mut c: file::CameraTable,
+    table: Range<usize>,
+) -> Result<(NamedCamera, Option<animation::CameraMotion>), SceneError> {
+    let keys = std::mem::take(&mut c.key);
+    let name = camera_name(&c, index);
+    let what = format!("camera '{name}'");
+    let chan = match &c.chan {
+        None => {
+            let fields = [span(&c.chan_rotation_order), span(&c.chan_up)];
+            if let Some(at) = first_written(fields) {
+                return ctx.err(at, format!("{what}: chan_rotation_order and chan_up go with chan = \"FILE.chan\""));
+            }
+            None
+        }
+        Some(file) => {
+            if c.ty.get_ref() != "perspective" {
+                return ctx.err(
+                    file.span(),
+                    format!("{what}: a chan track moves a perspective camera, not a {} one", c.ty.get_ref()),
+                );
+            }
+            let order = match &c.chan_rotation_order {
+                None => chan::RotationOrder::ZXY,
+                Some(o) => o.get_ref().parse().map_err(|e: String| {
+                    ctx.err::<()>(o.span(), format!("{what}: chan_rotation_order: {e}")).unwrap_err()
+                })?,
+            };
+            let z_up = match c.chan_up.as_ref().map(|u| (u.get_ref().as_str(), u.span())) {
+                None | Some(("+Y", _)) => false,
+                Some(("+Z", _)) => true,
+                Some((other, at)) => {
+                    return ctx.err(at, format!("{what}: chan_up '{other}': expected \"+Y\" (the scene is Y-up, as the file) or \"+Z\" (turn the file's Y-up world into a Z-up scene)"));
+                }
+            };
+            let path = ctx.existing_file(file, "chan")?;
+            let track = chan::load(&path, order, z_up)
+                .map_err(|e| SceneError::Invalid { location: ctx.at(file.span()), message: format!("{what}: {e}") })?;
+            for (field, s) in [
+                ("position", span(&c.position)),
+                ("look_at", span(&c.look_at)),
+                ("up", span(&c.up)),
+                ("rotation", span(&c.rotation)),
+            ] {
+                if let Some(at) = s {
+                    return ctx.err(at, format!("{what}: '{field}' and a chan track both place the camera: give one"));
+                }
+            }
+            if track.vfov.is_some()
+                && let Some(at) = first_written([span(&c.fov), span(&c.focal_length), span(&c.fov_axis)])
+            {
+                return ctx.err(at, format!("{what}: the chan track gives the field of view (its eighth column): leave out fov, focal_length and fov_axis"));
+            }
+            // The camera as the track's first frame places it.
+            let first = track.position.frames()[0];
+            let p = track.position.at(first);
+            let q = track.orientation.rotation_at(first);
+            let at = file.span();
+            c.position = Some(Spanned::new(at.clone(), p.to_array()));
+            c.look_at = Some(Spanned::new(at.clone(), (p + q * Vec3::NEG_Z).to_array()));
+            c.up = Some(Spanned::new(
+                at.clone(),
+                toml::Value::Array((q * Vec3::Y).to_array().iter().map(|&x| toml::Value::Float(x as f64)).collect()),
+            ));
+            if let Some(v) = &track.vfov {
+                c.fov = Some(Spanned::new(at.clone(), v.at(first)));
+                c.fov_axis = Some(Spanned::new(at, "vertical".to_string()));
+            }
+            Some(track)
+        }
+    };
+    if let Some(at) = span(&c.interpolation).filter(|_| keys.is_empty()) {
+        return ctx.err(at, format!("{what}: interpolation goes with [[camera.key]] tables, and this camera has none"));
+    }
+    let cam = camera(ctx, index, &c, table.clone())?;
+    if keys.is_empty() && chan.is_none() {
+        return Ok((cam, None));
+    }
+    let motion = animation::camera_motion(ctx, &c, &cam, keys, chan, &table)?;
+    Ok((cam, Some(motion)))
 }
 
 /// A perspective or fisheye camera's `up`: the vector written, or a default away from `view`.
@@ -1093,7 +1246,7 @@ fn last_written<const N: usize>(spans: [Option<Range<usize>>; N]) -> Option<Rang
 /// or at the camera's table (`None`: a field that is missing).
 type CameraError<'a> = dyn Fn(Option<Range<usize>>, String) -> SceneError + 'a;
 
-fn camera(ctx: &Ctx<'_>, index: usize, c: file::CameraTable, table: Range<usize>) -> Result<NamedCamera, SceneError> {
+fn camera(ctx: &Ctx<'_>, index: usize, c: &file::CameraTable, table: Range<usize>) -> Result<NamedCamera, SceneError> {
     let name = camera_name(&c, index);
     let ty = c.ty.get_ref().as_str();
     // Each message is at the field it is about (`file:line:column`), one about a missing field
