@@ -11,6 +11,7 @@ mod compare;
 mod depth;
 mod export;
 mod fit;
+mod frames;
 mod memory;
 mod overlay;
 mod render;

@@ -10,6 +10,7 @@ use clap::Args;
 
 use crate::accel::{self, AccelKind};
 use crate::cli::args::*;
+use crate::cli::frames::frame_path;
 use crate::cli::memory::check_frame_memory;
 use crate::cli::{BadInput, Job, Outcome, interrupt_flag, load_scene, nothing_to_keep, print_summary};
 use crate::image::film::{Film, Region};
@@ -82,6 +83,20 @@ pub(crate) struct RenderArgs {
     /// had then. The render waits while they are written.
     #[arg(long, value_name = "S", allow_negative_numbers = true, value_parser = parse_interval)]
     pub(crate) checkpoint: Option<Duration>,
+    /// Render frame N of the scene's shot: its cameras and meshes where the keys put them at N,
+    /// its sampler seed mixed with N (so a frame alone is the same as inside a range). `-o` may
+    /// number the file (shot.####.exr).
+    #[arg(long, value_name = "N", value_parser = crate::cli::frames::parse_frame, conflicts_with = "frames", allow_negative_numbers = true)]
+    pub(crate) frame: Option<i64>,
+    /// Render frames FIRST-LAST, or every STEP-th with FIRST-LASTxSTEP (1-240x2), or the scene's
+    /// own [animation] frames with "scene"; each to -o with its run of '#' replaced by the frame
+    /// number, zero-padded to the run's length (shot.####.exr: shot.0001.exr, ...).
+    #[arg(long, value_name = "FIRST-LAST[xSTEP]|scene", allow_hyphen_values = true)]
+    pub(crate) frames: Option<String>,
+    /// With --frames or --frame: leave a frame whose EXR and PNG are there and complete (not a
+    /// checkpoint, not interrupted, not stopped by the time limit) as it is, for restarts.
+    #[arg(long)]
+    pub(crate) skip_existing: bool,
     /// Denoise the frame with Intel Open Image Denoise as it is written (as `denoise = true` in
     /// [render] does): the beauty, delta, shadow and light passes; the noisy beauty is kept in
     /// noisy.R/G/B. Not with --region: denoise region renders after `stitch --denoise`.
@@ -116,6 +131,10 @@ pub(crate) fn render_notes(
 /// Where and how a render's outputs are written.
 pub(crate) struct Outputs<'a> {
     args: &'a RenderArgs,
+    /// The EXR (the frame's, in a shot); the PNG and the resume file are beside it.
+    output: &'a Path,
+    /// The frame of the shot, if this is one.
+    frame: Option<i64>,
     scene: &'a Scene,
     camera: &'a str,
     lighting: Lighting,
@@ -162,10 +181,14 @@ pub(crate) fn write_outputs(
 ) -> Result<String> {
     let a = o.args;
     let mut notes = render_notes(a, o.scene, o.camera, o.lighting, film, stopped);
+    if let Some(f) = o.frame {
+        // After the scene's name, as `scene.toml: frame 12: camera ...`.
+        notes = notes.replacen(": camera ", &format!(": frame {f}: camera "), 1);
+    }
     if let Some(d) = denoised {
         notes = format!("{notes}; {}", d.note);
     }
-    let png = a.output.with_extension("png");
+    let png = o.output.with_extension("png");
     atomic::write_together(|| {
         let exr = exr::ExrOptions {
             passes: o.passes,
@@ -175,7 +198,7 @@ pub(crate) fn write_outputs(
             compression: o.compression,
             denoised: denoised.map(|d| &d.channels),
         };
-        exr::write_exr(film, &a.output, &exr)?;
+        exr::write_exr(film, o.output, &exr)?;
         match denoised {
             // The preview shows the denoised beauty.
             Some(d) => {
@@ -192,12 +215,13 @@ pub(crate) fn write_outputs(
         Ok(())
     })?;
     Ok(match o.resume {
-        Some((path, _)) => format!("{}, {} and {}", a.output.display(), png.display(), path.display()),
-        None => format!("{} and {}", a.output.display(), png.display()),
+        Some((path, _)) => format!("{}, {} and {}", o.output.display(), png.display(), path.display()),
+        None => format!("{} and {}", o.output.display(), png.display()),
     })
 }
 
 pub(crate) fn run(a: RenderArgs) -> Result<Outcome> {
+    // (A shot poses the scene at each frame: `scene` changes between them.)
     let mut scene = load_scene(&a.scene)?;
     if let Some((w, h)) = a.size {
         scene.settings.width = w;
@@ -272,8 +296,6 @@ pub(crate) fn run(a: RenderArgs) -> Result<Outcome> {
     if lighting == Lighting::Directional {
         map.as_mut().map(LightDepthMap::make_directional);
     }
-    let named_camera = scene.camera(a.camera.as_deref())?;
-    let camera: &Camera = &named_camera.camera;
     let adaptive = match a.noise_threshold {
         None => scene.settings.adaptive,
         Some(0.0) => None,
@@ -288,11 +310,139 @@ pub(crate) fn run(a: RenderArgs) -> Result<Outcome> {
             .into());
         }
     };
+    scene.camera(a.camera.as_deref())?;
+    let frames = shot_frames(&a, &scene)?;
+    let still = Frame {
+        setup: Setup { lighting, region, passes, write_passes, adaptive, denoiser: denoiser.as_ref() },
+        map: map.as_ref(),
+    };
+    let Some(frames) = frames else {
+        return render_frame(&a, &scene, &still, &a.output, None);
+    };
+    // A shot: every frame's outputs are checked before the first is rendered.
+    let jobs: Vec<(i64, PathBuf)> =
+        frames.iter().map(|&f| Ok((f, frame_path(&a.output, f).map_err(BadInput)?))).collect::<Result<_>>()?;
+    for (_, out) in &jobs {
+        atomic::check_writable(out)?;
+        atomic::check_writable(&out.with_extension("png"))?;
+    }
+    let base_seed = scene.settings.seed;
+    let started = std::time::Instant::now();
+    let (mut rendered, mut skipped) = (0usize, 0usize);
+    for (i, (f, out)) in jobs.iter().enumerate() {
+        if a.skip_existing && frame_is_complete(out) {
+            skipped += 1;
+            if !a.common.quiet {
+                say!("lightdepth: frame {f}: {} is complete, skipped (--skip-existing)", out.display());
+            }
+            continue;
+        }
+        scene.pose(*f)?;
+        scene.settings.seed = crate::scene::animation::frame_seed(base_seed, *f);
+        if !a.common.quiet {
+            say!("lightdepth: frame {f} ({} of {}): rendering {}", i + 1, jobs.len(), out.display());
+        }
+        let outcome = render_frame(&a, &scene, &still, out, Some(*f))?;
+        rendered += 1;
+        if matches!(outcome, Outcome::Interrupted) {
+            return Ok(outcome);
+        }
+    }
+    if !a.common.quiet && jobs.len() > 1 {
+        say!("lightdepth: {rendered} frames rendered, {skipped} skipped, in {:.1} s", started.elapsed().as_secs_f64());
+    }
+    Ok(Outcome::Done)
+}
+
+/// What every frame of a render shares.
+struct Setup<'d> {
+    lighting: Lighting,
+    region: Region,
+    passes: Passes,
+    write_passes: Passes,
+    adaptive: Option<crate::scene::AdaptiveSampling>,
+    denoiser: Option<&'d crate::image::denoise::Denoiser>,
+}
+
+/// [`Setup`] and the map, loaded once for a shot.
+struct Frame<'d> {
+    setup: Setup<'d>,
+    map: Option<&'d LightDepthMap>,
+}
+
+/// The frames `--frame` and `--frames` name, or the first of an animated scene's shot when
+/// neither is given; `None` for a still.
+fn shot_frames(a: &RenderArgs, scene: &Scene) -> Result<Option<Vec<i64>>> {
+    let named = |output: &Path| crate::cli::frames::has_frame_number(output).map_err(BadInput);
+    let frames = match (&a.frames, a.frame) {
+        (Some(r), _) => {
+            let range = match r.as_str() {
+                "scene" => match scene.animation.frames {
+                    Some((first, last)) => crate::cli::frames::FrameRange { first, last, step: 1 },
+                    None => {
+                        return Err(BadInput(format!(
+                            "--frames scene: {} has no [animation] frames and no keys to take them from",
+                            a.scene.display()
+                        ))
+                        .into());
+                    }
+                },
+                other => crate::cli::frames::parse_frame_range(other)
+                    .map_err(|e| BadInput(format!("--frames {other}: {e}")))?,
+            };
+            let frames: Vec<i64> = range.frames().collect();
+            if frames.len() > 1 && !named(&a.output)? {
+                return Err(BadInput(format!(
+                    "--frames {r}: -o {} has no '#' for the frame number: write it as, e.g., {}",
+                    a.output.display(),
+                    a.output.with_extension("####.exr").display()
+                ))
+                .into());
+            }
+            Some(frames)
+        }
+        (None, Some(f)) => Some(vec![f]),
+        (None, None) => scene.animation.frames.filter(|_| scene.animation.is_animated()).map(|(first, _)| vec![first]),
+    };
+    if frames.is_none() && (a.skip_existing || named(&a.output)?) {
+        return Err(BadInput(if a.skip_existing {
+            "--skip-existing goes with --frames or --frame".to_string()
+        } else {
+            format!("-o {}: a '#' numbers the frames of --frames or --frame; this is a still", a.output.display())
+        })
+        .into());
+    }
+    Ok(frames)
+}
+
+/// Is the frame at `exr` complete: its EXR's notes say it is a finished render (not a
+/// checkpoint, not interrupted, not stopped early) and its PNG is there? A frame is written
+/// through temporary names, so a file under its name is whole; this tells a final frame from
+/// a checkpoint of one.
+fn frame_is_complete(exr: &Path) -> bool {
+    let Some(notes) = exr::read_comments(exr) else { return false };
+    let unfinished = [", checkpoint", ", interrupted", ", stopped by the time limit"];
+    exr.with_extension("png").is_file() && !unfinished.iter().any(|u| notes.contains(u))
+}
+
+/// Render one frame of `scene` as it is posed, to `output` (and its PNG, and its resume file).
+fn render_frame(
+    a: &RenderArgs,
+    scene: &Scene,
+    shared: &Frame<'_>,
+    output: &Path,
+    frame: Option<i64>,
+) -> Result<Outcome> {
+    let Setup { lighting, region, passes, write_passes, adaptive, denoiser } = shared.setup;
+    let map = shared.map;
+    let (width, height) = (scene.settings.width, scene.settings.height);
+    let named_camera = scene.camera(a.camera.as_deref())?;
+    let camera: &Camera = &named_camera.camera;
     // Both outputs are checked before the render rather than found unwritable after it, and
     // after every input check, so that bad input creates no output folder.
-    atomic::check_writable(&a.output)?;
-    atomic::check_writable(&a.output.with_extension("png"))?;
-    let state = a.resume.then(|| a.output.with_extension("resume"));
+    atomic::check_writable(output)?;
+    atomic::check_writable(&output.with_extension("png"))?;
+    let state = a.resume.then(|| output.with_extension("resume"));
     if let Some(s) = &state {
         atomic::check_writable(s)?;
     }
@@ -319,7 +469,7 @@ pub(crate) fn run(a: RenderArgs) -> Result<Outcome> {
             AccelKind::Embree => accel::embree::resume_label(accel::embree::EmbreeIsa::from_env().ok()),
             AccelKind::Bvh => "bvh".to_string(),
         };
-        crate::output::resume::provenance(&scene, map.as_ref(), &req, &named_camera.name, lighting, &engine)
+        crate::output::resume::provenance(scene, map, &req, &named_camera.name, lighting, &engine)
     });
     let start = match (&state, &provenance) {
         (Some(path), Some(now)) => match crate::output::resume::read(path).map_err(|e| BadInput(e.to_string()))? {
@@ -343,8 +493,10 @@ pub(crate) fn run(a: RenderArgs) -> Result<Outcome> {
     let inputs = scene.engine_inputs(lighting);
     let pool = accel::thread_pool(a.common.threads)?;
     let outputs = Outputs {
-        args: &a,
-        scene: &scene,
+        args: a,
+        output,
+        frame,
+        scene,
         camera: &named_camera.name,
         lighting,
         passes: write_passes,
@@ -362,17 +514,10 @@ pub(crate) fn run(a: RenderArgs) -> Result<Outcome> {
         Err(e) => say!("lightdepth: warning: checkpoint not written: {e:#}"),
     };
     let checkpoints = a.checkpoint.map(|every| crate::render::Checkpoints { every, write: &mut checkpoint });
-    let job = Job {
-        scene: &scene,
-        map: map.as_ref(),
-        opts: Options::from_settings(&scene.settings, lighting),
-        req,
-        start,
-        checkpoints,
-    };
+    let job = Job { scene, map, opts: Options::from_settings(&scene.settings, lighting), req, start, checkpoints };
     let outcome = pool.install(|| accel::with_engine(a.common.accel, &inputs, job))?;
     print_summary(&outcome, a.common.quiet);
-    if let Some(o) = nothing_to_keep(&outcome, &a.output)? {
+    if let Some(o) = nothing_to_keep(&outcome, output)? {
         return Ok(o);
     }
     let stopped = if outcome.interrupted {
@@ -382,7 +527,7 @@ pub(crate) fn run(a: RenderArgs) -> Result<Outcome> {
     } else {
         ""
     };
-    let denoised = match &denoiser {
+    let denoised = match denoiser {
         Some(d) => Some(denoise(&outcome.film, d, a.common.quiet)?),
         None => None,
     };

@@ -188,6 +188,13 @@ pub struct ExrWindow {
     pub size: (usize, usize),
 }
 
+/// The `comments` of the EXR at `path` (how lightdepth made it), read from its header alone;
+/// `None` if it has none or is not a readable EXR.
+pub fn read_comments(path: &Path) -> Option<String> {
+    let meta = exr::meta::MetaData::read_from_file(path, false).ok()?;
+    meta.headers.first()?.own_attributes.comments.as_ref().map(|t| t.to_string())
+}
+
 /// Write `channels` (row-major over the window's region) as lightdepth's one-part EXR, with
 /// `comments` and the text attributes `text`, through a temporary name.
 pub fn write_exr_channels(

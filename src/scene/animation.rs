@@ -310,6 +310,12 @@ impl Animation {
     }
 }
 
+/// The sampler seed of `frame` in a shot whose scene seed is `seed`: every frame its own noise,
+/// and a frame rendered alone the same as inside a range.
+pub fn frame_seed(seed: u64, frame: i64) -> u64 {
+    crate::core::hash::mix64(seed ^ crate::core::hash::mix64(frame as u64 ^ 0x6672_616d_655f_7365))
+}
+
 /// The largest frame number (in magnitude) a key or a range may name: 10⁷, days of footage at
 /// 60 fps, and far inside what an `f64` frame and a `####` file name hold exactly.
 pub const MAX_FRAME: i64 = 10_000_000;
