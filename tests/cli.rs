@@ -522,9 +522,10 @@ fn plain_progress_lines_are_few() {
     let (code, _, err) = run(&["render", &example(), "-o", out.to_str().unwrap(), "--size", "32x18", "--spp", "256"]);
     let seconds = t.elapsed().as_secs_f64();
     assert_eq!(code, 0, "{err}");
-    let lines: Vec<&str> = err.lines().filter(|l| l.starts_with("lightdepth: pass ")).collect();
-    assert!(lines.first().is_some_and(|l| l.starts_with("lightdepth: pass 1/20:")), "{err}");
-    assert!(lines.last().is_some_and(|l| l.starts_with("lightdepth: pass 20/20: 256 of 256")), "{err}");
+    // `lightdepth: 37%: pass 3/20: ...`
+    let lines: Vec<&str> = err.lines().filter(|l| l.contains("%: pass ")).collect();
+    assert!(lines.first().is_some_and(|l| l.contains("%: pass 1/20:")), "{err}");
+    assert!(lines.last().is_some_and(|l| l.starts_with("lightdepth: 100%: pass 20/20: 256 of 256")), "{err}");
     assert!(lines.len() as f64 <= 2.0 + seconds / 2.0, "{} lines in {seconds:.1} s: {err}", lines.len());
 }
 

@@ -342,7 +342,10 @@ pub(crate) fn run(a: RenderArgs) -> Result<Outcome> {
         if !a.common.quiet {
             say!("lightdepth: frame {f} ({} of {}): rendering {}", i + 1, jobs.len(), out.display());
         }
-        let outcome = render_frame(&a, &scene, &still, out, Some(*f))?;
+        crate::core::console::set_context(Some(format!("frame {f}")));
+        let outcome = render_frame(&a, &scene, &still, out, Some(*f));
+        crate::core::console::set_context(None);
+        let outcome = outcome?;
         rendered += 1;
         if matches!(outcome, Outcome::Interrupted) {
             return Ok(outcome);

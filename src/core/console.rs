@@ -20,3 +20,19 @@ macro_rules! out {
         let _ = writeln!(std::io::stdout(), $($arg)*);
     }};
 }
+
+/// What the process is working on, for its progress lines: `frame 12` while a shot renders
+/// that frame, so that every line a farm's log parser reads names its frame.
+static CONTEXT: std::sync::Mutex<String> = std::sync::Mutex::new(String::new());
+
+/// Set (or with `None` clear) the context progress lines start with.
+pub fn set_context(context: Option<String>) {
+    if let Ok(mut c) = CONTEXT.lock() {
+        *c = context.map_or(String::new(), |s| format!("{s}: "));
+    }
+}
+
+/// The context with its `": "`, or nothing.
+pub fn context() -> String {
+    CONTEXT.lock().map(|c| c.clone()).unwrap_or_default()
+}

@@ -621,6 +621,16 @@ pub fn render_with_checkpoints<E: RayEngine>(
             let work = (!last && (bar.is_some() || line_due))
                 .then(|| work_left(&film, &rays, width, req.adaptive, &plan, pass_index + 1));
             let to_go = work.as_ref().map(|w| w.samples);
+            // The share of the samples taken, for a farm's log parser: exact without adaptive
+            // sampling, and with it of the samples the unconverged pixels are predicted to take.
+            let percent = match to_go.filter(|_| line_due) {
+                _ if last => 100.0,
+                Some(to_go) => {
+                    let done: u64 = film.pixels.iter().map(|p| p.samples as u64).sum();
+                    100.0 * done as f64 / (done + to_go).max(1) as f64
+                }
+                None => 0.0,
+            };
             let left = work.and_then(|w| {
                 let (done, rates) = costs.done_and_rates();
                 time_left(now, mark, done, &w.pass_costs(&rates), req.time_limit)
@@ -634,6 +644,9 @@ pub fn render_with_checkpoints<E: RayEngine>(
                 req.spp,
                 start.elapsed().as_secs_f64()
             );
+            // Plain lines: what the process works on (`frame 12: `) and the share done, as in
+            // `lightdepth: frame 12: 37%: pass 3/8: ...`.
+            let line = format!("{}{percent:.0}%: {msg}", crate::core::console::context());
             match &bar {
                 Some(b) => {
                     if let Some(to_go) = to_go {
@@ -642,7 +655,7 @@ pub fn render_with_checkpoints<E: RayEngine>(
                     b.set_message(msg);
                 }
                 None if line_due => {
-                    crate::say!("lightdepth: {msg}");
+                    crate::say!("lightdepth: {line}");
                     last_line = Some(Instant::now());
                 }
                 None => {}
