@@ -63,6 +63,14 @@ pub(crate) fn parse_region(s: &str) -> Result<[u32; 4], String> {
     }
     Ok([v[0], v[1], v[2], v[3]])
 }
+/// `COLSxROWS` tiles, each at least 1 and at most 256.
+pub(crate) fn parse_tiles(s: &str) -> Result<(u32, u32), String> {
+    let v = numbers::<u32>(s, 'x', 2, "COLSxROWS, e.g. 2x2")?;
+    if !(1..=256).contains(&v[0]) || !(1..=256).contains(&v[1]) {
+        return Err(format!("tiles '{s}' out of range: 1 to 256 across and down"));
+    }
+    Ok((v[0], v[1]))
+}
 pub(crate) fn parse_size(s: &str) -> Result<(u32, u32), String> {
     let v = numbers::<u32>(s, 'x', 2, "WIDTHxHEIGHT, e.g. 640x360")?;
     let max = crate::scene::MAX_FRAME_SIDE;

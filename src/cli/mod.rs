@@ -10,6 +10,7 @@ mod capture;
 mod compare;
 mod depth;
 mod export;
+mod farm;
 mod fit;
 mod frames;
 mod memory;
@@ -36,6 +37,7 @@ use capture::CaptureArgs;
 use compare::CompareArgs;
 use depth::DepthArgs;
 use export::ExportArgs;
+use farm::FarmArgs;
 use fit::FitArgs;
 use overlay::OverlayArgs;
 use render::RenderArgs;
@@ -80,6 +82,11 @@ enum Command {
     /// render do.
     #[command(after_help = EXIT_STATUS)]
     Stitch(StitchArgs),
+    /// Write a shot as render-farm jobs: Slurm job arrays (a task per frame, or per tile of a
+    /// frame with a dependent task per frame that stitches them) with the script that submits
+    /// them, and the same shot as an Open Job Description template.
+    #[command(after_help = EXIT_STATUS)]
+    Farm(FarmArgs),
     /// A photographed panorama's depth from the modelled room (the [map]'s environment and
     /// support meshes), written as a light-depth map EXR (RGBA, depth in A).
     #[command(after_help = EXIT_STATUS)]
@@ -133,6 +140,7 @@ pub fn main() -> ExitCode {
         Command::Capture(a) => capture::run(a),
         Command::Compare(a) => compare::run(a),
         Command::Stitch(a) => stitch::run(a),
+        Command::Farm(a) => farm::run(a),
         Command::ExportMeshes(a) => export::run(a),
         Command::Depth(a) => depth::run(a),
         Command::Overlay(a) => overlay::run(a),

@@ -36,8 +36,15 @@ pub(crate) struct RenderArgs {
     #[arg(long)]
     pub(crate) camera: Option<String>,
     /// Render only the pixels [x0, x1) × [y0, y1).
-    #[arg(long, value_name = "x0,y0,x1,y1", value_parser = parse_region)]
+    #[arg(long, value_name = "x0,y0,x1,y1", value_parser = parse_region, conflicts_with = "tile")]
     pub(crate) region: Option<[u32; 4]>,
+    /// With --tile: the frame cut into COLSxROWS tiles of (nearly) equal size, as a farm renders
+    /// it (`lightdepth stitch` joins them).
+    #[arg(long, value_name = "COLSxROWS", value_parser = parse_tiles, requires = "tile")]
+    pub(crate) tiles: Option<(u32, u32)>,
+    /// Render only tile I of --tiles (0 = top left, row by row), as --region would.
+    #[arg(long, value_name = "I", requires = "tiles")]
+    pub(crate) tile: Option<u32>,
     /// Lighting mode (overrides the scene's): light-depth (the map's positioned lights), directional
     /// (the map as lights at infinity, depth ignored) or full (every mesh as modelled, no map).
     #[arg(long, value_name = "MODE", value_parser = parse_lighting)]
@@ -245,9 +252,13 @@ pub(crate) fn run(a: RenderArgs) -> Result<Outcome> {
     }
     let lighting = a.lighting.unwrap_or(scene.settings.lighting);
     let (width, height) = (scene.settings.width, scene.settings.height);
-    let region = match a.region {
-        None => Region::full(width, height),
-        Some([x0, y0, x1, y1]) => {
+    let region = match (a.region, a.tiles.zip(a.tile)) {
+        (_, Some((tiles, i))) => {
+            let [x0, y0, x1, y1] = tile_region(width, height, tiles, i).map_err(BadInput)?;
+            Region { x0, y0, x1, y1 }
+        }
+        (None, None) => Region::full(width, height),
+        (Some([x0, y0, x1, y1]), None) => {
             if x1 > width || y1 > height {
                 return Err(
                     BadInput(format!("--region {x0},{y0},{x1},{y1} lies outside the {width}x{height} frame")).into()
@@ -355,6 +366,20 @@ pub(crate) fn run(a: RenderArgs) -> Result<Outcome> {
         say!("lightdepth: {rendered} frames rendered, {skipped} skipped, in {:.1} s", started.elapsed().as_secs_f64());
     }
     Ok(Outcome::Done)
+}
+
+/// Tile `i` of a `width`×`height` frame cut into `cols`×`rows` tiles, row by row from the top
+/// left: `[x0, y0, x1, y1]`, the tiles' edges at the nearest whole pixels to equal shares.
+pub(crate) fn tile_region(width: u32, height: u32, (cols, rows): (u32, u32), i: u32) -> Result<[u32; 4], String> {
+    if cols > width || rows > height {
+        return Err(format!("--tiles {cols}x{rows}: more tiles than pixels across the {width}x{height} frame"));
+    }
+    if i >= cols * rows {
+        return Err(format!("--tile {i}: the {cols}x{rows} tiles are numbered 0 to {}", cols * rows - 1));
+    }
+    let (c, r) = ((i % cols) as u64, (i / cols) as u64);
+    let edge = |k: u64, n: u32, size: u32| (k * size as u64 / n as u64) as u32;
+    Ok([edge(c, cols, width), edge(r, rows, height), edge(c + 1, cols, width), edge(r + 1, rows, height)])
 }
 
 /// What every frame of a render shares.

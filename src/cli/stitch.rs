@@ -34,13 +34,23 @@ pub(crate) struct StitchArgs {
     /// noisy.R/G/B. Regions are denoised here, after stitching, so that there are no seams.
     #[arg(long)]
     pub(crate) denoise: bool,
+    /// The frame of a shot whose tiles these are: each run of '#' in the parts' and the
+    /// output's file names becomes the frame number, zero-padded to the run's length (as
+    /// `render --frame` names its files), so a farm task can name one frame's files by pattern.
+    #[arg(long, value_name = "N", value_parser = crate::cli::frames::parse_frame, allow_negative_numbers = true)]
+    pub(crate) frame: Option<i64>,
     /// Threads for the denoiser (0 = all cores; at most 1024).
     #[arg(long, default_value_t = 0, value_parser = parse_threads)]
     pub(crate) threads: usize,
 }
 
-pub(crate) fn run(a: StitchArgs) -> Result<Outcome> {
+pub(crate) fn run(mut a: StitchArgs) -> Result<Outcome> {
     use crate::output::stitch;
+    if let Some(f) = a.frame {
+        let number = |p: &PathBuf| crate::cli::frames::frame_path(p, f).map_err(crate::cli::BadInput);
+        a.parts = a.parts.iter().map(number).collect::<Result<_, _>>()?;
+        a.output = number(&a.output)?;
+    }
     // Before reading the parts: a build without the denoiser says so at once.
     let denoiser = if a.denoise { Some(crate::image::denoise::Denoiser::new(a.threads)?) } else { None };
     let parts = a.parts.iter().map(|p| stitch::read_part(p)).collect::<Result<Vec<_>, _>>()?;
