@@ -4,7 +4,7 @@ CARGO ?= cargo
 SCENE ?= scenes/default.toml
 OUT ?= out/default.exr
 
-.PHONY: all deps build pgo render test test-embree4 embree4 lint lint-embree4 bench bench-data bench-engines accuracy fuzz clean-out
+.PHONY: all deps build pgo render test test-embree4 test-farm embree4 lint lint-embree4 bench bench-data bench-engines accuracy fuzz clean-out
 
 # Open Image Denoise for --denoise (the `denoise` feature): one named by OIDN_DIR (an absolute
 # path), the one `make oidn` lays out in target/oidn, or a system one found by pkg-config. With
@@ -55,6 +55,12 @@ test-embree4: embree4
 	$(CARGO_OIDN) build --release $(FEATURES)
 	$(EMBREE4_ENV) $(CARGO) build --release
 	scripts/compare-embree-versions.sh target/release/lightdepth target/embree4-build/release/lightdepth
+
+# The farm's jobs run for real: a one-node Slurm on this machine (Debian's slurm-wlm and munge,
+# installed if missing, started and stopped by the script) and Open Job Description's runner
+# (openjd-cli from PyPI, in target/openjd-venv); scripts/test-farm.sh says what is checked.
+test-farm: deps
+	@OIDN_DIR=$(OIDN_FOUND) CARGO_ARGS="$(FEATURES)" scripts/test-farm.sh
 
 # Formatting (rustfmt.toml), then clippy and rustdoc over every target, warnings as errors.
 lint: deps

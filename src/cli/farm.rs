@@ -52,7 +52,7 @@ pub(crate) struct FarmArgs {
     /// Submit the job with `sbatch` once it is written.
     #[arg(long)]
     pub(crate) submit: bool,
-    /// With --submit: wait until the last frame is done, and exit with the job's status.
+    /// With --submit: wait until the last frame is done; exit 3 if a task failed.
     #[arg(long, requires = "submit")]
     pub(crate) wait: bool,
     // Render options passed on to every task.
@@ -134,6 +134,14 @@ pub(crate) fn run(a: FarmArgs) -> Result<Outcome> {
     let tiles = cols * rows;
     for i in 0..tiles {
         crate::cli::render::tile_region(width, height, a.tiles, i).map_err(BadInput)?;
+    }
+    if tiles > 1 && scene.settings.denoise {
+        return Err(BadInput(format!(
+            "--tiles {cols}x{rows}: {} has denoise = true, and a tile denoised alone would not match its neighbours: \
+             farm it with --tiles 1x1, or set denoise = false and denoise the stitched frames (stitch --denoise)",
+            a.scene.display()
+        ))
+        .into());
     }
     let abs = |p: &Path| std::path::absolute(p).with_context(|| format!("cannot resolve {}", p.display()));
     let scene_path = abs(&a.scene)?;
@@ -243,14 +251,29 @@ pub(crate) fn run(a: FarmArgs) -> Result<Outcome> {
         submit.push_str("deps=$(IFS=:; echo \"${ids[*]}\")\n");
         let _ = writeln!(
             submit,
-            "stitch=$(sbatch --parsable {array} --dependency=aftercorr:\"$deps\" --kill-on-invalid-dep=yes \"${{wait_flag[@]}}\" stitch.sbatch) || status=$?\nstitch=${{stitch%%$'\\n'*}}\necho \"stitch: job $stitch\"\nexit \"${{status:-0}}\""
+            "stitch=$(sbatch --parsable {array} --dependency=aftercorr:\"$deps\" --kill-on-invalid-dep=yes \"${{wait_flag[@]}}\" stitch.sbatch) || status=$?\nstitch=${{stitch%%$'\\n'*}}\necho \"stitch: job $stitch\""
         );
     } else {
         let _ = writeln!(
             submit,
-            "job=$(sbatch --parsable {array} \"${{wait_flag[@]}}\" render.sbatch 0) || status=$?\necho \"render: job ${{job%%$'\\n'*}}\"\nexit \"${{status:-0}}\""
+            "job=$(sbatch --parsable {array} \"${{wait_flag[@]}}\" render.sbatch 0) || status=$?\necho \"render: job ${{job%%$'\\n'*}}\""
         );
     }
+
+    // Waited for: a task that failed cancels its frame's stitch, which `sbatch --wait` does not
+    // count as a failure; every frame's files must be there.
+    let outs: Vec<String> = frames
+        .iter()
+        .map(|&f| frame_path(&output, f).map(|p| sh_path(&p)))
+        .collect::<Result<_, _>>()
+        .map_err(BadInput)?;
+    let _ = writeln!(
+        submit,
+        "if [ ${{#wait_flag[@]}} -gt 0 ]; then\n  missing=0\n  for f in {}; do\n    [ -f \"$f\" ] && [ -f \"${{f%.exr}}.png\" ] || {{ echo \"not written: $f\" >&2; missing=$((missing + 1)); }}\n  done\n  if [ \"$missing\" -gt 0 ]; then\n    echo \"the job failed: $missing of {} frames not written; the tasks' logs are in {}\" >&2\n    exit \"${{status:-1}}\"\n  fi\nfi\nexit \"${{status:-0}}\"",
+        outs.join(" "),
+        frames.len(),
+        sh_path(&dir.join("logs"))
+    );
 
     // The same shot as an Open Job Description template.
     let mut jd = String::new();

@@ -100,8 +100,9 @@ pub(crate) struct RenderArgs {
     /// number, zero-padded to the run's length (shot.####.exr: shot.0001.exr, ...).
     #[arg(long, value_name = "FIRST-LAST[xSTEP]|scene", allow_hyphen_values = true)]
     pub(crate) frames: Option<String>,
-    /// With --frames or --frame: leave a frame whose EXR and PNG are there and complete (not a
-    /// checkpoint, not interrupted, not stopped by the time limit) as it is, for restarts.
+    /// In a shot (--frames, --frame, or an animated scene): leave a frame whose EXR and PNG are
+    /// there and complete (not a checkpoint, not interrupted, not stopped by the time limit) as
+    /// it is, for restarts.
     #[arg(long)]
     pub(crate) skip_existing: bool,
     /// Denoise the frame with Intel Open Image Denoise as it is written (as `denoise = true` in
@@ -190,7 +191,8 @@ pub(crate) fn write_outputs(
     let mut notes = render_notes(a, o.scene, o.camera, o.lighting, film, stopped);
     if let Some(f) = o.frame {
         // After the scene's name, as `scene.toml: frame 12: camera ...`.
-        notes = notes.replacen(": camera ", &format!(": frame {f}: camera "), 1);
+        let fps = o.scene.animation.fps;
+        notes = notes.replacen(": camera ", &format!(": frame {f} at {fps} fps: camera "), 1);
     }
     if let Some(d) = denoised {
         notes = format!("{notes}; {}", d.note);
@@ -369,7 +371,8 @@ pub(crate) fn run(a: RenderArgs) -> Result<Outcome> {
 }
 
 /// Tile `i` of a `width`×`height` frame cut into `cols`×`rows` tiles, row by row from the top
-/// left: `[x0, y0, x1, y1]`, the tiles' edges at the nearest whole pixels to equal shares.
+/// left: `[x0, y0, x1, y1]`, the tiles' edges at the whole pixels below equal shares
+/// (⌊k·width/cols⌋).
 pub(crate) fn tile_region(width: u32, height: u32, (cols, rows): (u32, u32), i: u32) -> Result<[u32; 4], String> {
     if cols > width || rows > height {
         return Err(format!("--tiles {cols}x{rows}: more tiles than pixels across the {width}x{height} frame"));

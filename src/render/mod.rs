@@ -623,13 +623,18 @@ pub fn render_with_checkpoints<E: RayEngine>(
             let to_go = work.as_ref().map(|w| w.samples);
             // The share of the samples taken, for a farm's log parser: exact without adaptive
             // sampling, and with it of the samples the unconverged pixels are predicted to take.
-            let percent = match to_go.filter(|_| line_due) {
-                _ if last => 100.0,
+            let percent = match to_go {
+                _ if pass_index + 1 == plan.len() => 100.0,
+                _ if !line_due => 0.0,
                 Some(to_go) => {
                     let done: u64 = film.pixels.iter().map(|p| p.samples as u64).sum();
                     100.0 * done as f64 / (done + to_go).max(1) as f64
                 }
-                None => 0.0,
+                // Stopped early: of the samples every pixel was to take.
+                None => {
+                    let done: u64 = film.pixels.iter().map(|p| p.samples as u64).sum();
+                    100.0 * done as f64 / (film.pixels.len() as f64 * req.spp as f64).max(1.0)
+                }
             };
             let left = work.and_then(|w| {
                 let (done, rates) = costs.done_and_rates();

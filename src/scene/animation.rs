@@ -111,15 +111,25 @@ impl<T: Keyable> Track<T> {
 }
 
 impl Track<Quat> {
-    /// The rotation at `frame`: the shorter slerp between the neighbouring keys, with the
-    /// track's timing (eased like a smooth track's scalar would be between equal neighbours).
+    /// The rotation at `frame`: the shorter slerp between the neighbouring keys, at the pace of
+    /// the track's interpolation.
     pub fn rotation_at(&self, frame: f64) -> Quat {
         match self.place(frame) {
             Place::Key(i) => self.values[i],
             Place::Between(i, t) => {
                 let t = match self.interpolation {
                     Interpolation::Linear => t,
-                    Interpolation::Smooth => t * t * (3.0 - 2.0 * t),
+                    // The pace a smooth track through 0, 1, 2, … at the same frames keeps, so
+                    // that a rotation keeps step with a translation keyed at the same frames
+                    // (a rolling ball rolls): linear with evenly spaced keys, smooth where
+                    // the spacing changes.
+                    Interpolation::Smooth => {
+                        let pace = Track::new(
+                            self.frames.iter().enumerate().map(|(k, &f)| (f, k as f32)).collect(),
+                            Interpolation::Smooth,
+                        );
+                        (pace.at(frame) - i as f32).clamp(0.0, 1.0)
+                    }
                 };
                 self.values[i].slerp(self.values[i + 1], t).normalize()
             }
@@ -288,7 +298,7 @@ impl MeshMotion {
 /// The scene's `[animation]` and its moving cameras and meshes.
 #[derive(Clone, Debug, PartialEq, Default)]
 pub struct Animation {
-    /// Frames per second (for the files' notes and a tracked camera's timing): 24 unless given.
+    /// Frames per second, written in each frame's notes: 24 unless given.
     pub fps: f64,
     /// The shot's frames, first and last inclusive: `[animation] frames`, else from the first
     /// key to the last, else `None` (a still).
@@ -447,6 +457,13 @@ pub(super) fn camera_motion(
             }
             Camera::Perspective { lens, .. } => {
                 refuse("rotation", span(&k.rotation))?;
+                // A key sets the field the camera gives its view with: a focal length is on the
+                // camera's film back and its fit, a fov across its fov_axis.
+                let by_focal = c.focal_length.is_some();
+                if let Some(at) = span(if by_focal { &k.fov } else { &k.focal_length }) {
+                    let (key, has) = if by_focal { ("fov", "focal_length") } else { ("focal_length", "fov") };
+                    return ctx.err(at, format!("{what}: '{key}' keys on a camera given by {has}: key {has}"));
+                }
                 if k.fov.is_some() && k.focal_length.is_some() {
                     return ctx.err(
                         span(&k.focal_length).unwrap(),

@@ -272,7 +272,7 @@ impl Scene {
         let frames = frames.or_else(|| animation::key_range(&moving_cameras, &moving));
         let animation = animation::Animation { fps, frames, cameras: moving_cameras, meshes: moving };
 
-        Ok(Scene {
+        let mut scene = Scene {
             path: file.to_path_buf(),
             meshes,
             materials,
@@ -282,7 +282,13 @@ impl Scene {
             settings,
             textures: textures.list,
             animation,
-        })
+        };
+        // Every command sees an animated scene as it is at its first frame (a keyed mesh's
+        // still transform is not where it ever is); `render --frame` poses it again.
+        if let Some((first, _)) = scene.animation.frames.filter(|_| scene.animation.is_animated()) {
+            scene.pose(first)?;
+        }
+        Ok(scene)
     }
 
     /// Place the cameras and move the meshes as they are at `frame` (a still scene is the same
