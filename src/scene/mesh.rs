@@ -363,7 +363,25 @@ fn load_obj(path: &Path) -> Result<RawMesh, FileError> {
     // became a filled polygon. Materials are the scene's, so `mtllib` files are not read.
     let mut reader = BufReader::new(TobjInput::new(BufReader::new(file)));
     let no_mtl = |_: &Path| -> tobj::MTLLoadResult { Err(tobj::LoadError::OpenFileFailed) };
-    let (models, _materials) = tobj::load_obj_buf(&mut reader, &opts, no_mtl).map_err(|e| {
+    // tobj multiplies a texture coordinate or normal reference that points before the first
+    // one (`f 2/-12` after four `vt`) into an overflow, a panic where overflow is checked (a
+    // debug build; the fuzz build found it): that is the reference error the scan then finds.
+    let loaded =
+        std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| tobj::load_obj_buf(&mut reader, &opts, no_mtl)));
+    let loaded = match loaded {
+        Ok(l) => l,
+        Err(_) => {
+            let message = "cannot read OBJ: a face refers to a vertex, texture coordinate or normal that is not there"
+                .to_string();
+            for p in [Problem::TexcoordIndex, Problem::NormalIndex, Problem::VertexIndex, Problem::ColorIndex] {
+                if let Some((line, what)) = obj_lines::find(path, p) {
+                    return Err(FileError { line: Some(line), message: what });
+                }
+            }
+            return Err(message.into());
+        }
+    };
+    let (models, _materials) = loaded.map_err(|e| {
         let message = format!("cannot read OBJ: {e}");
         match Problem::of(&e) {
             Some(p) => at_line(p, message),
@@ -690,6 +708,24 @@ mod tests {
                 assert!(ng.dot(n[t[0] as usize]) > 0.0, "shading normal on the other side");
             }
         }
+    }
+
+    /// A texture coordinate reference before the first one (`f 2/-12`: the fuzzer's crashes in
+    /// `fuzz/crashes/obj/`, an overflow inside tobj) is an error at its line.
+    #[test]
+    fn an_obj_reference_before_the_first_texture_coordinate_is_refused() {
+        let dir = std::env::temp_dir().join(format!("ld-obj-before-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let p = dir.join("m.obj");
+        std::fs::write(&p, "v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nvt 1 0\nf 1/1 2/-12 3/2\n").unwrap();
+        let e = load_obj(&p).unwrap_err();
+        assert_eq!(e.line, Some(6), "{}", e.message);
+        for f in std::fs::read_dir(Path::new(env!("CARGO_MANIFEST_DIR")).join("fuzz/crashes/obj")).unwrap() {
+            let f = f.unwrap().path();
+            let e = load_obj(&f).unwrap_err();
+            assert!(e.line.is_some(), "{}: {}", f.display(), e.message);
+        }
+        let _ = std::fs::remove_dir_all(&dir);
     }
 
     /// A binary glTF whose header gives a length shorter than the header itself (the fuzzer's
