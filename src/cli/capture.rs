@@ -85,6 +85,7 @@ pub(crate) fn run(a: CaptureArgs) -> Result<Outcome> {
         req,
         start: None,
         checkpoints: None,
+        tables: None,
     };
     let outcome = pool.install(|| accel::with_engine(a.common.accel, &inputs, job))?;
     print_summary(&outcome, a.common.quiet);

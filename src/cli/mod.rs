@@ -28,7 +28,7 @@ use clap::{Parser, Subcommand};
 
 use crate::accel::{EngineFn, RayEngine};
 use crate::map::LightDepthMap;
-use crate::method::integrator::{Integrator, Options};
+use crate::method::integrator::{Integrator, Options, RoomTables};
 use crate::render::{Checkpoints, RenderOutcome, RenderRequest, Start, render_with_checkpoints};
 use crate::say;
 use crate::scene::Scene;
@@ -245,6 +245,22 @@ pub(crate) struct Job<'a> {
     pub(crate) req: RenderRequest<'a>,
     pub(crate) start: Option<Start>,
     pub(crate) checkpoints: Option<Checkpoints<'a>>,
+    /// The map's tables of the modelled room, built once ([`RoomTablesJob`]); `None`: built here.
+    pub(crate) tables: Option<RoomTables>,
+}
+
+/// The map's tables of the modelled room ([`RoomTables`]), through an engine built from
+/// [`Scene::room_inputs`]: the same for every frame of a shot, wherever its objects move.
+pub(crate) struct RoomTablesJob<'a> {
+    pub(crate) scene: &'a Scene,
+    pub(crate) map: Option<&'a LightDepthMap>,
+    pub(crate) opts: Options,
+}
+
+impl EngineFn<RoomTables> for RoomTablesJob<'_> {
+    fn call<E: RayEngine>(self, engine: &E) -> RoomTables {
+        Integrator::new(engine, self.scene, self.map, self.opts).room_tables()
+    }
 }
 
 impl EngineFn<RenderOutcome> for Job<'_> {
@@ -252,7 +268,7 @@ impl EngineFn<RenderOutcome> for Job<'_> {
         if let Some(w) = self.map.and_then(LightDepthMap::warning) {
             say!("lightdepth: warning: {w}");
         }
-        let integrator = Integrator::new(engine, self.scene, self.map, self.opts);
+        let integrator = Integrator::with_tables(engine, self.scene, self.map, self.opts, self.tables);
         if let Some(w) = integrator.map_depth_warning() {
             say!("lightdepth: warning: {w}");
         }

@@ -325,7 +325,18 @@ pub(crate) fn run(a: RenderArgs) -> Result<Outcome> {
     };
     scene.camera(a.camera.as_deref())?;
     let frames = shot_frames(&a, &scene)?;
+    // What the map and the room give, built once: the same for a frame alone and in a range.
+    let tables = {
+        let job = crate::cli::RoomTablesJob {
+            scene: &scene,
+            map: map.as_ref(),
+            opts: Options::from_settings(&scene.settings, lighting),
+        };
+        let inputs = scene.room_inputs(lighting);
+        accel::thread_pool(a.common.threads)?.install(|| accel::with_engine(a.common.accel, &inputs, job))?
+    };
     let still = Frame {
+        tables,
         setup: Setup { lighting, region, passes, write_passes, adaptive, denoiser: denoiser.as_ref() },
         map: map.as_ref(),
     };
@@ -398,6 +409,7 @@ struct Setup<'d> {
 /// [`Setup`] and the map, loaded once for a shot.
 struct Frame<'d> {
     setup: Setup<'d>,
+    tables: crate::method::integrator::RoomTables,
     map: Option<&'d LightDepthMap>,
 }
 
@@ -545,7 +557,15 @@ fn render_frame(
         Err(e) => say!("lightdepth: warning: checkpoint not written: {e:#}"),
     };
     let checkpoints = a.checkpoint.map(|every| crate::render::Checkpoints { every, write: &mut checkpoint });
-    let job = Job { scene, map, opts: Options::from_settings(&scene.settings, lighting), req, start, checkpoints };
+    let job = Job {
+        scene,
+        map,
+        opts: Options::from_settings(&scene.settings, lighting),
+        req,
+        start,
+        checkpoints,
+        tables: Some(shared.tables.clone()),
+    };
     let outcome = pool.install(|| accel::with_engine(a.common.accel, &inputs, job))?;
     print_summary(&outcome, a.common.quiet);
     if let Some(o) = nothing_to_keep(&outcome, output)? {

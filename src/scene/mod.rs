@@ -422,6 +422,19 @@ impl Scene {
             .collect()
     }
 
+    /// [`Scene::engine_inputs`] with the synthetic meshes left empty (their ids kept): the
+    /// modelled room alone, as the map captured it, to build what depends on the room only.
+    pub fn room_inputs(&self, lighting: Lighting) -> Vec<MeshInput<'_>> {
+        let mut inputs = self.engine_inputs(lighting);
+        for (i, m) in inputs.iter_mut().enumerate() {
+            if self.meshes[i].class == PrimClass::Synthetic {
+                m.positions = &[];
+                m.indices = &[];
+            }
+        }
+        inputs
+    }
+
     /// Is any mesh of class `c` present?
     pub fn has_class(&self, c: PrimClass) -> bool {
         self.meshes.iter().any(|m| m.class == c)

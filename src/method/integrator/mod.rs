@@ -21,6 +21,8 @@ mod synthetic;
 use environment::captured_m;
 use synthetic::{bsdf_of, emission_of, mis};
 
+use std::sync::Arc;
+
 use glam::{Vec2, Vec3};
 
 use crate::accel::RayEngine;
@@ -161,8 +163,21 @@ struct Surf {
     view: Option<MapPoint>,
 }
 
+/// What an [`Integrator`] builds from the map and the modelled room: which map pixels lie on
+/// which modelled surface, the support surfaces' unshadowed irradiance E0 and their light
+/// sampling. Shared, as every frame of a shot has the same map and room.
+#[derive(Clone, Default)]
+pub struct RoomTables {
+    surfaces: Option<Arc<MapSurfaces>>,
+    e0: Option<Arc<IrradianceCache>>,
+    support_lights: Option<Arc<SupportLights>>,
+}
+
 /// The path tracer for one scene, engine, map and lighting mode. Immutable and shared by all
 /// render threads (the E0 cache fills itself deterministically).
+///
+/// What it builds from the map and the modelled room alone ([`RoomTables`]) can be built once
+/// and shared ([`Integrator::room_tables`], [`Integrator::with_tables`]).
 pub struct Integrator<'a, E: RayEngine> {
     engine: &'a E,
     scene: &'a Scene,
@@ -176,16 +191,16 @@ pub struct Integrator<'a, E: RayEngine> {
     tri_lights: TriangleLights,
     /// Probability that next-event estimation at a scattering vertex picks the map.
     map_select: f32,
-    e0: Option<IrradianceCache>,
+    e0: Option<Arc<IrradianceCache>>,
     /// Light sampling for support points, per support plane ([`SupportLights`]); with `e0`.
-    support_lights: Option<SupportLights>,
+    support_lights: Option<Arc<SupportLights>>,
     /// Where support vertices' bounces go: `Some` for guided bounces in a map-lit mode with
     /// synthetic and support meshes, else the cosine hemisphere.
     support_bounce: Option<SyntheticBounds>,
     has_synthetic: bool,
     /// The modelled surfaces the map's lights lie on (normals, support bits); `None` without
     /// synthetic objects, without modelled room meshes or outside light-depth mode.
-    surfaces: Option<MapSurfaces>,
+    surfaces: Option<Arc<MapSurfaces>>,
     /// Light-depth mode with a positioned map and room meshes: room points the map cannot see
     /// ([`LightDepthMap::hides_point`]) are shaded with their material.
     hidden_fallback: bool,
@@ -196,6 +211,19 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
     /// `map` is required for the map-lit modes; in `directional` mode it must already be
     /// directional ([`LightDepthMap::make_directional`]).
     pub fn new(engine: &'a E, scene: &'a Scene, map: Option<&'a LightDepthMap>, opts: Options) -> Self {
+        Self::with_tables(engine, scene, map, opts, None)
+    }
+
+    /// [`Integrator::new`] with the map's tables of the modelled room taken from `tables` (built
+    /// by [`Integrator::room_tables`] for the same map, room meshes and options) rather than
+    /// built again: every frame of a shot shares them.
+    pub fn with_tables(
+        engine: &'a E,
+        scene: &'a Scene,
+        map: Option<&'a LightDepthMap>,
+        opts: Options,
+        tables: Option<RoomTables>,
+    ) -> Self {
         let full = opts.lighting == Lighting::Full;
         let map = if full { None } else { map };
         let bsdfs: Vec<Bsdf> = scene.materials.iter().map(bsdf_of).collect();
@@ -224,19 +252,31 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
         let has_support = scene.meshes.iter().any(|m| m.class == PrimClass::Support);
         let has_room = scene.meshes.iter().any(|m| m.class != PrimClass::Synthetic);
         let hidden_fallback = has_room && opts.lighting == Lighting::LightDepth && map.is_some_and(|m| m.has_depth());
-        let surfaces = match map {
-            Some(m) if hidden_fallback => Some(MapSurfaces::scan(m, engine, |g| scene.meshes[g as usize].class)),
-            _ => None,
+        let RoomTables { surfaces, e0, support_lights } = match tables {
+            Some(t) => t,
+            None => {
+                let surfaces = match map {
+                    Some(m) if hidden_fallback => {
+                        Some(Arc::new(MapSurfaces::scan(m, engine, |g| scene.meshes[g as usize].class)))
+                    }
+                    _ => None,
+                };
+                let e0 = match map {
+                    Some(map) if has_support && has_synthetic => Some(Arc::new(IrradianceCache::new(
+                        map,
+                        scene.meshes.iter().map(|m| CacheMesh {
+                            class: m.class,
+                            positions: &m.positions,
+                            indices: &m.indices,
+                        }),
+                        surfaces.as_deref().filter(|_| opts.emitter_cosines),
+                    ))),
+                    _ => None,
+                };
+                let support_lights = e0.as_ref().zip(map).map(|(c, m)| Arc::new(SupportLights::new(c, m)));
+                RoomTables { surfaces, e0, support_lights }
+            }
         };
-        let e0 = match map {
-            Some(map) if has_support && has_synthetic => Some(IrradianceCache::new(
-                map,
-                scene.meshes.iter().map(|m| CacheMesh { class: m.class, positions: &m.positions, indices: &m.indices }),
-                surfaces.as_ref().filter(|_| opts.emitter_cosines),
-            )),
-            _ => None,
-        };
-        let support_lights = e0.as_ref().zip(map).map(|(c, m)| SupportLights::new(c, m));
         let support_bounce = (opts.guided_support_bounce && !full && has_support && has_synthetic)
             .then(|| {
                 SyntheticBounds::new(
@@ -265,6 +305,14 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
             surfaces,
             hidden_fallback,
         }
+    }
+
+    /// The tables of the map and the modelled room this integrator uses, to share with the
+    /// integrators of other frames ([`Integrator::with_tables`]). Built through an engine
+    /// that holds the room alone ([`crate::scene::Scene::room_inputs`]), they are the same
+    /// whatever the synthetic objects are and wherever they stand.
+    pub fn room_tables(&self) -> RoomTables {
+        RoomTables { surfaces: self.surfaces.clone(), e0: self.e0.clone(), support_lights: self.support_lights.clone() }
     }
 
     /// The ray engine this integrator traces through.

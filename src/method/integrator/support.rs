@@ -47,7 +47,7 @@ impl<E: RayEngine> Integrator<'_, E> {
         let Some(side) = cache.plane_side(s.mesh, s.prim, wo) else { return (m, 1.0, Vec3::ZERO, m) };
         let (e0, n) = cache.e0_on(side, s.p);
         let n_samples = self.opts.support_samples.clamp(1, 32);
-        let emitter_normals = self.surfaces.as_ref().filter(|_| self.opts.emitter_cosines);
+        let emitter_normals = self.surfaces.as_deref().filter(|_| self.opts.emitter_cosines);
         let (mut sum_w, mut sum_vw) = (Vec3::ZERO, Vec3::ZERO);
         for j in 0..n_samples {
             sampler.set_dimension(SUPPORT_DIMS + depth * 64 + 2 * j);
