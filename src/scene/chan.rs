@@ -14,7 +14,7 @@ use std::path::Path;
 
 use glam::{Quat, Vec3};
 
-use super::animation::{Interpolation, Track};
+use super::track::{Interpolation, MAX_FRAME, Track};
 use crate::core::plain::quote;
 
 /// The order in which a `.chan` line's three rotations are applied, about the fixed world axes:
@@ -122,8 +122,8 @@ pub fn parse(text: &str, order: RotationOrder, z_up: bool) -> Result<ChanTrack, 
             }
         }
         let frame = v[0];
-        if frame.abs() > super::animation::MAX_FRAME as f64 {
-            return Err((n, format!("frame {frame}: expected a frame within ±{}", super::animation::MAX_FRAME)));
+        if frame.abs() > MAX_FRAME as f64 {
+            return Err((n, format!("frame {frame}: expected a frame within ±{}", MAX_FRAME)));
         }
         if let Some(&(last, ..)) = rows.last() {
             if frame == last {

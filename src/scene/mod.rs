@@ -23,6 +23,7 @@ mod obj_lines;
 mod ply_lines;
 pub mod settings;
 pub mod texture;
+pub mod track;
 
 use std::collections::HashMap;
 use std::ops::Range;
