@@ -585,6 +585,28 @@ fn check_accessor(
     Ok(())
 }
 
+/// `uri` with its `%XX` escapes turned into the bytes they stand for (an escape that is not two
+/// hex digits is kept as written), as a glTF loader decodes a relative URI.
+fn percent_decoded(uri: &str) -> Vec<u8> {
+    let b = uri.as_bytes();
+    let mut out = Vec::with_capacity(b.len());
+    let mut i = 0;
+    while i < b.len() {
+        let hex = |c: u8| (c as char).to_digit(16);
+        match (b[i], b.get(i + 1).copied().and_then(hex), b.get(i + 2).copied().and_then(hex)) {
+            (b'%', Some(h), Some(l)) => {
+                out.push((h * 16 + l) as u8);
+                i += 3;
+            }
+            (c, ..) => {
+                out.push(c);
+                i += 1;
+            }
+        }
+    }
+    out
+}
+
 fn load_gltf(path: &Path) -> Result<RawMesh, String> {
     // Parsed without validation first: the crate's validation indexes the accessor list with a
     // primitive's POSITION index unchecked (a panic on an index past the list).
@@ -618,6 +640,18 @@ fn load_gltf(path: &Path) -> Result<RawMesh, String> {
                     ));
                 }
             }
+        }
+    }
+    // A buffer's relative URI is percent-decoded by the crate with an unwrap: one that decodes
+    // to bytes that are not UTF-8 (`%AA`) panicked (found by fuzzing).
+    for (bi, buffer) in json.buffers.iter().enumerate() {
+        if let Some(uri) = buffer.uri.as_deref().filter(|u| !u.contains(':'))
+            && String::from_utf8(percent_decoded(uri)).is_err()
+        {
+            return Err(format!(
+                "cannot read glTF: buffers[{bi}].uri '{}' does not decode to UTF-8 text (expected a file name, percent-encoded as UTF-8)",
+                crate::core::plain::quote(uri, 80)
+            ));
         }
     }
     let document = gltf::Document::from_json(json).map_err(|e| format!("cannot read glTF: {e}"))?;
@@ -725,6 +759,21 @@ mod tests {
             let e = load_obj(&f).unwrap_err();
             assert!(e.line.is_some(), "{}: {}", f.display(), e.message);
         }
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    /// A buffer URI whose percent escapes are not UTF-8 (the fuzzer's crash in
+    /// `fuzz/crashes/gltf/`, an unwrap inside the gltf crate) is an error naming the buffer.
+    #[test]
+    fn a_gltf_buffer_uri_that_is_not_utf8_is_refused() {
+        assert_eq!(percent_decoded("a%20b%zz%4"), b"a b%zz%4");
+        let crash = Path::new(env!("CARGO_MANIFEST_DIR")).join("fuzz/crashes/gltf/crash_85e6c536cc0c9f9e");
+        let dir = std::env::temp_dir().join(format!("ld-gltf-uri-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let p = dir.join("m.gltf");
+        std::fs::copy(&crash, &p).unwrap();
+        let e = load_gltf(&p).unwrap_err();
+        assert!(e.contains("buffers[") && e.contains("UTF-8"), "{e}");
         let _ = std::fs::remove_dir_all(&dir);
     }
 

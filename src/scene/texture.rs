@@ -88,12 +88,14 @@ impl Texture {
         if name.ends_with(".exr") {
             return Self::load_exr(path);
         }
-        let img = image::ImageReader::open(path)
-            .map_err(|e| format!("cannot open: {e}"))?
-            .with_guessed_format()
-            .map_err(|e| format!("cannot read: {e}"))?
-            .decode()
-            .map_err(|e| format!("cannot decode the image: {e}"))?;
+        let open = || {
+            image::ImageReader::open(path)
+                .map_err(|e| format!("cannot open: {e}"))?
+                .with_guessed_format()
+                .map_err(|e| format!("cannot read: {e}"))
+        };
+        check_claimed_size(path, open()?)?;
+        let img = open()?.decode().map_err(|e| format!("cannot decode the image: {e}"))?;
         // 8-bit colour keeps its bytes; 16-bit is decoded to linear floats, float images taken as
         // they are.
         if img.color().bytes_per_pixel() / img.color().channel_count() == 1 {
@@ -221,9 +223,61 @@ impl Texture {
     }
 }
 
+/// The most pixels a JPEG can hold per byte of its file: every 8×8 block of every component
+/// costs at least one bit (its DC code), so a grey image holds at most 512 pixels a byte and a
+/// colour one fewer; twice that is allowed.
+const JPEG_PIXELS_PER_BYTE: u64 = 1024;
+
+/// Refuse an image whose header claims more pixels than its file can hold (a damaged or hostile
+/// JPEG of 900 bytes claiming 65285 × 1535 pixels took 3.4 s and 890 MB to decode, found by
+/// fuzzing) or than the memory left can take, before decoding it.
+fn check_claimed_size(
+    path: &Path,
+    reader: image::ImageReader<std::io::BufReader<std::fs::File>>,
+) -> Result<(), String> {
+    let format = reader.format();
+    let (w, h) = reader.into_dimensions().map_err(|e| format!("cannot read the image's header: {e}"))?;
+    let pixels = w as u64 * h as u64;
+    let file = std::fs::metadata(path).map(|m| m.len()).unwrap_or(u64::MAX);
+    if format == Some(image::ImageFormat::Jpeg) && pixels > JPEG_PIXELS_PER_BYTE.saturating_mul(file) {
+        return Err(format!(
+            "the JPEG header claims {w} × {h} pixels, more than its {file} bytes can hold: the file is damaged or cut short"
+        ));
+    }
+    // The decoded image (up to 16 bytes a pixel) and the texels (up to 12).
+    let need = pixels.saturating_mul(28);
+    if let Some(free) = crate::core::memory::available()
+        && need > free
+    {
+        return Err(format!(
+            "{w} × {h} pixels need about {} to decode, more than the {} of memory left",
+            crate::core::memory::size_text(need),
+            crate::core::memory::size_text(free)
+        ));
+    }
+    Ok(())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// JPEGs whose headers claim far more pixels than their bytes hold (the fuzzer's hangs in
+    /// `fuzz/crashes/jpeg_texture/`) are refused from the header, without decoding.
+    #[test]
+    fn a_jpeg_claiming_more_pixels_than_it_holds_is_refused() {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("fuzz/crashes/jpeg_texture");
+        let tmp = std::env::temp_dir().join(format!("ld-jpeg-claim-{}", std::process::id()));
+        std::fs::create_dir_all(&tmp).unwrap();
+        for f in std::fs::read_dir(dir).unwrap() {
+            let f = f.unwrap().path();
+            let p = tmp.join("t.jpg");
+            std::fs::copy(&f, &p).unwrap();
+            let e = Texture::load(&p).err().unwrap_or_default();
+            assert!(e.contains("more than its") && e.contains("bytes can hold"), "{}: {e}", f.display());
+        }
+        let _ = std::fs::remove_dir_all(&tmp);
+    }
 
     fn checker() -> Texture {
         // 2×2: red, green on top; blue, white below.
