@@ -331,3 +331,65 @@ fn an_address_space_limit_is_an_error_not_an_abort() {
     assert_eq!(code, Some(0), "{e}");
     let _ = std::fs::remove_dir_all(&d);
 }
+
+/// An input that exists but cannot be read (no read permission): the scene file, a mesh, the
+/// map, a texture. Each is exit 2 naming the file and "Permission denied", with nothing
+/// written. Root reads any file whatever its mode, so as root the render runs as `nobody`
+/// (`setpriv`); the test says so and is skipped only where neither works.
+#[test]
+fn an_unreadable_input_is_named_and_nothing_is_written() {
+    let root = std::fs::metadata("/proc/self").map(|m| std::os::unix::fs::MetadataExt::uid(&m) == 0).unwrap_or(false);
+    let setpriv = Path::new("/usr/bin/setpriv");
+    if root && !setpriv.exists() {
+        eprintln!("skipped: running as root without setpriv, so no file is unreadable");
+        return;
+    }
+    use std::os::unix::fs::PermissionsExt;
+    let d = tmpdir("unreadable");
+    std::fs::set_permissions(&d, std::fs::Permissions::from_mode(0o777)).unwrap();
+    let base = Path::new(ROOT).join("tests/fixtures/fuzz/base");
+    let texture = Path::new(ROOT).join("scenes/textures");
+    let cases = ["scene.toml", "cube.obj", "map.exr", "tex.png"];
+    for (i, victim) in cases.iter().enumerate() {
+        let dir = d.join(format!("case{i}"));
+        std::fs::create_dir_all(&dir).unwrap();
+        for f in std::fs::read_dir(&base).unwrap() {
+            let f = f.unwrap().path();
+            std::fs::copy(&f, dir.join(f.file_name().unwrap())).unwrap();
+        }
+        // A textured material on the cube (it has texture coordinates).
+        let png = std::fs::read_dir(&texture).ok().and_then(|mut r| {
+            r.find_map(|e| {
+                let p = e.ok()?.path();
+                (p.extension()? == "png").then_some(p)
+            })
+        });
+        let Some(png) = png else { panic!("no PNG texture in scenes/textures to test with") };
+        std::fs::copy(png, dir.join("tex.png")).unwrap();
+        let text = std::fs::read_to_string(dir.join("scene.toml")).unwrap();
+        let text = format!("{text}\n[materials.textured]\ntype = \"diffuse\"\nalbedo_texture = \"tex.png\"\n");
+        std::fs::write(dir.join("scene.toml"), text).unwrap();
+        for f in std::fs::read_dir(&dir).unwrap() {
+            std::fs::set_permissions(f.unwrap().path(), std::fs::Permissions::from_mode(0o644)).unwrap();
+        }
+        std::fs::set_permissions(&dir, std::fs::Permissions::from_mode(0o777)).unwrap();
+        std::fs::set_permissions(dir.join(victim), std::fs::Permissions::from_mode(0o000)).unwrap();
+        let out = dir.join("out.exr");
+        let scene_file = dir.join("scene.toml");
+        let args =
+            ["render", scene_file.to_str().unwrap(), "-o", out.to_str().unwrap(), "--size", "16x9", "--spp", "1"];
+        let mut cmd = if root {
+            let mut c = Command::new(setpriv);
+            c.args(["--reuid=65534", "--regid=65534", "--clear-groups", BIN]);
+            c
+        } else {
+            Command::new(BIN)
+        };
+        let o = cmd.args(args).stdin(Stdio::null()).output().unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{victim}: {err}");
+        assert!(err.contains(victim) && err.contains("ermission denied"), "{victim}: {err}");
+        assert!(!out.exists() && !out.with_extension("png").exists(), "{victim}: an output was written");
+    }
+    let _ = std::fs::remove_dir_all(&d);
+}
