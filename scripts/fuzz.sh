@@ -14,6 +14,8 @@ SECONDS_EACH=${FUZZ_SECONDS:-180}
 MEMORY_MB=${FUZZ_MEMORY_MB:-2048}
 OUT=${FUZZ_OUT:-target/fuzz}
 LEDGER=fuzz/campaigns.tsv
+# The commit the harness is built from, for the record (later commits do not change the binary).
+COMMIT=$(git rev-parse --short HEAD)
 if ! cargo afl --version >/dev/null 2>&1; then
     echo "Installing cargo-afl (cargo install cargo-afl)"
     cargo install --locked cargo-afl
@@ -43,13 +45,15 @@ for t in $TARGETS; do
     wall=$(awk -F' *: *' '$1=="run_time"{print $2}' "$stats")
     # Keep what found new coverage: the corpus and AFL++'s queue minimized together to the
     # inputs that each add an edge (afl-cmin), by content hash so that reruns do not repeat one;
-    # and every crash and hang, for tests/fuzz_corpus.rs to replay.
+    # and every crash and hang, for tests/fuzz_corpus.rs to replay. The target's kept inputs are
+    # replaced by the minimized set, which covers them (their coverage is the queue's start).
     rm -rf "$OUT/$t/all" "$OUT/$t/min"
     mkdir -p "$OUT/$t/all"
     cp "$OUT/$t"/default/queue/id:* "$OUT/$t/all/" 2>/dev/null || true
     cargo afl cmin -m "$MEMORY_MB" -t 2000 -i "$OUT/$t/all" -o "$OUT/$t/min" -- "$BIN" "$t" > "$OUT/$t.cmin.log" 2>&1 ||
         { tail -20 "$OUT/$t.cmin.log"; exit 1; }
     kept=$(ls "$OUT/$t/min" | wc -l)
+    rm -f fuzz/corpus/"$t"/q_*
     for f in "$OUT/$t"/min/*; do
         [ -f "$f" ] || continue
         h=$(sha256sum "$f" | cut -c1-16)
@@ -57,7 +61,7 @@ for t in $TARGETS; do
     done
     printf '%-16s %12s %10s %8s %6s %6s\n' "$t" "$execs" "$rate" "$crashes" "$hangs" "$kept" >> "$OUT/summary.txt"
     [ -f "$LEDGER" ] || printf 'target\tcommit\tseconds\texecutions\tcrashes\thangs\n' > "$LEDGER"
-    printf '%s\t%s\t%s\t%s\t%s\t%s\n' "$t" "$(git rev-parse --short HEAD)" "$wall" "$execs" "$crashes" "$hangs" >> "$LEDGER"
+    printf '%s\t%s\t%s\t%s\t%s\t%s\n' "$t" "$COMMIT" "$wall" "$execs" "$crashes" "$hangs" >> "$LEDGER"
     for kind in crashes hangs; do
         for f in "$OUT/$t"/default/$kind/id:*; do
             [ -f "$f" ] || continue
