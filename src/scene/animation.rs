@@ -247,6 +247,27 @@ fn check_order(ctx: &Ctx<'_>, what: &str, frames: &[(f64, Range<usize>)]) -> Res
     Ok(())
 }
 
+/// The keys with their frames (`frame` reads a key's), each checked ([`key_frame`]) and in
+/// increasing order ([`check_order`]).
+fn checked_keys<K>(
+    ctx: &Ctx<'_>,
+    what: &str,
+    keys: Vec<Spanned<K>>,
+    frame: impl Fn(&K) -> &Option<Spanned<f64>>,
+) -> Result<Vec<(f64, K)>, SceneError> {
+    let mut checked = Vec::with_capacity(keys.len());
+    let mut order = Vec::with_capacity(keys.len());
+    for k in keys {
+        let at = k.span();
+        let k = k.into_inner();
+        let f = key_frame(ctx, what, frame(&k), &at)?;
+        order.push((f, frame(&k).as_ref().map_or(at.clone(), |s| s.span())));
+        checked.push((f, k));
+    }
+    check_order(ctx, what, &order)?;
+    Ok(checked)
+}
+
 /// A track of the keys that set one field (`get` reads it, `check` says why a value is unusable),
 /// or `None` when no key sets it.
 fn track<K, T: Copy>(
@@ -306,16 +327,7 @@ pub(super) fn camera_motion(
 ) -> Result<CameraMotion, SceneError> {
     let what = format!("camera '{}'", cam.name);
     let interpolation = parse_interpolation(&c.interpolation, ctx)?;
-    let mut checked = Vec::with_capacity(keys.len());
-    let mut order = Vec::with_capacity(keys.len());
-    for k in keys {
-        let at = k.span();
-        let k = k.into_inner();
-        let f = key_frame(ctx, &what, &k.frame, &at)?;
-        order.push((f, k.frame.as_ref().map_or(at.clone(), |s| s.span())));
-        checked.push((f, k));
-    }
-    check_order(ctx, &what, &order)?;
+    let checked = checked_keys(ctx, &what, keys, |k| &k.frame)?;
     let ty = cam.camera.type_name();
     // Fields a camera type does not have are refused where a key writes them.
     let refuse = |field: &str, written: Option<Range<usize>>| -> Result<(), SceneError> {
@@ -460,16 +472,7 @@ pub(super) fn mesh_motion(
         );
     }
     let interpolation = parse_interpolation(interpolation, ctx)?;
-    let mut checked = Vec::with_capacity(keys.len());
-    let mut order = Vec::with_capacity(keys.len());
-    for k in keys {
-        let at = k.span();
-        let k = k.into_inner();
-        let f = key_frame(ctx, &what, &k.frame, &at)?;
-        order.push((f, k.frame.as_ref().map_or(at.clone(), |s| s.span())));
-        checked.push((f, k));
-    }
-    check_order(ctx, &what, &order)?;
+    let checked = checked_keys(ctx, &what, keys, |k| &k.frame)?;
     let (t0, r0, s0) = still;
     let still_track = |v: Vec3| Track::new(vec![(checked[0].0, v)], interpolation);
     let translate =
