@@ -18,6 +18,10 @@
 //!   an any-hit traversal that skips triangles whose class passes for the ray's origin and stops
 //!   at the first blocking hit.
 //!
+//! * **Shots.** Built for a shot whose meshes move ([`BvhEngine::for_shot`]), the still meshes
+//!   and the moving ones get a tree each; a closest hit searches the second only up to the
+//!   first's hit, and [`BvhEngine::repose`] rebuilds the second alone.
+//!
 //! Traversal is bound by memory latency: fewer, fuller leaves mean fewer dependent loads per ray.
 
 #![deny(unsafe_code)]
@@ -30,7 +34,9 @@ use obvhs::bvh2::Bvh2;
 use obvhs::bvh2::builder::build_bvh2_from_tris;
 use obvhs::triangle::Triangle;
 
-use super::{ALL_CLASSES, AccelError, BuildStats, MeshInput, RayEngine, prepare, ray_is_valid, triangle_normal};
+use super::{
+    ALL_CLASSES, AccelError, BuildStats, MeshInput, Prepared, RayEngine, prepare, ray_is_valid, triangle_normal,
+};
 use crate::core::ray::{Hit, Ray};
 use crate::core::visibility::{PrimClass, blocking_mask};
 
@@ -646,27 +652,21 @@ fn tri_uv(tri: &PackedTri, ray: &TravRay) -> (f32, f32) {
     (r.dot(Vec3A::from(tri.e2)) / den, r.dot(Vec3A::from(tri.e1)) / den)
 }
 
-/// Closest-hit and occlusion queries over one CWBVH.
-pub struct BvhEngine {
-    /// `None` for a scene without triangles.
-    bvh: Option<Bvh8>,
+/// One tree and the triangles it holds.
+struct Part {
+    bvh: Bvh8,
     /// Triangles in BVH primitive order, four to a block.
     blocks: Vec<TriBlock>,
     ids: Vec<TriId>,
-    stats: BuildStats,
 }
 
-impl BvhEngine {
-    /// Build with obvhs' medium preset (single-threaded).
-    pub fn new(meshes: &[MeshInput]) -> Result<BvhEngine, AccelError> {
-        BvhEngine::with_params(meshes, BvhBuildParams::medium_build())
-    }
-
-    /// Build with explicit obvhs build parameters.
-    pub fn with_params(meshes: &[MeshInput], params: BvhBuildParams) -> Result<BvhEngine, AccelError> {
-        let start = Instant::now();
-        let prepared = prepare(meshes)?;
+impl Part {
+    /// The tree over the kept triangles of `meshes` (ids are their indices); `None` without any.
+    fn build(meshes: &[MeshInput], prepared: &Prepared, params: BvhBuildParams) -> Option<Part> {
         let n = prepared.triangles;
+        if n == 0 {
+            return None;
+        }
         let mut input = Vec::with_capacity(n);
         let mut packed = Vec::with_capacity(n);
         let mut ids = Vec::with_capacity(n);
@@ -680,52 +680,118 @@ impl BvhEngine {
                 ids.push(TriId { geom: geom as u32, prim: t });
             }
         }
-        let (bvh, blocks, ids) = if n == 0 {
-            (None, Vec::new(), Vec::new())
-        } else {
-            // Leaves of one triangle: our collapse decides leaves by its own SAH (see `sah_leaves`).
-            let params = BvhBuildParams { max_prims_per_leaf: 1, ..params };
-            let bvh2 = build_bvh2_from_tris(&input, params, &mut Duration::default());
-            let (bvh, slots) = Bvh8::new(&bvh2);
-            let mut blocks = vec![TriBlock::default(); slots.len() / 4];
-            let mut ids2 = vec![TriId { geom: 0, prim: 0 }; slots.len()];
-            for (k, &i) in slots.iter().enumerate() {
-                if i != u32::MAX {
-                    let tri = i as usize;
-                    blocks[k / 4].set(k % 4, &packed[tri]);
-                    ids2[k] = ids[tri];
-                }
+        // Leaves of one triangle: our collapse decides leaves by its own SAH (see `sah_leaves`).
+        let params = BvhBuildParams { max_prims_per_leaf: 1, ..params };
+        let bvh2 = build_bvh2_from_tris(&input, params, &mut Duration::default());
+        let (bvh, slots) = Bvh8::new(&bvh2);
+        let mut blocks = vec![TriBlock::default(); slots.len() / 4];
+        let mut ids2 = vec![TriId { geom: 0, prim: 0 }; slots.len()];
+        for (k, &i) in slots.iter().enumerate() {
+            if i != u32::MAX {
+                let tri = i as usize;
+                blocks[k / 4].set(k % 4, &packed[tri]);
+                ids2[k] = ids[tri];
             }
-            (Some(bvh), blocks, ids2)
+        }
+        Some(Part { bvh, blocks, ids: ids2 })
+    }
+
+    fn bytes(&self) -> usize {
+        self.bvh.nodes.capacity() * size_of::<Node8>()
+            + self.blocks.capacity() * size_of::<TriBlock>()
+            + self.ids.capacity() * size_of::<TriId>()
+    }
+
+    /// Runs `f` with a traversal stack deep enough for this tree.
+    #[inline(always)]
+    fn with_stack<T>(&self, f: impl FnOnce(&mut [Entry]) -> T) -> T {
+        if self.bvh.stack_need <= INLINE_STACK {
+            f(&mut [Entry::default(); INLINE_STACK])
+        } else {
+            f(&mut vec![Entry::default(); self.bvh.stack_need])
+        }
+    }
+}
+
+/// `meshes` with the ones `keep` refuses left empty (their ids kept).
+fn only<'a>(meshes: &[MeshInput<'a>], keep: impl Fn(usize) -> bool) -> Vec<MeshInput<'a>> {
+    let mut out = meshes.to_vec();
+    for (i, m) in out.iter_mut().enumerate() {
+        if !keep(i) {
+            m.positions = &[];
+            m.indices = &[];
+        }
+    }
+    out
+}
+
+/// Closest-hit and occlusion queries over a CWBVH, or, for a shot whose meshes move, over two:
+/// one of the still meshes, built once, and one of the moving meshes, rebuilt by
+/// [`BvhEngine::repose`].
+pub struct BvhEngine {
+    /// The still meshes' tree (every mesh's, when none moves), then the moving meshes' tree;
+    /// `None` for a part without triangles.
+    parts: [Option<Part>; 2],
+    /// The ids of the meshes in the second part.
+    moving: Vec<usize>,
+    params: BvhBuildParams,
+    stats: BuildStats,
+}
+
+impl BvhEngine {
+    /// Build with obvhs' medium preset (single-threaded).
+    pub fn new(meshes: &[MeshInput]) -> Result<BvhEngine, AccelError> {
+        BvhEngine::with_params(meshes, BvhBuildParams::medium_build())
+    }
+
+    /// Build with explicit obvhs build parameters.
+    pub fn with_params(meshes: &[MeshInput], params: BvhBuildParams) -> Result<BvhEngine, AccelError> {
+        BvhEngine::for_shot(meshes, params, &[])
+    }
+
+    /// Build for a shot in which the meshes `moving` (ids into `meshes`) move between frames:
+    /// their triangles go in a tree of their own, which [`BvhEngine::repose`] rebuilds while
+    /// the still meshes' tree stays. With none moving this is [`BvhEngine::with_params`]. The
+    /// layout depends only on `moving`, so a frame rendered alone and the same frame reposed
+    /// inside a range trace the same trees.
+    pub fn for_shot(meshes: &[MeshInput], params: BvhBuildParams, moving: &[usize]) -> Result<BvhEngine, AccelError> {
+        let start = Instant::now();
+        let prepared = prepare(meshes)?;
+        let parts = if moving.is_empty() {
+            [Part::build(meshes, &prepared, params), None]
+        } else {
+            let still = only(meshes, |i| !moving.contains(&i));
+            let moved = only(meshes, |i| moving.contains(&i));
+            [Part::build(&still, &prepare(&still)?, params), Part::build(&moved, &prepare(&moved)?, params)]
         };
-        let bytes = bvh.as_ref().map_or(0, |b| b.nodes.capacity() * size_of::<Node8>())
-            + blocks.capacity() * size_of::<TriBlock>()
-            + ids.capacity() * size_of::<TriId>();
         let stats = BuildStats {
-            triangles: n,
+            triangles: prepared.triangles,
             degenerate_skipped: prepared.degenerate,
             duplicates_skipped: prepared.duplicates,
             build_seconds: start.elapsed().as_secs_f64(),
-            bytes,
+            bytes: parts.iter().flatten().map(Part::bytes).sum(),
         };
-        Ok(BvhEngine { bvh, blocks, ids, stats })
+        Ok(BvhEngine { parts, moving: moving.to_vec(), params, stats })
+    }
+
+    /// Pose the moving meshes (those [`BvhEngine::for_shot`] named) as `meshes` holds them now
+    /// (`meshes` is the build's list, the others unchanged): their tree is built again, the
+    /// still meshes' tree kept. Returns the seconds it took.
+    pub fn repose(&mut self, meshes: &[MeshInput]) -> Result<f64, AccelError> {
+        let start = Instant::now();
+        if self.moving.is_empty() {
+            return Ok(0.0);
+        }
+        let moved = only(meshes, |i| self.moving.contains(&i));
+        let prepared = prepare(&moved)?;
+        self.parts[1] = Part::build(&moved, &prepared, self.params);
+        self.stats.bytes = self.parts.iter().flatten().map(Part::bytes).sum();
+        Ok(start.elapsed().as_secs_f64())
     }
 
     /// What the build produced.
     pub fn build_stats(&self) -> BuildStats {
         self.stats
-    }
-}
-
-impl BvhEngine {
-    /// Runs `f` with a traversal stack deep enough for this tree.
-    #[inline(always)]
-    fn with_stack<T>(&self, bvh: &Bvh8, f: impl FnOnce(&mut [Entry]) -> T) -> T {
-        if bvh.stack_need <= INLINE_STACK {
-            f(&mut [Entry::default(); INLINE_STACK])
-        } else {
-            f(&mut vec![Entry::default(); bvh.stack_need])
-        }
     }
 }
 
@@ -735,29 +801,36 @@ impl RayEngine for BvhEngine {
     }
 
     fn intersect_among(&self, ray: &Ray, classes: u32) -> Option<Hit> {
-        let bvh = self.bvh.as_ref()?;
-        if classes & ALL_CLASSES == 0 || !ray_is_valid(ray) {
+        if classes & ALL_CLASSES == 0 || !ray_is_valid(ray) || self.parts.iter().all(Option::is_none) {
             return None;
         }
         let r = TravRay::new(ray);
-        let (best, t) = self.with_stack(bvh, |stack| closest(&bvh.nodes, &self.blocks, &r, ray.tfar, classes, stack));
-        if best == u32::MAX {
-            return None;
+        let mut tfar = ray.tfar;
+        let mut found: Option<(&Part, u32)> = None;
+        // The moving part searches only up to the still part's hit; a tie goes to the moving part.
+        for part in self.parts.iter().flatten() {
+            let (best, t) = part.with_stack(|stack| closest(&part.bvh.nodes, &part.blocks, &r, tfar, classes, stack));
+            if best != u32::MAX {
+                (found, tfar) = (Some((part, best)), t);
+            }
         }
-        let tri = &self.blocks[best as usize / 4].get(best as usize % 4);
-        let id = self.ids[best as usize];
+        let (part, best) = found?;
+        let tri = &part.blocks[best as usize / 4].get(best as usize % 4);
+        let id = part.ids[best as usize];
         let (u, v) = tri_uv(tri, &r);
-        Some(Hit { geom_id: id.geom, prim_id: id.prim, t, u, v, ng: Vec3::from(tri.ng()) })
+        Some(Hit { geom_id: id.geom, prim_id: id.prim, t: tfar, u, v, ng: Vec3::from(tri.ng()) })
     }
 
     fn occluded(&self, ray: &Ray, origin: PrimClass) -> bool {
-        let Some(bvh) = self.bvh.as_ref() else { return false };
         let blocking = blocking_mask(origin);
         if blocking == 0 || !ray_is_valid(ray) {
             return false;
         }
         let r = TravRay::new(ray);
-        self.with_stack(bvh, |stack| any_hit(&bvh.nodes, &self.blocks, &r, ray.tfar, blocking, stack))
+        self.parts
+            .iter()
+            .flatten()
+            .any(|part| part.with_stack(|stack| any_hit(&part.bvh.nodes, &part.blocks, &r, ray.tfar, blocking, stack)))
     }
 }
 

@@ -17,7 +17,7 @@ pub mod dispatch;
 pub mod embree;
 
 pub use bvh::BvhEngine;
-pub use dispatch::{EngineFn, with_engine};
+pub use dispatch::{Engine, EngineFn, with_engine};
 pub use embree::{BuildQuality, EmbreeEngine, EmbreeIsa, EmbreeOptions, OcclusionMode};
 
 use std::collections::HashSet;

@@ -8,7 +8,7 @@ use std::time::Duration;
 use anyhow::Result;
 use clap::Args;
 
-use crate::accel::{self, AccelKind};
+use crate::accel::{self, AccelKind, Engine};
 use crate::cli::args::*;
 use crate::cli::frames::frame_path;
 use crate::cli::memory::check_frame_memory;
@@ -339,9 +339,12 @@ pub(crate) fn run(a: RenderArgs) -> Result<Outcome> {
         tables,
         setup: Setup { lighting, region, passes, write_passes, adaptive, denoiser: denoiser.as_ref() },
         map: map.as_ref(),
+        pool: accel::thread_pool(a.common.threads)?,
     };
     let Some(frames) = frames else {
-        return render_frame(&a, &scene, &still, &a.output, None);
+        let inputs = scene.engine_inputs(lighting);
+        let engine = still.pool.install(|| Engine::build(a.common.accel, &inputs, &[]))?;
+        return render_frame(&a, &scene, &still, &a.output, None, &engine);
     };
     // A shot: every frame's outputs are checked before the first is rendered.
     let jobs: Vec<(i64, PathBuf)> =
@@ -352,6 +355,12 @@ pub(crate) fn run(a: RenderArgs) -> Result<Outcome> {
     }
     let base_seed = scene.settings.seed;
     let started = std::time::Instant::now();
+    // One engine for the shot, built at the first frame rendered: a moving camera needs nothing
+    // rebuilt, moving meshes only their own trees (the layout is the same for a frame alone).
+    let mut moving: Vec<usize> = scene.animation.meshes.iter().map(|m| m.mesh).collect();
+    moving.sort_unstable();
+    moving.dedup();
+    let mut engine: Option<Engine> = None;
     let (mut rendered, mut skipped) = (0usize, 0usize);
     for (i, (f, out)) in jobs.iter().enumerate() {
         if a.skip_existing && frame_is_complete(out) {
@@ -367,7 +376,21 @@ pub(crate) fn run(a: RenderArgs) -> Result<Outcome> {
             say!("lightdepth: frame {f} ({} of {}): rendering {}", i + 1, jobs.len(), out.display());
         }
         crate::core::console::set_context(Some(format!("frame {f}")));
-        let outcome = render_frame(&a, &scene, &still, out, Some(*f));
+        let inputs = scene.engine_inputs(lighting);
+        let built = match engine.as_mut() {
+            None => engine.insert(still.pool.install(|| Engine::build(a.common.accel, &inputs, &moving))?),
+            Some(e) => {
+                if !moving.is_empty() {
+                    let secs = still.pool.install(|| e.repose(&inputs))?;
+                    if !a.common.quiet {
+                        say!("lightdepth: {} moving meshes reposed in {:.3} s", moving.len(), secs);
+                    }
+                }
+                e
+            }
+        };
+        drop(inputs);
+        let outcome = render_frame(&a, &scene, &still, out, Some(*f), built);
         crate::core::console::set_context(None);
         let outcome = outcome?;
         rendered += 1;
@@ -411,6 +434,8 @@ struct Frame<'d> {
     setup: Setup<'d>,
     tables: crate::method::integrator::RoomTables,
     map: Option<&'d LightDepthMap>,
+    /// The pool every ray query runs in.
+    pool: rayon::ThreadPool,
 }
 
 /// The frames `--frame` and `--frames` name, or the first of an animated scene's shot when
@@ -475,6 +500,7 @@ fn render_frame(
     shared: &Frame<'_>,
     output: &Path,
     frame: Option<i64>,
+    engine: &Engine,
 ) -> Result<Outcome> {
     let Setup { lighting, region, passes, write_passes, adaptive, denoiser } = shared.setup;
     let map = shared.map;
@@ -533,8 +559,6 @@ fn render_frame(
         },
         _ => None,
     };
-    let inputs = scene.engine_inputs(lighting);
-    let pool = accel::thread_pool(a.common.threads)?;
     let outputs = Outputs {
         args: a,
         output,
@@ -566,7 +590,7 @@ fn render_frame(
         checkpoints,
         tables: Some(shared.tables.clone()),
     };
-    let outcome = pool.install(|| accel::with_engine(a.common.accel, &inputs, job))?;
+    let outcome = shared.pool.install(|| engine.run(job));
     print_summary(&outcome, a.common.quiet);
     if let Some(o) = nothing_to_keep(&outcome, output)? {
         return Ok(o);

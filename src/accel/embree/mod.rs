@@ -15,6 +15,8 @@
 //! geometry masks — [`OcclusionMode`] picks one at build time; both give the same answers.
 //! Every geometry's mask is `1 << class` in both modes, so closest-hit queries can leave classes
 //! out with a ray mask ([`RayEngine::intersect_among`]; the plate behind synthetic objects).
+//! For a shot whose meshes move the scene is Embree's two-level one, and
+//! [`EmbreeEngine::repose`] rewrites the moving meshes' vertices and rebuilds their trees only.
 
 #![allow(unsafe_code)]
 
@@ -25,7 +27,7 @@ use std::time::Instant;
 
 use glam::Vec3;
 
-use super::{ALL_CLASSES, AccelError, BuildStats, MeshInput, RayEngine, prepare, ray_is_valid};
+use super::{ALL_CLASSES, AccelError, BuildStats, MeshInput, PreparedMesh, RayEngine, prepare, ray_is_valid};
 use crate::core::ray::{Hit, Ray};
 use crate::core::visibility::{PrimClass, blocking_mask, blocks};
 
@@ -358,10 +360,46 @@ struct GeomData {
     /// xyz triples plus 16 bytes of padding: Embree may load 16 bytes from the last vertex.
     vertices: Vec<f32>,
     /// Every input triangle, flattened, so Embree's primID is the input triangle index (no
-    /// lookup, no cache miss on hits). Skipped (degenerate) triangles are collapsed to a point,
-    /// `[i0, i0, i0]`: both edges and the normal are exactly zero, so Embree's intersector
-    /// (`den != 0`) can never report them.
+    /// lookup, no cache miss on hits). Skipped (degenerate or repeated) triangles name the
+    /// vertex one past the last, `[n, n, n]`: Embree leaves a triangle with an index out of
+    /// range out of its BVH, so it is never tested (the padding makes even a read of it safe).
+    /// A collapsed `[i0, i0, i0]` would be in the tree as a point, and a two-level build
+    /// asserts on a group of refs that are all one point (the poles of a UV sphere).
     indices: Vec<u32>,
+}
+
+/// Embree's name for `q`.
+fn build_quality(q: BuildQuality) -> sys::RTCBuildQuality {
+    match q {
+        BuildQuality::Low => sys::RTC_BUILD_QUALITY_LOW,
+        BuildQuality::Medium => sys::RTC_BUILD_QUALITY_MEDIUM,
+        BuildQuality::High => sys::RTC_BUILD_QUALITY_HIGH,
+    }
+}
+
+impl GeomData {
+    /// The buffers of `mesh` with the triangles `prep` keeps; `None` when it keeps none.
+    fn of(mesh: &MeshInput, prep: &PreparedMesh) -> Option<GeomData> {
+        if prep.kept.is_empty() {
+            return None;
+        }
+        let mut vertices = Vec::with_capacity(mesh.positions.len() * 3 + 4);
+        for p in mesh.positions {
+            vertices.extend_from_slice(&[p.x, p.y, p.z]);
+        }
+        vertices.extend_from_slice(&[0.0; 4]);
+        let mut indices = Vec::with_capacity(mesh.indices.len() * 3);
+        let mut kept = prep.kept.iter().peekable();
+        for (t, tri) in mesh.indices.iter().enumerate() {
+            if kept.peek() == Some(&&(t as u32)) {
+                kept.next();
+                indices.extend_from_slice(tri);
+            } else {
+                indices.extend_from_slice(&[mesh.positions.len() as u32; 3]);
+            }
+        }
+        Some(GeomData { vertices, indices })
+    }
 }
 
 /// Does the visibility table let a shadow ray leaving a point of class `origin` (as an integer)
@@ -407,11 +445,15 @@ pub struct EmbreeEngine {
     packet16: bool,
     mode: OcclusionMode,
     stats: BuildStats,
+    options: EmbreeOptions,
+    /// The ids of the meshes [`EmbreeEngine::repose`] moves; empty for a still engine.
+    moving: Vec<usize>,
     // Declared last: dropped after the scene is released (see Drop).
     device: Device,
 }
 
-// SAFETY: after commit the scene is immutable; Embree documents rtcIntersect1/rtcOccluded1 on a
+// SAFETY: after commit the scene changes only in `repose`, which takes `&mut self`, so while it
+// is shared it is immutable; Embree documents rtcIntersect1/rtcOccluded1 on a
 // committed scene as thread-safe when each call has its own context and ray, which every query
 // here makes on its stack. The owned buffers are only read.
 unsafe impl Send for EmbreeEngine {}
@@ -427,6 +469,21 @@ impl EmbreeEngine {
 
     /// Build with explicit options.
     pub fn with_options(meshes: &[MeshInput], options: EmbreeOptions) -> Result<EmbreeEngine, AccelError> {
+        EmbreeEngine::for_shot(meshes, options, &[])
+    }
+
+    /// Build for a shot in which the meshes `moving` (ids into `meshes`) move between frames.
+    /// With none, this is [`EmbreeEngine::with_options`]. Otherwise the scene is Embree's
+    /// two-level one (scene build quality low, `RTC_SCENE_FLAG_DYNAMIC`): every mesh has a BVH of
+    /// its own, built at `options.quality`, under a top-level BVH over their boxes, so that
+    /// [`EmbreeEngine::repose`] rebuilds only the moving meshes' trees and the top one. The
+    /// layout depends only on `moving`, so a frame rendered alone and the same frame reposed
+    /// inside a range trace the same trees.
+    pub fn for_shot(
+        meshes: &[MeshInput],
+        options: EmbreeOptions,
+        moving: &[usize],
+    ) -> Result<EmbreeEngine, AccelError> {
         let start = Instant::now();
         let prepared = prepare(meshes)?;
         let device = Device::new(&device_config(&options)?)?;
@@ -441,15 +498,17 @@ impl EmbreeEngine {
                 message: "rtcNewScene returned null".into(),
             });
         }
-        let quality = match options.quality {
-            BuildQuality::Low => sys::RTC_BUILD_QUALITY_LOW,
-            BuildQuality::Medium => sys::RTC_BUILD_QUALITY_MEDIUM,
-            BuildQuality::High => sys::RTC_BUILD_QUALITY_HIGH,
+        let quality = build_quality(options.quality);
+        let two_level = !moving.is_empty();
+        let (scene_quality, flags) = if two_level {
+            (sys::RTC_BUILD_QUALITY_LOW, api::scene_flags(options.occlusion) | sys::RTC_SCENE_FLAG_DYNAMIC)
+        } else {
+            (quality, api::scene_flags(options.occlusion))
         };
         // SAFETY: `scene` is a live scene.
         unsafe {
-            sys::rtcSetSceneBuildQuality(scene, quality);
-            sys::rtcSetSceneFlags(scene, api::scene_flags(options.occlusion));
+            sys::rtcSetSceneBuildQuality(scene, scene_quality);
+            sys::rtcSetSceneFlags(scene, flags);
         }
         // SAFETY: `device.raw` is a live device; the queries only read properties.
         let (masks_supported, packet16) = unsafe {
@@ -479,33 +538,18 @@ impl EmbreeEngine {
             packet16,
             mode: options.occlusion,
             stats: BuildStats::default(),
+            options,
+            moving: moving.to_vec(),
             device,
         };
         engine.device.check("creating the scene")?;
 
         for (id, (mesh, prep)) in meshes.iter().zip(&prepared.meshes).enumerate() {
-            if prep.kept.is_empty() {
-                engine.geoms.push(None);
-                continue;
+            let data = GeomData::of(mesh, prep);
+            if let Some(data) = &data {
+                engine.attach(id as u32, mesh, data, two_level.then_some(quality))?;
             }
-            let mut vertices = Vec::with_capacity(mesh.positions.len() * 3 + 4);
-            for p in mesh.positions {
-                vertices.extend_from_slice(&[p.x, p.y, p.z]);
-            }
-            vertices.extend_from_slice(&[0.0; 4]);
-            let mut indices = Vec::with_capacity(mesh.indices.len() * 3);
-            let mut kept = prep.kept.iter().peekable();
-            for (t, tri) in mesh.indices.iter().enumerate() {
-                if kept.peek() == Some(&&(t as u32)) {
-                    kept.next();
-                    indices.extend_from_slice(tri);
-                } else {
-                    indices.extend_from_slice(&[tri[0]; 3]);
-                }
-            }
-            let data = GeomData { vertices, indices };
-            engine.attach(id as u32, mesh, &data)?;
-            engine.geoms.push(Some(data));
+            engine.geoms.push(data);
         }
 
         // SAFETY: `engine.scene` is a live scene whose geometries' shared buffers are owned by
@@ -513,21 +557,79 @@ impl EmbreeEngine {
         unsafe { sys::rtcCommitScene(engine.scene) };
         engine.device.check("committing the scene")?;
 
-        let own: usize =
-            engine.geoms.iter().flatten().map(|g| (g.vertices.capacity() + g.indices.capacity()) * 4).sum();
-        let embree_bytes = engine.device.memory.current.load(Ordering::Relaxed).max(0) as usize;
         engine.stats = BuildStats {
             triangles: prepared.triangles,
             degenerate_skipped: prepared.degenerate,
             duplicates_skipped: prepared.duplicates,
             build_seconds: start.elapsed().as_secs_f64(),
-            bytes: embree_bytes + own,
+            bytes: engine.bytes(),
         };
         Ok(engine)
     }
 
-    /// Create, fill, commit and attach the triangle geometry of mesh `id`.
-    fn attach(&self, id: u32, mesh: &MeshInput, data: &GeomData) -> Result<(), AccelError> {
+    /// Bytes held now: Embree's allocations plus the geometry copies it reads.
+    fn bytes(&self) -> usize {
+        let own: usize = self.geoms.iter().flatten().map(|g| (g.vertices.capacity() + g.indices.capacity()) * 4).sum();
+        self.device.memory.current.load(Ordering::Relaxed).max(0) as usize + own
+    }
+
+    /// Pose the moving meshes (those [`EmbreeEngine::for_shot`] named) as `meshes` holds them
+    /// now; `meshes` is the build's list, the others unchanged. A mesh that keeps its vertex
+    /// count and its kept triangles (rigid motion nearly always does) has its vertices
+    /// rewritten in place; one whose kept triangles change (a sliver that rounds to zero area
+    /// in one pose and not in the next) gets a new geometry under the same id. Either way only
+    /// its own BVH is rebuilt, at the build quality, and the still meshes' trees are kept.
+    /// Returns the seconds it took.
+    pub fn repose(&mut self, meshes: &[MeshInput]) -> Result<f64, AccelError> {
+        let start = Instant::now();
+        let moved: Vec<MeshInput> = self.moving.iter().map(|&id| meshes[id]).collect();
+        let prepared = prepare(&moved)?;
+        let quality = build_quality(self.options.quality);
+        for (k, &id) in self.moving.iter().enumerate() {
+            let new = GeomData::of(&moved[k], &prepared.meshes[k]);
+            let during = || format!("moving mesh '{}'", moved[k].name);
+            match (self.geoms[id].as_mut(), new) {
+                (Some(old), Some(new)) if old.indices == new.indices && old.vertices.len() == new.vertices.len() => {
+                    old.vertices.copy_from_slice(&new.vertices);
+                    // SAFETY: `self.scene` is a live scene and `id` one of its attached
+                    // geometries (its mesh has triangles). No query runs while `&mut self` is
+                    // held; the shared vertex buffer is the same allocation, the same length.
+                    unsafe {
+                        let geom = sys::rtcGetGeometry(self.scene, id as u32);
+                        sys::rtcUpdateGeometryBuffer(geom, sys::RTC_BUFFER_TYPE_VERTEX, 0);
+                        sys::rtcCommitGeometry(geom);
+                    }
+                }
+                (old, new) => {
+                    if old.is_some() {
+                        // SAFETY: `id` is attached to the live scene; its buffers are freed
+                        // only below, after the scene has let go of the geometry.
+                        unsafe { sys::rtcDetachGeometry(self.scene, id as u32) };
+                    }
+                    if let Some(data) = &new {
+                        self.attach(id as u32, &moved[k], data, Some(quality))?;
+                    }
+                    self.geoms[id] = new;
+                }
+            }
+            self.device.check(&during())?;
+        }
+        // SAFETY: as in the build: the scene's shared buffers are owned by `self.geoms`.
+        unsafe { sys::rtcCommitScene(self.scene) };
+        self.device.check("committing the moved scene")?;
+        self.stats.bytes = self.bytes();
+        Ok(start.elapsed().as_secs_f64())
+    }
+
+    /// Create, fill, commit and attach the triangle geometry of mesh `id`; `quality`: its own
+    /// BVH's build quality in a two-level scene.
+    fn attach(
+        &self,
+        id: u32,
+        mesh: &MeshInput,
+        data: &GeomData,
+        quality: Option<sys::RTCBuildQuality>,
+    ) -> Result<(), AccelError> {
         let during = || format!("adding mesh '{}'", mesh.name);
         // SAFETY: `self.device.raw` is a live device.
         let geom = unsafe { sys::rtcNewGeometry(self.device.raw, sys::RTC_GEOMETRY_TYPE_TRIANGLE) };
@@ -573,6 +675,9 @@ impl EmbreeEngine {
             sys::rtcSetGeometryMask(geom, mesh.class.bit());
             if self.mode == OcclusionMode::Filter && mesh.class != PrimClass::Synthetic {
                 api::install_occlusion_filter(geom);
+            }
+            if let Some(q) = quality {
+                sys::rtcSetGeometryBuildQuality(geom, q);
             }
             sys::rtcCommitGeometry(geom);
             sys::rtcAttachGeometryByID(self.scene, geom, id);
