@@ -80,14 +80,23 @@ fn fixture() -> &'static Fixture {
             .iter()
             .map(|c| {
                 let truth = render(&scene, None, c, Lighting::Full, EST, TRUTH_SPP, 11).means();
-                let light_depth = render(&scene, Some(&map), c, Lighting::LightDepth, EST, RENDER_SPP, 3).means();
-                let directional = render(&scene, Some(&dir_map), c, Lighting::Directional, EST, RENDER_SPP, 3).means();
+                let light_depth =
+                    render(&scene, Some(&map), c, Lighting::LightDepth, EST, RENDER_SPP, render_seed()).means();
+                let directional =
+                    render(&scene, Some(&dir_map), c, Lighting::Directional, EST, RENDER_SPP, render_seed()).means();
                 let regions = regions(&scene.camera(Some(c)).unwrap().camera, &truth);
                 View { truth, light_depth, directional, regions }
             })
             .collect();
         Fixture { scene, map, views }
     })
+}
+
+/// The seed of the method's and the baseline's renders: 3, or `LIGHTDEPTH_SEED`. The bounds
+/// below are 1.5× the worst of seeds 3, 4 and 5, re-measured with
+/// `for s in 3 4 5; do LIGHTDEPTH_SEED=$s cargo test --release --test validation -- --nocapture; done`.
+fn render_seed() -> u64 {
+    std::env::var("LIGHTDEPTH_SEED").map_or(3, |s| s.parse().expect("LIGHTDEPTH_SEED: a number"))
 }
 
 fn render(
@@ -251,11 +260,10 @@ fn regions_are_populated() {
     }
 }
 
-/// Ground-truth noise, for the thresholds below: two truths with different seeds differ by
-/// relMSE 1.5e-2 over the frame (measured: all 1.48e-2, shadow 1.75e-2, mirror 2.82e-2, rest
-/// 1.36e-2), so each truth carries about half that, 7e-3 (1.4e-2 in the mirror). The light-depth
-/// and directional renders (128 spp) are less noisy than that where it matters: the errors
-/// measured below are dominated by the methods' bias, not by noise.
+/// Ground-truth noise, for the thresholds below: two truths with different seeds differ by a
+/// relMSE each truth carries about half of. The method's relMSE against the truth is of the
+/// same order: what is left of its error is mostly the truth's noise. Bounds: 1.5× the
+/// measured (`cargo test --release --test validation -- --nocapture` prints it).
 #[test]
 fn ground_truth_noise_is_small() {
     let f = fixture();
@@ -266,47 +274,34 @@ fn ground_truth_noise_is_small() {
         "truth vs truth: relMSE all {:.3e} shadow {:.3e} mirror {:.3e} rest {:.3e}",
         e.all.rel_mse, e.shadow.rel_mse, e.mirror.rel_mse, e.rest.rel_mse
     );
-    assert!(e.all.rel_mse < 0.025, "{}", e.all.rel_mse);
-    assert!(e.shadow.rel_mse < 0.03 && e.mirror.rel_mse < 0.05, "{} {}", e.shadow.rel_mse, e.mirror.rel_mse);
+    assert!(e.all.rel_mse < 0.024, "{}", e.all.rel_mse);
+    assert!(e.shadow.rel_mse < 0.026 && e.mirror.rel_mse < 0.038, "{} {}", e.shadow.rel_mse, e.mirror.rel_mse);
 }
 
-/// (a) The light-depth render is close to ground truth, from both cameras. Measured relMSE over
-/// the frame: 5.1e-2 from the capture point, 3.5e-2 from the displaced camera (directional:
-/// 0.79 and 0.52). Threshold 0.08; the truth's own noise is 7e-3 of that.
+/// (a) The light-depth render is close to ground truth over the frame, from both cameras. Bound:
+/// 1.5× the worst of seeds 3 to 5 ([`render_seed`] gives the command).
 #[test]
 fn light_depth_is_close_to_ground_truth() {
     let f = fixture();
     for (cam, v) in CAMERAS.iter().zip(&f.views) {
         let (ld, _) = report(cam, v);
-        assert!(ld.all.rel_mse < 0.08, "{cam}: light-depth relMSE {}", ld.all.rel_mse);
+        assert!(ld.all.rel_mse < 0.025, "{cam}: light-depth relMSE {}", ld.all.rel_mse);
     }
 }
 
 /// (b, c) Light-depth is clearly closer to ground truth than the directional baseline in the
 /// shadow on the support floor, in the mirror ball and in the rest of the frame, from the
-/// capture point and from the displaced camera.
-///
-/// Measured relMSE, light-depth vs directional (128 spp against a 512-spp truth):
-///
-/// | camera    | shadow          | mirror         | rest            |
-/// |-----------|-----------------|----------------|-----------------|
-/// | capture   | 0.300 vs 0.607  | 0.031 vs 11.1  | 0.027 vs 0.077  |
-/// | displaced | 0.182 vs 0.568  | 0.025 vs 2.19  | 0.021 vs 0.477  |
-///
-/// Light-depth is required to have at most 0.6× the baseline's error in the shadow, 0.05× in the
-/// mirror and 0.5× in the rest, and to stay under absolute bounds with margin over the measured
-/// values. (The table is of the facing patch model. With the surface model, light-depth
-/// measures 0.018 / 0.018 / 0.016 from the capture point and 0.013 / 0.018 / 0.014 displaced:
-/// see [`shadows_have_the_depth_of_the_truth`].)
+/// capture point and from the displaced camera: at most a fraction of the baseline's relMSE,
+/// and under an absolute bound. Both are 1.5× the worst of seeds 3 to 5 ([`render_seed`]).
 #[test]
 fn light_depth_beats_directional_in_every_region() {
     let f = fixture();
     for (cam, v) in CAMERAS.iter().zip(&f.views) {
         let (ld, dir) = report(cam, v);
         for (region, a, b, factor, bound) in [
-            ("shadow", ld.shadow, dir.shadow, 0.6, 0.4),
-            ("mirror", ld.mirror, dir.mirror, 0.05, 0.06),
-            ("rest", ld.rest, dir.rest, 0.5, 0.045),
+            ("shadow", ld.shadow, dir.shadow, 0.09, 0.027),
+            ("mirror", ld.mirror, dir.mirror, 0.02, 0.056),
+            ("rest", ld.rest, dir.rest, 0.19, 0.026),
         ] {
             assert!(
                 a.rel_mse < factor * b.rel_mse,
@@ -320,13 +315,10 @@ fn light_depth_beats_directional_in_every_region() {
 }
 
 /// (d) The support floor far from any object reproduces the capture: the render equals the
-/// plate pass (the captured radiance at each floor point) and matches ground truth.
-///
-/// Measured: relMSE against the plate 8.4e-4 (capture camera) and 2.2e-3 (displaced) — the
-/// control variate is exactly M where no shadow ray is blocked, and what remains is light from
-/// behind the balls and the pixel filter; against the truth 8.8e-3 and 9.2e-3, which is the
-/// plate's own error against the truth (8.6e-3, 7.4e-3: the truth's noise plus the map's); mean
-/// brightness within 1.2% of the truth's.
+/// plate pass (the captured radiance at each floor point: the control variate is exactly M where
+/// no shadow ray is blocked, and what remains is light from behind the balls and the pixel
+/// filter) and matches ground truth as closely as the plate does (the truth's noise plus the
+/// map's). Bounds: 1.5× the worst of seeds 3 to 5 ([`render_seed`]).
 #[test]
 fn far_support_floor_matches_the_capture() {
     let f = fixture();
@@ -345,10 +337,10 @@ fn far_support_floor_matches_the_capture() {
             vs_plate.mean_reference,
             vs_truth.mean_reference
         );
-        assert!(vs_plate.rel_mse < 5e-3, "{cam}: relMSE vs plate {}", vs_plate.rel_mse);
-        assert!(vs_truth.rel_mse < 0.02, "{cam}: relMSE vs truth {}", vs_truth.rel_mse);
+        assert!(vs_plate.rel_mse < 5e-4, "{cam}: relMSE vs plate {}", vs_plate.rel_mse);
+        assert!(vs_truth.rel_mse < 0.0146, "{cam}: relMSE vs truth {}", vs_truth.rel_mse);
         let bias = vs_truth.mean_test / vs_truth.mean_reference - 1.0;
-        assert!(bias.abs() < 0.03, "{cam}: far floor brightness off by {bias:+.3}");
+        assert!(bias.abs() < 0.009, "{cam}: far floor brightness off by {bias:+.4}");
     }
 }
 
@@ -495,13 +487,11 @@ fn e0_gives_the_lamp_its_share_of_the_irradiance() {
 
 /// The shadows of the CG objects on the support floor have the truth's depth: the surface patch
 /// model (`light_patches = "surface"`, emitter cosines from the modelled room) gives the lamp its
-/// share of E0, and the control variate is not clamped per sample. Measured (128 spp, mean of the
-/// shadow region against the truth's): 0.1034 vs 0.1000 from the capture point, 0.0653 vs 0.0655
-/// from the displaced camera, relMSE 0.018 and 0.013 in the shadow. The facing model
-/// (rendered here with the same unclamped estimator and guided light samples) gives 0.148
-/// and 0.099 (relMSE 0.27 and 0.16):
-/// shadows ~50% too light. This test requires the facing model to stay that far off, so that it
-/// shows what the surface model fixes.
+/// share of E0, and the control variate is not clamped per sample. Bounds on the shadow's mean
+/// against the truth's and on its relMSE: 1.5× the worst of seeds 3 to 5 ([`render_seed`]). The
+/// facing model (rendered here with the same unclamped estimator and guided light samples) leaves
+/// the shadows about 50% too light; this test requires it to stay that far off, so that it shows
+/// what the surface model fixes.
 #[test]
 fn shadows_have_the_depth_of_the_truth() {
     let f = fixture();
@@ -509,8 +499,8 @@ fn shadows_have_the_depth_of_the_truth() {
         let v = &f.views[ci];
         let (ld, _) = report(cam, v);
         let bias = ld.shadow.mean_test / ld.shadow.mean_reference - 1.0;
-        assert!(bias.abs() < 0.08, "{cam}: shadow mean {} vs truth {}", ld.shadow.mean_test, ld.shadow.mean_reference);
-        assert!(ld.shadow.rel_mse < 0.05, "{cam}: shadow relMSE {}", ld.shadow.rel_mse);
+        assert!(bias.abs() < 0.056, "{cam}: shadow mean {} vs truth {}", ld.shadow.mean_test, ld.shadow.mean_reference);
+        assert!(ld.shadow.rel_mse < 0.027, "{cam}: shadow relMSE {}", ld.shadow.rel_mse);
         let st = &f.scene.settings;
         let facing = Options {
             lighting: Lighting::LightDepth,
@@ -520,7 +510,7 @@ fn shadows_have_the_depth_of_the_truth() {
             emitter_cosines: false,
             ..Options::default()
         };
-        let s = Setup { spp: RENDER_SPP, size: FRAME, opts: facing, seed: 3, ..Setup::default() };
+        let s = Setup { spp: RENDER_SPP, size: FRAME, opts: facing, seed: render_seed(), ..Setup::default() };
         let c = &f.scene.camera(Some(cam)).unwrap().camera;
         let r = render_with_camera(&f.scene, Some(&f.map), &s, c, FilterSampler::gaussian(1.5)).means();
         let e = errors(&r, v);
@@ -539,7 +529,8 @@ fn shadows_have_the_depth_of_the_truth() {
 /// The same room with its walls, ceiling and lamp left out of the scene, as with a real capture
 /// where only the support floor is modelled: the map's lights then have no mesh to lie on, and
 /// the surface patch model takes their normals from the map's depth gradient. The shadows keep
-/// the truth's depth; the facing model (measured here too) leaves them ~50% too light.
+/// the truth's depth (the shadow's mean within 1.5× the worst deviation of seeds 3 to 5,
+/// [`render_seed`]); the facing model (measured here too) leaves them ~50% too light.
 #[test]
 fn unmodelled_walls_take_their_normals_from_the_depths() {
     let f = fixture();
@@ -559,7 +550,7 @@ fn unmodelled_walls_take_their_normals_from_the_depths() {
                 emitter_cosines: surface,
                 ..Options::default()
             };
-            let s = Setup { spp: RENDER_SPP, size: FRAME, opts, seed: 3, ..Setup::default() };
+            let s = Setup { spp: RENDER_SPP, size: FRAME, opts, seed: render_seed(), ..Setup::default() };
             let c = &scene.camera(Some(cam)).unwrap().camera;
             let r = render_with_camera(&scene, Some(&f.map), &s, c, FilterSampler::gaussian(1.5));
             assert_all_finite(&r, cam);
@@ -574,7 +565,7 @@ fn unmodelled_walls_take_their_normals_from_the_depths() {
             means[k] = e.shadow.mean_test / e.shadow.mean_reference;
         }
         assert!(
-            (means[0] - 1.0).abs() < 0.1,
+            (means[0] - 1.0).abs() < 0.04,
             "{cam}: shadow at {:.3} of the truth with depth-gradient normals",
             means[0]
         );
