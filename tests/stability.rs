@@ -1,33 +1,19 @@
 //! Numerical stability: for each hard case of `tests/render_hard_cases.rs` (camera at the map
 //! origin, shading points at light positions, zero / infinite / NaN depth pixels, a 1e6 HDR
 //! pixel, grazing rays, a scene 1e4 units from the origin) the render converges to its own
-//! high-spp reference as samples grow — relMSE at 4, 16 and 64 spp strictly decreasing, with a
-//! log-log slope near −1 (error ∝ 1/spp) — with no NaN or Inf in any pass and no firefly
-//! surviving at 64 spp (the largest pixel error bounded relative to the reference's largest
-//! pixel).
+//! high-spp reference as samples grow, with no NaN or Inf in any pass: relMSE at 4, 16 and 64 spp
+//! decreasing, its log-log slope steep enough, its value at 64 spp small enough, and no firefly at
+//! 64 spp (the largest pixel error against the reference's brightest pixel).
 //!
-//! The slope is −1 for independent samples; the sampler is Owen-scrambled Sobol, which converges
-//! faster on smooth pixels, so slopes between −1.0 and −1.35 are measured (printed by each test).
-//! Measured (relMSE at 4, 16, 64 spp; slope; max error at 64 spp / reference max):
+//! Each case has its own [`Bounds`], set from seeds 7, 8 and 9 of the ladder: the slope at 2/3 of
+//! the shallowest measured, relMSE at 64 spp and the firefly ratio at 1.5× the worst. Re-measure
+//! with `for s in 7 8 9; do LIGHTDEPTH_SEED=$s cargo test --release --test stability --
+//! --nocapture; done` (each case prints its figures). The sampler is Owen-scrambled Sobol, which
+//! converges faster than 1/spp on smooth pixels: slopes of −1.1 to −2.2 are measured.
 //!
-//! | case                 | relMSE 4 / 16 / 64         | slope | firefly ratio |
-//! |----------------------|----------------------------|-------|---------------|
-//! | camera at origin     | 3.9e-1 / 7.4e-2 / 9.1e-3   | −1.35 | 0.016         |
-//! | lights on the floor  | 9.8e-1 / 1.1e-1 / 2.7e-2   | −1.29 | 0.20          |
-//! | zero/inf/NaN depths  | 1.2e-1 / 2.7e-2 / 5.8e-3   | −1.08 | 0.007         |
-//! | 1e6 pixel            | 7.0e-2 / 8.4e-3 / 3.4e-3   | −1.09 | 0.66 (!)      |
-//! | grazing (c. variate) | 2.3e-2 / 1.2e-2 / 7.8e-4   | −1.21 | 0.008         |
-//! | 1e4 from the origin  | 1.1e-1 / 2.5e-2 / 6.8e-3   | −1.00 | 0.015         |
-//!
-//! Two cases fail and are ignored for the lead, each next to a passing variant:
-//! - the 1e6 pixel leaves fireflies: BSDF rays that hit the environment (or escape) are given
-//!   the *bilinear* map radiance (`radiance_point` / `radiance_dir`), which spreads the 1e6
-//!   pixel over its neighbours, while NEE samples and MIS weighs the *piecewise-constant* pixels.
-//!   Hits on the neighbours get MIS weight ~1 and radiance ~1e6/4: two 1024-spp references
-//!   differ by 364 on a pixel worth ~30–100, already with max_bounces = 1;
-//! - eq. 3 near a wall corner (the grazing camera sits 0.1 m from two walls): light samples are
-//!   drawn by the map's luminance as seen from the capture point, and a wall texel a few cm
-//!   from the floor point gets a weight up to 1600× E0, so eq. 3 does not settle by 64 spp.
+//! The 1e6 pixel, a near-point light carrying most of the map's power, is the noisiest: on one
+//! of the three seeds its relMSE rises from 16 to 64 spp (1.1e-3 to 2.0e-3) before it settles,
+//! so it is held to a lower error at 64 than at 4 spp and to its bounds, not to a slope.
 
 mod common;
 
@@ -49,18 +35,21 @@ struct Case {
     opts: Options,
 }
 
-/// The largest pixel error at 64 spp may be this fraction of the reference's brightest pixel.
-const FIREFLY: f64 = 0.3;
-/// The log-log slope of relMSE against spp must lie in this range. Steeper than −1 is normal:
-/// the sampler is Owen-scrambled Sobol, and with the control-variate support estimator (the
-/// default) walls and unshadowed floor are exact, leaving only the smooth integrands of the
-/// balls (measured −2.18 for the camera at the map origin). The reference is rendered with an
-/// independent seed, so a slope this steep is convergence, not correlation.
-const SLOPE: (f64, f64) = (-3.0, -0.8);
+/// What one case must meet (see the module's comment for how each was set).
+struct Bounds {
+    /// The log-log slope of relMSE against spp must be below this; `None`: relMSE at 64 spp
+    /// need only be below relMSE at 4 spp, not strictly decreasing.
+    slope: Option<f64>,
+    /// relMSE at 64 spp.
+    rel_mse_64: f64,
+    /// The largest pixel error at 64 spp as a fraction of the reference's brightest pixel;
+    /// `None`: not checked.
+    firefly: Option<f64>,
+}
 
 /// Convergence of one case, with the measured numbers printed for the record. Returns relMSE
 /// at the ladder's rungs.
-fn converges(case: Case, check_fireflies: bool) -> [f64; 3] {
+fn converges(case: Case, b: Bounds) -> [f64; 3] {
     let s = |spp: u32, seed: u64| Setup { spp, seed, opts: case.opts, ..Setup::default() };
     let reference = render_scene(&case.scene, Some(&case.map), &s(REFERENCE_SPP, 1001));
     assert_all_finite(&reference, case.name);
@@ -70,7 +59,7 @@ fn converges(case: Case, check_fireflies: bool) -> [f64; 3] {
     let mut errs = Vec::new();
     let mut max_err = 0.0;
     for spp in LADDER {
-        let r = render_scene(&case.scene, Some(&case.map), &s(spp, 7));
+        let r = render_scene(&case.scene, Some(&case.map), &s(spp, ladder_seed()));
         assert_all_finite(&r, case.name);
         let rgb: Vec<Vec3> = r.means().iter().map(|p| p.radiance).collect();
         let m = metrics(&rgb, &rref, &all);
@@ -92,14 +81,27 @@ fn converges(case: Case, check_fireflies: bool) -> [f64; 3] {
         errs[2],
         max_err / ref_max
     );
-    assert!(errs[0] > errs[1] && errs[1] > errs[2], "{}: relMSE not strictly decreasing: {errs:?}", case.name);
-    assert!(slope > SLOPE.0 && slope < SLOPE.1, "{}: log-log slope {slope} (relMSE {errs:?})", case.name);
-    assert!(
-        !check_fireflies || max_err < FIREFLY * ref_max,
-        "{}: firefly: max error {max_err} at 64 spp, reference max {ref_max}",
-        case.name
-    );
+    match b.slope {
+        Some(bound) => {
+            assert!(errs[0] > errs[1] && errs[1] > errs[2], "{}: relMSE not strictly decreasing: {errs:?}", case.name);
+            assert!(slope < bound, "{}: log-log slope {slope:.2}, not below {bound} (relMSE {errs:?})", case.name);
+        }
+        None => assert!(errs[2] < errs[0], "{}: relMSE at 64 spp not below 4 spp's: {errs:?}", case.name),
+    }
+    assert!(errs[2] < b.rel_mse_64, "{}: relMSE {:.3e} at 64 spp, over {}", case.name, errs[2], b.rel_mse_64);
+    if let Some(f) = b.firefly {
+        assert!(
+            max_err < f * ref_max,
+            "{}: firefly: max error {max_err} at 64 spp, over {f} of the reference's max {ref_max}",
+            case.name
+        );
+    }
     [errs[0], errs[1], errs[2]]
+}
+
+/// The seed of the ladder's renders: 7, or `LIGHTDEPTH_SEED` (to re-measure the bounds).
+fn ladder_seed() -> u64 {
+    std::env::var("LIGHTDEPTH_SEED").map_or(7, |s| s.parse().expect("LIGHTDEPTH_SEED: a number"))
 }
 
 const O: Vec3 = Vec3::new(0.0, 0.0, 1.5);
@@ -109,7 +111,7 @@ fn camera_at_the_map_origin() {
     let scene = scene(&(room("", Vec3::ZERO) + &camera(O, Vec3::new(1.0, 0.6, 0.9))));
     converges(
         Case { name: "camera at the map origin", scene, map: room_map(O, Vec3::ZERO, plain), opts: Options::default() },
-        true,
+        Bounds { slope: Some(-0.99), rel_mse_64: 1.6e-4, firefly: Some(0.006) },
     );
 }
 
@@ -129,7 +131,7 @@ fn shading_points_at_light_positions() {
             map: room_map(O, Vec3::ZERO, patch),
             opts: Options::default(),
         },
-        true,
+        Bounds { slope: Some(-0.53), rel_mse_64: 1.4e-2, firefly: Some(0.16) },
     );
 }
 
@@ -142,7 +144,10 @@ fn zero_infinite_and_nan_depth_pixels() {
         let z = degenerate_depth(i, O, d);
         (plain(O + d * box_depth(O, d)), z)
     });
-    converges(Case { name: "zero/inf/NaN depths", scene, map, opts: Options::default() }, true);
+    converges(
+        Case { name: "zero/inf/NaN depths", scene, map, opts: Options::default() },
+        Bounds { slope: Some(-0.72), rel_mse_64: 2.8e-3, firefly: Some(0.035) },
+    );
 }
 
 fn hdr_case() -> Case {
@@ -162,7 +167,7 @@ fn hdr_case() -> Case {
 /// Finite and converging (the firefly check is the test below).
 #[test]
 fn extreme_hdr_pixel() {
-    converges(hdr_case(), false);
+    converges(hdr_case(), Bounds { slope: None, rel_mse_64: 3.1e-3, firefly: None });
 }
 
 /// BSDF rays that MIS against light sampling see the same piecewise-constant pixels (they once
@@ -170,7 +175,7 @@ fn extreme_hdr_pixel() {
 /// weight of ~1: fireflies of ~4e5 per sample).
 #[test]
 fn extreme_hdr_pixel_leaves_no_fireflies() {
-    converges(hdr_case(), true);
+    converges(hdr_case(), Bounds { slope: None, rel_mse_64: 3.1e-3, firefly: Some(0.062) });
 }
 
 fn grazing_case(est: SupportEstimator) -> Case {
@@ -183,7 +188,10 @@ fn grazing_case(est: SupportEstimator) -> Case {
 /// variate (exactly M where nothing is blocked, so the floor's numerics are what is tested).
 #[test]
 fn grazing_rays_along_the_floor() {
-    converges(grazing_case(SupportEstimator::ControlVariate), true);
+    converges(
+        grazing_case(SupportEstimator::ControlVariate),
+        Bounds { slope: Some(-0.94), rel_mse_64: 8.6e-4, firefly: Some(0.0135) },
+    );
 }
 
 /// The same with eq. 3, whose samples weigh the light by `w/E0` unblocked as well as blocked.
@@ -192,8 +200,10 @@ fn grazing_rays_along_the_floor() {
 /// decreasing). With a table per tile of the floor it reads 1.22, 0.224, 0.050.
 #[test]
 fn grazing_rays_along_the_floor_eq3() {
-    let errs = converges(grazing_case(SupportEstimator::Eq3), true);
-    assert!(errs[2] < 0.5, "eq. 3 along the floor: relMSE {} at 64 spp", errs[2]);
+    converges(
+        grazing_case(SupportEstimator::Eq3),
+        Bounds { slope: Some(-0.73), rel_mse_64: 7.5e-2, firefly: Some(0.0135) },
+    );
 }
 
 #[test]
@@ -207,6 +217,6 @@ fn far_from_the_origin() {
             map: room_map(O, shift, plain),
             opts: Options::default(),
         },
-        true,
+        Bounds { slope: Some(-0.65), rel_mse_64: 5.6e-4, firefly: Some(0.011) },
     );
 }
