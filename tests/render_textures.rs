@@ -138,3 +138,38 @@ corners = [[-4.0, -6.0, -4.0], [-4.0, -6.0, 4.0], [4.0, -6.0, 4.0], [4.0, -6.0, 
         assert!(((*f - mean) / mean).abs().max_element() < 0.05, "irradiance factor {f} against the mean {mean}");
     }
 }
+
+/// A JPEG albedo texture (a phone photograph's format): 4×4 blocks of distinct colours, 16×16
+/// texels each, saved at quality 95. At the centre of each block the albedo pass is the block's
+/// colour as written (decoded from sRGB, not read back through a JPEG decoder), within JPEG's
+/// error; row 0 of the file is at the top of the card.
+#[test]
+fn a_jpeg_texture_shows_its_colours() {
+    let dir = std::env::temp_dir().join(format!("lightdepth-render-textures-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let colours: Vec<[u8; 3]> =
+        (0..16u8).map(|i| [30 + 13 * (i % 4), 40 + 13 * (i / 4), if i % 2 == 0 { 190 } else { 70 }]).collect();
+    let img = image::RgbImage::from_fn(64, 64, |x, y| image::Rgb(colours[(y / 16 * 4 + x / 16) as usize]));
+    let path = dir.join("blocks.jpg");
+    let mut file = std::io::BufWriter::new(std::fs::File::create(&path).unwrap());
+    image::codecs::jpeg::JpegEncoder::new_with_quality(&mut file, 95).encode_image(&img).unwrap();
+    drop(file);
+    let scene = scene(&quad_scene(&path));
+    let map = map_from_fn(64, 32, Vec3::ZERO, |_| (Vec3::ONE, f32::INFINITY));
+    let s = Setup { spp: 16, size: (N, N), filter: Some(FilterSampler::box_filter()), ..Setup::default() };
+    let r = render_scene(&scene, Some(&map), &s);
+    assert_all_finite(&r, "JPEG card");
+    let means = r.means();
+    let mut worst = 0.0f32;
+    for by in 0..4u32 {
+        for bx in 0..4u32 {
+            // The pixel at the block's centre: 8 pixels a block across the 32-pixel frame.
+            let (x, y) = (bx * 8 + 4, by * 8 + 4);
+            let want = Vec3::from_array(colours[(by * 4 + bx) as usize].map(|c| srgb_to_linear(c as f32 / 255.0)));
+            let got = means[(y * N + x) as usize].albedo;
+            worst = worst.max((got - want).abs().max_element());
+        }
+    }
+    println!("JPEG texture: worst block centre off by {worst:.4}");
+    assert!(worst < 0.01, "the JPEG card's albedo is {worst} off its blocks' colours");
+}
