@@ -5,7 +5,7 @@
 
 mod common;
 
-use common::hard_cases::{camera, degenerate_map, plain, room, room_map};
+use common::hard_cases::{box_depth, camera, degenerate_map, plain, room, room_map};
 use common::scene as scene_from;
 use common::*;
 use glam::Vec3;
@@ -17,11 +17,33 @@ fn camera_at_the_map_origin() {
     let map = room_map(o, Vec3::ZERO, plain);
     let r = render_scene(&scene, Some(&map), &Setup::default());
     assert_all_finite(&r, "camera at the map origin");
-    // The environment seen from the capture point is the map itself.
-    // Pixels that are wall only (horizontal normal; mixed wall/floor pixels average to nz > 0).
-    let env: Vec<_> = r.means().into_iter().filter(|p| p.alpha == 0.0 && p.normal.z.abs() < 1e-4).collect();
-    assert!(env.len() > 100, "{} wall pixels", env.len());
-    assert!(env.iter().all(|p| (p.radiance - p.plate).abs().max_element() < 1e-4));
+    // The environment seen from the capture point is the map itself: at each wall pixel,
+    // `plain` at the wall point the pixel centre looks at (computed here from the room's box,
+    // not read back from the film), where the 5×5 pixels around it (the filter's reach) see
+    // the same value (the grey wall; the window is too small in this view to have such pixels).
+    let (w, h) = Setup::default().size;
+    let cam = scene.camera(None).unwrap().camera.prepare(w as f32 / h as f32);
+    let seen = |x: i64, y: i64| {
+        let uv = glam::Vec2::new((x as f32 + 0.5) / w as f32, (y as f32 + 0.5) / h as f32);
+        let d = cam.generate_ray(uv, glam::Vec2::splat(0.5)).unwrap().dir;
+        plain(o + d * box_depth(o, d))
+    };
+    let means = r.means();
+    let (mut checked, mut window, mut worst) = (0, 0, 0.0f32);
+    for y in 2..h as i64 - 2 {
+        for x in 2..w as i64 - 2 {
+            let p = means[(y * w as i64 + x) as usize];
+            let want = seen(x, y);
+            let uniform = (-2..=2).all(|dy| (-2..=2).all(|dx| seen(x + dx, y + dy) == want));
+            if p.alpha == 0.0 && p.normal.z.abs() < 1e-4 && uniform {
+                checked += 1;
+                window += (want.x > 1.0) as usize;
+                worst = worst.max(((p.radiance - want) / want).abs().max_element());
+            }
+        }
+    }
+    assert!(checked > 100, "{checked} wall pixels ({window} in the window)");
+    assert!(worst < 1e-4, "a wall pixel is {worst} (relative) off the map's radiance there");
 }
 
 /// A ball just above a bright patch of floor: the lights of that patch lie on the support floor
