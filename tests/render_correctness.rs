@@ -349,17 +349,31 @@ fn regions_stitch_exactly() {
     }
 }
 
-/// Without synthetic meshes there is nothing to simulate: support pixels are exactly M(p̂) and
-/// no shadow ray is traced.
+/// Without synthetic meshes there is nothing to simulate: no shadow ray is traced, and the
+/// floor shows the map's floor colour, (0.2, 0.25, 0.3) as `room_map` wrote it (not the plate
+/// pass, which the integrator sets from the same look-up), wherever the filter's reach sees
+/// floor only.
 #[test]
 fn no_synthetic_objects_means_no_support_work() {
     let scene = scene(&format!("{ROOM}{FLOOR_CAMERA}"));
     let (map, _) = room_map(30.0);
     let r = render_scene(&scene, Some(&map), &Setup::default());
     assert_eq!(r.counters.shadow_rays, 0);
-    for p in r.means() {
-        assert!((p.radiance - p.plate).abs().max_element() <= 1e-6 * p.plate.max_element().max(1.0));
+    let (w, h) = Setup::default().size;
+    let means = r.means();
+    let floor = |x: u32, y: u32| means[(y * w + x) as usize].normal.z > 0.9999;
+    let mut checked = 0;
+    for y in 2..h - 2 {
+        for x in 2..w - 2 {
+            if (y - 2..=y + 2).all(|v| (x - 2..=x + 2).all(|u| floor(u, v))) {
+                let got = means[(y * w + x) as usize].radiance;
+                let off = (got - Vec3::new(0.2, 0.25, 0.3)).abs().max_element();
+                assert!(off < 1e-5, "floor pixel ({x}, {y}) is {got}, not the map's floor colour");
+                checked += 1;
+            }
+        }
     }
+    assert!(checked > 200, "only {checked} floor pixels");
 }
 
 /// The plate behind a synthetic carpet on the support floor (a thin box whose bottom face lies
