@@ -130,14 +130,6 @@ fn render(scene: &Scene, camera: &str, lighting: Lighting, seed: u64) -> Vec<Vec
     r.means().iter().map(|p| p.radiance).collect()
 }
 
-/// The seeds to render the method with: 1, or those `LIGHTDEPTH_SEEDS` lists (`1,2,3` re-measures
-/// the bounds below).
-fn seeds() -> Vec<u64> {
-    std::env::var("LIGHTDEPTH_SEEDS")
-        .map(|s| s.split(',').map(|x| x.trim().parse().expect("LIGHTDEPTH_SEEDS: seeds, comma-separated")).collect())
-        .unwrap_or_else(|_| vec![1])
-}
-
 #[test]
 fn the_method_is_close_to_cycles_and_directional_is_not() {
     let scene = Scene::load(&Path::new(ROOT).join("scenes/validation/cycles_room.toml")).expect("scene loads");
@@ -157,7 +149,7 @@ fn the_method_is_close_to_cycles_and_directional_is_not() {
         println!("{camera}: Cycles shadow catcher {:?}", scores(&catcher.rgb, &truth, &r));
         let directional = scores(&render(&scene, camera, Lighting::Directional, 1), &truth, &r);
         println!("{camera}: directional {directional:?}");
-        for seed in seeds() {
+        for seed in seeds(&[1]) {
             let m = scores(&render(&scene, camera, Lighting::LightDepth, seed), &truth, &r);
             println!("{camera}: method, seed {seed}: {m:?}");
             let within = [

@@ -6,7 +6,6 @@
 mod common;
 
 use common::*;
-use glam::Vec3;
 use lightdepth::method::integrator::Options;
 use lightdepth::scene::Lighting;
 

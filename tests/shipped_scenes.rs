@@ -9,7 +9,11 @@
 //! ball (relMSE 1.0e-2 against the bound 2.3e-3); a change of a few pixels at this size (the
 //! default scene's small glass ball taken out) is within the noise and passes.
 
+mod common;
+
 use std::path::Path;
+
+use common::seeds;
 use std::process::Command;
 
 use lightdepth::output::compare::{Image, metrics};
@@ -26,19 +30,13 @@ const SCENES: [(&str, f64, f64); 5] = [
     ("shot", 1.7e-3, 0.0066),
 ];
 
-fn seeds() -> Vec<u64> {
-    std::env::var("LIGHTDEPTH_SEEDS")
-        .map(|s| s.split(',').map(|x| x.trim().parse().expect("LIGHTDEPTH_SEEDS: seeds, comma-separated")).collect())
-        .unwrap_or_else(|_| vec![1])
-}
-
 #[test]
 fn every_shipped_scene_matches_its_reference() {
     let dir = std::env::temp_dir().join(format!("ld-shipped-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     for (name, rel_bound, mean_bound) in SCENES {
         let reference = Image::load(&Path::new(ROOT).join(format!("tests/fixtures/shipped/{name}.exr"))).unwrap();
-        for seed in seeds() {
+        for seed in seeds(&[1]) {
             let out = dir.join(format!("{name}-{seed}.exr"));
             let status = Command::new(BIN)
                 .args(["render", &format!("{ROOT}/scenes/{name}.toml"), "--size", "64x36", "--spp", "64"])

@@ -3,7 +3,7 @@
 //! per backend (no dynamic dispatch per ray); [`with_engine`] builds one for a single use. The
 //! command line, the accuracy ladder, the benches and the tests all choose their engine here.
 
-use super::{AccelError, AccelKind, BuildStats, BvhEngine, EmbreeEngine, MeshInput, RayEngine};
+use super::{AccelError, AccelKind, BvhEngine, EmbreeEngine, MeshInput, RayEngine};
 
 /// Work to run with whichever engine [`with_engine`] builds: a closure generic over the engine
 /// type, which Rust closures cannot be.
@@ -42,14 +42,6 @@ impl Engine {
         match self {
             Engine::Embree(e) => f.call(e),
             Engine::Bvh(e) => f.call(e),
-        }
-    }
-
-    /// What the build produced.
-    pub fn build_stats(&self) -> BuildStats {
-        match self {
-            Engine::Embree(e) => e.build_stats(),
-            Engine::Bvh(e) => e.build_stats(),
         }
     }
 }

@@ -389,7 +389,6 @@ pub(crate) fn run(a: RenderArgs) -> Result<Outcome> {
                 e
             }
         };
-        drop(inputs);
         let outcome = render_frame(&a, &scene, &still, out, Some(*f), built);
         crate::core::console::set_context(None);
         let outcome = outcome?;

@@ -223,3 +223,11 @@ pub fn capture_map(scene: &Scene, at: Vec3, size: (u32, u32), spp: u32, seed: u6
     LightDepthMap::from_pixels(size.0 as usize, size.1 as usize, radiance, Some(depth), MapTransform::at(at), None)
         .expect("captured map is valid")
 }
+
+/// The seeds a test renders with: `default`, or those `LIGHTDEPTH_SEEDS` lists, comma-separated
+/// (to re-measure a test's bounds over several seeds).
+pub fn seeds(default: &[u64]) -> Vec<u64> {
+    std::env::var("LIGHTDEPTH_SEEDS")
+        .map(|s| s.split(',').map(|x| x.trim().parse().expect("LIGHTDEPTH_SEEDS: seeds, comma-separated")).collect())
+        .unwrap_or_else(|_| default.to_vec())
+}
