@@ -72,6 +72,41 @@ fn kill_points(n: usize) -> Vec<f64> {
         .collect()
 }
 
+/// One kill sequence on `args` (a checkpointed, resumed render to `out`): first a kill while a
+/// checkpoint's temporary EXR has bytes, then runs killed after fixed fractions of `span`
+/// seconds each (each goes on from the last checkpoint). The number of runs killed.
+fn kill_repeatedly(args: &[&str], out: &Path, span: f64) -> usize {
+    let mut caught = false;
+    for _ in 0..5 {
+        let mut child = Command::new(BIN).args(args).stdin(Stdio::null()).stderr(Stdio::null()).spawn().unwrap();
+        let tmp = out.with_file_name(format!(".frame.exr.{}.tmp", child.id()));
+        while child.try_wait().unwrap().is_none() {
+            if std::fs::metadata(&tmp).is_ok_and(|m| m.len() > 0) {
+                child.kill().unwrap();
+                caught = true;
+                break;
+            }
+        }
+        child.wait().unwrap();
+        if caught {
+            assert!(tmp.exists(), "a write killed outright leaves its temporary (for the next run to remove)");
+            break;
+        }
+    }
+    assert!(caught, "no run was caught writing");
+    let mut killed = 1;
+    for f in kill_points(9) {
+        let mut child = Command::new(BIN).args(args).stdin(Stdio::null()).stderr(Stdio::null()).spawn().unwrap();
+        std::thread::sleep(Duration::from_secs_f64(f * span));
+        if child.try_wait().unwrap().is_none() {
+            child.kill().unwrap();
+            killed += 1;
+        }
+        child.wait().unwrap();
+    }
+    killed
+}
+
 /// A render killed outright (SIGKILL) again and again, at points spread over its passes, its
 /// checkpoints and its final write, then run to the end: the EXR, the PNG and the resume file
 /// are byte for byte those of one uninterrupted render, and no temporary file is left.
@@ -91,36 +126,19 @@ fn sigkill_at_any_point_resumes_to_the_same_files() {
     let out = d.join("killed/frame.exr");
     let mut args = vec!["render", &scene, "-o", out.to_str().unwrap(), "--checkpoint", "0.05"];
     args.extend_from_slice(&common);
-    // First a kill in the middle of a write: the moment a checkpoint's temporary EXR has bytes.
-    let mut caught = false;
-    for _ in 0..5 {
-        let mut child = Command::new(BIN).args(&args).stdin(Stdio::null()).stderr(Stdio::null()).spawn().unwrap();
-        let tmp = out.with_file_name(format!(".frame.exr.{}.tmp", child.id()));
-        while child.try_wait().unwrap().is_none() {
-            if std::fs::metadata(&tmp).is_ok_and(|m| m.len() > 0) {
-                child.kill().unwrap();
-                caught = true;
-                break;
-            }
-        }
-        child.wait().unwrap();
-        if caught {
-            assert!(tmp.exists(), "a write killed outright leaves its temporary (for the next run to remove)");
+    // The kills are timed from one measured render on a shared machine: when the runs go faster
+    // than that measure, the render finishes before enough of them were cut. Each attempt starts
+    // afresh with the delays halved, until at least five runs were killed.
+    let mut killed = 0;
+    for attempt in 0..4 {
+        let _ = std::fs::remove_dir_all(out.parent().unwrap());
+        std::fs::create_dir_all(out.parent().unwrap()).unwrap();
+        let scale = 0.5f64.powi(attempt + 1);
+        killed = kill_repeatedly(&args, &out, whole * scale);
+        if killed >= 5 {
             break;
         }
-    }
-    assert!(caught, "no run was caught writing");
-    let mut killed = 1;
-    // Each run goes on from the last checkpoint, so the kills come at fractions of half the
-    // whole render's time (its start-up, the scene's loading, included), until one finishes.
-    for f in kill_points(9) {
-        let mut child = Command::new(BIN).args(&args).stdin(Stdio::null()).stderr(Stdio::null()).spawn().unwrap();
-        std::thread::sleep(Duration::from_secs_f64(f * whole / 2.0));
-        if child.try_wait().unwrap().is_none() {
-            child.kill().unwrap();
-            killed += 1;
-        }
-        child.wait().unwrap();
+        eprintln!("attempt {attempt}: only {killed} runs were still going when killed; shorter delays");
     }
     assert!(killed >= 5, "only {killed} of the runs were still going when killed");
     eprintln!("{killed} runs killed");
