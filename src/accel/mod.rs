@@ -114,7 +114,7 @@ pub const fn class_bits(classes: &[PrimClass]) -> u32 {
 }
 
 /// Every class: what [`RayEngine::intersect`] sees.
-pub const ALL_CLASSES: u32 = 0b111;
+pub const ALL_CLASSES: u32 = class_bits(&PrimClass::ALL);
 
 /// Why an engine could not be built (or a thread pool made).
 #[derive(Debug, thiserror::Error)]

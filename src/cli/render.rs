@@ -326,7 +326,7 @@ pub(crate) fn run(a: RenderArgs) -> Result<Outcome> {
     scene.camera(a.camera.as_deref())?;
     let frames = shot_frames(&a, &scene)?;
     // What the map and the room give, built once: the same for a frame alone and in a range.
-    let tables = {
+    let mut tables = {
         let job = crate::cli::RoomTablesJob {
             scene: &scene,
             map: map.as_ref(),
@@ -335,6 +335,19 @@ pub(crate) fn run(a: RenderArgs) -> Result<Outcome> {
         let inputs = scene.room_inputs(lighting);
         accel::thread_pool(a.common.threads)?.install(|| accel::with_engine(a.common.accel, &inputs, job))?
     };
+    // Where the map's pixels lie on no modelled mesh, its depths become a mesh of their own, the
+    // scene's last (the same for every frame of a shot).
+    if scene.map.as_ref().is_some_and(|s| s.depth_surface)
+        && let Some(d) = tables.add_depth_surface(map.as_ref(), lighting)
+    {
+        if !a.common.quiet {
+            say!(
+                "lightdepth: the map's depth surface: {} triangles where no mesh is modelled ([map] depth_surface = false turns it off)",
+                d.indices.len()
+            );
+        }
+        scene.meshes.push(d.to_mesh());
+    }
     let still = Frame {
         tables,
         setup: Setup { lighting, region, passes, write_passes, adaptive, denoiser: denoiser.as_ref() },

@@ -2,6 +2,8 @@
 //!
 //! Every mesh is synthetic (inserted CG), support (modelled real surface that must receive
 //! shadows and reflections) or environment (the rest of the real place, looked up in the map).
+//! A fourth class, captured, is no file's: it is the surface the map's own depths describe where
+//! no modelled mesh lies (`method::depth_surface`), real things nobody modelled.
 //! Shadow rays ask [`blocks`] whether a hit on a given class occludes a light seen from a
 //! point of a given class; closest-hit rays see every class. Both ray engines implement
 //! occlusion through this one table so they cannot drift apart.
@@ -19,11 +21,25 @@ pub enum PrimClass {
     Support = 1,
     /// The rest of the modelled real place: never shaded, its colour comes from the map.
     Environment = 2,
+    /// The real place the map's depths describe where no mesh is modelled (built by the
+    /// renderer, never named in a scene file): never shaded, its colour is its own map pixel's.
+    Captured = 3,
 }
 
 impl PrimClass {
     /// All classes, in `repr` order.
-    pub const ALL: [PrimClass; 3] = [PrimClass::Synthetic, PrimClass::Support, PrimClass::Environment];
+    pub const ALL: [PrimClass; 4] =
+        [PrimClass::Synthetic, PrimClass::Support, PrimClass::Environment, PrimClass::Captured];
+
+    /// The classes a scene file may give a mesh.
+    pub const IN_FILES: [PrimClass; 3] = [PrimClass::Synthetic, PrimClass::Support, PrimClass::Environment];
+
+    /// Is this the real place whose colour the map gives wherever it is seen (environment or
+    /// captured)?
+    #[inline]
+    pub const fn is_backdrop(self) -> bool {
+        matches!(self, PrimClass::Environment | PrimClass::Captured)
+    }
 
     /// Lower-case name as written in scene files.
     pub fn name(self) -> &'static str {
@@ -31,6 +47,7 @@ impl PrimClass {
             PrimClass::Synthetic => "synthetic",
             PrimClass::Support => "support",
             PrimClass::Environment => "environment",
+            PrimClass::Captured => "captured",
         }
     }
 
@@ -61,27 +78,31 @@ pub struct UnknownClass(pub String);
 impl FromStr for PrimClass {
     type Err = UnknownClass;
     fn from_str(s: &str) -> Result<Self, Self::Err> {
-        PrimClass::ALL.into_iter().find(|c| c.name() == s).ok_or_else(|| UnknownClass(s.to_string()))
+        PrimClass::IN_FILES.into_iter().find(|c| c.name() == s).ok_or_else(|| UnknownClass(s.to_string()))
     }
 }
 
 /// Does a hit on a primitive of class `hit` block a shadow ray leaving a point of class `origin`?
 ///
-/// | origin \ hit | synthetic | support | environment |
-/// |---|---|---|---|
-/// | synthetic | blocked | blocked | passes |
-/// | support   | blocked | passes  | passes |
+/// | origin \ hit | synthetic | support | environment | captured |
+/// |---|---|---|---|---|
+/// | synthetic | blocked | blocked | passes | blocked |
+/// | support   | blocked | passes  | passes | passes |
 ///
 /// Environment primitives never block (the lights lie on them). Support–support occlusion is
-/// already in the photograph. Shadow rays never leave environment points (they are not shaded);
-/// for completeness such a ray is treated like a support one.
+/// already in the photograph, and so is the occlusion of support points by captured ones. A
+/// captured surface is a real object standing in the room (a cabinet nobody modelled): it hides
+/// the map's lights behind it from a synthetic object beside it, as it does in reality, while the
+/// lights on its own surface are reached (shadow rays stop short of them). Shadow rays never
+/// leave environment or captured points (they are not shaded); for completeness such a ray is
+/// treated like a support one.
 #[inline]
 pub fn blocks(origin: PrimClass, hit: PrimClass) -> bool {
     match (origin, hit) {
         (_, PrimClass::Environment) => false,
         (_, PrimClass::Synthetic) => true,
-        (PrimClass::Synthetic, PrimClass::Support) => true,
-        (_, PrimClass::Support) => false,
+        (PrimClass::Synthetic, PrimClass::Support | PrimClass::Captured) => true,
+        (_, PrimClass::Support | PrimClass::Captured) => false,
     }
 }
 
@@ -105,18 +126,24 @@ mod tests {
         assert!(blocks(Support, Synthetic));
         assert!(!blocks(Support, Support));
         assert!(!blocks(Support, Environment));
-        assert_eq!(blocking_mask(Synthetic), 0b011);
+        assert!(blocks(Synthetic, Captured));
+        assert!(!blocks(Support, Captured));
+        assert_eq!(blocking_mask(Synthetic), 0b1011);
         assert_eq!(blocking_mask(Support), 0b001);
     }
 
     #[test]
     fn names_round_trip() {
-        for c in PrimClass::ALL {
+        for c in PrimClass::IN_FILES {
             assert_eq!(c.name().parse::<PrimClass>().unwrap(), c);
+        }
+        for c in PrimClass::ALL {
             assert_eq!(PrimClass::from_u32(c as u32), Some(c));
         }
-        let e = "floor".parse::<PrimClass>().unwrap_err().to_string();
-        assert!(e.contains("floor") && e.contains("synthetic, support, environment"), "{e}");
-        assert_eq!(PrimClass::from_u32(3), None);
+        for bad in ["floor", "captured"] {
+            let e = bad.parse::<PrimClass>().unwrap_err().to_string();
+            assert!(e.contains(bad) && e.contains("synthetic, support, environment"), "{e}");
+        }
+        assert_eq!(PrimClass::from_u32(4), None);
     }
 }

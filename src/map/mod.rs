@@ -97,6 +97,10 @@ pub struct MapSpec {
     /// the modelled meshes, which the scene computes ([`LightDepthMap::with_depth`]); the file's
     /// own depth, if any, is ignored.
     pub from_meshes: bool,
+    /// Make the map's depth geometry where no mesh is modelled (`[map] depth_surface`, default
+    /// true; `crate::method::depth_surface`), so that real things nobody modelled keep their
+    /// place from any camera.
+    pub depth_surface: bool,
 }
 
 impl MapSpec {
@@ -110,6 +114,7 @@ impl MapSpec {
             far: None,
             intensity: 1.0,
             from_meshes: false,
+            depth_surface: true,
         }
     }
 }

@@ -570,12 +570,17 @@ fn decode(e: [i16; 4]) -> Option<(Vec3, f32)> {
 impl MapSurfaces {
     /// Cast a ray from the map origin through every pixel centre; where it hits an environment or
     /// support mesh (`class_of` a geometry id) within tolerance of the pixel's depth, record the
-    /// hit's normal (facing the origin) and whether it is support.
+    /// hit's normal (facing the origin) and whether it is support. Synthetic meshes and the map's
+    /// own depth surface (class captured) are looked past.
     pub fn scan<E: RayEngine>(
         map: &LightDepthMap,
         engine: &E,
         class_of: impl Fn(u32) -> PrimClass + Sync,
     ) -> MapSurfaces {
+        let class_of = |g: u32| match class_of(g) {
+            PrimClass::Captured => PrimClass::Synthetic,
+            c => c,
+        };
         let (w, h) = (map.width(), map.height());
         let origin = map.transform().origin;
         // One pass per pixel: the modelled mesh its light lies on (normal, support bit), else

@@ -77,6 +77,7 @@ pub fn write_outline_png(
         .map(|(&c, e)| match e {
             Some(PrimClass::Environment) => Vec3::new(0.0, 1.0, 1.0),
             Some(PrimClass::Support) => Vec3::new(1.0, 0.85, 0.0),
+            Some(PrimClass::Captured) => Vec3::new(0.3, 1.0, 0.3),
             Some(PrimClass::Synthetic) => Vec3::new(1.0, 0.0, 1.0),
             None => c * gain,
         })

@@ -271,7 +271,7 @@ fn passes(spp: u32) -> Vec<u32> {
 
 /// The classes of the real place: the plate behind the synthetic objects is the closest hit
 /// among them.
-const REAL_CLASSES: u32 = class_bits(&[PrimClass::Support, PrimClass::Environment]);
+const REAL_CLASSES: u32 = class_bits(&[PrimClass::Support, PrimClass::Environment, PrimClass::Captured]);
 
 /// One pass over one row of the region.
 struct RowPass<'r, 'a> {

@@ -175,6 +175,7 @@ pub struct MapTable {
     pub up: Option<Parsed<crate::map::Up>>,
     pub far: Option<Spanned<f32>>,
     pub intensity: Option<Spanned<f32>>,
+    pub depth_surface: Option<Spanned<bool>>,
 }
 
 /// `[materials.NAME]`: a `type` and the parameters of that type. Every field is kept with its

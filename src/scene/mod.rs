@@ -598,6 +598,7 @@ fn map_spec(ctx: &Ctx<'_>, m: file::MapTable) -> Result<MapSpec, SceneError> {
         far,
         intensity,
         from_meshes,
+        depth_surface: value(&m.depth_surface).unwrap_or(true),
     })
 }
 

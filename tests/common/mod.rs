@@ -12,7 +12,7 @@ use lightdepth::core::visibility::PrimClass;
 use lightdepth::image::film::{Film, PixelMean, Region};
 use lightdepth::image::filter::FilterSampler;
 use lightdepth::map::{LightDepthMap, MapTransform};
-use lightdepth::method::integrator::{Counters, Integrator, Options};
+use lightdepth::method::integrator::{Counters, Integrator, Options, RoomTables};
 use lightdepth::render::{RenderRequest, render_from};
 use lightdepth::scene::camera::Camera;
 use lightdepth::scene::{Lighting, Scene};
@@ -222,6 +222,32 @@ pub fn capture_map(scene: &Scene, at: Vec3, size: (u32, u32), spp: u32, seed: u6
         .collect();
     LightDepthMap::from_pixels(size.0 as usize, size.1 as usize, radiance, Some(depth), MapTransform::at(at), None)
         .expect("captured map is valid")
+}
+
+/// Append to `scene` the map's depth surface where no mesh is modelled, as `lightdepth render`
+/// does: the room's tables through an engine of the room alone, then the surface
+/// ([`RoomTables::add_depth_surface`]). The surface's triangle count (0: nothing added).
+pub fn add_depth_surface(scene: &mut Scene, map: &LightDepthMap) -> usize {
+    struct Tables<'a> {
+        scene: &'a Scene,
+        map: &'a LightDepthMap,
+    }
+    impl accel::EngineFn<RoomTables> for Tables<'_> {
+        fn call<E: RayEngine>(self, engine: &E) -> RoomTables {
+            Integrator::new(engine, self.scene, Some(self.map), Options::default()).room_tables()
+        }
+    }
+    let mut tables = {
+        let inputs = scene.room_inputs(Lighting::LightDepth);
+        accel::with_engine(AccelKind::Embree, &inputs, Tables { scene, map }).expect("engine build")
+    };
+    match tables.add_depth_surface(Some(map), Lighting::LightDepth) {
+        Some(d) => {
+            scene.meshes.push(d.to_mesh());
+            d.indices.len()
+        }
+        None => 0,
+    }
 }
 
 /// The seeds a test renders with: `default`, or those `LIGHTDEPTH_SEEDS` lists, comma-separated

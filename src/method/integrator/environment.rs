@@ -50,10 +50,12 @@ pub(super) fn surface_m(m: &LightDepthMap, surfaces: &MapSurfaces, v: &MapPoint,
 impl<E: RayEngine> Integrator<'_, E> {
     /// Does the map lack a photograph of the room point `s` (viewed as `v`)? Yes when the map
     /// origin is behind the face being looked at, or when a nearer pixel that lies on a
-    /// modelled room mesh fills the map in its direction (the table in front of the floor under
-    /// it). A nearer pixel on no modelled mesh is a real object left out of the scene: its
-    /// captured colour on the surface behind it is the best estimate there is (and exactly
-    /// right from the capture point), so such points keep the map.
+    /// modelled room mesh or on the map's depth surface fills the map in its direction (the
+    /// table in front of the floor under it, a cabinet nobody modelled in front of the wall). A
+    /// nearer pixel on neither is a real object left out of the scene altogether (the depth
+    /// surface turned off, or its pixels too ragged to join): its captured colour on the surface
+    /// behind it is the best estimate there is (and exactly right from the capture point), so
+    /// such points keep the map.
     pub(super) fn map_cannot_see(&self, m: &LightDepthMap, v: &MapPoint, s: &Surf) -> bool {
         match m.hides(v, s.p, s.ng) {
             // None of its four pixels shows this surface, and one of them lies on a modelled
@@ -63,8 +65,10 @@ impl<E: RayEngine> Integrator<'_, E> {
                 self.surfaces.as_ref().is_some_and(|f| f.shows_only_another_mesh(&m.bilinear_taps(v), s.ng))
             }
             Occlusion::BackFacing => true,
+            // A nearer pixel on the map's depth surface is a real object now in the scene too.
             Occlusion::Behind { pixel: (x, y) } => {
                 self.surfaces.as_ref().is_some_and(|f| f.on_modelled(x as u32, y as u32))
+                    || self.depth_surface.as_ref().is_some_and(|d| d.covers(x, y))
             }
         }
     }
@@ -174,7 +178,9 @@ impl<E: RayEngine> Integrator<'_, E> {
             // up at its position; the rest of the room is the map along the ray.
             (Some(m), Lighting::Directional) => match s.class {
                 PrimClass::Support => m.radiance_point(s.p),
-                PrimClass::Environment | PrimClass::Synthetic => self.captured(s.p, None, ray.dir, true),
+                PrimClass::Environment | PrimClass::Captured | PrimClass::Synthetic => {
+                    self.captured(s.p, None, ray.dir, true)
+                }
             },
             (Some(_), Lighting::Full) | (None, _) => self.captured(s.p, None, ray.dir, true),
         }

@@ -32,6 +32,7 @@ use crate::core::visibility::PrimClass;
 use crate::image::film::SampleValue;
 use crate::image::light_passes::{LightPass, LightSums, Lobe, Route, pass_for};
 use crate::map::{LightDepthMap, MapPoint};
+use crate::method::depth_surface::DepthSurface;
 use crate::method::irradiance::{CacheMesh, IrradianceCache};
 use crate::method::map_surfaces::MapSurfaces;
 use crate::method::support_bounce::SyntheticBounds;
@@ -169,8 +170,24 @@ struct Surf {
 #[derive(Clone, Default)]
 pub struct RoomTables {
     surfaces: Option<Arc<MapSurfaces>>,
+    /// The map's depth as geometry where nothing is modelled; the scene's meshes end with it
+    /// (class captured) when it is `Some`.
+    depth_surface: Option<Arc<DepthSurface>>,
     e0: Option<Arc<IrradianceCache>>,
     support_lights: Option<Arc<SupportLights>>,
+}
+
+impl RoomTables {
+    /// Build the map's depth surface where nothing is modelled ([`DepthSurface`]) and keep it,
+    /// for the caller to add to the scene as its last mesh ([`DepthSurface::to_mesh`]) and so to
+    /// the ray engine before an integrator is made with these tables. `None` (and nothing kept)
+    /// outside light-depth lighting, for a map without depth, or with nothing unmodelled to show.
+    pub fn add_depth_surface(&mut self, map: Option<&LightDepthMap>, lighting: Lighting) -> Option<Arc<DepthSurface>> {
+        let m = map.filter(|m| m.has_depth() && lighting == Lighting::LightDepth)?;
+        let d = DepthSurface::build(m, self.surfaces.as_deref());
+        self.depth_surface = (!d.is_empty()).then(|| Arc::new(d));
+        self.depth_surface.clone()
+    }
 }
 
 /// The path tracer for one scene, engine, map and lighting mode. Immutable and shared by all
@@ -201,6 +218,8 @@ pub struct Integrator<'a, E: RayEngine> {
     /// The modelled surfaces the map's lights lie on (normals, support bits); `None` without
     /// synthetic objects, without modelled room meshes or outside light-depth mode.
     surfaces: Option<Arc<MapSurfaces>>,
+    /// The map's depth surface ([`RoomTables::depth_surface`]): which map pixels stand on it.
+    depth_surface: Option<Arc<DepthSurface>>,
     /// Light-depth mode with a positioned map and room meshes: room points the map cannot see
     /// ([`LightDepthMap::hides_point`]) are shaded with their material.
     hidden_fallback: bool,
@@ -252,7 +271,7 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
         let has_support = scene.meshes.iter().any(|m| m.class == PrimClass::Support);
         let has_room = scene.meshes.iter().any(|m| m.class != PrimClass::Synthetic);
         let hidden_fallback = has_room && opts.lighting == Lighting::LightDepth && map.is_some_and(|m| m.has_depth());
-        let RoomTables { surfaces, e0, support_lights } = match tables {
+        let RoomTables { surfaces, depth_surface, e0, support_lights } = match tables {
             Some(t) => t,
             None => {
                 let surfaces = match map {
@@ -274,7 +293,12 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
                     _ => None,
                 };
                 let support_lights = e0.as_ref().zip(map).map(|(c, m)| Arc::new(SupportLights::new(c, m)));
-                RoomTables { surfaces, e0, support_lights }
+                // A scene that already holds the map's depth surface: the same surface again, for
+                // the pixels it stands on (it is built from the map and the scan alone).
+                let depth_surface = map
+                    .filter(|_| scene.has_class(PrimClass::Captured))
+                    .map(|m| Arc::new(DepthSurface::build(m, surfaces.as_deref())));
+                RoomTables { surfaces, depth_surface, e0, support_lights }
             }
         };
         let support_bounce = (opts.guided_support_bounce && !full && has_support && has_synthetic)
@@ -303,6 +327,7 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
             support_bounce,
             has_synthetic,
             surfaces,
+            depth_surface,
             hidden_fallback,
         }
     }
@@ -312,7 +337,12 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
     /// that holds the room alone ([`crate::scene::Scene::room_inputs`]), they are the same
     /// whatever the synthetic objects are and wherever they stand.
     pub fn room_tables(&self) -> RoomTables {
-        RoomTables { surfaces: self.surfaces.clone(), e0: self.e0.clone(), support_lights: self.support_lights.clone() }
+        RoomTables {
+            surfaces: self.surfaces.clone(),
+            depth_surface: self.depth_surface.clone(),
+            e0: self.e0.clone(),
+            support_lights: self.support_lights.clone(),
+        }
     }
 
     /// The ray engine this integrator traces through.
@@ -544,8 +574,10 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
             // its own (the map holds whatever is in front of it), so it is shaded like a
             // synthetic surface with its material: map lights, shadows from everything in the
             // way, bounce light from the room as captured.
+            // The map's depth surface is the map's own view: never hidden from it.
             let reshaded = self.hidden_fallback
                 && s.class != PrimClass::Synthetic
+                && s.class != PrimClass::Captured
                 && self.map.zip(s.view.as_ref()).is_some_and(|(m, v)| self.map_cannot_see(m, v, &s));
             if reshaded {
                 // Seen directly, it is still the room: all its light goes to its class's pass.
@@ -566,7 +598,7 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
                 out.alpha = (self.scene.meshes[s.mesh as usize].class == PrimClass::Synthetic) as u8 as f32;
             }
             match s.class {
-                PrimClass::Environment => {
+                PrimClass::Environment | PrimClass::Captured => {
                     let (le, w) = match prev {
                         Prev::Camera => {
                             let le = match (self.map, self.opts.lighting) {

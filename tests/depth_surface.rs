@@ -1,0 +1,419 @@
+//! The map's depth as geometry ([`lightdepth::method::depth_surface`]): a real object that is in
+//! the capture but not among the scene's meshes (a cabinet nobody modelled) keeps its place from
+//! a camera away from the capture point, and a synthetic object beside it loses the light the
+//! cabinet hides from it. Checked against a full path-traced ground truth of the room with the
+//! cabinet modelled, against the same render without the depth surface (the cabinet only
+//! painted on what lies behind it), and, for the cut at silhouettes, on the mesh itself.
+//!
+//! Bounds are 1.5× the worst of seeds 1 to 3, re-measured with
+//! `LIGHTDEPTH_SEEDS=1,2,3 cargo test --release --test depth_surface -- --nocapture`.
+
+mod common;
+
+use common::*;
+use glam::{Vec2, Vec3};
+use lightdepth::core::visibility::PrimClass;
+use lightdepth::image::film::PixelMean;
+use lightdepth::image::filter::FilterSampler;
+use lightdepth::map::LightDepthMap;
+use lightdepth::method::integrator::Options;
+use lightdepth::scene::camera::Camera;
+use lightdepth::scene::{Lighting, Scene};
+
+const CAPTURE_AT: Vec3 = Vec3::new(-1.0, -1.2, 1.6);
+const CABINET: (Vec3, Vec3) = (Vec3::new(1.6, -0.5, 0.0), Vec3::new(1.9, -0.1, 1.4));
+const BALL: (Vec3, f32) = (Vec3::new(1.3, -0.9, 0.3), 0.25);
+
+/// A room lit by a window in its +X wall and a ceiling lamp, with a support floor, a green
+/// cabinet against the window wall (environment: the capture sees it; the light-depth scenes
+/// leave it out) and a synthetic ball in front of the cabinet's face that the capture point
+/// sees, which hides part of the window from the ball.
+const ROOM: &str = r#"
+[render]
+max_bounces = 4
+
+[materials.floor]
+type = "diffuse"
+albedo = [0.3, 0.35, 0.45]
+
+[materials.walls]
+type = "diffuse"
+albedo = 0.6
+
+[materials.cabinet]
+type = "diffuse"
+albedo = [0.1, 0.6, 0.15]
+
+[materials.ball]
+type = "diffuse"
+albedo = 0.8
+
+[materials.window]
+type = "emissive"
+radiance = 20.0
+albedo = 0.0
+two_sided = false
+
+[materials.lamp]
+type = "emissive"
+radiance = 3.0
+albedo = 0.0
+two_sided = false
+
+[[mesh]]
+name = "floor"
+class = "support"
+material = "floor"
+shape = "quad"
+corners = [[-2.0, -2.0, 0.0], [2.0, -2.0, 0.0], [2.0, 2.0, 0.0], [-2.0, 2.0, 0.0]]
+
+[[mesh]]
+name = "room"
+class = "environment"
+material = "walls"
+shape = "box"
+min = [-2.0, -2.0, -0.001]
+max = [2.0, 2.0, 2.5]
+inward = true
+
+[[mesh]]
+name = "window"
+class = "environment"
+material = "window"
+shape = "quad"
+corners = [[1.999, 0.2, 0.2], [1.999, 0.2, 1.4], [1.999, 1.2, 1.4], [1.999, 1.2, 0.2]]
+
+[[mesh]]
+name = "lamp"
+class = "environment"
+material = "lamp"
+shape = "quad"
+corners = [[-1.4, -0.5, 2.49], [-1.4, 0.5, 2.49], [-0.6, 0.5, 2.49], [-0.6, -0.5, 2.49]]
+
+[[mesh]]
+name = "cabinet"
+class = "environment"
+material = "cabinet"
+shape = "box"
+min = [1.6, -0.5, 0.0]
+max = [1.9, -0.1, 1.4]
+
+[[mesh]]
+name = "ball"
+class = "synthetic"
+material = "ball"
+shape = "sphere"
+center = [1.3, -0.9, 0.3]
+radius = 0.25
+"#;
+
+const FRAME: (u32, u32) = (64, 48);
+const MAP: (u32, u32) = (512, 256);
+
+/// About 2.4 m from the capture point, looking at the ball and the cabinet's side.
+fn displaced() -> Camera {
+    Camera::perspective(Vec3::new(0.6, -1.9, 0.7), Vec3::new(1.7, -0.6, 0.5), Vec3::Z, 50.0)
+}
+
+struct Fixture {
+    map: LightDepthMap,
+    /// The truth scene (cabinet modelled) and the light-depth one (cabinet left out).
+    truth: Scene,
+    plain: Scene,
+    /// `plain` with the map's depth surface.
+    surfaced: Scene,
+    triangles: usize,
+}
+
+fn fixture() -> Fixture {
+    let truth = scene(ROOM);
+    let map = capture_map(&truth, CAPTURE_AT, MAP, 64, 11);
+    let mut plain = truth.clone();
+    plain.meshes.retain(|m| m.name != "cabinet");
+    let mut surfaced = plain.clone();
+    let triangles = add_depth_surface(&mut surfaced, &map);
+    Fixture { map, truth, plain, surfaced, triangles }
+}
+
+fn ray_box(o: Vec3, d: Vec3, (lo, hi): (Vec3, Vec3)) -> Option<(f32, Vec3)> {
+    let inv = d.recip();
+    let (t0, t1) = ((lo - o) * inv, (hi - o) * inv);
+    let (tmin, tmax) = (t0.min(t1), t0.max(t1));
+    let (near, far) = (tmin.max_element(), tmax.min_element());
+    if near > far || far <= 0.0 {
+        return None;
+    }
+    let axis = if tmin.x == near {
+        0
+    } else if tmin.y == near {
+        1
+    } else {
+        2
+    };
+    let mut n = Vec3::ZERO;
+    n[axis] = -d[axis].signum();
+    Some((near, n))
+}
+
+fn ray_sphere(o: Vec3, d: Vec3, (c, r): (Vec3, f32)) -> Option<f32> {
+    let oc = o - c;
+    let b = oc.dot(d);
+    let disc = b * b - (oc.length_squared() - r * r);
+    (disc >= 0.0).then(|| -b - disc.sqrt()).filter(|t| *t > 0.0)
+}
+
+/// Pixels whose rays (all four corners and the centre) meet the cabinet first on a face the
+/// capture point saw, and those that meet the ball first.
+fn regions(camera: &Camera) -> (Vec<usize>, Vec<usize>) {
+    let (w, h) = FRAME;
+    let cam = camera.prepare(w as f32 / h as f32);
+    let (mut cabinet, mut ball) = (Vec::new(), Vec::new());
+    for y in 0..h {
+        for x in 0..w {
+            let mut kinds = Vec::new();
+            for (dx, dy) in [(0.5, 0.5), (0.05, 0.05), (0.95, 0.05), (0.05, 0.95), (0.95, 0.95)] {
+                let film = Vec2::new((x as f32 + dx) / w as f32, (y as f32 + dy) / h as f32);
+                let Some(ray) = cam.generate_ray(film, Vec2::splat(0.5)) else { continue };
+                let d = ray.dir.normalize();
+                let tb = ray_sphere(ray.org, d, BALL).unwrap_or(f32::INFINITY);
+                let kind = match ray_box(ray.org, d, CABINET) {
+                    Some((t, n)) if t < tb => {
+                        let p = ray.org + d * t;
+                        // Seen from the capture point, not edge-on: a face seen at a grazing
+                        // angle spans too few map pixels to be joined (the -Y face, at 13°).
+                        if n.dot(CAPTURE_AT - p) > 0.5 * (CAPTURE_AT - p).length() { 1 } else { 0 }
+                    }
+                    _ if tb.is_finite() => 2,
+                    _ => 0,
+                };
+                kinds.push(kind);
+            }
+            let i = (y * w + x) as usize;
+            if kinds.len() == 5 && kinds.iter().all(|&k| k == 1) {
+                cabinet.push(i);
+            } else if kinds.len() == 5 && kinds.iter().all(|&k| k == 2) {
+                ball.push(i);
+            }
+        }
+    }
+    (cabinet, ball)
+}
+
+fn render(scene: &Scene, map: &LightDepthMap, lighting: Lighting, spp: u32, seed: u64) -> Vec<PixelMean> {
+    render_from(scene, map, lighting, spp, seed, &displaced())
+}
+
+fn render_from(
+    scene: &Scene,
+    map: &LightDepthMap,
+    lighting: Lighting,
+    spp: u32,
+    seed: u64,
+    camera: &Camera,
+) -> Vec<PixelMean> {
+    let opts = Options { lighting, max_bounces: scene.settings.max_bounces, ..Options::default() };
+    let s = Setup { spp, size: FRAME, opts, seed, ..Setup::default() };
+    let r = render_with_camera(scene, Some(map), &s, camera, FilterSampler::box_filter());
+    assert_all_finite(&r, "depth-surface room");
+    r.means()
+}
+
+fn mean(px: &[PixelMean], idx: &[usize]) -> Vec3 {
+    idx.iter().map(|&i| px[i].radiance).sum::<Vec3>() / idx.len() as f32
+}
+
+/// Mean over `idx` of the per-pixel squared error relative to the truth's luminance (relMSE).
+fn rel_mse(test: &[PixelMean], truth: &[PixelMean], idx: &[usize]) -> f64 {
+    let lum = |c: Vec3| (0.2126 * c.x + 0.7152 * c.y + 0.0722 * c.z) as f64;
+    idx.iter()
+        .map(|&i| {
+            let (a, b) = (lum(test[i].radiance), lum(truth[i].radiance));
+            (a - b) * (a - b) / (b * b + 1e-4)
+        })
+        .sum::<f64>()
+        / idx.len() as f64
+}
+
+#[test]
+fn an_unmodelled_cabinet_keeps_its_place_from_a_displaced_camera() {
+    let f = fixture();
+    assert!(f.triangles > 300, "the cabinet's pixels make a surface: {} triangles", f.triangles);
+    let captured = f.surfaced.meshes.last().unwrap();
+    assert_eq!(captured.class, PrimClass::Captured);
+    // Nothing else in the room is left unmodelled: the surface stands where the cabinet is.
+    let off = captured
+        .positions
+        .iter()
+        .filter(|p| !(p.cmpge(CABINET.0 - 0.05).all() && p.cmple(CABINET.1 + 0.05).all()))
+        .count();
+    assert!(
+        off * 50 < captured.positions.len(),
+        "{off} of {} vertices stand away from the cabinet",
+        captured.positions.len()
+    );
+
+    let (cabinet, _) = regions(&displaced());
+    assert!(cabinet.len() > 60, "{} cabinet pixels", cabinet.len());
+    let truth = render(&f.truth, &f.map, Lighting::Full, 512, 1);
+    let green = mean(&truth, &cabinet);
+    assert!(green.y > 2.0 * green.x, "the test needs the truth to show the green cabinet there: {green}");
+    let (mut worst, mut worst_ratio) = (0f64, 0f64);
+    for seed in seeds(&[1]) {
+        let with = render(&f.surfaced, &f.map, Lighting::LightDepth, 64, seed);
+        let without = render(&f.plain, &f.map, Lighting::LightDepth, 64, seed);
+        let (cw, co) = (rel_mse(&with, &truth, &cabinet), rel_mse(&without, &truth, &cabinet));
+        eprintln!(
+            "seed {seed}: the cabinet's pixels: relMSE {cw:.4} with the depth surface, {co:.1} without (means {}, {}; \
+             truth {green})",
+            mean(&with, &cabinet),
+            mean(&without, &cabinet)
+        );
+        worst = worst.max(cw);
+        worst_ratio = worst_ratio.max(cw / co);
+    }
+    assert!(worst < CABINET_REL_MSE, "the cabinet's relMSE {worst:.4} with the depth surface");
+    assert!(worst_ratio < 1e-3, "the depth surface's cabinet error is {worst_ratio:.2e} of the plain render's");
+}
+
+/// 1.5× the worst measured over seeds 1–3 (the module's command; 0.0027, against about 7000
+/// without the depth surface).
+const CABINET_REL_MSE: f64 = 0.004;
+
+/// From the capture point the depth surface is the photograph: the cabinet's pixels render as
+/// the map shows them, with or without the surface.
+#[test]
+fn from_the_capture_point_the_surface_is_the_photograph() {
+    let f = fixture();
+    let cam = Camera::perspective(CAPTURE_AT, Vec3::new(1.75, -0.3, 0.7), Vec3::Z, 20.0);
+    let opts = Options { max_bounces: 4, ..Options::default() };
+    let s = Setup { spp: 16, size: FRAME, opts, ..Setup::default() };
+    let with = render_with_camera(&f.surfaced, Some(&f.map), &s, &cam, FilterSampler::box_filter()).means();
+    let without = render_with_camera(&f.plain, Some(&f.map), &s, &cam, FilterSampler::box_filter()).means();
+    let (cabinet, _) = regions(&cam);
+    assert!(cabinet.len() > 200, "{} cabinet pixels", cabinet.len());
+    let (a, b) = (mean(&with, &cabinet), mean(&without, &cabinet));
+    let d = ((a - b).abs() / b).max_element();
+    eprintln!("from the capture point, the cabinet: {a} with the surface, {b} without ({d:.5} relative)");
+    // 1.5× the measured 0.0097: the surface's look-up keeps to the pixels that show the
+    // cabinet's face, the wall behind it blends the silhouette's pixels in.
+    assert!(d < 0.015, "from the capture point, the cabinet: {a} with the surface, {b} without");
+}
+
+/// A long low sideboard nobody modelled stands in front of a window; a synthetic ball beside it
+/// is in its shadow (every ray from the ball to the window meets the sideboard's face that the
+/// capture point sees). The ball's side towards the window, seen from a camera in the gap:
+/// with the depth surface, as dark as the truth; without it, lit by the window through the
+/// sideboard.
+const SHADOW_ROOM: &str = r#"
+[render]
+max_bounces = 4
+
+[materials.floor]
+type = "diffuse"
+albedo = [0.3, 0.35, 0.45]
+
+[materials.walls]
+type = "diffuse"
+albedo = 0.6
+
+[materials.sideboard]
+type = "diffuse"
+albedo = [0.5, 0.3, 0.1]
+
+[materials.ball]
+type = "diffuse"
+albedo = 0.8
+
+[materials.window]
+type = "emissive"
+radiance = 20.0
+albedo = 0.0
+two_sided = false
+
+[[mesh]]
+name = "floor"
+class = "support"
+material = "floor"
+shape = "quad"
+corners = [[-2.0, -2.0, 0.0], [2.0, -2.0, 0.0], [2.0, 2.0, 0.0], [-2.0, 2.0, 0.0]]
+
+[[mesh]]
+name = "room"
+class = "environment"
+material = "walls"
+shape = "box"
+min = [-2.0, -2.0, -0.001]
+max = [2.0, 2.0, 2.5]
+inward = true
+
+[[mesh]]
+name = "window"
+class = "environment"
+material = "window"
+shape = "quad"
+corners = [[0.2, -1.999, 0.2], [1.2, -1.999, 0.2], [1.2, -1.999, 1.4], [0.2, -1.999, 1.4]]
+
+[[mesh]]
+name = "sideboard"
+class = "environment"
+material = "sideboard"
+shape = "box"
+min = [0.1, -1.6, 0.0]
+max = [1.3, -1.3, 1.2]
+
+[[mesh]]
+name = "ball"
+class = "synthetic"
+material = "ball"
+shape = "sphere"
+center = [0.7, -0.9, 0.3]
+radius = 0.25
+"#;
+
+const SHADOW_CAPTURE_AT: Vec3 = Vec3::new(-1.0, 0.5, 1.6);
+
+#[test]
+fn a_ball_beside_an_unmodelled_sideboard_is_in_its_shadow() {
+    let truth_scene = scene(SHADOW_ROOM);
+    let map = capture_map(&truth_scene, SHADOW_CAPTURE_AT, MAP, 64, 13);
+    let mut plain = truth_scene.clone();
+    plain.meshes.retain(|m| m.name != "sideboard");
+    let mut surfaced = plain.clone();
+    assert!(add_depth_surface(&mut surfaced, &map) > 300);
+    // In the gap between the sideboard and the ball, looking at the ball's side towards the window.
+    let cam = Camera::perspective(Vec3::new(0.7, -1.27, 0.35), Vec3::new(0.7, -0.9, 0.3), Vec3::Z, 60.0);
+    let (w, h) = FRAME;
+    let prepared = cam.prepare(w as f32 / h as f32);
+    let ball: Vec<usize> = (0..w * h)
+        .filter(|&i| {
+            let film = Vec2::new(((i % w) as f32 + 0.5) / w as f32, ((i / w) as f32 + 0.5) / h as f32);
+            prepared.generate_ray(film, Vec2::splat(0.5)).is_some_and(|r| {
+                let d = r.dir.normalize();
+                ray_sphere(r.org, d, (Vec3::new(0.7, -0.9, 0.3), 0.24)).is_some()
+            })
+        })
+        .map(|i| i as usize)
+        .collect();
+    assert!(ball.len() > 200, "{} ball pixels", ball.len());
+    let truth = mean(&render_from(&truth_scene, &map, Lighting::Full, 512, 1, &cam), &ball);
+    let mut worst = 0f32;
+    for seed in seeds(&[1]) {
+        let with = mean(&render_from(&surfaced, &map, Lighting::LightDepth, 64, seed, &cam), &ball);
+        let without = mean(&render_from(&plain, &map, Lighting::LightDepth, 64, seed, &cam), &ball);
+        let (ew, eo) = (((with - truth) / truth).abs().max_element(), ((without - truth) / truth).abs().max_element());
+        eprintln!(
+            "seed {seed}: the ball's shadowed side: {with} with the depth surface, {without} without, truth {truth} \
+             (relative error {ew:.3}, {eo:.3})"
+        );
+        worst = worst.max(ew);
+        assert!(
+            without.y > 1.5 * truth.y,
+            "without the depth surface the window lights the ball: {without} vs {truth}"
+        );
+    }
+    assert!(worst < SHADOW_ERROR, "the ball's shadowed side is {worst:.3} off the truth with the depth surface");
+}
+
+/// 1.5× the worst measured over seeds 1–3 (the module's command; 0.141, a bias: the ball's
+/// light there is all indirect, and the map's sideboard face is a sheet without its sides).
+const SHADOW_ERROR: f32 = 0.21;
