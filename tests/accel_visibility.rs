@@ -22,7 +22,7 @@ fn cell_scene(origin: PrimClass, hit: PrimClass) -> Vec<Mesh> {
 const ORIGINS: [PrimClass; 2] = [PrimClass::Synthetic, PrimClass::Support];
 
 #[test]
-fn six_cells_of_the_table() {
+fn every_cell_of_the_table() {
     for origin in ORIGINS {
         for hit in PrimClass::ALL {
             let scene = cell_scene(origin, hit);

@@ -417,3 +417,60 @@ fn a_ball_beside_an_unmodelled_sideboard_is_in_its_shadow() {
 /// 1.5× the worst measured over seeds 1–3 (the module's command; 0.141, a bias: the ball's
 /// light there is all indirect, and the map's sideboard face is a sheet without its sides).
 const SHADOW_ERROR: f32 = 0.21;
+
+/// Where every positioned map pixel lies on a modelled mesh (the default scene) there is no
+/// surface at all, so the scene, its engine and its frames are those of `depth_surface = false`.
+#[test]
+fn the_default_scene_makes_no_depth_surface() {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/default.toml");
+    let scene = Scene::load(&path).unwrap();
+    assert!(scene.map.as_ref().unwrap().depth_surface, "on by default");
+    let map = scene.load_map().unwrap().unwrap();
+    let mut with = scene.clone();
+    assert_eq!(add_depth_surface(&mut with, &map), 0);
+    assert_eq!(with.meshes.len(), scene.meshes.len());
+}
+
+/// `lightdepth render` adds the surface (and says so) unless the scene turns it off, and the
+/// frames differ where the cabinet stands.
+#[test]
+fn the_command_line_adds_the_surface_unless_turned_off() {
+    let dir = std::env::temp_dir().join(format!("ld-depth-surface-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let truth = scene(ROOM);
+    capture_map(&truth, CAPTURE_AT, (256, 128), 16, 3).write_exr(&dir.join("map.exr")).unwrap();
+    // The light-depth scene: the room without its cabinet, lit by the map, seen from the
+    // displaced camera.
+    let mut toml = String::new();
+    for (i, block) in ROOM.split("\n[").enumerate() {
+        let block = if i == 0 { block.to_string() } else { format!("[{block}") };
+        if !block.contains("name = \"cabinet\"") {
+            toml.push_str(&block);
+            toml.push('\n');
+        }
+    }
+    assert!(!toml.contains("name = \"cabinet\"") && toml.contains("name = \"ball\""));
+    let camera = "[[camera]]\ntype = \"perspective\"\nposition = [0.6, -1.9, 0.7]\nlook_at = [1.7, -0.6, 0.5]\nup = [0.0, 0.0, 1.0]\nfov = 50.0\n";
+    let map = format!(
+        "[map]\nradiance = \"map.exr\"\norigin = [{}, {}, {}]\nup = \"+Z\"\n",
+        CAPTURE_AT.x, CAPTURE_AT.y, CAPTURE_AT.z
+    );
+    let run = |name: &str, extra: &str| {
+        let file = dir.join(format!("{name}.toml"));
+        std::fs::write(&file, format!("{toml}\n{map}{extra}\n{camera}")).unwrap();
+        let out = std::process::Command::new(env!("CARGO_BIN_EXE_lightdepth"))
+            .args(["render", file.to_str().unwrap(), "--size", "32x24", "--spp", "4", "-o"])
+            .arg(dir.join(format!("{name}.exr")))
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
+        assert!(out.status.success(), "{name}: {stderr}");
+        (stderr, std::fs::read(dir.join(format!("{name}.exr"))).unwrap())
+    };
+    let (said_on, on) = run("on", "");
+    let (said_off, off) = run("off", "depth_surface = false\n");
+    assert!(said_on.contains("depth surface:") && said_on.contains("triangles"), "{said_on}");
+    assert!(!said_off.contains("depth surface"), "{said_off}");
+    assert_ne!(on, off, "the cabinet's pixels differ");
+    let _ = std::fs::remove_dir_all(&dir);
+}
