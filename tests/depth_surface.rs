@@ -474,3 +474,108 @@ fn the_command_line_adds_the_surface_unless_turned_off() {
     assert_ne!(on, off, "the cabinet's pixels differ");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// A red box nobody modelled stands in the middle of a room, 1.2 m from the capture point and
+/// 2.8 m in front of the wall behind it. An omni-directional stereo panorama from the capture
+/// point: with the depth surface, each eye sees the box shifted by the box's own disparity, as
+/// in the truth; without it, the box is painted on the wall and shifts by the wall's.
+#[test]
+fn a_stereo_panorama_shows_the_unmodelled_box_at_its_own_disparity() {
+    let room = r#"
+[render]
+max_bounces = 2
+
+[materials.walls]
+type = "diffuse"
+albedo = 0.6
+
+[materials.red]
+type = "diffuse"
+albedo = [0.8, 0.05, 0.05]
+
+[materials.lamp]
+type = "emissive"
+radiance = 5.0
+albedo = 0.0
+
+[[mesh]]
+name = "room"
+class = "environment"
+material = "walls"
+shape = "box"
+min = [-4.0, -4.0, 0.0]
+max = [4.0, 4.0, 3.0]
+inward = true
+
+[[mesh]]
+name = "lamp"
+class = "environment"
+material = "lamp"
+shape = "quad"
+corners = [[-1.0, -1.0, 2.99], [-1.0, 1.0, 2.99], [1.0, 1.0, 2.99], [1.0, -1.0, 2.99]]
+
+[[mesh]]
+name = "box"
+class = "environment"
+material = "red"
+shape = "box"
+min = [1.2, -0.25, 1.0]
+max = [1.5, 0.25, 1.5]
+
+[[camera]]
+type = "equirect"
+position = [0.0, 0.0, 1.25]
+stereo = "top-bottom"
+ipd = 0.3
+"#;
+    const W: u32 = 256;
+    let at = Vec3::new(0.0, 0.0, 1.25);
+    let truth = scene(room);
+    let map = capture_map(&truth, at, (1024, 512), 16, 17);
+    let mut plain = truth.clone();
+    plain.meshes.retain(|m| m.name != "box");
+    let mut surfaced = plain.clone();
+    assert!(add_depth_surface(&mut surfaced, &map) > 100);
+    let render = |sc: &Scene, lighting: Lighting| {
+        let opts = Options { lighting, max_bounces: 2, ..Options::default() };
+        let s = Setup { spp: 16, size: (W, W), opts, filter: Some(FilterSampler::box_filter()), ..Setup::default() };
+        let r = render_scene(sc, Some(&map), &s);
+        assert_all_finite(&r, "stereo panorama");
+        r.means()
+    };
+    // The red box's column in each eye: the centroid of red over green.
+    let disparity = |img: &[PixelMean]| {
+        let eye = |rows: std::ops::Range<u32>| {
+            let (mut s, mut sx) = (0.0f64, 0.0f64);
+            for y in rows {
+                for x in 0..W {
+                    let c = img[(y * W + x) as usize].radiance;
+                    let v = (c.x - 2.0 * c.y).max(0.0) as f64;
+                    s += v;
+                    sx += v * (x as f64 + 0.5);
+                }
+            }
+            assert!(s > 0.0, "no red in an eye");
+            sx / s
+        };
+        eye(0..W / 2) - eye(W / 2..W)
+    };
+    let (t, with, without) = (
+        disparity(&render(&truth, Lighting::Full)),
+        disparity(&render(&surfaced, Lighting::LightDepth)),
+        disparity(&render(&plain, Lighting::LightDepth)),
+    );
+    // The eyes' rays to a point at distance d turn by asin(ipd / 2d) each way.
+    let expect = |d: f64| 2.0 * (0.15 / d).asin() / std::f64::consts::TAU * W as f64;
+    eprintln!(
+        "disparity (pixels): truth {t:.2}, with the depth surface {with:.2}, without {without:.2}; at the box's \
+         face {:.2}, at the wall {:.2}",
+        expect(1.2),
+        expect(4.0)
+    );
+    assert!((with - t).abs() < 0.3, "with the depth surface: {with:.2} pixels against the truth's {t:.2}");
+    assert!(
+        (without - t).abs() > 3.0,
+        "the test needs the painted box to shift otherwise: {without:.2} against {t:.2}"
+    );
+}
