@@ -110,9 +110,17 @@ fn main() {
             )),
         },
     };
+    // The headers that are there: one that changes or goes away (a system upgrade from Embree 3
+    // to 4) builds again. A header that is not there is not watched: cargo takes a missing file
+    // as changed and would run this script, and rebuild the library, on every build. So an
+    // Embree installed beside the one built against is picked up by `cargo clean` or by
+    // LIGHTDEPTH_EMBREE.
     for d in include_dirs() {
         for m in [3, 4] {
-            println!("cargo:rerun-if-changed={}", d.join(format!("embree{m}/rtcore.h")).display());
+            let header = d.join(format!("embree{m}/rtcore.h"));
+            if header.exists() {
+                println!("cargo:rerun-if-changed={}", header.display());
+            }
         }
     }
     let define = format!("-DLD_EMBREE_MAJOR={major}");
