@@ -291,19 +291,56 @@ pub fn load_file(path: &Path) -> Result<RawMesh, FileError> {
 
 /// An OBJ file as tobj is given it: each line element (a line whose first word is `l`) as an
 /// empty line, so that the lines keep their numbers. On the way it notes a sign of a texture
-/// coordinate or normal index of 0 in a face, which tobj takes as absent.
+/// coordinate or normal index of 0 in a face, which tobj takes as absent; and it keeps from tobj,
+/// as an empty line, a face with a texture coordinate or normal reference that counts back past
+/// the first one read so far or lies beyond 2⁶⁰: tobj would multiply it into an overflow (a panic
+/// where overflow is checked, and an abort in the fuzz build), and the loader reports the line.
 struct TobjInput<R> {
     inner: R,
     line: Vec<u8>,
     pos: usize,
     /// A face line holds a `/0` (or `/-0`, `/+0`): an index of 0, or one with a leading zero.
     maybe_zero_index: bool,
+    /// `vt` and `vn` lines read so far.
+    texcoords: u64,
+    normals: u64,
+    /// A face was kept from tobj for a reference it cannot take.
+    bad_reference: bool,
 }
 
 impl<R: BufRead> TobjInput<R> {
     fn new(inner: R) -> Self {
-        TobjInput { inner, line: Vec::new(), pos: 0, maybe_zero_index: false }
+        TobjInput {
+            inner,
+            line: Vec::new(),
+            pos: 0,
+            maybe_zero_index: false,
+            texcoords: 0,
+            normals: 0,
+            bad_reference: false,
+        }
     }
+}
+
+/// Does face line `line` hold a texture coordinate or normal reference that tobj's index
+/// arithmetic would overflow on, with `texcoords` and `normals` read so far: one counting back
+/// past the first, or a huge one? Only lines with a `-` or a long number are parsed.
+fn overflowing_reference(line: &[u8], texcoords: u64, normals: u64) -> bool {
+    if !line.contains(&b'-') && line.len() < 20 {
+        return false;
+    }
+    let Ok(text) = std::str::from_utf8(line) else { return false };
+    text.split_ascii_whitespace().skip(1).any(|vertex| {
+        vertex.split('/').enumerate().skip(1).take(2).any(|(k, r)| {
+            let count = if k == 1 { texcoords } else { normals };
+            match r.parse::<i64>() {
+                Ok(x) if x < 0 => x.unsigned_abs() > count,
+                Ok(x) => x > 1 << 60,
+                // Not a number: tobj's own face error.
+                Err(_) => false,
+            }
+        })
+    })
 }
 
 /// Does `line` hold a `/` followed by `0`, `-0` or `+0`? The good path reads every face line
@@ -335,11 +372,23 @@ impl<R: BufRead> Read for TobjInput<R> {
                 return Ok(0);
             }
             let first = self.line.split(|b| b.is_ascii_whitespace()).find(|w| !w.is_empty());
-            if first == Some(b"l") {
-                self.line.clear();
-                self.line.push(b'\n');
-            } else if first == Some(b"f") && !self.maybe_zero_index {
-                self.maybe_zero_index = may_hold_index_0(&self.line);
+            match first {
+                Some(b"l") => {
+                    self.line.clear();
+                    self.line.push(b'\n');
+                }
+                Some(b"vt") => self.texcoords += 1,
+                Some(b"vn") => self.normals += 1,
+                Some(b"f") => {
+                    if overflowing_reference(&self.line, self.texcoords, self.normals) {
+                        self.bad_reference = true;
+                        self.line.clear();
+                        self.line.push(b'\n');
+                    } else if !self.maybe_zero_index {
+                        self.maybe_zero_index = may_hold_index_0(&self.line);
+                    }
+                }
+                _ => {}
             }
         }
         let n = out.len().min(self.line.len() - self.pos);
@@ -365,7 +414,8 @@ fn load_obj(path: &Path) -> Result<RawMesh, FileError> {
     let no_mtl = |_: &Path| -> tobj::MTLLoadResult { Err(tobj::LoadError::OpenFileFailed) };
     // tobj multiplies a texture coordinate or normal reference that points before the first
     // one (`f 2/-12` after four `vt`) into an overflow, a panic where overflow is checked (a
-    // debug build; the fuzz build found it): that is the reference error the scan then finds.
+    // debug build; the fuzz build found it). `TobjInput` keeps such faces from it; a panic of
+    // tobj's all the same is a reference error, which the scan then finds.
     let loaded =
         std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| tobj::load_obj_buf(&mut reader, &opts, no_mtl)));
     let loaded = match loaded {
@@ -381,6 +431,16 @@ fn load_obj(path: &Path) -> Result<RawMesh, FileError> {
             return Err(message.into());
         }
     };
+    if reader.get_ref().bad_reference {
+        for p in [Problem::TexcoordIndex, Problem::NormalIndex] {
+            if let Some((line, what)) = obj_lines::find(path, p) {
+                return Err(FileError { line: Some(line), message: what });
+            }
+        }
+        return Err("cannot read OBJ: a face refers to a texture coordinate or normal that is not there"
+            .to_string()
+            .into());
+    }
     let (models, _materials) = loaded.map_err(|e| {
         let message = format!("cannot read OBJ: {e}");
         match Problem::of(&e) {
@@ -730,6 +790,17 @@ fn load_gltf(path: &Path) -> Result<RawMesh, String> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn references_tobj_would_overflow_on_are_told() {
+        use super::overflowing_reference as bad;
+        assert!(bad(b"f 1/-5 2/1 3/1\n", 4, 0), "back past the first of 4");
+        assert!(!bad(b"f 1/-4 2/1 3/1\n", 4, 0), "back to the first");
+        assert!(bad(b"f 1//-2 2//1 3//1\n", 0, 1), "a normal back past the first");
+        assert!(bad(b"f 1/2305843009213693953 2/1 3/1\n", 4, 0), "beyond 2^60");
+        assert!(!bad(b"f -1 -2 -3\n", 0, 0), "positions are tobj's to check");
+        assert!(!bad(b"f 1/x 2/1 3/1\n", 4, 0), "not a number: tobj's face error");
+    }
 
     fn check_outward(m: &RawMesh, center: Vec3) {
         for t in &m.indices {
