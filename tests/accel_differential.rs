@@ -6,22 +6,27 @@
 //! triangle edge (the two backends run the same Möller–Trumbore variant, but Embree's SIMD code
 //! rounds differently — FMA, `rcp` — and neither test is watertight, so a ray through a shared
 //! edge can slip between the two triangles on one backend only) or at the very end of a shadow
-//! segment. Those are counted and bounded; any other disagreement fails the test.
+//! segment. Those are counted and bounded; any other disagreement fails the test. The sphere's
+//! noise takes its phases from a seed, and the test runs on several ([`PHASE_SEEDS`], or those
+//! `LIGHTDEPTH_SEEDS` lists), so that neither the edge tolerance ([`edge_distance`]) nor the
+//! bounds ([`BOUNDS`]) fit one scene only.
 
 mod accel_common;
+mod common;
 
 use accel_common::{Mesh, Rng, inputs};
-use glam::Vec3;
+use common::seeds;
+use glam::{DVec3, Vec3};
 use lightdepth::accel::{BvhEngine, EmbreeEngine, EmbreeIsa, EmbreeOptions, OcclusionMode, RayEngine};
 use lightdepth::core::ray::{Hit, Ray};
 use lightdepth::core::visibility::PrimClass;
 
-/// Closed UV sphere of radius ~1 with smooth-ish radial noise, `rings` × `segs` quads.
-fn noisy_sphere(rings: u32, segs: u32, rng: &mut Rng) -> Mesh {
+/// Closed UV sphere of radius ~1 with smooth-ish radial noise, `rings` × `segs` quads, the
+/// noise's phases drawn from `phase_seed`.
+fn noisy_sphere(rings: u32, segs: u32, phase_seed: u64) -> Mesh {
     let mut m = Mesh::new("noisy sphere", PrimClass::Synthetic);
-    // Arbitrary phases; 6.28 (not TAU) keeps the scene the disagreement bounds were calibrated on.
-    #[allow(clippy::approx_constant)]
-    let phases: Vec<f32> = (0..6).map(|_| rng.range(0.0, 6.28)).collect();
+    let mut rng = Rng(0x9E37_79B9_7F4A_7C15 ^ phase_seed.wrapping_mul(0xA076_1D64_78BD_642F));
+    let phases: Vec<f32> = (0..6).map(|_| rng.range(0.0, std::f32::consts::TAU)).collect();
     let radius = |d: Vec3| {
         1.0 + 0.03 * (7.0 * d.x + phases[0]).sin() * (5.0 * d.y + phases[1]).cos()
             + 0.02 * (13.0 * d.z + phases[2]).sin()
@@ -95,9 +100,10 @@ fn environment(rng: &mut Rng) -> Mesh {
     m
 }
 
-fn scene() -> Vec<Mesh> {
+/// The scene of sphere phases `phase_seed` (the slivers and the fan are the same for all).
+fn scene(phase_seed: u64) -> Vec<Mesh> {
     let mut rng = Rng(0x9E37_79B9_7F4A_7C15);
-    vec![noisy_sphere(160, 320, &mut rng), slivers(3000, &mut rng), environment(&mut rng)]
+    vec![noisy_sphere(160, 320, phase_seed), slivers(3000, &mut rng), environment(&mut rng)]
 }
 
 /// Rays of the four families: inside, outside-in, grazing slivers/fan, aimed at sphere edges.
@@ -143,27 +149,47 @@ fn rays(scene: &[Mesh], n: usize) -> Vec<Ray> {
     out
 }
 
-/// Distance (world units) from the hit point of `h` on ray `r` to the nearest edge of its
-/// triangle, and the float scale of the query (coordinates' magnitude) it is measured against.
-fn edge_distance(scene: &[Mesh], r: &Ray, h: &Hit) -> (f32, f32) {
+/// How far the ray `r` passes from the nearest edge of the triangle `h` names, and how far two
+/// f32 Möller–Trumbore tests may round that: `(distance, tolerance)`, world units. The distance
+/// is the ray's crossing of the triangle's plane to the nearest point of an edge, computed in f64
+/// from the ray and the vertices alone (not from either backend's barycentrics, nor from f32
+/// projections, which round by more than an edge slip near long edges). The tolerance is what
+/// the f32 edge tests' rounding amounts to in the plane: [`EDGE_ULPS`] ulps of the query's reach
+/// (the coordinates' magnitude, plus the origin-to-vertex distance and the triangle's longest
+/// edge: `(v0 − org) × dir · e` rounds relative to those), over the cosine of incidence (the
+/// tests weigh the distance in the plane by it), so a grazing hit is allowed its larger slip
+/// and a head-on one is held to a few ulps, whatever the triangle's size or the ray's t.
+fn edge_distance(scene: &[Mesh], r: &Ray, h: &Hit) -> (f64, f64) {
     let m = &scene[h.geom_id as usize];
-    let [a, b, c] = m.indices[h.prim_id as usize].map(|k| m.positions[k as usize]);
-    let p = a * (1.0 - h.u - h.v) + b * h.u + c * h.v;
-    let seg = |x: Vec3, y: Vec3| {
-        let d = y - x;
-        let s = ((p - x).dot(d) / d.length_squared()).clamp(0.0, 1.0);
-        (p - (x + d * s)).length()
+    let [a, b, c] = m.indices[h.prim_id as usize].map(|k| m.positions[k as usize].as_dvec3());
+    let (o, d) = (r.org.as_dvec3(), r.dir.as_dvec3());
+    let n = (b - a).cross(c - a);
+    let den = n.dot(d);
+    // The plane's crossing; for a ray in the plane (the backends only hit it by rounding), the
+    // point at the reported t.
+    let p = if den != 0.0 { o + d * (n.dot(a - o) / den) } else { o + d * h.t as f64 };
+    let seg = |x: DVec3, y: DVec3| {
+        let e = y - x;
+        let s = ((p - x).dot(e) / e.length_squared()).clamp(0.0, 1.0);
+        (p - (x + e * s)).length()
     };
     let dist = seg(a, b).min(seg(b, c)).min(seg(c, a));
-    let scale = r.org.abs().max_element().max(p.abs().max_element()).max(1.0);
-    (dist, scale)
+    let longest = (b - a).length().max((c - b).length()).max((a - c).length());
+    let reach = o.abs().max_element().max(p.abs().max_element()) + (a - o).length() + longest;
+    let cos = den.abs() / (n.length() * d.length());
+    (dist, EDGE_ULPS * f32::EPSILON as f64 * reach / cos)
 }
 
-/// Is the hit within float tolerance of an edge of its triangle? "Tolerance" is 1e-5 of the
-/// coordinates' magnitude, ~40 ulps: the spread of two differently rounded Möller–Trumbore tests.
+/// Ulps of the query's reach that an edge slip may be (see [`edge_distance`]): about twice the
+/// farthest slip of phase seeds 1 to 8 (1.03 ulps, a grazing ray on a sliver, the same on every
+/// seed; slips on the sphere reach 0.24). The command in [`BOUNDS`]' comment prints it, as a
+/// fraction of this tolerance.
+const EDGE_ULPS: f64 = 2.0;
+
+/// Did the ray pass within float tolerance of an edge of the triangle it hit?
 fn near_edge(scene: &[Mesh], r: &Ray, h: &Hit) -> bool {
-    let (d, scale) = edge_distance(scene, r, h);
-    d <= 1e-5 * scale
+    let (d, tol) = edge_distance(scene, r, h);
+    d <= tol
 }
 
 /// t agrees to a relative 1e-4 — or, for hits so close to the origin that the relative test asks
@@ -202,7 +228,31 @@ fn hits_along(engine: &dyn RayEngine, seg: &Ray) -> Vec<Hit> {
 
 #[test]
 fn embree_and_bvh_agree_on_120k_rays() {
-    let scene = scene();
+    for seed in seeds(&PHASE_SEEDS) {
+        agree_on_120k_rays(seed);
+    }
+}
+
+/// The default phase seeds of the sphere.
+const PHASE_SEEDS: [u64; 3] = [1, 2, 3];
+
+/// How many excused disagreements of each kind one scene of [`agree_on_120k_rays`] may have.
+struct Bounds {
+    generic_edge: usize,
+    generic_occl: usize,
+    targeted_edge: usize,
+    targeted_occl: usize,
+    t_abs_only: usize,
+}
+
+/// 1.5× the worst of phase seeds 1 to 8, rounded up, and at least 2 (a count of 0 or 1 is no
+/// basis for a ratio). Re-measure with `LIGHTDEPTH_SEEDS=1,2,3,4,5,6,7,8 cargo test --release
+/// --test accel_differential -- --nocapture` (each scene prints its counts).
+const BOUNDS: Bounds =
+    Bounds { generic_edge: 2, generic_occl: 2, targeted_edge: 1206, targeted_occl: 419, t_abs_only: 2 };
+
+fn agree_on_120k_rays(seed: u64) {
+    let scene = scene(seed);
     let inp = inputs(&scene);
     let embree = EmbreeEngine::new(&inp).expect("embree");
     let embree_mask =
@@ -215,7 +265,7 @@ fn embree_and_bvh_agree_on_120k_rays() {
     let targeted = (0..n).filter(|i| i % 5 == 4).count();
 
     let (mut hits, mut edge_excused, mut other_tri) = (0usize, 0usize, 0usize);
-    let (mut edge_excused_targeted, mut max_edge_dist) = (0usize, 0f32);
+    let (mut edge_excused_targeted, mut max_edge_ratio) = (0usize, 0f64);
     let (mut t_abs_only, mut max_bary_dev) = (0usize, 0f32);
     let (mut bvh_slipped, mut embree_slipped) = (0usize, 0usize);
     let mut failures = Vec::new();
@@ -229,11 +279,19 @@ fn embree_and_bvh_agree_on_120k_rays() {
                 t_abs_only += by_abs as usize;
                 if ok {
                     if (x.geom_id, x.prim_id) != (y.geom_id, y.prim_id) {
-                        // Same t on two triangles: a shared edge or coincident surfaces.
+                        // Same t on two triangles: a ray through a shared edge, or one that
+                        // slipped through the nearer triangle's edge and met its neighbour just
+                        // behind it (a ray skimming the surface at a crease): either way the
+                        // nearer hit is at an edge.
                         other_tri += 1;
-                        if !(near_edge(&scene, r, x) && near_edge(&scene, r, y)) {
-                            failures
-                                .push(format!("ray {i}: same t, different triangles, not at an edge: {x:?} vs {y:?}"));
+                        let nearer = if x.t <= y.t { x } else { y };
+                        let (d, tol) = edge_distance(&scene, r, nearer);
+                        max_edge_ratio = max_edge_ratio.max(d / tol);
+                        if d > tol {
+                            failures.push(format!(
+                                "ray {i}: same t, different triangles, the nearer not at an edge ({d:e} from it, \
+                                 tolerance {tol:e}): {x:?} vs {y:?}"
+                            ));
                         }
                     } else {
                         // Same triangle: barycentrics and normal must agree too.
@@ -289,14 +347,17 @@ fn embree_and_bvh_agree_on_120k_rays() {
             } else {
                 embree_slipped += 1
             }
-            if near_edge(&scene, r, nearer) {
+            let (d, tol) = edge_distance(&scene, r, nearer);
+            max_edge_ratio = max_edge_ratio.max(d / tol);
+            if d <= tol {
                 edge_excused += 1;
                 if i % 5 == 4 {
                     edge_excused_targeted += 1;
                 }
-                max_edge_dist = max_edge_dist.max(edge_distance(&scene, r, nearer).0);
             } else {
-                failures.push(format!("ray {i} {r:?}: embree {a:?} vs bvh {b:?}"));
+                failures.push(format!(
+                    "ray {i} {r:?}: embree {a:?} vs bvh {b:?} (the nearer {d:e} from an edge, tolerance {tol:e})"
+                ));
             }
         }
     }
@@ -345,9 +406,9 @@ fn embree_and_bvh_agree_on_120k_rays() {
     }
 
     eprintln!(
-        "differential: {n} rays ({targeted} aimed at edges), {hits} hits; closest hit: {edge_excused} \
+        "differential, phase seed {seed}: {n} rays ({targeted} aimed at edges), {hits} hits; closest hit: {edge_excused} \
          disagreements at edges ({edge_excused_targeted} from the edge-aimed rays; farthest \
-         {max_edge_dist:e} from an edge; Embree slipped through {embree_slipped}, the BVH through \
+         {max_edge_ratio:.3} of its tolerance from an edge; Embree slipped through {embree_slipped}, the BVH through \
          {bvh_slipped}), {other_tri} same-t hits on different triangles, \
          {t_abs_only} t agreements by the 16-ulp absolute test only, max barycentric-point \
          deviation {max_bary_dev:.3} of its tolerance; occlusion: {} segments, {occluded_count} \
@@ -364,25 +425,25 @@ fn embree_and_bvh_agree_on_120k_rays() {
     // Sanity: the scene is actually exercised.
     assert!(hits > n * 9 / 10, "only {hits} hits");
     assert!(occluded_count > n / 20 && occluded_count < n / 2 - n / 20, "{occluded_count} occluded");
-    // Tolerated disagreements. Generic rays (inside, outside-in, grazing): < 0.01% (9 of the
-    // 96k). Rays deliberately aimed at a point of an edge: < 5% of them (neither backend's
-    // Möller–Trumbore test is watertight; each slips between the two triangles of an exactly hit
-    // edge a few percent of the time, at different rays).
-    let generic = n - targeted;
+    // Tolerated disagreements, of the 96k generic rays (inside, outside-in, grazing) and of the
+    // 24k rays deliberately aimed at a point of an edge (neither backend's Möller–Trumbore test
+    // is watertight; each slips between the two triangles of an exactly hit edge a few percent of
+    // the time, at different rays): see [`BOUNDS`].
     let generic_edge = edge_excused - edge_excused_targeted;
     let generic_occl = occl_excused - occl_excused_targeted;
-    assert!(generic_edge * 10_000 < generic, "{generic_edge} closest-hit disagreements on generic rays");
-    assert!(generic_occl * 2 * 10_000 < generic, "{generic_occl} occlusion disagreements on generic segments");
-    assert!(edge_excused_targeted * 20 < targeted, "{edge_excused_targeted} of {targeted} edge-aimed rays");
-    assert!(occl_excused_targeted * 2 * 20 < targeted, "{occl_excused_targeted} edge-aimed segments");
-    assert!(t_abs_only * 10_000 < n, "{t_abs_only} t agreements needed the absolute test");
+    let b = BOUNDS;
+    assert!(generic_edge <= b.generic_edge, "{generic_edge} closest-hit disagreements on generic rays");
+    assert!(generic_occl <= b.generic_occl, "{generic_occl} occlusion disagreements on generic segments");
+    assert!(edge_excused_targeted <= b.targeted_edge, "{edge_excused_targeted} of {targeted} edge-aimed rays");
+    assert!(occl_excused_targeted <= b.targeted_occl, "{occl_excused_targeted} edge-aimed segments");
+    assert!(t_abs_only <= b.t_abs_only, "{t_abs_only} t agreements needed the absolute test");
 }
 
 /// Every instruction-set cap builds a working Embree device whose hits are the BVH's, with the
 /// same edge allowance as above: a cap only changes which of Embree's kernels run.
 #[test]
 fn every_embree_isa_cap_agrees_with_the_bvh() {
-    let scene = scene();
+    let scene = scene(PHASE_SEEDS[0]);
     let inp = inputs(&scene);
     let bvh = BvhEngine::new(&inp).expect("bvh");
     let n = 20_000;
@@ -400,7 +461,8 @@ fn every_embree_isa_cap_agrees_with_the_bvh() {
                 (None, None) => true,
                 (Some(x), Some(y)) => {
                     t_agrees(r, x.t, y.t).0
-                        && ((x.geom_id, x.prim_id) == (y.geom_id, y.prim_id) || near_edge(&scene, r, x))
+                        && ((x.geom_id, x.prim_id) == (y.geom_id, y.prim_id)
+                            || near_edge(&scene, r, if x.t <= y.t { x } else { y }))
                 }
                 _ => false,
             };
