@@ -138,7 +138,8 @@ fn guided_support_bounce_keeps_the_floor_light_and_cuts_its_noise() {
     assert!((added_g / added_c - 1.0).abs() < 0.03, "guided adds {added_g}, cosine {added_c}");
     assert!((added_g / added_ref - 1.0).abs() < 0.05, "guided adds {added_g}, reference {added_ref}");
     assert!((floor_g / floor_c - 1.0).abs() < 0.005, "floor mean {floor_g} guided against {floor_c} cosine");
-    // Less noise where the objects light the floor (measured: 2.4e-3 against 6.3e-3).
+    // Less noise where the objects light the floor (the two-seed relMSE printed above: 2.5e-3
+    // against 6.4e-3).
     assert!(noise_g < 0.5 * noise_c, "guided relMSE {noise_g} against cosine {noise_c}");
 }
 

@@ -9,7 +9,8 @@
 //! the shallowest measured, relMSE at 64 spp and the firefly ratio at 1.5× the worst. Re-measure
 //! with `for s in 7 8 9; do LIGHTDEPTH_SEED=$s cargo test --release --test stability --
 //! --nocapture; done` (each case prints its figures). The sampler is Owen-scrambled Sobol, which
-//! converges faster than 1/spp on smooth pixels: slopes of −1.1 to −2.2 are measured.
+//! converges faster than 1/spp on smooth pixels: that command prints slopes of −0.80 (the lights
+//! on the floor, the noisiest case with a slope bound) to −2.22.
 //!
 //! The 1e6 pixel, a near-point light carrying most of the map's power, is the noisiest: on one
 //! of the three seeds its relMSE rises from 16 to 64 spp (1.1e-3 to 2.0e-3) before it settles,
