@@ -416,8 +416,9 @@ fn lamp_irradiance(p: Vec3) -> f32 {
 }
 
 /// The diagnosis of the too-light shadows: with each texel's true emitter cosine, the texel sum
-/// is the room's irradiance at the floor (π·M/ρ, M the captured floor radiance): within 4%
-/// (measured +3.6%, +4.2%, +3.1%, +2.4%, −1.8% at the five points). So the map and the capture
+/// is the room's irradiance at the floor (π·M/ρ, M the captured floor radiance), within 1.5× the
+/// worst of the five points (the test prints them:
+/// `cargo test --release --test validation map_texels -- --nocapture`). So the map and the capture
 /// are right, and what [`e0_gives_the_lamp_its_share_of_the_irradiance`] finds is the patch
 /// model's.
 #[test]
@@ -427,7 +428,7 @@ fn map_texels_with_true_emitter_cosines_give_the_room_irradiance() {
         let e_true = std::f32::consts::PI * f.map.radiance_point(p).x / FLOOR_ALBEDO.x;
         let (_, _, e) = texel_irradiance(&f.map, p);
         eprintln!("{p}: texel sum with true emitter cosines {e:.3}, room irradiance {e_true:.3}");
-        assert!((e / e_true - 1.0).abs() < 0.08, "{p}: {e} vs {e_true}");
+        assert!((e / e_true - 1.0).abs() < 0.09, "{p}: {e} vs {e_true}");
     }
 }
 
@@ -469,12 +470,11 @@ fn e0_gives_the_lamp_its_share_of_the_irradiance() {
             "{p}: E0 {e0:.3} (facing model {e_facing:.3}), room irradiance {e_true:.3}, of which the lamp {:.3}",
             lamp_irradiance(p)
         );
-        // Measured with emitter cosines: E0 1.033, 1.150, 1.701, 0.717, 1.971 against room
-        // irradiances 0.998, 1.106, 1.607, 0.686, 1.959 (facing model 1.154, 1.273, 1.914,
-        // 0.927, 2.124): closer at all five points. E0 excludes nothing the room
-        // occludes, so it may exceed the true irradiance; the bound is 30%, and the facing
+        // E0 excludes nothing the room occludes, so it may exceed the true irradiance; the
+        // bound is 1.5× the worst of the five points (printed above:
+        // `cargo test --release --test validation e0_gives -- --nocapture`), and the facing
         // model's error must not be smaller at more than one point.
-        if (e0 / e_true - 1.0).abs() > 0.3 {
+        if (e0 / e_true - 1.0).abs() > 0.09 {
             bad.push(format!("{p}: E0 {e0:.3} vs {e_true:.3}"));
         }
         if (e_facing / e_true - 1.0).abs() < (e0 / e_true - 1.0).abs() {
