@@ -72,11 +72,9 @@ fn floor_stats(px: &[PixelMean], (w, h): (u32, u32)) -> (f64, usize, usize) {
 /// the floor's bounce over the cosine hemisphere: the firefly count scales with the floor's
 /// albedo estimate π·M/E0, through which every bounce off the floor passes, and the surface
 /// model's E0 makes that albedo higher on this floor. Its regularized floor therefore keeps more
-/// pixels above the spike threshold (5 against 2 facing, 19 exact for both): scaling the
-/// surface model's albedo down by the difference brings its count to the facing model's, so the
-/// difference is the threshold meeting brighter bounce light, not a separate noise source. Each
-/// model is held to what it measured with margin: a third of the exact count with facing
-/// patches, half with surface patches. With the default guided bounce (towards the ball) the
+/// pixels above the spike threshold (5 against 2 facing, 19 exact for both): the threshold meets
+/// brighter bounce light. Each model is held to what it measured with margin: a third of the
+/// exact count with facing patches, half with surface patches. With the default guided bounce (towards the ball) the
 /// regularized floor has none left (31 exact), held to a quarter. The test prints the counts:
 /// `cargo test --release --test render_caustics -- --nocapture`.
 #[test]
