@@ -1,8 +1,10 @@
 //! Whether an OpenEXR file's header describes an image the file and the memory can hold, checked
 //! before its pixels are read: the reader reserves the header's data window up front, so a
 //! corrupt or hostile header (a few bytes claiming millions of lines) would otherwise become a
-//! multi-gigabyte allocation, an abort under a memory limit. Every EXR input is checked
-//! (maps, textures, `compare` and `stitch` inputs).
+//! multi-gigabyte allocation, an abort under a memory limit. A tiled file's tiles are checked
+//! too: each must say it is the tile its place in the offset table says it is, since the reader
+//! chooses the tiles it reads by that place and then trusts what the tile says. Every EXR input
+//! is checked (maps, textures, `compare` and `stitch` inputs).
 
 use std::path::Path;
 
@@ -45,6 +47,46 @@ pub fn check(path: &Path, copies: u64, available: Option<u64>) -> Result<(), Str
             crate::core::memory::size_text(available)
         ));
     }
+    if meta.headers.iter().any(|h| matches!(h.blocks, exr::meta::BlockDescription::Tiles(_))) {
+        check_tiles(path)?;
+    }
+    Ok(())
+}
+
+/// `Err` when a tile of the full-resolution level, as the offset table places it, names another
+/// level or layer in its own header. The reader selects full-resolution tiles by their place in
+/// the table and decodes each where it says it belongs, so a damaged tile would be written into
+/// the wrong level's pixels (the exr crate's debug builds stop at an assertion there).
+fn check_tiles(path: &Path) -> Result<(), String> {
+    use exr::block::chunk::CompressedBlock;
+    use exr::math::Vec2;
+    let Ok(file) = std::fs::File::open(path) else { return Ok(()) };
+    let Ok(reader) = exr::block::read(std::io::BufReader::new(file), false) else { return Ok(()) };
+    // The layers a tile may name: the file's headers; the level: the largest, (0, 0).
+    let layers = reader.headers().len();
+    let Ok(tiles) = reader.filter_chunks(false, |_, tile, _| tile.level_index == Vec2(0, 0)) else {
+        return Ok(());
+    };
+    for (n, chunk) in tiles.enumerate() {
+        // A tile that does not read is the reader's own error to report.
+        let Ok(chunk) = chunk else { return Ok(()) };
+        if chunk.layer_index >= layers {
+            return Err(format!(
+                "tile {n} of the full-resolution level names layer {} but the file has {layers} (a corrupt tile)",
+                chunk.layer_index
+            ));
+        }
+        if let CompressedBlock::Tile(tile) = &chunk.compressed_block {
+            let level = tile.coordinates.level_index;
+            if level != Vec2(0, 0) {
+                return Err(format!(
+                    "tile {n} of the full-resolution level says it belongs to level {}x{} (a corrupt tile)",
+                    level.x(),
+                    level.y()
+                ));
+            }
+        }
+    }
     Ok(())
 }
 
@@ -85,5 +127,31 @@ mod tests {
         std::fs::write(&path, &bytes).unwrap();
         let e = check(&path, 2, None).unwrap_err();
         assert!(e.contains("8x10000001") && e.contains("offset table"), "{e}");
+    }
+
+    /// A sound tiled file passes; the same file whose one tile says it belongs to level 1 is
+    /// refused, naming the tile and the level.
+    #[test]
+    fn a_tile_that_names_another_level_is_refused() {
+        let dir = std::env::temp_dir().join(format!("lightdepth-exr-bounds-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("tiled.exr");
+        let encoding = Encoding {
+            compression: Compression::Uncompressed,
+            blocks: Blocks::Tiles(Vec2(16, 16)),
+            line_order: LineOrder::Increasing,
+        };
+        let pixels = SpecificChannels::rgba(|_: Vec2<usize>| (0.5f32, 0.5f32, 0.5f32, 1.0f32));
+        let layer = Layer::new((16, 16), LayerAttributes::named("main"), encoding, pixels);
+        Image::from_layer(layer).write().to_file(&path).unwrap();
+        assert_eq!(check(&path, 2, None), Ok(()));
+        // One tile, the file's last bytes: its x, y, level x, level y, size, then 16 x 16 RGBA f32.
+        let mut bytes = std::fs::read(&path).unwrap();
+        let tile = bytes.len() - 16 * 16 * 16 - 20;
+        assert_eq!(&bytes[tile + 8..tile + 16], &[0u8; 8], "the tile's level is (0, 0)");
+        bytes[tile + 8] = 1;
+        std::fs::write(&path, &bytes).unwrap();
+        let e = check(&path, 2, None).unwrap_err();
+        assert!(e.contains("tile 0") && e.contains("level 1x0"), "{e}");
     }
 }
