@@ -579,3 +579,100 @@ ipd = 0.3
         "the test needs the painted box to shift otherwise: {without:.2} against {t:.2}"
     );
 }
+
+/// The first real surface a camera ray from `o` along unit `d` meets in [`ROOM`] (the cabinet
+/// modelled), or `None` where the ball is in front: whether the capture point sees it (the
+/// segment from it to the capture point leaves the cabinet alone).
+fn seen_by_capture(o: Vec3, d: Vec3) -> Option<bool> {
+    let (lo, hi) = (Vec3::new(-2.0, -2.0, 0.0), Vec3::new(2.0, 2.0, 2.5));
+    let exit = |o: Vec3, d: Vec3| {
+        let t = Vec3::select(d.cmpgt(Vec3::ZERO), hi - o, lo - o) / d;
+        t.min_element()
+    };
+    let t_room = exit(o, d);
+    let t = ray_box(o, d, CABINET).map_or(t_room, |(t, _)| t.min(t_room));
+    if ray_sphere(o, d, BALL).is_some_and(|tb| tb < t) {
+        return None;
+    }
+    let p = o + d * t;
+    let to = CAPTURE_AT - p;
+    let (dist, dir) = (to.length(), to.normalize());
+    // From a little off the surface; a start inside the cabinet (a face turned away) is blocked.
+    Some(!ray_box(p + dir * 1e-3, dir, CABINET).is_some_and(|(tc, _)| tc < dist))
+}
+
+/// The unseen pass marks what the capture point never saw. From the displaced camera, pixels
+/// whose every ray (corners and centre) meets a surface hidden from the capture point (the wall
+/// and floor behind the cabinet, the cabinet's far side) against those whose every ray meets one
+/// it saw, worked out on the room's boxes alone; from the capture point itself, next to nothing.
+#[test]
+fn the_unseen_pass_marks_what_the_capture_point_never_saw() {
+    let f = fixture();
+    let (w, h) = FRAME;
+    let classify = |camera: &Camera| {
+        let cam = camera.prepare(w as f32 / h as f32);
+        let (mut hidden, mut seen) = (Vec::new(), Vec::new());
+        for y in 0..h {
+            for x in 0..w {
+                let kinds: Vec<Option<bool>> = [(0.5, 0.5), (0.05, 0.05), (0.95, 0.05), (0.05, 0.95), (0.95, 0.95)]
+                    .iter()
+                    .filter_map(|(dx, dy)| {
+                        let film = Vec2::new((x as f32 + dx) / w as f32, (y as f32 + dy) / h as f32);
+                        cam.generate_ray(film, Vec2::splat(0.5)).map(|r| seen_by_capture(r.org, r.dir.normalize()))
+                    })
+                    .collect();
+                let i = (y * w + x) as usize;
+                if kinds.len() == 5 && kinds.iter().all(|k| *k == Some(false)) {
+                    hidden.push(i);
+                } else if kinds.len() == 5 && kinds.iter().all(|k| *k == Some(true)) {
+                    seen.push(i);
+                }
+            }
+        }
+        (hidden, seen)
+    };
+    let share =
+        |px: &[PixelMean], idx: &[usize]| idx.iter().map(|&i| px[i].unseen as f64).sum::<f64>() / idx.len() as f64;
+
+    // Across the room from the capture point, looking past the cabinet's far side.
+    let behind = Camera::perspective(Vec3::new(1.0, 1.3, 0.9), Vec3::new(1.8, -0.5, 0.6), Vec3::Z, 50.0);
+    let (hidden, seen) = classify(&behind);
+    assert!(hidden.len() > 30 && seen.len() > 1000, "{} hidden and {} seen pixels", hidden.len(), seen.len());
+    let (mut marked, mut false_marks, mut without) = (1f64, 0f64, 0f64);
+    for seed in seeds(&[1]) {
+        for (name, sc) in [("with the depth surface", &f.surfaced), ("without", &f.plain)] {
+            let px = render_from(sc, &f.map, Lighting::LightDepth, 16, seed, &behind);
+            let (a, b) = (share(&px, &hidden), share(&px, &seen));
+            eprintln!("seed {seed}, {name}: marked unseen: {a:.4} of the hidden pixels, {b:.4} of the seen ones");
+            // Without the surface the cabinet's far side is not known to be missing: only what is
+            // drawn without a photograph is marked (the wall behind the cabinet, not the wall
+            // seen through where its far side stands).
+            if name == "without" {
+                without = without.max(a);
+                continue;
+            }
+            marked = marked.min(a);
+            false_marks = false_marks.max(b);
+        }
+    }
+    assert!(marked > UNSEEN_MARKED, "only {marked:.4} of the pixels the capture never saw are marked");
+    assert!(false_marks < UNSEEN_FALSE, "{false_marks:.4} of the pixels the capture saw are marked unseen");
+    assert!(without < marked, "the surface's march adds what lies behind the cabinet: {without:.4} then {marked:.4}");
+
+    let capture = Camera::perspective(CAPTURE_AT, Vec3::new(1.75, -0.3, 0.7), Vec3::Z, 60.0);
+    let (hidden, _) = classify(&capture);
+    assert!(hidden.is_empty(), "the capture point sees every first hit of its own camera");
+    let px = render_from(&f.surfaced, &f.map, Lighting::LightDepth, 16, 1, &capture);
+    let all: Vec<usize> = (0..px.len()).collect();
+    let s = share(&px, &all);
+    eprintln!("from the capture point: {s:.5} of the frame marked unseen");
+    assert!(s < UNSEEN_AT_CAPTURE, "from the capture point {s:.5} of the frame is marked unseen");
+}
+
+// From the module's command: the share of the hidden pixels left unmarked 1.5× the worst of
+// seeds 1–3 (0.0040 left), the seen pixels marked (0.0104, at the cabinet's and the ball's
+// edges) and the capture point's frame marked (0.0042, at silhouettes, where the look-up blends
+// in the surface behind) 1.5× theirs.
+const UNSEEN_MARKED: f64 = 1.0 - 0.006;
+const UNSEEN_FALSE: f64 = 0.016;
+const UNSEEN_AT_CAPTURE: f64 = 0.0065;

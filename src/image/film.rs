@@ -25,6 +25,10 @@ pub struct SampleValue {
     pub shadow: f32,
     /// The captured radiance along the camera ray with the synthetic objects removed.
     pub plate: Vec3,
+    /// 1 where the camera ray's first hit is a real surface the map holds no photograph of
+    /// (the capture point never saw it: lightdepth drew it from its material or from the map
+    /// along the ray), 0 elsewhere.
+    pub unseen: f32,
 }
 
 impl SampleValue {
@@ -37,6 +41,7 @@ impl SampleValue {
         albedo: Vec3::ZERO,
         shadow: 1.0,
         plate: Vec3::ZERO,
+        unseen: 0.0,
     };
 }
 
@@ -51,6 +56,7 @@ pub struct PixelSum {
     pub albedo: Vec3,
     pub shadow: f32,
     pub plate: Vec3,
+    pub unseen: f32,
     /// Sum of the squared luminance of the beauty samples (kept under adaptive sampling only,
     /// by [`Self::track`]).
     pub lum2: f32,
@@ -66,6 +72,7 @@ impl PixelSum {
         albedo: Vec3::ZERO,
         shadow: 0.0,
         plate: Vec3::ZERO,
+        unseen: 0.0,
         lum2: 0.0,
         samples: 0,
     };
@@ -130,7 +137,7 @@ impl PixelSum {
     pub fn add(&mut self, s: &SampleValue) {
         // The common case in one test: a sum of values that is finite has only finite terms.
         let all = s.radiance + s.normal + s.albedo + s.plate;
-        if (all.x + all.y + all.z + s.alpha + s.shadow).is_finite() {
+        if (all.x + all.y + all.z + s.alpha + s.shadow + s.unseen).is_finite() {
             self.radiance += s.radiance;
             self.alpha += s.alpha;
             self.depth = self.depth.min(s.depth);
@@ -138,6 +145,7 @@ impl PixelSum {
             self.albedo += s.albedo;
             self.shadow += s.shadow;
             self.plate += s.plate;
+            self.unseen += s.unseen;
             self.samples += 1;
             return;
         }
@@ -151,6 +159,7 @@ impl PixelSum {
         self.albedo += fin(s.albedo);
         self.shadow += if s.shadow.is_finite() { s.shadow } else { 1.0 };
         self.plate += fin(s.plate);
+        self.unseen += if s.unseen.is_finite() { s.unseen } else { 0.0 };
         self.samples += 1;
     }
 
@@ -168,6 +177,7 @@ impl PixelSum {
             albedo: self.albedo * inv,
             shadow: if self.samples > 0 { (self.shadow * inv).max(0.0) } else { 1.0 },
             plate: self.plate * inv,
+            unseen: self.unseen * inv,
         }
     }
 }
@@ -185,6 +195,8 @@ pub struct PixelMean {
     pub albedo: Vec3,
     pub shadow: f32,
     pub plate: Vec3,
+    /// The share of the pixel's samples that saw a surface the capture point never saw.
+    pub unseen: f32,
 }
 
 /// A rectangle of pixels `[x0, x1) × [y0, y1)` of a `width × height` frame.

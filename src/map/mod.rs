@@ -167,6 +167,11 @@ pub const MAX_LIGHT_DISTANCE: f32 = 1e10;
 /// of ~7° at 512×256, far below the depth ratio of an occluder and what it hides.
 pub const HIDDEN_MARGIN: f32 = 0.1;
 
+/// How much farther than the farthest of its 2×2 pixels a point must lie to be behind them
+/// ([`LightDepthMap::behind_pixel`]): above the depth's rounding and a smooth surface's change
+/// across one footprint, below a real object's depth (30 cm at 3 m is 10%).
+pub const BEHIND_MARGIN: f32 = 0.02;
+
 /// How the map sees one side of a surface at a point ([`LightDepthMap::hides_point`]).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Occlusion {
@@ -533,6 +538,28 @@ impl LightDepthMap {
     pub fn view_point(&self, q: Vec3) -> MapPoint {
         let l = self.transform.wtl_point(q);
         MapPoint { l, uv: equirect::dir_to_uv(l) }
+    }
+
+    /// The farthest of the 2×2 pixels `v`'s bilinear look-up blends, when `v` is farther from the
+    /// origin than that pixel's depth by [`BEHIND_MARGIN`]: a point in the space behind what the
+    /// map shows there. `None` in front of it, along directional pixels, or without depth. For
+    /// points in free space; surface points, whose own pixels may be nearer than the farthest at
+    /// grazing angles, are [`Self::hides`]' to judge.
+    #[inline]
+    pub fn behind_pixel(&self, v: &MapPoint) -> Option<(usize, usize)> {
+        if self.depth.is_empty() {
+            return None;
+        }
+        let (x0, x1, y0, y1, _, _) = self.bilinear_footprint(v.uv);
+        let mut farthest = (0.0f32, (x0, y0));
+        for (x, y) in [(x0, y0), (x1, y0), (x0, y1), (x1, y1)] {
+            let z = self.depth[y * self.width + x];
+            if z > farthest.0 {
+                farthest = (z, (x, y));
+            }
+        }
+        let z = farthest.0 * (1.0 + BEHIND_MARGIN);
+        (z.is_finite() && v.l.length_squared() > z * z).then_some(farthest.1)
     }
 
     /// [`hides_point`](Self::hides_point) for `q` viewed as `v`.

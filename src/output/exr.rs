@@ -10,14 +10,15 @@ use crate::image::film::{Film, PixelMean};
 use crate::output::atomic::{WriteError, write_atomically};
 
 /// The channels of the beauty EXR, in compositor naming (`layer.channel`).
-pub const EXR_CHANNELS: [&str; 18] = [
+pub const EXR_CHANNELS: [&str; 19] = [
     "R", "G", "B", "A", "Z", "N.X", "N.Y", "N.Z", "albedo.R", "albedo.G", "albedo.B", "shadow.Y", "delta.R", "delta.G",
-    "delta.B", "plate.R", "plate.G", "plate.B",
+    "delta.B", "plate.R", "plate.G", "plate.B", "unseen.Y",
 ];
 
 /// Write the film as one multi-channel OpenEXR: beauty RGBA (A = synthetic coverage), Z
 /// (nearest first-hit distance), N (world normal), albedo, shadow (support shadow ratio),
-/// delta (beauty − plate, to add over the original plate) and plate. A region is written as the
+/// delta (beauty − plate, to add over the original plate), plate and unseen (the share of each
+/// pixel that shows a surface the capture point never saw). A region is written as the
 /// data window of the full display window.
 ///
 /// What [`write_exr`] writes besides the film.
@@ -110,7 +111,7 @@ pub fn image_channels(film: &Film, keep: usize) -> Vec<(String, Vec<f32>)> {
     let means = film.means();
     // Each channel's value of a pixel, in the order of `EXR_CHANNELS`; only the kept ones are
     // gathered.
-    let values: [fn(&PixelMean) -> f32; 18] = [
+    let values: [fn(&PixelMean) -> f32; 19] = [
         |p| p.radiance.x,
         |p| p.radiance.y,
         |p| p.radiance.z,
@@ -129,6 +130,7 @@ pub fn image_channels(film: &Film, keep: usize) -> Vec<(String, Vec<f32>)> {
         |p| p.plate.x,
         |p| p.plate.y,
         |p| p.plate.z,
+        |p| p.unseen,
     ];
     let mut list: Vec<(String, Vec<f32>)> = EXR_CHANNELS
         .iter()

@@ -13,7 +13,7 @@
 //! count, then per entry a `u32` length and the key's UTF-8 bytes, the same for the value), the
 //! frame's width and height and the region's `x0 y0 x1 y1` and a flags word (1: the film keeps
 //! ID counts for the ID mattes; 2: light-pass sums) (`u32` each), then per pixel of the region
-//! 18 `u32` words (the [`PixelSum`] fields in declaration order, floats as their bits, then the
+//! 19 `u32` words (the [`PixelSum`] fields in declaration order, floats as their bits, then the
 //! ray count), then with ID counts per pixel the [`IdCounts`]' ids and counts (16 words), then
 //! with light passes per pixel the [`LightSums`]' 30 floats, and last the CRC-32 of every byte
 //! before it.
@@ -33,9 +33,9 @@ use crate::render::Start;
 /// The file's first bytes.
 pub const MAGIC: &[u8; 16] = b"lightdepth-sums\n";
 /// The layout's version.
-const VERSION: u32 = 1;
+const VERSION: u32 = 2;
 /// `u32` words per pixel.
-const WORDS: usize = 18;
+const WORDS: usize = 19;
 /// `u32` words per pixel of light-pass sums.
 const LIGHT_WORDS: usize = light_passes::COUNT * 3;
 
@@ -277,6 +277,7 @@ fn pixel_words(p: &PixelSum, rays: u32) -> [u32; WORDS] {
         f(p.plate.x),
         f(p.plate.y),
         f(p.plate.z),
+        f(p.unseen),
         f(p.lum2),
         p.samples,
         rays,
@@ -294,10 +295,11 @@ fn pixel_from_words(w: &[u32; WORDS]) -> (PixelSum, u32) {
         albedo: v(8),
         shadow: f(11),
         plate: v(12),
-        lum2: f(15),
-        samples: w[16],
+        unseen: f(15),
+        lum2: f(16),
+        samples: w[17],
     };
-    (p, w[17])
+    (p, w[18])
 }
 
 /// A writer that keeps the CRC-32 of what passes through it.

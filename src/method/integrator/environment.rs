@@ -47,30 +47,83 @@ pub(super) fn surface_m(m: &LightDepthMap, surfaces: &MapSurfaces, v: &MapPoint,
     (k > 0 && c.is_finite()).then_some(c)
 }
 
+/// Points of a camera ray tested by [`Integrator::crosses_unseen`]: a real object's unseen
+/// volume (from its front to the wall behind, as the capture point sees it) spans tens of
+/// centimetres, a camera ray a few metres.
+pub(super) const UNSEEN_STEPS: u32 = 48;
+
+/// Whether the map holds a photograph of a room point ([`Integrator::map_sight`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(super) enum Sight {
+    /// The map's pixels there show the point.
+    Seen,
+    /// The map shows something else there that is in the scene (a modelled mesh, the map's
+    /// depth surface) or the point's other face: the point is shaded with its material.
+    Hidden,
+    /// The map shows a real object that is in no mesh in front of the point: the point keeps
+    /// the map's colour, the best estimate there is (exact from the capture point).
+    Covered,
+}
+
 impl<E: RayEngine> Integrator<'_, E> {
-    /// Does the map lack a photograph of the room point `s` (viewed as `v`)? Yes when the map
-    /// origin is behind the face being looked at, or when a nearer pixel that lies on a
-    /// modelled room mesh or on the map's depth surface fills the map in its direction (the
-    /// table in front of the floor under it, a cabinet nobody modelled in front of the wall). A
-    /// nearer pixel on neither is a real object left out of the scene altogether (the depth
-    /// surface turned off, or its pixels too ragged to join): its captured colour on the surface
-    /// behind it is the best estimate there is (and exactly right from the capture point), so
-    /// such points keep the map.
-    pub(super) fn map_cannot_see(&self, m: &LightDepthMap, v: &MapPoint, s: &Surf) -> bool {
+    /// Does the map hold a photograph of the room point `s` (viewed as `v`)? [`Sight::Hidden`]
+    /// when the map origin is behind the face being looked at, or when a nearer pixel that lies
+    /// on a modelled room mesh or on the map's depth surface fills the map in its direction
+    /// (the table in front of the floor under it, a cabinet nobody modelled in front of the
+    /// wall). A nearer pixel on neither is a real object left out of the scene altogether (the
+    /// depth surface turned off, or its pixels too ragged to join): [`Sight::Covered`].
+    pub(super) fn map_sight(&self, m: &LightDepthMap, v: &MapPoint, s: &Surf) -> Sight {
+        let hidden = |yes: bool| if yes { Sight::Hidden } else { Sight::Covered };
         match m.hides(v, s.p, s.ng) {
             // None of its four pixels shows this surface, and one of them lies on a modelled
             // mesh (the thin front face of a table top, seen edge-on from the capture point):
             // what they show is that mesh.
             Occlusion::Visible => {
-                self.surfaces.as_ref().is_some_and(|f| f.shows_only_another_mesh(&m.bilinear_taps(v), s.ng))
+                if self.surfaces.as_ref().is_some_and(|f| f.shows_only_another_mesh(&m.bilinear_taps(v), s.ng)) {
+                    Sight::Hidden
+                } else {
+                    Sight::Seen
+                }
             }
-            Occlusion::BackFacing => true,
+            Occlusion::BackFacing => Sight::Hidden,
             // A nearer pixel on the map's depth surface is a real object now in the scene too.
-            Occlusion::Behind { pixel: (x, y) } => {
+            Occlusion::Behind { pixel: (x, y) } => hidden(
                 self.surfaces.as_ref().is_some_and(|f| f.on_modelled(x as u32, y as u32))
-                    || self.depth_surface.as_ref().is_some_and(|d| d.covers(x, y))
-            }
+                    || self.depth_surface.as_ref().is_some_and(|d| d.covers(x, y)),
+            ),
         }
+    }
+
+    /// Does the camera ray from `org` along `dir` pass, before its first hit at parameter `t`,
+    /// through space the capture point never saw: behind a map pixel that lies on no modelled
+    /// mesh, farther from the map origin than that pixel's depth
+    /// ([`LightDepthMap::behind_pixel`])? The sides and back of a real object that the capture
+    /// saw only from the front may stand there, so whatever the ray meets beyond is a guess.
+    /// Tested at [`UNSEEN_STEPS`] points of the segment, and only with a depth surface (the map
+    /// shows something unmodelled; behind modelled meshes the room is what they model).
+    pub(super) fn crosses_unseen(&self, m: &LightDepthMap, org: Vec3, dir: Vec3, t: f32) -> bool {
+        if self.depth_surface.is_none() {
+            return false;
+        }
+        let modelled = |x: usize, y: usize| self.surfaces.as_ref().is_some_and(|f| f.on_modelled(x as u32, y as u32));
+        (0..UNSEEN_STEPS).any(|k| {
+            let v = m.view_point(org + dir * (t * (k as f32 + 0.5) / UNSEEN_STEPS as f32));
+            m.behind_pixel(&v).is_some_and(|(x, y)| !modelled(x, y))
+        })
+    }
+
+    /// Does a camera ray from `org` that met nothing along `dir` show what the map holds in
+    /// that direction? Not when the map's pixel there is positioned and the camera stands away
+    /// from the map origin (by more than a thousandth of that pixel's depth): the ray has
+    /// passed through a gap in the room (a cut in the depth surface, beside a real object the
+    /// capture point saw only from the front), and the map along its direction is a guess.
+    pub(super) fn escape_seen(&self, m: &LightDepthMap, org: Vec3, dir: Vec3) -> bool {
+        if !m.has_depth() || self.opts.lighting != Lighting::LightDepth {
+            return true;
+        }
+        let (x, y) = m.pixel_of_dir(dir);
+        let depth = m.depth_light()[y * m.width() + x];
+        !(depth.is_finite() && depth > 0.0) || m.transform().wtl_point(org).length() <= 1e-3 * depth
     }
 
     /// M at room point `s` (its [`MapPoint`] set): the surface-aware lookup ([`surface_m`]) when

@@ -18,7 +18,7 @@ mod environment;
 mod support;
 mod synthetic;
 
-use environment::captured_m;
+use environment::{Sight, captured_m};
 use synthetic::{bsdf_of, emission_of, mis};
 
 use std::sync::Arc;
@@ -542,9 +542,10 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
             };
             let Some(hit) = found else {
                 let (le, w) = match (prev, self.map) {
-                    (Prev::Camera, _) => {
+                    (Prev::Camera, m) => {
                         let le = self.escaped(ray.dir, true);
                         out.plate = le;
+                        out.unseen = m.is_some_and(|m| !self.escape_seen(m, ray.org, ray.dir)) as u8 as f32;
                         (le, 1.0)
                     }
                     (Prev::Scatter { p, pdf, delta: false }, Some(m)) => {
@@ -574,11 +575,27 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
             // its own (the map holds whatever is in front of it), so it is shaded like a
             // synthetic surface with its material: map lights, shadows from everything in the
             // way, bounce light from the room as captured.
-            // The map's depth surface is the map's own view: never hidden from it.
-            let reshaded = self.hidden_fallback
-                && s.class != PrimClass::Synthetic
-                && s.class != PrimClass::Captured
-                && self.map.zip(s.view.as_ref()).is_some_and(|(m, v)| self.map_cannot_see(m, v, &s));
+            // The map's depth surface is the map's own view: never hidden from it. A camera
+            // ray's first hit is asked even without the fallback, for the unseen pass.
+            let sight = match self.map.zip(s.view.as_ref()) {
+                Some((m, v))
+                    if (self.hidden_fallback || depth == 0)
+                        && s.class != PrimClass::Synthetic
+                        && s.class != PrimClass::Captured =>
+                {
+                    self.map_sight(m, v, &s)
+                }
+                _ => Sight::Seen,
+            };
+            let reshaded = self.hidden_fallback && sight == Sight::Hidden;
+            if depth == 0 && s.view.is_some() {
+                // What the ray meets is a guess if it has no photograph, or if the ray passed
+                // through space the capture never saw on the way (by a real object's unseen side).
+                let guessed = sight != Sight::Seen
+                    || (s.class != PrimClass::Synthetic
+                        && self.map.is_some_and(|m| self.crosses_unseen(m, ray.org, ray.dir, hit.t)));
+                out.unseen = guessed as u8 as f32;
+            }
             if reshaded {
                 // Seen directly, it is still the room: all its light goes to its class's pass.
                 if SPLIT && depth == 0 {
