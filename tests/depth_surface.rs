@@ -676,3 +676,48 @@ fn the_unseen_pass_marks_what_the_capture_point_never_saw() {
 const UNSEEN_MARKED: f64 = 1.0 - 0.006;
 const UNSEEN_FALSE: f64 = 0.016;
 const UNSEEN_AT_CAPTURE: f64 = 0.0065;
+
+/// The floor the ball leaves alone, from the capture point, is as bright as the truth's whether
+/// the cabinet is modelled or only in the map (its depth surface, or nothing): an unmodelled
+/// object does not darken the support surfaces around it. Untouched: the truth with the ball
+/// within 1.5% of the truth without it, on the floor.
+#[test]
+fn an_unmodelled_cabinet_leaves_the_untouched_floor_as_it_was() {
+    let f = fixture();
+    let cam = Camera::perspective(CAPTURE_AT, Vec3::new(1.0, -0.5, 0.0), Vec3::Z, 70.0);
+    let go = |sc: &Scene, lighting: Lighting, spp: u32, seed: u64| render_from(sc, &f.map, lighting, spp, seed, &cam);
+    let truth = go(&f.truth, Lighting::Full, 1024, 3);
+    let mut empty = f.truth.clone();
+    empty.meshes.retain(|m| m.name != "ball");
+    let plate = go(&empty, Lighting::Full, 1024, 3);
+    let idx: Vec<usize> = (0..truth.len())
+        .filter(|&i| {
+            let change = (truth[i].radiance - plate[i].radiance).abs() / plate[i].radiance.max(Vec3::splat(1e-3));
+            truth[i].normal.z > 0.99 && change.max_element() < 0.015
+        })
+        .collect();
+    assert!(idx.len() > 1000, "{} untouched floor pixels", idx.len());
+    let mut modelled = f.plain.clone();
+    modelled.meshes.push(f.truth.meshes.iter().find(|m| m.name == "cabinet").unwrap().clone());
+    let sum = |c: Vec3| (c.x + c.y + c.z) as f64;
+    let t = sum(mean(&truth, &idx));
+    let (mut worst, mut apart) = (0f64, 0f64);
+    for seed in seeds(&[1]) {
+        let bias = |sc: &Scene| sum(mean(&go(sc, Lighting::LightDepth, 256, seed), &idx)) / t - 1.0;
+        let (m, s, p) = (bias(&modelled), bias(&f.surfaced), bias(&f.plain));
+        eprintln!(
+            "seed {seed}: the untouched floor's bias {m:+.4} modelled, {s:+.4} with the depth surface, {p:+.4} without"
+        );
+        worst = worst.max(m.abs()).max(s.abs()).max(p.abs());
+        apart = apart.max((s - m).abs()).max((p - m).abs());
+    }
+    assert!(worst < UNTOUCHED_BIAS, "the untouched floor's bias reaches {worst:+.4}");
+    assert!(apart < UNTOUCHED_APART, "the unmodelled cabinet moves the untouched floor by {apart:.4}");
+}
+
+/// 1.5× the worst of seeds 1–3 over the three scenes (the module's command; +0.0039, the
+/// map's own noise: the same with the cabinet modelled).
+const UNTOUCHED_BIAS: f64 = 0.006;
+/// The same for the bias's change from the modelled cabinet's (0.0009 with the depth surface;
+/// 0.0065 if the surface hid the map's lights from the floor).
+const UNTOUCHED_APART: f64 = 0.0014;
