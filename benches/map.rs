@@ -1,5 +1,6 @@
 //! Load an 8192×4096 light-depth map and build its sampling tables: wall time and resident
-//! bytes per pixel. The map is synthetic (smooth HDR radiance with a few hot spots, depth of a
+//! bytes per pixel; and the map's depth surface over the whole map (nothing modelled, as in
+//! `scenes/validation/cycles_unmodelled.toml`): its build time, triangles and bytes. The map is synthetic (smooth HDR radiance with a few hot spots, depth of a
 //! box room in A), written once as an RGBA half-float ZIP-compressed EXR — the convention of the
 //! method's Blender add-on — into a temporary folder.
 //!
@@ -14,6 +15,7 @@ use exr::prelude::{Encoding, SpecificChannels, WritableImage};
 use glam::Vec3;
 use lightdepth::map::equirect::{pixel_center_uv, uv_to_dir};
 use lightdepth::map::{LightDepthMap, MapSpec, MapTransform};
+use lightdepth::method::depth_surface::DepthSurface;
 
 fn dims() -> (usize, usize) {
     let get = |k: &str, d: usize| std::env::var(k).ok().and_then(|v| v.parse().ok()).unwrap_or(d);
@@ -92,6 +94,18 @@ fn bench(c: &mut Criterion) {
         hwm as f64 / 1024.0
     );
     assert!(map.has_depth());
+    let t = Instant::now();
+    let surface = DepthSurface::build(&map, None);
+    let dt = t.elapsed();
+    let mesh = surface.to_mesh();
+    eprintln!(
+        "{w}x{h}: depth surface {:.2?}, {} triangles, {:.1} MB held ({:.1} MB as a mesh)",
+        dt,
+        mesh.indices.len(),
+        surface.heap_bytes() as f64 / 1e6,
+        (mesh.positions.len() * 12 + mesh.indices.len() * 12) as f64 / 1e6
+    );
+    drop((surface, mesh));
     // Pixels for the table-only measurement.
     let radiance: Vec<Vec3> = (0..w * h).map(|i| map.pixel_radiance(i % w, i / w)).collect();
     drop(map);
@@ -101,6 +115,9 @@ fn bench(c: &mut Criterion) {
     g.bench_function(format!("load_exr_and_build_tables_{w}x{h}"), |b| {
         b.iter(|| LightDepthMap::load(&spec, &dir).expect("load"))
     });
+    let map = LightDepthMap::load(&spec, &dir).expect("load");
+    g.bench_function(format!("depth_surface_{w}x{h}"), |b| b.iter(|| DepthSurface::build(&map, None)));
+    drop(map);
     g.bench_function(format!("build_tables_from_pixels_{w}x{h}"), |b| {
         b.iter_batched(
             || radiance.clone(),
