@@ -1,7 +1,8 @@
 //! Whether an OpenEXR file's header describes an image the file and the memory can hold, checked
 //! before its pixels are read: the reader reserves the header's data window up front, so a
 //! corrupt or hostile header (a few bytes claiming millions of lines) would otherwise become a
-//! multi-gigabyte allocation, an abort under a memory limit. A tiled file's tiles are checked
+//! multi-gigabyte allocation, an abort under a memory limit; nor can it claim more pixels
+//! (or larger tiles) than its bytes expand to under its compression. A tiled file's tiles are checked
 //! too: each must say it is the tile its place in the offset table says it is, since the reader
 //! chooses the tiles it reads by that place and then trusts what the tile says. Every EXR input
 //! is checked (maps, textures, `compare` and `stitch` inputs).
@@ -36,6 +37,37 @@ pub fn check(path: &Path, copies: u64, available: Option<u64>) -> Result<(), Str
         .filter(|h| !h.deep)
         .map(|h| (h.layer_size.area() as u64).saturating_mul(h.channels.bytes_per_pixel as u64))
         .fold(0u64, u64::saturating_add);
+    // No compression expands its bytes beyond a limit of its own, so a header whose image the
+    // file's bytes cannot hold at that limit is corrupt (a kilobyte claiming a gigabyte).
+    let expand = meta.headers.iter().map(|h| max_expansion(h.compression)).max().unwrap_or(1);
+    if decoded > file_len.saturating_mul(expand).saturating_add(EXPANSION_SLACK) {
+        let h = &meta.headers[0];
+        return Err(format!(
+            "the header cannot be right: its {}x{} pixels would be {} decoded from a file of {file_len} bytes, \
+             more than {} expands to (at most {expand} times): a corrupt header",
+            h.layer_size.x(),
+            h.layer_size.y(),
+            crate::core::memory::size_text(decoded),
+            h.compression
+        ));
+    }
+    // The reader sizes a tile's buffers by the tile's size, which may exceed the image's (a
+    // 64x64 tile of an 8x4 image): held to the same limit.
+    for h in &meta.headers {
+        if let exr::meta::BlockDescription::Tiles(t) = &h.blocks {
+            let bytes = (t.tile_size.area() as u64).saturating_mul(h.channels.bytes_per_pixel as u64);
+            if bytes > file_len.saturating_mul(expand).saturating_add(EXPANSION_SLACK) {
+                return Err(format!(
+                    "the header cannot be right: its tiles of {}x{} pixels would be {} each decoded from a file \
+                     of {file_len} bytes, more than {} expands to (at most {expand} times): a corrupt header",
+                    t.tile_size.x(),
+                    t.tile_size.y(),
+                    crate::core::memory::size_text(bytes),
+                    h.compression
+                ));
+            }
+        }
+    }
     let need = decoded.saturating_mul(copies.max(1));
     if let Some(available) = available.filter(|&a| need > a) {
         let h = &meta.headers[0];
@@ -51,6 +83,33 @@ pub fn check(path: &Path, copies: u64, available: Option<u64>) -> Result<(), Str
         check_tiles(path)?;
     }
     Ok(())
+}
+
+/// Decoded bytes allowed beyond the compression's limit, so that small images never meet it.
+const EXPANSION_SLACK: u64 = 1 << 20;
+
+/// The most a compression method can expand its bytes to, with some margin: what bounds the
+/// image a file of a given size can hold.
+fn max_expansion(c: exr::compression::Compression) -> u64 {
+    use exr::compression::Compression::*;
+    match c {
+        Uncompressed => 1,
+        // A run of up to 128 bytes in 2.
+        RLE => 64,
+        // Deflate's limit (258 bytes from a code of under two bits), of the bytes as stored, and
+        // of 3 bytes stored for each 4 of a float.
+        ZIP1 | ZIP16 => 1032,
+        PXR24 => 1376,
+        // Huffman codes of at least one bit for 16-bit values, with runs of up to 255 repeats
+        // in a code and 8 bits: under 512.
+        PIZ => 1024,
+        // 32 bytes of a 4x4 block in 14, or in 3 where it is flat.
+        B44 => 3,
+        B44A => 11,
+        // An 8x8 block of 64 values from one deflated DC value, and the wavelet codecs: the
+        // most permissive.
+        _ => 66048,
+    }
 }
 
 /// `Err` when a tile of the full-resolution level, as the offset table places it, names another
@@ -127,6 +186,42 @@ mod tests {
         std::fs::write(&path, &bytes).unwrap();
         let e = check(&path, 2, None).unwrap_err();
         assert!(e.contains("8x10000001") && e.contains("offset table"), "{e}");
+    }
+
+    /// A header whose image is wider than its bytes could expand to (a kilobyte claiming 16
+    /// million pixels a line) is refused, naming the sizes and the compression; so are tiles of
+    /// a size no file of these bytes could fill.
+    #[test]
+    fn an_image_or_tile_beyond_what_the_bytes_expand_to_is_refused() {
+        let dir = std::env::temp_dir().join(format!("lightdepth-exr-bounds-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let file = |name: &str, compression: Compression, blocks: Blocks| {
+            let path = dir.join(name);
+            let encoding = Encoding { compression, blocks, line_order: LineOrder::Increasing };
+            let pixels = SpecificChannels::rgba(|_: Vec2<usize>| (0.5f32, 0.5f32, 0.5f32, 1.0f32));
+            let layer = Layer::new((8, 4), LayerAttributes::named("main"), encoding, pixels);
+            Image::from_layer(layer).write().to_file(&path).unwrap();
+            assert_eq!(check(&path, 2, None), Ok(()), "{name} is sound");
+            path
+        };
+        // Scan lines in blocks of 16: one block, whatever the width.
+        let path = file("wide.exr", Compression::ZIP16, Blocks::ScanLines);
+        let mut bytes = std::fs::read(&path).unwrap();
+        let at = bytes.windows(10).position(|w| w == b"dataWindow").unwrap() + b"dataWindow\0box2i\0".len() + 4;
+        bytes[at + 8..at + 12].copy_from_slice(&16_000_000i32.to_le_bytes());
+        std::fs::write(&path, &bytes).unwrap();
+        let e = check(&path, 2, None).unwrap_err();
+        assert!(e.contains("16000001x4") && e.contains("zip") && e.contains("expands to"), "{e}");
+
+        // A tile larger than the image is sound; one of 15 million by 64 pixels is not.
+        let path = file("big-tiles.exr", Compression::RLE, Blocks::Tiles(Vec2(64, 64)));
+        let mut bytes = std::fs::read(&path).unwrap();
+        let at = bytes.windows(15).position(|w| w == b"tiles\0tiledesc\0").unwrap() + b"tiles\0tiledesc\0".len() + 4;
+        assert_eq!(&bytes[at..at + 4], &64u32.to_le_bytes(), "the tile's width");
+        bytes[at..at + 4].copy_from_slice(&15_000_000u32.to_le_bytes());
+        std::fs::write(&path, &bytes).unwrap();
+        let e = check(&path, 2, None).unwrap_err();
+        assert!(e.contains("tiles of 15000000x64") && e.contains("rle"), "{e}");
     }
 
     /// A sound tiled file passes; the same file whose one tile says it belongs to level 1 is
