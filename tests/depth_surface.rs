@@ -670,10 +670,10 @@ fn the_unseen_pass_marks_what_the_capture_point_never_saw() {
 }
 
 // From the module's command: the share of the hidden pixels left unmarked 1.5× the worst of
-// seeds 1–3 (0.0040 left), the seen pixels marked (0.0104, at the cabinet's and the ball's
+// seeds 1–3 (0.0047 left), the seen pixels marked (0.0104, at the cabinet's and the ball's
 // edges) and the capture point's frame marked (0.0042, at silhouettes, where the look-up blends
 // in the surface behind) 1.5× theirs.
-const UNSEEN_MARKED: f64 = 1.0 - 0.006;
+const UNSEEN_MARKED: f64 = 1.0 - 0.007;
 const UNSEEN_FALSE: f64 = 0.016;
 const UNSEEN_AT_CAPTURE: f64 = 0.0065;
 

@@ -268,7 +268,9 @@ impl EngineFn<RenderOutcome> for Job<'_> {
         if let Some(w) = self.map.and_then(LightDepthMap::warning) {
             say!("lightdepth: warning: {w}");
         }
-        let integrator = Integrator::with_tables(engine, self.scene, self.map, self.opts, self.tables);
+        // The unseen pass's march only where the film keeps it.
+        let opts = Options { unseen_pass: self.req.passes == crate::scene::Passes::All, ..self.opts };
+        let integrator = Integrator::with_tables(engine, self.scene, self.map, opts, self.tables);
         if let Some(w) = integrator.map_depth_warning() {
             say!("lightdepth: warning: {w}");
         }

@@ -562,6 +562,21 @@ impl LightDepthMap {
         (z.is_finite() && v.l.length_squared() > z * z).then_some(farthest.1)
     }
 
+    /// Does the segment from world point `a` to `b` pass behind a pixel for which `counts(x, y)`
+    /// holds ([`Self::behind_pixel`])? Tested at the middles of `steps` equal parts, in light
+    /// space (the segment is transformed once).
+    pub fn segment_behind(&self, a: Vec3, b: Vec3, steps: u32, counts: impl Fn(usize, usize) -> bool) -> bool {
+        if self.depth.is_empty() {
+            return false;
+        }
+        let (la, lb) = (self.transform.wtl_point(a), self.transform.wtl_point(b));
+        (0..steps).any(|k| {
+            let l = la + (lb - la) * ((k as f32 + 0.5) / steps as f32);
+            let v = MapPoint { l, uv: equirect::dir_to_uv(l) };
+            self.behind_pixel(&v).is_some_and(|(x, y)| counts(x, y))
+        })
+    }
+
     /// [`hides_point`](Self::hides_point) for `q` viewed as `v`.
     pub fn hides(&self, v: &MapPoint, q: Vec3, n: Vec3) -> Occlusion {
         if self.depth.is_empty() {

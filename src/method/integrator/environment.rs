@@ -50,7 +50,7 @@ pub(super) fn surface_m(m: &LightDepthMap, surfaces: &MapSurfaces, v: &MapPoint,
 /// Points of a camera ray tested by [`Integrator::crosses_unseen`]: a real object's unseen
 /// volume (from its front to the wall behind, as the capture point sees it) spans tens of
 /// centimetres, a camera ray a few metres.
-pub(super) const UNSEEN_STEPS: u32 = 48;
+pub(super) const UNSEEN_STEPS: u32 = 32;
 
 /// Whether the map holds a photograph of a room point ([`Integrator::map_sight`]).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -106,10 +106,7 @@ impl<E: RayEngine> Integrator<'_, E> {
             return false;
         }
         let modelled = |x: usize, y: usize| self.surfaces.as_ref().is_some_and(|f| f.on_modelled(x as u32, y as u32));
-        (0..UNSEEN_STEPS).any(|k| {
-            let v = m.view_point(org + dir * (t * (k as f32 + 0.5) / UNSEEN_STEPS as f32));
-            m.behind_pixel(&v).is_some_and(|(x, y)| !modelled(x, y))
-        })
+        m.segment_behind(org, org + dir * t, UNSEEN_STEPS, |x, y| !modelled(x, y))
     }
 
     /// Does a camera ray from `org` that met nothing along `dir` show what the map holds in

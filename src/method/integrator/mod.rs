@@ -75,6 +75,10 @@ pub struct Options {
     /// Send support vertices' bounces towards the synthetic objects ([`SyntheticBounds`])
     /// rather than over the cosine hemisphere.
     pub guided_support_bounce: bool,
+    /// Work out the whole `unseen` pass: also march camera rays for the space behind unmodelled
+    /// pixels ([`Integrator::crosses_unseen`], the pass's one cost). Off when the film does not
+    /// keep the pass (`passes = "beauty"`); the beauty is the same either way.
+    pub unseen_pass: bool,
 }
 
 impl Options {
@@ -107,6 +111,7 @@ impl Default for Options {
             shadow_margin: 1e-3,
             emitter_cosines: true,
             guided_support_bounce: true,
+            unseen_pass: true,
         }
     }
 }
@@ -593,6 +598,7 @@ impl<'a, E: RayEngine> Integrator<'a, E> {
                 // through space the capture never saw on the way (by a real object's unseen side).
                 let guessed = sight != Sight::Seen
                     || (s.class != PrimClass::Synthetic
+                        && self.opts.unseen_pass
                         && self.map.is_some_and(|m| self.crosses_unseen(m, ray.org, ray.dir, hit.t)));
                 out.unseen = guessed as u8 as f32;
             }
