@@ -157,3 +157,93 @@ fn very_far_depths_light_like_directional_ones() {
         );
     }
 }
+
+/// Maps above the E0 sum's texel budget are merged in square blocks (every real map is): on a
+/// 2048×1024 map (blocks of 8×8 pixels) E0 must still be the per-pixel sum that the support
+/// estimator's weights, drawn from the map at full resolution, average to. The map: a box room
+/// seen from inside, walls with a fine pattern, a small hot lamp on the ceiling and a window.
+/// Each point's E0 against a sum over every pixel written out here, and the estimator's mean
+/// over 2^19 light samples against that sum. The bounds are 1.5× the worst of the five points,
+/// re-measured with `cargo test --release --test irradiance_cache merged -- --nocapture`.
+#[test]
+fn merged_e0_is_the_per_pixel_sum_the_estimator_averages_to() {
+    use lightdepth::map::equirect::{pixel_center_uv, uv_to_dir};
+    use lightdepth::method::irradiance::{outside_slab, support_light_weight, support_sample_weight};
+    use lightdepth::shading::sampler::Sampler;
+    let (w, h) = (2048usize, 1024usize);
+    let origin = Vec3::new(0.4, 0.2, 1.5);
+    let (lo, hi) = (Vec3::new(-2.0, -1.6, 0.0), Vec3::new(2.0, 1.6, 2.4));
+    let (mut radiance, mut depth) = (Vec::with_capacity(w * h), Vec::with_capacity(w * h));
+    for y in 0..h {
+        for x in 0..w {
+            let d = uv_to_dir(pixel_center_uv(x, y, w, h));
+            let t = (0..3)
+                .filter(|&a| d[a].abs() > 1e-6)
+                .map(|a| ((if d[a] > 0.0 { hi[a] } else { lo[a] }) - origin[a]) / d[a])
+                .fold(f32::INFINITY, f32::min);
+            let q = origin + d * t;
+            let lamp = (q.z > 2.39 && (q.x - 0.2).abs() < 0.15 && (q.y + 0.3).abs() < 0.15) as u8 as f32 * 400.0;
+            let window = (q.x > 1.99 && (q.y - 0.5).abs() < 0.5 && (q.z - 1.2).abs() < 0.6) as u8 as f32 * 12.0;
+            let wall = 0.3 + 0.2 * (23.0 * q.x).sin() * (17.0 * q.y + 11.0 * q.z).cos();
+            radiance.push(Vec3::new(wall + lamp + window, 0.9 * wall + lamp + window, 0.8 * wall + lamp));
+            depth.push(t);
+        }
+    }
+    let map = LightDepthMap::from_pixels(w, h, radiance, Some(depth), MapTransform::at(origin), None).unwrap();
+    let floor = quad(-2.0, 2.0, -1.6, 1.6, 0.0);
+    let cache = IrradianceCache::new(
+        &map,
+        [CacheMesh { class: PrimClass::Support, positions: &floor.0, indices: &floor.1 }],
+        None,
+    );
+    let n = Vec3::Z;
+    let (mut worst_merge, mut worst_mc) = (0f32, 0f32);
+    for p in [
+        Vec3::new(0.3, 0.2, 0.0),
+        Vec3::new(0.2, -0.3, 0.0),
+        Vec3::new(-1.9, 1.0, 0.0),
+        Vec3::new(1.95, 0.5, 0.0),
+        Vec3::new(1.2, -1.5, 0.0),
+    ] {
+        // Every pixel's light at its centre, as E0's model weighs it: M·Ω·z²·g.
+        let mut sum = glam::DVec3::ZERO;
+        for y in 0..h {
+            for x in 0..w {
+                let t = map.texel(x, y);
+                let Some(c) = t.position else { continue };
+                if !outside_slab(n.dot(c - p), t.depth) {
+                    continue;
+                }
+                let area = t.solid_angle * t.depth * t.depth;
+                let g = support_light_weight(n.dot(c - p), (c - p).length_squared(), area);
+                sum += (t.radiance * (area * g)).as_dvec3();
+            }
+        }
+        let per_pixel = sum.as_vec3();
+        let merged = cache.exact(p, n);
+        let samples = 1u32 << 19;
+        let mut acc = glam::DVec3::ZERO;
+        for i in 0..samples {
+            let mut s = Sampler::new(11, i, 3);
+            if let Some(ls) = map.sample(s.next_2d(), p) {
+                acc += support_sample_weight(&map, p, n, &ls).as_dvec3();
+            }
+        }
+        let mc = (acc / samples as f64).as_vec3();
+        let rel = |a: Vec3| ((a - per_pixel).abs() / per_pixel).max_element();
+        eprintln!(
+            "{p}: per-pixel sum {per_pixel}, merged E0 {merged} ({:.2e}), estimator's mean {mc} ({:.2e})",
+            rel(merged),
+            rel(mc)
+        );
+        worst_merge = worst_merge.max(rel(merged));
+        worst_mc = worst_mc.max(rel(mc));
+    }
+    assert!(worst_merge < MERGED_E0, "merged E0 is {worst_merge:.2e} off the per-pixel sum");
+    assert!(worst_mc < MERGED_MC, "the estimator's mean is {worst_mc:.2e} off the per-pixel sum");
+}
+
+// Measured: the merged E0 at most 5.2e-3 off (beside a wall, where a block's centroid stands
+// for pixels spread along it), the estimator's mean 1.0e-3.
+const MERGED_E0: f32 = 7.8e-3;
+const MERGED_MC: f32 = 1.5e-3;
