@@ -162,6 +162,21 @@ mod tests {
         path
     }
 
+    /// A grey RGBA file of `size` in the given compression and blocks, checked to pass.
+    fn encoded(name: &str, size: (usize, usize), compression: Compression, blocks: Blocks) -> std::path::PathBuf {
+        let dir = std::env::temp_dir().join(format!("lightdepth-exr-bounds-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join(name);
+        let encoding = Encoding { compression, blocks, line_order: LineOrder::Increasing };
+        let pixels = SpecificChannels::rgba(|_: Vec2<usize>| (0.5f32, 0.5f32, 0.5f32, 1.0f32));
+        Image::from_layer(Layer::new(size, LayerAttributes::named("main"), encoding, pixels))
+            .write()
+            .to_file(&path)
+            .unwrap();
+        assert_eq!(check(&path, 2, None), Ok(()), "{name} is sound");
+        path
+    }
+
     /// A sound file passes with memory to spare and is refused with too little, naming sizes.
     #[test]
     fn the_decoded_size_is_checked_against_the_memory() {
@@ -193,19 +208,8 @@ mod tests {
     /// a size no file of these bytes could fill.
     #[test]
     fn an_image_or_tile_beyond_what_the_bytes_expand_to_is_refused() {
-        let dir = std::env::temp_dir().join(format!("lightdepth-exr-bounds-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
-        let file = |name: &str, compression: Compression, blocks: Blocks| {
-            let path = dir.join(name);
-            let encoding = Encoding { compression, blocks, line_order: LineOrder::Increasing };
-            let pixels = SpecificChannels::rgba(|_: Vec2<usize>| (0.5f32, 0.5f32, 0.5f32, 1.0f32));
-            let layer = Layer::new((8, 4), LayerAttributes::named("main"), encoding, pixels);
-            Image::from_layer(layer).write().to_file(&path).unwrap();
-            assert_eq!(check(&path, 2, None), Ok(()), "{name} is sound");
-            path
-        };
         // Scan lines in blocks of 16: one block, whatever the width.
-        let path = file("wide.exr", Compression::ZIP16, Blocks::ScanLines);
+        let path = encoded("wide.exr", (8, 4), Compression::ZIP16, Blocks::ScanLines);
         let mut bytes = std::fs::read(&path).unwrap();
         let at = bytes.windows(10).position(|w| w == b"dataWindow").unwrap() + b"dataWindow\0box2i\0".len() + 4;
         bytes[at + 8..at + 12].copy_from_slice(&16_000_000i32.to_le_bytes());
@@ -214,7 +218,7 @@ mod tests {
         assert!(e.contains("16000001x4") && e.contains("zip") && e.contains("expands to"), "{e}");
 
         // A tile larger than the image is sound; one of 15 million by 64 pixels is not.
-        let path = file("big-tiles.exr", Compression::RLE, Blocks::Tiles(Vec2(64, 64)));
+        let path = encoded("big-tiles.exr", (8, 4), Compression::RLE, Blocks::Tiles(Vec2(64, 64)));
         let mut bytes = std::fs::read(&path).unwrap();
         let at = bytes.windows(15).position(|w| w == b"tiles\0tiledesc\0").unwrap() + b"tiles\0tiledesc\0".len() + 4;
         assert_eq!(&bytes[at..at + 4], &64u32.to_le_bytes(), "the tile's width");
@@ -228,18 +232,7 @@ mod tests {
     /// refused, naming the tile and the level.
     #[test]
     fn a_tile_that_names_another_level_is_refused() {
-        let dir = std::env::temp_dir().join(format!("lightdepth-exr-bounds-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
-        let path = dir.join("tiled.exr");
-        let encoding = Encoding {
-            compression: Compression::Uncompressed,
-            blocks: Blocks::Tiles(Vec2(16, 16)),
-            line_order: LineOrder::Increasing,
-        };
-        let pixels = SpecificChannels::rgba(|_: Vec2<usize>| (0.5f32, 0.5f32, 0.5f32, 1.0f32));
-        let layer = Layer::new((16, 16), LayerAttributes::named("main"), encoding, pixels);
-        Image::from_layer(layer).write().to_file(&path).unwrap();
-        assert_eq!(check(&path, 2, None), Ok(()));
+        let path = encoded("tiled.exr", (16, 16), Compression::Uncompressed, Blocks::Tiles(Vec2(16, 16)));
         // One tile, the file's last bytes: its x, y, level x, level y, size, then 16 x 16 RGBA f32.
         let mut bytes = std::fs::read(&path).unwrap();
         let tile = bytes.len() - 16 * 16 * 16 - 20;
